@@ -1,0 +1,194 @@
+"""Simulation results and the figures of merit the issues measure.
+
+`TrackingResult` wraps python-control's `TimeResponseData` of a loop run
+(signals by name, ``.plot()``, ``.to_pandas()`` on ``result.response``) and
+adds the CSV contract, hold spans and the metrics below, all computed from
+the sampled signals:
+
+- `relative_error`: |estimate - truth| / |truth|;
+- `settling_time`: time after a step until the error enters a band and
+  stays there until the next step;
+- `steady_state_error`: median error over the last `window` s of a segment;
+- `peak_ratio`: peak |x| per window of samples, divided by a reference.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+__all__ = [
+    "CSV_COLUMNS",
+    "TrackingResult",
+    "peak_ratio",
+    "relative_error",
+    "settling_time",
+    "steady_state_error",
+]
+
+CSV_COLUMNS = ["t", "u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
+               "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f", "held"]
+PARAMETERS = ("m", "d", "c")
+
+
+def relative_error(estimate, truth) -> np.ndarray:
+    """Return |estimate - truth| / |truth| elementwise (NaN stays NaN)."""
+    estimate, truth = np.asarray(estimate, float), np.asarray(truth, float)
+    return np.abs(estimate - truth) / np.abs(truth)
+
+
+def settling_time(t, error, t_step: float, t_end: float, tol: float) -> float:
+    """Time after `t_step` from which `error` <= `tol` until `t_end`.
+
+    Returns inf if the error is above `tol` (or NaN) at the last sample
+    before `t_end`. Samples at t_step <= t < t_end are considered.
+    """
+    t, error = np.asarray(t), np.asarray(error)
+    seg = (t >= t_step - 1e-12) & (t < t_end - 1e-12)
+    ts, es = t[seg], error[seg]
+    bad = ~(es <= tol)
+    if not ts.size or bad[-1]:
+        return np.inf
+    if not bad.any():
+        return 0.0
+    last_bad = np.flatnonzero(bad)[-1]
+    return float(ts[last_bad + 1] - t_step)
+
+
+def steady_state_error(t, error, t_end: float, window: float) -> float:
+    """Median of `error` over the last `window` s before `t_end`."""
+    t, error = np.asarray(t), np.asarray(error)
+    sel = (t >= t_end - window - 1e-12) & (t < t_end - 1e-12)
+    return float(np.median(error[sel])) if sel.any() else np.nan
+
+
+def peak_ratio(x, reference: float, window: int) -> np.ndarray:
+    """Peak |x| in consecutive windows of `window` samples over `reference`."""
+    x = np.abs(np.asarray(x, float))
+    n = x.size // window
+    return x[:n * window].reshape(n, window).max(axis=1) / abs(reference)
+
+
+@dataclass
+class TrackingResult:
+    """Result of a loop simulation.
+
+    Attributes
+    ----------
+    response : `control.TimeResponseData`
+        python-control's response; ``response.outputs`` by signal name.
+    scenario : object
+        The scenario that was simulated.
+    estimator : str
+        Estimator name.
+    noise : float
+        Sensor noise standard deviation in m.
+    seed : int or None
+        Noise seed.
+    """
+
+    response: ct.TimeResponseData
+    scenario: object
+    estimator: str = "arx"
+    noise: float = 0.0
+    seed: int | None = None
+    parameters: tuple = PARAMETERS
+    _signals: dict = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def from_responses(cls, pieces, **kw) -> "TrackingResult":
+        """Stitch consecutive responses (each ends where the next starts)."""
+        keep = [slice(0, -1)] * (len(pieces) - 1) + [slice(None)]
+        cat = lambda attr: np.concatenate(  # noqa: E731
+            [np.atleast_2d(getattr(p, attr))[:, k] for p, k in zip(pieces, keep)],
+            axis=1)
+        first = pieces[0]
+        resp = ct.TimeResponseData(
+            np.concatenate([p.time[k] for p, k in zip(pieces, keep)]),
+            cat("y"), cat("x"), cat("u"),
+            output_labels=first.output_labels, state_labels=first.state_labels,
+            input_labels=first.input_labels, sysname=first.sysname,
+            title=first.title, issiso=False, plot_inputs=False)
+        return cls(resp, **kw)
+
+    # -- signals ------------------------------------------------------------
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times in s."""
+        return self.response.time
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """Signal by name; raw estimates (``*_hat``, ``cond``) are NaN while
+        the estimator has no valid estimate."""
+        if name == "t":
+            return self.t
+        if name not in self._signals:
+            labels = self.response.output_labels
+            if name not in labels:
+                raise KeyError(f"no signal {name!r}; signals are {labels}")
+            values = np.array(self.response.y[labels.index(name)], float)
+            if (name.endswith("_hat") or name == "cond") and "valid" in labels:
+                valid = self.response.y[labels.index("valid")]
+                values[valid == 0] = np.nan
+            self._signals[name] = values
+        return self._signals[name]
+
+    def columns(self) -> list:
+        """CSV columns of this result (the contract of the CLI)."""
+        p = self.parameters
+        return (["t", "u", "y", "x", "v", "xhat", "vhat"] + list(p)
+                + [f"{k}_hat" for k in p] + [f"{k}_f" for k in p] + ["held"])
+
+    def to_csv(self, path) -> None:
+        """Write one row per sample with `columns` as header."""
+        cols = self.columns()
+        data = np.column_stack([self[c] for c in cols])
+        with open(path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(cols)
+            for row in data:
+                w.writerow([repr(float(v)) for v in row])
+
+    def hold_spans(self) -> list:
+        """(t_start, t_end) of every span in which the safety logic held."""
+        held = self["held"] > 0.5
+        edges = np.flatnonzero(np.diff(np.r_[0, held.astype(int), 0]))
+        t, dt = self.t, self.scenario.dt
+        return [(t[a], t[b - 1] + dt) for a, b in zip(edges[::2], edges[1::2])]
+
+    # -- metrics ------------------------------------------------------------
+    def segments(self) -> list:
+        """(t_start, t_end) of the constant-parameter segments."""
+        times = sorted(set(self.scenario.schedule.step_times))
+        edges = [0.0] + [s for s in times if 0 < s < self.t[-1]] + [self.t[-1]]
+        return list(zip(edges[:-1], edges[1:]))
+
+    def errors(self, suffix: str = "_f") -> dict:
+        """Relative error of each parameter's ``*_hat`` or ``*_f`` signal."""
+        return {k: relative_error(self[k + suffix], self[k]) for k in self.parameters}
+
+    def settling_times(self, tol: float = 0.01, suffix: str = "_hat") -> list:
+        """Per step: time until every parameter is within `tol` and stays."""
+        err = np.fmax.reduce(list(self.errors(suffix).values()))
+        err[np.isnan(np.c_[list(self.errors(suffix).values())]).any(axis=0)] = np.inf
+        segs = self.segments()
+        return [settling_time(self.t, err, a, b, tol) for a, b in segs[1:]]
+
+    def steady_state_errors(self, window: float, suffix: str = "_f") -> list:
+        """Per segment: dict of median relative error over its last `window` s."""
+        errs = self.errors(suffix)
+        return [{k: steady_state_error(self.t, e, b, window) for k, e in errs.items()}
+                for a, b in self.segments()]
+
+    def peak_ratios(self, window: int = 100) -> np.ndarray:
+        """Peak |x| per `window` samples over the initial amplitude x0."""
+        return peak_ratio(self["x"], self.scenario.x0, window)
+
+    # -- plots --------------------------------------------------------------
+    def plot(self, **kwargs):
+        """Plot the paper's figures for this run in one figure."""
+        from .plotting import plot_result
+        return plot_result(self, **kwargs)

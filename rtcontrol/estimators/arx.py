@@ -1,0 +1,299 @@
+"""ARX estimator of the linear oscillator (Section 3.2, eqs. (4)-(5)).
+
+Difference equation (4a), normalised on the *oldest* sample::
+
+    x[k-2] + a1 x[k-1] + a0 x[k] = b2 u[k-2] + b1 u[k-1]
+
+is fitted over rows n = 0 ... N with fading weights r**n, and the ARX
+coefficients are converted to (m, d, c) either exactly (inverting the ZOH
+map (5)) or by the paper's Tustin approximation.
+
+Paper erratum, decided here and pinned by ``tests/test_arx.py``: with this
+normalisation E = exp(+delta dt) in (5) and (5a), (5b), (5d) agree with
+`scipy.signal.cont2discrete` (method 'zoh'); (5c) as printed is
+dimensionally wrong, its bracket must read (delta/omega_d) S - C + 1/E.
+
+Alignment: the block's output at sample k is the estimate from the data up
+to sample k-1 (one sample of delay, no direct feedthrough); the offline
+path `estimate_linear` returns at row k the estimate from the data up to k.
+Both call the same kernel, `arx_solve`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+
+from .._validation import (
+    check_choice,
+    check_finite_array,
+    check_positive,
+    check_same_length,
+    check_uniform_grid,
+)
+from ._fading import fading_weights, weighted_lstsq, window_rows
+
+__all__ = [
+    "arx_estimator",
+    "arx_from_physical",
+    "arx_solve",
+    "arx_to_physical",
+    "estimate_linear",
+]
+
+CONVERSIONS = ("zoh", "tustin")
+
+
+def arx_from_physical(m: float, d: float, c: float, dt: float) -> np.ndarray:
+    """Return (a1, a0, b2, b1) of (4a) for a ZOH-sampled oscillator, eq. (5).
+
+    Notes
+    -----
+    Eq. (5) of the paper with E = exp(delta dt), C = cos(omega_d dt),
+    S = sin(omega_d dt); (5c) corrected to
+    b2 = E/(m omega_0**2) ((delta/omega_d) S - C + 1/E).
+    Underdamped only (omega_0 > delta).
+    """
+    delta = d / (2 * m)
+    w02 = c / m
+    wd = math.sqrt(w02 - delta**2)
+    E = math.exp(delta * dt)
+    C, S = math.cos(wd * dt), math.sin(wd * dt)
+    a1 = -2 * E * C  # (5a)
+    a0 = E**2  # (5b)
+    b2 = E / (m * w02) * (delta / wd * S - C + 1 / E)  # (5c), corrected
+    b1 = E / (m * w02) * (E - delta / wd * S - C)  # (5d)
+    return np.array([a1, a0, b2, b1])
+
+
+def arx_regression(y: np.ndarray, u: np.ndarray):
+    """Return (A, b) of (4a) for a window, rows oldest first.
+
+    `y` and `u` hold samples j = 0 ... L-1 of the window (u[j] held over
+    [t_j, t_{j+1})); row i = 2 ... L-1 is
+    ``a1 y[i-1] + a0 y[i] - b2 u[i-2] - b1 u[i-1] = -y[i-2]``.
+    The newest input u[L-1] does not enter.
+    """
+    A = np.column_stack((y[1:-1], y[2:], -u[:-2], -u[1:-1]))
+    return A, -y[:-2]
+
+
+def arx_solve(y, u, r: float):
+    """Fit (4a) with fading memory over one window.
+
+    Parameters
+    ----------
+    y, u : ndarray, shape (L,)
+        Sensed positions and held inputs, oldest first; L = rows + 2.
+    r : float
+        Fading-memory factor in (0, 1); the newest row has weight 1.
+
+    Returns
+    -------
+    theta : ndarray, shape (4,)
+        (a1, a0, b2, b1); NaN if the window does not determine them.
+    cond : float
+        Condition number of the weighted, column-scaled system.
+    """
+    A, b = arx_regression(y, u)
+    return weighted_lstsq(A, b, fading_weights(r, A.shape[0]))
+
+
+def arx_to_physical(theta, dt: float, conversion: str = "zoh"):
+    """Convert ARX coefficients (a1, a0, b2, b1) to (m, d, c).
+
+    Parameters
+    ----------
+    theta : array_like, shape (4,)
+        (a1, a0, b2, b1) of (4a).
+    dt : float
+        Sample time in s.
+    conversion : {'zoh', 'tustin'}
+        'zoh' inverts the exact map (5): delta = ln(a0)/(2 dt),
+        omega_d = arccos(-a1/(2 sqrt(a0)))/dt, c from the DC gain
+        (1 + a1 + a0)/(b1 + b2) (ZOH keeps the DC gain), m = c/omega_0**2,
+        d = 2 delta m. 'tustin' substitutes s = (2/dt)(z-1)/(z+1) into
+        (4b), drops the second-order numerator and keeps its DC gain:
+        m = dt**2 (1 - a1 + a0) / (4 (b1 + b2)), d = dt (a0 - 1)/(b1 + b2),
+        c = (1 + a1 + a0)/(b1 + b2).
+
+    Returns
+    -------
+    m, d, c : float
+        NaN where the coefficients have no continuous-time equivalent
+        (a0 <= 0, real negative poles, b1 + b2 = 0).
+    """
+    a1, a0, b2, b1 = (float(v) for v in theta)
+    gain = b1 + b2
+    if not (math.isfinite(a1 + a0 + gain) and gain != 0):
+        return math.nan, math.nan, math.nan
+    c = (1 + a1 + a0) / gain
+    if conversion == "tustin":
+        m = dt**2 * (1 - a1 + a0) / (4 * gain)
+        d = dt * (a0 - 1) / gain
+        return m, d, c
+    if a0 <= 0:
+        return math.nan, math.nan, math.nan
+    delta = math.log(a0) / (2 * dt)
+    cos_wd = -a1 / (2 * math.sqrt(a0))
+    if cos_wd < -1:  # negative real discrete poles: no continuous equivalent
+        return math.nan, math.nan, math.nan
+    if cos_wd <= 1:
+        wd2 = (math.acos(cos_wd) / dt) ** 2
+    else:  # real positive poles: overdamped
+        wd2 = -((math.acosh(cos_wd) / dt) ** 2)
+    w02 = wd2 + delta**2
+    if w02 == 0:
+        return math.nan, math.nan, math.nan
+    m = c / w02
+    return m, 2 * delta * m, c
+
+
+def _physical_estimate(y, u, r, dt, conversion):
+    """Kernel shared by block and offline path: (m, d, c, cond, valid)."""
+    theta, cond = arx_solve(y, u, r)
+    m, d, c = arx_to_physical(theta, dt, conversion)
+    valid = math.isfinite(m) and math.isfinite(d) and math.isfinite(c)
+    if not valid:
+        m = d = c = 0.0
+    # signals must be finite: python-control multiplies every output by its
+    # connection weight (inf * 0 = NaN) and reports NaN as an algebraic loop
+    return m, d, c, (cond if math.isfinite(cond) else 0.0), float(valid)
+
+
+def arx_estimator(
+    dt: float,
+    *,
+    r: float = 0.8,
+    tau: float = 2e-5,
+    conversion: str = "zoh",
+    name: str = "estimator",
+    **kwargs,
+) -> ct.NonlinearIOSystem:
+    """Create the fading-memory ARX estimator of Section 3.2.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time in s; must be positive.
+    r : float, optional
+        Fading-memory factor in (0, 1) (Table 1: 0.8).
+    tau : float, optional
+        Tolerance in (0, 1) that sets the number of rows (default 2e-5 gives
+        Table 1's 50 rows n = 0 ... 49).
+    conversion : {'zoh', 'tustin'}, optional
+        ARX → (m, d, c) conversion, see `arx_to_physical`.
+    name : str, optional
+        System name, used in specs such as ``'estimator.m_hat'``.
+    **kwargs
+        Passed to `control.nlsys`.
+
+    Returns
+    -------
+    est : `control.NonlinearIOSystem`
+        Discrete-time system, inputs ``['y', 'u']``, outputs
+        ``['m_hat', 'd_hat', 'c_hat', 'cond', 'valid']``. `valid` is 1.0 once
+        the window is full and the fit converts to finite (m, d, c); while it
+        is 0.0 the estimates read 0 and `cond` reads 0 where it is undefined
+        (python-control turns a NaN or inf signal into an "algebraic loop"
+        error, so "no estimate" is a flag; `TrackingResult` shows NaN).
+
+    Raises
+    ------
+    ValueError
+        If `dt` is not positive, `r` or `tau` is outside (0, 1), or
+        `conversion` is not 'zoh' or 'tustin'.
+
+    Notes
+    -----
+    State: the last L = rows + 2 samples of y and of u (oldest first), the
+    number of samples seen, and the outputs (m, d, c, cond, valid). The
+    least-squares solve runs once per sample, in the update function; the
+    output function only reads the state.
+
+    Examples
+    --------
+    >>> est = arx_estimator(dt=3.6e-6)
+    >>> est.nstates, est.output_labels[:3]
+    (110, ['m_hat', 'd_hat', 'c_hat'])
+    """
+    dt = check_positive("dt", dt)
+    L = window_rows(r, tau) + 2
+    check_choice("conversion", conversion, CONVERSIONS)
+    iy, iu, ic = slice(0, L), slice(L, 2 * L), 2 * L  # state layout
+
+    def updfcn(t, x, u, params):
+        xn = np.empty_like(x)
+        xn[0:L - 1], xn[L - 1] = x[1:L], u[0]
+        xn[L:2 * L - 1], xn[2 * L - 1] = x[L + 1:2 * L], u[1]
+        xn[ic] = count = min(x[ic] + 1, L)
+        if count >= L:
+            xn[ic + 1:] = _physical_estimate(xn[iy], xn[iu], r, dt, conversion)
+        else:
+            xn[ic + 1:] = 0.0
+        return xn
+
+    def outfcn(t, x, u, params):
+        return x[ic + 1:]
+
+    kwargs.setdefault("inputs", ["y", "u"])
+    kwargs.setdefault("outputs", ["m_hat", "d_hat", "c_hat", "cond", "valid"])
+    states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
+              + ["count", "m_hat", "d_hat", "c_hat", "cond", "valid"])
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
+
+
+def estimate_linear(
+    t,
+    u,
+    y,
+    *,
+    r: float = 0.8,
+    tau: float = 2e-5,
+    conversion: str = "zoh",
+) -> dict:
+    """Estimate (m, d, c) offline from a recording, sample by sample.
+
+    Parameters
+    ----------
+    t, u, y : array_like, shape (n,)
+        Uniform time grid in s, input held over [t_k, t_{k+1}) in N, sensed
+        position in m.
+    r, tau, conversion
+        As in `arx_estimator`.
+
+    Returns
+    -------
+    result : dict of ndarray
+        ``t, m_hat, d_hat, c_hat, cond``; row k uses samples up to k
+        (NaN where no estimate exists yet or the fit is not convertible).
+
+    Raises
+    ------
+    ValueError
+        On unequal lengths, NaN/inf, a non-uniform time grid, too few
+        samples for one window, or invalid settings.
+    """
+    check_same_length(t=t, u=u, y=y)
+    t = check_finite_array("t", t)
+    u = check_finite_array("u", u)
+    y = check_finite_array("y", y)
+    dt = check_uniform_grid("t", t)
+    check_choice("conversion", conversion, CONVERSIONS)
+    L = window_rows(r, tau) + 2
+    if t.size < L:
+        raise ValueError(
+            f"data must have at least {L} samples for r={r}, tau={tau}; "
+            f"got {t.size}"
+        )
+    out = np.full((t.size, 4), np.nan)
+    for k in range(L - 1, t.size):
+        m, d, c, cond, valid = _physical_estimate(
+            y[k - L + 1:k + 1], u[k - L + 1:k + 1], r, dt, conversion)
+        out[k, 3] = cond
+        if valid:
+            out[k, :3] = m, d, c
+    return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
+            "cond": out[:, 3]}

@@ -1,0 +1,176 @@
+"""The resonance-tracking loop: blocks joined by signal name (Figure 2).
+
+`linear_loop` builds the loop of Section 3 for a `LinearScenario`::
+
+    plant (ZOH) --x--> sensor (y = x + noise) --y--> estimator --> safety
+         ^                                    \\-----> observer --> controller
+         \\------------------------- u -----------------------------------/
+
+with `control.interconnect` by signal name (``check_unused=True``), and
+`simulate_linear` runs it with `control.input_output_response` in chunks
+(to report progress), returning a `TrackingResult`.
+
+Signal names (API): u, y, x, v, xhat, vhat, m, d, c (true), m_hat, d_hat,
+c_hat, cond, valid (estimator), m_f, d_f, c_f, held (safety); the loop's
+only input is the sensor noise ``noise``.
+"""
+
+from __future__ import annotations
+
+import sys as _sys
+
+import control as ct
+import numpy as np
+
+from .analysis import TrackingResult
+from .controllers import controller, controller_state
+from .estimators.arx import arx_estimator
+from .observers import luenberger_observer
+from .plants import spring_mass_damper
+from .safety import safety_filter
+from .sampling import sampled_plant
+from .scenarios import LinearScenario
+
+__all__ = ["LOOP_SIGNALS", "linear_initial_state", "linear_loop", "simulate_linear",
+           "ESTIMATORS"]
+
+LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
+                "m_hat", "d_hat", "c_hat", "cond", "valid",
+                "m_f", "d_f", "c_f", "held"]
+
+ESTIMATORS = ("arx",)
+
+
+def linear_blocks(scenario: LinearScenario, estimator: str = "arx") -> list:
+    """Return the blocks of the linear loop for `scenario` (unconnected)."""
+    if estimator not in ESTIMATORS:
+        listed = ", ".join(repr(e) for e in ESTIMATORS)
+        raise ValueError(f"estimator must be one of {listed}; got {estimator!r}")
+    s, dt = scenario, scenario.dt
+    plant = sampled_plant(spring_mass_damper(s.schedule, m=s.m, d=s.d, c=s.c), dt)
+    sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
+    est = arx_estimator(dt, r=s.r, tau=s.tau, conversion=s.conversion)
+    safety = safety_filter(dt, s.nominal, cutoff=s.cutoff, ripple=s.ripple,
+                           filter_order=s.filter_order, energy_tol=s.energy_tol,
+                           N_energy=s.N_energy)
+    obs = luenberger_observer(dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor)
+    ctrl = controller(dt, N_exc=s.N_exc, eta=s.eta)
+    return [plant, sensor, est, safety, obs, ctrl]
+
+
+def linear_loop(scenario: LinearScenario | None = None, estimator: str = "arx",
+                *, name: str = "linear_loop") -> ct.InterconnectedSystem:
+    """Create the closed resonance-tracking loop of Section 3 (Figure 2).
+
+    Parameters
+    ----------
+    scenario : LinearScenario, optional
+        Plant, schedule and tuning (default: Table 1).
+    estimator : {'arx'}, optional
+        Parameter estimator (the paper's fading-memory ARX, Section 3.2).
+    name : str, optional
+        Name of the interconnected system.
+
+    Returns
+    -------
+    loop : `control.InterconnectedSystem`
+        Discrete-time system at ``scenario.dt``; input ``['noise']``
+        (additive sensor noise in m), outputs `LOOP_SIGNALS`. Initial state:
+        `linear_initial_state`.
+
+    Examples
+    --------
+    >>> loop = linear_loop()
+    >>> loop.input_labels, loop.output_labels[:3]
+    (['noise'], ['u', 'y', 'x'])
+    """
+    scenario = LinearScenario() if scenario is None else scenario
+    blocks = linear_blocks(scenario, estimator)
+    return ct.interconnect(blocks, inplist=["noise"], outlist=LOOP_SIGNALS,
+                           inputs=["noise"], outputs=LOOP_SIGNALS,
+                           check_unused=True, name=name)
+
+
+def linear_initial_state(loop: ct.InterconnectedSystem,
+                         scenario: LinearScenario) -> np.ndarray:
+    """Return the initial state of `linear_loop(scenario)`.
+
+    Plant at (x0, v0); observer at (x0, 0) (the first measured position, the
+    velocity unknown); controller designed at t = 0 from that state and the
+    nominal parameters; estimator and safety in their zero state (no
+    estimate yet, filter at nominal).
+    """
+    s, nom = scenario, scenario.nominal
+    parts = {
+        "plant": [s.x0, s.v0],
+        "observer": [s.x0, 0.0],
+        "controller": controller_state(s.x0, 0.0, nom["m"], nom["d"], nom["c"],
+                                       eta=s.eta, N_exc=s.N_exc),
+    }
+    x0 = []
+    for sub in loop.syslist:
+        x0.append(np.asarray(parts.get(sub.name, np.zeros(sub.nstates)), float))
+    return np.concatenate(x0)
+
+
+def _progress(fraction: float, stream) -> None:
+    bar = "#" * int(round(30 * fraction))
+    stream.write(f"\rsimulating [{bar:<30}] {100 * fraction:5.1f} %")
+    if fraction >= 1:
+        stream.write("\n")
+    stream.flush()
+
+
+def simulate_linear(
+    scenario: LinearScenario | None = None,
+    *,
+    estimator: str = "arx",
+    noise: float = 0.0,
+    seed: int | None = None,
+    progress: bool | None = None,
+    chunks: int = 20,
+) -> TrackingResult:
+    """Simulate the linear loop with `control.input_output_response`.
+
+    Parameters
+    ----------
+    scenario : LinearScenario, optional
+        Default: Table 1.
+    estimator : {'arx'}, optional
+        Parameter estimator.
+    noise : float, optional
+        Standard deviation in m of additive Gaussian sensor noise on y.
+    seed : int, optional
+        Seed of `numpy.random.default_rng` for the noise.
+    progress : bool, optional
+        Show a progress bar on stderr (default: when stderr is a terminal).
+    chunks : int, optional
+        The run is split into this many consecutive calls (same result as
+        one call: the discrete state carries everything).
+
+    Returns
+    -------
+    TrackingResult
+    """
+    scenario = LinearScenario() if scenario is None else scenario
+    if not (np.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise must be >= 0 and finite; got noise={noise!r}")
+    loop = linear_loop(scenario, estimator)
+    timepts = scenario.timepts
+    rng = np.random.default_rng(seed)
+    n = rng.standard_normal(timepts.size) * noise
+    stream = _sys.stderr
+    show = stream.isatty() if progress is None else progress
+    x = linear_initial_state(loop, scenario)
+    edges = np.unique(np.linspace(0, timepts.size - 1, chunks + 1).astype(int))
+    pieces = []
+    for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        resp = ct.input_output_response(loop, timepts[a:b + 1], n[a:b + 1],
+                                        initial_state=x)
+        x = resp.states[:, -1]
+        pieces.append(resp)
+        if show:
+            _progress((i + 1) / (len(edges) - 1), stream)
+    return TrackingResult.from_responses(pieces, scenario=scenario,
+                                         estimator=estimator, noise=noise,
+                                         seed=seed)

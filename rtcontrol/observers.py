@@ -1,0 +1,139 @@
+"""Luenberger velocity observer of Section 3.3, discretised at `dt`.
+
+Only the position is sensed; the observer reconstructs (x, v) from y and u
+with the model m x'' + d x' + c x = u rebuilt from the current estimates at
+every sample. It is the discrete (predictor) observer of the ZOH model::
+
+    xhat[k+1] = Phi xhat[k] + Gamma u[k] + L (y[k] - xhat_1[k])
+
+with both eigenvalues of Phi - L C at exp(-delta_obs dt): the aperiodic
+limit (double real pole at -delta_obs) of the continuous observer of
+Section 3.3, mapped by z = exp(s dt). The output at sample k is the estimate
+of x(t_k) from y up to k-1 (no direct feedthrough).
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+
+from ._validation import check_positive
+from .sampling import oscillator_zoh
+
+__all__ = ["luenberger_gain", "luenberger_observer", "observer_step", "delta_obs_of"]
+
+
+def luenberger_gain(Phi, p1: float, p0: float) -> np.ndarray:
+    """Return L so that det(zI - (Phi - L C)) = z**2 + p1 z + p0, C = [1, 0].
+
+    Closed-form Ackermann formula for the 2x2 case; requires Phi[0, 1] != 0
+    (observability from the position).
+    """
+    l1 = Phi[0, 0] + Phi[1, 1] + p1
+    l2 = (p0 - (Phi[0, 0] - l1) * Phi[1, 1] + Phi[0, 1] * Phi[1, 0]) / Phi[0, 1]
+    return np.array([l1, l2])
+
+
+def delta_obs_of(m: float, d: float, delta_obs, obs_factor: float) -> float:
+    """Observer decay rate: `delta_obs` if set (> 0), else obs_factor d/(2m)."""
+    if delta_obs is not None and delta_obs > 0:
+        return float(delta_obs)
+    return obs_factor * d / (2.0 * m)
+
+
+def observer_step(xhat, y: float, u: float, m: float, d: float, c: float,
+                  dt: float, delta_obs: float):
+    """Advance the observer state by one sample (kernel of the block).
+
+    Parameters
+    ----------
+    xhat : ndarray, shape (2,)
+        Current estimate of (x, v) at t_k.
+    y, u : float
+        Sensed position at t_k and input held over [t_k, t_{k+1}).
+    m, d, c : float
+        Model parameters (current estimates), positive.
+    dt : float
+        Sample time in s.
+    delta_obs : float
+        Decay rate in 1/s of the double observer pole.
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        Estimate of (x, v) at t_{k+1}.
+    """
+    Phi, Gamma = oscillator_zoh(m, d, c, dt)
+    zp = math.exp(-delta_obs * dt)
+    L = luenberger_gain(Phi, -2.0 * zp, zp * zp)
+    return Phi @ xhat + Gamma * u + L * (y - xhat[0])
+
+
+def luenberger_observer(
+    dt: float,
+    *,
+    delta_obs: float | None = None,
+    obs_factor: float = 10.0,
+    name: str = "observer",
+    **kwargs,
+) -> ct.NonlinearIOSystem:
+    """Create the Luenberger velocity observer of Section 3.3.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time in s; must be positive.
+    delta_obs : float, optional
+        Observer decay rate in 1/s; both poles at the aperiodic limit
+        -delta_obs. None (default) follows ``obs_factor`` times the current
+        estimate of delta = d_f / (2 m_f) (Table 1: 10 delta). Also a
+        ``params`` key, so it can be changed per simulation.
+    obs_factor : float, optional
+        Multiple of delta used when `delta_obs` is None (``params`` key).
+    name : str, optional
+        System name used in specs such as ``'observer.xhat'``.
+    **kwargs
+        Passed to `control.nlsys`.
+
+    Returns
+    -------
+    obs : `control.NonlinearIOSystem`
+        Discrete-time system, inputs ``['y', 'u', 'm_f', 'd_f', 'c_f']``,
+        outputs ``['xhat', 'vhat']``, states ``['xhat', 'vhat']``.
+
+    Raises
+    ------
+    ValueError
+        If `dt`, `delta_obs` or `obs_factor` is not positive and finite.
+
+    Notes
+    -----
+    The gain is recomputed at every sample in closed form
+    (`luenberger_gain`), which equals ``ct.acker`` for the same poles.
+
+    Examples
+    --------
+    >>> obs = luenberger_observer(dt=3.6e-6, delta_obs=1.5e3)
+    >>> obs.output_labels
+    ['xhat', 'vhat']
+    """
+    dt = check_positive("dt", dt)
+    if delta_obs is not None:
+        check_positive("delta_obs", delta_obs)
+    check_positive("obs_factor", obs_factor)
+
+    def updfcn(t, x, u, params):
+        y, uk, m, d, c = u
+        rate = delta_obs_of(m, d, params.get("delta_obs"), params["obs_factor"])
+        return observer_step(x, y, uk, m, d, c, dt, rate)
+
+    def outfcn(t, x, u, params):
+        return x
+
+    kwargs.setdefault("inputs", ["y", "u", "m_f", "d_f", "c_f"])
+    kwargs.setdefault("outputs", ["xhat", "vhat"])
+    kwargs.setdefault("states", ["xhat", "vhat"])
+    params = {"delta_obs": delta_obs, "obs_factor": obs_factor}
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, params=params, **kwargs)

@@ -1,0 +1,145 @@
+"""Continuous-time plants of the paper as `control.NonlinearIOSystem` blocks.
+
+`spring_mass_damper` is eq. (1), m x'' + d x' + c x = u, with states
+``['x', 'v']``, input ``['u']`` and outputs ``['x', 'v', 'm', 'd', 'c']``:
+the true parameters are outputs so that they appear in the simulation
+result next to their estimates.
+
+Each plant carries a `PlantModel` in its ``model`` attribute: the right-hand
+side with explicit parameters, and (for plants linear in the state) the
+exact zero-order-hold map. `rtcontrol.sampling.sampled_plant` uses it to
+freeze time-varying parameters over each sample interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import control as ct
+import numpy as np
+
+from ._validation import check_positive
+from .sampling import oscillator_zoh
+
+__all__ = ["PlantModel", "spring_mass_damper"]
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """Plant equations with explicit parameters.
+
+    Attributes
+    ----------
+    parameter_names : tuple of str
+        Names of the physical parameters (also keys of ``sys.params``).
+    rhs : callable
+        ``rhs(x, u, p) -> dx/dt`` with `p` a dict of parameter values.
+    output : callable
+        ``output(x, u, p) -> y``.
+    schedule : callable or None
+        ``schedule(t) -> dict``: time-varying parameter values overriding
+        ``params``; None for constant parameters.
+    zoh : callable or None
+        ``zoh(p, dt) -> (Phi, Gamma)``: exact zero-order-hold matrices for a
+        plant linear in the state; None for nonlinear plants.
+    """
+
+    parameter_names: tuple
+    rhs: Callable
+    output: Callable
+    schedule: Callable | None = None
+    zoh: Callable | None = None
+
+    def parameters(self, t: float, params: dict) -> dict:
+        """Parameter values in force at time `t`."""
+        p = {name: params[name] for name in self.parameter_names}
+        if self.schedule is not None:
+            p.update(self.schedule(t))
+        return p
+
+
+def _smd_rhs(x, u, p):
+    # eq. (1) solved for the acceleration
+    return np.array([x[1], (u[0] - p["d"] * x[1] - p["c"] * x[0]) / p["m"]])
+
+
+def _smd_output(x, u, p):
+    return np.array([x[0], x[1], p["m"], p["d"], p["c"]])
+
+
+def _smd_zoh(p, dt):
+    return oscillator_zoh(p["m"], p["d"], p["c"], dt)
+
+
+def spring_mass_damper(
+    schedule: Callable | None = None,
+    *,
+    m: float = 100e-9,
+    d: float = 3.0e-5,
+    c: float = 30.0,
+    name: str = "plant",
+    **kwargs,
+) -> ct.NonlinearIOSystem:
+    """Create the linear oscillator of eq. (1) as a continuous system.
+
+    Parameters
+    ----------
+    schedule : callable, optional
+        ``schedule(t) -> dict`` of time-varying parameters (e.g.
+        `rtcontrol.scenarios.LinearScenario.schedule`); values it returns
+        override ``params``.
+    m, d, c : float, optional
+        Mass in kg, damping in Ns/m and stiffness in N/m used where the
+        schedule does not set them (Table 1 initial values by default).
+    name : str, optional
+        System name, used in connection specs such as ``'plant.x'``.
+    **kwargs
+        Passed to `control.nlsys` (e.g. ``inputs``, ``outputs``).
+
+    Returns
+    -------
+    sys : `control.NonlinearIOSystem`
+        Continuous-time system (``dt=0``), states ``['x', 'v']``, input
+        ``['u']``, outputs ``['x', 'v', 'm', 'd', 'c']``; its ``model``
+        attribute is a `PlantModel` with the exact ZOH map.
+
+    Raises
+    ------
+    ValueError
+        If `m`, `d` or `c` is not positive and finite.
+
+    Notes
+    -----
+    States are position x (m) and velocity v (m/s), eq. (1) of [1]_.
+
+    References
+    ----------
+    .. [1] M. Gierig, L. Flessing, "A Resonance Tracking Approach from
+       Adaptive Control", GAMM Archive for Students, 2019.
+
+    Examples
+    --------
+    >>> plant = spring_mass_damper()
+    >>> plant.output_labels
+    ['x', 'v', 'm', 'd', 'c']
+    """
+    params = {
+        "m": check_positive("m", m),
+        "d": check_positive("d", d),
+        "c": check_positive("c", c),
+    }
+    model = PlantModel(("m", "d", "c"), _smd_rhs, _smd_output, schedule, _smd_zoh)
+
+    def updfcn(t, x, u, params):
+        return model.rhs(x, u, model.parameters(t, params))
+
+    def outfcn(t, x, u, params):
+        return model.output(x, u, model.parameters(t, params))
+
+    kwargs.setdefault("inputs", ["u"])
+    kwargs.setdefault("outputs", ["x", "v", "m", "d", "c"])
+    kwargs.setdefault("states", ["x", "v"])
+    sys = ct.nlsys(updfcn, outfcn, dt=0, name=name, params=params, **kwargs)
+    sys.model = model
+    return sys

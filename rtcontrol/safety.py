@@ -1,0 +1,222 @@
+"""Safety logic between estimator and observer/controller (Section 3.4).
+
+Per sample, a candidate estimate (m_hat, d_hat, c_hat) is *trusted* when
+
+1. the estimator flags it valid and it is finite and positive, and
+2. its energy balance over the last `N_energy` samples is consistent
+   (`energy_residual` <= `energy_tol`) **or** it explains that window
+   better than the values currently trusted.
+
+Rule 2's second half is our decision: the paper's "if the fluctuations of
+energy are too high, the controller continues with previous values", read
+literally, can lock the loop on stale values after a parameter step (the
+old values then fail the balance for ever); comparing with the held values
+lets a correct new estimate in as soon as it is better.
+
+Trusted values pass a Chebyshev type-I low-pass filter (normalised to unit
+DC gain: an even-order Chebyshev-I has DC gain 10**(-ripple/20)); a rejected
+candidate feeds the last trusted value instead, and `held` is 1.0. The
+filter runs on relative deviations from the nominal parameters, so the zero
+state means "at nominal, nothing trusted yet". A filtered value that is not
+positive and finite (filter overshoot on a large jump) is replaced by the
+trusted value itself: no NaN, inf or non-positive value leaves this block.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+import scipy.signal
+
+from ._validation import check_integer, check_open_interval, check_positive
+
+__all__ = [
+    "chebyshev_lowpass",
+    "energy_residual",
+    "safety_filter",
+    "sos_step",
+]
+
+
+def chebyshev_lowpass(order: int = 2, ripple: float = 0.5,
+                      cutoff: float = 0.075) -> np.ndarray:
+    """Return second-order sections of a unit-DC-gain Chebyshev-I low-pass.
+
+    Parameters
+    ----------
+    order : int
+        Filter order.
+    ripple : float
+        Pass-band ripple in dB.
+    cutoff : float
+        Cut-off as a fraction of the Nyquist frequency, in (0, 1).
+    """
+    check_integer("filter_order", order, 1)
+    check_positive("ripple", ripple)
+    check_open_interval("cutoff", cutoff, 0, 1)
+    sos = scipy.signal.cheby1(order, ripple, cutoff, output="sos")
+    dc = np.prod(sos[:, :3].sum(axis=1) / sos[:, 3:].sum(axis=1))
+    sos[0, :3] /= dc
+    return sos
+
+
+def sos_step(sos, zi, x):
+    """Filter one sample through second-order sections (transposed DF-II).
+
+    Same recursion as `scipy.signal.sosfilt`; works on vectors of channels.
+
+    Parameters
+    ----------
+    sos : ndarray, shape (n_sections, 6)
+    zi : ndarray, shape (n_sections, 2, n_channels)
+    x : ndarray, shape (n_channels,)
+
+    Returns
+    -------
+    y : ndarray, shape (n_channels,)
+    zi_new : ndarray, shape (n_sections, 2, n_channels)
+    """
+    zn = np.empty_like(zi)
+    for s, (b0, b1, b2, _, a1, a2) in enumerate(sos):
+        y = b0 * x + zi[s, 0]
+        zn[s, 0] = b1 * x - a1 * y + zi[s, 1]
+        zn[s, 1] = b2 * x - a2 * y
+        x = y
+    return x, zn
+
+
+def energy_residual(y, u, m: float, d: float, c: float, dt: float) -> float:
+    """Relative energy-balance residual of (m, d, c) on a window of samples.
+
+    Parameters
+    ----------
+    y, u : ndarray, shape (W + 1,)
+        Sensed positions and held inputs, oldest first.
+    m, d, c : float
+        Candidate parameters.
+    dt : float
+        Sample time in s.
+
+    Returns
+    -------
+    rho : float
+        ``|E(j1) - E(j0) - W_in + W_diss| / mean(E)`` over j0 = 1 ... j1 = W-1,
+        with E = m v**2/2 + c x**2/2 (v by central differences), input work
+        W_in = sum u_j (y_{j+1} - y_j) (exact for a held input) and dissipation
+        W_diss = d sum (y_{j+1} - y_j)**2 / dt. About (omega_0 dt)**2 for the
+        true parameters on noise-free data; inf if the window holds no energy.
+    """
+    v = (y[2:] - y[:-2]) / (2.0 * dt)  # velocities at j = 1 ... W-1
+    E = 0.5 * m * v * v + 0.5 * c * y[1:-1] ** 2
+    dy = np.diff(y[1:-1])
+    work = float(np.dot(u[1:-2], dy))
+    diss = d * float(np.dot(dy, dy)) / dt
+    scale = float(np.mean(E))
+    if not scale > 0:
+        return math.inf
+    return abs(E[-1] - E[0] - work + diss) / scale
+
+
+def safety_filter(
+    dt: float,
+    nominal: dict,
+    *,
+    cutoff: float = 0.075,
+    ripple: float = 0.5,
+    filter_order: int = 2,
+    energy_tol: float = 0.05,
+    N_energy: int = 25,
+    name: str = "safety",
+    **kwargs,
+) -> ct.NonlinearIOSystem:
+    """Create the safety block: trust check, hold, Chebyshev low-pass.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time in s; must be positive.
+    nominal : dict
+        Nominal ``{'m': ..., 'd': ..., 'c': ...}`` (positive), used until the
+        first trusted estimate.
+    cutoff, ripple, filter_order
+        Chebyshev type-I low-pass, see `chebyshev_lowpass` (defaults: 0.075
+        of Nyquist, 0.5 dB, order 2).
+    energy_tol : float, optional
+        Largest relative energy-balance residual of a trusted estimate.
+        A ``params`` key.
+    N_energy : int, optional
+        Window of the energy check in samples (>= 4).
+    name : str, optional
+        System name, used in specs such as ``'safety.held'``.
+    **kwargs
+        Passed to `control.nlsys`.
+
+    Returns
+    -------
+    safety : `control.NonlinearIOSystem`
+        Discrete-time system, inputs ``['y', 'u', 'm_hat', 'd_hat', 'c_hat',
+        'valid']``, outputs ``['m_f', 'd_f', 'c_f', 'held']``. Outputs lag the
+        inputs by one sample (they are read from the state).
+
+    Raises
+    ------
+    ValueError
+        On non-positive `dt`, nominal values or `energy_tol`, a `cutoff`
+        outside (0, 1) or `N_energy` < 4.
+    """
+    dt = check_positive("dt", dt)
+    p_nom = np.array([check_positive(f"{k}_nom", nominal[k]) for k in "mdc"])
+    check_positive("energy_tol", energy_tol)
+    W = check_integer("N_energy", N_energy, 4)
+    sos = chebyshev_lowpass(filter_order, ripple, cutoff)
+    ns = sos.shape[0]
+    # state layout: y window, u window, count, filter state, trusted, output
+    iy, iu, ic = slice(0, W + 1), slice(W + 1, 2 * W + 2), 2 * W + 2
+    iz = slice(ic + 1, ic + 1 + 6 * ns)
+    it = slice(iz.stop, iz.stop + 3)
+    io = slice(it.stop, it.stop + 4)
+
+    def updfcn(t, x, u, params):
+        y, uk, cand, valid = u[0], u[1], np.asarray(u[2:5]), u[5]
+        xn = x.copy()
+        xn[0:W], xn[W] = x[1:W + 1], y
+        xn[W + 1:2 * W + 1], xn[2 * W + 1] = x[W + 2:2 * W + 2], uk
+        xn[ic] = count = min(x[ic] + 1, W + 1)
+        trusted = p_nom * (1.0 + x[it])
+        accept = bool(valid) and bool(np.all(np.isfinite(cand) & (cand > 0)))
+        if accept:
+            if count < W + 1:
+                accept = False
+            else:
+                yw, uw = xn[iy], xn[iu]
+                rho = energy_residual(yw, uw, *cand, dt)
+                accept = rho <= params["energy_tol"] or (
+                    rho < energy_residual(yw, uw, *trusted, dt))
+        if accept:
+            trusted = cand
+        e_in = trusted / p_nom - 1.0
+        e_f, zn = sos_step(sos, x[iz].reshape(ns, 2, 3), e_in)
+        p_f = p_nom * (1.0 + e_f)
+        bad = ~(np.isfinite(p_f) & (p_f > 0))
+        p_f[bad] = trusted[bad]
+        xn[iz] = zn.ravel()
+        xn[it] = e_in
+        xn[io] = *(p_f / p_nom - 1.0), float(accept)
+        return xn
+
+    def outfcn(t, x, u, params):
+        e = x[io]
+        return np.array([*(p_nom * (1.0 + e[:3])), 1.0 - e[3]])
+
+    kwargs.setdefault("inputs", ["y", "u", "m_hat", "d_hat", "c_hat", "valid"])
+    kwargs.setdefault("outputs", ["m_f", "d_f", "c_f", "held"])
+    states = ([f"y_win[{j}]" for j in range(W + 1)]
+              + [f"u_win[{j}]" for j in range(W + 1)] + ["count"]
+              + [f"z[{j}]" for j in range(6 * ns)]
+              + [f"{k}_trusted_rel" for k in "mdc"]
+              + [f"{k}_f_rel" for k in "mdc"] + ["fresh"])
+    params = {"energy_tol": energy_tol}
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states,
+                    params=params, **kwargs)

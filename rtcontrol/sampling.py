@@ -1,0 +1,197 @@
+"""Sampled-data wrapper: a continuous plant as a discrete block at `dt`.
+
+python-control 0.10 refuses to `interconnect` continuous and discrete
+systems and `sample_system` refuses nonlinear ones, so a continuous plant
+enters the discrete loop through `sampled_plant`: the input is held over
+each sample interval (zero-order hold) and the state is propagated
+
+- exactly, by the ZOH map ``x[k+1] = Phi x[k] + Gamma u[k]``, for plants
+  linear in the state that provide it (`oscillator_zoh` in closed form for
+  the second-order oscillator), or
+- by classical Runge-Kutta (RK4) with `substeps` fixed sub-steps for
+  nonlinear plants.
+
+Time-varying parameters are frozen over each interval at their value at the
+interval midpoint ``t_k + dt/2`` (the paper assumes piecewise-constant
+parameters, Section 3.2).
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+import scipy.linalg
+
+from ._validation import check_integer, check_positive
+
+__all__ = ["oscillator_zoh", "rk4_step", "sampled_plant", "zoh_matrices"]
+
+
+def _cos_sinc(w2: float, dt: float) -> tuple[float, float]:
+    """Return cos(w dt) and sin(w dt)/w for w = sqrt(w2), any real w2."""
+    if w2 > 0:
+        w = math.sqrt(w2)
+        return math.cos(w * dt), math.sin(w * dt) / w
+    if w2 < 0:  # overdamped: cos -> cosh, sin -> sinh
+        w = math.sqrt(-w2)
+        return math.cosh(w * dt), math.sinh(w * dt) / w
+    return 1.0, dt
+
+
+def oscillator_zoh(m: float, d: float, c: float, dt: float):
+    """Return the exact ZOH matrices of m x'' + d x' + c x = u.
+
+    Parameters
+    ----------
+    m, d, c : float
+        Mass, damping and stiffness (SI units); `m` and `c` nonzero.
+    dt : float
+        Sample time in s.
+
+    Returns
+    -------
+    Phi : ndarray, shape (2, 2)
+        State transition matrix expm(A dt) for the state (x, v).
+    Gamma : ndarray, shape (2,)
+        Input vector, ``x[k+1] = Phi x[k] + Gamma u[k]``.
+
+    Notes
+    -----
+    With delta = d/(2m), omega_0**2 = c/m and omega_d**2 = omega_0**2 -
+    delta**2 (of either sign):
+    ``Phi = exp(-delta dt) [[C + delta S, S], [-omega_0**2 S, C - delta S]]``
+    with C = cos(omega_d dt), S = sin(omega_d dt)/omega_d, and
+    ``Gamma = [(1 - Phi11)/c, Phi12/m]``. Checked against `zoh_matrices`.
+    """
+    delta = d / (2.0 * m)
+    w02 = c / m
+    C, S = _cos_sinc(w02 - delta * delta, dt)
+    E = math.exp(-delta * dt)
+    Phi = E * np.array([[C + delta * S, S], [-w02 * S, C - delta * S]])
+    Gamma = np.array([(1.0 - Phi[0, 0]) / c, Phi[0, 1] / m])
+    return Phi, Gamma
+
+
+def zoh_matrices(A, B, dt: float):
+    """Return (Phi, Gamma) of the ZOH discretisation of (A, B) at `dt`.
+
+    Uses the matrix exponential of the block matrix [[A, B], [0, 0]] dt.
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    n, m = B.shape
+    blk = np.zeros((n + m, n + m))
+    blk[:n, :n] = A
+    blk[:n, n:] = B
+    e = scipy.linalg.expm(blk * dt)
+    return e[:n, :n], e[:n, n:]
+
+
+def rk4_step(f, t: float, x, dt: float, substeps: int):
+    """Integrate dx/dt = f(t, x) over one interval `dt` by RK4.
+
+    Parameters
+    ----------
+    f : callable
+        ``f(t, x) -> dx/dt``.
+    t : float
+        Start of the interval.
+    x : array_like
+        State at `t`.
+    dt : float
+        Interval length.
+    substeps : int
+        Number of equal RK4 sub-steps (global error O((dt/substeps)**4)).
+    """
+    h = dt / substeps
+    x = np.asarray(x, dtype=float)
+    for i in range(substeps):
+        ti = t + i * h
+        k1 = f(ti, x)
+        k2 = f(ti + 0.5 * h, x + 0.5 * h * k1)
+        k3 = f(ti + 0.5 * h, x + 0.5 * h * k2)
+        k4 = f(ti + h, x + h * k3)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+def sampled_plant(
+    plant: ct.NonlinearIOSystem,
+    dt: float,
+    *,
+    substeps: int | None = None,
+    name: str | None = None,
+) -> ct.NonlinearIOSystem:
+    """Wrap a continuous plant as a discrete block with zero-order hold.
+
+    Parameters
+    ----------
+    plant : `control.NonlinearIOSystem`
+        Continuous-time plant (``dt=0``). If it carries a
+        `rtcontrol.plants.PlantModel` in ``plant.model``, its parameters are
+        frozen at each interval midpoint; if that model has an exact ZOH map
+        and `substeps` is None, the map is used.
+    dt : float
+        Sample time in s; must be positive.
+    substeps : int, optional
+        RK4 sub-steps per sample. None: exact ZOH where available, else 20.
+    name : str, optional
+        Name of the discrete system (default: the plant's name).
+
+    Returns
+    -------
+    sys : `control.NonlinearIOSystem`
+        Discrete-time system with the plant's states, inputs, outputs and
+        params, sample time `dt`. Output at sample k is the plant output at
+        t_k (no direct feedthrough from the held input).
+
+    Raises
+    ------
+    ValueError
+        If `dt` is not positive or `substeps` < 1, or the plant is not
+        continuous-time.
+
+    Examples
+    --------
+    >>> from rtcontrol.plants import spring_mass_damper
+    >>> sys = sampled_plant(spring_mass_damper(), dt=3.6e-6)
+    >>> sys.dt, sys.output_labels
+    (3.6e-06, ['x', 'v', 'm', 'd', 'c'])
+    """
+    dt = check_positive("dt", dt)
+    if not plant.isctime(strict=True):
+        raise ValueError(
+            f"plant must be continuous-time (dt=0); got dt={plant.dt!r}"
+        )
+    model = getattr(plant, "model", None)
+    exact = model is not None and model.zoh is not None and substeps is None
+    n_sub = 20 if substeps is None else check_integer("substeps", substeps, 1)
+
+    if exact:
+        def updfcn(t, x, u, params):
+            Phi, Gamma = model.zoh(model.parameters(t + 0.5 * dt, params), dt)
+            return Phi @ x + Gamma * u[0]
+    elif model is not None:
+        def updfcn(t, x, u, params):
+            p = model.parameters(t + 0.5 * dt, params)
+            return rk4_step(lambda s, z: model.rhs(z, u, p), t, x, dt, n_sub)
+    else:
+        def updfcn(t, x, u, params):
+            return rk4_step(
+                lambda s, z: np.asarray(plant.updfcn(s, z, u, params), float),
+                t, x, dt, n_sub)
+
+    if model is not None:
+        def outfcn(t, x, u, params):
+            return model.output(x, u, model.parameters(t + 0.5 * dt, params))
+    else:
+        def outfcn(t, x, u, params):
+            return plant.outfcn(t, x, u, params)
+
+    return ct.nlsys(
+        updfcn, outfcn, dt=dt, name=plant.name if name is None else name,
+        inputs=plant.input_labels, outputs=plant.output_labels,
+        states=plant.state_labels, params=dict(plant.params),
+    )
