@@ -14,7 +14,6 @@ the sampled signals:
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 
 import control as ct
@@ -144,13 +143,8 @@ class TrackingResult:
 
     def to_csv(self, path) -> None:
         """Write one row per sample with `columns` as header."""
-        cols = self.columns()
-        data = np.column_stack([self[c] for c in cols])
-        with open(path, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(cols)
-            for row in data:
-                w.writerow([repr(float(v)) for v in row])
+        from .io import write_columns
+        write_columns(path, {c: self[c] for c in self.columns()})
 
     def hold_spans(self) -> list:
         """(t_start, t_end) of every span in which the safety logic held."""

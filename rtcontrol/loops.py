@@ -52,7 +52,7 @@ def linear_blocks(scenario: LinearScenario, estimator: str = "arx") -> list:
     est = arx_estimator(dt, r=s.r, tau=s.tau, conversion=s.conversion)
     safety = safety_filter(dt, s.nominal, cutoff=s.cutoff, ripple=s.ripple,
                            filter_order=s.filter_order, energy_tol=s.energy_tol,
-                           N_energy=s.N_energy)
+                           N_energy=s.N_energy, trust_ratio=s.trust_ratio)
     obs = luenberger_observer(dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor)
     ctrl = controller(dt, N_exc=s.N_exc, eta=s.eta)
     return [plant, sensor, est, safety, obs, ctrl]

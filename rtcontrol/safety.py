@@ -2,7 +2,9 @@
 
 Per sample, a candidate estimate (m_hat, d_hat, c_hat) is *trusted* when
 
-1. the estimator flags it valid and it is finite and positive, and
+1. the estimator flags it valid and it is *plausible* (`plausible`): finite,
+   within a factor `trust_ratio` of the nominal values, and an underdamped
+   oscillator (d**2 < 4 m c; the loop tracks a resonance), and
 2. its energy balance over the last `N_energy` samples is consistent
    (`energy_residual` <= `energy_tol`) **or** it explains that window
    better than the values currently trusted.
@@ -17,9 +19,10 @@ Trusted values pass a Chebyshev type-I low-pass filter (normalised to unit
 DC gain: an even-order Chebyshev-I has DC gain 10**(-ripple/20)); a rejected
 candidate feeds the last trusted value instead, and `held` is 1.0. The
 filter runs on relative deviations from the nominal parameters, so the zero
-state means "at nominal, nothing trusted yet". A filtered value that is not
-positive and finite (filter overshoot on a large jump) is replaced by the
-trusted value itself: no NaN, inf or non-positive value leaves this block.
+state means "at nominal, nothing trusted yet". A filtered value set that is
+not plausible (filter overshoot on a large jump can leave the underdamped
+region) is replaced by the trusted values themselves: nothing NaN, inf,
+non-positive or overdamped leaves this block.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from ._validation import check_integer, check_open_interval, check_positive
 __all__ = [
     "chebyshev_lowpass",
     "energy_residual",
+    "plausible",
     "safety_filter",
     "sos_step",
 ]
@@ -119,6 +123,21 @@ def energy_residual(y, u, m: float, d: float, c: float, dt: float) -> float:
     return abs(E[-1] - E[0] - work + diss) / scale
 
 
+def plausible(p, p_nom, ratio: float) -> bool:
+    """Return True if (m, d, c) = `p` is a usable oscillator estimate.
+
+    Finite, within ``[p_nom / ratio, p_nom * ratio]`` elementwise, and
+    underdamped (d**2 < 4 m c).
+    """
+    p = np.asarray(p, dtype=float)
+    if not np.all(np.isfinite(p)):
+        return False
+    if not (np.all(p >= p_nom / ratio) and np.all(p <= p_nom * ratio)):
+        return False
+    m, d, c = p
+    return bool(d * d < 4.0 * m * c)
+
+
 def safety_filter(
     dt: float,
     nominal: dict,
@@ -128,6 +147,7 @@ def safety_filter(
     filter_order: int = 2,
     energy_tol: float = 0.05,
     N_energy: int = 25,
+    trust_ratio: float = 10.0,
     name: str = "safety",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -148,6 +168,9 @@ def safety_filter(
         A ``params`` key.
     N_energy : int, optional
         Window of the energy check in samples (>= 4).
+    trust_ratio : float, optional
+        Estimates outside a factor `trust_ratio` (> 1) of the nominal values
+        are not trusted (an outlier guard, not a tuning knob).
     name : str, optional
         System name, used in specs such as ``'safety.held'``.
     **kwargs
@@ -170,6 +193,9 @@ def safety_filter(
     p_nom = np.array([check_positive(f"{k}_nom", nominal[k]) for k in "mdc"])
     check_positive("energy_tol", energy_tol)
     W = check_integer("N_energy", N_energy, 4)
+    ratio = check_positive("trust_ratio", trust_ratio)
+    if ratio <= 1:
+        raise ValueError(f"trust_ratio must be > 1; got trust_ratio={trust_ratio!r}")
     sos = chebyshev_lowpass(filter_order, ripple, cutoff)
     ns = sos.shape[0]
     # state layout: y window, u window, count, filter state, trusted, output
@@ -185,7 +211,7 @@ def safety_filter(
         xn[W + 1:2 * W + 1], xn[2 * W + 1] = x[W + 2:2 * W + 2], uk
         xn[ic] = count = min(x[ic] + 1, W + 1)
         trusted = p_nom * (1.0 + x[it])
-        accept = bool(valid) and bool(np.all(np.isfinite(cand) & (cand > 0)))
+        accept = bool(valid) and plausible(cand, p_nom, ratio)
         if accept:
             if count < W + 1:
                 accept = False
@@ -199,8 +225,8 @@ def safety_filter(
         e_in = trusted / p_nom - 1.0
         e_f, zn = sos_step(sos, x[iz].reshape(ns, 2, 3), e_in)
         p_f = p_nom * (1.0 + e_f)
-        bad = ~(np.isfinite(p_f) & (p_f > 0))
-        p_f[bad] = trusted[bad]
+        if not plausible(p_f, p_nom, ratio):
+            p_f = trusted
         xn[iz] = zn.ravel()
         xn[it] = e_in
         xn[io] = *(p_f / p_nom - 1.0), float(accept)

@@ -112,6 +112,9 @@ class LinearScenario:
         Largest accepted relative energy-balance residual of an estimate.
     N_energy : int
         Window of the energy-balance check in samples.
+    trust_ratio : float
+        Estimates outside a factor trust_ratio of the nominal values are not
+        trusted (outlier guard).
     """
 
     dt: float = 3.6e-6
@@ -139,6 +142,7 @@ class LinearScenario:
     filter_order: int = 2
     energy_tol: float = 0.05
     N_energy: int = 25
+    trust_ratio: float = 10.0
 
     def __post_init__(self):
         for name in ("dt", "t_sim", "m", "d", "c", "obs_factor", "ripple",
@@ -166,6 +170,9 @@ class LinearScenario:
         check_integer("N_exc", self.N_exc, 1)
         check_integer("filter_order", self.filter_order, 1)
         check_integer("N_energy", self.N_energy, 4)
+        if not float(self.trust_ratio) > 1:
+            raise ValueError(
+                f"trust_ratio must be > 1; got trust_ratio={self.trust_ratio!r}")
         if self.n_steps < 1:
             raise ValueError(
                 f"t_sim must be at least one sample dt={self.dt!r}; "
