@@ -1,0 +1,100 @@
+"""Table 1 scenario: defaults, derived quantities and validation messages."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from rtcontrol.analysis import CSV_COLUMNS
+from rtcontrol.cli import parse_settings
+from rtcontrol.safety import plausible
+from rtcontrol.scenarios import LinearScenario, StepSchedule
+
+
+def test_table_1_defaults():
+    s = LinearScenario()
+    assert (s.dt, s.t_sim, s.x0, s.v0) == (3.6e-6, 3.6e-3, 0.02, 0.0)
+    assert (s.r, s.N_exc, s.eta, s.obs_factor) == (0.8, 50, 1.0, 10.0)
+    assert s.n_steps == 1000  # Table 1: N = 1000 total time steps
+    np.testing.assert_allclose(s.timepts[-1], 3.6e-3, rtol=1e-12)
+
+
+def test_schedule_values_between_steps():
+    sched = LinearScenario().schedule
+    assert sched(0.0) == {"m": 100e-9, "d": 3e-5, "c": 30.0}
+    assert sched(1.0e-3) == {"m": 120e-9, "d": 3e-5, "c": 30.0}
+    assert sched(2.0e-3) == {"m": 120e-9, "d": 4e-5, "c": 30.0}
+    assert sched(3.0e-3) == {"m": 120e-9, "d": 4e-5, "c": 25.0}
+
+
+def test_step_schedule_is_a_pure_function():
+    sched = StepSchedule({"a": 1.0}, ((1.0, "a", 2.0),))
+    assert [sched(t)["a"] for t in (0.0, 1.0, 0.5, 2.0)] == [1.0, 2.0, 1.0, 2.0]
+
+
+@pytest.mark.parametrize(
+    "setting, message",
+    [
+        ({"r": 1.0}, r"r must be in the open interval \(0, 1\); got r=1.0"),
+        ({"r": 0.0}, r"r must be in the open interval"),
+        ({"tau": 2.0}, r"tau must be in the open interval"),
+        ({"dt": 0.0}, r"dt must be positive and finite; got dt=0.0"),
+        ({"m": -1e-7}, r"m must be positive"),
+        ({"m_nom": 0.0}, r"m_nom must be positive"),
+        ({"delta_obs": -5.0}, r"delta_obs must be positive"),
+        ({"N_exc": 0}, r"N_exc must be an integer >= 1"),
+        ({"N_energy": 3}, r"N_energy must be an integer >= 4"),
+        ({"cutoff": 1.0}, r"cutoff must be in the open interval"),
+        ({"conversion": "bilinear"}, r"conversion must be one of 'zoh', 'tustin'"),
+        ({"trust_ratio": 1.0}, r"trust_ratio must be > 1"),
+        ({"t_sim": 1e-7}, r"t_sim must be at least one sample"),
+        ({"x0": float("nan")}, r"x0 must be finite"),
+    ],
+    ids=lambda v: next(iter(v)) if isinstance(v, dict) else None,
+)
+def test_invalid_settings_name_setting_value_and_range(setting, message):
+    with pytest.raises(ValueError, match=message):
+        LinearScenario(**setting)
+
+
+def test_parse_settings_converts_by_field_type():
+    got = parse_settings(["N_exc=25", "delta_obs=none", "m_step=0.5,110e-9",
+                          "conversion=tustin", "r=0.9"], LinearScenario)
+    assert got == {"N_exc": 25, "delta_obs": None, "m_step": (0.5, 110e-9),
+                   "conversion": "tustin", "r": 0.9}
+    assert LinearScenario(**got).schedule.step_times[0] == pytest.approx(1.8e-3)
+
+
+def _text(value):
+    if value is None:
+        return "none"
+    if isinstance(value, tuple):
+        return ",".join(repr(v) for v in value)
+    return str(value)
+
+
+def test_every_field_round_trips_through_set():
+    default = LinearScenario()
+    items = [f"{f.name}={_text(getattr(default, f.name))}"
+             for f in dataclasses.fields(LinearScenario)]
+    assert LinearScenario(**parse_settings(items, LinearScenario)) == default
+
+
+def test_result_columns_are_the_csv_contract():
+    assert CSV_COLUMNS == ["t", "u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
+                           "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f", "held"]
+
+
+@pytest.mark.parametrize(
+    "p, ok",
+    [
+        ((100e-9, 3e-5, 30.0), True),
+        ((100e-9, 3e-5, float("nan")), False),
+        ((100e-9, -3e-5, 30.0), False),
+        ((100e-9, 3e-5, 400.0), False),           # more than 10x nominal
+        ((100e-9, 3e-3, 30.0), False),            # overdamped: d^2 > 4 m c
+    ],
+    ids=["truth", "nan", "negative", "outside-ratio", "overdamped"],
+)
+def test_plausible(p, ok):
+    assert plausible(p, np.array([80e-9, 1.91e-5, 25.0]), 10.0) is ok
