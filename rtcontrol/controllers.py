@@ -27,9 +27,18 @@ import math
 import control as ct
 import numpy as np
 
-from ._validation import check_integer, check_positive
+from ._validation import check_choice, check_integer, check_positive
 
-__all__ = ["controller", "controller_state", "excitation", "matching_excitation"]
+__all__ = [
+    "controller",
+    "controller_state",
+    "duffing_controller",
+    "duffing_controller_state",
+    "duffing_excitation",
+    "excitation",
+    "harmonic_sample",
+    "matching_excitation",
+]
 
 
 def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
@@ -65,16 +74,78 @@ def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
     return F, Omega
 
 
+def duffing_excitation(x_a: float, v_a: float, a2: float, a3: float, D: float,
+                       eps: float, eta: float = 1.0, form: str = "exact"):
+    """Return the harmonic phasors of the Duffing excitation (Section 4.1).
+
+    Parameters
+    ----------
+    x_a, v_a : float
+        State at the anchor time t_a.
+    a2, a3, D, eps : float
+        Coefficients of (6).
+    eta : float, optional
+        Frequency ratio; Omega = eta * omega_0 with omega_0 = 1.
+    form : {'exact', 'paper'}
+        'exact' substitutes x = X cos(theta) into (6):
+        u = X (1 - Omega**2) cos(theta) - 2 D Omega X sin(theta)
+        + eps a2 X**2 cos(theta)**2 + eps a3 X**3 cos(theta)**3, expanded in
+        harmonics (cos**2 = (1 + cos 2.)/2, cos**3 = (3 cos + cos 3.)/4).
+        'paper' is the printed law, Re{2Dj X e^{j theta} + eps a2 X**2
+        e^{2j theta} + eps a3 X**3 e^{3j theta}} (with the linear part for
+        eta != 1), which leaves a residual in (6).
+
+    Returns
+    -------
+    U : ndarray of complex, shape (4,)
+        Phasors of harmonics 0 ... 3: u(t) = sum_n Re{U_n e^{j n Omega (t - t_a)}}.
+    Omega : float
+    """
+    Omega = float(eta)
+    X = math.hypot(x_a, v_a / Omega)  # (2a)
+    e = cmath.exp(1j * math.atan2(-v_a / Omega, x_a))  # e^{j phi_x}, (2b)
+    U = np.zeros(4, dtype=complex)
+    U[1] = complex(1.0 - Omega**2, 2.0 * D * Omega) * X * e
+    if form == "exact":
+        U[0] = 0.5 * eps * a2 * X**2
+        U[2] = 0.5 * eps * a2 * X**2 * e**2
+        U[1] += 0.75 * eps * a3 * X**3 * e
+        U[3] = 0.25 * eps * a3 * X**3 * e**3
+    else:
+        U[2] = eps * a2 * X**2 * e**2
+        U[3] = eps * a3 * X**3 * e**3
+    return U, Omega
+
+
 def excitation(F: complex, Omega: float, tau: float) -> float:
     """Return Re{F exp(j Omega tau)}, the excitation `tau` s after the anchor."""
     return F.real * math.cos(Omega * tau) - F.imag * math.sin(Omega * tau)
 
 
+def harmonic_sample(U, harmonics, Omega: float, tau: float, dt: float) -> float:
+    """Held value for [t, t+dt) whose harmonics are Re{U_n e^{j n Omega tau}}.
+
+    Each harmonic n is sampled at the interval midpoint and divided by
+    sinc(n Omega dt / 2), so the zero-order-hold staircase has exactly the
+    designed phasors (up to aliases above the sampling frequency).
+    """
+    total = 0.0
+    for Un, n in zip(U, harmonics):
+        w = n * Omega
+        x = 0.5 * w * dt
+        sinc = math.sin(x) / x if x != 0 else 1.0
+        total += excitation(Un, w, tau + 0.5 * dt) / sinc
+    return total
+
+
 def _zoh_sample(F: complex, Omega: float, tau: float, dt: float) -> float:
     """Held value for [t, t+dt) whose fundamental is Re{F e^{j Omega tau}}."""
-    x = 0.5 * Omega * dt
-    sinc = math.sin(x) / x if x != 0 else 1.0
-    return excitation(F, Omega, tau + 0.5 * dt) / sinc
+    return harmonic_sample((F,), (1,), Omega, tau, dt)
+
+
+def _state(U, Omega, t_a, N_exc):
+    U = np.atleast_1d(U)
+    return np.concatenate([U.real, U.imag, [Omega, t_a, 1 % int(N_exc)]])
 
 
 def controller_state(x_a, v_a, m, d, c, *, eta=1.0, N_exc=50, t_a=0.0):
@@ -84,7 +155,48 @@ def controller_state(x_a, v_a, m, d, c, *, eta=1.0, N_exc=50, t_a=0.0):
     (x_a, v_a) at t_a; the next update follows N_exc samples later.
     """
     F, Omega = matching_excitation(x_a, v_a, m, d, c, eta)
-    return np.array([F.real, F.imag, Omega, t_a, 1 % int(N_exc)])
+    return _state(F, Omega, t_a, N_exc)
+
+
+def duffing_controller_state(x_a, v_a, a2, a3, *, D=0.1, eps=0.01, eta=1.0,
+                             form="exact", N_exc=100, t_a=0.0):
+    """Return the Duffing controller state right after an update at `t_a`."""
+    U, Omega = duffing_excitation(x_a, v_a, a2, a3, D, eps, eta, form)
+    return _state(U, Omega, t_a, N_exc)
+
+
+def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
+                         kwargs):
+    """Block: redesign every N_exc samples, output the ZOH-compensated sample.
+
+    `design(u, params) -> (U, Omega)` from the block inputs at an update.
+    State: [Re U, Im U, Omega, t_a, count] (count: samples since update).
+    """
+    H = len(harmonics)
+
+    def updfcn(t, x, u, params):
+        count = int(x[2 * H + 2])
+        if count == 0:
+            U, Omega = design(u, params)
+            return _state(U, Omega, t, params["N_exc"])
+        x = x.copy()
+        x[2 * H + 2] = (count + 1) % int(params["N_exc"])
+        return x
+
+    def outfcn(t, x, u, params):
+        U = x[:H] + 1j * x[H:2 * H]
+        return harmonic_sample(U, harmonics, x[2 * H], t - x[2 * H + 1], dt)
+
+    labels = ["re", "im"]
+    states = [f"U{n}_{p}" for p in labels for n in harmonics] + ["Omega", "t_a",
+                                                                 "count"]
+    if harmonics == (1,):
+        states[:2] = ["F_re", "F_im"]
+    kwargs.setdefault("inputs", inputs)
+    kwargs.setdefault("outputs", ["u"])
+    kwargs.setdefault("states", states)
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name,
+                    params={"N_exc": N_exc, **params}, **kwargs)
 
 
 def controller(
@@ -135,21 +247,63 @@ def controller(
     check_integer("N_exc", N_exc, 1)
     check_positive("eta", eta)
 
-    def updfcn(t, x, u, params):
-        count = int(x[4])
-        if count == 0:
-            xa, va, m, d, c = u
-            return controller_state(xa, va, m, d, c, eta=params["eta"],
-                                    N_exc=params["N_exc"], t_a=t)
-        x = x.copy()
-        x[4] = (count + 1) % int(params["N_exc"])
-        return x
+    def design(u, params):
+        xa, va, m, d, c = u
+        return matching_excitation(xa, va, m, d, c, params["eta"])
 
-    def outfcn(t, x, u, params):
-        return _zoh_sample(complex(x[0], x[1]), x[2], t - x[3], dt)
+    return _harmonic_controller(
+        dt, design, (1,), N_exc=N_exc,
+        inputs=["xhat", "vhat", "m_f", "d_f", "c_f"], params={"eta": eta},
+        name=name, kwargs=kwargs)
 
-    kwargs.setdefault("inputs", ["xhat", "vhat", "m_f", "d_f", "c_f"])
-    kwargs.setdefault("outputs", ["u"])
-    kwargs.setdefault("states", ["F_re", "F_im", "Omega", "t_a", "count"])
-    params = {"N_exc": N_exc, "eta": eta}
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, params=params, **kwargs)
+
+def duffing_controller(
+    dt: float,
+    *,
+    D: float = 0.1,
+    eps: float = 0.01,
+    N_exc: int = 100,
+    eta: float = 1.0,
+    form: str = "exact",
+    name: str = "controller",
+    **kwargs,
+) -> ct.NonlinearIOSystem:
+    """Create the multi-harmonic controller of Section 4.1.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time; must be positive.
+    D, eps : float, optional
+        Known coefficients of (6) (``params`` keys).
+    N_exc : int, optional
+        Excitation update interval in samples (Table 2: 100).
+    eta : float, optional
+        Frequency ratio; Omega = eta (omega_0 = 1).
+    form : {'exact', 'paper'}, optional
+        Excitation law, see `duffing_excitation`.
+    name : str, optional
+        System name.
+    **kwargs
+        Passed to `control.nlsys`.
+
+    Returns
+    -------
+    ctrl : `control.NonlinearIOSystem`
+        Inputs ``['xhat', 'vhat', 'a2_f', 'a3_f']``, output ``['u']``; state
+        ``[Re U_0..3, Im U_0..3, Omega, t_a, count]``.
+    """
+    dt = check_positive("dt", dt)
+    check_integer("N_exc", N_exc, 1)
+    check_positive("eta", eta)
+    check_choice("form", form, ("exact", "paper"))
+
+    def design(u, params):
+        xa, va, a2, a3 = u
+        return duffing_excitation(xa, va, a2, a3, params["D"], params["eps"],
+                                  params["eta"], form)
+
+    return _harmonic_controller(
+        dt, design, (0, 1, 2, 3), N_exc=N_exc,
+        inputs=["xhat", "vhat", "a2_f", "a3_f"],
+        params={"eta": eta, "D": D, "eps": eps}, name=name, kwargs=kwargs)

@@ -22,17 +22,35 @@ import sys as _sys
 import control as ct
 import numpy as np
 
+from ._validation import check_choice
 from .analysis import TrackingResult
-from .controllers import controller, controller_state
+from .controllers import (
+    controller,
+    controller_state,
+    duffing_controller,
+    duffing_controller_state,
+)
 from .estimators.arx import arx_estimator
-from .observers import luenberger_observer
-from .plants import spring_mass_damper
-from .safety import safety_filter
+from .estimators.modulating import modulating_estimator
+from .models import duffing_model
+from .observers import high_gain_observer, luenberger_observer
+from .plants import modified_duffing, spring_mass_damper
+from .safety import rate_limited_filter, safety_filter
 from .sampling import sampled_plant
-from .scenarios import LinearScenario
+from .scenarios import DuffingScenario, LinearScenario
 
-__all__ = ["LOOP_SIGNALS", "linear_initial_state", "linear_loop", "simulate_linear",
-           "ESTIMATORS"]
+__all__ = [
+    "DUFFING_SIGNALS",
+    "ESTIMATORS",
+    "LOOP_SIGNALS",
+    "duffing_initial_state",
+    "duffing_loop",
+    "linear_initial_state",
+    "linear_loop",
+    "simulate",
+    "simulate_duffing",
+    "simulate_linear",
+]
 
 LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
                 "m_hat", "d_hat", "c_hat", "cond", "valid",
@@ -43,9 +61,7 @@ ESTIMATORS = ("arx",)
 
 def linear_blocks(scenario: LinearScenario, estimator: str = "arx") -> list:
     """Return the blocks of the linear loop for `scenario` (unconnected)."""
-    if estimator not in ESTIMATORS:
-        listed = ", ".join(repr(e) for e in ESTIMATORS)
-        raise ValueError(f"estimator must be one of {listed}; got {estimator!r}")
+    check_choice("estimator", estimator, ESTIMATORS)
     s, dt = scenario, scenario.dt
     plant = sampled_plant(spring_mass_damper(s.schedule, m=s.m, d=s.d, c=s.c), dt)
     sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
@@ -121,6 +137,36 @@ def _progress(fraction: float, stream) -> None:
     stream.flush()
 
 
+def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
+             seed: int | None = None, progress: bool | None = None,
+             chunks: int = 20, **result_kw) -> TrackingResult:
+    """Run `loop` over ``scenario.timepts`` with seeded sensor noise.
+
+    The run is split into `chunks` consecutive `control.input_output_response`
+    calls (to report progress); the discrete state carries everything, so the
+    result equals one call.
+    """
+    if not (np.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise must be >= 0 and finite; got noise={noise!r}")
+    timepts = scenario.timepts
+    rng = np.random.default_rng(seed)
+    n = rng.standard_normal(timepts.size) * noise
+    stream = _sys.stderr
+    show = stream.isatty() if progress is None else progress
+    x = initial_state
+    edges = np.unique(np.linspace(0, timepts.size - 1, chunks + 1).astype(int))
+    pieces = []
+    for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        resp = ct.input_output_response(loop, timepts[a:b + 1], n[a:b + 1],
+                                        initial_state=x)
+        x = resp.states[:, -1]
+        pieces.append(resp)
+        if show:
+            _progress((i + 1) / (len(edges) - 1), stream)
+    return TrackingResult.from_responses(pieces, scenario=scenario, noise=noise,
+                                         seed=seed, **result_kw)
+
+
 def simulate_linear(
     scenario: LinearScenario | None = None,
     *,
@@ -153,24 +199,85 @@ def simulate_linear(
     TrackingResult
     """
     scenario = LinearScenario() if scenario is None else scenario
-    if not (np.isfinite(noise) and noise >= 0):
-        raise ValueError(f"noise must be >= 0 and finite; got noise={noise!r}")
     loop = linear_loop(scenario, estimator)
-    timepts = scenario.timepts
-    rng = np.random.default_rng(seed)
-    n = rng.standard_normal(timepts.size) * noise
-    stream = _sys.stderr
-    show = stream.isatty() if progress is None else progress
-    x = linear_initial_state(loop, scenario)
-    edges = np.unique(np.linspace(0, timepts.size - 1, chunks + 1).astype(int))
-    pieces = []
-    for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
-        resp = ct.input_output_response(loop, timepts[a:b + 1], n[a:b + 1],
-                                        initial_state=x)
-        x = resp.states[:, -1]
-        pieces.append(resp)
-        if show:
-            _progress((i + 1) / (len(edges) - 1), stream)
-    return TrackingResult.from_responses(pieces, scenario=scenario,
-                                         estimator=estimator, noise=noise,
-                                         seed=seed)
+    return simulate(loop, scenario, linear_initial_state(loop, scenario),
+                    noise=noise, seed=seed, progress=progress, chunks=chunks,
+                    estimator=estimator, parameters=scenario.parameters)
+
+
+# -- the modified Duffing loop (Section 4, Figure 5) -------------------------
+
+DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
+                   "a2_hat", "a3_hat", "cond", "valid", "a2_f", "a3_f", "held"]
+
+DUFFING_ESTIMATORS = ("modulating",)
+
+
+def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating") -> list:
+    """Return the blocks of the Duffing loop for `scenario` (unconnected)."""
+    check_choice("estimator", estimator, DUFFING_ESTIMATORS)
+    s, dt = scenario, scenario.dt
+    plant = sampled_plant(
+        modified_duffing(s.schedule, D=s.D, eps=s.eps, a2=s.a2, a3=s.a3), dt,
+        substeps=s.substeps)
+    sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
+    est = modulating_estimator(dt, duffing_model(s.D, s.eps), M=s.M, N_rts=s.N_rts,
+                               r=s.r, n_w=s.n_w, quadrature=s.quadrature)
+    safety = rate_limited_filter(dt, s.parameters, rate_max=s.rate_max,
+                                 cond_max=s.cond_max, cutoff=s.cutoff,
+                                 ripple=s.ripple, filter_order=s.filter_order)
+    obs = high_gain_observer(dt, D=s.D, eps=s.eps, delta_obs=s.delta_obs,
+                             obs_factor=s.obs_factor)
+    ctrl = duffing_controller(dt, D=s.D, eps=s.eps, N_exc=s.N_exc, eta=s.eta,
+                              form=s.excitation)
+    return [plant, sensor, est, safety, obs, ctrl]
+
+
+def duffing_loop(scenario: DuffingScenario | None = None,
+                 estimator: str = "modulating", *,
+                 name: str = "duffing_loop") -> ct.InterconnectedSystem:
+    """Create the closed loop of Section 4 (Figure 5) for the Duffing oscillator.
+
+    Returns
+    -------
+    loop : `control.InterconnectedSystem`
+        Discrete-time at ``scenario.dt``; input ``['noise']``, outputs
+        `DUFFING_SIGNALS`. Initial state: `duffing_initial_state`.
+    """
+    scenario = DuffingScenario() if scenario is None else scenario
+    blocks = duffing_blocks(scenario, estimator)
+    return ct.interconnect(blocks, inplist=["noise"], outlist=DUFFING_SIGNALS,
+                           inputs=["noise"], outputs=DUFFING_SIGNALS,
+                           check_unused=True, name=name)
+
+
+def duffing_initial_state(loop, scenario: DuffingScenario) -> np.ndarray:
+    """Initial state of `duffing_loop`: plant at (x0, v0), observer at (x0, 0),
+    controller designed at t = 0 with the estimates at zero (Section 4.4)."""
+    s = scenario
+    parts = {
+        "plant": [s.x0, s.v0],
+        "observer": [s.x0, 0.0],
+        "controller": duffing_controller_state(
+            s.x0, 0.0, 0.0, 0.0, D=s.D, eps=s.eps, eta=s.eta, form=s.excitation,
+            N_exc=s.N_exc),
+    }
+    return np.concatenate([np.asarray(parts.get(sub.name, np.zeros(sub.nstates)),
+                                      float) for sub in loop.syslist])
+
+
+def simulate_duffing(
+    scenario: DuffingScenario | None = None,
+    *,
+    estimator: str = "modulating",
+    noise: float = 0.0,
+    seed: int | None = None,
+    progress: bool | None = None,
+    chunks: int = 20,
+) -> TrackingResult:
+    """Simulate the Duffing loop (Table 2 by default); see `simulate_linear`."""
+    scenario = DuffingScenario() if scenario is None else scenario
+    loop = duffing_loop(scenario, estimator)
+    return simulate(loop, scenario, duffing_initial_state(loop, scenario),
+                    noise=noise, seed=seed, progress=progress, chunks=chunks,
+                    estimator=estimator, parameters=scenario.parameters)

@@ -22,7 +22,8 @@ import numpy as np
 from ._validation import check_positive
 from .sampling import oscillator_zoh
 
-__all__ = ["luenberger_gain", "luenberger_observer", "observer_step", "delta_obs_of"]
+__all__ = ["delta_obs_of", "high_gain_observer", "luenberger_gain", "luenberger_observer",
+           "observer_step"]
 
 
 def luenberger_gain(Phi, p1: float, p0: float) -> np.ndarray:
@@ -136,4 +137,69 @@ def luenberger_observer(
     kwargs.setdefault("outputs", ["xhat", "vhat"])
     kwargs.setdefault("states", ["xhat", "vhat"])
     params = {"delta_obs": delta_obs, "obs_factor": obs_factor}
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, params=params, **kwargs)
+
+
+def high_gain_observer(
+    dt: float,
+    *,
+    D: float = 0.1,
+    eps: float = 0.01,
+    delta_obs: float | None = None,
+    obs_factor: float = 10.0,
+    name: str = "observer",
+    **kwargs,
+) -> ct.NonlinearIOSystem:
+    """Create the high-gain observer of Section 4.3 for the Duffing model (6).
+
+    The observer carries the nonlinear model with the current estimates;
+    for weak nonlinearity (eps << 1) its error dynamics are those of the
+    linear part, so it is tuned like the Luenberger observer: a double pole
+    at -delta_obs, by default obs_factor * D * omega_0 (Table 2: 10 D omega_0
+    = 1). Discretised as the ZOH observer of the linear part (m = 1, d = 2D,
+    c = 1) with the nonlinear force -eps (a2 xhat**2 + a3 xhat**3) held over
+    the sample as an additional input: the same kernel, `observer_step`.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time; must be positive.
+    D, eps : float, optional
+        Known coefficients of (6) (``params`` keys shared with the plant).
+    delta_obs : float, optional
+        Observer decay rate; None follows ``obs_factor * D`` (omega_0 = 1).
+    obs_factor : float, optional
+        Multiple of D omega_0 used when `delta_obs` is None.
+    name : str, optional
+        System name.
+    **kwargs
+        Passed to `control.nlsys`.
+
+    Returns
+    -------
+    obs : `control.NonlinearIOSystem`
+        Inputs ``['y', 'u', 'a2_f', 'a3_f']``, outputs and states
+        ``['xhat', 'vhat']``.
+    """
+    dt = check_positive("dt", dt)
+    if delta_obs is not None:
+        check_positive("delta_obs", delta_obs)
+    check_positive("obs_factor", obs_factor)
+
+    def updfcn(t, x, u, params):
+        y, uk, a2, a3 = u
+        D, eps = params["D"], params["eps"]
+        # 2D = d/m with m = 1: delta_obs_of(1, 2D, ...) = obs_factor * D
+        rate = delta_obs_of(1.0, 2.0 * D, params.get("delta_obs"),
+                            params["obs_factor"])
+        force = uk - eps * (a2 * x[0] ** 2 + a3 * x[0] ** 3)
+        return observer_step(x, y, force, 1.0, 2.0 * D, 1.0, dt, rate)
+
+    def outfcn(t, x, u, params):
+        return x
+
+    kwargs.setdefault("inputs", ["y", "u", "a2_f", "a3_f"])
+    kwargs.setdefault("outputs", ["xhat", "vhat"])
+    kwargs.setdefault("states", ["xhat", "vhat"])
+    params = {"D": D, "eps": eps, "delta_obs": delta_obs, "obs_factor": obs_factor}
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name, params=params, **kwargs)

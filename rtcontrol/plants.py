@@ -22,7 +22,7 @@ import numpy as np
 from ._validation import check_positive
 from .sampling import oscillator_zoh
 
-__all__ = ["PlantModel", "spring_mass_damper"]
+__all__ = ["PlantModel", "modified_duffing", "spring_mass_damper"]
 
 
 @dataclass(frozen=True)
@@ -139,6 +139,75 @@ def spring_mass_damper(
 
     kwargs.setdefault("inputs", ["u"])
     kwargs.setdefault("outputs", ["x", "v", "m", "d", "c"])
+    kwargs.setdefault("states", ["x", "v"])
+    sys = ct.nlsys(updfcn, outfcn, dt=0, name=name, params=params, **kwargs)
+    sys.model = model
+    return sys
+
+
+def _duffing_rhs(x, u, p):
+    # eq. (6) solved for the acceleration
+    nl = p["eps"] * (p["a2"] * x[0] ** 2 + p["a3"] * x[0] ** 3)
+    return np.array([x[1], u[0] - 2.0 * p["D"] * x[1] - x[0] - nl])
+
+
+def _duffing_output(x, u, p):
+    return np.array([x[0], x[1], p["a2"], p["a3"]])
+
+
+def modified_duffing(
+    schedule: Callable | None = None,
+    *,
+    D: float = 0.1,
+    eps: float = 0.01,
+    a2: float = 1.0,
+    a3: float = 1.5,
+    name: str = "plant",
+    **kwargs,
+) -> ct.NonlinearIOSystem:
+    """Create the modified Duffing oscillator of eq. (6) as a continuous system.
+
+    x'' + 2 D x' + x + eps (a2 x**2 + a3 x**3) = u (nondimensional, omega_0 = 1).
+
+    Parameters
+    ----------
+    schedule : callable, optional
+        ``schedule(t) -> dict`` of time-varying parameters (a2, a3), e.g.
+        `rtcontrol.scenarios.DuffingScenario.schedule`.
+    D, eps : float, optional
+        Damping ratio and small parameter (Table 2: 0.1, 1/100).
+    a2, a3 : float, optional
+        Quadratic and cubic coefficients where the schedule does not set them.
+    name : str, optional
+        System name.
+    **kwargs
+        Passed to `control.nlsys`.
+
+    Returns
+    -------
+    sys : `control.NonlinearIOSystem`
+        Continuous-time system, states ``['x', 'v']``, input ``['u']``,
+        outputs ``['x', 'v', 'a2', 'a3']``; ``model`` is its `PlantModel`
+        (no exact ZOH map: `sampled_plant` integrates it by RK4).
+
+    Examples
+    --------
+    >>> modified_duffing().output_labels
+    ['x', 'v', 'a2', 'a3']
+    """
+    params = {"D": check_positive("D", D), "eps": check_positive("eps", eps),
+              "a2": float(a2), "a3": float(a3)}
+    model = PlantModel(("D", "eps", "a2", "a3"), _duffing_rhs, _duffing_output,
+                       schedule, None)
+
+    def updfcn(t, x, u, params):
+        return model.rhs(x, u, model.parameters(t, params))
+
+    def outfcn(t, x, u, params):
+        return model.output(x, u, model.parameters(t, params))
+
+    kwargs.setdefault("inputs", ["u"])
+    kwargs.setdefault("outputs", ["x", "v", "a2", "a3"])
     kwargs.setdefault("states", ["x", "v"])
     sys = ct.nlsys(updfcn, outfcn, dt=0, name=name, params=params, **kwargs)
     sys.model = model

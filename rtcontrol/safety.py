@@ -39,6 +39,8 @@ __all__ = [
     "chebyshev_lowpass",
     "energy_residual",
     "plausible",
+    "rate_limited_filter",
+    "rate_ok",
     "safety_filter",
     "sos_step",
 ]
@@ -138,6 +140,73 @@ def plausible(p, p_nom, ratio: float) -> bool:
     return bool(d * d < 4.0 * m * c)
 
 
+def rate_ok(cand, trusted, rate_max, dt: float, since: int) -> bool:
+    """Return True if every |cand - trusted| <= rate_max * dt * since.
+
+    `since` is the number of samples since `trusted` was accepted, so that
+    after a hold the bound grows with the time the estimate had to move.
+    """
+    return bool(np.all(np.abs(cand - trusted) <= rate_max * dt * since))
+
+
+def _hold_filter(dt, names, p_nom, sos, window, accept, output_ok, *, inputs,
+                 params, name, kwargs):
+    """Shared block: windows, trust decision, hold, low-pass, `held` flag.
+
+    `accept(cand, trusted, extra, yw, uw, since, first, params)` decides on a
+    candidate; `output_ok(p_f)` on the filtered values (else trusted ones are
+    output). The filter runs on e = (p - p_nom) / scale, scale = |p_nom| or
+    1 where p_nom is 0, so the zero state means "at nominal".
+    """
+    n_p, ns, W = len(names), sos.shape[0], window
+    scale = np.where(p_nom != 0, np.abs(p_nom), 1.0)
+    L = W + 1 if W else 0
+    ic = 2 * L  # count, since, any accepted
+    iz = slice(ic + 3, ic + 3 + 2 * ns * n_p)
+    it = slice(iz.stop, iz.stop + n_p)
+    io = slice(it.stop, it.stop + n_p + 1)
+
+    def updfcn(t, x, u, params):
+        yk, uk = u[0], u[1]
+        cand, extra = np.asarray(u[2:2 + n_p]), u[2 + n_p:]
+        xn = x.copy()
+        if L:
+            xn[0:L - 1], xn[L - 1] = x[1:L], yk
+            xn[L:2 * L - 1], xn[2 * L - 1] = x[L + 1:2 * L], uk
+        count = xn[ic] = min(x[ic] + 1, max(L, 1))
+        since, first = x[ic + 1] + 1, x[ic + 2] == 0
+        trusted = p_nom + scale * x[it]
+        ok = count >= L and accept(cand, trusted, extra, xn[:L], xn[L:2 * L],
+                                   int(since), first, params)
+        if ok:
+            trusted, since = cand, 0
+            xn[ic + 2] = 1.0
+        xn[ic + 1] = since
+        e_in = (trusted - p_nom) / scale
+        e_f, zn = sos_step(sos, x[iz].reshape(ns, 2, n_p), e_in)
+        p_f = p_nom + scale * e_f
+        if not output_ok(p_f):
+            p_f = trusted
+        xn[iz] = zn.ravel()
+        xn[it] = e_in
+        xn[io] = *((p_f - p_nom) / scale), float(ok)
+        return xn
+
+    def outfcn(t, x, u, params):
+        e = x[io]
+        return np.array([*(p_nom + scale * e[:n_p]), 1.0 - e[n_p]])
+
+    kwargs.setdefault("inputs", inputs)
+    kwargs.setdefault("outputs", [f"{k}_f" for k in names] + ["held"])
+    states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
+              + ["count", "since", "accepted"]
+              + [f"z[{j}]" for j in range(2 * ns * n_p)]
+              + [f"{k}_trusted_rel" for k in names]
+              + [f"{k}_f_rel" for k in names] + ["fresh"])
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states,
+                    params=params, **kwargs)
+
+
 def safety_filter(
     dt: float,
     nominal: dict,
@@ -151,7 +220,7 @@ def safety_filter(
     name: str = "safety",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
-    """Create the safety block: trust check, hold, Chebyshev low-pass.
+    """Create the linear loop's safety block: trust check, hold, low-pass.
 
     Parameters
     ----------
@@ -187,7 +256,7 @@ def safety_filter(
     ------
     ValueError
         On non-positive `dt`, nominal values or `energy_tol`, a `cutoff`
-        outside (0, 1) or `N_energy` < 4.
+        outside (0, 1), `N_energy` < 4 or `trust_ratio` <= 1.
     """
     dt = check_positive("dt", dt)
     p_nom = np.array([check_positive(f"{k}_nom", nominal[k]) for k in "mdc"])
@@ -197,52 +266,86 @@ def safety_filter(
     if ratio <= 1:
         raise ValueError(f"trust_ratio must be > 1; got trust_ratio={trust_ratio!r}")
     sos = chebyshev_lowpass(filter_order, ripple, cutoff)
-    ns = sos.shape[0]
-    # state layout: y window, u window, count, filter state, trusted, output
-    iy, iu, ic = slice(0, W + 1), slice(W + 1, 2 * W + 2), 2 * W + 2
-    iz = slice(ic + 1, ic + 1 + 6 * ns)
-    it = slice(iz.stop, iz.stop + 3)
-    io = slice(it.stop, it.stop + 4)
 
-    def updfcn(t, x, u, params):
-        y, uk, cand, valid = u[0], u[1], np.asarray(u[2:5]), u[5]
-        xn = x.copy()
-        xn[0:W], xn[W] = x[1:W + 1], y
-        xn[W + 1:2 * W + 1], xn[2 * W + 1] = x[W + 2:2 * W + 2], uk
-        xn[ic] = count = min(x[ic] + 1, W + 1)
-        trusted = p_nom * (1.0 + x[it])
-        accept = bool(valid) and plausible(cand, p_nom, ratio)
-        if accept:
-            if count < W + 1:
-                accept = False
-            else:
-                yw, uw = xn[iy], xn[iu]
-                rho = energy_residual(yw, uw, *cand, dt)
-                accept = rho <= params["energy_tol"] or (
-                    rho < energy_residual(yw, uw, *trusted, dt))
-        if accept:
-            trusted = cand
-        e_in = trusted / p_nom - 1.0
-        e_f, zn = sos_step(sos, x[iz].reshape(ns, 2, 3), e_in)
-        p_f = p_nom * (1.0 + e_f)
-        if not plausible(p_f, p_nom, ratio):
-            p_f = trusted
-        xn[iz] = zn.ravel()
-        xn[it] = e_in
-        xn[io] = *(p_f / p_nom - 1.0), float(accept)
-        return xn
+    def accept(cand, trusted, extra, yw, uw, since, first, params):
+        if not (extra[0] and plausible(cand, p_nom, ratio)):
+            return False
+        rho = energy_residual(yw, uw, *cand, dt)
+        return rho <= params["energy_tol"] or rho < energy_residual(
+            yw, uw, *trusted, dt)
 
-    def outfcn(t, x, u, params):
-        e = x[io]
-        return np.array([*(p_nom * (1.0 + e[:3])), 1.0 - e[3]])
+    return _hold_filter(
+        dt, ("m", "d", "c"), p_nom, sos, W, accept,
+        lambda p_f: plausible(p_f, p_nom, ratio),
+        inputs=["y", "u", "m_hat", "d_hat", "c_hat", "valid"],
+        params={"energy_tol": energy_tol}, name=name, kwargs=kwargs)
 
-    kwargs.setdefault("inputs", ["y", "u", "m_hat", "d_hat", "c_hat", "valid"])
-    kwargs.setdefault("outputs", ["m_f", "d_f", "c_f", "held"])
-    states = ([f"y_win[{j}]" for j in range(W + 1)]
-              + [f"u_win[{j}]" for j in range(W + 1)] + ["count"]
-              + [f"z[{j}]" for j in range(6 * ns)]
-              + [f"{k}_trusted_rel" for k in "mdc"]
-              + [f"{k}_f_rel" for k in "mdc"] + ["fresh"])
-    params = {"energy_tol": energy_tol}
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states,
-                    params=params, **kwargs)
+
+def rate_limited_filter(
+    dt: float,
+    names,
+    *,
+    nominal: dict | None = None,
+    rate_max: float = 1.0,
+    cond_max: float = 1e6,
+    cutoff: float = 0.075,
+    ripple: float = 0.5,
+    filter_order: int = 2,
+    name: str = "safety",
+    **kwargs,
+) -> ct.NonlinearIOSystem:
+    """Create the Duffing loop's safety block (Sections 4.1, 4.2, 5.1).
+
+    A candidate is trusted when the estimator flags it valid, its condition
+    number is at most `cond_max` and it is finite; after the first trusted
+    estimate (estimates start at `nominal`, zero by default), also when it
+    moved at most `rate_max` per time unit from the trusted values (the
+    paper's critical rate of change). Trusted values pass the Chebyshev
+    low-pass; otherwise the last trusted values are held.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time; must be positive.
+    names : sequence of str
+        Parameter names; inputs ``[f'{n}_hat' ...]``, outputs ``[f'{n}_f' ...]``.
+    nominal : dict, optional
+        Values used until the first trusted estimate (default 0).
+    rate_max : float, optional
+        Critical rate of change per unit time (``params`` key).
+    cond_max : float, optional
+        Largest accepted condition number (``params`` key).
+    cutoff, ripple, filter_order
+        Chebyshev type-I low-pass, see `chebyshev_lowpass`.
+    name : str, optional
+        System name.
+    **kwargs
+        Passed to `control.nlsys`.
+
+    Returns
+    -------
+    safety : `control.NonlinearIOSystem`
+        Inputs ``['y', 'u', *[f'{n}_hat'], 'cond', 'valid']``, outputs
+        ``[*[f'{n}_f'], 'held']``.
+    """
+    dt = check_positive("dt", dt)
+    names = tuple(names)
+    nominal = {} if nominal is None else nominal
+    p_nom = np.array([float(nominal.get(k, 0.0)) for k in names])
+    check_positive("rate_max", rate_max)
+    check_positive("cond_max", cond_max)
+    sos = chebyshev_lowpass(filter_order, ripple, cutoff)
+
+    def accept(cand, trusted, extra, yw, uw, since, first, params):
+        cond, valid = extra
+        if not (valid and 0 < cond <= params["cond_max"]
+                and np.all(np.isfinite(cand))):
+            return False
+        return first or rate_ok(cand, trusted, params["rate_max"], dt, since)
+
+    return _hold_filter(
+        dt, names, p_nom, sos, 0, accept,
+        lambda p_f: bool(np.all(np.isfinite(p_f))),
+        inputs=["y", "u", *[f"{k}_hat" for k in names], "cond", "valid"],
+        params={"rate_max": rate_max, "cond_max": cond_max}, name=name,
+        kwargs=kwargs)

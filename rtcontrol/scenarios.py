@@ -23,7 +23,7 @@ from ._validation import (
     check_positive,
 )
 
-__all__ = ["StepSchedule", "LinearScenario", "linear_setting_names"]
+__all__ = ["DuffingScenario", "LinearScenario", "StepSchedule", "setting_names"]
 
 
 @dataclass(frozen=True)
@@ -145,39 +145,20 @@ class LinearScenario:
     trust_ratio: float = 10.0
 
     def __post_init__(self):
-        for name in ("dt", "t_sim", "m", "d", "c", "obs_factor", "ripple",
-                     "energy_tol"):
+        _check_common(self)
+        for name in ("m", "d", "c", "energy_tol"):
             check_positive(name, getattr(self, name))
-        check_positive("eta", self.eta)
-        for name in ("x0", "v0"):
-            v = getattr(self, name)
-            if not math.isfinite(float(v)):
-                raise ValueError(f"{name} must be finite; got {name}={v!r}")
-        for name in ("m_step", "d_step", "c_step"):
-            frac, value = getattr(self, name)
-            if not (0 <= float(frac)):
-                raise ValueError(
-                    f"{name} fraction must be >= 0; got {name}=({frac!r}, {value!r})"
-                )
-            check_positive(name, value)
-        for name in ("m_nom", "d_nom", "c_nom", "delta_obs"):
+        for name in self.parameters:
+            check_positive(f"{name}_step", getattr(self, f"{name}_step")[1])
+        for name in ("m_nom", "d_nom", "c_nom"):
             if getattr(self, name) is not None:
                 check_positive(name, getattr(self, name))
-        check_open_interval("r", self.r, 0, 1)
         check_open_interval("tau", self.tau, 0, 1)
-        check_open_interval("cutoff", self.cutoff, 0, 1)
         check_choice("conversion", self.conversion, ("zoh", "tustin"))
-        check_integer("N_exc", self.N_exc, 1)
-        check_integer("filter_order", self.filter_order, 1)
         check_integer("N_energy", self.N_energy, 4)
         if not float(self.trust_ratio) > 1:
             raise ValueError(
                 f"trust_ratio must be > 1; got trust_ratio={self.trust_ratio!r}")
-        if self.n_steps < 1:
-            raise ValueError(
-                f"t_sim must be at least one sample dt={self.dt!r}; "
-                f"got t_sim={self.t_sim!r}"
-            )
 
     # -- derived quantities -------------------------------------------------
     @property
@@ -190,16 +171,17 @@ class LinearScenario:
         """Sample times t_0 ... t_N in s."""
         return np.arange(self.n_steps + 1) * self.dt
 
+    parameters = ("m", "d", "c")
+
     @property
     def schedule(self) -> StepSchedule:
         """True (m, d, c) as a function of time."""
-        steps = tuple(
-            (frac * self.t_sim, name, value)
-            for name, (frac, value) in (
-                ("m", self.m_step), ("d", self.d_step), ("c", self.c_step))
-            if frac * self.t_sim <= self.t_sim
-        )
-        return StepSchedule({"m": self.m, "d": self.d, "c": self.c}, steps)
+        return _schedule(self, self.parameters)
+
+    @property
+    def amplitude(self) -> float:
+        """Initial amplitude sqrt(x0**2 + v0**2 / omega_0**2), eq. (2a)."""
+        return math.hypot(self.x0, self.v0 / math.sqrt(self.c / self.m))
 
     @property
     def nominal(self) -> dict:
@@ -215,6 +197,135 @@ class LinearScenario:
         return dataclasses.replace(self, **settings)
 
 
-def linear_setting_names() -> tuple:
-    """Names accepted by ``--set`` for the linear scenario."""
-    return tuple(f.name for f in dataclasses.fields(LinearScenario))
+def _schedule(scenario, names) -> StepSchedule:
+    """Steps ``{name}_step = (fraction of t_sim, value)`` inside the run."""
+    steps = []
+    for name in names:
+        frac, value = getattr(scenario, f"{name}_step")
+        if frac < 1:
+            steps.append((frac * scenario.t_sim, name, value))
+    return StepSchedule({k: getattr(scenario, k) for k in names}, tuple(steps))
+
+
+def _check_common(s) -> None:
+    for name in ("dt", "t_sim", "eta", "obs_factor", "ripple"):
+        check_positive(name, getattr(s, name))
+    for name in ("x0", "v0"):
+        v = getattr(s, name)
+        if not math.isfinite(float(v)):
+            raise ValueError(f"{name} must be finite; got {name}={v!r}")
+    for name in s.parameters:
+        frac, value = getattr(s, f"{name}_step")
+        if not (0 <= float(frac)) or not math.isfinite(float(value)):
+            raise ValueError(
+                f"{name}_step must be (fraction >= 0, finite value); "
+                f"got {name}_step=({frac!r}, {value!r})")
+    if s.delta_obs is not None:
+        check_positive("delta_obs", s.delta_obs)
+    check_open_interval("r", s.r, 0, 1)
+    check_open_interval("cutoff", s.cutoff, 0, 1)
+    check_integer("N_exc", s.N_exc, 1)
+    check_integer("filter_order", s.filter_order, 1)
+    if int(round(s.t_sim / s.dt)) < 1:
+        raise ValueError(
+            f"t_sim must be at least one sample dt={s.dt!r}; got t_sim={s.t_sim!r}")
+
+
+@dataclass(frozen=True)
+class DuffingScenario:
+    """Table 2 of the paper: modified Duffing oscillator (Section 4.4).
+
+    Nondimensional. Defaults: a2 1.0 -> 3.0 at t_sim/3, a3 1.5 -> 4.5 at
+    2 t_sim/3 (Section 4.4), estimates start at zero.
+
+    Table 2 is inconsistent: 2400 x 0.042 = 100.8, not the stated
+    t_sim = 100.5. We keep N = 2400 steps of dt = 0.042, so t_sim = 100.8
+    and both steps fall on sample points (800 and 1600).
+
+    Parameters
+    ----------
+    dt, t_sim, x0, v0 : float
+        Sample time, simulation time, initial state.
+    D, eps : float
+        Damping ratio and small parameter (known to the loop).
+    a2, a3 : float
+        Initial true quadratic and cubic coefficients.
+    a2_step, a3_step : (float, float)
+        ``(fraction of t_sim, new value)``.
+    M, N_rts, r, n_w, quadrature
+        Modulating-function estimator: samples per window, windows used,
+        fading factor, number of weighting functions, x-integral rule.
+    N_exc, eta : int, float
+        Excitation update interval (samples) and frequency ratio.
+    excitation : {'exact', 'paper'}
+        Multi-harmonic law: exact substitution of x = xhat cos(theta) into
+        (6), or the paper's printed e^{2j theta}, e^{3j theta} form.
+    delta_obs, obs_factor
+        Observer decay rate; None follows obs_factor * D * omega_0 (= 1).
+    rate_max, cond_max : float
+        Critical rate of change of the estimates (per time unit) and largest
+        accepted condition number.
+    cutoff, ripple, filter_order
+        Chebyshev low-pass of the estimates.
+    substeps : int
+        RK4 sub-steps per sample of the sampled plant.
+    """
+
+    dt: float = 0.042
+    t_sim: float = 100.8
+    x0: float = 1.0
+    v0: float = 0.0
+    D: float = 0.1
+    eps: float = 0.01
+    a2: float = 1.0
+    a3: float = 1.5
+    a2_step: tuple = (1 / 3, 3.0)
+    a3_step: tuple = (2 / 3, 4.5)
+    M: int = 200
+    N_rts: int = 2
+    r: float = 0.8
+    n_w: int = 2
+    quadrature: str = "simpson"
+    N_exc: int = 100
+    eta: float = 1.0
+    excitation: str = "exact"
+    delta_obs: float | None = None
+    obs_factor: float = 10.0
+    rate_max: float = 1.0
+    cond_max: float = 1e6
+    cutoff: float = 0.075
+    ripple: float = 0.5
+    filter_order: int = 2
+    substeps: int = 20
+
+    parameters = ("a2", "a3")
+
+    def __post_init__(self):
+        _check_common(self)
+        for name in ("D", "eps", "rate_max", "cond_max"):
+            check_positive(name, getattr(self, name))
+        check_integer("M", self.M, 4)
+        check_integer("N_rts", self.N_rts, 1)
+        check_integer("n_w", self.n_w, 1)
+        check_integer("substeps", self.substeps, 1)
+        check_choice("quadrature", self.quadrature, ("simpson", "trapezoid"))
+        check_choice("excitation", self.excitation, ("exact", "paper"))
+
+    n_steps = LinearScenario.n_steps
+    timepts = LinearScenario.timepts
+    replace = LinearScenario.replace
+
+    @property
+    def schedule(self) -> StepSchedule:
+        """True (a2, a3) as a function of time."""
+        return _schedule(self, self.parameters)
+
+    @property
+    def amplitude(self) -> float:
+        """Initial amplitude of the linear part (omega_0 = 1), eq. (2a)."""
+        return math.hypot(self.x0, self.v0)
+
+
+def setting_names(cls) -> tuple:
+    """Names accepted by ``--set`` for a scenario class."""
+    return tuple(f.name for f in dataclasses.fields(cls))

@@ -1,0 +1,322 @@
+"""Modulating-function (variational) estimator of Section 4.2, for any `Model`.
+
+The equation of motion is multiplied by weighting functions w and integrated
+over a window of exactly M samples intervals, [t_e - M dt, t_e]; derivatives
+are moved onto w by parts (the boundary terms vanish by (8)), so only the
+sensed position enters (eqs. (7), (9))::
+
+    sum_t coef_t (-1)**k_t  int w^(k_t)(t) g_t(x(t)) dt  =  int w(t) u(t) dt
+
+Decisions that set the accuracy (each pinned in ``tests/test_modulating.py``):
+
+- the window spans M dt, one full period of w; the printed window
+  [t_{k-M+1}, t_k] spans (M-1) dt, where (8) fails at the far end;
+- u is a zero-order-hold staircase, so int w u dt is computed exactly per
+  sample interval (analytic integral of w times the held value);
+- the x-integrals use composite Simpson (3/8 rule on the last three
+  intervals when M is odd); the trapezoid rule is available for comparison
+  (its error floor is orders of magnitude higher).
+
+Rows: every weighting function on each of the `N_rts` newest windows (ending
+at t_k, t_{k-1}, ...), the window i samples back weighted r**i; solved by
+column-scaled least squares (`weighted_lstsq`, the Moore-Penrose solution).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from .._validation import (
+    check_choice,
+    check_finite_array,
+    check_integer,
+    check_open_interval,
+    check_positive,
+    check_same_length,
+    check_uniform_grid,
+)
+from ..models import Model
+from ._fading import weighted_lstsq
+
+__all__ = [
+    "ModulatingPlan",
+    "cosine_weights",
+    "estimate_modulating",
+    "modulating_estimator",
+    "modulating_plan",
+    "modulating_solve",
+    "quadrature_weights",
+]
+
+QUADRATURES = ("simpson", "trapezoid")
+
+
+def quadrature_weights(n_points: int, h: float, rule: str = "simpson") -> np.ndarray:
+    """Weights q with sum q_j f_j ~ integral of f over n_points samples h apart."""
+    n = n_points - 1  # intervals
+    q = np.zeros(n_points)
+    if rule == "trapezoid" or n < 2:
+        q[:-1] += 0.5 * h
+        q[1:] += 0.5 * h
+        return q
+    n13 = n if n % 2 == 0 else n - 3  # Simpson 1/3 part
+    if n13 > 0:
+        q[0:n13 + 1:2] += 2 * h / 3
+        q[1:n13:2] += 4 * h / 3
+        q[0] -= h / 3
+        q[n13] -= h / 3
+    if n13 != n:  # Simpson 3/8 on the last three intervals
+        q[n13:n13 + 4] += 3 * h / 8 * np.array([1.0, 3.0, 3.0, 1.0])
+    return q
+
+
+def cosine_weights(M: int, dt: float, n_w: int = 2):
+    """Table 2's weighting functions w_i = cos(2 pi i tau / (M dt)) - 1.
+
+    Evaluated at tau_j = (j - M) dt, j = 0 ... M (tau = t - t_e).
+
+    Returns
+    -------
+    W : ndarray, shape (n_w, 3, M + 1)
+        w_i, its first and second derivative at the samples.
+    Wu : ndarray, shape (n_w, M)
+        Exact integrals of w_i over each sample interval [tau_j, tau_{j+1}].
+    """
+    T = M * dt
+    tau = (np.arange(M + 1) - M) * dt
+    W = np.empty((n_w, 3, M + 1))
+    Wu = np.empty((n_w, M))
+    for i in range(1, n_w + 1):
+        a = 2 * math.pi * i / T
+        W[i - 1, 0] = np.cos(a * tau) - 1.0
+        W[i - 1, 1] = -a * np.sin(a * tau)
+        W[i - 1, 2] = -a * a * np.cos(a * tau)
+        s = np.sin(a * tau) / a
+        Wu[i - 1] = np.diff(s) - dt
+    return W, Wu
+
+
+@dataclass(frozen=True)
+class ModulatingPlan:
+    """Precomputed weights of one estimator configuration (see `modulating_plan`)."""
+
+    model: Model
+    M: int
+    N_rts: int
+    r: float
+    K: np.ndarray  # (n_w, n_terms, M + 1): (-1)**k q_j w^(k)(tau_j) per term
+    Ku: np.ndarray  # (n_w, M)
+    powers: np.ndarray  # (n_terms, deg + 1) polynomial coefficients of g
+    S: np.ndarray  # (n_terms, n_unknowns): known factor of each unknown
+    known: np.ndarray  # (n_terms,): coefficient of known terms, 0 otherwise
+    weights: np.ndarray  # (N_rts * n_w,) row weights, oldest window first
+
+    @property
+    def window(self) -> int:
+        """Samples of y and u the estimator needs: M + N_rts."""
+        return self.M + self.N_rts
+
+
+def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
+                    r: float = 0.8, n_w: int = 2,
+                    quadrature: str = "simpson") -> ModulatingPlan:
+    """Precompute the modulating-function weights for `model` (kernel setup).
+
+    Parameters
+    ----------
+    model : Model
+        Equation of motion, linear in its unknowns.
+    dt : float
+        Sample time.
+    M : int
+        Sample intervals per window; the window spans M dt (>= 4).
+    N_rts : int
+        Number of windows (ending at t_k, t_{k-1}, ...) whose rows are used.
+    r : float
+        Fading factor between windows, in (0, 1).
+    n_w : int
+        Number of cosine weighting functions.
+    quadrature : {'simpson', 'trapezoid'}
+        Rule for the x-integrals.
+    """
+    dt = check_positive("dt", dt)
+    M = check_integer("M", M, 4)
+    N_rts = check_integer("N_rts", N_rts, 1)
+    n_w = check_integer("n_w", n_w, 1)
+    r = check_open_interval("r", r, 0, 1)
+    check_choice("quadrature", quadrature, QUADRATURES)
+    n_rows = N_rts * n_w
+    if n_rows < len(model.unknowns):
+        raise ValueError(
+            f"N_rts * n_w rows must be >= the {len(model.unknowns)} unknowns "
+            f"({', '.join(model.unknowns)}); got N_rts={N_rts}, n_w={n_w}")
+    W, Wu = cosine_weights(M, dt, n_w)
+    q = quadrature_weights(M + 1, dt, quadrature)
+    split = model.split()
+    orders = np.array([t.order for t in model.terms])
+    K = (W[:, orders, :] * q) * ((-1.0) ** orders)[None, :, None]
+    deg = max(len(t.g) for t in model.terms)
+    powers = np.zeros((len(model.terms), deg))
+    for i, t in enumerate(model.terms):
+        powers[i, :len(t.g)] = t.g
+    S = np.zeros((len(model.terms), len(model.unknowns)))
+    known = np.zeros(len(model.terms))
+    for i, (idx, factor) in enumerate(split):
+        if idx >= 0:
+            S[i, idx] = factor
+        else:
+            known[i] = factor
+    weights = np.repeat(r ** np.arange(N_rts - 1, -1, -1, dtype=float), n_w)
+    return ModulatingPlan(model, M, N_rts, r, K, Wu, powers, S, known, weights)
+
+
+def _rows(y, u, plan: ModulatingPlan):
+    """Rows (A, b) of one window: y, u of M + 1 samples, oldest first."""
+    G = plan.powers @ np.vander(y, plan.powers.shape[1], increasing=True).T
+    I = np.einsum("ltj,tj->lt", plan.K, G)  # noqa: E741 - the paper's I
+    A = I @ plan.S
+    b = plan.Ku @ u[:-1] - I @ plan.known
+    return A, b
+
+
+def modulating_solve(y, u, plan: ModulatingPlan):
+    """Solve for the unknowns from the newest `plan.window` samples.
+
+    Parameters
+    ----------
+    y, u : ndarray, shape (plan.window,)
+        Sensed positions and held inputs, oldest first.
+    plan : ModulatingPlan
+
+    Returns
+    -------
+    theta : ndarray
+        Estimates of ``plan.model.unknowns``; NaN if not determined.
+    cond : float
+        Condition number of the weighted, column-scaled system.
+    """
+    M, n = plan.M, plan.N_rts
+    blocks = [_rows(y[i:i + M + 1], u[i:i + M + 1], plan) for i in range(n)]
+    A = np.vstack([a for a, _ in blocks])
+    b = np.concatenate([b for _, b in blocks])
+    return weighted_lstsq(A, b, plan.weights)
+
+
+def _estimate(y, u, plan):
+    """Kernel shared by block and offline path: (theta, cond, valid)."""
+    theta, cond = modulating_solve(y, u, plan)
+    valid = bool(np.all(np.isfinite(theta)))
+    if not valid:
+        theta = np.zeros_like(theta)
+    return theta, (cond if math.isfinite(cond) else 0.0), float(valid)
+
+
+def modulating_estimator(
+    dt: float,
+    model: Model,
+    *,
+    M: int = 200,
+    N_rts: int = 2,
+    r: float = 0.8,
+    n_w: int = 2,
+    quadrature: str = "simpson",
+    name: str = "estimator",
+    **kwargs,
+) -> ct.NonlinearIOSystem:
+    """Create the modulating-function estimator of Section 4.2 as a block.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time; must be positive.
+    model : Model
+        Equation of motion (e.g. `rtcontrol.models.duffing_model()`).
+    M, N_rts, r, n_w, quadrature
+        See `modulating_plan` (Table 2: M = 200, N_rts = 2, r = 0.8, w1, w2).
+    name : str, optional
+        System name.
+    **kwargs
+        Passed to `control.nlsys`.
+
+    Returns
+    -------
+    est : `control.NonlinearIOSystem`
+        Discrete-time system, inputs ``['y', 'u']``, outputs
+        ``[f'{p}_hat' for p in model.unknowns] + ['cond', 'valid']``. The
+        output at sample k uses the data up to k-1; `valid` is 0 (estimates
+        and `cond` read 0) until M + N_rts samples were seen.
+    """
+    plan = modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
+                           quadrature=quadrature)
+    L, n_p = plan.window, len(model.unknowns)
+    ic = 2 * L
+
+    def updfcn(t, x, u, params):
+        xn = np.empty_like(x)
+        xn[0:L - 1], xn[L - 1] = x[1:L], u[0]
+        xn[L:2 * L - 1], xn[2 * L - 1] = x[L + 1:2 * L], u[1]
+        xn[ic] = count = min(x[ic] + 1, L)
+        if count >= L:
+            theta, cond, valid = _estimate(xn[:L], xn[L:2 * L], plan)
+            xn[ic + 1:ic + 1 + n_p] = theta
+            xn[ic + 1 + n_p:] = cond, valid
+        else:
+            xn[ic + 1:] = 0.0
+        return xn
+
+    def outfcn(t, x, u, params):
+        return x[ic + 1:]
+
+    kwargs.setdefault("inputs", ["y", "u"])
+    kwargs.setdefault("outputs", [f"{p}_hat" for p in model.unknowns]
+                      + ["cond", "valid"])
+    states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
+              + ["count"] + [f"{p}_hat" for p in model.unknowns] + ["cond", "valid"])
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
+
+
+def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
+                        r: float = 0.8, n_w: int = 2,
+                        quadrature: str = "simpson") -> dict:
+    """Estimate the unknowns of `model` offline, sample by sample.
+
+    Parameters
+    ----------
+    model : Model
+    t, u, y : array_like, shape (n,)
+        Uniform time grid, input held over [t_k, t_{k+1}), sensed position.
+    M, N_rts, r, n_w, quadrature
+        See `modulating_plan`.
+
+    Returns
+    -------
+    dict of ndarray
+        ``t``, ``f'{p}_hat'`` per unknown and ``cond``; row k uses samples up
+        to k (NaN before the first full set of windows).
+    """
+    check_same_length(t=t, u=u, y=y)
+    t = check_finite_array("t", t)
+    u = check_finite_array("u", u)
+    y = check_finite_array("y", y)
+    dt = check_uniform_grid("t", t)
+    plan = modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
+                           quadrature=quadrature)
+    L = plan.window
+    if t.size < L:
+        raise ValueError(
+            f"data must have at least M + N_rts = {L} samples; got {t.size}")
+    n_p = len(model.unknowns)
+    out = np.full((t.size, n_p + 1), np.nan)
+    for k in range(L - 1, t.size):
+        theta, cond, valid = _estimate(y[k - L + 1:k + 1], u[k - L + 1:k + 1], plan)
+        out[k, n_p] = cond
+        if valid:
+            out[k, :n_p] = theta
+    res = {"t": t}
+    res.update({f"{p}_hat": out[:, i] for i, p in enumerate(model.unknowns)})
+    res["cond"] = out[:, n_p]
+    return res

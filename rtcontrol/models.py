@@ -1,0 +1,185 @@
+"""Equations of motion linear in their unknown parameters (Sections 4.2, 5.2.2).
+
+A `Model` is a sum of `Term` s equal to the input u::
+
+    sum_t  coef_t * d^k_t/dt^k_t g_t(x)  =  u
+
+where each g_t is a polynomial in the sensed position x and k_t <= 2. A
+term's coefficient is a product of numbers and parameter names; names with a
+known value (``Model.known``) are constants, the others are the unknowns the
+estimator solves for. At most one unknown may appear in a term (the model is
+linear in its unknowns). Built-in models:
+
+- `duffing_model`: eq. (6), x'' + 2D x' + x + eps (a2 x**2 + a3 x**3) = u,
+  unknown a2, a3; known D, eps;
+- `linear_model`: eq. (1), m x'' + d x' + c x = u, unknown m, d, c;
+- `vanderpol_model`: Section 5.2.2, x'' - alpha (1 - x**2) x' + x = u,
+  written with -alpha d/dt (x - x**3/3); unknown alpha.
+
+``offset=True`` adds a constant term p0 * 1: a constant force. For a model
+linear in x it is also exactly the paper's remedy for a constant sensor
+offset o (Section 5.1), with p0 = -c o. In a nonlinear model a sensor offset
+is *not* a constant term: substituting x = y - o into x**2 or x**3 creates
+extra x and x**2 terms that shift the other coefficients, so p0 then
+measures a constant force only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Model", "Term", "duffing_model", "linear_model", "vanderpol_model"]
+
+
+@dataclass(frozen=True)
+class Term:
+    """One term coef * d^order/dt^order g(x) of a model.
+
+    Attributes
+    ----------
+    coef : tuple of (str or float)
+        Factors of the coefficient: numbers and parameter names.
+    order : int
+        Derivative order k in {0, 1, 2}.
+    g : tuple of float
+        Polynomial g(x) by ascending powers: (0, 1) is x, (1,) is 1,
+        (0, 1, 0, -1/3) is x - x**3/3.
+    """
+
+    coef: tuple
+    order: int
+    g: tuple
+
+    def __post_init__(self):
+        if self.order not in (0, 1, 2):
+            raise ValueError(
+                f"term order must be 0, 1 or 2; got order={self.order!r}")
+        if not self.g or not np.all(np.isfinite(self.g)):
+            raise ValueError(f"term g must be finite polynomial coefficients; "
+                             f"got g={self.g!r}")
+
+    def names(self) -> tuple:
+        return tuple(f for f in self.coef if isinstance(f, str))
+
+
+@dataclass(frozen=True)
+class Model:
+    """Sum of terms equal to u; see the module docstring.
+
+    Attributes
+    ----------
+    terms : tuple of Term
+    known : dict
+        Values of the parameter names that are known constants.
+    name : str
+    """
+
+    terms: tuple
+    known: dict = field(default_factory=dict)
+    name: str = "model"
+
+    def __post_init__(self):
+        for t in self.terms:
+            unknown = [n for n in t.names() if n not in self.known]
+            if len(unknown) > 1:
+                raise ValueError(
+                    f"term {t} has more than one unknown ({', '.join(unknown)}); "
+                    "the model must be linear in its unknowns")
+        if not self.unknowns:
+            raise ValueError("model has no unknown parameter")
+
+    @property
+    def unknowns(self) -> tuple:
+        """Unknown parameter names, in order of first appearance."""
+        seen = []
+        for t in self.terms:
+            for n in t.names():
+                if n not in self.known and n not in seen:
+                    seen.append(n)
+        return tuple(seen)
+
+    def with_known(self, **values) -> "Model":
+        """Return the model with known values replaced or added."""
+        return Model(self.terms, {**self.known, **values}, self.name)
+
+    def split(self):
+        """Return (unknown index or -1, known factor) for every term."""
+        out = []
+        for t in self.terms:
+            factor, index = 1.0, -1
+            for f in t.coef:
+                if isinstance(f, str):
+                    if f in self.known:
+                        factor *= float(self.known[f])
+                    else:
+                        index = self.unknowns.index(f)
+                else:
+                    factor *= float(f)
+            out.append((index, factor))
+        return out
+
+    def residual_terms(self, x, dx, ddx, theta):
+        """Evaluate sum_t coef_t d^k/dt^k g_t(x) for states and derivatives.
+
+        Parameters
+        ----------
+        x, dx, ddx : array_like
+            Position, velocity, acceleration.
+        theta : array_like
+            Values of `unknowns`.
+
+        Returns
+        -------
+        ndarray
+            Left-hand side of the model (equals u on a solution).
+        """
+        x, dx, ddx = (np.asarray(a, float) for a in (x, dx, ddx))
+        total = np.zeros(np.broadcast(x, dx, ddx).shape)
+        for t, (i, factor) in zip(self.terms, self.split()):
+            coef = factor * (theta[i] if i >= 0 else 1.0)
+            g = np.polynomial.Polynomial(t.g)
+            if t.order == 0:
+                val = g(x)
+            elif t.order == 1:
+                val = g.deriv()(x) * dx
+            else:
+                val = g.deriv(2)(x) * dx * dx + g.deriv()(x) * ddx
+            total = total + coef * val
+        return total
+
+
+X, X2, X3, ONE = (0.0, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0), (1.0,)
+
+
+def _with_offset(terms, offset):
+    return terms + ((Term(("p0",), 0, ONE),) if offset else ())
+
+
+def duffing_model(D: float = 0.1, eps: float = 0.01, *, offset: bool = False) -> Model:
+    """Modified Duffing oscillator (6); unknown a2, a3 (and p0)."""
+    terms = (
+        Term((1.0,), 2, X),
+        Term((2.0, "D"), 1, X),
+        Term((1.0,), 0, X),
+        Term(("eps", "a2"), 0, X2),
+        Term(("eps", "a3"), 0, X3),
+    )
+    return Model(_with_offset(terms, offset), {"D": D, "eps": eps}, "duffing")
+
+
+def linear_model(*, offset: bool = False) -> Model:
+    """Linear oscillator (1); unknown m, d, c (and p0)."""
+    terms = (Term(("m",), 2, X), Term(("d",), 1, X), Term(("c",), 0, X))
+    return Model(_with_offset(terms, offset), {}, "linear")
+
+
+def vanderpol_model(*, offset: bool = False) -> Model:
+    """Van der Pol oscillator (Section 5.2.2); unknown alpha (and p0)."""
+    terms = (
+        Term((1.0,), 2, X),
+        Term((-1.0, "alpha"), 1, (0.0, 1.0, 0.0, -1.0 / 3.0)),
+        Term((1.0,), 0, X),
+    )
+    return Model(_with_offset(terms, offset), {}, "vanderpol")
