@@ -1,8 +1,9 @@
 """Command-line interface: argument parsing only.
 
-    rtcontrol run linear [--estimator arx] [--noise SIGMA] [--seed N]
-                         [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
-    rtcontrol estimate linear --data IN.csv [--set NAME=VALUE ...] --out OUT.csv
+    rtcontrol run linear|duffing [--estimator arx|modulating] [--noise SIGMA]
+                  [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
+    rtcontrol estimate linear|duffing|vanderpol [--estimator arx|modulating]
+                  --data IN.csv [--set NAME=VALUE ...] --out OUT.csv
 
 Bad input (out-of-range or unknown settings, a missing or malformed data
 file) exits with status 2 and one line on stderr, ``error: ...``.
@@ -77,25 +78,46 @@ def parse_settings(items, cls, allowed=None) -> dict:
     return settings
 
 
+RUN_ESTIMATORS = {"linear": ("arx",), "duffing": ("modulating",)}
+ESTIMATE_ESTIMATORS = {"linear": ("arx", "modulating"), "duffing": ("modulating",),
+                       "vanderpol": ("modulating",)}
+
+
+@dataclasses.dataclass(frozen=True)
+class ModulatingSettings:
+    """``--set`` names of ``estimate ... --estimator modulating``."""
+
+    M: int = 200
+    N_rts: int = 2
+    r: float = 0.8
+    n_w: int = 2
+    quadrature: str = "simpson"
+    D: float = 0.1
+    eps: float = 0.01
+    offset: int = 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="rtcontrol", description="Resonance tracking by adaptive control.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="simulate a resonance-tracking loop")
-    run.add_argument("model", choices=["linear"])
-    run.add_argument("--estimator", default="arx", choices=["arx"])
+    run.add_argument("model", choices=list(RUN_ESTIMATORS))
+    run.add_argument("--estimator", default=None,
+                     choices=sorted({e for v in RUN_ESTIMATORS.values() for e in v}))
     run.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
                      help="std. dev. of Gaussian sensor noise on y, in y's units")
     run.add_argument("--seed", type=int, default=None, metavar="N")
     run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                     dest="settings", help="scenario or tuning setting (Table 1 names)")
+                     dest="settings", help="scenario or tuning setting (table names)")
     run.add_argument("--out", metavar="FILE.csv")
     run.add_argument("--plot", metavar="FILE.png")
     run.add_argument("--quiet", action="store_true", help="no summary, no progress")
 
     est = sub.add_parser("estimate", help="estimate parameters from a recording")
-    est.add_argument("model", choices=["linear"])
-    est.add_argument("--estimator", default="arx", choices=["arx"])
+    est.add_argument("model", choices=list(ESTIMATE_ESTIMATORS))
+    est.add_argument("--estimator", default=None,
+                     choices=sorted({e for v in ESTIMATE_ESTIMATORS.values() for e in v}))
     est.add_argument("--data", required=True, metavar="IN.csv")
     est.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings")
@@ -103,34 +125,49 @@ def _build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _summary(result) -> str:
-    lines = [f"rtcontrol run linear --estimator {result.estimator}: "
+def _estimator(model: str, estimator, table: dict) -> str:
+    allowed = table[model]
+    if estimator is None:
+        return allowed[0]
+    if estimator not in allowed:
+        raise UsageError(
+            f"estimator {estimator!r} does not apply to the {model} model; "
+            f"use one of {', '.join(allowed)}")
+    return estimator
+
+
+def _summary(model, result) -> str:
+    sc = result.scenario
+    unit, scale = ("ms", 1e3) if model == "linear" else ("", 1.0)
+    lines = [f"rtcontrol run {model} --estimator {result.estimator}: "
              f"{result.t.size} samples, noise {result.noise:g}"]
     for tol in (0.01, 0.05):
         for which in ("_hat", "_f"):
             st = result.settling_times(tol, which)
             lines.append(f"  settling to {tol:.0%} ({which[1:]}): "
-                         + ", ".join(f"{1e3 * s:.3f} ms" for s in st))
-    window = min(1e-4, 0.25 * result.segments()[0][1])
-    for i, e in enumerate(result.steady_state_errors(window, "_f")):
+                         + ", ".join(f"{scale * s:.3f} {unit}".rstrip() for s in st))
+    for i, e in enumerate(result.steady_state_errors(sc.steady_window, "_f")):
         lines.append(f"  segment {i + 1} steady-state error (f): "
                      + ", ".join(f"{k} {v:.2e}" for k, v in e.items()))
-    pr = result.peak_ratios()
-    lines.append(f"  peak |x| / x0 per 100 samples: {pr.min():.3f} ... {pr.max():.3f}")
+    pr = result.peak_ratios(sc.peak_window)
+    lines.append(f"  peak |x| / x0 per {sc.peak_window} samples: "
+                 f"{pr.min():.3f} ... {pr.max():.3f}")
     lines.append(f"  held: {100 * np.mean(result['held']):.1f} % of samples")
     return "\n".join(lines)
 
 
 def _run(args) -> int:
-    from .loops import simulate_linear
-    from .scenarios import LinearScenario
+    from .loops import simulate_duffing, simulate_linear
+    from .scenarios import DuffingScenario, LinearScenario
 
-    settings = parse_settings(args.settings, LinearScenario)
-    scenario = LinearScenario(**settings)
+    estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
+    cls, simulate = {"linear": (LinearScenario, simulate_linear),
+                     "duffing": (DuffingScenario, simulate_duffing)}[args.model]
+    scenario = cls(**parse_settings(args.settings, cls))
     if not (np.isfinite(args.noise) and args.noise >= 0):
         raise ValueError(f"noise must be >= 0 and finite; got noise={args.noise!r}")
-    result = simulate_linear(scenario, estimator=args.estimator, noise=args.noise,
-                             seed=args.seed, progress=None if not args.quiet else False)
+    result = simulate(scenario, estimator=estimator, noise=args.noise,
+                      seed=args.seed, progress=None if not args.quiet else False)
     if args.out:
         result.to_csv(args.out)
     if args.plot:
@@ -139,7 +176,7 @@ def _run(args) -> int:
         fig = result.plot()
         fig.savefig(args.plot, dpi=120)
     if not args.quiet:
-        print(_summary(result))
+        print(_summary(args.model, result))
         for path in (args.out, args.plot):
             if path:
                 print(f"  wrote {path}")
@@ -148,16 +185,39 @@ def _run(args) -> int:
 
 def _estimate(args) -> int:
     from .estimators.arx import estimate_linear
+    from .estimators.modulating import estimate_modulating
     from .io import read_recording, write_columns
+    from .models import duffing_model, linear_model, vanderpol_model
     from .scenarios import LinearScenario
 
-    settings = parse_settings(args.settings, LinearScenario,
-                              allowed=("r", "tau", "conversion"))
-    defaults = LinearScenario()
-    kw = {k: settings.get(k, getattr(defaults, k)) for k in ("r", "tau", "conversion")}
-    data = read_recording(args.data, ("t", "u", "y"))
-    est = estimate_linear(data["t"], data["u"], data["y"], **kw)
-    write_columns(args.out, {k: est[k] for k in ("t", "m_hat", "d_hat", "c_hat")})
+    estimator = _estimator(args.model, args.estimator, ESTIMATE_ESTIMATORS)
+    data = None
+    if estimator == "arx":
+        settings = parse_settings(args.settings, LinearScenario,
+                                  allowed=("r", "tau", "conversion"))
+        defaults = LinearScenario()
+        kw = {k: settings.get(k, getattr(defaults, k))
+              for k in ("r", "tau", "conversion")}
+        data = read_recording(args.data, ("t", "u", "y"))
+        est = estimate_linear(data["t"], data["u"], data["y"], **kw)
+    else:
+        allowed = ["M", "N_rts", "r", "n_w", "quadrature", "offset"]
+        if args.model == "duffing":
+            allowed += ["D", "eps"]
+        s = ModulatingSettings(**parse_settings(args.settings, ModulatingSettings,
+                                                allowed=allowed))
+        if s.offset not in (0, 1):
+            raise ValueError(f"offset must be 0 or 1; got offset={s.offset!r}")
+        offset = bool(s.offset)
+        model = {"linear": lambda: linear_model(offset=offset),
+                 "duffing": lambda: duffing_model(s.D, s.eps, offset=offset),
+                 "vanderpol": lambda: vanderpol_model(offset=offset)}[args.model]()
+        data = read_recording(args.data, ("t", "u", "y"))
+        est = estimate_modulating(model, data["t"], data["u"], data["y"], M=s.M,
+                                  N_rts=s.N_rts, r=s.r, n_w=s.n_w,
+                                  quadrature=s.quadrature)
+    cols = ["t"] + [k for k in est if k.endswith("_hat")]
+    write_columns(args.out, {k: est[k] for k in cols})
     return 0
 
 

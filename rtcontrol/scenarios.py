@@ -172,6 +172,8 @@ class LinearScenario:
         return np.arange(self.n_steps + 1) * self.dt
 
     parameters = ("m", "d", "c")
+    steady_window = 1e-4  # s: steady state = median over the last 0.1 ms
+    peak_window = 100  # samples per resonance-amplitude window
 
     @property
     def schedule(self) -> StepSchedule:
@@ -299,6 +301,8 @@ class DuffingScenario:
     substeps: int = 20
 
     parameters = ("a2", "a3")
+    steady_window = 10.0  # time units: median over the last 10 of a segment
+    peak_window = 200  # samples per resonance-amplitude window
 
     def __post_init__(self):
         _check_common(self)
