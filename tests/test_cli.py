@@ -167,3 +167,85 @@ def test_console_script_and_module_entry_point(tmp_path):
         assert proc.returncode == 2
         assert proc.stderr.strip().startswith("error: r must be in")
         assert "Traceback" not in proc.stderr
+
+
+DUFFING_COLUMNS = ["t", "u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
+                   "a2_hat", "a3_hat", "a2_f", "a3_f", "held"]
+
+
+def test_run_duffing_writes_its_csv_contract(tmp_path):
+    out = tmp_path / "duffing.csv"
+    assert main(["run", "duffing", "--quiet", "--set", "t_sim=12.6",
+                 "--out", str(out)]) == 0
+    header, data = read_csv(out)
+    assert header == DUFFING_COLUMNS
+    assert data.shape[0] == 301
+    col = dict(zip(header, data.T))
+    assert np.isnan(col["a2_hat"][0]) and col["a2_f"][0] == 0.0
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["run", "duffing", "--estimator", "arx"], r"estimator 'arx' does not apply"),
+        (["run", "duffing", "--set", "M=3"], r"M must be an integer >= 4"),
+        (["run", "duffing", "--set", "excitation=cubic"],
+         r"excitation must be one of 'exact', 'paper'"),
+        (["run", "duffing", "--set", "m=1"], r"unknown setting 'm'"),
+    ],
+    ids=["arx", "M", "excitation", "linear-name"],
+)
+def test_run_duffing_bad_input(args, message, capsys):
+    assert main([*args, "--quiet"]) == 2
+    assert re.search(message, capsys.readouterr().err)
+
+
+def _held_csv(path, t, u, y):
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "u", "y"])
+        for row in zip(t, u, y):
+            w.writerow([repr(float(v)) for v in row])
+
+
+@pytest.mark.parametrize(
+    "model, rhs, settings, expect",
+    [
+        ("duffing", ("duffing_rhs", (0.1, 0.01, 2.3, 3.7)), [],
+         {"a2_hat": 2.3, "a3_hat": 3.7}),
+        ("duffing", ("duffing_rhs", (0.2, 0.02, 1.2, 2.0)), ["D=0.2", "eps=0.02"],
+         {"a2_hat": 1.2, "a3_hat": 2.0}),
+        ("vanderpol", ("vanderpol_rhs", (0.3,)), [], {"alpha_hat": 0.3}),
+        ("linear", ("linear_rhs", (2.0, 0.3, 5.0)), [],
+         {"m_hat": 2.0, "d_hat": 0.3, "c_hat": 5.0}),
+        ("duffing", ("duffing_rhs", (0.1, 0.01, 2.3, 3.7, 0.05)), ["offset=1"],
+         {"a2_hat": 2.3, "a3_hat": 3.7, "p0_hat": 0.05}),
+    ],
+    ids=["duffing", "duffing-known-D-eps", "vanderpol", "linear", "duffing-offset"],
+)
+def test_estimate_modulating(tmp_path, model, rhs, settings, expect):
+    import reference
+
+    t = np.arange(500) * 0.042
+    u = reference.multisine(t, [(0.3, 0.9, 0.0), (0.2, 1.7, 1.0), (0.15, 0.45, 2.0)])
+    y = reference.simulate_held(getattr(reference, rhs[0])(*rhs[1]), t, u,
+                                [0.8, 0.1])[:, 0]
+    data, out = tmp_path / "in.csv", tmp_path / "out.csv"
+    _held_csv(data, t, u, y)
+    args = ["estimate", model, "--estimator", "modulating", "--data", str(data),
+            "--out", str(out)]
+    for s in settings:
+        args += ["--set", s]
+    assert main(args) == 0
+    header, est = read_csv(out)
+    assert header == ["t", *expect]
+    for j, (name, truth) in enumerate(expect.items(), start=1):
+        np.testing.assert_allclose(est[250:, j], truth, rtol=1e-2, err_msg=name)
+
+
+def test_estimate_modulating_rejects_unknown_settings(tmp_path, capsys):
+    data = tmp_path / "in.csv"
+    _held_csv(data, np.arange(300) * 0.1, np.zeros(300), np.zeros(300))
+    rc = main(["estimate", "vanderpol", "--data", str(data), "--out",
+               str(tmp_path / "o.csv"), "--set", "eps=0.1"])
+    assert rc == 2 and "unknown setting 'eps'" in capsys.readouterr().err

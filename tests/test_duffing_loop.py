@@ -1,0 +1,93 @@
+"""Closed-loop acceptance tests of the modified Duffing loop (Table 2).
+
+Figures on the estimates the controller uses (``*_f``), noise-free, default
+scenario; bounds from the issue (paper: < 1 % for a2, < 3 % for a3).
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from rtcontrol.analysis import settling_time
+from rtcontrol.loops import DUFFING_SIGNALS, duffing_blocks, duffing_loop, simulate_duffing
+from rtcontrol.scenarios import DuffingScenario
+
+BAND = {"a2": 0.01, "a3": 0.03}
+
+
+@pytest.fixture(scope="module")
+def run():
+    return simulate_duffing(DuffingScenario())
+
+
+@pytest.fixture(scope="module")
+def paper_form_run():
+    return simulate_duffing(DuffingScenario(excitation="paper"))
+
+
+def test_loop_wiring():
+    producers = {}
+    for sys in duffing_blocks(DuffingScenario()):
+        for name in sys.output_labels:
+            producers.setdefault(name, []).append(sys.name)
+    assert all(len(v) == 1 for v in producers.values()), producers
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loop = duffing_loop()
+    assert loop.output_labels == DUFFING_SIGNALS and loop.dt == 0.042
+
+
+def test_table_2_timing():
+    s = DuffingScenario()
+    assert s.n_steps == 2400  # N of Table 2; t_sim = 100.8 (not the printed 100.5)
+    np.testing.assert_allclose(s.schedule.step_times, (33.6, 67.2), rtol=1e-12)
+
+
+def test_steady_state_errors(run):
+    for seg in run.steady_state_errors(10.0, "_f"):
+        assert seg["a2"] <= 1e-3 and seg["a3"] <= 3e-3, seg
+
+
+def test_settles_into_the_bands_within_12_time_units(run):
+    for a, b in run.segments()[1:]:
+        for k, tol in BAND.items():
+            err = np.abs(run[k + "_f"] / run[k] - 1)
+            assert settling_time(run.t, err, a, b, tol) <= 12.0, (k, a)
+
+
+def test_estimates_start_at_zero_and_are_held_until_the_first_window(run):
+    assert run["a2_f"][0] == 0.0 and run["a3_f"][0] == 0.0
+    assert np.all(run["held"][:202] == 1.0)
+
+
+def test_stays_at_resonance(run):
+    ratios = run.peak_ratios(200)
+    assert ratios.min() >= 0.8 and ratios.max() <= 1.2
+
+
+def test_observed_velocity(run):
+    sel = run.t >= DuffingScenario().M * DuffingScenario().dt
+    err = run["vhat"][sel] - run["v"][sel]
+    amplitude = np.max(np.abs(run["v"]))
+    assert np.sqrt(np.mean(err**2)) <= 0.01 * amplitude
+
+
+def _non_harmonic_rms(result):
+    t, x = result.t, result["x"]
+    sel = t > t[-1] - 4 * np.pi
+    A = np.c_[np.cos(t[sel]), np.sin(t[sel]), np.ones(sel.sum())]
+    fit = np.linalg.lstsq(A, x[sel], rcond=None)[0]
+    return np.sqrt(np.mean((x[sel] - A @ fit) ** 2))
+
+
+def test_exact_excitation_keeps_x_harmonic_the_paper_form_does_not(run, paper_form_run):
+    # the reason 'exact' is the default: measured 9e-5 vs 3e-2 of x0
+    assert _non_harmonic_rms(run) < 1e-3
+    assert _non_harmonic_rms(paper_form_run) > 10 * _non_harmonic_rms(run)
+
+
+def test_noise_never_reaches_the_actuator_as_nan():
+    res = simulate_duffing(DuffingScenario(t_sim=25.2), noise=0.05, seed=1)
+    for name in ("u", "a2_f", "a3_f", "xhat", "vhat"):
+        assert np.all(np.isfinite(res[name])), name
