@@ -108,21 +108,24 @@ def energy_residual(y, u, m: float, d: float, c: float, dt: float) -> float:
     Returns
     -------
     rho : float
-        ``|E(j1) - E(j0) - W_in + W_diss| / mean(E)`` over j0 = 1 ... j1 = W-1,
-        with E = m v**2/2 + c x**2/2 (v by central differences), input work
-        W_in = sum u_j (y_{j+1} - y_j) (exact for a held input) and dissipation
-        W_diss = d sum (y_{j+1} - y_j)**2 / dt. About (omega_0 dt)**2 for the
-        true parameters on noise-free data; inf if the window holds no energy.
+        ``max_j |E(j) - E(j0) - W_in(j0, j) + W_diss(j0, j)| / mean(E)`` over
+        j = j0 + 1 ... W-1, j0 = 1: the balance checked on every prefix of the
+        window, so a wrong m shows wherever the kinetic energy changes inside
+        the window (a check at the two ends only is blind when v is about
+        the same there). E = m v**2/2 + c x**2/2 (v by central differences),
+        input work W_in = sum u_j (y_{j+1} - y_j) (exact for a held input),
+        dissipation W_diss = d sum (y_{j+1} - y_j)**2 / dt. About
+        (omega_0 dt)**2 for the true parameters on noise-free data; inf if
+        the window holds no energy.
     """
     v = (y[2:] - y[:-2]) / (2.0 * dt)  # velocities at j = 1 ... W-1
     E = 0.5 * m * v * v + 0.5 * c * y[1:-1] ** 2
     dy = np.diff(y[1:-1])
-    work = float(np.dot(u[1:-2], dy))
-    diss = d * float(np.dot(dy, dy)) / dt
+    balance = np.cumsum(u[1:-2] * dy - d * dy * dy / dt)  # W_in - W_diss
     scale = float(np.mean(E))
     if not scale > 0:
         return math.inf
-    return abs(E[-1] - E[0] - work + diss) / scale
+    return float(np.max(np.abs(E[1:] - E[0] - balance))) / scale
 
 
 def plausible(p, p_nom, ratio: float) -> bool:

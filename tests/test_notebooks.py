@@ -1,0 +1,73 @@
+"""Execute every notebook under notebooks/ top to bottom (STYLE.md, section 8).
+
+Each notebook runs in a fresh kernel with ``RTCONTROL_FAST=1`` (its first
+cell shortens ``t_sim``) and ``MPLBACKEND=Agg``, in a temporary working
+directory; a cell that raises fails the test with the cell's traceback.
+
+The kernel is the ``python3`` kernel of *this* interpreter: ipykernel's
+built-in kernelspec (``ipykernel.kernelspec.RESOURCES``, argv from
+``sys.executable``), whatever kernelspecs are registered in
+``~/.local/share/jupyter``, the environment or the system. The test needs no
+``python -m ipykernel install`` and runs the notebooks against the package
+installed where pytest runs. nbformat, nbclient and ipykernel come with the
+test extra (``pip install -e .[test]``).
+"""
+
+import re
+import sys
+from pathlib import Path
+
+import nbformat
+import pytest
+from jupyter_client.kernelspec import KernelSpecManager
+from jupyter_client.manager import AsyncKernelManager
+from nbclient import NotebookClient
+from nbclient.exceptions import CellExecutionError
+from traitlets import default
+
+NOTEBOOK_DIR = Path(__file__).resolve().parent.parent / "notebooks"
+NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
+CELL_TIMEOUT = 600  # s per cell; the FAST runs take seconds
+ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+class ThisInterpreterKernelManager(AsyncKernelManager):
+    """Kernel manager that only knows ipykernel's built-in python3 spec."""
+
+    @default("kernel_spec_manager")
+    def _kernel_spec_manager_default(self):
+        # no kernel directories: 'python3' resolves to ipykernel's own spec,
+        # whose argv starts with sys.executable
+        return KernelSpecManager(kernel_dirs=[], ensure_native_kernel=True)
+
+
+def test_notebooks_are_found():
+    assert NOTEBOOKS, f"no notebooks in {NOTEBOOK_DIR}"
+
+
+def test_kernel_is_this_interpreter():
+    spec = ThisInterpreterKernelManager(kernel_name="python3").kernel_spec
+    assert spec.argv[0] == sys.executable
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_runs(path, tmp_path, monkeypatch):
+    # the kernel inherits the environment of this process
+    monkeypatch.setenv("RTCONTROL_FAST", "1")
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    nb = nbformat.read(path, as_version=4)
+    client = NotebookClient(
+        nb,
+        timeout=CELL_TIMEOUT,
+        kernel_name="python3",
+        kernel_manager_class=ThisInterpreterKernelManager,
+        resources={"metadata": {"path": str(tmp_path)}},  # the kernel's cwd
+    )
+    try:
+        client.execute()
+    except CellExecutionError as err:
+        failure = ANSI.sub("", str(err))  # the cell's traceback, uncoloured
+    else:
+        failure = None
+    if failure is not None:  # outside the except: no chained traceback
+        pytest.fail(f"{path.name} failed:\n{failure}", pytrace=False)
