@@ -23,9 +23,18 @@ __all__ = [
 ]
 
 
+def _show(value) -> str:
+    """Text of a value in messages: plain Python numbers, no numpy reprs."""
+    if isinstance(value, Integral) and not isinstance(value, bool):
+        return repr(int(value))
+    if isinstance(value, Real) and not isinstance(value, bool):
+        return repr(float(value))
+    return repr(value)
+
+
 def _as_real(name: str, value) -> float:
     if isinstance(value, bool) or not isinstance(value, Real):
-        raise TypeError(f"{name} must be a real number; got {name}={value!r}")
+        raise TypeError(f"{name} must be a real number; got {name}={_show(value)}")
     return float(value)
 
 
@@ -33,7 +42,7 @@ def check_positive(name: str, value) -> float:
     """Return `value` as float; raise unless it is finite and > 0."""
     v = _as_real(name, value)
     if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be positive and finite; got {name}={value!r}")
+        raise ValueError(f"{name} must be positive and finite; got {name}={_show(value)}")
     return v
 
 
@@ -43,7 +52,7 @@ def check_open_interval(name: str, value, low: float, high: float) -> float:
     if not (low < v < high):
         raise ValueError(
             f"{name} must be in the open interval ({low:g}, {high:g}); "
-            f"got {name}={value!r}"
+            f"got {name}={_show(value)}"
         )
     return v
 
@@ -54,9 +63,9 @@ def check_integer(name: str, value, minimum: int) -> int:
         if isinstance(value, Real) and float(value).is_integer():
             value = int(value)
         else:
-            raise TypeError(f"{name} must be an integer; got {name}={value!r}")
+            raise TypeError(f"{name} must be an integer; got {name}={_show(value)}")
     if value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}; got {name}={value!r}")
+        raise ValueError(f"{name} must be an integer >= {minimum}; got {name}={_show(value)}")
     return int(value)
 
 
@@ -64,7 +73,7 @@ def check_choice(name: str, value, choices) -> str:
     """Return `value`; raise unless it is one of `choices`."""
     if value not in choices:
         listed = ", ".join(repr(c) for c in choices)
-        raise ValueError(f"{name} must be one of {listed}; got {name}={value!r}")
+        raise ValueError(f"{name} must be one of {listed}; got {name}={_show(value)}")
     return value
 
 
@@ -77,7 +86,7 @@ def check_finite_array(name: str, values) -> np.ndarray:
     if bad.size:
         i = int(bad[0])
         raise ValueError(
-            f"{name} must be finite; got {name}[{i}]={a[i]!r} "
+            f"{name} must be finite; got {name}[{i}]={float(a[i])!r} "
             f"(row {i}, {bad.size} non-finite value(s) in all)"
         )
     return a
@@ -98,14 +107,17 @@ def check_uniform_grid(name: str, t, rtol: float = 1e-6) -> float:
     if t.size < 2:
         raise ValueError(f"{name} must have at least 2 samples; got {t.size}")
     steps = np.diff(t)
+    # checked against the median step, so one shifted sample is reported
+    # where it is; the grid's step is the mean (most accurate for uniform t)
+    ref = float(np.median(steps))
     dt = (t[-1] - t[0]) / (t.size - 1)
     if not dt > 0:
         raise ValueError(f"{name} must be increasing; got step {dt!r}")
-    bad = np.flatnonzero(np.abs(steps - dt) > rtol * dt)
+    bad = np.flatnonzero(np.abs(steps - ref) > rtol * abs(ref))
     if bad.size:
         i = int(bad[0])
         raise ValueError(
-            f"{name} must be a uniform grid (step {dt:.6g} within rtol {rtol:g}); "
+            f"{name} must be a uniform grid (step {ref:.6g} within rtol {rtol:g}); "
             f"got step {steps[i]:.6g} between rows {i} and {i + 1}"
         )
     return float(dt)

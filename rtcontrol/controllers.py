@@ -184,8 +184,10 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
         return x
 
     def outfcn(t, x, u, params):
-        U = x[:H] + 1j * x[H:2 * H]
-        return harmonic_sample(U, harmonics, x[2 * H], t - x[2 * H + 1], dt)
+        # plain floats: this runs on every signal-resolution pass
+        U = [complex(a, b) for a, b in zip(x[:H].tolist(), x[H:2 * H].tolist())]
+        return harmonic_sample(U, harmonics, float(x[2 * H]),
+                               float(t - x[2 * H + 1]), dt)
 
     labels = ["re", "im"]
     states = [f"U{n}_{p}" for p in labels for n in harmonics] + ["Omega", "t_a",

@@ -20,7 +20,7 @@ import control as ct
 import numpy as np
 
 from ._validation import check_positive
-from .sampling import oscillator_zoh
+from .sampling import oscillator_zoh_cached
 
 __all__ = ["delta_obs_of", "high_gain_observer", "luenberger_gain", "luenberger_observer",
            "observer_step"]
@@ -66,7 +66,7 @@ def observer_step(xhat, y: float, u: float, m: float, d: float, c: float,
     ndarray, shape (2,)
         Estimate of (x, v) at t_{k+1}.
     """
-    Phi, Gamma = oscillator_zoh(m, d, c, dt)
+    Phi, Gamma = oscillator_zoh_cached(float(m), float(d), float(c), float(dt))
     zp = math.exp(-delta_obs * dt)
     L = luenberger_gain(Phi, -2.0 * zp, zp * zp)
     return Phi @ xhat + Gamma * u + L * (y - xhat[0])

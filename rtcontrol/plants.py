@@ -20,7 +20,7 @@ import control as ct
 import numpy as np
 
 from ._validation import check_positive
-from .sampling import oscillator_zoh
+from .sampling import oscillator_zoh_cached
 
 __all__ = ["PlantModel", "modified_duffing", "spring_mass_damper"]
 
@@ -52,10 +52,12 @@ class PlantModel:
     zoh: Callable | None = None
 
     def parameters(self, t: float, params: dict) -> dict:
-        """Parameter values in force at time `t`."""
-        p = {name: params[name] for name in self.parameter_names}
-        if self.schedule is not None:
-            p.update(self.schedule(t))
+        """Parameter values in force at time `t` (a dict with at least
+        `parameter_names`; the schedule overrides ``params``)."""
+        if self.schedule is None:
+            return params
+        p = dict(params)
+        p.update(self.schedule(t))
         return p
 
 
@@ -69,7 +71,7 @@ def _smd_output(x, u, p):
 
 
 def _smd_zoh(p, dt):
-    return oscillator_zoh(p["m"], p["d"], p["c"], dt)
+    return oscillator_zoh_cached(float(p["m"]), float(p["d"]), float(p["c"]), dt)
 
 
 def spring_mass_damper(

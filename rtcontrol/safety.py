@@ -134,13 +134,11 @@ def plausible(p, p_nom, ratio: float) -> bool:
     Finite, within ``[p_nom / ratio, p_nom * ratio]`` elementwise, and
     underdamped (d**2 < 4 m c).
     """
-    p = np.asarray(p, dtype=float)
-    if not np.all(np.isfinite(p)):
-        return False
-    if not (np.all(p >= p_nom / ratio) and np.all(p <= p_nom * ratio)):
-        return False
-    m, d, c = p
-    return bool(d * d < 4.0 * m * c)
+    m, d, c = (float(v) for v in p)
+    for v, nom in zip((m, d, c), p_nom):
+        if not (nom / ratio <= v <= nom * ratio):  # False for NaN as well
+            return False
+    return d * d < 4.0 * m * c
 
 
 def rate_ok(cand, trusted, rate_max, dt: float, since: int) -> bool:
@@ -196,8 +194,10 @@ def _hold_filter(dt, names, p_nom, sos, window, accept, output_ok, *, inputs,
         return xn
 
     def outfcn(t, x, u, params):
-        e = x[io]
-        return np.array([*(p_nom + scale * e[:n_p]), 1.0 - e[n_p]])
+        out = x[io].copy()
+        out[:n_p] = p_nom + scale * out[:n_p]
+        out[n_p] = 1.0 - out[n_p]
+        return out
 
     kwargs.setdefault("inputs", inputs)
     kwargs.setdefault("outputs", [f"{k}_f" for k in names] + ["held"])
@@ -263,6 +263,10 @@ def safety_filter(
     """
     dt = check_positive("dt", dt)
     p_nom = np.array([check_positive(f"{k}_nom", nominal[k]) for k in "mdc"])
+    if not p_nom[1] ** 2 < 4 * p_nom[0] * p_nom[2]:
+        raise ValueError(
+            "nominal (m, d, c) must be an underdamped oscillator, d**2 < 4 m c; "
+            f"got m={p_nom[0]:g}, d={p_nom[1]:g}, c={p_nom[2]:g}")
     check_positive("energy_tol", energy_tol)
     W = check_integer("N_energy", N_energy, 4)
     ratio = check_positive("trust_ratio", trust_ratio)

@@ -18,6 +18,7 @@ parameters, Section 3.2).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import control as ct
@@ -26,7 +27,8 @@ import scipy.linalg
 
 from ._validation import check_integer, check_positive
 
-__all__ = ["oscillator_zoh", "rk4_step", "sampled_plant", "zoh_matrices"]
+__all__ = ["oscillator_zoh", "oscillator_zoh_cached", "rk4_step", "sampled_plant",
+           "zoh_matrices"]
 
 
 def _cos_sinc(w2: float, dt: float) -> tuple[float, float]:
@@ -71,6 +73,18 @@ def oscillator_zoh(m: float, d: float, c: float, dt: float):
     E = math.exp(-delta * dt)
     Phi = E * np.array([[C + delta * S, S], [-w02 * S, C - delta * S]])
     Gamma = np.array([(1.0 - Phi[0, 0]) / c, Phi[0, 1] / m])
+    return Phi, Gamma
+
+
+@functools.lru_cache(maxsize=256)
+def oscillator_zoh_cached(m: float, d: float, c: float, dt: float):
+    """`oscillator_zoh` memoised on its arguments; read-only arrays.
+
+    A pure function of its arguments, so caching cannot change a result; the
+    loop evaluates it for the same parameters on most samples.
+    """
+    Phi, Gamma = oscillator_zoh(m, d, c, dt)
+    Phi.flags.writeable = Gamma.flags.writeable = False
     return Phi, Gamma
 
 

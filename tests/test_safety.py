@@ -245,13 +245,18 @@ def test_safety_filter_rejects_overdamped_truth():
     n = 80
     u = 0.2 * np.cos(W0_1 * np.arange(n) * DT1)
     y = _exact_samples(n, u, m=m, d=d, c=c)
-    nominal = {"m": m, "d": d / 2, "c": c}
+    nominal = {"m": m, "d": d / 4, "c": c}  # damping ratio 0.5: a valid nominal
     # premise: the energy check alone would accept it (residual ~5e-5 measured)
     assert energy_residual(y[:W1], u[:W1], m, d, c, DT1) < 0.05
     sf = safety_filter(DT1, nominal)
     out = _run_block(sf, y, u, [(m, d, c)] * n, [1.0] * n)
     np.testing.assert_array_equal(out[:, 3], 1.0)
-    np.testing.assert_allclose(out[:, 1], d / 2, rtol=1e-15)  # nominal d, untouched
+    np.testing.assert_allclose(out[:, 1], d / 4, rtol=1e-15)  # nominal d, untouched
+
+
+def test_safety_filter_refuses_an_overdamped_nominal():
+    with pytest.raises(ValueError, match=r"nominal \(m, d, c\) must be an underdamped"):
+        safety_filter(DT1, {"m": M1, "d": 4 * math.sqrt(M1 * C1), "c": C1})
 
 
 def _predicted_held(y, u, cand, nominal, tol=0.05):

@@ -2,9 +2,9 @@
 
 The n-th equation (n = 0 the newest) is multiplied by r**n; N is the
 smallest integer N > 4 with r**N < tau, and rows n = 0 ... N are kept.
-The least-squares problem is solved with column scaling and an SVD
-(`numpy.linalg.lstsq`): the raw matrices are badly conditioned (1e4-1e7)
-and normal equations would square that.
+The least-squares problem is solved with column scaling and a thin SVD
+(the Moore-Penrose solution): the raw matrices are badly conditioned
+(1e4-1e7) and normal equations would square that.
 """
 
 from __future__ import annotations
@@ -12,10 +12,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg.lapack import dgesdd as _dgesdd
 
 from .._validation import check_open_interval
 
 __all__ = ["fading_weights", "weighted_lstsq", "window_rows"]
+
+_EPS = float(np.finfo(float).eps)
 
 
 def window_rows(r: float, tau: float) -> int:
@@ -60,10 +63,13 @@ def weighted_lstsq(A, b, weights):
     """
     Aw = A * weights[:, None]
     bw = b * weights
-    scale = np.sqrt(np.einsum("ij,ij->j", Aw, Aw))
+    scale = np.sqrt((Aw * Aw).sum(axis=0))
     if not np.all(scale > 0) or not np.all(np.isfinite(scale)):
         return np.full(A.shape[1], np.nan), math.inf
-    sol, _, rank, sv = np.linalg.lstsq(Aw / scale, bw, rcond=None)
-    if rank < A.shape[1]:
+    # thin SVD (LAPACK dgesdd, called directly: a third of numpy's call
+    # overhead on these small systems): the Moore-Penrose solution, with
+    # numpy.linalg.lstsq's rank cut-off
+    U, sv, Vt, info = _dgesdd(Aw / scale, compute_uv=1, full_matrices=0)
+    if info != 0 or not sv[-1] > sv[0] * max(A.shape) * _EPS:
         return np.full(A.shape[1], np.nan), math.inf
-    return sol / scale, float(sv[0] / sv[-1])
+    return (Vt.T @ ((U.T @ bw) / sv)) / scale, float(sv[0] / sv[-1])
