@@ -17,6 +17,7 @@ only input is the sensor noise ``noise``.
 
 from __future__ import annotations
 
+import math
 import sys as _sys
 
 import control as ct
@@ -24,6 +25,13 @@ import numpy as np
 
 from ._validation import check_choice
 from .analysis import TrackingResult
+from .baselines import (
+    duffing_ekf_model,
+    ekf_estimator,
+    ekf_initial_state,
+    ekf_tuning,
+    linear_ekf_model,
+)
 from .controllers import (
     controller,
     controller_state,
@@ -56,34 +64,57 @@ LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
                 "m_hat", "d_hat", "c_hat", "cond", "valid",
                 "m_f", "d_f", "c_f", "held"]
 
-ESTIMATORS = ("arx",)
+ESTIMATORS = ("arx", "ekf")
 
 
-def linear_blocks(scenario: LinearScenario, estimator: str = "arx") -> list:
-    """Return the blocks of the linear loop for `scenario` (unconnected)."""
+def _linear_ekf(s: LinearScenario, noise: float):
+    """EKF model, block and initial block state for the linear scenario."""
+    nom = s.nominal
+    model = linear_ekf_model(nom["m"], nom["d"], nom["c"])
+    Q, R, P0 = ekf_tuning(model, s.dt, omega_0=math.sqrt(nom["c"] / nom["m"]),
+                          x0=s.amplitude, noise=noise, q_theta=s.q_theta,
+                          r_floor=s.r_floor, p0_theta=s.p0_theta)
+    theta0 = model.theta_scale  # (omega_0**2, 2 delta, 1/m) of the nominal
+    return (ekf_estimator(s.dt, model, Q=Q, R=R),
+            ekf_initial_state(model, s.x0, theta0, P0))
+
+
+def linear_blocks(scenario: LinearScenario, estimator: str = "arx",
+                  noise: float = 0.0) -> list:
+    """Return the blocks of the linear loop for `scenario` (unconnected).
+
+    With ``estimator='ekf'`` the EKF replaces estimator and observer; `noise`
+    (the sensor's standard deviation) sets its measurement variance.
+    """
     check_choice("estimator", estimator, ESTIMATORS)
     s, dt = scenario, scenario.dt
     plant = sampled_plant(spring_mass_damper(s.schedule, m=s.m, d=s.d, c=s.c), dt)
     sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
-    est = arx_estimator(dt, r=s.r, tau=s.tau, conversion=s.conversion)
     safety = safety_filter(dt, s.nominal, cutoff=s.cutoff, ripple=s.ripple,
                            filter_order=s.filter_order, energy_tol=s.energy_tol,
                            N_energy=s.N_energy, trust_ratio=s.trust_ratio)
-    obs = luenberger_observer(dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor)
     ctrl = controller(dt, N_exc=s.N_exc, eta=s.eta)
+    if estimator == "ekf":
+        return [plant, sensor, _linear_ekf(s, noise)[0], safety, ctrl]
+    est = arx_estimator(dt, r=s.r, tau=s.tau, conversion=s.conversion)
+    obs = luenberger_observer(dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor)
     return [plant, sensor, est, safety, obs, ctrl]
 
 
 def linear_loop(scenario: LinearScenario | None = None, estimator: str = "arx",
-                *, name: str = "linear_loop") -> ct.InterconnectedSystem:
+                *, noise: float = 0.0,
+                name: str = "linear_loop") -> ct.InterconnectedSystem:
     """Create the closed resonance-tracking loop of Section 3 (Figure 2).
 
     Parameters
     ----------
     scenario : LinearScenario, optional
         Plant, schedule and tuning (default: Table 1).
-    estimator : {'arx'}, optional
-        Parameter estimator (the paper's fading-memory ARX, Section 3.2).
+    estimator : {'arx', 'ekf'}, optional
+        Parameter estimator: the paper's fading-memory ARX (Section 3.2) with
+        the Luenberger observer, or the EKF baseline replacing both.
+    noise : float, optional
+        Sensor noise standard deviation the EKF is tuned for.
     name : str, optional
         Name of the interconnected system.
 
@@ -101,14 +132,14 @@ def linear_loop(scenario: LinearScenario | None = None, estimator: str = "arx",
     (['noise'], ['u', 'y', 'x'])
     """
     scenario = LinearScenario() if scenario is None else scenario
-    blocks = linear_blocks(scenario, estimator)
+    blocks = linear_blocks(scenario, estimator, noise)
     return ct.interconnect(blocks, inplist=["noise"], outlist=LOOP_SIGNALS,
                            inputs=["noise"], outputs=LOOP_SIGNALS,
                            check_unused=True, name=name)
 
 
 def linear_initial_state(loop: ct.InterconnectedSystem,
-                         scenario: LinearScenario) -> np.ndarray:
+                         scenario: LinearScenario, noise: float = 0.0) -> np.ndarray:
     """Return the initial state of `linear_loop(scenario)`.
 
     Plant at (x0, v0); observer at (x0, 0) (the first measured position, the
@@ -123,6 +154,8 @@ def linear_initial_state(loop: ct.InterconnectedSystem,
         "controller": controller_state(s.x0, 0.0, nom["m"], nom["d"], nom["c"],
                                        eta=s.eta, N_exc=s.N_exc),
     }
+    if any(sub.name == "ekf" for sub in loop.syslist):
+        parts["ekf"] = _linear_ekf(s, noise)[1]
     x0 = []
     for sub in loop.syslist:
         x0.append(np.asarray(parts.get(sub.name, np.zeros(sub.nstates)), float))
@@ -199,8 +232,8 @@ def simulate_linear(
     TrackingResult
     """
     scenario = LinearScenario() if scenario is None else scenario
-    loop = linear_loop(scenario, estimator)
-    return simulate(loop, scenario, linear_initial_state(loop, scenario),
+    loop = linear_loop(scenario, estimator, noise=noise)
+    return simulate(loop, scenario, linear_initial_state(loop, scenario, noise),
                     noise=noise, seed=seed, progress=progress, chunks=chunks,
                     estimator=estimator, parameters=scenario.parameters)
 
@@ -210,10 +243,21 @@ def simulate_linear(
 DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
                    "a2_hat", "a3_hat", "cond", "valid", "a2_f", "a3_f", "held"]
 
-DUFFING_ESTIMATORS = ("modulating",)
+DUFFING_ESTIMATORS = ("modulating", "ekf")
 
 
-def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating") -> list:
+def _duffing_ekf(s: DuffingScenario, noise: float):
+    """EKF model, block and initial block state for the Duffing scenario."""
+    model = duffing_ekf_model(s.D, s.eps)
+    Q, R, P0 = ekf_tuning(model, s.dt, omega_0=s.eta, x0=s.amplitude, noise=noise,
+                          q_theta=s.q_theta, r_floor=s.r_floor,
+                          p0_theta=s.p0_theta)
+    return (ekf_estimator(s.dt, model, Q=Q, R=R),
+            ekf_initial_state(model, s.x0, (0.0, 0.0), P0))
+
+
+def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating",
+                   noise: float = 0.0) -> list:
     """Return the blocks of the Duffing loop for `scenario` (unconnected)."""
     check_choice("estimator", estimator, DUFFING_ESTIMATORS)
     s, dt = scenario, scenario.dt
@@ -221,20 +265,22 @@ def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating") -> 
         modified_duffing(s.schedule, D=s.D, eps=s.eps, a2=s.a2, a3=s.a3), dt,
         substeps=s.substeps)
     sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
-    est = modulating_estimator(dt, duffing_model(s.D, s.eps), M=s.M, N_rts=s.N_rts,
-                               r=s.r, n_w=s.n_w, quadrature=s.quadrature)
     safety = rate_limited_filter(dt, s.parameters, rate_max=s.rate_max,
                                  cond_max=s.cond_max, cutoff=s.cutoff,
                                  ripple=s.ripple, filter_order=s.filter_order)
-    obs = high_gain_observer(dt, D=s.D, eps=s.eps, delta_obs=s.delta_obs,
-                             obs_factor=s.obs_factor)
     ctrl = duffing_controller(dt, D=s.D, eps=s.eps, N_exc=s.N_exc, eta=s.eta,
                               form=s.excitation)
+    if estimator == "ekf":
+        return [plant, sensor, _duffing_ekf(s, noise)[0], safety, ctrl]
+    est = modulating_estimator(dt, duffing_model(s.D, s.eps), M=s.M, N_rts=s.N_rts,
+                               r=s.r, n_w=s.n_w, quadrature=s.quadrature)
+    obs = high_gain_observer(dt, D=s.D, eps=s.eps, delta_obs=s.delta_obs,
+                             obs_factor=s.obs_factor)
     return [plant, sensor, est, safety, obs, ctrl]
 
 
 def duffing_loop(scenario: DuffingScenario | None = None,
-                 estimator: str = "modulating", *,
+                 estimator: str = "modulating", *, noise: float = 0.0,
                  name: str = "duffing_loop") -> ct.InterconnectedSystem:
     """Create the closed loop of Section 4 (Figure 5) for the Duffing oscillator.
 
@@ -245,13 +291,14 @@ def duffing_loop(scenario: DuffingScenario | None = None,
         `DUFFING_SIGNALS`. Initial state: `duffing_initial_state`.
     """
     scenario = DuffingScenario() if scenario is None else scenario
-    blocks = duffing_blocks(scenario, estimator)
+    blocks = duffing_blocks(scenario, estimator, noise)
     return ct.interconnect(blocks, inplist=["noise"], outlist=DUFFING_SIGNALS,
                            inputs=["noise"], outputs=DUFFING_SIGNALS,
                            check_unused=True, name=name)
 
 
-def duffing_initial_state(loop, scenario: DuffingScenario) -> np.ndarray:
+def duffing_initial_state(loop, scenario: DuffingScenario,
+                          noise: float = 0.0) -> np.ndarray:
     """Initial state of `duffing_loop`: plant at (x0, v0), observer at (x0, 0),
     controller designed at t = 0 with the estimates at zero (Section 4.4)."""
     s = scenario
@@ -262,6 +309,8 @@ def duffing_initial_state(loop, scenario: DuffingScenario) -> np.ndarray:
             s.x0, 0.0, 0.0, 0.0, D=s.D, eps=s.eps, eta=s.eta, form=s.excitation,
             N_exc=s.N_exc),
     }
+    if any(sub.name == "ekf" for sub in loop.syslist):
+        parts["ekf"] = _duffing_ekf(s, noise)[1]
     return np.concatenate([np.asarray(parts.get(sub.name, np.zeros(sub.nstates)),
                                       float) for sub in loop.syslist])
 
@@ -277,7 +326,7 @@ def simulate_duffing(
 ) -> TrackingResult:
     """Simulate the Duffing loop (Table 2 by default); see `simulate_linear`."""
     scenario = DuffingScenario() if scenario is None else scenario
-    loop = duffing_loop(scenario, estimator)
-    return simulate(loop, scenario, duffing_initial_state(loop, scenario),
+    loop = duffing_loop(scenario, estimator, noise=noise)
+    return simulate(loop, scenario, duffing_initial_state(loop, scenario, noise),
                     noise=noise, seed=seed, progress=progress, chunks=chunks,
                     estimator=estimator, parameters=scenario.parameters)

@@ -115,6 +115,10 @@ class LinearScenario:
     trust_ratio : float
         Estimates outside a factor trust_ratio of the nominal values are not
         trusted (outlier guard).
+    q_theta, r_floor, p0_theta : float
+        EKF baseline (`rtcontrol.baselines`): relative parameter random-walk
+        per oscillation period, measurement-noise floor relative to x0, and
+        initial relative parameter uncertainty.
     """
 
     dt: float = 3.6e-6
@@ -143,6 +147,9 @@ class LinearScenario:
     energy_tol: float = 0.05
     N_energy: int = 25
     trust_ratio: float = 10.0
+    q_theta: float = 0.05
+    r_floor: float = 1e-6
+    p0_theta: float = 0.5
 
     def __post_init__(self):
         _check_common(self)
@@ -159,6 +166,7 @@ class LinearScenario:
         if not float(self.trust_ratio) > 1:
             raise ValueError(
                 f"trust_ratio must be > 1; got trust_ratio={self.trust_ratio!r}")
+        _check_ekf(self)
 
     # -- derived quantities -------------------------------------------------
     @property
@@ -207,6 +215,11 @@ def _schedule(scenario, names) -> StepSchedule:
         if frac < 1:
             steps.append((frac * scenario.t_sim, name, value))
     return StepSchedule({k: getattr(scenario, k) for k in names}, tuple(steps))
+
+
+def _check_ekf(s) -> None:
+    for name in ("q_theta", "r_floor", "p0_theta"):
+        check_positive(name, getattr(s, name))
 
 
 def _check_common(s) -> None:
@@ -271,6 +284,10 @@ class DuffingScenario:
         Chebyshev low-pass of the estimates.
     substeps : int
         RK4 sub-steps per sample of the sampled plant.
+    q_theta, r_floor, p0_theta : float
+        EKF baseline: relative random walk of (a2, a3) per period (scale
+        (2, 3)), measurement-noise floor relative to x0, initial relative
+        uncertainty (the EKF starts at a2 = a3 = 0, like the estimator).
     """
 
     dt: float = 0.042
@@ -299,6 +316,9 @@ class DuffingScenario:
     ripple: float = 0.5
     filter_order: int = 2
     substeps: int = 20
+    q_theta: float = 0.05
+    r_floor: float = 1e-6
+    p0_theta: float = 1.0
 
     parameters = ("a2", "a3")
     steady_window = 10.0  # time units: median over the last 10 of a segment
@@ -314,6 +334,7 @@ class DuffingScenario:
         check_integer("substeps", self.substeps, 1)
         check_choice("quadrature", self.quadrature, ("simpson", "trapezoid"))
         check_choice("excitation", self.excitation, ("exact", "paper"))
+        _check_ekf(self)
 
     n_steps = LinearScenario.n_steps
     timepts = LinearScenario.timepts
