@@ -1,7 +1,9 @@
 """Command-line interface: argument parsing only.
 
-    rtcontrol run linear|duffing [--estimator arx|modulating] [--noise SIGMA]
+    rtcontrol run linear|duffing [--estimator arx|modulating|ekf] [--noise SIGMA]
                   [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
+    rtcontrol compare linear|duffing [--noise SIGMA]... [--seeds N]
+                  [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
     rtcontrol estimate linear|duffing|vanderpol [--estimator arx|modulating]
                   --data IN.csv [--set NAME=VALUE ...] --out OUT.csv
 
@@ -78,7 +80,7 @@ def parse_settings(items, cls, allowed=None) -> dict:
     return settings
 
 
-RUN_ESTIMATORS = {"linear": ("arx",), "duffing": ("modulating",)}
+RUN_ESTIMATORS = {"linear": ("arx", "ekf"), "duffing": ("modulating", "ekf")}
 ESTIMATE_ESTIMATORS = {"linear": ("arx", "modulating"), "duffing": ("modulating",),
                        "vanderpol": ("modulating",)}
 
@@ -113,6 +115,17 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", metavar="FILE.csv")
     run.add_argument("--plot", metavar="FILE.png")
     run.add_argument("--quiet", action="store_true", help="no summary, no progress")
+
+    cmp = sub.add_parser("compare", help="compare every estimator in the same loop")
+    cmp.add_argument("model", choices=list(RUN_ESTIMATORS))
+    cmp.add_argument("--noise", type=float, action="append", default=None,
+                     metavar="SIGMA", help="noise level (repeat for several)")
+    cmp.add_argument("--seeds", type=int, default=5, metavar="N")
+    cmp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     dest="settings")
+    cmp.add_argument("--out", metavar="FILE.csv")
+    cmp.add_argument("--plot", metavar="FILE.png")
+    cmp.add_argument("--quiet", action="store_true")
 
     est = sub.add_parser("estimate", help="estimate parameters from a recording")
     est.add_argument("model", choices=list(ESTIMATE_ESTIMATORS))
@@ -183,6 +196,26 @@ def _run(args) -> int:
     return 0
 
 
+def _compare(args) -> int:
+    from .compare import compare
+    from .scenarios import DuffingScenario, LinearScenario
+
+    cls = {"linear": LinearScenario, "duffing": DuffingScenario}[args.model]
+    scenario = cls(**parse_settings(args.settings, cls))
+    noises = tuple(args.noise) if args.noise else (0.0,)
+    result = compare(args.model, noises=noises, seeds=args.seeds, scenario=scenario,
+                     progress=None if not args.quiet else False)
+    if args.out:
+        result.to_csv(args.out)
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        result.plot().savefig(args.plot, dpi=120)
+    if not args.quiet:
+        print(result.table())
+    return 0
+
+
 def _estimate(args) -> int:
     from .estimators.arx import estimate_linear
     from .estimators.modulating import estimate_modulating
@@ -225,7 +258,8 @@ def main(argv=None) -> int:
     """Run the CLI; return the exit status (2 for bad input)."""
     try:
         args = _build_parser().parse_args(argv)
-        return _run(args) if args.command == "run" else _estimate(args)
+        return {"run": _run, "compare": _compare, "estimate": _estimate}[
+            args.command](args)
     except (UsageError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

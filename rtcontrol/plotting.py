@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 
-__all__ = ["plot_parameters", "plot_response", "plot_result", "plot_velocity"]
+__all__ = ["plot_comparison", "plot_parameters", "plot_response", "plot_result",
+           "plot_velocity"]
 
 _UNITS = {"m": "kg", "d": "Ns/m", "c": "N/m"}
 _TRUE = dict(color="tab:red", lw=1.6, label="real")
@@ -105,4 +106,42 @@ def plot_result(result, *, raw: bool = True):
         ax.set_xlabel("")
     title = f"{result.estimator}, noise {result.noise:g}"
     fig.suptitle(f"Resonance tracking ({title})")
+    return fig
+
+
+def plot_comparison(comparison):
+    """Estimates of all methods over time (seed 1) and error versus noise.
+
+    Parameters
+    ----------
+    comparison : rtcontrol.compare.ComparisonResult
+    """
+    from .compare import MODELS, _quantity
+
+    tracked, reported = MODELS[comparison.model][3], MODELS[comparison.model][4]
+    fig, axes = plt.subplots(len(tracked) + 1, 1, figsize=(8, 2.4 * (len(tracked) + 1)),
+                             constrained_layout=True)
+    first = next(iter(comparison.examples.values()))
+    s, xlabel = _time_scale(first.t)
+    for ax, q in zip(axes, tracked):
+        ax.plot(first.t * s, _quantity(first, q, ""), **_TRUE)
+        for m, res in comparison.examples.items():
+            ax.plot(res.t * s, _quantity(res, q, "_f"), lw=1.0, ls="--", label=m)
+        ax.set_ylabel("omega_0" if q == "w0" else q)
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel(xlabel)
+    axes[0].legend(loc="upper left", fontsize="small")
+    axes[0].set_title(f"estimates used by the controller, noise {first.noise:g}, seed 1")
+    ax = axes[-1]
+    noises = sorted({r["noise"] for r in comparison.rows})
+    floor = min([n for n in noises if n > 0], default=1.0) / 10
+    for m in dict.fromkeys(r["method"] for r in comparison.rows):
+        for q, ls in zip(reported, ("-", "--", ":", "-.")):
+            pts = [(max(r["noise"], floor), r[f"ss_{q}"]) for r in comparison.rows
+                   if r["method"] == m]
+            ax.loglog(*zip(*pts), ls=ls, marker="o", label=f"{m}: {q}")
+    ax.set_xlabel(f"sensor noise (0 plotted at {floor:g})")
+    ax.set_ylabel("steady-state error")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="x-small", ncol=2)
     return fig

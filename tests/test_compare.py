@@ -1,0 +1,62 @@
+"""Comparison harness: same noise for every method, the CSV contract."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from rtcontrol.cli import main
+from rtcontrol.compare import compare
+from rtcontrol.scenarios import DuffingScenario, LinearScenario
+
+
+@pytest.fixture(scope="module")
+def short_linear():
+    return compare("linear", noises=(0.0, 1e-7), seeds=2,
+                   scenario=LinearScenario(t_sim=2.0e-3), progress=False)
+
+
+def test_rows_cover_every_method_and_noise(short_linear):
+    rows = short_linear.rows
+    assert [(r["method"], r["noise"], r["seeds"]) for r in rows] == [
+        ("arx", 0.0, 1), ("arx", 1e-7, 2), ("ekf", 0.0, 1), ("ekf", 1e-7, 2)]
+    cols = short_linear.columns()
+    assert cols[:3] == ["method", "noise", "seeds"]
+    for name in ("settle1_s1", "settle5_s3", "never1", "ss_w0", "ss_d_max",
+                 "resonance", "cost_us"):
+        assert name in cols
+
+
+def test_methods_see_the_same_noise(short_linear):
+    ex = short_linear.examples
+    noise = {m: r.response.inputs[0] for m, r in ex.items()}
+    np.testing.assert_array_equal(noise["arx"], noise["ekf"])
+    assert np.std(noise["arx"]) > 0
+
+
+def test_noise_free_arx_row_matches_its_own_run(short_linear):
+    row = short_linear.rows[0]
+    assert row["never1"] == 0.0 and row["resonance"] == 1.0
+    # 0.5 ms segments, steps settle in ~0.2 ms: noise-free steady state exact
+    assert row["ss_w0"] < 1e-6 and row["cost_us"] > 0
+
+
+def test_compare_cli_writes_csv(tmp_path):
+    out = tmp_path / "cmp.csv"
+    assert main(["compare", "duffing", "--quiet", "--noise", "0", "--seeds", "1",
+                 "--set", "t_sim=25.2", "--out", str(out)]) == 0
+    with open(out) as f:
+        rows = list(csv.DictReader(f))
+    assert [r["method"] for r in rows] == ["modulating", "ekf"]
+    assert set(rows[0]) >= {"method", "noise", "seeds", "ss_a2", "ss_a3", "cost_us"}
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [({"seeds": 0}, "seeds must be an integer >= 1"),
+     ({"noises": (-1.0,)}, "noise must be >= 0"),
+     ({"methods": ("kalman",)}, "method must be one of")],
+    ids=["seeds", "noise", "method"])
+def test_compare_rejects_bad_settings(kw, message):
+    with pytest.raises(ValueError, match=message):
+        compare("duffing", scenario=DuffingScenario(t_sim=10.0), **kw)
