@@ -9,7 +9,12 @@ the sampled signals:
 - `settling_time`: time after a step until the error enters a band and
   stays there until the next step;
 - `steady_state_error`: median error over the last `window` s of a segment;
-- `peak_ratio`: peak |x| per window of samples, divided by a reference.
+- `peak_ratio`: peak |x| per window of samples, divided by a reference;
+- `harmonic_fit`: residual RMS, amplitude and offset of x about one harmonic
+  (how harmonic the response stays, Section 3.1);
+- `TrackingResult.cross_coupling`: how far the other parameters move after
+  a step of one (Section 4.4's "about 20 %");
+- `TrackingResult.velocity_rms_error`: RMS(vhat - v) relative to |v|max.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import numpy as np
 __all__ = [
     "CSV_COLUMNS",
     "TrackingResult",
+    "harmonic_fit",
     "peak_ratio",
     "relative_error",
     "settling_time",
@@ -69,6 +75,24 @@ def peak_ratio(x, reference: float, window: int) -> np.ndarray:
     x = np.abs(np.asarray(x, float))
     n = x.size // window
     return x[:n * window].reshape(n, window).max(axis=1) / abs(reference)
+
+
+def harmonic_fit(t, x, omega: float, duration: float):
+    """Fit x ~ a cos(omega t) + b sin(omega t) + offset over the last `duration`.
+
+    Returns
+    -------
+    rms : float
+        RMS of the residual: the non-harmonic part of x.
+    amplitude, offset : float
+    """
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    sel = t >= t[-1] - duration - 1e-12
+    A = np.column_stack([np.cos(omega * t[sel]), np.sin(omega * t[sel]),
+                         np.ones(sel.sum())])
+    coef = np.linalg.lstsq(A, x[sel], rcond=None)[0]
+    rms = float(np.sqrt(np.mean((x[sel] - A @ coef) ** 2)))
+    return rms, float(np.hypot(coef[0], coef[1])), float(coef[2])
 
 
 @dataclass
@@ -171,15 +195,45 @@ class TrackingResult:
         segs = self.segments()
         return [settling_time(self.t, err, a, b, tol) for a, b in segs[1:]]
 
-    def steady_state_errors(self, window: float, suffix: str = "_f") -> list:
-        """Per segment: dict of median relative error over its last `window` s."""
+    def steady_state_errors(self, window: float | None = None,
+                            suffix: str = "_f") -> list:
+        """Per segment: dict of median relative error over its last `window`
+        (default: the scenario's steady window)."""
+        window = self.scenario.steady_window if window is None else window
         errs = self.errors(suffix)
         return [{k: steady_state_error(self.t, e, b, window) for k, e in errs.items()}
                 for a, b in self.segments()]
 
-    def peak_ratios(self, window: int = 100) -> np.ndarray:
-        """Peak |x| per `window` samples over the initial amplitude x0."""
-        return peak_ratio(self["x"], self.scenario.x0, window)
+    def peak_ratios(self, window: int | None = None) -> np.ndarray:
+        """Peak |x| per `window` samples (default: the scenario's) over the
+        initial amplitude."""
+        window = self.scenario.peak_window if window is None else window
+        return peak_ratio(self["x"], self.scenario.amplitude, window)
+
+    def cross_coupling(self, duration: float, suffix: str = "_f") -> list:
+        """Per step: largest relative deviation of each *other* parameter.
+
+        Returns a list of dicts ``{'step': name, 'other': name, 'deviation':
+        float, 'after': float}`` over the first `duration` after each step.
+        """
+        t, out = self.t, []
+        segs = self.segments()[1:]
+        for (t_step, name, _), (a, b) in zip(self.scenario.schedule.steps, segs):
+            sel = (t >= a - 1e-12) & (t < min(a + duration, b) - 1e-12)
+            for other in self.parameters:
+                if other == name:
+                    continue
+                dev = relative_error(self[other + suffix][sel], self[other][sel])
+                i = int(np.nanargmax(dev))
+                out.append({"step": name, "other": other,
+                            "deviation": float(dev[i]), "after": float(t[sel][i] - t_step)})
+        return out
+
+    def velocity_rms_error(self, t_from: float = 0.0) -> float:
+        """RMS(vhat - v) from `t_from` on, relative to max |v| there."""
+        sel = self.t >= t_from
+        err = self["vhat"][sel] - self["v"][sel]
+        return float(np.sqrt(np.mean(err**2)) / np.abs(self["v"][sel]).max())
 
     # -- plots --------------------------------------------------------------
     def plot(self, **kwargs):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 
 import matplotlib.pyplot as plt
+import numpy as np
 
 __all__ = ["plot_comparison", "plot_parameters", "plot_response", "plot_result",
            "plot_velocity"]
@@ -26,7 +27,8 @@ def _time_scale(t):
     return (1e3, "t in ms") if t[-1] < 0.5 else (1.0, "t")
 
 
-def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False):
+def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False,
+                    names=None):
     """Figure 3: real and estimated parameters over time.
 
     Parameters
@@ -38,8 +40,10 @@ def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False):
         Plot the estimates the controller uses (default) or the raw ones.
     raw : bool
         Also draw the raw estimates (thin, grey).
+    names : sequence of str, optional
+        Parameters to plot (default: all), e.g. ``['a3']`` for Figure 8.
     """
-    names = result.parameters
+    names = result.parameters if names is None else tuple(names)
     if axes is None:
         _, axes = plt.subplots(len(names), 1, sharex=True,
                                figsize=(7, 2.0 * len(names)))
@@ -53,9 +57,11 @@ def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False):
         for a, b in result.hold_spans():
             ax.axvspan(a * s, b * s, color="0.85", lw=0, zorder=0)
         ax.set_ylabel(f"{k} in {_UNITS[k]}" if k in _UNITS else k)
-        lo, hi = result[k].min(), result[k].max()
-        pad = 0.5 * (hi - lo) if hi > lo else 0.2 * abs(hi)
-        ax.set_ylim(lo - pad, hi + pad)
+        est = result[k + which]
+        lo = min(result[k].min(), np.nanmin(est))
+        hi = max(result[k].max(), np.nanmax(est))
+        pad = 0.1 * (hi - lo) if hi > lo else 0.2 * abs(hi)
+        ax.set_ylim(lo - pad, hi + pad)  # the whole excursion, overshoots too
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="upper left", fontsize="small")
     axes[-1].set_xlabel(xlabel)

@@ -1,5 +1,6 @@
 """Parameter estimators: kernels, python-control blocks, offline paths."""
 
+from ._fading import fading_weights, weighted_lstsq, window_rows
 from .arx import (
     arx_estimator,
     arx_from_physical,
@@ -7,15 +8,28 @@ from .arx import (
     arx_to_physical,
     estimate_linear,
 )
-from ._fading import fading_weights, weighted_lstsq, window_rows
+from .modulating import (
+    cosine_weights,
+    estimate_modulating,
+    modulating_estimator,
+    modulating_plan,
+    modulating_solve,
+    quadrature_weights,
+)
 
 __all__ = [
     "arx_estimator",
     "arx_from_physical",
     "arx_solve",
     "arx_to_physical",
+    "cosine_weights",
     "estimate_linear",
+    "estimate_modulating",
     "fading_weights",
+    "modulating_estimator",
+    "modulating_plan",
+    "modulating_solve",
+    "quadrature_weights",
     "weighted_lstsq",
     "window_rows",
 ]
