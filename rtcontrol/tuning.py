@@ -182,7 +182,8 @@ def velocity_noise_gain(m: float, d: float, c: float, poles, dt: float) -> float
     """
     sys = observer_filter(m, d, c, poles, dt)
     A, B = sys.A, sys.B[:, :1]
-    P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+    # bilinear: the direct Kronecker solve is ill-conditioned for poles near 1
+    P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T, method="bilinear")
     return float(math.sqrt(P[1, 1]))
 
 

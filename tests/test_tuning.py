@@ -1,0 +1,133 @@
+"""Observer tuning systems: placed polynomials, Bode data, simulated response.
+
+References: characteristic polynomials from np.poly of independently built
+matrices, `ct.frequency_response` of state-space models built here from
+`scipy.signal.cont2discrete` and `ct.acker`, and a simulated sinusoidal
+response of the discrete observer block itself.
+"""
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+import scipy.signal
+
+from rtcontrol.observers import luenberger_observer
+from rtcontrol.tuning import (
+    continuous_gain,
+    mismatch_system,
+    observer_error_system,
+    observer_filter,
+    observer_poles,
+    pole_sweep,
+    velocity_noise_gain,
+)
+
+M, D, C, DT = 100e-9, 3e-5, 30.0, 3.6e-6
+DELTA, W0 = D / (2 * M), math.sqrt(C / M)
+
+
+def reference_discrete(m, d, c, dt, poles):
+    A = np.array([[0, 1], [-c / m, -d / m]])
+    B = np.array([[0], [1 / m]])
+    Ad, Bd, *_ = scipy.signal.cont2discrete((A, B, np.eye(2), np.zeros((2, 1))), dt,
+                                           "zoh")
+    Cm = np.array([[1.0, 0.0]])
+    L = np.atleast_2d(ct.acker(Ad.T, Cm.T, np.exp(np.asarray(poles) * dt))).T
+    return Ad, Bd, Cm, L
+
+
+@pytest.mark.parametrize("factor", [1.0, 10.0, 100.0], ids=["1", "10", "100"])
+def test_aperiodic_limit_polynomials(factor):
+    rate = factor * DELTA
+    poles = observer_poles("aperiodic-delta", factor, m=M, d=D, c=C)
+    cont = observer_error_system(M, D, C, poles)
+    np.testing.assert_allclose(np.poly(cont.A), [1, 2 * rate, rate**2], rtol=1e-9)
+    disc = observer_error_system(M, D, C, poles, DT)
+    zp = math.exp(-rate * DT)
+    np.testing.assert_allclose(np.poly(disc.A), [1, -2 * zp, zp**2], rtol=1e-9)
+    assert disc.dt == DT and cont.dt == 0
+
+
+def test_rules():
+    np.testing.assert_allclose(observer_poles("aperiodic-omega", 2.0, m=M, d=D, c=C),
+                               [-2 * W0, -2 * W0])
+    b = observer_poles("butterworth", 1.0, m=M, d=D, c=C)
+    np.testing.assert_allclose(np.abs(b), W0, rtol=1e-12)
+    np.testing.assert_allclose(np.angle(b[0]), 3 * np.pi / 4, rtol=1e-12)
+    with pytest.raises(ValueError, match="rule must be one of"):
+        observer_poles("lqr", 1.0, m=M, d=D, c=C)
+
+
+def test_continuous_gain_places_the_poles():
+    poles = [-3e3 + 1e3j, -3e3 - 1e3j]
+    L = continuous_gain(M, D, C, poles).reshape(2, 1)
+    A = np.array([[0, 1], [-C / M, -D / M]])
+    np.testing.assert_allclose(np.poly(A - L @ np.array([[1.0, 0.0]])),
+                               np.real(np.poly(poles)), rtol=1e-12)
+
+
+@pytest.mark.parametrize("dt", [None, DT], ids=["continuous", "discrete"])
+def test_filter_bode_matches_independent_model(dt):
+    poles = [-10 * DELTA] * 2
+    sys = observer_filter(M, D, C, poles, dt)
+    if dt is None:
+        A = np.array([[0, 1], [-C / M, -D / M]])
+        Cm = np.array([[1.0, 0.0]])
+        L = np.atleast_2d(ct.acker(A.T, Cm.T, poles)).T
+        ref = ct.ss(A - L @ Cm, np.hstack([L, [[0], [1 / M]]]), np.eye(2), 0)
+    else:
+        Ad, Bd, Cm, L = reference_discrete(M, D, C, DT, poles)
+        ref = ct.ss(Ad - L @ Cm, np.hstack([L, Bd]), np.eye(2), 0, DT)
+    omega = np.logspace(3, 5, 40)
+    got = ct.frequency_response(sys, omega).complex
+    want = ct.frequency_response(ref, omega).complex
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
+def test_discrete_filter_matches_the_simulated_block():
+    # y a sinusoid at 0.6 omega_0 with u = 0: the block's steady output
+    # amplitude and phase equal the y -> vhat frequency response
+    rate = 10 * W0  # fast observer: transients gone after a few hundred samples
+    poles = [-rate] * 2
+    block = luenberger_observer(DT, delta_obs=rate)
+    n, w = 4000, 0.6 * W0
+    t = np.arange(n) * DT
+    y = np.cos(w * t)
+    U = np.vstack([y, np.zeros(n), np.full(n, M), np.full(n, D), np.full(n, C)])
+    vhat = ct.input_output_response(block, t, U).outputs[1]
+    H = ct.frequency_response(observer_filter(M, D, C, poles, DT), [w]).complex
+    Hv = complex(np.ravel(H[1, 0])[0])
+    tail = slice(2000, n)
+    expected = np.real(Hv * np.exp(1j * w * t[tail]))
+    np.testing.assert_allclose(vhat[tail], expected, atol=1e-3 * abs(Hv))
+
+
+def test_mismatch_vanishes_for_an_exact_model_and_not_otherwise():
+    poles = [-10 * DELTA] * 2
+    exact = mismatch_system(M, D, C, (1, 1, 1), poles, DT)
+    wrong = mismatch_system(M, D, C, (1.2, 1, 1), poles, DT)
+    w = np.array([W0])
+    assert np.abs(ct.frequency_response(exact, w).complex).max() < 1e-9
+    assert np.abs(ct.frequency_response(wrong, w).complex[0]).max() > 0.1
+
+
+def test_velocity_noise_gain_is_smallest_near_omega_0():
+    # a slow observer (delta_obs << omega_0) must cancel the plant's stiffness
+    # with its gain (s2 ~ -omega_0**2), a fast one has s2 ~ delta_obs**2: both
+    # amplify sensor noise into vhat; measured minimum near 1-1.5 omega_0
+    rates = [10 * DELTA, W0, 10 * W0]
+    gains = [velocity_noise_gain(M, D, C, [-r] * 2, DT) for r in rates]
+    assert gains[1] < gains[0] and gains[1] < gains[2]
+    # cross-check with the impulse response energy of y -> vhat
+    sys = observer_filter(M, D, C, [-100 * DELTA] * 2, DT)
+    h = ct.impulse_response(sys, np.arange(20000) * DT, input=0).outputs[1]
+    np.testing.assert_allclose(np.sqrt(np.sum(h**2)), gains[1], rtol=1e-6)
+
+
+def test_pole_sweep_shapes():
+    sweep = pole_sweep(M, D, C, [DELTA, 10 * DELTA], DT)
+    assert sweep.shape == (2, 2)
+    np.testing.assert_allclose(np.abs(sweep), np.exp(-np.array([[DELTA], [10 * DELTA]])
+                                                     * DT) * np.ones((2, 2)), rtol=1e-6)
