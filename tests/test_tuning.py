@@ -120,10 +120,13 @@ def test_velocity_noise_gain_is_smallest_near_omega_0():
     rates = [10 * DELTA, W0, 10 * W0]
     gains = [velocity_noise_gain(M, D, C, [-r] * 2, DT) for r in rates]
     assert gains[1] < gains[0] and gains[1] < gains[2]
-    # cross-check with the impulse response energy of y -> vhat
-    sys = observer_filter(M, D, C, [-100 * DELTA] * 2, DT)
-    h = ct.impulse_response(sys, np.arange(20000) * DT, input=0).outputs[1]
-    np.testing.assert_allclose(np.sqrt(np.sum(h**2)), gains[1], rtol=1e-6)
+    # cross-check: energy of the unit-pulse response h_k = C_v A**(k-1) B_y
+    sys = observer_filter(M, D, C, [-W0] * 2, DT)
+    x, energy = sys.B[:, 0].copy(), 0.0
+    for _ in range(20000):  # |pole| = exp(-omega_0 dt) = 0.94: converged
+        energy += x[1] ** 2
+        x = sys.A @ x
+    np.testing.assert_allclose(math.sqrt(energy), gains[1], rtol=1e-9)
 
 
 def test_pole_sweep_shapes():
