@@ -34,11 +34,14 @@ from .sampling import oscillator_zoh
 __all__ = [
     "RULES",
     "continuous_gain",
+    "delta_obs_study",
     "mismatch_system",
     "observer_error_system",
     "observer_filter",
+    "observer_merit",
     "observer_poles",
     "pole_sweep",
+    "update_map_jacobian",
     "velocity_noise_gain",
 ]
 
@@ -201,3 +204,92 @@ def pole_sweep(m: float, d: float, c: float, delta_obs, dt: float | None = None)
         sys = observer_error_system(m, d, c, poles, dt)
         out.append(np.linalg.eigvals(sys.A))
     return np.array(out)
+
+
+def observer_merit(result, duration: float) -> dict:
+    """Peak and RMS position error of the observed state after each step.
+
+    Relative to the amplitude: max and RMS of |xhat - x| / x0 over the first
+    `duration` after each parameter step (all steps pooled).
+    """
+    t, err = result.t, np.abs(result["xhat"] - result["x"]) / result.scenario.amplitude
+    sel = np.zeros(t.size, bool)
+    for t_step in result.scenario.schedule.step_times:
+        sel |= (t >= t_step) & (t < t_step + duration)
+    return {"peak": float(err[sel].max()), "rms": float(np.sqrt(np.mean(err[sel] ** 2)))}
+
+
+def delta_obs_study(scenario, rates, *, duration: float | None = None,
+                    progress: bool = False) -> list:
+    """Figures of merit of the linear loop as delta_obs sweeps (computed).
+
+    For each rate: the loop is simulated with ``delta_obs=rate`` (noise-free)
+    and reports the observer's peak / RMS position error after the steps
+    (`observer_merit`, over `duration`, default 0.5 ms), the raw estimates'
+    slowest 1 % settling, the steady-state errors of the used estimates, the
+    H2 noise gain y -> vhat at the initial true parameters and the peak
+    amplitude ratio.
+
+    Returns
+    -------
+    list of dict
+    """
+    from .loops import simulate_linear
+
+    duration = 5e-4 if duration is None else duration
+    rows = []
+    for i, rate in enumerate(rates):
+        res = simulate_linear(scenario.replace(delta_obs=float(rate)), progress=False)
+        merit = observer_merit(res, duration)
+        ss = res.steady_state_errors(None, "_f")
+        rows.append({
+            "delta_obs": float(rate),
+            "peak_x_error": merit["peak"],
+            "rms_x_error": merit["rms"],
+            "settle_hat": max(res.settling_times(0.01, "_hat")),
+            "ss_error": max(max(e.values()) for e in ss),
+            "noise_gain": velocity_noise_gain(scenario.m, scenario.d, scenario.c,
+                                              [-float(rate)] * 2, scenario.dt),
+            "peak_ratio": float(res.peak_ratios().max()),
+        })
+        if progress:
+            print(f"delta_obs {rate:10.4g}: peak |xhat - x| / x0 "
+                  f"{merit['peak']:.3g}", flush=True)
+    return rows
+
+
+def update_map_jacobian(loop, x, t0: float, n_steps: int, *, rel: float = 1e-6,
+                        skip=("count", "t_a", "valid", "fresh", "accepted", "since",
+                              "cond")):
+    """Finite-difference Jacobian of the loop's n-step map at state `x`.
+
+    The tracking loop's steady state is a periodic orbit, so its local
+    stability is that of the map over one excitation-update period
+    (``n_steps = N_exc``), linearised by central differences of simulated
+    maps (python-control 0.10.2's `linearize` fails on systems without
+    inputs, upstream #1176). Discrete bookkeeping states (counters, anchor
+    times, flags: names containing an entry of `skip`) are not perturbed.
+
+    Returns
+    -------
+    J : ndarray, shape (n, n)
+        Jacobian over the perturbed states.
+    labels : list of str
+        Their state labels.
+    """
+    labels = loop.state_labels
+    idx = [i for i, name in enumerate(labels) if not any(s in name for s in skip)]
+    timepts = t0 + np.arange(n_steps + 1) * loop.dt
+
+    def step(x0):
+        resp = ct.input_output_response(loop, timepts, 0.0, initial_state=x0)
+        return resp.states[idx, -1]
+
+    J = np.empty((len(idx), len(idx)))
+    for col, i in enumerate(idx):
+        h = rel * max(abs(x[i]), 1e-12 + np.abs(x[idx]).max() * 1e-6)
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        xm[i] -= h
+        J[:, col] = (step(xp) - step(xm)) / (2 * h)
+    return J, [labels[i] for i in idx]
