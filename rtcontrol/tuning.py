@@ -41,6 +41,8 @@ __all__ = [
     "observer_merit",
     "observer_poles",
     "pole_sweep",
+    "tracking_core",
+    "update_map_eigenvalues",
     "update_map_jacobian",
     "velocity_noise_gain",
 ]
@@ -259,6 +261,7 @@ def delta_obs_study(scenario, rates, *, duration: float | None = None,
 
 
 def update_map_jacobian(loop, x, t0: float, n_steps: int, *, rel: float = 1e-6,
+                        inputs=0.0,
                         skip=("count", "t_a", "valid", "fresh", "accepted", "since",
                               "cond")):
     """Finite-difference Jacobian of the loop's n-step map at state `x`.
@@ -269,6 +272,10 @@ def update_map_jacobian(loop, x, t0: float, n_steps: int, *, rel: float = 1e-6,
     maps (python-control 0.10.2's `linearize` fails on systems without
     inputs, upstream #1176). Discrete bookkeeping states (counters, anchor
     times, flags: names containing an entry of `skip`) are not perturbed.
+
+    `inputs` are held constant over the map (default 0: no sensor noise).
+    The loop's safety logic switches, so its map is not smooth: linearise
+    `tracking_core` (estimates as constant inputs) for a meaningful result.
 
     Returns
     -------
@@ -282,7 +289,8 @@ def update_map_jacobian(loop, x, t0: float, n_steps: int, *, rel: float = 1e-6,
     timepts = t0 + np.arange(n_steps + 1) * loop.dt
 
     def step(x0):
-        resp = ct.input_output_response(loop, timepts, 0.0, initial_state=x0)
+        U = np.outer(np.atleast_1d(inputs), np.ones(timepts.size))
+        resp = ct.input_output_response(loop, timepts, U, initial_state=x0)
         return resp.states[idx, -1]
 
     J = np.empty((len(idx), len(idx)))
@@ -293,3 +301,99 @@ def update_map_jacobian(loop, x, t0: float, n_steps: int, *, rel: float = 1e-6,
         xm[i] -= h
         J[:, col] = (step(xp) - step(xm)) / (2 * h)
     return J, [labels[i] for i in idx]
+
+
+def tracking_core(scenario) -> ct.InterconnectedSystem:
+    """Plant, sensor, observer and controller with the estimates as inputs.
+
+    The linear loop of `rtcontrol.loops.linear_loop` with estimator and
+    safety logic cut out: inputs ``['noise', 'm_f', 'd_f', 'c_f']`` (held
+    constant: the converged estimates), outputs ``['x', 'v', 'xhat', 'vhat',
+    'u']``. Its N_exc-sample map is smooth, unlike the loop's (the safety
+    logic switches), so it can be linearised.
+    """
+    from .controllers import controller
+    from .observers import luenberger_observer
+    from .plants import spring_mass_damper
+    from .sampling import sampled_plant
+
+    s = scenario
+    plant = sampled_plant(spring_mass_damper(None, m=s.m, d=s.d, c=s.c), s.dt)
+    sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
+    obs = luenberger_observer(s.dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor)
+    ctrl = controller(s.dt, N_exc=s.N_exc, eta=s.eta)
+    sig = ["x", "v", "xhat", "vhat", "u"]
+    return ct.interconnect([plant, sensor, obs, ctrl],
+                           inplist=["noise", "m_f", "d_f", "c_f"], outlist=sig,
+                           inputs=["noise", "m_f", "d_f", "c_f"], outputs=sig,
+                           check_unused=False, name="tracking_core")
+
+
+def _slow(x, t, Omega):
+    """Core state at time t -> rotating-frame coordinates (6 reals)."""
+    rot = np.exp(-1j * Omega * t)
+    X = (x[0] - 1j * x[1] / Omega) * rot  # plant complex amplitude
+    Xh = (x[2] - 1j * x[3] / Omega) * rot  # observer
+    F = complex(x[4], x[5]) * np.exp(-1j * Omega * x[7])  # phasor at its anchor
+    return np.array([X.real, X.imag, Xh.real, Xh.imag, F.real, F.imag])
+
+
+def _fast(sv, t, Omega, t_a, count):
+    """Inverse of `_slow`: state at time t, controller anchored at t_a."""
+    rot = np.exp(1j * Omega * t)
+    X, Xh = complex(sv[0], sv[1]) * rot, complex(sv[2], sv[3]) * rot
+    F = complex(sv[4], sv[5]) * np.exp(1j * Omega * t_a)
+    return np.array([X.real, -Omega * X.imag, Xh.real, -Omega * Xh.imag,
+                     F.real, F.imag, Omega, t_a, count])
+
+
+def update_map_eigenvalues(scenario, *, rel: float = 1e-6) -> np.ndarray:
+    """Eigenvalues of the linearised update-period map of the tracking core.
+
+    The core (`tracking_core`, estimates equal to the true initial
+    parameters) runs at resonance; its state right after an excitation
+    update is written in coordinates rotating with Omega (complex amplitudes
+    of plant and observer, the force phasor at its anchor), where the
+    resonant orbit is a fixed point, and the map over N_exc samples to the
+    next update is linearised by central differences (python-control 0.10.2's
+    `linearize` fails on systems without inputs, upstream #1176).
+
+    Returns
+    -------
+    ndarray of complex, shape (6,)
+        Modulus 1: neutral (the controller keeps the present amplitude and
+        phase, by design); the observer error contributes about
+        exp(-delta_obs N_exc dt); < 1 elsewhere means locally stable.
+    """
+    from .controllers import controller_state
+
+    s = scenario
+    core = tracking_core(s)
+    Omega = s.eta * math.sqrt(s.c / s.m)
+    N = int(s.N_exc)
+    U = np.outer([0.0, s.m, s.d, s.c], np.ones(N + 1))
+    start = np.concatenate([[s.x0, s.v0, s.x0, s.v0],
+                            controller_state(s.x0, s.v0, s.m, s.d, s.c, eta=s.eta,
+                                             N_exc=N)])
+    # the first redesign is at sample N - 1; the state at t_s = N dt is the
+    # state right after it, and so is the state N samples later
+    t_s = N * s.dt
+    resp = ct.input_output_response(core, np.arange(N + 1) * s.dt, U,
+                                    initial_state=start)
+    s0 = _slow(resp.states[:, -1], t_s, Omega)
+    timepts = t_s + np.arange(N + 1) * s.dt
+
+    def phi(sv):
+        x = _fast(sv, t_s, Omega, t_s - s.dt, 1 % N)
+        r = ct.input_output_response(core, timepts, U, initial_state=x)
+        return _slow(r.states[:, -1], t_s + N * s.dt, Omega)
+
+    scale = np.abs(s0).max()
+    J = np.empty((6, 6))
+    for i in range(6):
+        h = rel * scale
+        sp, sm = s0.copy(), s0.copy()
+        sp[i] += h
+        sm[i] -= h
+        J[:, i] = (phi(sp) - phi(sm)) / (2 * h)
+    return np.linalg.eigvals(J)

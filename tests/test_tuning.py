@@ -134,3 +134,29 @@ def test_pole_sweep_shapes():
     assert sweep.shape == (2, 2)
     np.testing.assert_allclose(np.abs(sweep), np.exp(-np.array([[DELTA], [10 * DELTA]])
                                                      * DT) * np.ones((2, 2)), rtol=1e-6)
+
+
+@pytest.mark.parametrize("delta_obs", [None, 17320.0], ids=["paper-10-delta", "omega_0"])
+def test_update_map_eigenvalues(delta_obs):
+    from rtcontrol.scenarios import LinearScenario
+    from rtcontrol.tuning import update_map_eigenvalues
+
+    sc = LinearScenario(delta_obs=delta_obs)
+    ev = np.sort(np.abs(update_map_eigenvalues(sc)))[::-1]
+    rate = 10 * DELTA if delta_obs is None else delta_obs
+    # neutral amplitude and phase: the controller keeps what it finds
+    np.testing.assert_allclose(ev[:2], 1.0, atol=1e-5)
+    # the observer error decays by its double pole over N_exc samples
+    np.testing.assert_allclose(ev[2:4], math.exp(-rate * sc.N_exc * DT), rtol=1e-4)
+    assert ev[4] < 0.01
+
+
+def test_observer_merit_prefers_a_faster_observer_than_the_paper():
+    from rtcontrol.scenarios import LinearScenario
+    from rtcontrol.tuning import delta_obs_study
+
+    rows = delta_obs_study(LinearScenario(), [10 * DELTA, W0])
+    paper, fast = rows
+    assert fast["peak_x_error"] < 0.3 * paper["peak_x_error"]  # measured 0.07 vs 0.82
+    assert fast["noise_gain"] < paper["noise_gain"]
+    assert fast["settle_hat"] <= 0.2e-3 and paper["settle_hat"] <= 0.2e-3
