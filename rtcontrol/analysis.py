@@ -27,6 +27,7 @@ import numpy as np
 __all__ = [
     "CSV_COLUMNS",
     "TrackingResult",
+    "excitation_level",
     "harmonic_fit",
     "peak_ratio",
     "relative_error",
@@ -93,6 +94,34 @@ def harmonic_fit(t, x, omega: float, duration: float):
     coef = np.linalg.lstsq(A, x[sel], rcond=None)[0]
     rms = float(np.sqrt(np.mean((x[sel] - A @ coef) ** 2)))
     return rms, float(np.hypot(coef[0], coef[1])), float(coef[2])
+
+
+def excitation_level(t, y, omega, window: int) -> np.ndarray:
+    """Persistent-excitation level: the part of y that is not one harmonic.
+
+    For each sample k (from `window` - 1 on): the RMS residual of the best
+    fit a cos(omega t) + b sin(omega t) + offset to y over the last `window`
+    samples, relative to the RMS of y there. A single steady harmonic gives 0
+    and identifies only two parameters (Section 5.1); transients raise it.
+    `omega` may be an array (the frequency in use at each sample).
+
+    Returns
+    -------
+    ndarray, shape (len(t),)
+        NaN before the first full window.
+    """
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    omega = np.broadcast_to(np.asarray(omega, float), t.shape)
+    out = np.full(t.size, np.nan)
+    for k in range(window - 1, t.size):
+        sl = slice(k - window + 1, k + 1)
+        tt = t[sl] - t[k]
+        A = np.column_stack([np.cos(omega[k] * tt), np.sin(omega[k] * tt),
+                             np.ones(window)])
+        coef = np.linalg.lstsq(A, y[sl], rcond=None)[0]
+        res = y[sl] - A @ coef
+        out[k] = np.sqrt(np.mean(res**2) / np.mean(y[sl] ** 2))
+    return out
 
 
 @dataclass
@@ -228,6 +257,22 @@ class TrackingResult:
                 out.append({"step": name, "other": other,
                             "deviation": float(dev[i]), "after": float(t[sel][i] - t_step)})
         return out
+
+    def identifiability(self, window: int | None = None) -> dict:
+        """Condition number of the estimator's system and excitation level.
+
+        ``cond``: the estimator's own signal (NaN where it had no estimate);
+        ``level``: `excitation_level` of y over `window` samples (default:
+        two excitation-update intervals) at the frequency in use.
+        """
+        sc = self.scenario
+        window = 2 * int(sc.N_exc) if window is None else window
+        if "m" in self.parameters:
+            omega = sc.eta * np.sqrt(self["c_f"] / self["m_f"])
+        else:
+            omega = sc.eta
+        return {"t": self.t, "cond": self["cond"],
+                "level": excitation_level(self.t, self["y"], omega, window)}
 
     def velocity_rms_error(self, t_from: float = 0.0) -> float:
         """RMS(vhat - v) from `t_from` on, relative to max |v| there."""

@@ -4,6 +4,7 @@
                   [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
     rtcontrol compare linear|duffing [--noise SIGMA]... [--seeds N]
                   [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
+    rtcontrol analyze observer linear|duffing [--set delta_obs=...] [--plot FILE.png]
     rtcontrol estimate linear|duffing|vanderpol [--estimator arx|modulating]
                   --data IN.csv [--set NAME=VALUE ...] --out OUT.csv
 
@@ -127,6 +128,13 @@ def _build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--plot", metavar="FILE.png")
     cmp.add_argument("--quiet", action="store_true")
 
+    ana = sub.add_parser("analyze", help="analysis tools")
+    ana.add_argument("what", choices=["observer"])
+    ana.add_argument("model", choices=list(RUN_ESTIMATORS))
+    ana.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     dest="settings")
+    ana.add_argument("--plot", metavar="FILE.png")
+
     est = sub.add_parser("estimate", help="estimate parameters from a recording")
     est.add_argument("model", choices=list(ESTIMATE_ESTIMATORS))
     est.add_argument("--estimator", default=None,
@@ -216,6 +224,45 @@ def _compare(args) -> int:
     return 0
 
 
+def _analyze(args) -> int:
+    from .scenarios import DuffingScenario, LinearScenario
+    from .tuning import continuous_gain, observer_error_system, velocity_noise_gain
+
+    cls = {"linear": LinearScenario, "duffing": DuffingScenario}[args.model]
+    s = cls(**parse_settings(args.settings, cls))
+    if args.model == "linear":
+        m, d, c = s.m, s.d, s.c
+        rule = "obs_factor * delta"
+    else:
+        m, d, c = 1.0, 2 * s.D, 1.0  # linear part of (6)
+        rule = "obs_factor * D * omega_0"
+    rate = s.delta_obs if s.delta_obs is not None else s.obs_factor * d / (2 * m)
+    poles = [-rate, -rate]
+    cont = observer_error_system(m, d, c, poles)
+    disc = observer_error_system(m, d, c, poles, s.dt)
+    pc, pd = np.poly(cont.A), np.poly(disc.A)
+    origin = "set" if s.delta_obs is not None else rule
+    print(f"observer of the {args.model} model (m={m:g}, d={d:g}, c={c:g}): "
+          f"delta_obs = {rate:.6g} ({origin}), omega_0 = {np.sqrt(c / m):.6g}")
+    print(f"  continuous poles: {', '.join(f'{p:.6g}' for p in np.linalg.eigvals(cont.A).real)}"
+          f"  (s^2 + {pc[1]:.6g} s + {pc[2]:.6g})")
+    print(f"  discrete poles (dt={s.dt:g}): "
+          f"{', '.join(f'{p:.8g}' for p in np.linalg.eigvals(disc.A).real)}"
+          f"  (z^2 + {pd[1]:.8g} z + {pd[2]:.8g}; exp(-delta_obs dt) = "
+          f"{np.exp(-rate * s.dt):.8g})")
+    s1, s2 = continuous_gain(m, d, c, poles)
+    print(f"  continuous gain s1 = {s1:.6g}, s2 = {s2:.6g}")
+    print(f"  noise gain (H2 norm y -> vhat, discrete): "
+          f"{velocity_noise_gain(m, d, c, poles, s.dt):.6g}")
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        from .plotting import plot_observer
+        plot_observer(m, d, c, rate, s.dt).savefig(args.plot, dpi=120)
+        print(f"  wrote {args.plot}")
+    return 0
+
+
 def _estimate(args) -> int:
     from .estimators.arx import estimate_linear
     from .estimators.modulating import estimate_modulating
@@ -258,8 +305,8 @@ def main(argv=None) -> int:
     """Run the CLI; return the exit status (2 for bad input)."""
     try:
         args = _build_parser().parse_args(argv)
-        return {"run": _run, "compare": _compare, "estimate": _estimate}[
-            args.command](args)
+        return {"run": _run, "compare": _compare, "estimate": _estimate,
+                "analyze": _analyze}[args.command](args)
     except (UsageError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

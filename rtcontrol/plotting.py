@@ -15,8 +15,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["plot_comparison", "plot_parameters", "plot_response", "plot_result",
-           "plot_velocity"]
+__all__ = ["plot_comparison", "plot_identifiability", "plot_observer",
+           "plot_parameters", "plot_response", "plot_result", "plot_velocity"]
 
 _UNITS = {"m": "kg", "d": "Ns/m", "c": "N/m"}
 _TRUE = dict(color="tab:red", lw=1.6, label="real")
@@ -150,4 +150,96 @@ def plot_comparison(comparison):
     ax.set_ylabel("steady-state error")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="x-small", ncol=2)
+    return fig
+
+
+def plot_observer(m: float, d: float, c: float, delta_obs: float, dt: float,
+                  *, sweep=None):
+    """Bode plots of the observer filter and its pole map as delta_obs sweeps.
+
+    Parameters
+    ----------
+    m, d, c : float
+        Model parameters.
+    delta_obs : float
+        The chosen rate (double pole at -delta_obs), marked on the maps.
+    dt : float
+        Sample time of the discrete observer.
+    sweep : array_like, optional
+        Rates for the pole map (default: delta to 3 omega_0, log-spaced).
+    """
+    import control as ct
+
+    from .tuning import observer_filter, pole_sweep, velocity_noise_gain
+
+    delta, w0 = d / (2 * m), np.sqrt(c / m)
+    sweep = np.geomspace(delta, 3 * w0, 40) if sweep is None else np.asarray(sweep)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
+    omega = np.geomspace(w0 / 100, min(w0 * 100, 0.9 * np.pi / dt), 400)
+    for dts, ls in ((None, "-"), (dt, "--")):
+        sys = observer_filter(m, d, c, [-delta_obs] * 2, dts)
+        H = ct.frequency_response(sys, omega).complex
+        for j, (name, color) in enumerate((("y -> vhat", "tab:blue"),
+                                           ("u -> vhat", "tab:orange"))):
+            h = H[1, j]
+            label = f"{name} ({'continuous' if dts is None else 'discrete'})"
+            axes[0, 0].loglog(omega, np.abs(h), ls=ls, color=color, label=label)
+            axes[1, 0].semilogx(omega, np.degrees(np.unwrap(np.angle(h))), ls=ls,
+                                color=color)
+    for ax in axes[:, 0]:
+        ax.axvline(w0, color="0.6", lw=0.8)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].set_ylabel("|H|")
+    axes[0, 0].legend(fontsize="x-small")
+    axes[0, 0].set_title(f"observer filter, delta_obs = {delta_obs:.4g}")
+    axes[1, 0].set_ylabel("phase in deg")
+    axes[1, 0].set_xlabel("omega")
+    poles = pole_sweep(m, d, c, sweep, dt)
+    ax = axes[0, 1]
+    ax.plot(poles.real.ravel(), poles.imag.ravel(), ".", color="0.5", ms=3,
+            label="sweep delta ... 3 omega_0")
+    chosen = pole_sweep(m, d, c, [delta_obs], dt)[0]
+    ax.plot(chosen.real, chosen.imag, "x", color="tab:red", ms=9, mew=2,
+            label="chosen (aperiodic limit)")
+    th = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), color="0.8", lw=0.8)
+    lo = min(poles.real.min(), np.exp(-3 * w0 * dt)) - 0.01
+    ax.set_xlim(lo, 1.01)
+    ax.set_ylim(-0.1, 0.1)
+    ax.set_title("discrete observer poles")
+    ax.legend(fontsize="x-small")
+    ax.grid(True, alpha=0.3)
+    ax = axes[1, 1]
+    gains = [velocity_noise_gain(m, d, c, [-r] * 2, dt) for r in sweep]
+    ax.loglog(sweep, gains, color="tab:blue")
+    ax.axvline(delta_obs, color="tab:red", lw=1.0, label="chosen")
+    ax.axvline(w0, color="0.6", lw=0.8, label="omega_0")
+    ax.set_xlabel("delta_obs")
+    ax.set_ylabel("H2 norm y -> vhat")
+    ax.set_title("noise amplification of the velocity estimate")
+    ax.legend(fontsize="x-small")
+    ax.grid(True, which="both", alpha=0.3)
+    return fig
+
+
+def plot_identifiability(result, window: int | None = None):
+    """Estimates next to the estimator's condition number and the excitation
+    level (Section 5.1), with the spans where the safety logic held shaded."""
+    ident = result.identifiability(window)
+    n = len(result.parameters)
+    fig, axes = plt.subplots(n + 2, 1, sharex=True, figsize=(8, 2.0 * (n + 2)),
+                             constrained_layout=True)
+    plot_parameters(result, axes[:n], raw=True)
+    s, xlabel = _time_scale(result.t)
+    for ax, key, label in ((axes[n], "cond", "condition number"),
+                           (axes[n + 1], "level", "excitation beyond one harmonic")):
+        ax.semilogy(result.t * s, ident[key], color="tab:purple", lw=1.0)
+        for a, b in result.hold_spans():
+            ax.axvspan(a * s, b * s, color="0.85", lw=0, zorder=0)
+        ax.set_ylabel(label, fontsize="small")
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in axes[:-1]:
+        ax.set_xlabel("")
+    axes[-1].set_xlabel(xlabel)
+    fig.suptitle("Identifiability over time (shaded: estimate held)")
     return fig

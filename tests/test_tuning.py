@@ -160,3 +160,31 @@ def test_observer_merit_prefers_a_faster_observer_than_the_paper():
     assert fast["peak_x_error"] < 0.3 * paper["peak_x_error"]  # measured 0.07 vs 0.82
     assert fast["noise_gain"] < paper["noise_gain"]
     assert fast["settle_hat"] <= 0.2e-3 and paper["settle_hat"] <= 0.2e-3
+
+
+def test_excitation_level_separates_one_harmonic_from_two():
+    from rtcontrol.analysis import excitation_level
+
+    t = np.arange(400) * DT
+    one = 0.02 * np.cos(W0 * t + 0.3)
+    two = one + 1e-3 * np.cos(1.7 * W0 * t)
+    lvl1 = excitation_level(t, one, W0, 100)
+    lvl2 = excitation_level(t, two, W0, 100)
+    assert np.all(np.isnan(lvl1[:99])) and np.nanmax(lvl1) < 1e-10
+    # a second tone of 5 % amplitude: residual ~ 0.05 / sqrt(1 + 0.05**2)
+    assert 0.02 < np.nanmin(lvl2) and np.nanmax(lvl2) < 0.08
+
+
+def test_analyze_observer_cli(tmp_path, capsys):
+    from rtcontrol.cli import main
+
+    png = tmp_path / "obs.png"
+    assert main(["analyze", "observer", "linear", "--set", "delta_obs=17320",
+                 "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "continuous poles: -17320, -17320" in out
+    assert f"exp(-delta_obs dt) = {math.exp(-17320 * DT):.8g}" in out
+    assert png.stat().st_size > 10_000
+    assert main(["analyze", "observer", "duffing"]) == 0
+    assert "delta_obs = 1 (obs_factor * D * omega_0)" in capsys.readouterr().out
+    assert main(["analyze", "observer", "duffing", "--set", "delta_obs=-1"]) == 2
