@@ -34,6 +34,7 @@ import numpy as np
 import scipy.signal
 
 from ._validation import check_integer, check_open_interval, check_positive
+from .estimators._window import shift_in
 
 __all__ = [
     "chebyshev_lowpass",
@@ -172,8 +173,7 @@ def _hold_filter(dt, names, p_nom, sos, window, accept, output_ok, *, inputs,
         cand, extra = np.asarray(u[2:2 + n_p]), u[2 + n_p:]
         xn = x.copy()
         if L:
-            xn[0:L - 1], xn[L - 1] = x[1:L], yk
-            xn[L:2 * L - 1], xn[2 * L - 1] = x[L + 1:2 * L], uk
+            shift_in(x, xn, L, yk, uk)
         count = xn[ic] = min(x[ic] + 1, max(L, 1))
         since, first = x[ic + 1] + 1, x[ic + 2] == 0
         trusted = p_nom + scale * x[it]

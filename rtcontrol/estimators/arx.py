@@ -34,6 +34,7 @@ from .._validation import (
     check_uniform_grid,
 )
 from ._fading import fading_weights, weighted_lstsq, window_rows
+from ._window import sliding_estimates, window_estimator
 
 __all__ = [
     "arx_estimator",
@@ -222,27 +223,9 @@ def arx_estimator(
     dt = check_positive("dt", dt)
     L = window_rows(r, tau) + 2
     check_choice("conversion", conversion, CONVERSIONS)
-    iy, iu, ic = slice(0, L), slice(L, 2 * L), 2 * L  # state layout
-
-    def updfcn(t, x, u, params):
-        xn = np.empty_like(x)
-        xn[0:L - 1], xn[L - 1] = x[1:L], u[0]
-        xn[L:2 * L - 1], xn[2 * L - 1] = x[L + 1:2 * L], u[1]
-        xn[ic] = count = min(x[ic] + 1, L)
-        if count >= L:
-            xn[ic + 1:] = _physical_estimate(xn[iy], xn[iu], r, dt, conversion)
-        else:
-            xn[ic + 1:] = 0.0
-        return xn
-
-    def outfcn(t, x, u, params):
-        return x[ic + 1:]
-
-    kwargs.setdefault("inputs", ["y", "u"])
-    kwargs.setdefault("outputs", ["m_hat", "d_hat", "c_hat", "cond", "valid"])
-    states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
-              + ["count", "m_hat", "d_hat", "c_hat", "cond", "valid"])
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
+    return window_estimator(
+        dt, L, lambda yw, uw: _physical_estimate(yw, uw, r, dt, conversion),
+        ["m_hat", "d_hat", "c_hat", "cond", "valid"], name=name, kwargs=kwargs)
 
 
 def estimate_linear(
@@ -288,12 +271,8 @@ def estimate_linear(
             f"data must have at least {L} samples for r={r}, tau={tau}; "
             f"got {t.size}"
         )
-    out = np.full((t.size, 4), np.nan)
-    for k in range(L - 1, t.size):
-        m, d, c, cond, valid = _physical_estimate(
-            y[k - L + 1:k + 1], u[k - L + 1:k + 1], r, dt, conversion)
-        out[k, 3] = cond
-        if valid:
-            out[k, :3] = m, d, c
+    out = sliding_estimates(
+        y, u, L, lambda yw, uw: _physical_estimate(yw, uw, r, dt, conversion), 5)
+    out[out[:, 4] == 0, :3] = np.nan
     return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
             "cond": out[:, 3]}

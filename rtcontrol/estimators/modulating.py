@@ -41,6 +41,7 @@ from .._validation import (
 )
 from ..models import Model
 from ._fading import weighted_lstsq
+from ._window import sliding_estimates, window_estimator
 
 __all__ = [
     "ModulatingPlan",
@@ -215,6 +216,12 @@ def _estimate(y, u, plan):
     return theta, (cond if math.isfinite(cond) else 0.0), float(valid)
 
 
+def _outputs(y, u, plan):
+    """Block / offline output vector (theta..., cond, valid)."""
+    theta, cond, valid = _estimate(y, u, plan)
+    return np.concatenate([theta, [cond, valid]])
+
+
 def modulating_estimator(
     dt: float,
     model: Model,
@@ -252,31 +259,10 @@ def modulating_estimator(
     """
     plan = modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
                            quadrature=quadrature)
-    L, n_p = plan.window, len(model.unknowns)
-    ic = 2 * L
-
-    def updfcn(t, x, u, params):
-        xn = np.empty_like(x)
-        xn[0:L - 1], xn[L - 1] = x[1:L], u[0]
-        xn[L:2 * L - 1], xn[2 * L - 1] = x[L + 1:2 * L], u[1]
-        xn[ic] = count = min(x[ic] + 1, L)
-        if count >= L:
-            theta, cond, valid = _estimate(xn[:L], xn[L:2 * L], plan)
-            xn[ic + 1:ic + 1 + n_p] = theta
-            xn[ic + 1 + n_p:] = cond, valid
-        else:
-            xn[ic + 1:] = 0.0
-        return xn
-
-    def outfcn(t, x, u, params):
-        return x[ic + 1:]
-
-    kwargs.setdefault("inputs", ["y", "u"])
-    kwargs.setdefault("outputs", [f"{p}_hat" for p in model.unknowns]
-                      + ["cond", "valid"])
-    states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
-              + ["count"] + [f"{p}_hat" for p in model.unknowns] + ["cond", "valid"])
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
+    return window_estimator(
+        dt, plan.window, lambda yw, uw: _outputs(yw, uw, plan),
+        [f"{p}_hat" for p in model.unknowns] + ["cond", "valid"], name=name,
+        kwargs=kwargs)
 
 
 def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
@@ -310,12 +296,8 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
         raise ValueError(
             f"data must have at least M + N_rts = {L} samples; got {t.size}")
     n_p = len(model.unknowns)
-    out = np.full((t.size, n_p + 1), np.nan)
-    for k in range(L - 1, t.size):
-        theta, cond, valid = _estimate(y[k - L + 1:k + 1], u[k - L + 1:k + 1], plan)
-        out[k, n_p] = cond
-        if valid:
-            out[k, :n_p] = theta
+    out = sliding_estimates(y, u, L, lambda yw, uw: _outputs(yw, uw, plan), n_p + 2)
+    out[out[:, n_p + 1] == 0, :n_p] = np.nan
     res = {"t": t}
     res.update({f"{p}_hat": out[:, i] for i, p in enumerate(model.unknowns)})
     res["cond"] = out[:, n_p]
