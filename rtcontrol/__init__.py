@@ -67,7 +67,12 @@ from .plotting import (
     plot_result,
     plot_velocity,
 )
-from .safety import chebyshev_lowpass, energy_residual, rate_limited_filter, safety_filter
+from .safety import (
+    chebyshev_lowpass,
+    energy_residual,
+    rate_limited_filter,
+    safety_filter,
+)
 from .sampling import oscillator_zoh, rk4_step, sampled_plant, zoh_matrices
 from .scenarios import DuffingScenario, LinearScenario, StepSchedule
 from .tuning import (

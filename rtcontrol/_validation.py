@@ -42,7 +42,8 @@ def check_positive(name: str, value) -> float:
     """Return `value` as float; raise unless it is finite and > 0."""
     v = _as_real(name, value)
     if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be positive and finite; got {name}={_show(value)}")
+        raise ValueError(
+            f"{name} must be positive and finite; got {name}={_show(value)}")
     return v
 
 
@@ -65,7 +66,8 @@ def check_integer(name: str, value, minimum: int) -> int:
         else:
             raise TypeError(f"{name} must be an integer; got {name}={_show(value)}")
     if value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}; got {name}={_show(value)}")
+        raise ValueError(
+            f"{name} must be an integer >= {minimum}; got {name}={_show(value)}")
     return int(value)
 
 

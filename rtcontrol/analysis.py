@@ -255,7 +255,8 @@ class TrackingResult:
                 dev = relative_error(self[other + suffix][sel], self[other][sel])
                 i = int(np.nanargmax(dev))
                 out.append({"step": name, "other": other,
-                            "deviation": float(dev[i]), "after": float(t[sel][i] - t_step)})
+                            "deviation": float(dev[i]),
+                            "after": float(t[sel][i] - t_step)})
         return out
 
     def identifiability(self, window: int | None = None) -> dict:

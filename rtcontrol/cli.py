@@ -138,7 +138,8 @@ def _build_parser() -> argparse.ArgumentParser:
     est = sub.add_parser("estimate", help="estimate parameters from a recording")
     est.add_argument("model", choices=list(ESTIMATE_ESTIMATORS))
     est.add_argument("--estimator", default=None,
-                     choices=sorted({e for v in ESTIMATE_ESTIMATORS.values() for e in v}))
+                     choices=sorted({e for v in ESTIMATE_ESTIMATORS.values()
+                                     for e in v}))
     est.add_argument("--data", required=True, metavar="IN.csv")
     est.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings")
@@ -244,8 +245,8 @@ def _analyze(args) -> int:
     origin = "set" if s.delta_obs is not None else rule
     print(f"observer of the {args.model} model (m={m:g}, d={d:g}, c={c:g}): "
           f"delta_obs = {rate:.6g} ({origin}), omega_0 = {np.sqrt(c / m):.6g}")
-    print(f"  continuous poles: {', '.join(f'{p:.6g}' for p in np.linalg.eigvals(cont.A).real)}"
-          f"  (s^2 + {pc[1]:.6g} s + {pc[2]:.6g})")
+    cont_poles = ", ".join(f"{p:.6g}" for p in np.linalg.eigvals(cont.A).real)
+    print(f"  continuous poles: {cont_poles}  (s^2 + {pc[1]:.6g} s + {pc[2]:.6g})")
     print(f"  discrete poles (dt={s.dt:g}): "
           f"{', '.join(f'{p:.8g}' for p in np.linalg.eigvals(disc.A).real)}"
           f"  (z^2 + {pd[1]:.8g} z + {pd[2]:.8g}; exp(-delta_obs dt) = "

@@ -22,8 +22,8 @@ import numpy as np
 from ._validation import check_positive
 from .sampling import oscillator_zoh_cached
 
-__all__ = ["delta_obs_of", "high_gain_observer", "luenberger_gain", "luenberger_observer",
-           "observer_step"]
+__all__ = ["delta_obs_of", "high_gain_observer", "luenberger_gain",
+           "luenberger_observer", "observer_step"]
 
 
 def luenberger_gain(Phi, p1: float, p0: float) -> np.ndarray:

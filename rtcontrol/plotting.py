@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -137,7 +136,8 @@ def plot_comparison(comparison):
         ax.grid(True, alpha=0.3)
         ax.set_xlabel(xlabel)
     axes[0].legend(loc="upper left", fontsize="small")
-    axes[0].set_title(f"estimates used by the controller, noise {first.noise:g}, seed 1")
+    axes[0].set_title(
+        f"estimates used by the controller, noise {first.noise:g}, seed 1")
     ax = axes[-1]
     noises = sorted({r["noise"] for r in comparison.rows})
     floor = min([n for n in noises if n > 0], default=1.0) / 10

@@ -151,7 +151,8 @@ def observer_filter(m: float, d: float, c: float, poles, dt: float | None = None
 
 
 def mismatch_system(m: float, d: float, c: float, factors, poles,
-                    dt: float | None = None, *, name: str = "mismatch") -> ct.StateSpace:
+                    dt: float | None = None, *,
+                    name: str = "mismatch") -> ct.StateSpace:
     """Plant (m, d, c) observed with a model wrong by `factors`.
 
     The observer uses (m, d, c) * factors (e.g. (1.2, 1, 1): mass 20 % too
@@ -218,7 +219,8 @@ def observer_merit(result, duration: float) -> dict:
     sel = np.zeros(t.size, bool)
     for t_step in result.scenario.schedule.step_times:
         sel |= (t >= t_step) & (t < t_step + duration)
-    return {"peak": float(err[sel].max()), "rms": float(np.sqrt(np.mean(err[sel] ** 2)))}
+    rms = float(np.sqrt(np.mean(err[sel] ** 2)))
+    return {"peak": float(err[sel].max()), "rms": rms}
 
 
 def delta_obs_study(scenario, rates, *, duration: float | None = None,

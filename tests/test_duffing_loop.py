@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 
 from rtcontrol.analysis import settling_time
-from rtcontrol.loops import DUFFING_SIGNALS, duffing_blocks, duffing_loop, simulate_duffing
+from rtcontrol.loops import (
+    DUFFING_SIGNALS,
+    duffing_blocks,
+    duffing_loop,
+    simulate_duffing,
+)
 from rtcontrol.scenarios import DuffingScenario
 
 BAND = {"a2": 0.01, "a3": 0.03}

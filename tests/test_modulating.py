@@ -9,9 +9,8 @@ import control as ct
 import numpy as np
 import pytest
 import scipy.integrate
+from reference import duffing_rhs, linear_rhs, multisine, simulate_held, vanderpol_rhs
 
-from reference import (duffing_rhs, linear_rhs, multisine, simulate_held,
-                       vanderpol_rhs)
 from rtcontrol.estimators.modulating import (
     cosine_weights,
     estimate_modulating,
@@ -43,7 +42,8 @@ def test_quadrature_is_exact_for_cubics(n_points):
     f = 1 + 2 * x - 3 * x**2 + 0.5 * x**3
     L = x[-1]
     exact = L + L**2 - L**3 + 0.125 * L**4
-    np.testing.assert_allclose(q @ f, exact, rtol=1e-12)  # Simpson 1/3 and 3/8: cubic-exact
+    # Simpson 1/3 and 3/8 are exact for cubics: rounding only
+    np.testing.assert_allclose(q @ f, exact, rtol=1e-12)
 
 
 def test_trapezoid_is_only_exact_for_lines():
@@ -167,7 +167,8 @@ def test_kernel_block_and_offline_agree(duffing_data):
         (lambda: modulating_plan(linear_model(), DT, N_rts=1, n_w=2),
          r"N_rts \* n_w rows must be >= the 3 unknowns"),
         (lambda: modulating_plan(duffing_model(), DT, r=1.0), r"r must be in the open"),
-        (lambda: modulating_plan(duffing_model(), DT, M=3), r"M must be an integer >= 4"),
+        (lambda: modulating_plan(duffing_model(), DT, M=3),
+         r"M must be an integer >= 4"),
         (lambda: modulating_plan(duffing_model(), -DT), r"dt must be positive"),
     ],
     ids=["order", "two-unknowns", "no-unknowns", "too-few-rows", "r", "M", "dt"],
@@ -192,6 +193,7 @@ def test_offline_rejects_bad_data(duffing_data):
 def test_model_residual_vanishes_on_a_solution(duffing_data):
     u, y = duffing_data
     z = simulate_held(duffing_rhs(0.1, 0.01, 2.3, 3.7), T[:50], u[:50], [0.8, 0.1])
-    acc = np.array([duffing_rhs(0.1, 0.01, 2.3, 3.7)(zk, uk)[1] for zk, uk in zip(z, u)])
+    rhs = duffing_rhs(0.1, 0.01, 2.3, 3.7)
+    acc = np.array([rhs(zk, uk)[1] for zk, uk in zip(z, u)])
     lhs = duffing_model().residual_terms(z[:, 0], z[:, 1], acc, [2.3, 3.7])
     np.testing.assert_allclose(lhs, u[:50], atol=1e-12)

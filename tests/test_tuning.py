@@ -136,7 +136,8 @@ def test_pole_sweep_shapes():
                                                      * DT) * np.ones((2, 2)), rtol=1e-6)
 
 
-@pytest.mark.parametrize("delta_obs", [None, 17320.0], ids=["paper-10-delta", "omega_0"])
+@pytest.mark.parametrize("delta_obs", [None, 17320.0],
+                         ids=["paper-10-delta", "omega_0"])
 def test_update_map_eigenvalues(delta_obs):
     from rtcontrol.scenarios import LinearScenario
     from rtcontrol.tuning import update_map_eigenvalues
