@@ -51,8 +51,8 @@ from filterpy.kalman import ExtendedKalmanFilter
 from ._validation import check_integer, check_positive
 from .sampling import rk4_step
 
-__all__ = ["EKFModel", "ekf_estimator", "ekf_initial_state", "ekf_step",
-           "duffing_ekf_model", "linear_ekf_model"]
+__all__ = ["EKFModel", "duffing_ekf_model", "ekf_estimator", "ekf_initial_state",
+           "ekf_step", "ekf_tuning", "linear_ekf_model"]
 
 
 class EKFModel:
@@ -261,7 +261,8 @@ def ekf_estimator(
         try:
             with np.errstate(all="ignore"):
                 z1, P1 = ekf_step(model, z, P, u[0], u[1], dt, Q, R, substeps, kf)
-                cond = float(np.linalg.cond(P1[n - k:, n - k:]))
+                ev = np.linalg.eigvalsh(P1[n - k:, n - k:])  # P is symmetric
+                cond = float(ev[-1] / ev[0]) if ev[0] > 0 else math.inf
         except (np.linalg.LinAlgError, FloatingPointError, OverflowError):
             return x
         if not (np.all(np.isfinite(z1)) and np.all(np.isfinite(P1))):

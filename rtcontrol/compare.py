@@ -104,7 +104,7 @@ def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
             times.append(time.perf_counter() - t0)
     else:
         from . import loops
-        builder = loops._linear_ekf if model == "linear" else loops._duffing_ekf
+        builder = loops.linear_ekf if model == "linear" else loops.duffing_ekf
         block, x = builder(sc, result.noise)
         for k in range(min(n, y.size)):
             t0 = time.perf_counter()
@@ -115,11 +115,23 @@ def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
 
 @dataclass
 class ComparisonResult:
-    """Rows of `compare` plus one result per method (seed 1, last noise level)."""
+    """Rows of `compare` plus one result per method (seed 1, last noise level).
+
+    `tracked`: the quantities whose settling is measured; `reported`: those
+    with steady-state columns (``'w0'`` is sqrt(c/m)).
+    """
 
     model: str
     rows: list
     examples: dict
+
+    @property
+    def tracked(self) -> tuple:
+        return MODELS[self.model][3]
+
+    @property
+    def reported(self) -> tuple:
+        return MODELS[self.model][4]
 
     def columns(self) -> list:
         return list(self.rows[0]) if self.rows else []

@@ -52,9 +52,11 @@ __all__ = [
     "ESTIMATORS",
     "LOOP_SIGNALS",
     "duffing_blocks",
+    "duffing_ekf",
     "duffing_initial_state",
     "duffing_loop",
     "linear_blocks",
+    "linear_ekf",
     "linear_initial_state",
     "linear_loop",
     "simulate",
@@ -69,8 +71,12 @@ LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
 ESTIMATORS = ("arx", "ekf")
 
 
-def _linear_ekf(s: LinearScenario, noise: float):
-    """EKF model, block and initial block state for the linear scenario."""
+def linear_ekf(s: LinearScenario, noise: float = 0.0):
+    """Return (block, initial block state) of the EKF tuned for `s` and `noise`.
+
+    Model `linear_ekf_model` at the nominal parameters; Q, R, P0 by
+    `ekf_tuning` from the scenario's q_theta, r_floor, p0_theta and `noise`.
+    """
     nom = s.nominal
     model = linear_ekf_model(nom["m"], nom["d"], nom["c"])
     Q, R, P0 = ekf_tuning(model, s.dt, omega_0=math.sqrt(nom["c"] / nom["m"]),
@@ -97,7 +103,7 @@ def linear_blocks(scenario: LinearScenario, estimator: str = "arx",
                            N_energy=s.N_energy, trust_ratio=s.trust_ratio)
     ctrl = controller(dt, N_exc=s.N_exc, eta=s.eta)
     if estimator == "ekf":
-        return [plant, sensor, _linear_ekf(s, noise)[0], safety, ctrl]
+        return [plant, sensor, linear_ekf(s, noise)[0], safety, ctrl]
     est = arx_estimator(dt, r=s.r, tau=s.tau, conversion=s.conversion)
     obs = luenberger_observer(dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor)
     return [plant, sensor, est, safety, obs, ctrl]
@@ -157,7 +163,7 @@ def linear_initial_state(loop: ct.InterconnectedSystem,
                                        eta=s.eta, N_exc=s.N_exc),
     }
     if any(sub.name == "ekf" for sub in loop.syslist):
-        parts["ekf"] = _linear_ekf(s, noise)[1]
+        parts["ekf"] = linear_ekf(s, noise)[1]
     x0 = []
     for sub in loop.syslist:
         x0.append(np.asarray(parts.get(sub.name, np.zeros(sub.nstates)), float))
@@ -217,10 +223,11 @@ def simulate_linear(
     ----------
     scenario : LinearScenario, optional
         Default: Table 1.
-    estimator : {'arx'}, optional
-        Parameter estimator.
+    estimator : {'arx', 'ekf'}, optional
+        Parameter estimator (the EKF replaces estimator and observer).
     noise : float, optional
-        Standard deviation in m of additive Gaussian sensor noise on y.
+        Standard deviation in m of additive Gaussian sensor noise on y (the
+        EKF is tuned for it).
     seed : int, optional
         Seed of `numpy.random.default_rng` for the noise.
     progress : bool, optional
@@ -248,8 +255,11 @@ DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
 DUFFING_ESTIMATORS = ("modulating", "ekf")
 
 
-def _duffing_ekf(s: DuffingScenario, noise: float):
-    """EKF model, block and initial block state for the Duffing scenario."""
+def duffing_ekf(s: DuffingScenario, noise: float = 0.0):
+    """Return (block, initial block state) of the EKF tuned for `s` and `noise`.
+
+    Model `duffing_ekf_model` (a2, a3 start at 0, as the estimator's do).
+    """
     model = duffing_ekf_model(s.D, s.eps)
     Q, R, P0 = ekf_tuning(model, s.dt, omega_0=s.eta, x0=s.amplitude, noise=noise,
                           q_theta=s.q_theta, r_floor=s.r_floor,
@@ -273,7 +283,7 @@ def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating",
     ctrl = duffing_controller(dt, D=s.D, eps=s.eps, N_exc=s.N_exc, eta=s.eta,
                               form=s.excitation)
     if estimator == "ekf":
-        return [plant, sensor, _duffing_ekf(s, noise)[0], safety, ctrl]
+        return [plant, sensor, duffing_ekf(s, noise)[0], safety, ctrl]
     est = modulating_estimator(dt, duffing_model(s.D, s.eps), M=s.M, N_rts=s.N_rts,
                                r=s.r, n_w=s.n_w, quadrature=s.quadrature)
     obs = high_gain_observer(dt, D=s.D, eps=s.eps, delta_obs=s.delta_obs,
@@ -312,7 +322,7 @@ def duffing_initial_state(loop, scenario: DuffingScenario,
             N_exc=s.N_exc),
     }
     if any(sub.name == "ekf" for sub in loop.syslist):
-        parts["ekf"] = _duffing_ekf(s, noise)[1]
+        parts["ekf"] = duffing_ekf(s, noise)[1]
     return np.concatenate([np.asarray(parts.get(sub.name, np.zeros(sub.nstates)),
                                       float) for sub in loop.syslist])
 

@@ -121,9 +121,9 @@ def plot_comparison(comparison):
     ----------
     comparison : rtcontrol.compare.ComparisonResult
     """
-    from .compare import MODELS, _quantity
+    from .compare import _quantity
 
-    tracked, reported = MODELS[comparison.model][3], MODELS[comparison.model][4]
+    tracked, reported = comparison.tracked, comparison.reported
     fig, axes = plt.subplots(len(tracked) + 1, 1, figsize=(8, 2.4 * (len(tracked) + 1)),
                              constrained_layout=True)
     first = next(iter(comparison.examples.values()))
