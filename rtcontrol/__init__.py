@@ -30,7 +30,7 @@ Public names, by module:
 
 from .analysis import TrackingResult
 from .baselines import ekf_estimator
-from .compare import compare
+from .comparison import compare
 from .controllers import (
     controller,
     duffing_controller,
@@ -62,6 +62,8 @@ from .observers import high_gain_observer, luenberger_gain, luenberger_observer
 from .plants import modified_duffing, spring_mass_damper
 from .plotting import (
     plot_comparison,
+    plot_identifiability,
+    plot_observer,
     plot_parameters,
     plot_response,
     plot_result,
@@ -97,7 +99,8 @@ __all__ = [
     "luenberger_observer", "matching_excitation", "mismatch_system",
     "modified_duffing", "modulating_estimator", "modulating_solve",
     "observer_error_system", "observer_filter", "observer_poles",
-    "oscillator_zoh", "plot_comparison", "plot_parameters", "plot_response",
+    "oscillator_zoh", "plot_comparison", "plot_identifiability", "plot_observer",
+    "plot_parameters", "plot_response",
     "plot_result", "plot_velocity", "pole_sweep", "rate_limited_filter",
     "rk4_step", "safety_filter", "sampled_plant", "simulate_duffing",
     "simulate_linear", "spring_mass_damper", "vanderpol_model",

@@ -14,6 +14,7 @@ import numpy as np
 
 __all__ = [
     "check_choice",
+    "check_noise",
     "check_finite_array",
     "check_integer",
     "check_open_interval",
@@ -103,8 +104,12 @@ def check_same_length(**arrays) -> int:
     return next(iter(lengths.values()))
 
 
-def check_uniform_grid(name: str, t, rtol: float = 1e-6) -> float:
-    """Return the step of the time vector `t`; raise if it is not uniform."""
+def check_uniform_grid(name: str, t, rtol: float = 1e-6, row_offset: int = 0) -> float:
+    """Return the step of the time vector `t`; raise if it is not uniform.
+
+    Rows in messages are array indices plus `row_offset` (1 for data files,
+    whose first data row is row 1).
+    """
     t = np.asarray(t, dtype=float)
     if t.size < 2:
         raise ValueError(f"{name} must have at least 2 samples; got {t.size}")
@@ -114,12 +119,21 @@ def check_uniform_grid(name: str, t, rtol: float = 1e-6) -> float:
     ref = float(np.median(steps))
     dt = (t[-1] - t[0]) / (t.size - 1)
     if not dt > 0:
-        raise ValueError(f"{name} must be increasing; got step {dt!r}")
+        raise ValueError(f"{name} must be increasing; got step {_show(dt)}")
     bad = np.flatnonzero(np.abs(steps - ref) > rtol * abs(ref))
     if bad.size:
         i = int(bad[0])
         raise ValueError(
             f"{name} must be a uniform grid (step {ref:.6g} within rtol {rtol:g}); "
-            f"got step {steps[i]:.6g} between rows {i} and {i + 1}"
+            f"got step {steps[i]:.6g} between rows {i + row_offset} and "
+            f"{i + 1 + row_offset}"
         )
     return float(dt)
+
+
+def check_noise(noise) -> float:
+    """Return the sensor noise level; raise unless it is finite and >= 0."""
+    v = _as_real("noise", noise)
+    if not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"noise must be >= 0 and finite; got noise={_show(noise)}")
+    return v

@@ -243,12 +243,14 @@ class TrackingResult:
         """Per step: largest relative deviation of each *other* parameter.
 
         Returns a list of dicts ``{'step': name, 'other': name, 'deviation':
-        float, 'after': float}`` over the first `duration` after each step.
+        float, 'after': float}`` over the first `duration` after each step
+        (at most until the next step), steps in time order.
         """
         t, out = self.t, []
-        segs = self.segments()[1:]
-        for (t_step, name, _), (a, b) in zip(self.scenario.schedule.steps, segs):
-            sel = (t >= a - 1e-12) & (t < min(a + duration, b) - 1e-12)
+        steps = sorted(self.scenario.schedule.steps)
+        ends = [s[0] for s in steps[1:]] + [t[-1] + self.scenario.dt]
+        for (t_step, name, _), t_next in zip(steps, ends):
+            sel = (t >= t_step - 1e-12) & (t < min(t_step + duration, t_next) - 1e-12)
             for other in self.parameters:
                 if other == name:
                     continue

@@ -49,6 +49,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ._validation import check_integer, check_positive
+from .models import duffing_force
 from .sampling import rk4_step
 
 __all__ = ["EKFModel", "duffing_ekf_model", "ekf_estimator", "ekf_initial_state",
@@ -63,8 +64,8 @@ class EKFModel:
     n : int
         Dimension of z = (x, v, theta).
     f, jac : callable
-        ``f(z, u, p) -> dz/dt`` and ``jac(z, u, p) -> df/dz``; `p` holds
-        known constants.
+        ``f(z, u) -> dz/dt`` and ``jac(z, u) -> df/dz`` (known constants are
+        bound in the closures).
     outputs : callable
         ``outputs(z) -> tuple`` of the reported parameter estimates.
     names : tuple of str
@@ -73,11 +74,10 @@ class EKFModel:
         Typical magnitude of each parameter in theta, for Q and P0.
     """
 
-    def __init__(self, n, f, jac, outputs, names, theta_scale, known=None):
+    def __init__(self, n, f, jac, outputs, names, theta_scale):
         self.n, self.f, self.jac, self.outputs = n, f, jac, outputs
         self.names = tuple(names)
         self.theta_scale = np.asarray(theta_scale, dtype=float)
-        self.known = dict(known or {})
 
 
 def linear_ekf_model(m: float, d: float, c: float) -> EKFModel:
@@ -85,11 +85,11 @@ def linear_ekf_model(m: float, d: float, c: float) -> EKFModel:
 
     `m`, `d`, `c` are the nominal values that set the parameter scales.
     """
-    def f(z, u, p):
+    def f(z, u):
         x, v, w2, g, b = z
         return np.array([v, -w2 * x - g * v + b * u, 0.0, 0.0, 0.0])
 
-    def jac(z, u, p):
+    def jac(z, u):
         x, v, w2, g, b = z
         J = np.zeros((5, 5))
         J[0, 1] = 1.0
@@ -106,12 +106,12 @@ def linear_ekf_model(m: float, d: float, c: float) -> EKFModel:
 
 def duffing_ekf_model(D: float, eps: float, scale=(2.0, 3.0)) -> EKFModel:
     """EKF model of eq. (6) with theta = (a2, a3); D and eps known."""
-    def f(z, u, p):
+    def f(z, u):
         x, v, a2, a3 = z
-        return np.array([v, u - 2 * D * v - x - eps * (a2 * x * x + a3 * x**3),
+        return np.array([v, u - 2 * D * v - x - duffing_force(x, a2, a3, eps),
                          0.0, 0.0])
 
-    def jac(z, u, p):
+    def jac(z, u):
         x, v, a2, a3 = z
         J = np.zeros((4, 4))
         J[0, 1] = 1.0
@@ -128,8 +128,7 @@ def _transition(model: EKFModel, z, u: float, dt: float, substeps: int):
 
     def rhs(t, s):
         zz, Psi = s[:n], s[n:].reshape(n, n)
-        return np.concatenate([model.f(zz, u, None),
-                               (model.jac(zz, u, None) @ Psi).ravel()])
+        return np.concatenate([model.f(zz, u), (model.jac(zz, u) @ Psi).ravel()])
 
     s = rk4_step(rhs, 0.0, np.concatenate([z, np.eye(n).ravel()]), dt, substeps)
     return s[:n], s[n:].reshape(n, n)
@@ -205,7 +204,7 @@ def ekf_initial_state(model: EKFModel, x0: float, theta0, P0) -> np.ndarray:
     z0 = np.concatenate([[x0, 0.0], np.asarray(theta0, float)])
     P0 = np.asarray(P0, float)
     k = len(model.theta_scale)
-    return np.concatenate([z0, P0.ravel(), [np.linalg.cond(P0[-k:, -k:])]])
+    return np.concatenate([z0, P0.ravel(), [np.linalg.cond(P0[-k:, -k:]), 1.0]])
 
 
 def ekf_estimator(
@@ -243,9 +242,10 @@ def ekf_estimator(
         Inputs ``['y', 'u']``, outputs ``['xhat', 'vhat', *[f'{p}_hat'],
         'cond', 'valid']``: the prior estimate at t_k (from y up to k-1), the
         reported parameters, the condition number of the parameter
-        covariance and a validity flag (0 if the filter produced a non-finite
-        value; the block then keeps its previous state). State: z, then P
-        flattened, then the condition number; `ekf_initial_state` builds it.
+        covariance and a validity flag (0 if the last step produced a
+        non-finite value: the block then keeps its previous mean and
+        covariance). State: z, then P flattened, the condition number and the
+        success flag of the last step; `ekf_initial_state` builds it.
     """
     dt = check_positive("dt", dt)
     check_positive("R", R)
@@ -264,23 +264,26 @@ def ekf_estimator(
                 ev = np.linalg.eigvalsh(P1[n - k:, n - k:])  # P is symmetric
                 cond = float(ev[-1] / ev[0]) if ev[0] > 0 else math.inf
         except (np.linalg.LinAlgError, FloatingPointError, OverflowError):
-            return x
-        if not (np.all(np.isfinite(z1)) and np.all(np.isfinite(P1))):
-            return x  # keep the last finite estimate; `valid` reports it
-        return np.concatenate([z1, P1.ravel(), [cond if math.isfinite(cond) else 0.0]])
+            z1 = P1 = None
+        if z1 is None or not (np.all(np.isfinite(z1)) and np.all(np.isfinite(P1))):
+            failed = x.copy()  # keep the last finite estimate, flag the failure
+            failed[-1] = 0.0
+            return failed
+        cond = cond if math.isfinite(cond) else 0.0
+        return np.concatenate([z1, P1.ravel(), [cond, 1.0]])
 
     def outfcn(t, x, u, params):
         z = x[:n]
         with np.errstate(all="ignore"):
             p = np.array(model.outputs(z), float)
-        valid = bool(np.all(np.isfinite(p)))
+        valid = bool(np.all(np.isfinite(p))) and x[-1] == 1.0
         if not valid:
             p = np.zeros_like(p)
-        return np.array([z[0], z[1], *p, x[-1], float(valid)])
+        return np.array([z[0], z[1], *p, x[-2], float(valid)])
 
     kwargs.setdefault("inputs", ["y", "u"])
     kwargs.setdefault("outputs", ["xhat", "vhat", *[f"{p}_hat" for p in model.names],
                                   "cond", "valid"])
     states = ["xhat", "vhat"] + [f"theta[{i}]" for i in range(n - 2)] + [
-        f"P[{i},{j}]" for i in range(n) for j in range(n)] + ["cond"]
+        f"P[{i},{j}]" for i in range(n) for j in range(n)] + ["cond", "ok"]
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)

@@ -25,6 +25,9 @@ import numpy as np
 __all__ = ["main"]
 
 
+from .loops import SimulationError  # noqa: E402
+
+
 class UsageError(Exception):
     """Bad command-line input: reported in one line, exit status 2."""
 
@@ -58,9 +61,10 @@ def _convert(name: str, text: str, kind):
         if kind is tuple:
             return tuple(float(p) for p in text.split(","))
     except ValueError:
+        what = {int: "an integer", tuple: "FRACTION,VALUE"}.get(kind, "a number")
         raise UsageError(
-            f"--set {name} must be {'an integer' if kind is int else 'a number'}"
-            f"{' or none' if optional else ''}; got {name}={text!r}") from None
+            f"--set {name} must be {what}{' or none' if optional else ''}; "
+            f"got {name}={text!r}") from None
     return text
 
 
@@ -186,8 +190,6 @@ def _run(args) -> int:
     cls, simulate = {"linear": (LinearScenario, simulate_linear),
                      "duffing": (DuffingScenario, simulate_duffing)}[args.model]
     scenario = cls(**parse_settings(args.settings, cls))
-    if not (np.isfinite(args.noise) and args.noise >= 0):
-        raise ValueError(f"noise must be >= 0 and finite; got noise={args.noise!r}")
     result = simulate(scenario, estimator=estimator, noise=args.noise,
                       seed=args.seed, progress=None if not args.quiet else False)
     if args.out:
@@ -206,7 +208,7 @@ def _run(args) -> int:
 
 
 def _compare(args) -> int:
-    from .compare import compare
+    from .comparison import compare
     from .scenarios import DuffingScenario, LinearScenario
 
     cls = {"linear": LinearScenario, "duffing": DuffingScenario}[args.model]
@@ -227,39 +229,29 @@ def _compare(args) -> int:
 
 def _analyze(args) -> int:
     from .scenarios import DuffingScenario, LinearScenario
-    from .tuning import continuous_gain, observer_error_system, velocity_noise_gain
+    from .tuning import observer_report
 
     cls = {"linear": LinearScenario, "duffing": DuffingScenario}[args.model]
     s = cls(**parse_settings(args.settings, cls))
-    if args.model == "linear":
-        m, d, c = s.m, s.d, s.c
-        rule = "obs_factor * delta"
-    else:
-        m, d, c = 1.0, 2 * s.D, 1.0  # linear part of (6)
-        rule = "obs_factor * D * omega_0"
-    rate = s.delta_obs if s.delta_obs is not None else s.obs_factor * d / (2 * m)
-    poles = [-rate, -rate]
-    cont = observer_error_system(m, d, c, poles)
-    disc = observer_error_system(m, d, c, poles, s.dt)
-    pc, pd = np.poly(cont.A), np.poly(disc.A)
-    origin = "set" if s.delta_obs is not None else rule
-    print(f"observer of the {args.model} model (m={m:g}, d={d:g}, c={c:g}): "
-          f"delta_obs = {rate:.6g} ({origin}), omega_0 = {np.sqrt(c / m):.6g}")
-    cont_poles = ", ".join(f"{p:.6g}" for p in np.linalg.eigvals(cont.A).real)
-    print(f"  continuous poles: {cont_poles}  (s^2 + {pc[1]:.6g} s + {pc[2]:.6g})")
-    print(f"  discrete poles (dt={s.dt:g}): "
-          f"{', '.join(f'{p:.8g}' for p in np.linalg.eigvals(disc.A).real)}"
-          f"  (z^2 + {pd[1]:.8g} z + {pd[2]:.8g}; exp(-delta_obs dt) = "
-          f"{np.exp(-rate * s.dt):.8g})")
-    s1, s2 = continuous_gain(m, d, c, poles)
+    r = observer_report(s)
+    pc, pd = r["poly_continuous"], r["poly_discrete"]
+    cont = ", ".join(f"{p:.6g}" for p in r["poles_continuous"].real)
+    disc = ", ".join(f"{p:.8g}" for p in r["poles_discrete"].real)
+    print(f"observer of the {r['model']} model (m={r['m']:g}, d={r['d']:g}, "
+          f"c={r['c']:g}): delta_obs = {r['delta_obs']:.6g} ({r['rule']}), "
+          f"omega_0 = {r['omega_0']:.6g}")
+    print(f"  continuous poles: {cont}  (s^2 + {pc[1]:.6g} s + {pc[2]:.6g})")
+    print(f"  discrete poles (dt={s.dt:g}): {disc}  (z^2 + {pd[1]:.8g} z + "
+          f"{pd[2]:.8g}; exp(-delta_obs dt) = {np.exp(-r['delta_obs'] * s.dt):.8g})")
+    s1, s2 = r["gain_continuous"]
     print(f"  continuous gain s1 = {s1:.6g}, s2 = {s2:.6g}")
-    print(f"  noise gain (H2 norm y -> vhat, discrete): "
-          f"{velocity_noise_gain(m, d, c, poles, s.dt):.6g}")
+    print(f"  noise gain (H2 norm y -> vhat, discrete): {r['noise_gain']:.6g}")
     if args.plot:
         import matplotlib
         matplotlib.use("Agg")
         from .plotting import plot_observer
-        plot_observer(m, d, c, rate, s.dt).savefig(args.plot, dpi=120)
+        plot_observer(r["m"], r["d"], r["c"], r["delta_obs"], s.dt).savefig(
+            args.plot, dpi=120)
         print(f"  wrote {args.plot}")
     return 0
 
@@ -314,3 +306,6 @@ def main(argv=None) -> int:
     except OSError as exc:
         print(f"error: {exc.strerror or exc}: {exc.filename!r}", file=sys.stderr)
         return 2
+    except SimulationError as exc:  # not bad input: the run itself failed
+        print(f"error: {exc}", file=sys.stderr)
+        return 1

@@ -74,6 +74,9 @@ def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
     return F, Omega
 
 
+FORMS = ("exact", "paper")
+
+
 def duffing_excitation(x_a: float, v_a: float, a2: float, a3: float, D: float,
                        eps: float, eta: float = 1.0, form: str = "exact"):
     """Return the harmonic phasors of the Duffing excitation (Section 4.1).
@@ -296,9 +299,11 @@ def duffing_controller(
         ``[Re U_0..3, Im U_0..3, Omega, t_a, count]``.
     """
     dt = check_positive("dt", dt)
+    check_positive("D", D)
+    check_positive("eps", eps)
     check_integer("N_exc", N_exc, 1)
     check_positive("eta", eta)
-    check_choice("form", form, ("exact", "paper"))
+    check_choice("form", form, FORMS)
 
     def design(u, params):
         xa, va, a2, a3 = u

@@ -73,7 +73,7 @@ def read_recording(path, columns=("t", "u", "y")) -> dict:
                     f"in data row {r}"
                 )
             out[c][r - 1] = v
-    check_uniform_grid(columns[0], out[columns[0]])
+    check_uniform_grid(columns[0], out[columns[0]], row_offset=1)
     return out
 
 

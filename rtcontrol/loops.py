@@ -13,6 +13,15 @@ with `control.interconnect` by signal name (``check_unused=True``), and
 Signal names (API): u, y, x, v, xhat, vhat, m, d, c (true), m_hat, d_hat,
 c_hat, cond, valid (estimator), m_f, d_f, c_f, held (safety); the loop's
 only input is the sensor noise ``noise``.
+
+Settings go through the scenario, which builds every block consistently.
+``params`` passed to `control.input_output_response` reach only the keys the
+blocks read at run time (``delta_obs``, ``obs_factor``, ``N_exc``, ``eta``,
+``energy_tol``, ``rate_max``, ``cond_max``, and ``D``, ``eps`` of the Duffing
+plant, observer and controller); structural settings (windows, the
+estimator's model with its known D and eps, filters) are fixed when the
+blocks are built, and the plants' m, d, c / a2, a3 params are overridden by
+their schedules.
 """
 
 from __future__ import annotations
@@ -23,7 +32,7 @@ import sys as _sys
 import control as ct
 import numpy as np
 
-from ._validation import check_choice
+from ._validation import check_choice, check_integer, check_noise
 from .analysis import TrackingResult
 from .baselines import (
     duffing_ekf_model,
@@ -49,6 +58,7 @@ from .scenarios import DuffingScenario, LinearScenario
 
 __all__ = [
     "DUFFING_SIGNALS",
+    "SimulationError",
     "ESTIMATORS",
     "LOOP_SIGNALS",
     "duffing_blocks",
@@ -150,10 +160,11 @@ def linear_initial_state(loop: ct.InterconnectedSystem,
                          scenario: LinearScenario, noise: float = 0.0) -> np.ndarray:
     """Return the initial state of `linear_loop(scenario)`.
 
-    Plant at (x0, v0); observer at (x0, 0) (the first measured position, the
-    velocity unknown); controller designed at t = 0 from that state and the
-    nominal parameters; estimator and safety in their zero state (no
-    estimate yet, filter at nominal).
+    Plant at (x0, v0); observer at (x0, 0): the initial deflection is taken
+    as known (the noise-free position the device is set to), the velocity
+    unknown; controller designed at t = 0 from that state and the nominal
+    parameters; estimator and safety in their zero state (no estimate yet,
+    filter at nominal); with the EKF, its prior at the nominal parameters.
     """
     s, nom = scenario, scenario.nominal
     parts = {
@@ -168,6 +179,15 @@ def linear_initial_state(loop: ct.InterconnectedSystem,
     for sub in loop.syslist:
         x0.append(np.asarray(parts.get(sub.name, np.zeros(sub.nstates)), float))
     return np.concatenate(x0)
+
+
+class SimulationError(RuntimeError):
+    """A loop simulation failed; the message says when and what."""
+
+    def __init__(self, t0: float, t1: float, cause: Exception):
+        super().__init__(f"simulation failed between t={t0:.6g} and t={t1:.6g}: "
+                         f"{type(cause).__name__}: {cause}")
+        self.t0, self.t1, self.cause = t0, t1, cause
 
 
 def _progress(fraction: float, stream) -> None:
@@ -187,8 +207,10 @@ def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
     calls (to report progress); the discrete state carries everything, so the
     result equals one call.
     """
-    if not (np.isfinite(noise) and noise >= 0):
-        raise ValueError(f"noise must be >= 0 and finite; got noise={noise!r}")
+    check_noise(noise)
+    if seed is not None and not (isinstance(seed, (int, np.integer)) and seed >= 0):
+        raise ValueError(f"seed must be an integer >= 0; got seed={seed!r}")
+    chunks = check_integer("chunks", chunks, 1)
     timepts = scenario.timepts
     rng = np.random.default_rng(seed)
     n = rng.standard_normal(timepts.size) * noise
@@ -198,8 +220,12 @@ def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
     edges = np.unique(np.linspace(0, timepts.size - 1, chunks + 1).astype(int))
     pieces = []
     for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
-        resp = ct.input_output_response(loop, timepts[a:b + 1], n[a:b + 1],
-                                        initial_state=x)
+        try:
+            resp = ct.input_output_response(loop, timepts[a:b + 1], n[a:b + 1],
+                                            initial_state=x)
+        except (RuntimeError, FloatingPointError, OverflowError,
+                np.linalg.LinAlgError) as exc:  # python-control: NaN -> "loop"
+            raise SimulationError(timepts[a], timepts[b], exc) from exc
         x = resp.states[:, -1]
         pieces.append(resp)
         if show:
@@ -261,7 +287,7 @@ def duffing_ekf(s: DuffingScenario, noise: float = 0.0):
     Model `duffing_ekf_model` (a2, a3 start at 0, as the estimator's do).
     """
     model = duffing_ekf_model(s.D, s.eps)
-    Q, R, P0 = ekf_tuning(model, s.dt, omega_0=s.eta, x0=s.amplitude, noise=noise,
+    Q, R, P0 = ekf_tuning(model, s.dt, omega_0=1.0, x0=s.amplitude, noise=noise,
                           q_theta=s.q_theta, r_floor=s.r_floor,
                           p0_theta=s.p0_theta)
     return (ekf_estimator(s.dt, model, Q=Q, R=R),
@@ -278,7 +304,7 @@ def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating",
         substeps=s.substeps)
     sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
     safety = rate_limited_filter(dt, s.parameters, rate_max=s.rate_max,
-                                 cond_max=s.cond_max, cutoff=s.cutoff,
+                                 cond_max=s.cond_max, limit=s.limit, cutoff=s.cutoff,
                                  ripple=s.ripple, filter_order=s.filter_order)
     ctrl = duffing_controller(dt, D=s.D, eps=s.eps, N_exc=s.N_exc, eta=s.eta,
                               form=s.excitation)

@@ -30,7 +30,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Model", "Term", "duffing_model", "linear_model", "vanderpol_model"]
+from ._validation import check_positive
+
+__all__ = ["Model", "Term", "duffing_force", "duffing_model", "linear_model",
+           "vanderpol_model"]
 
 
 @dataclass(frozen=True)
@@ -100,10 +103,6 @@ class Model:
                     seen.append(n)
         return tuple(seen)
 
-    def with_known(self, **values) -> "Model":
-        """Return the model with known values replaced or added."""
-        return Model(self.terms, {**self.known, **values}, self.name)
-
     def split(self):
         """Return (unknown index or -1, known factor) for every term."""
         out = []
@@ -153,12 +152,25 @@ class Model:
 X, X2, X3, ONE = (0.0, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0), (1.0,)
 
 
+def duffing_force(x, a2, a3, eps):
+    """Nonlinear restoring force eps (a2 x**2 + a3 x**3) of eq. (6).
+
+    The one place of this term: plant, observer and EKF call it.
+    """
+    return eps * (a2 * x * x + a3 * x * x * x)
+
+
 def _with_offset(terms, offset):
     return terms + ((Term(("p0",), 0, ONE),) if offset else ())
 
 
 def duffing_model(D: float = 0.1, eps: float = 0.01, *, offset: bool = False) -> Model:
-    """Modified Duffing oscillator (6); unknown a2, a3 (and p0)."""
+    """Modified Duffing oscillator (6); unknown a2, a3 (and p0).
+
+    Raises ValueError unless `D` and `eps` are positive and finite.
+    """
+    check_positive("D", D)
+    check_positive("eps", eps)
     terms = (
         Term((1.0,), 2, X),
         Term((2.0, "D"), 1, X),

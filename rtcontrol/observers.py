@@ -20,6 +20,7 @@ import control as ct
 import numpy as np
 
 from ._validation import check_positive
+from .models import duffing_force
 from .sampling import oscillator_zoh_cached
 
 __all__ = ["delta_obs_of", "high_gain_observer", "luenberger_gain",
@@ -182,6 +183,8 @@ def high_gain_observer(
         ``['xhat', 'vhat']``.
     """
     dt = check_positive("dt", dt)
+    check_positive("D", D)
+    check_positive("eps", eps)
     if delta_obs is not None:
         check_positive("delta_obs", delta_obs)
     check_positive("obs_factor", obs_factor)
@@ -192,7 +195,9 @@ def high_gain_observer(
         # 2D = d/m with m = 1: delta_obs_of(1, 2D, ...) = obs_factor * D
         rate = delta_obs_of(1.0, 2.0 * D, params.get("delta_obs"),
                             params["obs_factor"])
-        force = uk - eps * (a2 * x[0] ** 2 + a3 * x[0] ** 3)
+        force = uk - duffing_force(x[0], a2, a3, eps)
+        if not math.isfinite(force):  # guard: fall back to the linear part
+            force = uk
         return observer_step(x, y, force, 1.0, 2.0 * D, 1.0, dt, rate)
 
     def outfcn(t, x, u, params):

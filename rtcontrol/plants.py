@@ -20,6 +20,7 @@ import control as ct
 import numpy as np
 
 from ._validation import check_positive
+from .models import duffing_force
 from .sampling import oscillator_zoh_cached
 
 __all__ = ["PlantModel", "modified_duffing", "spring_mass_damper"]
@@ -149,7 +150,7 @@ def spring_mass_damper(
 
 def _duffing_rhs(x, u, p):
     # eq. (6) solved for the acceleration
-    nl = p["eps"] * (p["a2"] * x[0] ** 2 + p["a3"] * x[0] ** 3)
+    nl = duffing_force(x[0], p["a2"], p["a3"], p["eps"])
     return np.array([x[1], u[0] - 2.0 * p["D"] * x[1] - x[0] - nl])
 
 
@@ -197,6 +198,9 @@ def modified_duffing(
     >>> modified_duffing().output_labels
     ['x', 'v', 'a2', 'a3']
     """
+    for key, value in (("a2", a2), ("a3", a3)):
+        if not np.isfinite(float(value)):
+            raise ValueError(f"{key} must be finite; got {key}={float(value)!r}")
     params = {"D": check_positive("D", D), "eps": check_positive("eps", eps),
               "a2": float(a2), "a3": float(a3)}
     model = PlantModel(("D", "eps", "a2", "a3"), _duffing_rhs, _duffing_output,

@@ -119,9 +119,9 @@ def plot_comparison(comparison):
 
     Parameters
     ----------
-    comparison : rtcontrol.compare.ComparisonResult
+    comparison : rtcontrol.comparison.ComparisonResult
     """
-    from .compare import _quantity
+    from .comparison import _quantity
 
     tracked, reported = comparison.tracked, comparison.reported
     fig, axes = plt.subplots(len(tracked) + 1, 1, figsize=(8, 2.4 * (len(tracked) + 1)),

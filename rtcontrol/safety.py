@@ -262,6 +262,9 @@ def safety_filter(
         outside (0, 1), `N_energy` < 4 or `trust_ratio` <= 1.
     """
     dt = check_positive("dt", dt)
+    missing = [k for k in "mdc" if k not in nominal]
+    if missing:
+        raise ValueError(f"nominal must give m, d and c; missing {', '.join(missing)}")
     p_nom = np.array([check_positive(f"{k}_nom", nominal[k]) for k in "mdc"])
     if not p_nom[1] ** 2 < 4 * p_nom[0] * p_nom[2]:
         raise ValueError(
@@ -295,6 +298,7 @@ def rate_limited_filter(
     nominal: dict | None = None,
     rate_max: float = 1.0,
     cond_max: float = 1e6,
+    limit: float = math.inf,
     cutoff: float = 0.075,
     ripple: float = 0.5,
     filter_order: int = 2,
@@ -322,6 +326,10 @@ def rate_limited_filter(
         Critical rate of change per unit time (``params`` key).
     cond_max : float, optional
         Largest accepted condition number (``params`` key).
+    limit : float, optional
+        Largest accepted magnitude of any estimate (an outlier guard that
+        also applies to the first estimate; the Duffing loop uses the weak
+        nonlinearity bound eps |a| x0**2 <= 1/2).
     cutoff, ripple, filter_order
         Chebyshev type-I low-pass, see `chebyshev_lowpass`.
     name : str, optional
@@ -338,21 +346,28 @@ def rate_limited_filter(
     dt = check_positive("dt", dt)
     names = tuple(names)
     nominal = {} if nominal is None else nominal
+    unknown = sorted(set(nominal) - set(names))
+    if unknown:
+        raise ValueError(f"nominal has unknown parameter(s) {', '.join(unknown)}; "
+                         f"the parameters are {', '.join(names)}")
     p_nom = np.array([float(nominal.get(k, 0.0)) for k in names])
     check_positive("rate_max", rate_max)
     check_positive("cond_max", cond_max)
+    limit = check_positive("limit", limit) if math.isfinite(limit) else math.inf
+
+    def bounded(p):
+        return bool(np.all(np.abs(p) <= limit))  # False for NaN
     sos = chebyshev_lowpass(filter_order, ripple, cutoff)
 
     def accept(cand, trusted, extra, yw, uw, since, first, params):
         cond, valid = extra
-        if not (valid and 0 < cond <= params["cond_max"]
-                and np.all(np.isfinite(cand))):
+        if not (valid and 0 < cond <= params["cond_max"] and bounded(cand)):
             return False
         return first or rate_ok(cand, trusted, params["rate_max"], dt, since)
 
     return _hold_filter(
         dt, names, p_nom, sos, 0, accept,
-        lambda p_f: bool(np.all(np.isfinite(p_f))),
+        bounded,
         inputs=["y", "u", *[f"{k}_hat" for k in names], "cond", "valid"],
         params={"rate_max": rate_max, "cond_max": cond_max}, name=name,
         kwargs=kwargs)

@@ -22,8 +22,11 @@ from ._validation import (
     check_open_interval,
     check_positive,
 )
+from .controllers import FORMS
+from .estimators.arx import CONVERSIONS
+from .estimators.modulating import QUADRATURES
 
-__all__ = ["DuffingScenario", "LinearScenario", "StepSchedule", "setting_names"]
+__all__ = ["DuffingScenario", "LinearScenario", "StepSchedule"]
 
 
 @dataclass(frozen=True)
@@ -161,7 +164,7 @@ class LinearScenario:
             if getattr(self, name) is not None:
                 check_positive(name, getattr(self, name))
         check_open_interval("tau", self.tau, 0, 1)
-        check_choice("conversion", self.conversion, ("zoh", "tustin"))
+        check_choice("conversion", self.conversion, CONVERSIONS)
         check_integer("N_energy", self.N_energy, 4)
         if not float(self.trust_ratio) > 1:
             raise ValueError(
@@ -229,21 +232,31 @@ def _check_common(s) -> None:
         v = getattr(s, name)
         if not math.isfinite(float(v)):
             raise ValueError(f"{name} must be finite; got {name}={v!r}")
+    if s.x0 == 0 and s.v0 == 0:
+        raise ValueError("x0 and v0 must not both be 0 (the loop keeps the present "
+                         "amplitude, so there would be nothing to track); "
+                         "got x0=0, v0=0")
     for name in s.parameters:
-        frac, value = getattr(s, f"{name}_step")
-        if not (0 <= float(frac)) or not math.isfinite(float(value)):
+        step = getattr(s, f"{name}_step")
+        ok = isinstance(step, tuple) and len(step) == 2
+        if ok:
+            frac, value = (float(v) for v in step)
+            ok = 0 <= frac and math.isfinite(frac) and math.isfinite(value)
+        if not ok:
             raise ValueError(
-                f"{name}_step must be (fraction >= 0, finite value); "
-                f"got {name}_step=({frac!r}, {value!r})")
+                f"{name}_step must be (FRACTION >= 0, finite VALUE), on the command "
+                f"line FRACTION,VALUE; got {name}_step={step!r}")
     if s.delta_obs is not None:
         check_positive("delta_obs", s.delta_obs)
     check_open_interval("r", s.r, 0, 1)
     check_open_interval("cutoff", s.cutoff, 0, 1)
     check_integer("N_exc", s.N_exc, 1)
     check_integer("filter_order", s.filter_order, 1)
-    if int(round(s.t_sim / s.dt)) < 1:
+    n = int(round(s.t_sim / s.dt))
+    if n + 1 < s.peak_window:
         raise ValueError(
-            f"t_sim must be at least one sample dt={s.dt!r}; got t_sim={s.t_sim!r}")
+            f"t_sim must span at least {s.peak_window} samples of dt={s.dt!r} "
+            f"(t_sim >= {(s.peak_window - 1) * s.dt:g}); got t_sim={s.t_sim!r}")
 
 
 @dataclass(frozen=True)
@@ -280,6 +293,9 @@ class DuffingScenario:
     rate_max, cond_max : float
         Critical rate of change of the estimates (per time unit) and largest
         accepted condition number.
+    a_max : float or None
+        Largest accepted |a2|, |a3|; None: the weak-nonlinearity bound
+        eps |a| A**2 <= 1/2 with A the initial amplitude (50 for Table 2).
     cutoff, ripple, filter_order
         Chebyshev low-pass of the estimates.
     substeps : int
@@ -312,6 +328,7 @@ class DuffingScenario:
     obs_factor: float = 10.0
     rate_max: float = 1.0
     cond_max: float = 1e6
+    a_max: float | None = None
     cutoff: float = 0.075
     ripple: float = 0.5
     filter_order: int = 2
@@ -328,17 +345,30 @@ class DuffingScenario:
         _check_common(self)
         for name in ("D", "eps", "rate_max", "cond_max"):
             check_positive(name, getattr(self, name))
+        if self.a_max is not None:
+            check_positive("a_max", self.a_max)
+        for name in ("a2", "a3"):
+            if not math.isfinite(float(getattr(self, name))):
+                value = getattr(self, name)
+                raise ValueError(f"{name} must be finite; got {name}={value!r}")
         check_integer("M", self.M, 4)
         check_integer("N_rts", self.N_rts, 1)
         check_integer("n_w", self.n_w, 1)
         check_integer("substeps", self.substeps, 1)
-        check_choice("quadrature", self.quadrature, ("simpson", "trapezoid"))
-        check_choice("excitation", self.excitation, ("exact", "paper"))
+        check_choice("quadrature", self.quadrature, QUADRATURES)
+        check_choice("excitation", self.excitation, FORMS)
         _check_ekf(self)
 
     n_steps = LinearScenario.n_steps
     timepts = LinearScenario.timepts
     replace = LinearScenario.replace
+
+    @property
+    def limit(self) -> float:
+        """Largest accepted |a2|, |a3| (`a_max`, or eps |a| A**2 <= 1/2)."""
+        if self.a_max is not None:
+            return float(self.a_max)
+        return 0.5 / (self.eps * self.amplitude**2)
 
     @property
     def schedule(self) -> StepSchedule:
@@ -349,8 +379,3 @@ class DuffingScenario:
     def amplitude(self) -> float:
         """Initial amplitude of the linear part (omega_0 = 1), eq. (2a)."""
         return math.hypot(self.x0, self.v0)
-
-
-def setting_names(cls) -> tuple:
-    """Names accepted by ``--set`` for a scenario class."""
-    return tuple(f.name for f in dataclasses.fields(cls))

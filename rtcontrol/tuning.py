@@ -41,9 +41,9 @@ __all__ = [
     "observer_merit",
     "observer_poles",
     "pole_sweep",
+    "observer_report",
     "tracking_core",
     "update_map_eigenvalues",
-    "update_map_jacobian",
     "velocity_noise_gain",
 ]
 
@@ -262,47 +262,15 @@ def delta_obs_study(scenario, rates, *, duration: float | None = None,
     return rows
 
 
-def update_map_jacobian(loop, x, t0: float, n_steps: int, *, rel: float = 1e-6,
-                        inputs=0.0,
-                        skip=("count", "t_a", "valid", "fresh", "accepted", "since",
-                              "cond")):
-    """Finite-difference Jacobian of the loop's n-step map at state `x`.
-
-    The tracking loop's steady state is a periodic orbit, so its local
-    stability is that of the map over one excitation-update period
-    (``n_steps = N_exc``), linearised by central differences of simulated
-    maps (python-control 0.10.2's `linearize` fails on systems without
-    inputs, upstream #1176). Discrete bookkeeping states (counters, anchor
-    times, flags: names containing an entry of `skip`) are not perturbed.
-
-    `inputs` are held constant over the map (default 0: no sensor noise).
-    The loop's safety logic switches, so its map is not smooth: linearise
-    `tracking_core` (estimates as constant inputs) for a meaningful result.
-
-    Returns
-    -------
-    J : ndarray, shape (n, n)
-        Jacobian over the perturbed states.
-    labels : list of str
-        Their state labels.
-    """
-    labels = loop.state_labels
-    idx = [i for i, name in enumerate(labels) if not any(s in name for s in skip)]
-    timepts = t0 + np.arange(n_steps + 1) * loop.dt
-
-    def step(x0):
-        U = np.outer(np.atleast_1d(inputs), np.ones(timepts.size))
-        resp = ct.input_output_response(loop, timepts, U, initial_state=x0)
-        return resp.states[idx, -1]
-
-    J = np.empty((len(idx), len(idx)))
-    for col, i in enumerate(idx):
-        h = rel * max(abs(x[i]), 1e-12 + np.abs(x[idx]).max() * 1e-6)
-        xp, xm = x.copy(), x.copy()
+def _central_jacobian(fun, x0, h: float) -> np.ndarray:
+    """Central-difference Jacobian of `fun` at `x0` with step `h`."""
+    J = np.empty((len(fun(x0)), len(x0)))
+    for i in range(len(x0)):
+        xp, xm = x0.copy(), x0.copy()
         xp[i] += h
         xm[i] -= h
-        J[:, col] = (step(xp) - step(xm)) / (2 * h)
-    return J, [labels[i] for i in idx]
+        J[:, i] = (fun(xp) - fun(xm)) / (2 * h)
+    return J
 
 
 def tracking_core(scenario) -> ct.InterconnectedSystem:
@@ -358,7 +326,9 @@ def update_map_eigenvalues(scenario, *, rel: float = 1e-6) -> np.ndarray:
     of plant and observer, the force phasor at its anchor), where the
     resonant orbit is a fixed point, and the map over N_exc samples to the
     next update is linearised by central differences (python-control 0.10.2's
-    `linearize` fails on systems without inputs, upstream #1176).
+    `linearize` fails on systems without inputs, upstream #1176). The full
+    loop's map is not linearised: its safety logic switches, so it is not
+    smooth; here the estimates are constant inputs.
 
     Returns
     -------
@@ -390,12 +360,43 @@ def update_map_eigenvalues(scenario, *, rel: float = 1e-6) -> np.ndarray:
         r = ct.input_output_response(core, timepts, U, initial_state=x)
         return _slow(r.states[:, -1], t_s + N * s.dt, Omega)
 
-    scale = np.abs(s0).max()
-    J = np.empty((6, 6))
-    for i in range(6):
-        h = rel * scale
-        sp, sm = s0.copy(), s0.copy()
-        sp[i] += h
-        sm[i] -= h
-        J[:, i] = (phi(sp) - phi(sm)) / (2 * h)
+    J = _central_jacobian(phi, s0, rel * np.abs(s0).max())
     return np.linalg.eigvals(J)
+
+
+def observer_report(scenario) -> dict:
+    """Observer design of a scenario: poles, polynomials, gain, noise gain.
+
+    Linear scenario: the model (m, d, c) of the initial true parameters;
+    Duffing: its linear part (1, 2D, 1). delta_obs is the scenario's, or
+    its rule (`rtcontrol.observers.delta_obs_of`).
+
+    Returns
+    -------
+    dict
+        ``model, m, d, c, delta_obs, rule, omega_0, poles_continuous,
+        poles_discrete, poly_continuous, poly_discrete, gain_continuous,
+        noise_gain``.
+    """
+    from .observers import delta_obs_of
+
+    s = scenario
+    if hasattr(s, "D"):
+        model, (m, d, c) = "duffing", (1.0, 2.0 * s.D, 1.0)
+        rule = "obs_factor * D * omega_0"
+    else:
+        model, (m, d, c), rule = "linear", (s.m, s.d, s.c), "obs_factor * delta"
+    rate = delta_obs_of(m, d, s.delta_obs, s.obs_factor)
+    poles = [-rate, -rate]
+    cont = observer_error_system(m, d, c, poles)
+    disc = observer_error_system(m, d, c, poles, s.dt)
+    return {
+        "model": model, "m": m, "d": d, "c": c, "delta_obs": rate,
+        "rule": "set" if s.delta_obs is not None else rule,
+        "omega_0": math.sqrt(c / m),
+        "poles_continuous": np.linalg.eigvals(cont.A),
+        "poles_discrete": np.linalg.eigvals(disc.A),
+        "poly_continuous": np.poly(cont.A), "poly_discrete": np.poly(disc.A),
+        "gain_continuous": continuous_gain(m, d, c, poles),
+        "noise_gain": velocity_noise_gain(m, d, c, poles, s.dt),
+    }

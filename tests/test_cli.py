@@ -63,7 +63,7 @@ def test_run_writes_the_csv_contract(tmp_path, capsys):
 def test_run_is_seeded(tmp_path):
     paths = [tmp_path / f"{i}.csv" for i in range(3)]
     for p, seed in zip(paths, (5, 5, 6)):
-        assert main(["run", "linear", "--quiet", "--set", "t_sim=1e-4",
+        assert main(["run", "linear", "--quiet", "--set", "t_sim=4e-4",
                      "--noise", "1e-6", "--seed", str(seed), "--out", str(p)]) == 0
     a, b, c = (read_csv(p)[1] for p in paths)
     np.testing.assert_array_equal(a, b)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rtcontrol.cli import main
-from rtcontrol.compare import compare
+from rtcontrol.comparison import compare
 from rtcontrol.scenarios import DuffingScenario, LinearScenario
 
 

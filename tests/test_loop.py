@@ -106,7 +106,7 @@ def test_simulation_is_repeatable_and_chunking_is_exact():
 
 
 def test_loop_equals_direct_input_output_response():
-    sc = rt.LinearScenario(t_sim=0.3e-3)
+    sc = rt.LinearScenario(t_sim=0.4e-3)
     loop = rt.linear_loop(sc)
     resp = ct.input_output_response(loop, sc.timepts, 0.0,
                                     initial_state=rt.linear_initial_state(loop, sc))

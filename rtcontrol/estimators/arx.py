@@ -273,6 +273,6 @@ def estimate_linear(
         )
     out = sliding_estimates(
         y, u, L, lambda yw, uw: _physical_estimate(yw, uw, r, dt, conversion), 5)
-    out[out[:, 4] == 0, :3] = np.nan
+    out[out[:, 4] == 0, :4] = np.nan  # no estimate: no estimate, no cond
     return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
             "cond": out[:, 3]}

@@ -108,7 +108,6 @@ class ModulatingPlan:
     model: Model
     M: int
     N_rts: int
-    r: float
     K: np.ndarray  # (n_w, n_terms, M + 1): (-1)**k q_j w^(k)(tau_j) per term
     Ku: np.ndarray  # (n_w, M)
     powers: np.ndarray  # (n_terms, deg + 1) polynomial coefficients of g
@@ -172,7 +171,7 @@ def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
         else:
             known[i] = factor
     weights = np.repeat(r ** np.arange(N_rts - 1, -1, -1, dtype=float), n_w)
-    return ModulatingPlan(model, M, N_rts, r, K, Wu, powers, S, known, weights)
+    return ModulatingPlan(model, M, N_rts, K, Wu, powers, S, known, weights)
 
 
 def _rows(y, u, plan: ModulatingPlan):
@@ -297,7 +296,7 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
             f"data must have at least M + N_rts = {L} samples; got {t.size}")
     n_p = len(model.unknowns)
     out = sliding_estimates(y, u, L, lambda yw, uw: _outputs(yw, uw, plan), n_p + 2)
-    out[out[:, n_p + 1] == 0, :n_p] = np.nan
+    out[out[:, n_p + 1] == 0, :n_p + 1] = np.nan
     res = {"t": t}
     res.update({f"{p}_hat": out[:, i] for i, p in enumerate(model.unknowns)})
     res["cond"] = out[:, n_p]

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._validation import check_noise
 from .analysis import peak_ratio, relative_error, settling_time, steady_state_error
 from .loops import DUFFING_ESTIMATORS, ESTIMATORS, simulate_duffing, simulate_linear
 from .scenarios import DuffingScenario, LinearScenario
@@ -203,8 +204,7 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     if int(seeds) < 1:
         raise ValueError(f"seeds must be an integer >= 1; got seeds={seeds!r}")
     for s in noises:
-        if not (math.isfinite(s) and s >= 0):
-            raise ValueError(f"noise must be >= 0 and finite; got noise={s!r}")
+        check_noise(s)
     stream = sys.stderr
     show = stream.isatty() if progress is None else progress
     plan = [(m, s, seed) for m in methods for s in noises
