@@ -134,3 +134,16 @@ def test_duffing_loop_with_ekf_at_60_db(seed):
     res = simulate_duffing(DuffingScenario(), estimator="ekf", noise=1e-3, seed=seed)
     for seg in res.steady_state_errors(10.0, "_f"):
         assert seg["a2"] <= 0.05 and seg["a3"] <= 0.05, seg
+
+
+def test_a_failed_step_is_flagged_not_hidden():
+    model = linear_ekf_model(M, D, C)
+    Q, R, P0 = ekf_tuning(model, DT, omega_0=np.sqrt(C / M), x0=0.02, noise=0.0,
+                          q_theta=0.05, r_floor=1e-6, p0_theta=0.5)
+    block = ekf_estimator(DT, model, Q=Q, R=R)
+    x0 = ekf_initial_state(model, 0.02, model.theta_scale, P0)
+    x1 = block.updfcn(0.0, x0, np.array([np.inf, 0.0]), block.params)
+    np.testing.assert_array_equal(x1[:-1], x0[:-1])  # mean and P kept
+    assert block.outfcn(0.0, x1, None, block.params)[-1] == 0.0  # valid = 0
+    x2 = block.updfcn(0.0, x1, np.array([0.02, 0.0]), block.params)
+    assert block.outfcn(0.0, x2, None, block.params)[-1] == 1.0

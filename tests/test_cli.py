@@ -249,3 +249,17 @@ def test_estimate_modulating_rejects_unknown_settings(tmp_path, capsys):
     rc = main(["estimate", "vanderpol", "--data", str(data), "--out",
                str(tmp_path / "o.csv"), "--set", "eps=0.1"])
     assert rc == 2 and "unknown setting 'eps'" in capsys.readouterr().err
+
+
+def test_a_diverging_run_fails_with_context_not_a_traceback(capsys):
+    # windows of 10 samples cannot identify the Duffing terms: the loop
+    # diverges; the CLI reports when, with exit 1 (not bad input)
+    rc = main(["run", "duffing", "--quiet", "--set", "M=10", "--set", "t_sim=30"])
+    err = capsys.readouterr().err
+    assert rc == 1 and err.startswith("error: simulation failed between t=")
+    assert err.count("\n") == 1
+
+
+def test_seed_must_be_non_negative(capsys):
+    assert main(["run", "linear", "--quiet", "--seed", "-1"]) == 2
+    assert "seed must be an integer >= 0; got seed=-1" in capsys.readouterr().err

@@ -96,3 +96,17 @@ def test_noise_never_reaches_the_actuator_as_nan():
     res = simulate_duffing(DuffingScenario(t_sim=25.2), noise=0.05, seed=1)
     for name in ("u", "a2_f", "a3_f", "xhat", "vhat"):
         assert np.all(np.isfinite(res[name])), name
+
+
+def test_cross_coupling_follows_the_steps_in_time_order():
+    sc = DuffingScenario(t_sim=50.4, a2_step=(2 / 3, 3.0), a3_step=(1 / 3, 4.5))
+    res = simulate_duffing(sc)
+    cc = res.cross_coupling(10.0)
+    assert [c["step"] for c in cc] == ["a3", "a2"]  # a3 steps first here
+    assert all(0 <= c["after"] <= 10.0 for c in cc)
+
+
+def test_rate_limited_filter_rejects_unknown_nominal_names():
+    from rtcontrol.safety import rate_limited_filter
+    with pytest.raises(ValueError, match="unknown parameter"):
+        rate_limited_filter(0.042, ("a2", "a3"), nominal={"a4": 1.0})
