@@ -1,22 +1,109 @@
-"""Recordings in and estimates out: CSV files with a header row.
+"""Recordings in and estimates out: CSV files with a header row, MATLAB files.
 
-`read_recording` validates what it reads once, at the boundary: a missing
-file, missing columns, unparsable or non-finite values (named by row),
-unequal lengths and a non-uniform time column all raise ``ValueError`` with
-a message that names the problem.
+`read_recording` and `load_recording` validate what they read once, at the
+boundary: a missing or unreadable file, missing columns or variables,
+unparsable or non-finite values (named by row or index), unequal lengths and
+a non-uniform time vector all raise ``ValueError`` with a message that names
+the problem.
+
+Rows in messages about CSV files count data rows from 1 (the header is row
+0); indices in messages about MATLAB files count from 0.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
-from ._validation import check_uniform_grid
+from ._validation import check_positive, check_uniform_grid
 
-__all__ = ["read_recording", "write_columns"]
+__all__ = ["load_recording", "read_recording", "write_columns"]
+
+
+def _not_finite(what: str, value, where: str) -> ValueError:
+    """The one message for a value that is not a finite number."""
+    return ValueError(f"{what} must be finite numbers; got {value!r} {where}")
+
+
+def _parse_value(what: str, text: str, where: str) -> float:
+    """Return `text` as a finite float; raise `_not_finite` otherwise."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v):
+        raise _not_finite(what, text, where)
+    return v
+
+
+def _check_finite_values(what: str, values: np.ndarray) -> None:
+    """Raise `_not_finite` for the first NaN/inf of `values`, by index."""
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        i = int(bad[0])
+        raise _not_finite(what, float(values[i]), f"at index {i}")
+
+
+def _check_file(path: Path) -> None:
+    if not path.is_file():
+        raise ValueError(f"data file not found: {str(path)!r}")
+
+
+def _read_csv_columns(path: Path, columns) -> dict:
+    """Parse the named columns of a CSV file with a header row.
+
+    Trailing rows that are empty in all requested columns are ignored; a
+    column that ends before the others is reported as unequal lengths.
+    """
+    _check_file(path)
+    try:
+        text = path.read_bytes().decode("utf-8-sig")  # Excel writes a BOM
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"data file {str(path)!r} is not UTF-8 text "
+            f"({exc.reason} at byte {exc.start})") from None
+    except (OSError, csv.Error) as exc:
+        raise ValueError(f"cannot read data file {str(path)!r}: {exc}") from None
+    if not rows:
+        raise ValueError(f"data file {str(path)!r} is empty")
+    header = [h.strip() for h in rows[0]]
+    missing = [c for c in columns if c not in header]
+    if missing:
+        raise ValueError(
+            f"data file {str(path)!r} lacks column(s) {', '.join(missing)}; "
+            f"it has {', '.join(header)}"
+        )
+    idx = [header.index(c) for c in columns]
+    data = rows[1:]
+
+    # length of a column: up to its last non-empty value
+    lengths = dict.fromkeys(columns, 0)
+    for r, row in enumerate(data, start=1):
+        for c, i in zip(columns, idx):
+            if i < len(row) and row[i].strip():
+                lengths[c] = r
+    if len(set(lengths.values())) > 1:
+        listed = ", ".join(f"len({c})={n}" for c, n in lengths.items())
+        raise ValueError(
+            f"data columns must have equal lengths; got {listed} "
+            f"in data file {str(path)!r}"
+        )
+    n = lengths[columns[0]]
+
+    out = {c: np.empty(n) for c in columns}
+    for r, row in enumerate(data[:n], start=1):
+        if len(row) <= max(idx):
+            raise ValueError(
+                f"data row {r} has {len(row)} values; the header has {len(header)}")
+        for c, i in zip(columns, idx):
+            out[c][r - 1] = _parse_value(f"data column {c}", row[i], f"in data row {r}")
+    return out
 
 
 def read_recording(path, columns=("t", "u", "y")) -> dict:
@@ -39,42 +126,158 @@ def read_recording(path, columns=("t", "u", "y")) -> dict:
     ------
     ValueError
         If the file is missing or empty, a column is missing, a value is
-        not a finite number (the message names column and row), or the time
-        column is not uniform.
+        not a finite number (the message names column and row), columns
+        have unequal lengths, or the time column is not uniform.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"data file not found: {str(path)!r}")
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        raise ValueError(f"data file {str(path)!r} is empty")
-    header = [h.strip() for h in rows[0]]
-    missing = [c for c in columns if c not in header]
+    columns = tuple(columns)
+    out = _read_csv_columns(Path(path), tuple(dict.fromkeys(columns)))
+    check_uniform_grid(f"data column {columns[0]}", out[columns[0]], row_offset=1)
+    return out
+
+
+def _column_names(columns, timed: bool) -> dict:
+    """Map 't', 'u', 'y' (or 'u', 'y' without time) to the names in the file."""
+    keys = ("t", "u", "y") if timed else ("u", "y")
+    if columns is None:
+        return {k: k for k in keys}
+    shown = f"columns={columns!r}"
+    if isinstance(columns, Mapping):
+        names = dict(columns)
+        unknown = [k for k in names if k not in ("t", "u", "y")]
+        if unknown:
+            raise ValueError(
+                f"columns must map only 't', 'u' and 'y'; got {shown}")
+        if not timed and "t" in names:
+            raise ValueError(
+                f"columns must not name a time column when fs is given; got {shown}")
+    else:
+        if isinstance(columns, str):
+            parts = [p.strip() for p in columns.split(",")]
+        elif isinstance(columns, (list, tuple)):
+            parts = list(columns)
+        else:
+            raise TypeError(
+                f"columns must be a mapping or a 'T,U,Y' string; got {shown}")
+        if not timed and len(parts) == 3:
+            raise ValueError(
+                f"columns must not name a time column when fs is given; got {shown}")
+        if len(parts) != len(keys):
+            form = "'T,U,Y' (or 'U,Y' with fs)" if timed else "'U,Y' with fs"
+            raise ValueError(f"columns must name {form}; got {shown}")
+        names = dict(zip(keys, parts))
+    absent = [k for k in keys if k not in names]
+    if absent:
+        raise ValueError(
+            f"columns must name {', '.join(repr(k) for k in keys)}; got {shown}")
+    for k in keys:
+        if not isinstance(names[k], str):
+            raise TypeError(f"columns must name columns by strings; got {shown}")
+        names[k] = names[k].strip()
+        if not names[k]:
+            raise ValueError(f"columns must not hold empty names; got {shown}")
+    return {k: names[k] for k in keys}
+
+
+def _read_mat_variables(path: Path, names: dict) -> dict:
+    """Read the variables `names` (key -> variable) of a MATLAB file as vectors."""
+    import scipy.io
+
+    _check_file(path)
+    try:
+        content = scipy.io.loadmat(path)
+    except Exception as exc:  # scipy raises many types for corrupt files
+        raise ValueError(
+            f"cannot read MATLAB file {str(path)!r}: {exc}") from None
+    present = [k for k in content if not k.startswith("__")]
+    missing = [v for v in names.values() if v not in content or v.startswith("__")]
     if missing:
         raise ValueError(
-            f"data file {str(path)!r} lacks column(s) {', '.join(missing)}; "
-            f"it has {', '.join(header)}"
+            f"MATLAB file {str(path)!r} lacks variable(s) {', '.join(missing)}; "
+            f"it has {', '.join(present) if present else 'none'}"
         )
-    idx = [header.index(c) for c in columns]
-    out = {c: np.empty(len(rows) - 1) for c in columns}
-    for r, row in enumerate(rows[1:], start=1):
-        if len(row) < len(header):
+    out = {}
+    for key, var in names.items():
+        a = np.asarray(content[var])
+        if a.dtype.kind not in "biuf":
             raise ValueError(
-                f"data row {r} has {len(row)} values; the header has {len(header)}")
-        for c, i in zip(columns, idx):
-            try:
-                v = float(row[i])
-            except ValueError:
-                v = math.nan
-            if not math.isfinite(v):
-                raise ValueError(
-                    f"data column {c} must be finite numbers; got {row[i]!r} "
-                    f"in data row {r}"
-                )
-            out[c][r - 1] = v
-    check_uniform_grid(columns[0], out[columns[0]], row_offset=1)
+                f"MATLAB variable {var} must be a real numeric vector; "
+                f"got dtype {a.dtype}")
+        if a.size and not (a.ndim <= 1 or (a.ndim == 2 and 1 in a.shape)):
+            raise ValueError(
+                f"MATLAB variable {var} must be a vector (n x 1 or 1 x n); "
+                f"got shape {a.shape}")
+        out[key] = a.astype(float).ravel()
+    lengths = {var: out[key].size for key, var in names.items()}
+    if len(set(lengths.values())) > 1:
+        listed = ", ".join(f"len({v})={n}" for v, n in lengths.items())
+        raise ValueError(
+            f"MATLAB variables must have equal lengths; got {listed} "
+            f"in MATLAB file {str(path)!r}"
+        )
+    for key, var in names.items():
+        _check_finite_values(f"MATLAB variable {var}", out[key])
     return out
+
+
+def load_recording(path, *, columns=None, fs=None) -> dict:
+    """Load a recording of a real device as arrays ``t``, ``u`` and ``y``.
+
+    Parameters
+    ----------
+    path : str or Path
+        A CSV file with a header row, or a MATLAB file (suffix ``.mat``,
+        read with `scipy.io.loadmat`; variables may be row or column
+        vectors).
+    columns : mapping or str, optional
+        The columns (CSV) or variables (MATLAB) holding t, u and y: a
+        mapping such as ``{'t': 'time', 'u': 'force', 'y': 'x'}`` or a
+        string ``'time,force,x'``. Default ``'t,u,y'``; with `fs`, only u
+        and y are named (``'U,Y'``, default ``'u,y'``).
+    fs : float, optional
+        Sample rate in Hz for recordings without a time vector; then
+        ``t = arange(n) / fs``.
+
+    Returns
+    -------
+    dict
+        ``{'t': ..., 'u': ..., 'y': ...}``, 1-D float arrays of equal length.
+
+    Raises
+    ------
+    ValueError
+        If the file is missing or unreadable, a column or variable is
+        missing, a value is not a finite number (named by data row, counted
+        from 1 after the header, or by 0-based index into a MATLAB
+        variable), lengths differ, a MATLAB variable is not a vector, the
+        time vector is not a uniform grid, `columns` names a time column
+        while `fs` is given, `fs` is not positive, or there are fewer than
+        2 samples.
+    TypeError
+        If `fs` is not a real number or `columns` is neither a mapping nor
+        a string.
+    """
+    timed = fs is None
+    if not timed:
+        fs = check_positive("fs", fs)
+    names = _column_names(columns, timed)
+    path = Path(path)
+    if path.suffix.lower() == ".mat":
+        data = _read_mat_variables(path, names)
+        kind, row_offset = "MATLAB variable", 0
+    else:
+        read = _read_csv_columns(path, tuple(dict.fromkeys(names.values())))
+        data = {k: read[v].copy() for k, v in names.items()}
+        kind, row_offset = "data column", 1
+    n = data["u"].size
+    if n < 2:
+        raise ValueError(
+            f"recording {str(path)!r} must have at least 2 samples; got {n}")
+    if timed:
+        t = data["t"]
+        check_uniform_grid(f"{kind} {names['t']}", t, row_offset=row_offset)
+    else:
+        t = np.arange(n) / fs
+    return {"t": t, "u": data["u"], "y": data["y"]}
 
 
 def write_columns(path, data: dict) -> None:

@@ -44,16 +44,20 @@ from ._fading import weighted_lstsq
 from ._window import sliding_estimates, window_estimator
 
 __all__ = [
+    "INPUTS",
     "ModulatingPlan",
     "cosine_weights",
     "estimate_modulating",
     "modulating_estimator",
     "modulating_plan",
+    "modulating_rows",
     "modulating_solve",
     "quadrature_weights",
+    "smooth_weights",
 ]
 
 QUADRATURES = ("simpson", "trapezoid")
+INPUTS = ("zoh", "interpolate")
 
 
 def quadrature_weights(n_points: int, h: float, rule: str = "simpson") -> np.ndarray:
@@ -101,6 +105,58 @@ def cosine_weights(M: int, dt: float, n_w: int = 2):
     return W, Wu
 
 
+def smooth_weights(M: int, dt: float, n_w: int = 5, power: int = 4):
+    """Smooth weighting functions: Hann**power windows times harmonics.
+
+    w_1 = h, w_2 = h cos(a tau), w_3 = h sin(a tau), w_4 = h cos(2 a tau), ...
+    with h = sin(pi (tau + T)/T)**(2 power), a = 2 pi / T, T = M dt. w and
+    its first 2 power - 1 derivatives vanish at both ends, so (8) holds and
+    the trapezoid rule integrates band-limited integrands almost exactly
+    (Euler-Maclaurin): the choice for few samples per period.
+
+    Returns (W, Wu) as `cosine_weights`; Wu by 4-point Gauss-Legendre per
+    interval.
+    """
+    T = M * dt
+    a = 2 * math.pi / T
+    b = math.pi / T
+
+    def parts(tau):
+        th = b * (tau + T)
+        s, c = np.sin(th), np.cos(th)
+        n = 2 * power
+        h = s**n
+        h1 = n * s ** (n - 1) * c * b
+        h2 = n * b * b * ((n - 1) * s ** (n - 2) * c * c - s**n)
+        return h, h1, h2
+
+    def carrier(i, tau):
+        k, kind = (i + 1) // 2, "cos" if i % 2 == 1 else "sin"
+        if i == 0:
+            return np.ones_like(tau), np.zeros_like(tau), np.zeros_like(tau)
+        w = k * a
+        if kind == "cos":
+            return np.cos(w * tau), -w * np.sin(w * tau), -w * w * np.cos(w * tau)
+        return np.sin(w * tau), w * np.cos(w * tau), -w * w * np.sin(w * tau)
+
+    tau = (np.arange(M + 1) - M) * dt
+    h, h1, h2 = parts(tau)
+    W = np.empty((n_w, 3, M + 1))
+    for i in range(n_w):
+        c0, c1, c2 = carrier(i, tau)
+        W[i] = (h * c0, h1 * c0 + h * c1, h2 * c0 + 2 * h1 * c1 + h * c2)
+    g, gw = np.polynomial.legendre.leggauss(4)
+    nodes = tau[:-1, None] + 0.5 * dt * (g[None, :] + 1)
+    hn = parts(nodes)[0]
+    Wu = np.empty((n_w, M))
+    for i in range(n_w):
+        Wu[i] = (hn * carrier(i, nodes)[0]) @ gw * 0.5 * dt
+    return W, Wu
+
+
+WEIGHTS = {"cosine": cosine_weights, "smooth": smooth_weights}
+
+
 @dataclass(frozen=True)
 class ModulatingPlan:
     """Precomputed weights of one estimator configuration (see `modulating_plan`)."""
@@ -109,7 +165,7 @@ class ModulatingPlan:
     M: int
     N_rts: int
     K: np.ndarray  # (n_w, n_terms, M + 1): (-1)**k q_j w^(k)(tau_j) per term
-    Ku: np.ndarray  # (n_w, M)
+    Ku: np.ndarray  # (n_w, M) per held interval, or (n_w, M + 1) per sample
     powers: np.ndarray  # (n_terms, deg + 1) polynomial coefficients of g
     S: np.ndarray  # (n_terms, n_unknowns): known factor of each unknown
     known: np.ndarray  # (n_terms,): coefficient of known terms, 0 otherwise
@@ -123,7 +179,8 @@ class ModulatingPlan:
 
 def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
                     r: float = 0.8, n_w: int = 2,
-                    quadrature: str = "simpson") -> ModulatingPlan:
+                    quadrature: str = "simpson", input: str = "zoh",
+                    weights: str = "cosine") -> ModulatingPlan:
     """Precompute the modulating-function weights for `model` (kernel setup).
 
     Parameters
@@ -142,6 +199,16 @@ def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
         Number of cosine weighting functions.
     quadrature : {'simpson', 'trapezoid'}
         Rule for the x-integrals.
+    weights : {'cosine', 'smooth'}
+        Weighting-function family: Table 2's cosines (`cosine_weights`) or
+        Hann-windowed harmonics (`smooth_weights`, for few samples per
+        period, with ``quadrature='trapezoid'``).
+    input : {'zoh', 'interpolate'}
+        How u behaves between samples: 'zoh', a held staircase (simulated
+        loops, the built-in ``estimate`` commands): int w u is exact per
+        interval; 'interpolate', a band-limited measured signal: int w u by
+        the same quadrature as the x-integrals (a staircase model would add
+        an O(dt) error that is not the model's).
     """
     dt = check_positive("dt", dt)
     M = check_integer("M", M, 4)
@@ -149,13 +216,12 @@ def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
     n_w = check_integer("n_w", n_w, 1)
     r = check_open_interval("r", r, 0, 1)
     check_choice("quadrature", quadrature, QUADRATURES)
-    n_rows = N_rts * n_w
-    if n_rows < len(model.unknowns):
-        raise ValueError(
-            f"N_rts * n_w rows must be >= the {len(model.unknowns)} unknowns "
-            f"({', '.join(model.unknowns)}); got N_rts={N_rts}, n_w={n_w}")
-    W, Wu = cosine_weights(M, dt, n_w)
+    check_choice("input", input, INPUTS)
+    check_choice("weights", weights, tuple(WEIGHTS))
+    W, Wu = WEIGHTS[weights](M, dt, n_w)
     q = quadrature_weights(M + 1, dt, quadrature)
+    if input == "interpolate":
+        Wu = W[:, 0, :] * q  # applied to all M + 1 samples of u
     split = model.split()
     orders = np.array([t.order for t in model.terms])
     K = (W[:, orders, :] * q) * ((-1.0) ** orders)[None, :, None]
@@ -174,12 +240,23 @@ def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
     return ModulatingPlan(model, M, N_rts, K, Wu, powers, S, known, weights)
 
 
-def _rows(y, u, plan: ModulatingPlan):
+def _check_rows(plan: ModulatingPlan) -> ModulatingPlan:
+    """A sliding estimate needs at least as many rows as unknowns."""
+    n_rows, names = plan.weights.size, plan.model.unknowns
+    if n_rows < len(names):
+        n_w = plan.K.shape[0]
+        raise ValueError(
+            f"N_rts * n_w rows must be >= the {len(names)} unknowns "
+            f"({', '.join(names)}); got N_rts={plan.N_rts}, n_w={n_w}")
+    return plan
+
+
+def modulating_rows(y, u, plan: ModulatingPlan):
     """Rows (A, b) of one window: y, u of M + 1 samples, oldest first."""
     G = plan.powers @ np.vander(y, plan.powers.shape[1], increasing=True).T
     I = np.einsum("ltj,tj->lt", plan.K, G)  # noqa: E741 - the paper's I
     A = I @ plan.S
-    b = plan.Ku @ u[:-1] - I @ plan.known
+    b = plan.Ku @ u[:plan.Ku.shape[1]] - I @ plan.known
     return A, b
 
 
@@ -200,7 +277,7 @@ def modulating_solve(y, u, plan: ModulatingPlan):
         Condition number of the weighted, column-scaled system.
     """
     M, n = plan.M, plan.N_rts
-    blocks = [_rows(y[i:i + M + 1], u[i:i + M + 1], plan) for i in range(n)]
+    blocks = [modulating_rows(y[i:i + M + 1], u[i:i + M + 1], plan) for i in range(n)]
     A = np.vstack([a for a, _ in blocks])
     b = np.concatenate([b for _, b in blocks])
     return weighted_lstsq(A, b, plan.weights)
@@ -256,8 +333,8 @@ def modulating_estimator(
         output at sample k uses the data up to k-1; `valid` is 0 (estimates
         and `cond` read 0) until M + N_rts samples were seen.
     """
-    plan = modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
-                           quadrature=quadrature)
+    plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
+                                       quadrature=quadrature))
     return window_estimator(
         dt, plan.window, lambda yw, uw: _outputs(yw, uw, plan),
         [f"{p}_hat" for p in model.unknowns] + ["cond", "valid"], name=name,
@@ -265,8 +342,8 @@ def modulating_estimator(
 
 
 def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
-                        r: float = 0.8, n_w: int = 2,
-                        quadrature: str = "simpson") -> dict:
+                        r: float = 0.8, n_w: int = 2, quadrature: str = "simpson",
+                        input: str = "zoh") -> dict:
     """Estimate the unknowns of `model` offline, sample by sample.
 
     Parameters
@@ -274,8 +351,8 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
     model : Model
     t, u, y : array_like, shape (n,)
         Uniform time grid, input held over [t_k, t_{k+1}), sensed position.
-    M, N_rts, r, n_w, quadrature
-        See `modulating_plan`.
+    M, N_rts, r, n_w, quadrature, input
+        See `modulating_plan` (``input='interpolate'`` for measured inputs).
 
     Returns
     -------
@@ -288,8 +365,8 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
     u = check_finite_array("u", u)
     y = check_finite_array("y", y)
     dt = check_uniform_grid("t", t)
-    plan = modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
-                           quadrature=quadrature)
+    plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
+                                       quadrature=quadrature, input=input))
     L = plan.window
     if t.size < L:
         raise ValueError(

@@ -1,0 +1,296 @@
+"""Identify a user's model from a whole recording, and validate it.
+
+`batch_estimate` fits one parameter set to all windows of a recording with
+the modulating-function rows of Section 4.2 (`modulating_rows`, the same
+kernel as the online estimator) and reports standard errors that account for
+the correlation of rows: rows from the same window share its noise samples,
+so windows are the clusters of a cluster-robust (sandwich) covariance, and
+the windows do not overlap (stride M + 1), so clusters are independent.
+Treating the rows of overlapping windows as independent would make the
+standard errors too small by about the square root of the window length.
+
+`simulate_model` integrates the identified model with the recorded input to
+check that it reproduces the data (`validate`). For measured data the input
+is interpolated band-limited (polyphase FIR resampling, `resample_poly`):
+holding it (ZOH) or joining samples linearly both add an error of the order
+of the sample time that is not the model's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+import scipy.signal
+
+from ._validation import (
+    check_choice,
+    check_finite_array,
+    check_integer,
+    check_same_length,
+    check_uniform_grid,
+)
+from .estimators.modulating import INPUTS, modulating_plan, modulating_rows
+from .models import Model
+from .sampling import rk4_step
+
+__all__ = ["BatchEstimate", "auto_window", "band_limited", "batch_estimate",
+           "simulate_model", "validate"]
+
+
+def auto_window(t, y, periods: float = 2.0) -> int:
+    """Window M (samples, even) spanning `periods` of y's dominant frequency."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    spec = np.abs(np.fft.rfft((y - y.mean()) * np.hanning(y.size)))
+    spec[0] = 0.0
+    f = np.fft.rfftfreq(y.size, dt)[int(np.argmax(spec))]
+    if f <= 0:
+        raise ValueError("cannot find a dominant frequency in y to size the window; "
+                         "set the window length M")
+    M = int(round(periods / (f * dt)))
+    M += M % 2
+    return max(M, 8)
+
+
+@dataclass
+class BatchEstimate:
+    """Result of `batch_estimate` (learned values end in ``_``).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Unknown parameters, in model order.
+    params_ : dict
+        Estimates by name.
+    stderr_ : dict
+        Cluster-robust standard errors by name.
+    cov_ : ndarray
+        Their covariance matrix.
+    cond_ : float
+        Condition number of the column-scaled stacked system.
+    n_windows_ : int
+        Number of (non-overlapping) windows used.
+    M_ : int
+        Window length in sample intervals.
+    """
+
+    names: tuple
+    params_: dict
+    stderr_: dict
+    cov_: np.ndarray
+    cond_: float
+    n_windows_: int
+    M_: int
+
+    def table(self) -> str:
+        """``name value stderr`` lines."""
+        lines = [f"{'name':>10s} {'value':>14s} {'stderr':>12s}"]
+        for n in self.names:
+            lines.append(f"{n:>10s} {self.params_[n]:14.6g} {self.stderr_[n]:12.3g}")
+        lines.append(f"(cond {self.cond_:.3g}, {self.n_windows_} windows of "
+                     f"M = {self.M_} samples)")
+        return "\n".join(lines)
+
+
+def _check_record(t, u, y):
+    check_same_length(t=t, u=u, y=y)
+    t = check_finite_array("t", t)
+    u = check_finite_array("u", u)
+    y = check_finite_array("y", y)
+    return t, u, y, check_uniform_grid("t", t)
+
+
+def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
+                   weights: str = "smooth", quadrature: str = "trapezoid",
+                   input: str = "interpolate") -> BatchEstimate:
+    """Fit `model` to a whole recording; estimates with standard errors.
+
+    Parameters
+    ----------
+    model : Model
+        Equation of motion linear in its unknowns.
+    t, u, y : array_like
+        Uniform time grid, input, sensed position.
+    M : int, optional
+        Window length in sample intervals (default: `auto_window`, two
+        periods of y's dominant frequency).
+    n_w : int, optional
+        Weighting functions per window (rows per window).
+    weights, quadrature : str, optional
+        Weighting-function family and x-integral rule (see
+        `modulating_plan`); the defaults, Hann-windowed harmonics with the
+        trapezoid rule, were chosen by measurement (``tests/test_identification.py``):
+        they hold at 10 samples per period, where Table 2's cosines with
+        Simpson's rule err by percents.
+    input : {'interpolate', 'zoh'}
+        'interpolate' for measured inputs (band-limited), 'zoh' for inputs
+        that were really held over each sample.
+
+    Returns
+    -------
+    BatchEstimate
+
+    Raises
+    ------
+    ValueError
+        On bad data (lengths, NaN, grid), settings, or fewer windows than
+        needed for standard errors (at least unknowns + 2).
+    """
+    t, u, y, dt = _check_record(t, u, y)
+    check_choice("input", input, INPUTS)
+    M = auto_window(t, y) if M is None else check_integer("M", M, 4)
+    plan = modulating_plan(model, dt, M=M, N_rts=1, n_w=n_w, quadrature=quadrature,
+                           input=input, weights=weights)
+    p = len(model.unknowns)
+    starts = range(0, t.size - M, M + 1)
+    G = len(starts)
+    if G < p + 2:
+        raise ValueError(
+            f"data must hold at least {p + 2} windows of M + 1 = {M + 1} samples "
+            f"for {p} unknowns; got {t.size} samples ({G} windows)")
+    rows = [modulating_rows(y[j:j + M + 1], u[j:j + M + 1], plan) for j in starts]
+    A = np.vstack([a for a, _ in rows])
+    b = np.concatenate([r for _, r in rows])
+    scale = np.sqrt((A * A).sum(axis=0))
+    if not np.all(scale > 0):
+        raise ValueError("the data do not excite every term of the model "
+                         "(a column of the system is zero)")
+    U, sv, Vt = np.linalg.svd(A / scale, full_matrices=False)
+    theta_s = Vt.T @ ((U.T @ b) / sv)
+    theta = theta_s / scale
+    e = b - A @ theta
+    # cluster-robust covariance, clusters = windows (n_w rows each)
+    bread = (Vt.T / sv**2) @ Vt  # (As^T As)^-1
+    meat = np.zeros((p, p))
+    for g in range(G):
+        sl = slice(g * n_w, (g + 1) * n_w)
+        s_g = (A[sl] / scale).T @ e[sl]
+        meat += np.outer(s_g, s_g)
+    cov_s = bread @ meat @ bread * G / (G - p)
+    cov = cov_s / np.outer(scale, scale)
+    se = np.sqrt(np.diag(cov))
+    names = model.unknowns
+    return BatchEstimate(names, dict(zip(names, theta.tolist())),
+                         dict(zip(names, se.tolist())), cov,
+                         float(sv[0] / sv[-1]), G, M)
+
+
+def _acceleration(model: Model, theta):
+    """Return a(x, v, u) = x'' solved from the model (needs a ddx term)."""
+    split = model.split()
+    c2, rest = 0.0, []
+    for term, (i, factor) in zip(model.terms, split):
+        coef = factor * (theta[i] if i >= 0 else 1.0)
+        g = np.polynomial.Polynomial(term.g)
+        if term.order == 2:
+            if tuple(term.g) != (0.0, 1.0):
+                raise ValueError(f"term {term} of order 2 must be ddx to simulate")
+            c2 += coef
+        else:
+            rest.append((coef, term.order, g if term.order == 0 else g.deriv()))
+    if c2 == 0:
+        raise ValueError("the model has no ddx term (or its coefficient is 0): "
+                         "it cannot be simulated as an oscillator")
+
+    def acc(x, v, u):
+        total = 0.0
+        for coef, order, g in rest:
+            total += coef * (g(x) if order == 0 else g(x) * v)
+        return (u - total) / c2
+
+    return acc
+
+
+def band_limited(t, u, factor: int):
+    """u resampled `factor` times finer by polyphase FIR (band-limited).
+
+    The record is extended by reflection first, so the filter's start-up at
+    the ends does not distort the first and last samples. Returns (tf, uf).
+    """
+    pad = 32
+    ext = np.pad(np.asarray(u, float), pad, mode="reflect")
+    uf = scipy.signal.resample_poly(ext, factor, 1)[pad * factor:-pad * factor]
+    dt = (t[-1] - t[0]) / (len(t) - 1)
+    tf = t[0] + np.arange(uf.size) * dt / factor
+    return tf, uf
+
+
+def simulate_model(model: Model, theta, t, u, x0: float, v0: float, *,
+                   input: str = "interpolate", oversample: int = 8) -> np.ndarray:
+    """Integrate the model with the recorded input; x at the samples.
+
+    RK4 with `oversample` sub-steps per sample. 'interpolate': u is the
+    band-limited interpolation of the samples (`band_limited`, twice the
+    sub-step rate, linear in between); 'zoh': u held over each sample.
+    A trajectory that leaves the finite numbers is NaN from there on.
+    """
+    check_choice("input", input, INPUTS)
+    t, u = np.asarray(t, float), np.asarray(u, float)
+    acc = _acceleration(model, np.asarray(theta, float))
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    K = check_integer("oversample", oversample, 1)
+    if input == "interpolate":
+        tf, uf = band_limited(t, u, 2 * K)
+
+        def u_of(tt, k):
+            return np.interp(tt, tf, uf)
+    else:
+        def u_of(tt, k):
+            return u[k]
+    x = np.full(t.size, np.nan)
+    z = np.array([x0, v0], float)
+    x[0] = x0
+    for k in range(t.size - 1):
+        z = rk4_step(lambda tt, zz: np.array([zz[1], acc(zz[0], zz[1], u_of(tt, k))]),
+                     t[k], z, dt, K)
+        if not np.all(np.isfinite(z)):
+            break
+        x[k + 1] = z[0]
+    return x
+
+
+def _initial_state(t, y, n: int = 9):
+    """(x0, v0) from a cubic fit to the first `n` samples."""
+    c = np.polynomial.polynomial.polyfit(t[:n] - t[0], y[:n], 3)
+    return float(c[0]), float(c[1])
+
+
+def validate(model: Model, theta, t, u, y, *, input: str = "interpolate",
+             warmup: int = 0, fit_initial: bool = True) -> dict:
+    """Simulate the identified model on a recording; RMS error vs y.
+
+    The initial state (x0, v0) starts from a cubic fit to the first samples
+    and, with `fit_initial`, is then refined by least squares on the whole
+    record (two unknowns; a lightly damped oscillator remembers a wrong
+    initial velocity for many periods, and at 10 samples per period the
+    cubic fit is rough). The first `warmup` samples are left out of the RMS.
+
+    Returns
+    -------
+    dict
+        ``x_sim`` (simulated position), ``rms`` (RMS of y - x_sim),
+        ``rel_rms`` (relative to the RMS of y) and the initial state used.
+    """
+    t, u, y, _ = _check_record(t, u, y)
+    x0, v0 = _initial_state(t, y)
+    if fit_initial:
+        n_fit = min(t.size, 1500)  # the start holds the information on (x0, v0)
+
+        def res(z):
+            xs = simulate_model(model, theta, t[:n_fit], u[:n_fit], z[0], z[1],
+                                input=input, oversample=4)
+            return np.nan_to_num(xs - y[:n_fit], nan=1e6 * (np.abs(y).max() + 1.0))
+
+        scale = np.array([np.abs(y).max() + 1e-300,
+                          abs(v0) + np.abs(np.diff(y)).max() / (t[1] - t[0])])
+        x0, v0 = scipy.optimize.least_squares(res, [x0, v0], x_scale=scale,
+                                              max_nfev=30).x
+    x_sim = simulate_model(model, theta, t, u, x0, v0, input=input)
+    sel = slice(warmup, None)
+    rms = float(np.sqrt(np.mean((y[sel] - x_sim[sel]) ** 2)))
+    rel = rms / float(np.sqrt(np.mean(y[sel] ** 2)))
+    return {"x_sim": x_sim, "rms": rms, "x0": float(x0), "v0": float(v0),
+            "rel_rms": rel if math.isfinite(rel) else math.inf}
