@@ -207,12 +207,15 @@ def _acceleration(model: Model, theta):
 def band_limited(t, u, factor: int):
     """u resampled `factor` times finer by polyphase FIR (band-limited).
 
-    The record is extended by reflection first, so the filter's start-up at
-    the ends does not distort the first and last samples. Returns (tf, uf).
+    The record is extended by odd reflection first (continuous value and
+    slope at the ends), so the filter's start-up does not distort the first
+    and last samples much; a Kaiser window with beta 12 keeps the pass band
+    flat to ~1e-6 (scipy's default beta 5 leaves ~5e-4). Returns (tf, uf).
     """
-    pad = 32
-    ext = np.pad(np.asarray(u, float), pad, mode="reflect")
-    uf = scipy.signal.resample_poly(ext, factor, 1)[pad * factor:-pad * factor]
+    pad = 64
+    ext = np.pad(np.asarray(u, float), pad, mode="reflect", reflect_type="odd")
+    uf = scipy.signal.resample_poly(ext, factor, 1, window=("kaiser", 12.0))
+    uf = uf[pad * factor:-pad * factor]
     dt = (t[-1] - t[0]) / (len(t) - 1)
     tf = t[0] + np.arange(uf.size) * dt / factor
     return tf, uf

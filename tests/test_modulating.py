@@ -164,7 +164,7 @@ def test_kernel_block_and_offline_agree(duffing_data):
         (lambda: Term((1.0,), 3, (0.0, 1.0)), r"term order must be 0, 1 or 2"),
         (lambda: Model((Term(("a", "b"), 0, (0.0, 1.0)),)), r"more than one unknown"),
         (lambda: Model((Term((1.0,), 0, (0.0, 1.0)),)), r"no unknown parameter"),
-        (lambda: modulating_plan(linear_model(), DT, N_rts=1, n_w=2),
+        (lambda: modulating_estimator(DT, linear_model(), N_rts=1, n_w=2),
          r"N_rts \* n_w rows must be >= the 3 unknowns"),
         (lambda: modulating_plan(duffing_model(), DT, r=1.0), r"r must be in the open"),
         (lambda: modulating_plan(duffing_model(), DT, M=3),
