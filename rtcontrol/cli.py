@@ -140,15 +140,35 @@ def _build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--plot", metavar="FILE.png")
 
     est = sub.add_parser("estimate", help="estimate parameters from a recording")
-    est.add_argument("model", choices=list(ESTIMATE_ESTIMATORS))
+    est.add_argument("model", nargs="?", choices=list(ESTIMATE_ESTIMATORS))
+    est.add_argument("--model", dest="model_text", metavar='"EQUATION"',
+                     help='user model, e.g. "m*ddx + d*dx + k1*x + k3*x^3 + p0 = u"')
     est.add_argument("--estimator", default=None,
                      choices=sorted({e for v in ESTIMATE_ESTIMATORS.values()
                                      for e in v}))
-    est.add_argument("--data", required=True, metavar="IN.csv")
+    est.add_argument("--data", required=True, metavar="FILE")
+    est.add_argument("--columns", metavar="T,U,Y", help="columns / .mat variables")
+    est.add_argument("--fs", type=float, metavar="HZ", help="sample rate (no t column)")
+    est.add_argument("--batch", action="store_true", help="one estimate from all data")
+    est.add_argument("--validate", metavar="FILE2", help="validate on a 2nd recording")
+    est.add_argument("--input", choices=["interpolate", "zoh"], default=None)
     est.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings")
-    est.add_argument("--out", required=True, metavar="OUT.csv")
+    est.add_argument("--out", metavar="OUT.csv")
+    est.add_argument("--plot", metavar="FILE.png")
     return p
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordingSettings:
+    """``--set`` names of ``estimate --model``; other names are known values."""
+
+    M: int | None = None
+    n_w: int = 5
+    weights: str = "smooth"
+    quadrature: str = "trapezoid"
+    N_rts: int = 1
+    r: float = 0.8
 
 
 def _estimator(model: str, estimator, table: dict) -> str:
@@ -256,7 +276,99 @@ def _analyze(args) -> int:
     return 0
 
 
+def _estimate_model(args) -> int:
+    from .estimators.modulating import estimate_modulating
+    from .identification import auto_window, batch_estimate, validate
+    from .io import load_recording, write_columns
+    from .model_parser import parse_model
+
+    names = [f.name for f in dataclasses.fields(RecordingSettings)]
+    mine = [i for i in args.settings if i.partition("=")[0].strip() in names]
+    known = {}
+    for item in args.settings:
+        if item in mine:
+            continue
+        name, sep, text = item.partition("=")
+        try:
+            known[name.strip()] = float(text)
+        except ValueError:
+            raise UsageError(f"--set {name.strip()} must be a number (a known "
+                             f"coefficient); got {item!r}") from None
+    s = RecordingSettings(**parse_settings(mine, RecordingSettings))
+    model = parse_model(args.model_text, known=known or None)
+    unused = sorted(set(known) - {n for t in model.terms for n in t.names()})
+    if unused:
+        raise UsageError(f"unknown setting {unused[0]!r}: neither a setting "
+                         f"({', '.join(names)}) nor a name in the model")
+    input_mode = args.input or "interpolate"
+    data = load_recording(args.data, columns=args.columns, fs=args.fs)
+    t, u, y = data["t"], data["u"], data["y"]
+    M = s.M if s.M is not None else auto_window(t, y)
+    batch = args.batch or args.validate is not None
+    if batch:
+        est = batch_estimate(model, t, u, y, M=M, n_w=s.n_w, weights=s.weights,
+                             quadrature=s.quadrature, input=input_mode)
+        print(est.table())
+        theta = [est.params_[n] for n in model.unknowns]
+        checks = [("data", t, u, y)]
+        if args.validate:
+            other = load_recording(args.validate, columns=args.columns, fs=args.fs)
+            checks.append(("validation", other["t"], other["u"], other["y"]))
+        results = {}
+        for label, tt, uu, yy in checks:
+            results[label] = (tt, yy, validate(model, theta, tt, uu, yy,
+                                               input=input_mode))
+            print(f"simulated on the {label} recording: RMS error "
+                  f"{results[label][2]['rms']:.4g} = "
+                  f"{100 * results[label][2]['rel_rms']:.3g} % of RMS(y)")
+        if args.out:
+            import csv
+            with open(args.out, "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(["name", "value", "stderr"])
+                for n in model.unknowns:
+                    w.writerow([n, repr(est.params_[n]), repr(est.stderr_[n])])
+        if args.plot:
+            import matplotlib
+            matplotlib.use("Agg")
+            from .plotting import plot_validation
+            label = "validation" if args.validate else "data"
+            tt, yy, val = results[label]
+            plot_validation(tt, yy, val["x_sim"], title=f"{args.model_text} "
+                            f"({label} recording)").savefig(args.plot, dpi=120)
+        return 0
+    est = estimate_modulating(model, t, u, y, M=M, N_rts=s.N_rts, r=s.r,
+                              n_w=max(s.n_w, 1), quadrature=s.quadrature,
+                              input=input_mode)
+    if args.out:
+        write_columns(args.out, {k: est[k] for k in ["t"] + [
+            c for c in est if c.endswith("_hat")]})
+    last = {k: v[np.isfinite(v)][-1] if np.isfinite(v).any() else np.nan
+            for k, v in est.items() if k.endswith("_hat")}
+    print("last sliding estimate: "
+          + ", ".join(f"{k} {v:.6g}" for k, v in last.items()))
+    return 0
+
+
 def _estimate(args) -> int:
+    if args.model_text is not None:
+        if args.model is not None:
+            raise UsageError("give either a built-in model (linear, duffing, "
+                             "vanderpol) or --model, not both")
+        return _estimate_model(args)
+    if args.model is None:
+        raise UsageError("estimate needs a model: linear, duffing, vanderpol, "
+                         'or --model "EQUATION"')
+    for flag in ("batch", "validate", "columns", "fs", "plot", "input"):
+        if getattr(args, flag) not in (None, False):
+            raise UsageError(f"--{flag} goes with --model; the built-in models read "
+                             "t,u,y with the input held over each sample")
+    if args.out is None:
+        raise UsageError("estimate with a built-in model needs --out OUT.csv")
+    return _estimate_builtin(args)
+
+
+def _estimate_builtin(args) -> int:
     from .estimators.arx import estimate_linear
     from .estimators.modulating import estimate_modulating
     from .io import read_recording, write_columns

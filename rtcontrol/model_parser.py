@@ -224,7 +224,7 @@ class _Parser:
                       f"{tok.start + 1}; expected e.g. 'm*ddx + k*x = u'; "
                       f"got {self.text!r}", tok.start + 1)
         terms, sign, op = [], 1.0, None
-        if tok is not None and tok.kind in "+-":
+        if tok is not None and tok.kind in ("+", "-"):
             sign, op = (-1.0 if tok.kind == "-" else 1.0), tok
             self.i += 1
         while True:
@@ -233,7 +233,7 @@ class _Parser:
             tok = self.peek()
             if tok is None or tok.kind == "=":
                 return terms
-            if tok.kind in "+-":
+            if tok.kind in ("+", "-"):
                 sign, op = (-1.0 if tok.kind == "-" else 1.0), tok
                 self.i += 1
                 continue
@@ -253,10 +253,10 @@ class _Parser:
         while True:
             tok = self.peek()
             if tok is None or tok.kind not in ("num", "name"):
-                after = "" if op is None else f" after {op.text!r}"
-                col = self.column(tok)
-                self.fail(f"expected {what}{after} {self.where(tok)}; got "
-                          f"{_describe(tok)} in {self.text!r}", col)
+                after = ("" if op is None
+                         else f" after {op.text!r} at column {op.start + 1}")
+                self.fail(f"expected {what}{after}; got {_describe(tok)} "
+                          f"{self.where(tok)} in {self.text!r}", self.column(tok))
             self.i += 1
             factor = self.factor(tok)
             nxt = self.peek()
@@ -299,12 +299,13 @@ class _Parser:
         digits = tok.text.lstrip("0") if ok else ""
         if not ok or not digits:
             end = caret.end
-            if tok is not None:
+            if tok is not None and tok.kind in ("num", "name"):
                 end = tok.end
+            elif tok is not None and tok.kind in ("+", "-"):
                 after = self.tokens[self.i + 1] if self.i + 1 < len(self.tokens) \
                     else None
-                if tok.kind in "+-" and after is not None and after.kind == "num":
-                    end = after.end
+                end = after.end if after is not None and after.kind == "num" \
+                    else tok.end
             self.fail(f"exponent of {base} must be an integer >= 1; got "
                       f"{self.text[factor.start:end]!r} at column {caret.start + 2}"
                       f" in {self.text!r}", caret.start + 2)
@@ -324,7 +325,7 @@ class _Parser:
                       f"{eq.start + 1}; expected u or NUMBER*u; got {self.text!r}",
                       eq.start + 1)
         sign, op = 1.0, eq
-        if tok.kind in "+-":
+        if tok.kind in ("+", "-"):
             sign, op = (-1.0 if tok.kind == "-" else 1.0), tok
             self.i += 1
         factors = self.product(op, "u or NUMBER*u")

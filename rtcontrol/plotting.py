@@ -15,7 +15,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 __all__ = ["plot_comparison", "plot_identifiability", "plot_observer",
-           "plot_parameters", "plot_response", "plot_result", "plot_velocity"]
+           "plot_parameters", "plot_response", "plot_result", "plot_validation",
+           "plot_velocity"]
 
 _UNITS = {"m": "kg", "d": "Ns/m", "c": "N/m"}
 _TRUE = dict(color="tab:red", lw=1.6, label="real")
@@ -242,4 +243,22 @@ def plot_identifiability(result, window: int | None = None):
         ax.set_xlabel("")
     axes[-1].set_xlabel(xlabel)
     fig.suptitle("Identifiability over time (shaded: estimate held)")
+    return fig
+
+
+def plot_validation(t, y, x_sim, *, title: str = ""):
+    """Measured and simulated output and their difference (model validation)."""
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 4.5),
+                             constrained_layout=True)
+    axes[0].plot(t, y, color="tab:red", lw=1.0, label="measured y")
+    axes[0].plot(t, x_sim, color="tab:blue", ls="--", lw=1.0, label="simulated")
+    axes[0].legend(fontsize="small", loc="upper right")
+    axes[0].set_ylabel("y")
+    axes[1].plot(t, y - x_sim, color="0.3", lw=0.8)
+    axes[1].set_ylabel("difference")
+    axes[1].set_xlabel("t")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title, fontsize="small")
     return fig

@@ -263,3 +263,67 @@ def test_a_diverging_run_fails_with_context_not_a_traceback(capsys):
 def test_seed_must_be_non_negative(capsys):
     assert main(["run", "linear", "--quiet", "--seed", "-1"]) == 2
     assert "seed must be an integer >= 0; got seed=-1" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    import test_identification as ti
+
+    paths = []
+    for parts, seed in ((ti.PARTS, 1), (ti.OTHER, 2)):
+        t, u, x, sigma = ti.recording(10, parts)
+        y = x + sigma * np.random.default_rng(seed).standard_normal(x.size)
+        path = tmp_path_factory.mktemp("rec") / "rec.csv"
+        with open(path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["time", "force", "pos"])
+            for row in zip(t, u, y):
+                w.writerow([repr(float(v)) for v in row])
+        paths.append(path)
+    return paths
+
+
+def test_estimate_user_model_batch_with_validation(recordings, tmp_path, capsys):
+    out, png = tmp_path / "p.csv", tmp_path / "v.png"
+    rc = main(["estimate", "--model", "m*ddx + d*dx + k1*x + k3*x^3 + p0 = u",
+               "--data", str(recordings[0]), "--columns", "time,force,pos",
+               "--batch", "--validate", str(recordings[1]), "--out", str(out),
+               "--plot", str(png)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "simulated on the validation recording" in text
+    with open(out) as f:
+        rows = {r["name"]: r for r in csv.DictReader(f)}
+    assert list(rows) == ["m", "d", "k1", "k3", "p0"]
+    np.testing.assert_allclose(float(rows["k3"]["value"]), 0.5, rtol=5e-3)
+    assert float(rows["k3"]["stderr"]) > 0
+    assert png.stat().st_size > 10_000
+
+
+def test_estimate_user_model_known_coefficients_and_sliding(recordings, tmp_path):
+    out = tmp_path / "s.csv"
+    rc = main(["estimate", "--model", "m*ddx + D2*dx + k1*x + k3*x^3 + p0 = u",
+               "--set", "D2=0.05", "--set", "M=36", "--data", str(recordings[0]),
+               "--columns", "time,force,pos", "--out", str(out)])
+    assert rc == 0
+    header, data = read_csv(out)
+    assert header == ["t", "m_hat", "k1_hat", "k3_hat", "p0_hat"]
+    assert np.isfinite(data[-1, 1:]).all()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--model", "m*ddx + d*dx^2 = u"], r"term 'd\*dx\^2' is not supported"),
+        (["--model", "m*ddx + = u"], r"error: "),
+        (["--model", "m*ddx + c*x = u", "--set", "zeta=1"], r"unknown setting 'zeta'"),
+        (["linear", "--model", "m*ddx + c*x = u"], r"not both"),
+        (["--batch"], r"estimate needs a model"),
+        (["linear", "--batch", "--out", "o.csv"], r"--batch goes with --model"),
+    ],
+    ids=["dx2", "malformed", "unknown-set", "both", "no-model", "builtin-batch"],
+)
+def test_estimate_user_model_errors(recordings, args, message, capsys):
+    rc = main(["estimate", *args, "--data", str(recordings[0])])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and re.search(message, err), err

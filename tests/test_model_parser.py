@@ -204,13 +204,15 @@ REFUSED = [
      "two-equals"),
     ("= u", "left-hand side is empty before '=' at column 1", "empty-lhs"),
     ("k*x =", "right-hand side is missing after '=' at column 5", "empty-rhs"),
-    ("k*x + = u", "expected a term after '+' at column 5; got '='", "dangling-plus"),
-    ("k*x - = u", "expected a term after '-' at column 5; got '='",
+    ("k*x + = u", "expected a term after '+' at column 5; got '=' at column 7",
+     "dangling-plus"),
+    ("k*x - = u", "expected a term after '-' at column 5; got '=' at column 7",
      "dangling-minus"),
-    ("k* = u", "expected a factor after '*' at column 2; got '='", "dangling-star"),
-    ("k*x + -m*ddx = u", "expected a term after '+' at column 5; got '-'",
+    ("k* = u", "expected a factor after '*' at column 2; got '=' at column 4",
+     "dangling-star"),
+    ("k*x + -m*ddx = u", "expected a term after '+' at column 5; got '-' at column 7",
      "double-sign"),
-    ("* k*x = u", "expected a term at column 1; got '*'", "leading-star"),
+    ("* k*x = u", "expected a term; got '*' at column 1", "leading-star"),
     ("k*x = u +", "right-hand side must be a single term", "dangling-rhs"),
     ("k*x = u + x", "right-hand side must be a single term 'u' or 'NUMBER*u'; "
      "got 'u + x'", "rhs-two-terms"),
@@ -220,7 +222,7 @@ REFUSED = [
     ("k*x + u = u", "term 'u' contains u, which may appear only on the "
      "right-hand side", "u-on-lhs"),
     ("k*x = u^2", "'^' may only follow x, dx or ddx; got 'u^2'", "u-power"),
-    ("k*x^ = u", "exponent of x must be an integer >= 1; got 'x^ ' at column 5",
+    ("k*x^ = u", "exponent of x must be an integer >= 1; got 'x^' at column 5",
      "x-caret"),
     ("k*x^0 = u", "exponent of x must be an integer >= 1; got 'x^0'", "x^0"),
     ("k*x^-1 = u", "exponent of x must be an integer >= 1; got 'x^-1'", "x^-1"),
@@ -317,10 +319,10 @@ def test_no_eval_of_user_text():
 
 # -- fuzzing ----------------------------------------------------------------
 
-GRAMMAR_ALPHABET = "xdu abkmDE_0129.eE+-*^= \t/()"
-TOKENS = ["x", "dx", "ddx", "u", "x^2", "x^", "^", "3", "0", "0.5", "1e-3",
-          "2.5E+2", "m", "a", "b", "k1", "dddx", "+", "-", "*", "=", " ", "**",
-          "/", "(", ")", "."]
+GRAMMAR_ALPHABET = "xdu abkm_0129.eE+-*^= "
+FACTORS = ["x", "dx", "ddx", "x^2", "x^3", "dx^2", "ddx^2", "x^0", "dddx", "u",
+           "3", "0", "0.5", "1e-3", "2.5E+2", "1e999", "m", "a", "b", "k1", "a"]
+RIGHT_SIDES = ["u", "2*u", "-u", "b*u", "0*u", "x", "u + x", "", "u*u", "3"]
 
 
 def _parse_or_value_error(text):
@@ -353,10 +355,32 @@ def test_fuzz_grammar_alphabet():
     _run_fuzz(lambda st: st.text(alphabet=GRAMMAR_ALPHABET, max_size=40))
 
 
-def test_fuzz_token_soup():
-    _run_fuzz(lambda st: st.tuples(
-        st.lists(st.sampled_from(TOKENS), max_size=16),
-        st.sampled_from(["", " "])).map(lambda t: t[1].join(t[0])))
+def _near_models(st):
+    """Sums of products of factors (valid and invalid), then one edit or none."""
+    term = st.lists(st.sampled_from(FACTORS), min_size=1, max_size=3).map("*".join)
+    sign = st.sampled_from(["+", "-", " + ", " - "])
+    side = st.tuples(st.sampled_from(["", "-"]), term,
+                     st.lists(st.tuples(sign, term), max_size=4)).map(
+        lambda t: t[0] + t[1] + "".join(a + b for a, b in t[2]))
+    model = st.tuples(side, st.sampled_from(["=", " = "]),
+                      st.sampled_from(RIGHT_SIDES)).map("".join)
+
+    def edit(args):
+        text, where, char, kind = args
+        i = where % (len(text) + 1)
+        if kind == "insert":
+            return text[:i] + char + text[i:]
+        if kind == "delete":
+            return text[:i] + text[i + 1:]
+        return text
+
+    return st.tuples(model, st.integers(0, 200),
+                     st.sampled_from(GRAMMAR_ALPHABET),
+                     st.sampled_from(["insert", "delete", "none"])).map(edit)
+
+
+def test_fuzz_near_models():
+    _run_fuzz(_near_models)
 
 
 def test_fuzz_printable_and_unicode_text():
