@@ -327,3 +327,20 @@ def test_estimate_user_model_errors(recordings, args, message, capsys):
     rc = main(["estimate", *args, "--data", str(recordings[0])])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and re.search(message, err), err
+
+
+def test_estimate_user_model_from_mat_without_time(recordings, tmp_path, capsys):
+    import scipy.io
+
+    header, data = read_csv(recordings[0])
+    col = dict(zip(header, data.T))
+    fs = 1.0 / (col["time"][1] - col["time"][0])
+    mat = tmp_path / "rec.mat"
+    scipy.io.savemat(mat, {"F": col["force"][:, None], "X": col["pos"]})
+    rc = main(["estimate", "--model", "m*ddx + d*dx + k1*x + k3*x^3 + p0 = u",
+               "--data", str(mat), "--columns", "F,X", "--fs", repr(fs), "--batch"])
+    assert rc == 0
+    assert re.search(r"k3\s+0\.5\d", capsys.readouterr().out)
+    rc = main(["estimate", "--model", "m*ddx + c*x = u", "--data", str(mat),
+               "--columns", "F,Y", "--fs", repr(fs), "--batch"])
+    assert rc == 2 and "lacks variable(s) Y" in capsys.readouterr().err
