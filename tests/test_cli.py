@@ -334,7 +334,7 @@ def test_estimate_user_model_from_mat_without_time(recordings, tmp_path, capsys)
 
     header, data = read_csv(recordings[0])
     col = dict(zip(header, data.T))
-    fs = 1.0 / (col["time"][1] - col["time"][0])
+    fs = float(1.0 / (col["time"][1] - col["time"][0]))
     mat = tmp_path / "rec.mat"
     scipy.io.savemat(mat, {"F": col["force"][:, None], "X": col["pos"]})
     rc = main(["estimate", "--model", "m*ddx + d*dx + k1*x + k3*x^3 + p0 = u",
