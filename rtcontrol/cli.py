@@ -338,8 +338,8 @@ def _estimate_model(args) -> int:
                             f"({label} recording)").savefig(args.plot, dpi=120)
         return 0
     est = estimate_modulating(model, t, u, y, M=M, N_rts=s.N_rts, r=s.r,
-                              n_w=max(s.n_w, 1), quadrature=s.quadrature,
-                              input=input_mode)
+                              n_w=s.n_w, quadrature=s.quadrature, input=input_mode,
+                              weights=s.weights)
     if args.out:
         write_columns(args.out, {k: est[k] for k in ["t"] + [
             c for c in est if c.endswith("_hat")]})

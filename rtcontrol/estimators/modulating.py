@@ -343,7 +343,7 @@ def modulating_estimator(
 
 def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
                         r: float = 0.8, n_w: int = 2, quadrature: str = "simpson",
-                        input: str = "zoh") -> dict:
+                        input: str = "zoh", weights: str = "cosine") -> dict:
     """Estimate the unknowns of `model` offline, sample by sample.
 
     Parameters
@@ -351,8 +351,10 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
     model : Model
     t, u, y : array_like, shape (n,)
         Uniform time grid, input held over [t_k, t_{k+1}), sensed position.
-    M, N_rts, r, n_w, quadrature, input
-        See `modulating_plan` (``input='interpolate'`` for measured inputs).
+    M, N_rts, r, n_w, quadrature, input, weights
+        See `modulating_plan` (``input='interpolate'`` for measured inputs;
+        ``weights='smooth', quadrature='trapezoid'`` for few samples per
+        period).
 
     Returns
     -------
@@ -366,7 +368,8 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
     y = check_finite_array("y", y)
     dt = check_uniform_grid("t", t)
     plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
-                                       quadrature=quadrature, input=input))
+                                       quadrature=quadrature, input=input,
+                                       weights=weights))
     L = plan.window
     if t.size < L:
         raise ValueError(
