@@ -251,6 +251,8 @@ def test_estimate_modulating_rejects_unknown_settings(tmp_path, capsys):
     assert rc == 2 and "unknown setting 'eps'" in capsys.readouterr().err
 
 
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning",
+                            "ignore:invalid value:RuntimeWarning")
 def test_a_diverging_run_fails_with_context_not_a_traceback(capsys):
     # windows of 10 samples cannot identify the Duffing terms: the loop
     # diverges; the CLI reports when, with exit 1 (not bad input)
