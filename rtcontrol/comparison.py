@@ -97,7 +97,7 @@ def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
     elif method == "modulating":
         plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt, M=sc.M,
                                N_rts=sc.N_rts, r=sc.r, n_w=sc.n_w,
-                               quadrature=sc.quadrature)
+                               quadrature=sc.quadrature, weights=sc.weights)
         L = plan.window
         for k in range(L, min(L + n, y.size)):
             t0 = time.perf_counter()

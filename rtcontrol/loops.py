@@ -311,7 +311,8 @@ def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating",
     if estimator == "ekf":
         return [plant, sensor, duffing_ekf(s, noise)[0], safety, ctrl]
     est = modulating_estimator(dt, duffing_model(s.D, s.eps), M=s.M, N_rts=s.N_rts,
-                               r=s.r, n_w=s.n_w, quadrature=s.quadrature)
+                               r=s.r, n_w=s.n_w, quadrature=s.quadrature,
+                               weights=s.weights)
     obs = high_gain_observer(dt, D=s.D, eps=s.eps, delta_obs=s.delta_obs,
                              obs_factor=s.obs_factor)
     return [plant, sensor, est, safety, obs, ctrl]

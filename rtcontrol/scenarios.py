@@ -280,9 +280,11 @@ class DuffingScenario:
         Initial true quadratic and cubic coefficients.
     a2_step, a3_step : (float, float)
         ``(fraction of t_sim, new value)``.
-    M, N_rts, r, n_w, quadrature
+    M, N_rts, r, n_w, quadrature, weights
         Modulating-function estimator: samples per window, windows used,
-        fading factor, number of weighting functions, x-integral rule.
+        fading factor, number of weighting functions, x-integral rule,
+        weighting-function family ('cosine': Table 2's w1, w2; 'smooth':
+        Hann-windowed harmonics).
     N_exc, eta : int, float
         Excitation update interval (samples) and frequency ratio.
     excitation : {'exact', 'paper'}
@@ -321,6 +323,7 @@ class DuffingScenario:
     r: float = 0.8
     n_w: int = 2
     quadrature: str = "simpson"
+    weights: str = "cosine"
     N_exc: int = 100
     eta: float = 1.0
     excitation: str = "exact"
@@ -356,6 +359,7 @@ class DuffingScenario:
         check_integer("n_w", self.n_w, 1)
         check_integer("substeps", self.substeps, 1)
         check_choice("quadrature", self.quadrature, QUADRATURES)
+        check_choice("weights", self.weights, ("cosine", "smooth"))
         check_choice("excitation", self.excitation, FORMS)
         _check_ekf(self)
 

@@ -307,6 +307,7 @@ def modulating_estimator(
     r: float = 0.8,
     n_w: int = 2,
     quadrature: str = "simpson",
+    weights: str = "cosine",
     name: str = "estimator",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -318,7 +319,7 @@ def modulating_estimator(
         Sample time; must be positive.
     model : Model
         Equation of motion (e.g. `rtcontrol.models.duffing_model()`).
-    M, N_rts, r, n_w, quadrature
+    M, N_rts, r, n_w, quadrature, weights
         See `modulating_plan` (Table 2: M = 200, N_rts = 2, r = 0.8, w1, w2).
     name : str, optional
         System name.
@@ -334,7 +335,7 @@ def modulating_estimator(
         and `cond` read 0) until M + N_rts samples were seen.
     """
     plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
-                                       quadrature=quadrature))
+                                       quadrature=quadrature, weights=weights))
     return window_estimator(
         dt, plan.window, lambda yw, uw: _outputs(yw, uw, plan),
         [f"{p}_hat" for p in model.unknowns] + ["cond", "valid"], name=name,
