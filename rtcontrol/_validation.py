@@ -104,11 +104,14 @@ def check_same_length(**arrays) -> int:
     return next(iter(lengths.values()))
 
 
-def check_uniform_grid(name: str, t, rtol: float = 1e-6, row_offset: int = 0) -> float:
+def check_uniform_grid(name: str, t, rtol: float = 1e-2, row_offset: int = 0) -> float:
     """Return the step of the time vector `t`; raise if it is not uniform.
 
-    Rows in messages are array indices plus `row_offset` (1 for data files,
-    whose first data row is row 1).
+    Every step must be within `rtol` of the median step (1 %: time columns
+    of real recordings are printed with few digits, e.g. 0.000333 and
+    0.000334 at 3 kHz; a missing sample doubles a step). The step returned
+    is the mean over the record. Rows in messages are array indices plus
+    `row_offset` (1 for data files, whose first data row is row 1).
     """
     t = np.asarray(t, dtype=float)
     if t.size < 2:

@@ -283,6 +283,11 @@ def _estimate_model(args) -> int:
     from .model_parser import parse_model
 
     names = [f.name for f in dataclasses.fields(RecordingSettings)]
+    if args.estimator is not None:
+        raise UsageError("--estimator goes with the built-in models; --model always "
+                         "uses the modulating-function estimator")
+    if args.plot and not (args.batch or args.validate):
+        raise UsageError("--plot shows the validation of a batch estimate: add --batch")
     mine = [i for i in args.settings if i.partition("=")[0].strip() in names]
     known = {}
     for item in args.settings:
@@ -296,31 +301,29 @@ def _estimate_model(args) -> int:
                              f"coefficient); got {item!r}") from None
     s = RecordingSettings(**parse_settings(mine, RecordingSettings))
     model = parse_model(args.model_text, known=known or None)
+    clash = sorted({n for t in model.terms for n in t.names()} & set(names))
+    if clash:
+        raise UsageError(f"{clash[0]!r} is both a setting of estimate --model and a "
+                         "coefficient name in the model; rename the coefficient")
+    batch = args.batch or args.validate is not None
+    if batch and any(i.partition("=")[0].strip() in ("N_rts", "r") for i in mine):
+        raise UsageError("N_rts and r set the sliding estimate; --batch uses every "
+                         "window once")
     unused = sorted(set(known) - {n for t in model.terms for n in t.names()})
     if unused:
         raise UsageError(f"unknown setting {unused[0]!r}: neither a setting "
                          f"({', '.join(names)}) nor a name in the model")
     input_mode = args.input or "interpolate"
     data = load_recording(args.data, columns=args.columns, fs=args.fs)
+    other = (load_recording(args.validate, columns=args.columns, fs=args.fs)
+             if args.validate else None)  # fail early on a bad second file
     t, u, y = data["t"], data["u"], data["y"]
     M = s.M if s.M is not None else auto_window(t, y)
-    batch = args.batch or args.validate is not None
     if batch:
         est = batch_estimate(model, t, u, y, M=M, n_w=s.n_w, weights=s.weights,
                              quadrature=s.quadrature, input=input_mode)
         print(est.table())
         theta = [est.params_[n] for n in model.unknowns]
-        checks = [("data", t, u, y)]
-        if args.validate:
-            other = load_recording(args.validate, columns=args.columns, fs=args.fs)
-            checks.append(("validation", other["t"], other["u"], other["y"]))
-        results = {}
-        for label, tt, uu, yy in checks:
-            results[label] = (tt, yy, validate(model, theta, tt, uu, yy,
-                                               input=input_mode))
-            print(f"simulated on the {label} recording: RMS error "
-                  f"{results[label][2]['rms']:.4g} = "
-                  f"{100 * results[label][2]['rel_rms']:.3g} % of RMS(y)")
         if args.out:
             import csv
             with open(args.out, "w", newline="") as f:
@@ -328,6 +331,26 @@ def _estimate_model(args) -> int:
                 w.writerow(["name", "value", "stderr"])
                 for n in model.unknowns:
                     w.writerow([n, repr(est.params_[n]), repr(est.stderr_[n])])
+        if not any(term.order == 2 for term in model.terms):
+            print("no ddx term: the model is not simulated (no validation)")
+            if args.validate or args.plot:
+                raise UsageError("--validate and --plot need a model with a ddx term")
+            return 0
+        checks = [("data", t, u, y)]
+        if other is not None:
+            checks.append(("validation", other["t"], other["u"], other["y"]))
+        results = {}
+        for label, tt, uu, yy in checks:
+            with np.errstate(all="ignore"):
+                val = validate(model, theta, tt, uu, yy, input=input_mode)
+            results[label] = (tt, yy, val)
+            if not np.all(np.isfinite(val["x_sim"])):
+                first = int(np.flatnonzero(~np.isfinite(val["x_sim"]))[0])
+                print(f"simulated on the {label} recording: the identified model "
+                      f"diverges at t={tt[first]:.6g}")
+                continue
+            print(f"simulated on the {label} recording: RMS error "
+                  f"{val['rms']:.4g} = {100 * val['rel_rms']:.3g} % of RMS(y)")
         if args.plot:
             import matplotlib
             matplotlib.use("Agg")

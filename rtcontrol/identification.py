@@ -34,7 +34,6 @@ from ._validation import (
 )
 from .estimators.modulating import INPUTS, modulating_plan, modulating_rows
 from .models import Model
-from .sampling import rk4_step
 
 __all__ = ["BatchEstimate", "auto_window", "band_limited", "batch_estimate",
            "simulate_model", "validate"]
@@ -52,7 +51,7 @@ def auto_window(t, y, periods: float = 2.0) -> int:
                          "set the window length M")
     M = int(round(periods / (f * dt)))
     M += M % 2
-    return max(M, 8)
+    return max(M, 16)  # >= 2 (power + n_w // 2) + 2 of the default smooth weights
 
 
 @dataclass
@@ -132,6 +131,9 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
     Returns
     -------
     BatchEstimate
+        The standard errors describe the sensor noise only, not the
+        method's own error (quadrature, interpolation), which grows at few
+        samples per period and dominates on long, clean records.
 
     Raises
     ------
@@ -154,11 +156,23 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
     rows = [modulating_rows(y[j:j + M + 1], u[j:j + M + 1], plan) for j in starts]
     A = np.vstack([a for a, _ in rows])
     b = np.concatenate([r for _, r in rows])
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
+        raise ValueError("the weighted integrals overflow (powers of y too large): "
+                         "rescale y")
+    if not np.linalg.norm(b) > 0:
+        raise ValueError("u does not excite the windows (all its integrals are 0, "
+                         "and u fixes the scale of the model)")
     scale = np.sqrt((A * A).sum(axis=0))
     if not np.all(scale > 0):
         raise ValueError("the data do not excite every term of the model "
                          "(a column of the system is zero)")
     U, sv, Vt = np.linalg.svd(A / scale, full_matrices=False)
+    if not sv[-1] > sv[0] * max(A.shape) * np.finfo(float).eps * 1e3:
+        v = np.abs(Vt[-1])
+        names = [model.unknowns[i] for i in np.flatnonzero(v > 0.1 * v.max())]
+        raise ValueError(f"the unknowns {', '.join(names)} are not separately "
+                         f"identifiable from these data (cond {sv[0] / sv[-1]:.2g}); "
+                         "merge them or excite the system differently")
     theta_s = Vt.T @ ((U.T @ b) / sv)
     theta = theta_s / scale
     e = b - A @ theta
@@ -178,30 +192,37 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
                          float(sv[0] / sv[-1]), G, M)
 
 
-def _acceleration(model: Model, theta):
-    """Return a(x, v, u) = x'' solved from the model (needs a ddx term)."""
-    split = model.split()
-    c2, rest = 0.0, []
-    for term, (i, factor) in zip(model.terms, split):
+def _model_polynomials(model: Model, theta):
+    """(c2, P0, P1): the model as c2 x'' + P0(x) + P1(x) x' = u.
+
+    P0, P1 are polynomial coefficient lists (ascending) of the order-0 terms
+    and of the derivatives g' of the order-1 terms.
+    """
+    deg = max(len(t.g) for t in model.terms)
+    P0, P1, c2 = np.zeros(deg), np.zeros(deg), 0.0
+    for term, (i, factor) in zip(model.terms, model.split()):
         coef = factor * (theta[i] if i >= 0 else 1.0)
-        g = np.polynomial.Polynomial(term.g)
+        g = np.zeros(deg)
+        g[:len(term.g)] = term.g
         if term.order == 2:
             if tuple(term.g) != (0.0, 1.0):
                 raise ValueError(f"term {term} of order 2 must be ddx to simulate")
             c2 += coef
+        elif term.order == 1:
+            P1[:deg - 1] += coef * np.polynomial.polynomial.polyder(g)
         else:
-            rest.append((coef, term.order, g if term.order == 0 else g.deriv()))
+            P0 += coef * g
     if c2 == 0:
         raise ValueError("the model has no ddx term (or its coefficient is 0): "
                          "it cannot be simulated as an oscillator")
+    return c2, P0.tolist(), P1.tolist()
 
-    def acc(x, v, u):
-        total = 0.0
-        for coef, order, g in rest:
-            total += coef * (g(x) if order == 0 else g(x) * v)
-        return (u - total) / c2
 
-    return acc
+def _horner(c, x):
+    r = 0.0
+    for a in reversed(c):
+        r = r * x + a
+    return r
 
 
 def band_limited(t, u, factor: int):
@@ -210,7 +231,8 @@ def band_limited(t, u, factor: int):
     The record is extended by odd reflection first (continuous value and
     slope at the ends), so the filter's start-up does not distort the first
     and last samples much; a Kaiser window with beta 12 keeps the pass band
-    flat to ~1e-6 (scipy's default beta 5 leaves ~5e-4). Returns (tf, uf).
+    flat to ~1e-6 (scipy's default beta 5 leaves ~5e-4). Returns (tf, uf)
+    with uf[factor * k] at t[k].
     """
     pad = 64
     ext = np.pad(np.asarray(u, float), pad, mode="reflect", reflect_type="odd")
@@ -222,36 +244,54 @@ def band_limited(t, u, factor: int):
 
 
 def simulate_model(model: Model, theta, t, u, x0: float, v0: float, *,
-                   input: str = "interpolate", oversample: int = 8) -> np.ndarray:
+                   input: str = "interpolate", oversample: int = 8,
+                   bound: float | None = None) -> np.ndarray:
     """Integrate the model with the recorded input; x at the samples.
 
-    RK4 with `oversample` sub-steps per sample. 'interpolate': u is the
-    band-limited interpolation of the samples (`band_limited`, twice the
-    sub-step rate, linear in between); 'zoh': u held over each sample.
-    A trajectory that leaves the finite numbers is NaN from there on.
+    RK4 with `oversample` sub-steps per sample, on plain floats. With
+    'interpolate', u is the band-limited interpolation of the samples at
+    the RK4 stage times (`band_limited` at twice the sub-step rate);
+    with 'zoh', u is held over each sample. A trajectory that leaves
+    ``|x| <= bound`` (default: 1e6 times the largest |x0|, |u|) is NaN from
+    there on: the model diverges.
     """
     check_choice("input", input, INPUTS)
     t, u = np.asarray(t, float), np.asarray(u, float)
-    acc = _acceleration(model, np.asarray(theta, float))
+    c2, P0, P1 = _model_polynomials(model, np.asarray(theta, float))
     dt = (t[-1] - t[0]) / (t.size - 1)
     K = check_integer("oversample", oversample, 1)
-    if input == "interpolate":
-        tf, uf = band_limited(t, u, 2 * K)
-
-        def u_of(tt, k):
-            return np.interp(tt, tf, uf)
-    else:
-        def u_of(tt, k):
-            return u[k]
+    h = dt / K
+    held = input == "zoh"
+    uf = (u if held else band_limited(t, u, 2 * K)[1]).tolist()
+    uf.append(uf[-1])
+    if bound is None:
+        bound = 1e6 * max(abs(x0), float(np.abs(u).max()), 1e-300)
     x = np.full(t.size, np.nan)
-    z = np.array([x0, v0], float)
     x[0] = x0
+    xs, vs = float(x0), float(v0)
+
+    def acc(xx, vv, uu):
+        return (uu - _horner(P0, xx) - _horner(P1, xx) * vv) / c2
+
     for k in range(t.size - 1):
-        z = rk4_step(lambda tt, zz: np.array([zz[1], acc(zz[0], zz[1], u_of(tt, k))]),
-                     t[k], z, dt, K)
-        if not np.all(np.isfinite(z)):
+        for s_ in range(K):
+            if held:  # the value of the whole interval, its end included
+                u0 = um = u1 = uf[k]
+            else:  # stage times t_k + s h, + h/2, + h on the 2K-times grid
+                i = 2 * (k * K + s_)
+                u0, um, u1 = uf[i], uf[i + 1], uf[i + 2]
+            k1x, k1v = vs, acc(xs, vs, u0)
+            x2, v2 = xs + 0.5 * h * k1x, vs + 0.5 * h * k1v
+            k2x, k2v = v2, acc(x2, v2, um)
+            x3, v3 = xs + 0.5 * h * k2x, vs + 0.5 * h * k2v
+            k3x, k3v = v3, acc(x3, v3, um)
+            x4, v4 = xs + h * k3x, vs + h * k3v
+            k4x, k4v = v4, acc(x4, v4, u1)
+            xs += h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+            vs += h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        if not (abs(xs) <= bound and math.isfinite(vs)):
             break
-        x[k + 1] = z[0]
+        x[k + 1] = xs
     return x
 
 
@@ -278,6 +318,15 @@ def validate(model: Model, theta, t, u, y, *, input: str = "interpolate",
         ``rel_rms`` (relative to the RMS of y) and the initial state used.
     """
     t, u, y, _ = _check_record(t, u, y)
+    check_integer("warmup", warmup, 0)
+    if warmup >= t.size - 1:
+        raise ValueError(
+            f"warmup must be below the {t.size} samples; got warmup={warmup}")
+    if len(theta) != len(model.unknowns):
+        raise ValueError(f"theta must hold {len(model.unknowns)} values "
+                         f"({', '.join(model.unknowns)}); got {len(theta)}")
+    if not np.any(y):
+        raise ValueError("y is zero everywhere: nothing to validate against")
     x0, v0 = _initial_state(t, y)
     if fit_initial:
         n_fit = min(t.size, 1500)  # the start holds the information on (x0, v0)
@@ -289,8 +338,9 @@ def validate(model: Model, theta, t, u, y, *, input: str = "interpolate",
 
         scale = np.array([np.abs(y).max() + 1e-300,
                           abs(v0) + np.abs(np.diff(y)).max() / (t[1] - t[0])])
-        x0, v0 = scipy.optimize.least_squares(res, [x0, v0], x_scale=scale,
-                                              max_nfev=30).x
+        with np.errstate(all="ignore"):
+            x0, v0 = scipy.optimize.least_squares(res, [x0, v0], x_scale=scale,
+                                                  max_nfev=30).x
     x_sim = simulate_model(model, theta, t, u, x0, v0, input=input)
     sel = slice(warmup, None)
     rms = float(np.sqrt(np.mean((y[sel] - x_sim[sel]) ** 2)))

@@ -265,6 +265,13 @@ def load_recording(path, *, columns=None, fs=None) -> dict:
         data = _read_mat_variables(path, names)
         kind, row_offset = "MATLAB variable", 0
     else:
+        if not timed and columns is None and path.is_file():
+            with open(path, newline="", encoding="utf-8-sig", errors="replace") as f:
+                header = [h.strip() for h in next(csv.reader(f), [])]
+            if "t" in header:
+                raise ValueError(
+                    f"data file {str(path)!r} has a time column t and fs was given; "
+                    "use one of them (drop fs, or name the columns 'u,y')")
         read = _read_csv_columns(path, tuple(dict.fromkeys(names.values())))
         data = {k: read[v].copy() for k, v in names.items()}
         kind, row_offset = "data column", 1

@@ -310,20 +310,30 @@ def test_estimate_user_model_known_coefficients_and_sliding(recordings, tmp_path
     assert rc == 0
     header, data = read_csv(out)
     assert header == ["t", "m_hat", "k1_hat", "k3_hat", "p0_hat"]
-    assert np.isfinite(data[-1, 1:]).all()
+    # the known d = 0.05 is used: the sliding estimates scatter about the truth
+    med = np.nanmedian(data[len(data) // 2:, 1:], axis=0)
+    np.testing.assert_allclose(med, [1.0, 1.0, 0.5, 0.1], rtol=0.05)
 
 
 @pytest.mark.parametrize(
     "args, message",
     [
         (["--model", "m*ddx + d*dx^2 = u"], r"term 'd\*dx\^2' is not supported"),
-        (["--model", "m*ddx + = u"], r"error: "),
+        (["--model", "m*ddx + = u"], r"error: .*(expected|column)"),
         (["--model", "m*ddx + c*x = u", "--set", "zeta=1"], r"unknown setting 'zeta'"),
         (["linear", "--model", "m*ddx + c*x = u"], r"not both"),
         (["--batch"], r"estimate needs a model"),
         (["linear", "--batch", "--out", "o.csv"], r"--batch goes with --model"),
+        (["--model", "m*ddx + c*x = u", "--estimator", "arx"], r"--estimator goes"),
+        (["--model", "m*ddx + c*x = u", "--plot", "p.png"], r"add --batch"),
+        (["--model", "m*ddx + r*dx + c*x = u"], r"'r' is both a setting"),
+        (["--model", "m*ddx + c*x = u", "--batch", "--set", "N_rts=3"],
+         r"N_rts and r set the sliding"),
+        (["--model", "d*dx + c*x = u", "--batch", "--plot", "p.png", "--columns",
+          "time,force,pos"], r"need a model with a ddx term"),
     ],
-    ids=["dx2", "malformed", "unknown-set", "both", "no-model", "builtin-batch"],
+    ids=["dx2", "malformed", "unknown-set", "both", "no-model", "builtin-batch",
+         "estimator", "plot-needs-batch", "name-clash", "nrts-batch", "first-order"],
 )
 def test_estimate_user_model_errors(recordings, args, message, capsys):
     rc = main(["estimate", *args, "--data", str(recordings[0])])

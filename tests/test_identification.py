@@ -56,12 +56,19 @@ def test_standard_errors_cover_the_truth(data):
     # 20 noise seeds: truth within +-2 standard errors in >= 80 % of cases
     spp, (t, u, x, sigma) = data
     hits = dict.fromkeys(TRUTH, 0)
+    values, errors = [], []
     for seed in range(20):
         y = x + sigma * np.random.default_rng(100 + seed).standard_normal(x.size)
         est = batch_estimate(MODEL, t, u, y)
+        values.append([est.params_[n] for n in TRUTH])
+        errors.append([est.stderr_[n] for n in TRUTH])
         for name, truth in TRUTH.items():
             hits[name] += abs(est.params_[name] - truth) <= 2 * est.stderr_[name]
     assert min(hits.values()) >= 16, hits
+    # and the errors are not simply inflated: mean reported / observed spread
+    # (measured 0.8-1.05; a 20-sample spread is itself uncertain by ~16 %)
+    ratio = np.mean(errors, axis=0) / np.std(values, axis=0, ddof=1)
+    assert np.all((ratio > 0.5) & (ratio < 2.0)), ratio
 
 
 def test_table_2_cosines_fail_at_10_samples_per_period():
@@ -104,3 +111,44 @@ def test_bad_records_and_models():
     no_ddx = Model((Term(("c",), 0, (0.0, 1.0)),))
     with pytest.raises(ValueError, match="no ddx term"):
         simulate_model(no_ddx, [1.0], t, u, 0.0, 0.0)
+
+
+def test_band_limited_keeps_the_samples_in_place():
+    from rtcontrol.identification import band_limited
+
+    t = np.arange(400) * 0.1
+    u = np.sin(0.9 * t) + 0.3 * np.cos(2.1 * t)
+    for factor in (2, 16):
+        tf, uf = band_limited(t, u, factor)
+        np.testing.assert_allclose(tf[::factor], t, rtol=0, atol=1e-12)
+        # interior: the pass band of the Kaiser(12) filter is flat to ~1e-6
+        np.testing.assert_allclose(uf[::factor][20:-20], u[20:-20], atol=1e-5)
+        mid = np.sin(0.9 * tf) + 0.3 * np.cos(2.1 * tf)
+        np.testing.assert_allclose(uf[20 * factor:-20 * factor],
+                                   mid[20 * factor:-20 * factor], atol=1e-5)
+
+
+def test_held_input_simulation_matches_the_exact_zoh_map():
+    import scipy.signal
+
+    m, d, c, dt = 1.0, 0.1, 2.0, 0.05
+    linear = Model((Term(("m",), 2, (0.0, 1.0)), Term(("d",), 1, (0.0, 1.0)),
+                    Term(("c",), 0, (0.0, 1.0))))
+    t = np.arange(300) * dt
+    u = np.sign(np.sin(0.7 * t))  # a staircase, really held
+    A, B = np.array([[0, 1], [-c / m, -d / m]]), np.array([[0], [1 / m]])
+    sysd = scipy.signal.cont2discrete((A, B, np.array([[1.0, 0]]), np.zeros((1, 1))),
+                                      dt, "zoh")
+    _, y, _ = scipy.signal.dlsim(sysd[:4] + (dt,), u, x0=[0.3, 0.0])
+    xs = simulate_model(linear, [m, d, c], t, u, 0.3, 0.0, input="zoh")
+    np.testing.assert_allclose(xs, y[:, 0], atol=1e-9)  # RK4, 8 sub-steps: ~1e-11
+
+
+def test_unidentifiable_and_unexcited_models_are_refused():
+    t, u, x, _ = recording(100, periods=20)
+    twice = Model((Term(("m",), 2, (0.0, 1.0)), Term(("c",), 0, (0.0, 1.0)),
+                   Term(("c2",), 0, (0.0, 1.0))))
+    with pytest.raises(ValueError, match="c, c2 are not separately identifiable"):
+        batch_estimate(twice, t, u, x)
+    with pytest.raises(ValueError, match="u does not excite the windows"):
+        batch_estimate(MODEL, t, np.zeros_like(u), x)

@@ -174,7 +174,7 @@ ERRORS = [
     ("short-row", "rec.csv", csv("t,u,y\n0,0,0\n1,0\n2,0,0\n"), {},
      r"^data row 2 has 2 values; the header has 3$"),
     ("non-uniform", "rec.csv", csv("t,u,y\n0,0,0\n1,0,0\n2,0,0\n4,0,0\n5,0,0\n"), {},
-     r"^data column t must be a uniform grid \(step 1 within rtol 1e-06\); "
+     r"^data column t must be a uniform grid \(step 1 within rtol 0.01\); "
      r"got step 2 between rows 3 and 4$"),
     ("non-uniform-renamed", "rec.csv",
      csv("s,u,y\n0,0,0\n1,0,0\n3,0,0\n4,0,0\n"), {"columns": "s,u,y"},
@@ -244,7 +244,7 @@ ERRORS = [
      r"^MATLAB variable t must be finite numbers; got nan at index 1$"),
     ("non-uniform-variable", "rec.mat",
      mat(t=[0, 1, 2, 4, 5], u=np.ones(5), y=np.ones(5)), {},
-     r"^MATLAB variable t must be a uniform grid \(step 1 within rtol 1e-06\); "
+     r"^MATLAB variable t must be a uniform grid \(step 1 within rtol 0.01\); "
      r"got step 2 between rows 2 and 3$"),
     ("one-sample-mat", "rec.mat", mat(t=[1.0], u=[2.0], y=[3.0]), {},
      r"^recording '.*' must have at least 2 samples; got 1$"),

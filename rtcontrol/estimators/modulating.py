@@ -117,6 +117,11 @@ def smooth_weights(M: int, dt: float, n_w: int = 5, power: int = 4):
     Returns (W, Wu) as `cosine_weights`; Wu by 4-point Gauss-Legendre per
     interval.
     """
+    cycles = power + n_w // 2  # of the fastest weighting function in the window
+    if M < 2 * cycles + 2:
+        raise ValueError(
+            f"M must be >= {2 * cycles + 2} for {n_w} smooth weighting functions "
+            f"(the last has {cycles} cycles per window); got M={M}")
     T = M * dt
     a = 2 * math.pi / T
     b = math.pi / T
