@@ -164,9 +164,8 @@ def duffing_timers(samples: int) -> dict:
     """The same for the Duffing loop, Table 2."""
     timers = {}
     sc, y, u = record("duffing")
-    plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt, M=sc.M,
-                           N_rts=sc.N_rts, r=sc.r, n_w=sc.n_w,
-                           quadrature=sc.quadrature)
+    plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,
+                           **sc.estimator_settings)
     L = plan.window
     if L + samples > y.size:
         raise ValueError(f"--samples must be <= {y.size - L} for the Duffing "

@@ -95,9 +95,8 @@ def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
             _physical_estimate(y[k - L:k], u[k - L:k], sc.r, sc.dt, sc.conversion)
             times.append(time.perf_counter() - t0)
     elif method == "modulating":
-        plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt, M=sc.M,
-                               N_rts=sc.N_rts, r=sc.r, n_w=sc.n_w,
-                               quadrature=sc.quadrature, weights=sc.weights)
+        plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,
+                               **sc.estimator_settings)
         L = plan.window
         for k in range(L, min(L + n, y.size)):
             t0 = time.perf_counter()

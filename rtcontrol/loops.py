@@ -81,6 +81,19 @@ LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
 ESTIMATORS = ("arx", "ekf")
 
 
+def _connect(blocks, signals, name):
+    """Join `blocks` by signal name: input ``noise``, outputs `signals`."""
+    return ct.interconnect(blocks, inplist=["noise"], outlist=signals,
+                           inputs=["noise"], outputs=signals, check_unused=True,
+                           name=name)
+
+
+def _stack_states(loop, parts: dict) -> np.ndarray:
+    """Loop state from per-block initial states (zero for blocks not named)."""
+    return np.concatenate([np.asarray(parts.get(sub.name, np.zeros(sub.nstates)),
+                                      float) for sub in loop.syslist])
+
+
 def linear_ekf(s: LinearScenario, noise: float = 0.0):
     """Return (block, initial block state) of the EKF tuned for `s` and `noise`.
 
@@ -151,9 +164,7 @@ def linear_loop(scenario: LinearScenario | None = None, estimator: str = "arx",
     """
     scenario = LinearScenario() if scenario is None else scenario
     blocks = linear_blocks(scenario, estimator, noise)
-    return ct.interconnect(blocks, inplist=["noise"], outlist=LOOP_SIGNALS,
-                           inputs=["noise"], outputs=LOOP_SIGNALS,
-                           check_unused=True, name=name)
+    return _connect(blocks, LOOP_SIGNALS, name)
 
 
 def linear_initial_state(loop: ct.InterconnectedSystem,
@@ -175,10 +186,7 @@ def linear_initial_state(loop: ct.InterconnectedSystem,
     }
     if any(sub.name == "ekf" for sub in loop.syslist):
         parts["ekf"] = linear_ekf(s, noise)[1]
-    x0 = []
-    for sub in loop.syslist:
-        x0.append(np.asarray(parts.get(sub.name, np.zeros(sub.nstates)), float))
-    return np.concatenate(x0)
+    return _stack_states(loop, parts)
 
 
 class SimulationError(RuntimeError):
@@ -310,9 +318,7 @@ def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating",
                               form=s.excitation)
     if estimator == "ekf":
         return [plant, sensor, duffing_ekf(s, noise)[0], safety, ctrl]
-    est = modulating_estimator(dt, duffing_model(s.D, s.eps), M=s.M, N_rts=s.N_rts,
-                               r=s.r, n_w=s.n_w, quadrature=s.quadrature,
-                               weights=s.weights)
+    est = modulating_estimator(dt, duffing_model(s.D, s.eps), **s.estimator_settings)
     obs = high_gain_observer(dt, D=s.D, eps=s.eps, delta_obs=s.delta_obs,
                              obs_factor=s.obs_factor)
     return [plant, sensor, est, safety, obs, ctrl]
@@ -331,9 +337,7 @@ def duffing_loop(scenario: DuffingScenario | None = None,
     """
     scenario = DuffingScenario() if scenario is None else scenario
     blocks = duffing_blocks(scenario, estimator, noise)
-    return ct.interconnect(blocks, inplist=["noise"], outlist=DUFFING_SIGNALS,
-                           inputs=["noise"], outputs=DUFFING_SIGNALS,
-                           check_unused=True, name=name)
+    return _connect(blocks, DUFFING_SIGNALS, name)
 
 
 def duffing_initial_state(loop, scenario: DuffingScenario,
@@ -350,8 +354,7 @@ def duffing_initial_state(loop, scenario: DuffingScenario,
     }
     if any(sub.name == "ekf" for sub in loop.syslist):
         parts["ekf"] = duffing_ekf(s, noise)[1]
-    return np.concatenate([np.asarray(parts.get(sub.name, np.zeros(sub.nstates)),
-                                      float) for sub in loop.syslist])
+    return _stack_states(loop, parts)
 
 
 def simulate_duffing(

@@ -63,8 +63,43 @@ class StepSchedule:
         return tuple(s[0] for s in self.steps)
 
 
+class _Scenario:
+    """What both tables share: the time grid, the schedule, `replace`.
+
+    Subclasses are frozen dataclasses with ``dt``, ``t_sim``, a
+    ``parameters`` tuple and ``{name}_step`` fields.
+    """
+
+    parameters: tuple = ()
+
+    @property
+    def n_steps(self) -> int:
+        """Number of sample intervals: ``round(t_sim / dt)``."""
+        return int(round(self.t_sim / self.dt))
+
+    @property
+    def timepts(self) -> np.ndarray:
+        """Sample times t_0 ... t_N."""
+        return np.arange(self.n_steps + 1) * self.dt
+
+    @property
+    def schedule(self) -> StepSchedule:
+        """True parameters as a function of time (steps at fractions of t_sim)."""
+        steps = []
+        for name in self.parameters:
+            frac, value = getattr(self, f"{name}_step")
+            if frac < 1:
+                steps.append((frac * self.t_sim, name, value))
+        return StepSchedule({k: getattr(self, k) for k in self.parameters},
+                            tuple(steps))
+
+    def replace(self, **settings):
+        """Return a copy with `settings` changed (validated)."""
+        return dataclasses.replace(self, **settings)
+
+
 @dataclass(frozen=True)
-class LinearScenario:
+class LinearScenario(_Scenario):
     """Table 1 of the paper: linear oscillator, model and loop settings.
 
     All quantities in SI units. Defaults reproduce Section 3.4: steps of
@@ -172,24 +207,9 @@ class LinearScenario:
         _check_ekf(self)
 
     # -- derived quantities -------------------------------------------------
-    @property
-    def n_steps(self) -> int:
-        """Number of sample intervals: ``round(t_sim / dt)``."""
-        return int(round(self.t_sim / self.dt))
-
-    @property
-    def timepts(self) -> np.ndarray:
-        """Sample times t_0 ... t_N in s."""
-        return np.arange(self.n_steps + 1) * self.dt
-
     parameters = ("m", "d", "c")
     steady_window = 1e-4  # s: steady state = median over the last 0.1 ms
     peak_window = 100  # samples per resonance-amplitude window
-
-    @property
-    def schedule(self) -> StepSchedule:
-        """True (m, d, c) as a function of time."""
-        return _schedule(self, self.parameters)
 
     @property
     def amplitude(self) -> float:
@@ -205,19 +225,6 @@ class LinearScenario:
             "c": self.c if self.c_nom is None else self.c_nom,
         }
 
-    def replace(self, **settings) -> "LinearScenario":
-        """Return a copy with `settings` changed (validated)."""
-        return dataclasses.replace(self, **settings)
-
-
-def _schedule(scenario, names) -> StepSchedule:
-    """Steps ``{name}_step = (fraction of t_sim, value)`` inside the run."""
-    steps = []
-    for name in names:
-        frac, value = getattr(scenario, f"{name}_step")
-        if frac < 1:
-            steps.append((frac * scenario.t_sim, name, value))
-    return StepSchedule({k: getattr(scenario, k) for k in names}, tuple(steps))
 
 
 def _check_ekf(s) -> None:
@@ -260,7 +267,7 @@ def _check_common(s) -> None:
 
 
 @dataclass(frozen=True)
-class DuffingScenario:
+class DuffingScenario(_Scenario):
     """Table 2 of the paper: modified Duffing oscillator (Section 4.4).
 
     Nondimensional. Defaults: a2 1.0 -> 3.0 at t_sim/3, a3 1.5 -> 4.5 at
@@ -363,9 +370,11 @@ class DuffingScenario:
         check_choice("excitation", self.excitation, FORMS)
         _check_ekf(self)
 
-    n_steps = LinearScenario.n_steps
-    timepts = LinearScenario.timepts
-    replace = LinearScenario.replace
+    @property
+    def estimator_settings(self) -> dict:
+        """Keyword arguments of `modulating_plan` / `modulating_estimator`."""
+        return {"M": self.M, "N_rts": self.N_rts, "r": self.r, "n_w": self.n_w,
+                "quadrature": self.quadrature, "weights": self.weights}
 
     @property
     def limit(self) -> float:
@@ -373,11 +382,6 @@ class DuffingScenario:
         if self.a_max is not None:
             return float(self.a_max)
         return 0.5 / (self.eps * self.amplitude**2)
-
-    @property
-    def schedule(self) -> StepSchedule:
-        """True (a2, a3) as a function of time."""
-        return _schedule(self, self.parameters)
 
     @property
     def amplitude(self) -> float:
