@@ -6,7 +6,7 @@ Run from the repository root::
 
 Measured in one run, on fixed inputs (Table 1, noise-free):
 
-(a) ``ct.input_output_response`` of ``rtcontrol.linear_loop(LinearScenario())``
+(a) ``ct.input_output_response`` of ``rtcontrol.linear_loop(LinearScenario(), 'arx')``
     (1001 time points, i.e. 1000 steps plus the final output) against a
     *floor*: the same interconnect (same block names, signals, state sizes,
     params and connection maps) whose update functions return the state and
@@ -82,7 +82,7 @@ def _trivial_block(sub):
 
 def build_loops(scenario):
     """Return (loop, floor): the real loop and its trivial-block twin."""
-    loop = rtcontrol.linear_loop(scenario)
+    loop = rtcontrol.linear_loop(scenario, "arx")
     floor = ct.interconnect([_trivial_block(s) for s in loop.syslist],
                             name=loop.name, **LOOP_KW)
     # same topology, checked rather than assumed

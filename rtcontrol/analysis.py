@@ -144,7 +144,7 @@ class TrackingResult:
 
     response: ct.TimeResponseData
     scenario: object
-    estimator: str = "arx"
+    estimator: str = "oe"
     noise: float = 0.0
     seed: int | None = None
     parameters: tuple = PARAMETERS

@@ -1,11 +1,11 @@
 """Command-line interface: argument parsing only.
 
-    rtcontrol run linear|duffing [--estimator arx|modulating|ekf] [--noise SIGMA]
+    rtcontrol run linear|duffing [--estimator oe|arx|modulating|ekf] [--noise SIGMA]
                   [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
     rtcontrol compare linear|duffing [--noise SIGMA]... [--seeds N]
                   [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
     rtcontrol analyze observer linear|duffing [--set delta_obs=...] [--plot FILE.png]
-    rtcontrol estimate linear|duffing|vanderpol [--estimator arx|modulating]
+    rtcontrol estimate linear|duffing|vanderpol [--estimator oe|arx|modulating]
                   --data IN.csv [--set NAME=VALUE ...] --out OUT.csv
 
 Bad input (out-of-range or unknown settings, a missing or malformed data
@@ -85,8 +85,8 @@ def parse_settings(items, cls, allowed=None) -> dict:
     return settings
 
 
-RUN_ESTIMATORS = {"linear": ("arx", "ekf"), "duffing": ("modulating", "ekf")}
-ESTIMATE_ESTIMATORS = {"linear": ("arx", "modulating"), "duffing": ("modulating",),
+RUN_ESTIMATORS = {"linear": ("oe", "arx", "ekf"), "duffing": ("modulating", "ekf")}
+ESTIMATE_ESTIMATORS = {"linear": ("oe", "arx", "modulating"), "duffing": ("modulating",),
                        "vanderpol": ("modulating",)}
 
 
@@ -394,6 +394,7 @@ def _estimate(args) -> int:
 def _estimate_builtin(args) -> int:
     from .estimators.arx import estimate_linear
     from .estimators.modulating import estimate_modulating
+    from .estimators.output_error import estimate_output_error
     from .io import read_recording, write_columns
     from .models import duffing_model, linear_model, vanderpol_model
     from .scenarios import LinearScenario
@@ -408,6 +409,15 @@ def _estimate_builtin(args) -> int:
               for k in ("r", "tau", "conversion")}
         data = read_recording(args.data, ("t", "u", "y"))
         est = estimate_linear(data["t"], data["u"], data["y"], **kw)
+    elif estimator == "oe":
+        names = ("L", "mu", "kappa", "m_nom", "d_nom", "c_nom", "trust_ratio")
+        settings = parse_settings(args.settings, LinearScenario, allowed=names)
+        sc = LinearScenario(**settings)  # validated as in `run`
+        nom = sc.nominal
+        data = read_recording(args.data, ("t", "u", "y"))
+        est = estimate_output_error(data["t"], data["u"], data["y"],
+                                    nominal=(nom["m"], nom["d"], nom["c"]), L=sc.L,
+                                    mu=sc.mu, kappa=sc.kappa, ratio=sc.trust_ratio)
     else:
         allowed = ["M", "N_rts", "r", "n_w", "quadrature", "offset"]
         if args.model == "duffing":

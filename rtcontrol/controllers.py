@@ -27,9 +27,16 @@ import math
 import control as ct
 import numpy as np
 
-from ._validation import check_choice, check_integer, check_positive
+from ._validation import (
+    check_choice,
+    check_integer,
+    check_open_interval,
+    check_positive,
+)
 
 __all__ = [
+    "AUX",
+    "aux_eta",
     "controller",
     "controller_state",
     "duffing_controller",
@@ -151,14 +158,19 @@ def _state(U, Omega, t_a, N_exc):
     return np.concatenate([U.real, U.imag, [Omega, t_a, 1 % int(N_exc)]])
 
 
-def controller_state(x_a, v_a, m, d, c, *, eta=1.0, N_exc=50, t_a=0.0):
+def controller_state(x_a, v_a, m, d, c, *, eta=1.0, N_exc=50, t_a=0.0,
+                     aux="none", aux_level=0.0):
     """Return the controller state right after an update at `t_a`.
 
     The excitation is designed by `matching_excitation` from the state
-    (x_a, v_a) at t_a; the next update follows N_exc samples later.
+    (x_a, v_a) at t_a; the next update follows N_exc samples later. With
+    ``aux='tone'`` the tone's phasor starts at zero (it enters at the first
+    update); with 'steps' the first frequency is eta (1 + aux_level).
     """
+    if aux == "steps":
+        eta = eta * (1.0 + aux_level)
     F, Omega = matching_excitation(x_a, v_a, m, d, c, eta)
-    return _state(F, Omega, t_a, N_exc)
+    return _state([F, 0.0] if aux == "tone" else F, Omega, t_a, N_exc)
 
 
 def duffing_controller_state(x_a, v_a, a2, a3, *, D=0.1, eps=0.01, eta=1.0,
@@ -180,7 +192,7 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
     def updfcn(t, x, u, params):
         count = int(x[2 * H + 2])
         if count == 0:
-            U, Omega = design(u, params)
+            U, Omega = design(u, params, t)
             return _state(U, Omega, t, params["N_exc"])
         x = x.copy()
         x[2 * H + 2] = (count + 1) % int(params["N_exc"])
@@ -204,11 +216,33 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
                     params={"N_exc": N_exc, **params}, **kwargs)
 
 
+AUX = ("none", "steps", "tone")
+
+
+def aux_eta(t: float, eta: float, aux: str, aux_level: float, period: float) -> float:
+    """Frequency ratio of the update at time `t` with identifiability steps.
+
+    ``aux='steps'`` (the paper's outlook, Section 6): the excitation
+    frequency alternates between eta (1 + aux_level) and eta (1 - aux_level)
+    every `period` seconds, so the data see c - m Omega**2 at two
+    frequencies and m, c become separately identifiable (Section 5.1). The
+    matching law keeps the amplitude; the cost is force (see README).
+    """
+    if aux != "steps":
+        return eta
+    sign = 1.0 if int(math.floor(t / period + 1e-9)) % 2 == 0 else -1.0
+    return eta * (1.0 + sign * aux_level)
+
+
 def controller(
     dt: float,
     *,
     N_exc: int = 50,
     eta: float = 1.0,
+    aux: str = "none",
+    aux_level: float = 0.0,
+    aux_ratio: float = 0.5,
+    N_aux: int = 1,
     name: str = "controller",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -222,6 +256,14 @@ def controller(
         Excitation update interval in samples (Table 1: 50); ``params`` key.
     eta : float, optional
         Frequency ratio Omega / omega_0 (paper: 1); ``params`` key.
+    aux : {'none', 'steps', 'tone'}, optional
+        Identifiability excitation (Sections 5.1, 6): 'steps' alternates the
+        frequency ratio by +-`aux_level` every `N_aux` updates (`aux_eta`);
+        'tone' adds a force Re{aux_level |F| e^{j aux_ratio Omega t}} (|F|
+        the resonant force amplitude, phase continuous in absolute time).
+    aux_level, aux_ratio, N_aux : float, float, int, optional
+        Size of the auxiliary component, frequency ratio of the tone, and
+        the step period in updates.
     name : str, optional
         System name used in specs such as ``'controller.u'``.
     **kwargs
@@ -251,13 +293,25 @@ def controller(
     dt = check_positive("dt", dt)
     check_integer("N_exc", N_exc, 1)
     check_positive("eta", eta)
+    check_choice("aux", aux, AUX)
+    if aux != "none":
+        check_open_interval("aux_level", aux_level, 0, 1)
+        check_positive("aux_ratio", aux_ratio)
+        check_integer("N_aux", N_aux, 1)
+    period = N_aux * N_exc * dt
+    harmonics = (1, aux_ratio) if aux == "tone" else (1,)
 
-    def design(u, params):
+    def design(u, params, t=0.0):
         xa, va, m, d, c = u
-        return matching_excitation(xa, va, m, d, c, params["eta"])
+        eta_k = aux_eta(t, params["eta"], aux, aux_level, period)
+        F, Omega = matching_excitation(xa, va, m, d, c, eta_k)
+        if aux != "tone":
+            return F, Omega
+        tone = aux_level * abs(F) * cmath.exp(1j * aux_ratio * Omega * t)
+        return np.array([F, tone]), Omega
 
     return _harmonic_controller(
-        dt, design, (1,), N_exc=N_exc,
+        dt, design, harmonics, N_exc=N_exc,
         inputs=["xhat", "vhat", "m_f", "d_f", "c_f"], params={"eta": eta},
         name=name, kwargs=kwargs)
 
@@ -305,7 +359,7 @@ def duffing_controller(
     check_positive("eta", eta)
     check_choice("form", form, FORMS)
 
-    def design(u, params):
+    def design(u, params, t=0.0):
         xa, va, a2, a3 = u
         return duffing_excitation(xa, va, a2, a3, params["D"], params["eps"],
                                   params["eta"], form)

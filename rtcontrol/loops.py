@@ -49,6 +49,7 @@ from .controllers import (
 )
 from .estimators.arx import arx_estimator
 from .estimators.modulating import modulating_estimator
+from .estimators.output_error import oe_estimator
 from .models import duffing_model
 from .observers import high_gain_observer, luenberger_observer
 from .plants import modified_duffing, spring_mass_damper
@@ -78,7 +79,7 @@ LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
                 "m_hat", "d_hat", "c_hat", "cond", "valid",
                 "m_f", "d_f", "c_f", "held"]
 
-ESTIMATORS = ("arx", "ekf")
+ESTIMATORS = ("oe", "arx", "ekf")
 
 
 def _connect(blocks, signals, name):
@@ -110,12 +111,14 @@ def linear_ekf(s: LinearScenario, noise: float = 0.0):
             ekf_initial_state(model, s.x0, theta0, P0))
 
 
-def linear_blocks(scenario: LinearScenario, estimator: str = "arx",
+def linear_blocks(scenario: LinearScenario, estimator: str = "oe",
                   noise: float = 0.0) -> list:
     """Return the blocks of the linear loop for `scenario` (unconnected).
 
-    With ``estimator='ekf'`` the EKF replaces estimator and observer; `noise`
-    (the sensor's standard deviation) sets its measurement variance.
+    ``estimator='oe'`` (default) is the windowed output-error estimator,
+    'arx' the paper's fading-memory ARX (Section 3.2); both with the
+    Luenberger observer. With 'ekf' the EKF replaces estimator and observer;
+    `noise` (the sensor's standard deviation) sets its measurement variance.
     """
     check_choice("estimator", estimator, ESTIMATORS)
     s, dt = scenario, scenario.dt
@@ -124,15 +127,21 @@ def linear_blocks(scenario: LinearScenario, estimator: str = "arx",
     safety = safety_filter(dt, s.nominal, cutoff=s.cutoff, ripple=s.ripple,
                            filter_order=s.filter_order, energy_tol=s.energy_tol,
                            N_energy=s.N_energy, trust_ratio=s.trust_ratio)
-    ctrl = controller(dt, N_exc=s.N_exc, eta=s.eta)
+    ctrl = controller(dt, N_exc=s.N_exc, eta=s.eta, aux=s.aux, aux_level=s.aux_level,
+                      aux_ratio=s.aux_ratio, N_aux=s.N_aux)
     if estimator == "ekf":
         return [plant, sensor, linear_ekf(s, noise)[0], safety, ctrl]
-    est = arx_estimator(dt, r=s.r, tau=s.tau, conversion=s.conversion)
+    if estimator == "oe":
+        nom = s.nominal
+        est = oe_estimator(dt, (nom["m"], nom["d"], nom["c"]), L=s.L, mu=s.mu,
+                           kappa=s.kappa, ratio=s.trust_ratio)
+    else:
+        est = arx_estimator(dt, r=s.r, tau=s.tau, conversion=s.conversion)
     obs = luenberger_observer(dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor)
     return [plant, sensor, est, safety, obs, ctrl]
 
 
-def linear_loop(scenario: LinearScenario | None = None, estimator: str = "arx",
+def linear_loop(scenario: LinearScenario | None = None, estimator: str = "oe",
                 *, noise: float = 0.0,
                 name: str = "linear_loop") -> ct.InterconnectedSystem:
     """Create the closed resonance-tracking loop of Section 3 (Figure 2).
@@ -141,9 +150,11 @@ def linear_loop(scenario: LinearScenario | None = None, estimator: str = "arx",
     ----------
     scenario : LinearScenario, optional
         Plant, schedule and tuning (default: Table 1).
-    estimator : {'arx', 'ekf'}, optional
-        Parameter estimator: the paper's fading-memory ARX (Section 3.2) with
-        the Luenberger observer, or the EKF baseline replacing both.
+    estimator : {'oe', 'arx', 'ekf'}, optional
+        Parameter estimator: the windowed output-error fit (default, holds
+        under sensor noise), the paper's fading-memory ARX (Section 3.2,
+        for reproducing the paper), both with the Luenberger observer, or
+        the EKF baseline replacing both.
     noise : float, optional
         Sensor noise standard deviation the EKF is tuned for.
     name : str, optional
@@ -182,7 +193,8 @@ def linear_initial_state(loop: ct.InterconnectedSystem,
         "plant": [s.x0, s.v0],
         "observer": [s.x0, 0.0],
         "controller": controller_state(s.x0, 0.0, nom["m"], nom["d"], nom["c"],
-                                       eta=s.eta, N_exc=s.N_exc),
+                                       eta=s.eta, N_exc=s.N_exc, aux=s.aux,
+                                       aux_level=s.aux_level),
     }
     if any(sub.name == "ekf" for sub in loop.syslist):
         parts["ekf"] = linear_ekf(s, noise)[1]
@@ -245,7 +257,7 @@ def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
 def simulate_linear(
     scenario: LinearScenario | None = None,
     *,
-    estimator: str = "arx",
+    estimator: str = "oe",
     noise: float = 0.0,
     seed: int | None = None,
     progress: bool | None = None,
@@ -257,8 +269,9 @@ def simulate_linear(
     ----------
     scenario : LinearScenario, optional
         Default: Table 1.
-    estimator : {'arx', 'ekf'}, optional
-        Parameter estimator (the EKF replaces estimator and observer).
+    estimator : {'oe', 'arx', 'ekf'}, optional
+        Parameter estimator (see `linear_loop`; the EKF replaces estimator
+        and observer).
     noise : float, optional
         Standard deviation in m of additive Gaussian sensor noise on y (the
         EKF is tuned for it).

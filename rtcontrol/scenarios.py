@@ -22,7 +22,7 @@ from ._validation import (
     check_open_interval,
     check_positive,
 )
-from .controllers import FORMS
+from .controllers import AUX, FORMS
 from .estimators.arx import CONVERSIONS
 from .estimators.modulating import QUADRATURES
 
@@ -157,6 +157,17 @@ class LinearScenario(_Scenario):
         EKF baseline (`rtcontrol.baselines`): relative parameter random-walk
         per oscillation period, measurement-noise floor relative to x0, and
         initial relative parameter uncertainty.
+    L, mu, kappa : int, float, float
+        Output-error estimator (`rtcontrol.estimators.output_error`, the
+        default ``estimator='oe'``): window in samples, damping per unit
+        noise-to-signal power ratio, and trust margin (valid if the fit RMS
+        is within 1 + kappa of the tracked noise floor).
+    aux, aux_level, aux_ratio, N_aux : str, float, float, int
+        Identifiability excitation (`rtcontrol.controllers.controller`):
+        'none' (the paper), 'steps' (frequency ratio eta (1 +- aux_level),
+        alternating every N_aux updates) or 'tone' (a second force
+        component aux_level |F| at aux_ratio Omega). With 'none' only
+        omega_0 and d are identifiable in steady state (Section 5.1).
     """
 
     dt: float = 3.6e-6
@@ -188,9 +199,23 @@ class LinearScenario(_Scenario):
     q_theta: float = 0.05
     r_floor: float = 1e-6
     p0_theta: float = 0.5
+    L: int = 150
+    mu: float = 500.0
+    kappa: float = 0.25
+    aux: str = "none"
+    aux_level: float = 0.002
+    aux_ratio: float = 0.5
+    N_aux: int = 1
 
     def __post_init__(self):
         _check_common(self)
+        check_integer("L", self.L, 10)
+        check_choice("aux", self.aux, AUX)
+        check_open_interval("aux_level", self.aux_level, 0, 1)
+        check_positive("aux_ratio", self.aux_ratio)
+        check_integer("N_aux", self.N_aux, 1)
+        check_positive("mu", self.mu)
+        check_positive("kappa", self.kappa)
         for name in ("m", "d", "c", "energy_tol"):
             check_positive(name, getattr(self, name))
         for name in self.parameters:

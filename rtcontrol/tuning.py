@@ -243,7 +243,8 @@ def delta_obs_study(scenario, rates, *, duration: float | None = None,
     duration = 5e-4 if duration is None else duration
     rows = []
     for i, rate in enumerate(rates):
-        res = simulate_linear(scenario.replace(delta_obs=float(rate)), progress=False)
+        res = simulate_linear(scenario.replace(delta_obs=float(rate)), estimator="arx",
+                              progress=False)
         merit = observer_merit(res, duration)
         ss = res.steady_state_errors(None, "_f")
         rows.append({

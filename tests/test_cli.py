@@ -101,7 +101,8 @@ def test_estimate_recovers_an_untuned_oscillator(tmp_path):
     data, out = tmp_path / "in.csv", tmp_path / "out.csv"
     m, d, c = 85e-9, 2.2e-5, 33.0  # not a Table 1 value
     zoh_recording(data, m, d, c)
-    assert main(["estimate", "linear", "--data", str(data), "--out", str(out)]) == 0
+    assert main(["estimate", "linear", "--estimator", "arx", "--data", str(data),
+                 "--out", str(out)]) == 0
     header, est = read_csv(out)
     assert header == ["t", "m_hat", "d_hat", "c_hat"]
     assert np.isnan(est[0, 1])  # no estimate before a full window
@@ -110,11 +111,24 @@ def test_estimate_recovers_an_untuned_oscillator(tmp_path):
         np.testing.assert_allclose(est[60:, j], truth, rtol=1e-6)
 
 
+def test_estimate_default_is_output_error_and_exact_on_exact_data(tmp_path):
+    data, out = tmp_path / "in.csv", tmp_path / "out.csv"
+    m, d, c = 85e-9, 2.2e-5, 33.0  # started from Table 1's nominal (80 ng, ...)
+    zoh_recording(data, m, d, c, n=600)
+    assert main(["estimate", "linear", "--data", str(data), "--out", str(out)]) == 0
+    header, est = read_csv(out)
+    assert header == ["t", "m_hat", "d_hat", "c_hat"]
+    assert np.all(np.isnan(est[:149, 1])) and np.isfinite(est[149, 1])  # L = 150
+    for j, truth in zip((1, 2, 3), (m, d, c)):
+        # Gauss-Newton from 80 ng, 1.91e-5, 25 N/m converges within 100 samples
+        np.testing.assert_allclose(est[250:, j], truth, rtol=1e-6)
+
+
 def test_estimate_tustin_setting_reaches_the_estimator(tmp_path):
     data, out = tmp_path / "in.csv", tmp_path / "out.csv"
     zoh_recording(data, 85e-9, 2.2e-5, 33.0)
-    assert main(["estimate", "linear", "--data", str(data), "--out", str(out),
-                 "--set", "conversion=tustin"]) == 0
+    assert main(["estimate", "linear", "--estimator", "arx", "--data", str(data),
+                 "--out", str(out), "--set", "conversion=tustin"]) == 0
     m_hat = read_csv(out)[1][-1, 1]
     assert 1e-5 < abs(m_hat / 85e-9 - 1) < 1e-3  # Tustin's bias, not zero
 
@@ -134,7 +148,7 @@ def _write(path, text):
         ("t,u,y\n0,0,0\n1e-6,0,abc\n", r"column y must be finite .*'abc'"),
         ("t,u,y\n0,0,0\n1e-6,0,0\n3e-6,0,0\n", r"t must be a uniform grid"),
         ("t,u,y\n" + "".join(f"{i}e-6,0,0\n" for i in range(10)),
-         r"at least 52 samples"),
+         r"at least L = 150 samples"),
         ("", r"is empty"),
     ],
     ids=["missing-file", "missing-column", "nan", "inf", "text", "non-uniform",

@@ -19,7 +19,8 @@ def short_linear():
 def test_rows_cover_every_method_and_noise(short_linear):
     rows = short_linear.rows
     assert [(r["method"], r["noise"], r["seeds"]) for r in rows] == [
-        ("arx", 0.0, 1), ("arx", 1e-7, 2), ("ekf", 0.0, 1), ("ekf", 1e-7, 2)]
+        ("oe", 0.0, 1), ("oe", 1e-7, 2), ("arx", 0.0, 1), ("arx", 1e-7, 2),
+        ("ekf", 0.0, 1), ("ekf", 1e-7, 2)]
     cols = short_linear.columns()
     assert cols[:3] == ["method", "noise", "seeds"]
     for name in ("settle1_s1", "settle5_s3", "never1", "ss_w0", "ss_d_max",
@@ -31,11 +32,12 @@ def test_methods_see_the_same_noise(short_linear):
     ex = short_linear.examples
     noise = {m: r.response.inputs[0] for m, r in ex.items()}
     np.testing.assert_array_equal(noise["arx"], noise["ekf"])
+    np.testing.assert_array_equal(noise["arx"], noise["oe"])
     assert np.std(noise["arx"]) > 0
 
 
 def test_noise_free_arx_row_matches_its_own_run(short_linear):
-    row = short_linear.rows[0]
+    row = next(r for r in short_linear.rows if r["method"] == "arx")
     assert row["never1"] == 0.0 and row["resonance"] == 1.0
     # 0.5 ms segments, steps settle in ~0.2 ms: noise-free steady state exact
     assert row["ss_w0"] < 1e-6 and row["cost_us"] > 0

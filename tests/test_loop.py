@@ -20,27 +20,29 @@ from rtcontrol.loops import LOOP_SIGNALS, linear_blocks
 
 @pytest.fixture(scope="module")
 def default_run():
-    return rt.simulate_linear(rt.LinearScenario())
+    return rt.simulate_linear(rt.LinearScenario(), estimator="arx")
 
 
 @pytest.fixture(scope="module")
 def tustin_run():
-    return rt.simulate_linear(rt.LinearScenario(conversion="tustin"))
+    return rt.simulate_linear(rt.LinearScenario(conversion="tustin"), estimator="arx")
 
 
-def test_signals_have_one_producer():
+@pytest.mark.parametrize("estimator", ["oe", "arx", "ekf"])
+def test_signals_have_one_producer(estimator):
     producers = {}
-    for sys in linear_blocks(rt.LinearScenario()):
+    for sys in linear_blocks(rt.LinearScenario(), estimator):
         for name in sys.output_labels:
             producers.setdefault(name, []).append(sys.name)
     doubled = {k: v for k, v in producers.items() if len(v) > 1}
     assert not doubled  # interconnect would silently sum them
 
 
-def test_loop_connects_every_signal_without_warning():
+@pytest.mark.parametrize("estimator", ["oe", "arx", "ekf"])
+def test_loop_connects_every_signal_without_warning(estimator):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # an unused signal is a wiring error
-        loop = rt.linear_loop()
+        loop = rt.linear_loop(estimator=estimator)
     assert loop.input_labels == ["noise"]
     assert loop.output_labels == LOOP_SIGNALS
     assert loop.dt == pytest.approx(3.6e-6)
@@ -118,7 +120,8 @@ def test_loop_equals_direct_input_output_response():
 @pytest.mark.parametrize("sigma", [1e-4, 1e-3], ids=["noisy", "very-noisy"])
 def test_no_nan_or_inf_reaches_the_actuator(sigma):
     # heavy noise makes the ARX fit garbage; the safety logic must hold
-    res = rt.simulate_linear(rt.LinearScenario(t_sim=1.2e-3), noise=sigma, seed=1)
+    res = rt.simulate_linear(rt.LinearScenario(t_sim=1.2e-3), estimator="arx",
+                             noise=sigma, seed=1)
     for name in ("u", "m_f", "d_f", "c_f", "xhat", "vhat"):
         assert np.all(np.isfinite(res[name])), name
     for name in ("m_f", "d_f", "c_f"):

@@ -33,8 +33,9 @@ fit residual down at once and up slowly (time constant L samples), so a
 window straddling a parameter step (no single model fits it) is flagged
 and held by the safety logic. Iterates are kept inside a box of a factor
 `ratio` around the nominal parameters (no escape to d -> 0, where the
-log-parametrised problem goes flat); an iterate that fails the test for
-more than 2 L samples restarts from the last valid estimate.
+log-parametrised problem goes flat). After a run of valid estimates, a
+failing window is answered by testing the last valid estimate until the
+step has left the window (L samples), then iterating from it.
 """
 
 from __future__ import annotations
@@ -185,9 +186,10 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset):
     box = (lt_nom - math.log(ratio), lt_nom + math.log(ratio))
 
     def update(mem, yw, uw):
-        # mem: [ln theta iterate (3), last valid (3), sigma2, failed, started]
+        # mem: [ln theta iterate (3), last valid (3), sigma2, failed, started,
+        #       streak of valid samples]
         lt, lt_ok = mem[0:3], mem[3:6]
-        sigma2, failed, started = mem[6], mem[7], mem[8]
+        sigma2, failed, started, streak = mem[6], mem[7], mem[8], mem[9]
         if 0 < failed <= L:
             # the window may straddle a parameter step: no single model fits
             # it, and iterating on it drifts along weakly identified
@@ -209,22 +211,26 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset):
         ok = (math.isfinite(rms) and r2 <= (1 + kappa) ** 2 * sigma2 and converged
               and bool(np.all(np.isfinite(new))))
         if ok:
-            lt_ok, failed = lt.copy(), 0.0
+            lt_ok, failed, streak = lt.copy(), 0.0, streak + 1
         else:
-            failed += 1
+            # the fall-back needs an estimate that held for a while (a single
+            # pass while converging from the start is no anchor)
+            failed = failed + 1 if failed else (1.0 if streak >= 10 else L + 1.0)
+            streak = 0.0
         out = np.exp(lt)
         if not np.all(np.isfinite(new)):
             new = lt_ok.copy()
-        mem_new = np.concatenate([new, lt_ok, [sigma2, failed, 1.0]])
+        mem_new = np.concatenate([new, lt_ok, [sigma2, failed, 1.0, streak]])
         return mem_new, out, (cond if math.isfinite(cond) else 0.0), float(ok)
 
     def initial():
-        return np.concatenate([lt_nom, lt_nom, [0.0, 0.0, 0.0]])
+        # failed > L: iterate from the start (no valid estimate to fall back on)
+        return np.concatenate([lt_nom, lt_nom, [0.0, L + 1.0, 0.0, 0.0]])
 
     return update, initial
 
 
-def oe_estimator(dt: float, nominal, *, L: int = 200, mu: float = 1e-6,
+def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
                  kappa: float = 0.25, ratio: float = 10.0, offset: bool = False,
                  name: str = "estimator", **kwargs) -> ct.NonlinearIOSystem:
     """Create the windowed output-error estimator as a python-control block.
@@ -239,7 +245,10 @@ def oe_estimator(dt: float, nominal, *, L: int = 200, mu: float = 1e-6,
     L : int
         Window length in samples (>= 10).
     mu : float
-        Levenberg-Marquardt damping in the scaled system, see `oe_step`.
+        Damping per unit noise-to-signal power ratio: each step uses
+        `oe_step`'s ``mu = mu * sigma_hat**2 / mean(y**2)`` (at least 1e-14),
+        so noise-free data are fitted exactly and, under noise, directions
+        the window does not identify above the noise keep their values.
     kappa : float
         Trust test: valid if the fit RMS <= (1 + kappa) times the tracked
         noise floor.
@@ -270,8 +279,8 @@ def oe_estimator(dt: float, nominal, *, L: int = 200, mu: float = 1e-6,
     update, initial = _tracker(dt, L, nominal, mu=mu, kappa=kappa, ratio=ratio,
                                offset=offset)
     ic = 2 * L
-    im = slice(ic + 1, ic + 10)
-    io = slice(ic + 10, ic + 15)
+    im = slice(ic + 1, ic + 11)
+    io = slice(ic + 11, ic + 16)
 
     def updfcn(t, x, u, params):
         xn = np.empty_like(x)
@@ -293,11 +302,11 @@ def oe_estimator(dt: float, nominal, *, L: int = 200, mu: float = 1e-6,
     kwargs.setdefault("outputs", list(OE_OUTPUTS))
     states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
               + ["count", "ln_m", "ln_d", "ln_c", "ln_m_ok", "ln_d_ok", "ln_c_ok",
-                 "sigma2", "failed", "started"] + list(OE_OUTPUTS))
+                 "sigma2", "failed", "started", "streak"] + list(OE_OUTPUTS))
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
 
 
-def estimate_output_error(t, u, y, *, nominal, L: int = 200, mu: float = 1e-6,
+def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
                           kappa: float = 0.25, ratio: float = 10.0,
                           offset: bool = False) -> dict:
     """Estimate (m, d, c) offline, sample by sample (same kernel as the block).
