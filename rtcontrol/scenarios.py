@@ -287,11 +287,13 @@ class DuffingScenario(_Scenario):
         Initial true quadratic and cubic coefficients.
     a2_step, a3_step : (float, float)
         ``(fraction of t_sim, new value)``.
-    M, N_rts, r, n_w, quadrature, weights
+    M, N_rts, r, n_w, quadrature, weights, solver
         Modulating-function estimator: samples per window, windows used,
         fading factor, number of weighting functions, x-integral rule,
         weighting-function family ('cosine': Table 2's w1, w2; 'smooth':
-        Hann-windowed harmonics).
+        Hann**4-windowed harmonics; 'hann': Hann-windowed harmonics), row combination ('ls': the paper's
+        fading-weighted least squares; 'gls': generalised least squares
+        with the rows' noise covariance, see `modulating_plan`).
     N_exc, eta : int, float
         Excitation update interval (samples) and frequency ratio.
     excitation : {'exact', 'paper'}
@@ -331,6 +333,7 @@ class DuffingScenario(_Scenario):
     n_w: int = 2
     quadrature: str = "simpson"
     weights: str = "cosine"
+    solver: str = "ls"
     N_exc: int = 100
     eta: float = 1.0
     excitation: str = "exact"
@@ -366,7 +369,8 @@ class DuffingScenario(_Scenario):
         check_integer("n_w", self.n_w, 1)
         check_integer("substeps", self.substeps, 1)
         check_choice("quadrature", self.quadrature, QUADRATURES)
-        check_choice("weights", self.weights, ("cosine", "smooth"))
+        check_choice("weights", self.weights, ("cosine", "smooth", "hann"))
+        check_choice("solver", self.solver, ("ls", "gls"))
         check_choice("excitation", self.excitation, FORMS)
         _check_ekf(self)
 
@@ -374,7 +378,8 @@ class DuffingScenario(_Scenario):
     def estimator_settings(self) -> dict:
         """Keyword arguments of `modulating_plan` / `modulating_estimator`."""
         return {"M": self.M, "N_rts": self.N_rts, "r": self.r, "n_w": self.n_w,
-                "quadrature": self.quadrature, "weights": self.weights}
+                "quadrature": self.quadrature, "weights": self.weights,
+                "solver": self.solver}
 
     @property
     def limit(self) -> float:

@@ -11,13 +11,19 @@ import pytest
 import scipy.integrate
 from reference import duffing_rhs, linear_rhs, multisine, simulate_held, vanderpol_rhs
 
+from rtcontrol.estimators._fading import weighted_lstsq
 from rtcontrol.estimators.modulating import (
     cosine_weights,
     estimate_modulating,
+    gls_lstsq,
+    hann_weights,
+    modulating_covariance,
     modulating_estimator,
     modulating_plan,
+    modulating_rows,
     modulating_solve,
     quadrature_weights,
+    row_noise_gain,
 )
 from rtcontrol.models import Model, Term, duffing_model, linear_model, vanderpol_model
 
@@ -170,8 +176,10 @@ def test_kernel_block_and_offline_agree(duffing_data):
         (lambda: modulating_plan(duffing_model(), DT, M=3),
          r"M must be an integer >= 4"),
         (lambda: modulating_plan(duffing_model(), -DT), r"dt must be positive"),
+        (lambda: modulating_plan(duffing_model(), DT, solver="wls"), r"solver must be"),
     ],
-    ids=["order", "two-unknowns", "no-unknowns", "too-few-rows", "r", "M", "dt"],
+    ids=["order", "two-unknowns", "no-unknowns", "too-few-rows", "r", "M", "dt",
+         "solver"],
 )
 def test_invalid_models_and_settings(build, message):
     with pytest.raises(ValueError, match=message):
@@ -197,3 +205,109 @@ def test_model_residual_vanishes_on_a_solution(duffing_data):
     acc = np.array([rhs(zk, uk)[1] for zk, uk in zip(z, u)])
     lhs = duffing_model().residual_terms(z[:, 0], z[:, 1], acc, [2.3, 3.7])
     np.testing.assert_allclose(lhs, u[:50], atol=1e-12)
+
+
+# -- generalised least squares (solver='gls') ---------------------------------
+
+def test_gls_with_identity_covariance_is_plain_least_squares():
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((8, 2)) * [1e-3, 1e2]  # badly scaled columns
+    b = rng.standard_normal(8)
+    theta, cond = gls_lstsq(A, b, np.eye(8))
+    ref, ref_cond = weighted_lstsq(A, b, np.ones(8))
+    np.testing.assert_allclose(theta, ref, rtol=1e-13)
+    assert cond == pytest.approx(ref_cond, rel=1e-12)
+    # and a known covariance: GLS = OLS on the rows whitened by hand
+    C = np.diag(rng.uniform(0.5, 4.0, 8))
+    theta, _ = gls_lstsq(A, b, C)
+    w = 1 / np.sqrt(np.diag(C))
+    np.testing.assert_allclose(theta, np.linalg.lstsq(A * w[:, None], b * w, rcond=None)[0],
+                               rtol=1e-10)
+
+
+def test_gls_refuses_a_covariance_that_is_not_positive_definite():
+    A, b = np.eye(3)[:, :2], np.ones(3)
+    theta, cond = gls_lstsq(A, b, np.diag([1.0, 1.0, -1.0]))
+    assert np.all(np.isnan(theta)) and cond == np.inf
+
+
+@pytest.mark.parametrize("weights", ["cosine", "smooth"])
+def test_row_noise_gain_is_the_derivative_of_the_row_residual(duffing_data, weights):
+    # G n is the first-order change of b - A theta for y -> y + n (central differences)
+    u, y = duffing_data
+    plan = modulating_plan(duffing_model(), DT, n_w=3, weights=weights)
+    theta = np.array([2.3, 3.7])
+    yw, uw = y[100:301], u[100:301]
+    G = row_noise_gain(yw, plan, theta)
+
+    def residual(yy):
+        A, b = modulating_rows(yy, uw, plan)
+        return b - A @ theta
+
+    h = 1e-6
+    for j in (0, 1, 57, 100, 199, 200):
+        dy = np.zeros_like(yw)
+        dy[j] = h
+        fd = (residual(yw + dy) - residual(yw - dy)) / (2 * h)
+        np.testing.assert_allclose(G[:, j], fd, rtol=1e-6, atol=1e-9 * np.abs(G).max())
+
+
+def test_row_covariance_matches_monte_carlo(duffing_data):
+    # sigma**2 G G^T against the sample covariance of the row residuals
+    u, y = duffing_data
+    plan = modulating_plan(duffing_model(), DT, N_rts=2, n_w=2)
+    theta, sigma = np.array([2.3, 3.7]), 1e-4
+    yw, uw = y[:202], u[:202]
+    C = sigma**2 * modulating_covariance(yw, plan, theta)
+    rng = np.random.default_rng(1)
+
+    def rows(yy):
+        blocks = [modulating_rows(yy[i:i + 201], uw[i:i + 201], plan) for i in range(2)]
+        return np.concatenate([b - A @ theta for A, b in blocks])
+
+    draws = np.array([rows(yw + sigma * rng.standard_normal(202)) for _ in range(4000)])
+    emp = np.cov(draws.T)
+    scale = np.sqrt(np.outer(np.diag(C), np.diag(C)))
+    np.testing.assert_allclose(emp / scale, C / scale, atol=0.06)  # 4000 draws
+    # windows one sample apart share 200 of 201 samples: correlated rows
+    # (measured 0.80, not ~1: Simpson's 4/3, 2/3 pattern shifts by one)
+    assert C[0, 2] / np.sqrt(C[0, 0] * C[2, 2]) > 0.5
+
+
+def test_gls_recovers_untuned_parameters_and_block_equals_offline(duffing_data):
+    u, y = duffing_data
+    model, n = duffing_model(), 260
+    kw = dict(n_w=5, weights="smooth", solver="gls")
+    offline = estimate_modulating(model, T[:n], u[:n], y[:n], **kw)
+    np.testing.assert_allclose(offline["a2_hat"][201:], 2.3, rtol=1e-3)
+    np.testing.assert_allclose(offline["a3_hat"][201:], 3.7, rtol=1e-3)
+    est = modulating_estimator(DT, model, **kw)
+    resp = ct.input_output_response(est, T[:n], np.vstack([y[:n], u[:n]]))
+    np.testing.assert_allclose(resp.outputs["a2_hat"][202:], offline["a2_hat"][201:n - 1],
+                               rtol=1e-12)
+
+
+def test_gls_weights_rows_by_their_information(duffing_data):
+    # noisy data: with more weighting functions, plain least squares loses
+    # accuracy (fast w's rows are noisy), GLS does not
+    u, y = duffing_data
+    yn = y + 1e-3 * np.random.default_rng(2).standard_normal(y.size)
+    err = {}
+    for solver in ("ls", "gls"):
+        est = estimate_modulating(duffing_model(), T, u, yn, n_w=6, solver=solver)
+        err[solver] = np.sqrt(np.nanmean((est["a3_hat"] / 3.7 - 1) ** 2))
+    assert err["gls"] < 0.5 * err["ls"], err
+
+
+def test_hann_weights_satisfy_8():
+    W, Wu = hann_weights(200, DT, 5)
+    np.testing.assert_allclose(W[:, :2, [0, -1]], 0, atol=1e-12)  # (8a), (8b)
+    tau = (np.arange(201) - 200) * DT
+    np.testing.assert_allclose(W[1, 0], np.sin(np.pi * (tau + 8.4) / 8.4) ** 2
+                               * np.cos(2 * np.pi * tau / 8.4), atol=1e-14)
+    a = 2 * np.pi / 8.4
+    carriers = [lambda s: 1.0, lambda s: np.cos(a * s), lambda s: np.sin(a * s),
+                lambda s: np.cos(2 * a * s), lambda s: np.sin(2 * a * s)]
+    exact = [scipy.integrate.quad(lambda s, c=c: np.sin(np.pi * (s + 8.4) / 8.4) ** 2 * c(s),
+                                  -8.4, 0, limit=200)[0] for c in carriers]
+    np.testing.assert_allclose(Wu.sum(axis=1), exact, atol=1e-12)

@@ -20,6 +20,15 @@ Decisions that set the accuracy (each pinned in ``tests/test_modulating.py``):
 Rows: every weighting function on each of the `N_rts` newest windows (ending
 at t_k, t_{k-1}, ...), the window i samples back weighted r**i; solved by
 column-scaled least squares (`weighted_lstsq`, the Moore-Penrose solution).
+
+``solver='gls'`` replaces the fading weights by the rows' noise covariance
+(generalised least squares, `gls_lstsq`): with y = x + n, a row's residual
+b - A theta is, to first order, G n with G the quadrature-weighted adjoint
+of (7), G_j = -sum_t coef_t (-1)**k_t q_j w^(k_t)(tau_j) g_t'(y_j)
+(`row_noise_gain`), so its covariance is sigma**2 G G^T: rows of
+overlapping windows are correlated, rows of fast weighting functions are
+noisy. G is evaluated at the data and at the plain least-squares pilot
+estimate (the unknown terms' g' depend on it); sigma cancels.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ from dataclasses import dataclass
 
 import control as ct
 import numpy as np
+import scipy.linalg
 
 from .._validation import (
     check_choice,
@@ -48,16 +58,21 @@ __all__ = [
     "ModulatingPlan",
     "cosine_weights",
     "estimate_modulating",
+    "gls_lstsq",
+    "hann_weights",
+    "modulating_covariance",
     "modulating_estimator",
     "modulating_plan",
     "modulating_rows",
     "modulating_solve",
     "quadrature_weights",
+    "row_noise_gain",
     "smooth_weights",
 ]
 
 QUADRATURES = ("simpson", "trapezoid")
 INPUTS = ("zoh", "interpolate")
+SOLVERS = ("ls", "gls")
 
 
 def quadrature_weights(n_points: int, h: float, rule: str = "simpson") -> np.ndarray:
@@ -159,7 +174,18 @@ def smooth_weights(M: int, dt: float, n_w: int = 5, power: int = 4):
     return W, Wu
 
 
-WEIGHTS = {"cosine": cosine_weights, "smooth": smooth_weights}
+def hann_weights(M: int, dt: float, n_w: int = 5):
+    """`smooth_weights` with power 1: plain Hann window times harmonics.
+
+    w and w' vanish at both ends, the least (8) asks for; the wider
+    envelope keeps more of the window's data than Hann**4 (measured on the
+    noisy Duffing loop with ``solver='gls'``: steady-state a3 errors about a
+    third of Hann**4's). Returns (W, Wu) as `cosine_weights`.
+    """
+    return smooth_weights(M, dt, n_w, power=1)
+
+
+WEIGHTS = {"cosine": cosine_weights, "smooth": smooth_weights, "hann": hann_weights}
 
 
 @dataclass(frozen=True)
@@ -175,6 +201,8 @@ class ModulatingPlan:
     S: np.ndarray  # (n_terms, n_unknowns): known factor of each unknown
     known: np.ndarray  # (n_terms,): coefficient of known terms, 0 otherwise
     weights: np.ndarray  # (N_rts * n_w,) row weights, oldest window first
+    dpowers: np.ndarray  # (n_terms, max(deg, 1)) coefficients of g'
+    solver: str = "ls"  # 'ls' (fading weights) or 'gls' (row covariance)
 
     @property
     def window(self) -> int:
@@ -185,7 +213,7 @@ class ModulatingPlan:
 def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
                     r: float = 0.8, n_w: int = 2,
                     quadrature: str = "simpson", input: str = "zoh",
-                    weights: str = "cosine") -> ModulatingPlan:
+                    weights: str = "cosine", solver: str = "ls") -> ModulatingPlan:
     """Precompute the modulating-function weights for `model` (kernel setup).
 
     Parameters
@@ -204,16 +232,23 @@ def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
         Number of cosine weighting functions.
     quadrature : {'simpson', 'trapezoid'}
         Rule for the x-integrals.
-    weights : {'cosine', 'smooth'}
-        Weighting-function family: Table 2's cosines (`cosine_weights`) or
-        Hann-windowed harmonics (`smooth_weights`, for few samples per
-        period, with ``quadrature='trapezoid'``).
+    weights : {'cosine', 'smooth', 'hann'}
+        Weighting-function family: Table 2's cosines (`cosine_weights`),
+        Hann**4-windowed harmonics (`smooth_weights`, for few samples per
+        period, with ``quadrature='trapezoid'``) or Hann-windowed harmonics
+        (`hann_weights`, with ``solver='gls'`` on noisy data).
     input : {'zoh', 'interpolate'}
         How u behaves between samples: 'zoh', a held staircase (simulated
         loops, the built-in ``estimate`` commands): int w u is exact per
         interval; 'interpolate', a band-limited measured signal: int w u by
         the same quadrature as the x-integrals (a staircase model would add
         an O(dt) error that is not the model's).
+    solver : {'ls', 'gls'}
+        'ls': the paper's least squares with fading weights r**i
+        (Section 4.2); 'gls': generalised least squares with the rows'
+        first-order noise covariance (`modulating_covariance`), for which
+        the row weights, hence `r`, have no effect (a diagonal scaling of
+        the rows cancels in GLS).
     """
     dt = check_positive("dt", dt)
     M = check_integer("M", M, 4)
@@ -223,6 +258,7 @@ def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
     check_choice("quadrature", quadrature, QUADRATURES)
     check_choice("input", input, INPUTS)
     check_choice("weights", weights, tuple(WEIGHTS))
+    check_choice("solver", solver, SOLVERS)
     W, Wu = WEIGHTS[weights](M, dt, n_w)
     q = quadrature_weights(M + 1, dt, quadrature)
     if input == "interpolate":
@@ -242,7 +278,10 @@ def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
         else:
             known[i] = factor
     weights = np.repeat(r ** np.arange(N_rts - 1, -1, -1, dtype=float), n_w)
-    return ModulatingPlan(model, M, N_rts, K, Wu, powers, S, known, weights)
+    dpowers = (powers[:, 1:] * np.arange(1, deg) if deg > 1
+               else np.zeros((len(model.terms), 1)))
+    return ModulatingPlan(model, M, N_rts, K, Wu, powers, S, known, weights, dpowers,
+                          solver)
 
 
 def _check_rows(plan: ModulatingPlan) -> ModulatingPlan:
@@ -265,6 +304,89 @@ def modulating_rows(y, u, plan: ModulatingPlan):
     return A, b
 
 
+def row_noise_gain(y, plan: ModulatingPlan, theta) -> np.ndarray:
+    """First-order sensitivity G of one window's rows to the noise on y.
+
+    The residual of a row of (7), b - A theta = int w u - sum_t coef_t
+    int (-1)**k_t w^(k_t) g_t(y), changes by G @ n when y -> y + n, with
+    ``G[l, j] = -sum_t coef_t K[l, t, j] g_t'(y_j)`` (K: the quadrature-
+    weighted derivatives of w_l, eq. (9); coef_t from `theta` for the
+    unknown terms).
+
+    Parameters
+    ----------
+    y : ndarray, shape (M + 1,)
+        Window of sensed positions, oldest first.
+    plan : ModulatingPlan
+    theta : ndarray
+        Values of the unknowns at which g' is weighted.
+
+    Returns
+    -------
+    G : ndarray, shape (n_w, M + 1)
+    """
+    coef = plan.known + plan.S @ theta
+    dG = plan.dpowers @ np.vander(y, plan.dpowers.shape[1], increasing=True).T
+    return -np.einsum("ltj,t,tj->lj", plan.K, coef, dG)
+
+
+def modulating_covariance(y, plan: ModulatingPlan, theta) -> np.ndarray:
+    """Row covariance G G^T (per unit noise variance) of the stacked windows.
+
+    Parameters
+    ----------
+    y : ndarray, shape (plan.window,)
+        Sensed positions, oldest first; window i uses y[i:i + M + 1].
+    plan : ModulatingPlan
+    theta : ndarray
+        Values of the unknowns (see `row_noise_gain`).
+
+    Returns
+    -------
+    C : ndarray, shape (N_rts * n_w, N_rts * n_w)
+        Covariance of the rows of `modulating_solve`, in its order (oldest
+        window first), for white noise of unit variance on y. Overlapping
+        windows share samples, so their rows are correlated.
+    """
+    M, n, n_w = plan.M, plan.N_rts, plan.K.shape[0]
+    G = np.zeros((n * n_w, M + n))
+    for i in range(n):
+        G[i * n_w:(i + 1) * n_w, i:i + M + 1] = row_noise_gain(y[i:i + M + 1], plan, theta)
+    return G @ G.T
+
+
+def gls_lstsq(A, b, C):
+    """Generalised least squares: min (A theta - b)^T C^-1 (A theta - b).
+
+    The rows are whitened by the Cholesky factor C = L L^T and the result
+    solved by `weighted_lstsq` with unit weights (column scaling, thin SVD),
+    so ``C = I`` gives exactly the plain least-squares solution.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n_rows, n_par)
+    b : ndarray, shape (n_rows,)
+    C : ndarray, shape (n_rows, n_rows)
+        Symmetric positive definite row covariance (any positive scale).
+
+    Returns
+    -------
+    theta : ndarray, shape (n_par,)
+        Solution; NaN if C is not positive definite or the whitened system
+        is rank deficient.
+    cond : float
+        Condition number of the whitened, column-scaled matrix (inf if not
+        determined).
+    """
+    try:
+        Lc = scipy.linalg.cholesky(C, lower=True)
+    except (np.linalg.LinAlgError, ValueError):
+        return np.full(A.shape[1], np.nan), math.inf
+    Aw = scipy.linalg.solve_triangular(Lc, A, lower=True)
+    bw = scipy.linalg.solve_triangular(Lc, b, lower=True)
+    return weighted_lstsq(Aw, bw, np.ones(b.shape[0]))
+
+
 def modulating_solve(y, u, plan: ModulatingPlan):
     """Solve for the unknowns from the newest `plan.window` samples.
 
@@ -279,13 +401,23 @@ def modulating_solve(y, u, plan: ModulatingPlan):
     theta : ndarray
         Estimates of ``plan.model.unknowns``; NaN if not determined.
     cond : float
-        Condition number of the weighted, column-scaled system.
+        Condition number of the weighted (``'ls'``) or whitened (``'gls'``),
+        column-scaled system.
+
+    Notes
+    -----
+    ``plan.solver == 'gls'``: the least-squares estimate is the pilot at
+    which the row covariance (`modulating_covariance`) is evaluated, then
+    `gls_lstsq` gives the estimate (one step, no iteration).
     """
     M, n = plan.M, plan.N_rts
     blocks = [modulating_rows(y[i:i + M + 1], u[i:i + M + 1], plan) for i in range(n)]
     A = np.vstack([a for a, _ in blocks])
     b = np.concatenate([b for _, b in blocks])
-    return weighted_lstsq(A, b, plan.weights)
+    theta, cond = weighted_lstsq(A, b, plan.weights)
+    if plan.solver == "ls" or not np.all(np.isfinite(theta)):
+        return theta, cond
+    return gls_lstsq(A, b, modulating_covariance(y, plan, theta))
 
 
 def _estimate(y, u, plan):
@@ -313,6 +445,7 @@ def modulating_estimator(
     n_w: int = 2,
     quadrature: str = "simpson",
     weights: str = "cosine",
+    solver: str = "ls",
     name: str = "estimator",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -324,8 +457,9 @@ def modulating_estimator(
         Sample time; must be positive.
     model : Model
         Equation of motion (e.g. `rtcontrol.models.duffing_model()`).
-    M, N_rts, r, n_w, quadrature, weights
-        See `modulating_plan` (Table 2: M = 200, N_rts = 2, r = 0.8, w1, w2).
+    M, N_rts, r, n_w, quadrature, weights, solver
+        See `modulating_plan` (Table 2: M = 200, N_rts = 2, r = 0.8, w1, w2,
+        least squares).
     name : str, optional
         System name.
     **kwargs
@@ -340,7 +474,8 @@ def modulating_estimator(
         and `cond` read 0) until M + N_rts samples were seen.
     """
     plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
-                                       quadrature=quadrature, weights=weights))
+                                       quadrature=quadrature, weights=weights,
+                                       solver=solver))
     return window_estimator(
         dt, plan.window, lambda yw, uw: _outputs(yw, uw, plan),
         [f"{p}_hat" for p in model.unknowns] + ["cond", "valid"], name=name,
@@ -349,7 +484,8 @@ def modulating_estimator(
 
 def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
                         r: float = 0.8, n_w: int = 2, quadrature: str = "simpson",
-                        input: str = "zoh", weights: str = "cosine") -> dict:
+                        input: str = "zoh", weights: str = "cosine",
+                        solver: str = "ls") -> dict:
     """Estimate the unknowns of `model` offline, sample by sample.
 
     Parameters
@@ -357,7 +493,7 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
     model : Model
     t, u, y : array_like, shape (n,)
         Uniform time grid, input held over [t_k, t_{k+1}), sensed position.
-    M, N_rts, r, n_w, quadrature, input, weights
+    M, N_rts, r, n_w, quadrature, input, weights, solver
         See `modulating_plan` (``input='interpolate'`` for measured inputs;
         ``weights='smooth', quadrature='trapezoid'`` for few samples per
         period).
@@ -375,7 +511,7 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
     dt = check_uniform_grid("t", t)
     plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
                                        quadrature=quadrature, input=input,
-                                       weights=weights))
+                                       weights=weights, solver=solver))
     L = plan.window
     if t.size < L:
         raise ValueError(
