@@ -86,8 +86,8 @@ def parse_settings(items, cls, allowed=None) -> dict:
 
 
 RUN_ESTIMATORS = {"linear": ("oe", "arx", "ekf"), "duffing": ("modulating", "ekf")}
-ESTIMATE_ESTIMATORS = {"linear": ("oe", "arx", "modulating"), "duffing": ("modulating",),
-                       "vanderpol": ("modulating",)}
+ESTIMATE_ESTIMATORS = {"linear": ("oe", "arx", "modulating"),
+                       "duffing": ("modulating",), "vanderpol": ("modulating",)}
 
 
 @dataclasses.dataclass(frozen=True)
