@@ -215,7 +215,7 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset):
         else:
             # the fall-back needs an estimate that held for a while (a single
             # pass while converging from the start is no anchor)
-            failed = failed + 1 if failed else (1.0 if streak >= 10 else L + 1.0)
+            failed = failed + 1 if failed else (1.0 if streak >= L // 2 else L + 1.0)
             streak = 0.0
         out = np.exp(lt)
         if not np.all(np.isfinite(new)):
