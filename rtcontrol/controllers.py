@@ -159,16 +159,16 @@ def _state(U, Omega, t_a, N_exc):
 
 
 def controller_state(x_a, v_a, m, d, c, *, eta=1.0, N_exc=50, t_a=0.0,
-                     aux="none", aux_level=0.0):
+                     aux="none", aux_step=0.005):
     """Return the controller state right after an update at `t_a`.
 
     The excitation is designed by `matching_excitation` from the state
     (x_a, v_a) at t_a; the next update follows N_exc samples later. With
     ``aux='tone'`` the tone's phasor starts at zero (it enters at the first
-    update); with 'steps' the first frequency is eta (1 + aux_level).
+    update); with 'steps' the first frequency is eta (1 + aux_step).
     """
     if aux == "steps":
-        eta = eta * (1.0 + aux_level)
+        eta = eta * (1.0 + aux_step)
     F, Omega = matching_excitation(x_a, v_a, m, d, c, eta)
     return _state([F, 0.0] if aux == "tone" else F, Omega, t_a, N_exc)
 
@@ -219,11 +219,11 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
 AUX = ("none", "steps", "tone")
 
 
-def aux_eta(t: float, eta: float, aux: str, aux_level: float, period: float) -> float:
+def aux_eta(t: float, eta: float, aux: str, aux_step: float, period: float) -> float:
     """Frequency ratio of the update at time `t` with identifiability steps.
 
     ``aux='steps'`` (the paper's outlook, Section 6): the excitation
-    frequency alternates between eta (1 + aux_level) and eta (1 - aux_level)
+    frequency alternates between eta (1 + aux_step) and eta (1 - aux_step)
     every `period` seconds, so the data see c - m Omega**2 at two
     frequencies and m, c become separately identifiable (Section 5.1). The
     matching law keeps the amplitude; the cost is force (see README).
@@ -231,7 +231,7 @@ def aux_eta(t: float, eta: float, aux: str, aux_level: float, period: float) -> 
     if aux != "steps":
         return eta
     sign = 1.0 if int(math.floor(t / period + 1e-9)) % 2 == 0 else -1.0
-    return eta * (1.0 + sign * aux_level)
+    return eta * (1.0 + sign * aux_step)
 
 
 def controller(
@@ -240,8 +240,9 @@ def controller(
     N_exc: int = 50,
     eta: float = 1.0,
     aux: str = "none",
-    aux_level: float = 0.0,
-    aux_ratio: float = 0.5,
+    aux_level: float = 0.5,
+    aux_ratio: float = 0.8,
+    aux_step: float = 0.005,
     N_aux: int = 1,
     name: str = "controller",
     **kwargs,
@@ -257,13 +258,17 @@ def controller(
     eta : float, optional
         Frequency ratio Omega / omega_0 (paper: 1); ``params`` key.
     aux : {'none', 'steps', 'tone'}, optional
-        Identifiability excitation (Sections 5.1, 6): 'steps' alternates the
-        frequency ratio by +-`aux_level` every `N_aux` updates (`aux_eta`);
-        'tone' adds a force Re{aux_level |F| e^{j aux_ratio Omega t}} (|F|
-        the resonant force amplitude, phase continuous in absolute time).
-    aux_level, aux_ratio, N_aux : float, float, int, optional
-        Size of the auxiliary component, frequency ratio of the tone, and
-        the step period in updates.
+        Identifiability excitation (Sections 5.1, 6): 'tone' adds a force
+        Re{aux_level |F| e^{j aux_ratio Omega t}} (|F| the resonant force
+        amplitude, phase continuous in absolute time; its steady response
+        is taken out of the observed state before the resonant harmonic is
+        anchored); 'steps' alternates the frequency ratio by +-`aux_step`
+        every `N_aux` updates (`aux_eta`).
+    aux_level, aux_ratio : float, optional
+        Tone amplitude relative to |F| and its frequency ratio (measured
+        choice: 0.5 at 0.8 Omega, README).
+    aux_step, N_aux : float, int, optional
+        Relative frequency step and step period in updates.
     name : str, optional
         System name used in specs such as ``'controller.u'``.
     **kwargs
@@ -295,19 +300,27 @@ def controller(
     check_positive("eta", eta)
     check_choice("aux", aux, AUX)
     if aux != "none":
-        check_open_interval("aux_level", aux_level, 0, 1)
+        check_positive("aux_level", aux_level)
         check_positive("aux_ratio", aux_ratio)
+        check_open_interval("aux_step", aux_step, 0, 1)
         check_integer("N_aux", N_aux, 1)
     period = N_aux * N_exc * dt
     harmonics = (1, aux_ratio) if aux == "tone" else (1,)
 
     def design(u, params, t=0.0):
         xa, va, m, d, c = u
-        eta_k = aux_eta(t, params["eta"], aux, aux_level, period)
+        eta_k = aux_eta(t, params["eta"], aux, aux_step, period)
         F, Omega = matching_excitation(xa, va, m, d, c, eta_k)
         if aux != "tone":
             return F, Omega
-        tone = aux_level * abs(F) * cmath.exp(1j * aux_ratio * Omega * t)
+        # the tone's steady response is part of the observed state: take it
+        # out before the resonant harmonic is anchored (else the tone biases
+        # the amplitude the loop keeps)
+        w2 = aux_ratio * Omega
+        tone = aux_level * abs(F) * cmath.exp(1j * w2 * t)
+        X2 = tone / complex(c - m * w2 * w2, d * w2)
+        F, Omega = matching_excitation(xa - X2.real, va - (1j * w2 * X2).real,
+                                       m, d, c, eta_k)
         return np.array([F, tone]), Omega
 
     return _harmonic_controller(

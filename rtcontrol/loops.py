@@ -128,7 +128,7 @@ def linear_blocks(scenario: LinearScenario, estimator: str = "oe",
                            filter_order=s.filter_order, energy_tol=s.energy_tol,
                            N_energy=s.N_energy, trust_ratio=s.trust_ratio)
     ctrl = controller(dt, N_exc=s.N_exc, eta=s.eta, aux=s.aux, aux_level=s.aux_level,
-                      aux_ratio=s.aux_ratio, N_aux=s.N_aux)
+                      aux_ratio=s.aux_ratio, aux_step=s.aux_step, N_aux=s.N_aux)
     if estimator == "ekf":
         return [plant, sensor, linear_ekf(s, noise)[0], safety, ctrl]
     if estimator == "oe":
@@ -194,7 +194,7 @@ def linear_initial_state(loop: ct.InterconnectedSystem,
         "observer": [s.x0, 0.0],
         "controller": controller_state(s.x0, 0.0, nom["m"], nom["d"], nom["c"],
                                        eta=s.eta, N_exc=s.N_exc, aux=s.aux,
-                                       aux_level=s.aux_level),
+                                       aux_step=s.aux_step),
     }
     if any(sub.name == "ekf" for sub in loop.syslist):
         parts["ekf"] = linear_ekf(s, noise)[1]

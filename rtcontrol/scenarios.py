@@ -162,12 +162,13 @@ class LinearScenario(_Scenario):
         default ``estimator='oe'``): window in samples, damping per unit
         noise-to-signal power ratio, and trust margin (valid if the fit RMS
         is within 1 + kappa of the tracked noise floor).
-    aux, aux_level, aux_ratio, N_aux : str, float, float, int
+    aux, aux_level, aux_ratio, aux_step, N_aux : str, float, float, float, int
         Identifiability excitation (`rtcontrol.controllers.controller`):
-        'none' (the paper), 'steps' (frequency ratio eta (1 +- aux_level),
-        alternating every N_aux updates) or 'tone' (a second force
-        component aux_level |F| at aux_ratio Omega). With 'none' only
-        omega_0 and d are identifiable in steady state (Section 5.1).
+        'none' (the paper), 'tone' (a second force component aux_level |F|
+        at aux_ratio Omega; measured: m and c within 1 % at 60 dB) or
+        'steps' (frequency ratio eta (1 +- aux_step), alternating every
+        N_aux updates). With 'none' only omega_0 and d are identifiable in
+        steady state (Section 5.1).
     """
 
     dt: float = 3.6e-6
@@ -203,16 +204,18 @@ class LinearScenario(_Scenario):
     mu: float = 500.0
     kappa: float = 0.25
     aux: str = "none"
-    aux_level: float = 0.002
-    aux_ratio: float = 0.5
+    aux_level: float = 0.5
+    aux_ratio: float = 0.8
+    aux_step: float = 0.005
     N_aux: int = 1
 
     def __post_init__(self):
         _check_common(self)
         check_integer("L", self.L, 10)
         check_choice("aux", self.aux, AUX)
-        check_open_interval("aux_level", self.aux_level, 0, 1)
+        check_positive("aux_level", self.aux_level)
         check_positive("aux_ratio", self.aux_ratio)
+        check_open_interval("aux_step", self.aux_step, 0, 1)
         check_integer("N_aux", self.N_aux, 1)
         check_positive("mu", self.mu)
         check_positive("kappa", self.kappa)
@@ -316,9 +319,10 @@ class DuffingScenario(_Scenario):
         Modulating-function estimator: samples per window, windows used,
         fading factor, number of weighting functions, x-integral rule,
         weighting-function family ('cosine': Table 2's w1, w2; 'smooth':
-        Hann**4-windowed harmonics; 'hann': Hann-windowed harmonics), row combination ('ls': the paper's
-        fading-weighted least squares; 'gls': generalised least squares
-        with the rows' noise covariance, see `modulating_plan`).
+        Hann**4-windowed harmonics; 'hann': Hann-windowed harmonics), row
+        combination ('ls': the paper's fading-weighted least squares;
+        'gls': generalised least squares with the rows' noise covariance,
+        see `modulating_plan`).
     N_exc, eta : int, float
         Excitation update interval (samples) and frequency ratio.
     excitation : {'exact', 'paper'}

@@ -221,8 +221,8 @@ def test_gls_with_identity_covariance_is_plain_least_squares():
     C = np.diag(rng.uniform(0.5, 4.0, 8))
     theta, _ = gls_lstsq(A, b, C)
     w = 1 / np.sqrt(np.diag(C))
-    np.testing.assert_allclose(theta, np.linalg.lstsq(A * w[:, None], b * w, rcond=None)[0],
-                               rtol=1e-10)
+    expected = np.linalg.lstsq(A * w[:, None], b * w, rcond=None)[0]
+    np.testing.assert_allclose(theta, expected, rtol=1e-10)
 
 
 def test_gls_refuses_a_covariance_that_is_not_positive_definite():
@@ -283,8 +283,8 @@ def test_gls_recovers_untuned_parameters_and_block_equals_offline(duffing_data):
     np.testing.assert_allclose(offline["a3_hat"][201:], 3.7, rtol=1e-3)
     est = modulating_estimator(DT, model, **kw)
     resp = ct.input_output_response(est, T[:n], np.vstack([y[:n], u[:n]]))
-    np.testing.assert_allclose(resp.outputs["a2_hat"][202:], offline["a2_hat"][201:n - 1],
-                               rtol=1e-12)
+    np.testing.assert_allclose(resp.outputs["a2_hat"][202:],
+                               offline["a2_hat"][201:n - 1], rtol=1e-12)
 
 
 def test_gls_weights_rows_by_their_information(duffing_data):
@@ -308,6 +308,9 @@ def test_hann_weights_satisfy_8():
     a = 2 * np.pi / 8.4
     carriers = [lambda s: 1.0, lambda s: np.cos(a * s), lambda s: np.sin(a * s),
                 lambda s: np.cos(2 * a * s), lambda s: np.sin(2 * a * s)]
-    exact = [scipy.integrate.quad(lambda s, c=c: np.sin(np.pi * (s + 8.4) / 8.4) ** 2 * c(s),
-                                  -8.4, 0, limit=200)[0] for c in carriers]
+    def hann(s):
+        return np.sin(np.pi * (s + 8.4) / 8.4) ** 2
+
+    exact = [scipy.integrate.quad(lambda s, c=c: hann(s) * c(s), -8.4, 0,
+                                  limit=200)[0] for c in carriers]
     np.testing.assert_allclose(Wu.sum(axis=1), exact, atol=1e-12)

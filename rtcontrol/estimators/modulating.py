@@ -351,7 +351,8 @@ def modulating_covariance(y, plan: ModulatingPlan, theta) -> np.ndarray:
     M, n, n_w = plan.M, plan.N_rts, plan.K.shape[0]
     G = np.zeros((n * n_w, M + n))
     for i in range(n):
-        G[i * n_w:(i + 1) * n_w, i:i + M + 1] = row_noise_gain(y[i:i + M + 1], plan, theta)
+        G[i * n_w:(i + 1) * n_w, i:i + M + 1] = row_noise_gain(y[i:i + M + 1], plan,
+                                                                theta)
     return G @ G.T
 
 
