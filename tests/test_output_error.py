@@ -23,15 +23,18 @@ TRUE = (100e-9, 3.0e-5, 30.0)
 NOMINAL = (80e-9, 1.91e-5, 25.0)
 
 
+def zoh_system(m, d, c):
+    A = np.array([[0, 1], [-c / m, -d / m]])
+    B, C, D = np.array([[0], [1 / m]]), np.array([[1.0, 0]]), np.zeros((1, 1))
+    return scipy.signal.cont2discrete((A, B, C, D), DT, "zoh")[:4] + (DT,)
+
+
 def zoh_data(m, d, c, n, x0=(2e-2, 0.0), offset=0.0):
     """Exact ZOH response to a two-tone held input (scipy only)."""
     t = np.arange(n) * DT
     w0 = math.sqrt(c / m)
     u = 1e-2 * np.sin(w0 * t) + 3e-3 * np.sin(0.6 * w0 * t + 1.0)
-    A = np.array([[0, 1], [-c / m, -d / m]])
-    B, C, D = np.array([[0], [1 / m]]), np.array([[1.0, 0]]), np.zeros((1, 1))
-    sysd = scipy.signal.cont2discrete((A, B, C, D), DT, "zoh")
-    _, y, _ = scipy.signal.dlsim(sysd[:4] + (DT,), u, x0=list(x0))
+    _, y, _ = scipy.signal.dlsim(zoh_system(m, d, c), u, x0=list(x0))
     return t, u, y[:, 0] + offset
 
 
@@ -109,15 +112,28 @@ def test_offline_path_is_exact_on_exact_data_and_matches_the_block():
         [est[n][149:] for n in ("m_hat", "d_hat", "c_hat")]), rtol=1e-12)
 
 
-def test_a_window_straddling_a_step_is_flagged_not_trusted():
-    # parameters step half-way: no model fits the straddling windows
-    n = 900
-    t, u, y1 = zoh_data(*TRUE, n)
-    _, _, y2 = zoh_data(120e-9, 3.0e-5, 30.0, n)
-    y = np.where(np.arange(n) < 450, y1, y2)  # discontinuous: a clear mismatch
+def test_a_step_is_held_back_then_tracked_exactly():
+    # m steps 100 -> 120 ng at sample 450, the state continuous, same input
+    n, k_step, new = 900, 450, (120e-9, 3.0e-5, 30.0)
+    t, u, y = zoh_data(*TRUE, n)
+    _, x, _ = scipy.signal.dlsim(zoh_system(*TRUE), u, x0=[2e-2, 0.0])
+    _, y2, _ = scipy.signal.dlsim(zoh_system(*new), u[k_step:],
+                                  x0=scipy.signal.dlsim(zoh_system(*TRUE),
+                                                        u[:k_step + 1],
+                                                        x0=[2e-2, 0.0])[2][-1])
+    y = np.concatenate([y[:k_step], y2[:, 0]])
     est = estimate_output_error(t, u, y, nominal=NOMINAL, L=150)
-    assert np.all(est["valid"][455:595] == 0)  # every straddling window
-    assert np.all(est["valid"][420:450] == 1)
+    valid = est["valid"] == 1
+    assert np.all(valid[400:k_step])
+    first_bad = k_step + int(np.argmax(~valid[k_step:]))
+    assert first_bad <= k_step + 3  # the straddling window is not trusted
+    back = first_bad + int(np.argmax(valid[first_bad:]))
+    # the step must leave the window (L = 150) before the fit is trusted
+    # again; Gauss-Newton from the old values then converges (measured 240)
+    assert 150 <= back - k_step <= 260
+    for name, truth in zip(("m_hat", "d_hat", "c_hat"), new):
+        np.testing.assert_allclose(est[name][back + 10:], truth, rtol=1e-9)
+    assert np.all(valid[back + 10:])
 
 
 @pytest.mark.parametrize(
