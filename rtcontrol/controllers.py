@@ -27,6 +27,7 @@ import math
 import control as ct
 import numpy as np
 
+from ._jit import jit
 from ._validation import check_choice, check_integer, check_positive
 
 __all__ = [
@@ -41,6 +42,7 @@ __all__ = [
 ]
 
 
+@jit
 def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
                         eta: float = 1.0):
     """Return the force phasor F and frequency Omega of the matching excitation.
@@ -68,10 +70,13 @@ def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
     Omega through the state), phase by the quadrant-correct atan2.
     """
     Omega = eta * math.sqrt(c / m)
-    xhat = math.sqrt(x_a * x_a + (v_a / Omega) ** 2)  # (2a)
-    phi_x = math.atan2(-v_a / Omega, x_a)  # (2b), quadrant-correct
-    F = complex(c - m * Omega**2, d * Omega) * xhat * cmath.exp(1j * phi_x)
-    return F, Omega
+    w = v_a / Omega
+    xhat = math.sqrt(x_a * x_a + w * w)  # (2a)
+    phi_x = math.atan2(-w, x_a)  # (2b), quadrant-correct
+    # (c - m Omega**2 + j d Omega) xhat e^{j phi_x}, in real arithmetic
+    re, im = (c - m * (Omega * Omega)) * xhat, d * Omega * xhat
+    cs, sn = math.cos(phi_x), math.sin(phi_x)
+    return complex(re * cs - im * sn, re * sn + im * cs), Omega
 
 
 FORMS = ("exact", "paper")
@@ -125,6 +130,19 @@ def excitation(F: complex, Omega: float, tau: float) -> float:
     return F.real * math.cos(Omega * tau) - F.imag * math.sin(Omega * tau)
 
 
+@jit
+def harmonic_value(re, im, harmonics, Omega: float, tau: float, dt: float) -> float:
+    """Kernel of `harmonic_sample` on phasor parts ``re``, ``im`` (arrays)."""
+    total = 0.0
+    for i in range(harmonics.shape[0]):
+        w = harmonics[i] * Omega
+        x = 0.5 * w * dt
+        sinc = math.sin(x) / x if x != 0 else 1.0
+        s = tau + 0.5 * dt
+        total += (re[i] * math.cos(w * s) - im[i] * math.sin(w * s)) / sinc
+    return total
+
+
 def harmonic_sample(U, harmonics, Omega: float, tau: float, dt: float) -> float:
     """Held value for [t, t+dt) whose harmonics are Re{U_n e^{j n Omega tau}}.
 
@@ -132,13 +150,39 @@ def harmonic_sample(U, harmonics, Omega: float, tau: float, dt: float) -> float:
     sinc(n Omega dt / 2), so the zero-order-hold staircase has exactly the
     designed phasors (up to aliases above the sampling frequency).
     """
-    total = 0.0
-    for Un, n in zip(U, harmonics):
-        w = n * Omega
-        x = 0.5 * w * dt
-        sinc = math.sin(x) / x if x != 0 else 1.0
-        total += excitation(Un, w, tau + 0.5 * dt) / sinc
-    return total
+    U = np.atleast_1d(np.asarray(U, complex))
+    return harmonic_value(np.ascontiguousarray(U.real), np.ascontiguousarray(U.imag),
+                          np.asarray(harmonics, float), float(Omega), float(tau),
+                          float(dt))
+
+
+@jit
+def controller_output(x, harmonics, t: float, dt: float) -> float:
+    """Output kernel of the controllers: the held sample at `t` from the state.
+
+    State layout ``[Re U (H), Im U (H), Omega, t_a, count]``.
+    """
+    H = harmonics.shape[0]
+    return harmonic_value(x[:H], x[H:2 * H], harmonics, x[2 * H], t - x[2 * H + 1],
+                          dt)
+
+
+@jit
+def matching_update(x, t: float, x_a: float, v_a: float, m: float, d: float,
+                    c: float, eta: float, N_exc: int):
+    """Update kernel of `controller`: redesign when the count is 0, else count.
+
+    State ``[F_re, F_im, Omega, t_a, count]``; see `controller_state`.
+    """
+    count = int(x[4])
+    xn = x.copy()
+    if count == 0:
+        F, Omega = matching_excitation(x_a, v_a, m, d, c, eta)
+        xn[0], xn[1], xn[2], xn[3] = F.real, F.imag, Omega, t
+        xn[4] = 1 % N_exc
+    else:
+        xn[4] = (count + 1) % N_exc
+    return xn
 
 
 def _zoh_sample(F: complex, Omega: float, tau: float, dt: float) -> float:
@@ -169,13 +213,16 @@ def duffing_controller_state(x_a, v_a, a2, a3, *, D=0.1, eps=0.01, eta=1.0,
 
 
 def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
-                         kwargs):
+                         kwargs, update=None):
     """Block: redesign every N_exc samples, output the ZOH-compensated sample.
 
     `design(u, params) -> (U, Omega)` from the block inputs at an update.
     State: [Re U, Im U, Omega, t_a, count] (count: samples since update).
+    `update(t, x, u, params)`, if given, replaces the update function (a
+    compiled kernel doing the same).
     """
     H = len(harmonics)
+    harm = np.asarray(harmonics, float)
 
     def updfcn(t, x, u, params):
         count = int(x[2 * H + 2])
@@ -187,10 +234,7 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
         return x
 
     def outfcn(t, x, u, params):
-        # plain floats: this runs on every signal-resolution pass
-        U = [complex(a, b) for a, b in zip(x[:H].tolist(), x[H:2 * H].tolist())]
-        return harmonic_sample(U, harmonics, float(x[2 * H]),
-                               float(t - x[2 * H + 1]), dt)
+        return controller_output(np.asarray(x, float), harm, float(t), dt)
 
     labels = ["re", "im"]
     states = [f"U{n}_{p}" for p in labels for n in harmonics] + ["Omega", "t_a",
@@ -200,7 +244,7 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
     kwargs.setdefault("inputs", inputs)
     kwargs.setdefault("outputs", ["u"])
     kwargs.setdefault("states", states)
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name,
+    return ct.nlsys(updfcn if update is None else update, outfcn, dt=dt, name=name,
                     params={"N_exc": N_exc, **params}, **kwargs)
 
 
@@ -256,10 +300,15 @@ def controller(
         xa, va, m, d, c = u
         return matching_excitation(xa, va, m, d, c, params["eta"])
 
+    def update(t, x, u, params):
+        xa, va, m, d, c = (float(v) for v in u)
+        return matching_update(np.asarray(x, float), float(t), xa, va, m, d, c,
+                               float(params["eta"]), int(params["N_exc"]))
+
     return _harmonic_controller(
         dt, design, (1,), N_exc=N_exc,
         inputs=["xhat", "vhat", "m_f", "d_f", "c_f"], params={"eta": eta},
-        name=name, kwargs=kwargs)
+        name=name, kwargs=kwargs, update=update)
 
 
 def duffing_controller(

@@ -19,14 +19,16 @@ import math
 import control as ct
 import numpy as np
 
+from ._jit import jit
 from ._validation import check_positive
 from .models import duffing_force
-from .sampling import oscillator_zoh_cached
+from .sampling import oscillator_zoh
 
 __all__ = ["delta_obs_of", "high_gain_observer", "luenberger_gain",
            "luenberger_observer", "observer_step"]
 
 
+@jit
 def luenberger_gain(Phi, p1: float, p0: float) -> np.ndarray:
     """Return L so that det(zI - (Phi - L C)) = z**2 + p1 z + p0, C = [1, 0].
 
@@ -35,16 +37,27 @@ def luenberger_gain(Phi, p1: float, p0: float) -> np.ndarray:
     """
     l1 = Phi[0, 0] + Phi[1, 1] + p1
     l2 = (p0 - (Phi[0, 0] - l1) * Phi[1, 1] + Phi[0, 1] * Phi[1, 0]) / Phi[0, 1]
-    return np.array([l1, l2])
+    L = np.empty(2)
+    L[0], L[1] = l1, l2
+    return L
+
+
+@jit
+def observer_rate(m: float, d: float, delta_obs: float, obs_factor: float) -> float:
+    """Kernel of `delta_obs_of` with ``delta_obs <= 0`` meaning "not set"."""
+    if delta_obs > 0:
+        return delta_obs
+    return obs_factor * d / (2.0 * m)
 
 
 def delta_obs_of(m: float, d: float, delta_obs, obs_factor: float) -> float:
     """Observer decay rate: `delta_obs` if set (> 0), else obs_factor d/(2m)."""
-    if delta_obs is not None and delta_obs > 0:
-        return float(delta_obs)
-    return obs_factor * d / (2.0 * m)
+    return observer_rate(float(m), float(d),
+                         0.0 if delta_obs is None else float(delta_obs),
+                         float(obs_factor))
 
 
+@jit
 def observer_step(xhat, y: float, u: float, m: float, d: float, c: float,
                   dt: float, delta_obs: float):
     """Advance the observer state by one sample (kernel of the block).
@@ -67,10 +80,14 @@ def observer_step(xhat, y: float, u: float, m: float, d: float, c: float,
     ndarray, shape (2,)
         Estimate of (x, v) at t_{k+1}.
     """
-    Phi, Gamma = oscillator_zoh_cached(float(m), float(d), float(c), float(dt))
+    Phi, Gamma = oscillator_zoh(m, d, c, dt)
     zp = math.exp(-delta_obs * dt)
     L = luenberger_gain(Phi, -2.0 * zp, zp * zp)
-    return Phi @ xhat + Gamma * u + L * (y - xhat[0])
+    e = y - xhat[0]
+    xn = np.empty(2)  # Phi @ xhat + Gamma u + L e, written out (see zoh_step)
+    for i in range(2):
+        xn[i] = Phi[i, 0] * xhat[0] + Phi[i, 1] * xhat[1] + Gamma[i] * u + L[i] * e
+    return xn
 
 
 def luenberger_observer(
@@ -127,9 +144,9 @@ def luenberger_observer(
     check_positive("obs_factor", obs_factor)
 
     def updfcn(t, x, u, params):
-        y, uk, m, d, c = u
+        y, uk, m, d, c = (float(v) for v in u)
         rate = delta_obs_of(m, d, params.get("delta_obs"), params["obs_factor"])
-        return observer_step(x, y, uk, m, d, c, dt, rate)
+        return observer_step(np.asarray(x, float), y, uk, m, d, c, dt, rate)
 
     def outfcn(t, x, u, params):
         return x
@@ -195,10 +212,11 @@ def high_gain_observer(
         # 2D = d/m with m = 1: delta_obs_of(1, 2D, ...) = obs_factor * D
         rate = delta_obs_of(1.0, 2.0 * D, params.get("delta_obs"),
                             params["obs_factor"])
-        force = uk - duffing_force(x[0], a2, a3, eps)
+        force = float(uk - duffing_force(x[0], a2, a3, eps))
         if not math.isfinite(force):  # guard: fall back to the linear part
-            force = uk
-        return observer_step(x, y, force, 1.0, 2.0 * D, 1.0, dt, rate)
+            force = float(uk)
+        return observer_step(np.asarray(x, float), float(y), force, 1.0,
+                             2.0 * D, 1.0, dt, rate)
 
     def outfcn(t, x, u, params):
         return x

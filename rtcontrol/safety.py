@@ -33,8 +33,8 @@ import control as ct
 import numpy as np
 import scipy.signal
 
+from ._jit import jit
 from ._validation import check_integer, check_open_interval, check_positive
-from .estimators._window import shift_in
 
 __all__ = [
     "chebyshev_lowpass",
@@ -69,6 +69,25 @@ def chebyshev_lowpass(order: int = 2, ripple: float = 0.5,
     return sos
 
 
+@jit
+def _sos_flat(sos, z, x):
+    """`sos_step` on a flat state ``z`` (layout (n_sections, 2, n_channels))."""
+    ns, nc = sos.shape[0], x.shape[0]
+    zn = np.empty_like(z)
+    y = np.empty(nc)
+    for ch in range(nc):
+        xc = x[ch]
+        for s in range(ns):
+            b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+            i0, i1 = (2 * s) * nc + ch, (2 * s + 1) * nc + ch
+            yc = b0 * xc + z[i0]
+            zn[i0] = b1 * xc - a1 * yc + z[i1]
+            zn[i1] = b2 * xc - a2 * yc
+            xc = yc
+        y[ch] = xc
+    return y, zn
+
+
 def sos_step(sos, zi, x):
     """Filter one sample through second-order sections (transposed DF-II).
 
@@ -85,15 +104,13 @@ def sos_step(sos, zi, x):
     y : ndarray, shape (n_channels,)
     zi_new : ndarray, shape (n_sections, 2, n_channels)
     """
-    zn = np.empty_like(zi)
-    for s, (b0, b1, b2, _, a1, a2) in enumerate(sos):
-        y = b0 * x + zi[s, 0]
-        zn[s, 0] = b1 * x - a1 * y + zi[s, 1]
-        zn[s, 1] = b2 * x - a2 * y
-        x = y
-    return x, zn
+    zi = np.asarray(zi, float)
+    x = np.atleast_1d(np.asarray(x, float))
+    y, zn = _sos_flat(np.ascontiguousarray(sos, float), zi.ravel(), x)
+    return y, zn.reshape(zi.shape)
 
 
+@jit
 def energy_residual(y, u, m: float, d: float, c: float, dt: float) -> float:
     """Relative energy-balance residual of (m, d, c) on a window of samples.
 
@@ -118,15 +135,41 @@ def energy_residual(y, u, m: float, d: float, c: float, dt: float) -> float:
         dissipation W_diss = d sum (y_{j+1} - y_j)**2 / dt. About
         (omega_0 dt)**2 for the true parameters on noise-free data; inf if
         the window holds no energy.
+
+    Notes
+    -----
+    Explicit loops (sequential sums) so that the compiled and the
+    interpreted kernel agree (see `rtcontrol._jit`).
     """
-    v = (y[2:] - y[:-2]) / (2.0 * dt)  # velocities at j = 1 ... W-1
-    E = 0.5 * m * v * v + 0.5 * c * y[1:-1] ** 2
-    dy = np.diff(y[1:-1])
-    balance = np.cumsum(u[1:-2] * dy - d * dy * dy / dt)  # W_in - W_diss
-    scale = float(np.mean(E))
+    nv = y.shape[0] - 2  # velocities at j = 1 ... W-1
+    if nv < 1:
+        return math.inf
+    E = np.empty(nv)
+    total = 0.0
+    for i in range(nv):
+        v = (y[i + 2] - y[i]) / (2.0 * dt)
+        E[i] = 0.5 * m * v * v + 0.5 * c * (y[i + 1] * y[i + 1])
+        total += E[i]
+    scale = total / nv
     if not scale > 0:
         return math.inf
-    return float(np.max(np.abs(E[1:] - E[0] - balance))) / scale
+    balance, worst = 0.0, 0.0
+    for i in range(1, nv):
+        dy = y[i + 1] - y[i]
+        balance += u[i] * dy - d * dy * dy / dt  # W_in - W_diss
+        gap = abs(E[i] - E[0] - balance)
+        if gap != gap:  # NaN, as numpy's max would give
+            return math.nan
+        worst = max(worst, gap)
+    return worst / scale
+
+
+@jit
+def _plausible(p, p_nom, ratio: float) -> bool:
+    for i in range(p.shape[0]):
+        if not (p_nom[i] / ratio <= p[i] <= p_nom[i] * ratio):  # False for NaN
+            return False
+    return p[1] * p[1] < 4.0 * p[0] * p[2]
 
 
 def plausible(p, p_nom, ratio: float) -> bool:
@@ -135,11 +178,17 @@ def plausible(p, p_nom, ratio: float) -> bool:
     Finite, within ``[p_nom / ratio, p_nom * ratio]`` elementwise, and
     underdamped (d**2 < 4 m c).
     """
-    m, d, c = (float(v) for v in p)
-    for v, nom in zip((m, d, c), p_nom):
-        if not (nom / ratio <= v <= nom * ratio):  # False for NaN as well
+    return bool(_plausible(np.asarray(p, float), np.asarray(p_nom, float),
+                           float(ratio)))
+
+
+@jit
+def _rate_ok(cand, trusted, rate_max: float, dt: float, since: float) -> bool:
+    bound = rate_max * dt * since
+    for i in range(cand.shape[0]):
+        if not abs(cand[i] - trusted[i]) <= bound:
             return False
-    return d * d < 4.0 * m * c
+    return True
 
 
 def rate_ok(cand, trusted, rate_max, dt: float, since: int) -> bool:
@@ -148,56 +197,115 @@ def rate_ok(cand, trusted, rate_max, dt: float, since: int) -> bool:
     `since` is the number of samples since `trusted` was accepted, so that
     after a hold the bound grows with the time the estimate had to move.
     """
-    return bool(np.all(np.abs(cand - trusted) <= rate_max * dt * since))
+    return bool(_rate_ok(np.atleast_1d(np.asarray(cand, float)),
+                         np.atleast_1d(np.asarray(trusted, float)),
+                         float(rate_max), float(dt), float(since)))
 
 
-def _hold_filter(dt, names, p_nom, sos, window, accept, output_ok, *, inputs,
+@jit
+def _bounded(p, limit: float) -> bool:
+    for i in range(p.shape[0]):
+        if not abs(p[i]) <= limit:  # False for NaN
+            return False
+    return True
+
+
+ENERGY, RATE = 0, 1  # trust rules of `hold_update`
+
+
+@jit
+def hold_update(x, yk: float, uk: float, cand, valid: float, cond: float,
+                rule: int, p_nom, scale, sos, L: int, energy_tol: float,
+                ratio: float, limit: float, rate_max: float, cond_max: float,
+                dt: float):
+    """Update kernel of both safety blocks: windows, trust, hold, low-pass.
+
+    `rule` ENERGY (`safety_filter`): trust a valid, `plausible` candidate
+    whose energy residual on the window of L samples is <= `energy_tol` or
+    below that of the trusted values; filtered values must be plausible.
+    RATE (`rate_limited_filter`, L = 0): trust a valid candidate with
+    0 < cond <= `cond_max`, all |p| <= `limit` and, after the first, a rate
+    within `rate_max`; filtered values must be bounded. Otherwise the
+    trusted values are held. State layout: see `_hold_filter`.
+    """
+    n_p, ns = cand.shape[0], sos.shape[0]
+    ic = 2 * L  # count, since, any accepted
+    iz = ic + 3
+    it = iz + 2 * ns * n_p
+    io = it + n_p
+    xn = x.copy()
+    if L > 0:  # shift registers of y and u, oldest first
+        xn[0:L - 1] = x[1:L]
+        xn[L - 1] = yk
+        xn[L:2 * L - 1] = x[L + 1:2 * L]
+        xn[2 * L - 1] = uk
+    count = min(x[ic] + 1.0, float(max(L, 1)))
+    xn[ic] = count
+    since, first = x[ic + 1] + 1.0, x[ic + 2] == 0
+    trusted = p_nom + scale * x[it:io]
+    ok = False
+    if count >= L:
+        if rule == 0:
+            if valid != 0 and _plausible(cand, p_nom, ratio):
+                yw, uw = xn[:L], xn[L:2 * L]
+                rho = energy_residual(yw, uw, cand[0], cand[1], cand[2], dt)
+                ok = rho <= energy_tol or rho < energy_residual(
+                    yw, uw, trusted[0], trusted[1], trusted[2], dt)
+        elif valid != 0 and 0 < cond <= cond_max and _bounded(cand, limit):
+            ok = first or _rate_ok(cand, trusted, rate_max, dt, since)
+    if ok:
+        trusted, since = cand.copy(), 0.0
+        xn[ic + 2] = 1.0
+    xn[ic + 1] = since
+    e_in = (trusted - p_nom) / scale
+    e_f, zn = _sos_flat(sos, x[iz:it], e_in)
+    p_f = p_nom + scale * e_f
+    if rule == 0:
+        fine = _plausible(p_f, p_nom, ratio)
+    else:
+        fine = _bounded(p_f, limit)
+    if not fine:
+        p_f = trusted
+    xn[iz:it] = zn
+    xn[it:io] = e_in
+    xn[io:io + n_p] = (p_f - p_nom) / scale
+    xn[io + n_p] = 1.0 if ok else 0.0
+    return xn
+
+
+@jit
+def hold_output(x, n_p: int, p_nom, scale):
+    """Output kernel of the safety blocks: (p_f..., held) from the state."""
+    io = x.shape[0] - n_p - 1
+    out = x[io:].copy()
+    out[:n_p] = p_nom + scale * out[:n_p]
+    out[n_p] = 1.0 - out[n_p]
+    return out
+
+
+def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
                  params, name, kwargs):
-    """Shared block: windows, trust decision, hold, low-pass, `held` flag.
+    """Shared block around `hold_update`: windows, trust, hold, `held` flag.
 
-    `accept(cand, trusted, extra, yw, uw, since, first, params)` decides on a
-    candidate; `output_ok(p_f)` on the filtered values (else trusted ones are
-    output). The filter runs on e = (p - p_nom) / scale, scale = |p_nom| or
+    `settings(params) -> (energy_tol, ratio, limit, rate_max, cond_max)` at
+    run time. The filter runs on e = (p - p_nom) / scale, scale = |p_nom| or
     1 where p_nom is 0, so the zero state means "at nominal".
     """
     n_p, ns, W = len(names), sos.shape[0], window
     scale = np.where(p_nom != 0, np.abs(p_nom), 1.0)
     L = W + 1 if W else 0
-    ic = 2 * L  # count, since, any accepted
-    iz = slice(ic + 3, ic + 3 + 2 * ns * n_p)
-    it = slice(iz.stop, iz.stop + n_p)
-    io = slice(it.stop, it.stop + n_p + 1)
+    sos = np.ascontiguousarray(sos, float)
 
     def updfcn(t, x, u, params):
-        yk, uk = u[0], u[1]
-        cand, extra = np.asarray(u[2:2 + n_p]), u[2 + n_p:]
-        xn = x.copy()
-        if L:
-            shift_in(x, xn, L, yk, uk)
-        count = xn[ic] = min(x[ic] + 1, max(L, 1))
-        since, first = x[ic + 1] + 1, x[ic + 2] == 0
-        trusted = p_nom + scale * x[it]
-        ok = count >= L and accept(cand, trusted, extra, xn[:L], xn[L:2 * L],
-                                   int(since), first, params)
-        if ok:
-            trusted, since = cand, 0
-            xn[ic + 2] = 1.0
-        xn[ic + 1] = since
-        e_in = (trusted - p_nom) / scale
-        e_f, zn = sos_step(sos, x[iz].reshape(ns, 2, n_p), e_in)
-        p_f = p_nom + scale * e_f
-        if not output_ok(p_f):
-            p_f = trusted
-        xn[iz] = zn.ravel()
-        xn[it] = e_in
-        xn[io] = *((p_f - p_nom) / scale), float(ok)
-        return xn
+        cand = np.array(u[2:2 + n_p], float)
+        extra = u[2 + n_p:]  # (valid,) or (cond, valid)
+        valid, cond = float(extra[-1]), float(extra[0]) if len(extra) > 1 else 0.0
+        return hold_update(np.asarray(x, float), float(u[0]), float(u[1]), cand,
+                           valid, cond, rule, p_nom, scale, sos, L,
+                           *settings(params), dt)
 
     def outfcn(t, x, u, params):
-        out = x[io].copy()
-        out[:n_p] = p_nom + scale * out[:n_p]
-        out[n_p] = 1.0 - out[n_p]
-        return out
+        return hold_output(np.asarray(x, float), n_p, p_nom, scale)
 
     kwargs.setdefault("inputs", inputs)
     kwargs.setdefault("outputs", [f"{k}_f" for k in names] + ["held"])
@@ -277,16 +385,11 @@ def safety_filter(
         raise ValueError(f"trust_ratio must be > 1; got trust_ratio={trust_ratio!r}")
     sos = chebyshev_lowpass(filter_order, ripple, cutoff)
 
-    def accept(cand, trusted, extra, yw, uw, since, first, params):
-        if not (extra[0] and plausible(cand, p_nom, ratio)):
-            return False
-        rho = energy_residual(yw, uw, *cand, dt)
-        return rho <= params["energy_tol"] or rho < energy_residual(
-            yw, uw, *trusted, dt)
+    def settings(params):
+        return float(params["energy_tol"]), ratio, math.inf, 1.0, 1.0
 
     return _hold_filter(
-        dt, ("m", "d", "c"), p_nom, sos, W, accept,
-        lambda p_f: plausible(p_f, p_nom, ratio),
+        dt, ("m", "d", "c"), p_nom, sos, W, ENERGY, settings,
         inputs=["y", "u", "m_hat", "d_hat", "c_hat", "valid"],
         params={"energy_tol": energy_tol}, name=name, kwargs=kwargs)
 
@@ -354,20 +457,14 @@ def rate_limited_filter(
     check_positive("rate_max", rate_max)
     check_positive("cond_max", cond_max)
     limit = check_positive("limit", limit) if math.isfinite(limit) else math.inf
-
-    def bounded(p):
-        return bool(np.all(np.abs(p) <= limit))  # False for NaN
     sos = chebyshev_lowpass(filter_order, ripple, cutoff)
 
-    def accept(cand, trusted, extra, yw, uw, since, first, params):
-        cond, valid = extra
-        if not (valid and 0 < cond <= params["cond_max"] and bounded(cand)):
-            return False
-        return first or rate_ok(cand, trusted, params["rate_max"], dt, since)
+    def settings(params):
+        return (1.0, 2.0, limit, float(params["rate_max"]),
+                float(params["cond_max"]))
 
     return _hold_filter(
-        dt, names, p_nom, sos, 0, accept,
-        bounded,
+        dt, names, p_nom, sos, 0, RATE, settings,
         inputs=["y", "u", *[f"{k}_hat" for k in names], "cond", "valid"],
         params={"rate_max": rate_max, "cond_max": cond_max}, name=name,
         kwargs=kwargs)

@@ -25,12 +25,14 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
+from ._jit import jit
 from ._validation import check_integer, check_positive
 
 __all__ = ["oscillator_zoh", "oscillator_zoh_cached", "rk4_step", "sampled_plant",
-           "zoh_matrices"]
+           "zoh_matrices", "zoh_step"]
 
 
+@jit
 def _cos_sinc(w2: float, dt: float) -> tuple[float, float]:
     """Return cos(w dt) and sin(w dt)/w for w = sqrt(w2), any real w2."""
     if w2 > 0:
@@ -42,6 +44,7 @@ def _cos_sinc(w2: float, dt: float) -> tuple[float, float]:
     return 1.0, dt
 
 
+@jit
 def oscillator_zoh(m: float, d: float, c: float, dt: float):
     """Return the exact ZOH matrices of m x'' + d x' + c x = u.
 
@@ -71,9 +74,30 @@ def oscillator_zoh(m: float, d: float, c: float, dt: float):
     w02 = c / m
     C, S = _cos_sinc(w02 - delta * delta, dt)
     E = math.exp(-delta * dt)
-    Phi = E * np.array([[C + delta * S, S], [-w02 * S, C - delta * S]])
-    Gamma = np.array([(1.0 - Phi[0, 0]) / c, Phi[0, 1] / m])
+    Phi = np.empty((2, 2))  # element by element: the same code compiled or not
+    Phi[0, 0], Phi[0, 1] = E * (C + delta * S), E * S
+    Phi[1, 0], Phi[1, 1] = E * (-w02 * S), E * (C - delta * S)
+    Gamma = np.empty(2)
+    Gamma[0], Gamma[1] = (1.0 - Phi[0, 0]) / c, Phi[0, 1] / m
     return Phi, Gamma
+
+
+@jit
+def zoh_step(Phi, Gamma, x, u: float):
+    """Return ``Phi @ x + Gamma * u`` by explicit sums (kernel of the plant).
+
+    Written out rather than ``@`` so that the python-control block and the
+    fast driver (`rtcontrol.fast`) do the same operations in the same order
+    (a BLAS call may fuse multiply and add).
+    """
+    n = x.shape[0]
+    xn = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += Phi[i, j] * x[j]
+        xn[i] = acc + Gamma[i] * u
+    return xn
 
 
 @functools.lru_cache(maxsize=256)
@@ -186,7 +210,7 @@ def sampled_plant(
     if exact:
         def updfcn(t, x, u, params):
             Phi, Gamma = model.zoh(model.parameters(t + 0.5 * dt, params), dt)
-            return Phi @ x + Gamma * u[0]
+            return zoh_step(Phi, Gamma, np.asarray(x, float), float(u[0]))
     elif model is not None:
         def updfcn(t, x, u, params):
             p = model.parameters(t + 0.5 * dt, params)
