@@ -341,7 +341,9 @@ def test_arx_estimator_signal_names():
     assert est.dt == DT_X
     assert est.input_labels == ["y", "u"]
     assert est.output_labels == ["m_hat", "d_hat", "c_hat", "cond", "valid"]
-    assert est.nstates == 2 * L_TABLE1 + 6  # two windows, count, five outputs
+    # recursive fit (arx_update): two previous samples of y and u, [R | Q^T b]
+    # (4 x 5), count, five outputs
+    assert est.nstates == 4 + 20 + 1 + 5
 
 
 def test_arx_estimator_block_equals_offline(recording):

@@ -5,6 +5,15 @@ smallest integer N > 4 with r**N < tau, and rows n = 0 ... N are kept.
 The least-squares problem is solved with column scaling and a thin SVD
 (the Moore-Penrose solution): the raw matrices are badly conditioned
 (1e4-1e7) and normal equations would square that.
+
+The recursive form (`qr_update`, `qr_solve`) keeps the triangular factor
+R and Q^T b of the weighted problem instead of the rows: each new row enters
+after R and Q^T b are multiplied by r (every older row then carries one
+more factor r), by Givens rotations (orthogonal, so the condition number
+is that of the data, not its square). Cost per sample O(p**2), independent
+of the memory length. `qr_solve` scales the columns of R to unit norm (the
+column norms of R are those of the weighted matrix), measures the
+condition number by one-sided Jacobi and back-substitutes.
 """
 
 from __future__ import annotations
@@ -14,9 +23,11 @@ import math
 import numpy as np
 from scipy.linalg.lapack import dgesdd as _dgesdd
 
+from .._jit import jit
 from .._validation import check_open_interval
 
-__all__ = ["fading_weights", "weighted_lstsq", "window_rows"]
+__all__ = ["fading_weights", "qr_solve", "qr_update", "weighted_lstsq",
+           "window_rows"]
 
 _EPS = float(np.finfo(float).eps)
 
@@ -73,3 +84,129 @@ def weighted_lstsq(A, b, weights):
     if info != 0 or not sv[-1] > sv[0] * max(A.shape) * _EPS:
         return np.full(A.shape[1], np.nan), math.inf
     return (Vt.T @ ((U.T @ bw) / sv)) / scale, float(sv[0] / sv[-1])
+
+
+@jit
+def qr_update(Rz, row, r: float) -> None:
+    """Fade and update a triangular least-squares factor in place.
+
+    Parameters
+    ----------
+    Rz : ndarray, shape (p, p + 1)
+        ``[R | Q^T b]`` of the rows so far (upper triangular R); replaced by
+        the factor of the rows multiplied by `r` with `row` appended.
+    row : ndarray, shape (p + 1,)
+        New row ``[a | b]`` with weight 1.
+    r : float
+        Fading factor; a row n samples old carries the weight r**n.
+
+    Notes
+    -----
+    Givens rotations zero `row` against the diagonal of R one column at a
+    time, with the diagonal kept non-negative.
+    """
+    p = Rz.shape[0]
+    for i in range(p):
+        for j in range(i, p + 1):
+            Rz[i, j] *= r
+    a = row.copy()
+    for i in range(p):
+        if a[i] == 0.0:
+            continue
+        h = math.hypot(Rz[i, i], a[i])
+        cs, sn = Rz[i, i] / h, a[i] / h
+        Rz[i, i], a[i] = h, 0.0
+        for j in range(i + 1, p + 1):
+            t1, t2 = Rz[i, j], a[j]
+            Rz[i, j] = cs * t1 + sn * t2
+            a[j] = cs * t2 - sn * t1
+
+
+@jit
+def _jacobi_extreme_sv(S):
+    """Largest and smallest singular value of a small square matrix.
+
+    One-sided (Hestenes) Jacobi: rotate pairs of columns until they are
+    orthogonal; the singular values are then the column norms, with small
+    ones to high relative accuracy on a column-scaled matrix.
+    """
+    A = S.copy()
+    n = A.shape[1]
+    for sweep in range(60):
+        rotated = False
+        for i in range(n - 1):
+            for j in range(i + 1, n):
+                alpha = beta = gamma = 0.0
+                for k in range(A.shape[0]):
+                    alpha += A[k, i] * A[k, i]
+                    beta += A[k, j] * A[k, j]
+                    gamma += A[k, i] * A[k, j]
+                if gamma == 0.0 or abs(gamma) <= _EPS * math.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = math.copysign(1.0, zeta) / (
+                    abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                cs = 1.0 / math.sqrt(1.0 + t * t)
+                sn = cs * t
+                for k in range(A.shape[0]):
+                    ai, aj = A[k, i], A[k, j]
+                    A[k, i] = cs * ai - sn * aj
+                    A[k, j] = sn * ai + cs * aj
+        if not rotated:
+            break
+    smax, smin = 0.0, math.inf
+    for j in range(n):
+        acc = 0.0
+        for k in range(A.shape[0]):
+            acc += A[k, j] * A[k, j]
+        sv = math.sqrt(acc)
+        smax, smin = max(smax, sv), min(smin, sv)
+    return smax, smin
+
+
+@jit
+def qr_solve(Rz, n_rows: int):
+    """Solve the least-squares problem held in ``[R | Q^T b]``.
+
+    Parameters
+    ----------
+    Rz : ndarray, shape (p, p + 1)
+    n_rows : int
+        Number of rows the rank cut-off is scaled with (as numpy's lstsq:
+        singular values below sv_max * max(n_rows, p) * eps mean rank loss).
+
+    Returns
+    -------
+    theta : ndarray, shape (p,)
+        Solution; NaN if a column is zero or the system is rank deficient.
+    cond : float
+        2-norm condition number of the column-scaled R (inf if rank
+        deficient): that of the weighted, column-scaled matrix.
+    """
+    p = Rz.shape[0]
+    theta = np.full(p, np.nan)
+    scale = np.empty(p)
+    for j in range(p):
+        acc = 0.0
+        for i in range(j + 1):
+            acc += Rz[i, j] * Rz[i, j]
+        scale[j] = math.sqrt(acc)
+        if not (scale[j] > 0 and math.isfinite(scale[j])):
+            return theta, math.inf
+    S = np.zeros((p, p))
+    for i in range(p):
+        for j in range(i, p):
+            S[i, j] = Rz[i, j] / scale[j]
+    smax, smin = _jacobi_extreme_sv(S)
+    if not smin > smax * max(n_rows, p) * _EPS:
+        return theta, math.inf
+    w = np.empty(p)
+    for i in range(p - 1, -1, -1):
+        acc = Rz[i, p]
+        for j in range(i + 1, p):
+            acc -= S[i, j] * w[j]
+        w[i] = acc / S[i, i]
+    for j in range(p):
+        theta[j] = w[j] / scale[j]
+    return theta, smax / smin

@@ -16,7 +16,26 @@ dimensionally wrong, its bracket must read (delta/omega_d) S - C + 1/E.
 Alignment: the block's output at sample k is the estimate from the data up
 to sample k-1 (one sample of delay, no direct feedthrough); the offline
 path `estimate_linear` returns at row k the estimate from the data up to k.
-Both call the same kernel, `arx_solve`.
+Both call the same kernel, `arx_update`.
+
+Recursive memory (decided by measurement, issue 8). The block and
+`estimate_linear` do not re-solve a window of N + 1 rows per sample; they
+keep the exponentially weighted QR factor of *all* rows so far (weights
+r**n, n = 0 the newest; `qr_update`, Givens) and back-substitute
+(`qr_solve`): cost per sample independent of N. The first estimate (after
+L = N + 3 samples) uses exactly the window's rows n = 0 ... N; later ones
+also keep rows older than N, with weights below r**(N+1) < tau (Table 1:
+< 1.5e-5; squared, in the objective, < 2e-10). We measured the Table 1
+loop (noise-free, zoh) with both: the worst steady-state error of the raw
+estimates per segment is 1.2e-8 (window: 5.1e-9), and the settling times
+to 1 % change by at most one sample (3.6 us; raw 0.173, 0.187, 0.184 ms
+against 0.173, 0.187, 0.180 ms), so the loop tests of the window version
+(tests/test_loop.py) hold unchanged. The alternative, a
+sliding-window QR with a hyperbolic downdate of the row leaving the window,
+is not backward stable and needs the window in the state again.
+`arx_solve` (the batch solve of one window, SVD) remains the reference:
+recursive and batch solve over the same rows and weights agree to 1e-9
+(tests/test_fast.py).
 """
 
 from __future__ import annotations
@@ -26,6 +45,7 @@ import math
 import control as ct
 import numpy as np
 
+from .._jit import jit
 from .._validation import (
     check_choice,
     check_finite_array,
@@ -33,14 +53,14 @@ from .._validation import (
     check_same_length,
     check_uniform_grid,
 )
-from ._fading import fading_weights, weighted_lstsq, window_rows
-from ._window import sliding_estimates, window_estimator
+from ._fading import fading_weights, qr_solve, qr_update, weighted_lstsq, window_rows
 
 __all__ = [
     "arx_estimator",
     "arx_from_physical",
     "arx_solve",
     "arx_to_physical",
+    "arx_update",
     "estimate_linear",
 ]
 
@@ -127,41 +147,119 @@ def arx_to_physical(theta, dt: float, conversion: str = "zoh"):
         (a0 <= 0, real negative poles, b1 + b2 = 0).
     """
     a1, a0, b2, b1 = (float(v) for v in theta)
+    return _to_physical(a1, a0, b2, b1, float(dt), conversion == "tustin")
+
+
+@jit
+def _to_physical(a1: float, a0: float, b2: float, b1: float, dt: float,
+                 tustin: bool):
+    """Kernel of `arx_to_physical`."""
+    nan = math.nan
     gain = b1 + b2
     if not (math.isfinite(a1 + a0 + gain) and gain != 0):
-        return math.nan, math.nan, math.nan
+        return nan, nan, nan
     c = (1 + a1 + a0) / gain
-    if conversion == "tustin":
-        m = dt**2 * (1 - a1 + a0) / (4 * gain)
+    if tustin:
+        m = dt * dt * (1 - a1 + a0) / (4 * gain)
         d = dt * (a0 - 1) / gain
         return m, d, c
     if a0 <= 0:
-        return math.nan, math.nan, math.nan
+        return nan, nan, nan
     delta = math.log(a0) / (2 * dt)
     cos_wd = -a1 / (2 * math.sqrt(a0))
     if cos_wd < -1:  # negative real discrete poles: no continuous equivalent
-        return math.nan, math.nan, math.nan
+        return nan, nan, nan
     if cos_wd <= 1:
-        wd2 = (math.acos(cos_wd) / dt) ** 2
+        wd = math.acos(cos_wd) / dt
+        wd2 = wd * wd
     else:  # real positive poles: overdamped
-        wd2 = -((math.acosh(cos_wd) / dt) ** 2)
-    w02 = wd2 + delta**2
+        wd = math.acosh(cos_wd) / dt
+        wd2 = -(wd * wd)
+    w02 = wd2 + delta * delta
     if w02 == 0:
-        return math.nan, math.nan, math.nan
+        return nan, nan, nan
     m = c / w02
     return m, 2 * delta * m, c
 
 
-def _physical_estimate(y, u, r, dt, conversion):
-    """Kernel shared by block and offline path: (m, d, c, cond, valid)."""
-    theta, cond = arx_solve(y, u, r)
-    m, d, c = arx_to_physical(theta, dt, conversion)
+@jit
+def _outputs(theta, cond: float, dt: float, tustin: bool, out) -> None:
+    """Write (m, d, c, cond, valid) of a fit into `out` (finite always)."""
+    m, d, c = _to_physical(theta[0], theta[1], theta[2], theta[3], dt, tustin)
     valid = math.isfinite(m) and math.isfinite(d) and math.isfinite(c)
     if not valid:
         m = d = c = 0.0
     # signals must be finite: python-control multiplies every output by its
     # connection weight (inf * 0 = NaN) and reports NaN as an algebraic loop
-    return m, d, c, (cond if math.isfinite(cond) else 0.0), float(valid)
+    out[0], out[1], out[2] = m, d, c
+    out[3] = cond if math.isfinite(cond) else 0.0
+    out[4] = 1.0 if valid else 0.0
+
+
+def _physical_estimate(y, u, r, dt, conversion):
+    """Batch window estimate (SVD): (m, d, c, cond, valid); the reference."""
+    theta, cond = arx_solve(y, u, r)
+    out = np.empty(5)
+    _outputs(np.asarray(theta, float), float(cond), float(dt),
+             conversion == "tustin", out)
+    return tuple(out)
+
+
+N_STATE = 30  # y[k-1], y[k], u[k-1], u[k], [R | Q^T b] (4 x 5), count, outputs
+
+
+@jit
+def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
+               L: int):
+    """Update kernel of the ARX block: one sample into the recursive fit.
+
+    Parameters
+    ----------
+    x : ndarray, shape (30,)
+        State: y[k-2], y[k-1], u[k-2], u[k-1] (the two previous samples),
+        ``[R | Q^T b]`` (4 x 5, row-major) of the weighted rows so far, the
+        number of samples seen (saturating at L), and the outputs (m, d, c,
+        cond, valid).
+    yk, uk : float
+        New sample: sensed position and held input.
+    r, dt, tustin : float, float, bool
+        Fading factor, sample time, Tustin (else exact ZOH) conversion.
+    L : int
+        Samples of the paper's window (rows + 2): estimates from then on.
+
+    Returns
+    -------
+    ndarray, shape (30,)
+        The next state. Row added at sample k (from the third sample on):
+        ``a1 y[k-1] + a0 y[k] - b2 u[k-2] - b1 u[k-1] = -y[k-2]``.
+    """
+    xn = x.copy()
+    count = min(x[24] + 1.0, float(L))
+    xn[24] = count
+    xn[0], xn[1], xn[2], xn[3] = x[1], yk, x[3], uk
+    if count >= 3:
+        Rz = x[4:24].copy().reshape((4, 5))
+        row = np.empty(5)
+        row[0], row[1], row[2], row[3], row[4] = x[1], yk, -x[2], -x[3], -x[0]
+        qr_update(Rz, row, r)
+        xn[4:24] = Rz.ravel()
+        if count >= L:
+            theta, cond = qr_solve(Rz, L - 2)
+            _outputs(theta, cond, dt, tustin, xn[25:30])
+            return xn
+    xn[25:30] = 0.0
+    return xn
+
+
+@jit
+def _arx_sweep(y, u, r: float, dt: float, tustin: bool, L: int):
+    """Offline: state after each sample; rows (m, d, c, cond, valid)."""
+    out = np.empty((y.shape[0], 5))
+    x = np.zeros(N_STATE)
+    for k in range(y.shape[0]):
+        x = arx_update(x, y[k], u[k], r, dt, tustin, L)
+        out[k] = x[25:30]
+    return out
 
 
 def arx_estimator(
@@ -209,23 +307,38 @@ def arx_estimator(
 
     Notes
     -----
-    State: the last L = rows + 2 samples of y and of u (oldest first), the
-    number of samples seen, and the outputs (m, d, c, cond, valid). The
-    least-squares solve runs once per sample, in the update function; the
-    output function only reads the state.
+    State (30 values, see `arx_update`): the two previous samples of y and
+    u, the exponentially weighted QR factor of all rows so far, the number
+    of samples seen and the outputs (m, d, c, cond, valid). The fit is
+    updated once per sample, in the update function (`arx_update`, the
+    kernel the fast driver calls too); the output function only reads the
+    state. Estimates start once L = rows + 2 samples were seen.
 
     Examples
     --------
     >>> est = arx_estimator(dt=3.6e-6)
     >>> est.nstates, est.output_labels[:3]
-    (110, ['m_hat', 'd_hat', 'c_hat'])
+    (30, ['m_hat', 'd_hat', 'c_hat'])
     """
     dt = check_positive("dt", dt)
     L = window_rows(r, tau) + 2
     check_choice("conversion", conversion, CONVERSIONS)
-    return window_estimator(
-        dt, L, lambda yw, uw: _physical_estimate(yw, uw, r, dt, conversion),
-        ["m_hat", "d_hat", "c_hat", "cond", "valid"], name=name, kwargs=kwargs)
+    tustin, r = conversion == "tustin", float(r)
+
+    def updfcn(t, x, u, params):
+        return arx_update(np.asarray(x, float), float(u[0]), float(u[1]), r, dt,
+                          tustin, L)
+
+    def outfcn(t, x, u, params):
+        return x[25:30]
+
+    outputs = ["m_hat", "d_hat", "c_hat", "cond", "valid"]
+    kwargs.setdefault("inputs", ["y", "u"])
+    kwargs.setdefault("outputs", outputs)
+    states = (["y_prev[0]", "y_prev[1]", "u_prev[0]", "u_prev[1]"]
+              + [f"Rz[{i}][{j}]" for i in range(4) for j in range(5)]
+              + ["count"] + outputs)
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
 
 
 def estimate_linear(
@@ -271,8 +384,7 @@ def estimate_linear(
             f"data must have at least {L} samples for r={r}, tau={tau}; "
             f"got {t.size}"
         )
-    out = sliding_estimates(
-        y, u, L, lambda yw, uw: _physical_estimate(yw, uw, r, dt, conversion), 5)
+    out = _arx_sweep(y, u, float(r), dt, conversion == "tustin", L)
     out[out[:, 4] == 0, :4] = np.nan  # no estimate: no estimate, no cond
     return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
             "cond": out[:, 3]}
