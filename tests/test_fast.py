@@ -1,0 +1,251 @@
+"""Fast engine (issue 8): recursive least squares, driver, batches, engines.
+
+Conventions checked here:
+
+- `qr_update` / `qr_solve` (exponentially weighted QR, Givens) give the
+  batch solution `weighted_lstsq` over the same rows and weights r**n;
+- the ARX block's first estimate (after L samples) is the window solve
+  `arx_solve` of Table 1 (the recursion then keeps older rows too);
+- `simulate_linear_fast` and `simulate_linear` (python-control) give the
+  same signals: u, y to 1e-12, estimates to 1e-9 (the issue's tolerances;
+  within one process they are bit-identical, the same kernels run);
+- `simulate_batch` returns one `TrackingResult` per (setting, seed),
+  settings-major, each equal to the single run;
+- without numba (``RTCONTROL_JIT=0``, as in CI) the same code runs
+  interpreted; with numba the compiled results equal the interpreted ones.
+
+Runs are short (0.4 ms, 112 samples): the properties do not need more.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import scipy.signal
+
+import rtcontrol as rt
+from rtcontrol._jit import HAVE_NUMBA
+from rtcontrol.analysis import CSV_COLUMNS
+from rtcontrol.estimators._fading import (
+    fading_weights,
+    qr_solve,
+    qr_update,
+    weighted_lstsq,
+    window_rows,
+)
+from rtcontrol.estimators.arx import (
+    _physical_estimate,
+    arx_regression,
+    arx_update,
+)
+from rtcontrol.fast import resolve_engine, simulate_batch, simulate_linear_fast
+from rtcontrol.loops import SimulationError
+
+DT = 3.6e-6
+SHORT = rt.LinearScenario(t_sim=0.4e-3)
+ESTIMATES = ["m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f"]
+
+
+def _recording(n, m=100e-9, d=3e-5, c=30.0, dt=DT, noise=1e-7):
+    """Exact ZOH samples under three sinusoids (scipy, independent of rtcontrol)."""
+    t = np.arange(n) * dt
+    w0 = np.sqrt(c / m)
+    u = sum(a * np.sin(f * w0 * t + p)
+            for a, f, p in [(1e-3, 0.7, 0.1), (5e-4, 1.3, 1.0), (2e-4, 2.1, 2.0)])
+    A = np.array([[0, 1], [-c / m, -d / m]])
+    B, C, D = np.array([[0], [1 / m]]), np.array([[1.0, 0]]), np.zeros((1, 1))
+    sysd = scipy.signal.cont2discrete((A, B, C, D), dt, "zoh")
+    _, y, _ = scipy.signal.dlsim(sysd[:4] + (dt,), u, x0=[1e-3, 0.0])
+    rng = np.random.default_rng(5)  # a little noise: a full-rank, non-exact fit
+    return u, y[:, 0] + noise * rng.standard_normal(n)
+
+
+# ---------------------------------------------------------------------------
+# recursive QR vs batch solve
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("r, n", [(0.8, 300), (0.98, 700), (0.995, 2200)],
+                         ids=["table1", "N~500", "N~2000"])
+def test_recursive_qr_equals_batch_solve(r, n):
+    u, y = _recording(n)
+    A, b = arx_regression(y, u)
+    Rz = np.zeros((4, 5))
+    for row in np.column_stack([A, b]):
+        qr_update(Rz, np.ascontiguousarray(row), r)
+    theta, cond = qr_solve(Rz, A.shape[0])
+    ref, cond_ref = weighted_lstsq(A, b, fading_weights(r, A.shape[0]))
+    # same rows, same weights r**n: rtol 1e-9 (the issue's bound; both are
+    # backward stable, the system's condition number here is 1e3-1e5)
+    np.testing.assert_allclose(theta, ref, rtol=1e-9)
+    np.testing.assert_allclose(cond, cond_ref, rtol=1e-6)  # Jacobi vs LAPACK SVD
+
+
+def test_qr_solve_flags_rank_deficiency():
+    Rz = np.zeros((4, 5))
+    for k in range(10):  # third column identically zero
+        qr_update(Rz, np.array([1.0, k, 0.0, k * k, 1.0]), 0.9)
+    theta, cond = qr_solve(Rz, 10)
+    assert np.all(np.isnan(theta)) and cond == np.inf
+
+
+def test_first_block_estimate_is_the_window_solve():
+    L = window_rows(0.8, 2e-5) + 2
+    u, y = _recording(L, noise=0.0)  # 50 rows identify (m, d, c) only noise-free
+    x = np.zeros(30)
+    for k in range(L):
+        x = arx_update(x, y[k], u[k], 0.8, DT, False, L)
+    ref = _physical_estimate(y, u, 0.8, DT, "zoh")
+    assert x[29] == 1.0 and ref[4] == 1.0
+    np.testing.assert_allclose(x[25:28], ref[:3], rtol=1e-9)  # same 50 rows
+    np.testing.assert_allclose(x[25:28], [100e-9, 3e-5, 30.0], rtol=1e-6)
+
+
+# ---------------------------------------------------------------------------
+# fast engine vs python-control
+# ---------------------------------------------------------------------------
+def _assert_same_run(a, b):
+    for name in ("u", "y", "x", "v", "xhat", "vhat"):
+        np.testing.assert_allclose(b[name], a[name], rtol=1e-12, atol=0, err_msg=name)
+    for name in ESTIMATES:
+        np.testing.assert_allclose(b[name], a[name], rtol=1e-9, atol=0, err_msg=name)
+    np.testing.assert_array_equal(b["held"], a["held"])
+    assert b.columns() == a.columns() == CSV_COLUMNS
+
+
+@pytest.mark.parametrize("noise, seed", [(0.0, None), (1e-6, 3)],
+                         ids=["noise-free", "seeded-noise"])
+def test_fast_engine_equals_python_control(noise, seed):
+    a = rt.simulate_linear(SHORT, noise=noise, seed=seed, progress=False)
+    b = simulate_linear_fast(SHORT, noise=noise, seed=seed, progress=False)
+    _assert_same_run(a, b)
+    assert b.response.output_labels == a.response.output_labels
+    assert b.response.state_labels == a.response.state_labels
+    np.testing.assert_allclose(b.response.states, a.response.states, rtol=1e-9,
+                               atol=1e-300)
+    assert np.isfinite(b["m_hat"]).sum() > 50  # estimates were compared
+
+
+def test_fast_engine_equals_python_control_tustin_and_delta_obs():
+    sc = SHORT.replace(conversion="tustin", delta_obs=2e4, N_exc=20)
+    _assert_same_run(rt.simulate_linear(sc, progress=False),
+                     simulate_linear_fast(sc, progress=False))
+
+
+def test_fast_engine_csv_equals_python_control(tmp_path):
+    a = rt.simulate_linear(SHORT, noise=1e-7, seed=1, progress=False)
+    b = simulate_linear_fast(SHORT, noise=1e-7, seed=1, progress=False)
+    a.to_csv(tmp_path / "a.csv")
+    b.to_csv(tmp_path / "b.csv")
+    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+
+
+def test_chunks_do_not_change_the_fast_run():
+    a = simulate_linear_fast(SHORT, noise=1e-6, seed=2, chunks=1)
+    b = simulate_linear_fast(SHORT, noise=1e-6, seed=2, chunks=9)
+    np.testing.assert_array_equal(a.response.outputs, b.response.outputs)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_fast_engine_reports_a_diverging_run():
+    # absurd noise (1e300 m) overflows the observer: both engines fail with
+    # context; python-control calls the NaN an "algebraic loop"
+    with pytest.raises(SimulationError, match="simulation failed between t="):
+        rt.simulate_linear(SHORT, noise=1e300, seed=0)
+    with pytest.raises(SimulationError, match=r"between t=.*non-finite signal at t="):
+        simulate_linear_fast(SHORT, noise=1e300, seed=0)
+
+
+# ---------------------------------------------------------------------------
+# batches
+# ---------------------------------------------------------------------------
+def test_simulate_batch_equals_single_runs(capsys):
+    settings = [{}, {"noise": 1e-6, "N_exc": 25}]
+    res = simulate_batch(SHORT, seeds=[1, 2], settings=settings, progress=True)
+    assert len(res) == 4
+    err = capsys.readouterr().err
+    assert "simulating [" in err and "100.0 %" in err
+    for i, st in enumerate(settings):
+        for j, seed in enumerate([1, 2]):
+            cfg = dict(st)
+            noise = cfg.pop("noise", 0.0)
+            single = simulate_linear_fast(SHORT.replace(**cfg), noise=noise,
+                                          seed=seed)
+            got = res[i * 2 + j]
+            assert (got.seed, got.noise) == (seed, noise)
+            assert got.scenario == SHORT.replace(**cfg)
+            np.testing.assert_array_equal(got.response.outputs,
+                                          single.response.outputs)
+            assert got.response.output_labels == single.response.output_labels
+
+
+def test_simulate_batch_python_control_engine_gives_the_same():
+    fast = simulate_batch(SHORT, seeds=[4], noise=1e-6, engine="fast")
+    ref = simulate_batch(SHORT, seeds=[4], noise=1e-6, engine="python-control")
+    _assert_same_run(ref[0], fast[0])
+
+
+def test_simulate_batch_rejects_empty_seeds():
+    with pytest.raises(ValueError, match="seeds and settings must not be empty"):
+        simulate_batch(SHORT, seeds=[])
+
+
+@pytest.mark.parametrize("engine, model, estimator, expected", [
+    ("auto",           "linear",  "arx",        "fast"),
+    ("auto",           "linear",  "ekf",        "python-control"),
+    ("auto",           "duffing", "modulating", "python-control"),
+    ("python-control", "linear",  "arx",        "python-control"),
+    ("fast",           "linear",  "arx",        "fast"),
+], ids=["auto-arx", "auto-ekf", "auto-duffing", "pc", "fast"])
+def test_resolve_engine(engine, model, estimator, expected):
+    assert resolve_engine(engine, model, estimator) == expected
+
+
+def test_resolve_engine_errors():
+    with pytest.raises(ValueError, match="engine 'fast' runs the linear loop"):
+        resolve_engine("fast", "linear", "ekf")
+    with pytest.raises(ValueError, match="engine must be one of"):
+        resolve_engine("numba")
+
+
+# ---------------------------------------------------------------------------
+# interpreted fallback (always) and compiled == interpreted (with numba)
+# ---------------------------------------------------------------------------
+_CHILD = """
+import json, sys
+import numpy as np
+import rtcontrol as rt
+from rtcontrol._jit import HAVE_NUMBA
+from rtcontrol.fast import simulate_linear_fast
+sc = rt.LinearScenario(t_sim=0.4e-3)
+a = rt.simulate_linear(sc, noise=1e-6, seed=3, progress=False)
+b = simulate_linear_fast(sc, noise=1e-6, seed=3, progress=False)
+names = ["u", "y", "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f"]
+json.dump({"numba": HAVE_NUMBA,
+           "same": bool(np.array_equal(a.response.outputs, b.response.outputs)),
+           "fast": {k: [float(v) for v in b[k]] for k in names}}, sys.stdout)
+"""
+
+
+@pytest.fixture(scope="module")
+def interpreted():
+    env = dict(os.environ, RTCONTROL_JIT="0")
+    out = subprocess.run([sys.executable, "-c", _CHILD], env=env, check=True,
+                         capture_output=True, text=True, timeout=300).stdout
+    return json.loads(out)
+
+
+def test_interpreted_fallback_runs_and_equals_python_control(interpreted):
+    assert interpreted["numba"] is False  # RTCONTROL_JIT=0 switches numba off
+    assert interpreted["same"]  # both engines, same interpreted kernels
+
+
+def test_compiled_equals_interpreted(interpreted):
+    pytest.importorskip("numba")  # in addition to the fallback test above
+    if not HAVE_NUMBA:
+        pytest.skip("numba installed but switched off by RTCONTROL_JIT=0")
+    b = simulate_linear_fast(SHORT, noise=1e-6, seed=3, progress=False)
+    for name, values in interpreted["fast"].items():
+        tol = 1e-12 if name in ("u", "y") else 1e-9
+        np.testing.assert_allclose(b[name], values, rtol=tol, atol=0, err_msg=name)
