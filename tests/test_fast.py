@@ -30,7 +30,9 @@ import rtcontrol as rt
 from rtcontrol._jit import HAVE_NUMBA
 from rtcontrol.analysis import CSV_COLUMNS
 from rtcontrol.estimators._fading import (
+    _lapack_extreme_sv,
     fading_weights,
+    jacobi_extreme_sv,
     qr_solve,
     qr_update,
     weighted_lstsq,
@@ -80,6 +82,17 @@ def test_recursive_qr_equals_batch_solve(r, n):
     # backward stable, the system's condition number here is 1e3-1e5)
     np.testing.assert_allclose(theta, ref, rtol=1e-9)
     np.testing.assert_allclose(cond, cond_ref, rtol=1e-6)  # Jacobi vs LAPACK SVD
+
+
+@pytest.mark.parametrize("log_cond", [0, 4, 8, 12])
+def test_jacobi_singular_values_equal_lapack(rng, log_cond):
+    # compiled runs use Jacobi, interpreted ones LAPACK: same extremes
+    Q1, _ = np.linalg.qr(rng.standard_normal((4, 4)))
+    Q2, _ = np.linalg.qr(rng.standard_normal((4, 4)))
+    S = np.triu(np.linalg.qr(Q1 @ np.diag(np.logspace(0, -log_cond, 4)) @ Q2)[1])
+    S /= np.linalg.norm(S, axis=0)  # column-scaled, as qr_solve uses it
+    np.testing.assert_allclose(jacobi_extreme_sv(S), _lapack_extreme_sv(S),
+                               rtol=1e-12 * 10.0**(log_cond / 2))
 
 
 def test_qr_solve_flags_rank_deficiency():
@@ -249,3 +262,27 @@ def test_compiled_equals_interpreted(interpreted):
     for name, values in interpreted["fast"].items():
         tol = 1e-12 if name in ("u", "y") else 1e-9
         np.testing.assert_allclose(b[name], values, rtol=tol, atol=0, err_msg=name)
+
+
+# ---------------------------------------------------------------------------
+# CLI: --engine
+# ---------------------------------------------------------------------------
+def test_cli_engines_write_the_same_csv(tmp_path):
+    from rtcontrol.cli import main
+
+    paths = {}
+    for engine in ("python-control", "fast", "auto"):
+        paths[engine] = tmp_path / f"{engine}.csv"
+        assert main(["run", "linear", "--quiet", "--engine", engine, "--set",
+                     "t_sim=0.4e-3", "--noise", "1e-7", "--seed", "2", "--out",
+                     str(paths[engine])]) == 0
+    ref = paths["python-control"].read_text()
+    assert paths["fast"].read_text() == ref == paths["auto"].read_text()
+
+
+def test_cli_fast_engine_refuses_other_loops(capsys):
+    from rtcontrol.cli import main
+
+    assert main(["run", "linear", "--quiet", "--estimator", "ekf", "--engine",
+                 "fast"]) == 2
+    assert "engine 'fast' runs the linear loop" in capsys.readouterr().err

@@ -12,8 +12,10 @@ after R and Q^T b are multiplied by r (every older row then carries one
 more factor r), by Givens rotations (orthogonal, so the condition number
 is that of the data, not its square). Cost per sample O(p**2), independent
 of the memory length. `qr_solve` scales the columns of R to unit norm (the
-column norms of R are those of the weighted matrix), measures the
-condition number by one-sided Jacobi and back-substitutes.
+column norms of R are those of the weighted matrix), takes the condition
+number from the singular values of that p x p factor (one-sided Jacobi when
+compiled, LAPACK when interpreted) and back-substitutes: the solution
+never goes through the SVD.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import math
 import numpy as np
 from scipy.linalg.lapack import dgesdd as _dgesdd
 
-from .._jit import jit
+from .._jit import HAVE_NUMBA, jit
 from .._validation import check_open_interval
 
 __all__ = ["fading_weights", "qr_solve", "qr_update", "weighted_lstsq",
@@ -122,8 +124,7 @@ def qr_update(Rz, row, r: float) -> None:
             a[j] = cs * t2 - sn * t1
 
 
-@jit
-def _jacobi_extreme_sv(S):
+def jacobi_extreme_sv(S):
     """Largest and smallest singular value of a small square matrix.
 
     One-sided (Hestenes) Jacobi: rotate pairs of columns until they are
@@ -165,6 +166,21 @@ def _jacobi_extreme_sv(S):
     return smax, smin
 
 
+def _lapack_extreme_sv(S):
+    """Largest and smallest singular value by LAPACK (numpy)."""
+    sv = np.linalg.svd(S, compute_uv=False)
+    return sv[0], sv[-1]
+
+
+# Compiled, one-sided Jacobi is exact and cheap (~0.1 us for 4 x 4; numba's
+# np.linalg.svd costs ~5 us of allocation and workspace queries per call);
+# interpreted, Jacobi costs ~400 us and LAPACK ~10 us. Both give the singular
+# values to ~1e-13 relative (tests/test_fast.py); only `cond` (and the rank
+# cut-off at its edge) can see the difference, never the solution, which
+# is back-substituted in both.
+_extreme_sv = jit(jacobi_extreme_sv) if HAVE_NUMBA else _lapack_extreme_sv
+
+
 @jit
 def qr_solve(Rz, n_rows: int):
     """Solve the least-squares problem held in ``[R | Q^T b]``.
@@ -198,7 +214,7 @@ def qr_solve(Rz, n_rows: int):
     for i in range(p):
         for j in range(i, p):
             S[i, j] = Rz[i, j] / scale[j]
-    smax, smin = _jacobi_extreme_sv(S)
+    smax, smin = _extreme_sv(S)
     if not smin > smax * max(n_rows, p) * _EPS:
         return theta, math.inf
     w = np.empty(p)
