@@ -9,6 +9,13 @@ the same decorated functions, so within one process both paths run the same
 code. Compiled code is cached on disk (``__pycache__``): the compile time
 (~10-20 s for the linear loop) is paid once per installation, not per run.
 
+numba's cache does not notice a change in a kernel called from *another*
+module (the fast driver inlines the estimator's kernels), so a stale
+compiled driver could survive an edit or upgrade of a kernel. `_fresh_cache`
+guards against that: it hashes the sources of the modules that use `jit`
+and deletes every cached ``*.nbi``/``*.nbc`` file under the package when
+the hash changed (editing any other module costs no recompilation).
+
 Set ``RTCONTROL_JIT=0`` in the environment before importing rtcontrol to
 use the interpreted kernels even when numba is installed (the fallback, as
 in CI, where numba is not installed).
@@ -16,7 +23,9 @@ in CI, where numba is not installed).
 
 from __future__ import annotations
 
+import hashlib
 import os
+import pathlib
 
 __all__ = ["HAVE_NUMBA", "jit"]
 
@@ -28,6 +37,31 @@ except ImportError:
     _numba = None
 
 HAVE_NUMBA = _numba is not None
+
+
+def _fresh_cache() -> None:
+    """Drop numba's cache files if a module with compiled kernels changed."""
+    root = pathlib.Path(__file__).parent
+    try:
+        h = hashlib.sha1()
+        for f in sorted(root.rglob("*.py")):
+            text = f.read_bytes()
+            if b"_jit import" in text or f.name == "_jit.py":
+                h.update(str(f.relative_to(root)).encode() + b"\0" + text)
+        stamp = root / "__pycache__" / "rtcontrol-jit.stamp"
+        if stamp.exists() and stamp.read_text() == h.hexdigest():
+            return
+        for pattern in ("*.nbi", "*.nbc"):
+            for f in root.rglob(pattern):
+                f.unlink()
+        stamp.parent.mkdir(exist_ok=True)
+        stamp.write_text(h.hexdigest())
+    except OSError:  # read-only installation: numba caches elsewhere or not
+        pass
+
+
+if HAVE_NUMBA:
+    _fresh_cache()
 
 
 def jit(fn):
