@@ -2,6 +2,7 @@
 
     rtcontrol run linear|duffing [--estimator arx|modulating|ekf] [--noise SIGMA]
                   [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
+                  [--engine auto|python-control|fast]
     rtcontrol compare linear|duffing [--noise SIGMA]... [--seeds N]
                   [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
     rtcontrol analyze observer linear|duffing [--set delta_obs=...] [--plot FILE.png]
@@ -120,6 +121,10 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", metavar="FILE.csv")
     run.add_argument("--plot", metavar="FILE.png")
     run.add_argument("--quiet", action="store_true", help="no summary, no progress")
+    run.add_argument("--engine", default="auto",
+                     choices=["auto", "python-control", "fast"],
+                     help="simulator: python-control, or the fast driver of the "
+                     "linear ARX loop (auto: fast where it applies; same results)")
 
     cmp = sub.add_parser("compare", help="compare every estimator in the same loop")
     cmp.add_argument("model", choices=list(RUN_ESTIMATORS))
@@ -210,8 +215,14 @@ def _run(args) -> int:
     cls, simulate = {"linear": (LinearScenario, simulate_linear),
                      "duffing": (DuffingScenario, simulate_duffing)}[args.model]
     scenario = cls(**parse_settings(args.settings, cls))
-    result = simulate(scenario, estimator=estimator, noise=args.noise,
-                      seed=args.seed, progress=None if not args.quiet else False)
+    from .fast import resolve_engine, simulate_linear_fast
+    if resolve_engine(args.engine, args.model, estimator) == "fast":
+        simulate = simulate_linear_fast
+        kw = {}
+    else:
+        kw = {"estimator": estimator}
+    result = simulate(scenario, noise=args.noise, seed=args.seed,
+                      progress=None if not args.quiet else False, **kw)
     if args.out:
         result.to_csv(args.out)
     if args.plot:
