@@ -161,6 +161,17 @@ class ComparisonResult:
         return plot_comparison(self)
 
 
+def _simulate(model, simulate, scenario, method, noise, seed):
+    """One run; the linear loop goes through `rtcontrol.fast.simulate_run`
+    (the fast engine where it applies: same results, issue 8)."""
+    if model == "linear":
+        from .fast import simulate_run
+        return simulate_run(scenario, estimator=method, noise=noise, seed=seed,
+                            progress=False)
+    return simulate(scenario, estimator=method, noise=noise, seed=seed,
+                    progress=False)
+
+
 def _progress(i: int, n: int, label: str, stream) -> None:
     bar = "#" * int(round(30 * i / n))
     stream.write(f"\rcomparing [{bar:<30}] {i}/{n} {label:<24}")
@@ -211,7 +222,7 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     runs: dict = {}
     examples = {}
     for i, (m, s, seed) in enumerate(plan):
-        res = simulate(scenario, estimator=m, noise=s, seed=seed, progress=False)
+        res = _simulate(model, simulate, scenario, m, s, seed)
         runs.setdefault((m, s), []).append(run_metrics(res, tracked, reported, band))
         if seed == 1 and s == noises[-1]:
             examples[m] = res
