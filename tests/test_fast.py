@@ -286,3 +286,47 @@ def test_cli_fast_engine_refuses_other_loops(capsys):
     assert main(["run", "linear", "--quiet", "--estimator", "ekf", "--engine",
                  "fast"]) == 2
     assert "engine 'fast' runs the linear loop" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------
+# sliding modulating-function integrals (cosine weights) vs direct ones
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("M, quadrature", [(200, "simpson"), (201, "simpson"),
+                                           (200, "trapezoid"), (2000, "simpson")],
+                         ids=["table2", "odd-M-3/8-tail", "trapezoid", "M=2000"])
+def test_sliding_rows_and_estimates_equal_the_direct_window(M, quadrature):
+    from rtcontrol.estimators._sliding import sliding_state_size, sliding_update
+    from rtcontrol.estimators.modulating import (
+        _sliding,
+        modulating_plan,
+        modulating_rows,
+        modulating_solve,
+    )
+    from rtcontrol.models import duffing_model
+
+    dt = 0.042 * 200 / M  # the same window length in time
+    model = duffing_model()
+    plan = modulating_plan(model, dt, M=M, quadrature=quadrature)
+    sp = _sliding(plan, model, dt, quadrature)
+    n = 3 * M + 7  # three anchors, and samples right before each
+    t = np.arange(n) * dt
+    rng = np.random.default_rng(8)
+    u = (0.3 * np.sin(0.9 * t) + 0.2 * np.sin(1.7 * t + 1)
+         + 0.01 * rng.standard_normal(n))
+    y = np.sin(t + 0.3) + 0.3 * np.sin(2.1 * t) + 0.01 * rng.standard_normal(n)
+    x = np.zeros(sliding_state_size(sp))
+    blk = 2 * 3  # n_w rows of (a2, a3 | b)
+    checks = set(range(M, n, 37)) | {k for k in range(M, n) if (k - M) % M >= M - 2}
+    for k in range(n):
+        x = sliding_update(x, y[k], u[k], *sp.args())
+        if k not in checks:
+            continue
+        A, b = modulating_rows(y[k - M:k + 1], u[k - M:k + 1], plan)
+        rows = x[-4 - blk:-4].reshape(2, 3)  # newest window's rows, in the state
+        ref = np.column_stack([A, b])
+        # drift between anchors: a few M eps of the row's size
+        np.testing.assert_allclose(rows, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+        if k >= M + 1:
+            theta, _ = modulating_solve(y[k - M - 1:k + 1], u[k - M - 1:k + 1], plan)
+            np.testing.assert_allclose(x[-4:-2], theta, rtol=1e-9)
+            assert x[-1] == 1.0

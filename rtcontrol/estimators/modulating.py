@@ -20,6 +20,15 @@ Decisions that set the accuracy (each pinned in ``tests/test_modulating.py``):
 Rows: every weighting function on each of the `N_rts` newest windows (ending
 at t_k, t_{k-1}, ...), the window i samples back weighted r**i; solved by
 column-scaled least squares (`weighted_lstsq`, the Moore-Penrose solution).
+
+Sliding evaluation (issue 8): with Table 2's cosine weights the block and
+`estimate_modulating` (zero-order-hold input) do not re-integrate the
+window at every sample; `rtcontrol.estimators._sliding` carries the
+integrals as running Fourier sums, re-anchored against drift every M
+samples, and solves the rows by Givens QR: cost per sample independent of
+M. `modulating_solve` (direct integration, SVD) is the reference it is
+checked against (tests/test_fast.py); the 'smooth' weights and measured
+('interpolate') inputs use the direct window solve.
 """
 
 from __future__ import annotations
@@ -41,6 +50,7 @@ from .._validation import (
 )
 from ..models import Model
 from ._fading import weighted_lstsq
+from ._sliding import sliding_plan, sliding_state_size, sliding_sweep, sliding_update
 from ._window import sliding_estimates, window_estimator
 
 __all__ = [
@@ -341,10 +351,32 @@ def modulating_estimator(
     """
     plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
                                        quadrature=quadrature, weights=weights))
-    return window_estimator(
-        dt, plan.window, lambda yw, uw: _outputs(yw, uw, plan),
-        [f"{p}_hat" for p in model.unknowns] + ["cond", "valid"], name=name,
-        kwargs=kwargs)
+    outputs = [f"{p}_hat" for p in model.unknowns] + ["cond", "valid"]
+    if weights != "cosine":
+        return window_estimator(dt, plan.window, lambda yw, uw: _outputs(yw, uw, plan),
+                                outputs, name=name, kwargs=kwargs)
+    sp = _sliding(plan, model, dt, quadrature)
+    args, n_x, n_out = sp.args(), sliding_state_size(sp), len(outputs)
+
+    def updfcn(t, x, u, params):
+        return sliding_update(np.asarray(x, float), float(u[0]), float(u[1]), *args)
+
+    def outfcn(t, x, u, params):
+        return x[n_x - n_out:]
+
+    kwargs.setdefault("inputs", ["y", "u"])
+    kwargs.setdefault("outputs", outputs)
+    L = plan.window
+    states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
+              + ["count", "since_anchor"]
+              + [f"sums[{j}]" for j in range(n_x - 2 * L - 2 - n_out)] + outputs)
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
+
+
+def _sliding(plan, model, dt, quadrature):
+    """`SlidingPlan` of a cosine-weight plan (its quadrature and term orders)."""
+    q = quadrature_weights(plan.M + 1, dt, quadrature)
+    return sliding_plan(plan, dt, q, [t.order for t in model.terms])
 
 
 def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
@@ -381,7 +413,12 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
         raise ValueError(
             f"data must have at least M + N_rts = {L} samples; got {t.size}")
     n_p = len(model.unknowns)
-    out = sliding_estimates(y, u, L, lambda yw, uw: _outputs(yw, uw, plan), n_p + 2)
+    if weights == "cosine" and input == "zoh":  # the block's recursion
+        sp = _sliding(plan, model, dt, quadrature)
+        out = sliding_sweep(y, u, sliding_state_size(sp), *sp.args())
+    else:
+        out = sliding_estimates(y, u, L, lambda yw, uw: _outputs(yw, uw, plan),
+                                n_p + 2)
     out[out[:, n_p + 1] == 0, :n_p + 1] = np.nan
     res = {"t": t}
     res.update({f"{p}_hat": out[:, i] for i, p in enumerate(model.unknowns)})
