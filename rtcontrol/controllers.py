@@ -21,7 +21,6 @@ staircase has exactly the designed fundamental.
 
 from __future__ import annotations
 
-import cmath
 import math
 
 import control as ct
@@ -32,13 +31,17 @@ from ._validation import check_choice, check_integer, check_positive
 
 __all__ = [
     "controller",
+    "controller_output",
     "controller_state",
     "duffing_controller",
     "duffing_controller_state",
     "duffing_excitation",
+    "duffing_update",
     "excitation",
     "harmonic_sample",
+    "harmonic_value",
     "matching_excitation",
+    "matching_update",
 ]
 
 
@@ -109,20 +112,47 @@ def duffing_excitation(x_a: float, v_a: float, a2: float, a3: float, D: float,
         Phasors of harmonics 0 ... 3: u(t) = sum_n Re{U_n e^{j n Omega (t - t_a)}}.
     Omega : float
     """
-    Omega = float(eta)
+    return _duffing_phasors(float(x_a), float(v_a), float(a2), float(a3), float(D),
+                            float(eps), float(eta), form == "exact")
+
+
+@jit
+def _duffing_phasors(x_a, v_a, a2, a3, D, eps, eta, exact):
+    """Kernel of `duffing_excitation` (``exact``: the 'exact' form)."""
+    Omega = eta
     X = math.hypot(x_a, v_a / Omega)  # (2a)
-    e = cmath.exp(1j * math.atan2(-v_a / Omega, x_a))  # e^{j phi_x}, (2b)
-    U = np.zeros(4, dtype=complex)
-    U[1] = complex(1.0 - Omega**2, 2.0 * D * Omega) * X * e
-    if form == "exact":
-        U[0] = 0.5 * eps * a2 * X**2
-        U[2] = 0.5 * eps * a2 * X**2 * e**2
-        U[1] += 0.75 * eps * a3 * X**3 * e
-        U[3] = 0.25 * eps * a3 * X**3 * e**3
+    phi = math.atan2(-v_a / Omega, x_a)  # (2b)
+    e = complex(math.cos(phi), math.sin(phi))  # e^{j phi_x}
+    e2 = e * e
+    X2 = X * X
+    U = np.zeros(4, dtype=np.complex128)
+    U[1] = complex(1.0 - Omega * Omega, 2.0 * D * Omega) * X * e
+    if exact:
+        U[0] = 0.5 * eps * a2 * X2
+        U[2] = 0.5 * eps * a2 * X2 * e2
+        U[1] += 0.75 * eps * a3 * (X2 * X) * e
+        U[3] = 0.25 * eps * a3 * (X2 * X) * (e2 * e)
     else:
-        U[2] = eps * a2 * X**2 * e**2
-        U[3] = eps * a3 * X**3 * e**3
+        U[2] = eps * a2 * X2 * e2
+        U[3] = eps * a3 * (X2 * X) * (e2 * e)
     return U, Omega
+
+
+@jit
+def duffing_update(x, t: float, x_a: float, v_a: float, a2: float, a3: float,
+                   D: float, eps: float, eta: float, exact: bool, N_exc: int):
+    """Update kernel of `duffing_controller` (state: see `duffing_controller`)."""
+    count = int(x[10])
+    xn = x.copy()
+    if count == 0:
+        U, Omega = _duffing_phasors(x_a, v_a, a2, a3, D, eps, eta, exact)
+        for n in range(4):
+            xn[n], xn[4 + n] = U[n].real, U[n].imag
+        xn[8], xn[9] = Omega, t
+        xn[10] = 1 % N_exc
+    else:
+        xn[10] = (count + 1) % N_exc
+    return xn
 
 
 def excitation(F: complex, Omega: float, tau: float) -> float:
@@ -359,7 +389,16 @@ def duffing_controller(
         return duffing_excitation(xa, va, a2, a3, params["D"], params["eps"],
                                   params["eta"], form)
 
+    exact = form == "exact"
+
+    def update(t, x, u, params):
+        xa, va, a2, a3 = (float(v) for v in u)
+        return duffing_update(np.asarray(x, float), float(t), xa, va, a2, a3,
+                              float(params["D"]), float(params["eps"]),
+                              float(params["eta"]), exact, int(params["N_exc"]))
+
     return _harmonic_controller(
         dt, design, (0, 1, 2, 3), N_exc=N_exc,
         inputs=["xhat", "vhat", "a2_f", "a3_f"],
-        params={"eta": eta, "D": D, "eps": eps}, name=name, kwargs=kwargs)
+        params={"eta": eta, "D": D, "eps": eps}, name=name, kwargs=kwargs,
+        update=update)

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._jit import jit
 from ._validation import check_positive
 
 __all__ = ["Model", "Term", "duffing_force", "duffing_model", "linear_model",
@@ -152,6 +153,7 @@ class Model:
 X, X2, X3, ONE = (0.0, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0), (1.0,)
 
 
+@jit
 def duffing_force(x, a2, a3, eps):
     """Nonlinear restoring force eps (a2 x**2 + a3 x**3) of eq. (6).
 

@@ -24,7 +24,7 @@ from ._validation import check_positive
 from .models import duffing_force
 from .sampling import oscillator_zoh
 
-__all__ = ["delta_obs_of", "high_gain_observer", "luenberger_gain",
+__all__ = ["delta_obs_of", "high_gain_observer", "high_gain_update", "luenberger_gain",
            "luenberger_observer", "observer_step"]
 
 
@@ -88,6 +88,18 @@ def observer_step(xhat, y: float, u: float, m: float, d: float, c: float,
     for i in range(2):
         xn[i] = Phi[i, 0] * xhat[0] + Phi[i, 1] * xhat[1] + Gamma[i] * u + L[i] * e
     return xn
+
+
+@jit
+def high_gain_update(x, y: float, uk: float, a2: float, a3: float, D: float,
+                     eps: float, delta_obs: float, obs_factor: float, dt: float):
+    """Update kernel of `high_gain_observer` (``delta_obs <= 0``: follow D)."""
+    # 2D = d/m with m = 1: observer_rate(1, 2D, ...) = obs_factor * D
+    rate = observer_rate(1.0, 2.0 * D, delta_obs, obs_factor)
+    force = uk - duffing_force(x[0], a2, a3, eps)
+    if not math.isfinite(force):  # guard: fall back to the linear part
+        force = uk
+    return observer_step(x, y, force, 1.0, 2.0 * D, 1.0, dt, rate)
 
 
 def luenberger_observer(
@@ -207,16 +219,12 @@ def high_gain_observer(
     check_positive("obs_factor", obs_factor)
 
     def updfcn(t, x, u, params):
-        y, uk, a2, a3 = u
-        D, eps = params["D"], params["eps"]
-        # 2D = d/m with m = 1: delta_obs_of(1, 2D, ...) = obs_factor * D
-        rate = delta_obs_of(1.0, 2.0 * D, params.get("delta_obs"),
-                            params["obs_factor"])
-        force = float(uk - duffing_force(x[0], a2, a3, eps))
-        if not math.isfinite(force):  # guard: fall back to the linear part
-            force = float(uk)
-        return observer_step(np.asarray(x, float), float(y), force, 1.0,
-                             2.0 * D, 1.0, dt, rate)
+        y, uk, a2, a3 = (float(v) for v in u)
+        delta = params.get("delta_obs")
+        return high_gain_update(np.asarray(x, float), y, uk, a2, a3,
+                                float(params["D"]), float(params["eps"]),
+                                0.0 if delta is None else float(delta),
+                                float(params["obs_factor"]), dt)
 
     def outfcn(t, x, u, params):
         return x

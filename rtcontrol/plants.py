@@ -19,6 +19,7 @@ from typing import Callable
 import control as ct
 import numpy as np
 
+from ._jit import jit
 from ._validation import check_positive
 from .models import duffing_force
 from .sampling import oscillator_zoh_cached
@@ -44,6 +45,10 @@ class PlantModel:
     zoh : callable or None
         ``zoh(p, dt) -> (Phi, Gamma)``: exact zero-order-hold matrices for a
         plant linear in the state; None for nonlinear plants.
+    step : callable or None
+        ``step(x, u, p, dt, substeps) -> x_next``: a compiled RK4 step of
+        `rhs` with the input held (the kernel the fast driver calls too);
+        None: `rtcontrol.sampling.rk4_step` of `rhs`.
     """
 
     parameter_names: tuple
@@ -51,6 +56,7 @@ class PlantModel:
     output: Callable
     schedule: Callable | None = None
     zoh: Callable | None = None
+    step: Callable | None = None
 
     def parameters(self, t: float, params: dict) -> dict:
         """Parameter values in force at time `t` (a dict with at least
@@ -154,6 +160,41 @@ def _duffing_rhs(x, u, p):
     return np.array([x[1], u[0] - 2.0 * p["D"] * x[1] - x[0] - nl])
 
 
+@jit
+def duffing_rk4(x, u: float, D: float, eps: float, a2: float, a3: float, dt: float,
+                substeps: int):
+    """RK4 over one held sample of eq. (6): `substeps` equal sub-steps.
+
+    The arithmetic of `rtcontrol.sampling.rk4_step` on `_duffing_rhs`, by
+    components (the kernel of the sampled plant and of the fast driver).
+    """
+    h = dt / substeps
+    x0, x1 = x[0], x[1]
+    for _ in range(substeps):
+        k1a = x1
+        k1b = u - 2.0 * D * x1 - x0 - duffing_force(x0, a2, a3, eps)
+        ya, yb = x0 + 0.5 * h * k1a, x1 + 0.5 * h * k1b
+        k2a = yb
+        k2b = u - 2.0 * D * yb - ya - duffing_force(ya, a2, a3, eps)
+        ya, yb = x0 + 0.5 * h * k2a, x1 + 0.5 * h * k2b
+        k3a = yb
+        k3b = u - 2.0 * D * yb - ya - duffing_force(ya, a2, a3, eps)
+        ya, yb = x0 + h * k3a, x1 + h * k3b
+        k4a = yb
+        k4b = u - 2.0 * D * yb - ya - duffing_force(ya, a2, a3, eps)
+        x0 = x0 + (h / 6.0) * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+        x1 = x1 + (h / 6.0) * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+    xn = np.empty(2)
+    xn[0], xn[1] = x0, x1
+    return xn
+
+
+def _duffing_step(x, u, p, dt, substeps):
+    return duffing_rk4(np.asarray(x, float), float(u[0]), float(p["D"]),
+                       float(p["eps"]), float(p["a2"]), float(p["a3"]), float(dt),
+                       int(substeps))
+
+
 def _duffing_output(x, u, p):
     return np.array([x[0], x[1], p["a2"], p["a3"]])
 
@@ -204,7 +245,7 @@ def modified_duffing(
     params = {"D": check_positive("D", D), "eps": check_positive("eps", eps),
               "a2": float(a2), "a3": float(a3)}
     model = PlantModel(("D", "eps", "a2", "a3"), _duffing_rhs, _duffing_output,
-                       schedule, None)
+                       schedule, None, _duffing_step)
 
     def updfcn(t, x, u, params):
         return model.rhs(x, u, model.parameters(t, params))

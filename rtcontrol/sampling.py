@@ -211,6 +211,9 @@ def sampled_plant(
         def updfcn(t, x, u, params):
             Phi, Gamma = model.zoh(model.parameters(t + 0.5 * dt, params), dt)
             return zoh_step(Phi, Gamma, np.asarray(x, float), float(u[0]))
+    elif model is not None and getattr(model, "step", None) is not None:
+        def updfcn(t, x, u, params):  # the plant's compiled RK4 kernel
+            return model.step(x, u, model.parameters(t + 0.5 * dt, params), dt, n_sub)
     elif model is not None:
         def updfcn(t, x, u, params):
             p = model.parameters(t + 0.5 * dt, params)
