@@ -123,8 +123,9 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no summary, no progress")
     run.add_argument("--engine", default="auto",
                      choices=["auto", "python-control", "fast"],
-                     help="simulator: python-control, or the fast driver of the "
-                     "linear ARX loop (auto: fast where it applies; same results)")
+                     help="simulator: python-control, or the fast driver (linear "
+                     "ARX and Duffing modulating loops; auto: fast where it "
+                     "applies; same results)")
 
     cmp = sub.add_parser("compare", help="compare every estimator in the same loop")
     cmp.add_argument("model", choices=list(RUN_ESTIMATORS))
@@ -208,21 +209,15 @@ def _summary(model, result) -> str:
 
 
 def _run(args) -> int:
-    from .loops import simulate_duffing, simulate_linear
     from .scenarios import DuffingScenario, LinearScenario
 
     estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
-    cls, simulate = {"linear": (LinearScenario, simulate_linear),
-                     "duffing": (DuffingScenario, simulate_duffing)}[args.model]
+    cls = {"linear": LinearScenario, "duffing": DuffingScenario}[args.model]
     scenario = cls(**parse_settings(args.settings, cls))
-    from .fast import resolve_engine, simulate_linear_fast
-    if resolve_engine(args.engine, args.model, estimator) == "fast":
-        simulate = simulate_linear_fast
-        kw = {}
-    else:
-        kw = {"estimator": estimator}
-    result = simulate(scenario, noise=args.noise, seed=args.seed,
-                      progress=None if not args.quiet else False, **kw)
+    from .fast import simulate_run
+    result = simulate_run(scenario, estimator=estimator, engine=args.engine,
+                          noise=args.noise, seed=args.seed,
+                          progress=None if not args.quiet else False)
     if args.out:
         result.to_csv(args.out)
     if args.plot:

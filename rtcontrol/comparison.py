@@ -162,14 +162,11 @@ class ComparisonResult:
 
 
 def _simulate(model, simulate, scenario, method, noise, seed):
-    """One run; the linear loop goes through `rtcontrol.fast.simulate_run`
-    (the fast engine where it applies: same results, issue 8)."""
-    if model == "linear":
-        from .fast import simulate_run
-        return simulate_run(scenario, estimator=method, noise=noise, seed=seed,
-                            progress=False)
-    return simulate(scenario, estimator=method, noise=noise, seed=seed,
-                    progress=False)
+    """One run, through `rtcontrol.fast.simulate_run` (the fast engine where
+    it applies: same results, issue 8)."""
+    from .fast import simulate_run
+    return simulate_run(scenario, estimator=method, noise=noise, seed=seed,
+                        progress=False)
 
 
 def _progress(i: int, n: int, label: str, stream) -> None:

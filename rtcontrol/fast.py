@@ -36,24 +36,30 @@ import numpy as np
 from ._jit import HAVE_NUMBA, jit
 from ._validation import check_choice, check_integer, check_noise
 from .analysis import TrackingResult
-from .controllers import controller_output, matching_update
+from .controllers import controller_output, duffing_update, matching_update
 from .estimators._fading import window_rows
+from .estimators._sliding import sliding_update
 from .estimators.arx import arx_update
 from .loops import (
+    DUFFING_SIGNALS,
     LOOP_SIGNALS,
     SimulationError,
     _progress,
+    duffing_initial_state,
+    duffing_loop,
     linear_initial_state,
     linear_loop,
+    simulate_duffing,
     simulate_linear,
 )
-from .observers import observer_rate, observer_step
-from .safety import ENERGY, chebyshev_lowpass, hold_output, hold_update
+from .observers import high_gain_update, observer_rate, observer_step
+from .plants import duffing_rk4
+from .safety import ENERGY, RATE, chebyshev_lowpass, hold_output, hold_update
 from .sampling import oscillator_zoh, zoh_step
-from .scenarios import LinearScenario
+from .scenarios import DuffingScenario, LinearScenario
 
 __all__ = ["ENGINES", "HAVE_NUMBA", "resolve_engine", "simulate_batch",
-           "simulate_linear_fast", "simulate_run"]
+           "simulate_duffing_fast", "simulate_linear_fast", "simulate_run"]
 
 ENGINES = ("auto", "python-control", "fast")
 _BLOCKS = ("plant", "sensor", "estimator", "safety", "observer", "controller")
@@ -108,35 +114,77 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
     return xp, xe, xs, xo, xc
 
 
-class _LinearPlan:
+@jit
+def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, D, eps,
+                 substeps, p_nom, scale, sos, limit, rate_max, cond_max, delta_obs,
+                 obs_factor, eta, exact, N_exc, harm, dt, Y, X, k0, M, N_rts, n_w,
+                 deg, n_unk, a, c_tab, s_tab, rot_c, rot_s, w_even, w_odd, corr_idx,
+                 corr_w, powers, orders, S, known, row_w):
+    """Advance the Duffing loop (Section 4) over ``timepts``; see `_linear_run`."""
+    n_e = xe.shape[0]
+    for k in range(timepts.shape[0]):
+        t = timepts[k]
+        y = xp[0] + noise[k]
+        est = xe[n_e - 4:]  # a2_hat, a3_hat, cond, valid
+        filt = hold_output(xs, 2, p_nom, scale)
+        u = controller_output(xc, harm, t, dt)
+        j = k0 + k
+        Y[0, j], Y[1, j], Y[2, j], Y[3, j] = u, y, xp[0], xp[1]
+        Y[4, j], Y[5, j] = xo[0], xo[1]
+        Y[6, j], Y[7, j] = a2_true[k], a3_true[k]
+        for i in range(4):
+            Y[8 + i, j] = est[i]
+        for i in range(3):
+            Y[12 + i, j] = filt[i]
+        if X.shape[1]:
+            off = 0
+            for blk in (xp, xe, xs, xo, xc):
+                for i in range(blk.shape[0]):
+                    X[off + i, j] = blk[i]
+                off += blk.shape[0]
+        xp_n = duffing_rk4(xp, u, D, eps, a2_true[k], a3_true[k], dt, substeps)
+        xe_n = sliding_update(xe, y, u, M, N_rts, n_w, deg, n_unk, dt, a, c_tab,
+                              s_tab, rot_c, rot_s, w_even, w_odd, corr_idx, corr_w,
+                              powers, orders, S, known, row_w)
+        cand = est[:2].copy()
+        xs_n = hold_update(xs, y, u, cand, est[3], est[2], RATE, p_nom, scale, sos,
+                           0, 1.0, 2.0, limit, rate_max, cond_max, dt)
+        xo_n = high_gain_update(xo, y, u, filt[0], filt[1], D, eps, delta_obs,
+                                obs_factor, dt)
+        xc_n = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], D, eps, eta,
+                              exact, N_exc)
+        xp, xe, xs, xo, xc = xp_n, xe_n, xs_n, xo_n, xc_n
+    return xp, xe, xs, xo, xc
+
+
+class _Plan:
     """Everything the driver needs for one scenario, built once per scenario.
 
-    The initial state comes from `linear_initial_state` of the python-control
-    loop (same layout), so both engines start from the same numbers; the
-    settings are the ones the blocks are built with.
+    The initial state comes from the python-control loop's initial-state
+    function (same layout), so both engines start from the same numbers; the
+    settings are the ones the blocks are built with. Subclasses set
+    ``kernel``, ``series`` (per-sample arrays: the true parameters at the
+    interval midpoints), ``head`` (settings before ``Y, X, k0``) and
+    ``tail`` (after them).
     """
 
-    def __init__(self, scenario: LinearScenario):
-        s = self.scenario = scenario
-        loop = linear_loop(scenario)
+    signals: list = []
+    estimator = ""
+
+    def __init__(self, scenario, loop, x0):
+        self.scenario = s = scenario
         names = [sub.name for sub in loop.syslist]
         if tuple(names) != _BLOCKS:  # pragma: no cover - wiring guard
             raise RuntimeError(f"unexpected blocks {names}; expected {_BLOCKS}")
-        x0 = linear_initial_state(loop, scenario)
         sizes = np.cumsum([0] + [sub.nstates for sub in loop.syslist])
         self.x0 = [np.array(x0[a:b], float) for a, b in zip(sizes[:-1], sizes[1:])
                    if b > a]  # plant, estimator, safety, observer, controller
         self.state_labels = list(loop.state_labels)
         self.sysname = loop.name
-        nom = s.nominal
-        self.p_nom = np.array([float(nom[k]) for k in "mdc"])
-        self.scale = np.where(self.p_nom != 0, np.abs(self.p_nom), 1.0)
         self.sos = np.ascontiguousarray(
             chebyshev_lowpass(s.filter_order, s.ripple, s.cutoff), float)
-        self.L_est = window_rows(s.r, s.tau) + 2
-        self.L_s = int(s.N_energy) + 1
-        timepts = s.timepts
-        self.timepts = timepts
+        self.delta_obs = 0.0 if s.delta_obs is None else float(s.delta_obs)
+        timepts = self.timepts = s.timepts
         # true parameters at the interval midpoints, as the sampled plant
         # evaluates the schedule (same floats: t + 0.5 dt, same comparisons)
         mid = timepts + 0.5 * s.dt
@@ -145,25 +193,22 @@ class _LinearPlan:
                      for k, v in sched.initial.items()}
         for t_step, name, value in sched.steps:
             self.true[name][mid >= t_step] = float(value)
+        self.series = [self.true[k] for k in s.parameters]
+        self.tail = ()
 
     def run(self, noise_values, *, record_states: bool, progress: bool,
             chunks: int, stream):
-        s, T = self.scenario, self.timepts
-        Y = np.empty((len(LOOP_SIGNALS), T.size))
+        T = self.timepts
+        Y = np.empty((len(self.signals), T.size))
         X = np.empty((sum(x.size for x in self.x0), T.size if record_states else 0))
         state = [x.copy() for x in self.x0]
         edges = np.unique(np.linspace(0, T.size, chunks + 1).astype(int))
-        delta_obs = 0.0 if s.delta_obs is None else float(s.delta_obs)
         for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
             try:
                 with np.errstate(all="ignore"):
-                    state = _linear_run(
-                        T[a:b], noise_values[a:b], self.true["m"][a:b],
-                        self.true["d"][a:b], self.true["c"][a:b], *state, float(s.r),
-                        s.conversion == "tustin", self.L_est, self.p_nom, self.scale,
-                        self.sos, self.L_s, float(s.energy_tol), float(s.trust_ratio),
-                        delta_obs, float(s.obs_factor), float(s.eta), int(s.N_exc),
-                        np.ones(1), float(s.dt), Y, X, a)
+                    state = self.kernel(T[a:b], noise_values[a:b],
+                                        *[v[a:b] for v in self.series], *state,
+                                        *self.head, Y, X, a, *self.tail)
             except (ValueError, OverflowError, ZeroDivisionError,
                     FloatingPointError) as exc:  # interpreted kernels raise
                 raise SimulationError(T[a], T[b - 1], exc) from exc
@@ -178,14 +223,63 @@ class _LinearPlan:
     def result(self, Y, X, noise_values, *, noise, seed) -> TrackingResult:
         resp = ct.TimeResponseData(
             self.timepts, Y, X, noise_values[np.newaxis, :],
-            output_labels=list(LOOP_SIGNALS),
+            output_labels=list(self.signals),
             state_labels=self.state_labels if X is not None else None,
             input_labels=["noise"], sysname=self.sysname,
             title="Input/output response for " + self.sysname + " (fast engine)",
             issiso=False, plot_inputs=False)
-        return TrackingResult(resp, scenario=self.scenario, estimator="arx",
+        return TrackingResult(resp, scenario=self.scenario, estimator=self.estimator,
                               noise=noise, seed=seed,
                               parameters=self.scenario.parameters)
+
+
+class _LinearPlan(_Plan):
+    """Plan of the linear loop (Table 1, ARX estimator)."""
+
+    signals = LOOP_SIGNALS
+    estimator = "arx"
+    kernel = staticmethod(_linear_run)
+
+    def __init__(self, scenario: LinearScenario):
+        loop = linear_loop(scenario)
+        super().__init__(scenario, loop, linear_initial_state(loop, scenario))
+        s, nom = scenario, scenario.nominal
+        p_nom = np.array([float(nom[k]) for k in "mdc"])
+        scale = np.where(p_nom != 0, np.abs(p_nom), 1.0)
+        self.L_est = window_rows(s.r, s.tau) + 2
+        self.head = (float(s.r), s.conversion == "tustin", self.L_est, p_nom, scale,
+                     self.sos, int(s.N_energy) + 1, float(s.energy_tol),
+                     float(s.trust_ratio), self.delta_obs, float(s.obs_factor),
+                     float(s.eta), int(s.N_exc), np.ones(1), float(s.dt))
+
+
+class _DuffingPlan(_Plan):
+    """Plan of the Duffing loop (Table 2, modulating estimator, cosine weights)."""
+
+    signals = DUFFING_SIGNALS
+    estimator = "modulating"
+    kernel = staticmethod(_duffing_run)
+
+    def __init__(self, scenario: DuffingScenario):
+        from .estimators.modulating import _sliding, modulating_plan
+        from .models import duffing_model
+
+        loop = duffing_loop(scenario)
+        super().__init__(scenario, loop, duffing_initial_state(loop, scenario))
+        s = scenario
+        model = duffing_model(s.D, s.eps)
+        st = s.estimator_settings
+        plan = modulating_plan(model, s.dt, **st)
+        sp = _sliding(plan, model, s.dt, st["quadrature"])
+        p_nom = np.zeros(2)  # rate_limited_filter without nominal values
+        self.head = (float(s.D), float(s.eps), int(s.substeps), p_nom,
+                     np.ones(2), self.sos, float(s.limit), float(s.rate_max),
+                     float(s.cond_max), self.delta_obs, float(s.obs_factor),
+                     float(s.eta), s.excitation == "exact", int(s.N_exc),
+                     np.arange(4.0), float(s.dt))
+        self.tail = sp.args()[:5] + sp.args()[6:]  # dt is already in head
+        if sp.args()[5] != float(s.dt):  # pragma: no cover - consistency guard
+            raise RuntimeError("sliding plan and scenario disagree on dt")
 
 
 def _noise(timepts, noise: float, seed):
@@ -194,6 +288,18 @@ def _noise(timepts, noise: float, seed):
         raise ValueError(f"seed must be an integer >= 0; got seed={seed!r}")
     # the draw of `rtcontrol.loops.simulate`: same seed, same noise
     return np.random.default_rng(seed).standard_normal(timepts.size) * noise
+
+
+def _simulate_fast(plan_cls, scenario, *, noise, seed, progress, chunks,
+                   record_states) -> TrackingResult:
+    chunks = check_integer("chunks", chunks, 1)
+    plan = plan_cls(scenario)
+    n = _noise(plan.timepts, noise, seed)
+    stream = _sys.stderr
+    show = stream.isatty() if progress is None else progress
+    Y, X = plan.run(n, record_states=record_states, progress=show, chunks=chunks,
+                    stream=stream)
+    return plan.result(Y, X, n, noise=noise, seed=seed)
 
 
 def simulate_linear_fast(
@@ -235,60 +341,106 @@ def simulate_linear_fast(
         the same run as an "algebraic loop" inside a `SimulationError`).
     """
     scenario = LinearScenario() if scenario is None else scenario
-    chunks = check_integer("chunks", chunks, 1)
-    plan = _LinearPlan(scenario)
-    n = _noise(plan.timepts, noise, seed)
-    stream = _sys.stderr
-    show = stream.isatty() if progress is None else progress
-    Y, X = plan.run(n, record_states=record_states, progress=show, chunks=chunks,
-                    stream=stream)
-    return plan.result(Y, X, n, noise=noise, seed=seed)
+    return _simulate_fast(_LinearPlan, scenario, noise=noise, seed=seed,
+                          progress=progress, chunks=chunks,
+                          record_states=record_states)
 
 
-def resolve_engine(engine: str, model: str = "linear",
-                   estimator: str = "arx") -> str:
+def simulate_duffing_fast(
+    scenario: DuffingScenario | None = None,
+    *,
+    noise: float = 0.0,
+    seed: int | None = None,
+    progress: bool | None = None,
+    chunks: int = 20,
+    record_states: bool = True,
+) -> TrackingResult:
+    """Simulate the Duffing loop (Table 2, modulating estimator) with the fast
+    driver; see `simulate_linear_fast`. Needs ``weights='cosine'`` (the
+    sliding integrals); same signals as `simulate_duffing`."""
+    scenario = DuffingScenario() if scenario is None else scenario
+    resolve_engine("fast", "duffing", "modulating", scenario)
+    return _simulate_fast(_DuffingPlan, scenario, noise=noise, seed=seed,
+                          progress=progress, chunks=chunks,
+                          record_states=record_states)
+
+
+_MODELS = {
+    # model: (scenario class, fast estimator, plan, fast run, python-control run)
+    "linear": (LinearScenario, "arx", _LinearPlan, simulate_linear_fast,
+               simulate_linear),
+    "duffing": (DuffingScenario, "modulating", _DuffingPlan, simulate_duffing_fast,
+                simulate_duffing),
+}
+
+
+def _model_of(scenario) -> str:
+    for model, entry in _MODELS.items():
+        if isinstance(scenario, entry[0]):
+            return model
+    raise TypeError("scenario must be a LinearScenario or DuffingScenario; got "
+                    f"{type(scenario).__name__}")
+
+
+def resolve_engine(engine: str, model: str = "linear", estimator: str | None = None,
+                   scenario=None) -> str:
     """Return the engine that runs (`model`, `estimator`) for `engine`.
 
-    ``'auto'`` is ``'fast'`` for the linear loop with the ARX estimator (the
-    only loop the fast driver has) and ``'python-control'`` otherwise;
-    ``'fast'`` for another loop raises ValueError.
+    The fast driver has the linear loop with the ARX estimator and the
+    Duffing loop with the modulating estimator on cosine weights (the
+    sliding integrals). ``'auto'`` is ``'fast'`` where it applies and
+    ``'python-control'`` otherwise; ``'fast'`` elsewhere raises ValueError.
     """
     check_choice("engine", engine, ENGINES)
-    supported = model == "linear" and estimator == "arx"
+    check_choice("model", model, tuple(_MODELS))
+    fast_estimator = _MODELS[model][1]
+    estimator = fast_estimator if estimator is None else estimator
+    supported = estimator == fast_estimator and (
+        scenario is None or getattr(scenario, "weights", "cosine") == "cosine")
     if engine == "auto":
         return "fast" if supported else "python-control"
     if engine == "fast" and not supported:
-        raise ValueError(f"engine 'fast' runs the linear loop with the arx "
-                         f"estimator; got model={model!r}, estimator={estimator!r} "
-                         "(use engine 'python-control')")
+        raise ValueError(
+            "engine 'fast' runs the linear loop with the arx estimator and the "
+            "duffing loop with the modulating estimator on cosine weights; got "
+            f"model={model!r}, estimator={estimator!r}"
+            + (f", weights={scenario.weights!r}" if model == "duffing"
+               and scenario is not None else "") + " (use engine 'python-control')")
     return engine
 
 
-def simulate_run(scenario: LinearScenario | None = None, *, estimator: str = "arx",
+def simulate_run(scenario=None, *, estimator: str | None = None,
                  engine: str = "auto", **kw) -> TrackingResult:
-    """`simulate_linear` or `simulate_linear_fast`, by `engine`."""
+    """One run of `scenario`'s loop on the engine `resolve_engine` picks.
+
+    `scenario` is a LinearScenario (default: Table 1) or a DuffingScenario;
+    `kw` as in `simulate_linear` (noise, seed, progress, chunks).
+    """
     scenario = LinearScenario() if scenario is None else scenario
-    if resolve_engine(engine, "linear", estimator) == "fast":
-        return simulate_linear_fast(scenario, **kw)
-    return simulate_linear(scenario, estimator=estimator, **kw)
+    model = _model_of(scenario)
+    _, fast_est, _, fast, slow = _MODELS[model]
+    estimator = fast_est if estimator is None else estimator
+    if resolve_engine(engine, model, estimator, scenario) == "fast":
+        return fast(scenario, **kw)
+    return slow(scenario, estimator=estimator, **kw)
 
 
 def simulate_batch(
-    scenario: LinearScenario | None = None,
+    scenario=None,
     *,
     seeds=(None,),
     settings=({},),
     noise: float = 0.0,
-    estimator: str = "arx",
+    estimator: str | None = None,
     engine: str = "auto",
     progress: bool | None = None,
     record_states: bool = False,
 ) -> list:
-    """Simulate the linear loop for every (setting, seed) pair.
+    """Simulate `scenario`'s loop for every (setting, seed) pair.
 
     Parameters
     ----------
-    scenario : LinearScenario, optional
+    scenario : LinearScenario or DuffingScenario, optional
         Base scenario (default: Table 1).
     seeds : iterable of int or None
         Noise seeds; each setting runs with every seed.
@@ -296,9 +448,11 @@ def simulate_batch(
         Scenario changes (``scenario.replace(**setting)``); a ``'noise'``
         key sets the noise level of that setting (default `noise`).
     noise : float, optional
-        Sensor noise standard deviation in m where a setting gives none.
-    estimator, engine : str, optional
-        As in `simulate_run`.
+        Sensor noise standard deviation where a setting gives none.
+    estimator : str, optional
+        Default: the paper's estimator of the loop ('arx', 'modulating').
+    engine : str, optional
+        As in `resolve_engine` (per setting).
     progress : bool, optional
         One progress bar over the runs on stderr (default: when stderr is a
         terminal).
@@ -313,17 +467,20 @@ def simulate_batch(
         each with the signals, names and CSV of a single run.
     """
     base = LinearScenario() if scenario is None else scenario
+    model = _model_of(base)
+    _, fast_est, plan_cls, _, slow = _MODELS[model]
+    estimator = fast_est if estimator is None else estimator
     seeds, settings = list(seeds), [dict(st) for st in settings]
     if not seeds or not settings:
         raise ValueError("seeds and settings must not be empty")
-    kind = resolve_engine(engine, "linear", estimator)
     stream = _sys.stderr
     show = stream.isatty() if progress is None else progress
     total, done, results = len(seeds) * len(settings), 0, []
     for st in settings:
         level = float(st.pop("noise", noise))
         sc = base.replace(**st) if st else base
-        plan = _LinearPlan(sc) if kind == "fast" else None
+        kind = resolve_engine(engine, model, estimator, sc)
+        plan = plan_cls(sc) if kind == "fast" else None
         for seed in seeds:
             if plan is not None:
                 n = _noise(plan.timepts, level, seed)
@@ -331,8 +488,8 @@ def simulate_batch(
                                 chunks=1, stream=stream)
                 results.append(plan.result(Y, X, n, noise=level, seed=seed))
             else:
-                results.append(simulate_linear(sc, estimator=estimator, noise=level,
-                                               seed=seed, progress=False))
+                results.append(slow(sc, estimator=estimator, noise=level, seed=seed,
+                                    progress=False))
             done += 1
             if show:
                 _progress(done / total, stream)

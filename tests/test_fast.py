@@ -207,10 +207,11 @@ def test_simulate_batch_rejects_empty_seeds():
 @pytest.mark.parametrize("engine, model, estimator, expected", [
     ("auto",           "linear",  "arx",        "fast"),
     ("auto",           "linear",  "ekf",        "python-control"),
-    ("auto",           "duffing", "modulating", "python-control"),
+    ("auto",           "duffing", "modulating", "fast"),
+    ("auto",           "duffing", "ekf",        "python-control"),
     ("python-control", "linear",  "arx",        "python-control"),
     ("fast",           "linear",  "arx",        "fast"),
-], ids=["auto-arx", "auto-ekf", "auto-duffing", "pc", "fast"])
+], ids=["auto-arx", "auto-ekf", "auto-duffing", "auto-duffing-ekf", "pc", "fast"])
 def test_resolve_engine(engine, model, estimator, expected):
     assert resolve_engine(engine, model, estimator) == expected
 
@@ -220,6 +221,10 @@ def test_resolve_engine_errors():
         resolve_engine("fast", "linear", "ekf")
     with pytest.raises(ValueError, match="engine must be one of"):
         resolve_engine("numba")
+    smooth = rt.DuffingScenario(weights="smooth")
+    assert resolve_engine("auto", "duffing", "modulating", smooth) == "python-control"
+    with pytest.raises(ValueError, match="weights='smooth'"):
+        resolve_engine("fast", "duffing", "modulating", smooth)
 
 
 # ---------------------------------------------------------------------------
@@ -330,3 +335,46 @@ def test_sliding_rows_and_estimates_equal_the_direct_window(M, quadrature):
             theta, _ = modulating_solve(y[k - M - 1:k + 1], u[k - M - 1:k + 1], plan)
             np.testing.assert_allclose(x[-4:-2], theta, rtol=1e-9)
             assert x[-1] == 1.0
+
+
+
+# ---------------------------------------------------------------------------
+# Duffing loop (Table 2) on the fast engine
+# ---------------------------------------------------------------------------
+DUFF = rt.DuffingScenario(t_sim=20.0)  # 476 samples: the estimator starts at 202
+
+
+def _assert_same_duffing(a, b):
+    for name in ("u", "y", "x", "v", "xhat", "vhat"):
+        np.testing.assert_allclose(b[name], a[name], rtol=1e-12, atol=0, err_msg=name)
+    for name in ("a2_hat", "a3_hat", "a2_f", "a3_f"):
+        np.testing.assert_allclose(b[name], a[name], rtol=1e-9, atol=0, err_msg=name)
+    np.testing.assert_array_equal(b["held"], a["held"])
+    assert b.columns() == a.columns()
+    assert np.isfinite(b["a2_hat"]).sum() > 200  # estimates were compared
+
+
+@pytest.mark.parametrize("noise, seed", [(0.0, None), (1e-3, 3)],
+                         ids=["noise-free", "seeded-noise"])
+def test_duffing_fast_engine_equals_python_control(noise, seed):
+    from rtcontrol.fast import simulate_duffing_fast
+
+    a = rt.simulate_duffing(DUFF, noise=noise, seed=seed, progress=False)
+    b = simulate_duffing_fast(DUFF, noise=noise, seed=seed, progress=False)
+    _assert_same_duffing(a, b)
+    assert b.response.state_labels == a.response.state_labels
+
+
+def test_duffing_batch_and_cli(tmp_path):
+    from rtcontrol.cli import main
+
+    res = simulate_batch(DUFF, seeds=[1], settings=[{"excitation": "paper"}],
+                         noise=1e-3)
+    ref = rt.simulate_duffing(DUFF.replace(excitation="paper"), noise=1e-3, seed=1)
+    _assert_same_duffing(ref, res[0])
+    out = {}
+    for engine in ("python-control", "fast"):
+        out[engine] = tmp_path / f"{engine}.csv"
+        assert main(["run", "duffing", "--quiet", "--engine", engine, "--set",
+                     "t_sim=20", "--out", str(out[engine])]) == 0
+    assert out["fast"].read_text() == out["python-control"].read_text()
