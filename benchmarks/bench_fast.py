@@ -22,6 +22,11 @@ Measured in one run, on fixed inputs (Table 1, ARX estimator):
 (c) Batch throughput of `simulate_batch` in scenario-steps per second for
     1, 10, 100, 1000 seeds (noise 1e-7), against python-control runs
     (measured on 3, extrapolated: runs are independent).
+(d) The Duffing loop (Table 2, modulating estimator, sliding integrals):
+    per step against python-control, and as the window grows from M = 200
+    to 2000 samples (same window duration, dt = 0.042 * 200 / M), with the
+    loop's estimates checked against the direct window solve
+    (`modulating_solve`).
 
 Timings are wall clock (``time.perf_counter``) on a shared machine: compare
 ratios within one run.
@@ -50,14 +55,17 @@ from rtcontrol.estimators._fading import (
     window_rows,
 )
 from rtcontrol.estimators.arx import arx_regression, arx_solve, arx_to_physical
-from rtcontrol.fast import _LinearPlan, _noise, simulate_batch
+from rtcontrol.estimators.modulating import modulating_plan, modulating_solve
+from rtcontrol.fast import _DuffingPlan, _LinearPlan, _noise, simulate_batch
+from rtcontrol.models import duffing_model
 
 BUDGET_US = 3.6  # one sample of the paper's MEMS loop
 
 
 def _fast_step_us(scenario, repeat: int) -> tuple[float, float]:
     """Median and best µs per step of the driver, after one warm-up run."""
-    plan = _LinearPlan(scenario)
+    plan = (_DuffingPlan if isinstance(scenario, rt.DuffingScenario)
+            else _LinearPlan)(scenario)
     n = _noise(plan.timepts, 0.0, None)
     kw = {"record_states": False, "progress": False, "chunks": 1, "stream": None}
     plan.run(n, **kw)  # compile (or load from cache) once
@@ -71,8 +79,12 @@ def _fast_step_us(scenario, repeat: int) -> tuple[float, float]:
 
 
 def _pc_step_us(scenario, repeat: int) -> tuple[float, float]:
-    loop = rt.linear_loop(scenario)
-    x0 = rt.linear_initial_state(loop, scenario)
+    if isinstance(scenario, rt.DuffingScenario):
+        loop = rt.duffing_loop(scenario)
+        x0 = rt.loops.duffing_initial_state(loop, scenario)
+    else:
+        loop = rt.linear_loop(scenario)
+        x0 = rt.linear_initial_state(loop, scenario)
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -153,6 +165,31 @@ def part_b(repeat: int, rows=(50, 100, 200, 500)) -> list:
     return out
 
 
+def part_d(repeat: int, Ms=(200, 500, 1000, 2000)) -> dict:
+    """Duffing loop (Table 2): per step, and as the window grows to M = 2000
+    (dt = 0.042 * 200 / M: the same window duration, more samples)."""
+    sc = rt.DuffingScenario()
+    out = {"fast": _fast_step_us(sc, repeat),
+           "python-control": _pc_step_us(sc, 1), "M": []}
+    for M in Ms:
+        sc = rt.DuffingScenario(M=M, dt=0.042 * 200 / M, t_sim=100.8)
+        fast = _fast_step_us(sc, max(3, repeat // 3))
+        res = rt.fast.simulate_duffing_fast(sc, record_states=False)
+        plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,
+                               **sc.estimator_settings)
+        L = plan.window
+        y, u = res["y"], res["u"]
+        gaps = []
+        for k in range(y.size - 1 - 3 * M // 2, y.size - 1, max(1, M // 20)):
+            # block output at k + 1 = the fit of the samples up to k
+            theta, _ = modulating_solve(y[k - L + 1:k + 1], u[k - L + 1:k + 1], plan)
+            got = np.array([res["a2_hat"][k + 1], res["a3_hat"][k + 1]])
+            gaps.append(np.max(np.abs(got - theta) / np.abs(theta)))
+        out["M"].append({"M": M, "fast_us": fast[0], "fast_best_us": fast[1],
+                         "gap": float(np.max(gaps))})
+    return out
+
+
 def part_c(sizes, pc_runs: int = 3) -> dict:
     sc = rt.LinearScenario()
     steps = sc.n_steps + 1
@@ -209,6 +246,19 @@ def main(argv=None) -> int:
               f"{row['window_svd_us']:14.1f}")
     print()
 
+    d = part_d(args.repeat)
+    print("(d) Duffing loop, Table 2 (2401 time points), µs per step")
+    print(f"  fast {d['fast'][0]:.2f} (best {d['fast'][1]:.2f}), python-control "
+          f"{d['python-control'][0]:.1f}: ratio "
+          f"{d['python-control'][0] / d['fast'][0]:.0f}")
+    print("    window M (dt = 0.042*200/M), per-step cost and largest relative gap")
+    print("    of (a2, a3) to the direct window solve over the last 1.5 M samples")
+    print(f"{'M':>6}{'fast µs':>10}{'best':>8}{'vs M=200':>10}{'gap':>10}")
+    for row in d["M"]:
+        print(f"{row['M']:6d}{row['fast_us']:10.2f}{row['fast_best_us']:8.2f}"
+              f"{row['fast_us'] / d['M'][0]['fast_us']:10.2f}{row['gap']:10.1e}")
+    print()
+
     c = part_c(sizes)
     print("(c) batch throughput, scenario-steps per second (noise 1e-7, Table 1)")
     print(f"{'runs':>6}{'fast':>14}{'python-control':>16}{'ratio':>8}")
@@ -218,7 +268,7 @@ def main(argv=None) -> int:
     print(f"(python-control measured on {c['pc_runs']} runs, extrapolated)")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"a": a, "b": b, "c": {"fast": c["fast"],
+            json.dump({"a": a, "b": b, "d": d, "c": {"fast": c["fast"],
                                              "python-control": c["python-control"]}},
                       f, indent=1)
     return 0

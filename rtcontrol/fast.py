@@ -1,28 +1,33 @@
-"""Fast driver of the linear loop: the blocks' kernels in one compiled loop.
+"""Fast driver of the tracking loops: the blocks' kernels in one compiled loop.
 
 `simulate_linear_fast` runs the loop of `rtcontrol.loops.linear_loop`
-(Table 1, ARX estimator) without python-control: one loop over the samples
-calls, in the order python-control evaluates them, the *same* kernels the
-blocks call (`zoh_step` and `oscillator_zoh` for the plant, `arx_update`
-for the estimator, `hold_update` / `hold_output` for the safety logic,
-`observer_step` for the observer, `matching_update` / `controller_output`
-for the controller). Nothing is re-implemented here: the driver only wires
-signals, as ``interconnect`` does, so both engines give the same numbers
+(Table 1, ARX estimator) and `simulate_duffing_fast` the loop of
+`rtcontrol.loops.duffing_loop` (Table 2, modulating estimator on cosine
+weights) without python-control: one loop over the samples calls, in the
+order ``input_output_response`` evaluates them (all outputs from the states,
+then every update), the *same* kernels the blocks call: `zoh_step` /
+`oscillator_zoh` or `duffing_rk4` for the plant, `arx_update` or
+`sliding_update` for the estimator, `hold_update` / `hold_output` for the
+safety logic, `observer_step` or `high_gain_update` for the observer,
+`matching_update` or `duffing_update` and `controller_output` for the
+controller. Nothing is re-implemented here: the driver only wires signals,
+as ``interconnect`` does, so both engines give the same numbers
 (tests/test_fast.py: u, y to 1e-12, estimates to 1e-9; in practice
-bit-identical within one process).
+bit-identical within one process, compiled or not).
 
 With numba installed (``pip install rtcontrol[fast]``) the driver and the
 kernels are compiled (`rtcontrol._jit`); without it the same code runs as
-plain Python, still several times faster than ``input_output_response``
+plain Python, still faster than ``input_output_response``
 (benchmarks/README.md). `simulate_batch` runs many seeds or settings and
 returns one `TrackingResult` per run, with the signals, names and CSV of a
 single run.
 
 Engines (``engine=``, CLI ``--engine``): ``'python-control'`` (the
-reference, any estimator), ``'fast'`` (linear loop with the ARX estimator),
+reference, every estimator), ``'fast'`` (the two paper loops above),
 ``'auto'`` (default): ``'fast'`` where it applies, else
-``'python-control'``. The choice is by measurement: the fast path is faster
-at every run length we measured, compiled or not (benchmarks/README.md).
+``'python-control'``. The choice is by measurement: the fast driver was
+faster at every run length we measured, compiled or not, once compiled code
+is cached (the first compiled run after installing pays 15-20 s).
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from ._validation import check_choice, check_integer, check_noise
 from .analysis import TrackingResult
 from .controllers import controller_output, duffing_update, matching_update
 from .estimators._fading import window_rows
-from .estimators._sliding import sliding_update
+from .estimators._sliding import sliding_step
 from .estimators.arx import arx_update
 from .loops import (
     DUFFING_SIGNALS,
@@ -120,12 +125,16 @@ def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, D, eps,
                  obs_factor, eta, exact, N_exc, harm, dt, Y, X, k0, M, N_rts, n_w,
                  deg, n_unk, a, c_tab, s_tab, rot_c, rot_s, w_even, w_odd, corr_idx,
                  corr_w, powers, orders, S, known, row_w):
-    """Advance the Duffing loop (Section 4) over ``timepts``; see `_linear_run`."""
+    """Advance the Duffing loop (Section 4) over ``timepts``; see `_linear_run`.
+
+    The estimator state `xe` is advanced in place (`sliding_step`): the
+    caller's array is modified.
+    """
     n_e = xe.shape[0]
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = xp[0] + noise[k]
-        est = xe[n_e - 4:]  # a2_hat, a3_hat, cond, valid
+        est = xe[n_e - 4:].copy()  # a2_hat, a3_hat, cond, valid
         filt = hold_output(xs, 2, p_nom, scale)
         u = controller_output(xc, harm, t, dt)
         j = k0 + k
@@ -143,9 +152,10 @@ def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, D, eps,
                     X[off + i, j] = blk[i]
                 off += blk.shape[0]
         xp_n = duffing_rk4(xp, u, D, eps, a2_true[k], a3_true[k], dt, substeps)
-        xe_n = sliding_update(xe, y, u, M, N_rts, n_w, deg, n_unk, dt, a, c_tab,
-                              s_tab, rot_c, rot_s, w_even, w_odd, corr_idx, corr_w,
-                              powers, orders, S, known, row_w)
+        # in place (the ring buffers are not copied; est was copied above)
+        sliding_step(xe, y, u, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
+                     rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
+                     S, known, row_w)
         cand = est[:2].copy()
         xs_n = hold_update(xs, y, u, cand, est[3], est[2], RATE, p_nom, scale, sos,
                            0, 1.0, 2.0, limit, rate_max, cond_max, dt)
@@ -153,7 +163,7 @@ def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, D, eps,
                                 obs_factor, dt)
         xc_n = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], D, eps, eta,
                               exact, N_exc)
-        xp, xe, xs, xo, xc = xp_n, xe_n, xs_n, xo_n, xc_n
+        xp, xs, xo, xc = xp_n, xs_n, xo_n, xc_n
     return xp, xe, xs, xo, xc
 
 

@@ -24,6 +24,11 @@ direct ones by a few M eps relative (tests/test_fast.py checks the rows
 against `modulating_rows` to 1e-9 and the estimates against the batch
 solve).
 
+The samples live in ring buffers (one write per sample) and the kernel
+`sliding_step` updates the state in place, so nothing per sample scales
+with M; the block's pure update function `sliding_update` is a copy of the
+state followed by `sliding_step`.
+
 The rows of the N_rts newest windows are solved by the Givens QR of
 `_fading` (`qr_update` with the window weights, `qr_solve`): the same
 column-scaled least squares as `weighted_lstsq`, the same condition number.
@@ -38,8 +43,8 @@ import numpy as np
 from .._jit import jit
 from ._fading import qr_solve, qr_update
 
-__all__ = ["SlidingPlan", "sliding_plan", "sliding_state_size", "sliding_sweep",
-           "sliding_update"]
+__all__ = ["SlidingPlan", "sliding_plan", "sliding_state_size", "sliding_step",
+           "sliding_sweep", "sliding_update"]
 
 
 class SlidingPlan:
@@ -82,41 +87,46 @@ def sliding_plan(plan, dt: float, q, orders) -> SlidingPlan:
 
 
 def sliding_state_size(sp: SlidingPlan) -> int:
-    """Length of the block state (layout: see `sliding_update`)."""
+    """Length of the block state (layout: see `sliding_step`)."""
     L, nf = sp.M + sp.N_rts, sp.n_w + 1
-    return (2 * L + 2 + 4 * nf * sp.deg + 2 * nf
+    return (2 * L + 3 + 4 * nf * sp.deg + 2 * nf
             + (sp.N_rts - 1) * sp.n_w * (sp.n_unk + 1) + sp.n_unk + 2)
 
 
 @jit
-def _anchor(yw, uw, M, nf, deg, c_tab, s_tab, E, Od, U):
-    """Parity sums E, O (nf, deg, 2) and U (nf, 2) directly from the window."""
-    for f in range(nf):
-        for p in range(deg):
-            for k in range(2):
-                E[f, p, k] = 0.0
-                Od[f, p, k] = 0.0
-        U[f, 0] = 0.0
-        U[f, 1] = 0.0
-        for j in range(M + 1):
-            c, s = c_tab[f, j], s_tab[f, j]
-            z = 1.0
-            for p in range(deg):
-                if j % 2 == 0:
-                    E[f, p, 0] += c * z
-                    E[f, p, 1] += s * z
-                else:
-                    Od[f, p, 0] += c * z
-                    Od[f, p, 1] += s * z
-                z *= yw[j]
-            if j < M:
-                U[f, 0] += c * uw[j]
-                U[f, 1] += s * uw[j]
+def _ring(x, base, L, head, age):
+    """Sample of the given age (0: newest) in the ring buffer at `base`."""
+    return x[base + (head - 1 - age + L) % L]
 
 
 @jit
-def _slide(y_old, u_old, y_new, u_new, M, nf, deg, c_tab, s_tab, rot_c, rot_s,
-           E, Od, U):
+def _anchor(x, L, head, M, nf, deg, c_tab, s_tab, iE, iO, iU):
+    """Parity sums E, O and U directly from the window (newest M + 1 samples)."""
+    for f in range(nf):
+        for p in range(deg):
+            for k in range(2):
+                x[iE + (f * deg + p) * 2 + k] = 0.0
+                x[iO + (f * deg + p) * 2 + k] = 0.0
+        x[iU + 2 * f] = 0.0
+        x[iU + 2 * f + 1] = 0.0
+        for j in range(M + 1):
+            c, s = c_tab[f, j], s_tab[f, j]
+            yj = _ring(x, 0, L, head, M - j)
+            base = iE if j % 2 == 0 else iO
+            z = 1.0
+            for p in range(deg):
+                x[base + (f * deg + p) * 2] += c * z
+                x[base + (f * deg + p) * 2 + 1] += s * z
+                z *= yj
+            if j < M:
+                uj = _ring(x, L, L, head, M - j)
+                x[iU + 2 * f] += c * uj
+                x[iU + 2 * f + 1] += s * uj
+
+
+@jit
+def _slide(x, y_old, u_old, y_new, u_new, M, nf, deg, c_tab, s_tab, rot_c, rot_s,
+           iE, iO, iU):
     """Move the sums on by one sample (see the module docstring)."""
     for f in range(nf):
         rc, rs = rot_c[f], -rot_s[f]  # e^{-j a dt}
@@ -125,41 +135,42 @@ def _slide(y_old, u_old, y_new, u_new, M, nf, deg, c_tab, s_tab, rot_c, rot_s,
         for p in range(deg):
             # old even positions (minus the leaving j = 0) become odd, old odd
             # become even; every term turns by e^{-j a dt}
-            er, ei = E[f, p, 0] - c0 * z, E[f, p, 1] - s0 * z
-            orr, oi = Od[f, p, 0], Od[f, p, 1]
-            Od[f, p, 0], Od[f, p, 1] = rc * er - rs * ei, rc * ei + rs * er
-            E[f, p, 0], E[f, p, 1] = rc * orr - rs * oi, rc * oi + rs * orr
+            ie, io = iE + (f * deg + p) * 2, iO + (f * deg + p) * 2
+            er, ei = x[ie] - c0 * z, x[ie + 1] - s0 * z
+            orr, oi = x[io], x[io + 1]
+            x[io], x[io + 1] = rc * er - rs * ei, rc * ei + rs * er
+            x[ie], x[ie + 1] = rc * orr - rs * oi, rc * oi + rs * orr
             z *= y_old
         zn = 1.0
+        base = iE if M % 2 == 0 else iO
         for p in range(deg):  # the new sample at j = M, tau = 0
-            if M % 2 == 0:
-                E[f, p, 0] += zn
-            else:
-                Od[f, p, 0] += zn
+            x[base + (f * deg + p) * 2] += zn
             zn *= y_new
-        ur, ui = U[f, 0] - c0 * u_old, U[f, 1] - s0 * u_old
-        U[f, 0], U[f, 1] = rc * ur - rs * ui, rc * ui + rs * ur
-        U[f, 0] += c_tab[f, M - 1] * u_new  # the input held over the last
-        U[f, 1] += s_tab[f, M - 1] * u_new  # interval, at j = M - 1
+        ur, ui = x[iU + 2 * f] - c0 * u_old, x[iU + 2 * f + 1] - s0 * u_old
+        x[iU + 2 * f], x[iU + 2 * f + 1] = rc * ur - rs * ui, rc * ui + rs * ur
+        x[iU + 2 * f] += c_tab[f, M - 1] * u_new  # the input held over the
+        x[iU + 2 * f + 1] += s_tab[f, M - 1] * u_new  # last interval, j = M - 1
 
 
 @jit
-def _rows(yw, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd, corr_idx,
-          corr_w, powers, orders, S, known, E, Od, U, out):
+def _rows(x, L, head, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd,
+          corr_idx, corr_w, powers, orders, S, known, iE, iO, iU, out):
     """Rows [A | b] (n_w, n_unk + 1) of the newest window from the sums."""
     nf = n_w + 1
     C = np.empty((nf, deg, 2))
     for f in range(nf):
         for p in range(deg):
             for k in range(2):
-                C[f, p, k] = w_even * E[f, p, k] + w_odd * Od[f, p, k]
+                i = (f * deg + p) * 2 + k
+                C[f, p, k] = w_even * x[iE + i] + w_odd * x[iO + i]
         for ci in range(corr_idx.shape[0]):
             j = corr_idx[ci]
+            yj = _ring(x, 0, L, head, M - j)
             z = 1.0
             for p in range(deg):
                 C[f, p, 0] += corr_w[ci] * c_tab[f, j] * z
                 C[f, p, 1] += corr_w[ci] * s_tab[f, j] * z
-                z *= yw[j]
+                z *= yj
     n_t = powers.shape[0]
     for i in range(n_w):
         f, ai = i + 1, a[i + 1]
@@ -167,9 +178,9 @@ def _rows(yw, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd, corr_idx,
             out[i, col] = 0.0
         # b: exact integrals of w_i over each held interval times u
         ec, es = math.cos(ai * dt), math.sin(ai * dt)
-        im_shift = es * U[f, 0] + ec * U[f, 1]  # Im(e^{j a dt} U)
-        bu = (im_shift - U[f, 1]) / ai - dt * U[0, 0]
-        out[i, n_unk] = bu
+        Ur, Ui = x[iU + 2 * f], x[iU + 2 * f + 1]
+        im_shift = es * Ur + ec * Ui  # Im(e^{j a dt} U)
+        out[i, n_unk] = (im_shift - Ui) / ai - dt * x[iU]
         for t in range(n_t):
             k = orders[t]
             acc = 0.0
@@ -188,62 +199,58 @@ def _rows(yw, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd, corr_idx,
 
 
 @jit
-def sliding_update(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
-                   rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
-                   S, known, row_w):
-    """Update kernel of the sliding modulating-function block.
+def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
+                 rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
+                 S, known, row_w) -> None:
+    """Advance the sliding modulating-function state by one sample, in place.
 
-    State layout: y window, u window (L = M + N_rts each, oldest first),
-    count (saturating at L), samples since the last anchor, E, O (nf x deg x
-    2 each, nf = n_w + 1), U (nf x 2), the rows of the N_rts - 1 previous
-    windows (oldest first, n_w x (n_unk + 1) each), outputs (theta, cond,
-    valid). Returns the next state.
+    State layout: ring buffers of y and u (L = M + N_rts each), the ring's
+    write position, count (saturating at L), samples since the last anchor,
+    E, O (nf x deg x 2 each, nf = n_w + 1), U (nf x 2), the rows of the
+    N_rts - 1 previous windows (oldest first, n_w x (n_unk + 1) each), the
+    outputs (theta, cond, valid).
     """
     L, nf = M + N_rts, n_w + 1
-    xn = x.copy()
-    xn[0:L - 1] = x[1:L]
-    xn[L - 1] = yk
-    xn[L:2 * L - 1] = x[L + 1:2 * L]
-    xn[2 * L - 1] = uk
-    ic = 2 * L
-    count = min(x[ic] + 1.0, float(L))
-    xn[ic] = count
-    iE = ic + 2
+    ih = 2 * L
+    iE = ih + 3
     iO = iE + nf * deg * 2
     iU = iO + nf * deg * 2
     iR = iU + nf * 2
-    n_prev = (N_rts - 1) * n_w * (n_unk + 1)
+    blk = n_w * (n_unk + 1)
+    n_prev = (N_rts - 1) * blk
     io = iR + n_prev
-    E = x[iE:iO].copy().reshape((nf, deg, 2))
-    Od = x[iO:iU].copy().reshape((nf, deg, 2))
-    U = x[iU:iR].copy().reshape((nf, 2))
-    xn[io:] = 0.0
+    head, count_old = int(x[ih]), x[ih + 1]
+    # the samples leaving the window and the input of the last interval,
+    # read before the new sample overwrites the oldest slot
+    y_old = _ring(x, 0, L, head, M)
+    u_old = _ring(x, L, L, head, M)
+    u_prev = _ring(x, L, L, head, 0)
+    x[head], x[L + head] = yk, uk
+    head = (head + 1) % L
+    x[ih] = head
+    count = min(count_old + 1.0, float(L))
+    x[ih + 1] = count
+    for j in range(io, x.shape[0]):
+        x[j] = 0.0
     if count < M + 1:  # no full window yet
-        return xn
-    # (count saturates at L >= M + 1: the old count is below M + 1 only at
-    # the first full window)
-    yw, uw = xn[L - M - 1:L], xn[2 * L - M - 1:2 * L]
-    since = x[ic + 1] + 1.0
-    if x[ic] < M + 1 or since >= M:  # first full window, or time to re-anchor
-        _anchor(yw, uw, M, nf, deg, c_tab, s_tab, E, Od, U)
+        return
+    since = x[ih + 2] + 1.0
+    if count_old < M + 1 or since >= M:  # first full window, or re-anchor
+        _anchor(x, L, head, M, nf, deg, c_tab, s_tab, iE, iO, iU)
         since = 0.0
     else:
-        _slide(x[L - M - 1], x[2 * L - M - 1], yk, x[2 * L - 1], M, nf, deg,
-               c_tab, s_tab, rot_c, rot_s, E, Od, U)
-    xn[ic + 1] = since
-    xn[iE:iO] = E.ravel()
-    xn[iO:iU] = Od.ravel()
-    xn[iU:iR] = U.ravel()
+        _slide(x, y_old, u_old, yk, u_prev, M, nf, deg, c_tab, s_tab, rot_c, rot_s,
+               iE, iO, iU)
+    x[ih + 2] = since
     rows = np.empty((n_w, n_unk + 1))
-    _rows(yw, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd, corr_idx,
-          corr_w, powers, orders, S, known, E, Od, U, rows)
+    _rows(x, L, head, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd,
+          corr_idx, corr_w, powers, orders, S, known, iE, iO, iU, rows)
     if count >= L:
         Rz = np.zeros((n_unk, n_unk + 1))
+        row = np.empty(n_unk + 1)
         nr = 0
-        blk = n_w * (n_unk + 1)
         for win in range(N_rts):
             for i in range(n_w):
-                row = np.empty(n_unk + 1)
                 for col in range(n_unk + 1):
                     if win < N_rts - 1:
                         row[col] = x[iR + win * blk + i * (n_unk + 1) + col]
@@ -258,15 +265,26 @@ def sliding_update(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
             if not math.isfinite(theta[j]):
                 valid = False
         for j in range(n_unk):
-            xn[io + j] = theta[j] if valid else 0.0
-        xn[io + n_unk] = cond if math.isfinite(cond) else 0.0
-        xn[io + n_unk + 1] = 1.0 if valid else 0.0
-    if N_rts > 1:  # shift the rows register, newest rows last
-        blk = n_w * (n_unk + 1)
-        xn[iR:iR + n_prev - blk] = x[iR + blk:iR + n_prev]
+            x[io + j] = theta[j] if valid else 0.0
+        x[io + n_unk] = cond if math.isfinite(cond) else 0.0
+        x[io + n_unk + 1] = 1.0 if valid else 0.0
+    if N_rts > 1:  # shift the rows register (left, in order), newest last
+        for j in range(n_prev - blk):
+            x[iR + j] = x[iR + blk + j]
         for i in range(n_w):
             for col in range(n_unk + 1):
-                xn[iR + n_prev - blk + i * (n_unk + 1) + col] = rows[i, col]
+                x[iR + n_prev - blk + i * (n_unk + 1) + col] = rows[i, col]
+
+
+@jit
+def sliding_update(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
+                   rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
+                   S, known, row_w):
+    """Update function of the block: `sliding_step` on a copy of the state."""
+    xn = x.copy()
+    sliding_step(xn, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab, rot_c,
+                 rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders, S, known,
+                 row_w)
     return xn
 
 
@@ -278,8 +296,8 @@ def sliding_sweep(y, u, n_state, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
     out = np.empty((y.shape[0], n_unk + 2))
     x = np.zeros(n_state)
     for k in range(y.shape[0]):
-        x = sliding_update(x, y[k], u[k], M, N_rts, n_w, deg, n_unk, dt, a, c_tab,
-                           s_tab, rot_c, rot_s, w_even, w_odd, corr_idx, corr_w,
-                           powers, orders, S, known, row_w)
+        sliding_step(x, y[k], u[k], M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
+                     rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
+                     S, known, row_w)
         out[k] = x[n_state - n_unk - 2:]
     return out

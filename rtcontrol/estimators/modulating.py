@@ -367,9 +367,9 @@ def modulating_estimator(
     kwargs.setdefault("inputs", ["y", "u"])
     kwargs.setdefault("outputs", outputs)
     L = plan.window
-    states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
-              + ["count", "since_anchor"]
-              + [f"sums[{j}]" for j in range(n_x - 2 * L - 2 - n_out)] + outputs)
+    states = ([f"y_ring[{j}]" for j in range(L)] + [f"u_ring[{j}]" for j in range(L)]
+              + ["head", "count", "since_anchor"]
+              + [f"sums[{j}]" for j in range(n_x - 2 * L - 3 - n_out)] + outputs)
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
 
 
