@@ -28,8 +28,9 @@ Measured in one run, on fixed inputs (Table 1, ARX estimator):
     loop's estimates checked against the direct window solve
     (`modulating_solve`).
 
-Timings are wall clock (``time.perf_counter``) on a shared machine: compare
-ratios within one run.
+Timings are wall clock (``time.perf_counter``) on a shared machine; as in
+the other benchmarks the best of the repeats is the estimate (growth ratios
+use it), the median shows the spread. Compare ratios within one run.
 """
 
 from __future__ import annotations
@@ -173,7 +174,7 @@ def part_d(repeat: int, Ms=(200, 500, 1000, 2000)) -> dict:
            "python-control": _pc_step_us(sc, 1), "M": []}
     for M in Ms:
         sc = rt.DuffingScenario(M=M, dt=0.042 * 200 / M, t_sim=100.8)
-        fast = _fast_step_us(sc, max(3, repeat // 3))
+        fast = _fast_step_us(sc, max(5, repeat // 2))
         res = rt.fast.simulate_duffing_fast(sc, record_states=False)
         plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,
                                **sc.estimator_settings)
@@ -235,12 +236,13 @@ def main(argv=None) -> int:
           "tau = 2e-5);\n    at the last sample, largest relative gap to the "
           "batch SVD solve (all rows, weights r**n)\n    of theta and of (m, d, c): "
           "recursive QR, and numpy's lstsq as a yardstick")
-    print(f"{'rows':>5}{'r':>8}{'fast µs':>9}{'vs first':>9}{'rec th':>9}"
+    print(f"{'rows':>5}{'r':>8}{'best µs':>9}{'vs first':>9}{'rec th':>9}"
           f"{'rec mdc':>9}{'lstsq th':>9}{'lstsq mdc':>10}{'cond':>9}"
           f"{'window SVD µs':>14}")
     for row in b:
-        print(f"{row['N']:5d}{row['r']:8.4f}{row['fast_us']:9.2f}"
-              f"{row['fast_us'] / b[0]['fast_us']:9.2f}{row['gap_theta']:9.1e}"
+        print(f"{row['N']:5d}{row['r']:8.4f}{row['fast_best_us']:9.2f}"
+              f"{row['fast_best_us'] / b[0]['fast_best_us']:9.2f}"
+              f"{row['gap_theta']:9.1e}"
               f"{row['gap_mdc']:9.1e}{row['lstsq_theta']:9.1e}"
               f"{row['lstsq_mdc']:10.1e}{row['cond']:9.1e}"
               f"{row['window_svd_us']:14.1f}")
@@ -253,10 +255,11 @@ def main(argv=None) -> int:
           f"{d['python-control'][0] / d['fast'][0]:.0f}")
     print("    window M (dt = 0.042*200/M), per-step cost and largest relative gap")
     print("    of (a2, a3) to the direct window solve over the last 1.5 M samples")
-    print(f"{'M':>6}{'fast µs':>10}{'best':>8}{'vs M=200':>10}{'gap':>10}")
+    print(f"{'M':>6}{'median µs':>10}{'best µs':>9}{'best vs M=200':>14}{'gap':>10}")
     for row in d["M"]:
-        print(f"{row['M']:6d}{row['fast_us']:10.2f}{row['fast_best_us']:8.2f}"
-              f"{row['fast_us'] / d['M'][0]['fast_us']:10.2f}{row['gap']:10.1e}")
+        print(f"{row['M']:6d}{row['fast_us']:10.2f}{row['fast_best_us']:9.2f}"
+              f"{row['fast_best_us'] / d['M'][0]['fast_best_us']:14.2f}"
+              f"{row['gap']:10.1e}")
     print()
 
     c = part_c(sizes)
