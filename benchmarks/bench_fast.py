@@ -84,7 +84,7 @@ def _pc_step_us(scenario, repeat: int) -> tuple[float, float]:
         loop = rt.duffing_loop(scenario)
         x0 = rt.loops.duffing_initial_state(loop, scenario)
     else:
-        loop = rt.linear_loop(scenario)
+        loop = rt.linear_loop(scenario, "arx")
         x0 = rt.linear_initial_state(loop, scenario)
     times = []
     for _ in range(repeat):
@@ -194,15 +194,16 @@ def part_d(repeat: int, Ms=(200, 500, 1000, 2000)) -> dict:
 def part_c(sizes, pc_runs: int = 3) -> dict:
     sc = rt.LinearScenario()
     steps = sc.n_steps + 1
-    simulate_batch(sc, seeds=[0], noise=1e-7)  # compile / load once
+    simulate_batch(sc, seeds=[0], noise=1e-7, estimator="arx")  # compile / load
     fast = {}
     for n in sizes:
         t0 = time.perf_counter()
-        simulate_batch(sc, seeds=range(n), noise=1e-7, progress=False)
+        simulate_batch(sc, seeds=range(n), noise=1e-7, estimator="arx",
+                       progress=False)
         fast[n] = n * steps / (time.perf_counter() - t0)
     t0 = time.perf_counter()
-    simulate_batch(sc, seeds=range(pc_runs), noise=1e-7, engine="python-control",
-                   progress=False)
+    simulate_batch(sc, seeds=range(pc_runs), noise=1e-7, estimator="arx",
+                   engine="python-control", progress=False)
     pc = pc_runs * steps / (time.perf_counter() - t0)
     return {"fast": fast, "python-control": pc, "pc_runs": pc_runs}
 

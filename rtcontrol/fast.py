@@ -32,6 +32,7 @@ is cached (the first compiled run after installing pays 15-20 s).
 
 from __future__ import annotations
 
+import inspect
 import math
 import sys as _sys
 
@@ -251,7 +252,7 @@ class _LinearPlan(_Plan):
     kernel = staticmethod(_linear_run)
 
     def __init__(self, scenario: LinearScenario):
-        loop = linear_loop(scenario)
+        loop = linear_loop(scenario, "arx")
         super().__init__(scenario, loop, linear_initial_state(loop, scenario))
         s, nom = scenario, scenario.nominal
         p_nom = np.array([float(nom[k]) for k in "mdc"])
@@ -274,7 +275,7 @@ class _DuffingPlan(_Plan):
         from .estimators.modulating import _sliding, modulating_plan
         from .models import duffing_model
 
-        loop = duffing_loop(scenario)
+        loop = duffing_loop(scenario, "modulating")
         super().__init__(scenario, loop, duffing_initial_state(loop, scenario))
         s = scenario
         model = duffing_model(s.D, s.eps)
@@ -375,6 +376,11 @@ def simulate_duffing_fast(
                           record_states=record_states)
 
 
+def _default_estimator(simulate) -> str:
+    """The estimator a python-control run uses when none is given."""
+    return inspect.signature(simulate).parameters["estimator"].default
+
+
 _MODELS = {
     # model: (scenario class, fast estimator, plan, fast run, python-control run)
     "linear": (LinearScenario, "arx", _LinearPlan, simulate_linear_fast,
@@ -394,6 +400,7 @@ def _model_of(scenario) -> str:
 
 def resolve_engine(engine: str, model: str = "linear", estimator: str | None = None,
                    scenario=None) -> str:
+    # estimator None: the one the fast engine runs for `model`
     """Return the engine that runs (`model`, `estimator`) for `engine`.
 
     The fast driver has the linear loop with the ARX estimator and the
@@ -405,17 +412,23 @@ def resolve_engine(engine: str, model: str = "linear", estimator: str | None = N
     check_choice("model", model, tuple(_MODELS))
     fast_estimator = _MODELS[model][1]
     estimator = fast_estimator if estimator is None else estimator
+    # the paper's laws only: cosine weights with plain least squares, no
+    # identifiability excitation
     supported = estimator == fast_estimator and (
-        scenario is None or getattr(scenario, "weights", "cosine") == "cosine")
+        scenario is None or (getattr(scenario, "weights", "cosine") == "cosine"
+                             and getattr(scenario, "solver", "ls") == "ls"
+                             and getattr(scenario, "aux", "none") == "none"))
     if engine == "auto":
         return "fast" if supported else "python-control"
     if engine == "fast" and not supported:
         raise ValueError(
             "engine 'fast' runs the linear loop with the arx estimator and the "
-            "duffing loop with the modulating estimator on cosine weights; got "
+            "duffing loop with the modulating estimator on cosine weights and "
+            "solver 'ls', without aux excitation; got "
             f"model={model!r}, estimator={estimator!r}"
-            + (f", weights={scenario.weights!r}" if model == "duffing"
-               and scenario is not None else "") + " (use engine 'python-control')")
+            + ("" if scenario is None else "".join(
+                f", {k}={getattr(scenario, k)!r}" for k in ("weights", "solver", "aux")
+                if hasattr(scenario, k))) + " (use engine 'python-control')")
     return engine
 
 
@@ -424,12 +437,13 @@ def simulate_run(scenario=None, *, estimator: str | None = None,
     """One run of `scenario`'s loop on the engine `resolve_engine` picks.
 
     `scenario` is a LinearScenario (default: Table 1) or a DuffingScenario;
+    `estimator` defaults to that of `simulate_linear` / `simulate_duffing`;
     `kw` as in `simulate_linear` (noise, seed, progress, chunks).
     """
     scenario = LinearScenario() if scenario is None else scenario
     model = _model_of(scenario)
     _, fast_est, _, fast, slow = _MODELS[model]
-    estimator = fast_est if estimator is None else estimator
+    estimator = _default_estimator(slow) if estimator is None else estimator
     if resolve_engine(engine, model, estimator, scenario) == "fast":
         return fast(scenario, **kw)
     return slow(scenario, estimator=estimator, **kw)
@@ -460,7 +474,8 @@ def simulate_batch(
     noise : float, optional
         Sensor noise standard deviation where a setting gives none.
     estimator : str, optional
-        Default: the paper's estimator of the loop ('arx', 'modulating').
+        Default: that of `simulate_linear` / `simulate_duffing` (the fast
+        engine runs 'arx' and 'modulating').
     engine : str, optional
         As in `resolve_engine` (per setting).
     progress : bool, optional
@@ -479,7 +494,7 @@ def simulate_batch(
     base = LinearScenario() if scenario is None else scenario
     model = _model_of(base)
     _, fast_est, plan_cls, _, slow = _MODELS[model]
-    estimator = fast_est if estimator is None else estimator
+    estimator = _default_estimator(slow) if estimator is None else estimator
     seeds, settings = list(seeds), [dict(st) for st in settings]
     if not seeds or not settings:
         raise ValueError("seeds and settings must not be empty")

@@ -22,7 +22,7 @@ from ._validation import (
     check_open_interval,
     check_positive,
 )
-from .controllers import FORMS
+from .controllers import AUX, FORMS
 from .estimators.arx import CONVERSIONS
 from .estimators.modulating import QUADRATURES
 
@@ -157,6 +157,18 @@ class LinearScenario(_Scenario):
         EKF baseline (`rtcontrol.baselines`): relative parameter random-walk
         per oscillation period, measurement-noise floor relative to x0, and
         initial relative parameter uncertainty.
+    L, mu, kappa : int, float, float
+        Output-error estimator (`rtcontrol.estimators.output_error`, the
+        default ``estimator='oe'``): window in samples, damping per unit
+        noise-to-signal power ratio, and trust margin (valid if the fit RMS
+        is within 1 + kappa of the tracked noise floor).
+    aux, aux_level, aux_ratio, aux_step, N_aux : str, float, float, float, int
+        Identifiability excitation (`rtcontrol.controllers.controller`):
+        'none' (the paper), 'tone' (a second force component aux_level |F|
+        at aux_ratio Omega; measured: m and c within 1 % at 60 dB) or
+        'steps' (frequency ratio eta (1 +- aux_step), alternating every
+        N_aux updates). With 'none' only omega_0 and d are identifiable in
+        steady state (Section 5.1).
     """
 
     dt: float = 3.6e-6
@@ -188,9 +200,25 @@ class LinearScenario(_Scenario):
     q_theta: float = 0.05
     r_floor: float = 1e-6
     p0_theta: float = 0.5
+    L: int = 150
+    mu: float = 500.0
+    kappa: float = 0.25
+    aux: str = "none"
+    aux_level: float = 0.5
+    aux_ratio: float = 0.8
+    aux_step: float = 0.005
+    N_aux: int = 1
 
     def __post_init__(self):
         _check_common(self)
+        check_integer("L", self.L, 10)
+        check_choice("aux", self.aux, AUX)
+        check_positive("aux_level", self.aux_level)
+        check_positive("aux_ratio", self.aux_ratio)
+        check_open_interval("aux_step", self.aux_step, 0, 1)
+        check_integer("N_aux", self.N_aux, 1)
+        check_positive("mu", self.mu)
+        check_positive("kappa", self.kappa)
         for name in ("m", "d", "c", "energy_tol"):
             check_positive(name, getattr(self, name))
         for name in self.parameters:
@@ -287,11 +315,14 @@ class DuffingScenario(_Scenario):
         Initial true quadratic and cubic coefficients.
     a2_step, a3_step : (float, float)
         ``(fraction of t_sim, new value)``.
-    M, N_rts, r, n_w, quadrature, weights
+    M, N_rts, r, n_w, quadrature, weights, solver
         Modulating-function estimator: samples per window, windows used,
         fading factor, number of weighting functions, x-integral rule,
         weighting-function family ('cosine': Table 2's w1, w2; 'smooth':
-        Hann-windowed harmonics).
+        Hann**4-windowed harmonics; 'hann': Hann-windowed harmonics), row
+        combination ('ls': the paper's fading-weighted least squares;
+        'gls': generalised least squares with the rows' noise covariance,
+        see `modulating_plan`).
     N_exc, eta : int, float
         Excitation update interval (samples) and frequency ratio.
     excitation : {'exact', 'paper'}
@@ -331,6 +362,7 @@ class DuffingScenario(_Scenario):
     n_w: int = 2
     quadrature: str = "simpson"
     weights: str = "cosine"
+    solver: str = "ls"
     N_exc: int = 100
     eta: float = 1.0
     excitation: str = "exact"
@@ -366,7 +398,8 @@ class DuffingScenario(_Scenario):
         check_integer("n_w", self.n_w, 1)
         check_integer("substeps", self.substeps, 1)
         check_choice("quadrature", self.quadrature, QUADRATURES)
-        check_choice("weights", self.weights, ("cosine", "smooth"))
+        check_choice("weights", self.weights, ("cosine", "smooth", "hann"))
+        check_choice("solver", self.solver, ("ls", "gls"))
         check_choice("excitation", self.excitation, FORMS)
         _check_ekf(self)
 
@@ -374,7 +407,8 @@ class DuffingScenario(_Scenario):
     def estimator_settings(self) -> dict:
         """Keyword arguments of `modulating_plan` / `modulating_estimator`."""
         return {"M": self.M, "N_rts": self.N_rts, "r": self.r, "n_w": self.n_w,
-                "quadrature": self.quadrature, "weights": self.weights}
+                "quadrature": self.quadrature, "weights": self.weights,
+                "solver": self.solver}
 
     @property
     def limit(self) -> float:

@@ -130,7 +130,8 @@ def _assert_same_run(a, b):
 @pytest.mark.parametrize("noise, seed", [(0.0, None), (1e-6, 3)],
                          ids=["noise-free", "seeded-noise"])
 def test_fast_engine_equals_python_control(noise, seed):
-    a = rt.simulate_linear(SHORT, noise=noise, seed=seed, progress=False)
+    a = rt.simulate_linear(SHORT, estimator="arx", noise=noise, seed=seed,
+                         progress=False)
     b = simulate_linear_fast(SHORT, noise=noise, seed=seed, progress=False)
     _assert_same_run(a, b)
     assert b.response.output_labels == a.response.output_labels
@@ -142,12 +143,13 @@ def test_fast_engine_equals_python_control(noise, seed):
 
 def test_fast_engine_equals_python_control_tustin_and_delta_obs():
     sc = SHORT.replace(conversion="tustin", delta_obs=2e4, N_exc=20)
-    _assert_same_run(rt.simulate_linear(sc, progress=False),
+    _assert_same_run(rt.simulate_linear(sc, estimator="arx", progress=False),
                      simulate_linear_fast(sc, progress=False))
 
 
 def test_fast_engine_csv_equals_python_control(tmp_path):
-    a = rt.simulate_linear(SHORT, noise=1e-7, seed=1, progress=False)
+    a = rt.simulate_linear(SHORT, estimator="arx", noise=1e-7, seed=1,
+                         progress=False)
     b = simulate_linear_fast(SHORT, noise=1e-7, seed=1, progress=False)
     a.to_csv(tmp_path / "a.csv")
     b.to_csv(tmp_path / "b.csv")
@@ -165,7 +167,7 @@ def test_fast_engine_reports_a_diverging_run():
     # absurd noise (1e300 m) overflows the observer: both engines fail with
     # context; python-control calls the NaN an "algebraic loop"
     with pytest.raises(SimulationError, match="simulation failed between t="):
-        rt.simulate_linear(SHORT, noise=1e300, seed=0)
+        rt.simulate_linear(SHORT, estimator="arx", noise=1e300, seed=0)
     with pytest.raises(SimulationError, match=r"between t=.*non-finite signal at t="):
         simulate_linear_fast(SHORT, noise=1e300, seed=0)
 
@@ -175,7 +177,8 @@ def test_fast_engine_reports_a_diverging_run():
 # ---------------------------------------------------------------------------
 def test_simulate_batch_equals_single_runs(capsys):
     settings = [{}, {"noise": 1e-6, "N_exc": 25}]
-    res = simulate_batch(SHORT, seeds=[1, 2], settings=settings, progress=True)
+    res = simulate_batch(SHORT, seeds=[1, 2], settings=settings, estimator="arx",
+                         progress=True)
     assert len(res) == 4
     err = capsys.readouterr().err
     assert "simulating [" in err and "100.0 %" in err
@@ -194,8 +197,10 @@ def test_simulate_batch_equals_single_runs(capsys):
 
 
 def test_simulate_batch_python_control_engine_gives_the_same():
-    fast = simulate_batch(SHORT, seeds=[4], noise=1e-6, engine="fast")
-    ref = simulate_batch(SHORT, seeds=[4], noise=1e-6, engine="python-control")
+    fast = simulate_batch(SHORT, seeds=[4], noise=1e-6, estimator="arx",
+                          engine="fast")
+    ref = simulate_batch(SHORT, seeds=[4], noise=1e-6, estimator="arx",
+                         engine="python-control")
     _assert_same_run(ref[0], fast[0])
 
 
@@ -237,7 +242,7 @@ import rtcontrol as rt
 from rtcontrol._jit import HAVE_NUMBA
 from rtcontrol.fast import simulate_linear_fast
 sc = rt.LinearScenario(t_sim=0.4e-3)
-a = rt.simulate_linear(sc, noise=1e-6, seed=3, progress=False)
+a = rt.simulate_linear(sc, estimator="arx", noise=1e-6, seed=3, progress=False)
 b = simulate_linear_fast(sc, noise=1e-6, seed=3, progress=False)
 names = ["u", "y", "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f"]
 json.dump({"numba": HAVE_NUMBA,
@@ -278,7 +283,8 @@ def test_cli_engines_write_the_same_csv(tmp_path):
     paths = {}
     for engine in ("python-control", "fast", "auto"):
         paths[engine] = tmp_path / f"{engine}.csv"
-        assert main(["run", "linear", "--quiet", "--engine", engine, "--set",
+        assert main(["run", "linear", "--estimator", "arx", "--quiet", "--engine",
+                     engine, "--set",
                      "t_sim=0.4e-3", "--noise", "1e-7", "--seed", "2", "--out",
                      str(paths[engine])]) == 0
     ref = paths["python-control"].read_text()
