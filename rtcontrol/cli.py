@@ -2,6 +2,7 @@
 
     rtcontrol run linear|duffing [--estimator oe|arx|modulating|ekf] [--noise SIGMA]
                   [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
+                  [--engine auto|python-control|fast]
     rtcontrol compare linear|duffing [--noise SIGMA]... [--seeds N]
                   [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
     rtcontrol analyze observer linear|duffing [--set delta_obs=...] [--plot FILE.png]
@@ -120,6 +121,11 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", metavar="FILE.csv")
     run.add_argument("--plot", metavar="FILE.png")
     run.add_argument("--quiet", action="store_true", help="no summary, no progress")
+    run.add_argument("--engine", default="auto",
+                     choices=["auto", "python-control", "fast"],
+                     help="simulator: python-control, or the fast driver (linear "
+                     "ARX and Duffing modulating loops; auto: fast where it "
+                     "applies; same results)")
 
     cmp = sub.add_parser("compare", help="compare every estimator in the same loop")
     cmp.add_argument("model", choices=list(RUN_ESTIMATORS))
@@ -203,15 +209,15 @@ def _summary(model, result) -> str:
 
 
 def _run(args) -> int:
-    from .loops import simulate_duffing, simulate_linear
     from .scenarios import DuffingScenario, LinearScenario
 
     estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
-    cls, simulate = {"linear": (LinearScenario, simulate_linear),
-                     "duffing": (DuffingScenario, simulate_duffing)}[args.model]
+    cls = {"linear": LinearScenario, "duffing": DuffingScenario}[args.model]
     scenario = cls(**parse_settings(args.settings, cls))
-    result = simulate(scenario, estimator=estimator, noise=args.noise,
-                      seed=args.seed, progress=None if not args.quiet else False)
+    from .fast import simulate_run
+    result = simulate_run(scenario, estimator=estimator, engine=args.engine,
+                          noise=args.noise, seed=args.seed,
+                          progress=None if not args.quiet else False)
     if args.out:
         result.to_csv(args.out)
     if args.plot:

@@ -1,0 +1,303 @@
+"""Sliding (recursive) modulating-function integrals for cosine weights.
+
+For Table 2's weighting functions w_i = cos(a_i tau) - 1 (a_i = 2 pi i /
+(M dt), `cosine_weights`) every integral of (7)-(9) is a combination of
+
+    C_p(a) = sum_j q_j e^{j a tau_j} y_j**p      (p = 0 ... deg - 1)
+    U(a)   = sum_j u_j e^{j a tau_j}              (j = 0 ... M - 1)
+
+over the window, tau_j = (j - M) dt, for a in {0, a_1, ..., a_n_w}: with
+w, w', w'' = Re C - C(0), -a Im C, -a**2 Re C, and the exact interval
+integrals of w times the held u from U. When the window moves on by one
+sample every retained term's tau drops by dt (a factor e^{-j a dt}) and its
+position changes parity, so the quadrature weights q_j (Simpson: 2h/3, 4h/3
+alternating) are carried by two parity sums E, O; the sample that leaves and
+the one that enters are the only new terms, and the few weights that differ
+from the parity pattern (the window's ends, Simpson's 3/8 tail for odd M)
+are corrected explicitly from the window. Cost per sample Od(n_w deg),
+independent of M.
+
+Drift: the rotations and the running sums accumulate rounding, so the sums
+are re-anchored, recomputed directly from the window, every `M` samples
+(amortised cost Od(n_w deg) again). Between anchors the sums differ from the
+direct ones by a few M eps relative (tests/test_fast.py checks the rows
+against `modulating_rows` to 1e-9 and the estimates against the batch
+solve).
+
+The samples live in ring buffers (one write per sample) and the kernel
+`sliding_step` updates the state in place, so nothing per sample scales
+with M; the block's pure update function `sliding_update` is a copy of the
+state followed by `sliding_step`.
+
+The rows of the N_rts newest windows are solved by the Givens QR of
+`_fading` (`qr_update` with the window weights, `qr_solve`): the same
+column-scaled least squares as `weighted_lstsq`, the same condition number.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import jit
+from ._fading import qr_solve, qr_update
+
+__all__ = ["SlidingPlan", "sliding_plan", "sliding_state_size", "sliding_step",
+           "sliding_sweep", "sliding_update"]
+
+
+class SlidingPlan:
+    """Arrays of the sliding evaluation for one `ModulatingPlan` (cosine weights)."""
+
+    def __init__(self, plan, dt: float, q: np.ndarray, orders: np.ndarray):
+        M, n_w = plan.M, plan.K.shape[0]
+        self.M, self.N_rts, self.n_w = M, plan.N_rts, n_w
+        self.dt = float(dt)
+        self.a = np.array([2 * math.pi * i / (M * dt) for i in range(n_w + 1)])
+        tau = (np.arange(M + 1) - M) * dt
+        ph = self.a[:, None] * tau[None, :]
+        self.c_tab, self.s_tab = np.cos(ph), np.sin(ph)  # e^{j a tau_j}
+        self.rot_c, self.rot_s = np.cos(self.a * dt), np.sin(self.a * dt)
+        self.w_even = float(q[2]) if M >= 2 else float(q[0])
+        self.w_odd = float(q[1])
+        pattern = np.where(np.arange(M + 1) % 2 == 0, self.w_even, self.w_odd)
+        corr = q - pattern
+        self.corr_idx = np.flatnonzero(corr != 0).astype(np.int64)
+        self.corr_w = corr[self.corr_idx].copy()
+        self.powers = np.ascontiguousarray(plan.powers, float)
+        self.orders = np.ascontiguousarray(orders, np.int64)
+        self.S = np.ascontiguousarray(plan.S, float)
+        self.known = np.ascontiguousarray(plan.known, float)
+        self.row_w = np.ascontiguousarray(plan.weights, float)
+        self.n_unk = plan.S.shape[1]
+        self.deg = plan.powers.shape[1]
+
+    def args(self):
+        """Positional arguments of `sliding_update` after (x, yk, uk)."""
+        return (self.M, self.N_rts, self.n_w, self.deg, self.n_unk, self.dt,
+                self.a, self.c_tab, self.s_tab, self.rot_c, self.rot_s,
+                self.w_even, self.w_odd, self.corr_idx, self.corr_w, self.powers,
+                self.orders, self.S, self.known, self.row_w)
+
+
+def sliding_plan(plan, dt: float, q, orders) -> SlidingPlan:
+    """Build the `SlidingPlan` of a cosine-weight `ModulatingPlan`."""
+    return SlidingPlan(plan, dt, np.asarray(q, float), np.asarray(orders))
+
+
+def sliding_state_size(sp: SlidingPlan) -> int:
+    """Length of the block state (layout: see `sliding_step`)."""
+    L, nf = sp.M + sp.N_rts, sp.n_w + 1
+    return (2 * L + 3 + 4 * nf * sp.deg + 2 * nf
+            + (sp.N_rts - 1) * sp.n_w * (sp.n_unk + 1) + sp.n_unk + 2)
+
+
+@jit
+def _ring(x, base, L, head, age):
+    """Sample of the given age (0: newest) in the ring buffer at `base`."""
+    return x[base + (head - 1 - age + L) % L]
+
+
+@jit
+def _anchor(x, L, head, M, nf, deg, c_tab, s_tab, iE, iO, iU):
+    """Parity sums E, O and U directly from the window (newest M + 1 samples)."""
+    for f in range(nf):
+        for p in range(deg):
+            for k in range(2):
+                x[iE + (f * deg + p) * 2 + k] = 0.0
+                x[iO + (f * deg + p) * 2 + k] = 0.0
+        x[iU + 2 * f] = 0.0
+        x[iU + 2 * f + 1] = 0.0
+        for j in range(M + 1):
+            c, s = c_tab[f, j], s_tab[f, j]
+            yj = _ring(x, 0, L, head, M - j)
+            base = iE if j % 2 == 0 else iO
+            z = 1.0
+            for p in range(deg):
+                x[base + (f * deg + p) * 2] += c * z
+                x[base + (f * deg + p) * 2 + 1] += s * z
+                z *= yj
+            if j < M:
+                uj = _ring(x, L, L, head, M - j)
+                x[iU + 2 * f] += c * uj
+                x[iU + 2 * f + 1] += s * uj
+
+
+@jit
+def _slide(x, y_old, u_old, y_new, u_new, M, nf, deg, c_tab, s_tab, rot_c, rot_s,
+           iE, iO, iU):
+    """Move the sums on by one sample (see the module docstring)."""
+    for f in range(nf):
+        rc, rs = rot_c[f], -rot_s[f]  # e^{-j a dt}
+        c0, s0 = c_tab[f, 0], s_tab[f, 0]
+        z = 1.0
+        for p in range(deg):
+            # old even positions (minus the leaving j = 0) become odd, old odd
+            # become even; every term turns by e^{-j a dt}
+            ie, io = iE + (f * deg + p) * 2, iO + (f * deg + p) * 2
+            er, ei = x[ie] - c0 * z, x[ie + 1] - s0 * z
+            orr, oi = x[io], x[io + 1]
+            x[io], x[io + 1] = rc * er - rs * ei, rc * ei + rs * er
+            x[ie], x[ie + 1] = rc * orr - rs * oi, rc * oi + rs * orr
+            z *= y_old
+        zn = 1.0
+        base = iE if M % 2 == 0 else iO
+        for p in range(deg):  # the new sample at j = M, tau = 0
+            x[base + (f * deg + p) * 2] += zn
+            zn *= y_new
+        ur, ui = x[iU + 2 * f] - c0 * u_old, x[iU + 2 * f + 1] - s0 * u_old
+        x[iU + 2 * f], x[iU + 2 * f + 1] = rc * ur - rs * ui, rc * ui + rs * ur
+        x[iU + 2 * f] += c_tab[f, M - 1] * u_new  # the input held over the
+        x[iU + 2 * f + 1] += s_tab[f, M - 1] * u_new  # last interval, j = M - 1
+
+
+@jit
+def _rows(x, L, head, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd,
+          corr_idx, corr_w, powers, orders, S, known, iE, iO, iU, out):
+    """Rows [A | b] (n_w, n_unk + 1) of the newest window from the sums."""
+    nf = n_w + 1
+    C = np.empty((nf, deg, 2))
+    for f in range(nf):
+        for p in range(deg):
+            for k in range(2):
+                i = (f * deg + p) * 2 + k
+                C[f, p, k] = w_even * x[iE + i] + w_odd * x[iO + i]
+        for ci in range(corr_idx.shape[0]):
+            j = corr_idx[ci]
+            yj = _ring(x, 0, L, head, M - j)
+            z = 1.0
+            for p in range(deg):
+                C[f, p, 0] += corr_w[ci] * c_tab[f, j] * z
+                C[f, p, 1] += corr_w[ci] * s_tab[f, j] * z
+                z *= yj
+    n_t = powers.shape[0]
+    for i in range(n_w):
+        f, ai = i + 1, a[i + 1]
+        for col in range(n_unk + 1):
+            out[i, col] = 0.0
+        # b: exact integrals of w_i over each held interval times u
+        ec, es = math.cos(ai * dt), math.sin(ai * dt)
+        Ur, Ui = x[iU + 2 * f], x[iU + 2 * f + 1]
+        im_shift = es * Ur + ec * Ui  # Im(e^{j a dt} U)
+        out[i, n_unk] = (im_shift - Ui) / ai - dt * x[iU]
+        for t in range(n_t):
+            k = orders[t]
+            acc = 0.0
+            for p in range(deg):
+                if k == 0:
+                    s_p = C[f, p, 0] - C[0, p, 0]
+                elif k == 1:
+                    s_p = -ai * C[f, p, 1]
+                else:
+                    s_p = -ai * ai * C[f, p, 0]
+                acc += powers[t, p] * s_p
+            It = -acc if k % 2 == 1 else acc
+            for col in range(n_unk):
+                out[i, col] += It * S[t, col]
+            out[i, n_unk] -= It * known[t]
+
+
+@jit
+def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
+                 rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
+                 S, known, row_w) -> None:
+    """Advance the sliding modulating-function state by one sample, in place.
+
+    State layout: ring buffers of y and u (L = M + N_rts each), the ring's
+    write position, count (saturating at L), samples since the last anchor,
+    E, O (nf x deg x 2 each, nf = n_w + 1), U (nf x 2), the rows of the
+    N_rts - 1 previous windows (oldest first, n_w x (n_unk + 1) each), the
+    outputs (theta, cond, valid).
+    """
+    L, nf = M + N_rts, n_w + 1
+    ih = 2 * L
+    iE = ih + 3
+    iO = iE + nf * deg * 2
+    iU = iO + nf * deg * 2
+    iR = iU + nf * 2
+    blk = n_w * (n_unk + 1)
+    n_prev = (N_rts - 1) * blk
+    io = iR + n_prev
+    head, count_old = int(x[ih]), x[ih + 1]
+    # the samples leaving the window and the input of the last interval,
+    # read before the new sample overwrites the oldest slot
+    y_old = _ring(x, 0, L, head, M)
+    u_old = _ring(x, L, L, head, M)
+    u_prev = _ring(x, L, L, head, 0)
+    x[head], x[L + head] = yk, uk
+    head = (head + 1) % L
+    x[ih] = head
+    count = min(count_old + 1.0, float(L))
+    x[ih + 1] = count
+    for j in range(io, x.shape[0]):
+        x[j] = 0.0
+    if count < M + 1:  # no full window yet
+        return
+    since = x[ih + 2] + 1.0
+    if count_old < M + 1 or since >= M:  # first full window, or re-anchor
+        _anchor(x, L, head, M, nf, deg, c_tab, s_tab, iE, iO, iU)
+        since = 0.0
+    else:
+        _slide(x, y_old, u_old, yk, u_prev, M, nf, deg, c_tab, s_tab, rot_c, rot_s,
+               iE, iO, iU)
+    x[ih + 2] = since
+    rows = np.empty((n_w, n_unk + 1))
+    _rows(x, L, head, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd,
+          corr_idx, corr_w, powers, orders, S, known, iE, iO, iU, rows)
+    if count >= L:
+        Rz = np.zeros((n_unk, n_unk + 1))
+        row = np.empty(n_unk + 1)
+        nr = 0
+        for win in range(N_rts):
+            for i in range(n_w):
+                for col in range(n_unk + 1):
+                    if win < N_rts - 1:
+                        row[col] = x[iR + win * blk + i * (n_unk + 1) + col]
+                    else:
+                        row[col] = rows[i, col]
+                    row[col] *= row_w[nr]
+                qr_update(Rz, row, 1.0)
+                nr += 1
+        theta, cond = qr_solve(Rz, n_w * N_rts)
+        valid = True
+        for j in range(n_unk):
+            if not math.isfinite(theta[j]):
+                valid = False
+        for j in range(n_unk):
+            x[io + j] = theta[j] if valid else 0.0
+        x[io + n_unk] = cond if math.isfinite(cond) else 0.0
+        x[io + n_unk + 1] = 1.0 if valid else 0.0
+    if N_rts > 1:  # shift the rows register (left, in order), newest last
+        for j in range(n_prev - blk):
+            x[iR + j] = x[iR + blk + j]
+        for i in range(n_w):
+            for col in range(n_unk + 1):
+                x[iR + n_prev - blk + i * (n_unk + 1) + col] = rows[i, col]
+
+
+@jit
+def sliding_update(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
+                   rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
+                   S, known, row_w):
+    """Update function of the block: `sliding_step` on a copy of the state."""
+    xn = x.copy()
+    sliding_step(xn, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab, rot_c,
+                 rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders, S, known,
+                 row_w)
+    return xn
+
+
+@jit
+def sliding_sweep(y, u, n_state, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
+                  rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders, S,
+                  known, row_w):
+    """Offline: outputs (theta, cond, valid) after each sample."""
+    out = np.empty((y.shape[0], n_unk + 2))
+    x = np.zeros(n_state)
+    for k in range(y.shape[0]):
+        sliding_step(x, y[k], u[k], M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
+                     rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
+                     S, known, row_w)
+        out[k] = x[n_state - n_unk - 2:]
+    return out
