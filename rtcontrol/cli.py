@@ -205,6 +205,13 @@ def _summary(model, result) -> str:
     lines.append(f"  peak |x| / x0 per {sc.peak_window} samples: "
                  f"{pr.min():.3f} ... {pr.max():.3f}")
     lines.append(f"  held: {100 * np.mean(result['held']):.1f} % of samples")
+    if result.estimator == "oe":
+        from .estimators.output_error import MC_COND, mc_identified
+        share = 100 * np.mean(mc_identified(result["cond"]))
+        lines.append(f"  m and c separately identified (cond <= {MC_COND:g}) in "
+                     f"{share:.1f} % of samples; elsewhere only omega_0 = sqrt(c/m) "
+                     "and d are (Section 5.1; --set aux=tone adds a tone that "
+                     "identifies them)")
     return "\n".join(lines)
 
 

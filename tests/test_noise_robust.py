@@ -23,6 +23,7 @@ from rtcontrol.controllers import (
     controller_state,
     matching_excitation,
 )
+from rtcontrol.estimators.output_error import MC_COND, mc_identified
 
 SCENARIO = rt.LinearScenario(t_sim=0.036)
 SIGMA = 2e-5
@@ -81,7 +82,8 @@ def test_without_aux_m_and_c_are_reported_unidentified(noisy_default):
     res = noisy_default
     _, b = res.segments()[0]
     sel = (res.t > b - 2e-3) & (res.t < b)
-    assert np.nanmedian(res["cond"][sel]) > 3e3  # measured ~1.4e4
+    assert np.nanmedian(res["cond"][sel]) > MC_COND  # measured ~1.4e4
+    assert not np.any(mc_identified(res["cond"][sel]))
 
 
 def test_tone_makes_m_and_c_identifiable_at_60_db(noisy_tone, noisy_default):
@@ -95,6 +97,7 @@ def test_tone_makes_m_and_c_identifiable_at_60_db(noisy_tone, noisy_default):
     # the tone lowers the condition number by an order of magnitude
     assert (np.nanmedian(noisy_tone["cond"][sel])
             < 0.2 * np.nanmedian(noisy_default["cond"][sel]))
+    assert np.mean(mc_identified(noisy_tone["cond"][sel])) > 0.9
 
 
 def test_tone_adds_the_designed_component():

@@ -57,7 +57,9 @@ from ..sampling import oscillator_zoh
 from ._window import shift_in
 
 __all__ = [
+    "MC_COND",
     "OE_OUTPUTS",
+    "mc_identified",
     "estimate_output_error",
     "oe_estimator",
     "oe_residual",
@@ -65,6 +67,17 @@ __all__ = [
 ]
 
 OE_OUTPUTS = ["m_hat", "d_hat", "c_hat", "cond", "valid"]
+
+#: `cond` above which m and c are not separately identified, only omega_0 and
+#: d (Section 5.1). Measured at 60 dB: 1.4e4-1.9e4 in steady resonance,
+#: ~9e2 with the identifiability tone (README, tests/test_noise_robust.py).
+MC_COND = 3e3
+
+
+def mc_identified(cond) -> np.ndarray:
+    """True where the estimator's `cond` says m and c are separately identified."""
+    cond = np.asarray(cond, float)
+    return np.isfinite(cond) & (cond > 0) & (cond <= MC_COND)
 
 _IMPULSE_CACHE: dict = {}
 
