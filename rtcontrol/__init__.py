@@ -10,9 +10,11 @@ Public names, by module:
   `StepSchedule`
 - models: `Model`, `Term`, `duffing_model`, `linear_model`,
   `vanderpol_model` (equations linear in their unknowns)
-- estimators: `arx_estimator` (Section 3.2), `modulating_estimator`
-  (Section 4.2), kernels `arx_solve`, `arx_to_physical`, `modulating_solve`,
-  offline `estimate_linear`, `estimate_modulating`
+- estimators: `oe_estimator` (windowed output error, the linear loop's
+  default under noise), `arx_estimator` (Section 3.2), `modulating_estimator`
+  (Section 4.2), kernels `oe_step`, `arx_solve`, `arx_to_physical`,
+  `modulating_solve`, offline `estimate_output_error`, `estimate_linear`,
+  `estimate_modulating`
 - observers: `luenberger_observer` (3.3), `high_gain_observer` (4.3)
 - controllers: `controller` (3.1), `duffing_controller` (4.1),
   `matching_excitation`, `duffing_excitation`
@@ -20,6 +22,8 @@ Public names, by module:
 - baselines: `ekf_estimator` (filterpy EKF, joint state and parameters)
 - loops: `linear_loop`, `duffing_loop`, their initial states,
   `simulate_linear`, `simulate_duffing`, signal lists
+- fast: `simulate_batch`, `simulate_run` (the same kernels in one compiled
+  loop, `engine='auto'|'fast'|'python-control'`)
 - compare: `compare` (every estimator, same noise, one table)
 - tuning: `observer_error_system`, `observer_filter`, `mismatch_system`,
   `observer_poles`, `pole_sweep`, `velocity_noise_gain`
@@ -44,9 +48,13 @@ from .estimators import (
     arx_to_physical,
     estimate_linear,
     estimate_modulating,
+    estimate_output_error,
     modulating_estimator,
     modulating_solve,
+    oe_estimator,
+    oe_step,
 )
+from .fast import simulate_batch, simulate_run
 from .loops import (
     DUFFING_SIGNALS,
     LOOP_SIGNALS,
@@ -94,15 +102,18 @@ __all__ = [
     "arx_solve", "arx_to_physical", "chebyshev_lowpass", "compare", "controller",
     "duffing_controller", "duffing_excitation", "duffing_initial_state",
     "duffing_loop", "duffing_model", "ekf_estimator", "energy_residual",
-    "estimate_linear", "estimate_modulating", "high_gain_observer",
+    "estimate_linear", "estimate_modulating", "estimate_output_error",
+    "high_gain_observer",
     "linear_initial_state", "linear_loop", "linear_model", "luenberger_gain",
     "luenberger_observer", "matching_excitation", "mismatch_system",
     "modified_duffing", "modulating_estimator", "modulating_solve",
-    "observer_error_system", "observer_filter", "observer_poles",
+    "observer_error_system", "observer_filter", "observer_poles", "oe_estimator",
+    "oe_step",
     "oscillator_zoh", "plot_comparison", "plot_identifiability", "plot_observer",
     "plot_parameters", "plot_response",
     "plot_result", "plot_velocity", "pole_sweep", "rate_limited_filter",
-    "rk4_step", "safety_filter", "sampled_plant", "simulate_duffing",
-    "simulate_linear", "spring_mass_damper", "vanderpol_model",
+    "rk4_step", "safety_filter", "sampled_plant", "simulate_batch",
+    "simulate_duffing", "simulate_linear", "simulate_run", "spring_mass_damper",
+    "vanderpol_model",
     "velocity_noise_gain", "zoh_matrices",
 ]

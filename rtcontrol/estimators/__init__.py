@@ -16,6 +16,13 @@ from .modulating import (
     modulating_solve,
     quadrature_weights,
 )
+from .output_error import (
+    estimate_output_error,
+    mc_identified,
+    oe_estimator,
+    oe_residual,
+    oe_step,
+)
 
 __all__ = [
     "arx_estimator",
@@ -25,10 +32,15 @@ __all__ = [
     "cosine_weights",
     "estimate_linear",
     "estimate_modulating",
+    "estimate_output_error",
     "fading_weights",
+    "mc_identified",
     "modulating_estimator",
     "modulating_plan",
     "modulating_solve",
+    "oe_estimator",
+    "oe_residual",
+    "oe_step",
     "quadrature_weights",
     "weighted_lstsq",
     "window_rows",
