@@ -2,6 +2,7 @@
 
 import numpy as np
 import scipy.integrate
+import scipy.signal
 
 
 def simulate_held(rhs, t, u, x0, rtol=1e-12, atol=1e-14):
@@ -43,3 +44,15 @@ def linear_rhs(m, d, c):
         x, v = z
         return [v, (u - d * v - c * x) / m]
     return rhs
+
+
+def zoh_system(m, d, c, dt):
+    """m x'' + d x' + c x = u sampled with a zero-order hold (cont2discrete)."""
+    A = np.array([[0, 1], [-c / m, -d / m]])
+    B, C, D = np.array([[0], [1 / m]]), np.array([[1.0, 0]]), np.zeros((1, 1))
+    return scipy.signal.cont2discrete((A, B, C, D), dt, "zoh")[:4] + (dt,)
+
+
+def zoh_response(m, d, c, u, dt, x0):
+    """Exact samples x_k of the oscillator under the held input u (dlsim)."""
+    return scipy.signal.dlsim(zoh_system(m, d, c, dt), u, x0=list(x0))[1][:, 0]

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-import scipy.signal
+from reference import zoh_response
 
 from rtcontrol.cli import main
 
@@ -30,16 +30,13 @@ def zoh_recording(path, m, d, c, dt=3.6e-6, n=400, rng=None):
     w0 = np.sqrt(c / m)
     u = sum(a * np.sin(f * w0 * t + p)
             for a, f, p in [(1e-3, 0.7, 0.1), (5e-4, 1.3, 1.0), (2e-4, 2.1, 2.0)])
-    A = np.array([[0, 1], [-c / m, -d / m]])
-    B, C, D = np.array([[0], [1 / m]]), np.array([[1.0, 0]]), np.zeros((1, 1))
-    sysd = scipy.signal.cont2discrete((A, B, C, D), dt, "zoh")
-    _, y, _ = scipy.signal.dlsim(sysd[:4] + (dt,), u, x0=[1e-3, 0.0])
+    y = zoh_response(m, d, c, u, dt, (1e-3, 0.0))
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t", "u", "y"])
-        for row in zip(t, u, y[:, 0]):
+        for row in zip(t, u, y):
             w.writerow([repr(float(v)) for v in row])
-    return t, u, y[:, 0]
+    return t, u, y
 
 
 def test_run_writes_the_csv_contract(tmp_path, capsys):

@@ -24,7 +24,7 @@ import sys
 
 import numpy as np
 import pytest
-import scipy.signal
+from reference import zoh_response
 
 import rtcontrol as rt
 from rtcontrol._jit import HAVE_NUMBA
@@ -57,12 +57,9 @@ def _recording(n, m=100e-9, d=3e-5, c=30.0, dt=DT, noise=1e-7):
     w0 = np.sqrt(c / m)
     u = sum(a * np.sin(f * w0 * t + p)
             for a, f, p in [(1e-3, 0.7, 0.1), (5e-4, 1.3, 1.0), (2e-4, 2.1, 2.0)])
-    A = np.array([[0, 1], [-c / m, -d / m]])
-    B, C, D = np.array([[0], [1 / m]]), np.array([[1.0, 0]]), np.zeros((1, 1))
-    sysd = scipy.signal.cont2discrete((A, B, C, D), dt, "zoh")
-    _, y, _ = scipy.signal.dlsim(sysd[:4] + (dt,), u, x0=[1e-3, 0.0])
+    y = zoh_response(m, d, c, u, dt, (1e-3, 0.0))
     rng = np.random.default_rng(5)  # a little noise: a full-rank, non-exact fit
-    return u, y[:, 0] + noise * rng.standard_normal(n)
+    return u, y + noise * rng.standard_normal(n)
 
 
 # ---------------------------------------------------------------------------

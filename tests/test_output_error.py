@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+import reference
 import scipy.signal
 
 from rtcontrol.estimators.output_error import (
@@ -24,9 +25,7 @@ NOMINAL = (80e-9, 1.91e-5, 25.0)
 
 
 def zoh_system(m, d, c):
-    A = np.array([[0, 1], [-c / m, -d / m]])
-    B, C, D = np.array([[0], [1 / m]]), np.array([[1.0, 0]]), np.zeros((1, 1))
-    return scipy.signal.cont2discrete((A, B, C, D), DT, "zoh")[:4] + (DT,)
+    return reference.zoh_system(m, d, c, DT)
 
 
 def zoh_data(m, d, c, n, x0=(2e-2, 0.0), offset=0.0):
