@@ -72,6 +72,33 @@ _BLOCKS = ("plant", "sensor", "estimator", "safety", "observer", "controller")
 
 
 @jit
+def _record(Y, X, j, k, u, y, true, est, filt, xp, xe, xs, xo, xc):
+    """Write column j of the signals `Y` and, if `X` has columns, the states.
+
+    Row order of `LOOP_SIGNALS` / `DUFFING_SIGNALS`: u, y, x, v, xhat, vhat,
+    the true parameters (sample k of each array in `true`), the estimator's
+    outputs `est`, the safety block's outputs `filt`; states block by block.
+    """
+    Y[0, j], Y[1, j], Y[2, j], Y[3, j] = u, y, xp[0], xp[1]
+    Y[4, j], Y[5, j] = xo[0], xo[1]
+    row = 6
+    for values in true:
+        Y[row, j] = values[k]
+        row += 1
+    for i in range(est.shape[0]):
+        Y[row + i, j] = est[i]
+    row += est.shape[0]
+    for i in range(filt.shape[0]):
+        Y[row + i, j] = filt[i]
+    if X.shape[1]:
+        off = 0
+        for blk in (xp, xe, xs, xo, xc):
+            for i in range(blk.shape[0]):
+                X[off + i, j] = blk[i]
+            off += blk.shape[0]
+
+
+@jit
 def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
                 r, tustin, L_est, p_nom, scale, sos, L_s, energy_tol, ratio,
                 delta_obs, obs_factor, eta, N_exc, harm, dt, Y, X, k0):
@@ -91,20 +118,8 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
         est = xe[25:30]
         filt = hold_output(xs, n_p, p_nom, scale)
         u = controller_output(xc, harm, t, dt)
-        j = k0 + k
-        Y[0, j], Y[1, j], Y[2, j], Y[3, j] = u, y, xp[0], xp[1]
-        Y[4, j], Y[5, j] = xo[0], xo[1]
-        Y[6, j], Y[7, j], Y[8, j] = m_true[k], d_true[k], c_true[k]
-        for i in range(5):
-            Y[9 + i, j] = est[i]
-        for i in range(4):
-            Y[14 + i, j] = filt[i]
-        if X.shape[1]:
-            off = 0
-            for blk in (xp, xe, xs, xo, xc):
-                for i in range(blk.shape[0]):
-                    X[off + i, j] = blk[i]
-                off += blk.shape[0]
+        _record(Y, X, k0 + k, k, u, y, (m_true, d_true, c_true), est, filt,
+                xp, xe, xs, xo, xc)
         # -- updates ------------------------------------------------------
         Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
         xp_n = zoh_step(Phi, Gamma, xp, u)
@@ -138,20 +153,8 @@ def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, D, eps,
         est = xe[n_e - 4:].copy()  # a2_hat, a3_hat, cond, valid
         filt = hold_output(xs, 2, p_nom, scale)
         u = controller_output(xc, harm, t, dt)
-        j = k0 + k
-        Y[0, j], Y[1, j], Y[2, j], Y[3, j] = u, y, xp[0], xp[1]
-        Y[4, j], Y[5, j] = xo[0], xo[1]
-        Y[6, j], Y[7, j] = a2_true[k], a3_true[k]
-        for i in range(4):
-            Y[8 + i, j] = est[i]
-        for i in range(3):
-            Y[12 + i, j] = filt[i]
-        if X.shape[1]:
-            off = 0
-            for blk in (xp, xe, xs, xo, xc):
-                for i in range(blk.shape[0]):
-                    X[off + i, j] = blk[i]
-                off += blk.shape[0]
+        _record(Y, X, k0 + k, k, u, y, (a2_true, a3_true), est, filt,
+                xp, xe, xs, xo, xc)
         xp_n = duffing_rk4(xp, u, D, eps, a2_true[k], a3_true[k], dt, substeps)
         # in place (the ring buffers are not copied; est was copied above)
         sliding_step(xe, y, u, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
