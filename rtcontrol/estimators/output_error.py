@@ -165,6 +165,14 @@ def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = 1e-6,
     cond : float
         Condition number of the column-scaled Jacobian (inf if singular).
     """
+    new, rms, cond, _ = _gauss_newton(log_theta, y, u, dt, mu, h, offset,
+                                      max_step, box)
+    return new, rms, cond
+
+
+def _gauss_newton(log_theta, y, u, dt, mu, h, offset, max_step, box):
+    """`oe_step`, also returning the unit-noise standard errors of
+    (ln omega_0, ln d) at the input point (inf where not identified)."""
     r0 = oe_residual(log_theta, y, u, dt, offset)
     J = np.empty((y.size, 3))
     for i in range(3):
@@ -174,7 +182,7 @@ def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = 1e-6,
     scale = np.sqrt((J * J).sum(axis=0))
     rms = math.sqrt(float(r0 @ r0) / y.size)
     if not (np.all(scale > 0) and np.all(np.isfinite(scale))):
-        return log_theta.copy(), rms, math.inf
+        return log_theta.copy(), rms, math.inf, np.full(2, math.inf)
     U, s, Vt = np.linalg.svd(J / scale, full_matrices=False)
     dz = -Vt.T @ (s * (U.T @ r0) / (s * s + mu))
     step = dz / scale
@@ -185,60 +193,174 @@ def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = 1e-6,
     if box is not None:
         new = np.clip(new, box[0], box[1])
     cond = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
-    return new, rms, cond
+    # covariance of ln theta per unit noise variance: (J^T J)^-1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = (Vt @ (_SE_DIRECTIONS / scale).T) / s[:, None]
+        se = np.sqrt((w * w).sum(axis=0))
+    return new, rms, cond, np.where(np.isfinite(se), se, math.inf)
 
 
-def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset):
+#: ln omega_0 = (ln c - ln m) / 2 and ln d as combinations of (ln m, ln d, ln c)
+_SE_DIRECTIONS = np.array([[-0.5, 0.0, 0.5], [0.0, 1.0, 0.0]])
+
+#: Re-acquisition after a failed fit (a parameter jump): a fit on the post-jump
+#: samples only is accepted once its standard errors of omega_0 and d are below
+#: these (a fifth of the 1 % / 5 % settling bands: the reported estimate
+#: is then inside the band with a margin of 5 standard errors). Noise-free
+#: data pass at once.
+SE_W0_MAX, SE_D_MAX = 2e-3, 1e-2
+
+
+def oe_restart(log_theta, y, u, dt: float, *, offset: bool = False, box=None,
+               candidates=(), span: float = 3.0, spacing: float = 0.05):
+    """Global start point of the output-error fit on one window.
+
+    Tried, and the one with the smallest residual returned: `log_theta`,
+    the `candidates`, the ARX fit of the window ((4a) by least squares and
+    the exact inverse of (5); exact on noise-free data of one model, so a
+    start point that cannot be far off), and a grid of omega_0 over
+    [omega_0 / span, omega_0 * span] at ratio spacing ``exp(spacing)`` with
+    m and d of `log_theta` (the window's initial state is eliminated, so a
+    grid point near the true omega_0 fits the free response).
+
+    Returns
+    -------
+    log_theta : ndarray, shape (3,)
+        Best start point (inside `box` if given).
+    rms : float
+        Its RMS residual on the window.
+    """
+    from .arx import arx_regression, arx_to_physical
+    from ._fading import weighted_lstsq
+
+    trial = [np.asarray(log_theta, float)] + [np.asarray(c, float)
+                                               for c in candidates]
+    A, b = arx_regression(y, u)
+    theta, _ = weighted_lstsq(A, b, np.ones(b.size))
+    if np.all(np.isfinite(theta)):
+        with np.errstate(all="ignore"):
+            p = np.asarray(arx_to_physical(theta, dt), float)
+        if np.all(np.isfinite(p)) and np.all(p > 0):
+            trial.append(np.log(p))
+    lm, ld, lc = trial[0]
+    for dw in np.arange(-math.log(span), math.log(span) + 1e-12, spacing):
+        trial.append(np.array([lm, ld, lc + 2 * dw]))  # c = m (w0 e^dw)**2
+    best, best_rms = trial[0], math.inf
+    for lt in trial:
+        if box is not None:
+            lt = np.clip(lt, box[0], box[1])
+        r = oe_residual(lt, y, u, dt, offset)
+        rms = math.sqrt(float(r @ r) / y.size)
+        if rms < best_rms:
+            best, best_rms = lt, rms
+    return best.copy(), best_rms
+
+
+def _restart_due(n: int, n_min: int, L: int) -> bool:
+    """True if a window of `n` samples in re-acquisition gets a global start:
+    at n = n_min, 2 n_min, 4 n_min, ... < L, and every L samples past L."""
+    if n >= L:
+        return (n - L) % L == L - 1
+    while n_min < n:
+        n_min *= 2
+    return n == n_min
+
+
+def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
     """Per-sample update shared by block and offline path.
 
     Returns ``update(mem, y_window, u_window) -> (mem, theta, cond, valid)``
-    and ``initial() -> mem``; `mem` holds the iterate, the last valid
-    iterate, the noise floor, the count of failed tests and a started flag.
+    and ``initial() -> mem``. `mem` holds the iterate, the last valid
+    iterate (the anchor), the noise floor sigma2, `failed`, a flag set once
+    an estimate was valid, and the streak of valid samples. The windows hold
+    the last L samples (zeros before the first sample).
+
+    `failed` is the mode. 0: tracking, one Gauss-Newton step per sample on
+    the full window. 1 ... L-1: re-acquiring, from the start or after a run
+    of valid fits broke (a parameter jump at most `failed` samples ago): the
+    fit runs on the last `failed` samples only (all after the jump), from a
+    global start point (`oe_restart`) when that window is n_min, 2 n_min,
+    4 n_min ... samples long, and its estimate is valid once it fits to the
+    noise floor with standard errors of omega_0 and d below `SE_W0_MAX`,
+    `SE_D_MAX` (so noise-free data are re-acquired within n_min samples,
+    noisy ones once the window holds enough information); a noise-caused
+    false alarm ends when the anchor fits the full window again. >= L: the
+    full window, with a global start point every L samples while it fails.
     """
     lt_nom = np.log(np.asarray(nominal, float))
     box = (lt_nom - math.log(ratio), lt_nom + math.log(ratio))
+    n_min = max(10, L // 5) if n_min is None else n_min
+    tol2 = (1 + kappa) ** 2
 
-    def update(mem, yw, uw):
-        # mem: [ln theta iterate (3), last valid (3), sigma2, failed, started,
-        #       streak of valid samples]
-        lt, lt_ok = mem[0:3], mem[3:6]
-        sigma2, failed, started, streak = mem[6], mem[7], mem[8], mem[9]
-        if 0 < failed <= L:
-            # the window may straddle a parameter step: no single model fits
-            # it, and iterating on it drifts along weakly identified
-            # directions; test the last valid estimate until the step has
-            # left the window, then iterate from it
-            lt = lt_ok
-        power = float(yw @ yw) / yw.size
+    def fit(lt, y, u, sigma2, anchored):
+        power = float(y @ y) / y.size
         # damping scales with the noise-to-signal power ratio: noise-free
         # data identify every direction, noisy data only the strong ones
-        damping = max(mu * sigma2 / power, 1e-14) if started else 1e-14
-        new, rms, cond = oe_step(lt, yw, uw, dt, mu=damping, offset=offset, box=box)
-        r2 = rms * rms
-        floor2 = 1e-18 * power
+        damping = max(mu * sigma2 / power, 1e-14) if anchored else 1e-14
+        new, rms, cond, se = _gauss_newton(lt, y, u, dt, damping, 1e-6, offset,
+                                           0.2, box)
+        converged = (math.isfinite(rms) and bool(np.all(np.isfinite(new)))
+                     and float(np.max(np.abs(new - lt))) <= 1e-2)
+        return new, rms, (cond if math.isfinite(cond) else 0.0), se, converged
+
+    def track_floor(sigma2, rms, y, anchored):
         # noise floor: follows the residual down at once, up by at most a
         # factor e per 5 L samples (a mismatch lasts about L samples)
-        sigma2 = r2 if not started else min(r2, sigma2 * (1.0 + 1.0 / (5 * L)))
-        sigma2 = max(sigma2, floor2)
-        converged = float(np.max(np.abs(new - lt))) <= 1e-2
-        ok = (math.isfinite(rms) and r2 <= (1 + kappa) ** 2 * sigma2 and converged
-              and bool(np.all(np.isfinite(new))))
+        r2 = rms * rms
+        if anchored or sigma2 > 0:
+            r2 = min(r2, sigma2 * (1.0 + 1.0 / (5 * L)))
+        return max(r2, 1e-18 * float(y @ y) / y.size)
+
+    def update(mem, yw, uw):
+        lt, lt_ok = mem[0:3].copy(), mem[3:6].copy()
+        sigma2, failed, anchored, streak = mem[6], int(mem[7]), mem[8] > 0, mem[9]
+        n = L
+        if 0 < failed < L:
+            if anchored:
+                # a false alarm (noise) ends when the anchor fits the full window
+                _, rms, cond, _, conv = fit(lt_ok, yw, uw, sigma2, True)
+                if conv and rms * rms <= tol2 * sigma2:
+                    return (np.concatenate([lt_ok, lt_ok, [sigma2, 0, 1, streak + 1]]),
+                            np.exp(lt_ok), cond, 1.0)
+            n = failed
+            if n < n_min:  # too few samples since the jump (or the start)
+                mem = np.concatenate([lt, lt_ok, [sigma2, failed + 1, anchored, 0]])
+                return mem, (np.exp(lt_ok) if anchored else np.zeros(3)), 0.0, 0.0
+        y, u = yw[-n:], uw[-n:]
+        if failed and _restart_due(n if failed < L else failed, n_min, L):
+            lt, _ = oe_restart(lt, y, u, dt, offset=offset, box=box,
+                               candidates=(lt_ok,))
+        new, rms, cond, se, ok = fit(lt, y, u, sigma2, anchored)
+        if n == L or not anchored:
+            sigma2 = track_floor(sigma2, rms, y, anchored)
+        ok = ok and rms * rms <= tol2 * sigma2
+        if 0 < failed < L:
+            sigma = math.sqrt(sigma2)
+            ok = ok and se[0] * sigma <= SE_W0_MAX and se[1] * sigma <= SE_D_MAX
+        streak = streak + 1 if ok else 0.0
         if ok:
-            lt_ok, failed, streak = lt.copy(), 0.0, streak + 1
+            lt_ok, anchored = lt.copy(), True
+        if 0 < failed < L:
+            # the post-jump window grows; when full, tracking resumes
+            failed += 1
+            if failed == L and ok:
+                failed = 0
+        elif ok:
+            failed = 0
+        elif failed:
+            failed += 1
         else:
-            # the fall-back needs an estimate that held for a while (a single
-            # pass while converging from the start is no anchor)
-            failed = failed + 1 if failed else (1.0 if streak >= L // 2 else L + 1.0)
-            streak = 0.0
-        out = np.exp(lt)
+            # a broken run re-acquires from its anchor if it held for a while
+            # (a single pass while converging is no anchor)
+            failed = 1 if mem[9] >= L // 2 else L
         if not np.all(np.isfinite(new)):
             new = lt_ok.copy()
-        mem_new = np.concatenate([new, lt_ok, [sigma2, failed, 1.0, streak]])
-        return mem_new, out, (cond if math.isfinite(cond) else 0.0), float(ok)
+        mem = np.concatenate([new, lt_ok, [sigma2, failed, anchored, streak]])
+        return mem, np.exp(lt), cond, float(ok)
 
     def initial():
-        # failed > L: iterate from the start (no valid estimate to fall back on)
-        return np.concatenate([lt_nom, lt_nom, [0.0, L + 1.0, 0.0, 0.0]])
+        # the start is a re-acquisition without anchor: fits from n_min samples
+        return np.concatenate([lt_nom, lt_nom, [0.0, 1.0, 0.0, 0.0]])
 
     return update, initial
 
@@ -298,14 +420,11 @@ def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
     def updfcn(t, x, u, params):
         xn = np.empty_like(x)
         shift_in(x, xn, L, u[0], u[1])
-        xn[ic] = count = min(x[ic] + 1, L)
-        if count < L:
-            xn[im], xn[io] = x[im], 0.0
-            return xn
-        mem = x[im] if x[ic + 9] else initial()
+        xn[ic] = min(x[ic] + 1, L)  # samples in the window
+        mem = x[im] if x[ic] else initial()
         mem, theta, cond, ok = update(mem, xn[:L], xn[L:2 * L])
         xn[im] = mem
-        xn[io] = (*theta, cond, ok) if ok or np.all(np.isfinite(theta)) else 0.0
+        xn[io] = (*theta, cond, ok) if np.all(np.isfinite(theta)) else 0.0
         return xn
 
     def outfcn(t, x, u, params):
@@ -315,7 +434,7 @@ def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
     kwargs.setdefault("outputs", list(OE_OUTPUTS))
     states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
               + ["count", "ln_m", "ln_d", "ln_c", "ln_m_ok", "ln_d_ok", "ln_c_ok",
-                 "sigma2", "failed", "started", "streak"] + list(OE_OUTPUTS))
+                 "sigma2", "failed", "anchored", "streak"] + list(OE_OUTPUTS))
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
 
 
@@ -338,7 +457,8 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
     -------
     dict of ndarray
         ``t, m_hat, d_hat, c_hat, cond, valid``; row k is the estimate
-        tested on samples k-L+1 ... k (NaN before the first full window).
+        tested on samples k-L+1 ... k (fewer while re-acquiring, see
+        `_tracker`; NaN before the first fit, after n_min samples).
     """
     check_same_length(t=t, u=u, y=y)
     t = check_finite_array("t", t)
@@ -353,8 +473,10 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
                                offset=offset)
     out = np.full((t.size, 5), np.nan)
     mem = initial()
-    for k in range(L - 1, t.size):
-        mem, theta, cond, ok = update(mem, y[k - L + 1:k + 1], u[k - L + 1:k + 1])
-        out[k] = (*theta, cond, ok)
+    yp, up = np.r_[np.zeros(L - 1), y], np.r_[np.zeros(L - 1), u]  # as the block
+    for k in range(t.size):
+        mem, theta, cond, ok = update(mem, yp[k:k + L], up[k:k + L])
+        if np.any(theta):
+            out[k] = (*theta, cond, ok)
     return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
             "cond": out[:, 3], "valid": out[:, 4]}
