@@ -6,8 +6,8 @@ Public names, by module:
   continuous `NonlinearIOSystem` blocks with time-varying parameters
 - sampling: `sampled_plant` (continuous plant -> discrete block, ZOH),
   `oscillator_zoh`, `zoh_matrices`, `rk4_step`
-- scenarios: `LinearScenario` (Table 1), `DuffingScenario` (Table 2),
-  `StepSchedule`
+- scenarios: `LinearScenario` (Table 1; `with_jump` for one jump),
+  `DuffingScenario` (Table 2), `StepSchedule`, `JUMP_GRID` (jumps around Table 1)
 - models: `Model`, `Term`, `duffing_model`, `linear_model`,
   `vanderpol_model` (equations linear in their unknowns)
 - estimators: `oe_estimator` (windowed output error, the linear loop's
@@ -84,7 +84,7 @@ from .safety import (
     safety_filter,
 )
 from .sampling import oscillator_zoh, rk4_step, sampled_plant, zoh_matrices
-from .scenarios import DuffingScenario, LinearScenario, StepSchedule
+from .scenarios import JUMP_GRID, DuffingScenario, LinearScenario, StepSchedule
 from .tuning import (
     mismatch_system,
     observer_error_system,
@@ -97,7 +97,7 @@ from .tuning import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "DUFFING_SIGNALS", "DuffingScenario", "LOOP_SIGNALS", "LinearScenario", "Model",
+    "DUFFING_SIGNALS", "DuffingScenario", "JUMP_GRID", "LOOP_SIGNALS", "LinearScenario", "Model",
     "StepSchedule", "Term", "TrackingResult", "arx_estimator", "arx_from_physical",
     "arx_solve", "arx_to_physical", "chebyshev_lowpass", "compare", "controller",
     "duffing_controller", "duffing_excitation", "duffing_initial_state",

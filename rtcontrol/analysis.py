@@ -224,6 +224,23 @@ class TrackingResult:
         segs = self.segments()
         return [settling_time(self.t, err, a, b, tol) for a, b in segs[1:]]
 
+    def resonance_errors(self, suffix: str = "_f") -> dict:
+        """Relative errors of omega_0 = sqrt(c/m) and d (linear loop): what
+        steady resonance identifies (Section 5.1), keys ``'w0'``, ``'d'``."""
+        w0 = np.sqrt(self["c" + suffix] / self["m" + suffix])
+        return {"w0": relative_error(w0, np.sqrt(self["c"] / self["m"])),
+                "d": relative_error(self["d" + suffix], self["d"])}
+
+    def resonance_settling_times(self, w0_tol: float = 0.01, d_tol: float = 0.05,
+                                 suffix: str = "_f") -> list:
+        """Per step: time until omega_0 is within `w0_tol` and d within
+        `d_tol` (relative), and both stay there until the next step."""
+        e = self.resonance_errors(suffix)
+        worst = np.fmax(e["w0"] / w0_tol, e["d"] / d_tol)
+        worst[np.isnan(e["w0"]) | np.isnan(e["d"])] = np.inf
+        return [settling_time(self.t, worst, a, b, 1.0)
+                for a, b in self.segments()[1:]]
+
     def steady_state_errors(self, window: float | None = None,
                             suffix: str = "_f") -> list:
         """Per segment: dict of median relative error over its last `window`

@@ -26,7 +26,19 @@ from .controllers import AUX, FORMS
 from .estimators.arx import CONVERSIONS
 from .estimators.modulating import QUADRATURES
 
-__all__ = ["DuffingScenario", "LinearScenario", "StepSchedule"]
+__all__ = ["JUMP_GRID", "DuffingScenario", "LinearScenario", "StepSchedule"]
+
+#: The jump grid around Table 1 (issue 12): factors per parameter of one
+#: jump, for `LinearScenario.with_jump`; the last two move omega_0 by x2.24
+#: and x0.45 at once.
+JUMP_GRID = {
+    "m-50%": {"m": 0.5}, "m-20%": {"m": 0.8}, "m+20%": {"m": 1.2},
+    "m+50%": {"m": 1.5}, "m+150%": {"m": 2.5},
+    "c-50%": {"c": 0.5}, "c-20%": {"c": 0.8}, "c+20%": {"c": 1.2},
+    "c+50%": {"c": 1.5}, "c+150%": {"c": 2.5},
+    "d-50%": {"d": 0.5}, "d+150%": {"d": 2.5},
+    "m-50%,c+150%": {"m": 0.5, "c": 2.5}, "m+150%,c-50%": {"m": 2.5, "c": 0.5},
+}
 
 
 @dataclass(frozen=True)
@@ -238,6 +250,24 @@ class LinearScenario(_Scenario):
     parameters = ("m", "d", "c")
     steady_window = 1e-4  # s: steady state = median over the last 0.1 ms
     peak_window = 100  # samples per resonance-amplitude window
+
+    def with_jump(self, factors: dict, at: float = 0.5) -> "LinearScenario":
+        """Return a copy with one jump: each parameter in `factors` is
+        multiplied by its factor at the fraction `at` of t_sim; the other
+        parameters stay constant (their steps are switched off).
+
+        Examples
+        --------
+        >>> s = LinearScenario(t_sim=0.0072).with_jump({"m": 0.5, "c": 2.5})
+        >>> s.m_step, s.d_step
+        ((0.5, 5e-08), (1.0, 3e-05))
+        """
+        steps = {f"{p}_step": (1.0, getattr(self, p)) for p in self.parameters}
+        for p, factor in factors.items():
+            if p not in self.parameters:
+                raise ValueError(f"jump parameter must be one of m, d, c; got {p!r}")
+            steps[f"{p}_step"] = (at, getattr(self, p) * factor)
+        return self.replace(**steps)
 
     @property
     def amplitude(self) -> float:

@@ -95,10 +95,13 @@ def test_damping_holds_what_the_window_does_not_identify():
 def test_offline_path_is_exact_on_exact_data_and_matches_the_block():
     t, u, y = zoh_data(*TRUE, 500)
     est = estimate_output_error(t, u, y, nominal=NOMINAL, L=150)
-    assert np.all(np.isnan(est["m_hat"][:149]))
+    # the start is a re-acquisition: the first fit on n_min = L/5 samples
+    assert np.all(np.isnan(est["m_hat"][:29])) and est["valid"][29] == 1
     for name, truth in zip(("m_hat", "d_hat", "c_hat"), TRUE):
-        np.testing.assert_allclose(est[name][300:], truth, rtol=1e-8)
-    assert np.all(est["valid"][300:] == 1)
+        # 60 samples: cond ~1e4 of the scaled Jacobian x the 1e-6 forward
+        # difference step's truncation (~1e-12) -> ~1e-8 (measured 2e-11)
+        np.testing.assert_allclose(est[name][60:], truth, rtol=1e-8)
+    assert np.all(est["valid"][29:] == 1)
     block = oe_estimator(DT, NOMINAL, L=150)
     x = np.zeros(block.nstates)
     outs = []
@@ -107,11 +110,12 @@ def test_offline_path_is_exact_on_exact_data_and_matches_the_block():
         outs.append(block.outfcn(t[k], x, np.array([0.0, 0.0]), {}))
     outs = np.array(outs)
     # block output after sample k equals the offline row k (same kernel)
-    np.testing.assert_allclose(outs[149:, :3], np.column_stack(
-        [est[n][149:] for n in ("m_hat", "d_hat", "c_hat")]), rtol=1e-12)
+    np.testing.assert_allclose(outs[29:, :3], np.column_stack(
+        [est[n][29:] for n in ("m_hat", "d_hat", "c_hat")]), rtol=1e-12)
+    assert np.all(outs[:29, :3] == 0)  # no estimate yet: zeros, never NaN
 
 
-def test_a_step_is_held_back_then_tracked_exactly():
+def test_a_step_is_held_back_then_reacquired_exactly():
     # m steps 100 -> 120 ng at sample 450, the state continuous, same input
     n, k_step, new = 900, 450, (120e-9, 3.0e-5, 30.0)
     t, u, y = zoh_data(*TRUE, n)
@@ -127,12 +131,16 @@ def test_a_step_is_held_back_then_tracked_exactly():
     first_bad = k_step + int(np.argmax(~valid[k_step:]))
     assert first_bad <= k_step + 3  # the straddling window is not trusted
     back = first_bad + int(np.argmax(valid[first_bad:]))
-    # the step must leave the window (L = 150) before the fit is trusted
-    # again; Gauss-Newton from the old values then converges (measured 240)
-    assert 150 <= back - k_step <= 260
+    # re-acquired on the post-step samples alone, from n_min = 30 samples
+    # after the failure (measured 31), not after the step has left the window
+    assert 30 <= back - k_step <= 40
     for name, truth in zip(("m_hat", "d_hat", "c_hat"), new):
-        np.testing.assert_allclose(est[name][back + 10:], truth, rtol=1e-9)
-    assert np.all(valid[back + 10:])
+        # windows of 40-150 samples: cond up to ~1e4 x the forward-difference
+        # truncation ~1e-12 -> 1e-8 (measured 1.6e-9); from L samples on as
+        # tight as a full window
+        np.testing.assert_allclose(est[name][back + 10:], truth, rtol=1e-8)
+        np.testing.assert_allclose(est[name][k_step + 160:], truth, rtol=1e-9)
+    assert np.all(valid[back:])
 
 
 @pytest.mark.parametrize(

@@ -111,26 +111,35 @@ def oe_residual(log_theta, y, u, dt: float, offset: bool = False):
         y minus the best response of the model (ZOH-exact, eq. (5)) over
         all initial states (x_0, v_0) (and offsets).
     """
+    z, X = _model_columns(log_theta, u, dt, offset)
+    e = y - z
+    G = X.T @ X
+    return e - X @ np.linalg.solve(G, X.T @ e)
+
+
+def _model_columns(log_theta, u, dt, offset):
+    """Forced response z and the free-response columns X of a window.
+
+    The model's response is ``z + X s`` over all initial states (and
+    offsets) s; the columns of X are scaled to comparable norms.
+    """
     m, d, c = (math.exp(v) for v in log_theta)
     Phi, Gamma = oscillator_zoh(m, d, c, dt)
     tr = Phi[0, 0] + Phi[1, 1]
     det = Phi[0, 0] * Phi[1, 1] - Phi[0, 1] * Phi[1, 0]
     a = [1.0, -tr, det]
     # x_j = [Phi^j]_0 s_0 + forced_j; [Phi^j]_0 from the AR impulse response h
-    h = scipy.signal.lfilter([1.0], a, _impulse(y.size))
+    h = scipy.signal.lfilter([1.0], a, _impulse(u.size))
     f1 = h.copy()
     f1[1:] += (Phi[0, 0] - tr) * h[:-1]
     f2 = np.zeros_like(h)
     f2[1:] = h[:-1]  # times Phi[0, 1]: absorbed by the free coefficient
     z = scipy.signal.lfilter([0.0, Gamma[0], Phi[0, 1] * Gamma[1] - Phi[1, 1]
                               * Gamma[0]], a, u)
-    e = y - z
     cols = [f1, f2 * math.sqrt((f1 @ f1) / (f2 @ f2))]
     if offset:
-        cols.append(np.full(y.size, math.sqrt((f1 @ f1) / y.size)))
-    X = np.column_stack(cols)
-    G = X.T @ X
-    return e - X @ np.linalg.solve(G, X.T @ e)
+        cols.append(np.full(u.size, math.sqrt((f1 @ f1) / u.size)))
+    return z, np.column_stack(cols)
 
 
 def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = 1e-6,
@@ -220,8 +229,10 @@ def oe_restart(log_theta, y, u, dt: float, *, offset: bool = False, box=None,
     the exact inverse of (5); exact on noise-free data of one model, so a
     start point that cannot be far off), and a grid of omega_0 over
     [omega_0 / span, omega_0 * span] at ratio spacing ``exp(spacing)`` with
-    m and d of `log_theta` (the window's initial state is eliminated, so a
-    grid point near the true omega_0 fits the free response).
+    delta = d / 2m of `log_theta` and, per grid point, the mass that fits
+    best (the response is linear in 1/m at fixed omega_0 and delta, and in
+    the window's initial state: both are eliminated by least squares, so
+    the grid is a search over omega_0 alone).
 
     Returns
     -------
@@ -230,8 +241,8 @@ def oe_restart(log_theta, y, u, dt: float, *, offset: bool = False, box=None,
     rms : float
         Its RMS residual on the window.
     """
-    from .arx import arx_regression, arx_to_physical
     from ._fading import weighted_lstsq
+    from .arx import arx_regression, arx_to_physical
 
     trial = [np.asarray(log_theta, float)] + [np.asarray(c, float)
                                                for c in candidates]
@@ -243,8 +254,14 @@ def oe_restart(log_theta, y, u, dt: float, *, offset: bool = False, box=None,
         if np.all(np.isfinite(p)) and np.all(p > 0):
             trial.append(np.log(p))
     lm, ld, lc = trial[0]
+    l2delta = ld - lm  # ln(2 delta) = ln(d / m)
     for dw in np.arange(-math.log(span), math.log(span) + 1e-12, spacing):
-        trial.append(np.array([lm, ld, lc + 2 * dw]))  # c = m (w0 e^dw)**2
+        lw2 = lc - lm + 2 * dw  # ln omega_0**2 on the grid
+        z, X = _model_columns((0.0, l2delta, lw2), u, dt, offset)  # m = 1
+        coef = np.linalg.lstsq(np.column_stack([z, X]), y, rcond=None)[0]
+        if coef[0] > 0:  # coef[0] = 1 / m
+            lm_g = -math.log(coef[0])
+            trial.append(np.array([lm_g, lm_g + l2delta, lm_g + lw2]))
     best, best_rms = trial[0], math.inf
     for lt in trial:
         if box is not None:
@@ -299,8 +316,14 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
         damping = max(mu * sigma2 / power, 1e-14) if anchored else 1e-14
         new, rms, cond, se = _gauss_newton(lt, y, u, dt, damping, 1e-6, offset,
                                            0.2, box)
+        # converged: the step is below 1 % or within the noise of the
+        # estimate (3 standard errors of omega_0 and d)
+        step = new - lt
+        sigma = math.sqrt(sigma2)
+        moved = max(abs(0.5 * (step[2] - step[0])) - 3 * sigma * se[0],
+                    abs(step[1]) - 3 * sigma * se[1])
         converged = (math.isfinite(rms) and bool(np.all(np.isfinite(new)))
-                     and float(np.max(np.abs(new - lt))) <= 1e-2)
+                     and moved <= 1e-2)
         return new, rms, (cond if math.isfinite(cond) else 0.0), se, converged
 
     def track_floor(sigma2, rms, y, anchored):
@@ -318,8 +341,8 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
         if 0 < failed < L:
             if anchored:
                 # a false alarm (noise) ends when the anchor fits the full window
-                _, rms, cond, _, conv = fit(lt_ok, yw, uw, sigma2, True)
-                if conv and rms * rms <= tol2 * sigma2:
+                _, rms, cond, _, _ = fit(lt_ok, yw, uw, sigma2, True)
+                if rms * rms <= tol2 * sigma2:
                     return (np.concatenate([lt_ok, lt_ok, [sigma2, 0, 1, streak + 1]]),
                             np.exp(lt_ok), cond, 1.0)
             n = failed
