@@ -33,9 +33,16 @@ fit residual down at once and up slowly (time constant L samples), so a
 window straddling a parameter step (no single model fits it) is flagged
 and held by the safety logic. Iterates are kept inside a box of a factor
 `ratio` around the nominal parameters (no escape to d -> 0, where the
-log-parametrised problem goes flat). After a run of valid estimates, a
-failing window is answered by testing the last valid estimate until the
-step has left the window (L samples), then iterating from it.
+log-parametrised problem goes flat).
+
+Re-acquisition (`_tracker`): a run of valid fits that breaks means a jump
+within the last few samples. Gauss-Newton from the old values on a window
+that holds 1.5 periods converges to a wrong minimum once omega_0 moved by
+more than ~15 %, so the fit restarts on the post-jump samples alone, from
+a global start point (`oe_restart`: the ARX fit of that short window,
+exact on noise-free data; a grid of omega_0 with the mass eliminated; the
+anchor), and lets that window grow back to L. The start of a run is a
+re-acquisition too (first fit after n_min = L/5 samples).
 """
 
 from __future__ import annotations
