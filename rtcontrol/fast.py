@@ -101,7 +101,7 @@ def _record(Y, X, j, k, u, y, true, est, filt, xp, xe, xs, xo, xc):
 @jit
 def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
                 r, tustin, L_est, p_nom, scale, sos, L_s, energy_tol, ratio,
-                delta_obs, obs_factor, eta, N_exc, harm, dt, Y, X, k0):
+                delta_obs, obs_factor, obs_ratio, eta, N_exc, harm, dt, Y, X, k0):
     """Advance the loop over ``timepts`` (samples k0 ... k0 + n - 1).
 
     Per sample, as ``input_output_response`` does: outputs from the states
@@ -128,7 +128,7 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
         xs_n = hold_update(xs, y, u, cand, est[4], 0.0, ENERGY, p_nom, scale, sos,
                            L_s, energy_tol, ratio, inf, 1.0, 1.0, dt)
         m_f, d_f, c_f = filt[0], filt[1], filt[2]
-        rate = observer_rate(m_f, d_f, delta_obs, obs_factor)
+        rate = observer_rate(m_f, d_f, delta_obs, obs_factor, c_f, obs_ratio)
         xo_n = observer_step(xo, y, u, m_f, d_f, c_f, dt, rate)
         xc_n = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, eta, N_exc)
         xp, xe, xs, xo, xc = xp_n, xe_n, xs_n, xo_n, xc_n
@@ -264,6 +264,7 @@ class _LinearPlan(_Plan):
         self.head = (float(s.r), s.conversion == "tustin", self.L_est, p_nom, scale,
                      self.sos, int(s.N_energy) + 1, float(s.energy_tol),
                      float(s.trust_ratio), self.delta_obs, float(s.obs_factor),
+                     0.0 if s.obs_ratio is None else float(s.obs_ratio),
                      float(s.eta), int(s.N_exc), np.ones(1), float(s.dt))
 
 

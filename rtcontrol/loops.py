@@ -16,7 +16,7 @@ only input is the sensor noise ``noise``.
 
 Settings go through the scenario, which builds every block consistently.
 ``params`` passed to `control.input_output_response` reach only the keys the
-blocks read at run time (``delta_obs``, ``obs_factor``, ``N_exc``, ``eta``,
+blocks read at run time (``delta_obs``, ``obs_factor``, ``obs_ratio``, ``N_exc``, ``eta``,
 ``energy_tol``, ``rate_max``, ``cond_max``, and ``D``, ``eps`` of the Duffing
 plant, observer and controller); structural settings (windows, the
 estimator's model with its known D and eps, filters) are fixed when the
@@ -137,7 +137,8 @@ def linear_blocks(scenario: LinearScenario, estimator: str = "oe",
                            kappa=s.kappa, ratio=s.trust_ratio)
     else:
         est = arx_estimator(dt, r=s.r, tau=s.tau, conversion=s.conversion)
-    obs = luenberger_observer(dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor)
+    obs = luenberger_observer(dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor,
+                              obs_ratio=s.obs_ratio)
     return [plant, sensor, est, safety, obs, ctrl]
 
 

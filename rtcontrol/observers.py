@@ -43,18 +43,25 @@ def luenberger_gain(Phi, p1: float, p0: float) -> np.ndarray:
 
 
 @jit
-def observer_rate(m: float, d: float, delta_obs: float, obs_factor: float) -> float:
-    """Kernel of `delta_obs_of` with ``delta_obs <= 0`` meaning "not set"."""
+def observer_rate(m: float, d: float, delta_obs: float, obs_factor: float,
+                  c: float = 0.0, obs_ratio: float = 0.0) -> float:
+    """Kernel of `delta_obs_of`; ``delta_obs <= 0`` and ``obs_ratio <= 0``
+    mean "not set"."""
     if delta_obs > 0:
         return delta_obs
+    if obs_ratio > 0:
+        return obs_ratio * math.sqrt(c / m)
     return obs_factor * d / (2.0 * m)
 
 
-def delta_obs_of(m: float, d: float, delta_obs, obs_factor: float) -> float:
-    """Observer decay rate: `delta_obs` if set (> 0), else obs_factor d/(2m)."""
+def delta_obs_of(m: float, d: float, delta_obs, obs_factor: float,
+                 c: float = 0.0, obs_ratio=None) -> float:
+    """Observer decay rate: `delta_obs` if set, else ``obs_ratio * omega_0``
+    (omega_0 = sqrt(c/m)) if `obs_ratio` is set, else obs_factor d/(2m)."""
     return observer_rate(float(m), float(d),
                          0.0 if delta_obs is None else float(delta_obs),
-                         float(obs_factor))
+                         float(obs_factor), float(c),
+                         0.0 if obs_ratio is None else float(obs_ratio))
 
 
 @jit
@@ -107,6 +114,7 @@ def luenberger_observer(
     *,
     delta_obs: float | None = None,
     obs_factor: float = 10.0,
+    obs_ratio: float | None = None,
     name: str = "observer",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -122,7 +130,11 @@ def luenberger_observer(
         estimate of delta = d_f / (2 m_f) (Table 1: 10 delta). Also a
         ``params`` key, so it can be changed per simulation.
     obs_factor : float, optional
-        Multiple of delta used when `delta_obs` is None (``params`` key).
+        Multiple of delta used when `delta_obs` and `obs_ratio` are None
+        (``params`` key).
+    obs_ratio : float, optional
+        If set (and `delta_obs` is None): the decay rate is obs_ratio times
+        the current omega_0 = sqrt(c_f / m_f) (``params`` key).
     name : str, optional
         System name used in specs such as ``'observer.xhat'``.
     **kwargs
@@ -154,10 +166,13 @@ def luenberger_observer(
     if delta_obs is not None:
         check_positive("delta_obs", delta_obs)
     check_positive("obs_factor", obs_factor)
+    if obs_ratio is not None:
+        check_positive("obs_ratio", obs_ratio)
 
     def updfcn(t, x, u, params):
         y, uk, m, d, c = (float(v) for v in u)
-        rate = delta_obs_of(m, d, params.get("delta_obs"), params["obs_factor"])
+        rate = delta_obs_of(m, d, params.get("delta_obs"), params["obs_factor"], c,
+                            params.get("obs_ratio"))
         return observer_step(np.asarray(x, float), y, uk, m, d, c, dt, rate)
 
     def outfcn(t, x, u, params):
@@ -166,7 +181,8 @@ def luenberger_observer(
     kwargs.setdefault("inputs", ["y", "u", "m_f", "d_f", "c_f"])
     kwargs.setdefault("outputs", ["xhat", "vhat"])
     kwargs.setdefault("states", ["xhat", "vhat"])
-    params = {"delta_obs": delta_obs, "obs_factor": obs_factor}
+    params = {"delta_obs": delta_obs, "obs_factor": obs_factor,
+              "obs_ratio": obs_ratio}
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name, params=params, **kwargs)
 
 

@@ -144,7 +144,15 @@ class LinearScenario(_Scenario):
         Observer decay rate in 1/s; None follows ``obs_factor * delta``
         with delta = d_f / (2 m_f) from the current estimates.
     obs_factor : float
-        Multiple of the estimated delta used when `delta_obs` is None.
+        Multiple of the estimated delta used when `delta_obs` and
+        `obs_ratio` are None (the paper's Table 1: 10 delta).
+    obs_ratio : float or None
+        Observer decay rate as a multiple of the current omega_0 estimate
+        when `delta_obs` is None (default 0.43, the optimum of the delta_obs
+        study, README "Observer tuning"; it follows omega_0 through jumps).
+        None: the paper's ``obs_factor * delta``, whose double pole at
+        0.08 omega_0 amplifies the observer error after a jump ~13-fold
+        (omega_0 / delta_obs) before it decays (README "Jumps").
     m_nom, d_nom, c_nom : float or None
         Nominal parameters used until the first trusted estimate; None
         takes the initial true value. Default: the lower ends of Table 1's
@@ -200,6 +208,7 @@ class LinearScenario(_Scenario):
     eta: float = 1.0
     delta_obs: float | None = None
     obs_factor: float = 10.0
+    obs_ratio: float | None = 0.43
     m_nom: float | None = 80e-9
     d_nom: float | None = 1.91e-5
     c_nom: float | None = 25.0
@@ -230,6 +239,8 @@ class LinearScenario(_Scenario):
         check_open_interval("aux_step", self.aux_step, 0, 1)
         check_integer("N_aux", self.N_aux, 1)
         check_positive("mu", self.mu)
+        if self.obs_ratio is not None:
+            check_positive("obs_ratio", self.obs_ratio)
         check_positive("kappa", self.kappa)
         for name in ("m", "d", "c", "energy_tol"):
             check_positive(name, getattr(self, name))

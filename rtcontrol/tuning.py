@@ -291,7 +291,8 @@ def tracking_core(scenario) -> ct.InterconnectedSystem:
     s = scenario
     plant = sampled_plant(spring_mass_damper(None, m=s.m, d=s.d, c=s.c), s.dt)
     sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
-    obs = luenberger_observer(s.dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor)
+    obs = luenberger_observer(s.dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor,
+                              obs_ratio=s.obs_ratio)
     ctrl = controller(s.dt, N_exc=s.N_exc, eta=s.eta)
     sig = ["x", "v", "xhat", "vhat", "u"]
     return ct.interconnect([plant, sensor, obs, ctrl],
@@ -386,8 +387,9 @@ def observer_report(scenario) -> dict:
         model, (m, d, c) = "duffing", (1.0, 2.0 * s.D, 1.0)
         rule = "obs_factor * D * omega_0"
     else:
-        model, (m, d, c), rule = "linear", (s.m, s.d, s.c), "obs_factor * delta"
-    rate = delta_obs_of(m, d, s.delta_obs, s.obs_factor)
+        model, (m, d, c) = "linear", (s.m, s.d, s.c)
+        rule = "obs_factor * delta" if s.obs_ratio is None else "obs_ratio * omega_0"
+    rate = delta_obs_of(m, d, s.delta_obs, s.obs_factor, c, getattr(s, "obs_ratio", None))
     poles = [-rate, -rate]
     cont = observer_error_system(m, d, c, poles)
     disc = observer_error_system(m, d, c, poles, s.dt)

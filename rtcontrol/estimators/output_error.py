@@ -226,6 +226,12 @@ _SE_DIRECTIONS = np.array([[-0.5, 0.0, 0.5], [0.0, 1.0, 0.0]])
 #: data pass at once.
 SE_W0_MAX, SE_D_MAX = 2e-3, 1e-2
 
+#: A valid run broken by a window RMS above JUMP_RMS times the noise floor is
+#: a jump (re-acquisition); a smaller misfit (noise, a small change) is
+#: tracked on the full window. Under white noise a full window's RMS exceeds
+#: 3 sigma with probability ~0 (chi-square with ~145 dof).
+JUMP_RMS = 3.0
+
 
 def oe_restart(log_theta, y, u, dt: float, *, offset: bool = False, box=None,
                candidates=(), span: float = 3.0, spacing: float = 0.05):
@@ -282,9 +288,10 @@ def oe_restart(log_theta, y, u, dt: float, *, offset: bool = False, box=None,
 
 def _restart_due(n: int, n_min: int, L: int) -> bool:
     """True if a window of `n` samples in re-acquisition gets a global start:
-    at n = n_min, 2 n_min, 4 n_min, ... < L, and every L samples past L."""
-    if n >= L:
-        return (n - L) % L == L - 1
+    at n = n_min, 2 n_min, 4 n_min, ... < L - 1, at L - 1 (the last short
+    window), and every L samples after that while the fit fails."""
+    if n >= L - 1:  # the last short window, then every L samples
+        return (n - L + 1) % L == 0
     while n_min < n:
         n_min *= 2
     return n == n_min
@@ -379,10 +386,12 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
             failed = 0
         elif failed:
             failed += 1
-        else:
-            # a broken run re-acquires from its anchor if it held for a while
-            # (a single pass while converging is no anchor)
-            failed = 1 if mem[9] >= L // 2 else L
+        elif mem[9] >= L // 2 and rms * rms > JUMP_RMS ** 2 * sigma2:
+            # a run of valid fits (a single pass while converging is no
+            # anchor) broken by a misfit well above the noise: a jump
+            failed = 1
+        elif mem[9] < L // 2:
+            failed = L
         if not np.all(np.isfinite(new)):
             new = lt_ok.copy()
         mem = np.concatenate([new, lt_ok, [sigma2, failed, anchored, streak]])
