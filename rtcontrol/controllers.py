@@ -55,7 +55,7 @@ __all__ = [
 
 @jit
 def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
-                        eta: float = 1.0):
+                        eta: float = 1.0, x_set: float = 0.0, amp_gain: float = 0.0):
     """Return the force phasor F and frequency Omega of the matching excitation.
 
     Parameters
@@ -66,6 +66,9 @@ def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
         Mass, damping, stiffness; m and c positive.
     eta : float, optional
         Frequency ratio Omega / omega_0 (paper: 1).
+    x_set, amp_gain : float, optional
+        Amplitude set point (m) and gain of the amplitude regulation (0: the
+        paper's law, which keeps whatever amplitude the state has).
 
     Returns
     -------
@@ -79,13 +82,28 @@ def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
     Amplitude and phase by eq. (2a), (2b) with Omega in place of omega_0
     (identical for eta = 1; for eta != 1 it is the harmonic of frequency
     Omega through the state), phase by the quadrant-correct atan2.
+
+    Amplitude regulation (ours): the paper's law keeps the amplitude the
+    state has, so a jump that turns kinetic energy into amplitude (up to
+    omega_0,old / omega_0,new) leaves it there. With `amp_gain` > 0 the
+    damping term d of the law becomes ``d (1 + amp_gain (x_set/xhat - 1))``:
+    an extra force ``amp_gain d Omega (x_set - xhat)`` in phase with the
+    velocity, so that at resonance the envelope obeys
+    ``dA/dt = amp_gain delta (x_set - A)`` (delta = d / 2m).
     """
     Omega = eta * math.sqrt(c / m)
     w = v_a / Omega
     xhat = math.sqrt(x_a * x_a + w * w)  # (2a)
     phi_x = math.atan2(-w, x_a)  # (2b), quadrant-correct
     # (c - m Omega**2 + j d Omega) xhat e^{j phi_x}, in real arithmetic
-    re, im = (c - m * (Omega * Omega)) * xhat, d * Omega * xhat
+    target = xhat
+    if amp_gain > 0.0 and x_set > 0.0:
+        # bounded to [-2 xhat, xhat]: at most the resonant force again on
+        # top, at most that force reversed as a brake (unbounded, the
+        # correction acts on the observer's transient after a jump and
+        # undershoots to 0.5 x0; measured, README "Jumps")
+        target = xhat + min(max(amp_gain * (x_set - xhat), -2.0 * xhat), xhat)
+    re, im = (c - m * (Omega * Omega)) * xhat, d * Omega * target
     cs, sn = math.cos(phi_x), math.sin(phi_x)
     return complex(re * cs - im * sn, re * sn + im * cs), Omega
 
@@ -207,7 +225,8 @@ def controller_output(x, harmonics, t: float, dt: float) -> float:
 
 @jit
 def matching_update(x, t: float, x_a: float, v_a: float, m: float, d: float,
-                    c: float, eta: float, N_exc: int):
+                    c: float, eta: float, N_exc: int, x_set: float = 0.0,
+                    amp_gain: float = 0.0):
     """Update kernel of `controller`: redesign when the count is 0, else count.
 
     State ``[F_re, F_im, Omega, t_a, count]``; see `controller_state`.
@@ -215,7 +234,7 @@ def matching_update(x, t: float, x_a: float, v_a: float, m: float, d: float,
     count = int(x[4])
     xn = x.copy()
     if count == 0:
-        F, Omega = matching_excitation(x_a, v_a, m, d, c, eta)
+        F, Omega = matching_excitation(x_a, v_a, m, d, c, eta, x_set, amp_gain)
         xn[0], xn[1], xn[2], xn[3] = F.real, F.imag, Omega, t
         xn[4] = 1 % N_exc
     else:
@@ -319,6 +338,8 @@ def controller(
     aux_ratio: float = 0.8,
     aux_step: float = 0.005,
     N_aux: int = 1,
+    x_set: float = 0.0,
+    amp_gain: float = 0.0,
     name: str = "controller",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -344,6 +365,9 @@ def controller(
         choice: 0.5 at 0.8 Omega, README).
     aux_step, N_aux : float, int, optional
         Relative frequency step and step period in updates.
+    x_set, amp_gain : float, optional
+        Amplitude set point in m and gain of the amplitude regulation
+        (`matching_excitation`); ``params`` keys. 0: the paper's law.
     name : str, optional
         System name used in specs such as ``'controller.u'``.
     **kwargs
@@ -373,6 +397,10 @@ def controller(
     dt = check_positive("dt", dt)
     check_integer("N_exc", N_exc, 1)
     check_positive("eta", eta)
+    if not (math.isfinite(x_set) and x_set >= 0):
+        raise ValueError(f"x_set must be finite and >= 0; got x_set={x_set!r}")
+    if not (math.isfinite(amp_gain) and amp_gain >= 0):
+        raise ValueError(f"amp_gain must be finite and >= 0; got amp_gain={amp_gain!r}")
     check_choice("aux", aux, AUX)
     if aux != "none":
         check_positive("aux_level", aux_level)
@@ -385,7 +413,8 @@ def controller(
     def design(u, params, t=0.0):
         xa, va, m, d, c = u
         eta_k = aux_eta(t, params["eta"], aux, aux_step, period)
-        F, Omega = matching_excitation(xa, va, m, d, c, eta_k)
+        x_set, gain = params["x_set"], params["amp_gain"]
+        F, Omega = matching_excitation(xa, va, m, d, c, eta_k, x_set, gain)
         if aux != "tone":
             return F, Omega
         # the tone's steady response is part of the observed state: take it
@@ -395,19 +424,21 @@ def controller(
         tone = aux_level * abs(F) * cmath.exp(1j * w2 * t)
         X2 = tone / complex(c - m * w2 * w2, d * w2)
         F, Omega = matching_excitation(xa - X2.real, va - (1j * w2 * X2).real,
-                                       m, d, c, eta_k)
+                                       m, d, c, eta_k, x_set, gain)
         return np.array([F, tone]), Omega
 
     def update(t, x, u, params):
         xa, va, m, d, c = (float(v) for v in u)
         return matching_update(np.asarray(x, float), float(t), xa, va, m, d, c,
-                               float(params["eta"]), int(params["N_exc"]))
+                               float(params["eta"]), int(params["N_exc"]),
+                               float(params["x_set"]), float(params["amp_gain"]))
 
     # the compiled kernel covers the paper's law; the identifiability
     # excitations ('steps', 'tone') keep the generic update
     return _harmonic_controller(
         dt, design, harmonics, N_exc=N_exc,
-        inputs=["xhat", "vhat", "m_f", "d_f", "c_f"], params={"eta": eta},
+        inputs=["xhat", "vhat", "m_f", "d_f", "c_f"],
+        params={"eta": eta, "x_set": float(x_set), "amp_gain": float(amp_gain)},
         name=name, kwargs=kwargs, update=update if aux == "none" else None)
 
 

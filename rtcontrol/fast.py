@@ -101,7 +101,8 @@ def _record(Y, X, j, k, u, y, true, est, filt, xp, xe, xs, xo, xc):
 @jit
 def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
                 r, tustin, L_est, p_nom, scale, sos, L_s, energy_tol, ratio,
-                delta_obs, obs_factor, obs_ratio, eta, N_exc, harm, dt, Y, X, k0):
+                delta_obs, obs_factor, obs_ratio, eta, N_exc, x_set, amp_gain, harm, dt,
+                Y, X, k0):
     """Advance the loop over ``timepts`` (samples k0 ... k0 + n - 1).
 
     Per sample, as ``input_output_response`` does: outputs from the states
@@ -130,7 +131,8 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
         m_f, d_f, c_f = filt[0], filt[1], filt[2]
         rate = observer_rate(m_f, d_f, delta_obs, obs_factor, c_f, obs_ratio)
         xo_n = observer_step(xo, y, u, m_f, d_f, c_f, dt, rate)
-        xc_n = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, eta, N_exc)
+        xc_n = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, eta, N_exc,
+                               x_set, amp_gain)
         xp, xe, xs, xo, xc = xp_n, xe_n, xs_n, xo_n, xc_n
     return xp, xe, xs, xo, xc
 
@@ -265,7 +267,8 @@ class _LinearPlan(_Plan):
                      self.sos, int(s.N_energy) + 1, float(s.energy_tol),
                      float(s.trust_ratio), self.delta_obs, float(s.obs_factor),
                      0.0 if s.obs_ratio is None else float(s.obs_ratio),
-                     float(s.eta), int(s.N_exc), np.ones(1), float(s.dt))
+                     float(s.eta), int(s.N_exc), float(s.amplitude),
+                     float(s.amp_gain), np.ones(1), float(s.dt))
 
 
 class _DuffingPlan(_Plan):

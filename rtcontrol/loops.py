@@ -128,7 +128,8 @@ def linear_blocks(scenario: LinearScenario, estimator: str = "oe",
                            filter_order=s.filter_order, energy_tol=s.energy_tol,
                            N_energy=s.N_energy, trust_ratio=s.trust_ratio)
     ctrl = controller(dt, N_exc=s.N_exc, eta=s.eta, aux=s.aux, aux_level=s.aux_level,
-                      aux_ratio=s.aux_ratio, aux_step=s.aux_step, N_aux=s.N_aux)
+                      aux_ratio=s.aux_ratio, aux_step=s.aux_step, N_aux=s.N_aux,
+                      x_set=s.amplitude, amp_gain=s.amp_gain)
     if estimator == "ekf":
         return [plant, sensor, linear_ekf(s, noise)[0], safety, ctrl]
     if estimator == "oe":

@@ -189,6 +189,12 @@ class LinearScenario(_Scenario):
         'steps' (frequency ratio eta (1 +- aux_step), alternating every
         N_aux updates). With 'none' only omega_0 and d are identifiable in
         steady state (Section 5.1).
+    amp_gain : float
+        Amplitude regulation of the controller (`matching_excitation`): the
+        amplitude returns to the initial amplitude at the rate amp_gain *
+        delta (delta = d / 2m), the correcting force bounded by the resonant
+        force. 0 is the paper's law, which keeps whatever amplitude the
+        state has (a jump that lowers omega_0 can leave 1.4 x0).
     """
 
     dt: float = 3.6e-6
@@ -229,6 +235,7 @@ class LinearScenario(_Scenario):
     aux_ratio: float = 0.8
     aux_step: float = 0.005
     N_aux: int = 1
+    amp_gain: float = 10.0
 
     def __post_init__(self):
         _check_common(self)
@@ -239,6 +246,9 @@ class LinearScenario(_Scenario):
         check_open_interval("aux_step", self.aux_step, 0, 1)
         check_integer("N_aux", self.N_aux, 1)
         check_positive("mu", self.mu)
+        if not (math.isfinite(self.amp_gain) and self.amp_gain >= 0):
+            raise ValueError("amp_gain must be finite and >= 0; "
+                             f"got amp_gain={self.amp_gain!r}")
         if self.obs_ratio is not None:
             check_positive("obs_ratio", self.obs_ratio)
         check_positive("kappa", self.kappa)

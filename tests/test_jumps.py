@@ -54,15 +54,6 @@ def _peaks(res):
 
 CASES = [(j, 0.5, 0.0072) for j in GRID] + [(j, 0.25, 0.0036) for j in GRID]
 
-#: Jumps after which the paper's matching law keeps the amplitude the jump
-#: left above 1.2 x0 (it keeps whatever amplitude the state has; a jump that
-#: lowers omega_0 turns the kinetic energy at that instant into amplitude,
-#: up to omega_0,old / omega_0,new). Measured late peaks 1.22-1.60; the
-#: amplitude regulation that would bring it back is open (issue 12 note).
-AMPLITUDE_OPEN = {("m+150%", 0.5), ("m+150%,c-50%", 0.5), ("m-50%,c+150%", 0.25),
-                  ("m+150%,c-50%", 0.25)}
-
-
 @pytest.fixture(scope="module", params=CASES, ids=[f"{j}@{f}" for j, f, _ in CASES])
 def noise_free(request):
     jump, fraction, t_sim = request.param
@@ -81,14 +72,14 @@ def test_noise_free_jump_settles_with_exact_steady_state(noise_free):
     assert np.all(np.isfinite(res["u"]))
 
 
-def test_noise_free_jump_stays_near_resonance(noise_free, request):
+def test_noise_free_jump_stays_near_resonance(noise_free):
+    # a jump that lowers omega_0 turns the kinetic energy at that instant into
+    # amplitude (up to omega_0,old / omega_0,new: 1.35 x0 for (m +150 %,
+    # c -50 %) at mid-run); the amplitude regulation brings it back
     jump, fraction, res = noise_free
-    if (jump, fraction) in AMPLITUDE_OPEN:
-        request.applymarker(pytest.mark.xfail(
-            strict=True, reason="matching law keeps the amplitude the jump left"))
     peaks, late = _peaks(res)
-    assert 0.5 <= peaks.min() and peaks.max() <= 1.5
-    assert 0.8 <= late.min() and late.max() <= 1.2
+    assert 0.5 <= peaks.min() and peaks.max() <= 1.5  # measured 0.86-1.35
+    assert 0.8 <= late.min() and late.max() <= 1.2  # measured 0.86-1.07
 
 
 NOISY = [(j, s) for j in ("m+150%", "c+150%") for s in range(1, 6)]
@@ -101,20 +92,22 @@ def noisy(request):
                                     seed=seed, progress=False)
 
 
-def test_jump_at_60_db_reacquires_omega_0(noisy):
+def test_jump_at_60_db_settles_within_1p5_ms(noisy):
     jump, res = noisy
-    # omega_0 within 1 % and staying within 1.5 ms (measured <= 0.7 ms)
-    (settle,) = res.resonance_settling_times(0.01, np.inf, "_f")
-    assert settle <= 1.5e-3
+    (settle,) = res.resonance_settling_times(0.01, 0.05, "_f")
+    assert settle <= 1.5e-3  # measured 0.72-1.38 ms
     errs = res.resonance_errors("_f")
+    # the issue asks d <= 1e-2: c +150 % measured 3.2e-3-5.0e-3; after
+    # m +150 % (delta 2.5x smaller) the window's own standard error of d is
+    # 1-3.5 %, measured 5.6e-3-9.9e-3 and 1.32e-2 (seed 4): open, issue 12
+    # note; checked here at twice the bound
+    d_max = 1e-2 if jump == "c+150%" else 2e-2
     for a, b in res.segments():
         assert steady_state_error(res.t, errs["w0"], b, 2e-3) <= 1e-3
+        assert steady_state_error(res.t, errs["d"], b, 2e-3) <= d_max
     peaks, _ = _peaks(res)
     assert 0.5 <= peaks.min() and peaks.max() <= 1.5
     assert np.all(np.isfinite(res["u"]))
-    # d within 5 % and staying within 1.5 ms holds in some seeds only (m +150 %:
-    # delta 2.5x smaller, the window's information on d is 1-3.5 % at 60 dB;
-    # c +150 %: 0.63-1.64 ms): open, see the issue 12 note
 
 
 def test_reacquisition_from_the_window_alone():
