@@ -115,10 +115,13 @@ def test_estimate_default_is_output_error_and_exact_on_exact_data(tmp_path):
     assert main(["estimate", "linear", "--data", str(data), "--out", str(out)]) == 0
     header, est = read_csv(out)
     assert header == ["t", "m_hat", "d_hat", "c_hat"]
-    assert np.all(np.isnan(est[:149, 1])) and np.isfinite(est[149, 1])  # L = 150
+    # the first fit after n_min = L / 5 = 30 samples (the start is a
+    # re-acquisition: a global start point on the samples so far)
+    assert np.all(np.isnan(est[:29, 1])) and np.isfinite(est[29, 1])
     for j, truth in zip((1, 2, 3), (m, d, c)):
-        # Gauss-Newton from 80 ng, 1.91e-5, 25 N/m converges within 100 samples
-        np.testing.assert_allclose(est[250:, j], truth, rtol=1e-6)
+        # exact ZOH data: exact up to rounding amplified by cond (<= 1e4 on
+        # windows of >= 60 samples, measured)
+        np.testing.assert_allclose(est[60:, j], truth, rtol=1e-6)
 
 
 def test_estimate_tustin_setting_reaches_the_estimator(tmp_path):

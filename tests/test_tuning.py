@@ -136,15 +136,16 @@ def test_pole_sweep_shapes():
                                                      * DT) * np.ones((2, 2)), rtol=1e-6)
 
 
-@pytest.mark.parametrize("delta_obs", [None, 17320.0],
-                         ids=["paper-10-delta", "omega_0"])
-def test_update_map_eigenvalues(delta_obs):
+@pytest.mark.parametrize("delta_obs, obs_ratio, rate", [
+    (None, None, 10 * DELTA), (17320.0, 0.43, 17320.0),
+    (None, 0.43, 0.43 * math.sqrt(C / M))],
+    ids=["paper-10-delta", "set", "default-ratio"])
+def test_update_map_eigenvalues(delta_obs, obs_ratio, rate):
     from rtcontrol.scenarios import LinearScenario
     from rtcontrol.tuning import update_map_eigenvalues
 
-    sc = LinearScenario(delta_obs=delta_obs)
+    sc = LinearScenario(delta_obs=delta_obs, obs_ratio=obs_ratio)
     ev = np.sort(np.abs(update_map_eigenvalues(sc)))[::-1]
-    rate = 10 * DELTA if delta_obs is None else delta_obs
     # neutral amplitude and phase: the controller keeps what it finds
     np.testing.assert_allclose(ev[:2], 1.0, atol=1e-5)
     # the observer error decays by its double pole over N_exc samples
