@@ -13,15 +13,40 @@ from numbers import Integral, Real
 import numpy as np
 
 __all__ = [
+    "MAX_FILTER_ORDER",
+    "MAX_N_W",
+    "MAX_RIPPLE_DB",
+    "MAX_SAMPLES",
+    "MAX_STATE_BYTES",
+    "MAX_SUBSTEPS",
+    "MAX_UNKNOWNS",
     "check_choice",
     "check_noise",
     "check_finite_array",
     "check_integer",
     "check_open_interval",
     "check_positive",
+    "check_run_length",
+    "check_state_memory",
     "check_same_length",
     "check_uniform_grid",
 ]
+
+
+#: Limits of what a run or an estimate may ask for (README "Limits"): beyond
+#: them a run does not fit in memory or time, or the numerics overflow.
+MAX_SAMPLES = 10_000_000  # samples per run
+MAX_STATE_BYTES = 4e9  # every engine records the loop state at every sample
+MAX_SUBSTEPS = 1000  # RK4 sub-steps per sample
+# Chebyshev pass-band ripple: 10 dB already lets the gain vary by a factor
+# 3.2 in the pass band; scipy's cheby1 overflows at ~3e3 dB
+MAX_RIPPLE_DB = 10.0
+MAX_FILTER_ORDER = 10  # Chebyshev order
+MAX_UNKNOWNS = 50  # unknowns of a model
+MAX_N_W = 50  # weighting functions of the modulating estimator
+# integers beyond 2**53 are not exact in float64, and the blocks keep their
+# counters in float64 state vectors (numba's int64 fails at 2**63)
+_MAX_INT = 2**53
 
 
 def _show(value) -> str:
@@ -39,9 +64,18 @@ def _as_real(name: str, value) -> float:
     return float(value)
 
 
-def check_positive(name: str, value) -> float:
-    """Return `value` as float; raise unless it is finite and > 0."""
+def check_positive(name: str, value, maximum: float | None = None,
+                   unit: str = "") -> float:
+    """Return `value` as float; raise unless it is finite and > 0.
+
+    With `maximum`, also unless ``value <= maximum`` (in `unit`, for the
+    message).
+    """
     v = _as_real(name, value)
+    if maximum is not None and not (0 < v <= maximum):
+        unit = f" {unit}" if unit else ""
+        raise ValueError(
+            f"{name} must be in (0, {maximum:g}]{unit}; got {name}={_show(value)}")
     if not (math.isfinite(v) and v > 0):
         raise ValueError(
             f"{name} must be positive and finite; got {name}={_show(value)}")
@@ -59,17 +93,57 @@ def check_open_interval(name: str, value, low: float, high: float) -> float:
     return v
 
 
-def check_integer(name: str, value, minimum: int) -> int:
-    """Return `value` as int; raise unless it is an integer >= `minimum`."""
+def check_integer(name: str, value, minimum: int, maximum: int | None = None,
+                  why: str = "") -> int:
+    """Return `value` as int; raise unless it is an integer >= `minimum`.
+
+    With `maximum`, also unless it is <= `maximum`; `why` says where the
+    maximum comes from (e.g. "the run's samples").
+    """
+    shown = _show(value)
     if isinstance(value, bool) or not isinstance(value, Integral):
         if isinstance(value, Real) and float(value).is_integer():
             value = int(value)
         else:
-            raise TypeError(f"{name} must be an integer; got {name}={_show(value)}")
+            raise TypeError(f"{name} must be an integer; got {name}={shown}")
+    if maximum is None and value > _MAX_INT:
+        maximum, why = _MAX_INT, why or "exact in float64"
     if value < minimum:
-        raise ValueError(
-            f"{name} must be an integer >= {minimum}; got {name}={_show(value)}")
+        raise ValueError(f"{name} must be an integer >= {minimum}; got {name}={shown}")
+    if maximum is not None and value > maximum:
+        reason = f" ({why})" if why else ""
+        raise ValueError(f"{name} must be an integer in [{minimum}, {maximum}]"
+                         f"{reason}; got {name}={shown}")
     return int(value)
+
+
+def check_run_length(t_sim, dt) -> int:
+    """Return the number of samples ``round(t_sim / dt) + 1`` of a run.
+
+    Raise unless it is at most `MAX_SAMPLES`. Checked in floating point
+    first: ``t_sim / dt`` may be too large for an integer.
+    """
+    ratio = float(t_sim) / float(dt)
+    if not ratio + 1 <= MAX_SAMPLES:
+        raise ValueError(
+            f"t_sim must give at most {MAX_SAMPLES} samples of dt={_show(dt)} "
+            f"(t_sim <= {(MAX_SAMPLES - 1) * float(dt):g}); got t_sim={_show(t_sim)}"
+            f" ({ratio + 1:.3g} samples)")
+    return int(round(ratio)) + 1
+
+
+def check_state_memory(t_sim, dt, n_samples: int, n_states: int,
+                       states: str = "") -> None:
+    """Raise unless the recorded state, samples x `n_states` x 8 bytes, is at
+    most `MAX_STATE_BYTES`; `states` names what sets `n_states`."""
+    need = 8.0 * n_samples * n_states
+    if need > MAX_STATE_BYTES:
+        most = max(int(MAX_STATE_BYTES // (8 * n_states)) - 1, 0) * float(dt)
+        raise ValueError(
+            f"t_sim must keep the recorded loop state within "
+            f"{MAX_STATE_BYTES / 1e9:g} GB ({n_states} states{states} x 8 B per "
+            f"sample: t_sim <= {most:g} for dt={_show(dt)}); got "
+            f"t_sim={_show(t_sim)} ({n_samples} samples, {need / 1e9:.3g} GB)")
 
 
 def check_choice(name: str, value, choices) -> str:

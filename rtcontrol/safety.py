@@ -34,7 +34,13 @@ import numpy as np
 import scipy.signal
 
 from ._jit import jit
-from ._validation import check_integer, check_open_interval, check_positive
+from ._validation import (
+    MAX_FILTER_ORDER,
+    MAX_RIPPLE_DB,
+    check_integer,
+    check_open_interval,
+    check_positive,
+)
 
 __all__ = [
     "chebyshev_lowpass",
@@ -60,8 +66,8 @@ def chebyshev_lowpass(order: int = 2, ripple: float = 0.5,
     cutoff : float
         Cut-off as a fraction of the Nyquist frequency, in (0, 1).
     """
-    check_integer("filter_order", order, 1)
-    check_positive("ripple", ripple)
+    check_integer("filter_order", order, 1, MAX_FILTER_ORDER)
+    check_positive("ripple", ripple, MAX_RIPPLE_DB, "dB")
     check_open_interval("cutoff", cutoff, 0, 1)
     sos = scipy.signal.cheby1(order, ripple, cutoff, output="sos")
     dc = np.prod(sos[:, :3].sum(axis=1) / sos[:, 3:].sum(axis=1))

@@ -26,22 +26,43 @@ import numpy as np
 import scipy.linalg
 
 from ._jit import jit
-from ._validation import check_integer, check_positive
+from ._validation import MAX_SUBSTEPS, check_integer, check_positive
 
 __all__ = ["oscillator_zoh", "oscillator_zoh_cached", "rk4_step", "sampled_plant",
            "zoh_matrices", "zoh_step"]
 
 
 @jit
-def _cos_sinc(w2: float, dt: float) -> tuple[float, float]:
-    """Return cos(w dt) and sin(w dt)/w for w = sqrt(w2), any real w2."""
+def _zoh_terms(delta: float, w02: float, dt: float) -> tuple[float, float, float]:
+    """Return Phi[0, 0], Phi[1, 1] and Phi[0, 1] of `oscillator_zoh`.
+
+    With E = exp(-delta dt), w = sqrt(w02 - delta**2) of either sign
+    (delta >= 0, w02 > 0), C = cos(w dt), S = sin(w dt)/w: E (C + delta S),
+    E (C - delta S), E S.
+    """
+    w2 = w02 - delta * delta
+    E = math.exp(-delta * dt)
     if w2 > 0:
         w = math.sqrt(w2)
-        return math.cos(w * dt), math.sin(w * dt) / w
-    if w2 < 0:  # overdamped: cos -> cosh, sin -> sinh
+        C, S = math.cos(w * dt), math.sin(w * dt) / w
+    elif w2 < 0 and math.sqrt(-w2) * dt >= 20.0:
+        # strongly damped: cosh and sinh overflow (w dt > 710) where E
+        # underflows, and C - delta S cancels. Write Phi with the poles
+        # l1 = -(delta - w) = -w02 / (delta + w) (free of cancellation) and
+        # l2 = -(delta + w): E C = (e1 + e2)/2, E S = (e1 - e2)/(2 w), e_i =
+        # exp(l_i dt); e2/e1 = exp(-2 w dt) < 5e-18, so e1 - e2 loses nothing.
         w = math.sqrt(-w2)
-        return math.cosh(w * dt), math.sinh(w * dt) / w
-    return 1.0, dt
+        l1 = -w02 / (delta + w)
+        e1, e2 = math.exp(l1 * dt), math.exp(-(delta + w) * dt)
+        k = 0.5 / w
+        return (k * ((delta + w) * e1 + l1 * e2), k * (l1 * e1 + (delta + w) * e2),
+                k * (e1 - e2))
+    elif w2 < 0:  # overdamped: cos -> cosh, sin -> sinh
+        w = math.sqrt(-w2)
+        C, S = math.cosh(w * dt), math.sinh(w * dt) / w
+    else:
+        C, S = 1.0, dt
+    return E * (C + delta * S), E * (C - delta * S), E * S
 
 
 @jit
@@ -68,15 +89,17 @@ def oscillator_zoh(m: float, d: float, c: float, dt: float):
     delta**2 (of either sign):
     ``Phi = exp(-delta dt) [[C + delta S, S], [-omega_0**2 S, C - delta S]]``
     with C = cos(omega_d dt), S = sin(omega_d dt)/omega_d, and
-    ``Gamma = [(1 - Phi11)/c, Phi12/m]``. Checked against `zoh_matrices`.
+    ``Gamma = [(1 - Phi11)/c, Phi12/m]``. Checked against `zoh_matrices`;
+    for a strongly damped plant (w dt >= 20, e.g. Table 1 with d = 45)
+    written with the poles, where cosh overflows (checked against
+    Sylvester's formula).
     """
     delta = d / (2.0 * m)
     w02 = c / m
-    C, S = _cos_sinc(w02 - delta * delta, dt)
-    E = math.exp(-delta * dt)
+    P, Q, ES = _zoh_terms(delta, w02, dt)
     Phi = np.empty((2, 2))  # element by element: the same code compiled or not
-    Phi[0, 0], Phi[0, 1] = E * (C + delta * S), E * S
-    Phi[1, 0], Phi[1, 1] = E * (-w02 * S), E * (C - delta * S)
+    Phi[0, 0], Phi[0, 1] = P, ES
+    Phi[1, 0], Phi[1, 1] = -w02 * ES, Q
     Gamma = np.empty(2)
     Gamma[0], Gamma[1] = (1.0 - Phi[0, 0]) / c, Phi[0, 1] / m
     return Phi, Gamma
@@ -188,7 +211,7 @@ def sampled_plant(
     Raises
     ------
     ValueError
-        If `dt` is not positive or `substeps` < 1, or the plant is not
+        If `dt` is not positive or `substeps` not in [1, 1000], or the plant is not
         continuous-time.
 
     Examples
@@ -205,7 +228,8 @@ def sampled_plant(
         )
     model = getattr(plant, "model", None)
     exact = model is not None and model.zoh is not None and substeps is None
-    n_sub = 20 if substeps is None else check_integer("substeps", substeps, 1)
+    n_sub = (20 if substeps is None
+             else check_integer("substeps", substeps, 1, MAX_SUBSTEPS))
 
     if exact:
         def updfcn(t, x, u, params):

@@ -17,10 +17,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validation import (
+    MAX_FILTER_ORDER,
+    MAX_N_W,
+    MAX_RIPPLE_DB,
+    MAX_SUBSTEPS,
     check_choice,
     check_integer,
     check_open_interval,
     check_positive,
+    check_run_length,
+    check_state_memory,
 )
 from .controllers import AUX, FORMS
 from .estimators.arx import CONVERSIONS
@@ -92,6 +98,9 @@ class _Scenario:
                 steps.append((frac * self.t_sim, name, value))
         return StepSchedule({k: getattr(self, k) for k in self.parameters},
                             tuple(steps))
+
+    def _check_memory(self, n: int) -> None:
+        check_state_memory(self.t_sim, self.dt, n, *self._loop_states())
 
     def replace(self, **settings):
         """Return a copy with `settings` changed (validated)."""
@@ -210,13 +219,13 @@ class LinearScenario(_Scenario):
     N_aux: int = 1
 
     def __post_init__(self):
-        _check_common(self)
-        check_integer("L", self.L, 10)
+        n = _check_common(self)
+        check_integer("L", self.L, 10, n, _RUN)
         check_choice("aux", self.aux, AUX)
         check_positive("aux_level", self.aux_level)
         check_positive("aux_ratio", self.aux_ratio)
         check_open_interval("aux_step", self.aux_step, 0, 1)
-        check_integer("N_aux", self.N_aux, 1)
+        check_integer("N_aux", self.N_aux, 1, n, _RUN)
         check_positive("mu", self.mu)
         check_positive("kappa", self.kappa)
         for name in ("m", "d", "c", "energy_tol"):
@@ -228,14 +237,23 @@ class LinearScenario(_Scenario):
                 check_positive(name, getattr(self, name))
         check_open_interval("tau", self.tau, 0, 1)
         check_choice("conversion", self.conversion, CONVERSIONS)
-        check_integer("N_energy", self.N_energy, 4)
+        check_integer("N_energy", self.N_energy, 4, n, _RUN)
         if not float(self.trust_ratio) > 1:
             raise ValueError(
                 f"trust_ratio must be > 1; got trust_ratio={self.trust_ratio!r}")
         _check_ekf(self)
+        self._check_memory(n)
 
     # -- derived quantities -------------------------------------------------
     parameters = ("m", "d", "c")
+
+    def _loop_states(self) -> tuple:
+        """Upper bound of the loop's state count over the estimators, and
+        what sets it. Measured with `linear_loop` (tests/test_scenarios.py):
+        oe 2 L + 2 N_energy + 3 filter_order + 87; arx, ekf 2 N_energy +
+        3 filter_order + 51."""
+        n = 2 * self.L + 2 * self.N_energy + 3 * self.filter_order + 100
+        return int(n), " (L, N_energy)"
     steady_window = 1e-4  # s: steady state = median over the last 0.1 ms
     peak_window = 100  # samples per resonance-amplitude window
 
@@ -260,9 +278,14 @@ def _check_ekf(s) -> None:
         check_positive(name, getattr(s, name))
 
 
-def _check_common(s) -> None:
-    for name in ("dt", "t_sim", "eta", "obs_factor", "ripple"):
+_RUN = "at most the run's samples"
+
+
+def _check_common(s) -> int:
+    """Checks both tables share; return the number of samples."""
+    for name in ("dt", "t_sim", "eta", "obs_factor"):
         check_positive(name, getattr(s, name))
+    check_positive("ripple", s.ripple, MAX_RIPPLE_DB, "dB")
     for name in ("x0", "v0"):
         v = getattr(s, name)
         if not math.isfinite(float(v)):
@@ -285,13 +308,14 @@ def _check_common(s) -> None:
         check_positive("delta_obs", s.delta_obs)
     check_open_interval("r", s.r, 0, 1)
     check_open_interval("cutoff", s.cutoff, 0, 1)
-    check_integer("N_exc", s.N_exc, 1)
-    check_integer("filter_order", s.filter_order, 1)
-    n = int(round(s.t_sim / s.dt))
-    if n + 1 < s.peak_window:
+    check_integer("filter_order", s.filter_order, 1, MAX_FILTER_ORDER)
+    n = check_run_length(s.t_sim, s.dt)
+    if n < s.peak_window:
         raise ValueError(
             f"t_sim must span at least {s.peak_window} samples of dt={s.dt!r} "
             f"(t_sim >= {(s.peak_window - 1) * s.dt:g}); got t_sim={s.t_sim!r}")
+    check_integer("N_exc", s.N_exc, 1, n, _RUN)
+    return n
 
 
 @dataclass(frozen=True)
@@ -380,11 +404,21 @@ class DuffingScenario(_Scenario):
     p0_theta: float = 1.0
 
     parameters = ("a2", "a3")
+
+    def _loop_states(self) -> tuple:
+        """Upper bound of the loop's state count over the estimators, and
+        what sets it. Measured with `duffing_loop` (tests/test_scenarios.py):
+        modulating 498 for Table 2 (M = 200, n_w = N_rts = 2), growing by
+        2 per sample of M and ~8 per window and weighting function; ekf 47."""
+        n = (2 * self.M + 8 * (self.n_w + 1) * (self.N_rts + 1)
+             + 2 * self.filter_order + 100)
+        return int(n), " (M, n_w, N_rts)"
+
     steady_window = 10.0  # time units: median over the last 10 of a segment
     peak_window = 200  # samples per resonance-amplitude window
 
     def __post_init__(self):
-        _check_common(self)
+        n = _check_common(self)
         for name in ("D", "eps", "rate_max", "cond_max"):
             check_positive(name, getattr(self, name))
         if self.a_max is not None:
@@ -393,15 +427,17 @@ class DuffingScenario(_Scenario):
             if not math.isfinite(float(getattr(self, name))):
                 value = getattr(self, name)
                 raise ValueError(f"{name} must be finite; got {name}={value!r}")
-        check_integer("M", self.M, 4)
-        check_integer("N_rts", self.N_rts, 1)
-        check_integer("n_w", self.n_w, 1)
-        check_integer("substeps", self.substeps, 1)
+        check_integer("M", self.M, 4, n, _RUN)
+        check_integer("N_rts", self.N_rts, 1, n - self.M, "at most the run's samples "
+                      "after the first window of M")
+        check_integer("n_w", self.n_w, 1, MAX_N_W)
+        check_integer("substeps", self.substeps, 1, MAX_SUBSTEPS)
         check_choice("quadrature", self.quadrature, QUADRATURES)
         check_choice("weights", self.weights, ("cosine", "smooth", "hann"))
         check_choice("solver", self.solver, ("ls", "gls"))
         check_choice("excitation", self.excitation, FORMS)
         _check_ekf(self)
+        self._check_memory(n)
 
     @property
     def estimator_settings(self) -> dict:

@@ -111,6 +111,46 @@ def test_oscillator_zoh_matches_cont2discrete(m, d, c, dt):
     np.testing.assert_allclose(Gamma, Bd.ravel(), rtol=1e-12, atol=0)
 
 
+def _sylvester_zoh(m, d, c, dt):
+    """ZOH of an overdamped oscillator by Sylvester's formula (reference).
+
+    Distinct real poles l1 > l2 (the stable quadratic roots): expm(A dt) =
+    (e1 (A - l2 I) - e2 (A - l1 I)) / (l1 - l2), and Gamma from the same
+    formula with (e - 1)/l = expm1(l dt)/l: no cancellation anywhere.
+    """
+    root = math.sqrt(d * d - 4 * m * c)
+    l1, l2 = -2 * c / (d + root), -(d + root) / (2 * m)
+    e1, e2 = math.exp(l1 * dt), math.exp(l2 * dt)
+    k = 1 / (l1 - l2)
+    Phi = k * np.array([[-l2 * e1 + l1 * e2, e1 - e2],
+                        [-c / m * (e1 - e2), l1 * e1 - l2 * e2]])
+    g1, g2 = math.expm1(l1 * dt), math.expm1(l2 * dt)
+    Gamma = k / m * np.array([g1 / l1 - g2 / l2, g1 - g2])
+    return Phi, Gamma
+
+
+@pytest.mark.parametrize("d", [4.5, 45.0, 4.5e3, D_CRIT1 * 30],
+                         ids=["delta-dt-81", "delta-dt-810", "delta-dt-8e4", "w-dt-19"])
+def test_oscillator_zoh_strongly_damped_is_finite_and_exact(d):
+    # cosh(w dt) overflows past w dt = 710 (d = 45: delta dt = 810) while
+    # exp(-delta dt) underflows; the product is the slow pole's exp(l1 dt)
+    Phi, Gamma = oscillator_zoh(M1, d, C1, DT1)
+    Phi_ref, Gamma_ref = _sylvester_zoh(M1, d, C1, DT1)
+    assert np.all(np.isfinite(Phi)) and np.all(np.isfinite(Gamma))
+    if d > 1:  # pole form (w dt >= 20): each entry is e1 times a factor
+        # plus a negligible e2 term (no cancellation), e1 an exp of an
+        # argument <= 1 in size: a few eps, rtol 1e-13
+        np.testing.assert_allclose(Phi, Phi_ref, rtol=1e-13, atol=1e-300)
+    else:  # cosh form: C - delta S cancels to ~e^(-w dt); bound in norm
+        np.testing.assert_allclose(Phi, Phi_ref, rtol=0,
+                                   atol=10 * np.finfo(float).eps * np.abs(Phi_ref).max())
+    # Gamma[0] = (1 - Phi[0, 0]) / c cancels: its relative error is about
+    # eps / (1 - Phi[0, 0]) (1 - Phi00 = 2.4e-6 at d = 45: ~1e-10); x10 margin
+    rtol0 = 10 * np.finfo(float).eps / (1 - Phi_ref[0, 0])
+    np.testing.assert_allclose(Gamma[0], Gamma_ref[0], rtol=rtol0)
+    np.testing.assert_allclose(Gamma[1], Gamma_ref[1], rtol=1e-13, atol=1e-300)
+
+
 def test_zoh_matrices_double_integrator():
     # analytic small case (python-control discrete_test.py::test_sample_ss):
     # Ad = I + hA, Bd = hB + h^2/2 AB for A nilpotent
@@ -289,10 +329,13 @@ def test_sampled_plant_rejects_nonpositive_dt(dt):
         sampled_plant(spring_mass_damper(), dt)
 
 
-def test_sampled_plant_rejects_zero_substeps():
-    message = r"substeps must be an integer >= 1; got substeps=0"
+@pytest.mark.parametrize("substeps, message", [
+    (0, r"substeps must be an integer >= 1; got substeps=0"),
+    (1e9, r"substeps must be an integer in \[1, 1000\]; got substeps=1000000000.0"),
+], ids=["zero", "1e9"])
+def test_sampled_plant_rejects_substeps_outside_1_1000(substeps, message):
     with pytest.raises(ValueError, match=message):
-        sampled_plant(spring_mass_damper(), DT1, substeps=0)
+        sampled_plant(spring_mass_damper(), DT1, substeps=substeps)
 
 
 @pytest.mark.parametrize("plant_dt", [1e-6, True, None],

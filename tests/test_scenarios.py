@@ -8,7 +8,7 @@ import pytest
 from rtcontrol.analysis import CSV_COLUMNS
 from rtcontrol.cli import parse_settings
 from rtcontrol.safety import plausible
-from rtcontrol.scenarios import LinearScenario, StepSchedule
+from rtcontrol.scenarios import DuffingScenario, LinearScenario, StepSchedule
 
 
 def test_table_1_defaults():
@@ -100,3 +100,63 @@ def test_result_columns_are_the_csv_contract():
 )
 def test_plausible(p, ok):
     assert plausible(p, np.array([80e-9, 1.91e-5, 25.0]), 10.0) is ok
+
+
+# ---------------------------------------------------------------------------
+# limits (README "Limits"): checked before anything runs
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "cls, setting, message",
+    [
+        (LinearScenario, {"t_sim": 1e9},
+         r"t_sim must give at most 10000000 samples of dt=3.6e-06 \(t_sim <= 36\); "
+         r"got t_sim=1000000000.0"),
+        (LinearScenario, {"t_sim": 1e300, "dt": 1e-300}, r"at most 10000000 samples"),
+        (LinearScenario, {"t_sim": 30.0}, r"t_sim must keep the recorded loop state "
+         r"within 4 GB \(456 states \(L, N_energy\)"),
+        (LinearScenario, {"N_exc": 1e30},
+         r"N_exc must be an integer in \[1, 1001\] \(at most the run's samples\); "
+         r"got N_exc=1e\+30"),
+        (LinearScenario, {"ripple": 1e6}, r"ripple must be in \(0, 10\] dB; "
+         r"got ripple=1000000.0"),
+        (LinearScenario, {"L": 1e9, "t_sim": 1e-3},
+         r"L must be an integer in \[10, 279\]"),
+        (LinearScenario, {"N_energy": 2000}, r"N_energy must be an integer in \[4, 1001\]"),
+        (LinearScenario, {"filter_order": 11}, r"filter_order must be an integer in "
+         r"\[1, 10\]; got filter_order=11"),
+        (LinearScenario, {"N_aux": 2.5}, r"N_aux must be an integer; got N_aux=2.5"),
+        (DuffingScenario, {"substeps": 1e9, "t_sim": 10},
+         r"substeps must be an integer in \[1, 1000\]; got substeps=1000000000.0"),
+        (DuffingScenario, {"M": 5000}, r"M must be an integer in \[4, 2401\]"),
+        (DuffingScenario, {"N_rts": 2300}, r"N_rts must be an integer in \[1, 2201\]"),
+        (DuffingScenario, {"n_w": 51}, r"n_w must be an integer in \[1, 50\]"),
+    ],
+    ids=["samples", "samples-overflow", "state-memory", "N_exc", "ripple", "L",
+         "N_energy", "filter_order", "N_aux-float", "substeps", "M", "N_rts", "n_w"],
+)
+def test_limits_are_refused_with_name_and_range(cls, setting, message):
+    error = TypeError if setting.get("N_aux") == 2.5 else ValueError
+    with pytest.raises(error, match=message):
+        cls(**setting)
+
+
+@pytest.mark.parametrize(
+    "cls, settings, estimators",
+    [
+        (LinearScenario, [{}, {"L": 300, "N_energy": 100}, {"filter_order": 6}],
+         ("oe", "arx", "ekf")),
+        (DuffingScenario, [{}, {"n_w": 5, "N_rts": 10, "M": 50}, {"filter_order": 6}],
+         ("modulating", "ekf")),
+    ],
+    ids=["linear", "duffing"],
+)
+def test_state_bound_holds_the_loop_states(cls, settings, estimators):
+    # the memory check counts on this bound: never below the real state
+    # count, and not so loose that it refuses runs that fit (< 2x)
+    from rtcontrol.loops import duffing_loop, linear_loop
+    loop = linear_loop if cls is LinearScenario else duffing_loop
+    for kw in settings:
+        s = cls(**kw)
+        bound = s._loop_states()[0]
+        counts = [loop(s, estimator=e).nstates for e in estimators]
+        assert max(counts) <= bound < 2 * max(counts), (kw, counts, bound)
