@@ -29,6 +29,7 @@ __all__ = [
     "check_run_length",
     "check_state_memory",
     "check_same_length",
+    "check_sequence",
     "check_uniform_grid",
 ]
 
@@ -52,7 +53,7 @@ _MAX_INT = 2**53
 def _show(value) -> str:
     """Text of a value in messages: plain Python numbers, no numpy reprs."""
     if isinstance(value, Integral) and not isinstance(value, bool):
-        return repr(int(value))
+        return repr(int(value)) if abs(value) <= 2**53 else f"{float(value):g}"
     if isinstance(value, Real) and not isinstance(value, bool):
         return repr(float(value))
     return repr(value)
@@ -167,6 +168,18 @@ def check_finite_array(name: str, values) -> np.ndarray:
             f"(row {i}, {bad.size} non-finite value(s) in all)"
         )
     return a
+
+
+def check_sequence(name: str, values, names) -> list:
+    """Return `values` as a list; raise unless it holds one value per name."""
+    try:
+        items = list(values)
+    except TypeError:
+        items = None
+    if items is None or len(items) != len(names):
+        raise ValueError(f"{name} must hold {len(names)} values ({', '.join(names)}); "
+                         f"got {name}={_show(values)}")
+    return items
 
 
 def check_same_length(**arrays) -> int:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import types
 import typing
@@ -177,6 +178,27 @@ class RecordingSettings:
     r: float = 0.8
 
 
+def _check_outputs(args) -> None:
+    """Refuse unwritable --out / --plot paths and unknown plot formats before
+    anything runs (so that a refusal writes no file)."""
+    for flag in ("out", "plot"):
+        path = getattr(args, flag, None)
+        if path is None:
+            continue
+        folder = os.path.dirname(os.path.abspath(path))
+        if os.path.isdir(path) or not os.path.isdir(folder) or not os.access(
+                folder, os.W_OK):
+            raise UsageError(f"--{flag} must be a file in a writable directory; got "
+                             f"--{flag}={path!r}")
+    if getattr(args, "plot", None):
+        from matplotlib.backend_bases import FigureCanvasBase
+        formats = sorted(FigureCanvasBase.get_supported_filetypes())
+        ext = os.path.splitext(args.plot)[1].lstrip(".").lower()
+        if ext not in formats:
+            raise UsageError(f"--plot format must be one of {', '.join(formats)} (the "
+                             f"file's extension); got --plot={args.plot!r}")
+
+
 def _estimator(model: str, estimator, table: dict) -> str:
     allowed = table[model]
     if estimator is None:
@@ -326,6 +348,9 @@ def _estimate_model(args) -> int:
     if unused:
         raise UsageError(f"unknown setting {unused[0]!r}: neither a setting "
                          f"({', '.join(names)}) nor a name in the model")
+    simulated = any(term.order == 2 for term in model.terms)
+    if batch and not simulated and (args.validate or args.plot):
+        raise UsageError("--validate and --plot need a model with a ddx term")
     input_mode = args.input or "interpolate"
     data = load_recording(args.data, columns=args.columns, fs=args.fs)
     other = (load_recording(args.validate, columns=args.columns, fs=args.fs)
@@ -344,10 +369,8 @@ def _estimate_model(args) -> int:
                 w.writerow(["name", "value", "stderr"])
                 for n in model.unknowns:
                     w.writerow([n, repr(est.params_[n]), repr(est.stderr_[n])])
-        if not any(term.order == 2 for term in model.terms):
+        if not simulated:
             print("no ddx term: the model is not simulated (no validation)")
-            if args.validate or args.plot:
-                raise UsageError("--validate and --plot need a model with a ddx term")
             return 0
         checks = [("data", t, u, y)]
         if other is not None:
@@ -421,7 +444,8 @@ def _estimate_builtin(args) -> int:
         kw = {k: settings.get(k, getattr(defaults, k))
               for k in ("r", "tau", "conversion")}
         data = read_recording(args.data, ("t", "u", "y"))
-        est = estimate_linear(data["t"], data["u"], data["y"], **kw)
+        with np.errstate(over="ignore"):  # a huge sample: rows read NaN, valid 0
+            est = estimate_linear(data["t"], data["u"], data["y"], **kw)
     elif estimator == "oe":
         names = ("L", "mu", "kappa", "m_nom", "d_nom", "c_nom", "trust_ratio")
         settings = parse_settings(args.settings, LinearScenario, allowed=names)
@@ -448,7 +472,10 @@ def _estimate_builtin(args) -> int:
                                   N_rts=s.N_rts, r=s.r, n_w=s.n_w,
                                   quadrature=s.quadrature)
     cols = ["t"] + [k for k in est if k.endswith("_hat")]
-    write_columns(args.out, {k: est[k] for k in cols})
+    table = {k: est[k] for k in cols}
+    if args.model == "linear":  # last: scripts read the columns before it by place
+        table["valid"] = (est["valid"] == 1).astype(float)  # 0 before the window
+    write_columns(args.out, table)
     return 0
 
 
@@ -456,6 +483,7 @@ def main(argv=None) -> int:
     """Run the CLI; return the exit status (2 for bad input)."""
     try:
         args = _build_parser().parse_args(argv)
+        _check_outputs(args)
         return {"run": _run, "compare": _compare, "estimate": _estimate,
                 "analyze": _analyze}[args.command](args)
     except (UsageError, ValueError, TypeError) as exc:

@@ -28,6 +28,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ._validation import MAX_UNKNOWNS
+
 import numpy as np
 
 from ._jit import jit
@@ -93,6 +95,11 @@ class Model:
                     "the model must be linear in its unknowns")
         if not self.unknowns:
             raise ValueError("model has no unknown parameter")
+        n = len(self.unknowns)
+        if n > MAX_UNKNOWNS:
+            names = ", ".join(self.unknowns[:3])
+            raise ValueError(f"a model must have at most {MAX_UNKNOWNS} unknowns; got "
+                             f"{n} unknowns ({names}, ...)")
 
     @property
     def unknowns(self) -> tuple:

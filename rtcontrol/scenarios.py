@@ -34,6 +34,8 @@ from .estimators.modulating import QUADRATURES
 
 __all__ = ["DuffingScenario", "LinearScenario", "StepSchedule"]
 
+_DEFAULT_L = 150  # output-error window in samples
+
 
 @dataclass(frozen=True)
 class StepSchedule:
@@ -209,7 +211,7 @@ class LinearScenario(_Scenario):
     q_theta: float = 0.05
     r_floor: float = 1e-6
     p0_theta: float = 0.5
-    L: int = 150
+    L: int = _DEFAULT_L
     mu: float = 500.0
     kappa: float = 0.25
     aux: str = "none"
@@ -220,7 +222,10 @@ class LinearScenario(_Scenario):
 
     def __post_init__(self):
         n = _check_common(self)
-        check_integer("L", self.L, 10, n, _RUN)
+        # a window longer than the run never fills; the default stays legal
+        # for short runs (the oe estimator then holds the nominal values)
+        check_integer("L", self.L, 10, max(n, _DEFAULT_L),
+                      f"at most the run's samples or {_DEFAULT_L}")
         check_choice("aux", self.aux, AUX)
         check_positive("aux_level", self.aux_level)
         check_positive("aux_ratio", self.aux_ratio)
@@ -428,8 +433,7 @@ class DuffingScenario(_Scenario):
                 value = getattr(self, name)
                 raise ValueError(f"{name} must be finite; got {name}={value!r}")
         check_integer("M", self.M, 4, n, _RUN)
-        check_integer("N_rts", self.N_rts, 1, n - self.M, "at most the run's samples "
-                      "after the first window of M")
+        check_integer("N_rts", self.N_rts, 1, n, _RUN)
         check_integer("n_w", self.n_w, 1, MAX_N_W)
         check_integer("substeps", self.substeps, 1, MAX_SUBSTEPS)
         check_choice("quadrature", self.quadrature, QUADRATURES)

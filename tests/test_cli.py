@@ -101,8 +101,10 @@ def test_estimate_recovers_an_untuned_oscillator(tmp_path):
     assert main(["estimate", "linear", "--estimator", "arx", "--data", str(data),
                  "--out", str(out)]) == 0
     header, est = read_csv(out)
-    assert header == ["t", "m_hat", "d_hat", "c_hat"]
+    assert header == ["t", "m_hat", "d_hat", "c_hat", "valid"]  # valid last
     assert np.isnan(est[0, 1])  # no estimate before a full window
+    # valid exactly where an estimate exists (ARX: the fit converts)
+    np.testing.assert_array_equal(est[:, 4], np.isfinite(est[:, 1]).astype(float))
     for j, truth in zip((1, 2, 3), (m, d, c)):
         # exact ZOH data: the fit is exact up to rounding amplified by cond
         np.testing.assert_allclose(est[60:, j], truth, rtol=1e-6)
@@ -114,8 +116,9 @@ def test_estimate_default_is_output_error_and_exact_on_exact_data(tmp_path):
     zoh_recording(data, m, d, c, n=600)
     assert main(["estimate", "linear", "--data", str(data), "--out", str(out)]) == 0
     header, est = read_csv(out)
-    assert header == ["t", "m_hat", "d_hat", "c_hat"]
+    assert header == ["t", "m_hat", "d_hat", "c_hat", "valid"]  # valid last
     assert np.all(np.isnan(est[:149, 1])) and np.isfinite(est[149, 1])  # L = 150
+    assert np.all(est[:149, 4] == 0) and np.all(est[250:, 4] == 1)
     for j, truth in zip((1, 2, 3), (m, d, c)):
         # Gauss-Newton from 80 ng, 1.91e-5, 25 N/m converges within 100 samples
         np.testing.assert_allclose(est[250:, j], truth, rtol=1e-6)
@@ -249,7 +252,7 @@ def test_estimate_modulating(tmp_path, model, rhs, settings, expect):
         args += ["--set", s]
     assert main(args) == 0
     header, est = read_csv(out)
-    assert header == ["t", *expect]
+    assert header == ["t", *expect] + (["valid"] if model == "linear" else [])
     for j, (name, truth) in enumerate(expect.items(), start=1):
         np.testing.assert_allclose(est[250:, j], truth, rtol=1e-2, err_msg=name)
 

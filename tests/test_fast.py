@@ -108,7 +108,16 @@ def test_first_block_estimate_is_the_window_solve():
         x = arx_update(x, y[k], u[k], 0.8, DT, False, L)
     ref = _physical_estimate(y, u, 0.8, DT, "zoh")
     assert x[29] == 1.0 and ref[4] == 1.0
-    np.testing.assert_allclose(x[25:28], ref[:3], rtol=1e-9)  # same 50 rows
+    # same 50 rows, two backward-stable solvers (Givens QR, SVD): they agree
+    # to ~cond * eps in the ARX coefficients, and the conversion to (m, d, c)
+    # divides by delta dt (d) and omega_0**2 dt**2 (m, c), both small at 100
+    # samples per period. Here cond 2.3e4, delta dt 5.4e-4: 4 * 2.3e4 *
+    # 2.2e-16 / 5.4e-4 = 3.8e-8 (measured 1.2e-9 with OpenBLAS Haswell
+    # kernels, 5e-10 elsewhere: the BLAS decides, not the code)
+    m, d, c = 100e-9, 3e-5, 30.0
+    amplification = 1 / min(d / (2 * m) * DT, c / m * DT**2)
+    rtol = 4 * ref[3] * np.finfo(float).eps * amplification
+    np.testing.assert_allclose(x[25:28], ref[:3], rtol=rtol)
     np.testing.assert_allclose(x[25:28], [100e-9, 3e-5, 30.0], rtol=1e-6)
 
 

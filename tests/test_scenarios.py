@@ -120,7 +120,7 @@ def test_plausible(p, ok):
         (LinearScenario, {"ripple": 1e6}, r"ripple must be in \(0, 10\] dB; "
          r"got ripple=1000000.0"),
         (LinearScenario, {"L": 1e9, "t_sim": 1e-3},
-         r"L must be an integer in \[10, 279\]"),
+         r"L must be an integer in \[10, 279\] \(at most the run's samples or 150\)"),
         (LinearScenario, {"N_energy": 2000}, r"N_energy must be an integer in \[4, 1001\]"),
         (LinearScenario, {"filter_order": 11}, r"filter_order must be an integer in "
          r"\[1, 10\]; got filter_order=11"),
@@ -128,7 +128,7 @@ def test_plausible(p, ok):
         (DuffingScenario, {"substeps": 1e9, "t_sim": 10},
          r"substeps must be an integer in \[1, 1000\]; got substeps=1000000000.0"),
         (DuffingScenario, {"M": 5000}, r"M must be an integer in \[4, 2401\]"),
-        (DuffingScenario, {"N_rts": 2300}, r"N_rts must be an integer in \[1, 2201\]"),
+        (DuffingScenario, {"N_rts": 2500}, r"N_rts must be an integer in \[1, 2401\]"),
         (DuffingScenario, {"n_w": 51}, r"n_w must be an integer in \[1, 50\]"),
     ],
     ids=["samples", "samples-overflow", "state-memory", "N_exc", "ripple", "L",

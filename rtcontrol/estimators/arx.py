@@ -207,6 +207,29 @@ def _physical_estimate(y, u, r, dt, conversion):
 
 N_STATE = 30  # y[k-1], y[k], u[k-1], u[k], [R | Q^T b] (4 x 5), count, outputs
 
+#: A row this many times larger (max-norm) than everything the factor holds is
+#: a glitch, not the oscillator: in steady tracking the factor's entries are
+#: ~1.7 x the row's (fading sum of 50 similar rows, 1/sqrt(1 - r**2)), and a
+#: parameter step changes the amplitude by a few times, so 1e8 leaves seven
+#: orders of margin. One such sample (e.g. 1e308 in a record of 1e-5 m) would
+#: otherwise dominate the fading factor for thousands of samples (r**n decays
+#: it by 0.8 per sample) or overflow it.
+GLITCH_RATIO = 1e8
+
+
+@jit
+def _is_glitch(row, Rz) -> bool:
+    """True if `row` dwarfs the factor `Rz` (see `GLITCH_RATIO`); never while
+    the factor is empty."""
+    big = 0.0
+    for v in row:
+        big = max(big, abs(v))
+    ref = 0.0
+    for i in range(Rz.shape[0]):
+        for j in range(Rz.shape[1]):
+            ref = max(ref, abs(Rz[i, j]))
+    return ref > 0.0 and not big <= GLITCH_RATIO * ref
+
 
 @jit
 def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
@@ -231,7 +254,9 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
     -------
     ndarray, shape (30,)
         The next state. Row added at sample k (from the third sample on):
-        ``a1 y[k-1] + a0 y[k] - b2 u[k-2] - b1 u[k-1] = -y[k-2]``.
+        ``a1 y[k-1] + a0 y[k] - b2 u[k-2] - b1 u[k-1] = -y[k-2]``; a row
+        `GLITCH_RATIO` times larger than the factor (or NaN) is left out and
+        the outputs keep their values.
     """
     xn = x.copy()
     count = min(x[24] + 1.0, float(L))
@@ -241,7 +266,17 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
         Rz = x[4:24].copy().reshape((4, 5))
         row = np.empty(5)
         row[0], row[1], row[2], row[3], row[4] = x[1], yk, -x[2], -x[3], -x[0]
+        if _is_glitch(row, Rz):
+            return xn  # the fit and its outputs as they were
         qr_update(Rz, row, r)
+        if not np.all(np.isfinite(Rz)):
+            # a sample too large for the rotations (|y| near 1e308) made the
+            # factor inf or NaN, which fading never removes: start the fit
+            # again; the rows refill once the sample has left the two-sample
+            # history, and estimates return L samples later
+            xn[4:25] = 0.0
+            xn[25:30] = 0.0
+            return xn
         xn[4:24] = Rz.ravel()
         if count >= L:
             theta, cond = qr_solve(Rz, L - 2)
@@ -363,8 +398,9 @@ def estimate_linear(
     Returns
     -------
     result : dict of ndarray
-        ``t, m_hat, d_hat, c_hat, cond``; row k uses samples up to k
-        (NaN where no estimate exists yet or the fit is not convertible).
+        ``t, m_hat, d_hat, c_hat, cond, valid``; row k uses samples up to k
+        (NaN where no estimate exists yet or the fit is not convertible;
+        `valid` 1 where the block's `valid` is, else 0).
 
     Raises
     ------
@@ -387,4 +423,4 @@ def estimate_linear(
     out = _arx_sweep(y, u, float(r), dt, conversion == "tustin", L)
     out[out[:, 4] == 0, :4] = np.nan  # no estimate: no estimate, no cond
     return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
-            "cond": out[:, 3]}
+            "cond": out[:, 3], "valid": out[:, 4]}

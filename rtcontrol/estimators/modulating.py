@@ -534,8 +534,9 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
     Returns
     -------
     dict of ndarray
-        ``t``, ``f'{p}_hat'`` per unknown and ``cond``; row k uses samples up
-        to k (NaN before the first full set of windows).
+        ``t``, ``f'{p}_hat'`` per unknown, ``cond`` and ``valid`` (1 where
+        the block would flag the estimate valid); row k uses samples up to k
+        (NaN before the first full set of windows).
     """
     check_same_length(t=t, u=u, y=y)
     t = check_finite_array("t", t)
@@ -560,4 +561,5 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
     res = {"t": t}
     res.update({f"{p}_hat": out[:, i] for i, p in enumerate(model.unknowns)})
     res["cond"] = out[:, n_p]
+    res["valid"] = (out[:, n_p + 1] > 0).astype(float)  # NaN rows: no estimate
     return res

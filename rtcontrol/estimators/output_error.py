@@ -51,6 +51,7 @@ from .._validation import (
     check_integer,
     check_positive,
     check_same_length,
+    check_sequence,
     check_uniform_grid,
 )
 from ..sampling import oscillator_zoh
@@ -212,7 +213,7 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset):
         power = float(yw @ yw) / yw.size
         # damping scales with the noise-to-signal power ratio: noise-free
         # data identify every direction, noisy data only the strong ones
-        damping = max(mu * sigma2 / power, 1e-14) if started else 1e-14
+        damping = max(mu * sigma2 / power, 1e-14) if started and power > 0 else 1e-14
         new, rms, cond = oe_step(lt, yw, uw, dt, mu=damping, offset=offset, box=box)
         r2 = rms * rms
         floor2 = 1e-18 * power
@@ -221,7 +222,10 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset):
         sigma2 = r2 if not started else min(r2, sigma2 * (1.0 + 1.0 / (5 * L)))
         sigma2 = max(sigma2, floor2)
         converged = float(np.max(np.abs(new - lt))) <= 1e-2
+        # and it must explain most of the signal: a window that does not
+        # excite the model (y = 0, or noise alone) fits its own floor too
         ok = (math.isfinite(rms) and r2 <= (1 + kappa) ** 2 * sigma2 and converged
+              and 0 < power and r2 <= 0.25 * power
               and bool(np.all(np.isfinite(new))))
         if ok:
             lt_ok, failed, streak = lt.copy(), 0.0, streak + 1
@@ -284,7 +288,8 @@ def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
     """
     dt = check_positive("dt", dt)
     L = check_integer("L", L, 10)
-    nominal = [check_positive(f"{k}_nom", v) for k, v in zip("mdc", nominal)]
+    nominal = [check_positive(f"{k}_nom", v)
+               for k, v in zip("mdc", check_sequence("nominal", nominal, "mdc"))]
     check_positive("mu", mu)
     check_positive("kappa", kappa)
     if not float(ratio) > 1:
@@ -348,7 +353,8 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
     L = check_integer("L", L, 10)
     if t.size < L:
         raise ValueError(f"data must have at least L = {L} samples; got {t.size}")
-    nominal = [check_positive(f"{k}_nom", v) for k, v in zip("mdc", nominal)]
+    nominal = [check_positive(f"{k}_nom", v)
+               for k, v in zip("mdc", check_sequence("nominal", nominal, "mdc"))]
     update, initial = _tracker(dt, L, nominal, mu=mu, kappa=kappa, ratio=ratio,
                                offset=offset)
     out = np.full((t.size, 5), np.nan)
