@@ -16,6 +16,7 @@ __all__ = [
     "MAX_FILTER_ORDER",
     "MAX_N_W",
     "MAX_RIPPLE_DB",
+    "MIN_RIPPLE_DB",
     "MAX_SAMPLES",
     "MAX_STATE_BYTES",
     "MAX_SUBSTEPS",
@@ -42,6 +43,7 @@ MAX_SUBSTEPS = 1000  # RK4 sub-steps per sample
 # Chebyshev pass-band ripple: 10 dB already lets the gain vary by a factor
 # 3.2 in the pass band; scipy's cheby1 overflows at ~3e3 dB
 MAX_RIPPLE_DB = 10.0
+MIN_RIPPLE_DB = 0.01  # below, cheby1's ripple factor sqrt(10**(r/10) - 1) -> 0
 MAX_FILTER_ORDER = 10  # Chebyshev order
 MAX_UNKNOWNS = 50  # unknowns of a model
 MAX_N_W = 50  # weighting functions of the modulating estimator
@@ -66,17 +68,19 @@ def _as_real(name: str, value) -> float:
 
 
 def check_positive(name: str, value, maximum: float | None = None,
-                   unit: str = "") -> float:
+                   unit: str = "", minimum: float = 0.0) -> float:
     """Return `value` as float; raise unless it is finite and > 0.
 
-    With `maximum`, also unless ``value <= maximum`` (in `unit`, for the
-    message).
+    With `maximum`, also unless ``minimum <= value <= maximum`` (in `unit`,
+    for the message; ``minimum`` 0 means > 0).
     """
     v = _as_real(name, value)
-    if maximum is not None and not (0 < v <= maximum):
+    if maximum is not None and not ((0 < v if minimum == 0 else minimum <= v)
+                                    and v <= maximum):
         unit = f" {unit}" if unit else ""
+        low = "(0" if minimum == 0 else f"[{minimum:g}"
         raise ValueError(
-            f"{name} must be in (0, {maximum:g}]{unit}; got {name}={_show(value)}")
+            f"{name} must be in {low}, {maximum:g}]{unit}; got {name}={_show(value)}")
     if not (math.isfinite(v) and v > 0):
         raise ValueError(
             f"{name} must be positive and finite; got {name}={_show(value)}")

@@ -37,6 +37,7 @@ from ._jit import jit
 from ._validation import (
     MAX_FILTER_ORDER,
     MAX_RIPPLE_DB,
+    MIN_RIPPLE_DB,
     check_integer,
     check_open_interval,
     check_positive,
@@ -67,7 +68,7 @@ def chebyshev_lowpass(order: int = 2, ripple: float = 0.5,
         Cut-off as a fraction of the Nyquist frequency, in (0, 1).
     """
     check_integer("filter_order", order, 1, MAX_FILTER_ORDER)
-    check_positive("ripple", ripple, MAX_RIPPLE_DB, "dB")
+    check_positive("ripple", ripple, MAX_RIPPLE_DB, "dB", MIN_RIPPLE_DB)
     check_open_interval("cutoff", cutoff, 0, 1)
     sos = scipy.signal.cheby1(order, ripple, cutoff, output="sos")
     dc = np.prod(sos[:, :3].sum(axis=1) / sos[:, 3:].sum(axis=1))

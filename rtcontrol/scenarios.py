@@ -20,7 +20,9 @@ from ._validation import (
     MAX_FILTER_ORDER,
     MAX_N_W,
     MAX_RIPPLE_DB,
+    MAX_SAMPLES,
     MAX_SUBSTEPS,
+    MIN_RIPPLE_DB,
     check_choice,
     check_integer,
     check_open_interval,
@@ -243,6 +245,7 @@ class LinearScenario(_Scenario):
         check_open_interval("tau", self.tau, 0, 1)
         check_choice("conversion", self.conversion, CONVERSIONS)
         check_integer("N_energy", self.N_energy, 4, n, _RUN)
+        _check_sampling(self)
         if not float(self.trust_ratio) > 1:
             raise ValueError(
                 f"trust_ratio must be > 1; got trust_ratio={self.trust_ratio!r}")
@@ -286,15 +289,48 @@ def _check_ekf(s) -> None:
 _RUN = "at most the run's samples"
 
 
+def _check_sampling(s) -> None:
+    """The sampled loop needs >= 2 samples per period, omega_0 dt <= pi, for
+    the true, stepped and nominal (m, c) (beyond, the ZOH aliases and the
+    kernels' cosines lose every digit), and a period no longer than the
+    longest run, omega_0 dt >= 2 pi / MAX_SAMPLES (measured: c = 1e-194
+    N/m makes a NaN in the oe loop; omega_0 dt = 1e-6 runs)."""
+    nom = s.nominal
+    for m, c, what in ((s.m, s.c, "m, c"), (s.m_step[1], s.c, "m_step, c"),
+                       (s.m, s.c_step[1], "m, c_step"), (nom["m"], nom["c"],
+                                                         "m_nom, c_nom")):
+        w_dt = math.sqrt(c / m) * s.dt
+        if not 2 * math.pi / MAX_SAMPLES <= w_dt <= math.pi:
+            raise ValueError(
+                f"sqrt(c/m) dt must be in [{2 * math.pi / MAX_SAMPLES:.3g}, pi] (2 "
+                f"to {MAX_SAMPLES} samples per period) for {what}; got "
+                f"sqrt(c/m) dt={w_dt:.3g} ({what}, dt={s.dt!r})")
+    # damping ratio: measured, runs stay finite to 1e10 (d = 3.4e7 N s/m with
+    # Table 1's m, c); d = 1e308 overflows delta = d / (2 m)
+    for d, what in ((s.d, "d"), (s.d_step[1], "d_step"), (nom["d"], "d_nom")):
+        zeta = d / (2 * math.sqrt(min(s.m, s.m_step[1], nom["m"])
+                                  * min(s.c, s.c_step[1], nom["c"])))
+        if not zeta <= 1e10:
+            raise ValueError(f"{what} / (2 sqrt(m c)) must be at most 1e10 (damping "
+                             f"ratio); got {what}={d!r} (ratio {zeta:.3g})")
+
+
 def _check_common(s) -> int:
     """Checks both tables share; return the number of samples."""
-    for name in ("dt", "t_sim", "eta", "obs_factor"):
+    for name in ("dt", "t_sim", "obs_factor"):
         check_positive(name, getattr(s, name))
-    check_positive("ripple", s.ripple, MAX_RIPPLE_DB, "dB")
+    # Omega / omega_0 near resonance, the loop's purpose (measured: eta =
+    # 1e-300 makes a NaN in the oe loop)
+    check_positive("eta", s.eta, 10.0, "", 0.1)
+    check_positive("ripple", s.ripple, MAX_RIPPLE_DB, "dB", MIN_RIPPLE_DB)
     for name in ("x0", "v0"):
         v = getattr(s, name)
         if not math.isfinite(float(v)):
             raise ValueError(f"{name} must be finite; got {name}={v!r}")
+        # the kernels square and multiply positions, forces and parameters
+        # (energies, window powers): 1e100 keeps such products finite
+        if not abs(float(v)) <= 1e100:
+            raise ValueError(f"{name} must be in [-1e+100, 1e+100]; got {name}={v!r}")
     if s.x0 == 0 and s.v0 == 0:
         raise ValueError("x0 and v0 must not both be 0 (the loop keeps the present "
                          "amplitude, so there would be nothing to track); "

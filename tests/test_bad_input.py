@@ -1,0 +1,276 @@
+"""Issue 13: bad input is refused before anything runs, legal input runs finite.
+
+Each refusal: exit 2, exactly one line on stderr, no output file. A property
+based campaign (hypothesis) over ``--set`` values and recorded data checks
+the same contract, or a finished run with finite, bounded u.
+"""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from reference import zoh_response
+
+import rtcontrol as rt
+from rtcontrol.cli import main, parse_settings
+from rtcontrol.estimators.arx import estimate_linear
+from rtcontrol.estimators.output_error import estimate_output_error, oe_estimator
+
+M, D, C, DT = 85e-9, 2.2e-5, 33.0, 3.6e-6  # an untuned oscillator
+
+
+def _record(path, n=400, y_fn=None, u_scale=1.0):
+    t = np.arange(n) * DT
+    w0 = math.sqrt(C / M)
+    u = u_scale * (1e-3 * np.sin(0.7 * w0 * t + 0.1) + 5e-4 * np.sin(1.3 * w0 * t + 1))
+    y = zoh_response(M, D, C, u, DT, (1e-3, 0.0))
+    if y_fn is not None:
+        y = y_fn(y)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "u", "y"])
+        for row in zip(t, u, y):
+            w.writerow([repr(float(v)) for v in row])
+    return t, u, y
+
+
+def _refused(capsys, tmp_path, argv, match):
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.startswith("error: ") and err.count("\n") == 1, err
+    assert match in err, err
+    assert not any(p.name.startswith("o.") for p in tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["run", "linear", "--set", "t_sim=1e9"], "t_sim must give at most 10000000"),
+        (["run", "linear", "--set", "N_exc=1e30"], "N_exc must be an integer in [1, "),
+        (["run", "linear", "--set", "ripple=1e6"], "ripple must be in (0, 10] dB"),
+        (["run", "linear", "--set", "L=1e9", "--set", "t_sim=1e-3"],
+         "L must be an integer in [10, 279]"),
+        (["run", "duffing", "--set", "substeps=1e9", "--set", "t_sim=10"],
+         "substeps must be an integer in [1, 1000]"),
+        (["run", "linear", "--set", "t_sim=4e-4", "--plot", "{tmp}/o.xyz"],
+         "--plot format must be one of"),
+        (["compare", "linear", "--seeds", "1", "--set", "t_sim=4e-4",
+          "--plot", "{tmp}/o.xyz"], "--plot format must be one of"),
+        (["run", "linear", "--out", "{tmp}/missing/o.csv"],
+         "--out must be a file in a writable directory"),
+    ],
+    ids=["t_sim", "N_exc", "ripple", "L", "substeps", "plot-run", "plot-compare",
+         "out-dir"],
+)
+def test_issue_commands_refused_in_one_line(argv, match, tmp_path, capsys):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    out = [] if "--out" in argv else ["--out", str(tmp_path / "o.csv")]
+    _refused(capsys, tmp_path, [*argv, "--quiet", *out] if argv[0] != "estimate"
+             else argv, match)
+
+
+def test_estimate_model_refusals_write_nothing(tmp_path, capsys):
+    data = tmp_path / "in.csv"
+    _record(data, n=3000)
+    many = "m*ddx + d*dx + " + " + ".join(f"k{i}*x" for i in range(1, 3000)) + " = u"
+    base = ["estimate", "--data", str(data), "--batch", "--out", str(tmp_path / "o.csv")]
+    _refused(capsys, tmp_path, [*base, "--model", many],
+             "a model must have at most 50 unknowns; got 3001 unknowns")
+    _refused(capsys, tmp_path, [*base, "--model", "m*ddx + d*dx + c*x = u", "--plot",
+                                str(tmp_path / "o.xyz")], "--plot format must be one of")
+    _refused(capsys, tmp_path, [*base, "--model", "d*dx + c*x = u", "--plot",
+                                str(tmp_path / "o.png")], "need a model with a ddx term")
+
+
+def test_strongly_damped_plant_runs_finite(tmp_path):
+    out = tmp_path / "o.csv"
+    assert main(["run", "linear", "--quiet", "--set", "d=45", "--set", "t_sim=1e-3",
+                 "--out", str(out)]) == 0
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    for name in ("u", "x", "v", "m_f", "d_f", "c_f"):
+        assert np.all(np.isfinite(data[name])), name
+
+
+@pytest.mark.parametrize("big", [1e308, 1e200, 1e10], ids=["1e308", "1e200", "1e10"])
+def test_arx_one_glitch_sample_is_left_out(tmp_path, big):
+    t, u, y = _record(tmp_path / "in.csv")
+    clean = estimate_linear(t, u, y)
+    y = y.copy()
+    y[100] = big  # a glitch 1e15 x the signal and more: outside GLITCH_RATIO
+    est = estimate_linear(t, u, y)
+    assert np.all(np.isfinite(est["m_hat"][60:]))
+    np.testing.assert_array_equal(est["valid"], clean["valid"])
+    for name, truth in (("m_hat", M), ("d_hat", D), ("c_hat", C)):
+        # three exact rows fewer in the fading memory: still exact ZOH data,
+        # so the same bound as the clean fit (cond ~1e4-1e7 x eps x 1/(delta dt))
+        np.testing.assert_allclose(est[name][110:], truth, rtol=1e-6, err_msg=name)
+
+
+def test_cli_estimate_arx_on_a_1e308_record_is_finite(tmp_path, capsys):
+    data, out = tmp_path / "in.csv", tmp_path / "o.csv"
+    _record(data, y_fn=lambda y: np.where(np.arange(y.size) == 100, 1e308, y))
+    assert main(["estimate", "linear", "--estimator", "arx", "--data", str(data),
+                 "--out", str(out)]) == 0
+    est = np.genfromtxt(out, delimiter=",", names=True)
+    assert np.all(np.isfinite(est["m_hat"][60:])) and np.all(est["valid"][60:] == 1)
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(
+    "y_fn, u_scale",
+    [(lambda y: 0 * y, 1.0), (lambda y: 0 * y, 0.0),
+     (lambda y: 1e-9 * np.random.default_rng(4).standard_normal(y.size), 1.0)],
+    ids=["y-zero", "y-and-u-zero", "noise-only"],
+)
+def test_oe_record_that_does_not_excite_the_model_has_no_valid_row(
+        tmp_path, y_fn, u_scale):
+    t, u, y = _record(tmp_path / "in.csv", n=600, y_fn=y_fn, u_scale=u_scale)
+    est = estimate_output_error(t, u, y, nominal=(80e-9, 1.91e-5, 25.0))
+    assert not np.any(est["valid"] == 1)
+
+
+def test_oe_short_record_valid_column_marks_the_trusted_rows(tmp_path):
+    data, out = tmp_path / "in.csv", tmp_path / "o.csv"
+    _record(data, n=280)
+    assert main(["estimate", "linear", "--data", str(data), "--out", str(out)]) == 0
+    est = np.genfromtxt(out, delimiter=",", names=True)
+    assert est.dtype.names[-1] == "valid"
+    assert set(np.unique(est["valid"])) <= {0.0, 1.0}
+    assert np.all(est["valid"][:149] == 0)
+
+
+@pytest.mark.parametrize("nominal", [(80e-9, 1.91e-5), (1.0,), 5.0],
+                         ids=["2-tuple", "1-tuple", "scalar"])
+def test_oe_nominal_must_hold_three_values(nominal):
+    with pytest.raises(ValueError, match=r"nominal must hold 3 values \(m, d, c\); "
+                                         r"got nominal="):
+        oe_estimator(DT, nominal)
+
+
+def test_scenario_t_sim_limit_before_the_grid():
+    with pytest.raises(ValueError, match=r"t_sim must give at most 10000000 samples"):
+        rt.LinearScenario(t_sim=1e9)
+
+
+# ---------------------------------------------------------------------------
+# property-based campaign: bounded (max_examples, short t_sim), no deadline
+# ---------------------------------------------------------------------------
+_WILD = st.one_of(
+    st.sampled_from(["0", "-1", "1e9", "1e30", "1e308", "nan", "inf", "2.5", "abc",
+                     "1e-300", ""]),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(min_value=-10, max_value=10**12).map(str),
+)
+_LINEAR_NAMES = ["N_exc", "ripple", "L", "filter_order", "N_energy", "cutoff",
+                 "eta", "r", "tau", "d", "m", "c", "x0", "trust_ratio", "mu",
+                 "kappa", "N_aux", "delta_obs"]
+# the legal range of each, so that some draws run: (low, high)
+_LEGAL = {"N_exc": (1, 400), "ripple": (0.01, 10), "L": (10, 200),
+          "filter_order": (1, 10), "N_energy": (4, 200), "cutoff": (0.01, 0.9),
+          "eta": (0.1, 10), "r": (0.5, 0.95), "tau": (1e-6, 1e-2),
+          "d": (1e-7, 1e2), "m": (1e-9, 1e-6), "c": (1.0, 1e3), "x0": (1e-6, 1.0),
+          "trust_ratio": (1.5, 100), "mu": (1e-3, 1e6), "kappa": (0.01, 10),
+          "N_aux": (1, 50), "delta_obs": (1e2, 1e6)}
+_INTS = {"N_exc", "L", "filter_order", "N_energy", "N_aux"}
+
+
+@st.composite
+def _setting(draw):
+    name = draw(st.sampled_from(_LINEAR_NAMES))
+    if draw(st.booleans()):
+        lo, hi = _LEGAL[name]
+        value = (draw(st.integers(lo, hi)) if name in _INTS
+                 else draw(st.floats(lo, hi)))
+        return f"{name}={value!r}"
+    return f"{name}={draw(_WILD)}"
+
+
+def _force_scale(items):
+    """Largest force the loop may command for these settings, in N.
+
+    The controller drives the plant at resonance with the estimates it
+    trusts, which stay within a factor trust_ratio of nominal or are the
+    true values, at Omega = eta omega_0: |F| <= (c (1 + eta**2) + d Omega) x0
+    at the stiffest, most damped and lightest of those.
+    """
+    s = rt.LinearScenario(t_sim=4e-4, **parse_settings(items, rt.LinearScenario))
+    k = s.trust_ratio
+    nom = s.nominal
+    c = max(s.c, s.c_step[1], k * nom["c"])
+    d = max(s.d, s.d_step[1], k * nom["d"])
+    m = min(s.m, s.m_step[1], nom["m"] / k)
+    eta = s.eta  # off resonance the force also works against c - m Omega**2
+    return (c * (1 + eta**2) + d * eta * math.sqrt(c / m)) * s.amplitude
+
+
+def _check_contract(rc, err, out, items):
+    if rc == 2:
+        assert err.startswith("error: ") and err.count("\n") == 1, err
+        assert not out.exists()
+    else:
+        assert rc == 0, err
+        data = np.genfromtxt(out, delimiter=",", names=True)
+        assert np.all(np.isfinite(data["u"]))
+        # bounded: 10x the largest force a trusted estimate can ask for
+        # (the observer's transient may overshoot the amplitude a few times)
+        assert np.max(np.abs(data["u"])) <= 10 * _force_scale(items)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                 HealthCheck.too_slow])
+@given(items=st.lists(_setting(), min_size=1, max_size=3),
+       estimator=st.sampled_from(["oe", "arx"]))
+def test_campaign_run_linear(tmp_path_factory, capsys, items, estimator):
+    out = tmp_path_factory.mktemp("run") / "o.csv"
+    argv = ["run", "linear", "--quiet", "--estimator", estimator, "--set",
+            "t_sim=4e-4", "--out", str(out)]
+    for item in items:
+        argv += ["--set", item]
+    rc = main(argv)
+    _check_contract(rc, capsys.readouterr().err, out, items)
+
+
+_SAMPLE = st.one_of(st.floats(allow_nan=False, allow_infinity=False,
+                              min_value=-1e308, max_value=1e308),
+                    st.sampled_from([0.0, 1e308, -1e308, 1e-308, 5e-324]))
+
+
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                 HealthCheck.too_slow])
+@given(edits=st.lists(st.tuples(st.integers(0, 299), st.sampled_from(["u", "y"]),
+                                _SAMPLE), max_size=4),
+       estimator=st.sampled_from(["oe", "arx"]), text=st.booleans())
+def test_campaign_estimate_linear(tmp_path_factory, capsys, edits, estimator, text):
+    folder = tmp_path_factory.mktemp("est")
+    data, out = folder / "in.csv", folder / "o.csv"
+    t, u, y = _record(folder / "clean.csv", n=300)
+    cols = {"u": u.copy(), "y": y.copy()}
+    for k, name, value in edits:
+        cols[name][k] = value
+    with open(data, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "u", "y"])
+        for k, row in enumerate(zip(t, cols["u"], cols["y"])):
+            w.writerow([repr(float(v)) for v in row]
+                       if not (text and k == 7) else ["0.1", "abc", "1"])
+    rc = main(["estimate", "linear", "--estimator", estimator, "--data", str(data),
+               "--out", str(out)])
+    err = capsys.readouterr().err
+    if rc == 2:
+        assert err.startswith("error: ") and err.count("\n") == 1, err
+        assert not out.exists()
+        return
+    assert rc == 0, err
+    est = np.genfromtxt(out, delimiter=",", names=True)
+    valid = est["valid"] == 1
+    assert set(np.unique(est["valid"])) <= {0.0, 1.0}
+    # a trusted row is a finite estimate (arx trusts any finite conversion,
+    # sign included: the loop's safety logic judges plausibility)
+    for name in ("m_hat", "d_hat", "c_hat"):
+        assert np.all(np.isfinite(est[name][valid]))
