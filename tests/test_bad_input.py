@@ -13,6 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from reference import zoh_response
+from test_cli import _held_csv
 
 import rtcontrol as rt
 from rtcontrol.cli import main, parse_settings
@@ -29,11 +30,7 @@ def _record(path, n=400, y_fn=None, u_scale=1.0):
     y = zoh_response(M, D, C, u, DT, (1e-3, 0.0))
     if y_fn is not None:
         y = y_fn(y)
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["t", "u", "y"])
-        for row in zip(t, u, y):
-            w.writerow([repr(float(v)) for v in row])
+    _held_csv(path, t, u, y)
     return t, u, y
 
 
@@ -51,7 +48,7 @@ def _refused(capsys, tmp_path, argv, match):
     [
         (["run", "linear", "--set", "t_sim=1e9"], "t_sim must give at most 10000000"),
         (["run", "linear", "--set", "N_exc=1e30"], "N_exc must be an integer in [1, "),
-        (["run", "linear", "--set", "ripple=1e6"], "ripple must be in (0, 10] dB"),
+        (["run", "linear", "--set", "ripple=1e6"], "ripple must be in [0.01, 10] dB"),
         (["run", "linear", "--set", "L=1e9", "--set", "t_sim=1e-3"],
          "L must be an integer in [10, 279]"),
         (["run", "duffing", "--set", "substeps=1e9", "--set", "t_sim=10"],
@@ -77,13 +74,16 @@ def test_estimate_model_refusals_write_nothing(tmp_path, capsys):
     data = tmp_path / "in.csv"
     _record(data, n=3000)
     many = "m*ddx + d*dx + " + " + ".join(f"k{i}*x" for i in range(1, 3000)) + " = u"
-    base = ["estimate", "--data", str(data), "--batch", "--out", str(tmp_path / "o.csv")]
+    base = ["estimate", "--data", str(data), "--batch",
+            "--out", str(tmp_path / "o.csv")]
     _refused(capsys, tmp_path, [*base, "--model", many],
              "a model must have at most 50 unknowns; got 3001 unknowns")
-    _refused(capsys, tmp_path, [*base, "--model", "m*ddx + d*dx + c*x = u", "--plot",
-                                str(tmp_path / "o.xyz")], "--plot format must be one of")
-    _refused(capsys, tmp_path, [*base, "--model", "d*dx + c*x = u", "--plot",
-                                str(tmp_path / "o.png")], "need a model with a ddx term")
+    plot = ["--plot", str(tmp_path / "o.xyz")]
+    _refused(capsys, tmp_path, [*base, "--model", "m*ddx + d*dx + c*x = u", *plot],
+             "--plot format must be one of")
+    plot = ["--plot", str(tmp_path / "o.png")]
+    _refused(capsys, tmp_path, [*base, "--model", "d*dx + c*x = u", *plot],
+             "need a model with a ddx term")
 
 
 def test_strongly_damped_plant_runs_finite(tmp_path):

@@ -142,8 +142,8 @@ def test_oscillator_zoh_strongly_damped_is_finite_and_exact(d):
         # argument <= 1 in size: a few eps, rtol 1e-13
         np.testing.assert_allclose(Phi, Phi_ref, rtol=1e-13, atol=1e-300)
     else:  # cosh form: C - delta S cancels to ~e^(-w dt); bound in norm
-        np.testing.assert_allclose(Phi, Phi_ref, rtol=0,
-                                   atol=10 * np.finfo(float).eps * np.abs(Phi_ref).max())
+        atol = 10 * np.finfo(float).eps * np.abs(Phi_ref).max()
+        np.testing.assert_allclose(Phi, Phi_ref, rtol=0, atol=atol)
     # Gamma[0] = (1 - Phi[0, 0]) / c cancels: its relative error is about
     # eps / (1 - Phi[0, 0]) (1 - Phi00 = 2.4e-6 at d = 45: ~1e-10); x10 margin
     rtol0 = 10 * np.finfo(float).eps / (1 - Phi_ref[0, 0])

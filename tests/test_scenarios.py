@@ -117,11 +117,12 @@ def test_plausible(p, ok):
         (LinearScenario, {"N_exc": 1e30},
          r"N_exc must be an integer in \[1, 1001\] \(at most the run's samples\); "
          r"got N_exc=1e\+30"),
-        (LinearScenario, {"ripple": 1e6}, r"ripple must be in \(0, 10\] dB; "
+        (LinearScenario, {"ripple": 1e6}, r"ripple must be in \[0.01, 10\] dB; "
          r"got ripple=1000000.0"),
         (LinearScenario, {"L": 1e9, "t_sim": 1e-3},
          r"L must be an integer in \[10, 279\] \(at most the run's samples or 150\)"),
-        (LinearScenario, {"N_energy": 2000}, r"N_energy must be an integer in \[4, 1001\]"),
+        (LinearScenario, {"N_energy": 2000},
+         r"N_energy must be an integer in \[4, 1001\]"),
         (LinearScenario, {"filter_order": 11}, r"filter_order must be an integer in "
          r"\[1, 10\]; got filter_order=11"),
         (LinearScenario, {"N_aux": 2.5}, r"N_aux must be an integer; got N_aux=2.5"),

@@ -284,7 +284,8 @@ def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
         Inputs ``['y', 'u']``, outputs ``['m_hat', 'd_hat', 'c_hat', 'cond',
         'valid']`` (same as `arx_estimator`): the estimate tested on the
         window up to sample k-1, valid 0 while the window fills or the fit
-        does not reach the noise floor.
+        does not reach the noise floor or explains less than 3/4 of the
+        window's power (a window that does not excite the model).
     """
     dt = check_positive("dt", dt)
     L = check_integer("L", L, 10)
