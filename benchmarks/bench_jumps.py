@@ -88,14 +88,17 @@ def main(argv=None) -> int:
     keys = sorted({(r["estimator"], r["jump"], r["at"], r["noise"]) for r in rows},
                   key=lambda k: (k[0], k[3], k[2], list(rt.JUMP_GRID).index(k[1])))
     for key in keys:
-        sel = [r for r in rows if (r["estimator"], r["jump"], r["at"], r["noise"]) == key]
-        lo_hi = lambda k: (f"{min(r[k] for r in sel):.3g}"  # noqa: E731
-                           + ("" if len(sel) == 1 else f"–{max(r[k] for r in sel):.3g}"))
+        sel = [r for r in rows
+               if (r["estimator"], r["jump"], r["at"], r["noise"]) == key]
+
+        def span(lo, hi=None, fmt=".3g"):
+            a, b = min(r[lo] for r in sel), max(r[hi or lo] for r in sel)
+            return f"{a:{fmt}}" if a == b else f"{a:{fmt}}–{b:{fmt}}"
+
         print(f"| {key[0]} | {key[1]} | {key[2]} | {'60 dB' if key[3] else '0'} "
-              f"| {lo_hi('settle_ms')} | {lo_hi('w0_steady')} | {lo_hi('d_steady')} "
-              f"| {min(r['peak_min'] for r in sel):.2f}–{max(r['peak_max'] for r in sel):.2f} "
-              f"| {min(r['late_min'] for r in sel):.2f}–{max(r['late_max'] for r in sel):.2f} "
-              f"| {lo_hi('held')} |")
+              f"| {span('settle_ms')} | {span('w0_steady')} | {span('d_steady')} "
+              f"| {span('peak_min', 'peak_max', '.2f')} "
+              f"| {span('late_min', 'late_max', '.2f')} | {span('held')} |")
     return 0
 
 

@@ -84,7 +84,12 @@ from .safety import (
     safety_filter,
 )
 from .sampling import oscillator_zoh, rk4_step, sampled_plant, zoh_matrices
-from .scenarios import JUMP_GRID, DuffingScenario, LinearScenario, StepSchedule
+from .scenarios import (
+    JUMP_GRID,
+    DuffingScenario,
+    LinearScenario,
+    StepSchedule,
+)
 from .tuning import (
     mismatch_system,
     observer_error_system,

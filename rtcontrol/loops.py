@@ -16,7 +16,8 @@ only input is the sensor noise ``noise``.
 
 Settings go through the scenario, which builds every block consistently.
 ``params`` passed to `control.input_output_response` reach only the keys the
-blocks read at run time (``delta_obs``, ``obs_factor``, ``obs_ratio``, ``N_exc``, ``eta``,
+blocks read at run time (``delta_obs``, ``obs_factor``, ``obs_ratio``, ``N_exc``,
+``eta``, ``x_set``, ``amp_gain``,
 ``energy_tol``, ``rate_max``, ``cond_max``, and ``D``, ``eps`` of the Duffing
 plant, observer and controller); structural settings (windows, the
 estimator's model with its known D and eps, filters) are fixed when the

@@ -17,10 +17,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validation import (
+    MAX_FILTER_ORDER,
+    MAX_N_W,
+    MAX_RIPPLE_DB,
+    MAX_SAMPLES,
+    MAX_SUBSTEPS,
+    MIN_RIPPLE_DB,
     check_choice,
     check_integer,
     check_open_interval,
     check_positive,
+    check_run_length,
+    check_state_memory,
 )
 from .controllers import AUX, FORMS
 from .estimators.arx import CONVERSIONS
@@ -39,6 +47,8 @@ JUMP_GRID = {
     "d-50%": {"d": 0.5}, "d+150%": {"d": 2.5},
     "m-50%,c+150%": {"m": 0.5, "c": 2.5}, "m+150%,c-50%": {"m": 2.5, "c": 0.5},
 }
+
+_DEFAULT_L = 150  # output-error window in samples
 
 
 @dataclass(frozen=True)
@@ -104,6 +114,9 @@ class _Scenario:
                 steps.append((frac * self.t_sim, name, value))
         return StepSchedule({k: getattr(self, k) for k in self.parameters},
                             tuple(steps))
+
+    def _check_memory(self, n: int) -> None:
+        check_state_memory(self.t_sim, self.dt, n, *self._loop_states())
 
     def replace(self, **settings):
         """Return a copy with `settings` changed (validated)."""
@@ -227,7 +240,7 @@ class LinearScenario(_Scenario):
     q_theta: float = 0.05
     r_floor: float = 1e-6
     p0_theta: float = 0.5
-    L: int = 150
+    L: int = _DEFAULT_L
     mu: float = 500.0
     kappa: float = 0.25
     aux: str = "none"
@@ -238,13 +251,16 @@ class LinearScenario(_Scenario):
     amp_gain: float = 10.0
 
     def __post_init__(self):
-        _check_common(self)
-        check_integer("L", self.L, 10)
+        n = _check_common(self)
+        # a window longer than the run never fills; the default stays legal
+        # for short runs (the oe estimator then holds the nominal values)
+        check_integer("L", self.L, 10, max(n, _DEFAULT_L),
+                      f"at most the run's samples or {_DEFAULT_L}")
         check_choice("aux", self.aux, AUX)
         check_positive("aux_level", self.aux_level)
         check_positive("aux_ratio", self.aux_ratio)
         check_open_interval("aux_step", self.aux_step, 0, 1)
-        check_integer("N_aux", self.N_aux, 1)
+        check_integer("N_aux", self.N_aux, 1, n, _RUN)
         check_positive("mu", self.mu)
         if not (math.isfinite(self.amp_gain) and self.amp_gain >= 0):
             raise ValueError("amp_gain must be finite and >= 0; "
@@ -261,14 +277,24 @@ class LinearScenario(_Scenario):
                 check_positive(name, getattr(self, name))
         check_open_interval("tau", self.tau, 0, 1)
         check_choice("conversion", self.conversion, CONVERSIONS)
-        check_integer("N_energy", self.N_energy, 4)
+        check_integer("N_energy", self.N_energy, 4, n, _RUN)
+        _check_sampling(self)
         if not float(self.trust_ratio) > 1:
             raise ValueError(
                 f"trust_ratio must be > 1; got trust_ratio={self.trust_ratio!r}")
         _check_ekf(self)
+        self._check_memory(n)
 
     # -- derived quantities -------------------------------------------------
     parameters = ("m", "d", "c")
+
+    def _loop_states(self) -> tuple:
+        """Upper bound of the loop's state count over the estimators, and
+        what sets it. Measured with `linear_loop` (tests/test_scenarios.py):
+        oe 2 L + 2 N_energy + 3 filter_order + 87; arx, ekf 2 N_energy +
+        3 filter_order + 51."""
+        n = 2 * self.L + 2 * self.N_energy + 3 * self.filter_order + 100
+        return int(n), " (L, N_energy)"
     steady_window = 1e-4  # s: steady state = median over the last 0.1 ms
     peak_window = 100  # samples per resonance-amplitude window
 
@@ -311,13 +337,51 @@ def _check_ekf(s) -> None:
         check_positive(name, getattr(s, name))
 
 
-def _check_common(s) -> None:
-    for name in ("dt", "t_sim", "eta", "obs_factor", "ripple"):
+_RUN = "at most the run's samples"
+
+
+def _check_sampling(s) -> None:
+    """The sampled loop needs >= 2 samples per period, omega_0 dt <= pi, for
+    the true, stepped and nominal (m, c) (beyond, the ZOH aliases and the
+    kernels' cosines lose every digit), and a period no longer than the
+    longest run, omega_0 dt >= 2 pi / MAX_SAMPLES (measured: c = 1e-194
+    N/m makes a NaN in the oe loop; omega_0 dt = 1e-6 runs)."""
+    nom = s.nominal
+    for m, c, what in ((s.m, s.c, "m, c"), (s.m_step[1], s.c, "m_step, c"),
+                       (s.m, s.c_step[1], "m, c_step"), (nom["m"], nom["c"],
+                                                         "m_nom, c_nom")):
+        w_dt = math.sqrt(c / m) * s.dt
+        if not 2 * math.pi / MAX_SAMPLES <= w_dt <= math.pi:
+            raise ValueError(
+                f"sqrt(c/m) dt must be in [{2 * math.pi / MAX_SAMPLES:.3g}, pi] (2 "
+                f"to {MAX_SAMPLES} samples per period) for {what}; got "
+                f"sqrt(c/m) dt={w_dt:.3g} ({what}, dt={s.dt!r})")
+    # damping ratio: measured, runs stay finite to 1e10 (d = 3.4e7 N s/m with
+    # Table 1's m, c); d = 1e308 overflows delta = d / (2 m)
+    for d, what in ((s.d, "d"), (s.d_step[1], "d_step"), (nom["d"], "d_nom")):
+        zeta = d / (2 * math.sqrt(min(s.m, s.m_step[1], nom["m"])
+                                  * min(s.c, s.c_step[1], nom["c"])))
+        if not zeta <= 1e10:
+            raise ValueError(f"{what} / (2 sqrt(m c)) must be at most 1e10 (damping "
+                             f"ratio); got {what}={d!r} (ratio {zeta:.3g})")
+
+
+def _check_common(s) -> int:
+    """Checks both tables share; return the number of samples."""
+    for name in ("dt", "t_sim", "obs_factor"):
         check_positive(name, getattr(s, name))
+    # Omega / omega_0 near resonance, the loop's purpose (measured: eta =
+    # 1e-300 makes a NaN in the oe loop)
+    check_positive("eta", s.eta, 10.0, "", 0.1)
+    check_positive("ripple", s.ripple, MAX_RIPPLE_DB, "dB", MIN_RIPPLE_DB)
     for name in ("x0", "v0"):
         v = getattr(s, name)
         if not math.isfinite(float(v)):
             raise ValueError(f"{name} must be finite; got {name}={v!r}")
+        # the kernels square and multiply positions, forces and parameters
+        # (energies, window powers): 1e100 keeps such products finite
+        if not abs(float(v)) <= 1e100:
+            raise ValueError(f"{name} must be in [-1e+100, 1e+100]; got {name}={v!r}")
     if s.x0 == 0 and s.v0 == 0:
         raise ValueError("x0 and v0 must not both be 0 (the loop keeps the present "
                          "amplitude, so there would be nothing to track); "
@@ -336,13 +400,14 @@ def _check_common(s) -> None:
         check_positive("delta_obs", s.delta_obs)
     check_open_interval("r", s.r, 0, 1)
     check_open_interval("cutoff", s.cutoff, 0, 1)
-    check_integer("N_exc", s.N_exc, 1)
-    check_integer("filter_order", s.filter_order, 1)
-    n = int(round(s.t_sim / s.dt))
-    if n + 1 < s.peak_window:
+    check_integer("filter_order", s.filter_order, 1, MAX_FILTER_ORDER)
+    n = check_run_length(s.t_sim, s.dt)
+    if n < s.peak_window:
         raise ValueError(
             f"t_sim must span at least {s.peak_window} samples of dt={s.dt!r} "
             f"(t_sim >= {(s.peak_window - 1) * s.dt:g}); got t_sim={s.t_sim!r}")
+    check_integer("N_exc", s.N_exc, 1, n, _RUN)
+    return n
 
 
 @dataclass(frozen=True)
@@ -431,11 +496,21 @@ class DuffingScenario(_Scenario):
     p0_theta: float = 1.0
 
     parameters = ("a2", "a3")
+
+    def _loop_states(self) -> tuple:
+        """Upper bound of the loop's state count over the estimators, and
+        what sets it. Measured with `duffing_loop` (tests/test_scenarios.py):
+        modulating 498 for Table 2 (M = 200, n_w = N_rts = 2), growing by
+        2 per sample of M and ~8 per window and weighting function; ekf 47."""
+        n = (2 * self.M + 8 * (self.n_w + 1) * (self.N_rts + 1)
+             + 2 * self.filter_order + 100)
+        return int(n), " (M, n_w, N_rts)"
+
     steady_window = 10.0  # time units: median over the last 10 of a segment
     peak_window = 200  # samples per resonance-amplitude window
 
     def __post_init__(self):
-        _check_common(self)
+        n = _check_common(self)
         for name in ("D", "eps", "rate_max", "cond_max"):
             check_positive(name, getattr(self, name))
         if self.a_max is not None:
@@ -444,15 +519,16 @@ class DuffingScenario(_Scenario):
             if not math.isfinite(float(getattr(self, name))):
                 value = getattr(self, name)
                 raise ValueError(f"{name} must be finite; got {name}={value!r}")
-        check_integer("M", self.M, 4)
-        check_integer("N_rts", self.N_rts, 1)
-        check_integer("n_w", self.n_w, 1)
-        check_integer("substeps", self.substeps, 1)
+        check_integer("M", self.M, 4, n, _RUN)
+        check_integer("N_rts", self.N_rts, 1, n, _RUN)
+        check_integer("n_w", self.n_w, 1, MAX_N_W)
+        check_integer("substeps", self.substeps, 1, MAX_SUBSTEPS)
         check_choice("quadrature", self.quadrature, QUADRATURES)
         check_choice("weights", self.weights, ("cosine", "smooth", "hann"))
         check_choice("solver", self.solver, ("ls", "gls"))
         check_choice("excitation", self.excitation, FORMS)
         _check_ekf(self)
+        self._check_memory(n)
 
     @property
     def estimator_settings(self) -> dict:

@@ -389,7 +389,8 @@ def observer_report(scenario) -> dict:
     else:
         model, (m, d, c) = "linear", (s.m, s.d, s.c)
         rule = "obs_factor * delta" if s.obs_ratio is None else "obs_ratio * omega_0"
-    rate = delta_obs_of(m, d, s.delta_obs, s.obs_factor, c, getattr(s, "obs_ratio", None))
+    rate = delta_obs_of(m, d, s.delta_obs, s.obs_factor, c,
+                        getattr(s, "obs_ratio", None))
     poles = [-rate, -rate]
     cont = observer_error_system(m, d, c, poles)
     disc = observer_error_system(m, d, c, poles, s.dt)

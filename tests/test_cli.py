@@ -101,8 +101,10 @@ def test_estimate_recovers_an_untuned_oscillator(tmp_path):
     assert main(["estimate", "linear", "--estimator", "arx", "--data", str(data),
                  "--out", str(out)]) == 0
     header, est = read_csv(out)
-    assert header == ["t", "m_hat", "d_hat", "c_hat"]
+    assert header == ["t", "m_hat", "d_hat", "c_hat", "valid"]  # valid last
     assert np.isnan(est[0, 1])  # no estimate before a full window
+    # valid exactly where an estimate exists (ARX: the fit converts)
+    np.testing.assert_array_equal(est[:, 4], np.isfinite(est[:, 1]).astype(float))
     for j, truth in zip((1, 2, 3), (m, d, c)):
         # exact ZOH data: the fit is exact up to rounding amplified by cond
         np.testing.assert_allclose(est[60:, j], truth, rtol=1e-6)
@@ -114,10 +116,11 @@ def test_estimate_default_is_output_error_and_exact_on_exact_data(tmp_path):
     zoh_recording(data, m, d, c, n=600)
     assert main(["estimate", "linear", "--data", str(data), "--out", str(out)]) == 0
     header, est = read_csv(out)
-    assert header == ["t", "m_hat", "d_hat", "c_hat"]
+    assert header == ["t", "m_hat", "d_hat", "c_hat", "valid"]  # valid last
     # the first fit after n_min = L / 5 = 30 samples (the start is a
     # re-acquisition: a global start point on the samples so far)
     assert np.all(np.isnan(est[:29, 1])) and np.isfinite(est[29, 1])
+    assert np.all(est[:29, 4] == 0) and np.all(est[60:, 4] == 1)
     for j, truth in zip((1, 2, 3), (m, d, c)):
         # exact ZOH data: exact up to rounding amplified by cond (<= 1e4 on
         # windows of >= 60 samples, measured)
@@ -252,7 +255,7 @@ def test_estimate_modulating(tmp_path, model, rhs, settings, expect):
         args += ["--set", s]
     assert main(args) == 0
     header, est = read_csv(out)
-    assert header == ["t", *expect]
+    assert header == ["t", *expect] + (["valid"] if model == "linear" else [])
     for j, (name, truth) in enumerate(expect.items(), start=1):
         np.testing.assert_allclose(est[250:, j], truth, rtol=1e-2, err_msg=name)
 

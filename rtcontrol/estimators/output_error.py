@@ -58,6 +58,7 @@ from .._validation import (
     check_integer,
     check_positive,
     check_same_length,
+    check_sequence,
     check_uniform_grid,
 )
 from ..sampling import oscillator_zoh
@@ -327,7 +328,9 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
         power = float(y @ y) / y.size
         # damping scales with the noise-to-signal power ratio: noise-free
         # data identify every direction, noisy data only the strong ones
-        damping = max(mu * sigma2 / power, 1e-14) if anchored else 1e-14
+        damping = 1e-14
+        if anchored and power > 0:
+            damping = max(mu * sigma2 / power, 1e-14)
         new, rms, cond, se = _gauss_newton(lt, y, u, dt, damping, 1e-6, offset,
                                            0.2, box)
         # converged: the step is below 1 % or within the noise of the
@@ -339,6 +342,13 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
         converged = (math.isfinite(rms) and bool(np.all(np.isfinite(new)))
                      and moved <= 1e-2)
         return new, rms, (cond if math.isfinite(cond) else 0.0), se, converged
+
+    def fits(rms, sigma2, y):
+        # to the noise floor, and explaining most of the signal: a window
+        # that does not excite the model (y = 0, noise alone) fits its floor
+        power = float(y @ y) / y.size
+        r2 = rms * rms
+        return r2 <= tol2 * sigma2 and 0 < power and r2 <= 0.25 * power
 
     def track_floor(sigma2, rms, y, anchored):
         # noise floor: follows the residual down at once, up by at most a
@@ -356,7 +366,7 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
             if anchored:
                 # a false alarm (noise) ends when the anchor fits the full window
                 _, rms, cond, _, _ = fit(lt_ok, yw, uw, sigma2, True)
-                if rms * rms <= tol2 * sigma2:
+                if fits(rms, sigma2, yw):
                     return (np.concatenate([lt_ok, lt_ok, [sigma2, 0, 1, streak + 1]]),
                             np.exp(lt_ok), cond, 1.0)
             n = failed
@@ -370,7 +380,7 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
         new, rms, cond, se, ok = fit(lt, y, u, sigma2, anchored)
         if n == L or not anchored:
             sigma2 = track_floor(sigma2, rms, y, anchored)
-        ok = ok and rms * rms <= tol2 * sigma2
+        ok = ok and fits(rms, sigma2, y)
         if 0 < failed < L:
             sigma = math.sqrt(sigma2)
             ok = ok and se[0] * sigma <= SE_W0_MAX and se[1] * sigma <= SE_D_MAX
@@ -441,11 +451,13 @@ def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
         Inputs ``['y', 'u']``, outputs ``['m_hat', 'd_hat', 'c_hat', 'cond',
         'valid']`` (same as `arx_estimator`): the estimate tested on the
         window up to sample k-1, valid 0 while the window fills or the fit
-        does not reach the noise floor.
+        does not reach the noise floor or explains less than 3/4 of the
+        window's power (a window that does not excite the model).
     """
     dt = check_positive("dt", dt)
     L = check_integer("L", L, 10)
-    nominal = [check_positive(f"{k}_nom", v) for k, v in zip("mdc", nominal)]
+    nominal = [check_positive(f"{k}_nom", v)
+               for k, v in zip("mdc", check_sequence("nominal", nominal, "mdc"))]
     check_positive("mu", mu)
     check_positive("kappa", kappa)
     if not float(ratio) > 1:
@@ -507,7 +519,8 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
     L = check_integer("L", L, 10)
     if t.size < L:
         raise ValueError(f"data must have at least L = {L} samples; got {t.size}")
-    nominal = [check_positive(f"{k}_nom", v) for k, v in zip("mdc", nominal)]
+    nominal = [check_positive(f"{k}_nom", v)
+               for k, v in zip("mdc", check_sequence("nominal", nominal, "mdc"))]
     update, initial = _tracker(dt, L, nominal, mu=mu, kappa=kappa, ratio=ratio,
                                offset=offset)
     out = np.full((t.size, 5), np.nan)
