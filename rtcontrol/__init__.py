@@ -102,7 +102,8 @@ from .tuning import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "DUFFING_SIGNALS", "DuffingScenario", "JUMP_GRID", "LOOP_SIGNALS", "LinearScenario", "Model",
+    "DUFFING_SIGNALS", "DuffingScenario", "JUMP_GRID", "LOOP_SIGNALS",
+    "LinearScenario", "Model",
     "StepSchedule", "Term", "TrackingResult", "arx_estimator", "arx_from_physical",
     "arx_solve", "arx_to_physical", "chebyshev_lowpass", "compare", "controller",
     "duffing_controller", "duffing_excitation", "duffing_initial_state",
