@@ -140,7 +140,9 @@ def test_oe_short_record_valid_column_marks_the_trusted_rows(tmp_path):
     est = np.genfromtxt(out, delimiter=",", names=True)
     assert est.dtype.names[-1] == "valid"
     assert set(np.unique(est["valid"])) <= {0.0, 1.0}
-    assert np.all(est["valid"][:149] == 0)
+    # no estimate before n_min = L / 5 = 30 samples (the start is a
+    # re-acquisition on the samples so far)
+    assert np.all(est["valid"][:29] == 0) and np.isnan(est["m_hat"][28])
 
 
 @pytest.mark.parametrize("nominal", [(80e-9, 1.91e-5), (1.0,), 5.0],

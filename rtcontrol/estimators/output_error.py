@@ -260,13 +260,12 @@ def oe_restart(log_theta, y, u, dt: float, *, offset: bool = False, box=None,
 
     trial = [np.asarray(log_theta, float)] + [np.asarray(c, float)
                                                for c in candidates]
-    A, b = arx_regression(y, u)
-    theta, _ = weighted_lstsq(A, b, np.ones(b.size))
-    if np.all(np.isfinite(theta)):
-        with np.errstate(all="ignore"):
-            p = np.asarray(arx_to_physical(theta, dt), float)
-        if np.all(np.isfinite(p)) and np.all(p > 0):
-            trial.append(np.log(p))
+    with np.errstate(all="ignore"):  # absurd data give no candidate, no warning
+        A, b = arx_regression(y, u)
+        theta, _ = weighted_lstsq(A, b, np.ones(b.size))
+        p = np.asarray(arx_to_physical(theta, dt), float)
+    if np.all(np.isfinite(p)) and np.all(p > 0):
+        trial.append(np.log(p))
     lm, ld, lc = trial[0]
     l2delta = ld - lm  # ln(2 delta) = ln(d / m)
     for dw in np.arange(-math.log(span), math.log(span) + 1e-12, spacing):
@@ -329,16 +328,16 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
         # damping scales with the noise-to-signal power ratio: noise-free
         # data identify every direction, noisy data only the strong ones
         damping = 1e-14
-        if anchored and power > 0:
+        if anchored and 0 < power < math.inf:
             damping = max(mu * sigma2 / power, 1e-14)
         new, rms, cond, se = _gauss_newton(lt, y, u, dt, damping, 1e-6, offset,
                                            0.2, box)
         # converged: the step is below 1 % or within the noise of the
         # estimate (3 standard errors of omega_0 and d)
         step = new - lt
-        sigma = math.sqrt(sigma2)
-        moved = max(abs(0.5 * (step[2] - step[0])) - 3 * sigma * se[0],
-                    abs(step[1]) - 3 * sigma * se[1])
+        noise = 3 * math.sqrt(sigma2) * se if sigma2 > 0 else np.zeros(2)
+        moved = max(abs(0.5 * (step[2] - step[0])) - noise[0],
+                    abs(step[1]) - noise[1])
         converged = (math.isfinite(rms) and bool(np.all(np.isfinite(new)))
                      and moved <= 1e-2)
         return new, rms, (cond if math.isfinite(cond) else 0.0), se, converged
