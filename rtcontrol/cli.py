@@ -447,14 +447,16 @@ def _estimate_builtin(args) -> int:
         with np.errstate(over="ignore"):  # a huge sample: rows read NaN, valid 0
             est = estimate_linear(data["t"], data["u"], data["y"], **kw)
     elif estimator == "oe":
-        names = ("L", "mu", "kappa", "m_nom", "d_nom", "c_nom", "trust_ratio")
+        names = ("L", "L_max", "mu", "kappa", "m_nom", "d_nom", "c_nom",
+                 "trust_ratio")
         settings = parse_settings(args.settings, LinearScenario, allowed=names)
         sc = LinearScenario(**settings)  # validated as in `run`
         nom = sc.nominal
         data = read_recording(args.data, ("t", "u", "y"))
         est = estimate_output_error(data["t"], data["u"], data["y"],
                                     nominal=(nom["m"], nom["d"], nom["c"]), L=sc.L,
-                                    mu=sc.mu, kappa=sc.kappa, ratio=sc.trust_ratio)
+                                    L_max=sc.L_max, mu=sc.mu, kappa=sc.kappa,
+                                    ratio=sc.trust_ratio)
     else:
         allowed = ["M", "N_rts", "r", "n_w", "quadrature", "offset"]
         if args.model == "duffing":

@@ -135,7 +135,8 @@ def linear_blocks(scenario: LinearScenario, estimator: str = "oe",
         return [plant, sensor, linear_ekf(s, noise)[0], safety, ctrl]
     if estimator == "oe":
         nom = s.nominal
-        est = oe_estimator(dt, (nom["m"], nom["d"], nom["c"]), L=s.L, mu=s.mu,
+        est = oe_estimator(dt, (nom["m"], nom["d"], nom["c"]), L=s.L, L_max=s.L_max,
+                           mu=s.mu,
                            kappa=s.kappa, ratio=s.trust_ratio)
     else:
         est = arx_estimator(dt, r=s.r, tau=s.tau, conversion=s.conversion)

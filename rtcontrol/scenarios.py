@@ -190,6 +190,9 @@ class LinearScenario(_Scenario):
         EKF baseline (`rtcontrol.baselines`): relative parameter random-walk
         per oscillation period, measurement-noise floor relative to x0, and
         initial relative parameter uncertainty.
+    L_max : int or None
+        Longest window of the output-error estimator (>= L; None: 2 L): in
+        steady state the window grows from L to L_max (README "Jumps").
     L, mu, kappa : int, float, float
         Output-error estimator (`rtcontrol.estimators.output_error`, the
         default ``estimator='oe'``): window in samples, damping per unit
@@ -241,6 +244,7 @@ class LinearScenario(_Scenario):
     r_floor: float = 1e-6
     p0_theta: float = 0.5
     L: int = _DEFAULT_L
+    L_max: int | None = None
     mu: float = 500.0
     kappa: float = 0.25
     aux: str = "none"
@@ -262,6 +266,8 @@ class LinearScenario(_Scenario):
         check_open_interval("aux_step", self.aux_step, 0, 1)
         check_integer("N_aux", self.N_aux, 1, n, _RUN)
         check_positive("mu", self.mu)
+        if self.L_max is not None:
+            check_integer("L_max", self.L_max, self.L)
         if not (math.isfinite(self.amp_gain) and self.amp_gain >= 0):
             raise ValueError("amp_gain must be finite and >= 0; "
                              f"got amp_gain={self.amp_gain!r}")
@@ -293,7 +299,7 @@ class LinearScenario(_Scenario):
         what sets it. Measured with `linear_loop` (tests/test_scenarios.py):
         oe 2 L + 2 N_energy + 3 filter_order + 87; arx, ekf 2 N_energy +
         3 filter_order + 51."""
-        n = 2 * self.L + 2 * self.N_energy + 3 * self.filter_order + 100
+        n = 2 * self.oe_window + 2 * self.N_energy + 3 * self.filter_order + 100
         return int(n), " (L, N_energy)"
     steady_window = 1e-4  # s: steady state = median over the last 0.1 ms
     peak_window = 100  # samples per resonance-amplitude window
@@ -315,6 +321,11 @@ class LinearScenario(_Scenario):
                 raise ValueError(f"jump parameter must be one of m, d, c; got {p!r}")
             steps[f"{p}_step"] = (at, getattr(self, p) * factor)
         return self.replace(**steps)
+
+    @property
+    def oe_window(self) -> int:
+        """Longest window of the output-error estimator: L_max, or 2 L."""
+        return 2 * self.L if self.L_max is None else int(self.L_max)
 
     @property
     def amplitude(self) -> float:

@@ -95,13 +95,9 @@ def noisy(request):
 def test_jump_at_60_db_settles_within_1p5_ms(noisy):
     jump, res = noisy
     (settle,) = res.resonance_settling_times(0.01, 0.05, "_f")
-    assert settle <= 1.5e-3  # measured 0.72-1.38 ms
+    assert settle <= 1.5e-3  # measured 0.63-0.94 ms
     errs = res.resonance_errors("_f")
-    # the issue asks d <= 1e-2: c +150 % measured 3.2e-3-5.0e-3; after
-    # m +150 % (delta 2.5x smaller) the window's own standard error of d is
-    # 1-3.5 %, measured 5.6e-3-9.9e-3 and 1.32e-2 (seed 4): open, issue 12
-    # note; checked here at twice the bound
-    d_max = 1e-2 if jump == "c+150%" else 2e-2
+    d_max = 1e-2  # measured 1.3e-3-4.7e-3 (the window grows to L_max = 2 L)
     for a, b in res.segments():
         assert steady_state_error(res.t, errs["w0"], b, 2e-3) <= 1e-3
         assert steady_state_error(res.t, errs["d"], b, 2e-3) <= d_max

@@ -297,7 +297,7 @@ def _restart_due(n: int, n_min: int, L: int) -> bool:
     return n == n_min
 
 
-def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
+def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None, L_max=None):
     """Per-sample update shared by block and offline path.
 
     Returns ``update(mem, y_window, u_window) -> (mem, theta, cond, valid)``
@@ -321,6 +321,7 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
     lt_nom = np.log(np.asarray(nominal, float))
     box = (lt_nom - math.log(ratio), lt_nom + math.log(ratio))
     n_min = max(10, L // 5) if n_min is None else n_min
+    L_max = L if L_max is None else L_max
     tol2 = (1 + kappa) ** 2
 
     def fit(lt, y, u, sigma2, anchored):
@@ -360,61 +361,75 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None):
     def update(mem, yw, uw):
         lt, lt_ok = mem[0:3].copy(), mem[3:6].copy()
         sigma2, failed, anchored, streak = mem[6], int(mem[7]), mem[8] > 0, mem[9]
-        n = L
-        if 0 < failed < L:
+        n_win = int(mem[10])
+        reacquiring = 0 < failed < L
+        n = n_win if failed == 0 else L
+        if reacquiring:
             if anchored:
-                # a false alarm (noise) ends when the anchor fits the full window
-                _, rms, cond, _, _ = fit(lt_ok, yw, uw, sigma2, True)
-                if fits(rms, sigma2, yw):
-                    return (np.concatenate([lt_ok, lt_ok, [sigma2, 0, 1, streak + 1]]),
-                            np.exp(lt_ok), cond, 1.0)
+                # a false alarm (noise) ends when the anchor fits the window
+                _, rms, cond, _, _ = fit(lt_ok, yw[-L:], uw[-L:], sigma2, True)
+                if fits(rms, sigma2, yw[-L:]):
+                    mem = np.concatenate([lt_ok, lt_ok, [sigma2, 0, 1, streak + 1, L]])
+                    return mem, np.exp(lt_ok), cond, 1.0
             n = failed
             if n < n_min:  # too few samples since the jump (or the start)
-                mem = np.concatenate([lt, lt_ok, [sigma2, failed + 1, anchored, 0]])
+                mem = np.concatenate([lt, lt_ok, [sigma2, failed + 1, anchored, 0, L]])
                 return mem, (np.exp(lt_ok) if anchored else np.zeros(3)), 0.0, 0.0
         y, u = yw[-n:], uw[-n:]
         if failed and _restart_due(n if failed < L else failed, n_min, L):
             lt, _ = oe_restart(lt, y, u, dt, offset=offset, box=box,
                                candidates=(lt_ok,))
         new, rms, cond, se, ok = fit(lt, y, u, sigma2, anchored)
-        if n == L or not anchored:
+        if not reacquiring or not anchored:
             sigma2 = track_floor(sigma2, rms, y, anchored)
         ok = ok and fits(rms, sigma2, y)
-        if 0 < failed < L:
+        if reacquiring:
             sigma = math.sqrt(sigma2)
             ok = ok and se[0] * sigma <= SE_W0_MAX and se[1] * sigma <= SE_D_MAX
         streak = streak + 1 if ok else 0.0
         if ok:
             lt_ok, anchored = lt.copy(), True
-        if 0 < failed < L:
-            # the post-jump window grows; when full, tracking resumes
+        if reacquiring:
+            # the post-jump window grows; at L samples tracking resumes
             failed += 1
             if failed == L and ok:
                 failed = 0
         elif ok:
+            # tracking: the window keeps growing up to L_max (more
+            # information in steady state; a jump restarts it short)
+            n_win = min(n_win + 1, L_max) if failed == 0 else L
             failed = 0
         elif failed:
             failed += 1
         elif mem[9] >= L // 2 and rms * rms > JUMP_RMS ** 2 * sigma2:
             # a run of valid fits (a single pass while converging is no
             # anchor) broken by a misfit well above the noise: a jump
-            failed = 1
+            failed, n_win = 1, L
         elif mem[9] < L // 2:
-            failed = L
+            failed, n_win = L, L
         if not np.all(np.isfinite(new)):
             new = lt_ok.copy()
-        mem = np.concatenate([new, lt_ok, [sigma2, failed, anchored, streak]])
+        mem = np.concatenate([new, lt_ok, [sigma2, failed, anchored, streak, n_win]])
         return mem, np.exp(lt), cond, float(ok)
 
     def initial():
         # the start is a re-acquisition without anchor: fits from n_min samples
-        return np.concatenate([lt_nom, lt_nom, [0.0, 1.0, 0.0, 0.0]])
+        return np.concatenate([lt_nom, lt_nom, [0.0, 1.0, 0.0, 0.0, L]])
 
     return update, initial
 
 
+def _window_max(L: int, L_max) -> int:
+    """Validated longest window: `L_max` (>= L), or 2 L if None."""
+    if L_max is None:
+        return 2 * L
+    L_max = check_integer("L_max", L_max, L)
+    return L_max
+
+
 def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
                  kappa: float = 0.25, ratio: float = 10.0, offset: bool = False,
+                 L_max: int | None = None,
                  name: str = "estimator", **kwargs) -> ct.NonlinearIOSystem:
     """Create the windowed output-error estimator as a python-control block.
 
@@ -426,7 +441,12 @@ def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
         (m, d, c) the first iteration starts from (and the centre of the
         box of iterates).
     L : int
-        Window length in samples (>= 10).
+        Window length in samples (>= 10): the window after a jump grows
+        back to L before tracking resumes.
+    L_max : int, optional
+        Longest window (>= L; default 2 L): while the fit stays valid the
+        window keeps growing up to L_max, so the steady state uses more
+        information than the window that re-acquires (a jump restarts it).
     mu : float
         Damping per unit noise-to-signal power ratio: each step uses
         `oe_step`'s ``mu = mu * sigma_hat**2 / mean(y**2)`` (at least 1e-14),
@@ -461,18 +481,19 @@ def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
     check_positive("kappa", kappa)
     if not float(ratio) > 1:
         raise ValueError(f"ratio must be > 1; got ratio={ratio!r}")
+    Lb = _window_max(L, L_max)
     update, initial = _tracker(dt, L, nominal, mu=mu, kappa=kappa, ratio=ratio,
-                               offset=offset)
-    ic = 2 * L
-    im = slice(ic + 1, ic + 11)
-    io = slice(ic + 11, ic + 16)
+                               offset=offset, L_max=Lb)
+    ic = 2 * Lb
+    im = slice(ic + 1, ic + 12)
+    io = slice(ic + 12, ic + 17)
 
     def updfcn(t, x, u, params):
         xn = np.empty_like(x)
-        shift_in(x, xn, L, u[0], u[1])
-        xn[ic] = min(x[ic] + 1, L)  # samples in the window
+        shift_in(x, xn, Lb, u[0], u[1])
+        xn[ic] = min(x[ic] + 1, Lb)  # samples in the window
         mem = x[im] if x[ic] else initial()
-        mem, theta, cond, ok = update(mem, xn[:L], xn[L:2 * L])
+        mem, theta, cond, ok = update(mem, xn[:Lb], xn[Lb:2 * Lb])
         xn[im] = mem
         xn[io] = (*theta, cond, ok) if np.all(np.isfinite(theta)) else 0.0
         return xn
@@ -482,15 +503,16 @@ def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
 
     kwargs.setdefault("inputs", ["y", "u"])
     kwargs.setdefault("outputs", list(OE_OUTPUTS))
-    states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
+    states = ([f"y_win[{j}]" for j in range(Lb)] + [f"u_win[{j}]" for j in range(Lb)]
               + ["count", "ln_m", "ln_d", "ln_c", "ln_m_ok", "ln_d_ok", "ln_c_ok",
-                 "sigma2", "failed", "anchored", "streak"] + list(OE_OUTPUTS))
+                 "sigma2", "failed", "anchored", "streak", "n_win"]
+              + list(OE_OUTPUTS))
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
 
 
 def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
                           kappa: float = 0.25, ratio: float = 10.0,
-                          offset: bool = False) -> dict:
+                          offset: bool = False, L_max: int | None = None) -> dict:
     """Estimate (m, d, c) offline, sample by sample (same kernel as the block).
 
     Parameters
@@ -500,7 +522,7 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
         position in m.
     nominal : sequence of 3 float
         Start values (m, d, c) of the first iteration.
-    L, mu, kappa, ratio, offset
+    L, mu, kappa, ratio, offset, L_max
         As in `oe_estimator`.
 
     Returns
@@ -520,13 +542,14 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
         raise ValueError(f"data must have at least L = {L} samples; got {t.size}")
     nominal = [check_positive(f"{k}_nom", v)
                for k, v in zip("mdc", check_sequence("nominal", nominal, "mdc"))]
+    Lb = _window_max(L, L_max)
     update, initial = _tracker(dt, L, nominal, mu=mu, kappa=kappa, ratio=ratio,
-                               offset=offset)
+                               offset=offset, L_max=Lb)
     out = np.full((t.size, 5), np.nan)
     mem = initial()
-    yp, up = np.r_[np.zeros(L - 1), y], np.r_[np.zeros(L - 1), u]  # as the block
+    yp, up = np.r_[np.zeros(Lb - 1), y], np.r_[np.zeros(Lb - 1), u]  # as the block
     for k in range(t.size):
-        mem, theta, cond, ok = update(mem, yp[k:k + L], up[k:k + L])
+        mem, theta, cond, ok = update(mem, yp[k:k + Lb], up[k:k + Lb])
         if np.any(theta):
             out[k] = (*theta, cond, ok)
     return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
