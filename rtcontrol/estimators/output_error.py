@@ -303,11 +303,13 @@ def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None, L_max=None
     Returns ``update(mem, y_window, u_window) -> (mem, theta, cond, valid)``
     and ``initial() -> mem``. `mem` holds the iterate, the last valid
     iterate (the anchor), the noise floor sigma2, `failed`, a flag set once
-    an estimate was valid, and the streak of valid samples. The windows hold
-    the last L samples (zeros before the first sample).
+    an estimate was valid, the streak of valid samples and `n_win`. The
+    windows hold the last L_max samples (zeros before the first sample).
 
     `failed` is the mode. 0: tracking, one Gauss-Newton step per sample on
-    the full window. 1 ... L-1: re-acquiring, from the start or after a run
+    the last `n_win` samples, `n_win` growing from L to `L_max` while the
+    fit stays valid (the steady state uses more information than the
+    window that re-acquires). 1 ... L-1: re-acquiring, from the start or after a run
     of valid fits broke (a parameter jump at most `failed` samples ago): the
     fit runs on the last `failed` samples only (all after the jump), from a
     global start point (`oe_restart`) when that window is n_min, 2 n_min,
