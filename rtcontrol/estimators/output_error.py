@@ -62,7 +62,9 @@ from .._validation import (
     check_uniform_grid,
 )
 from ..sampling import oscillator_zoh
+from ._fading import weighted_lstsq
 from ._window import shift_in
+from .arx import arx_regression, arx_to_physical
 
 __all__ = [
     "MC_COND",
@@ -255,9 +257,6 @@ def oe_restart(log_theta, y, u, dt: float, *, offset: bool = False, box=None,
     rms : float
         Its RMS residual on the window.
     """
-    from ._fading import weighted_lstsq
-    from .arx import arx_regression, arx_to_physical
-
     trial = [np.asarray(log_theta, float)] + [np.asarray(c, float)
                                                for c in candidates]
     with np.errstate(all="ignore"):  # absurd data give no candidate, no warning
