@@ -297,7 +297,7 @@ class LinearScenario(_Scenario):
     def _loop_states(self) -> tuple:
         """Upper bound of the loop's state count over the estimators, and
         what sets it. Measured with `linear_loop` (tests/test_scenarios.py):
-        oe 2 L_max + 2 N_energy + 3 filter_order + 88 (L_max = 2 L by
+        oe 2 L_max + 2 N_energy + 3 filter_order + 38 (L_max = 2 L by
         default); arx, ekf 2 N_energy + 3 filter_order + 51."""
         n = 2 * self.oe_window + 2 * self.N_energy + 3 * self.filter_order + 100
         return int(n), " (L_max, N_energy)"
