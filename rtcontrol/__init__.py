@@ -32,74 +32,49 @@ Public names, by module:
   `plot_velocity` (9), `plot_result`, `plot_comparison`
 """
 
-from .analysis import TrackingResult
-from .baselines import ekf_estimator
-from .comparison import compare
-from .controllers import (
-    controller,
-    duffing_controller,
-    duffing_excitation,
-    matching_excitation,
-)
-from .estimators import (
-    arx_estimator,
-    arx_from_physical,
-    arx_solve,
-    arx_to_physical,
-    estimate_linear,
-    estimate_modulating,
-    estimate_output_error,
-    modulating_estimator,
-    modulating_solve,
-    oe_estimator,
-    oe_step,
-)
-from .fast import simulate_batch, simulate_run
-from .loops import (
-    DUFFING_SIGNALS,
-    LOOP_SIGNALS,
-    duffing_initial_state,
-    duffing_loop,
-    linear_initial_state,
-    linear_loop,
-    simulate_duffing,
-    simulate_linear,
-)
-from .models import Model, Term, duffing_model, linear_model, vanderpol_model
-from .observers import high_gain_observer, luenberger_gain, luenberger_observer
-from .plants import modified_duffing, spring_mass_damper
-from .plotting import (
-    plot_comparison,
-    plot_identifiability,
-    plot_observer,
-    plot_parameters,
-    plot_response,
-    plot_result,
-    plot_velocity,
-)
-from .safety import (
-    chebyshev_lowpass,
-    energy_residual,
-    rate_limited_filter,
-    safety_filter,
-)
-from .sampling import oscillator_zoh, rk4_step, sampled_plant, zoh_matrices
-from .scenarios import (
-    JUMP_GRID,
-    DuffingScenario,
-    LinearScenario,
-    StepSchedule,
-)
-from .tuning import (
-    mismatch_system,
-    observer_error_system,
-    observer_filter,
-    observer_poles,
-    pole_sweep,
-    velocity_noise_gain,
-)
+import importlib
 
 __version__ = "0.1.0"
+
+# name -> module: imported on first use (PEP 562), so that `import rtcontrol`
+# and the command line's argument parsing do not load python-control,
+# scipy or matplotlib
+_EXPORTS = {
+    "TrackingResult": "analysis",
+    "ekf_estimator": "baselines",
+    "compare": "comparison",
+    "controller": "controllers", "duffing_controller": "controllers",
+    "duffing_excitation": "controllers", "matching_excitation": "controllers",
+    "arx_estimator": "estimators", "arx_from_physical": "estimators",
+    "arx_solve": "estimators", "arx_to_physical": "estimators",
+    "estimate_linear": "estimators", "estimate_modulating": "estimators",
+    "estimate_output_error": "estimators", "modulating_estimator": "estimators",
+    "modulating_solve": "estimators", "oe_estimator": "estimators",
+    "oe_step": "estimators",
+    "simulate_batch": "fast", "simulate_run": "fast",
+    "DUFFING_SIGNALS": "loops", "LOOP_SIGNALS": "loops",
+    "duffing_initial_state": "loops", "duffing_loop": "loops",
+    "linear_initial_state": "loops", "linear_loop": "loops",
+    "simulate_duffing": "loops", "simulate_linear": "loops",
+    "Model": "models", "Term": "models", "duffing_model": "models",
+    "linear_model": "models", "vanderpol_model": "models",
+    "high_gain_observer": "observers", "luenberger_gain": "observers",
+    "luenberger_observer": "observers",
+    "modified_duffing": "plants", "spring_mass_damper": "plants",
+    "plot_comparison": "plotting", "plot_identifiability": "plotting",
+    "plot_observer": "plotting", "plot_parameters": "plotting",
+    "plot_response": "plotting", "plot_result": "plotting", "plot_velocity": "plotting",
+    "chebyshev_lowpass": "safety", "energy_residual": "safety",
+    "rate_limited_filter": "safety", "safety_filter": "safety",
+    "oscillator_zoh": "sampling", "rk4_step": "sampling", "sampled_plant": "sampling",
+    "zoh_matrices": "sampling",
+    "DuffingScenario": "scenarios", "JUMP_GRID": "scenarios",
+    "LinearScenario": "scenarios", "StepSchedule": "scenarios",
+    "mismatch_system": "tuning", "observer_error_system": "tuning",
+    "observer_filter": "tuning", "observer_poles": "tuning", "pole_sweep": "tuning",
+    "velocity_noise_gain": "tuning",
+}
+
 
 __all__ = [
     "DUFFING_SIGNALS", "DuffingScenario", "JUMP_GRID", "LOOP_SIGNALS",
@@ -123,3 +98,16 @@ __all__ = [
     "vanderpol_model",
     "velocity_noise_gain", "zoh_matrices",
 ]
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'rtcontrol' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -27,7 +27,7 @@ import numpy as np
 __all__ = ["main"]
 
 
-from .loops import SimulationError  # noqa: E402
+from .errors import SimulationError  # noqa: E402
 
 
 class UsageError(Exception):

@@ -50,6 +50,7 @@ from .controllers import (
 )
 from .estimators.arx import arx_estimator
 from .estimators.modulating import modulating_estimator
+from .errors import SimulationError
 from .estimators.output_error import oe_estimator
 from .models import duffing_model
 from .observers import high_gain_observer, luenberger_observer
@@ -203,15 +204,6 @@ def linear_initial_state(loop: ct.InterconnectedSystem,
     if any(sub.name == "ekf" for sub in loop.syslist):
         parts["ekf"] = linear_ekf(s, noise)[1]
     return _stack_states(loop, parts)
-
-
-class SimulationError(RuntimeError):
-    """A loop simulation failed; the message says when and what."""
-
-    def __init__(self, t0: float, t1: float, cause: Exception):
-        super().__init__(f"simulation failed between t={t0:.6g} and t={t1:.6g}: "
-                         f"{type(cause).__name__}: {cause}")
-        self.t0, self.t1, self.cause = t0, t1, cause
 
 
 def _progress(fraction: float, stream) -> None:

@@ -1,0 +1,48 @@
+"""The package catalogue: lazy, complete, and light to import.
+
+`import rtcontrol` and the command line's argument parsing load neither
+python-control nor scipy nor matplotlib (python-control alone imports
+matplotlib.pyplot and takes seconds); the public names load their module on
+first use.
+"""
+
+import subprocess
+import sys
+
+import rtcontrol
+
+HEAVY = ("control", "scipy", "matplotlib", "filterpy", "numba")
+
+
+def _loaded_after(code: str) -> list:
+    out = subprocess.run(
+        [sys.executable, "-c", code + "\nimport sys\nprint(sorted({m.split('.')[0] "
+         "for m in sys.modules} & set(" + repr(HEAVY) + ")))"],
+        capture_output=True, text=True, check=True)
+    return eval(out.stdout.strip().splitlines()[-1])
+
+
+def test_import_rtcontrol_loads_no_numerical_stack():
+    assert _loaded_after("import rtcontrol") == []
+
+
+def test_cli_parses_arguments_without_the_numerical_stack():
+    code = ("from rtcontrol.cli import _build_parser\n"
+            "_build_parser().parse_args(['run', 'linear', '--noise', '1e-5'])")
+    assert _loaded_after(code) == []
+
+
+def test_every_public_name_resolves_and_is_listed():
+    for name in rtcontrol.__all__:
+        assert getattr(rtcontrol, name) is not None, name
+    assert set(rtcontrol.__all__) <= set(dir(rtcontrol))
+    assert rtcontrol.LinearScenario().L == 150
+
+
+def test_unknown_name_is_an_attribute_error():
+    try:
+        rtcontrol.no_such_name  # noqa: B018
+    except AttributeError as exc:
+        assert "no_such_name" in str(exc)
+    else:
+        raise AssertionError("no AttributeError")
