@@ -33,6 +33,7 @@ Public names, by module:
 """
 
 import importlib
+import importlib.util
 
 __version__ = "0.1.0"
 
@@ -103,6 +104,10 @@ __all__ = [
 def __getattr__(name: str):
     module = _EXPORTS.get(name)
     if module is None:
+        # a submodule used as an attribute (``rtcontrol.plotting.plot_x``)
+        if not name.startswith("__") and importlib.util.find_spec(
+                f"{__name__}.{name}") is not None:
+            return importlib.import_module(f".{name}", __name__)
         raise AttributeError(f"module 'rtcontrol' has no attribute {name!r}")
     value = getattr(importlib.import_module(f".{module}", __name__), name)
     globals()[name] = value

@@ -39,6 +39,14 @@ def test_every_public_name_resolves_and_is_listed():
     assert rtcontrol.LinearScenario().L == 150
 
 
+def test_submodules_resolve_as_attributes():
+    # notebooks use rtcontrol.plotting.*, rtcontrol.analysis.* without importing
+    code = "import rtcontrol\nprint(rtcontrol.analysis.peak_ratio.__name__)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.strip() == "peak_ratio"
+
+
 def test_unknown_name_is_an_attribute_error():
     try:
         rtcontrol.no_such_name  # noqa: B018
