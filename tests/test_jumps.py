@@ -54,6 +54,7 @@ def _peaks(res):
 
 CASES = [(j, 0.5, 0.0072) for j in GRID] + [(j, 0.25, 0.0036) for j in GRID]
 
+
 @pytest.fixture(scope="module", params=CASES, ids=[f"{j}@{f}" for j, f, _ in CASES])
 def noise_free(request):
     jump, fraction, t_sim = request.param
