@@ -25,6 +25,7 @@ __all__ = [
     "check_noise",
     "check_finite_array",
     "check_integer",
+    "check_nonnegative",
     "check_open_interval",
     "check_positive",
     "check_run_length",
@@ -84,6 +85,15 @@ def check_positive(name: str, value, maximum: float | None = None,
     if not (math.isfinite(v) and v > 0):
         raise ValueError(
             f"{name} must be positive and finite; got {name}={_show(value)}")
+    return v
+
+
+def check_nonnegative(name: str, value) -> float:
+    """Return `value` as float; raise unless it is finite and >= 0."""
+    v = _as_real(name, value)
+    if not (math.isfinite(v) and v >= 0):
+        raise ValueError(
+            f"{name} must be finite and >= 0; got {name}={_show(value)}")
     return v
 
 

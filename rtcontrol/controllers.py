@@ -31,6 +31,7 @@ from ._jit import jit
 from ._validation import (
     check_choice,
     check_integer,
+    check_nonnegative,
     check_open_interval,
     check_positive,
 )
@@ -397,10 +398,8 @@ def controller(
     dt = check_positive("dt", dt)
     check_integer("N_exc", N_exc, 1)
     check_positive("eta", eta)
-    if not (math.isfinite(x_set) and x_set >= 0):
-        raise ValueError(f"x_set must be finite and >= 0; got x_set={x_set!r}")
-    if not (math.isfinite(amp_gain) and amp_gain >= 0):
-        raise ValueError(f"amp_gain must be finite and >= 0; got amp_gain={amp_gain!r}")
+    x_set = check_nonnegative("x_set", x_set)
+    amp_gain = check_nonnegative("amp_gain", amp_gain)
     check_choice("aux", aux, AUX)
     if aux != "none":
         check_positive("aux_level", aux_level)

@@ -25,6 +25,7 @@ from ._validation import (
     MIN_RIPPLE_DB,
     check_choice,
     check_integer,
+    check_nonnegative,
     check_open_interval,
     check_positive,
     check_run_length,
@@ -268,9 +269,7 @@ class LinearScenario(_Scenario):
         check_positive("mu", self.mu)
         if self.L_max is not None:
             check_integer("L_max", self.L_max, self.L)
-        if not (math.isfinite(self.amp_gain) and self.amp_gain >= 0):
-            raise ValueError("amp_gain must be finite and >= 0; "
-                             f"got amp_gain={self.amp_gain!r}")
+        check_nonnegative("amp_gain", self.amp_gain)
         if self.obs_ratio is not None:
             check_positive("obs_ratio", self.obs_ratio)
         check_positive("kappa", self.kappa)

@@ -234,3 +234,55 @@ def test_controller_rejects_bad_settings(bad, message):
     kwargs = {"dt": DT1, **bad}
     with pytest.raises(ValueError, match=message):
         controller(kwargs.pop("dt"), **kwargs)
+
+
+# -- amplitude regulation (issue 12): an extra force in phase with the velocity
+
+@pytest.mark.parametrize("x_a, v_a", [(0.02, 0.0), (0.01, 250.0), (-0.013, -150.0)])
+@pytest.mark.parametrize("x_set", [0.02, 0.015, 0.03, 0.2, 0.0])
+def test_amplitude_regulation_adds_a_bounded_velocity_phase_force(x_a, v_a, x_set):
+    gain = 10.0
+    F0, Om = matching_excitation(x_a, v_a, M1, D1, C1)  # the paper's law
+    F, Om2 = matching_excitation(x_a, v_a, M1, D1, C1, 1.0, x_set, gain)
+    assert Om2 == Om
+    xhat = math.hypot(x_a, v_a / Om)
+    # independent form: the state's phasor X = x_a - j v_a / Omega; at
+    # resonance the law's force is j d Omega X, the regulation adds
+    # j d Omega (target - xhat) X / xhat with target - xhat bounded to
+    # [-2 xhat, xhat] (0 with x_set = 0: regulation off)
+    X = complex(x_a, -v_a / Om)
+    extra = 0.0 if x_set == 0 else min(max(gain * (x_set - xhat), -2 * xhat), xhat)
+    expected = F0 + 1j * D1 * Om * extra * X / xhat
+    assert abs(F - expected) <= 1e-12 * abs(F0)  # a few roundings of |F0|
+    assert abs(F - F0) <= 2 * abs(F0) * (1 + 1e-12)  # never more than twice
+
+
+def test_amplitude_regulation_moves_the_envelope_at_gain_times_delta():
+    # the resonant plant driven by the regulated law from 1.2 x_set: over one
+    # update interval the amplitude moves by gain * delta * (x_set - A) * T
+    # (first order in delta T = 0.027), the envelope equation of the docstring
+    from rtcontrol.sampling import oscillator_zoh
+
+    dt, N, gain, x_set = 3.6e-6, 50, 2.0, 0.02
+    Om = math.sqrt(C1 / M1)
+    x = np.array([1.2 * x_set, 0.0])
+    F, _ = matching_excitation(x[0], x[1], M1, D1, C1, 1.0, x_set, gain)
+    Phi, Gamma = oscillator_zoh(M1, D1, C1, dt)
+    for k in range(N):
+        tau = (k + 0.5) * dt  # ZOH midpoint sample of the designed force
+        x = Phi @ x + Gamma * (F * np.exp(1j * Om * tau)).real
+    change = math.hypot(x[0], x[1] / Om) - 1.2 * x_set
+    delta = D1 / (2 * M1)
+    expected = gain * delta * (x_set - 1.2 * x_set) * N * dt  # -0.9 % of A
+    # the envelope equation is first order in gain * delta * N dt = 0.054:
+    # the second-order term is below half of that, 3 % of the change
+    # (measured 0.6 %); the paper's law (gain 0) changes A by 2e-5 of it
+    assert change == pytest.approx(expected, rel=3e-2)
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"x_set": -1.0}, r"x_set must be finite and >= 0; got x_set=-1.0"),
+    ({"amp_gain": math.inf}, r"amp_gain must be finite and >= 0; got amp_gain=inf")])
+def test_amplitude_regulation_settings_are_checked(kw, message):
+    with pytest.raises(ValueError, match=message):
+        controller(DT1, **kw)
