@@ -95,16 +95,14 @@ def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
             _physical_estimate(y[k - L:k], u[k - L:k], sc.r, sc.dt, sc.conversion)
             times.append(time.perf_counter() - t0)
     elif method == "oe":
-        from .estimators.output_error import _tracker
-        nom = sc.nominal
-        update, initial = _tracker(sc.dt, sc.L, (nom["m"], nom["d"], nom["c"]),
-                                   mu=sc.mu, kappa=sc.kappa, ratio=sc.trust_ratio,
-                                   offset=False)
-        mem, L = initial(), sc.L
-        for k in range(L, min(L + n, y.size)):
+        from .estimators.output_error import OESettings, oe_update
+        st = OESettings.from_scenario(sc)
+        x, args = st.initial_state(), st.args()
+        for k in range(min(st.window + n, y.size)):
             t0 = time.perf_counter()
-            mem = update(mem, y[k - L:k], u[k - L:k])[0]
-            times.append(time.perf_counter() - t0)
+            x = oe_update(x, y[k], u[k], *args)
+            if k >= st.window:  # full windows only
+                times.append(time.perf_counter() - t0)
     elif method == "modulating":
         plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,
                                **sc.estimator_settings)

@@ -35,11 +35,11 @@ and held by the safety logic. Iterates are kept inside a box of a factor
 `ratio` around the nominal parameters (no escape to d -> 0, where the
 log-parametrised problem goes flat).
 
-Re-acquisition (`_tracker`): a run of valid fits that breaks means a jump
+Re-acquisition (`_track`): a run of valid fits that breaks means a jump
 within the last few samples. Gauss-Newton from the old values on a window
 that holds 1.5 periods converges to a wrong minimum once omega_0 moved by
 more than ~15 %, so the fit restarts on the post-jump samples alone, from
-a global start point (`oe_restart`: the ARX fit of that short window,
+a global start point (`restart` in `_oe_fit`: the ARX fit of that short window,
 exact on noise-free data; a grid of omega_0 with the mass eliminated; the
 anchor), and lets that window grow back to L. The start of a run is a
 re-acquisition too (first fit after n_min = L/5 samples).
@@ -48,11 +48,11 @@ re-acquisition too (first fit after n_min = L/5 samples).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
-import control as ct
 import numpy as np
-import scipy.signal
 
+from .._jit import jit
 from .._validation import (
     check_finite_array,
     check_integer,
@@ -61,27 +61,51 @@ from .._validation import (
     check_sequence,
     check_uniform_grid,
 )
-from ..sampling import oscillator_zoh
-from ._fading import weighted_lstsq
-from ._window import shift_in
-from .arx import arx_regression, arx_to_physical
+from ._oe_fit import gauss_newton, residual, restart, restart_due
 
 __all__ = [
     "MC_COND",
     "OE_OUTPUTS",
+    "OESettings",
     "mc_identified",
     "estimate_output_error",
+    "oe_block",
     "oe_estimator",
     "oe_residual",
     "oe_step",
+    "oe_update",
 ]
 
 OE_OUTPUTS = ["m_hat", "d_hat", "c_hat", "cond", "valid"]
 
 #: `cond` above which m and c are not separately identified, only omega_0 and
-#: d (Section 5.1). Measured at 60 dB: 1.4e4-1.9e4 in steady resonance,
-#: ~9e2 with the identifiability tone (README, tests/test_noise_robust.py).
+#: d (Section 5.1): in steady resonance the scaled Jacobian's condition
+#: number is ~1e4, with the identifiability tone ~1e3 (README "Noise
+#: robustness").
 MC_COND = 3e3
+
+#: Re-acquisition after a failed fit (a parameter jump): a fit on the post-jump
+#: samples only is accepted once its standard errors of omega_0 and d are below
+#: these (a fifth of the 1 % / 5 % settling bands: the reported estimate
+#: is then inside the band with a margin of 5 standard errors). Noise-free
+#: data pass at once.
+SE_W0_MAX, SE_D_MAX = 2e-3, 1e-2
+
+#: A valid run broken by a window RMS above JUMP_RMS times the noise floor is
+#: a jump (re-acquisition); a smaller misfit (noise, a small change) is
+#: tracked on the full window. Under white noise a full window's RMS exceeds
+#: 3 sigma with probability ~0 (chi-square with ~145 dof).
+JUMP_RMS = 3.0
+
+#: The restart's grid of omega_0: [omega_0 / span, omega_0 * span] at ratio
+#: steps exp(spacing).
+RESTART_SPAN, RESTART_SPACING = 3.0, 0.05
+
+#: Forward-difference step of the Jacobian (ln units) and largest change of an
+#: ln-parameter per Gauss-Newton step.
+FD_STEP, MAX_STEP = 1e-6, 0.2
+
+N_MEMORY = 11  # iterate (3), anchor (3), sigma2, failed, anchored, streak, n_win
 
 
 def mc_identified(cond) -> np.ndarray:
@@ -89,15 +113,319 @@ def mc_identified(cond) -> np.ndarray:
     cond = np.asarray(cond, float)
     return np.isfinite(cond) & (cond > 0) & (cond <= MC_COND)
 
-_IMPULSE_CACHE: dict = {}
+
+@dataclass(frozen=True)
+class OESettings:
+    """Settings of the output-error estimator and its state layout.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time in s.
+    nominal : sequence of 3 float
+        (m, d, c) the first iteration starts from, and the centre of the box
+        of iterates.
+    L : int
+        Window length in samples (>= 10): the window after a jump grows back
+        to L before tracking resumes.
+    L_max : int, optional
+        Longest window (>= L; default 2 L): while the fit stays valid the
+        window keeps growing up to L_max (a jump restarts it).
+    mu : float
+        Damping per unit noise-to-signal power ratio (see `oe_estimator`).
+    kappa : float
+        Trust test: valid if the fit RMS <= (1 + kappa) x the noise floor.
+    ratio : float
+        Iterates stay within a factor `ratio` (> 1) of `nominal`.
+    offset : bool
+        Also eliminate a constant sensor offset in each window.
+
+    Notes
+    -----
+    State of the block (`state_size` numbers): the windows of y and u
+    (`window` samples each, oldest first, zeros before the first sample),
+    the sample count, the tracker's memory (`N_MEMORY`: iterate, anchor,
+    noise floor, mode, flags, window length) and the outputs `OE_OUTPUTS`.
+    """
+
+    dt: float
+    nominal: tuple
+    L: int = 150
+    L_max: int | None = None
+    mu: float = 500.0
+    kappa: float = 0.25
+    ratio: float = 10.0
+    offset: bool = False
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "dt", check_positive("dt", self.dt))
+        set_(self, "L", check_integer("L", self.L, 10))
+        set_(self, "nominal", tuple(
+            check_positive(f"{k}_nom", v)
+            for k, v in zip("mdc", check_sequence("nominal", self.nominal, "mdc"))))
+        if self.L_max is not None:
+            set_(self, "L_max", check_integer("L_max", self.L_max, self.L))
+        set_(self, "mu", check_positive("mu", self.mu))
+        set_(self, "kappa", check_positive("kappa", self.kappa))
+        if not float(self.ratio) > 1:
+            raise ValueError(f"ratio must be > 1; got ratio={self.ratio!r}")
+        set_(self, "ratio", float(self.ratio))
+        set_(self, "offset", bool(self.offset))
+
+    @classmethod
+    def from_scenario(cls, s) -> "OESettings":
+        """The settings a `LinearScenario` gives the estimator."""
+        nom = s.nominal
+        return cls(dt=s.dt, nominal=(nom["m"], nom["d"], nom["c"]), L=s.L,
+                   L_max=s.L_max, mu=s.mu, kappa=s.kappa, ratio=s.trust_ratio)
+
+    @property
+    def window(self) -> int:
+        """Samples held per signal: L_max, or 2 L."""
+        return 2 * self.L if self.L_max is None else self.L_max
+
+    @property
+    def n_min(self) -> int:
+        """Samples after a jump (or the start) before the first fit: L / 5."""
+        return max(10, self.L // 5)
+
+    @property
+    def state_size(self) -> int:
+        return 2 * self.window + 1 + N_MEMORY + len(OE_OUTPUTS)
+
+    @property
+    def outputs(self) -> slice:
+        """State slice of the outputs (m_hat, d_hat, c_hat, cond, valid)."""
+        i = 2 * self.window + 1 + N_MEMORY
+        return slice(i, i + len(OE_OUTPUTS))
+
+    @property
+    def memory(self) -> slice:
+        i = 2 * self.window + 1
+        return slice(i, i + N_MEMORY)
+
+    def state_labels(self) -> list:
+        Lb = self.window
+        return ([f"y_win[{j}]" for j in range(Lb)] + [f"u_win[{j}]" for j in range(Lb)]
+                + ["count", "ln_m", "ln_d", "ln_c", "ln_m_ok", "ln_d_ok", "ln_c_ok",
+                   "sigma2", "failed", "anchored", "streak", "n_win"]
+                + list(OE_OUTPUTS))
+
+    def initial_state(self) -> np.ndarray:
+        """Empty windows, no estimate yet."""
+        return np.zeros(self.state_size)
+
+    def args(self) -> tuple:
+        """Arguments of `oe_update` after (x, y, u)."""
+        lt_nom = np.log(np.asarray(self.nominal, float))
+        w = math.log(self.ratio)
+        return (self.dt, self.L, self.window, self.n_min, lt_nom, lt_nom - w,
+                lt_nom + w, self.mu, (1 + self.kappa) ** 2, self.offset)
 
 
-def _impulse(L: int) -> np.ndarray:
-    if L not in _IMPULSE_CACHE:
-        e = np.zeros(L)
-        e[0] = 1.0
-        _IMPULSE_CACHE[L] = e
-    return _IMPULSE_CACHE[L]
+# -- the tracker: one update per sample -----------------------------------------
+
+@jit
+def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1,
+         J):
+    """One Gauss-Newton step on the window, with the convergence test.
+
+    The damping scales with the noise-to-signal power ratio: noise-free data
+    identify every direction, noisy data only the strong ones. Converged:
+    the step is below 1 % or within the noise of the estimate (3 standard
+    errors of omega_0 and d).
+    """
+    power = np.sum(y[n0:n0 + n] * y[n0:n0 + n]) / n
+    damping = 1e-14
+    if anchored and 0 < power < math.inf:
+        damping = max(mu * sigma2 / power, 1e-14)
+    new, rms, cond, se = gauss_newton(lt, y, u, n0, n, dt, damping, FD_STEP,
+                                      offset, MAX_STEP, lo, hi, z, X, r0, r1, J)
+    n0_noise = n1_noise = 0.0
+    if sigma2 > 0:
+        n0_noise = 3 * math.sqrt(sigma2) * se[0]
+        n1_noise = 3 * math.sqrt(sigma2) * se[1]
+    moved = max(abs(0.5 * ((new[2] - lt[2]) - (new[0] - lt[0]))) - n0_noise,
+                abs(new[1] - lt[1]) - n1_noise)
+    converged = (math.isfinite(rms) and math.isfinite(new[0] + new[1] + new[2])
+                 and moved <= 1e-2)
+    return new, rms, (cond if math.isfinite(cond) else 0.0), se, converged, power
+
+
+@jit
+def _fits(rms, sigma2, power, tol2):
+    """To the noise floor, and explaining most of the signal: a window that does
+    not excite the model (y = 0, noise alone) fits its floor."""
+    r2 = rms * rms
+    return r2 <= tol2 * sigma2 and 0 < power and r2 <= 0.25 * power
+
+
+@jit
+def _floor(sigma2, rms, power, anchored, L):
+    """Noise floor: follows the residual down at once, up by at most a factor e
+    per 5 L samples (a mismatch lasts about L samples)."""
+    r2 = rms * rms
+    if anchored or sigma2 > 0:
+        r2 = min(r2, sigma2 * (1.0 + 1.0 / (5 * L)))
+    return max(r2, 1e-18 * power)
+
+
+@jit
+def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
+    """The tracker's update on windows y, u (Lb samples); writes the outputs.
+
+    `mem` is the memory (`N_MEMORY`); returns the next one. Modes by
+    ``failed``: 0 tracking, one Gauss-Newton step per sample on the last
+    ``n_win`` samples (growing from L to Lb while the fit stays valid);
+    1 ... L-1 re-acquiring after the start or a jump (at most ``failed``
+    samples ago): the fit runs on the post-jump samples only, from a global
+    start point (`restart`) at n_min, 2 n_min, ... samples, and is valid once
+    it fits to the noise floor with standard errors of omega_0 and d below
+    `SE_W0_MAX`, `SE_D_MAX`; a false alarm (noise) ends when the anchor fits
+    the full window again. >= L: lost, the full window with a global start
+    every L samples.
+    """
+    z = np.empty(Lb)
+    r0 = np.empty(Lb)
+    r1 = np.empty(Lb)
+    X = np.empty((Lb, 3))
+    J = np.empty((Lb, 3))
+    A = np.empty((Lb, 4))
+    lt, lt_ok = mem[0:3].copy(), mem[3:6].copy()
+    sigma2, failed, anchored = mem[6], int(mem[7]), mem[8] > 0
+    streak0 = mem[9]
+    streak, n_win = streak0, int(mem[10])
+    nxt = np.empty(N_MEMORY)
+    reacquiring = 0 < failed < L
+    n = n_win if failed == 0 else L
+    if reacquiring:
+        if anchored:
+            _, rms, cond, _, _, power = _fit(lt_ok, y, u, Lb - L, L, dt, sigma2,
+                                             True, mu, offset, lo, hi, z, X, r0,
+                                             r1, J)
+            if _fits(rms, sigma2, power, tol2):
+                nxt[0:3], nxt[3:6] = lt_ok, lt_ok
+                nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = sigma2, 0, 1, streak + 1, L
+                out[0:3] = np.exp(lt_ok)
+                out[3], out[4] = cond, 1.0
+                return nxt
+        n = failed
+        if n < n_min:  # too few samples since the jump (or the start)
+            nxt[0:3], nxt[3:6] = lt, lt_ok
+            nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = (sigma2, failed + 1,
+                                                       1.0 if anchored else 0.0, 0, L)
+            if anchored:
+                out[0:3] = np.exp(lt_ok)
+            else:
+                out[0:3] = 0.0
+            out[3], out[4] = 0.0, 0.0
+            return nxt
+    n0 = Lb - n
+    if failed and restart_due(n if failed < L else failed, n_min, L):
+        lt, _ = restart(lt, lt_ok, y, u, n0, n, dt, offset, lo, hi, RESTART_SPAN,
+                        RESTART_SPACING, z, X, r0, A)
+    new, rms, cond, se, ok, power = _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu,
+                                         offset, lo, hi, z, X, r0, r1, J)
+    if not reacquiring or not anchored:
+        sigma2 = _floor(sigma2, rms, power, anchored, L)
+    ok = ok and _fits(rms, sigma2, power, tol2)
+    if reacquiring:
+        sigma = math.sqrt(sigma2)
+        ok = ok and se[0] * sigma <= SE_W0_MAX and se[1] * sigma <= SE_D_MAX
+    streak = streak + 1 if ok else 0.0
+    if ok:
+        lt_ok[:] = lt
+        anchored = True
+    if reacquiring:
+        # the post-jump window grows; at L samples tracking resumes
+        failed += 1
+        if failed == L and ok:
+            failed = 0
+    elif ok:
+        # tracking: the window keeps growing up to Lb (more information in
+        # steady state; a jump restarts it short)
+        n_win = min(n_win + 1, Lb) if failed == 0 else L
+        failed = 0
+    elif failed:
+        failed += 1
+    elif streak0 >= L // 2 and rms * rms > JUMP_RMS ** 2 * sigma2:
+        # a run of valid fits (a single pass while converging is no anchor)
+        # broken by a misfit well above the noise: a jump
+        failed, n_win = 1, L
+    elif streak0 < L // 2:
+        failed, n_win = L, L
+    if not math.isfinite(new[0] + new[1] + new[2]):
+        new = lt_ok.copy()
+    nxt[0:3], nxt[3:6] = new, lt_ok
+    nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = (sigma2, failed,
+                                               1.0 if anchored else 0.0, streak, n_win)
+    out[0:3] = np.exp(lt)
+    out[3], out[4] = cond, 1.0 if ok else 0.0
+    return nxt
+
+
+@jit
+def oe_update(x, yk: float, uk: float, dt: float, L: int, Lb: int, n_min: int,
+              lt_nom, lo, hi, mu: float, tol2: float, offset: bool):
+    """Update kernel of the output-error block: one sample into the fit.
+
+    Parameters
+    ----------
+    x : ndarray
+        State, layout of `OESettings` (windows, count, memory, outputs).
+    yk, uk : float
+        New sample: sensed position and held input.
+    dt, L, Lb, n_min, lt_nom, lo, hi, mu, tol2, offset
+        `OESettings.args`: sample time, window, longest window, samples
+        before a first fit, ln of the nominal (m, d, c), the box of the
+        ln-iterates, damping, (1 + kappa)**2, offset elimination.
+
+    Returns
+    -------
+    ndarray
+        The next state; its outputs are the estimate tested on the window
+        up to this sample (zeros, valid 0, until the first fit; never NaN).
+    """
+    ic = 2 * Lb
+    xn = np.empty_like(x)
+    xn[0:Lb - 1] = x[1:Lb]
+    xn[Lb - 1] = yk
+    xn[Lb:ic - 1] = x[Lb + 1:ic]
+    xn[ic - 1] = uk
+    xn[ic] = min(x[ic] + 1.0, float(Lb))
+    if x[ic] > 0:
+        mem = x[ic + 1:ic + 1 + N_MEMORY].copy()
+    else:  # the start is a re-acquisition without anchor
+        mem = np.zeros(N_MEMORY)
+        mem[0:3], mem[3:6] = lt_nom, lt_nom
+        mem[7], mem[10] = 1.0, L
+    out = np.empty(5)
+    xn[ic + 1:ic + 1 + N_MEMORY] = _track(mem, xn[0:Lb], xn[Lb:ic], dt, L, Lb,
+                                          n_min, lo, hi, mu, tol2, offset, out)
+    if not math.isfinite(out[0] + out[1] + out[2]):
+        out[:] = 0.0
+    xn[ic + 1 + N_MEMORY:ic + 6 + N_MEMORY] = out
+    return xn
+
+
+@jit
+def _oe_sweep(y, u, n_state, dt, L, Lb, n_min, lt_nom, lo, hi, mu, tol2, offset):
+    """Offline: the block's outputs after each sample."""
+    out = np.empty((y.shape[0], 5))
+    x = np.zeros(n_state)
+    i = 2 * Lb + 1 + N_MEMORY
+    for k in range(y.shape[0]):
+        x = oe_update(x, y[k], u[k], dt, L, Lb, n_min, lt_nom, lo, hi, mu, tol2,
+                      offset)
+        out[k] = x[i:i + 5]
+    return out
+
+
+# -- single windows (for tests and studies) ------------------------------------
+
+def _work(n):
+    return np.empty(n), np.empty((n, 3)), np.empty(n)
 
 
 def oe_residual(log_theta, y, u, dt: float, offset: bool = False):
@@ -121,39 +449,16 @@ def oe_residual(log_theta, y, u, dt: float, offset: bool = False):
         y minus the best response of the model (ZOH-exact, eq. (5)) over
         all initial states (x_0, v_0) (and offsets).
     """
-    z, X = _model_columns(log_theta, u, dt, offset)
-    e = y - z
-    G = X.T @ X
-    return e - X @ np.linalg.solve(G, X.T @ e)
+    y = np.ascontiguousarray(y, float)
+    u = np.ascontiguousarray(u, float)
+    lt = np.asarray(log_theta, float)
+    z, X, r = _work(y.size)
+    residual(lt[0], lt[1], lt[2], y, u, 0, y.size, float(dt), bool(offset), z, X, r)
+    return r
 
 
-def _model_columns(log_theta, u, dt, offset):
-    """Forced response z and the free-response columns X of a window.
-
-    The model's response is ``z + X s`` over all initial states (and
-    offsets) s; the columns of X are scaled to comparable norms.
-    """
-    m, d, c = (math.exp(v) for v in log_theta)
-    Phi, Gamma = oscillator_zoh(m, d, c, dt)
-    tr = Phi[0, 0] + Phi[1, 1]
-    det = Phi[0, 0] * Phi[1, 1] - Phi[0, 1] * Phi[1, 0]
-    a = [1.0, -tr, det]
-    # x_j = [Phi^j]_0 s_0 + forced_j; [Phi^j]_0 from the AR impulse response h
-    h = scipy.signal.lfilter([1.0], a, _impulse(u.size))
-    f1 = h.copy()
-    f1[1:] += (Phi[0, 0] - tr) * h[:-1]
-    f2 = np.zeros_like(h)
-    f2[1:] = h[:-1]  # times Phi[0, 1]: absorbed by the free coefficient
-    z = scipy.signal.lfilter([0.0, Gamma[0], Phi[0, 1] * Gamma[1] - Phi[1, 1]
-                              * Gamma[0]], a, u)
-    cols = [f1, f2 * math.sqrt((f1 @ f1) / (f2 @ f2))]
-    if offset:
-        cols.append(np.full(u.size, math.sqrt((f1 @ f1) / u.size)))
-    return z, np.column_stack(cols)
-
-
-def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = 1e-6,
-            offset: bool = False, max_step: float = 0.2, box=None):
+def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = FD_STEP,
+            offset: bool = False, max_step: float = MAX_STEP, box=None):
     """One damped Gauss-Newton step of the windowed output-error fit.
 
     Parameters
@@ -184,254 +489,42 @@ def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = 1e-6,
     cond : float
         Condition number of the column-scaled Jacobian (inf if singular).
     """
-    new, rms, cond, _ = _gauss_newton(log_theta, y, u, dt, mu, h, offset,
-                                      max_step, box)
+    y = np.ascontiguousarray(y, float)
+    u = np.ascontiguousarray(u, float)
+    n = y.size
+    lo, hi = ((np.full(3, -math.inf), np.full(3, math.inf)) if box is None else
+              (np.asarray(box[0], float), np.asarray(box[1], float)))
+    z, X, r0 = _work(n)
+    new, rms, cond, _ = gauss_newton(np.array(log_theta, float), y, u, 0, n,
+                                     float(dt), float(mu), float(h), bool(offset),
+                                     float(max_step), lo, hi, z, X, r0, np.empty(n),
+                                     np.empty((n, 3)))
     return new, rms, cond
 
 
-def _gauss_newton(log_theta, y, u, dt, mu, h, offset, max_step, box):
-    """`oe_step`, also returning the unit-noise standard errors of
-    (ln omega_0, ln d) at the input point (inf where not identified)."""
-    r0 = oe_residual(log_theta, y, u, dt, offset)
-    J = np.empty((y.size, 3))
-    for i in range(3):
-        lt = log_theta.copy()
-        lt[i] += h
-        J[:, i] = (oe_residual(lt, y, u, dt, offset) - r0) / h
-    scale = np.sqrt((J * J).sum(axis=0))
-    rms = math.sqrt(float(r0 @ r0) / y.size)
-    if not (np.all(scale > 0) and np.all(np.isfinite(scale))):
-        return log_theta.copy(), rms, math.inf, np.full(2, math.inf)
-    U, s, Vt = np.linalg.svd(J / scale, full_matrices=False)
-    dz = -Vt.T @ (s * (U.T @ r0) / (s * s + mu))
-    step = dz / scale
-    big = float(np.max(np.abs(step)))
-    if big > max_step:
-        step *= max_step / big
-    new = log_theta + step
-    if box is not None:
-        new = np.clip(new, box[0], box[1])
-    cond = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
-    # covariance of ln theta per unit noise variance: (J^T J)^-1
-    with np.errstate(divide="ignore", invalid="ignore"):
-        w = (Vt @ (_SE_DIRECTIONS / scale).T) / s[:, None]
-        se = np.sqrt((w * w).sum(axis=0))
-    return new, rms, cond, np.where(np.isfinite(se), se, math.inf)
+# -- the python-control block and the offline path ------------------------------
 
+def oe_block(settings: OESettings, *, name: str = "estimator", **kwargs):
+    """The estimator of `settings` as a python-control block (see `oe_estimator`)."""
+    import control as ct
 
-#: ln omega_0 = (ln c - ln m) / 2 and ln d as combinations of (ln m, ln d, ln c)
-_SE_DIRECTIONS = np.array([[-0.5, 0.0, 0.5], [0.0, 1.0, 0.0]])
+    args, io = settings.args(), settings.outputs
 
-#: Re-acquisition after a failed fit (a parameter jump): a fit on the post-jump
-#: samples only is accepted once its standard errors of omega_0 and d are below
-#: these (a fifth of the 1 % / 5 % settling bands: the reported estimate
-#: is then inside the band with a margin of 5 standard errors). Noise-free
-#: data pass at once.
-SE_W0_MAX, SE_D_MAX = 2e-3, 1e-2
+    def updfcn(t, x, u, params):
+        return oe_update(x, u[0], u[1], *args)
 
-#: A valid run broken by a window RMS above JUMP_RMS times the noise floor is
-#: a jump (re-acquisition); a smaller misfit (noise, a small change) is
-#: tracked on the full window. Under white noise a full window's RMS exceeds
-#: 3 sigma with probability ~0 (chi-square with ~145 dof).
-JUMP_RMS = 3.0
+    def outfcn(t, x, u, params):
+        return x[io]
 
-
-def oe_restart(log_theta, y, u, dt: float, *, offset: bool = False, box=None,
-               candidates=(), span: float = 3.0, spacing: float = 0.05):
-    """Global start point of the output-error fit on one window.
-
-    Tried, and the one with the smallest residual returned: `log_theta`,
-    the `candidates`, the ARX fit of the window ((4a) by least squares and
-    the exact inverse of (5); exact on noise-free data of one model, so a
-    start point that cannot be far off), and a grid of omega_0 over
-    [omega_0 / span, omega_0 * span] at ratio spacing ``exp(spacing)`` with
-    delta = d / 2m of `log_theta` and, per grid point, the mass that fits
-    best (the response is linear in 1/m at fixed omega_0 and delta, and in
-    the window's initial state: both are eliminated by least squares, so
-    the grid is a search over omega_0 alone).
-
-    Returns
-    -------
-    log_theta : ndarray, shape (3,)
-        Best start point (inside `box` if given).
-    rms : float
-        Its RMS residual on the window.
-    """
-    trial = [np.asarray(log_theta, float)] + [np.asarray(c, float)
-                                               for c in candidates]
-    with np.errstate(all="ignore"):  # absurd data give no candidate, no warning
-        A, b = arx_regression(y, u)
-        theta, _ = weighted_lstsq(A, b, np.ones(b.size))
-        p = np.asarray(arx_to_physical(theta, dt), float)
-    if np.all(np.isfinite(p)) and np.all(p > 0):
-        trial.append(np.log(p))
-    lm, ld, lc = trial[0]
-    l2delta = ld - lm  # ln(2 delta) = ln(d / m)
-    for dw in np.arange(-math.log(span), math.log(span) + 1e-12, spacing):
-        lw2 = lc - lm + 2 * dw  # ln omega_0**2 on the grid
-        z, X = _model_columns((0.0, l2delta, lw2), u, dt, offset)  # m = 1
-        coef = np.linalg.lstsq(np.column_stack([z, X]), y, rcond=None)[0]
-        if coef[0] > 0:  # coef[0] = 1 / m
-            lm_g = -math.log(coef[0])
-            trial.append(np.array([lm_g, lm_g + l2delta, lm_g + lw2]))
-    best, best_rms = trial[0], math.inf
-    for lt in trial:
-        if box is not None:
-            lt = np.clip(lt, box[0], box[1])
-        r = oe_residual(lt, y, u, dt, offset)
-        rms = math.sqrt(float(r @ r) / y.size)
-        if rms < best_rms:
-            best, best_rms = lt, rms
-    return best.copy(), best_rms
-
-
-def _restart_due(n: int, n_min: int, L: int) -> bool:
-    """True if a window of `n` samples in re-acquisition gets a global start:
-    at n = n_min, 2 n_min, 4 n_min, ... < L - 1, at L - 1 (the last short
-    window), and every L samples after that while the fit fails."""
-    if n >= L - 1:  # the last short window, then every L samples
-        return (n - L + 1) % L == 0
-    while n_min < n:
-        n_min *= 2
-    return n == n_min
-
-
-def _tracker(dt, L, nominal, *, mu, kappa, ratio, offset, n_min=None, L_max=None):
-    """Per-sample update shared by block and offline path.
-
-    Returns ``update(mem, y_window, u_window) -> (mem, theta, cond, valid)``
-    and ``initial() -> mem``. `mem` holds the iterate, the last valid
-    iterate (the anchor), the noise floor sigma2, `failed`, a flag set once
-    an estimate was valid, the streak of valid samples and `n_win`. The
-    windows hold the last L_max samples (zeros before the first sample).
-
-    `failed` is the mode. 0: tracking, one Gauss-Newton step per sample on
-    the last `n_win` samples, `n_win` growing from L to `L_max` while the
-    fit stays valid (the steady state uses more information than the
-    window that re-acquires). 1 ... L-1: re-acquiring, from the start or after a run
-    of valid fits broke (a parameter jump at most `failed` samples ago): the
-    fit runs on the last `failed` samples only (all after the jump), from a
-    global start point (`oe_restart`) when that window is n_min, 2 n_min,
-    4 n_min ... samples long, and its estimate is valid once it fits to the
-    noise floor with standard errors of omega_0 and d below `SE_W0_MAX`,
-    `SE_D_MAX` (so noise-free data are re-acquired within n_min samples,
-    noisy ones once the window holds enough information); a noise-caused
-    false alarm ends when the anchor fits the full window again. >= L: the
-    full window, with a global start point every L samples while it fails.
-    """
-    lt_nom = np.log(np.asarray(nominal, float))
-    box = (lt_nom - math.log(ratio), lt_nom + math.log(ratio))
-    n_min = max(10, L // 5) if n_min is None else n_min
-    L_max = L if L_max is None else L_max
-    tol2 = (1 + kappa) ** 2
-
-    def fit(lt, y, u, sigma2, anchored):
-        power = float(y @ y) / y.size
-        # damping scales with the noise-to-signal power ratio: noise-free
-        # data identify every direction, noisy data only the strong ones
-        damping = 1e-14
-        if anchored and 0 < power < math.inf:
-            damping = max(mu * sigma2 / power, 1e-14)
-        new, rms, cond, se = _gauss_newton(lt, y, u, dt, damping, 1e-6, offset,
-                                           0.2, box)
-        # converged: the step is below 1 % or within the noise of the
-        # estimate (3 standard errors of omega_0 and d)
-        step = new - lt
-        noise = 3 * math.sqrt(sigma2) * se if sigma2 > 0 else np.zeros(2)
-        moved = max(abs(0.5 * (step[2] - step[0])) - noise[0],
-                    abs(step[1]) - noise[1])
-        converged = (math.isfinite(rms) and bool(np.all(np.isfinite(new)))
-                     and moved <= 1e-2)
-        return new, rms, (cond if math.isfinite(cond) else 0.0), se, converged
-
-    def fits(rms, sigma2, y):
-        # to the noise floor, and explaining most of the signal: a window
-        # that does not excite the model (y = 0, noise alone) fits its floor
-        power = float(y @ y) / y.size
-        r2 = rms * rms
-        return r2 <= tol2 * sigma2 and 0 < power and r2 <= 0.25 * power
-
-    def track_floor(sigma2, rms, y, anchored):
-        # noise floor: follows the residual down at once, up by at most a
-        # factor e per 5 L samples (a mismatch lasts about L samples)
-        r2 = rms * rms
-        if anchored or sigma2 > 0:
-            r2 = min(r2, sigma2 * (1.0 + 1.0 / (5 * L)))
-        return max(r2, 1e-18 * float(y @ y) / y.size)
-
-    def update(mem, yw, uw):
-        lt, lt_ok = mem[0:3].copy(), mem[3:6].copy()
-        sigma2, failed, anchored, streak = mem[6], int(mem[7]), mem[8] > 0, mem[9]
-        n_win = int(mem[10])
-        reacquiring = 0 < failed < L
-        n = n_win if failed == 0 else L
-        if reacquiring:
-            if anchored:
-                # a false alarm (noise) ends when the anchor fits the window
-                _, rms, cond, _, _ = fit(lt_ok, yw[-L:], uw[-L:], sigma2, True)
-                if fits(rms, sigma2, yw[-L:]):
-                    mem = np.concatenate([lt_ok, lt_ok, [sigma2, 0, 1, streak + 1, L]])
-                    return mem, np.exp(lt_ok), cond, 1.0
-            n = failed
-            if n < n_min:  # too few samples since the jump (or the start)
-                mem = np.concatenate([lt, lt_ok, [sigma2, failed + 1, anchored, 0, L]])
-                return mem, (np.exp(lt_ok) if anchored else np.zeros(3)), 0.0, 0.0
-        y, u = yw[-n:], uw[-n:]
-        if failed and _restart_due(n if failed < L else failed, n_min, L):
-            lt, _ = oe_restart(lt, y, u, dt, offset=offset, box=box,
-                               candidates=(lt_ok,))
-        new, rms, cond, se, ok = fit(lt, y, u, sigma2, anchored)
-        if not reacquiring or not anchored:
-            sigma2 = track_floor(sigma2, rms, y, anchored)
-        ok = ok and fits(rms, sigma2, y)
-        if reacquiring:
-            sigma = math.sqrt(sigma2)
-            ok = ok and se[0] * sigma <= SE_W0_MAX and se[1] * sigma <= SE_D_MAX
-        streak = streak + 1 if ok else 0.0
-        if ok:
-            lt_ok, anchored = lt.copy(), True
-        if reacquiring:
-            # the post-jump window grows; at L samples tracking resumes
-            failed += 1
-            if failed == L and ok:
-                failed = 0
-        elif ok:
-            # tracking: the window keeps growing up to L_max (more
-            # information in steady state; a jump restarts it short)
-            n_win = min(n_win + 1, L_max) if failed == 0 else L
-            failed = 0
-        elif failed:
-            failed += 1
-        elif mem[9] >= L // 2 and rms * rms > JUMP_RMS ** 2 * sigma2:
-            # a run of valid fits (a single pass while converging is no
-            # anchor) broken by a misfit well above the noise: a jump
-            failed, n_win = 1, L
-        elif mem[9] < L // 2:
-            failed, n_win = L, L
-        if not np.all(np.isfinite(new)):
-            new = lt_ok.copy()
-        mem = np.concatenate([new, lt_ok, [sigma2, failed, anchored, streak, n_win]])
-        return mem, np.exp(lt), cond, float(ok)
-
-    def initial():
-        # the start is a re-acquisition without anchor: fits from n_min samples
-        return np.concatenate([lt_nom, lt_nom, [0.0, 1.0, 0.0, 0.0, L]])
-
-    return update, initial
-
-
-def _window_max(L: int, L_max) -> int:
-    """Validated longest window: `L_max` (>= L), or 2 L if None."""
-    if L_max is None:
-        return 2 * L
-    L_max = check_integer("L_max", L_max, L)
-    return L_max
+    kwargs.setdefault("inputs", ["y", "u"])
+    kwargs.setdefault("outputs", list(OE_OUTPUTS))
+    return ct.nlsys(updfcn, outfcn, dt=settings.dt, name=name,
+                    states=settings.state_labels(), **kwargs)
 
 
 def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
                  kappa: float = 0.25, ratio: float = 10.0, offset: bool = False,
-                 L_max: int | None = None,
-                 name: str = "estimator", **kwargs) -> ct.NonlinearIOSystem:
+                 L_max: int | None = None, name: str = "estimator", **kwargs):
     """Create the windowed output-error estimator as a python-control block.
 
     Parameters
@@ -472,43 +565,12 @@ def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
         'valid']`` (same as `arx_estimator`): the estimate tested on the
         window up to sample k-1, valid 0 while the window fills or the fit
         does not reach the noise floor or explains less than 3/4 of the
-        window's power (a window that does not excite the model).
+        window's power (a window that does not excite the model). State
+        layout: `OESettings`.
     """
-    dt = check_positive("dt", dt)
-    L = check_integer("L", L, 10)
-    nominal = [check_positive(f"{k}_nom", v)
-               for k, v in zip("mdc", check_sequence("nominal", nominal, "mdc"))]
-    check_positive("mu", mu)
-    check_positive("kappa", kappa)
-    if not float(ratio) > 1:
-        raise ValueError(f"ratio must be > 1; got ratio={ratio!r}")
-    Lb = _window_max(L, L_max)
-    update, initial = _tracker(dt, L, nominal, mu=mu, kappa=kappa, ratio=ratio,
-                               offset=offset, L_max=Lb)
-    ic = 2 * Lb
-    im = slice(ic + 1, ic + 12)
-    io = slice(ic + 12, ic + 17)
-
-    def updfcn(t, x, u, params):
-        xn = np.empty_like(x)
-        shift_in(x, xn, Lb, u[0], u[1])
-        xn[ic] = min(x[ic] + 1, Lb)  # samples in the window
-        mem = x[im] if x[ic] else initial()
-        mem, theta, cond, ok = update(mem, xn[:Lb], xn[Lb:2 * Lb])
-        xn[im] = mem
-        xn[io] = (*theta, cond, ok) if np.all(np.isfinite(theta)) else 0.0
-        return xn
-
-    def outfcn(t, x, u, params):
-        return x[io]
-
-    kwargs.setdefault("inputs", ["y", "u"])
-    kwargs.setdefault("outputs", list(OE_OUTPUTS))
-    states = ([f"y_win[{j}]" for j in range(Lb)] + [f"u_win[{j}]" for j in range(Lb)]
-              + ["count", "ln_m", "ln_d", "ln_c", "ln_m_ok", "ln_d_ok", "ln_c_ok",
-                 "sigma2", "failed", "anchored", "streak", "n_win"]
-              + list(OE_OUTPUTS))
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
+    settings = OESettings(dt, nominal, L=L, L_max=L_max, mu=mu, kappa=kappa,
+                          ratio=ratio, offset=offset)
+    return oe_block(settings, name=name, **kwargs)
 
 
 def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
@@ -530,8 +592,8 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
     -------
     dict of ndarray
         ``t, m_hat, d_hat, c_hat, cond, valid``; row k is the estimate
-        tested on samples k-L+1 ... k (fewer while re-acquiring, see
-        `_tracker`; NaN before the first fit, after n_min samples).
+        tested on samples k-L+1 ... k (fewer while re-acquiring; NaN before
+        the first fit, after n_min = L / 5 samples).
     """
     check_same_length(t=t, u=u, y=y)
     t = check_finite_array("t", t)
@@ -541,17 +603,10 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
     L = check_integer("L", L, 10)
     if t.size < L:
         raise ValueError(f"data must have at least L = {L} samples; got {t.size}")
-    nominal = [check_positive(f"{k}_nom", v)
-               for k, v in zip("mdc", check_sequence("nominal", nominal, "mdc"))]
-    Lb = _window_max(L, L_max)
-    update, initial = _tracker(dt, L, nominal, mu=mu, kappa=kappa, ratio=ratio,
-                               offset=offset, L_max=Lb)
-    out = np.full((t.size, 5), np.nan)
-    mem = initial()
-    yp, up = np.r_[np.zeros(Lb - 1), y], np.r_[np.zeros(Lb - 1), u]  # as the block
-    for k in range(t.size):
-        mem, theta, cond, ok = update(mem, yp[k:k + Lb], up[k:k + Lb])
-        if np.any(theta):
-            out[k] = (*theta, cond, ok)
+    st = OESettings(dt, nominal, L=L, L_max=L_max, mu=mu, kappa=kappa, ratio=ratio,
+                    offset=offset)
+    out = _oe_sweep(np.ascontiguousarray(y), np.ascontiguousarray(u),
+                    st.state_size, *st.args())
+    out[~np.any(out[:, :3] != 0, axis=1)] = np.nan  # no estimate yet
     return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
             "cond": out[:, 3], "valid": out[:, 4]}
