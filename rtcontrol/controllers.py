@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import cmath
 import math
+from dataclasses import dataclass
 
 import control as ct
 import numpy as np
@@ -38,6 +39,8 @@ from ._validation import (
 
 __all__ = [
     "AUX",
+    "DuffingControllerSettings",
+    "MatchingSettings",
     "aux_eta",
     "controller",
     "controller_output",
@@ -502,3 +505,91 @@ def duffing_controller(
         inputs=["xhat", "vhat", "a2_f", "a3_f"],
         params={"eta": eta, "D": D, "eps": eps}, name=name, kwargs=kwargs,
         update=update)
+
+
+@dataclass(frozen=True)
+class MatchingSettings:
+    """Settings of `controller` (Section 3.1) and its state layout.
+
+    State: [F_re, F_im, Omega, t_a, count] (with ``aux='tone'`` the phasors
+    of both harmonics first). The compiled kernel (`matching_update`) runs
+    the law without identifiability excitation (``compiled``).
+    """
+
+    dt: float
+    N_exc: int = 50
+    eta: float = 1.0
+    x_set: float = 0.0
+    amp_gain: float = 0.0
+    aux: str = "none"
+    aux_level: float = 0.5
+    aux_ratio: float = 0.8
+    aux_step: float = 0.005
+    N_aux: int = 1
+
+    @classmethod
+    def from_scenario(cls, s) -> "MatchingSettings":
+        """The amplitude set point is the scenario's amplitude."""
+        return cls(s.dt, N_exc=s.N_exc, eta=s.eta, x_set=s.amplitude,
+                   amp_gain=s.amp_gain, aux=s.aux, aux_level=s.aux_level,
+                   aux_ratio=s.aux_ratio, aux_step=s.aux_step, N_aux=s.N_aux)
+
+    @property
+    def compiled(self) -> bool:
+        return self.aux == "none"
+
+    @property
+    def harmonics(self) -> np.ndarray:
+        return np.array([1.0, self.aux_ratio] if self.aux == "tone" else [1.0])
+
+    def args(self) -> tuple:
+        """Arguments of `matching_update` after (x, t, x_a, v_a, m, d, c)."""
+        return (float(self.eta), int(self.N_exc), float(self.x_set),
+                float(self.amp_gain))
+
+    def initial_state(self, x0: float, m: float, d: float, c: float) -> np.ndarray:
+        """Excitation designed at t = 0 from (x0, 0) and (m, d, c)."""
+        return controller_state(x0, 0.0, m, d, c, eta=self.eta, N_exc=self.N_exc,
+                                aux=self.aux, aux_step=self.aux_step)
+
+    def block(self, name: str = "controller"):
+        return controller(self.dt, N_exc=self.N_exc, eta=self.eta, aux=self.aux,
+                          aux_level=self.aux_level, aux_ratio=self.aux_ratio,
+                          aux_step=self.aux_step, N_aux=self.N_aux,
+                          x_set=self.x_set, amp_gain=self.amp_gain, name=name)
+
+
+@dataclass(frozen=True)
+class DuffingControllerSettings:
+    """Settings of `duffing_controller` (Section 4.1); state [Re U_0..3,
+    Im U_0..3, Omega, t_a, count]."""
+
+    dt: float
+    D: float = 0.1
+    eps: float = 0.01
+    N_exc: int = 100
+    eta: float = 1.0
+    form: str = "exact"
+
+    compiled = True
+    harmonics = np.arange(4.0)
+
+    @classmethod
+    def from_scenario(cls, s) -> "DuffingControllerSettings":
+        return cls(s.dt, D=s.D, eps=s.eps, N_exc=s.N_exc, eta=s.eta,
+                   form=s.excitation)
+
+    def args(self) -> tuple:
+        """Arguments of `duffing_update` after (x, t, x_a, v_a, a2, a3)."""
+        return (float(self.D), float(self.eps), float(self.eta),
+                self.form == "exact", int(self.N_exc))
+
+    def initial_state(self, x0: float) -> np.ndarray:
+        """Excitation designed at t = 0 from (x0, 0), the estimates at zero."""
+        return duffing_controller_state(x0, 0.0, 0.0, 0.0, D=self.D, eps=self.eps,
+                                        eta=self.eta, form=self.form,
+                                        N_exc=self.N_exc)
+
+    def block(self, name: str = "controller"):
+        return duffing_controller(self.dt, D=self.D, eps=self.eps, N_exc=self.N_exc,
+                                  eta=self.eta, form=self.form, name=name)

@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 
 import control as ct
+from dataclasses import dataclass
+
 import numpy as np
 
 from ._jit import jit
@@ -24,8 +26,9 @@ from ._validation import check_positive
 from .models import duffing_force
 from .sampling import oscillator_zoh
 
-__all__ = ["delta_obs_of", "high_gain_observer", "high_gain_update", "luenberger_gain",
-           "luenberger_observer", "observer_step"]
+__all__ = ["HighGainSettings", "LuenbergerSettings", "delta_obs_of",
+           "high_gain_observer", "high_gain_update", "luenberger_gain",
+           "luenberger_observer", "luenberger_update", "observer_step"]
 
 
 @jit
@@ -250,3 +253,76 @@ def high_gain_observer(
     kwargs.setdefault("states", ["xhat", "vhat"])
     params = {"D": D, "eps": eps, "delta_obs": delta_obs, "obs_factor": obs_factor}
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name, params=params, **kwargs)
+
+
+@jit
+def luenberger_update(x, y: float, u: float, m: float, d: float, c: float,
+                      delta_obs: float, obs_factor: float, obs_ratio: float,
+                      dt: float):
+    """Update kernel of `luenberger_observer`: the decay rate of the current
+    estimates (`observer_rate`; 0 = not set), then `observer_step`."""
+    return observer_step(x, y, u, m, d, c, dt,
+                         observer_rate(m, d, delta_obs, obs_factor, c, obs_ratio))
+
+
+@dataclass(frozen=True)
+class LuenbergerSettings:
+    """Settings of `luenberger_observer` (Section 3.3); state (xhat, vhat)."""
+
+    dt: float
+    delta_obs: float | None = None
+    obs_factor: float = 10.0
+    obs_ratio: float | None = None
+
+    n_state = 2
+
+    @classmethod
+    def from_scenario(cls, s) -> "LuenbergerSettings":
+        return cls(s.dt, s.delta_obs, s.obs_factor, s.obs_ratio)
+
+    def args(self) -> tuple:
+        """Arguments of `luenberger_update` after (x, y, u, m, d, c)."""
+        return (0.0 if self.delta_obs is None else float(self.delta_obs),
+                float(self.obs_factor),
+                0.0 if self.obs_ratio is None else float(self.obs_ratio),
+                float(self.dt))
+
+    def initial_state(self, x0: float) -> np.ndarray:
+        """At the known initial deflection, velocity unknown (0)."""
+        return np.array([float(x0), 0.0])
+
+    def block(self, name: str = "observer"):
+        return luenberger_observer(self.dt, delta_obs=self.delta_obs,
+                                   obs_factor=self.obs_factor,
+                                   obs_ratio=self.obs_ratio, name=name)
+
+
+@dataclass(frozen=True)
+class HighGainSettings:
+    """Settings of `high_gain_observer` (Section 4.3); state (xhat, vhat)."""
+
+    dt: float
+    D: float = 0.1
+    eps: float = 0.01
+    delta_obs: float | None = None
+    obs_factor: float = 10.0
+
+    n_state = 2
+
+    @classmethod
+    def from_scenario(cls, s) -> "HighGainSettings":
+        return cls(s.dt, s.D, s.eps, s.delta_obs, s.obs_factor)
+
+    def args(self) -> tuple:
+        """Arguments of `high_gain_update` after (x, y, u, a2, a3)."""
+        return (float(self.D), float(self.eps),
+                0.0 if self.delta_obs is None else float(self.delta_obs),
+                float(self.obs_factor), float(self.dt))
+
+    def initial_state(self, x0: float) -> np.ndarray:
+        return np.array([float(x0), 0.0])
+
+    def block(self, name: str = "observer"):
+        return high_gain_observer(self.dt, D=self.D, eps=self.eps,
+                                  delta_obs=self.delta_obs,
+                                  obs_factor=self.obs_factor, name=name)

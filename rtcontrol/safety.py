@@ -28,6 +28,7 @@ non-positive or overdamped leaves this block.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import control as ct
 import numpy as np
@@ -44,6 +45,7 @@ from ._validation import (
 )
 
 __all__ = [
+    "HoldSettings",
     "chebyshev_lowpass",
     "energy_residual",
     "plausible",
@@ -475,3 +477,100 @@ def rate_limited_filter(
         inputs=["y", "u", *[f"{k}_hat" for k in names], "cond", "valid"],
         params={"rate_max": rate_max, "cond_max": cond_max}, name=name,
         kwargs=kwargs)
+
+
+@dataclass(frozen=True)
+class HoldSettings:
+    """Settings of a safety block (`safety_filter` or `rate_limited_filter`)
+    and the arguments of its kernels `hold_update`, `hold_output`.
+
+    Build with `energy_rule` (linear loop) or `rate_rule` (Duffing loop).
+    """
+
+    dt: float
+    names: tuple
+    nominal: tuple
+    rule: int
+    cutoff: float = 0.075
+    ripple: float = 0.5
+    filter_order: int = 2
+    energy_tol: float = 0.05
+    N_energy: int = 25
+    trust_ratio: float = 10.0
+    rate_max: float = 1.0
+    cond_max: float = 1e6
+    limit: float = math.inf
+
+    @classmethod
+    def energy_rule(cls, s) -> "HoldSettings":
+        """The linear loop's block (plausibility, energy balance) of scenario `s`."""
+        nom = s.nominal
+        return cls(s.dt, ("m", "d", "c"), tuple(float(nom[k]) for k in "mdc"),
+                   ENERGY, cutoff=s.cutoff, ripple=s.ripple,
+                   filter_order=s.filter_order, energy_tol=s.energy_tol,
+                   N_energy=s.N_energy, trust_ratio=s.trust_ratio)
+
+    @classmethod
+    def rate_rule(cls, s) -> "HoldSettings":
+        """The Duffing loop's block (conditioning, critical rate, bound)."""
+        names = tuple(s.parameters)
+        return cls(s.dt, names, tuple(0.0 for _ in names), RATE, cutoff=s.cutoff,
+                   ripple=s.ripple, filter_order=s.filter_order,
+                   rate_max=s.rate_max, cond_max=s.cond_max, limit=s.limit)
+
+    @property
+    def p_nom(self) -> np.ndarray:
+        return np.array(self.nominal, float)
+
+    @property
+    def scale(self) -> np.ndarray:
+        p = self.p_nom
+        return np.where(p != 0, np.abs(p), 1.0)
+
+    @property
+    def window(self) -> int:
+        """Samples of the energy window (0: none)."""
+        return int(self.N_energy) + 1 if self.rule == ENERGY else 0
+
+    @property
+    def sos(self) -> np.ndarray:
+        return np.ascontiguousarray(
+            chebyshev_lowpass(self.filter_order, self.ripple, self.cutoff), float)
+
+    @property
+    def state_size(self) -> int:
+        """Windows, count/since/accepted, filter states, trusted and filtered
+        values, fresh (layout of `_hold_filter`)."""
+        n_p = len(self.names)
+        return 2 * self.window + 3 + 2 * self.sos.shape[0] * n_p + 2 * n_p + 1
+
+    def initial_state(self) -> np.ndarray:
+        """Nothing trusted yet: the filter at nominal."""
+        return np.zeros(self.state_size)
+
+    def args(self) -> tuple:
+        """Arguments of `hold_update` after (x, y, u, cand, valid, cond)."""
+        sos = self.sos
+        if self.rule == ENERGY:
+            run = (float(self.energy_tol), float(self.trust_ratio), math.inf, 1.0, 1.0)
+        else:
+            run = (1.0, 2.0, float(self.limit), float(self.rate_max),
+                   float(self.cond_max))
+        return (self.rule, self.p_nom, self.scale, sos, self.window, *run,
+                float(self.dt))
+
+    def output_args(self) -> tuple:
+        """Arguments of `hold_output` after x."""
+        return (len(self.names), self.p_nom, self.scale)
+
+    def block(self, name: str = "safety"):
+        if self.rule == ENERGY:
+            return safety_filter(self.dt, dict(zip(self.names, self.nominal)),
+                                 cutoff=self.cutoff, ripple=self.ripple,
+                                 filter_order=self.filter_order,
+                                 energy_tol=self.energy_tol, N_energy=self.N_energy,
+                                 trust_ratio=self.trust_ratio, name=name)
+        return rate_limited_filter(self.dt, self.names, rate_max=self.rate_max,
+                                   cond_max=self.cond_max, limit=self.limit,
+                                   cutoff=self.cutoff, ripple=self.ripple,
+                                   filter_order=self.filter_order, name=name)

@@ -41,6 +41,7 @@ recursive and batch solve over the same rows and weights agree to 1e-9
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import control as ct
 import numpy as np
@@ -56,6 +57,7 @@ from .._validation import (
 from ._fading import fading_weights, qr_solve, qr_update, weighted_lstsq, window_rows
 
 __all__ = [
+    "ArxSettings",
     "arx_estimator",
     "arx_from_physical",
     "arx_solve",
@@ -295,6 +297,36 @@ def _arx_sweep(y, u, r: float, dt: float, tustin: bool, L: int):
         x = arx_update(x, y[k], u[k], r, dt, tustin, L)
         out[k] = x[25:30]
     return out
+
+
+@dataclass(frozen=True)
+class ArxSettings:
+    """Settings of `arx_estimator` (Section 3.2) and its state layout
+    (`N_STATE` numbers, the outputs (m, d, c, cond, valid) last)."""
+
+    dt: float
+    r: float = 0.8
+    tau: float = 2e-5
+    conversion: str = "zoh"
+
+    state_size = N_STATE
+    outputs = slice(25, 30)
+
+    @classmethod
+    def from_scenario(cls, s) -> "ArxSettings":
+        return cls(s.dt, r=s.r, tau=s.tau, conversion=s.conversion)
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(N_STATE)
+
+    def args(self) -> tuple:
+        """Arguments of `arx_update` after (x, y, u)."""
+        return (float(self.r), float(self.dt), self.conversion == "tustin",
+                window_rows(self.r, self.tau) + 2)
+
+    def block(self, name: str = "estimator"):
+        return arx_estimator(self.dt, r=self.r, tau=self.tau,
+                             conversion=self.conversion, name=name)
 
 
 def arx_estimator(

@@ -58,12 +58,13 @@ from .._validation import (
     check_same_length,
     check_uniform_grid,
 )
-from ..models import Model
+from ..models import Model, duffing_model
 from ._fading import weighted_lstsq
 from ._sliding import sliding_plan, sliding_state_size, sliding_sweep, sliding_update
 from ._window import sliding_estimates, window_estimator
 
 __all__ = [
+    "ModulatingSettings",
     "INPUTS",
     "ModulatingPlan",
     "cosine_weights",
@@ -513,6 +514,66 @@ def _sliding(plan, model, dt, quadrature):
     """`SlidingPlan` of a cosine-weight plan (its quadrature and term orders)."""
     q = quadrature_weights(plan.M + 1, dt, quadrature)
     return sliding_plan(plan, dt, q, [t.order for t in model.terms])
+
+
+@dataclass(frozen=True)
+class ModulatingSettings:
+    """Settings of `modulating_estimator` (Section 4.2) for the Duffing model
+    with known D, eps; `compiled` where the sliding kernel applies (cosine
+    weights, plain least squares)."""
+
+    dt: float
+    D: float
+    eps: float
+    M: int = 200
+    N_rts: int = 2
+    r: float = 0.8
+    n_w: int = 2
+    quadrature: str = "simpson"
+    weights: str = "cosine"
+    solver: str = "ls"
+
+    @classmethod
+    def from_scenario(cls, s) -> "ModulatingSettings":
+        return cls(s.dt, s.D, s.eps, **s.estimator_settings)
+
+    @property
+    def model(self) -> Model:
+        return duffing_model(self.D, self.eps)
+
+    @property
+    def compiled(self) -> bool:
+        return self.weights == "cosine" and self.solver == "ls"
+
+    def _options(self) -> dict:
+        return {"M": self.M, "N_rts": self.N_rts, "r": self.r, "n_w": self.n_w,
+                "quadrature": self.quadrature, "weights": self.weights,
+                "solver": self.solver}
+
+    def sliding(self):
+        """The `SlidingPlan` of the compiled kernel (cosine weights only)."""
+        model = self.model
+        plan = _check_rows(modulating_plan(model, self.dt, **self._options()))
+        return _sliding(plan, model, self.dt, self.quadrature)
+
+    def args(self) -> tuple:
+        """Arguments of `sliding_update` / `sliding_step` after (x, y, u)."""
+        return self.sliding().args()
+
+    @property
+    def state_size(self) -> int:
+        return sliding_state_size(self.sliding())
+
+    @property
+    def n_outputs(self) -> int:
+        """(a2_hat, a3_hat, cond, valid): the last entries of the state."""
+        return len(self.model.unknowns) + 2
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(self.state_size)
+
+    def block(self, name: str = "estimator"):
+        return modulating_estimator(self.dt, self.model, name=name, **self._options())
 
 
 def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,

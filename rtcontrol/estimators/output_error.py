@@ -216,6 +216,9 @@ class OESettings:
         """Empty windows, no estimate yet."""
         return np.zeros(self.state_size)
 
+    def block(self, name: str = "estimator"):
+        return oe_block(self, name=name)
+
     def args(self) -> tuple:
         """Arguments of `oe_update` after (x, y, u)."""
         lt_nom = np.log(np.asarray(self.nominal, float))
