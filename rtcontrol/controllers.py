@@ -278,6 +278,15 @@ def duffing_controller_state(x_a, v_a, a2, a3, *, D=0.1, eps=0.01, eta=1.0,
     return _state(U, Omega, t_a, N_exc)
 
 
+def _controller_state_labels(harmonics) -> list:
+    """[Re U..., Im U..., Omega, t_a, count]; F for the single harmonic 1."""
+    states = [f"U{n}_{p}" for p in ("re", "im") for n in harmonics] + ["Omega", "t_a",
+                                                                     "count"]
+    if tuple(harmonics) == (1,):
+        states[:2] = ["F_re", "F_im"]
+    return states
+
+
 def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
                          kwargs, update=None):
     """Block: redesign every N_exc samples, output the ZOH-compensated sample.
@@ -302,14 +311,9 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
     def outfcn(t, x, u, params):
         return controller_output(np.asarray(x, float), harm, float(t), dt)
 
-    labels = ["re", "im"]
-    states = [f"U{n}_{p}" for p in labels for n in harmonics] + ["Omega", "t_a",
-                                                                 "count"]
-    if harmonics == (1,):
-        states[:2] = ["F_re", "F_im"]
     kwargs.setdefault("inputs", inputs)
     kwargs.setdefault("outputs", ["u"])
-    kwargs.setdefault("states", states)
+    kwargs.setdefault("states", _controller_state_labels(harmonics))
     return ct.nlsys(updfcn if update is None else update, outfcn, dt=dt, name=name,
                     params={"N_exc": N_exc, **params}, **kwargs)
 
@@ -552,6 +556,10 @@ class MatchingSettings:
         return controller_state(x0, 0.0, m, d, c, eta=self.eta, N_exc=self.N_exc,
                                 aux=self.aux, aux_step=self.aux_step)
 
+    def state_labels(self) -> list:
+        return _controller_state_labels((1, self.aux_ratio) if self.aux == "tone"
+                                        else (1,))
+
     def block(self, name: str = "controller"):
         return controller(self.dt, N_exc=self.N_exc, eta=self.eta, aux=self.aux,
                           aux_level=self.aux_level, aux_ratio=self.aux_ratio,
@@ -589,6 +597,9 @@ class DuffingControllerSettings:
         return duffing_controller_state(x0, 0.0, 0.0, 0.0, D=self.D, eps=self.eps,
                                         eta=self.eta, form=self.form,
                                         N_exc=self.N_exc)
+
+    def state_labels(self) -> list:
+        return _controller_state_labels((0, 1, 2, 3))
 
     def block(self, name: str = "controller"):
         return duffing_controller(self.dt, D=self.D, eps=self.eps, N_exc=self.N_exc,

@@ -1,38 +1,32 @@
-"""Fast driver of the tracking loops: the blocks' kernels in one compiled loop.
+"""Compiled driver of the tracking loops: the blocks' kernels in one loop.
 
-`simulate_linear_fast` runs the loop of `rtcontrol.loops.linear_loop`
-(Table 1, ARX estimator) and `simulate_duffing_fast` the loop of
-`rtcontrol.loops.duffing_loop` (Table 2, modulating estimator on cosine
-weights) without python-control: one loop over the samples calls, in the
-order ``input_output_response`` evaluates them (all outputs from the states,
-then every update), the *same* kernels the blocks call: `zoh_step` /
-`oscillator_zoh` or `duffing_rk4` for the plant, `arx_update` or
-`sliding_update` for the estimator, `hold_update` / `hold_output` for the
-safety logic, `observer_step` or `high_gain_update` for the observer,
-`matching_update` or `duffing_update` and `controller_output` for the
-controller. Nothing is re-implemented here: the driver only wires signals,
-as ``interconnect`` does, so both engines give the same numbers
-(tests/test_fast.py: u, y to 1e-12, estimates to 1e-9; in practice
-bit-identical within one process, compiled or not).
+The loop is built from its description (`rtcontrol.assembly.loop_parts`),
+the same one the python-control loop (`rtcontrol.loops`) is built from: one
+loop over the samples calls, in the order ``input_output_response``
+evaluates them (all outputs from the states, then every update), the
+*same* kernels the blocks call, with the arguments their settings objects
+give: `zoh_step` / `oscillator_zoh` or `duffing_rk4` for the plant,
+`oe_update`, `arx_update` or `sliding_step` for the estimator,
+`hold_update` / `hold_output` for the safety logic, `luenberger_update` or
+`high_gain_update` for the observer, `matching_update` or `duffing_update`
+and `controller_output` for the controller. Nothing is re-implemented here
+and no python-control system is built: the driver only wires signals, as
+``interconnect`` does, so both engines give the same numbers
+(tests/test_fast.py).
 
 With numba installed (``pip install rtcontrol[fast]``) the driver and the
 kernels are compiled (`rtcontrol._jit`); without it the same code runs as
-plain Python, still faster than ``input_output_response``
-(benchmarks/README.md). `simulate_batch` runs many seeds or settings and
-returns one `TrackingResult` per run, with the signals, names and CSV of a
-single run.
+plain Python. `simulate_batch` runs many seeds or settings and returns one
+`TrackingResult` per run, with the signals, names and CSV of a single run.
 
 Engines (``engine=``, CLI ``--engine``): ``'python-control'`` (the
-reference, every estimator), ``'fast'`` (the two paper loops above),
-``'auto'`` (default): ``'fast'`` where it applies, else
-``'python-control'``. The choice is by measurement: the fast driver was
-faster at every run length we measured, compiled or not, once compiled code
-is cached (the first compiled run after installing pays 15-20 s).
+reference, every estimator), ``'fast'`` (what `rtcontrol.registry.LOOPS`
+lists as compiled), ``'auto'`` (default): ``'fast'`` where it applies, else
+``'python-control'``.
 """
 
 from __future__ import annotations
 
-import inspect
 import math
 import sys as _sys
 
@@ -40,35 +34,27 @@ import control as ct
 import numpy as np
 
 from ._jit import HAVE_NUMBA, jit
-from ._validation import check_choice, check_integer, check_noise
+from ._validation import check_integer
 from .analysis import TrackingResult
+from .assembly import loop_parts, sensor_noise
 from .controllers import controller_output, duffing_update, matching_update
-from .estimators._fading import window_rows
+from .errors import SimulationError
 from .estimators._sliding import sliding_step
 from .estimators.arx import arx_update
-from .loops import (
-    DUFFING_SIGNALS,
-    LOOP_SIGNALS,
-    SimulationError,
-    _progress,
-    duffing_initial_state,
-    duffing_loop,
-    linear_initial_state,
-    linear_loop,
-    simulate_duffing,
-    simulate_linear,
-)
-from .observers import high_gain_update, observer_rate, observer_step
+from .estimators.output_error import oe_update
+from .loops import _progress, simulate_duffing, simulate_linear
+from .observers import high_gain_update, luenberger_update
 from .plants import duffing_rk4
-from .safety import ENERGY, RATE, chebyshev_lowpass, hold_output, hold_update
+from .registry import ENGINES, loop_kind, resolve_engine
+from .safety import hold_output, hold_update
 from .sampling import oscillator_zoh, zoh_step
 from .scenarios import DuffingScenario, LinearScenario
 
 __all__ = ["ENGINES", "HAVE_NUMBA", "resolve_engine", "simulate_batch",
            "simulate_duffing_fast", "simulate_linear_fast", "simulate_run"]
 
-ENGINES = ("auto", "python-control", "fast")
-_BLOCKS = ("plant", "sensor", "estimator", "safety", "observer", "controller")
+#: Estimator kernels of the compiled linear loop (`_linear_run`'s ``est_kind``).
+_LINEAR_ESTIMATORS = {"arx": 0, "oe": 1}
 
 
 @jit
@@ -100,117 +86,114 @@ def _record(Y, X, j, k, u, y, true, est, filt, xp, xe, xs, xo, xc):
 
 @jit
 def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
-                r, tustin, L_est, p_nom, scale, sos, L_s, energy_tol, ratio,
-                delta_obs, obs_factor, obs_ratio, eta, N_exc, x_set, amp_gain, harm, dt,
-                Y, X, k0):
-    """Advance the loop over ``timepts`` (samples k0 ... k0 + n - 1).
+                plant_args, est_kind, arx_args, oe_args, est_out, hold_args,
+                hold_out_args, obs_args, ctrl_args, harm, Y, X, k0):
+    """Advance the linear loop over ``timepts`` (samples k0 ... k0 + n - 1).
 
     Per sample, as ``input_output_response`` does: outputs from the states
     (written to column k0 + k of `Y`, states to `X` if it has columns), then
-    every block's update with those signals. Returns the states after the
-    last update.
+    every block's update with those signals. The estimator is `arx_update`
+    (``est_kind`` 0) or `oe_update` (1), its outputs at ``xe[est_out[0]:
+    est_out[1]]``; the ``*_args`` are the blocks' settings (`LoopParts`).
+    Returns the states after the last update.
     """
-    inf = math.inf
-    n_p = 3
+    dt = plant_args[0]
+    e0, e1 = est_out
     for k in range(timepts.shape[0]):
         t = timepts[k]
         # -- outputs (signals), read from the states --------------------
         y = xp[0] + noise[k]
-        est = xe[25:30]
-        filt = hold_output(xs, n_p, p_nom, scale)
+        est = xe[e0:e1]
+        filt = hold_output(xs, *hold_out_args)
         u = controller_output(xc, harm, t, dt)
         _record(Y, X, k0 + k, k, u, y, (m_true, d_true, c_true), est, filt,
                 xp, xe, xs, xo, xc)
         # -- updates ------------------------------------------------------
         Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
         xp_n = zoh_step(Phi, Gamma, xp, u)
-        xe_n = arx_update(xe, y, u, r, dt, tustin, L_est)
+        if est_kind == 0:
+            xe_n = arx_update(xe, y, u, *arx_args)
+        else:
+            xe_n = oe_update(xe, y, u, *oe_args)
         cand = est[:3].copy()
-        xs_n = hold_update(xs, y, u, cand, est[4], 0.0, ENERGY, p_nom, scale, sos,
-                           L_s, energy_tol, ratio, inf, 1.0, 1.0, dt)
+        xs_n = hold_update(xs, y, u, cand, est[4], 0.0, *hold_args)
         m_f, d_f, c_f = filt[0], filt[1], filt[2]
-        rate = observer_rate(m_f, d_f, delta_obs, obs_factor, c_f, obs_ratio)
-        xo_n = observer_step(xo, y, u, m_f, d_f, c_f, dt, rate)
-        xc_n = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, eta, N_exc,
-                               x_set, amp_gain)
+        xo_n = luenberger_update(xo, y, u, m_f, d_f, c_f, *obs_args)
+        xc_n = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)
         xp, xe, xs, xo, xc = xp_n, xe_n, xs_n, xo_n, xc_n
     return xp, xe, xs, xo, xc
 
 
 @jit
-def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, D, eps,
-                 substeps, p_nom, scale, sos, limit, rate_max, cond_max, delta_obs,
-                 obs_factor, eta, exact, N_exc, harm, dt, Y, X, k0, M, N_rts, n_w,
-                 deg, n_unk, a, c_tab, s_tab, rot_c, rot_s, w_even, w_odd, corr_idx,
-                 corr_w, powers, orders, S, known, row_w):
+def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, plant_args,
+                 est_args, hold_args, hold_out_args, obs_args, ctrl_args, harm, Y, X,
+                 k0):
     """Advance the Duffing loop (Section 4) over ``timepts``; see `_linear_run`.
 
     The estimator state `xe` is advanced in place (`sliding_step`): the
     caller's array is modified.
     """
+    D, eps, dt, substeps = plant_args
     n_e = xe.shape[0]
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = xp[0] + noise[k]
         est = xe[n_e - 4:].copy()  # a2_hat, a3_hat, cond, valid
-        filt = hold_output(xs, 2, p_nom, scale)
+        filt = hold_output(xs, *hold_out_args)
         u = controller_output(xc, harm, t, dt)
         _record(Y, X, k0 + k, k, u, y, (a2_true, a3_true), est, filt,
                 xp, xe, xs, xo, xc)
         xp_n = duffing_rk4(xp, u, D, eps, a2_true[k], a3_true[k], dt, substeps)
         # in place (the ring buffers are not copied; est was copied above)
-        sliding_step(xe, y, u, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
-                     rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
-                     S, known, row_w)
+        sliding_step(xe, y, u, *est_args)
         cand = est[:2].copy()
-        xs_n = hold_update(xs, y, u, cand, est[3], est[2], RATE, p_nom, scale, sos,
-                           0, 1.0, 2.0, limit, rate_max, cond_max, dt)
-        xo_n = high_gain_update(xo, y, u, filt[0], filt[1], D, eps, delta_obs,
-                                obs_factor, dt)
-        xc_n = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], D, eps, eta,
-                              exact, N_exc)
+        xs_n = hold_update(xs, y, u, cand, est[3], est[2], *hold_args)
+        xo_n = high_gain_update(xo, y, u, filt[0], filt[1], *obs_args)
+        xc_n = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
         xp, xs, xo, xc = xp_n, xs_n, xo_n, xc_n
     return xp, xe, xs, xo, xc
 
 
 class _Plan:
-    """Everything the driver needs for one scenario, built once per scenario.
+    """Everything the driver needs for one scenario and estimator, built once
+    from its loop description (`rtcontrol.assembly.loop_parts`): the blocks'
+    initial states and kernel arguments, the true-parameter series."""
 
-    The initial state comes from the python-control loop's initial-state
-    function (same layout), so both engines start from the same numbers; the
-    settings are the ones the blocks are built with. Subclasses set
-    ``kernel``, ``series`` (per-sample arrays: the true parameters at the
-    interval midpoints), ``head`` (settings before ``Y, X, k0``) and
-    ``tail`` (after them).
-    """
+    def __init__(self, scenario, estimator: str | None = None):
+        self.parts = parts = loop_parts(scenario, estimator)
+        self.scenario, self.estimator = scenario, parts.estimator
+        self.kind = parts.kind
+        self.signals = list(parts.kind.signals)
+        refusal = parts.kind.compiled_refusal(parts.estimator, scenario)
+        if refusal is not None:
+            resolve_engine("fast", parts.kind.name, parts.estimator, scenario)  # raises
+        st = parts.settings
+        x = parts.initial_states()
+        self.x0 = [x[b] for b in ("plant", "estimator", "safety", "observer",
+                                  "controller")]
+        self.state_labels = parts.state_labels()
+        self.sysname = parts.name
+        self.timepts = scenario.timepts
+        self.series = st["plant"].true_series(self.timepts)
+        common = (st["safety"].args(), st["safety"].output_args(),
+                  st["observer"].args(), st["controller"].args(),
+                  np.ascontiguousarray(st["controller"].harmonics, float))
+        if self.kind.name == "linear":
+            from .estimators.arx import ArxSettings
+            from .estimators.output_error import OESettings
 
-    signals: list = []
-    estimator = ""
-
-    def __init__(self, scenario, loop, x0):
-        self.scenario = s = scenario
-        names = [sub.name for sub in loop.syslist]
-        if tuple(names) != _BLOCKS:  # pragma: no cover - wiring guard
-            raise RuntimeError(f"unexpected blocks {names}; expected {_BLOCKS}")
-        sizes = np.cumsum([0] + [sub.nstates for sub in loop.syslist])
-        self.x0 = [np.array(x0[a:b], float) for a, b in zip(sizes[:-1], sizes[1:])
-                   if b > a]  # plant, estimator, safety, observer, controller
-        self.state_labels = list(loop.state_labels)
-        self.sysname = loop.name
-        self.sos = np.ascontiguousarray(
-            chebyshev_lowpass(s.filter_order, s.ripple, s.cutoff), float)
-        self.delta_obs = 0.0 if s.delta_obs is None else float(s.delta_obs)
-        timepts = self.timepts = s.timepts
-        # true parameters at the interval midpoints, as the sampled plant
-        # evaluates the schedule (same floats: t + 0.5 dt, same comparisons)
-        mid = timepts + 0.5 * s.dt
-        sched = s.schedule
-        self.true = {k: np.full(timepts.size, float(v))
-                     for k, v in sched.initial.items()}
-        for t_step, name, value in sched.steps:
-            self.true[name][mid >= t_step] = float(value)
-        self.series = [self.true[k] for k in s.parameters]
-        self.tail = ()
+            est = st["estimator"]
+            # both kernels' arguments (numba compiles both branches); the
+            # unused one is that of the scenario's settings, never run
+            arx = est if self.estimator == "arx" else ArxSettings.from_scenario(scenario)
+            oe = est if self.estimator == "oe" else OESettings.from_scenario(scenario)
+            out = est.outputs
+            self.kernel = _linear_run
+            self.args = (st["plant"].args(), _LINEAR_ESTIMATORS[self.estimator],
+                         arx.args(), oe.args(), (out.start, out.stop), *common)
+        else:
+            self.kernel = _duffing_run
+            self.args = (st["plant"].args(), st["estimator"].args(), *common)
 
     def run(self, noise_values, *, record_states: bool, progress: bool,
             chunks: int, stream):
@@ -224,7 +207,7 @@ class _Plan:
                 with np.errstate(all="ignore"):
                     state = self.kernel(T[a:b], noise_values[a:b],
                                         *[v[a:b] for v in self.series], *state,
-                                        *self.head, Y, X, a, *self.tail)
+                                        *self.args, Y, X, a)
             except (ValueError, OverflowError, ZeroDivisionError,
                     FloatingPointError) as exc:  # interpreted kernels raise
                 raise SimulationError(T[a], T[b - 1], exc) from exc
@@ -249,70 +232,11 @@ class _Plan:
                               parameters=self.scenario.parameters)
 
 
-class _LinearPlan(_Plan):
-    """Plan of the linear loop (Table 1, ARX estimator)."""
-
-    signals = LOOP_SIGNALS
-    estimator = "arx"
-    kernel = staticmethod(_linear_run)
-
-    def __init__(self, scenario: LinearScenario):
-        loop = linear_loop(scenario, "arx")
-        super().__init__(scenario, loop, linear_initial_state(loop, scenario))
-        s, nom = scenario, scenario.nominal
-        p_nom = np.array([float(nom[k]) for k in "mdc"])
-        scale = np.where(p_nom != 0, np.abs(p_nom), 1.0)
-        self.L_est = window_rows(s.r, s.tau) + 2
-        self.head = (float(s.r), s.conversion == "tustin", self.L_est, p_nom, scale,
-                     self.sos, int(s.N_energy) + 1, float(s.energy_tol),
-                     float(s.trust_ratio), self.delta_obs, float(s.obs_factor),
-                     0.0 if s.obs_ratio is None else float(s.obs_ratio),
-                     float(s.eta), int(s.N_exc), float(s.amplitude),
-                     float(s.amp_gain), np.ones(1), float(s.dt))
-
-
-class _DuffingPlan(_Plan):
-    """Plan of the Duffing loop (Table 2, modulating estimator, cosine weights)."""
-
-    signals = DUFFING_SIGNALS
-    estimator = "modulating"
-    kernel = staticmethod(_duffing_run)
-
-    def __init__(self, scenario: DuffingScenario):
-        from .estimators.modulating import _sliding, modulating_plan
-        from .models import duffing_model
-
-        loop = duffing_loop(scenario, "modulating")
-        super().__init__(scenario, loop, duffing_initial_state(loop, scenario))
-        s = scenario
-        model = duffing_model(s.D, s.eps)
-        st = s.estimator_settings
-        plan = modulating_plan(model, s.dt, **st)
-        sp = _sliding(plan, model, s.dt, st["quadrature"])
-        p_nom = np.zeros(2)  # rate_limited_filter without nominal values
-        self.head = (float(s.D), float(s.eps), int(s.substeps), p_nom,
-                     np.ones(2), self.sos, float(s.limit), float(s.rate_max),
-                     float(s.cond_max), self.delta_obs, float(s.obs_factor),
-                     float(s.eta), s.excitation == "exact", int(s.N_exc),
-                     np.arange(4.0), float(s.dt))
-        self.tail = sp.args()[:5] + sp.args()[6:]  # dt is already in head
-        if sp.args()[5] != float(s.dt):  # pragma: no cover - consistency guard
-            raise RuntimeError("sliding plan and scenario disagree on dt")
-
-
-def _noise(timepts, noise: float, seed):
-    check_noise(noise)
-    if seed is not None and not (isinstance(seed, (int, np.integer)) and seed >= 0):
-        raise ValueError(f"seed must be an integer >= 0; got seed={seed!r}")
-    # the draw of `rtcontrol.loops.simulate`: same seed, same noise
-    return np.random.default_rng(seed).standard_normal(timepts.size) * noise
-
-
-def _simulate_fast(plan_cls, scenario, *, noise, seed, progress, chunks,
-                   record_states) -> TrackingResult:
+def _simulate_fast(scenario, estimator, *, noise=0.0, seed=None, progress=None,
+                   chunks=20, record_states=True) -> TrackingResult:
     chunks = check_integer("chunks", chunks, 1)
-    plan = plan_cls(scenario)
-    n = _noise(plan.timepts, noise, seed)
+    plan = _Plan(scenario, estimator)
+    n = sensor_noise(plan.timepts.size, noise, seed)
     stream = _sys.stderr
     show = stream.isatty() if progress is None else progress
     Y, X = plan.run(n, record_states=record_states, progress=show, chunks=chunks,
@@ -323,18 +247,22 @@ def _simulate_fast(plan_cls, scenario, *, noise, seed, progress, chunks,
 def simulate_linear_fast(
     scenario: LinearScenario | None = None,
     *,
+    estimator: str = "arx",
     noise: float = 0.0,
     seed: int | None = None,
     progress: bool | None = None,
     chunks: int = 20,
     record_states: bool = True,
 ) -> TrackingResult:
-    """Simulate the linear loop (ARX estimator) with the fast driver.
+    """Simulate the linear loop with the compiled driver.
 
     Parameters
     ----------
     scenario : LinearScenario, optional
         Default: Table 1.
+    estimator : {'arx', 'oe'}, optional
+        The paper's ARX estimator (default, for the paper's figures) or the
+        output-error estimator (the default of `simulate_run`).
     noise : float, optional
         Standard deviation in m of additive Gaussian sensor noise on y.
     seed : int, optional
@@ -359,7 +287,7 @@ def simulate_linear_fast(
         the same run as an "algebraic loop" inside a `SimulationError`).
     """
     scenario = LinearScenario() if scenario is None else scenario
-    return _simulate_fast(_LinearPlan, scenario, noise=noise, seed=seed,
+    return _simulate_fast(scenario, estimator, noise=noise, seed=seed,
                           progress=progress, chunks=chunks,
                           record_states=record_states)
 
@@ -373,70 +301,18 @@ def simulate_duffing_fast(
     chunks: int = 20,
     record_states: bool = True,
 ) -> TrackingResult:
-    """Simulate the Duffing loop (Table 2, modulating estimator) with the fast
-    driver; see `simulate_linear_fast`. Needs ``weights='cosine'`` (the
-    sliding integrals); same signals as `simulate_duffing`."""
+    """Simulate the Duffing loop (Table 2, modulating estimator) with the
+    compiled driver; see `simulate_linear_fast`. Needs ``weights='cosine'``
+    and ``solver='ls'`` (the sliding integrals); same signals as
+    `simulate_duffing`."""
     scenario = DuffingScenario() if scenario is None else scenario
-    resolve_engine("fast", "duffing", "modulating", scenario)
-    return _simulate_fast(_DuffingPlan, scenario, noise=noise, seed=seed,
+    return _simulate_fast(scenario, "modulating", noise=noise, seed=seed,
                           progress=progress, chunks=chunks,
                           record_states=record_states)
 
 
-def _default_estimator(simulate) -> str:
-    """The estimator a python-control run uses when none is given."""
-    return inspect.signature(simulate).parameters["estimator"].default
-
-
-_MODELS = {
-    # model: (scenario class, fast estimator, plan, fast run, python-control run)
-    "linear": (LinearScenario, "arx", _LinearPlan, simulate_linear_fast,
-               simulate_linear),
-    "duffing": (DuffingScenario, "modulating", _DuffingPlan, simulate_duffing_fast,
-                simulate_duffing),
-}
-
-
-def _model_of(scenario) -> str:
-    for model, entry in _MODELS.items():
-        if isinstance(scenario, entry[0]):
-            return model
-    raise TypeError("scenario must be a LinearScenario or DuffingScenario; got "
-                    f"{type(scenario).__name__}")
-
-
-def resolve_engine(engine: str, model: str = "linear", estimator: str | None = None,
-                   scenario=None) -> str:
-    # estimator None: the one the fast engine runs for `model`
-    """Return the engine that runs (`model`, `estimator`) for `engine`.
-
-    The fast driver has the linear loop with the ARX estimator and the
-    Duffing loop with the modulating estimator on cosine weights (the
-    sliding integrals). ``'auto'`` is ``'fast'`` where it applies and
-    ``'python-control'`` otherwise; ``'fast'`` elsewhere raises ValueError.
-    """
-    check_choice("engine", engine, ENGINES)
-    check_choice("model", model, tuple(_MODELS))
-    fast_estimator = _MODELS[model][1]
-    estimator = fast_estimator if estimator is None else estimator
-    # the paper's laws only: cosine weights with plain least squares, no
-    # identifiability excitation
-    supported = estimator == fast_estimator and (
-        scenario is None or (getattr(scenario, "weights", "cosine") == "cosine"
-                             and getattr(scenario, "solver", "ls") == "ls"
-                             and getattr(scenario, "aux", "none") == "none"))
-    if engine == "auto":
-        return "fast" if supported else "python-control"
-    if engine == "fast" and not supported:
-        raise ValueError(
-            "engine 'fast' runs the linear loop with the arx estimator and the "
-            "duffing loop with the modulating estimator on cosine weights and "
-            "solver 'ls', without aux excitation; got "
-            f"model={model!r}, estimator={estimator!r}"
-            + ("" if scenario is None else "".join(
-                f", {k}={getattr(scenario, k)!r}" for k in ("weights", "solver", "aux")
-                if hasattr(scenario, k))) + " (use engine 'python-control')")
-    return engine
+#: The python-control run of each loop kind.
+_PYTHON_CONTROL = {"linear": simulate_linear, "duffing": simulate_duffing}
 
 
 def simulate_run(scenario=None, *, estimator: str | None = None,
@@ -444,16 +320,15 @@ def simulate_run(scenario=None, *, estimator: str | None = None,
     """One run of `scenario`'s loop on the engine `resolve_engine` picks.
 
     `scenario` is a LinearScenario (default: Table 1) or a DuffingScenario;
-    `estimator` defaults to that of `simulate_linear` / `simulate_duffing`;
+    `estimator` defaults to the loop's (`rtcontrol.registry.LOOPS`);
     `kw` as in `simulate_linear` (noise, seed, progress, chunks).
     """
     scenario = LinearScenario() if scenario is None else scenario
-    model = _model_of(scenario)
-    _, fast_est, _, fast, slow = _MODELS[model]
-    estimator = _default_estimator(slow) if estimator is None else estimator
-    if resolve_engine(engine, model, estimator, scenario) == "fast":
-        return fast(scenario, **kw)
-    return slow(scenario, estimator=estimator, **kw)
+    kind = loop_kind(scenario)
+    estimator = kind.default if estimator is None else estimator
+    if resolve_engine(engine, kind.name, estimator, scenario) == "fast":
+        return _simulate_fast(scenario, estimator, **kw)
+    return _PYTHON_CONTROL[kind.name](scenario, estimator=estimator, **kw)
 
 
 def simulate_batch(
@@ -481,8 +356,7 @@ def simulate_batch(
     noise : float, optional
         Sensor noise standard deviation where a setting gives none.
     estimator : str, optional
-        Default: that of `simulate_linear` / `simulate_duffing` (the fast
-        engine runs 'arx' and 'modulating').
+        Default: the loop's (`rtcontrol.registry.LOOPS`).
     engine : str, optional
         As in `resolve_engine` (per setting).
     progress : bool, optional
@@ -499,9 +373,8 @@ def simulate_batch(
         each with the signals, names and CSV of a single run.
     """
     base = LinearScenario() if scenario is None else scenario
-    model = _model_of(base)
-    _, fast_est, plan_cls, _, slow = _MODELS[model]
-    estimator = _default_estimator(slow) if estimator is None else estimator
+    kind = loop_kind(base)
+    estimator = kind.default if estimator is None else estimator
     seeds, settings = list(seeds), [dict(st) for st in settings]
     if not seeds or not settings:
         raise ValueError("seeds and settings must not be empty")
@@ -511,17 +384,17 @@ def simulate_batch(
     for st in settings:
         level = float(st.pop("noise", noise))
         sc = base.replace(**st) if st else base
-        kind = resolve_engine(engine, model, estimator, sc)
-        plan = plan_cls(sc) if kind == "fast" else None
+        fast = resolve_engine(engine, kind.name, estimator, sc) == "fast"
+        plan = _Plan(sc, estimator) if fast else None
         for seed in seeds:
             if plan is not None:
-                n = _noise(plan.timepts, level, seed)
+                n = sensor_noise(plan.timepts.size, level, seed)
                 Y, X = plan.run(n, record_states=record_states, progress=False,
                                 chunks=1, stream=stream)
                 results.append(plan.result(Y, X, n, noise=level, seed=seed))
             else:
-                results.append(slow(sc, estimator=estimator, noise=level, seed=seed,
-                                    progress=False))
+                results.append(_PYTHON_CONTROL[kind.name](
+                    sc, estimator=estimator, noise=level, seed=seed, progress=False))
             done += 1
             if show:
                 _progress(done / total, stream)

@@ -33,8 +33,9 @@ import sys as _sys
 import control as ct
 import numpy as np
 
-from ._validation import check_choice, check_integer, check_noise
+from ._validation import check_integer
 from .analysis import TrackingResult
+from .assembly import loop_parts, sensor_noise, stack_states
 from .baselines import (
     duffing_ekf_model,
     ekf_estimator,
@@ -42,21 +43,8 @@ from .baselines import (
     ekf_tuning,
     linear_ekf_model,
 )
-from .controllers import (
-    controller,
-    controller_state,
-    duffing_controller,
-    duffing_controller_state,
-)
-from .estimators.arx import arx_estimator
-from .estimators.modulating import modulating_estimator
 from .errors import SimulationError
-from .estimators.output_error import oe_estimator
-from .models import duffing_model
-from .observers import high_gain_observer, luenberger_observer
-from .plants import modified_duffing, spring_mass_damper
-from .safety import rate_limited_filter, safety_filter
-from .sampling import sampled_plant
+from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS
 from .scenarios import DuffingScenario, LinearScenario
 
 __all__ = [
@@ -77,11 +65,7 @@ __all__ = [
     "simulate_linear",
 ]
 
-LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
-                "m_hat", "d_hat", "c_hat", "cond", "valid",
-                "m_f", "d_f", "c_f", "held"]
-
-ESTIMATORS = ("oe", "arx", "ekf")
+ESTIMATORS = LOOPS["linear"].estimators
 
 
 def _connect(blocks, signals, name):
@@ -91,10 +75,32 @@ def _connect(blocks, signals, name):
                            name=name)
 
 
-def _stack_states(loop, parts: dict) -> np.ndarray:
-    """Loop state from per-block initial states (zero for blocks not named)."""
-    return np.concatenate([np.asarray(parts.get(sub.name, np.zeros(sub.nstates)),
-                                      float) for sub in loop.syslist])
+def _blocks(parts, noise: float) -> list:
+    """The python-control blocks of a loop description (sensor included)."""
+    st = parts.settings
+    sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
+    blocks = [st["plant"].block(), sensor]
+    if parts.estimator == "ekf":
+        ekf = linear_ekf if parts.kind.name == "linear" else duffing_ekf
+        blocks.append(ekf(parts.scenario, noise)[0])
+    else:
+        blocks.append(st["estimator"].block())
+    blocks.append(st["safety"].block())
+    if "observer" in st:
+        blocks.append(st["observer"].block())
+    return blocks + [st["controller"].block()]
+
+
+def _initial_state(loop, scenario, noise: float) -> np.ndarray:
+    """Initial state of a loop built by `_blocks` (see `LoopParts.initial_states`)."""
+    ekf = any(sub.name == "ekf" for sub in loop.syslist)
+    parts = loop_parts(scenario, "ekf" if ekf else None)
+    x = parts.initial_states()
+    x.pop("estimator", None)  # zero either way; its size depends on the estimator
+    if ekf:
+        ekf_of = linear_ekf if parts.kind.name == "linear" else duffing_ekf
+        x["ekf"] = ekf_of(scenario, noise)[1]
+    return stack_states(x, [(sub.name, sub.nstates) for sub in loop.syslist])
 
 
 def linear_ekf(s: LinearScenario, noise: float = 0.0):
@@ -122,28 +128,7 @@ def linear_blocks(scenario: LinearScenario, estimator: str = "oe",
     Luenberger observer. With 'ekf' the EKF replaces estimator and observer;
     `noise` (the sensor's standard deviation) sets its measurement variance.
     """
-    check_choice("estimator", estimator, ESTIMATORS)
-    s, dt = scenario, scenario.dt
-    plant = sampled_plant(spring_mass_damper(s.schedule, m=s.m, d=s.d, c=s.c), dt)
-    sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
-    safety = safety_filter(dt, s.nominal, cutoff=s.cutoff, ripple=s.ripple,
-                           filter_order=s.filter_order, energy_tol=s.energy_tol,
-                           N_energy=s.N_energy, trust_ratio=s.trust_ratio)
-    ctrl = controller(dt, N_exc=s.N_exc, eta=s.eta, aux=s.aux, aux_level=s.aux_level,
-                      aux_ratio=s.aux_ratio, aux_step=s.aux_step, N_aux=s.N_aux,
-                      x_set=s.amplitude, amp_gain=s.amp_gain)
-    if estimator == "ekf":
-        return [plant, sensor, linear_ekf(s, noise)[0], safety, ctrl]
-    if estimator == "oe":
-        nom = s.nominal
-        est = oe_estimator(dt, (nom["m"], nom["d"], nom["c"]), L=s.L, L_max=s.L_max,
-                           mu=s.mu,
-                           kappa=s.kappa, ratio=s.trust_ratio)
-    else:
-        est = arx_estimator(dt, r=s.r, tau=s.tau, conversion=s.conversion)
-    obs = luenberger_observer(dt, delta_obs=s.delta_obs, obs_factor=s.obs_factor,
-                              obs_ratio=s.obs_ratio)
-    return [plant, sensor, est, safety, obs, ctrl]
+    return _blocks(loop_parts(scenario, estimator), noise)
 
 
 def linear_loop(scenario: LinearScenario | None = None, estimator: str = "oe",
@@ -193,17 +178,7 @@ def linear_initial_state(loop: ct.InterconnectedSystem,
     parameters; estimator and safety in their zero state (no estimate yet,
     filter at nominal); with the EKF, its prior at the nominal parameters.
     """
-    s, nom = scenario, scenario.nominal
-    parts = {
-        "plant": [s.x0, s.v0],
-        "observer": [s.x0, 0.0],
-        "controller": controller_state(s.x0, 0.0, nom["m"], nom["d"], nom["c"],
-                                       eta=s.eta, N_exc=s.N_exc, aux=s.aux,
-                                       aux_step=s.aux_step),
-    }
-    if any(sub.name == "ekf" for sub in loop.syslist):
-        parts["ekf"] = linear_ekf(s, noise)[1]
-    return _stack_states(loop, parts)
+    return _initial_state(loop, scenario, noise)
 
 
 def _progress(fraction: float, stream) -> None:
@@ -223,13 +198,9 @@ def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
     calls (to report progress); the discrete state carries everything, so the
     result equals one call.
     """
-    check_noise(noise)
-    if seed is not None and not (isinstance(seed, (int, np.integer)) and seed >= 0):
-        raise ValueError(f"seed must be an integer >= 0; got seed={seed!r}")
     chunks = check_integer("chunks", chunks, 1)
     timepts = scenario.timepts
-    rng = np.random.default_rng(seed)
-    n = rng.standard_normal(timepts.size) * noise
+    n = sensor_noise(timepts.size, noise, seed)
     stream = _sys.stderr
     show = stream.isatty() if progress is None else progress
     x = initial_state
@@ -292,10 +263,7 @@ def simulate_linear(
 
 # -- the modified Duffing loop (Section 4, Figure 5) -------------------------
 
-DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
-                   "a2_hat", "a3_hat", "cond", "valid", "a2_f", "a3_f", "held"]
-
-DUFFING_ESTIMATORS = ("modulating", "ekf")
+DUFFING_ESTIMATORS = LOOPS["duffing"].estimators
 
 
 def duffing_ekf(s: DuffingScenario, noise: float = 0.0):
@@ -314,23 +282,7 @@ def duffing_ekf(s: DuffingScenario, noise: float = 0.0):
 def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating",
                    noise: float = 0.0) -> list:
     """Return the blocks of the Duffing loop for `scenario` (unconnected)."""
-    check_choice("estimator", estimator, DUFFING_ESTIMATORS)
-    s, dt = scenario, scenario.dt
-    plant = sampled_plant(
-        modified_duffing(s.schedule, D=s.D, eps=s.eps, a2=s.a2, a3=s.a3), dt,
-        substeps=s.substeps)
-    sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
-    safety = rate_limited_filter(dt, s.parameters, rate_max=s.rate_max,
-                                 cond_max=s.cond_max, limit=s.limit, cutoff=s.cutoff,
-                                 ripple=s.ripple, filter_order=s.filter_order)
-    ctrl = duffing_controller(dt, D=s.D, eps=s.eps, N_exc=s.N_exc, eta=s.eta,
-                              form=s.excitation)
-    if estimator == "ekf":
-        return [plant, sensor, duffing_ekf(s, noise)[0], safety, ctrl]
-    est = modulating_estimator(dt, duffing_model(s.D, s.eps), **s.estimator_settings)
-    obs = high_gain_observer(dt, D=s.D, eps=s.eps, delta_obs=s.delta_obs,
-                             obs_factor=s.obs_factor)
-    return [plant, sensor, est, safety, obs, ctrl]
+    return _blocks(loop_parts(scenario, estimator), noise)
 
 
 def duffing_loop(scenario: DuffingScenario | None = None,
@@ -353,17 +305,7 @@ def duffing_initial_state(loop, scenario: DuffingScenario,
                           noise: float = 0.0) -> np.ndarray:
     """Initial state of `duffing_loop`: plant at (x0, v0), observer at (x0, 0),
     controller designed at t = 0 with the estimates at zero (Section 4.4)."""
-    s = scenario
-    parts = {
-        "plant": [s.x0, s.v0],
-        "observer": [s.x0, 0.0],
-        "controller": duffing_controller_state(
-            s.x0, 0.0, 0.0, 0.0, D=s.D, eps=s.eps, eta=s.eta, form=s.excitation,
-            N_exc=s.N_exc),
-    }
-    if any(sub.name == "ekf" for sub in loop.syslist):
-        parts["ekf"] = duffing_ekf(s, noise)[1]
-    return _stack_states(loop, parts)
+    return _initial_state(loop, scenario, noise)
 
 
 def simulate_duffing(

@@ -291,6 +291,9 @@ class LuenbergerSettings:
         """At the known initial deflection, velocity unknown (0)."""
         return np.array([float(x0), 0.0])
 
+    def state_labels(self) -> list:
+        return ["xhat", "vhat"]
+
     def block(self, name: str = "observer"):
         return luenberger_observer(self.dt, delta_obs=self.delta_obs,
                                    obs_factor=self.obs_factor,
@@ -321,6 +324,9 @@ class HighGainSettings:
 
     def initial_state(self, x0: float) -> np.ndarray:
         return np.array([float(x0), 0.0])
+
+    def state_labels(self) -> list:
+        return ["xhat", "vhat"]
 
     def block(self, name: str = "observer"):
         return high_gain_observer(self.dt, D=self.D, eps=self.eps,

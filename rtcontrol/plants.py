@@ -24,7 +24,7 @@ from ._validation import check_positive
 from .models import duffing_force
 from .sampling import oscillator_zoh_cached
 
-__all__ = ["PlantModel", "modified_duffing", "spring_mass_damper"]
+__all__ = ["PlantModel", "PlantSettings", "modified_duffing", "spring_mass_damper"]
 
 
 @dataclass(frozen=True)
@@ -259,3 +259,67 @@ def modified_duffing(
     sys = ct.nlsys(updfcn, outfcn, dt=0, name=name, params=params, **kwargs)
     sys.model = model
     return sys
+
+
+@dataclass(frozen=True)
+class PlantSettings:
+    """The sampled plant of a scenario: kind, schedule, initial state, kernel
+    arguments.
+
+    ``kind`` 'linear' is eq. (1) sampled exactly (`oscillator_zoh`), with
+    true (m, d, c) from the schedule; 'duffing' is eq. (6) by RK4 with
+    `substeps` per sample, true (a2, a3) from the schedule.
+    """
+
+    kind: str
+    dt: float
+    schedule: Callable
+    parameters: tuple
+    x0: float
+    v0: float
+    defaults: tuple = ()  # (name, value) of the plant's params
+    substeps: int = 1
+
+    n_state = 2
+
+    @classmethod
+    def from_scenario(cls, s) -> "PlantSettings":
+        if s.kind == "duffing":
+            return cls("duffing", s.dt, s.schedule, tuple(s.parameters), s.x0, s.v0,
+                       (("D", s.D), ("eps", s.eps), ("a2", s.a2), ("a3", s.a3)),
+                       int(s.substeps))
+        return cls("linear", s.dt, s.schedule, tuple(s.parameters), s.x0, s.v0,
+                   (("m", s.m), ("d", s.d), ("c", s.c)))
+
+    def initial_state(self) -> np.ndarray:
+        return np.array([float(self.x0), float(self.v0)])
+
+    def state_labels(self) -> list:
+        return ["x", "v"]
+
+    def args(self) -> tuple:
+        """Kernel arguments besides the state, input and true parameters:
+        (dt,) for the ZOH plant, (D, eps, dt, substeps) for `duffing_rk4`."""
+        if self.kind == "duffing":
+            p = dict(self.defaults)
+            return float(p["D"]), float(p["eps"]), float(self.dt), int(self.substeps)
+        return (float(self.dt),)
+
+    def true_series(self, timepts) -> list:
+        """True parameters per sample interval, as the sampled plant evaluates
+        the schedule: at the interval midpoint t_k + dt/2 (same floats)."""
+        mid = np.asarray(timepts, float) + 0.5 * self.dt
+        values = {k: np.full(mid.size, float(v))
+                  for k, v in self.schedule.initial.items()}
+        for t_step, name, value in self.schedule.steps:
+            values[name][mid >= t_step] = float(value)
+        return [values[k] for k in self.parameters]
+
+    def block(self, name: str = "plant"):
+        from .sampling import sampled_plant
+
+        if self.kind == "duffing":
+            return sampled_plant(modified_duffing(self.schedule, **dict(self.defaults)),
+                                 self.dt, substeps=self.substeps)
+        return sampled_plant(spring_mass_damper(self.schedule, **dict(self.defaults)),
+                             self.dt)

@@ -292,6 +292,16 @@ def hold_output(x, n_p: int, p_nom, scale):
     return out
 
 
+def _hold_state_labels(names, L: int, ns: int) -> list:
+    """State names of a safety block: windows of L samples, counters, the
+    filter's ns sections per parameter, trusted and filtered values."""
+    return ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
+            + ["count", "since", "accepted"]
+            + [f"z[{j}]" for j in range(2 * ns * len(names))]
+            + [f"{k}_trusted_rel" for k in names]
+            + [f"{k}_f_rel" for k in names] + ["fresh"])
+
+
 def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
                  params, name, kwargs):
     """Shared block around `hold_update`: windows, trust, hold, `held` flag.
@@ -318,12 +328,8 @@ def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
 
     kwargs.setdefault("inputs", inputs)
     kwargs.setdefault("outputs", [f"{k}_f" for k in names] + ["held"])
-    states = ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
-              + ["count", "since", "accepted"]
-              + [f"z[{j}]" for j in range(2 * ns * n_p)]
-              + [f"{k}_trusted_rel" for k in names]
-              + [f"{k}_f_rel" for k in names] + ["fresh"])
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states,
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name,
+                    states=_hold_state_labels(names, L, ns),
                     params=params, **kwargs)
 
 
@@ -543,6 +549,9 @@ class HoldSettings:
         values, fresh (layout of `_hold_filter`)."""
         n_p = len(self.names)
         return 2 * self.window + 3 + 2 * self.sos.shape[0] * n_p + 2 * n_p + 1
+
+    def state_labels(self) -> list:
+        return _hold_state_labels(self.names, self.window, self.sos.shape[0])
 
     def initial_state(self) -> np.ndarray:
         """Nothing trusted yet: the filter at nominal."""

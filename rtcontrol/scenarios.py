@@ -291,6 +291,7 @@ class LinearScenario(_Scenario):
         self._check_memory(n)
 
     # -- derived quantities -------------------------------------------------
+    kind = "linear"  # the loop (`rtcontrol.registry.LOOPS`)
     parameters = ("m", "d", "c")
 
     def _loop_states(self) -> tuple:
@@ -505,6 +506,7 @@ class DuffingScenario(_Scenario):
     r_floor: float = 1e-6
     p0_theta: float = 1.0
 
+    kind = "duffing"  # the loop (`rtcontrol.registry.LOOPS`)
     parameters = ("a2", "a3")
 
     def _loop_states(self) -> tuple:

@@ -299,6 +299,12 @@ def _arx_sweep(y, u, r: float, dt: float, tustin: bool, L: int):
     return out
 
 
+_OUTPUTS = ("m_hat", "d_hat", "c_hat", "cond", "valid")
+_STATE_LABELS = (["y_prev[0]", "y_prev[1]", "u_prev[0]", "u_prev[1]"]
+                 + [f"Rz[{i}][{j}]" for i in range(4) for j in range(5)]
+                 + ["count", *_OUTPUTS])
+
+
 @dataclass(frozen=True)
 class ArxSettings:
     """Settings of `arx_estimator` (Section 3.2) and its state layout
@@ -318,6 +324,9 @@ class ArxSettings:
 
     def initial_state(self) -> np.ndarray:
         return np.zeros(N_STATE)
+
+    def state_labels(self) -> list:
+        return list(_STATE_LABELS)
 
     def args(self) -> tuple:
         """Arguments of `arx_update` after (x, y, u)."""
@@ -399,13 +408,9 @@ def arx_estimator(
     def outfcn(t, x, u, params):
         return x[25:30]
 
-    outputs = ["m_hat", "d_hat", "c_hat", "cond", "valid"]
     kwargs.setdefault("inputs", ["y", "u"])
-    kwargs.setdefault("outputs", outputs)
-    states = (["y_prev[0]", "y_prev[1]", "u_prev[0]", "u_prev[1]"]
-              + [f"Rz[{i}][{j}]" for i in range(4) for j in range(5)]
-              + ["count"] + outputs)
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
+    kwargs.setdefault("outputs", list(_OUTPUTS))
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=_STATE_LABELS, **kwargs)
 
 
 def estimate_linear(

@@ -503,11 +503,16 @@ def modulating_estimator(
 
     kwargs.setdefault("inputs", ["y", "u"])
     kwargs.setdefault("outputs", outputs)
-    L = plan.window
-    states = ([f"y_ring[{j}]" for j in range(L)] + [f"u_ring[{j}]" for j in range(L)]
-              + ["head", "count", "since_anchor"]
-              + [f"sums[{j}]" for j in range(n_x - 2 * L - 3 - n_out)] + outputs)
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name,
+                    states=_sliding_state_labels(plan.window, n_x, outputs), **kwargs)
+
+
+def _sliding_state_labels(L: int, n_x: int, outputs) -> list:
+    """Rings of y and u (L each), head, count, since_anchor, sums, outputs."""
+    return ([f"y_ring[{j}]" for j in range(L)] + [f"u_ring[{j}]" for j in range(L)]
+            + ["head", "count", "since_anchor"]
+            + [f"sums[{j}]" for j in range(n_x - 2 * L - 3 - len(outputs))]
+            + list(outputs))
 
 
 def _sliding(plan, model, dt, quadrature):
@@ -571,6 +576,11 @@ class ModulatingSettings:
 
     def initial_state(self) -> np.ndarray:
         return np.zeros(self.state_size)
+
+    def state_labels(self) -> list:
+        sp = self.sliding()
+        outputs = [f"{p}_hat" for p in self.model.unknowns] + ["cond", "valid"]
+        return _sliding_state_labels(sp.M + sp.N_rts, sliding_state_size(sp), outputs)
 
     def block(self, name: str = "estimator"):
         return modulating_estimator(self.dt, self.model, name=name, **self._options())

@@ -1,0 +1,129 @@
+"""One description of each loop: its blocks' settings, built once from a scenario.
+
+`loop_parts` turns a scenario and an estimator into `LoopParts`: per block
+(plant, estimator, safety, observer, controller; the sensor has no state)
+the settings object its module owns, with the kernel's arguments, the
+initial state and the state names. Every driver is built from it: the
+python-control loop (`rtcontrol.loops`) asks each settings object for its
+block, the compiled driver (`rtcontrol.fast`) for its kernel arguments, so
+the two never have to be kept in step by hand. With the EKF baseline the EKF
+replaces estimator and observer (python-control only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validation import check_choice, check_noise
+from .registry import LoopKind, loop_kind
+
+__all__ = ["BLOCKS", "LoopParts", "loop_parts", "sensor_noise", "stack_states"]
+
+#: Blocks of a loop, in the order the drivers evaluate them (Figures 2, 5).
+BLOCKS = ("plant", "sensor", "estimator", "safety", "observer", "controller")
+
+
+@dataclass(frozen=True)
+class LoopParts:
+    """The settings of every block of one loop.
+
+    Attributes
+    ----------
+    kind : LoopKind
+    scenario : LinearScenario or DuffingScenario
+    estimator : str
+    settings : dict
+        Block name -> settings object (``plant``, ``estimator``, ``safety``,
+        ``observer``, ``controller``; no ``observer`` with the EKF, whose
+        settings are `rtcontrol.loops.linear_ekf` / `duffing_ekf`).
+    """
+
+    kind: LoopKind
+    scenario: object
+    estimator: str
+    settings: dict
+
+    @property
+    def name(self) -> str:
+        """Name of the interconnected system: ``'linear_loop'`` ..."""
+        return f"{self.kind.name}_loop"
+
+    def initial_states(self) -> dict:
+        """Initial state per block (not the EKF's): plant at (x0, v0), observer
+        at (x0, 0) (the deflection known, the velocity not), controller designed
+        at t = 0 from that state and the nominal parameters (linear) or zero
+        estimates (Duffing), estimator and safety empty."""
+        s, st = self.scenario, self.settings
+        out = {"plant": st["plant"].initial_state()}
+        if "estimator" in st:
+            out["estimator"] = st["estimator"].initial_state()
+        out["safety"] = st["safety"].initial_state()
+        if "observer" in st:
+            out["observer"] = st["observer"].initial_state(s.x0)
+        if self.kind.name == "linear":
+            nom = s.nominal
+            out["controller"] = st["controller"].initial_state(s.x0, nom["m"], nom["d"],
+                                                               nom["c"])
+        else:
+            out["controller"] = st["controller"].initial_state(s.x0)
+        return out
+
+    def state_labels(self) -> list:
+        """Loop state names as `control.interconnect` writes them
+        (``'<block>_<state>'``), blocks in `BLOCKS` order."""
+        return [f"{b}_{label}" for b in BLOCKS if b in self.settings
+                for label in self.settings[b].state_labels()]
+
+
+def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
+    """Describe the loop of `scenario` with `estimator` (default: the loop's).
+
+    Raises
+    ------
+    ValueError
+        If the loop does not run `estimator`.
+    """
+    from .controllers import DuffingControllerSettings, MatchingSettings
+    from .estimators.arx import ArxSettings
+    from .estimators.modulating import ModulatingSettings
+    from .estimators.output_error import OESettings
+    from .observers import HighGainSettings, LuenbergerSettings
+    from .plants import PlantSettings
+    from .safety import HoldSettings
+
+    kind = loop_kind(scenario)
+    estimator = kind.default if estimator is None else estimator
+    check_choice("estimator", estimator, kind.estimators)
+    s = scenario
+    st = {"plant": PlantSettings.from_scenario(s)}
+    if kind.name == "linear":
+        estimators = {"oe": OESettings, "arx": ArxSettings}
+        st["safety"] = HoldSettings.energy_rule(s)
+        observer, controller = LuenbergerSettings, MatchingSettings
+    else:
+        estimators = {"modulating": ModulatingSettings}
+        st["safety"] = HoldSettings.rate_rule(s)
+        observer, controller = HighGainSettings, DuffingControllerSettings
+    if estimator != "ekf":
+        st["estimator"] = estimators[estimator].from_scenario(s)
+        st["observer"] = observer.from_scenario(s)
+    st["controller"] = controller.from_scenario(s)
+    return LoopParts(kind, s, estimator, st)
+
+
+def stack_states(parts: dict, sizes) -> np.ndarray:
+    """Loop state from per-block states (`sizes`: (name, n) in loop order;
+    blocks not in `parts` start at zero)."""
+    return np.concatenate([np.asarray(parts.get(name, np.zeros(n)), float)
+                           for name, n in sizes])
+
+
+def sensor_noise(n: int, noise: float, seed) -> np.ndarray:
+    """The sensor's additive noise: `n` draws of N(0, noise**2) from
+    `numpy.random.default_rng(seed)` (the same in every driver)."""
+    check_noise(noise)
+    if seed is not None and not (isinstance(seed, (int, np.integer)) and seed >= 0):
+        raise ValueError(f"seed must be an integer >= 0; got seed={seed!r}")
+    return np.random.default_rng(seed).standard_normal(n) * noise

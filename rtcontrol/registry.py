@@ -1,0 +1,153 @@
+"""The tracking loops rtcontrol runs: one entry per loop kind.
+
+Everything that answers "which loop runs which estimator" reads this table:
+the command line, the drivers (`rtcontrol.loops` on python-control,
+`rtcontrol.fast` compiled), `compare` and the observer tools. A scenario
+names its loop (``scenario.kind``), so no caller guesses the kind from the
+scenario's type or fields. The module imports nothing numerical, so the
+command line can check its arguments before python-control is loaded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["DUFFING_SIGNALS", "ENGINES", "LOOPS", "LOOP_SIGNALS", "LoopKind",
+           "loop_kind", "resolve_engine"]
+
+#: Signals of the linear loop (Section 3, Figure 2), in the CSV's order.
+LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
+                "m_hat", "d_hat", "c_hat", "cond", "valid",
+                "m_f", "d_f", "c_f", "held"]
+
+#: Signals of the Duffing loop (Section 4, Figure 5).
+DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
+                   "a2_hat", "a3_hat", "cond", "valid", "a2_f", "a3_f", "held"]
+
+#: Drivers: python-control (every estimator), the compiled per-sample loop,
+#: and 'auto' (compiled where it applies).
+ENGINES = ("auto", "python-control", "fast")
+
+
+@dataclass(frozen=True)
+class LoopKind:
+    """One loop kind.
+
+    Attributes
+    ----------
+    name : str
+        'linear' or 'duffing' (the CLI's model argument).
+    scenario : str
+        Class name of its scenario in `rtcontrol.scenarios`.
+    estimators : tuple of str
+        Estimators the loop runs (python-control driver); the first is the
+        default.
+    signals : list of str
+        The loop's outputs (CSV columns).
+    parameters : tuple of str
+        The plant parameters the loop tracks.
+    tracked, reported : tuple of str
+        Quantities whose settling `compare` measures, and whose errors it
+        reports (``'w0'`` is omega_0 = sqrt(c/m)).
+    peak_band : (float, float)
+        Band of the peak amplitude ratio `compare` counts as at resonance.
+    compiled : tuple of str
+        Estimators the compiled driver runs.
+    compiled_settings : tuple of (str, object)
+        Scenario settings the compiled driver needs at these values (the
+        compiled kernels cover the paper's laws).
+    """
+
+    name: str
+    scenario: str
+    estimators: tuple
+    signals: list
+    parameters: tuple
+    tracked: tuple
+    reported: tuple
+    peak_band: tuple
+    compiled: tuple
+    compiled_settings: tuple
+
+    @property
+    def default(self) -> str:
+        """The estimator a run uses when none is given."""
+        return self.estimators[0]
+
+    @property
+    def scenario_class(self):
+        from . import scenarios
+
+        return getattr(scenarios, self.scenario)
+
+    def compiled_refusal(self, estimator: str, scenario=None) -> str | None:
+        """Why the compiled driver cannot run `estimator` on `scenario`
+        (None if it can)."""
+        if estimator not in self.compiled:
+            return f"estimator={estimator!r}"
+        if scenario is not None:
+            bad = [(k, getattr(scenario, k)) for k, v in self.compiled_settings
+                   if getattr(scenario, k) != v]
+            if bad:
+                return ", ".join(f"{k}={v!r}" for k, v in bad)
+        return None
+
+
+LOOPS = {
+    "linear": LoopKind(
+        name="linear", scenario="LinearScenario", estimators=("oe", "arx", "ekf"),
+        signals=LOOP_SIGNALS, parameters=("m", "d", "c"), tracked=("w0", "d"),
+        reported=("m", "d", "c", "w0"), peak_band=(0.9, 1.1),
+        compiled=("oe", "arx"), compiled_settings=(("aux", "none"),)),
+    "duffing": LoopKind(
+        name="duffing", scenario="DuffingScenario", estimators=("modulating", "ekf"),
+        signals=DUFFING_SIGNALS, parameters=("a2", "a3"), tracked=("a2", "a3"),
+        reported=("a2", "a3"), peak_band=(0.8, 1.2),
+        compiled=("modulating",),
+        compiled_settings=(("weights", "cosine"), ("solver", "ls"))),
+}
+
+
+def loop_kind(what) -> LoopKind:
+    """The `LoopKind` of a loop name or of a scenario (its ``kind``)."""
+    name = what if isinstance(what, str) else getattr(what, "kind", None)
+    if name not in LOOPS:
+        if isinstance(what, str):
+            raise ValueError(f"model must be one of {', '.join(map(repr, LOOPS))}; "
+                             f"got model={what!r}")
+        raise TypeError("scenario must be a LinearScenario or DuffingScenario; got "
+                        f"{type(what).__name__}")
+    return LOOPS[name]
+
+
+def _compiled_summary() -> str:
+    parts = []
+    for kind in LOOPS.values():
+        est = " and ".join(kind.compiled)
+        opts = ", ".join(f"{k}={v!r}" for k, v in kind.compiled_settings)
+        parts.append(f"the {kind.name} loop with the {est} estimator"
+                     f"{'s' if len(kind.compiled) > 1 else ''} ({opts})")
+    return " and ".join(parts)
+
+
+def resolve_engine(engine: str, model: str = "linear", estimator: str | None = None,
+                   scenario=None) -> str:
+    """Return the engine that runs (`model`, `estimator`) for `engine`.
+
+    ``'auto'`` is ``'fast'`` where the compiled driver applies (the
+    estimators and settings of `LOOPS`) and ``'python-control'`` otherwise;
+    ``'fast'`` elsewhere raises ValueError naming what it cannot run.
+    `estimator` None is the loop's default.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(map(repr, ENGINES))}; "
+                         f"got engine={engine!r}")
+    kind = loop_kind(model)
+    estimator = kind.default if estimator is None else estimator
+    refusal = kind.compiled_refusal(estimator, scenario)
+    if engine == "auto":
+        return "fast" if refusal is None else "python-control"
+    if engine == "fast" and refusal is not None:
+        raise ValueError(f"engine 'fast' runs {_compiled_summary()}; got "
+                         f"model={model!r}, {refusal} (use engine 'python-control')")
+    return engine
