@@ -57,17 +57,21 @@ from rtcontrol.estimators._fading import (
 )
 from rtcontrol.estimators.arx import arx_regression, arx_solve, arx_to_physical
 from rtcontrol.estimators.modulating import modulating_plan, modulating_solve
-from rtcontrol.fast import _DuffingPlan, _LinearPlan, _noise, simulate_batch
+from rtcontrol.assembly import sensor_noise
+from rtcontrol.fast import _Plan, simulate_batch
 from rtcontrol.models import duffing_model
 
 BUDGET_US = 3.6  # one sample of the paper's MEMS loop
 
 
-def _fast_step_us(scenario, repeat: int) -> tuple[float, float]:
-    """Median and best µs per step of the driver, after one warm-up run."""
-    plan = (_DuffingPlan if isinstance(scenario, rt.DuffingScenario)
-            else _LinearPlan)(scenario)
-    n = _noise(plan.timepts, 0.0, None)
+def _fast_step_us(scenario, repeat: int, estimator: str | None = None
+                  ) -> tuple[float, float]:
+    """Median and best µs per step of the driver, after one warm-up run
+    (Table 1: the paper's ARX estimator unless `estimator` is given)."""
+    if estimator is None and scenario.kind == "linear":
+        estimator = "arx"
+    plan = _Plan(scenario, estimator)
+    n = sensor_noise(plan.timepts.size, 0.0, None)
     kw = {"record_states": False, "progress": False, "chunks": 1, "stream": None}
     plan.run(n, **kw)  # compile (or load from cache) once
     times = []

@@ -9,8 +9,9 @@ Run from the repository root::
 What it measures (issue 6). For each estimator ("oe": windowed output-error
 fit, the default; "arx": the paper's estimator; "ekf": the EKF baseline), each
 SNR (default 40, 60, 80, 100, 120 dB) and each seed (1 ... --seeds, default 5)
-it runs ``rtcontrol.simulate_linear(LinearScenario(t_sim=T), estimator=E,
-noise=SIGMA, seed=S)`` (Table 1 loop, steps of m, d, c at T/4, T/2, 3T/4;
+it runs ``rtcontrol.fast.simulate_run(LinearScenario(t_sim=T), estimator=E,
+noise=SIGMA, seed=S)`` (the compiled engine for oe and arx, python-control
+for the ekf; Table 1 loop, steps of m, d, c at T/4, T/2, 3T/4;
 default T = 0.036 s, 10 000 samples), with Gaussian sensor noise of standard
 deviation SIGMA = x0 * 10**(-SNR / 20), x0 = 0.02 m (60 dB = 2e-5 m).
 
@@ -45,6 +46,7 @@ import time
 import numpy as np
 
 import rtcontrol
+from rtcontrol.fast import simulate_run
 
 X0 = 0.02  # m, initial position of Table 1: the signal amplitude
 ESTIMATORS = ("oe", "arx", "ekf")
@@ -114,7 +116,7 @@ def _one(job):
     est, snr, seed, t_sim = job
     sc = rtcontrol.LinearScenario(t_sim=t_sim)
     t0 = time.perf_counter()
-    r = rtcontrol.simulate_linear(
+    r = simulate_run(
         sc, estimator=est, noise=sigma_of_snr(snr), seed=seed, progress=False
     )
     m = run_metrics(r, sc)

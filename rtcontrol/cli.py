@@ -28,6 +28,7 @@ __all__ = ["main"]
 
 
 from .errors import SimulationError  # noqa: E402
+from .registry import ENGINES, LOOPS  # noqa: E402
 
 
 class UsageError(Exception):
@@ -87,7 +88,8 @@ def parse_settings(items, cls, allowed=None) -> dict:
     return settings
 
 
-RUN_ESTIMATORS = {"linear": ("oe", "arx", "ekf"), "duffing": ("modulating", "ekf")}
+#: what `run`, `compare` and `analyze` run: the loops of the registry
+RUN_ESTIMATORS = {k: kind.estimators for k, kind in LOOPS.items()}
 ESTIMATE_ESTIMATORS = {"linear": ("oe", "arx", "modulating"),
                        "duffing": ("modulating",), "vanderpol": ("modulating",)}
 
@@ -123,10 +125,10 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--plot", metavar="FILE.png")
     run.add_argument("--quiet", action="store_true", help="no summary, no progress")
     run.add_argument("--engine", default="auto",
-                     choices=["auto", "python-control", "fast"],
-                     help="simulator: python-control, or the fast driver (linear "
-                     "ARX and Duffing modulating loops; auto: fast where it "
-                     "applies; same results)")
+                     choices=list(ENGINES),
+                     help="simulator: python-control, or the compiled driver "
+                     "(linear oe and arx, Duffing modulating loops; auto: fast "
+                     "where it applies; same results)")
 
     cmp = sub.add_parser("compare", help="compare every estimator in the same loop")
     cmp.add_argument("model", choices=list(RUN_ESTIMATORS))
@@ -238,10 +240,8 @@ def _summary(model, result) -> str:
 
 
 def _run(args) -> int:
-    from .scenarios import DuffingScenario, LinearScenario
-
     estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
-    cls = {"linear": LinearScenario, "duffing": DuffingScenario}[args.model]
+    cls = LOOPS[args.model].scenario_class
     scenario = cls(**parse_settings(args.settings, cls))
     from .fast import simulate_run
     result = simulate_run(scenario, estimator=estimator, engine=args.engine,
@@ -264,9 +264,8 @@ def _run(args) -> int:
 
 def _compare(args) -> int:
     from .comparison import compare
-    from .scenarios import DuffingScenario, LinearScenario
 
-    cls = {"linear": LinearScenario, "duffing": DuffingScenario}[args.model]
+    cls = LOOPS[args.model].scenario_class
     scenario = cls(**parse_settings(args.settings, cls))
     noises = tuple(args.noise) if args.noise else (0.0,)
     result = compare(args.model, noises=noises, seeds=args.seeds, scenario=scenario,
@@ -283,10 +282,9 @@ def _compare(args) -> int:
 
 
 def _analyze(args) -> int:
-    from .scenarios import DuffingScenario, LinearScenario
     from .tuning import observer_report
 
-    cls = {"linear": LinearScenario, "duffing": DuffingScenario}[args.model]
+    cls = LOOPS[args.model].scenario_class
     s = cls(**parse_settings(args.settings, cls))
     r = observer_report(s)
     pc, pd = r["poly_continuous"], r["poly_discrete"]

@@ -42,17 +42,10 @@ import numpy as np
 
 from ._validation import check_noise
 from .analysis import peak_ratio, relative_error, settling_time, steady_state_error
-from .loops import DUFFING_ESTIMATORS, ESTIMATORS, simulate_duffing, simulate_linear
-from .scenarios import DuffingScenario, LinearScenario
+from .registry import LOOPS, loop_kind
 
 __all__ = ["ComparisonResult", "compare", "estimator_cost", "run_metrics"]
 
-MODELS = {
-    "linear": (LinearScenario, simulate_linear, ESTIMATORS, ("w0", "d"),
-               ("m", "d", "c", "w0"), (0.9, 1.1)),
-    "duffing": (DuffingScenario, simulate_duffing, DUFFING_ESTIMATORS, ("a2", "a3"),
-                ("a2", "a3"), (0.8, 1.2)),
-}
 
 
 def _quantity(result, name: str, which: str):
@@ -136,11 +129,11 @@ class ComparisonResult:
 
     @property
     def tracked(self) -> tuple:
-        return MODELS[self.model][3]
+        return LOOPS[self.model].tracked
 
     @property
     def reported(self) -> tuple:
-        return MODELS[self.model][4]
+        return LOOPS[self.model].reported
 
     def columns(self) -> list:
         return list(self.rows[0]) if self.rows else []
@@ -170,7 +163,7 @@ class ComparisonResult:
         return plot_comparison(self)
 
 
-def _simulate(model, simulate, scenario, method, noise, seed):
+def _simulate(scenario, method, noise, seed):
     """One run, through `rtcontrol.fast.simulate_run` (the fast engine where
     it applies: same results, issue 8)."""
     from .fast import simulate_run
@@ -209,10 +202,10 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     -------
     ComparisonResult
     """
-    if model not in MODELS:
-        raise ValueError(f"model must be one of 'linear', 'duffing'; got {model!r}")
-    cls, simulate, supported, tracked, reported, band = MODELS[model]
-    scenario = cls() if scenario is None else scenario
+    kind = loop_kind(model)
+    supported, tracked, reported = kind.estimators, kind.tracked, kind.reported
+    band = kind.peak_band
+    scenario = kind.scenario_class() if scenario is None else scenario
     methods = tuple(supported if methods is None else methods)
     for m in methods:
         if m not in supported:
@@ -228,7 +221,7 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     runs: dict = {}
     examples = {}
     for i, (m, s, seed) in enumerate(plan):
-        res = _simulate(model, simulate, scenario, m, s, seed)
+        res = _simulate(scenario, m, s, seed)
         runs.setdefault((m, s), []).append(run_metrics(res, tracked, reported, band))
         if seed == 1 and s == noises[-1]:
             examples[m] = res

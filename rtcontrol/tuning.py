@@ -383,7 +383,7 @@ def observer_report(scenario) -> dict:
     from .observers import delta_obs_of
 
     s = scenario
-    if hasattr(s, "D"):
+    if s.kind == "duffing":
         model, (m, d, c) = "duffing", (1.0, 2.0 * s.D, 1.0)
         rule = "obs_factor * D * omega_0"
     else:

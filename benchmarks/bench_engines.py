@@ -1,0 +1,104 @@
+"""Cost per closed-loop step of each loop on both engines (issue 14).
+
+Run from the repository root::
+
+    python benchmarks/bench_engines.py [--repeat 5]
+
+Per loop (Table 1 with the default ``oe`` and the paper's ``arx`` estimator,
+Table 2 with ``modulating``) and engine, the cost of one closed-loop step is
+measured in-process as the difference of a long and a short run, divided
+by the difference of their sample counts, after compilation: the start-up
+(compilation, the first re-acquisition, building the plan) cancels, and so
+do the parameter steps (they sit at fractions of t_sim: both runs have the
+same steps). Best of `--repeat` (python-control: 1 long and 1 short run).
+Also: ``rtcontrol --help`` and an argument error, wall clock in a child
+process (best of 3), and whether ``import rtcontrol`` loads
+``matplotlib.pyplot`` or ``control``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import subprocess
+import sys
+import time
+
+import control as ct
+import numpy as np
+
+import rtcontrol as rt
+from rtcontrol._jit import HAVE_NUMBA
+from rtcontrol.assembly import sensor_noise
+from rtcontrol.fast import _Plan
+
+BUDGET_US = 3.6  # one sample of the paper's MEMS loop
+
+
+def _compiled_run_s(scenario, estimator) -> float:
+    plan = _Plan(scenario, estimator)
+    n = sensor_noise(plan.timepts.size, 0.0, None)
+    t0 = time.perf_counter()
+    plan.run(n, record_states=False, progress=False, chunks=1, stream=None)
+    return time.perf_counter() - t0
+
+
+def compiled_step_us(scenario, estimator, factor: int, repeat: int) -> float:
+    long = scenario.replace(t_sim=factor * scenario.t_sim)
+    _compiled_run_s(scenario, estimator)  # compile (or load the cache)
+    short_s = min(_compiled_run_s(scenario, estimator) for _ in range(repeat))
+    long_s = min(_compiled_run_s(long, estimator) for _ in range(repeat))
+    return 1e6 * (long_s - short_s) / (long.n_steps - scenario.n_steps)
+
+
+def python_control_step_us(scenario, estimator, factor: int) -> float:
+    def run(sc):
+        t0 = time.perf_counter()
+        rt.simulate_run(sc, estimator=estimator, engine="python-control",
+                        progress=False, chunks=1)
+        return time.perf_counter() - t0
+
+    long = scenario.replace(t_sim=factor * scenario.t_sim)
+    return 1e6 * (run(long) - run(scenario)) / (long.n_steps - scenario.n_steps)
+
+
+def _child_s(args) -> float:
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        subprocess.run(args, capture_output=True)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeat", type=int, default=5)
+    a = p.parse_args(argv)
+    print(f"Python {platform.python_version()}, control {ct.__version__}, numpy "
+          f"{np.__version__}, numba {'yes' if HAVE_NUMBA else 'no (interpreted)'}")
+    rows = [("linear", "oe", rt.LinearScenario(), 5, 1.0 / 3.0),
+            ("linear", "arx", rt.LinearScenario(), 10, 1.0 / 3.0),
+            ("duffing", "modulating", rt.DuffingScenario(), 5, 0.2)]
+    print(f"{'loop':<9}{'estimator':<12}{'compiled µs':>12}{'/ budget':>9}"
+          f"{'python-control µs':>19}{'ratio':>8}")
+    for loop, est, sc, factor, pc_share in rows:
+        fast = compiled_step_us(sc, est, factor, a.repeat)
+        short = sc.replace(t_sim=pc_share * sc.t_sim)
+        pc = python_control_step_us(short, est, 3)
+        print(f"{loop:<9}{est:<12}{fast:12.2f}{fast / BUDGET_US:9.2f}{pc:19.1f}"
+              f"{pc / fast:8.0f}")
+    help_s = _child_s(["rtcontrol", "--help"])
+    bad_s = _child_s(["rtcontrol", "run", "linear", "--set", "L=abc"])
+    out = subprocess.run([sys.executable, "-X", "importtime", "-c", "import rtcontrol"],
+                         capture_output=True, text=True).stderr
+    print(f"rtcontrol --help: {help_s:.2f} s; 'run linear --set L=abc' (exit 2): "
+          f"{bad_s:.2f} s")
+    print("import rtcontrol loads matplotlib.pyplot: "
+          f"{'yes' if 'matplotlib.pyplot' in out else 'no'}, control: "
+          f"{'yes' if ' control' in out.replace('|', ' ') else 'no'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
