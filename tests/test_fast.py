@@ -390,3 +390,73 @@ def test_duffing_batch_and_cli(tmp_path):
         assert main(["run", "duffing", "--quiet", "--engine", engine, "--set",
                      "t_sim=20", "--out", str(out[engine])]) == 0
     assert out["fast"].read_text() == out["python-control"].read_text()
+
+
+# ---------------------------------------------------------------------------
+# both drivers on the paper's tables (issue 14), built from one description
+# ---------------------------------------------------------------------------
+# Within one process both drivers call the same kernels in the same order
+# (interpreted or compiled alike), so every signal is bit-identical; the
+# asserted tolerance on u and y is the issue's, 1e-12 of their maximum.
+
+SNR_60 = 1e-3  # 60 dB: noise standard deviation 1e-3 of the amplitude
+
+
+@pytest.mark.parametrize("estimator", ["oe", "arx"])
+@pytest.mark.parametrize("noise, seed", [(0.0, None), (SNR_60, 7)],
+                         ids=["noise-free", "60dB"])
+def test_drivers_agree_on_table_1(estimator, noise, seed):
+    sc = rt.LinearScenario()
+    noise *= sc.amplitude
+    a = rt.simulate_run(sc, estimator=estimator, engine="python-control",
+                        noise=noise, seed=seed, progress=False)
+    b = rt.simulate_run(sc, estimator=estimator, engine="fast", noise=noise,
+                        seed=seed, progress=False)
+    assert "fast engine" in b.response.title and "fast" not in a.response.title
+    for name in ("u", "y"):
+        scale = np.max(np.abs(a[name]))
+        np.testing.assert_allclose(b[name], a[name], rtol=0, atol=1e-12 * scale,
+                                   err_msg=name)
+    for name in a.columns()[1:]:
+        np.testing.assert_array_equal(b[name], a[name], err_msg=name)
+    assert b.response.state_labels == a.response.state_labels
+    np.testing.assert_array_equal(b.response.states, a.response.states)
+    assert np.mean(a["valid"] == 1) > 0.25  # valid estimates were compared
+
+
+@pytest.mark.parametrize("noise, seed", [(0.0, None), (SNR_60, 7)],
+                         ids=["noise-free", "60dB"])
+def test_drivers_agree_on_table_2(noise, seed):
+    sc = rt.DuffingScenario()
+    noise *= sc.amplitude
+    a = rt.simulate_run(sc, engine="python-control", noise=noise, seed=seed,
+                        progress=False)
+    b = rt.simulate_run(sc, engine="fast", noise=noise, seed=seed, progress=False)
+    for name in a.columns()[1:]:
+        np.testing.assert_array_equal(b[name], a[name], err_msg=name)
+    assert np.mean(a["valid"] == 1) > 0.5
+
+
+def test_default_linear_run_is_compiled_and_refusals_name_the_option():
+    assert resolve_engine("auto", "linear") == "fast"  # oe, the default
+    assert resolve_engine("auto", "linear", "oe", rt.LinearScenario()) == "fast"
+    tone = rt.LinearScenario(aux="tone")
+    assert resolve_engine("auto", "linear", "oe", tone) == "python-control"
+    with pytest.raises(ValueError, match=r"got model='linear', aux='tone'"):
+        resolve_engine("fast", "linear", "oe", tone)
+
+
+def test_compiled_driver_builds_no_python_control_system(monkeypatch):
+    import control as ct
+
+    from rtcontrol.fast import simulate_linear_fast
+
+    def refuse(*a, **k):
+        raise AssertionError("the compiled driver built a python-control system")
+
+    monkeypatch.setattr(ct, "nlsys", refuse)
+    monkeypatch.setattr(ct, "interconnect", refuse)
+    monkeypatch.setattr(ct, "summing_junction", refuse)
+    r = simulate_linear_fast(SHORT, estimator="oe", progress=False)
+    assert r.estimator == "oe" and r.response.states.shape[0] == len(
+        r.response.state_labels)
