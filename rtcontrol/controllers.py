@@ -516,20 +516,20 @@ class MatchingSettings:
     """Settings of `controller` (Section 3.1) and its state layout.
 
     State: [F_re, F_im, Omega, t_a, count] (with ``aux='tone'`` the phasors
-    of both harmonics first). The compiled kernel (`matching_update`) runs
-    the law without identifiability excitation (``compiled``).
+    of both harmonics first). The kernel `matching_update` runs the law
+    without identifiability excitation (``aux='none'``).
     """
 
     dt: float
-    N_exc: int = 50
-    eta: float = 1.0
-    x_set: float = 0.0
-    amp_gain: float = 0.0
-    aux: str = "none"
-    aux_level: float = 0.5
-    aux_ratio: float = 0.8
-    aux_step: float = 0.005
-    N_aux: int = 1
+    N_exc: int
+    eta: float
+    x_set: float
+    amp_gain: float
+    aux: str
+    aux_level: float
+    aux_ratio: float
+    aux_step: float
+    N_aux: int
 
     @classmethod
     def from_scenario(cls, s) -> "MatchingSettings":
@@ -537,10 +537,6 @@ class MatchingSettings:
         return cls(s.dt, N_exc=s.N_exc, eta=s.eta, x_set=s.amplitude,
                    amp_gain=s.amp_gain, aux=s.aux, aux_level=s.aux_level,
                    aux_ratio=s.aux_ratio, aux_step=s.aux_step, N_aux=s.N_aux)
-
-    @property
-    def compiled(self) -> bool:
-        return self.aux == "none"
 
     @property
     def harmonics(self) -> np.ndarray:
@@ -573,13 +569,12 @@ class DuffingControllerSettings:
     Im U_0..3, Omega, t_a, count]."""
 
     dt: float
-    D: float = 0.1
-    eps: float = 0.01
-    N_exc: int = 100
-    eta: float = 1.0
-    form: str = "exact"
+    D: float
+    eps: float
+    N_exc: int
+    eta: float
+    form: str
 
-    compiled = True
     harmonics = np.arange(4.0)
 
     @classmethod

@@ -270,9 +270,9 @@ class LuenbergerSettings:
     """Settings of `luenberger_observer` (Section 3.3); state (xhat, vhat)."""
 
     dt: float
-    delta_obs: float | None = None
-    obs_factor: float = 10.0
-    obs_ratio: float | None = None
+    delta_obs: float | None
+    obs_factor: float
+    obs_ratio: float | None
 
     n_state = 2
 
@@ -305,10 +305,10 @@ class HighGainSettings:
     """Settings of `high_gain_observer` (Section 4.3); state (xhat, vhat)."""
 
     dt: float
-    D: float = 0.1
-    eps: float = 0.01
-    delta_obs: float | None = None
-    obs_factor: float = 10.0
+    D: float
+    eps: float
+    delta_obs: float | None
+    obs_factor: float
 
     n_state = 2
 

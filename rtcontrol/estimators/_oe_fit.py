@@ -492,63 +492,54 @@ def restart(lt, anchor, y, u, n0, n, dt, offset, lo, hi, span, spacing, z, X, r,
     rms : float
         Its RMS residual.
     """
-    best = np.empty(3)
-    best_ss = math.inf
-    cand = np.empty(3)
-    for t in range(3):  # lt, anchor, ARX
-        ok = True
-        if t == 0:
-            cand[:] = lt
-        elif t == 1:
-            cand[:] = anchor
-        else:
-            m_rows = n - 2  # rows of (4a), oldest first
-            A[:m_rows, 0] = y[n0 + 1:n0 + n - 1]
-            A[:m_rows, 1] = y[n0 + 2:n0 + n]
-            A[:m_rows, 2] = -u[n0:n0 + n - 2]
-            A[:m_rows, 3] = -u[n0 + 1:n0 + n - 1]
-            r[:m_rows] = -y[n0:n0 + n - 2]
-            theta, ok = lstsq(A, r, m_rows, 4)
-            if ok:
-                m, d, c = _to_physical(theta[0], theta[1], theta[2], theta[3], dt,
-                                       False)
-                ok = (math.isfinite(m) and math.isfinite(d) and math.isfinite(c)
-                      and m > 0 and d > 0 and c > 0)
-                if ok:
-                    cand[0], cand[1], cand[2] = math.log(m), math.log(d), math.log(c)
-        if ok:
-            for i in range(3):
-                cand[i] = min(max(cand[i], lo[i]), hi[i])
-            ss = residual(cand[0], cand[1], cand[2], y, u, n0, n, dt, offset, z,
-                          X, r)
-            if ss < best_ss:
-                best[:] = cand
-                best_ss = ss
     lm, ld, lc = lt[0], lt[1], lt[2]
     l2delta = ld - lm  # ln(2 delta) = ln(d / m)
-    p = 4 if offset else 3
     w_span = math.log(span)
     n_grid = int(math.floor((2 * w_span + 1e-12) / spacing)) + 1
+    cand = np.empty((3 + n_grid, 3))
+    ok = np.zeros(3 + n_grid, np.bool_)
+    cand[0], cand[1] = lt, anchor
+    ok[0] = ok[1] = True
+    # the ARX fit: rows of (4a), oldest first
+    m_rows = n - 2
+    A[:m_rows, 0] = y[n0 + 1:n0 + n - 1]
+    A[:m_rows, 1] = y[n0 + 2:n0 + n]
+    A[:m_rows, 2] = -u[n0:n0 + n - 2]
+    A[:m_rows, 3] = -u[n0 + 1:n0 + n - 1]
+    r[:m_rows] = -y[n0:n0 + n - 2]
+    theta, solved = lstsq(A, r, m_rows, 4)
+    if solved:
+        m, d, c = _to_physical(theta[0], theta[1], theta[2], theta[3], dt, False)
+        if (math.isfinite(m) and math.isfinite(d) and math.isfinite(c)
+                and m > 0 and d > 0 and c > 0):
+            cand[2, 0], cand[2, 1], cand[2, 2] = math.log(m), math.log(d), math.log(c)
+            ok[2] = True
+    # the grid of omega_0, 1/m and the initial state by least squares
+    p = 4 if offset else 3
     for g in range(n_grid):
         lw2 = lc - lm + 2 * (-w_span + g * spacing)  # ln omega_0**2
         responses(0.0, l2delta, lw2, u, n0, n, dt, offset, z, X)  # m = 1
         A[:n, 0] = z[:n]
         A[:n, 1:p] = X[:n, :p - 1]
         r[:n] = y[n0:n0 + n]
-        coef, ok = lstsq(A, r, n, p)
-        if ok and coef[0] > 0:  # coef[0] = 1 / m
+        coef, solved = lstsq(A, r, n, p)
+        if solved and coef[0] > 0:  # coef[0] = 1 / m
             lm_g = -math.log(coef[0])
-            cand[0], cand[1], cand[2] = lm_g, lm_g + l2delta, lm_g + lw2
-            for i in range(3):
-                cand[i] = min(max(cand[i], lo[i]), hi[i])
-            ss = residual(cand[0], cand[1], cand[2], y, u, n0, n, dt, offset, z,
-                          X, r)
+            cand[3 + g, 0], cand[3 + g, 1] = lm_g, lm_g + l2delta
+            cand[3 + g, 2] = lm_g + lw2
+            ok[3 + g] = True
+    best = lt.copy()
+    best_ss = math.inf
+    for i in range(3 + n_grid):
+        if ok[i]:
+            for j in range(3):
+                cand[i, j] = min(max(cand[i, j], lo[j]), hi[j])
+            ss = residual(cand[i, 0], cand[i, 1], cand[i, 2], y, u, n0, n, dt, offset,
+                          z, X, r)
             if ss < best_ss:
-                best[:] = cand
+                best[:] = cand[i]
                 best_ss = ss
-    if not best_ss < math.inf:  # nothing evaluable: keep the iterate
-        best[:] = lt
-    return best, math.sqrt(best_ss / n)
+    return best, math.sqrt(best_ss / n)  # nothing evaluable: the iterate, inf
 
 
 @jit

@@ -311,9 +311,9 @@ class ArxSettings:
     (`N_STATE` numbers, the outputs (m, d, c, cond, valid) last)."""
 
     dt: float
-    r: float = 0.8
-    tau: float = 2e-5
-    conversion: str = "zoh"
+    r: float
+    tau: float
+    conversion: str
 
     state_size = N_STATE
     outputs = slice(25, 30)

@@ -42,6 +42,7 @@ estimate (the unknown terms' g' depend on it); sigma cancels.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -524,19 +525,19 @@ def _sliding(plan, model, dt, quadrature):
 @dataclass(frozen=True)
 class ModulatingSettings:
     """Settings of `modulating_estimator` (Section 4.2) for the Duffing model
-    with known D, eps; `compiled` where the sliding kernel applies (cosine
-    weights, plain least squares)."""
+    with known D, eps; the sliding kernel (`args`) needs cosine weights and
+    plain least squares."""
 
     dt: float
     D: float
     eps: float
-    M: int = 200
-    N_rts: int = 2
-    r: float = 0.8
-    n_w: int = 2
-    quadrature: str = "simpson"
-    weights: str = "cosine"
-    solver: str = "ls"
+    M: int
+    N_rts: int
+    r: float
+    n_w: int
+    quadrature: str
+    weights: str
+    solver: str
 
     @classmethod
     def from_scenario(cls, s) -> "ModulatingSettings":
@@ -546,15 +547,12 @@ class ModulatingSettings:
     def model(self) -> Model:
         return duffing_model(self.D, self.eps)
 
-    @property
-    def compiled(self) -> bool:
-        return self.weights == "cosine" and self.solver == "ls"
-
     def _options(self) -> dict:
         return {"M": self.M, "N_rts": self.N_rts, "r": self.r, "n_w": self.n_w,
                 "quadrature": self.quadrature, "weights": self.weights,
                 "solver": self.solver}
 
+    @functools.cached_property
     def sliding(self):
         """The `SlidingPlan` of the compiled kernel (cosine weights only)."""
         model = self.model
@@ -563,11 +561,11 @@ class ModulatingSettings:
 
     def args(self) -> tuple:
         """Arguments of `sliding_update` / `sliding_step` after (x, y, u)."""
-        return self.sliding().args()
+        return self.sliding.args()
 
     @property
     def state_size(self) -> int:
-        return sliding_state_size(self.sliding())
+        return sliding_state_size(self.sliding)
 
     @property
     def n_outputs(self) -> int:
@@ -578,7 +576,7 @@ class ModulatingSettings:
         return np.zeros(self.state_size)
 
     def state_labels(self) -> list:
-        sp = self.sliding()
+        sp = self.sliding
         outputs = [f"{p}_hat" for p in self.model.unknowns] + ["cond", "valid"]
         return _sliding_state_labels(sp.M + sp.N_rts, sliding_state_size(sp), outputs)
 

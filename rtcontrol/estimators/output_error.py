@@ -150,12 +150,12 @@ class OESettings:
 
     dt: float
     nominal: tuple
-    L: int = 150
-    L_max: int | None = None
-    mu: float = 500.0
-    kappa: float = 0.25
-    ratio: float = 10.0
-    offset: bool = False
+    L: int
+    L_max: int | None
+    mu: float
+    kappa: float
+    ratio: float
+    offset: bool
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -178,7 +178,8 @@ class OESettings:
         """The settings a `LinearScenario` gives the estimator."""
         nom = s.nominal
         return cls(dt=s.dt, nominal=(nom["m"], nom["d"], nom["c"]), L=s.L,
-                   L_max=s.L_max, mu=s.mu, kappa=s.kappa, ratio=s.trust_ratio)
+                   L_max=s.L_max, mu=s.mu, kappa=s.kappa, ratio=s.trust_ratio,
+                   offset=False)
 
     @property
     def window(self) -> int:
