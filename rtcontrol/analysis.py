@@ -188,6 +188,16 @@ class TrackingResult:
             self._signals[name] = values
         return self._signals[name]
 
+    def quantity(self, name: str, which: str = "") -> np.ndarray:
+        """Signal of a parameter, or of omega_0 = sqrt(c/m) for ``'w0'``.
+
+        `which` is the suffix: ``''`` for the true value, ``'_hat'`` for the
+        raw estimate, ``'_f'`` for the one the controller uses.
+        """
+        if name == "w0":
+            return np.sqrt(self["c" + which] / self["m" + which])
+        return self[name + which]
+
     def columns(self) -> list:
         """CSV columns of this result (the contract of the CLI)."""
         p = self.parameters

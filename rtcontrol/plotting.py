@@ -7,6 +7,11 @@
   (dashed blue, own axis).
 - `plot_velocity`: Figure 9: true and observed velocity.
 - `plot_result`: all of them for one run, in one figure.
+
+Results are taken as they come (anything with ``t``, signals by name,
+``quantity``, ``parameters``, ``hold_spans``): this module imports no result
+or loop module, so that `rtcontrol.analysis.TrackingResult.plot` can import
+it (tests/test_layering.py).
 """
 
 from __future__ import annotations
@@ -122,17 +127,15 @@ def plot_comparison(comparison):
     ----------
     comparison : rtcontrol.comparison.ComparisonResult
     """
-    from .comparison import _quantity
-
     tracked, reported = comparison.tracked, comparison.reported
     fig, axes = plt.subplots(len(tracked) + 1, 1, figsize=(8, 2.4 * (len(tracked) + 1)),
                              constrained_layout=True)
     first = next(iter(comparison.examples.values()))
     s, xlabel = _time_scale(first.t)
     for ax, q in zip(axes, tracked):
-        ax.plot(first.t * s, _quantity(first, q, ""), **_TRUE)
+        ax.plot(first.t * s, first.quantity(q, ""), **_TRUE)
         for m, res in comparison.examples.items():
-            ax.plot(res.t * s, _quantity(res, q, "_f"), lw=1.0, ls="--", label=m)
+            ax.plot(res.t * s, res.quantity(q, "_f"), lw=1.0, ls="--", label=m)
         ax.set_ylabel("omega_0" if q == "w0" else q)
         ax.grid(True, alpha=0.3)
         ax.set_xlabel(xlabel)
