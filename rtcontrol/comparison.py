@@ -29,6 +29,11 @@ Tracked quantities: the linear loop tracks omega_0 = sqrt(c/m) and d (what
 a steady harmonic identifies, Section 5.1, and what the controller uses);
 m and c are reported in ``ss_m``, ``ss_c``. The Duffing loop tracks a2, a3.
 Everything is computed on the values the controller uses (``*_f``).
+
+`delta_obs_study` compares observer rates the same way: it simulates the
+linear loop once per delta_obs and reports the observer's error after the
+steps (`observer_merit`) next to the estimates' settling. It lives here, not
+in `rtcontrol.tuning`: observer design builds systems, studies run loops.
 """
 
 from __future__ import annotations
@@ -44,8 +49,10 @@ from ._validation import check_noise
 from .analysis import peak_ratio, relative_error, settling_time, steady_state_error
 from .loops import DUFFING_ESTIMATORS, ESTIMATORS, simulate_duffing, simulate_linear
 from .scenarios import DuffingScenario, LinearScenario
+from .tuning import velocity_noise_gain
 
-__all__ = ["ComparisonResult", "compare", "estimator_cost", "run_metrics"]
+__all__ = ["ComparisonResult", "compare", "delta_obs_study", "estimator_cost",
+           "observer_merit", "run_metrics"]
 
 MODELS = {
     "linear": (LinearScenario, simulate_linear, ESTIMATORS, ("w0", "d"),
@@ -55,18 +62,11 @@ MODELS = {
 }
 
 
-def _quantity(result, name: str, which: str):
-    """Signal of a parameter or of omega_0 = sqrt(c/m)."""
-    if name == "w0":
-        return np.sqrt(result["c" + which] / result["m" + which])
-    return result[name + which]
-
-
 def run_metrics(result, tracked, reported, band) -> dict:
     """Figures of merit of one run (see the module docstring)."""
     sc, t = result.scenario, result.t
     segs = result.segments()
-    errs = {q: relative_error(_quantity(result, q, "_f"), _quantity(result, q, ""))
+    errs = {q: relative_error(result.quantity(q, "_f"), result.quantity(q, ""))
             for q in set(tracked) | set(reported)}
     worst = np.fmax.reduce([errs[q] for q in tracked])
     out = {}
@@ -255,3 +255,55 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
             row["cost_us"] = float(runs.get((m, noises[-1], "cost"), math.nan))
             rows.append(row)
     return ComparisonResult(model, rows, examples)
+
+
+def observer_merit(result, duration: float) -> dict:
+    """Peak and RMS position error of the observed state after each step.
+
+    Relative to the amplitude: max and RMS of |xhat - x| / x0 over the first
+    `duration` after each parameter step (all steps pooled).
+    """
+    t, err = result.t, np.abs(result["xhat"] - result["x"]) / result.scenario.amplitude
+    sel = np.zeros(t.size, bool)
+    for t_step in result.scenario.schedule.step_times:
+        sel |= (t >= t_step) & (t < t_step + duration)
+    rms = float(np.sqrt(np.mean(err[sel] ** 2)))
+    return {"peak": float(err[sel].max()), "rms": rms}
+
+
+def delta_obs_study(scenario, rates, *, duration: float | None = None,
+                    progress: bool = False) -> list:
+    """Figures of merit of the linear loop as delta_obs sweeps (computed).
+
+    For each rate: the loop is simulated with ``delta_obs=rate`` (noise-free)
+    and reports the observer's peak / RMS position error after the steps
+    (`observer_merit`, over `duration`, default 0.5 ms), the raw estimates'
+    slowest 1 % settling, the steady-state errors of the used estimates, the
+    H2 noise gain y -> vhat at the initial true parameters and the peak
+    amplitude ratio.
+
+    Returns
+    -------
+    list of dict
+    """
+    duration = 5e-4 if duration is None else duration
+    rows = []
+    for i, rate in enumerate(rates):
+        res = simulate_linear(scenario.replace(delta_obs=float(rate)), estimator="arx",
+                              progress=False)
+        merit = observer_merit(res, duration)
+        ss = res.steady_state_errors(None, "_f")
+        rows.append({
+            "delta_obs": float(rate),
+            "peak_x_error": merit["peak"],
+            "rms_x_error": merit["rms"],
+            "settle_hat": max(res.settling_times(0.01, "_hat")),
+            "ss_error": max(max(e.values()) for e in ss),
+            "noise_gain": velocity_noise_gain(scenario.m, scenario.d, scenario.c,
+                                              [-float(rate)] * 2, scenario.dt),
+            "peak_ratio": float(res.peak_ratios().max()),
+        })
+        if progress:
+            print(f"delta_obs {rate:10.4g}: peak |xhat - x| / x0 "
+                  f"{merit['peak']:.3g}", flush=True)
+    return rows

@@ -34,11 +34,9 @@ from .sampling import oscillator_zoh
 __all__ = [
     "RULES",
     "continuous_gain",
-    "delta_obs_study",
     "mismatch_system",
     "observer_error_system",
     "observer_filter",
-    "observer_merit",
     "observer_poles",
     "pole_sweep",
     "observer_report",
@@ -207,60 +205,6 @@ def pole_sweep(m: float, d: float, c: float, delta_obs, dt: float | None = None)
         sys = observer_error_system(m, d, c, poles, dt)
         out.append(np.linalg.eigvals(sys.A))
     return np.array(out)
-
-
-def observer_merit(result, duration: float) -> dict:
-    """Peak and RMS position error of the observed state after each step.
-
-    Relative to the amplitude: max and RMS of |xhat - x| / x0 over the first
-    `duration` after each parameter step (all steps pooled).
-    """
-    t, err = result.t, np.abs(result["xhat"] - result["x"]) / result.scenario.amplitude
-    sel = np.zeros(t.size, bool)
-    for t_step in result.scenario.schedule.step_times:
-        sel |= (t >= t_step) & (t < t_step + duration)
-    rms = float(np.sqrt(np.mean(err[sel] ** 2)))
-    return {"peak": float(err[sel].max()), "rms": rms}
-
-
-def delta_obs_study(scenario, rates, *, duration: float | None = None,
-                    progress: bool = False) -> list:
-    """Figures of merit of the linear loop as delta_obs sweeps (computed).
-
-    For each rate: the loop is simulated with ``delta_obs=rate`` (noise-free)
-    and reports the observer's peak / RMS position error after the steps
-    (`observer_merit`, over `duration`, default 0.5 ms), the raw estimates'
-    slowest 1 % settling, the steady-state errors of the used estimates, the
-    H2 noise gain y -> vhat at the initial true parameters and the peak
-    amplitude ratio.
-
-    Returns
-    -------
-    list of dict
-    """
-    from .loops import simulate_linear
-
-    duration = 5e-4 if duration is None else duration
-    rows = []
-    for i, rate in enumerate(rates):
-        res = simulate_linear(scenario.replace(delta_obs=float(rate)), estimator="arx",
-                              progress=False)
-        merit = observer_merit(res, duration)
-        ss = res.steady_state_errors(None, "_f")
-        rows.append({
-            "delta_obs": float(rate),
-            "peak_x_error": merit["peak"],
-            "rms_x_error": merit["rms"],
-            "settle_hat": max(res.settling_times(0.01, "_hat")),
-            "ss_error": max(max(e.values()) for e in ss),
-            "noise_gain": velocity_noise_gain(scenario.m, scenario.d, scenario.c,
-                                              [-float(rate)] * 2, scenario.dt),
-            "peak_ratio": float(res.peak_ratios().max()),
-        })
-        if progress:
-            print(f"delta_obs {rate:10.4g}: peak |xhat - x| / x0 "
-                  f"{merit['peak']:.3g}", flush=True)
-    return rows
 
 
 def _central_jacobian(fun, x0, h: float) -> np.ndarray:

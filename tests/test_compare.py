@@ -1,12 +1,13 @@
 """Comparison harness: same noise for every method, the CSV contract."""
 
 import csv
+import math
 
 import numpy as np
 import pytest
 
 from rtcontrol.cli import main
-from rtcontrol.comparison import compare
+from rtcontrol.comparison import compare, delta_obs_study
 from rtcontrol.scenarios import DuffingScenario, LinearScenario
 
 
@@ -62,3 +63,14 @@ def test_compare_cli_writes_csv(tmp_path):
 def test_compare_rejects_bad_settings(kw, message):
     with pytest.raises(ValueError, match=message):
         compare("duffing", scenario=DuffingScenario(t_sim=10.0), **kw)
+
+
+def test_observer_merit_prefers_a_faster_observer_than_the_paper():
+    # Table 1: delta = d / 2m, omega_0 = sqrt(c / m)
+    sc = LinearScenario()
+    delta, w0 = sc.d / (2 * sc.m), math.sqrt(sc.c / sc.m)
+    rows = delta_obs_study(sc, [10 * delta, w0])
+    paper, fast = rows
+    assert fast["peak_x_error"] < 0.3 * paper["peak_x_error"]  # measured 0.07 vs 0.82
+    assert fast["noise_gain"] < paper["noise_gain"]
+    assert fast["settle_hat"] <= 0.2e-3 and paper["settle_hat"] <= 0.2e-3

@@ -153,17 +153,6 @@ def test_update_map_eigenvalues(delta_obs, obs_ratio, rate):
     assert ev[4] < 0.01
 
 
-def test_observer_merit_prefers_a_faster_observer_than_the_paper():
-    from rtcontrol.scenarios import LinearScenario
-    from rtcontrol.tuning import delta_obs_study
-
-    rows = delta_obs_study(LinearScenario(), [10 * DELTA, W0])
-    paper, fast = rows
-    assert fast["peak_x_error"] < 0.3 * paper["peak_x_error"]  # measured 0.07 vs 0.82
-    assert fast["noise_gain"] < paper["noise_gain"]
-    assert fast["settle_hat"] <= 0.2e-3 and paper["settle_hat"] <= 0.2e-3
-
-
 def test_excitation_level_separates_one_harmonic_from_two():
     from rtcontrol.analysis import excitation_level
 
