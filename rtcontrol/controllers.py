@@ -27,6 +27,7 @@ import math
 import control as ct
 import numpy as np
 
+from ._choices import AUX, FORMS
 from ._jit import jit
 from ._validation import (
     check_choice,
@@ -38,6 +39,7 @@ from ._validation import (
 
 __all__ = [
     "AUX",
+    "FORMS",
     "aux_eta",
     "controller",
     "controller_output",
@@ -107,9 +109,6 @@ def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
     re, im = (c - m * (Omega * Omega)) * xhat, d * Omega * target
     cs, sn = math.cos(phi_x), math.sin(phi_x)
     return complex(re * cs - im * sn, re * sn + im * cs), Omega
-
-
-FORMS = ("exact", "paper")
 
 
 def duffing_excitation(x_a: float, v_a: float, a2: float, a3: float, D: float,
@@ -309,9 +308,6 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
     kwargs.setdefault("states", states)
     return ct.nlsys(updfcn if update is None else update, outfcn, dt=dt, name=name,
                     params={"N_exc": N_exc, **params}, **kwargs)
-
-
-AUX = ("none", "steps", "tone")
 
 
 def aux_eta(t: float, eta: float, aux: str, aux_step: float, period: float) -> float:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._choices import AUX, CONVERSIONS, FORMS, QUADRATURES, SOLVERS
 from ._validation import (
     MAX_FILTER_ORDER,
     MAX_N_W,
@@ -31,9 +32,6 @@ from ._validation import (
     check_run_length,
     check_state_memory,
 )
-from .controllers import AUX, FORMS
-from .estimators.arx import CONVERSIONS
-from .estimators.modulating import QUADRATURES
 
 __all__ = ["JUMP_GRID", "DuffingScenario", "LinearScenario", "StepSchedule"]
 
@@ -535,7 +533,7 @@ class DuffingScenario(_Scenario):
         check_integer("substeps", self.substeps, 1, MAX_SUBSTEPS)
         check_choice("quadrature", self.quadrature, QUADRATURES)
         check_choice("weights", self.weights, ("cosine", "smooth", "hann"))
-        check_choice("solver", self.solver, ("ls", "gls"))
+        check_choice("solver", self.solver, SOLVERS)
         check_choice("excitation", self.excitation, FORMS)
         _check_ekf(self)
         self._check_memory(n)

@@ -45,6 +45,7 @@ import math
 import control as ct
 import numpy as np
 
+from .._choices import CONVERSIONS
 from .._jit import jit
 from .._validation import (
     check_choice,
@@ -56,6 +57,7 @@ from .._validation import (
 from ._fading import fading_weights, qr_solve, qr_update, weighted_lstsq, window_rows
 
 __all__ = [
+    "CONVERSIONS",
     "arx_estimator",
     "arx_from_physical",
     "arx_solve",
@@ -63,8 +65,6 @@ __all__ = [
     "arx_update",
     "estimate_linear",
 ]
-
-CONVERSIONS = ("zoh", "tustin")
 
 
 def arx_from_physical(m: float, d: float, c: float, dt: float) -> np.ndarray:

@@ -49,6 +49,7 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
+from .._choices import INPUTS, QUADRATURES, SOLVERS
 from .._validation import (
     check_choice,
     check_finite_array,
@@ -65,6 +66,8 @@ from ._window import sliding_estimates, window_estimator
 
 __all__ = [
     "INPUTS",
+    "QUADRATURES",
+    "SOLVERS",
     "ModulatingPlan",
     "cosine_weights",
     "estimate_modulating",
@@ -79,10 +82,6 @@ __all__ = [
     "row_noise_gain",
     "smooth_weights",
 ]
-
-QUADRATURES = ("simpson", "trapezoid")
-INPUTS = ("zoh", "interpolate")
-SOLVERS = ("ls", "gls")
 
 
 def quadrature_weights(n_points: int, h: float, rule: str = "simpson") -> np.ndarray:

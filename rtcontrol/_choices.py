@@ -1,0 +1,23 @@
+"""Valid values of the blocks' string settings, without the numerical stack.
+
+The blocks own these choices and re-export them (`rtcontrol.controllers.AUX`,
+`rtcontrol.estimators.arx.CONVERSIONS`, ...); they are written here so that
+`rtcontrol.scenarios`, and through it the command line's argument checks,
+can validate a setting without importing python-control or scipy.
+"""
+
+from __future__ import annotations
+
+__all__ = ["AUX", "CONVERSIONS", "FORMS", "INPUTS", "QUADRATURES", "SOLVERS"]
+
+#: Controllers: form of the Duffing excitation (Section 4.1)
+FORMS = ("exact", "paper")
+#: Controllers: auxiliary excitation added to the matching one
+AUX = ("none", "steps", "tone")
+#: ARX estimator: conversion of the ARX coefficients to (m, d, c)
+CONVERSIONS = ("zoh", "tustin")
+#: Modulating estimator: quadrature of the x integrals, model of the input
+#: between samples, least-squares solver
+QUADRATURES = ("simpson", "trapezoid")
+INPUTS = ("zoh", "interpolate")
+SOLVERS = ("ls", "gls")
