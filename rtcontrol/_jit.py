@@ -27,7 +27,7 @@ import hashlib
 import os
 import pathlib
 
-__all__ = ["HAVE_NUMBA", "jit"]
+__all__ = ["HAVE_NUMBA", "interpreted", "jit"]
 
 try:  # pragma: no cover - depends on the environment
     if os.environ.get("RTCONTROL_JIT", "1") == "0":
@@ -69,3 +69,8 @@ def jit(fn):
     if _numba is None:
         return fn
     return _numba.njit(cache=True, nogil=True)(fn)
+
+
+def interpreted(kernel):
+    """The plain-Python form of a `jit` kernel, for Python-callable arguments."""
+    return getattr(kernel, "py_func", kernel)

@@ -25,6 +25,7 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
+from ._jit import interpreted
 from ._validation import (
     check_choice,
     check_finite_array,
@@ -34,6 +35,7 @@ from ._validation import (
 )
 from .estimators.modulating import INPUTS, modulating_plan, modulating_rows
 from .models import Model
+from .sampling import rk4_pair
 
 __all__ = ["BatchEstimate", "auto_window", "band_limited", "batch_estimate",
            "simulate_model", "validate"]
@@ -225,6 +227,34 @@ def _horner(c, x):
     return r
 
 
+def _model_pair(x, v, u, p):
+    """(x', v') of c2 x'' + P0(x) + P1(x) x' = u, p = (c2, P0, P1)."""
+    c2, P0, P1 = p
+    return v, (u - _horner(P0, x) - _horner(P1, x) * v) / c2
+
+
+def _simulate_rk4(x, xs, vs, uf, h, K, held, bound, p):
+    """Fill x[1:] by `rk4_pair`, K sub-steps per sample; stop at `bound`.
+
+    Interpreted, on Python floats in lists (several times faster than numpy
+    scalars): numba 0.68 compiles `rk4_pair` with this right-hand side (its
+    polynomials in `p`) but refuses to cache it ("dynamic globals"), so a
+    compiled kernel would be recompiled in every process.
+    """
+    rk4 = interpreted(rk4_pair)
+    for k in range(x.shape[0] - 1):
+        for s_ in range(K):
+            if held:  # the value of the whole interval, its end included
+                u0 = um = u1 = uf[k]
+            else:  # stage times t_k + s h, + h/2, + h on the 2K-times grid
+                i = 2 * (k * K + s_)
+                u0, um, u1 = uf[i], uf[i + 1], uf[i + 2]
+            xs, vs = rk4(_model_pair, xs, vs, u0, um, u1, h, p)
+        if not (abs(xs) <= bound and math.isfinite(vs)):
+            break
+        x[k + 1] = xs
+
+
 def band_limited(t, u, factor: int):
     """u resampled `factor` times finer by polyphase FIR (band-limited).
 
@@ -248,10 +278,10 @@ def simulate_model(model: Model, theta, t, u, x0: float, v0: float, *,
                    bound: float | None = None) -> np.ndarray:
     """Integrate the model with the recorded input; x at the samples.
 
-    RK4 with `oversample` sub-steps per sample, on plain floats. With
-    'interpolate', u is the band-limited interpolation of the samples at
-    the RK4 stage times (`band_limited` at twice the sub-step rate);
-    with 'zoh', u is held over each sample. A trajectory that leaves
+    RK4 (`rtcontrol.sampling.rk4_pair`) with `oversample` sub-steps per
+    sample. With 'interpolate', u is the band-limited interpolation of the
+    samples at the RK4 stage times (`band_limited` at twice the sub-step
+    rate); with 'zoh', u is held over each sample. A trajectory that leaves
     ``|x| <= bound`` (default: 1e6 times the largest |x0|, |u|) is NaN from
     there on: the model diverges.
     """
@@ -260,38 +290,15 @@ def simulate_model(model: Model, theta, t, u, x0: float, v0: float, *,
     c2, P0, P1 = _model_polynomials(model, np.asarray(theta, float))
     dt = (t[-1] - t[0]) / (t.size - 1)
     K = check_integer("oversample", oversample, 1)
-    h = dt / K
     held = input == "zoh"
-    uf = (u if held else band_limited(t, u, 2 * K)[1]).tolist()
-    uf.append(uf[-1])
+    uf = u if held else band_limited(t, u, 2 * K)[1]
+    uf = np.append(uf, uf[-1])
     if bound is None:
         bound = 1e6 * max(abs(x0), float(np.abs(u).max()), 1e-300)
     x = np.full(t.size, np.nan)
     x[0] = x0
-    xs, vs = float(x0), float(v0)
-
-    def acc(xx, vv, uu):
-        return (uu - _horner(P0, xx) - _horner(P1, xx) * vv) / c2
-
-    for k in range(t.size - 1):
-        for s_ in range(K):
-            if held:  # the value of the whole interval, its end included
-                u0 = um = u1 = uf[k]
-            else:  # stage times t_k + s h, + h/2, + h on the 2K-times grid
-                i = 2 * (k * K + s_)
-                u0, um, u1 = uf[i], uf[i + 1], uf[i + 2]
-            k1x, k1v = vs, acc(xs, vs, u0)
-            x2, v2 = xs + 0.5 * h * k1x, vs + 0.5 * h * k1v
-            k2x, k2v = v2, acc(x2, v2, um)
-            x3, v3 = xs + 0.5 * h * k2x, vs + 0.5 * h * k2v
-            k3x, k3v = v3, acc(x3, v3, um)
-            x4, v4 = xs + h * k3x, vs + h * k3v
-            k4x, k4v = v4, acc(x4, v4, u1)
-            xs += h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
-            vs += h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        if not (abs(xs) <= bound and math.isfinite(vs)):
-            break
-        x[k + 1] = xs
+    _simulate_rk4(x, float(x0), float(v0), uf.tolist(), dt / K, K, held,
+                  float(bound), (float(c2), P0, P1))
     return x
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from ._jit import jit
 from ._validation import check_positive
 from .models import duffing_force
-from .sampling import oscillator_zoh_cached
+from .sampling import oscillator_zoh_cached, rk4_pair
 
 __all__ = ["PlantModel", "modified_duffing", "spring_mass_damper"]
 
@@ -161,29 +161,24 @@ def _duffing_rhs(x, u, p):
 
 
 @jit
+def _duffing_pair(x, v, u, p):
+    """(x', v') of eq. (6) with p = (D, eps, a2, a3): `rk4_pair`'s f."""
+    D, eps, a2, a3 = p
+    return v, u - 2.0 * D * v - x - duffing_force(x, a2, a3, eps)
+
+
+@jit
 def duffing_rk4(x, u: float, D: float, eps: float, a2: float, a3: float, dt: float,
                 substeps: int):
     """RK4 over one held sample of eq. (6): `substeps` equal sub-steps.
 
-    The arithmetic of `rtcontrol.sampling.rk4_step` on `_duffing_rhs`, by
-    components (the kernel of the sampled plant and of the fast driver).
+    `rtcontrol.sampling.rk4_pair` on eq. (6) (the kernel of the sampled plant
+    and of the fast driver); returns the new state (x, v) as an array.
     """
-    h = dt / substeps
+    h, p = dt / substeps, (D, eps, a2, a3)
     x0, x1 = x[0], x[1]
     for _ in range(substeps):
-        k1a = x1
-        k1b = u - 2.0 * D * x1 - x0 - duffing_force(x0, a2, a3, eps)
-        ya, yb = x0 + 0.5 * h * k1a, x1 + 0.5 * h * k1b
-        k2a = yb
-        k2b = u - 2.0 * D * yb - ya - duffing_force(ya, a2, a3, eps)
-        ya, yb = x0 + 0.5 * h * k2a, x1 + 0.5 * h * k2b
-        k3a = yb
-        k3b = u - 2.0 * D * yb - ya - duffing_force(ya, a2, a3, eps)
-        ya, yb = x0 + h * k3a, x1 + h * k3b
-        k4a = yb
-        k4b = u - 2.0 * D * yb - ya - duffing_force(ya, a2, a3, eps)
-        x0 = x0 + (h / 6.0) * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
-        x1 = x1 + (h / 6.0) * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+        x0, x1 = rk4_pair(_duffing_pair, x0, x1, u, u, u, h, p)
     xn = np.empty(2)
     xn[0], xn[1] = x0, x1
     return xn

@@ -25,11 +25,11 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from ._jit import jit
+from ._jit import interpreted, jit
 from ._validation import MAX_SUBSTEPS, check_integer, check_positive
 
-__all__ = ["oscillator_zoh", "oscillator_zoh_cached", "rk4_step", "sampled_plant",
-           "zoh_matrices", "zoh_step"]
+__all__ = ["oscillator_zoh", "oscillator_zoh_cached", "rk4_pair", "rk4_step",
+           "sampled_plant", "zoh_matrices", "zoh_step"]
 
 
 @jit
@@ -150,6 +150,56 @@ def zoh_matrices(A, B, dt: float):
     return e[:n, :n], e[:n, n:]
 
 
+@jit
+def rk4_pair(f, x, v, a0, am, a1, h: float, p):
+    """Advance the state (x, v) by one classical RK4 step of size `h`.
+
+    The one RK4 of the package: the sampled plants, the simulated models of
+    `rtcontrol.identification` and `rk4_step` call it.
+
+    Parameters
+    ----------
+    f : callable
+        ``f(x, v, a, p) -> (dx/dt, dv/dt)``; jitted where the caller is.
+    x, v : float or ndarray
+        The state in two parts: position and velocity of an oscillator (as
+        floats, so that a compiled plant allocates nothing), or a whole
+        state vector and 0.0 for a first-order system.
+    a0, am, a1 : float
+        A value given at the stage times: `a0` at the start of the step,
+        `am` at its midpoint (stages 2 and 3), `a1` at its end; the held
+        input (all three equal), an interpolated input, or the time.
+    h : float
+        Step in s.
+    p : tuple
+        Parameters passed through to `f`.
+
+    Returns
+    -------
+    x, v
+        The state after the step (local error O(h**5)).
+
+    Notes
+    -----
+    One step, no loop: numba caches a kernel that passes `f` on to a
+    function calling it in a loop only as "dynamic globals" (not at all), so
+    the callers loop over the sub-steps.
+    """
+    k1x, k1v = f(x, v, a0, p)
+    k2x, k2v = f(x + 0.5 * h * k1x, v + 0.5 * h * k1v, am, p)
+    k3x, k3v = f(x + 0.5 * h * k2x, v + 0.5 * h * k2v, am, p)
+    k4x, k4v = f(x + h * k3x, v + h * k3v, a1, p)
+    return (x + (h / 6.0) * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
+            v + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v))
+
+
+
+
+def _first_order(z, _, t, f):
+    """``(z, 0.0)' = (f(t, z), 0)``: a first-order system in `rk4_pair`."""
+    return f(t, z), 0.0
+
+
 def rk4_step(f, t: float, x, dt: float, substeps: int):
     """Integrate dx/dt = f(t, x) over one interval `dt` by RK4.
 
@@ -170,11 +220,8 @@ def rk4_step(f, t: float, x, dt: float, substeps: int):
     x = np.asarray(x, dtype=float)
     for i in range(substeps):
         ti = t + i * h
-        k1 = f(ti, x)
-        k2 = f(ti + 0.5 * h, x + 0.5 * h * k1)
-        k3 = f(ti + 0.5 * h, x + 0.5 * h * k2)
-        k4 = f(ti + h, x + h * k3)
-        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        x, _ = interpreted(rk4_pair)(_first_order, x, 0.0, ti, ti + 0.5 * h, ti + h,
+                                     h, f)
     return x
 
 
