@@ -346,3 +346,23 @@ def test_sampled_plant_rejects_non_continuous_plant(plant_dt):
     message = r"plant must be continuous-time \(dt=0\); got dt="
     with pytest.raises(ValueError, match=message):
         sampled_plant(plant, DT1)
+
+
+def test_rk4_is_written_once_duffing_kernel_equals_rk4_step():
+    # the compiled plant kernel and the generic RK4 both run rk4_pair: the
+    # same operations in the same order, so equal to the last bit
+    from rtcontrol.models import duffing_force
+    from rtcontrol.plants import duffing_rk4
+    from rtcontrol.sampling import rk4_step
+
+    D, eps, a2, a3, u, dt = 0.1, 0.01, 1.0, 1.5, 0.2, 0.042
+
+    def rhs(t, z):
+        return np.array([z[1], u - 2.0 * D * z[1] - z[0]
+                         - duffing_force(z[0], a2, a3, eps)])
+
+    x = np.array([0.7, -0.3])
+    for substeps in (1, 20):
+        np.testing.assert_array_equal(
+            duffing_rk4(x, u, D, eps, a2, a3, dt, substeps),
+            rk4_step(rhs, 0.0, x, dt, substeps))
