@@ -33,6 +33,7 @@ from ._validation import (
     check_same_length,
     check_uniform_grid,
 )
+from .estimators._fading import scaled_solve, scaled_svd
 from .estimators.modulating import INPUTS, modulating_plan, modulating_rows
 from .models import Model
 from .sampling import rk4_pair
@@ -164,19 +165,23 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
     if not np.linalg.norm(b) > 0:
         raise ValueError("u does not excite the windows (all its integrals are 0, "
                          "and u fixes the scale of the model)")
-    scale = np.sqrt((A * A).sum(axis=0))
+    svd = scaled_svd(A)
+    scale, U, sv, Vt = svd
     if not np.all(scale > 0):
         raise ValueError("the data do not excite every term of the model "
                          "(a column of the system is zero)")
-    U, sv, Vt = np.linalg.svd(A / scale, full_matrices=False)
-    if not sv[-1] > sv[0] * max(A.shape) * np.finfo(float).eps * 1e3:
+    if U is None:  # a column norm overflows, or LAPACK failed
+        raise ValueError("the stacked system cannot be factored (a column norm "
+                         "overflows or the SVD fails): rescale y")
+    # rank cut-off: 1e3 times numpy.linalg.lstsq's
+    rcond = max(A.shape) * np.finfo(float).eps * 1e3
+    theta, cond = scaled_solve(svd, b, rcond)
+    if not math.isfinite(cond):
         v = np.abs(Vt[-1])
         names = [model.unknowns[i] for i in np.flatnonzero(v > 0.1 * v.max())]
         raise ValueError(f"the unknowns {', '.join(names)} are not separately "
                          f"identifiable from these data (cond {sv[0] / sv[-1]:.2g}); "
                          "merge them or excite the system differently")
-    theta_s = Vt.T @ ((U.T @ b) / sv)
-    theta = theta_s / scale
     e = b - A @ theta
     # cluster-robust covariance, clusters = windows (n_w rows each)
     bread = (Vt.T / sv**2) @ Vt  # (As^T As)^-1
@@ -190,8 +195,7 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
     se = np.sqrt(np.diag(cov))
     names = model.unknowns
     return BatchEstimate(names, dict(zip(names, theta.tolist())),
-                         dict(zip(names, se.tolist())), cov,
-                         float(sv[0] / sv[-1]), G, M)
+                         dict(zip(names, se.tolist())), cov, cond, G, M)
 
 
 def _model_polynomials(model: Model, theta):

@@ -33,6 +33,7 @@ from rtcontrol.estimators import (
     weighted_lstsq,
     window_rows,
 )
+from rtcontrol.estimators._fading import scaled_solve, scaled_svd
 
 # Table 1 mid-range oscillator and Table 2's linear part (eq. (6), eps = 0)
 TABLE1 = (1e-7, 3e-5, 30.0, 3.6e-6)
@@ -410,6 +411,22 @@ def test_weighted_lstsq_zero_column_gives_nan(rng):
     assert theta.shape == (4,)
     assert np.all(np.isnan(theta))
     assert cond == math.inf
+
+
+def test_scaled_svd_factors_the_column_scaled_matrix(rng):
+    A = rng.standard_normal((30, 3)) * np.array([1e-6, 1.0, 1e4])
+    scale, U, sv, Vt = scaled_svd(A)
+    np.testing.assert_allclose(scale, np.linalg.norm(A, axis=0), rtol=1e-14)
+    # unit columns: backward-stable SVD, errors of a few eps of the norm 1
+    np.testing.assert_allclose((U * sv) @ Vt, A / scale, rtol=0, atol=1e-14)
+    assert np.all(np.diff(sv) <= 0)
+    b = rng.standard_normal(30)
+    theta, cond = scaled_solve((scale, U, sv, Vt), b)
+    np.testing.assert_allclose(theta, _qr_weighted_solve(A, b, np.ones(30)),
+                               rtol=1e-10)
+    # rcond 1: every system counts as rank deficient
+    theta, cond = scaled_solve((scale, U, sv, Vt), b, rcond=1.0)
+    assert np.all(np.isnan(theta)) and cond == math.inf
 
 
 def test_weighted_lstsq_rank_deficient_gives_nan(rng):

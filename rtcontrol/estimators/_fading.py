@@ -4,7 +4,10 @@ The n-th equation (n = 0 the newest) is multiplied by r**n; N is the
 smallest integer N > 4 with r**N < tau, and rows n = 0 ... N are kept.
 The least-squares problem is solved with column scaling and a thin SVD
 (the Moore-Penrose solution): the raw matrices are badly conditioned
-(1e4-1e7) and normal equations would square that.
+(1e4-1e7) and normal equations would square that. `scaled_svd` (the
+factors) and `scaled_solve` (the solution) are that solver for every batch
+least-squares problem of the package: `weighted_lstsq` here, the batch
+identification of `rtcontrol.identification`.
 
 The recursive form (`qr_update`, `qr_solve`) keeps the triangular factor
 R and Q^T b of the weighted problem instead of the rows: each new row enters
@@ -28,8 +31,8 @@ from scipy.linalg.lapack import dgesdd as _dgesdd
 from .._jit import HAVE_NUMBA, jit
 from .._validation import check_open_interval
 
-__all__ = ["fading_weights", "qr_solve", "qr_update", "weighted_lstsq",
-           "window_rows"]
+__all__ = ["fading_weights", "qr_solve", "qr_update", "scaled_solve", "scaled_svd",
+           "weighted_lstsq", "window_rows"]
 
 _EPS = float(np.finfo(float).eps)
 
@@ -57,6 +60,68 @@ def fading_weights(r: float, n_rows: int) -> np.ndarray:
     return r ** np.arange(n_rows - 1, -1, -1, dtype=float)
 
 
+def scaled_svd(A):
+    """Return the column norms of `A` and the thin SVD of `A` scaled by them.
+
+    The one column-scaled SVD of the package: `weighted_lstsq`, the batch
+    identification (`rtcontrol.identification.batch_estimate`) and the
+    output-error steps factor their systems here.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n_rows, n_par)
+
+    Returns
+    -------
+    scale : ndarray, shape (n_par,)
+        2-norms of the columns of `A`.
+    U, sv, Vt : ndarray or None
+        ``A / scale = U @ diag(sv) @ Vt``, `sv` descending, shapes
+        (n_rows, k), (k,), (k, n_par) with k = min(n_rows, n_par); all three
+        None if a column is zero or not finite, or the SVD fails.
+    """
+    scale = np.sqrt((A * A).sum(axis=0))
+    if not np.all(scale > 0) or not np.all(np.isfinite(scale)):
+        return scale, None, None, None
+    # thin SVD (LAPACK dgesdd, called directly: a third of numpy's call
+    # overhead on these small systems)
+    U, sv, Vt, info = _dgesdd(A / scale, compute_uv=1, full_matrices=0)
+    if info != 0:
+        return scale, None, None, None
+    return scale, U, sv, Vt
+
+
+def scaled_solve(svd, b, rcond: float | None = None):
+    """Solve min || A theta - b || from ``svd = scaled_svd(A)``.
+
+    Parameters
+    ----------
+    svd : tuple
+        ``(scale, U, sv, Vt)`` as returned by `scaled_svd`.
+    b : ndarray, shape (n_rows,)
+    rcond : float, optional
+        Singular values at or below ``rcond * sv[0]`` mean rank loss;
+        default ``max(n_rows, n_par) * eps``, numpy.linalg.lstsq's cut-off.
+
+    Returns
+    -------
+    theta : ndarray, shape (n_par,)
+        The Moore-Penrose solution; NaN if `A` has a zero column or is rank
+        deficient.
+    cond : float
+        2-norm condition number of the column-scaled `A` (inf if rank
+        deficient).
+    """
+    scale, U, sv, Vt = svd
+    if U is None:
+        return np.full(scale.shape[0], np.nan), math.inf
+    if rcond is None:
+        rcond = max(U.shape[0], Vt.shape[1]) * _EPS
+    if not sv[-1] > sv[0] * rcond:
+        return np.full(scale.shape[0], np.nan), math.inf
+    return (Vt.T @ ((U.T @ b) / sv)) / scale, float(sv[0] / sv[-1])
+
+
 def weighted_lstsq(A, b, weights):
     """Solve min || diag(weights) (A theta - b) || with column scaling.
 
@@ -74,18 +139,7 @@ def weighted_lstsq(A, b, weights):
         2-norm condition number of the weighted, column-scaled matrix
         (inf if it is rank deficient).
     """
-    Aw = A * weights[:, None]
-    bw = b * weights
-    scale = np.sqrt((Aw * Aw).sum(axis=0))
-    if not np.all(scale > 0) or not np.all(np.isfinite(scale)):
-        return np.full(A.shape[1], np.nan), math.inf
-    # thin SVD (LAPACK dgesdd, called directly: a third of numpy's call
-    # overhead on these small systems): the Moore-Penrose solution, with
-    # numpy.linalg.lstsq's rank cut-off
-    U, sv, Vt, info = _dgesdd(Aw / scale, compute_uv=1, full_matrices=0)
-    if info != 0 or not sv[-1] > sv[0] * max(A.shape) * _EPS:
-        return np.full(A.shape[1], np.nan), math.inf
-    return (Vt.T @ ((U.T @ bw) / sv)) / scale, float(sv[0] / sv[-1])
+    return scaled_solve(scaled_svd(A * weights[:, None]), b * weights)
 
 
 @jit
