@@ -28,6 +28,8 @@ __all__ = [
     "check_nonnegative",
     "check_open_interval",
     "check_positive",
+    "check_record",
+    "check_samples",
     "check_run_length",
     "check_state_memory",
     "check_same_length",
@@ -233,6 +235,41 @@ def check_uniform_grid(name: str, t, rtol: float = 1e-2, row_offset: int = 0) ->
             f"{i + 1 + row_offset}"
         )
     return float(dt)
+
+
+def check_record(t, u, y, *, min_samples: int = 2, name_of_min: str | None = None):
+    """Return a recording as float arrays and its time step; raise if it is bad.
+
+    The data check of every offline path: `t`, `u`, `y` of equal length,
+    one-dimensional and finite, `t` a uniform grid (`check_uniform_grid`),
+    and at least `min_samples` samples. `name_of_min` says which setting
+    sets `min_samples`, for the message: ``'M + N_rts'`` gives "data must
+    have at least M + N_rts = 202 samples; got 100".
+
+    Returns
+    -------
+    t, u, y : ndarray
+    dt : float
+        The mean step of `t`.
+    """
+    check_same_length(t=t, u=u, y=y)
+    t = check_finite_array("t", t)
+    u = check_finite_array("u", u)
+    y = check_finite_array("y", y)
+    dt = check_uniform_grid("t", t)
+    check_samples(t.size, min_samples, name_of_min)
+    return t, u, y, dt
+
+
+def check_samples(n: int, min_samples: int, name_of_min: str | None = None) -> None:
+    """Raise unless a recording's `n` samples are at least `min_samples`.
+
+    For a minimum known only after `check_record` (it depends on the time
+    step); `name_of_min` as there.
+    """
+    if n < min_samples:
+        what = f"{name_of_min} = {min_samples}" if name_of_min else f"{min_samples}"
+        raise ValueError(f"data must have at least {what} samples; got {n}")
 
 
 def check_noise(noise) -> float:

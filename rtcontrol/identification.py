@@ -28,10 +28,8 @@ import scipy.signal
 from ._jit import interpreted
 from ._validation import (
     check_choice,
-    check_finite_array,
     check_integer,
-    check_same_length,
-    check_uniform_grid,
+    check_record,
 )
 from .estimators._fading import scaled_solve, scaled_svd
 from .estimators.modulating import INPUTS, modulating_plan, modulating_rows
@@ -97,14 +95,6 @@ class BatchEstimate:
         return "\n".join(lines)
 
 
-def _check_record(t, u, y):
-    check_same_length(t=t, u=u, y=y)
-    t = check_finite_array("t", t)
-    u = check_finite_array("u", u)
-    y = check_finite_array("y", y)
-    return t, u, y, check_uniform_grid("t", t)
-
-
 def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
                    weights: str = "smooth", quadrature: str = "trapezoid",
                    input: str = "interpolate") -> BatchEstimate:
@@ -144,7 +134,7 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
         On bad data (lengths, NaN, grid), settings, or fewer windows than
         needed for standard errors (at least unknowns + 2).
     """
-    t, u, y, dt = _check_record(t, u, y)
+    t, u, y, dt = check_record(t, u, y)
     check_choice("input", input, INPUTS)
     M = auto_window(t, y) if M is None else check_integer("M", M, 4)
     plan = modulating_plan(model, dt, M=M, N_rts=1, n_w=n_w, quadrature=quadrature,
@@ -328,7 +318,7 @@ def validate(model: Model, theta, t, u, y, *, input: str = "interpolate",
         ``x_sim`` (simulated position), ``rms`` (RMS of y - x_sim),
         ``rel_rms`` (relative to the RMS of y) and the initial state used.
     """
-    t, u, y, _ = _check_record(t, u, y)
+    t, u, y, _ = check_record(t, u, y)
     check_integer("warmup", warmup, 0)
     if warmup >= t.size - 1:
         raise ValueError(

@@ -310,7 +310,8 @@ def _bad_recording(kind):
                     r"got len\(t\)=120, len\(u\)=119, len\(y\)=120"),
     ("nan-y",       r"y must be finite; got y\[17\]=\S*nan\S* \(row 17"),
     ("non-uniform", r"t must be a uniform grid .* between rows 30 and 31"),
-    ("too-few",     r"data must have at least 52 samples for r=0.8, tau=2e-05; got 40"),
+    ("too-few",     r"data must have at least window_rows\(r=0.8, tau=2e-05\) "
+                    r"\+ 2 = 52 samples; got 40"),
 ], ids=["lengths", "nan-y", "non-uniform", "too-few"])
 def test_estimate_linear_rejects_bad_data(kind, message):
     # nan-y: the row is the contract; the value prints as np.float64(nan) under

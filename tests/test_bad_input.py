@@ -153,6 +153,33 @@ def test_oe_nominal_must_hold_three_values(nominal):
         oe_estimator(DT, nominal)
 
 
+@pytest.mark.parametrize("edit, kwargs, message", [
+    ("lengths", {}, r"^arrays must have equal lengths; got len\(t\)=50, len\(u\)=49, "
+                    r"len\(y\)=50$"),
+    ("inf-u",   {}, r"^u must be finite; got u\[7\]=\S*inf\S* \(row 7"),
+    ("grid",    {}, r"^t must be a uniform grid .* between rows 20 and 21$"),
+    ("none",    {"min_samples": 60}, r"^data must have at least 60 samples; got 50$"),
+    ("none",    {"min_samples": 60, "name_of_min": "L"},
+     r"^data must have at least L = 60 samples; got 50$"),
+], ids=["lengths", "inf-u", "grid", "too-few", "too-few-named"])
+def test_check_record_names_what_is_wrong(edit, kwargs, message):
+    # the one data check of the offline paths (arx, modulating, identification)
+    from rtcontrol._validation import check_record
+
+    t, u, y = np.arange(50) * DT, np.ones(50), np.zeros(50)
+    if edit == "lengths":
+        u = u[:-1]
+    elif edit == "inf-u":
+        u[7] = np.inf
+    elif edit == "grid":
+        t[21:] += 0.5 * DT
+    with pytest.raises(ValueError, match=message):
+        check_record(t, u, y, **kwargs)
+    t, u, y = np.arange(50) * DT, np.ones(50), np.zeros(50)
+    t2, u2, y2, dt = check_record(list(t), list(u), list(y), min_samples=50)
+    assert t2.dtype == float and dt == pytest.approx(DT, rel=1e-12)
+
+
 def test_scenario_t_sim_limit_before_the_grid():
     with pytest.raises(ValueError, match=r"t_sim must give at most 10000000 samples"):
         rt.LinearScenario(t_sim=1e9)

@@ -49,10 +49,9 @@ from .._choices import CONVERSIONS
 from .._jit import jit
 from .._validation import (
     check_choice,
-    check_finite_array,
     check_positive,
-    check_same_length,
-    check_uniform_grid,
+    check_record,
+    check_samples,
 )
 from ._fading import fading_weights, qr_solve, qr_update, weighted_lstsq, window_rows
 
@@ -408,18 +407,10 @@ def estimate_linear(
         On unequal lengths, NaN/inf, a non-uniform time grid, too few
         samples for one window, or invalid settings.
     """
-    check_same_length(t=t, u=u, y=y)
-    t = check_finite_array("t", t)
-    u = check_finite_array("u", u)
-    y = check_finite_array("y", y)
-    dt = check_uniform_grid("t", t)
+    t, u, y, dt = check_record(t, u, y)
     check_choice("conversion", conversion, CONVERSIONS)
     L = window_rows(r, tau) + 2
-    if t.size < L:
-        raise ValueError(
-            f"data must have at least {L} samples for r={r}, tau={tau}; "
-            f"got {t.size}"
-        )
+    check_samples(t.size, L, f"window_rows(r={r}, tau={tau}) + 2")
     out = _arx_sweep(y, u, float(r), dt, conversion == "tustin", L)
     out[out[:, 4] == 0, :4] = np.nan  # no estimate: no estimate, no cond
     return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],

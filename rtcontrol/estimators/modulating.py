@@ -52,12 +52,11 @@ import scipy.linalg
 from .._choices import INPUTS, QUADRATURES, SOLVERS
 from .._validation import (
     check_choice,
-    check_finite_array,
     check_integer,
     check_open_interval,
     check_positive,
-    check_same_length,
-    check_uniform_grid,
+    check_record,
+    check_samples,
 )
 from ..models import Model
 from ._fading import weighted_lstsq
@@ -537,18 +536,12 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
         the block would flag the estimate valid); row k uses samples up to k
         (NaN before the first full set of windows).
     """
-    check_same_length(t=t, u=u, y=y)
-    t = check_finite_array("t", t)
-    u = check_finite_array("u", u)
-    y = check_finite_array("y", y)
-    dt = check_uniform_grid("t", t)
+    t, u, y, dt = check_record(t, u, y)
     plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
                                        quadrature=quadrature, input=input,
                                        weights=weights, solver=solver))
     L = plan.window
-    if t.size < L:
-        raise ValueError(
-            f"data must have at least M + N_rts = {L} samples; got {t.size}")
+    check_samples(t.size, L, "M + N_rts")
     n_p = len(model.unknowns)
     if weights == "cosine" and input == "zoh" and solver == "ls":  # as the block
         sp = _sliding(plan, model, dt, quadrature)
