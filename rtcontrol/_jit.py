@@ -7,7 +7,7 @@ and the interpreted kernel do the same floating-point operations in the same
 order. The python-control blocks and the fast driver (`rtcontrol.fast`) call
 the same decorated functions, so within one process both paths run the same
 code. Compiled code is cached on disk (``__pycache__``): the compile time
-(~10-20 s for the linear loop) is paid once per installation, not per run.
+is paid once per installation, not per run (benchmarks/README.md).
 
 numba's cache does not notice a change in a kernel called from *another*
 module (the fast driver inlines the estimator's kernels), so a stale

@@ -1,4 +1,4 @@
-"""Simulation results and the figures of merit the issues measure.
+"""Simulation results and the figures of merit of a run.
 
 `TrackingResult` wraps python-control's `TimeResponseData` of a loop run
 (signals by name, ``.plot()``, ``.to_pandas()`` on ``result.response``) and

@@ -174,7 +174,7 @@ class ComparisonResult:
 
 def _simulate(model, simulate, scenario, method, noise, seed):
     """One run, through `rtcontrol.fast.simulate_run` (the fast engine where
-    it applies: same results, issue 8)."""
+    it applies: the same results)."""
     from .fast import simulate_run
     return simulate_run(scenario, estimator=method, noise=noise, seed=seed,
                         progress=False)

@@ -18,21 +18,18 @@ to sample k-1 (one sample of delay, no direct feedthrough); the offline
 path `estimate_linear` returns at row k the estimate from the data up to k.
 Both call the same kernel, `arx_update`.
 
-Recursive memory (decided by measurement, issue 8). The block and
-`estimate_linear` do not re-solve a window of N + 1 rows per sample; they
-keep the exponentially weighted QR factor of *all* rows so far (weights
-r**n, n = 0 the newest; `qr_update`, Givens) and back-substitute
-(`qr_solve`): cost per sample independent of N. The first estimate (after
-L = N + 3 samples) uses exactly the window's rows n = 0 ... N; later ones
-also keep rows older than N, with weights below r**(N+1) < tau (Table 1:
-< 1.5e-5; squared, in the objective, < 2e-10). We measured the Table 1
-loop (noise-free, zoh) with both: the worst steady-state error of the raw
-estimates per segment is 1.2e-8 (window: 5.1e-9), and the settling times
-to 1 % change by at most one sample (3.6 us; raw 0.173, 0.187, 0.184 ms
-against 0.173, 0.187, 0.180 ms), so the loop tests of the window version
-(tests/test_loop.py) hold unchanged. The alternative, a
-sliding-window QR with a hyperbolic downdate of the row leaving the window,
-is not backward stable and needs the window in the state again.
+Recursive memory. The block and `estimate_linear` do not re-solve a window
+of N + 1 rows per sample; they keep the exponentially weighted QR factor of
+*all* rows so far (weights r**n, n = 0 the newest; `qr_update`, Givens) and
+back-substitute (`qr_solve`): cost per sample independent of N. The first
+estimate (after L = N + 3 samples) uses exactly the window's rows
+n = 0 ... N; later ones also keep rows older than N, with weights below
+r**(N+1) < tau (Table 1: < 1.5e-5; squared, in the objective, < 2e-10),
+and the loop tests of the window version (tests/test_loop.py) hold
+unchanged (the comparison with the window solve: README.md, "Performance").
+The alternative, a sliding-window QR with a hyperbolic downdate of the row
+leaving the window, is not backward stable and needs the window in the
+state again.
 `arx_solve` (the batch solve of one window, SVD) remains the reference:
 recursive and batch solve over the same rows and weights agree to 1e-9
 (tests/test_fast.py).

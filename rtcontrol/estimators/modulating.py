@@ -21,7 +21,7 @@ Rows: every weighting function on each of the `N_rts` newest windows (ending
 at t_k, t_{k-1}, ...), the window i samples back weighted r**i; solved by
 column-scaled least squares (`weighted_lstsq`, the Moore-Penrose solution).
 
-Sliding evaluation (issue 8): with Table 2's cosine weights the block and
+Sliding evaluation: with Table 2's cosine weights the block and
 `estimate_modulating` (zero-order-hold input) do not re-integrate the
 window at every sample; `rtcontrol.estimators._sliding` carries the
 integrals as running Fourier sums, re-anchored against drift every M
