@@ -7,7 +7,7 @@ and the interpreted kernel do the same floating-point operations in the same
 order. The python-control blocks and the fast driver (`rtcontrol.fast`) call
 the same decorated functions, so within one process both paths run the same
 code. Compiled code is cached on disk (``__pycache__``): the compile time
-(~10-20 s for the linear loop) is paid once per installation, not per run.
+is paid once per installation, not per run (benchmarks/README.md).
 
 numba's cache does not notice a change in a kernel called from *another*
 module (the fast driver inlines the estimator's kernels), so a stale
@@ -27,7 +27,7 @@ import hashlib
 import os
 import pathlib
 
-__all__ = ["HAVE_NUMBA", "jit"]
+__all__ = ["HAVE_NUMBA", "interpreted", "jit"]
 
 try:  # pragma: no cover - depends on the environment
     if os.environ.get("RTCONTROL_JIT", "1") == "0":
@@ -69,3 +69,8 @@ def jit(fn):
     if _numba is None:
         return fn
     return _numba.njit(cache=True, nogil=True)(fn)
+
+
+def interpreted(kernel):
+    """The plain-Python form of a `jit` kernel, for Python-callable arguments."""
+    return getattr(kernel, "py_func", kernel)

@@ -1,4 +1,4 @@
-"""Simulation results and the figures of merit the issues measure.
+"""Simulation results and the figures of merit of a run.
 
 `TrackingResult` wraps python-control's `TimeResponseData` of a loop run
 (signals by name, ``.plot()``, ``.to_pandas()`` on ``result.response``) and
@@ -187,6 +187,16 @@ class TrackingResult:
                 values[valid == 0] = np.nan
             self._signals[name] = values
         return self._signals[name]
+
+    def quantity(self, name: str, which: str = "") -> np.ndarray:
+        """Signal of a parameter, or of omega_0 = sqrt(c/m) for ``'w0'``.
+
+        `which` is the suffix: ``''`` for the true value, ``'_hat'`` for the
+        raw estimate, ``'_f'`` for the one the controller uses.
+        """
+        if name == "w0":
+            return np.sqrt(self["c" + which] / self["m" + which])
+        return self[name + which]
 
     def columns(self) -> list:
         """CSV columns of this result (the contract of the CLI)."""

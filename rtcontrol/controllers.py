@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
+from ._choices import AUX, FORMS
 from ._jit import jit
 from ._validation import (
     check_choice,
@@ -40,6 +41,7 @@ from ._validation import (
 __all__ = [
     "AUX",
     "DuffingControllerSettings",
+    "FORMS",
     "MatchingSettings",
     "aux_eta",
     "controller",
@@ -110,9 +112,6 @@ def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
     re, im = (c - m * (Omega * Omega)) * xhat, d * Omega * target
     cs, sn = math.cos(phi_x), math.sin(phi_x)
     return complex(re * cs - im * sn, re * sn + im * cs), Omega
-
-
-FORMS = ("exact", "paper")
 
 
 def duffing_excitation(x_a: float, v_a: float, a2: float, a3: float, D: float,
@@ -316,9 +315,6 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
     kwargs.setdefault("states", _controller_state_labels(harmonics))
     return ct.nlsys(updfcn if update is None else update, outfcn, dt=dt, name=name,
                     params={"N_exc": N_exc, **params}, **kwargs)
-
-
-AUX = ("none", "steps", "tone")
 
 
 def aux_eta(t: float, eta: float, aux: str, aux_step: float, period: float) -> float:

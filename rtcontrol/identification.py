@@ -25,15 +25,16 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
+from ._jit import interpreted
 from ._validation import (
     check_choice,
-    check_finite_array,
     check_integer,
-    check_same_length,
-    check_uniform_grid,
+    check_record,
 )
+from .estimators._fading import scaled_solve, scaled_svd
 from .estimators.modulating import INPUTS, modulating_plan, modulating_rows
 from .models import Model
+from .sampling import rk4_pair
 
 __all__ = ["BatchEstimate", "auto_window", "band_limited", "batch_estimate",
            "simulate_model", "validate"]
@@ -94,14 +95,6 @@ class BatchEstimate:
         return "\n".join(lines)
 
 
-def _check_record(t, u, y):
-    check_same_length(t=t, u=u, y=y)
-    t = check_finite_array("t", t)
-    u = check_finite_array("u", u)
-    y = check_finite_array("y", y)
-    return t, u, y, check_uniform_grid("t", t)
-
-
 def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
                    weights: str = "smooth", quadrature: str = "trapezoid",
                    input: str = "interpolate") -> BatchEstimate:
@@ -141,7 +134,7 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
         On bad data (lengths, NaN, grid), settings, or fewer windows than
         needed for standard errors (at least unknowns + 2).
     """
-    t, u, y, dt = _check_record(t, u, y)
+    t, u, y, dt = check_record(t, u, y)
     check_choice("input", input, INPUTS)
     M = auto_window(t, y) if M is None else check_integer("M", M, 4)
     plan = modulating_plan(model, dt, M=M, N_rts=1, n_w=n_w, quadrature=quadrature,
@@ -162,19 +155,23 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
     if not np.linalg.norm(b) > 0:
         raise ValueError("u does not excite the windows (all its integrals are 0, "
                          "and u fixes the scale of the model)")
-    scale = np.sqrt((A * A).sum(axis=0))
+    svd = scaled_svd(A)
+    scale, U, sv, Vt = svd
     if not np.all(scale > 0):
         raise ValueError("the data do not excite every term of the model "
                          "(a column of the system is zero)")
-    U, sv, Vt = np.linalg.svd(A / scale, full_matrices=False)
-    if not sv[-1] > sv[0] * max(A.shape) * np.finfo(float).eps * 1e3:
+    if U is None:  # a column norm overflows, or LAPACK failed
+        raise ValueError("the stacked system cannot be factored (a column norm "
+                         "overflows or the SVD fails): rescale y")
+    # rank cut-off: 1e3 times numpy.linalg.lstsq's
+    rcond = max(A.shape) * np.finfo(float).eps * 1e3
+    theta, cond = scaled_solve(svd, b, rcond)
+    if not math.isfinite(cond):
         v = np.abs(Vt[-1])
         names = [model.unknowns[i] for i in np.flatnonzero(v > 0.1 * v.max())]
         raise ValueError(f"the unknowns {', '.join(names)} are not separately "
                          f"identifiable from these data (cond {sv[0] / sv[-1]:.2g}); "
                          "merge them or excite the system differently")
-    theta_s = Vt.T @ ((U.T @ b) / sv)
-    theta = theta_s / scale
     e = b - A @ theta
     # cluster-robust covariance, clusters = windows (n_w rows each)
     bread = (Vt.T / sv**2) @ Vt  # (As^T As)^-1
@@ -188,8 +185,7 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
     se = np.sqrt(np.diag(cov))
     names = model.unknowns
     return BatchEstimate(names, dict(zip(names, theta.tolist())),
-                         dict(zip(names, se.tolist())), cov,
-                         float(sv[0] / sv[-1]), G, M)
+                         dict(zip(names, se.tolist())), cov, cond, G, M)
 
 
 def _model_polynomials(model: Model, theta):
@@ -225,6 +221,34 @@ def _horner(c, x):
     return r
 
 
+def _model_pair(x, v, u, p):
+    """(x', v') of c2 x'' + P0(x) + P1(x) x' = u, p = (c2, P0, P1)."""
+    c2, P0, P1 = p
+    return v, (u - _horner(P0, x) - _horner(P1, x) * v) / c2
+
+
+def _simulate_rk4(x, xs, vs, uf, h, K, held, bound, p):
+    """Fill x[1:] by `rk4_pair`, K sub-steps per sample; stop at `bound`.
+
+    Interpreted, on Python floats in lists (several times faster than numpy
+    scalars): numba 0.68 compiles `rk4_pair` with this right-hand side (its
+    polynomials in `p`) but refuses to cache it ("dynamic globals"), so a
+    compiled kernel would be recompiled in every process.
+    """
+    rk4 = interpreted(rk4_pair)
+    for k in range(x.shape[0] - 1):
+        for s_ in range(K):
+            if held:  # the value of the whole interval, its end included
+                u0 = um = u1 = uf[k]
+            else:  # stage times t_k + s h, + h/2, + h on the 2K-times grid
+                i = 2 * (k * K + s_)
+                u0, um, u1 = uf[i], uf[i + 1], uf[i + 2]
+            xs, vs = rk4(_model_pair, xs, vs, u0, um, u1, h, p)
+        if not (abs(xs) <= bound and math.isfinite(vs)):
+            break
+        x[k + 1] = xs
+
+
 def band_limited(t, u, factor: int):
     """u resampled `factor` times finer by polyphase FIR (band-limited).
 
@@ -248,10 +272,10 @@ def simulate_model(model: Model, theta, t, u, x0: float, v0: float, *,
                    bound: float | None = None) -> np.ndarray:
     """Integrate the model with the recorded input; x at the samples.
 
-    RK4 with `oversample` sub-steps per sample, on plain floats. With
-    'interpolate', u is the band-limited interpolation of the samples at
-    the RK4 stage times (`band_limited` at twice the sub-step rate);
-    with 'zoh', u is held over each sample. A trajectory that leaves
+    RK4 (`rtcontrol.sampling.rk4_pair`) with `oversample` sub-steps per
+    sample. With 'interpolate', u is the band-limited interpolation of the
+    samples at the RK4 stage times (`band_limited` at twice the sub-step
+    rate); with 'zoh', u is held over each sample. A trajectory that leaves
     ``|x| <= bound`` (default: 1e6 times the largest |x0|, |u|) is NaN from
     there on: the model diverges.
     """
@@ -260,38 +284,15 @@ def simulate_model(model: Model, theta, t, u, x0: float, v0: float, *,
     c2, P0, P1 = _model_polynomials(model, np.asarray(theta, float))
     dt = (t[-1] - t[0]) / (t.size - 1)
     K = check_integer("oversample", oversample, 1)
-    h = dt / K
     held = input == "zoh"
-    uf = (u if held else band_limited(t, u, 2 * K)[1]).tolist()
-    uf.append(uf[-1])
+    uf = u if held else band_limited(t, u, 2 * K)[1]
+    uf = np.append(uf, uf[-1])
     if bound is None:
         bound = 1e6 * max(abs(x0), float(np.abs(u).max()), 1e-300)
     x = np.full(t.size, np.nan)
     x[0] = x0
-    xs, vs = float(x0), float(v0)
-
-    def acc(xx, vv, uu):
-        return (uu - _horner(P0, xx) - _horner(P1, xx) * vv) / c2
-
-    for k in range(t.size - 1):
-        for s_ in range(K):
-            if held:  # the value of the whole interval, its end included
-                u0 = um = u1 = uf[k]
-            else:  # stage times t_k + s h, + h/2, + h on the 2K-times grid
-                i = 2 * (k * K + s_)
-                u0, um, u1 = uf[i], uf[i + 1], uf[i + 2]
-            k1x, k1v = vs, acc(xs, vs, u0)
-            x2, v2 = xs + 0.5 * h * k1x, vs + 0.5 * h * k1v
-            k2x, k2v = v2, acc(x2, v2, um)
-            x3, v3 = xs + 0.5 * h * k2x, vs + 0.5 * h * k2v
-            k3x, k3v = v3, acc(x3, v3, um)
-            x4, v4 = xs + h * k3x, vs + h * k3v
-            k4x, k4v = v4, acc(x4, v4, u1)
-            xs += h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
-            vs += h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        if not (abs(xs) <= bound and math.isfinite(vs)):
-            break
-        x[k + 1] = xs
+    _simulate_rk4(x, float(x0), float(v0), uf.tolist(), dt / K, K, held,
+                  float(bound), (float(c2), P0, P1))
     return x
 
 
@@ -317,7 +318,7 @@ def validate(model: Model, theta, t, u, y, *, input: str = "interpolate",
         ``x_sim`` (simulated position), ``rms`` (RMS of y - x_sim),
         ``rel_rms`` (relative to the RMS of y) and the initial state used.
     """
-    t, u, y, _ = _check_record(t, u, y)
+    t, u, y, _ = check_record(t, u, y)
     check_integer("warmup", warmup, 0)
     if warmup >= t.size - 1:
         raise ValueError(

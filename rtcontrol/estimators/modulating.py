@@ -21,7 +21,7 @@ Rows: every weighting function on each of the `N_rts` newest windows (ending
 at t_k, t_{k-1}, ...), the window i samples back weighted r**i; solved by
 column-scaled least squares (`weighted_lstsq`, the Moore-Penrose solution).
 
-Sliding evaluation (issue 8): with Table 2's cosine weights the block and
+Sliding evaluation: with Table 2's cosine weights the block and
 `estimate_modulating` (zero-order-hold input) do not re-integrate the
 window at every sample; `rtcontrol.estimators._sliding` carries the
 integrals as running Fourier sums, re-anchored against drift every M
@@ -50,14 +50,14 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
+from .._choices import INPUTS, QUADRATURES, SOLVERS
 from .._validation import (
     check_choice,
-    check_finite_array,
     check_integer,
     check_open_interval,
     check_positive,
-    check_same_length,
-    check_uniform_grid,
+    check_record,
+    check_samples,
 )
 from ..models import Model, duffing_model
 from ._fading import weighted_lstsq
@@ -67,6 +67,8 @@ from ._window import sliding_estimates, window_estimator
 __all__ = [
     "ModulatingSettings",
     "INPUTS",
+    "QUADRATURES",
+    "SOLVERS",
     "ModulatingPlan",
     "cosine_weights",
     "estimate_modulating",
@@ -81,10 +83,6 @@ __all__ = [
     "row_noise_gain",
     "smooth_weights",
 ]
-
-QUADRATURES = ("simpson", "trapezoid")
-INPUTS = ("zoh", "interpolate")
-SOLVERS = ("ls", "gls")
 
 
 def quadrature_weights(n_points: int, h: float, rule: str = "simpson") -> np.ndarray:
@@ -607,18 +605,12 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
         the block would flag the estimate valid); row k uses samples up to k
         (NaN before the first full set of windows).
     """
-    check_same_length(t=t, u=u, y=y)
-    t = check_finite_array("t", t)
-    u = check_finite_array("u", u)
-    y = check_finite_array("y", y)
-    dt = check_uniform_grid("t", t)
+    t, u, y, dt = check_record(t, u, y)
     plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
                                        quadrature=quadrature, input=input,
                                        weights=weights, solver=solver))
     L = plan.window
-    if t.size < L:
-        raise ValueError(
-            f"data must have at least M + N_rts = {L} samples; got {t.size}")
+    check_samples(t.size, L, "M + N_rts")
     n_p = len(model.unknowns)
     if weights == "cosine" and input == "zoh" and solver == "ls":  # as the block
         sp = _sliding(plan, model, dt, quadrature)
