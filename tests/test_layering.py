@@ -9,7 +9,9 @@ executed just as well, only later). From the bottom:
 2. blocks, each a kernel plus its python-control factory: ``sampling``,
    ``plants``, ``observers``, ``controllers``, ``safety``, ``estimators``
    (and its modules), ``baselines``
-3. settings and offline paths: ``scenarios``, ``identification``
+3. settings, the loop descriptions and offline paths: ``scenarios``,
+   ``registry`` (the loop kinds), ``assembly`` (a loop's block settings),
+   ``identification``
 4. observer design on the blocks (systems, no loop runs): ``tuning``
 5. figures, on duck-typed results (imports no result module): ``plotting``
 6. results and metrics: ``analysis`` (``TrackingResult.plot`` imports
@@ -46,7 +48,7 @@ LAYERS = {
     1: ("models", "model_parser", "io"),
     2: ("sampling", "plants", "observers", "controllers", "safety", "estimators",
         "baselines"),
-    3: ("scenarios", "identification"),
+    3: ("scenarios", "registry", "assembly", "identification"),
     4: ("tuning",),
     5: ("plotting",),
     6: ("analysis",),

@@ -214,7 +214,8 @@ def test_damped_step_agrees_in_both_forms(mu):
     # columns of very different information (singular values 1 ... 1e-4)
     Q, _ = np.linalg.qr(rng.standard_normal((n, 3)))
     V, _ = np.linalg.qr(rng.standard_normal((3, 3)))
-    J = np.ascontiguousarray(Q @ np.diag([1.0, 1e-2, 1e-4]) @ V.T)
+    J = Q @ np.diag([1.0, 1e-2, 1e-4]) @ V.T
+    J = np.ascontiguousarray(J / np.linalg.norm(J, axis=0))  # as gauss_newton
     b = rng.standard_normal(n)
     dz1, s1, V1 = _oe_fit.damped_step_loops(J.copy(), b.copy(), n, mu)
     dz2, s2, V2 = _oe_fit.damped_step_numpy(J.copy(), b.copy(), n, mu)

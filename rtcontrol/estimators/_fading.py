@@ -178,14 +178,13 @@ def qr_update(Rz, row, r: float) -> None:
             a[j] = cs * t2 - sn * t1
 
 
-def jacobi_extreme_sv(S):
-    """Largest and smallest singular value of a small square matrix.
-
-    One-sided (Hestenes) Jacobi: rotate pairs of columns until they are
-    orthogonal; the singular values are then the column norms, with small
-    ones to high relative accuracy on a column-scaled matrix.
-    """
-    A = S.copy()
+@jit
+def jacobi_orthogonalize(A, V) -> None:
+    """One-sided (Hestenes) Jacobi, in place: rotate pairs of columns of `A`
+    until they are orthogonal, applying the same rotations to the columns of
+    `V`. Then ``A_in @ V_in = A @ V^T``-wise: A_in = (A / s) diag(s) (V_in^T
+    V)^T with s the column norms of A, the singular values (small ones to high
+    relative accuracy on a column-scaled matrix)."""
     n = A.shape[1]
     for sweep in range(60):
         rotated = False
@@ -208,8 +207,20 @@ def jacobi_extreme_sv(S):
                     ai, aj = A[k, i], A[k, j]
                     A[k, i] = cs * ai - sn * aj
                     A[k, j] = sn * ai + cs * aj
+                for k in range(V.shape[0]):
+                    vi, vj = V[k, i], V[k, j]
+                    V[k, i] = cs * vi - sn * vj
+                    V[k, j] = sn * vi + cs * vj
         if not rotated:
             break
+
+
+def jacobi_extreme_sv(S):
+    """Largest and smallest singular value of a small square matrix
+    (`jacobi_orthogonalize`: the column norms after the rotations)."""
+    A = S.copy()
+    n = A.shape[1]
+    jacobi_orthogonalize(A, np.zeros((0, n)))
     smax, smin = 0.0, math.inf
     for j in range(n):
         acc = 0.0

@@ -27,6 +27,7 @@ import scipy.signal
 
 from .._jit import HAVE_NUMBA, jit
 from ..sampling import oscillator_zoh
+from ._fading import jacobi_orthogonalize, scaled_solve, scaled_svd
 from .arx import _to_physical
 
 __all__ = ["damped_step", "gauss_newton", "lstsq", "residual", "responses",
@@ -245,31 +246,7 @@ def damped_step_loops(J, b, n, mu):
         for j in range(i, 3):
             A[i, j] = J[i, j]
     V = np.eye(3)
-    for sweep in range(60):
-        rotated = False
-        for i in range(2):
-            for j in range(i + 1, 3):
-                al = be = ga = 0.0
-                for k in range(3):
-                    al += A[k, i] * A[k, i]
-                    be += A[k, j] * A[k, j]
-                    ga += A[k, i] * A[k, j]
-                if ga == 0.0 or abs(ga) <= _EPS * math.sqrt(al * be):
-                    continue
-                rotated = True
-                zeta = (be - al) / (2.0 * ga)
-                t = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
-                cs = 1.0 / math.sqrt(1.0 + t * t)
-                sn = cs * t
-                for k in range(3):
-                    ai, aj = A[k, i], A[k, j]
-                    A[k, i] = cs * ai - sn * aj
-                    A[k, j] = sn * ai + cs * aj
-                    vi, vj = V[k, i], V[k, j]
-                    V[k, i] = cs * vi - sn * vj
-                    V[k, j] = sn * vi + cs * vj
-        if not rotated:
-            break
+    jacobi_orthogonalize(A, V)  # R V = A: columns orthogonal, norms s
     s = np.empty(3)
     coef = np.zeros(3)
     for j in range(3):
@@ -289,10 +266,13 @@ def damped_step_loops(J, b, n, mu):
 
 
 def damped_step_numpy(J, b, n, mu):
-    """`damped_step_loops` by LAPACK's SVD."""
-    U, s, Vt = np.linalg.svd(J[:n], full_matrices=False)
-    dz = -Vt.T @ (s * (U.T @ b[:n]) / (s * s + mu))
-    return dz, s, Vt.T.copy()
+    """`damped_step_loops` by the package's column-scaled SVD (LAPACK); the
+    columns of J have unit norm already, so its scale is 1 to rounding."""
+    scale, U, s, Vt = scaled_svd(J[:n])
+    if U is None:  # a zero column: no step
+        return np.zeros(3), np.zeros(3), np.eye(3)
+    dz = -Vt.T @ (s * (U.T @ b[:n]) / (s * s + mu)) / scale
+    return dz, s, (Vt / scale).T.copy()
 
 
 # -- the Jacobian's columns ---------------------------------------------------
@@ -388,15 +368,11 @@ def lstsq_loops(A, b, n, p):
 
 
 def lstsq_numpy(A, b, n, p):
-    """`lstsq_loops` by LAPACK (column-scaled SVD, numpy's rank cut-off)."""
-    Aw = A[:n, :p]
-    scale = np.sqrt((Aw * Aw).sum(axis=0))
-    if not (np.all(scale > 0) and np.all(np.isfinite(scale))):
+    """`lstsq_loops` by the package's column-scaled SVD (numpy's rank cut-off)."""
+    x, _ = scaled_solve(scaled_svd(A[:n, :p]), b[:n])
+    if not np.all(np.isfinite(x)):
         return np.zeros(p), False
-    x, _, rank, _ = np.linalg.lstsq(Aw / scale, b[:n], rcond=None)
-    if rank < p:
-        return np.zeros(p), False
-    return x / scale, True
+    return x, True
 
 
 if HAVE_NUMBA:  # pragma: no cover - depends on the environment

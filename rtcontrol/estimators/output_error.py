@@ -53,14 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import jit
-from .._validation import (
-    check_finite_array,
-    check_integer,
-    check_positive,
-    check_same_length,
-    check_sequence,
-    check_uniform_grid,
-)
+from .._validation import check_integer, check_positive, check_record, check_sequence
 from ._oe_fit import gauss_newton, residual, restart, restart_due
 
 __all__ = [
@@ -599,14 +592,8 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
         tested on samples k-L+1 ... k (fewer while re-acquiring; NaN before
         the first fit, after n_min = L / 5 samples).
     """
-    check_same_length(t=t, u=u, y=y)
-    t = check_finite_array("t", t)
-    u = check_finite_array("u", u)
-    y = check_finite_array("y", y)
-    dt = check_uniform_grid("t", t)
     L = check_integer("L", L, 10)
-    if t.size < L:
-        raise ValueError(f"data must have at least L = {L} samples; got {t.size}")
+    t, u, y, dt = check_record(t, u, y, min_samples=L, name_of_min="L")
     st = OESettings(dt, nominal, L=L, L_max=L_max, mu=mu, kappa=kappa, ratio=ratio,
                     offset=offset)
     out = _oe_sweep(np.ascontiguousarray(y), np.ascontiguousarray(u),
