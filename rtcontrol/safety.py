@@ -497,32 +497,36 @@ class HoldSettings:
     names: tuple
     nominal: tuple
     rule: int
-    cutoff: float = 0.075
-    ripple: float = 0.5
-    filter_order: int = 2
-    energy_tol: float = 0.05
-    N_energy: int = 25
-    trust_ratio: float = 10.0
-    rate_max: float = 1.0
-    cond_max: float = 1e6
-    limit: float = math.inf
+    cutoff: float
+    ripple: float
+    filter_order: int
+    energy_tol: float
+    N_energy: int
+    trust_ratio: float
+    rate_max: float
+    cond_max: float
+    limit: float
 
     @classmethod
     def energy_rule(cls, s) -> "HoldSettings":
         """The linear loop's block (plausibility, energy balance) of scenario `s`."""
         nom = s.nominal
+        # the rate rule's settings at values that never reject
         return cls(s.dt, ("m", "d", "c"), tuple(float(nom[k]) for k in "mdc"),
                    ENERGY, cutoff=s.cutoff, ripple=s.ripple,
                    filter_order=s.filter_order, energy_tol=s.energy_tol,
-                   N_energy=s.N_energy, trust_ratio=s.trust_ratio)
+                   N_energy=s.N_energy, trust_ratio=s.trust_ratio, rate_max=1.0,
+                   cond_max=1.0, limit=math.inf)
 
     @classmethod
     def rate_rule(cls, s) -> "HoldSettings":
         """The Duffing loop's block (conditioning, critical rate, bound)."""
         names = tuple(s.parameters)
+        # no energy window; the energy rule's settings unused
         return cls(s.dt, names, tuple(0.0 for _ in names), RATE, cutoff=s.cutoff,
-                   ripple=s.ripple, filter_order=s.filter_order,
-                   rate_max=s.rate_max, cond_max=s.cond_max, limit=s.limit)
+                   ripple=s.ripple, filter_order=s.filter_order, energy_tol=1.0,
+                   N_energy=0, trust_ratio=2.0, rate_max=s.rate_max,
+                   cond_max=s.cond_max, limit=s.limit)
 
     @property
     def p_nom(self) -> np.ndarray:
@@ -559,14 +563,9 @@ class HoldSettings:
 
     def args(self) -> tuple:
         """Arguments of `hold_update` after (x, y, u, cand, valid, cond)."""
-        sos = self.sos
-        if self.rule == ENERGY:
-            run = (float(self.energy_tol), float(self.trust_ratio), math.inf, 1.0, 1.0)
-        else:
-            run = (1.0, 2.0, float(self.limit), float(self.rate_max),
-                   float(self.cond_max))
-        return (self.rule, self.p_nom, self.scale, sos, self.window, *run,
-                float(self.dt))
+        return (self.rule, self.p_nom, self.scale, self.sos, self.window,
+                float(self.energy_tol), float(self.trust_ratio), float(self.limit),
+                float(self.rate_max), float(self.cond_max), float(self.dt))
 
     def output_args(self) -> tuple:
         """Arguments of `hold_output` after x."""
