@@ -596,8 +596,9 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
     t, u, y, dt = check_record(t, u, y, min_samples=L, name_of_min="L")
     st = OESettings(dt, nominal, L=L, L_max=L_max, mu=mu, kappa=kappa, ratio=ratio,
                     offset=offset)
-    out = _oe_sweep(np.ascontiguousarray(y), np.ascontiguousarray(u),
-                    st.state_size, *st.args())
+    with np.errstate(all="ignore"):  # absurd records give no estimate, no warning
+        out = _oe_sweep(np.ascontiguousarray(y), np.ascontiguousarray(u),
+                        st.state_size, *st.args())
     out[~np.any(out[:, :3] != 0, axis=1)] = np.nan  # no estimate yet
     return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
             "cond": out[:, 3], "valid": out[:, 4]}
