@@ -24,6 +24,8 @@ Public names, by module:
   `simulate_linear`, `simulate_duffing`, signal lists
 - fast: `simulate_batch`, `simulate_run` (the same kernels in one compiled
   loop, `engine='auto'|'fast'|'python-control'`)
+- tracker: `Tracker` (the loop without its plant, one sample at a time, for
+  an instrument; checkpoints)
 - compare: `compare` (every estimator, same noise, one table)
 - tuning: `observer_error_system`, `observer_filter`, `mismatch_system`,
   `observer_poles`, `pole_sweep`, `velocity_noise_gain`
@@ -52,7 +54,7 @@ _EXPORTS = {
     "estimate_output_error": "estimators", "modulating_estimator": "estimators",
     "modulating_solve": "estimators", "oe_estimator": "estimators",
     "oe_step": "estimators",
-    "simulate_batch": "fast", "simulate_run": "fast",
+    "simulate_batch": "fast", "simulate_run": "fast", "Tracker": "tracker",
     "DUFFING_SIGNALS": "loops", "LOOP_SIGNALS": "loops",
     "duffing_initial_state": "loops", "duffing_loop": "loops",
     "linear_initial_state": "loops", "linear_loop": "loops",
@@ -80,7 +82,7 @@ _EXPORTS = {
 __all__ = [
     "DUFFING_SIGNALS", "DuffingScenario", "JUMP_GRID", "LOOP_SIGNALS",
     "LinearScenario", "Model",
-    "StepSchedule", "Term", "TrackingResult", "arx_estimator", "arx_from_physical",
+    "StepSchedule", "Term", "Tracker", "TrackingResult", "arx_estimator", "arx_from_physical",
     "arx_solve", "arx_to_physical", "chebyshev_lowpass", "compare", "controller",
     "duffing_controller", "duffing_excitation", "duffing_initial_state",
     "duffing_loop", "duffing_model", "ekf_estimator", "energy_residual",

@@ -8,6 +8,8 @@
     rtcontrol analyze observer linear|duffing [--set delta_obs=...] [--plot FILE.png]
     rtcontrol estimate linear|duffing|vanderpol [--estimator oe|arx|modulating]
                   --data IN.csv [--set NAME=VALUE ...] --out OUT.csv
+    rtcontrol track linear|duffing [--estimator ...] [--set NAME=VALUE ...]
+                  [--log FILE.csv]
 
 Bad input (out-of-range or unknown settings, a missing or malformed data
 file) exits with status 2 and one line on stderr, ``error: ...``.
@@ -148,6 +150,16 @@ def _build_parser() -> argparse.ArgumentParser:
                      dest="settings")
     ana.add_argument("--plot", metavar="FILE.png")
 
+    trk = sub.add_parser("track", help="the loop without its plant: sensed "
+                         "positions on stdin, forces on stdout, one per line")
+    trk.add_argument("model", choices=list(RUN_ESTIMATORS))
+    trk.add_argument("--estimator", default=None,
+                     choices=sorted({e for v in RUN_ESTIMATORS.values() for e in v}))
+    trk.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     dest="settings", help="scenario or tuning setting (table names)")
+    trk.add_argument("--log", metavar="FILE.csv", dest="out",
+                     help="write the Tracker's rows at the end of input")
+
     est = sub.add_parser("estimate", help="estimate parameters from a recording")
     est.add_argument("model", nargs="?", choices=list(ESTIMATE_ESTIMATORS))
     est.add_argument("--model", dest="model_text", metavar='"EQUATION"',
@@ -259,6 +271,44 @@ def _run(args) -> int:
         for path in (args.out, args.plot):
             if path:
                 print(f"  wrote {path}")
+    return 0
+
+
+def _track(args) -> int:
+    """One sensed position per line on stdin -> one force per line on stdout.
+
+    Flushed per sample. A line that is not a finite number is a lost sample
+    (reported on stderr; the force continues). End of input writes the log
+    (17 significant digits) and exits 0.
+    """
+    estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
+    cls = LOOPS[args.model].scenario_class
+    scenario = cls(**parse_settings(args.settings, cls))
+    from .tracker import Tracker
+
+    tr = Tracker(scenario, estimator=estimator)
+    rows = [] if args.out else None
+    out, err = sys.stdout, sys.stderr
+    for n, line in enumerate(sys.stdin, 1):
+        text = line.strip()
+        try:
+            y = float(text)
+        except ValueError:
+            y = float("nan")
+        if not np.isfinite(y):
+            err.write(f"line {n}: lost sample ({text[:40]!r} is not a finite "
+                      "number)\n")
+            err.flush()
+        u = tr.step(y)
+        out.write(f"{u:.17g}\n")
+        out.flush()
+        if rows is not None:
+            rows.append(list(tr.row.values()))
+    if rows is not None:
+        with open(args.out, "w") as f:
+            f.write(",".join(tr.columns) + "\n")
+            for r in rows:
+                f.write(",".join(f"{v:.17g}" for v in r) + "\n")
     return 0
 
 
@@ -485,7 +535,7 @@ def main(argv=None) -> int:
         args = _build_parser().parse_args(argv)
         _check_outputs(args)
         return {"run": _run, "compare": _compare, "estimate": _estimate,
-                "analyze": _analyze}[args.command](args)
+                "analyze": _analyze, "track": _track}[args.command](args)
     except (UsageError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -58,24 +58,9 @@ _LINEAR_ESTIMATORS = {"arx": 0, "oe": 1}
 
 
 @jit
-def _record(Y, X, j, k, u, y, true, est, filt, xp, xe, xs, xo, xc):
-    """Write column j of the signals `Y` and, if `X` has columns, the states.
-
-    Row order of `LOOP_SIGNALS` / `DUFFING_SIGNALS`: u, y, x, v, xhat, vhat,
-    the true parameters (sample k of each array in `true`), the estimator's
-    outputs `est`, the safety block's outputs `filt`; states block by block.
-    """
-    Y[0, j], Y[1, j], Y[2, j], Y[3, j] = u, y, xp[0], xp[1]
-    Y[4, j], Y[5, j] = xo[0], xo[1]
-    row = 6
-    for values in true:
-        Y[row, j] = values[k]
-        row += 1
-    for i in range(est.shape[0]):
-        Y[row + i, j] = est[i]
-    row += est.shape[0]
-    for i in range(filt.shape[0]):
-        Y[row + i, j] = filt[i]
+def _record_states(X, j, xp, xe, xs, xo, xc):
+    """Write the loop states into column j of `X` (if it has columns), block by
+    block in loop order."""
     if X.shape[1]:
         off = 0
         for blk in (xp, xe, xs, xo, xc):
@@ -85,73 +70,158 @@ def _record(Y, X, j, k, u, y, true, est, filt, xp, xe, xs, xo, xc):
 
 
 @jit
-def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
-                plant_args, est_kind, arx_args, oe_args, est_out, hold_args,
-                hold_out_args, obs_args, ctrl_args, harm, Y, X, k0):
-    """Advance the linear loop over ``timepts`` (samples k0 ... k0 + n - 1).
+def _record(Y, j, k, y, xp, true, out):
+    """Write column j of the signals `Y`: u, y, x, v, xhat, vhat, the true
+    parameters (sample k of each array in `true`), then the estimator's and
+    the safety block's outputs (``out[3:]``, `_linear_sample`'s layout)."""
+    Y[0, j], Y[1, j], Y[2, j], Y[3, j] = out[0], y, xp[0], xp[1]
+    Y[4, j], Y[5, j] = out[1], out[2]
+    row = 6
+    for values in true:
+        Y[row, j] = values[k]
+        row += 1
+    for i in range(3, out.shape[0]):
+        Y[row + i - 3, j] = out[i]
 
-    Per sample, as ``input_output_response`` does: outputs from the states
-    (written to column k0 + k of `Y`, states to `X` if it has columns), then
-    every block's update with those signals. The estimator is `arx_update`
-    (``est_kind`` 0) or `oe_update` (1), its outputs at ``xe[est_out[0]:
-    est_out[1]]``; the ``*_args`` are the blocks' settings (`LoopParts`).
-    Returns the states after the last update.
+
+@jit
+def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
+                   hold_args, hold_out_args, obs_args, ctrl_args, harm, dt, out):
+    """One sample of the linear loop without its plant.
+
+    Outputs from the states (as ``input_output_response``: they depend on no
+    input) into `out` = (u, xhat, vhat, m_hat, d_hat, c_hat, cond, valid,
+    m_f, d_f, c_f, held), then every block's update with the sensed `y`. The
+    estimator is `arx_update` (``est_kind`` 0) or `oe_update` (1), its
+    outputs at ``xe[est_out[0]:est_out[1]]``; the ``*_args`` are the blocks'
+    settings (`LoopParts`). A non-finite y is a lost sample: estimator and
+    safety logic skip it, the observer predicts (no innovation). Returns u
+    and the next states.
     """
-    dt = plant_args[0]
     e0, e1 = est_out
-    for k in range(timepts.shape[0]):
-        t = timepts[k]
-        # -- outputs (signals), read from the states --------------------
-        y = xp[0] + noise[k]
-        est = xe[e0:e1]
-        filt = hold_output(xs, *hold_out_args)
-        u = controller_output(xc, harm, t, dt)
-        _record(Y, X, k0 + k, k, u, y, (m_true, d_true, c_true), est, filt,
-                xp, xe, xs, xo, xc)
-        # -- updates ------------------------------------------------------
-        Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
-        xp_n = zoh_step(Phi, Gamma, xp, u)
+    est = xe[e0:e1]
+    filt = hold_output(xs, *hold_out_args)
+    u = controller_output(xc, harm, t, dt)
+    out[0], out[1], out[2] = u, xo[0], xo[1]
+    for i in range(5):
+        out[3 + i] = est[i]
+    for i in range(4):
+        out[8 + i] = filt[i]
+    m_f, d_f, c_f = filt[0], filt[1], filt[2]
+    if math.isfinite(y):
         if est_kind == 0:
             xe_n = arx_update(xe, y, u, *arx_args)
         else:
             xe_n = oe_update(xe, y, u, *oe_args)
         cand = est[:3].copy()
         xs_n = hold_update(xs, y, u, cand, est[4], 0.0, *hold_args)
-        m_f, d_f, c_f = filt[0], filt[1], filt[2]
-        xo_n = luenberger_update(xo, y, u, m_f, d_f, c_f, *obs_args)
-        xc_n = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)
-        xp, xe, xs, xo, xc = xp_n, xe_n, xs_n, xo_n, xc_n
+        y_obs = y
+    else:
+        xe_n, xs_n, y_obs = xe.copy(), xs.copy(), xo[0]
+    xo_n = luenberger_update(xo, y_obs, u, m_f, d_f, c_f, *obs_args)
+    xc_n = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)
+    return u, xe_n, xs_n, xo_n, xc_n
+
+
+@jit
+def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
+                plant_args, est_kind, arx_args, oe_args, est_out, hold_args,
+                hold_out_args, obs_args, ctrl_args, harm, Y, X, k0):
+    """Advance the linear loop over ``timepts`` (samples k0 ... k0 + n - 1):
+    per sample the sensed position, `_linear_sample`, the plant's ZOH step.
+    Signals go to column k0 + k of `Y`, states to `X` if it has columns.
+    Returns the states after the last update.
+    """
+    dt = plant_args[0]
+    out = np.empty(12)
+    for k in range(timepts.shape[0]):
+        t = timepts[k]
+        y = xp[0] + noise[k]
+        _record_states(X, k0 + k, xp, xe, xs, xo, xc)
+        u, xe, xs, xo_n, xc_n = _linear_sample(
+            t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out, hold_args,
+            hold_out_args, obs_args, ctrl_args, harm, dt, out)
+        _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out)
+        Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
+        xp = zoh_step(Phi, Gamma, xp, u)
+        xo, xc = xo_n, xc_n
     return xp, xe, xs, xo, xc
+
+
+@jit
+def _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args, hold_out_args,
+                    obs_args, ctrl_args, harm, dt, out):
+    """One sample of the Duffing loop (Section 4) without its plant; see
+    `_linear_sample`. `out` = (u, xhat, vhat, a2_hat, a3_hat, cond, valid,
+    a2_f, a3_f, held). The estimator state `xe` is advanced in place
+    (`sliding_step`) and returned."""
+    n_e = xe.shape[0]
+    est = xe[n_e - 4:].copy()  # a2_hat, a3_hat, cond, valid
+    filt = hold_output(xs, *hold_out_args)
+    u = controller_output(xc, harm, t, dt)
+    out[0], out[1], out[2] = u, xo[0], xo[1]
+    for i in range(4):
+        out[3 + i] = est[i]
+    for i in range(3):
+        out[7 + i] = filt[i]
+    if math.isfinite(y):
+        sliding_step(xe, y, u, *est_args)  # in place: the rings are not copied
+        cand = est[:2].copy()
+        xs_n = hold_update(xs, y, u, cand, est[3], est[2], *hold_args)
+        y_obs = y
+    else:
+        xs_n, y_obs = xs.copy(), xo[0]
+    xo_n = high_gain_update(xo, y_obs, u, filt[0], filt[1], *obs_args)
+    xc_n = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
+    return u, xe, xs_n, xo_n, xc_n
 
 
 @jit
 def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, plant_args,
                  est_args, hold_args, hold_out_args, obs_args, ctrl_args, harm, Y, X,
                  k0):
-    """Advance the Duffing loop (Section 4) over ``timepts``; see `_linear_run`.
-
-    The estimator state `xe` is advanced in place (`sliding_step`): the
-    caller's array is modified.
-    """
+    """Advance the Duffing loop over ``timepts``; see `_linear_run`. The
+    estimator state `xe` is advanced in place: the caller's array is
+    modified."""
     D, eps, dt, substeps = plant_args
-    n_e = xe.shape[0]
+    out = np.empty(10)
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = xp[0] + noise[k]
-        est = xe[n_e - 4:].copy()  # a2_hat, a3_hat, cond, valid
-        filt = hold_output(xs, *hold_out_args)
-        u = controller_output(xc, harm, t, dt)
-        _record(Y, X, k0 + k, k, u, y, (a2_true, a3_true), est, filt,
-                xp, xe, xs, xo, xc)
-        xp_n = duffing_rk4(xp, u, D, eps, a2_true[k], a3_true[k], dt, substeps)
-        # in place (the ring buffers are not copied; est was copied above)
-        sliding_step(xe, y, u, *est_args)
-        cand = est[:2].copy()
-        xs_n = hold_update(xs, y, u, cand, est[3], est[2], *hold_args)
-        xo_n = high_gain_update(xo, y, u, filt[0], filt[1], *obs_args)
-        xc_n = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
-        xp, xs, xo, xc = xp_n, xs_n, xo_n, xc_n
+        _record_states(X, k0 + k, xp, xe, xs, xo, xc)
+        u, xe, xs, xo_n, xc_n = _duffing_sample(
+            t, y, xe, xs, xo, xc, est_args, hold_args, hold_out_args, obs_args,
+            ctrl_args, harm, dt, out)
+        _record(Y, k0 + k, k, y, xp, (a2_true, a3_true), out)
+        xp = duffing_rk4(xp, u, D, eps, a2_true[k], a3_true[k], dt, substeps)
+        xo, xc = xo_n, xc_n
     return xp, xe, xs, xo, xc
+
+
+#: Per-sample kernels of each loop without its plant (`rtcontrol.tracker`).
+_SAMPLE_KERNELS = {"linear": _linear_sample, "duffing": _duffing_sample}
+
+
+def _sample_args(parts) -> tuple:
+    """Settings arguments of the loop's sample kernel after the states, before
+    `out`: the blocks' `args()` of the description `parts`."""
+    st, s = parts.settings, parts.scenario
+    common = (st["safety"].args(), st["safety"].output_args(), st["observer"].args(),
+              st["controller"].args(),
+              np.ascontiguousarray(st["controller"].harmonics, float), float(s.dt))
+    if parts.kind.name == "duffing":
+        return (st["estimator"].args(), *common)
+    from .estimators.arx import ArxSettings
+    from .estimators.output_error import OESettings
+
+    est = st["estimator"]
+    # both kernels' arguments (numba compiles both branches); the unused one
+    # is that of the scenario's settings, never run
+    arx = est if parts.estimator == "arx" else ArxSettings.from_scenario(s)
+    oe = est if parts.estimator == "oe" else OESettings.from_scenario(s)
+    out = est.outputs
+    return (_LINEAR_ESTIMATORS[parts.estimator], arx.args(), oe.args(),
+            (out.start, out.stop), *common)
 
 
 class _Plan:
@@ -175,25 +245,9 @@ class _Plan:
         self.sysname = parts.name
         self.timepts = scenario.timepts
         self.series = st["plant"].true_series(self.timepts)
-        common = (st["safety"].args(), st["safety"].output_args(),
-                  st["observer"].args(), st["controller"].args(),
-                  np.ascontiguousarray(st["controller"].harmonics, float))
-        if self.kind.name == "linear":
-            from .estimators.arx import ArxSettings
-            from .estimators.output_error import OESettings
-
-            est = st["estimator"]
-            # both kernels' arguments (numba compiles both branches); the
-            # unused one is that of the scenario's settings, never run
-            arx = est if self.estimator == "arx" else ArxSettings.from_scenario(scenario)
-            oe = est if self.estimator == "oe" else OESettings.from_scenario(scenario)
-            out = est.outputs
-            self.kernel = _linear_run
-            self.args = (st["plant"].args(), _LINEAR_ESTIMATORS[self.estimator],
-                         arx.args(), oe.args(), (out.start, out.stop), *common)
-        else:
-            self.kernel = _duffing_run
-            self.args = (st["plant"].args(), st["estimator"].args(), *common)
+        args = _sample_args(parts)[:-1]  # dt comes with the plant
+        self.kernel = _linear_run if self.kind.name == "linear" else _duffing_run
+        self.args = (st["plant"].args(), *args)
 
     def run(self, noise_values, *, record_states: bool, progress: bool,
             chunks: int, stream):

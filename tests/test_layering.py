@@ -16,7 +16,8 @@ executed just as well, only later). From the bottom:
 5. figures, on duck-typed results (imports no result module): ``plotting``
 6. results and metrics: ``analysis`` (``TrackingResult.plot`` imports
    ``plotting``, one layer down)
-7. loop drivers: ``loops``, ``fast``
+7. loop drivers: ``loops``, ``fast``, ``tracker`` (the loop without its
+   plant, sample by sample)
 8. studies over many runs: ``comparison`` (``compare``, ``delta_obs_study``)
 9. entry points: ``cli``, ``__main__``; the catalogue ``rtcontrol`` itself
    imports its names lazily, by string.
@@ -52,7 +53,7 @@ LAYERS = {
     4: ("tuning",),
     5: ("plotting",),
     6: ("analysis",),
-    7: ("loops", "fast"),
+    7: ("loops", "fast", "tracker"),
     8: ("comparison",),
     9: ("cli", "__main__", ""),
 }

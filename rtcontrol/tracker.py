@@ -1,0 +1,227 @@
+"""The loop without its plant, one sample at a time: an instrument's driver.
+
+`Tracker` is one more driver of the loop description
+(`rtcontrol.assembly.loop_parts`): per sample ``u = tr.step(y)`` takes the
+sensed position y at t_k and returns the force u to hold over
+[t_k, t_{k+1}), the row alignment of the CSV contract. The estimators with a
+compiled kernel (`oe`, `arx`, `modulating`) run the same per-sample kernel
+as the compiled simulator (`rtcontrol.fast`), so a Tracker fed a plant step
+by step reproduces the simulated loop bit for bit; the EKF runs its
+python-control block.
+
+A y that is NaN, inf or None is a lost sample: the estimator and the safety
+logic skip it, the observer predicts (no innovation), the excitation
+continues; the row says ``lost`` (the EKF holds its state over a lost
+sample: it has no prediction-only step). `checkpoint` returns a plain,
+versioned, JSON-serialisable state and `Tracker.restore` resumes from it bit
+for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .assembly import loop_parts
+from .registry import loop_kind
+
+__all__ = ["CHECKPOINT_VERSION", "Tracker"]
+
+#: Version of the `Tracker.checkpoint` format.
+CHECKPOINT_VERSION = 1
+
+
+def _scenario_dict(scenario) -> dict:
+    return {f.name: getattr(scenario, f.name) for f in dataclasses.fields(scenario)}
+
+
+def _scenario_from(kind, fields: dict):
+    cls = kind.scenario_class
+    types = {f.name: f for f in dataclasses.fields(cls)}
+    values = {}
+    for name, value in fields.items():
+        default = types[name].default
+        if isinstance(value, list) and (isinstance(default, tuple) or value and
+                                        isinstance(value[0], list)):
+            value = tuple(tuple(v) if isinstance(v, list) else v for v in value)
+        values[name] = value
+    return cls(**values)
+
+
+def _fast_call(kernel, args):
+    """The compiled entry point of `kernel` for `args` (skips numba's type
+    dispatch, ~3 us per call), or `kernel` itself when interpreted."""
+    if not hasattr(kernel, "overloads"):
+        return kernel
+    import numba
+
+    sig = tuple(numba.typeof(a) for a in args)
+    kernel.compile(sig)  # or load from the cache; runs nothing
+    entry = kernel.overloads.get(sig)
+    return kernel if entry is None else entry.entry_point
+
+
+class Tracker:
+    """The resonance-tracking loop of `scenario` without its plant.
+
+    Parameters
+    ----------
+    scenario : LinearScenario or DuffingScenario, optional
+        Settings of the loop (default: Table 1); its plant, schedule and
+        t_sim are not used.
+    estimator : str, optional
+        Default: the loop's (`rtcontrol.registry.LOOPS`).
+    noise : float, optional
+        Sensor noise standard deviation the EKF is tuned for.
+
+    Attributes
+    ----------
+    k : int
+        Samples taken so far.
+    columns : list of str
+        Names of `row`: ``t, u, y, xhat, vhat``, the raw estimates, the used
+        estimates, ``held``, ``lost``.
+
+    Examples
+    --------
+    >>> import rtcontrol as rt
+    >>> tr = rt.Tracker(rt.LinearScenario(), estimator="arx")
+    >>> u = tr.step(0.02)
+    >>> tr.row["t"], tr.row["y"]
+    (0.0, 0.02)
+    """
+
+    def __init__(self, scenario=None, *, estimator: str | None = None,
+                 noise: float = 0.0):
+        from .fast import _SAMPLE_KERNELS, _sample_args
+        from .scenarios import LinearScenario
+
+        scenario = LinearScenario() if scenario is None else scenario
+        self.scenario, self.noise = scenario, float(noise)
+        self.kind = kind = loop_kind(scenario)
+        self.parts = parts = loop_parts(scenario, estimator)
+        self.estimator = parts.estimator
+        p = kind.parameters
+        self.columns = (["t", "u", "y", "xhat", "vhat"] + [f"{q}_hat" for q in p]
+                        + [f"{q}_f" for q in p] + ["held", "lost"])
+        self.dt = float(scenario.dt)
+        self.k = 0
+        x = parts.initial_states()
+        if parts.estimator == "ekf":
+            from .loops import _blocks, duffing_ekf, linear_ekf
+
+            self._blocks = _blocks(parts, self.noise)[2:]  # no plant, no sensor
+            ekf = linear_ekf if kind.name == "linear" else duffing_ekf
+            x["ekf"] = ekf(scenario, self.noise)[1]
+            self._names = [b.name for b in self._blocks]
+            self._kernel = None
+        else:
+            self._names = ["estimator", "safety", "observer", "controller"]
+            self._kernel = _SAMPLE_KERNELS[kind.name]
+            self._args = _sample_args(parts)
+        self._call = None
+        # the sample kernel's outputs: u, xhat, vhat, *_hat, cond, valid, *_f, held
+        self._out = np.full(3 + len(p) + 2 + len(p) + 1, np.nan)
+        self._t = self._y = math.nan
+        self._states = [np.array(x[n], float) for n in self._names]
+
+    # -- one sample -----------------------------------------------------------
+    def step(self, y) -> float:
+        """Take the sensed position at t_k; return the force over [t_k, t_{k+1}).
+
+        A y that is None, NaN or inf (or not a number) is a lost sample.
+        """
+        try:
+            y = float(y)
+        except (TypeError, ValueError):
+            y = math.nan
+        t = self.k * self.dt
+        if self._kernel is not None:
+            if self._call is None:
+                self._call = _fast_call(self._kernel, (t, y, *self._states,
+                                                       *self._args, self._out))
+            r = self._call(t, y, *self._states, *self._args, self._out)
+            u, self._states = r[0], list(r[1:])
+        else:
+            u = self._python_step(t, y, not math.isfinite(y))
+        self._t, self._y = t, y
+        self.k += 1
+        return float(u)
+
+    def _python_step(self, t, y, lost):
+        """The EKF loop through its python-control blocks: outputs from the
+        states (they depend on no input), then every update."""
+        sig = {"y": y}
+        for blk, x in zip(self._blocks, self._states):
+            out = blk.outfcn(t, x, np.zeros(blk.ninputs), blk.params)
+            sig.update(zip(blk.output_labels, np.atleast_1d(out)))
+        new = []
+        for blk, x in zip(self._blocks, self._states):
+            if lost and blk.name != "controller":
+                new.append(x)  # skipped: no prediction-only step
+                continue
+            u_in = np.array([sig[name] for name in blk.input_labels], float)
+            new.append(np.asarray(blk.updfcn(t, x, u_in, blk.params), float))
+        self._states = new
+        p = self.kind.parameters
+        names = (["u", "xhat", "vhat"] + [f"{q}_hat" for q in p] + ["cond", "valid"]
+                 + [f"{q}_f" for q in p] + ["held"])
+        self._out[:] = [sig[name] for name in names]
+        return sig["u"]
+
+    @property
+    def row(self) -> dict:
+        """The last sample's row, keys `columns` (NaN before the first sample;
+        the raw ``*_hat`` NaN while the estimator has no valid estimate)."""
+        n_p = len(self.kind.parameters)
+        o = self._out
+        # raw estimates NaN while not valid, as in `TrackingResult` and its CSV
+        hats = o[3:3 + n_p] if o[4 + n_p] != 0 else [math.nan] * n_p
+        values = [self._t, o[0], self._y, o[1], o[2], *hats,
+                  *o[5 + n_p:6 + 2 * n_p], float(not math.isfinite(self._y))]
+        return {c: float(v) for c, v in zip(self.columns, values)}
+
+    # -- checkpoints ------------------------------------------------------------
+    def checkpoint(self) -> dict:
+        """A plain state (JSON-serialisable: lists, floats, strings) from which
+        `restore` resumes bit for bit."""
+        return {
+            "version": CHECKPOINT_VERSION,
+            "loop": self.kind.name,
+            "estimator": self.estimator,
+            "noise": self.noise,
+            "scenario": _scenario_dict(self.scenario),
+            "k": self.k,
+            "last": [self._t, self._y, *[float(v) for v in self._out]],
+            "states": {n: [float(v) for v in x]
+                       for n, x in zip(self._names, self._states)},
+        }
+
+    @classmethod
+    def restore(cls, state: dict) -> "Tracker":
+        """Rebuild a Tracker from `checkpoint`'s state.
+
+        Raises
+        ------
+        ValueError
+            If the state is of another version or does not fit the loop.
+        """
+        version = state.get("version") if isinstance(state, dict) else None
+        if version != CHECKPOINT_VERSION:
+            raise ValueError(f"checkpoint version must be {CHECKPOINT_VERSION}; "
+                             f"got version={version!r}")
+        kind = loop_kind(state["loop"])
+        tr = cls(_scenario_from(kind, state["scenario"]),
+                 estimator=state["estimator"], noise=state["noise"])
+        for i, name in enumerate(tr._names):
+            x = np.array(state["states"][name], float)
+            if x.shape != tr._states[i].shape:
+                raise ValueError(f"checkpoint state of {name} has {x.size} values; "
+                                 f"the loop's has {tr._states[i].size}")
+            tr._states[i] = x
+        tr.k = int(state["k"])
+        last = [float(v) for v in state["last"]]
+        tr._t, tr._y, tr._out[:] = last[0], last[1], last[2:]
+        return tr

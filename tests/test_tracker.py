@@ -1,0 +1,235 @@
+"""The Tracker (issue 15): the loop without its plant, sample by sample.
+
+References: the simulated loop (`simulate_run`, either engine) driven by the
+same plant; an independent plant (scipy's ZOH of eq. (1)); the uninterrupted
+Tracker for checkpoints.
+
+Tolerances. Fed the package's own plant kernels the Tracker runs the
+simulator's per-sample kernel in the same order: bit-identical. Fed an
+independent plant (scipy's expm-based ZOH, which differs from eq. (5) by
+~2e-15 of the position per sample) the loop amplifies that difference
+through the estimators' conditioning (scaled Jacobian ~1e4, ARX ~1e6-1e7):
+measured 5e-10 (oe) and 1.3e-8 (arx) of the force amplitude noise-free
+(README "Tracker"), so that comparison asserts 1e-6 and the resonance.
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import scipy.signal
+
+import rtcontrol as rt
+from rtcontrol.plants import PlantSettings, duffing_rk4
+from rtcontrol.sampling import oscillator_zoh, zoh_step
+
+SNR_60 = 1e-3
+ROW_SIGNALS = ("u", "y", "xhat", "vhat")
+
+
+def _peaks(y, scenario):
+    """Peak |y| / x0 per window after the first (whole windows only)."""
+    w = scenario.peak_window
+    n = (y.size // w) * w
+    return np.abs(y[w:n]).reshape(-1, w).max(axis=1) / scenario.amplitude
+
+
+def _drive(tracker, scenario, noise, seed, plant="package", n=None):
+    """Feed `tracker` the scenario's plant, step by step; return (u, y, rows)."""
+    T = scenario.timepts if n is None else scenario.timepts[:n]
+    w = np.random.default_rng(seed).standard_normal(T.size) * noise
+    series = PlantSettings.from_scenario(scenario).true_series(T)
+    x = np.array([scenario.x0, scenario.v0])
+    us, ys, rows, cache = [], [], [], {}
+    for k in range(T.size):
+        y = x[0] + w[k]
+        u = tracker.step(y)
+        us.append(u)
+        ys.append(y)
+        rows.append(tracker.row)
+        p = [v[k] for v in series]
+        if scenario.kind == "duffing":
+            x = duffing_rk4(x, u, scenario.D, scenario.eps, p[0], p[1], scenario.dt,
+                            scenario.substeps)
+        elif plant == "package":
+            Phi, Gamma = oscillator_zoh(*p, scenario.dt)
+            x = zoh_step(Phi, Gamma, x, u)
+        else:  # independent: scipy's ZOH of eq. (1)
+            if tuple(p) not in cache:
+                m, d, c = p
+                A = np.array([[0.0, 1.0], [-c / m, -d / m]])
+                B = np.array([[0.0], [1.0 / m]])
+                Ad, Bd, *_ = scipy.signal.cont2discrete(
+                    (A, B, np.eye(2), np.zeros((2, 1))), scenario.dt, "zoh")
+                cache[tuple(p)] = Ad, Bd[:, 0]
+            Ad, Bd = cache[tuple(p)]
+            x = Ad @ x + Bd * u
+    return np.array(us), np.array(ys), rows
+
+
+@pytest.mark.parametrize("loop, estimator", [("linear", "oe"), ("linear", "arx"),
+                                             ("duffing", "modulating")])
+@pytest.mark.parametrize("snr", [0.0, SNR_60], ids=["noise-free", "60dB"])
+def test_tracker_fed_the_plant_reproduces_the_simulated_loop(loop, estimator, snr):
+    sc = rt.LinearScenario() if loop == "linear" else rt.DuffingScenario()
+    noise = snr * sc.amplitude
+    ref = rt.simulate_run(sc, estimator=estimator, noise=noise, seed=7,
+                          progress=False)
+    tr = rt.Tracker(sc, estimator=estimator)
+    u, y, rows = _drive(tr, sc, noise, 7)
+    np.testing.assert_array_equal(u, ref["u"])
+    np.testing.assert_array_equal(y, ref["y"])
+    for name in tr.columns[3:-1]:  # xhat ... held
+        np.testing.assert_array_equal([r[name] for r in rows], ref[name], err_msg=name)
+    assert [r["t"] for r in rows] == list(sc.timepts)
+
+
+def test_tracker_keeps_an_independent_plant_at_resonance():
+    sc = rt.LinearScenario()
+    for estimator in ("oe", "arx"):
+        ref = rt.simulate_run(sc, estimator=estimator, progress=False)
+        u, y, _ = _drive(rt.Tracker(sc, estimator=estimator), sc, 0.0, None,
+                         plant="scipy")
+        scale = np.max(np.abs(ref["u"]))
+        np.testing.assert_allclose(u, ref["u"], rtol=0, atol=1e-6 * scale)
+        peaks = _peaks(y, sc)
+        assert np.all((0.9 < peaks) & (peaks < 1.1)), (estimator, peaks)
+
+
+def test_ekf_tracker_reproduces_the_python_control_loop():
+    sc = rt.LinearScenario(t_sim=0.4e-3)
+    noise = SNR_60 * sc.amplitude
+    ref = rt.simulate_run(sc, estimator="ekf", noise=noise, seed=3, progress=False)
+    tr = rt.Tracker(sc, estimator="ekf", noise=noise)
+    u, _, rows = _drive(tr, sc, noise, 3)
+    # the same blocks' functions in the same order: equal to rounding
+    np.testing.assert_allclose(u, ref["u"], rtol=0, atol=1e-12 * np.max(np.abs(u)))
+    np.testing.assert_allclose([r["m_hat"] for r in rows], ref["m_hat"], rtol=1e-12)
+
+
+@pytest.mark.parametrize("loop, estimator", [("linear", "oe"), ("linear", "ekf"),
+                                             ("duffing", "modulating")])
+def test_checkpoint_restored_in_a_fresh_process_continues_bit_identically(
+        tmp_path, loop, estimator):
+    sc = rt.LinearScenario() if loop == "linear" else rt.DuffingScenario()
+    n_half = 300
+    tr = rt.Tracker(sc, estimator=estimator)
+    _drive(tr, sc, SNR_60 * sc.amplitude, 5, n=n_half)
+    path = tmp_path / "state.json"
+    path.write_text(json.dumps(tr.checkpoint()))
+    ys = [0.9 * sc.amplitude * math.cos(0.07 * k) for k in range(100)]
+    ys[10] = float("nan")
+    expected = [tr.step(y) for y in ys]
+    code = textwrap.dedent(f"""
+        import json, sys
+        import rtcontrol as rt
+        tr = rt.Tracker.restore(json.load(open({str(path)!r})))
+        ys = json.loads(sys.stdin.read())
+        print(json.dumps([tr.step(y) for y in ys]))
+    """)
+    out = subprocess.run([sys.executable, "-c", code], input=json.dumps(ys),
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout) == expected
+
+
+def test_restore_refuses_another_version_or_loop():
+    state = rt.Tracker(estimator="arx").checkpoint()
+    with pytest.raises(ValueError, match="checkpoint version must be 1; got version=0"):
+        rt.Tracker.restore({**state, "version": 0})
+    bad = json.loads(json.dumps(state))
+    bad["states"]["estimator"] = [0.0] * 3
+    with pytest.raises(ValueError, match="state of estimator has 3 values"):
+        rt.Tracker.restore(bad)
+
+
+@pytest.mark.parametrize("lost", [float("nan"), float("inf"), None, "abc"],
+                         ids=["nan", "inf", "none", "text"])
+def test_a_lost_sample_is_skipped_the_observer_predicts_u_continues(lost):
+    sc = rt.LinearScenario()
+    tr = rt.Tracker(sc, estimator="oe")
+    _drive(tr, sc, 0.0, None, n=400)
+    est_before = tr._states[0].copy()
+    xo = tr._states[2].copy()
+    u = tr.step(lost)
+    assert math.isfinite(u) and tr.row["lost"] == 1.0
+    assert not math.isfinite(tr.row["y"])  # the reading as it came (NaN if none)
+    np.testing.assert_array_equal(tr._states[0], est_before)  # estimator skipped
+    # the observer's prediction with this sample's used parameters, no innovation
+    m, d, c = tr.row["m_f"], tr.row["d_f"], tr.row["c_f"]
+    Phi, Gamma = oscillator_zoh(m, d, c, sc.dt)
+    np.testing.assert_allclose(tr._states[2], Phi @ xo + Gamma * u, rtol=1e-12)
+    assert math.isfinite(tr.step(0.0))  # and the loop goes on
+
+
+# -- the pipe: rtcontrol track -------------------------------------------------
+
+def _track_cmd(*args):
+    return [sys.executable, "-m", "rtcontrol", "track", *args]
+
+
+def test_track_pipe_keeps_the_plant_at_resonance_and_equals_the_simulation(tmp_path):
+    sc = rt.LinearScenario()
+    ref = rt.simulate_run(sc, progress=False)
+    log = tmp_path / "log.csv"
+    err = open(tmp_path / "stderr.txt", "w+")  # not a pipe: it cannot fill up
+    proc = subprocess.Popen(_track_cmd("linear", "--log", str(log)),
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=err, text=True, bufsize=1)
+    series = PlantSettings.from_scenario(sc).true_series(sc.timepts)
+    x, us, ys = np.array([sc.x0, sc.v0]), [], []
+    for k in range(sc.timepts.size):
+        proc.stdin.write(f"{float(x[0])!r}\n")
+        proc.stdin.flush()
+        u = float(proc.stdout.readline())  # one answer per line, flushed
+        us.append(u)
+        ys.append(x[0])
+        Phi, Gamma = oscillator_zoh(*(v[k] for v in series), sc.dt)
+        x = zoh_step(Phi, Gamma, x, u)
+    proc.stdin.close()
+    assert proc.wait(timeout=120) == 0
+    err.seek(0)
+    assert err.read() == ""  # no lost sample
+    np.testing.assert_array_equal(us, ref["u"])
+    peaks = _peaks(np.array(ys), sc)
+    assert np.all((0.9 < peaks) & (peaks < 1.1)), peaks
+    header, *lines = log.read_text().splitlines()
+    assert header.split(",") == ["t", "u", "y", "xhat", "vhat", "m_hat", "d_hat",
+                                 "c_hat", "m_f", "d_f", "c_f", "held", "lost"]
+    table = np.array([[float(v) for v in line.split(",")] for line in lines])
+    np.testing.assert_array_equal(table[:, 1], ref["u"])  # 17 digits: exact
+    np.testing.assert_array_equal(table[:, 3], ref["xhat"])
+
+
+def test_track_pipe_handles_garbage_nan_and_an_early_end(tmp_path):
+    log = tmp_path / "log.csv"
+    text = "0.02\nabc\n\nnan\n0.0199\n1e999\n0.0198"  # no newline at the end
+    out = subprocess.run(_track_cmd("linear", "--estimator", "arx", "--log", str(log)),
+                         input=text, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    forces = [float(v) for v in out.stdout.split()]
+    assert len(forces) == 7 and all(math.isfinite(f) for f in forces)
+    assert [f"line {n}" in out.stderr for n in (2, 3, 4, 6)] == [True] * 4
+    assert "line 1" not in out.stderr and "line 5" not in out.stderr
+    rows = log.read_text().splitlines()[1:]
+    assert [r.split(",")[-1] for r in rows] == ["0", "1", "1", "1", "0", "1", "0"]
+    # an empty input is no sample: an empty log, exit 0
+    empty = subprocess.run(_track_cmd("duffing", "--log", str(log)), input="",
+                           capture_output=True, text=True, timeout=300)
+    assert empty.returncode == 0 and empty.stdout == ""
+    assert log.read_text().splitlines() == [
+        "t,u,y,xhat,vhat,a2_hat,a3_hat,a2_f,a3_f,held,lost"]
+
+
+def test_track_bad_input_exits_2():
+    for args in (["linear", "--set", "L=abc"], ["duffing", "--estimator", "arx"],
+                 ["linear", "--log", "/nonexistent/dir/log.csv"]):
+        out = subprocess.run(_track_cmd(*args), input="0.1\n", capture_output=True,
+                             text=True, timeout=120)
+        assert out.returncode == 2 and out.stderr.startswith("error: "), args
+        assert out.stdout == ""
