@@ -9,7 +9,7 @@
     rtcontrol estimate linear|duffing|vanderpol [--estimator oe|arx|modulating]
                   --data IN.csv [--set NAME=VALUE ...] --out OUT.csv
     rtcontrol track linear|duffing [--estimator ...] [--set NAME=VALUE ...]
-                  [--log FILE.csv]
+                  [--log FILE.csv] [--checkpoint FILE.json] [--resume FILE.json]
 
 Bad input (out-of-range or unknown settings, a missing or malformed data
 file) exits with status 2 and one line on stderr, ``error: ...``.
@@ -159,6 +159,11 @@ def _build_parser() -> argparse.ArgumentParser:
                      dest="settings", help="scenario or tuning setting (table names)")
     trk.add_argument("--log", metavar="FILE.csv", dest="out",
                      help="write the Tracker's rows at the end of input")
+    trk.add_argument("--checkpoint", metavar="FILE.json",
+                     help="write the Tracker's state at the end of input")
+    trk.add_argument("--resume", metavar="FILE.json",
+                     help="start from a checkpoint (its loop and settings; "
+                     "--estimator and --set must not be given)")
 
     est = sub.add_parser("estimate", help="estimate parameters from a recording")
     est.add_argument("model", nargs="?", choices=list(ESTIMATE_ESTIMATORS))
@@ -192,18 +197,21 @@ class RecordingSettings:
     r: float = 0.8
 
 
+def _check_writable(flag: str, path: str) -> None:
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path) or not os.path.isdir(folder) or not os.access(
+            folder, os.W_OK):
+        raise UsageError(f"--{flag} must be a file in a writable directory; got "
+                         f"--{flag}={path!r}")
+
+
 def _check_outputs(args) -> None:
     """Refuse unwritable --out / --plot paths and unknown plot formats before
     anything runs (so that a refusal writes no file)."""
     for flag in ("out", "plot"):
         path = getattr(args, flag, None)
-        if path is None:
-            continue
-        folder = os.path.dirname(os.path.abspath(path))
-        if os.path.isdir(path) or not os.path.isdir(folder) or not os.access(
-                folder, os.W_OK):
-            raise UsageError(f"--{flag} must be a file in a writable directory; got "
-                             f"--{flag}={path!r}")
+        if path is not None:
+            _check_writable("log" if args.command == "track" else flag, path)
     if getattr(args, "plot", None):
         from matplotlib.backend_bases import FigureCanvasBase
         formats = sorted(FigureCanvasBase.get_supported_filetypes())
@@ -281,12 +289,30 @@ def _track(args) -> int:
     (reported on stderr; the force continues). End of input writes the log
     (17 significant digits) and exits 0.
     """
-    estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
-    cls = LOOPS[args.model].scenario_class
-    scenario = cls(**parse_settings(args.settings, cls))
+    import json
+
     from .tracker import Tracker
 
-    tr = Tracker(scenario, estimator=estimator)
+    if args.checkpoint:
+        _check_writable("checkpoint", args.checkpoint)
+    if args.resume:
+        if args.estimator or args.settings:
+            raise UsageError("--resume takes the loop's estimator and settings from "
+                             "the checkpoint; do not give --estimator or --set")
+        with open(args.resume) as f:
+            try:
+                state = json.load(f)
+            except json.JSONDecodeError as exc:
+                raise UsageError(f"--resume must be a checkpoint (JSON); got "
+                                 f"--resume={args.resume!r}: {exc}") from None
+        tr = Tracker.restore(state)
+        if tr.kind.name != args.model:
+            raise UsageError(f"--resume holds a {tr.kind.name} loop; got model "
+                             f"{args.model!r}")
+    else:
+        estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
+        cls = LOOPS[args.model].scenario_class
+        tr = Tracker(cls(**parse_settings(args.settings, cls)), estimator=estimator)
     rows = [] if args.out else None
     out, err = sys.stdout, sys.stderr
     for n, line in enumerate(sys.stdin, 1):
@@ -309,6 +335,9 @@ def _track(args) -> int:
             f.write(",".join(tr.columns) + "\n")
             for r in rows:
                 f.write(",".join(f"{v:.17g}" for v in r) + "\n")
+    if args.checkpoint:
+        with open(args.checkpoint, "w") as f:
+            json.dump(tr.checkpoint(), f)
     return 0
 
 

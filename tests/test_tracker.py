@@ -233,3 +233,21 @@ def test_track_bad_input_exits_2():
                              text=True, timeout=120)
         assert out.returncode == 2 and out.stderr.startswith("error: "), args
         assert out.stdout == ""
+
+
+def test_track_checkpoint_stop_resume_equals_one_run(tmp_path):
+    ys = [f"{0.02 * math.cos(0.063 * k)!r}" for k in range(120)]
+    whole = subprocess.run(_track_cmd("linear"), input="\n".join(ys), text=True,
+                           capture_output=True, timeout=300)
+    ck = tmp_path / "state.json"
+    first = subprocess.run(_track_cmd("linear", "--checkpoint", str(ck)),
+                           input="\n".join(ys[:70]), text=True, capture_output=True,
+                           timeout=300)
+    second = subprocess.run(_track_cmd("linear", "--resume", str(ck)),
+                            input="\n".join(ys[70:]), text=True, capture_output=True,
+                            timeout=300)
+    assert whole.returncode == first.returncode == second.returncode == 0
+    assert first.stdout + second.stdout == whole.stdout
+    bad = subprocess.run(_track_cmd("linear", "--resume", str(ck), "--set", "L=20"),
+                         input="", text=True, capture_output=True, timeout=300)
+    assert bad.returncode == 2 and "--resume takes" in bad.stderr
