@@ -11,6 +11,9 @@ by the difference of their sample counts, after compilation: the start-up
 (compilation, the first re-acquisition, building the plan) cancels, and so
 do the parameter steps (they sit at fractions of t_sim: both runs have the
 same steps). Best of `--repeat` (python-control: 1 long and 1 short run).
+Then the cost of one `rtcontrol.Tracker.step` call (issue 15: the loop
+without its plant, for an instrument): median over a whole Table 1 / Table 2
+run fed by the package's plant, Python call included, after one warm-up run.
 Also: ``rtcontrol --help`` and an argument error, wall clock in a child
 process (best of 3), and whether ``import rtcontrol`` loads
 ``matplotlib.pyplot`` or ``control``.
@@ -62,6 +65,31 @@ def python_control_step_us(scenario, estimator, factor: int) -> float:
     return 1e6 * (run(long) - run(scenario)) / (long.n_steps - scenario.n_steps)
 
 
+def tracker_step_us(scenario, estimator) -> tuple[float, float]:
+    """Median and 90th percentile µs of `Tracker.step`, fed the plant."""
+    from rtcontrol.plants import PlantSettings, duffing_rk4
+    from rtcontrol.sampling import oscillator_zoh, zoh_step
+
+    series = PlantSettings.from_scenario(scenario).true_series(scenario.timepts)
+    times = []
+    for run in range(2):  # the first compiles or loads the cache
+        tr = rt.Tracker(scenario, estimator=estimator)
+        x = np.array([scenario.x0, scenario.v0])
+        times = []
+        for k in range(scenario.timepts.size):
+            t0 = time.perf_counter()
+            u = tr.step(x[0])
+            times.append(time.perf_counter() - t0)
+            p = [v[k] for v in series]
+            if scenario.kind == "duffing":
+                x = duffing_rk4(x, u, scenario.D, scenario.eps, p[0], p[1],
+                                scenario.dt, scenario.substeps)
+            else:
+                Phi, Gamma = oscillator_zoh(*p, scenario.dt)
+                x = zoh_step(Phi, Gamma, x, u)
+    return 1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 90))
+
+
 def _child_s(args) -> float:
     best = np.inf
     for _ in range(3):
@@ -88,6 +116,13 @@ def main(argv=None) -> int:
         pc = python_control_step_us(short, est, 3)
         print(f"{loop:<9}{est:<12}{fast:12.2f}{fast / BUDGET_US:9.2f}{pc:19.1f}"
               f"{pc / fast:8.0f}")
+    print(f"{'Tracker.step':<21}{'median µs':>10}{'p90 µs':>9}  (goal <= 25 µs compiled)")
+    for loop, est, sc in (("linear", "oe", rt.LinearScenario()),
+                          ("linear", "arx", rt.LinearScenario()),
+                          ("duffing", "modulating", rt.DuffingScenario()),
+                          ("linear", "ekf", rt.LinearScenario())):
+        med, p90 = tracker_step_us(sc, est)
+        print(f"{loop + ' ' + est:<21}{med:10.1f}{p90:9.1f}")
     help_s = _child_s(["rtcontrol", "--help"])
     bad_s = _child_s(["rtcontrol", "run", "linear", "--set", "L=abc"])
     out = subprocess.run([sys.executable, "-X", "importtime", "-c", "import rtcontrol"],

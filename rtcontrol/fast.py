@@ -95,8 +95,9 @@ def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
     estimator is `arx_update` (``est_kind`` 0) or `oe_update` (1), its
     outputs at ``xe[est_out[0]:est_out[1]]``; the ``*_args`` are the blocks'
     settings (`LoopParts`). A non-finite y is a lost sample: estimator and
-    safety logic skip it, the observer predicts (no innovation). Returns u
-    and the next states.
+    safety logic skip it, the observer predicts (no innovation). The states
+    are advanced in place (no array is returned: a caller in Python pays for
+    each one); returns u.
     """
     e0, e1 = est_out
     est = xe[e0:e1]
@@ -108,19 +109,20 @@ def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
     for i in range(4):
         out[8 + i] = filt[i]
     m_f, d_f, c_f = filt[0], filt[1], filt[2]
+    y_obs = xo[0]  # a lost sample: the observer predicts
     if math.isfinite(y):
         if est_kind == 0:
             xe_n = arx_update(xe, y, u, *arx_args)
         else:
             xe_n = oe_update(xe, y, u, *oe_args)
         cand = est[:3].copy()
-        xs_n = hold_update(xs, y, u, cand, est[4], 0.0, *hold_args)
+        xs[:] = hold_update(xs, y, u, cand, est[4], 0.0, *hold_args)
+        xe[:] = xe_n
         y_obs = y
-    else:
-        xe_n, xs_n, y_obs = xe.copy(), xs.copy(), xo[0]
     xo_n = luenberger_update(xo, y_obs, u, m_f, d_f, c_f, *obs_args)
-    xc_n = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)
-    return u, xe_n, xs_n, xo_n, xc_n
+    xc[:] = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)
+    xo[:] = xo_n
+    return u
 
 
 @jit
@@ -130,7 +132,8 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
     """Advance the linear loop over ``timepts`` (samples k0 ... k0 + n - 1):
     per sample the sensed position, `_linear_sample`, the plant's ZOH step.
     Signals go to column k0 + k of `Y`, states to `X` if it has columns.
-    Returns the states after the last update.
+    The controller-side states are advanced in place; returns all states
+    after the last update.
     """
     dt = plant_args[0]
     out = np.empty(12)
@@ -138,13 +141,12 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
         t = timepts[k]
         y = xp[0] + noise[k]
         _record_states(X, k0 + k, xp, xe, xs, xo, xc)
-        u, xe, xs, xo_n, xc_n = _linear_sample(
-            t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out, hold_args,
-            hold_out_args, obs_args, ctrl_args, harm, dt, out)
+        u = _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args,
+                           est_out, hold_args, hold_out_args, obs_args, ctrl_args,
+                           harm, dt, out)
         _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out)
         Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
         xp = zoh_step(Phi, Gamma, xp, u)
-        xo, xc = xo_n, xc_n
     return xp, xe, xs, xo, xc
 
 
@@ -153,8 +155,7 @@ def _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args, hold_out_args,
                     obs_args, ctrl_args, harm, dt, out):
     """One sample of the Duffing loop (Section 4) without its plant; see
     `_linear_sample`. `out` = (u, xhat, vhat, a2_hat, a3_hat, cond, valid,
-    a2_f, a3_f, held). The estimator state `xe` is advanced in place
-    (`sliding_step`) and returned."""
+    a2_f, a3_f, held). The states are advanced in place; returns u."""
     n_e = xe.shape[0]
     est = xe[n_e - 4:].copy()  # a2_hat, a3_hat, cond, valid
     filt = hold_output(xs, *hold_out_args)
@@ -164,16 +165,16 @@ def _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args, hold_out_args,
         out[3 + i] = est[i]
     for i in range(3):
         out[7 + i] = filt[i]
+    y_obs = xo[0]  # a lost sample: the observer predicts
     if math.isfinite(y):
         sliding_step(xe, y, u, *est_args)  # in place: the rings are not copied
         cand = est[:2].copy()
-        xs_n = hold_update(xs, y, u, cand, est[3], est[2], *hold_args)
+        xs[:] = hold_update(xs, y, u, cand, est[3], est[2], *hold_args)
         y_obs = y
-    else:
-        xs_n, y_obs = xs.copy(), xo[0]
     xo_n = high_gain_update(xo, y_obs, u, filt[0], filt[1], *obs_args)
-    xc_n = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
-    return u, xe, xs_n, xo_n, xc_n
+    xc[:] = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
+    xo[:] = xo_n
+    return u
 
 
 @jit
@@ -181,20 +182,17 @@ def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, plant_arg
                  est_args, hold_args, hold_out_args, obs_args, ctrl_args, harm, Y, X,
                  k0):
     """Advance the Duffing loop over ``timepts``; see `_linear_run`. The
-    estimator state `xe` is advanced in place: the caller's array is
-    modified."""
+    states are advanced in place: the caller's arrays are modified."""
     D, eps, dt, substeps = plant_args
     out = np.empty(10)
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = xp[0] + noise[k]
         _record_states(X, k0 + k, xp, xe, xs, xo, xc)
-        u, xe, xs, xo_n, xc_n = _duffing_sample(
-            t, y, xe, xs, xo, xc, est_args, hold_args, hold_out_args, obs_args,
-            ctrl_args, harm, dt, out)
+        u = _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args,
+                            hold_out_args, obs_args, ctrl_args, harm, dt, out)
         _record(Y, k0 + k, k, y, xp, (a2_true, a3_true), out)
         xp = duffing_rk4(xp, u, D, eps, a2_true[k], a3_true[k], dt, substeps)
-        xo, xc = xo_n, xc_n
     return xp, xe, xs, xo, xc
 
 

@@ -142,8 +142,7 @@ class Tracker:
             if self._call is None:
                 self._call = _fast_call(self._kernel, (t, y, *self._states,
                                                        *self._args, self._out))
-            r = self._call(t, y, *self._states, *self._args, self._out)
-            u, self._states = r[0], list(r[1:])
+            u = self._call(t, y, *self._states, *self._args, self._out)  # in place
         else:
             u = self._python_step(t, y, not math.isfinite(y))
         self._t, self._y = t, y
