@@ -27,7 +27,7 @@ import hashlib
 import os
 import pathlib
 
-__all__ = ["HAVE_NUMBA", "interpreted", "jit"]
+__all__ = ["HAVE_NUMBA", "interpreted", "jit", "jit_inline"]
 
 try:  # pragma: no cover - depends on the environment
     if os.environ.get("RTCONTROL_JIT", "1") == "0":
@@ -69,6 +69,15 @@ def jit(fn):
     if _numba is None:
         return fn
     return _numba.njit(cache=True, nogil=True)(fn)
+
+
+def jit_inline(fn):
+    """`jit`, and inlined into compiled callers (numba's ``inline='always'``):
+    for a per-sample kernel called from a loop, where the call itself (its
+    many arguments) would cost as much as the work."""
+    if _numba is None:
+        return fn
+    return _numba.njit(cache=True, nogil=True, inline="always")(fn)
 
 
 def interpreted(kernel):

@@ -33,7 +33,7 @@ import sys as _sys
 import control as ct
 import numpy as np
 
-from ._jit import HAVE_NUMBA, jit
+from ._jit import HAVE_NUMBA, jit, jit_inline
 from ._validation import check_integer
 from .analysis import TrackingResult
 from .assembly import loop_parts, sensor_noise
@@ -84,7 +84,7 @@ def _record(Y, j, k, y, xp, true, out):
         Y[row + i - 3, j] = out[i]
 
 
-@jit
+@jit_inline
 def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
                    hold_args, hold_out_args, obs_args, ctrl_args, harm, dt, out):
     """One sample of the linear loop without its plant.
@@ -150,7 +150,7 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
     return xp, xe, xs, xo, xc
 
 
-@jit
+@jit_inline
 def _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args, hold_out_args,
                     obs_args, ctrl_args, harm, dt, out):
     """One sample of the Duffing loop (Section 4) without its plant; see

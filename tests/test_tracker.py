@@ -173,7 +173,32 @@ def _track_cmd(*args):
     return [sys.executable, "-m", "rtcontrol", "track", *args]
 
 
-def test_track_pipe_keeps_the_plant_at_resonance_and_equals_the_simulation(tmp_path):
+class _PipePlant:
+    """The Table 1 plant stepped by the test, talking to `rtcontrol track`."""
+
+    def __init__(self, sc, plant):
+        self.sc, self.plant, self.cache = sc, plant, {}
+        self.series = PlantSettings.from_scenario(sc).true_series(sc.timepts)
+
+    def step(self, x, k, u):
+        p = tuple(v[k] for v in self.series)
+        if self.plant == "package":
+            Phi, Gamma = oscillator_zoh(*p, self.sc.dt)
+            return zoh_step(Phi, Gamma, x, u)
+        if p not in self.cache:
+            m, d, c = p
+            A = np.array([[0.0, 1.0], [-c / m, -d / m]])
+            B = np.array([[0.0], [1.0 / m]])
+            Ad, Bd, *_ = scipy.signal.cont2discrete(
+                (A, B, np.eye(2), np.zeros((2, 1))), self.sc.dt, "zoh")
+            self.cache[p] = Ad, Bd[:, 0]
+        Ad, Bd = self.cache[p]
+        return Ad @ x + Bd * u
+
+
+@pytest.mark.parametrize("plant", ["package", "scipy"])
+def test_track_pipe_keeps_the_plant_at_resonance_and_answers_the_simulation(
+        tmp_path, plant):
     sc = rt.LinearScenario()
     ref = rt.simulate_run(sc, progress=False)
     log = tmp_path / "log.csv"
@@ -181,7 +206,7 @@ def test_track_pipe_keeps_the_plant_at_resonance_and_equals_the_simulation(tmp_p
     proc = subprocess.Popen(_track_cmd("linear", "--log", str(log)),
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                             stderr=err, text=True, bufsize=1)
-    series = PlantSettings.from_scenario(sc).true_series(sc.timepts)
+    instrument = _PipePlant(sc, plant)
     x, us, ys = np.array([sc.x0, sc.v0]), [], []
     for k in range(sc.timepts.size):
         proc.stdin.write(f"{float(x[0])!r}\n")
@@ -189,21 +214,24 @@ def test_track_pipe_keeps_the_plant_at_resonance_and_equals_the_simulation(tmp_p
         u = float(proc.stdout.readline())  # one answer per line, flushed
         us.append(u)
         ys.append(x[0])
-        Phi, Gamma = oscillator_zoh(*(v[k] for v in series), sc.dt)
-        x = zoh_step(Phi, Gamma, x, u)
+        x = instrument.step(x, k, u)
     proc.stdin.close()
     assert proc.wait(timeout=120) == 0
     err.seek(0)
     assert err.read() == ""  # no lost sample
-    np.testing.assert_array_equal(us, ref["u"])
     peaks = _peaks(np.array(ys), sc)
     assert np.all((0.9 < peaks) & (peaks < 1.1)), peaks
     header, *lines = log.read_text().splitlines()
     assert header.split(",") == ["t", "u", "y", "xhat", "vhat", "m_hat", "d_hat",
                                  "c_hat", "m_f", "d_f", "c_f", "held", "lost"]
     table = np.array([[float(v) for v in line.split(",")] for line in lines])
-    np.testing.assert_array_equal(table[:, 1], ref["u"])  # 17 digits: exact
-    np.testing.assert_array_equal(table[:, 3], ref["xhat"])
+    np.testing.assert_array_equal(table[:, 1], us)  # 17 digits: exact
+    if plant == "package":  # the simulation's own plant: the same numbers
+        np.testing.assert_array_equal(us, ref["u"])
+        np.testing.assert_array_equal(table[:, 3], ref["xhat"])
+    else:  # independent plant: see the module docstring (measured 5e-10)
+        np.testing.assert_allclose(us, ref["u"], rtol=0,
+                                   atol=1e-6 * np.max(np.abs(ref["u"])))
 
 
 def test_track_pipe_handles_garbage_nan_and_an_early_end(tmp_path):
