@@ -85,6 +85,18 @@ def _record(Y, j, k, y, xp, true, out):
 
 
 @jit_inline
+def _write_signals(out, u, xo, est, filt):
+    """``out = (u, xhat, vhat, *est, *filt)``: the signals a sample reads from
+    the states."""
+    out[0], out[1], out[2] = u, xo[0], xo[1]
+    n = est.shape[0]
+    for i in range(n):
+        out[3 + i] = est[i]
+    for i in range(filt.shape[0]):
+        out[3 + n + i] = filt[i]
+
+
+@jit_inline
 def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
                    hold_args, hold_out_args, obs_args, ctrl_args, harm, dt, out):
     """One sample of the linear loop without its plant.
@@ -103,11 +115,7 @@ def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
     est = xe[e0:e1]
     filt = hold_output(xs, *hold_out_args)
     u = controller_output(xc, harm, t, dt)
-    out[0], out[1], out[2] = u, xo[0], xo[1]
-    for i in range(5):
-        out[3 + i] = est[i]
-    for i in range(4):
-        out[8 + i] = filt[i]
+    _write_signals(out, u, xo, est, filt)
     m_f, d_f, c_f = filt[0], filt[1], filt[2]
     y_obs = xo[0]  # a lost sample: the observer predicts
     if math.isfinite(y):
@@ -160,11 +168,7 @@ def _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args, hold_out_args,
     est = xe[n_e - 4:].copy()  # a2_hat, a3_hat, cond, valid
     filt = hold_output(xs, *hold_out_args)
     u = controller_output(xc, harm, t, dt)
-    out[0], out[1], out[2] = u, xo[0], xo[1]
-    for i in range(4):
-        out[3 + i] = est[i]
-    for i in range(3):
-        out[7 + i] = filt[i]
+    _write_signals(out, u, xo, est, filt)
     y_obs = xo[0]  # a lost sample: the observer predicts
     if math.isfinite(y):
         sliding_step(xe, y, u, *est_args)  # in place: the rings are not copied
