@@ -138,13 +138,15 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
                 plant_args, est_kind, arx_args, oe_args, est_out, hold_args,
                 hold_out_args, obs_args, ctrl_args, harm, Y, X, k0):
     """Advance the linear loop over ``timepts`` (samples k0 ... k0 + n - 1):
-    per sample the sensed position, `_linear_sample`, the plant's ZOH step.
+    per sample the sensed position, `_linear_sample`, the plant's ZOH step
+    (its matrices recomputed where the true parameters change).
     Signals go to column k0 + k of `Y`, states to `X` if it has columns.
     The controller-side states are advanced in place; returns all states
     after the last update.
     """
     dt = plant_args[0]
     out = np.empty(12)
+    Phi, Gamma = oscillator_zoh(m_true[0], d_true[0], c_true[0], dt)
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = xp[0] + noise[k]
@@ -153,7 +155,9 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
                            est_out, hold_args, hold_out_args, obs_args, ctrl_args,
                            harm, dt, out)
         _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out)
-        Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
+        if k > 0 and (m_true[k] != m_true[k - 1] or d_true[k] != d_true[k - 1]
+                      or c_true[k] != c_true[k - 1]):  # a parameter step
+            Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
         xp = zoh_step(Phi, Gamma, xp, u)
     return xp, xe, xs, xo, xc
 
