@@ -145,6 +145,8 @@ def ekf_step(model: EKFModel, z, P, y: float, u: float, dt: float, Q, R: float,
              substeps: int, kf: _EKF | None = None):
     """One EKF cycle: update with y_k, then predict to t_{k+1} with u_k held.
 
+    A y_k that is NaN or inf is a lost sample: the prediction alone.
+
     Parameters
     ----------
     model : EKFModel
@@ -177,7 +179,8 @@ def ekf_step(model: EKFModel, z, P, y: float, u: float, dt: float, Q, R: float,
     kf.P = np.asarray(P, float).reshape(n, n).copy()
     kf.R = np.array([[R]])
     kf.Q = Q
-    kf.update(np.array([[y]]), HJacobian=lambda x: H, Hx=lambda x: x[0:1])
+    if math.isfinite(y):  # a lost sample (NaN, inf): predict without correcting
+        kf.update(np.array([[y]]), HJacobian=lambda x: H, Hx=lambda x: x[0:1])
     mean, F = _transition(model, kf.x[:, 0], u, dt, substeps)
     kf.F = F
     kf._next_mean = mean.reshape(n, 1)

@@ -10,9 +10,9 @@ by step reproduces the simulated loop bit for bit; the EKF runs its
 python-control block.
 
 A y that is NaN, inf or None is a lost sample: the estimator and the safety
-logic skip it, the observer predicts (no innovation), the excitation
-continues; the row says ``lost`` (the EKF holds its state over a lost
-sample: it has no prediction-only step). `checkpoint` returns a plain,
+logic skip it, the observer predicts (no innovation; the EKF its
+prediction alone), the excitation continues; the row says ``lost``.
+`checkpoint` returns a plain,
 versioned, JSON-serialisable state and `Tracker.restore` resumes from it bit
 for bit.
 """
@@ -158,8 +158,8 @@ class Tracker:
             sig.update(zip(blk.output_labels, np.atleast_1d(out)))
         new = []
         for blk, x in zip(self._blocks, self._states):
-            if lost and blk.name != "controller":
-                new.append(x)  # skipped: no prediction-only step
+            if lost and blk.name == "safety":
+                new.append(x)  # skips the sample; the EKF predicts (`ekf_step`)
                 continue
             u_in = np.array([sig[name] for name in blk.input_labels], float)
             new.append(np.asarray(blk.updfcn(t, x, u_in, blk.params), float))

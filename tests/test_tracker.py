@@ -279,3 +279,35 @@ def test_track_checkpoint_stop_resume_equals_one_run(tmp_path):
     bad = subprocess.run(_track_cmd("linear", "--resume", str(ck), "--set", "L=20"),
                          input="", text=True, capture_output=True, timeout=300)
     assert bad.returncode == 2 and "--resume takes" in bad.stderr
+
+
+def test_ekf_tracker_predicts_over_a_lost_sample():
+    from rtcontrol.baselines import ekf_step, linear_ekf_model
+
+    sc = rt.LinearScenario()
+    tr = rt.Tracker(sc, estimator="ekf")
+    _drive(tr, sc, 0.0, None, n=200)
+    i = tr._names.index("ekf")
+    x = tr._states[i].copy()
+    u = tr.step(float("nan"))
+    assert math.isfinite(u) and tr.row["lost"] == 1.0
+    # the EKF block's state is its prediction: the model's transition with u
+    nom = sc.nominal
+    model = linear_ekf_model(nom["m"], nom["d"], nom["c"])
+    n = model.n
+    blk = tr._blocks[i]
+    assert blk.name == "ekf"
+    z_ref, _ = ekf_step(model, x[:n], x[n:n + n * n].reshape(n, n), float("nan"), u,
+                        sc.dt, *_ekf_tuning(sc, model))
+    np.testing.assert_allclose(tr._states[i][:n], z_ref, rtol=1e-12)
+    assert np.all(np.isfinite(tr._states[i]))
+
+
+def _ekf_tuning(sc, model):
+    from rtcontrol.baselines import ekf_tuning
+
+    nom = sc.nominal
+    Q, R, _ = ekf_tuning(model, sc.dt, omega_0=math.sqrt(nom["c"] / nom["m"]),
+                         x0=sc.amplitude, noise=0.0, q_theta=sc.q_theta,
+                         r_floor=sc.r_floor, p0_theta=sc.p0_theta)
+    return Q, R, 2  # the block's RK4 sub-steps (ekf_estimator default)
