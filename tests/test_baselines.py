@@ -142,8 +142,27 @@ def test_a_failed_step_is_flagged_not_hidden():
                           q_theta=0.05, r_floor=1e-6, p0_theta=0.5)
     block = ekf_estimator(DT, model, Q=Q, R=R)
     x0 = ekf_initial_state(model, 0.02, model.theta_scale, P0)
-    x1 = block.updfcn(0.0, x0, np.array([np.inf, 0.0]), block.params)
+    # an infinite force makes the prediction overflow: the step fails
+    x1 = block.updfcn(0.0, x0, np.array([0.02, np.inf]), block.params)
     np.testing.assert_array_equal(x1[:-1], x0[:-1])  # mean and P kept
     assert block.outfcn(0.0, x1, None, block.params)[-1] == 0.0  # valid = 0
     x2 = block.updfcn(0.0, x1, np.array([0.02, 0.0]), block.params)
     assert block.outfcn(0.0, x2, None, block.params)[-1] == 1.0
+
+
+def test_a_lost_measurement_is_the_prediction_alone():
+    model = linear_ekf_model(M, D, C)
+    Q, R, P0 = ekf_tuning(model, DT, omega_0=np.sqrt(C / M), x0=0.02, noise=0.0,
+                          q_theta=0.05, r_floor=1e-6, p0_theta=0.5)
+    block = ekf_estimator(DT, model, Q=Q, R=R)
+    x0 = ekf_initial_state(model, 0.02, model.theta_scale, P0)
+    n = model.n
+    for lost in (np.nan, np.inf, -np.inf):
+        x1 = block.updfcn(0.0, x0, np.array([lost, 1e-3]), block.params)
+        assert block.outfcn(0.0, x1, None, block.params)[-1] == 1.0  # not a failure
+        # no correction: the position variance grows (the prediction spreads
+        # the velocity's into it); a measurement would have shrunk it
+        P1, P = x1[n:n + n * n].reshape(n, n), x0[n:n + n * n].reshape(n, n)
+        assert P1[0, 0] > P[0, 0]
+        corrected = block.updfcn(0.0, x0, np.array([0.02, 1e-3]), block.params)
+        assert corrected[n:n + n * n].reshape(n, n)[0, 0] < P1[0, 0]
