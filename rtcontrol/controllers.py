@@ -216,14 +216,15 @@ def harmonic_sample(U, harmonics, Omega: float, tau: float, dt: float) -> float:
 
 
 @jit
-def controller_output(x, harmonics, t: float, dt: float) -> float:
-    """Output kernel of the controllers: the held sample at `t` from the state.
+def controller_output(x, t: float, harmonics, dt: float, u_max: float) -> float:
+    """Output kernel of the controllers: the held sample at `t` from the state,
+    bounded to [-u_max, u_max] (the actuator limit the controller knows).
 
     State layout ``[Re U (H), Im U (H), Omega, t_a, count]``.
     """
     H = harmonics.shape[0]
-    return harmonic_value(x[:H], x[H:2 * H], harmonics, x[2 * H], t - x[2 * H + 1],
-                          dt)
+    u = harmonic_value(x[:H], x[H:2 * H], harmonics, x[2 * H], t - x[2 * H + 1], dt)
+    return min(max(u, -u_max), u_max)
 
 
 @jit
@@ -277,6 +278,12 @@ def duffing_controller_state(x_a, v_a, a2, a3, *, D=0.1, eps=0.01, eta=1.0,
     return _state(U, Omega, t_a, N_exc)
 
 
+def _check_u_max(u_max) -> float:
+    """The force bound: positive, or inf (none)."""
+    u_max = float(u_max)
+    return u_max if u_max == math.inf else check_positive("u_max", u_max)
+
+
 def _controller_state_labels(harmonics) -> list:
     """[Re U..., Im U..., Omega, t_a, count]; F for the single harmonic 1."""
     states = [f"U{n}_{p}" for p in ("re", "im") for n in harmonics] + ["Omega", "t_a",
@@ -287,7 +294,7 @@ def _controller_state_labels(harmonics) -> list:
 
 
 def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
-                         kwargs, update=None):
+                         kwargs, update=None, u_max=math.inf):
     """Block: redesign every N_exc samples, output the ZOH-compensated sample.
 
     `design(u, params) -> (U, Omega)` from the block inputs at an update.
@@ -308,7 +315,7 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
         return x
 
     def outfcn(t, x, u, params):
-        return controller_output(np.asarray(x, float), harm, float(t), dt)
+        return controller_output(np.asarray(x, float), float(t), harm, dt, u_max)
 
     kwargs.setdefault("inputs", inputs)
     kwargs.setdefault("outputs", ["u"])
@@ -344,6 +351,7 @@ def controller(
     N_aux: int = 1,
     x_set: float = 0.0,
     amp_gain: float = 0.0,
+    u_max: float = math.inf,
     name: str = "controller",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -372,6 +380,8 @@ def controller(
     x_set, amp_gain : float, optional
         Amplitude set point in m and gain of the amplitude regulation
         (`matching_excitation`); ``params`` keys. 0: the paper's law.
+    u_max : float, optional
+        The commanded force is bounded to [-u_max, u_max] (default: not).
     name : str, optional
         System name used in specs such as ``'controller.u'``.
     **kwargs
@@ -403,6 +413,7 @@ def controller(
     check_positive("eta", eta)
     x_set = check_nonnegative("x_set", x_set)
     amp_gain = check_nonnegative("amp_gain", amp_gain)
+    u_max = _check_u_max(u_max)
     check_choice("aux", aux, AUX)
     if aux != "none":
         check_positive("aux_level", aux_level)
@@ -441,7 +452,8 @@ def controller(
         dt, design, harmonics, N_exc=N_exc,
         inputs=["xhat", "vhat", "m_f", "d_f", "c_f"],
         params={"eta": eta, "x_set": float(x_set), "amp_gain": float(amp_gain)},
-        name=name, kwargs=kwargs, update=update if aux == "none" else None)
+        name=name, kwargs=kwargs, update=update if aux == "none" else None,
+        u_max=u_max)
 
 
 def duffing_controller(
@@ -452,6 +464,7 @@ def duffing_controller(
     N_exc: int = 100,
     eta: float = 1.0,
     form: str = "exact",
+    u_max: float = math.inf,
     name: str = "controller",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -469,6 +482,8 @@ def duffing_controller(
         Frequency ratio; Omega = eta (omega_0 = 1).
     form : {'exact', 'paper'}, optional
         Excitation law, see `duffing_excitation`.
+    u_max : float, optional
+        The commanded force is bounded to [-u_max, u_max] (default: not).
     name : str, optional
         System name.
     **kwargs
@@ -486,6 +501,7 @@ def duffing_controller(
     check_integer("N_exc", N_exc, 1)
     check_positive("eta", eta)
     check_choice("form", form, FORMS)
+    u_max = _check_u_max(u_max)
 
     def design(u, params, t=0.0):
         xa, va, a2, a3 = u
@@ -504,7 +520,7 @@ def duffing_controller(
         dt, design, (0, 1, 2, 3), N_exc=N_exc,
         inputs=["xhat", "vhat", "a2_f", "a3_f"],
         params={"eta": eta, "D": D, "eps": eps}, name=name, kwargs=kwargs,
-        update=update)
+        update=update, u_max=u_max)
 
 
 @dataclass(frozen=True)
@@ -526,13 +542,19 @@ class MatchingSettings:
     aux_ratio: float
     aux_step: float
     N_aux: int
+    u_max: float
 
     @classmethod
     def from_scenario(cls, s) -> "MatchingSettings":
-        """The amplitude set point is the scenario's amplitude."""
+        """The amplitude set point is the scenario's amplitude; the force bound
+        its `u_max`, by default 10 x the nominal resonant force d omega_0 x0."""
+        nom = s.nominal
+        u_max = (10.0 * nom["d"] * math.sqrt(nom["c"] / nom["m"]) * s.amplitude
+                 if s.u_max is None else float(s.u_max))
         return cls(s.dt, N_exc=s.N_exc, eta=s.eta, x_set=s.amplitude,
                    amp_gain=s.amp_gain, aux=s.aux, aux_level=s.aux_level,
-                   aux_ratio=s.aux_ratio, aux_step=s.aux_step, N_aux=s.N_aux)
+                   aux_ratio=s.aux_ratio, aux_step=s.aux_step, N_aux=s.N_aux,
+                   u_max=u_max)
 
     @property
     def harmonics(self) -> np.ndarray:
@@ -542,6 +564,11 @@ class MatchingSettings:
         """Arguments of `matching_update` after (x, t, x_a, v_a, m, d, c)."""
         return (float(self.eta), int(self.N_exc), float(self.x_set),
                 float(self.amp_gain))
+
+    def output_args(self) -> tuple:
+        """Arguments of `controller_output` after (x, t)."""
+        return (np.ascontiguousarray(self.harmonics, float), float(self.dt),
+                float(self.u_max))
 
     def initial_state(self, x0: float, m: float, d: float, c: float) -> np.ndarray:
         """Excitation designed at t = 0 from (x0, 0) and (m, d, c)."""
@@ -556,7 +583,8 @@ class MatchingSettings:
         return controller(self.dt, N_exc=self.N_exc, eta=self.eta, aux=self.aux,
                           aux_level=self.aux_level, aux_ratio=self.aux_ratio,
                           aux_step=self.aux_step, N_aux=self.N_aux,
-                          x_set=self.x_set, amp_gain=self.amp_gain, name=name)
+                          x_set=self.x_set, amp_gain=self.amp_gain,
+                          u_max=self.u_max, name=name)
 
 
 @dataclass(frozen=True)
@@ -570,13 +598,19 @@ class DuffingControllerSettings:
     N_exc: int
     eta: float
     form: str
+    u_max: float
 
     harmonics = np.arange(4.0)
 
     @classmethod
     def from_scenario(cls, s) -> "DuffingControllerSettings":
         return cls(s.dt, D=s.D, eps=s.eps, N_exc=s.N_exc, eta=s.eta,
-                   form=s.excitation)
+                   form=s.excitation,
+                   u_max=math.inf if s.u_max is None else float(s.u_max))
+
+    def output_args(self) -> tuple:
+        """Arguments of `controller_output` after (x, t)."""
+        return self.harmonics, float(self.dt), float(self.u_max)
 
     def args(self) -> tuple:
         """Arguments of `duffing_update` after (x, t, x_a, v_a, a2, a3)."""
@@ -594,4 +628,5 @@ class DuffingControllerSettings:
 
     def block(self, name: str = "controller"):
         return duffing_controller(self.dt, D=self.D, eps=self.eps, N_exc=self.N_exc,
-                                  eta=self.eta, form=self.form, name=name)
+                                  eta=self.eta, form=self.form, u_max=self.u_max,
+                                  name=name)

@@ -98,7 +98,7 @@ def _write_signals(out, u, xo, est, filt):
 
 @jit_inline
 def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
-                   hold_args, hold_out_args, obs_args, ctrl_args, harm, dt, out):
+                   hold_args, hold_out_args, obs_args, ctrl_args, ctrl_out_args, out):
     """One sample of the linear loop without its plant.
 
     Outputs from the states (as ``input_output_response``: they depend on no
@@ -106,7 +106,8 @@ def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
     m_f, d_f, c_f, held), then every block's update with the sensed `y`. The
     estimator is `arx_update` (``est_kind`` 0) or `oe_update` (1), its
     outputs at ``xe[est_out[0]:est_out[1]]``; the ``*_args`` are the blocks'
-    settings (`LoopParts`). A non-finite y is a lost sample: estimator and
+    settings (`LoopParts`), the controller's output arguments (harmonics, dt,
+    u_max) in ``ctrl_out_args``. A non-finite y is a lost sample: estimator and
     safety logic skip it, the observer predicts (no innovation). The states
     are advanced in place (no array is returned: a caller in Python pays for
     each one); returns u.
@@ -114,7 +115,7 @@ def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
     e0, e1 = est_out
     est = xe[e0:e1]
     filt = hold_output(xs, *hold_out_args)
-    u = controller_output(xc, harm, t, dt)
+    u = controller_output(xc, t, *ctrl_out_args)
     _write_signals(out, u, xo, est, filt)
     m_f, d_f, c_f = filt[0], filt[1], filt[2]
     y_obs = xo[0]  # a lost sample: the observer predicts
@@ -136,7 +137,7 @@ def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
 @jit
 def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
                 plant_args, est_kind, arx_args, oe_args, est_out, hold_args,
-                hold_out_args, obs_args, ctrl_args, harm, Y, X, k0):
+                hold_out_args, obs_args, ctrl_args, ctrl_out_args, Y, X, k0):
     """Advance the linear loop over ``timepts`` (samples k0 ... k0 + n - 1):
     per sample the sensed position, `_linear_sample`, the plant's ZOH step
     (its matrices recomputed where the true parameters change).
@@ -153,7 +154,7 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
         _record_states(X, k0 + k, xp, xe, xs, xo, xc)
         u = _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args,
                            est_out, hold_args, hold_out_args, obs_args, ctrl_args,
-                           harm, dt, out)
+                           ctrl_out_args, out)
         _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out)
         if k > 0 and (m_true[k] != m_true[k - 1] or d_true[k] != d_true[k - 1]
                       or c_true[k] != c_true[k - 1]):  # a parameter step
@@ -164,14 +165,14 @@ def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
 
 @jit_inline
 def _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args, hold_out_args,
-                    obs_args, ctrl_args, harm, dt, out):
+                    obs_args, ctrl_args, ctrl_out_args, out):
     """One sample of the Duffing loop (Section 4) without its plant; see
     `_linear_sample`. `out` = (u, xhat, vhat, a2_hat, a3_hat, cond, valid,
     a2_f, a3_f, held). The states are advanced in place; returns u."""
     n_e = xe.shape[0]
     est = xe[n_e - 4:].copy()  # a2_hat, a3_hat, cond, valid
     filt = hold_output(xs, *hold_out_args)
-    u = controller_output(xc, harm, t, dt)
+    u = controller_output(xc, t, *ctrl_out_args)
     _write_signals(out, u, xo, est, filt)
     y_obs = xo[0]  # a lost sample: the observer predicts
     if math.isfinite(y):
@@ -187,8 +188,8 @@ def _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args, hold_out_args,
 
 @jit
 def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, plant_args,
-                 est_args, hold_args, hold_out_args, obs_args, ctrl_args, harm, Y, X,
-                 k0):
+                 est_args, hold_args, hold_out_args, obs_args, ctrl_args,
+                 ctrl_out_args, Y, X, k0):
     """Advance the Duffing loop over ``timepts``; see `_linear_run`. The
     states are advanced in place: the caller's arrays are modified."""
     D, eps, dt, substeps = plant_args
@@ -198,7 +199,7 @@ def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, plant_arg
         y = xp[0] + noise[k]
         _record_states(X, k0 + k, xp, xe, xs, xo, xc)
         u = _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args,
-                            hold_out_args, obs_args, ctrl_args, harm, dt, out)
+                            hold_out_args, obs_args, ctrl_args, ctrl_out_args, out)
         _record(Y, k0 + k, k, y, xp, (a2_true, a3_true), out)
         xp = duffing_rk4(xp, u, D, eps, a2_true[k], a3_true[k], dt, substeps)
     return xp, xe, xs, xo, xc
@@ -213,8 +214,7 @@ def _sample_args(parts) -> tuple:
     `out`: the blocks' `args()` of the description `parts`."""
     st, s = parts.settings, parts.scenario
     common = (st["safety"].args(), st["safety"].output_args(), st["observer"].args(),
-              st["controller"].args(),
-              np.ascontiguousarray(st["controller"].harmonics, float), float(s.dt))
+              st["controller"].args(), st["controller"].output_args())
     if parts.kind.name == "duffing":
         return (st["estimator"].args(), *common)
     from .estimators.arx import ArxSettings
@@ -251,7 +251,7 @@ class _Plan:
         self.sysname = parts.name
         self.timepts = scenario.timepts
         self.series = st["plant"].true_series(self.timepts)
-        args = _sample_args(parts)[:-1]  # dt comes with the plant
+        args = _sample_args(parts)
         self.kernel = _linear_run if self.kind.name == "linear" else _duffing_run
         self.args = (st["plant"].args(), *args)
 

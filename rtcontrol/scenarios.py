@@ -152,6 +152,10 @@ class LinearScenario(_Scenario):
         Excitation update interval in samples.
     eta : float
         Frequency ratio Omega / omega_0 (paper: 1).
+    u_max : float or None
+        Largest force the controller commands, in N (an actuator limit it
+        knows); None: 10 x the nominal resonant force d_nom omega_0 x0
+        (covers the jump grid, `JUMP_GRID`).
     delta_obs : float or None
         Observer decay rate in 1/s; None follows ``obs_factor * delta``
         with delta = d_f / (2 m_f) from the current estimates.
@@ -227,6 +231,7 @@ class LinearScenario(_Scenario):
     conversion: str = "zoh"
     N_exc: int = 50
     eta: float = 1.0
+    u_max: float | None = None
     delta_obs: float | None = None
     obs_factor: float = 10.0
     obs_ratio: float | None = 0.43
@@ -382,6 +387,8 @@ def _check_common(s) -> int:
     # Omega / omega_0 near resonance, the loop's purpose (measured: eta =
     # 1e-300 makes a NaN in the oe loop)
     check_positive("eta", s.eta, 10.0, "", 0.1)
+    if s.u_max is not None:
+        check_positive("u_max", s.u_max)
     check_positive("ripple", s.ripple, MAX_RIPPLE_DB, "dB", MIN_RIPPLE_DB)
     for name in ("x0", "v0"):
         v = getattr(s, name)
@@ -450,6 +457,9 @@ class DuffingScenario(_Scenario):
         see `modulating_plan`).
     N_exc, eta : int, float
         Excitation update interval (samples) and frequency ratio.
+    u_max : float or None
+        Largest force the controller commands; None: unbounded (the
+        multi-harmonic law of Section 4.1 as printed).
     excitation : {'exact', 'paper'}
         Multi-harmonic law: exact substitution of x = xhat cos(theta) into
         (6), or the paper's printed e^{2j theta}, e^{3j theta} form.
@@ -490,6 +500,7 @@ class DuffingScenario(_Scenario):
     solver: str = "ls"
     N_exc: int = 100
     eta: float = 1.0
+    u_max: float | None = None
     excitation: str = "exact"
     delta_obs: float | None = None
     obs_factor: float = 10.0

@@ -286,3 +286,46 @@ def test_amplitude_regulation_moves_the_envelope_at_gain_times_delta():
 def test_amplitude_regulation_settings_are_checked(kw, message):
     with pytest.raises(ValueError, match=message):
         controller(DT1, **kw)
+
+
+# -- the force bound u_max (issue 17): one setting, every driver ----------------
+
+def test_default_force_bound_is_ten_resonant_forces_and_holds_on_a_spike():
+    import math
+
+    import rtcontrol as rt
+    from rtcontrol.controllers import MatchingSettings
+
+    sc = rt.LinearScenario()
+    nom = sc.nominal
+    bound = MatchingSettings.from_scenario(sc).u_max
+    assert bound == pytest.approx(10 * nom["d"] * math.sqrt(nom["c"] / nom["m"])
+                                  * sc.amplitude, rel=1e-15)
+    ref = rt.simulate_run(sc, progress=False)
+    assert np.max(np.abs(ref["u"])) < 0.5 * bound  # Table 1 never meets it
+    tr = rt.Tracker(sc)
+    us = [tr.step(sc.amplitude * math.cos(0.063 * k)) for k in range(300)]
+    us += [tr.step(1e6 * sc.amplitude)]  # one absurd sample
+    us += [tr.step(sc.amplitude * math.cos(0.063 * k)) for k in range(301, 600)]
+    assert np.all(np.isfinite(us)) and np.max(np.abs(us)) <= bound
+
+
+@pytest.mark.parametrize("loop", ["linear", "duffing"])
+def test_a_force_bound_binds_the_same_on_both_engines(loop):
+    import rtcontrol as rt
+
+    sc = (rt.LinearScenario(t_sim=0.4e-3, u_max=2e-3) if loop == "linear"
+          else rt.DuffingScenario(t_sim=20.0, u_max=0.1))  # forces reach ~0.2
+    a = rt.simulate_run(sc, engine="python-control", progress=False)
+    b = rt.simulate_run(sc, engine="fast", progress=False)
+    np.testing.assert_array_equal(a["u"], b["u"])
+    assert np.max(np.abs(a["u"])) == sc.u_max  # it binds, at the bound exactly
+
+
+def test_force_bound_must_be_positive():
+    import rtcontrol as rt
+
+    with pytest.raises(ValueError, match="u_max must be positive"):
+        rt.LinearScenario(u_max=0.0)
+    with pytest.raises(ValueError, match="u_max must be positive"):
+        rt.DuffingScenario(u_max=-1.0)
