@@ -37,17 +37,13 @@ def _scenario_dict(scenario) -> dict:
     return {f.name: getattr(scenario, f.name) for f in dataclasses.fields(scenario)}
 
 
+def _tuples(value):
+    """JSON gives lists where a scenario holds tuples (steps): back to tuples."""
+    return tuple(map(_tuples, value)) if isinstance(value, list) else value
+
+
 def _scenario_from(kind, fields: dict):
-    cls = kind.scenario_class
-    types = {f.name: f for f in dataclasses.fields(cls)}
-    values = {}
-    for name, value in fields.items():
-        default = types[name].default
-        if isinstance(value, list) and (isinstance(default, tuple) or value and
-                                        isinstance(value[0], list)):
-            value = tuple(tuple(v) if isinstance(v, list) else v for v in value)
-        values[name] = value
-    return cls(**values)
+    return kind.scenario_class(**{k: _tuples(v) for k, v in fields.items()})
 
 
 def _fast_call(kernel, args):

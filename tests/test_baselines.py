@@ -136,12 +136,17 @@ def test_duffing_loop_with_ekf_at_60_db(seed):
         assert seg["a2"] <= 0.05 and seg["a3"] <= 0.05, seg
 
 
-def test_a_failed_step_is_flagged_not_hidden():
+def _linear_ekf_block():
+    """(model, block, initial state) of the linear EKF at the true parameters."""
     model = linear_ekf_model(M, D, C)
     Q, R, P0 = ekf_tuning(model, DT, omega_0=np.sqrt(C / M), x0=0.02, noise=0.0,
                           q_theta=0.05, r_floor=1e-6, p0_theta=0.5)
-    block = ekf_estimator(DT, model, Q=Q, R=R)
-    x0 = ekf_initial_state(model, 0.02, model.theta_scale, P0)
+    return (model, ekf_estimator(DT, model, Q=Q, R=R),
+            ekf_initial_state(model, 0.02, model.theta_scale, P0))
+
+
+def test_a_failed_step_is_flagged_not_hidden():
+    _, block, x0 = _linear_ekf_block()
     # an infinite force makes the prediction overflow: the step fails
     x1 = block.updfcn(0.0, x0, np.array([0.02, np.inf]), block.params)
     np.testing.assert_array_equal(x1[:-1], x0[:-1])  # mean and P kept
@@ -151,11 +156,7 @@ def test_a_failed_step_is_flagged_not_hidden():
 
 
 def test_a_lost_measurement_is_the_prediction_alone():
-    model = linear_ekf_model(M, D, C)
-    Q, R, P0 = ekf_tuning(model, DT, omega_0=np.sqrt(C / M), x0=0.02, noise=0.0,
-                          q_theta=0.05, r_floor=1e-6, p0_theta=0.5)
-    block = ekf_estimator(DT, model, Q=Q, R=R)
-    x0 = ekf_initial_state(model, 0.02, model.theta_scale, P0)
+    model, block, x0 = _linear_ekf_block()
     n = model.n
     for lost in (np.nan, np.inf, -np.inf):
         x1 = block.updfcn(0.0, x0, np.array([lost, 1e-3]), block.params)

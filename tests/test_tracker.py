@@ -15,7 +15,6 @@ measured 5e-10 (oe) and 1.3e-8 (arx) of the force amplitude noise-free
 
 import json
 import math
-import os
 import subprocess
 import sys
 import textwrap
@@ -25,11 +24,11 @@ import pytest
 import scipy.signal
 
 import rtcontrol as rt
+from rtcontrol.controllers import MatchingSettings
 from rtcontrol.plants import PlantSettings, duffing_rk4
 from rtcontrol.sampling import oscillator_zoh, zoh_step
 
 SNR_60 = 1e-3
-ROW_SIGNALS = ("u", "y", "xhat", "vhat")
 
 
 def _peaks(y, scenario):
@@ -282,32 +281,38 @@ def test_track_checkpoint_stop_resume_equals_one_run(tmp_path):
 
 
 def test_ekf_tracker_predicts_over_a_lost_sample():
-    from rtcontrol.baselines import ekf_step, linear_ekf_model
-
     sc = rt.LinearScenario()
     tr = rt.Tracker(sc, estimator="ekf")
     _drive(tr, sc, 0.0, None, n=200)
     i = tr._names.index("ekf")
-    x = tr._states[i].copy()
+    blk, x = tr._blocks[i], tr._states[i].copy()
+    t = tr.k * sc.dt
     u = tr.step(float("nan"))
     assert math.isfinite(u) and tr.row["lost"] == 1.0
-    # the EKF block's state is its prediction: the model's transition with u
-    nom = sc.nominal
-    model = linear_ekf_model(nom["m"], nom["d"], nom["c"])
-    n = model.n
-    blk = tr._blocks[i]
-    assert blk.name == "ekf"
-    z_ref, _ = ekf_step(model, x[:n], x[n:n + n * n].reshape(n, n), float("nan"), u,
-                        sc.dt, *_ekf_tuning(sc, model))
-    np.testing.assert_allclose(tr._states[i][:n], z_ref, rtol=1e-12)
-    assert np.all(np.isfinite(tr._states[i]))
+    # the EKF block's own lost-sample step (its prediction alone, see
+    # tests/test_baselines.py), not a held state
+    expected = blk.updfcn(t, x, np.array([np.nan, u]), blk.params)
+    np.testing.assert_array_equal(tr._states[i], expected)
+    assert not np.array_equal(expected, x) and np.all(np.isfinite(expected))
 
 
-def _ekf_tuning(sc, model):
-    from rtcontrol.baselines import ekf_tuning
-
-    nom = sc.nominal
-    Q, R, _ = ekf_tuning(model, sc.dt, omega_0=math.sqrt(nom["c"] / nom["m"]),
-                         x0=sc.amplitude, noise=0.0, q_theta=sc.q_theta,
-                         r_floor=sc.r_floor, p0_theta=sc.p0_theta)
-    return Q, R, 2  # the block's RK4 sub-steps (ekf_estimator default)
+@pytest.mark.parametrize("estimator", ["oe", "arx"])
+@pytest.mark.parametrize("gap", [1, 20, 100])
+def test_a_gap_of_lost_samples_is_ridden_out(estimator, gap):
+    # lost samples mid-run (after the m step at t_sim / 4): the force stays
+    # bounded, and once the samples return the plant is back at resonance
+    sc = rt.LinearScenario()
+    tr = rt.Tracker(sc, estimator=estimator)
+    series = PlantSettings.from_scenario(sc).true_series(sc.timepts)
+    x, ys, us = np.array([sc.x0, sc.v0]), [], []
+    for k in range(sc.timepts.size):
+        u = tr.step(math.nan if 400 <= k < 400 + gap else x[0])
+        us.append(u)
+        ys.append(x[0])
+        Phi, Gamma = oscillator_zoh(*(v[k] for v in series), sc.dt)
+        x = zoh_step(Phi, Gamma, x, u)
+    assert np.all(np.isfinite(us))
+    assert np.max(np.abs(us)) <= MatchingSettings.from_scenario(sc).u_max
+    late = np.array(ys[800:1000]).reshape(-1, sc.peak_window)
+    peaks = np.abs(late).max(axis=1) / sc.amplitude
+    assert np.all((0.9 < peaks) & (peaks < 1.1)), peaks
