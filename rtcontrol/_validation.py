@@ -110,6 +110,14 @@ def check_open_interval(name: str, value, low: float, high: float) -> float:
     return v
 
 
+def check_unit_interval(name: str, value) -> float:
+    """Return `value` as float; raise unless ``0 <= value < 1`` (a rate)."""
+    v = _as_real(name, value)
+    if not 0 <= v < 1:
+        raise ValueError(f"{name} must be in [0, 1); got {name}={_show(value)}")
+    return v
+
+
 def check_integer(name: str, value, minimum: int, maximum: int | None = None,
                   why: str = "") -> int:
     """Return `value` as int; raise unless it is an integer >= `minimum`.
@@ -270,6 +278,13 @@ def check_samples(n: int, min_samples: int, name_of_min: str | None = None) -> N
     if n < min_samples:
         what = f"{name_of_min} = {min_samples}" if name_of_min else f"{min_samples}"
         raise ValueError(f"data must have at least {what} samples; got {n}")
+
+
+def check_seed(seed) -> None:
+    """Raise unless `seed` is None or an integer >= 0 (`numpy.random.default_rng`)."""
+    if seed is not None and not (isinstance(seed, (Integral, np.integer))
+                                 and not isinstance(seed, bool) and seed >= 0):
+        raise ValueError(f"seed must be an integer >= 0; got seed={seed!r}")
 
 
 def check_noise(noise) -> float:

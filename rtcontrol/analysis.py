@@ -36,7 +36,7 @@ __all__ = [
 ]
 
 CSV_COLUMNS = ["t", "u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
-               "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f", "held"]
+               "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f", "held", "sat"]
 PARAMETERS = ("m", "d", "c")
 
 
@@ -202,7 +202,7 @@ class TrackingResult:
         """CSV columns of this result (the contract of the CLI)."""
         p = self.parameters
         return (["t", "u", "y", "x", "v", "xhat", "vhat"] + list(p)
-                + [f"{k}_hat" for k in p] + [f"{k}_f" for k in p] + ["held"])
+                + [f"{k}_hat" for k in p] + [f"{k}_f" for k in p] + ["held", "sat"])
 
     def to_csv(self, path) -> None:
         """Write one row per sample with `columns` as header."""

@@ -16,13 +16,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import check_choice, check_noise
+from ._validation import check_choice, check_noise, check_seed
 from .registry import LoopKind, loop_kind
 
 __all__ = ["BLOCKS", "LoopParts", "loop_parts", "sensor_noise", "stack_states"]
 
 #: Blocks of a loop, in the order the drivers evaluate them (Figures 2, 5).
-BLOCKS = ("plant", "sensor", "estimator", "safety", "observer", "controller")
+BLOCKS = ("plant", "actuator", "sensor", "gate", "estimator", "safety", "observer",
+          "controller")
 
 
 @dataclass(frozen=True)
@@ -35,9 +36,11 @@ class LoopParts:
     scenario : LinearScenario or DuffingScenario
     estimator : str
     settings : dict
-        Block name -> settings object (``plant``, ``estimator``, ``safety``,
-        ``observer``, ``controller``; no ``observer`` with the EKF, whose
-        settings are `rtcontrol.loops.linear_ekf` / `duffing_ekf`).
+        Block name -> settings object (``plant``, ``actuator``, ``sensor``,
+        ``gate``, ``estimator``, ``safety``, ``observer``, ``controller``; no
+        ``estimator``, ``observer`` with the EKF, whose settings are
+        `rtcontrol.loops.linear_ekf` / `duffing_ekf`). Actuator and sensor
+        have no state.
     """
 
     kind: LoopKind
@@ -56,7 +59,7 @@ class LoopParts:
         at t = 0 from that state and the nominal parameters (linear) or zero
         estimates (Duffing), estimator and safety empty."""
         s, st = self.scenario, self.settings
-        out = {"plant": st["plant"].initial_state()}
+        out = {"plant": st["plant"].initial_state(), "gate": st["gate"].initial_state()}
         if "estimator" in st:
             out["estimator"] = st["estimator"].initial_state()
         out["safety"] = st["safety"].initial_state()
@@ -85,19 +88,23 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
     ValueError
         If the loop does not run `estimator`.
     """
+    from .actuator import ActuatorSettings
     from .controllers import DuffingControllerSettings, MatchingSettings
     from .estimators.arx import ArxSettings
     from .estimators.modulating import ModulatingSettings
     from .estimators.output_error import OESettings
     from .observers import HighGainSettings, LuenbergerSettings
     from .plants import PlantSettings
+    from .gate import GateSettings
     from .safety import HoldSettings
+    from .sensor import SensorSettings
 
     kind = loop_kind(scenario)
     estimator = kind.default if estimator is None else estimator
     check_choice("estimator", estimator, kind.estimators)
     s = scenario
-    st = {"plant": PlantSettings.from_scenario(s)}
+    st = {"plant": PlantSettings.from_scenario(s), "sensor": SensorSettings.from_scenario(s),
+          "gate": GateSettings.from_scenario(s)}
     if kind.name == "linear":
         estimators = {"oe": OESettings, "arx": ArxSettings}
         st["safety"] = HoldSettings.energy_rule(s)
@@ -109,7 +116,8 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
     if estimator != "ekf":
         st["estimator"] = estimators[estimator].from_scenario(s)
         st["observer"] = observer.from_scenario(s)
-    st["controller"] = controller.from_scenario(s)
+    st["controller"] = ctrl = controller.from_scenario(s)
+    st["actuator"] = ActuatorSettings.from_scenario(s, ctrl.output_args()[2])
     return LoopParts(kind, s, estimator, st)
 
 
@@ -121,9 +129,9 @@ def stack_states(parts: dict, sizes) -> np.ndarray:
 
 
 def sensor_noise(n: int, noise: float, seed) -> np.ndarray:
-    """The sensor's additive noise: `n` draws of N(0, noise**2) from
-    `numpy.random.default_rng(seed)` (the same in every driver)."""
+    """The sensor's Gaussian noise alone: `n` draws of N(0, noise**2) from
+    `numpy.random.default_rng(seed)` (the first draws of
+    `rtcontrol.sensor.SensorSettings.disturbance`, the same in every driver)."""
     check_noise(noise)
-    if seed is not None and not (isinstance(seed, (int, np.integer)) and seed >= 0):
-        raise ValueError(f"seed must be an integer >= 0; got seed={seed!r}")
+    check_seed(seed)
     return np.random.default_rng(seed).standard_normal(n) * noise

@@ -242,7 +242,9 @@ def ekf_estimator(
     Returns
     -------
     ekf : `control.NonlinearIOSystem`
-        Inputs ``['y', 'u']``, outputs ``['xhat', 'vhat', *[f'{p}_hat'],
+        Inputs ``['y', 'u']`` (or, given ``inputs`` of three names, a third:
+        0 where the sample is not to be used, `rtcontrol.gate`; a
+        non-finite y is not used either), outputs ``['xhat', 'vhat', *[f'{p}_hat'],
         'cond', 'valid']``: the prior estimate at t_k (from y up to k-1), the
         reported parameters, the condition number of the parameter
         covariance and a validity flag (0 if the last step produced a
@@ -261,9 +263,10 @@ def ekf_estimator(
 
     def updfcn(t, x, u, params):
         z, P = x[:n], x[n:n + n * n].reshape(n, n)
+        y = u[0] if len(u) < 3 or u[2] > 0.5 else math.nan  # not used: predict
         try:
             with np.errstate(all="ignore"):
-                z1, P1 = ekf_step(model, z, P, u[0], u[1], dt, Q, R, substeps, kf)
+                z1, P1 = ekf_step(model, z, P, y, u[1], dt, Q, R, substeps, kf)
                 ev = np.linalg.eigvalsh(P1[n - k:, n - k:])  # P is symmetric
                 cond = float(ev[-1] / ev[0]) if ev[0] > 0 else math.inf
         except (np.linalg.LinAlgError, FloatingPointError, OverflowError):

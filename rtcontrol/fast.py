@@ -27,7 +27,6 @@ lists as compiled), ``'auto'`` (default): ``'fast'`` where it applies, else
 
 from __future__ import annotations
 
-import math
 import sys as _sys
 
 import control as ct
@@ -36,19 +35,22 @@ import numpy as np
 from ._jit import HAVE_NUMBA, jit, jit_inline
 from ._validation import check_integer
 from .analysis import TrackingResult
-from .assembly import loop_parts, sensor_noise
+from .assembly import loop_parts
 from .controllers import controller_output, duffing_update, matching_update
 from .errors import SimulationError
 from .estimators._sliding import sliding_step
 from .estimators.arx import arx_update
 from .estimators.output_error import oe_update
-from .loops import _progress, simulate_duffing, simulate_linear
+from .loops import LOOP_INPUTS, _progress, simulate_duffing, simulate_linear
 from .observers import high_gain_update, luenberger_update
 from .plants import duffing_rk4
 from .registry import ENGINES, loop_kind, resolve_engine
+from .actuator import applied_force, saturated
+from .gate import gate_output, gate_update
 from .safety import hold_output, hold_update
 from .sampling import oscillator_zoh, zoh_step
 from .scenarios import DuffingScenario, LinearScenario
+from .sensor import sensor_output
 
 __all__ = ["ENGINES", "HAVE_NUMBA", "resolve_engine", "simulate_batch",
            "simulate_duffing_fast", "simulate_linear_fast", "simulate_run"]
@@ -58,12 +60,12 @@ _LINEAR_ESTIMATORS = {"arx": 0, "oe": 1}
 
 
 @jit
-def _record_states(X, j, xp, xe, xs, xo, xc):
+def _record_states(X, j, xp, xg, xe, xs, xo, xc):
     """Write the loop states into column j of `X` (if it has columns), block by
     block in loop order."""
     if X.shape[1]:
         off = 0
-        for blk in (xp, xe, xs, xo, xc):
+        for blk in (xp, xg, xe, xs, xo, xc):
             for i in range(blk.shape[0]):
                 X[off + i, j] = blk[i]
             off += blk.shape[0]
@@ -73,7 +75,8 @@ def _record_states(X, j, xp, xe, xs, xo, xc):
 def _record(Y, j, k, y, xp, true, out):
     """Write column j of the signals `Y`: u, y, x, v, xhat, vhat, the true
     parameters (sample k of each array in `true`), then the estimator's and
-    the safety block's outputs (``out[3:]``, `_linear_sample`'s layout)."""
+    the safety block's outputs, sat and ok (``out[3:]``, `_linear_sample`'s
+    layout)."""
     Y[0, j], Y[1, j], Y[2, j], Y[3, j] = out[0], y, xp[0], xp[1]
     Y[4, j], Y[5, j] = out[1], out[2]
     row = 6
@@ -85,124 +88,138 @@ def _record(Y, j, k, y, xp, true, out):
 
 
 @jit_inline
-def _write_signals(out, u, xo, est, filt):
-    """``out = (u, xhat, vhat, *est, *filt)``: the signals a sample reads from
-    the states."""
+def _write_signals(out, u, xo, est, filt, sat, ok):
+    """``out = (u, xhat, vhat, *est, *filt, sat, ok)``: the signals of a
+    sample."""
     out[0], out[1], out[2] = u, xo[0], xo[1]
     n = est.shape[0]
     for i in range(n):
         out[3 + i] = est[i]
     for i in range(filt.shape[0]):
         out[3 + n + i] = filt[i]
+    out[3 + n + filt.shape[0]] = sat
+    out[4 + n + filt.shape[0]] = ok
 
 
 @jit_inline
-def _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args, est_out,
-                   hold_args, hold_out_args, obs_args, ctrl_args, ctrl_out_args, out):
+def _gate(y, xg, xo, gate_args):
+    """The gate of a sample (`rtcontrol.gate`): (y_used, ok), its state
+    advanced in place. A non-finite y is a lost sample."""
+    gate, run = gate_args[0], gate_args[1]
+    y_used, ok = gate_output(xg, y, False, xo[0], gate, run)
+    gate_update(xg, y, False, xo[0], *gate_args)
+    return y_used, ok
+
+
+@jit_inline
+def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_args,
+                   oe_args, est_out, hold_args, hold_out_args, obs_args, ctrl_args,
+                   ctrl_out_args, out):
     """One sample of the linear loop without its plant.
 
     Outputs from the states (as ``input_output_response``: they depend on no
     input) into `out` = (u, xhat, vhat, m_hat, d_hat, c_hat, cond, valid,
-    m_f, d_f, c_f, held), then every block's update with the sensed `y`. The
-    estimator is `arx_update` (``est_kind`` 0) or `oe_update` (1), its
-    outputs at ``xe[est_out[0]:est_out[1]]``; the ``*_args`` are the blocks'
-    settings (`LoopParts`), the controller's output arguments (harmonics, dt,
-    u_max) in ``ctrl_out_args``. A non-finite y is a lost sample: estimator and
-    safety logic skip it, the observer predicts (no innovation). The states
-    are advanced in place (no array is returned: a caller in Python pays for
+    m_f, d_f, c_f, held, sat, ok), then every block's update with the
+    gate's ``y_used`` (`y`, or the observer's prediction where y is lost (not
+    finite) or gated). The estimator is `arx_update` (``est_kind`` 0) or
+    `oe_update` (1), its outputs at ``xe[est_out[0]:est_out[1]]``; the
+    ``*_args`` are the blocks' settings (`LoopParts`), the controller's
+    output arguments (harmonics, dt, u_max) in ``ctrl_out_args``, the
+    actuator's (u_max, u_hidden_max) in ``act_args``. The states are
+    advanced in place (no array is returned: a caller in Python pays for
     each one); returns u.
     """
     e0, e1 = est_out
     est = xe[e0:e1]
     filt = hold_output(xs, *hold_out_args)
     u = controller_output(xc, t, *ctrl_out_args)
-    _write_signals(out, u, xo, est, filt)
     m_f, d_f, c_f = filt[0], filt[1], filt[2]
-    y_obs = xo[0]  # a lost sample: the observer predicts
-    if math.isfinite(y):
-        if est_kind == 0:
-            xe_n = arx_update(xe, y, u, *arx_args)
-        else:
-            xe_n = oe_update(xe, y, u, *oe_args)
-        cand = est[:3].copy()
-        xs[:] = hold_update(xs, y, u, cand, est[4], 0.0, *hold_args)
-        xe[:] = xe_n
-        y_obs = y
-    xo_n = luenberger_update(xo, y_obs, u, m_f, d_f, c_f, *obs_args)
+    y_used, ok = _gate(y, xg, xo, gate_args)
+    _write_signals(out, u, xo, est, filt, saturated(u, *act_args), ok)
+    if est_kind == 0:
+        xe_n = arx_update(xe, y_used, u, *arx_args)
+    else:
+        xe_n = oe_update(xe, y_used, u, *oe_args)
+    cand = est[:3].copy()
+    xs[:] = hold_update(xs, y_used, u, cand, est[4], 0.0, *hold_args)
+    xe[:] = xe_n
+    xo_n = luenberger_update(xo, y_used, u, m_f, d_f, c_f, *obs_args)
     xc[:] = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)
     xo[:] = xo_n
     return u
 
 
 @jit
-def _linear_run(timepts, noise, m_true, d_true, c_true, xp, xe, xs, xo, xc,
-                plant_args, est_kind, arx_args, oe_args, est_out, hold_args,
-                hold_out_args, obs_args, ctrl_args, ctrl_out_args, Y, X, k0):
+def _linear_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xe, xs, xo, xc,
+                plant_args, sensor_args, gate_args, act_args, est_kind, arx_args,
+                oe_args, est_out, hold_args, hold_out_args, obs_args, ctrl_args,
+                ctrl_out_args, Y, X, k0):
     """Advance the linear loop over ``timepts`` (samples k0 ... k0 + n - 1):
-    per sample the sensed position, `_linear_sample`, the plant's ZOH step
-    (its matrices recomputed where the true parameters change).
-    Signals go to column k0 + k of `Y`, states to `X` if it has columns.
-    The controller-side states are advanced in place; returns all states
-    after the last update.
+    per sample the sensed position (`sensor_output` of the disturbance
+    `noise` and the `lost` samples), `_linear_sample`, the plant's ZOH step
+    with the applied force (its matrices recomputed where the true
+    parameters change). Signals go to column k0 + k of `Y`, states to `X`
+    if it has columns. The controller-side states are advanced in place;
+    returns all states after the last update.
     """
     dt = plant_args[0]
-    out = np.empty(12)
+    out = np.empty(14)
     Phi, Gamma = oscillator_zoh(m_true[0], d_true[0], c_true[0], dt)
     for k in range(timepts.shape[0]):
         t = timepts[k]
-        y = xp[0] + noise[k]
-        _record_states(X, k0 + k, xp, xe, xs, xo, xc)
-        u = _linear_sample(t, y, xe, xs, xo, xc, est_kind, arx_args, oe_args,
-                           est_out, hold_args, hold_out_args, obs_args, ctrl_args,
-                           ctrl_out_args, out)
+        y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
+        _record_states(X, k0 + k, xp, xg, xe, xs, xo, xc)
+        u = _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind,
+                           arx_args, oe_args, est_out, hold_args, hold_out_args,
+                           obs_args, ctrl_args, ctrl_out_args, out)
         _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out)
         if k > 0 and (m_true[k] != m_true[k - 1] or d_true[k] != d_true[k - 1]
                       or c_true[k] != c_true[k - 1]):  # a parameter step
             Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
-        xp = zoh_step(Phi, Gamma, xp, u)
-    return xp, xe, xs, xo, xc
+        xp = zoh_step(Phi, Gamma, xp, applied_force(u, act_args[1]))
+    return xp, xg, xe, xs, xo, xc
 
 
 @jit_inline
-def _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args, hold_out_args,
-                    obs_args, ctrl_args, ctrl_out_args, out):
+def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
+                    hold_args, hold_out_args, obs_args, ctrl_args, ctrl_out_args, out):
     """One sample of the Duffing loop (Section 4) without its plant; see
     `_linear_sample`. `out` = (u, xhat, vhat, a2_hat, a3_hat, cond, valid,
-    a2_f, a3_f, held). The states are advanced in place; returns u."""
+    a2_f, a3_f, held, sat, ok). The states are advanced in place; returns u."""
     n_e = xe.shape[0]
     est = xe[n_e - 4:].copy()  # a2_hat, a3_hat, cond, valid
     filt = hold_output(xs, *hold_out_args)
     u = controller_output(xc, t, *ctrl_out_args)
-    _write_signals(out, u, xo, est, filt)
-    y_obs = xo[0]  # a lost sample: the observer predicts
-    if math.isfinite(y):
-        sliding_step(xe, y, u, *est_args)  # in place: the rings are not copied
-        cand = est[:2].copy()
-        xs[:] = hold_update(xs, y, u, cand, est[3], est[2], *hold_args)
-        y_obs = y
-    xo_n = high_gain_update(xo, y_obs, u, filt[0], filt[1], *obs_args)
+    y_used, ok = _gate(y, xg, xo, gate_args)
+    _write_signals(out, u, xo, est, filt, saturated(u, *act_args), ok)
+    sliding_step(xe, y_used, u, *est_args)  # in place: the rings are not copied
+    cand = est[:2].copy()
+    xs[:] = hold_update(xs, y_used, u, cand, est[3], est[2], *hold_args)
+    xo_n = high_gain_update(xo, y_used, u, filt[0], filt[1], *obs_args)
     xc[:] = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
     xo[:] = xo_n
     return u
 
 
 @jit
-def _duffing_run(timepts, noise, a2_true, a3_true, xp, xe, xs, xo, xc, plant_args,
-                 est_args, hold_args, hold_out_args, obs_args, ctrl_args,
-                 ctrl_out_args, Y, X, k0):
+def _duffing_run(timepts, noise, lost, a2_true, a3_true, xp, xg, xe, xs, xo, xc,
+                 plant_args, sensor_args, gate_args, act_args, est_args, hold_args,
+                 hold_out_args, obs_args, ctrl_args, ctrl_out_args, Y, X, k0):
     """Advance the Duffing loop over ``timepts``; see `_linear_run`. The
     states are advanced in place: the caller's arrays are modified."""
     D, eps, dt, substeps = plant_args
-    out = np.empty(10)
+    out = np.empty(12)
     for k in range(timepts.shape[0]):
         t = timepts[k]
-        y = xp[0] + noise[k]
-        _record_states(X, k0 + k, xp, xe, xs, xo, xc)
-        u = _duffing_sample(t, y, xe, xs, xo, xc, est_args, hold_args,
-                            hold_out_args, obs_args, ctrl_args, ctrl_out_args, out)
+        y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
+        _record_states(X, k0 + k, xp, xg, xe, xs, xo, xc)
+        u = _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
+                            hold_args, hold_out_args, obs_args, ctrl_args,
+                            ctrl_out_args, out)
         _record(Y, k0 + k, k, y, xp, (a2_true, a3_true), out)
-        xp = duffing_rk4(xp, u, D, eps, a2_true[k], a3_true[k], dt, substeps)
-    return xp, xe, xs, xo, xc
+        xp = duffing_rk4(xp, applied_force(u, act_args[1]), D, eps, a2_true[k],
+                         a3_true[k], dt, substeps)
+    return xp, xg, xe, xs, xo, xc
 
 
 #: Per-sample kernels of each loop without its plant (`rtcontrol.tracker`).
@@ -213,10 +230,11 @@ def _sample_args(parts) -> tuple:
     """Settings arguments of the loop's sample kernel after the states, before
     `out`: the blocks' `args()` of the description `parts`."""
     st, s = parts.settings, parts.scenario
+    hardware = (st["gate"].args(), st["actuator"].args())
     common = (st["safety"].args(), st["safety"].output_args(), st["observer"].args(),
               st["controller"].args(), st["controller"].output_args())
     if parts.kind.name == "duffing":
-        return (st["estimator"].args(), *common)
+        return (*hardware, st["estimator"].args(), *common)
     from .estimators.arx import ArxSettings
     from .estimators.output_error import OESettings
 
@@ -226,7 +244,7 @@ def _sample_args(parts) -> tuple:
     arx = est if parts.estimator == "arx" else ArxSettings.from_scenario(s)
     oe = est if parts.estimator == "oe" else OESettings.from_scenario(s)
     out = est.outputs
-    return (_LINEAR_ESTIMATORS[parts.estimator], arx.args(), oe.args(),
+    return (*hardware, _LINEAR_ESTIMATORS[parts.estimator], arx.args(), oe.args(),
             (out.start, out.stop), *common)
 
 
@@ -245,7 +263,7 @@ class _Plan:
             resolve_engine("fast", parts.kind.name, parts.estimator, scenario)  # raises
         st = parts.settings
         x = parts.initial_states()
-        self.x0 = [x[b] for b in ("plant", "estimator", "safety", "observer",
+        self.x0 = [x[b] for b in ("plant", "gate", "estimator", "safety", "observer",
                                   "controller")]
         self.state_labels = parts.state_labels()
         self.sysname = parts.name
@@ -253,9 +271,10 @@ class _Plan:
         self.series = st["plant"].true_series(self.timepts)
         args = _sample_args(parts)
         self.kernel = _linear_run if self.kind.name == "linear" else _duffing_run
-        self.args = (st["plant"].args(), *args)
+        self.sensor = st["sensor"]
+        self.args = (st["plant"].args(), st["sensor"].args(), *args)
 
-    def run(self, noise_values, *, record_states: bool, progress: bool,
+    def run(self, noise_values, lost, *, record_states: bool, progress: bool,
             chunks: int, stream):
         T = self.timepts
         Y = np.empty((len(self.signals), T.size))
@@ -265,26 +284,32 @@ class _Plan:
         for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
             try:
                 with np.errstate(all="ignore"):
-                    state = self.kernel(T[a:b], noise_values[a:b],
+                    state = self.kernel(T[a:b], noise_values[a:b], lost[a:b],
                                         *[v[a:b] for v in self.series], *state,
                                         *self.args, Y, X, a)
             except (ValueError, OverflowError, ZeroDivisionError,
                     FloatingPointError) as exc:  # interpreted kernels raise
                 raise SimulationError(T[a], T[b - 1], exc) from exc
-            if not np.all(np.isfinite(Y[:, a:b])):
-                bad = a + int(np.flatnonzero(~np.all(np.isfinite(Y[:, a:b]), 0))[0])
+            fin = np.isfinite(Y[:, a:b])
+            fin[1] = True  # y: NaN where a sample is lost
+            if not np.all(fin):
+                bad = a + int(np.flatnonzero(~np.all(fin, 0))[0])
                 raise SimulationError(T[a], T[b - 1], FloatingPointError(
                     f"non-finite signal at t={T[bad]:.6g} (fast engine)"))
             if progress:
                 _progress((i + 1) / (len(edges) - 1), stream)
         return Y, (X if record_states else None)
 
-    def result(self, Y, X, noise_values, *, noise, seed) -> TrackingResult:
+    def disturbance(self, noise: float, seed):
+        """The sensor's disturbance and lost samples of a run."""
+        return self.sensor.disturbance(self.timepts.size, noise, seed)
+
+    def result(self, Y, X, w, lost, *, noise, seed) -> TrackingResult:
         resp = ct.TimeResponseData(
-            self.timepts, Y, X, noise_values[np.newaxis, :],
+            self.timepts, Y, X, np.vstack([w, lost.astype(float)]),
             output_labels=list(self.signals),
             state_labels=self.state_labels if X is not None else None,
-            input_labels=["noise"], sysname=self.sysname,
+            input_labels=list(LOOP_INPUTS), sysname=self.sysname,
             title="Input/output response for " + self.sysname + " (fast engine)",
             issiso=False, plot_inputs=False)
         return TrackingResult(resp, scenario=self.scenario, estimator=self.estimator,
@@ -296,12 +321,12 @@ def _simulate_fast(scenario, estimator, *, noise=0.0, seed=None, progress=None,
                    chunks=20, record_states=True) -> TrackingResult:
     chunks = check_integer("chunks", chunks, 1)
     plan = _Plan(scenario, estimator)
-    n = sensor_noise(plan.timepts.size, noise, seed)
+    w, lost = plan.disturbance(noise, seed)
     stream = _sys.stderr
     show = stream.isatty() if progress is None else progress
-    Y, X = plan.run(n, record_states=record_states, progress=show, chunks=chunks,
-                    stream=stream)
-    return plan.result(Y, X, n, noise=noise, seed=seed)
+    Y, X = plan.run(w, lost, record_states=record_states, progress=show,
+                    chunks=chunks, stream=stream)
+    return plan.result(Y, X, w, lost, noise=noise, seed=seed)
 
 
 def simulate_linear_fast(
@@ -448,10 +473,10 @@ def simulate_batch(
         plan = _Plan(sc, estimator) if fast else None
         for seed in seeds:
             if plan is not None:
-                n = sensor_noise(plan.timepts.size, level, seed)
-                Y, X = plan.run(n, record_states=record_states, progress=False,
+                w, lost = plan.disturbance(level, seed)
+                Y, X = plan.run(w, lost, record_states=record_states, progress=False,
                                 chunks=1, stream=stream)
-                results.append(plan.result(Y, X, n, noise=level, seed=seed))
+                results.append(plan.result(Y, X, w, lost, noise=level, seed=seed))
             else:
                 results.append(_PYTHON_CONTROL[kind.name](
                     sc, estimator=estimator, noise=level, seed=seed, progress=False))

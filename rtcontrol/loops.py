@@ -35,7 +35,7 @@ import numpy as np
 
 from ._validation import check_integer
 from .analysis import TrackingResult
-from .assembly import loop_parts, sensor_noise, stack_states
+from .assembly import loop_parts, stack_states
 from .baselines import (
     duffing_ekf_model,
     ekf_estimator,
@@ -46,6 +46,7 @@ from .baselines import (
 from .errors import SimulationError
 from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS
 from .scenarios import DuffingScenario, LinearScenario
+from .sensor import SensorSettings
 
 __all__ = [
     "DUFFING_SIGNALS",
@@ -68,26 +69,45 @@ __all__ = [
 ESTIMATORS = LOOPS["linear"].estimators
 
 
+#: The loop's inputs: the sensor's additive disturbance and its lost samples
+#: (1.0 where lost; a NaN signal would stop ``interconnect``).
+LOOP_INPUTS = ["noise", "lost"]
+
+
+#: The EKF's inputs in the loop: the gate's y_used and ok (not used: predict).
+EKF_INPUTS = ["y_used", "u", "ok"]
+
+
 def _connect(blocks, signals, name):
-    """Join `blocks` by signal name: input ``noise``, outputs `signals`."""
-    return ct.interconnect(blocks, inplist=["noise"], outlist=signals,
-                           inputs=["noise"], outputs=signals, check_unused=True,
+    """Join `blocks` by signal name: inputs `LOOP_INPUTS`, outputs `signals`."""
+    return ct.interconnect(blocks, inplist=LOOP_INPUTS, outlist=signals,
+                           inputs=LOOP_INPUTS, outputs=signals, check_unused=True,
                            name=name)
 
 
+def _uses(block):
+    """`block` reading the gate's ``y_used`` where it reads the sensor's y."""
+    block.set_inputs(["y_used" if s == "y" else s for s in block.input_labels])
+    return block
+
+
 def _blocks(parts, noise: float) -> list:
-    """The python-control blocks of a loop description (sensor included)."""
+    """The python-control blocks of a loop description (`BLOCKS` order):
+    the plant driven by the actuator's applied force ``u_a``, the sensor,
+    the gate, then estimator (or EKF), safety, observer reading the gate's
+    ``y_used``, and the controller."""
     st = parts.settings
-    sensor = ct.summing_junction(["x", "noise"], "y", name="sensor")
-    blocks = [st["plant"].block(), sensor]
+    plant = st["plant"].block()
+    plant.set_inputs(["u_a"])
+    blocks = [plant, st["actuator"].block(), st["sensor"].block(), st["gate"].block()]
     if parts.estimator == "ekf":
         ekf = linear_ekf if parts.kind.name == "linear" else duffing_ekf
         blocks.append(ekf(parts.scenario, noise)[0])
     else:
-        blocks.append(st["estimator"].block())
-    blocks.append(st["safety"].block())
+        blocks.append(_uses(st["estimator"].block()))
+    blocks.append(_uses(st["safety"].block()))
     if "observer" in st:
-        blocks.append(st["observer"].block())
+        blocks.append(_uses(st["observer"].block()))
     return blocks + [st["controller"].block()]
 
 
@@ -115,7 +135,7 @@ def linear_ekf(s: LinearScenario, noise: float = 0.0):
                           x0=s.amplitude, noise=noise, q_theta=s.q_theta,
                           r_floor=s.r_floor, p0_theta=s.p0_theta)
     theta0 = model.theta_scale  # (omega_0**2, 2 delta, 1/m) of the nominal
-    return (ekf_estimator(s.dt, model, Q=Q, R=R),
+    return (ekf_estimator(s.dt, model, Q=Q, R=R, inputs=EKF_INPUTS),
             ekf_initial_state(model, s.x0, theta0, P0))
 
 
@@ -200,7 +220,9 @@ def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
     """
     chunks = check_integer("chunks", chunks, 1)
     timepts = scenario.timepts
-    n = sensor_noise(timepts.size, noise, seed)
+    w, lost = SensorSettings.from_scenario(scenario).disturbance(timepts.size, noise,
+                                                                 seed)
+    n = np.vstack([w, lost.astype(float)])
     stream = _sys.stderr
     show = stream.isatty() if progress is None else progress
     x = initial_state
@@ -208,7 +230,7 @@ def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
     pieces = []
     for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
         try:
-            resp = ct.input_output_response(loop, timepts[a:b + 1], n[a:b + 1],
+            resp = ct.input_output_response(loop, timepts[a:b + 1], n[:, a:b + 1],
                                             initial_state=x)
         except (RuntimeError, FloatingPointError, OverflowError,
                 np.linalg.LinAlgError) as exc:  # python-control: NaN -> "loop"
@@ -217,8 +239,10 @@ def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
         pieces.append(resp)
         if show:
             _progress((i + 1) / (len(edges) - 1), stream)
-    return TrackingResult.from_responses(pieces, scenario=scenario, noise=noise,
-                                         seed=seed, **result_kw)
+    result = TrackingResult.from_responses(pieces, scenario=scenario, noise=noise,
+                                           seed=seed, **result_kw)
+    result.response.y[result.response.output_labels.index("y"), lost] = np.nan
+    return result
 
 
 def simulate_linear(
@@ -275,7 +299,7 @@ def duffing_ekf(s: DuffingScenario, noise: float = 0.0):
     Q, R, P0 = ekf_tuning(model, s.dt, omega_0=1.0, x0=s.amplitude, noise=noise,
                           q_theta=s.q_theta, r_floor=s.r_floor,
                           p0_theta=s.p0_theta)
-    return (ekf_estimator(s.dt, model, Q=Q, R=R),
+    return (ekf_estimator(s.dt, model, Q=Q, R=R, inputs=EKF_INPUTS),
             ekf_initial_state(model, s.x0, (0.0, 0.0), P0))
 
 

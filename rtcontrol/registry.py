@@ -15,14 +15,17 @@ from dataclasses import dataclass
 __all__ = ["DUFFING_SIGNALS", "ENGINES", "LOOPS", "LOOP_SIGNALS", "LoopKind",
            "loop_kind", "resolve_engine"]
 
-#: Signals of the linear loop (Section 3, Figure 2), in the CSV's order.
+#: Signals of the linear loop (Section 3, Figure 2), in the CSV's order; then
+#: ``sat`` (the force was limited, `rtcontrol.actuator`) and ``ok`` (the
+#: sample was used, `rtcontrol.gate`).
 LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
                 "m_hat", "d_hat", "c_hat", "cond", "valid",
-                "m_f", "d_f", "c_f", "held"]
+                "m_f", "d_f", "c_f", "held", "sat", "ok"]
 
 #: Signals of the Duffing loop (Section 4, Figure 5).
 DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
-                   "a2_hat", "a3_hat", "cond", "valid", "a2_f", "a3_f", "held"]
+                   "a2_hat", "a3_hat", "cond", "valid", "a2_f", "a3_f", "held", "sat",
+                   "ok"]
 
 #: Drivers: python-control (every estimator), the compiled per-sample loop,
 #: and 'auto' (compiled where it applies).

@@ -31,9 +31,10 @@ from ._validation import (
     check_positive,
     check_run_length,
     check_state_memory,
+    check_unit_interval,
 )
 
-__all__ = ["JUMP_GRID", "DuffingScenario", "LinearScenario", "StepSchedule"]
+__all__ = ["JUMP_GRID", "DuffingScenario", "Hardware", "LinearScenario", "StepSchedule"]
 
 #: The jump grid around Table 1 (issue 12): factors per parameter of one
 #: jump, for `LinearScenario.with_jump`; the last two move omega_0 by x2.24
@@ -123,7 +124,84 @@ class _Scenario:
 
 
 @dataclass(frozen=True)
-class LinearScenario(_Scenario):
+class Hardware:
+    """Faults of a real sensor and actuator, and the innovation gate (issue 17).
+
+    A mixin of both scenarios; the drivers inject the faults (seeded with the
+    noise seed, `rtcontrol.sensor`, `rtcontrol.actuator`) and every loop
+    runs the gate (`rtcontrol.gate`). Defaults: an ideal sensor and actuator.
+
+    Parameters
+    ----------
+    y_dropout : float
+        Probability that a sample is lost (y NaN), in [0, 1).
+    y_outlier : (float, float)
+        ``(RATE, SCALE)``: probability of a spike per sample, in [0, 1), and
+        its size in units of x0 (random sign), > 0.
+    y_bits : int or None
+        ADC resolution: y is clipped to +-y_range and rounded to
+        2 y_range / 2**y_bits; None: no quantisation.
+    y_range : float or None
+        ADC full scale (default 2 x0).
+    y_offset, y_drift : float
+        Sensor offset, and its change per unit time (s, or the Duffing
+        loop's time unit), added to y.
+    u_hidden_max : float or None
+        Actuator limit the controller does not know: the plant receives
+        the commanded force clipped to +-u_hidden_max (None: none).
+    gate : float or None
+        Innovation gate: a sample whose innovation y - xhat exceeds `gate`
+        times the tracked innovation RMS is treated as lost (None: off).
+    N_gate : int
+        Samples over which the innovation RMS is tracked (exponential
+        forgetting).
+    gate_run : int
+        After this many samples rejected in a row, the gate accepts again
+        and restarts its RMS there (a real change is persistent, a spike is
+        not).
+    """
+
+    y_dropout: float = 0.0
+    y_outlier: tuple = (0.0, 100.0)
+    y_bits: int | None = None
+    y_range: float | None = None
+    y_offset: float = 0.0
+    y_drift: float = 0.0
+    u_hidden_max: float | None = None
+    gate: float | None = 8.0
+    N_gate: int = 100
+    gate_run: int = 5
+
+
+def _check_hardware(s) -> None:
+    """Ranges of the `Hardware` settings."""
+    check_unit_interval("y_dropout", s.y_dropout)
+    out = s.y_outlier
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise ValueError("y_outlier must be (RATE, SCALE), on the command line "
+                         f"RATE,SCALE; got y_outlier={out!r}")
+    check_unit_interval("y_outlier rate", out[0])
+    check_positive("y_outlier scale", out[1])
+    if s.y_bits is not None:
+        check_integer("y_bits", s.y_bits, 1, 52, "the float64 mantissa")
+    if s.y_range is not None:
+        check_positive("y_range", s.y_range)
+    for name in ("y_offset", "y_drift"):
+        v = float(getattr(s, name))
+        if not (math.isfinite(v) and abs(v) <= 1e100):
+            raise ValueError(f"{name} must be finite, in [-1e+100, 1e+100]; "
+                             f"got {name}={getattr(s, name)!r}")
+    if s.u_hidden_max is not None:
+        check_positive("u_hidden_max", s.u_hidden_max)
+    if s.gate is not None:
+        check_positive("gate", s.gate, 1e6, "", 1.0)
+    check_integer("N_gate", s.N_gate, 1, MAX_SAMPLES)
+    check_integer("gate_run", s.gate_run, 1, MAX_SAMPLES)
+
+
+
+@dataclass(frozen=True)
+class LinearScenario(_Scenario, Hardware):
     """Table 1 of the paper: linear oscillator, model and loop settings.
 
     All quantities in SI units. Defaults reproduce Section 3.4: steps of
@@ -417,6 +495,7 @@ def _check_common(s) -> int:
     check_open_interval("r", s.r, 0, 1)
     check_open_interval("cutoff", s.cutoff, 0, 1)
     check_integer("filter_order", s.filter_order, 1, MAX_FILTER_ORDER)
+    _check_hardware(s)
     n = check_run_length(s.t_sim, s.dt)
     if n < s.peak_window:
         raise ValueError(
@@ -427,7 +506,7 @@ def _check_common(s) -> int:
 
 
 @dataclass(frozen=True)
-class DuffingScenario(_Scenario):
+class DuffingScenario(_Scenario, Hardware):
     """Table 2 of the paper: modified Duffing oscillator (Section 4.4).
 
     Nondimensional. Defaults: a2 1.0 -> 3.0 at t_sim/3, a3 1.5 -> 4.5 at

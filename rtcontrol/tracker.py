@@ -24,13 +24,14 @@ import math
 
 import numpy as np
 
+from .actuator import saturated
 from .assembly import loop_parts
 from .registry import loop_kind
 
 __all__ = ["CHECKPOINT_VERSION", "Tracker"]
 
 #: Version of the `Tracker.checkpoint` format.
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: the gate's state (issue 17)
 
 
 def _scenario_dict(scenario) -> dict:
@@ -78,7 +79,9 @@ class Tracker:
         Samples taken so far.
     columns : list of str
         Names of `row`: ``t, u, y, xhat, vhat``, the raw estimates, the used
-        estimates, ``held``, ``lost``.
+        estimates, ``held``, ``sat`` (the force sits at u_max),
+        ``lost`` (1: the sample was not used, lost or rejected by the
+        innovation gate, `rtcontrol.gate`).
 
     Examples
     --------
@@ -101,25 +104,26 @@ class Tracker:
         self.estimator = parts.estimator
         p = kind.parameters
         self.columns = (["t", "u", "y", "xhat", "vhat"] + [f"{q}_hat" for q in p]
-                        + [f"{q}_f" for q in p] + ["held", "lost"])
+                        + [f"{q}_f" for q in p] + ["held", "sat", "lost"])
         self.dt = float(scenario.dt)
         self.k = 0
         x = parts.initial_states()
         if parts.estimator == "ekf":
             from .loops import _blocks, duffing_ekf, linear_ekf
 
-            self._blocks = _blocks(parts, self.noise)[2:]  # no plant, no sensor
+            self._blocks = _blocks(parts, self.noise)[3:]  # from the gate on
             ekf = linear_ekf if kind.name == "linear" else duffing_ekf
             x["ekf"] = ekf(scenario, self.noise)[1]
             self._names = [b.name for b in self._blocks]
             self._kernel = None
         else:
-            self._names = ["estimator", "safety", "observer", "controller"]
+            self._names = ["gate", "estimator", "safety", "observer", "controller"]
             self._kernel = _SAMPLE_KERNELS[kind.name]
             self._args = _sample_args(parts)
         self._call = None
-        # the sample kernel's outputs: u, xhat, vhat, *_hat, cond, valid, *_f, held
-        self._out = np.full(3 + len(p) + 2 + len(p) + 1, np.nan)
+        # the sample kernel's outputs: u, xhat, vhat, *_hat, cond, valid, *_f,
+        # held, sat, ok
+        self._out = np.full(3 + len(p) + 2 + len(p) + 3, np.nan)
         self._t = self._y = math.nan
         self._states = [np.array(x[n], float) for n in self._names]
 
@@ -140,29 +144,31 @@ class Tracker:
                                                        *self._args, self._out))
             u = self._call(t, y, *self._states, *self._args, self._out)  # in place
         else:
-            u = self._python_step(t, y, not math.isfinite(y))
+            u = self._python_step(t, y)
         self._t, self._y = t, y
         self.k += 1
         return float(u)
 
-    def _python_step(self, t, y, lost):
+    def _python_step(self, t, y):
         """The EKF loop through its python-control blocks: outputs from the
-        states (they depend on no input), then every update."""
-        sig = {"y": y}
-        for blk, x in zip(self._blocks, self._states):
-            out = blk.outfcn(t, x, np.zeros(blk.ninputs), blk.params)
+        states (they depend on no input), the gate's from y and xhat, then
+        every update."""
+        sig = {"y": y, "lost": 0.0}  # the gate takes a non-finite y as lost
+        for blk, x in sorted(zip(self._blocks, self._states),
+                             key=lambda bx: bx[0].name == "gate"):
+            u_in = np.array([sig.get(name, 0.0) for name in blk.input_labels], float)
+            out = blk.outfcn(t, x, u_in, blk.params)
             sig.update(zip(blk.output_labels, np.atleast_1d(out)))
         new = []
         for blk, x in zip(self._blocks, self._states):
-            if lost and blk.name == "safety":
-                new.append(x)  # skips the sample; the EKF predicts (`ekf_step`)
-                continue
             u_in = np.array([sig[name] for name in blk.input_labels], float)
             new.append(np.asarray(blk.updfcn(t, x, u_in, blk.params), float))
         self._states = new
         p = self.kind.parameters
+        act = self.parts.settings["actuator"].args()
+        sig["sat"] = saturated(float(sig["u"]), *act)
         names = (["u", "xhat", "vhat"] + [f"{q}_hat" for q in p] + ["cond", "valid"]
-                 + [f"{q}_f" for q in p] + ["held"])
+                 + [f"{q}_f" for q in p] + ["held", "sat", "ok"])
         self._out[:] = [sig[name] for name in names]
         return sig["u"]
 
@@ -175,7 +181,7 @@ class Tracker:
         # raw estimates NaN while not valid, as in `TrackingResult` and its CSV
         hats = o[3:3 + n_p] if o[4 + n_p] != 0 else [math.nan] * n_p
         values = [self._t, o[0], self._y, o[1], o[2], *hats,
-                  *o[5 + n_p:6 + 2 * n_p], float(not math.isfinite(self._y))]
+                  *o[5 + n_p:7 + 2 * n_p], 1.0 - o[7 + 2 * n_p]]
         return {c: float(v) for c, v in zip(self.columns, values)}
 
     # -- checkpoints ------------------------------------------------------------

@@ -43,7 +43,7 @@ def test_loop_connects_every_signal_without_warning(estimator):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # an unused signal is a wiring error
         loop = rt.linear_loop(estimator=estimator)
-    assert loop.input_labels == ["noise"]
+    assert loop.input_labels == ["noise", "lost"]
     assert loop.output_labels == LOOP_SIGNALS
     assert loop.dt == pytest.approx(3.6e-6)
 

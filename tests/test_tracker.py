@@ -25,6 +25,7 @@ import scipy.signal
 
 import rtcontrol as rt
 from rtcontrol.controllers import MatchingSettings
+from rtcontrol.estimators.output_error import OESettings, oe_update
 from rtcontrol.plants import PlantSettings, duffing_rk4
 from rtcontrol.sampling import oscillator_zoh, zoh_step
 
@@ -139,7 +140,7 @@ def test_checkpoint_restored_in_a_fresh_process_continues_bit_identically(
 
 def test_restore_refuses_another_version_or_loop():
     state = rt.Tracker(estimator="arx").checkpoint()
-    with pytest.raises(ValueError, match="checkpoint version must be 1; got version=0"):
+    with pytest.raises(ValueError, match="checkpoint version must be 2; got version=0"):
         rt.Tracker.restore({**state, "version": 0})
     bad = json.loads(json.dumps(state))
     bad["states"]["estimator"] = [0.0] * 3
@@ -149,20 +150,24 @@ def test_restore_refuses_another_version_or_loop():
 
 @pytest.mark.parametrize("lost", [float("nan"), float("inf"), None, "abc"],
                          ids=["nan", "inf", "none", "text"])
-def test_a_lost_sample_is_skipped_the_observer_predicts_u_continues(lost):
+def test_a_lost_sample_is_the_observers_prediction_u_continues(lost):
     sc = rt.LinearScenario()
     tr = rt.Tracker(sc, estimator="oe")
     _drive(tr, sc, 0.0, None, n=400)
-    est_before = tr._states[0].copy()
-    xo = tr._states[2].copy()
+    i_est, i_obs = tr._names.index("estimator"), tr._names.index("observer")
+    est_before = tr._states[i_est].copy()
+    xo = tr._states[i_obs].copy()
     u = tr.step(lost)
     assert math.isfinite(u) and tr.row["lost"] == 1.0
     assert not math.isfinite(tr.row["y"])  # the reading as it came (NaN if none)
-    np.testing.assert_array_equal(tr._states[0], est_before)  # estimator skipped
+    # the estimator's window takes the observer's prediction (rtcontrol.gate)
+    expected = oe_update(est_before, xo[0], u,
+                         *OESettings.from_scenario(sc).args())
+    np.testing.assert_array_equal(tr._states[i_est], expected)
     # the observer's prediction with this sample's used parameters, no innovation
     m, d, c = tr.row["m_f"], tr.row["d_f"], tr.row["c_f"]
     Phi, Gamma = oscillator_zoh(m, d, c, sc.dt)
-    np.testing.assert_allclose(tr._states[2], Phi @ xo + Gamma * u, rtol=1e-12)
+    np.testing.assert_allclose(tr._states[i_obs], Phi @ xo + Gamma * u, rtol=1e-12)
     assert math.isfinite(tr.step(0.0))  # and the loop goes on
 
 
@@ -222,7 +227,8 @@ def test_track_pipe_keeps_the_plant_at_resonance_and_answers_the_simulation(
     assert np.all((0.9 < peaks) & (peaks < 1.1)), peaks
     header, *lines = log.read_text().splitlines()
     assert header.split(",") == ["t", "u", "y", "xhat", "vhat", "m_hat", "d_hat",
-                                 "c_hat", "m_f", "d_f", "c_f", "held", "lost"]
+                                 "c_hat", "m_f", "d_f", "c_f", "held", "sat",
+                                 "lost"]
     table = np.array([[float(v) for v in line.split(",")] for line in lines])
     np.testing.assert_array_equal(table[:, 1], us)  # 17 digits: exact
     if plant == "package":  # the simulation's own plant: the same numbers
@@ -250,7 +256,7 @@ def test_track_pipe_handles_garbage_nan_and_an_early_end(tmp_path):
                            capture_output=True, text=True, timeout=300)
     assert empty.returncode == 0 and empty.stdout == ""
     assert log.read_text().splitlines() == [
-        "t,u,y,xhat,vhat,a2_hat,a3_hat,a2_f,a3_f,held,lost"]
+        "t,u,y,xhat,vhat,a2_hat,a3_hat,a2_f,a3_f,held,sat,lost"]
 
 
 def test_track_bad_input_exits_2():
@@ -291,7 +297,7 @@ def test_ekf_tracker_predicts_over_a_lost_sample():
     assert math.isfinite(u) and tr.row["lost"] == 1.0
     # the EKF block's own lost-sample step (its prediction alone, see
     # tests/test_baselines.py), not a held state
-    expected = blk.updfcn(t, x, np.array([np.nan, u]), blk.params)
+    expected = blk.updfcn(t, x, np.array([x[0], u, 0.0]), blk.params)
     np.testing.assert_array_equal(tr._states[i], expected)
     assert not np.array_equal(expected, x) and np.all(np.isfinite(expected))
 

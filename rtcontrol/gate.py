@@ -1,0 +1,114 @@
+"""The innovation gate: which sensed samples the loop uses.
+
+A sample is used when it arrived (finite, not lost) and its innovation
+``e = y - xhat`` (xhat: the observer's prediction for this sample) is within
+`gate` times the tracked innovation RMS ``s``; otherwise the loop uses the
+observer's prediction instead (``y_used = xhat``): the observer then
+predicts without correcting, and the estimator's and the safety logic's
+windows stay uniformly sampled (a skipped sample would shift them by one
+sample against the force). ``s**2`` forgets exponentially over `N_gate`
+used samples, floored at `GATE_FLOOR` of the amplitude (noise-free runs). A
+real change of the plant moves the innovation for good, a spike for a
+sample or a few: after `gate_run` rejections in a row the gate accepts again
+and restarts ``s`` at that innovation.
+
+State ``(s**2, rejections in a row)``; starts at ``s = 0.01`` amplitude.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._jit import jit
+
+__all__ = ["GATE_FLOOR", "GateSettings", "gate_output", "gate_update"]
+
+#: Floor of the tracked innovation RMS, relative to the amplitude.
+GATE_FLOOR = 1e-6
+
+
+@jit
+def gate_output(xg, y: float, lost: bool, xhat: float, gate: float, run: int):
+    """(y_used, ok): `y` and 1.0 if the sample is used, else (`xhat`, 0.0)."""
+    if lost or not math.isfinite(y):
+        return xhat, 0.0
+    e = y - xhat
+    if e * e <= gate * gate * xg[0] or xg[1] >= run:
+        return y, 1.0
+    return xhat, 0.0
+
+
+@jit
+def gate_update(xg, y: float, lost: bool, xhat: float, gate: float, run: int,
+                alpha: float, floor2: float) -> None:
+    """Advance the gate's state in place (see the module)."""
+    _, ok = gate_output(xg, y, lost, xhat, gate, run)
+    if ok:
+        e2 = (y - xhat) ** 2
+        if xg[1] >= run:  # released: restart the RMS at this innovation
+            s2 = max(xg[0], e2)
+        else:
+            s2 = (1.0 - alpha) * xg[0] + alpha * e2
+        xg[0] = max(s2, floor2)
+        xg[1] = 0.0
+    elif not (lost or not math.isfinite(y)):
+        xg[1] += 1.0
+
+
+@dataclass(frozen=True)
+class GateSettings:
+    """Settings of the gate of a scenario (`rtcontrol.scenarios.Hardware`);
+    ``gate`` inf when off."""
+
+    dt: float
+    gate: float
+    run: int
+    alpha: float
+    floor2: float
+    s0: float
+
+    n_state = 2
+
+    @classmethod
+    def from_scenario(cls, s) -> "GateSettings":
+        a = float(s.amplitude)
+        gate = math.inf if s.gate is None else float(s.gate)
+        return cls(float(s.dt), gate, int(s.gate_run), 1.0 / int(s.N_gate),
+                   (GATE_FLOOR * a) ** 2, 0.01 * a)
+
+    def output_args(self) -> tuple:
+        """Arguments of `gate_output` after (x, y, lost, xhat)."""
+        return (self.gate, self.run)
+
+    def args(self) -> tuple:
+        """Arguments of `gate_update` after (x, y, lost, xhat)."""
+        return (self.gate, self.run, self.alpha, self.floor2)
+
+    def initial_state(self) -> np.ndarray:
+        return np.array([self.s0 ** 2, 0.0])
+
+    def state_labels(self) -> list:
+        return ["s2", "rejected"]
+
+    def block(self, name: str = "gate"):
+        """The gate as a python-control block: inputs ``['y', 'lost',
+        'xhat']``, outputs ``['y_used', 'ok']``."""
+        import control as ct
+
+        out_args, args = self.output_args(), self.args()
+
+        def outfcn(t, x, u, params):
+            return np.array(gate_output(x, float(u[0]), u[1] > 0.5, float(u[2]),
+                                        *out_args))
+
+        def updfcn(t, x, u, params):
+            xn = np.array(x, float)
+            gate_update(xn, float(u[0]), u[1] > 0.5, float(u[2]), *args)
+            return xn
+
+        return ct.nlsys(updfcn, outfcn, inputs=["y", "lost", "xhat"],
+                        outputs=["y_used", "ok"], states=self.state_labels(),
+                        dt=self.dt, name=name)

@@ -1,0 +1,113 @@
+"""The position sensor: additive noise and the faults of a real one.
+
+``y = Q(x + w)``, a lost sample NaN, where `w` is the sensor's additive
+disturbance (Gaussian noise, offset, drift, spikes) and ``Q`` the ADC
+(clipped to +-`y_range`, rounded to 2 y_range / 2**y_bits). The drivers draw
+`w` and the lost samples once per run from the noise seed
+(`SensorSettings.disturbance`: the Gaussian draws first, as without faults,
+so a fault-free run is unchanged) and evaluate `sensor_output` per sample.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._jit import jit
+from ._validation import check_noise, check_seed
+
+__all__ = ["SensorSettings", "sensor_output"]
+
+
+@jit
+def sensor_output(x: float, w: float, lost: bool, step: float,
+                  y_range: float) -> float:
+    """The sensed position: NaN if `lost`, else x + w through the ADC
+    (``step`` > 0: clipped to +-`y_range`, rounded to a multiple of `step`)."""
+    if lost:
+        return math.nan
+    y = x + w
+    if step > 0:
+        y = min(max(y, -y_range), y_range)
+        y = math.floor(y / step + 0.5) * step
+    return y
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    """Faults of the sensor of a scenario (`rtcontrol.scenarios.Hardware`).
+
+    ``scale`` is the unit of the spikes (the initial amplitude: x0 when
+    v0 = 0); ``step`` the ADC's resolution (0: none).
+    """
+
+    dt: float
+    scale: float
+    dropout: float
+    outlier_rate: float
+    outlier_scale: float
+    offset: float
+    drift: float
+    step: float
+    y_range: float
+
+    @classmethod
+    def from_scenario(cls, s) -> "SensorSettings":
+        y_range = 2.0 * s.amplitude if s.y_range is None else float(s.y_range)
+        step = 0.0 if s.y_bits is None else 2.0 * y_range / 2.0 ** int(s.y_bits)
+        return cls(float(s.dt), float(s.amplitude), float(s.y_dropout),
+                   float(s.y_outlier[0]), float(s.y_outlier[1]), float(s.y_offset),
+                   float(s.y_drift), step, y_range)
+
+    def args(self) -> tuple:
+        """Arguments of `sensor_output` after (x, w, lost)."""
+        return (self.step, self.y_range)
+
+    def state_labels(self) -> list:
+        return []
+
+    def disturbance(self, n: int, noise: float, seed):
+        """The additive disturbance `w` and the lost samples of `n` samples.
+
+        Draws of ``numpy.random.default_rng(seed)``, in this order: the
+        Gaussian noise (N(0, noise**2)), then per sample one uniform for the
+        dropout, one for a spike, one for its sign (always drawn, so turning
+        one fault on does not move the others).
+
+        Returns
+        -------
+        w : ndarray of float
+            noise + offset + drift t + spikes (SCALE x scale, random sign).
+        lost : ndarray of bool
+        """
+        check_noise(noise)
+        check_seed(seed)
+        rng = np.random.default_rng(seed)
+        w = rng.standard_normal(n) * noise
+        faults = rng.random((3, n))
+        lost = faults[0] < self.dropout
+        spikes = faults[1] < self.outlier_rate
+        sign = np.where(faults[2] < 0.5, -1.0, 1.0)
+        if self.offset or self.drift:
+            w = w + self.offset + self.drift * (np.arange(n) * self.dt)
+        if spikes.any():
+            w = w + spikes * sign * (self.outlier_scale * self.scale)
+        return w, lost
+
+    def block(self, name: str = "sensor"):
+        """The sensor as a python-control block: inputs ``['x', 'noise']``
+        (noise: the disturbance `w`), output ``['y']``. A lost sample is not
+        a NaN here (a NaN signal stops ``interconnect``): the gate takes the
+        loop's input ``lost`` (`rtcontrol.gate`)."""
+        import control as ct
+
+        step, y_range = self.args()
+
+        def outfcn(t, x, u, params):
+            return np.array([sensor_output(float(u[0]), float(u[1]), False, step,
+                                           y_range)])
+
+        return ct.nlsys(None, outfcn, inputs=["x", "noise"], outputs=["y"], dt=self.dt,
+                        name=name)
