@@ -27,6 +27,7 @@ lists as compiled), ``'auto'`` (default): ``'fast'`` where it applies, else
 
 from __future__ import annotations
 
+import math
 import sys as _sys
 
 import control as ct
@@ -121,7 +122,8 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_
     input) into `out` = (u, xhat, vhat, m_hat, d_hat, c_hat, cond, valid,
     m_f, d_f, c_f, held, sat, ok), then every block's update with the
     gate's ``y_used`` (`y`, or the observer's prediction where y is lost (not
-    finite) or gated). The estimator is `arx_update` (``est_kind`` 0) or
+    finite) or gated): the observer predicts there, while estimator and
+    safety logic get NaN, which their windows leave out (weight 0). The estimator is `arx_update` (``est_kind`` 0) or
     `oe_update` (1), its outputs at ``xe[est_out[0]:est_out[1]]``; the
     ``*_args`` are the blocks' settings (`LoopParts`), the controller's
     output arguments (harmonics, dt, u_max) in ``ctrl_out_args``, the
@@ -136,12 +138,13 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_
     m_f, d_f, c_f = filt[0], filt[1], filt[2]
     y_used, ok = _gate(y, xg, xo, gate_args)
     _write_signals(out, u, xo, est, filt, saturated(u, *act_args), ok)
+    y_fit = y_used if ok else math.nan  # the windows mask a lost sample
     if est_kind == 0:
-        xe_n = arx_update(xe, y_used, u, *arx_args)
+        xe_n = arx_update(xe, y_fit, u, *arx_args)
     else:
-        xe_n = oe_update(xe, y_used, u, *oe_args)
+        xe_n = oe_update(xe, y_fit, u, *oe_args)
     cand = est[:3].copy()
-    xs[:] = hold_update(xs, y_used, u, cand, est[4], 0.0, *hold_args)
+    xs[:] = hold_update(xs, y_fit, u, cand, est[4], 0.0, *hold_args)
     xe[:] = xe_n
     xo_n = luenberger_update(xo, y_used, u, m_f, d_f, c_f, *obs_args)
     xc[:] = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)

@@ -24,7 +24,7 @@ import numpy as np
 
 from ._jit import jit
 
-__all__ = ["GATE_FLOOR", "GateSettings", "gate_output", "gate_update"]
+__all__ = ["GATE_FLOOR", "GateSettings", "gate_output", "gate_update", "gated"]
 
 #: Floor of the tracked innovation RMS, relative to the amplitude.
 GATE_FLOOR = 1e-6
@@ -112,3 +112,34 @@ class GateSettings:
         return ct.nlsys(updfcn, outfcn, inputs=["y", "lost", "xhat"],
                         outputs=["y_used", "ok"], states=self.state_labels(),
                         dt=self.dt, name=name)
+
+
+def gated(block, mask: bool = True):
+    """`block` reading the gate's ``y_used`` where it read the sensor's ``y``.
+
+    With `mask`, also the gate's ``ok`` (a last input): where the sample is
+    not used the block gets y = NaN (the linear loop's estimators and energy
+    check leave such a sample out of their windows, weight 0); without, it
+    gets the prediction (the observer: no correction; the Duffing loop's
+    sliding integrals). A NaN never travels on a signal: python-control's
+    ``interconnect`` would stop ("algebraic loop").
+    """
+    import control as ct
+
+    inputs = ["y_used" if s == "y" else s for s in block.input_labels]
+    if not mask:
+        block.set_inputs(inputs)
+        return block
+    i_y = inputs.index("y_used")
+
+    def signals(u):
+        v = np.array(u[:-1], float)
+        if not u[-1] > 0.5:
+            v[i_y] = math.nan
+        return v
+
+    return ct.nlsys(lambda t, x, u, p: block.updfcn(t, x, signals(u), p),
+                    lambda t, x, u, p: block.outfcn(t, x, signals(u), p),
+                    inputs=inputs + ["ok"], outputs=block.output_labels,
+                    states=block.state_labels, dt=block.dt, params=block.params,
+                    name=block.name)

@@ -45,6 +45,7 @@ from .baselines import (
 )
 from .errors import SimulationError
 from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS
+from .gate import gated
 from .scenarios import DuffingScenario, LinearScenario
 from .sensor import SensorSettings
 
@@ -85,12 +86,6 @@ def _connect(blocks, signals, name):
                            name=name)
 
 
-def _uses(block):
-    """`block` reading the gate's ``y_used`` where it reads the sensor's y."""
-    block.set_inputs(["y_used" if s == "y" else s for s in block.input_labels])
-    return block
-
-
 def _blocks(parts, noise: float) -> list:
     """The python-control blocks of a loop description (`BLOCKS` order):
     the plant driven by the actuator's applied force ``u_a``, the sensor,
@@ -100,14 +95,17 @@ def _blocks(parts, noise: float) -> list:
     plant = st["plant"].block()
     plant.set_inputs(["u_a"])
     blocks = [plant, st["actuator"].block(), st["sensor"].block(), st["gate"].block()]
+    # the linear loop's windows leave a sample out (NaN), the Duffing loop's
+    # sliding integrals take the prediction (`rtcontrol.gate.gated`)
+    mask = parts.kind.name == "linear"
     if parts.estimator == "ekf":
         ekf = linear_ekf if parts.kind.name == "linear" else duffing_ekf
         blocks.append(ekf(parts.scenario, noise)[0])
     else:
-        blocks.append(_uses(st["estimator"].block()))
-    blocks.append(_uses(st["safety"].block()))
+        blocks.append(gated(st["estimator"].block(), mask))
+    blocks.append(gated(st["safety"].block(), mask))
     if "observer" in st:
-        blocks.append(_uses(st["observer"].block()))
+        blocks.append(gated(st["observer"].block(), False))
     return blocks + [st["controller"].block()]
 
 

@@ -143,13 +143,23 @@ def energy_residual(y, u, m: float, d: float, c: float, dt: float) -> float:
         input work W_in = sum u_j (y_{j+1} - y_j) (exact for a held input),
         dissipation W_diss = d sum (y_{j+1} - y_j)**2 / dt. About
         (omega_0 dt)**2 for the true parameters on noise-free data; inf if
-        the window holds no energy.
+        the window holds no energy. A window with a lost sample (y NaN) is
+        checked on its samples after the last one lost (inf if fewer than
+        4: no verdict, the trusted values are held).
 
     Notes
     -----
     Explicit loops (sequential sums) so that the compiled and the
     interpreted kernel agree (see `rtcontrol._jit`).
     """
+    start = 0
+    for i in range(y.shape[0]):
+        if math.isnan(y[i]):
+            start = i + 1
+    if start:
+        y, u = y[start:], u[start:]
+        if y.shape[0] < 4:
+            return math.inf
     nv = y.shape[0] - 2  # velocities at j = 1 ... W-1
     if nv < 1:
         return math.inf

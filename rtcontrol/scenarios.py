@@ -158,7 +158,9 @@ class Hardware:
     gate_run : int
         After this many samples rejected in a row, the gate accepts again
         and restarts its RMS there (a real change is persistent, a spike is
-        not).
+        not). Default 1: measured on the jump c+150 % at 60 dB (seeds 1-5),
+        two samples left out after the jump can cost the output-error
+        re-acquisition 3 ms (seed 4: 0.94 -> 3.7 ms), one costs nothing.
     """
 
     y_dropout: float = 0.0
@@ -170,7 +172,7 @@ class Hardware:
     u_hidden_max: float | None = None
     gate: float | None = 8.0
     N_gate: int = 100
-    gate_run: int = 5
+    gate_run: int = 1
 
 
 def _check_hardware(s) -> None:
@@ -279,6 +281,10 @@ class LinearScenario(_Scenario, Hardware):
         default ``estimator='oe'``): window in samples, damping per unit
         noise-to-signal power ratio, and trust margin (valid if the fit RMS
         is within 1 + kappa of the tracked noise floor).
+    offset : int
+        1: the output-error estimator also fits a constant sensor offset per
+        window (Section 5.1's p0), so an offset or a slow drift of y does
+        not bias m, d, c; 0: no offset (default).
     aux, aux_level, aux_ratio, aux_step, N_aux : str, float, float, float, int
         Identifiability excitation (`rtcontrol.controllers.controller`):
         'none' (the paper), 'tone' (a second force component aux_level |F|
@@ -329,6 +335,7 @@ class LinearScenario(_Scenario, Hardware):
     L_max: int | None = None
     mu: float = 500.0
     kappa: float = 0.25
+    offset: int = 0
     aux: str = "none"
     aux_level: float = 0.5
     aux_ratio: float = 0.8
@@ -342,6 +349,7 @@ class LinearScenario(_Scenario, Hardware):
         # for short runs (the oe estimator then holds the nominal values)
         check_integer("L", self.L, 10, max(n, _DEFAULT_L),
                       f"at most the run's samples or {_DEFAULT_L}")
+        check_integer("offset", self.offset, 0, 1)
         check_choice("aux", self.aux, AUX)
         check_positive("aux_level", self.aux_level)
         check_positive("aux_ratio", self.aux_ratio)

@@ -12,7 +12,7 @@ from reference import zoh_response
 from rtcontrol.cli import main
 
 RUN_COLUMNS = ["t", "u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
-               "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f", "held"]
+               "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f", "held", "sat"]
 
 
 def read_csv(path):
@@ -187,7 +187,7 @@ def test_console_script_and_module_entry_point(tmp_path):
 
 
 DUFFING_COLUMNS = ["t", "u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
-                   "a2_hat", "a3_hat", "a2_f", "a3_f", "held"]
+                   "a2_hat", "a3_hat", "a2_f", "a3_f", "held", "sat"]
 
 
 def test_run_duffing_writes_its_csv_contract(tmp_path):

@@ -18,7 +18,8 @@ executed just as well, only later). From the bottom:
    ``plotting``, one layer down)
 7. loop drivers: ``loops``, ``fast``, ``tracker`` (the loop without its
    plant, sample by sample)
-8. studies over many runs: ``comparison`` (``compare``, ``delta_obs_study``)
+8. studies over many runs: ``comparison`` (``compare``, ``delta_obs_study``),
+   ``campaign`` (the fault campaign)
 9. entry points: ``cli``, ``__main__``; the catalogue ``rtcontrol`` itself
    imports its names lazily, by string.
 
@@ -48,13 +49,14 @@ LAYERS = {
     0: ("_jit", "_validation", "_choices", "errors"),
     1: ("models", "model_parser", "io"),
     2: ("sampling", "plants", "observers", "controllers", "safety", "estimators",
+        "sensor", "actuator", "gate",
         "baselines"),
     3: ("scenarios", "registry", "assembly", "identification"),
     4: ("tuning",),
     5: ("plotting",),
     6: ("analysis",),
     7: ("loops", "fast", "tracker"),
-    8: ("comparison",),
+    8: ("comparison", "campaign"),
     9: ("cli", "__main__", ""),
 }
 

@@ -84,7 +84,7 @@ def test_every_field_round_trips_through_set():
 
 def test_result_columns_are_the_csv_contract():
     assert CSV_COLUMNS == ["t", "u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
-                           "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f", "held"]
+                           "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f", "held", "sat"]
 
 
 @pytest.mark.parametrize(

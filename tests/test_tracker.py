@@ -150,7 +150,7 @@ def test_restore_refuses_another_version_or_loop():
 
 @pytest.mark.parametrize("lost", [float("nan"), float("inf"), None, "abc"],
                          ids=["nan", "inf", "none", "text"])
-def test_a_lost_sample_is_the_observers_prediction_u_continues(lost):
+def test_a_lost_sample_is_left_out_the_observer_predicts_u_continues(lost):
     sc = rt.LinearScenario()
     tr = rt.Tracker(sc, estimator="oe")
     _drive(tr, sc, 0.0, None, n=400)
@@ -160,9 +160,8 @@ def test_a_lost_sample_is_the_observers_prediction_u_continues(lost):
     u = tr.step(lost)
     assert math.isfinite(u) and tr.row["lost"] == 1.0
     assert not math.isfinite(tr.row["y"])  # the reading as it came (NaN if none)
-    # the estimator's window takes the observer's prediction (rtcontrol.gate)
-    expected = oe_update(est_before, xo[0], u,
-                         *OESettings.from_scenario(sc).args())
+    # the estimator's window holds it as NaN: left out (weight 0, rtcontrol.gate)
+    expected = oe_update(est_before, math.nan, u, *OESettings.from_scenario(sc).args())
     np.testing.assert_array_equal(tr._states[i_est], expected)
     # the observer's prediction with this sample's used parameters, no innovation
     m, d, c = tr.row["m_f"], tr.row["d_f"], tr.row["c_f"]

@@ -31,7 +31,7 @@ from ._fading import jacobi_orthogonalize, scaled_solve, scaled_svd
 from .arx import _to_physical
 
 __all__ = ["damped_step", "gauss_newton", "lstsq", "residual", "responses",
-           "restart", "restart_due"]
+           "restart", "restart_due", "window_power"]
 
 _EPS = float(np.finfo(float).eps)
 
@@ -142,7 +142,8 @@ def residual_loops(lt0, lt1, lt2, y, u, n0, n, dt, offset, z, X, r):
 
     r = y - z - X s with s the least-squares initial state (and offset), by
     the normal equations of the two (three) well-conditioned columns;
-    returns the sum of squares of r.
+    returns the sum of squares of r. A lost sample (y NaN) has weight 0:
+    r = 0 there.
     """
     responses_loops(lt0, lt1, lt2, u, n0, n, dt, offset, z, X)
     G = np.zeros((3, 3))
@@ -151,6 +152,9 @@ def residual_loops(lt0, lt1, lt2, y, u, n0, n, dt, offset, z, X, r):
     if offset:
         for j in range(n):
             e = y[n0 + j] - z[j]
+            if math.isnan(e):  # a lost sample
+                r[j] = math.nan
+                continue
             r[j] = e
             x0, x1, x2 = X[j, 0], X[j, 1], X[j, 2]
             g0 += x0 * e
@@ -165,6 +169,9 @@ def residual_loops(lt0, lt1, lt2, y, u, n0, n, dt, offset, z, X, r):
     else:
         for j in range(n):
             e = y[n0 + j] - z[j]
+            if math.isnan(e):
+                r[j] = math.nan
+                continue
             r[j] = e
             x0, x1 = X[j, 0], X[j, 1]
             g0 += x0 * e
@@ -181,11 +188,13 @@ def residual_loops(lt0, lt1, lt2, y, u, n0, n, dt, offset, z, X, r):
     if offset:
         for j in range(n):
             v = r[j] - (X[j, 0] * s0 + X[j, 1] * s1 + X[j, 2] * s2)
+            v = 0.0 if math.isnan(v) else v
             r[j] = v
             ss += v * v
     else:
         for j in range(n):
             v = r[j] - (X[j, 0] * s0 + X[j, 1] * s1)
+            v = 0.0 if math.isnan(v) else v
             r[j] = v
             ss += v * v
     return ss
@@ -195,8 +204,13 @@ def residual_numpy(lt0, lt1, lt2, y, u, n0, n, dt, offset, z, X, r):
     """`residual_loops` with vector operations."""
     responses_numpy(lt0, lt1, lt2, u, n0, n, dt, offset, z, X)
     p = 3 if offset else 2
-    Xw = X[:n, :p]
     e = y[n0:n0 + n] - z[:n]
+    kept = ~np.isnan(e)  # a lost sample has weight 0
+    if kept.all():
+        Xw = X[:n, :p]
+    else:
+        Xw = X[:n, :p] * kept[:, np.newaxis]
+        e = np.where(kept, e, 0.0)
     try:
         s = np.linalg.solve(Xw.T @ Xw, Xw.T @ e)
     except np.linalg.LinAlgError:
@@ -449,6 +463,31 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
 
 
 @jit
+def _drop_lost_rows(A, b, n, p):
+    """Zero the rows of ``A[:n, :p] x = b[:n]`` that hold a lost sample (NaN)."""
+    for j in range(n):
+        bad = math.isnan(b[j])
+        for k in range(p):
+            bad = bad or math.isnan(A[j, k])
+        if bad:
+            b[j] = 0.0
+            for k in range(p):
+                A[j, k] = 0.0
+
+
+@jit
+def window_power(y, n0, n):
+    """Mean square of the window's samples ``y[n0:n0+n]`` that arrived (NaN:
+    lost; 0 if none did)."""
+    acc, count = 0.0, 0
+    for j in range(n0, n0 + n):
+        if not math.isnan(y[j]):
+            acc += y[j] * y[j]
+            count += 1
+    return acc / count if count else 0.0
+
+
+@jit
 def restart(lt, anchor, y, u, n0, n, dt, offset, lo, hi, span, spacing, z, X, r,
             A):
     """Global start point of the window fit: the best of `lt`, `anchor`, the
@@ -483,6 +522,7 @@ def restart(lt, anchor, y, u, n0, n, dt, offset, lo, hi, span, spacing, z, X, r,
     A[:m_rows, 2] = -u[n0:n0 + n - 2]
     A[:m_rows, 3] = -u[n0 + 1:n0 + n - 1]
     r[:m_rows] = -y[n0:n0 + n - 2]
+    _drop_lost_rows(A, r, m_rows, 4)
     theta, solved = lstsq(A, r, m_rows, 4)
     if solved:
         m, d, c = _to_physical(theta[0], theta[1], theta[2], theta[3], dt, False)
@@ -498,6 +538,7 @@ def restart(lt, anchor, y, u, n0, n, dt, offset, lo, hi, span, spacing, z, X, r,
         A[:n, 0] = z[:n]
         A[:n, 1:p] = X[:n, :p - 1]
         r[:n] = y[n0:n0 + n]
+        _drop_lost_rows(A, r, n, p)
         coef, solved = lstsq(A, r, n, p)
         if solved and coef[0] > 0:  # coef[0] = 1 / m
             lm_g = -math.log(coef[0])

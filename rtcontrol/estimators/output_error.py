@@ -54,7 +54,7 @@ import numpy as np
 
 from .._jit import jit
 from .._validation import check_integer, check_positive, check_record, check_sequence
-from ._oe_fit import gauss_newton, residual, restart, restart_due
+from ._oe_fit import gauss_newton, residual, restart, restart_due, window_power
 
 __all__ = [
     "MC_COND",
@@ -172,7 +172,7 @@ class OESettings:
         nom = s.nominal
         return cls(dt=s.dt, nominal=(nom["m"], nom["d"], nom["c"]), L=s.L,
                    L_max=s.L_max, mu=s.mu, kappa=s.kappa, ratio=s.trust_ratio,
-                   offset=False)
+                   offset=bool(s.offset))
 
     @property
     def window(self) -> int:
@@ -233,7 +233,7 @@ def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1
     the step is below 1 % or within the noise of the estimate (3 standard
     errors of omega_0 and d).
     """
-    power = np.sum(y[n0:n0 + n] * y[n0:n0 + n]) / n
+    power = window_power(y, n0, n)
     damping = 1e-14
     if anchored and 0 < power < math.inf:
         damping = max(mu * sigma2 / power, 1e-14)

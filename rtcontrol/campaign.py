@@ -1,0 +1,120 @@
+"""The fault campaign: each fault of a real sensor and actuator alone, on
+the paper's linear scenario at 60 dB (issue 17; README "Faults").
+
+`fault_campaign` runs Table 1 (``t_sim`` 36 ms: steps of m, d, c at 9, 18,
+27 ms) with each fault of `linear_faults` for every estimator and seed and
+reports, per (fault, estimator), the worst over seeds of `fault_metrics`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .analysis import relative_error
+
+__all__ = ["FAULT_T_SIM", "fault_campaign", "fault_metrics", "linear_faults",
+           "resonant_force"]
+
+#: Run length of the campaign (s): 10 000 samples of Table 1.
+FAULT_T_SIM = 0.036
+#: Steady state: the last 2 ms of each segment.
+STEADY = 2e-3
+
+
+def resonant_force(s) -> float:
+    """The force amplitude that holds the initial plant of `s` at x0 at
+    resonance: d omega_0 x0 (eq. (2), Omega = omega_0)."""
+    return s.d * math.sqrt(s.c / s.m) * s.amplitude
+
+
+def linear_faults(s) -> dict:
+    """The faults of the campaign at the issue's levels, by name -> settings:
+    5 % lost samples, spikes of 100 x0 at 0.1 %, an offset of 1 % x0, a drift
+    to 1 % x0 over the run, a 10-bit ADC (+-2 x0), and a known / a hidden
+    force limit at 50 % of `resonant_force`."""
+    f = 0.5 * resonant_force(s)
+    return {"none": {}, "y_dropout": {"y_dropout": 0.05},
+            "y_outlier": {"y_outlier": (0.001, 100.0)},
+            "y_offset": {"y_offset": 0.01 * s.x0},
+            "y_drift": {"y_drift": 0.01 * s.x0 / s.t_sim},
+            "y_bits": {"y_bits": 10},
+            "u_max": {"u_max": f}, "u_hidden_max": {"u_hidden_max": f}}
+
+
+def fault_metrics(result, steady: float = STEADY) -> dict:
+    """Figures of one linear run, from the signals its CSV holds.
+
+    Returns
+    -------
+    dict
+        ``w0``, ``d``: worst over the segments of the median relative error
+        of the used estimates over the last `steady` s of each segment;
+        ``amp_min``, ``amp_max``: extremes over the segments of the peak
+        |x| / x0 there; ``force``: max |u| over the run relative to the
+        segment's resonant force d omega_0 x0 (true parameters); ``held``,
+        ``sat``: share of samples held / force-limited; ``finite``: u finite.
+    """
+    t, sc = result.t, result.scenario
+    w0 = relative_error(result.quantity("w0", "_f"), result.quantity("w0"))
+    d = relative_error(result["d_f"], result["d"])
+    x, u = result["x"], result["u"]
+    need = result["d"] * result.quantity("w0") * sc.amplitude
+    out = {"w0": 0.0, "d": 0.0, "amp_min": math.inf, "amp_max": 0.0}
+    for a, b in result.segments():
+        sel = (t >= b - steady - 1e-12) & (t < b - 1e-12)
+        out["w0"] = max(out["w0"], float(np.median(w0[sel])))
+        out["d"] = max(out["d"], float(np.median(d[sel])))
+        peak = float(np.max(np.abs(x[sel]))) / sc.amplitude
+        out["amp_min"], out["amp_max"] = min(out["amp_min"], peak), max(out["amp_max"],
+                                                                        peak)
+    out["force"] = float(np.max(np.abs(u) / need))
+    out["held"] = float(np.mean(result["held"] > 0.5))
+    out["sat"] = float(np.mean(result["sat"] > 0.5))
+    out["finite"] = bool(np.all(np.isfinite(u)))
+    return out
+
+
+def fault_campaign(estimators=("oe",), seeds=range(1, 6), *, noise: float = 2e-5,
+                   faults=None, scenario=None, engine: str = "auto") -> list:
+    """Run every fault alone for every estimator and seed.
+
+    Parameters
+    ----------
+    estimators : sequence of str
+    seeds : iterable of int
+    noise : float
+        Sensor noise standard deviation (2e-5: 60 dB below x0).
+    faults : iterable of str, optional
+        Names of `linear_faults` (default: all).
+    scenario : LinearScenario, optional
+        Default: Table 1 with ``t_sim = FAULT_T_SIM``.
+
+    Returns
+    -------
+    list of dict
+        One row per (fault, estimator): ``fault``, ``estimator`` and the
+        worst over seeds of each `fault_metrics` figure (smallest
+        ``amp_min``, ``finite`` of all seeds).
+    """
+    from .fast import simulate_run
+    from .scenarios import LinearScenario
+
+    base = LinearScenario(t_sim=FAULT_T_SIM) if scenario is None else scenario
+    table = linear_faults(base)
+    names = list(table) if faults is None else list(faults)
+    rows = []
+    for name in names:
+        sc = base.replace(**table[name])
+        for est in estimators:
+            runs = [fault_metrics(simulate_run(sc, estimator=est, engine=engine,
+                                               noise=noise, seed=seed, progress=False))
+                    for seed in seeds]
+            row = {"fault": name, "estimator": est}
+            for key in runs[0]:
+                values = [r[key] for r in runs]
+                row[key] = (min(values) if key == "amp_min" else all(values)
+                            if key == "finite" else max(values))
+            rows.append(row)
+    return rows
