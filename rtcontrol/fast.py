@@ -41,6 +41,7 @@ from .controllers import controller_output, duffing_update, matching_update
 from .errors import SimulationError
 from .estimators._sliding import sliding_step
 from .estimators.arx import arx_update
+from .estimators.modulating import duffing_estimates
 from .estimators.output_error import oe_update
 from .loops import LOOP_INPUTS, _progress, simulate_duffing, simulate_linear
 from .observers import high_gain_update, luenberger_update
@@ -185,12 +186,12 @@ def _linear_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xe, xs, xo
 
 @jit_inline
 def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
-                    hold_args, hold_out_args, obs_args, ctrl_args, ctrl_out_args, out):
+                    est_out_args, hold_args, hold_out_args, obs_args, ctrl_args,
+                    ctrl_out_args, out):
     """One sample of the Duffing loop (Section 4) without its plant; see
     `_linear_sample`. `out` = (u, xhat, vhat, a2_hat, a3_hat, cond, valid,
     a2_f, a3_f, held, sat, ok). The states are advanced in place; returns u."""
-    n_e = xe.shape[0]
-    est = xe[n_e - 4:].copy()  # a2_hat, a3_hat, cond, valid
+    est = duffing_estimates(xe, *est_out_args)  # a2_hat, a3_hat, cond, valid
     filt = hold_output(xs, *hold_out_args)
     u = controller_output(xc, t, *ctrl_out_args)
     y_used, ok = _gate(y, xg, xo, gate_args)
@@ -206,8 +207,9 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
 
 @jit
 def _duffing_run(timepts, noise, lost, a2_true, a3_true, xp, xg, xe, xs, xo, xc,
-                 plant_args, sensor_args, gate_args, act_args, est_args, hold_args,
-                 hold_out_args, obs_args, ctrl_args, ctrl_out_args, Y, X, k0):
+                 plant_args, sensor_args, gate_args, act_args, est_args, est_out_args,
+                 hold_args, hold_out_args, obs_args, ctrl_args, ctrl_out_args, Y, X,
+                 k0):
     """Advance the Duffing loop over ``timepts``; see `_linear_run`. The
     states are advanced in place: the caller's arrays are modified."""
     D, eps, dt, substeps = plant_args
@@ -217,8 +219,8 @@ def _duffing_run(timepts, noise, lost, a2_true, a3_true, xp, xg, xe, xs, xo, xc,
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
         _record_states(X, k0 + k, xp, xg, xe, xs, xo, xc)
         u = _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
-                            hold_args, hold_out_args, obs_args, ctrl_args,
-                            ctrl_out_args, out)
+                            est_out_args, hold_args, hold_out_args, obs_args,
+                            ctrl_args, ctrl_out_args, out)
         _record(Y, k0 + k, k, y, xp, (a2_true, a3_true), out)
         xp = duffing_rk4(xp, applied_force(u, act_args[1]), D, eps, a2_true[k],
                          a3_true[k], dt, substeps)
@@ -237,7 +239,8 @@ def _sample_args(parts) -> tuple:
     common = (st["safety"].args(), st["safety"].output_args(), st["observer"].args(),
               st["controller"].args(), st["controller"].output_args())
     if parts.kind.name == "duffing":
-        return (*hardware, st["estimator"].args(), *common)
+        est = st["estimator"]
+        return (*hardware, est.args(), est.output_args(), *common)
     from .estimators.arx import ArxSettings
     from .estimators.output_error import OESettings
 

@@ -35,8 +35,8 @@ import numpy as np
 from ._jit import jit
 from ._validation import check_positive
 
-__all__ = ["Model", "Term", "duffing_force", "duffing_model", "linear_model",
-           "vanderpol_model"]
+__all__ = ["Model", "Term", "duffing_force", "duffing_model", "duffing_offset_model",
+           "duffing_offset_physical", "linear_model", "vanderpol_model"]
 
 
 @dataclass(frozen=True)
@@ -188,6 +188,45 @@ def duffing_model(D: float = 0.1, eps: float = 0.01, *, offset: bool = False) ->
         Term(("eps", "a3"), 0, X3),
     )
     return Model(_with_offset(terms, offset), {"D": D, "eps": eps}, "duffing")
+
+
+def duffing_offset_model(D: float = 0.1, eps: float = 0.01) -> Model:
+    """Eq. (6) sensed with an offset o, y = x + o; unknown k1, b2, a3, p0.
+
+    Substituting x = y - o into (6) gives
+    y'' + 2D y' + k1 y + eps (b2 y**2 + a3 y**3) + p0 = u with free
+    coefficients k1 = 1 + eps (3 a3 o**2 - 2 a2 o), b2 = a2 - 3 a3 o and
+    p0 = -o + eps (a2 o**2 - a3 o**3): linear in the unknowns, so the
+    modulating-function estimator solves for them as for (6), and
+    `duffing_offset_physical` recovers (a2, a3, o).
+    """
+    check_positive("D", D)
+    check_positive("eps", eps)
+    terms = (
+        Term((1.0,), 2, X),
+        Term((2.0, "D"), 1, X),
+        Term(("k1",), 0, X),
+        Term(("eps", "b2"), 0, X2),
+        Term(("eps", "a3"), 0, X3),
+        Term(("p0",), 0, ONE),
+    )
+    return Model(terms, {"D": D, "eps": eps}, "duffing_offset")
+
+
+@jit
+def duffing_offset_physical(b2: float, a3: float, p0: float, eps: float):
+    """(a2, a3, o) from the coefficients of `duffing_offset_model`.
+
+    o solves p0 = -o + eps (a2 o**2 - a3 o**3) with a2 = b2 + 3 a3 o, by
+    fixed-point iteration from o = -p0 (a contraction while eps |a| |o| is
+    small: the weak nonlinearity (6) assumes eps |a| A**2 <= 1/2).
+    """
+    o = -p0
+    a2 = b2 + 3.0 * a3 * o
+    for _ in range(8):
+        o = -p0 + eps * (a2 * o * o - a3 * o * o * o)
+        a2 = b2 + 3.0 * a3 * o
+    return a2, a3, o
 
 
 def linear_model(*, offset: bool = False) -> Model:

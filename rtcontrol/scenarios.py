@@ -155,6 +155,15 @@ class Hardware:
     N_gate : int
         Samples over which the innovation RMS is tracked (exponential
         forgetting).
+    offset : int
+        1: the estimator also fits a sensor offset (distinct from the fault
+        `y_offset`): the output-error estimator a constant per window
+        (Section 5.1's p0), the modulating estimator the offset-aware model
+        `rtcontrol.models.duffing_offset_model`; 0: none (default in both
+        loops: measured, the offset column slows the output-error
+        re-acquisition after a jump of m +150 % at 60 dB from 0.7 ms to
+        3.6-4.3 ms, seeds 1-5, beyond the jump issue's 1.5 ms; the offset
+        model costs the Duffing loop a3 2.4 % noise-free, cond ~1.5e5).
     gate_run : int
         After this many samples rejected in a row, the gate accepts again
         and restarts its RMS there (a real change is persistent, a spike is
@@ -173,6 +182,7 @@ class Hardware:
     gate: float | None = 8.0
     N_gate: int = 100
     gate_run: int = 1
+    offset: int = 0
 
 
 def _check_hardware(s) -> None:
@@ -199,6 +209,7 @@ def _check_hardware(s) -> None:
         check_positive("gate", s.gate, 1e6, "", 1.0)
     check_integer("N_gate", s.N_gate, 1, MAX_SAMPLES)
     check_integer("gate_run", s.gate_run, 1, MAX_SAMPLES)
+    check_integer("offset", s.offset, 0, 1)
 
 
 
@@ -281,10 +292,6 @@ class LinearScenario(_Scenario, Hardware):
         default ``estimator='oe'``): window in samples, damping per unit
         noise-to-signal power ratio, and trust margin (valid if the fit RMS
         is within 1 + kappa of the tracked noise floor).
-    offset : int
-        1: the output-error estimator also fits a constant sensor offset per
-        window (Section 5.1's p0), so an offset or a slow drift of y does
-        not bias m, d, c; 0: no offset (default).
     aux, aux_level, aux_ratio, aux_step, N_aux : str, float, float, float, int
         Identifiability excitation (`rtcontrol.controllers.controller`):
         'none' (the paper), 'tone' (a second force component aux_level |F|
@@ -335,7 +342,6 @@ class LinearScenario(_Scenario, Hardware):
     L_max: int | None = None
     mu: float = 500.0
     kappa: float = 0.25
-    offset: int = 0
     aux: str = "none"
     aux_level: float = 0.5
     aux_ratio: float = 0.8
@@ -349,7 +355,6 @@ class LinearScenario(_Scenario, Hardware):
         # for short runs (the oe estimator then holds the nominal values)
         check_integer("L", self.L, 10, max(n, _DEFAULT_L),
                       f"at most the run's samples or {_DEFAULT_L}")
-        check_integer("offset", self.offset, 0, 1)
         check_choice("aux", self.aux, AUX)
         check_positive("aux_level", self.aux_level)
         check_positive("aux_ratio", self.aux_ratio)

@@ -51,6 +51,7 @@ import numpy as np
 import scipy.linalg
 
 from .._choices import INPUTS, QUADRATURES, SOLVERS
+from .._jit import jit
 from .._validation import (
     check_choice,
     check_integer,
@@ -59,7 +60,7 @@ from .._validation import (
     check_record,
     check_samples,
 )
-from ..models import Model, duffing_model
+from ..models import Model, duffing_model, duffing_offset_model, duffing_offset_physical
 from ._fading import weighted_lstsq
 from ._sliding import sliding_plan, sliding_state_size, sliding_sweep, sliding_update
 from ._window import sliding_estimates, window_estimator
@@ -536,14 +537,22 @@ class ModulatingSettings:
     quadrature: str
     weights: str
     solver: str
+    offset: bool = False
 
     @classmethod
     def from_scenario(cls, s) -> "ModulatingSettings":
-        return cls(s.dt, s.D, s.eps, **s.estimator_settings)
+        return cls(s.dt, s.D, s.eps, **s.estimator_settings, offset=bool(s.offset))
 
     @property
     def model(self) -> Model:
+        """Eq. (6), or with `offset` its offset-aware form."""
+        if self.offset:
+            return duffing_offset_model(self.D, self.eps)
         return duffing_model(self.D, self.eps)
+
+    def output_args(self) -> tuple:
+        """Arguments of `duffing_estimates` after the state."""
+        return (bool(self.offset), float(self.eps))
 
     def _options(self) -> dict:
         return {"M": self.M, "N_rts": self.N_rts, "r": self.r, "n_w": self.n_w,
@@ -579,7 +588,37 @@ class ModulatingSettings:
         return _sliding_state_labels(sp.M + sp.N_rts, sliding_state_size(sp), outputs)
 
     def block(self, name: str = "estimator"):
-        return modulating_estimator(self.dt, self.model, name=name, **self._options())
+        """The python-control block; outputs a2_hat, a3_hat, cond, valid (with
+        `offset` converted by `duffing_estimates`)."""
+        est = modulating_estimator(self.dt, self.model, name=name, **self._options())
+        if not self.offset:
+            return est
+        out_args = self.output_args()
+        return ct.nlsys(est.updfcn,
+                        lambda t, x, u, p: duffing_estimates(np.asarray(x, float),
+                                                             *out_args),
+                        inputs=est.input_labels,
+                        outputs=["a2_hat", "a3_hat", "cond", "valid"],
+                        states=est.state_labels, dt=est.dt, name=name)
+
+
+@jit
+def duffing_estimates(x, offset: bool, eps: float):
+    """(a2_hat, a3_hat, cond, valid) from the state of the Duffing estimator:
+    its last outputs, with `offset` (k1, b2, a3, p0, cond, valid) converted by
+    `duffing_offset_physical` (zeros while not valid, or where the
+    conversion diverges)."""
+    n = x.shape[0]
+    out = np.zeros(4)
+    if offset:
+        if x[n - 1] != 0:
+            a2, a3, _ = duffing_offset_physical(x[n - 5], x[n - 4], x[n - 3], eps)
+            if math.isfinite(a2) and math.isfinite(a3):  # else: not valid
+                out[0], out[1], out[2], out[3] = a2, a3, x[n - 2], x[n - 1]
+    else:
+        for i in range(4):
+            out[i] = x[n - 4 + i]
+    return out
 
 
 def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
