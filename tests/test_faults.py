@@ -261,3 +261,18 @@ def test_fault_metrics_of_a_clean_run():
     r = rt.simulate_run(LINEAR)
     m = fault_metrics(r, steady=2e-4)
     assert m["finite"] and m["sat"] == 0.0 and m["w0"] <= 1e-6
+
+
+def test_a_wild_sample_is_gated_and_the_force_stays_bounded():
+    """The issue's y = 1e6: one sample gave u = 1.35e5 N. Now the gate drops it
+    (lost) and the force stays within u_max (10 x the nominal resonant force)."""
+    sc = rt.LinearScenario()
+    ref = rt.simulate_run(sc, estimator="oe", engine="fast")
+    tr = rt.Tracker(sc, estimator="oe")
+    u_max = tr.parts.settings["actuator"].u_max
+    for k, y in enumerate(ref["y"][:400]):
+        u = tr.step(1e6 if k == 300 else y)
+        assert abs(u) <= u_max
+        if k == 300:
+            assert tr.row["lost"] == 1.0
+    assert tr.row["lost"] == 0.0
