@@ -8,8 +8,8 @@ Public names, by module:
   `oscillator_zoh`, `zoh_matrices`, `rk4_step`
 - scenarios: `LinearScenario` (Table 1; `with_jump` for one jump),
   `DuffingScenario` (Table 2), `StepSchedule`, `JUMP_GRID` (jumps around Table 1)
-- models: `Model`, `Term`, `duffing_model`, `linear_model`,
-  `vanderpol_model` (equations linear in their unknowns)
+- models: `Model`, `Term`, `duffing_model`, `duffing_offset_model`,
+  `linear_model`, `vanderpol_model` (equations linear in their unknowns)
 - estimators: `oe_estimator` (windowed output error, the linear loop's
   default under noise), `arx_estimator` (Section 3.2), `modulating_estimator`
   (Section 4.2), kernels `oe_step`, `arx_solve`, `arx_to_physical`,
@@ -27,6 +27,8 @@ Public names, by module:
 - tracker: `Tracker` (the loop without its plant, one sample at a time, for
   an instrument; checkpoints)
 - compare: `compare` (every estimator, same noise, one table)
+- campaign: `fault_campaign` (each sensor and actuator fault alone, issue 17)
+- gate: `gated` (a block reading the innovation gate's ``y_used``, ``ok``)
 - tuning: `observer_error_system`, `observer_filter`, `mismatch_system`,
   `observer_poles`, `pole_sweep`, `velocity_noise_gain`
 - analysis: `TrackingResult` and the metrics
@@ -45,7 +47,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "TrackingResult": "analysis",
     "ekf_estimator": "baselines",
-    "compare": "comparison",
+    "compare": "comparison", "fault_campaign": "campaign", "gated": "gate",
     "controller": "controllers", "duffing_controller": "controllers",
     "duffing_excitation": "controllers", "matching_excitation": "controllers",
     "arx_estimator": "estimators", "arx_from_physical": "estimators",
@@ -60,6 +62,7 @@ _EXPORTS = {
     "linear_initial_state": "loops", "linear_loop": "loops",
     "simulate_duffing": "loops", "simulate_linear": "loops",
     "Model": "models", "Term": "models", "duffing_model": "models",
+    "duffing_offset_model": "models",
     "linear_model": "models", "vanderpol_model": "models",
     "high_gain_observer": "observers", "luenberger_gain": "observers",
     "luenberger_observer": "observers",
@@ -85,7 +88,8 @@ __all__ = [
     "StepSchedule", "Term", "Tracker", "TrackingResult", "arx_estimator", "arx_from_physical",
     "arx_solve", "arx_to_physical", "chebyshev_lowpass", "compare", "controller",
     "duffing_controller", "duffing_excitation", "duffing_initial_state",
-    "duffing_loop", "duffing_model", "ekf_estimator", "energy_residual",
+    "duffing_loop", "duffing_model", "duffing_offset_model", "ekf_estimator",
+    "energy_residual", "fault_campaign", "gated",
     "estimate_linear", "estimate_modulating", "estimate_output_error",
     "high_gain_observer",
     "linear_initial_state", "linear_loop", "linear_model", "luenberger_gain",
