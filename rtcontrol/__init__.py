@@ -28,6 +28,7 @@ Public names, by module:
   an instrument; checkpoints)
 - compare: `compare` (every estimator, same noise, one table)
 - campaign: `fault_campaign` (each sensor and actuator fault alone, issue 17)
+- bounds: `crlb`, `crlb_window` (Cramér–Rao bounds of omega_0 and d)
 - gate: `gated` (a block reading the innovation gate's ``y_used``, ``ok``)
 - tuning: `observer_error_system`, `observer_filter`, `mismatch_system`,
   `observer_poles`, `pole_sweep`, `velocity_noise_gain`
@@ -48,6 +49,7 @@ _EXPORTS = {
     "TrackingResult": "analysis",
     "ekf_estimator": "baselines",
     "compare": "comparison", "fault_campaign": "campaign", "gated": "gate",
+    "crlb": "bounds", "crlb_window": "bounds",
     "controller": "controllers", "duffing_controller": "controllers",
     "duffing_excitation": "controllers", "matching_excitation": "controllers",
     "arx_estimator": "estimators", "arx_from_physical": "estimators",
@@ -88,7 +90,8 @@ __all__ = [
     "StepSchedule", "Term", "Tracker", "TrackingResult", "arx_estimator", "arx_from_physical",
     "arx_solve", "arx_to_physical", "chebyshev_lowpass", "compare", "controller",
     "duffing_controller", "duffing_excitation", "duffing_initial_state",
-    "duffing_loop", "duffing_model", "duffing_offset_model", "ekf_estimator",
+    "crlb", "crlb_window", "duffing_loop", "duffing_model", "duffing_offset_model",
+    "ekf_estimator",
     "energy_residual", "fault_campaign", "gated",
     "estimate_linear", "estimate_modulating", "estimate_output_error",
     "high_gain_observer",

@@ -8,10 +8,10 @@ executed just as well, only later). From the bottom:
 1. models and data: ``models``, ``model_parser``, ``io``
 2. blocks, each a kernel plus its python-control factory: ``sampling``,
    ``plants``, ``observers``, ``controllers``, ``safety``, ``estimators``
-   (and its modules), ``baselines``
+   (and its modules), ``baselines``, ``sensor``, ``actuator``, ``gate``
 3. settings, the loop descriptions and offline paths: ``scenarios``,
    ``registry`` (the loop kinds), ``assembly`` (a loop's block settings),
-   ``identification``
+   ``identification``, ``bounds`` (Cramér–Rao bounds)
 4. observer design on the blocks (systems, no loop runs): ``tuning``
 5. figures, on duck-typed results (imports no result module): ``plotting``
 6. results and metrics: ``analysis`` (``TrackingResult.plot`` imports
@@ -51,7 +51,7 @@ LAYERS = {
     2: ("sampling", "plants", "observers", "controllers", "safety", "estimators",
         "sensor", "actuator", "gate",
         "baselines"),
-    3: ("scenarios", "registry", "assembly", "identification"),
+    3: ("scenarios", "registry", "assembly", "identification", "bounds"),
     4: ("tuning",),
     5: ("plotting",),
     6: ("analysis",),
