@@ -13,6 +13,11 @@ of the raw estimates' relative errors of omega_0 and d (NaN estimates
 counted apart), against the Cramér–Rao bound of one window of L_max samples
 at the truth (`rtcontrol.bounds.crlb_window`, from the noise-free run's
 signals). The issue asks spread <= 1.5 x bound.
+
+The Duffing part: Table 2 at 60 dB (sigma = 1e-3), seeds 6-25, the raw a2,
+a3 of the modulating estimator at the end of each segment and one memory
+(M + N_rts = 202 samples) before, against `crlb_duffing_window` over that
+memory (the issue asks a2 <= 2 x bound; a3: the ratio).
 """
 
 from __future__ import annotations
@@ -24,9 +29,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rtcontrol.bounds import crlb_window  # noqa: E402
+from rtcontrol.bounds import crlb, crlb_window  # noqa: E402
 from rtcontrol.fast import simulate_run  # noqa: E402
-from rtcontrol.scenarios import LinearScenario  # noqa: E402
+from rtcontrol.scenarios import DuffingScenario, LinearScenario  # noqa: E402
 
 SIGMA = 2e-5
 SEEDS = range(6, 26)
@@ -59,7 +64,30 @@ def main() -> int:
               f"{sd:.2e} | {b['d']:.2e} | {sd / b['d']:.2f} | {nan} |")
     for q, v in ratios.items():
         print(f"{q}: spread / bound median {np.median(v):.2f}, range {min(v):.2f}-{max(v):.2f}")
+    _duffing()
     return 0
+
+
+def _duffing() -> None:
+    sc = DuffingScenario()
+    ref = simulate_run(sc)
+    runs = [simulate_run(sc, noise=1e-3, seed=s) for s in SEEDS]
+    n = sc.M + sc.N_rts
+    ends = []
+    for a, b in ref.segments():
+        k = int(np.searchsorted(ref.t, b - 1e-12)) - 1
+        ends += [k - n, k]
+    bound = crlb(ref, 1e-3, times=ref.t[ends])
+    print()
+    print("| t | a2: spread | bound | ratio | a3: spread | bound | ratio | NaN |")
+    print("|---|---|---|---|---|---|---|---|")
+    for i, k in enumerate(ends):
+        e2 = np.array([r["a2_hat"][k] / ref["a2"][k] - 1 for r in runs])
+        e3 = np.array([r["a3_hat"][k] / ref["a3"][k] - 1 for r in runs])
+        s2, s3 = np.nanstd(e2, ddof=1), np.nanstd(e3, ddof=1)
+        b2, b3 = bound["a2"][i], bound["a3"][i]
+        print(f"| {ref.t[k]:.1f} | {s2:.2e} | {b2:.2e} | {s2 / b2:.2f} | {s3:.2e} | "
+              f"{b3:.2e} | {s3 / b3:.2f} | {int(np.isnan(e2).sum())} |")
 
 
 if __name__ == "__main__":

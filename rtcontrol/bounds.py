@@ -11,6 +11,14 @@ kernel's own Gauss-Newton step (`rtcontrol.estimators._oe_fit.gauss_newton`,
 applied to noise-free data at the true parameters) gives the bound. It is
 reported for omega_0 = sqrt(c/m) and d, the quantities a steady resonance
 identifies (Section 5.1); m and c alone are not identified there.
+
+For the Duffing loop (`crlb_duffing_window`) the model is eq. (6) driven by
+the window's force from an unknown initial state (x0, v0): the Fisher
+information of (a2, a3, x0, v0) from the output sensitivities by central
+differences of the plant's own RK4 kernel, inverted; the bound of a2, a3
+is its (a2, a3) block. It is the bound of *any* unbiased estimator of the
+window, so the modulating-function estimator (an equation-error method) may
+stay above it.
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ import numpy as np
 
 from ._validation import check_positive, check_record
 
-__all__ = ["crlb", "crlb_window"]
+__all__ = ["crlb", "crlb_duffing_window", "crlb_window"]
 
 
 def crlb_window(y, u, dt: float, m: float, d: float, c: float, noise: float, *,
@@ -64,19 +72,75 @@ def crlb_window(y, u, dt: float, m: float, d: float, c: float, noise: float, *,
     return {"w0": float(noise * se[0]), "d": float(noise * se[1])}
 
 
+def _duffing_response(x0, u, D, eps, a2, a3, dt, substeps):
+    from .plants import duffing_rk4
+
+    x = np.array(x0, float)
+    y = np.empty(u.size)
+    for k in range(u.size):
+        y[k] = x[0]
+        x = duffing_rk4(x, u[k], D, eps, a2, a3, dt, substeps)
+    return y
+
+
+def crlb_duffing_window(x0, u, dt: float, D: float, eps: float, a2: float, a3: float,
+                        noise: float, *, substeps: int = 20) -> dict:
+    """Cramér–Rao bound of a2 and a3 from one window of the Duffing loop.
+
+    Parameters
+    ----------
+    x0 : (float, float)
+        True state (x, v) at the window's first sample (unknown to the
+        estimator: a nuisance parameter).
+    u : array_like, shape (n,)
+        Held force over the window.
+    dt, D, eps, a2, a3 : float
+        Sample time, the known and the true coefficients of eq. (6).
+    noise : float
+        Standard deviation of the white sensor noise.
+    substeps : int
+        RK4 sub-steps per sample (the plant's).
+
+    Returns
+    -------
+    dict
+        ``a2``, ``a3``: bounds of the standard deviations relative to
+        |a2|, |a3| (absolute where the coefficient is 0).
+    """
+    u = np.asarray(u, float)
+    check_positive("dt", dt)
+    check_positive("noise", noise)
+    theta = np.array([a2, a3, x0[0], x0[1]], float)
+    scale = np.maximum(np.abs(theta), 1.0)
+    J = np.empty((u.size, 4))
+    for i in range(4):
+        h = 1e-5 * scale[i]
+        lo, hi = theta.copy(), theta.copy()
+        lo[i] -= h
+        hi[i] += h
+        J[:, i] = (_duffing_response(hi[2:], u, D, eps, hi[0], hi[1], dt, substeps)
+                   - _duffing_response(lo[2:], u, D, eps, lo[0], lo[1], dt, substeps)
+                   ) / (2 * h)
+    cov = np.linalg.pinv(J.T @ J) * noise**2
+    sd = np.sqrt(np.diag(cov)[:2])
+    ref = np.where(theta[:2] != 0, np.abs(theta[:2]), 1.0)
+    return {"a2": float(sd[0] / ref[0]), "a3": float(sd[1] / ref[1])}
+
+
 def crlb(result, noise: float, *, window: int | None = None, times=None) -> dict:
-    """Cramér–Rao bound of the linear loop's omega_0 and d along a run.
+    """Cramér–Rao bound of a loop's identified parameters along a run.
 
     Parameters
     ----------
     result : TrackingResult
-        A linear-loop run; its true positions ``x`` (noise-free) and forces
-        ``u`` are used, so a noisy run gives the same bound.
+        A run of the linear or the Duffing loop; its true positions,
+        velocities and forces are used, so a noisy run gives the same bound.
     noise : float
         Sensor noise standard deviation the bound is for.
     window : int, optional
-        Samples per window (default: the output-error estimator's longest
-        window, ``scenario.oe_window``).
+        Samples per window (default: the estimator's memory: the
+        output-error estimator's longest window ``scenario.oe_window``, or
+        the modulating estimator's M + N_rts).
     times : array_like, optional
         Times of the windows' last samples (default: one per window, from
         the first full window on). A window across a parameter step is
@@ -85,22 +149,33 @@ def crlb(result, noise: float, *, window: int | None = None, times=None) -> dict
     Returns
     -------
     dict of ndarray
-        ``t`` and the relative bounds ``w0``, ``d`` per window.
+        ``t`` and the relative bounds per window: ``w0``, ``d`` (linear) or
+        ``a2``, ``a3`` (Duffing).
     """
-    t = result.t
-    n = int(result.scenario.oe_window if window is None else window)
+    sc, t = result.scenario, result.t
+    duffing = sc.kind == "duffing"
+    if window is None:
+        window = sc.M + sc.N_rts if duffing else sc.oe_window
+    n = int(window)
     if times is None:
         ends = np.arange(n - 1, t.size, n)
     else:
         ends = np.searchsorted(t, np.asarray(times, float) - 1e-12)
-    out = {"t": t[ends], "w0": np.full(ends.size, np.nan), "d": np.full(ends.size,
-                                                                        np.nan)}
-    p = {k: result[k] for k in ("m", "d", "c")}
+    keys = ("a2", "a3") if duffing else ("w0", "d")
+    out = {"t": t[ends], **{q: np.full(ends.size, np.nan) for q in keys}}
+    p = {k: result[k] for k in sc.parameters}
     for i, k in enumerate(ends):
         sl = slice(k - n + 1, k + 1)
         if k - n + 1 < 0 or any(np.ptp(v[sl]) for v in p.values()):
             continue  # not a full window, or a step inside it
-        b = crlb_window(result["x"][sl], result["u"][sl], result.scenario.dt,
-                        p["m"][k], p["d"][k], p["c"][k], noise)
-        out["w0"][i], out["d"][i] = b["w0"], b["d"]
+        if duffing:
+            j = k - n + 1
+            b = crlb_duffing_window((result["x"][j], result["v"][j]), result["u"][sl],
+                                    sc.dt, sc.D, sc.eps, p["a2"][k], p["a3"][k], noise,
+                                    substeps=sc.substeps)
+        else:
+            b = crlb_window(result["x"][sl], result["u"][sl], sc.dt, p["m"][k],
+                            p["d"][k], p["c"][k], noise)
+        for q in keys:
+            out[q][i] = b[q]
     return out

@@ -68,3 +68,62 @@ def test_bad_input_names_the_setting():
         crlb_window(np.ones(20), np.zeros(20), DT, M, 3e-5, C, 0.0)
     with pytest.raises(ValueError, match="dt must be positive"):
         crlb_window(np.ones(20), np.zeros(20), -1.0, M, 3e-5, C, SIGMA)
+
+
+# -- the Duffing loop -------------------------------------------------------------
+
+def _duffing_bound_scipy(x0, u, dt, D, eps, a2, a3, noise):
+    """The same Fisher information with scipy's solve_ivp (an independent
+    integrator, tolerances 1e-11) and central differences."""
+    from scipy.integrate import solve_ivp
+
+    def response(th):
+        def rhs(t, z):
+            k = min(int(t / dt), u.size - 1)
+            x, v = z
+            return [v, u[k] - 2 * D * v - x - eps * (th[0] * x**2 + th[1] * x**3)]
+        y = [th[2]]
+        z = np.array(th[2:], float)
+        for k in range(u.size - 1):
+            sol = solve_ivp(rhs, (k * dt, (k + 1) * dt), z, rtol=1e-11, atol=1e-13)
+            z = sol.y[:, -1]
+            y.append(z[0])
+        return np.array(y)
+
+    th = np.array([a2, a3, *x0])
+    J = np.empty((u.size, 4))
+    for i in range(4):
+        h = 1e-5 * max(abs(th[i]), 1.0)
+        hi, lo = th.copy(), th.copy()
+        hi[i] += h
+        lo[i] -= h
+        J[:, i] = (response(hi) - response(lo)) / (2 * h)
+    cov = np.linalg.inv(J.T @ J) * noise**2
+    return np.sqrt(np.diag(cov)[:2]) / np.abs(th[:2])
+
+
+def test_duffing_bound_equals_an_independent_integration():
+    """Forced response over 60 samples of Table 2's dt: the plant's RK4 (20
+    sub-steps, local error ~(dt/20)**5) and solve_ivp agree to ~1e-9 in y,
+    the sensitivities by central differences (step 1e-5) to ~1e-6; the
+    bound, a smooth function of them, to 1e-3 (measured 2e-6)."""
+    from rtcontrol.bounds import crlb_duffing_window
+
+    s = rt.DuffingScenario()
+    u = 0.2 * np.cos(np.arange(60) * s.dt)
+    b = crlb_duffing_window((1.0, 0.0), u, s.dt, s.D, s.eps, 1.0, 1.5, 1e-3)
+    ref = _duffing_bound_scipy((1.0, 0.0), u, s.dt, s.D, s.eps, 1.0, 1.5, 1e-3)
+    np.testing.assert_allclose([b["a2"], b["a3"]], ref, rtol=1e-3)
+
+
+def test_duffing_loop_bound_along_a_run():
+    res = rt.simulate_run(rt.DuffingScenario())
+    b = crlb(res, 1e-3)
+    ok = np.isfinite(b["a2"])
+    assert b["t"].size == 11 and ok.sum() == 9  # 2 windows hold a step
+    # Table 2 at 60 dB over one memory (202 samples): a2 ~1.5 %, a3 ~0.8 %
+    # (benchmarks/bench_efficiency.py)
+    assert np.all((0.002 < b["a2"][ok]) & (b["a2"][ok] < 0.05))
+    assert np.all((0.001 < b["a3"][ok]) & (b["a3"][ok] < 0.05))
+    b2 = crlb(res, 2e-3)
+    np.testing.assert_allclose(b2["a2"][ok], 2 * b["a2"][ok], rtol=1e-9)
