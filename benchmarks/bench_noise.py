@@ -139,8 +139,24 @@ def study(estimators, snrs, seeds, t_sim, workers=WORKERS):
     return res
 
 
-def summarize(res, estimators, snrs):
-    """Table rows: median over seeds and worst seed of each metric."""
+def crlb_per_unit_noise(t_sim):
+    """Cramér–Rao bound (1 sigma, relative) of omega_0 and d for one window of
+    the oe estimator's L_max samples at the end of each segment of the
+    noise-free run, worst segment, per unit sensor noise (it scales with
+    sigma). `rtcontrol.bounds.crlb`."""
+    from rtcontrol.bounds import crlb
+    from rtcontrol.fast import simulate_run
+    from rtcontrol.scenarios import LinearScenario
+
+    ref = simulate_run(LinearScenario(t_sim=t_sim))
+    ends = [b - ref.scenario.dt for _, b in ref.segments()]
+    b = crlb(ref, 1.0, times=ends)
+    return {"omega0": float(np.nanmax(b["w0"])), "d": float(np.nanmax(b["d"]))}
+
+
+def summarize(res, estimators, snrs, bound=None):
+    """Table rows: median over seeds and worst seed of each metric (and the
+    bound of `crlb_per_unit_noise` at each noise level)."""
     rows = []
     for e in estimators:
         for s in snrs:
@@ -157,6 +173,9 @@ def summarize(res, estimators, snrs):
                 row[f"{q}_worst"] = float(np.max(v))
             row["settle_worst_ms"] = 1e3 * max(m["settle"] for m in runs)
             row["held_mean"] = float(np.mean([m["held"] for m in runs]))
+            if bound is not None:
+                for q in ("omega0", "d"):
+                    row[f"{q}_crlb"] = bound[q] * sigma_of_snr(s)
             rows.append(row)
     return rows
 
@@ -207,6 +226,10 @@ def plot(rows, estimators, path):
             med, worst = (np.where(np.isfinite(a), a, np.nan) for a in (med, worst))
             (line,) = ax.semilogy(snr, med, "o-", label=e)
             ax.semilogy(snr, worst, "v:", color=line.get_color(), alpha=0.6)
+        if f"{q}_crlb" in rows[0]:
+            rr = [r for r in rows if r["estimator"] == estimators[0]]
+            ax.semilogy([r["snr_db"] for r in rr], [r[f"{q}_crlb"] for r in rr], "k--",
+                        label="Cramér–Rao bound, one window (1 σ)")
         ax.set_xlabel("SNR (dB)")
         ax.set_ylabel(f"steady-state |{label}_f/{label} − 1|")
         ax.set_title(f"{label}: median over seeds (—), worst seed (··)")
@@ -249,7 +272,7 @@ def main(argv=None):
     seeds = range(1, a.seeds + 1)
     t0 = time.perf_counter()
     res = study(a.estimators, a.snr, seeds, a.t_sim, a.workers)
-    rows = summarize(res, a.estimators, a.snr)
+    rows = summarize(res, a.estimators, a.snr, crlb_per_unit_noise(a.t_sim))
     print(
         f"t_sim = {a.t_sim} s, seeds 1..{a.seeds}; steady-state relative error"
         f" (worst segment, last {SS_WINDOW * 1e3:g} ms): median / worst over seeds;"
