@@ -134,7 +134,10 @@ def crlb(result, noise: float, *, window: int | None = None, times=None) -> dict
     ----------
     result : TrackingResult
         A run of the linear or the Duffing loop; its true positions,
-        velocities and forces are used, so a noisy run gives the same bound.
+        velocities and forces are used, so a noisy run gives the same bound
+        (the commanded force: with `u_hidden_max` the plant received less,
+        and the bound is not the run's). With ``offset=1`` (linear) the
+        offset is unknown too.
     noise : float
         Sensor noise standard deviation the bound is for.
     window : int, optional
@@ -160,7 +163,11 @@ def crlb(result, noise: float, *, window: int | None = None, times=None) -> dict
     if times is None:
         ends = np.arange(n - 1, t.size, n)
     else:
-        ends = np.searchsorted(t, np.asarray(times, float) - 1e-12)
+        times = np.atleast_1d(np.asarray(times, float))
+        if not np.all((times >= t[0]) & (times <= t[-1] + 1e-12)):
+            raise ValueError(f"times must lie in the run, [{t[0]:g}, {t[-1]:g}]; got "
+                             f"times from {times.min():g} to {times.max():g}")
+        ends = np.minimum(np.searchsorted(t, times - 1e-12), t.size - 1)
     keys = ("a2", "a3") if duffing else ("w0", "d")
     out = {"t": t[ends], **{q: np.full(ends.size, np.nan) for q in keys}}
     p = {k: result[k] for k in sc.parameters}
@@ -175,7 +182,7 @@ def crlb(result, noise: float, *, window: int | None = None, times=None) -> dict
                                     substeps=sc.substeps)
         else:
             b = crlb_window(result["x"][sl], result["u"][sl], sc.dt, p["m"][k],
-                            p["d"][k], p["c"][k], noise)
+                            p["d"][k], p["c"][k], noise, offset=bool(sc.offset))
         for q in keys:
             out[q][i] = b[q]
     return out

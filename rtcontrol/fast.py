@@ -107,8 +107,8 @@ def _write_signals(out, u, xo, est, filt, sat, ok):
 def _gate(y, xg, xo, gate_args):
     """The gate of a sample (`rtcontrol.gate`): (y_used, ok), its state
     advanced in place. A non-finite y is a lost sample."""
-    gate, run = gate_args[0], gate_args[1]
-    y_used, ok = gate_output(xg, y, False, xo[0], gate, run)
+    gate, run, span = gate_args[0], gate_args[1], gate_args[2]
+    y_used, ok = gate_output(xg, y, False, xo[0], gate, run, span)
     gate_update(xg, y, False, xo[0], *gate_args)
     return y_used, ok
 

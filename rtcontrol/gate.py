@@ -10,7 +10,10 @@ sample against the force). ``s**2`` forgets exponentially over `N_gate`
 used samples, floored at `GATE_FLOOR` of the amplitude (noise-free runs). A
 real change of the plant moves the innovation for good, a spike for a
 sample or a few: after `gate_run` rejections in a row the gate accepts again
-and restarts ``s`` at that innovation.
+and restarts ``s`` so that this innovation sits at the threshold. A sample
+further than `GATE_SPAN` amplitudes from the prediction is never used: no
+oscillation of the loop's amplitude puts it there (y and the prediction both
+lie within about the amplitude), so it is a spike, however many in a row.
 
 State ``(s**2, rejections in a row)``; starts at ``s = 0.01`` amplitude.
 """
@@ -28,14 +31,21 @@ __all__ = ["GATE_FLOOR", "GateSettings", "gate_output", "gate_update", "gated"]
 
 #: Floor of the tracked innovation RMS, relative to the amplitude.
 GATE_FLOOR = 1e-6
+#: Largest innovation ever used, in amplitudes (a jump that lowers omega_0
+#: raises the amplitude to at most ~1.4 x0, README "Jumps").
+GATE_SPAN = 4.0
 
 
 @jit
-def gate_output(xg, y: float, lost: bool, xhat: float, gate: float, run: int):
-    """(y_used, ok): `y` and 1.0 if the sample is used, else (`xhat`, 0.0)."""
+def gate_output(xg, y: float, lost: bool, xhat: float, gate: float, run: int,
+                span: float):
+    """(y_used, ok): `y` and 1.0 if the sample is used, else (`xhat`, 0.0).
+    `span`: the largest innovation ever used (`GATE_SPAN` amplitudes)."""
     if lost or not math.isfinite(y):
         return xhat, 0.0
     e = y - xhat
+    if not abs(e) <= span:
+        return xhat, 0.0
     if e * e <= gate * gate * xg[0] or xg[1] >= run:
         return y, 1.0
     return xhat, 0.0
@@ -43,13 +53,13 @@ def gate_output(xg, y: float, lost: bool, xhat: float, gate: float, run: int):
 
 @jit
 def gate_update(xg, y: float, lost: bool, xhat: float, gate: float, run: int,
-                alpha: float, floor2: float) -> None:
+                span: float, alpha: float, floor2: float) -> None:
     """Advance the gate's state in place (see the module)."""
-    _, ok = gate_output(xg, y, lost, xhat, gate, run)
+    _, ok = gate_output(xg, y, lost, xhat, gate, run, span)
     if ok:
         e2 = (y - xhat) ** 2
-        if xg[1] >= run:  # released: restart the RMS at this innovation
-            s2 = max(xg[0], e2)
+        if xg[1] >= run:  # released: this innovation at the threshold
+            s2 = max(xg[0], e2 / (gate * gate))
         else:
             s2 = (1.0 - alpha) * xg[0] + alpha * e2
         xg[0] = max(s2, floor2)
@@ -66,6 +76,7 @@ class GateSettings:
     dt: float
     gate: float
     run: int
+    span: float
     alpha: float
     floor2: float
     s0: float
@@ -76,16 +87,16 @@ class GateSettings:
     def from_scenario(cls, s) -> "GateSettings":
         a = float(s.amplitude)
         gate = math.inf if s.gate is None else float(s.gate)
-        return cls(float(s.dt), gate, int(s.gate_run), 1.0 / int(s.N_gate),
-                   (GATE_FLOOR * a) ** 2, 0.01 * a)
+        return cls(float(s.dt), gate, int(s.gate_run), GATE_SPAN * a,
+                   1.0 / int(s.N_gate), (GATE_FLOOR * a) ** 2, 0.01 * a)
 
     def output_args(self) -> tuple:
         """Arguments of `gate_output` after (x, y, lost, xhat)."""
-        return (self.gate, self.run)
+        return (self.gate, self.run, self.span)
 
     def args(self) -> tuple:
         """Arguments of `gate_update` after (x, y, lost, xhat)."""
-        return (self.gate, self.run, self.alpha, self.floor2)
+        return (self.gate, self.run, self.span, self.alpha, self.floor2)
 
     def initial_state(self) -> np.ndarray:
         return np.array([self.s0 ** 2, 0.0])

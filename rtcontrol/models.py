@@ -26,6 +26,7 @@ measures a constant force only.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from ._validation import MAX_UNKNOWNS
@@ -219,14 +220,19 @@ def duffing_offset_physical(b2: float, a3: float, p0: float, eps: float):
 
     o solves p0 = -o + eps (a2 o**2 - a3 o**3) with a2 = b2 + 3 a3 o, by
     fixed-point iteration from o = -p0 (a contraction while eps |a| |o| is
-    small: the weak nonlinearity (6) assumes eps |a| A**2 <= 1/2).
+    small: the weak nonlinearity (6) assumes eps |a| A**2 <= 1/2); NaN if
+    it has not converged to 1e-14 in 50 iterations (the caller then has no
+    valid estimate).
     """
     o = -p0
     a2 = b2 + 3.0 * a3 * o
-    for _ in range(8):
-        o = -p0 + eps * (a2 * o * o - a3 * o * o * o)
-        a2 = b2 + 3.0 * a3 * o
-    return a2, a3, o
+    for _ in range(50):
+        o_next = -p0 + eps * (a2 * o * o - a3 * o * o * o)
+        a2 = b2 + 3.0 * a3 * o_next
+        if abs(o_next - o) <= 1e-14 * max(1.0, abs(o)):
+            return a2, a3, o_next
+        o = o_next
+    return math.nan, math.nan, math.nan  # no contraction: no estimate
 
 
 def linear_model(*, offset: bool = False) -> Model:

@@ -137,12 +137,14 @@ class Hardware:
         Probability that a sample is lost (y NaN), in [0, 1).
     y_outlier : (float, float)
         ``(RATE, SCALE)``: probability of a spike per sample, in [0, 1), and
-        its size in units of x0 (random sign), > 0.
+        its size in units of the initial amplitude (x0 when v0 = 0; random
+        sign), > 0.
     y_bits : int or None
-        ADC resolution: y is clipped to +-y_range and rounded to
-        2 y_range / 2**y_bits; None: no quantisation.
+        ADC resolution: 2**y_bits codes of 2 y_range / 2**y_bits over the
+        full scale (mid-tread); None: no quantisation.
     y_range : float or None
-        ADC full scale (default 2 x0).
+        Sensor full scale: y is clipped to +-y_range (default: 2 x0 with an
+        ADC, none without).
     y_offset, y_drift : float
         Sensor offset, and its change per unit time (s, or the Duffing
         loop's time unit), added to y.
@@ -159,7 +161,8 @@ class Hardware:
         1: the estimator also fits a sensor offset (distinct from the fault
         `y_offset`): the output-error estimator a constant per window
         (Section 5.1's p0), the modulating estimator the offset-aware model
-        `rtcontrol.models.duffing_offset_model`; 0: none (default in both
+        `rtcontrol.models.duffing_offset_model` (the ARX and EKF baselines
+        have no offset term: the setting does not change them); 0: none (default in both
         loops: measured, the offset column slows the output-error
         re-acquisition after a jump of m +150 % at 60 dB from 0.7 ms to
         3.6-4.3 ms, seeds 1-5, beyond the jump issue's 1.5 ms; the offset

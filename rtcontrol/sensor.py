@@ -1,8 +1,9 @@
 """The position sensor: additive noise and the faults of a real one.
 
 ``y = Q(x + w)``, a lost sample NaN, where `w` is the sensor's additive
-disturbance (Gaussian noise, offset, drift, spikes) and ``Q`` the ADC
-(clipped to +-`y_range`, rounded to 2 y_range / 2**y_bits). The drivers draw
+disturbance (Gaussian noise, offset, drift, spikes) and ``Q`` the sensor's
+full scale +-`y_range` (a clip) and its ADC: 2**y_bits codes of 2 y_range /
+2**y_bits, mid-tread, from -y_range to y_range - step. The drivers draw
 `w` and the lost samples once per run from the noise seed
 (`SensorSettings.disturbance`: the Gaussian draws first, as without faults,
 so a fault-free run is unchanged) and evaluate `sensor_output` per sample.
@@ -24,14 +25,14 @@ __all__ = ["SensorSettings", "sensor_output"]
 @jit
 def sensor_output(x: float, w: float, lost: bool, step: float,
                   y_range: float) -> float:
-    """The sensed position: NaN if `lost`, else x + w through the ADC
-    (``step`` > 0: clipped to +-`y_range`, rounded to a multiple of `step`)."""
+    """The sensed position: NaN if `lost`, else x + w clipped to +-`y_range`
+    and (``step`` > 0) rounded to a multiple of `step`, at most y_range - step
+    (2 y_range / step codes, as a two's-complement ADC)."""
     if lost:
         return math.nan
-    y = x + w
+    y = min(max(x + w, -y_range), y_range)
     if step > 0:
-        y = min(max(y, -y_range), y_range)
-        y = math.floor(y / step + 0.5) * step
+        y = min(math.floor(y / step + 0.5) * step, y_range - step)
     return y
 
 
@@ -40,7 +41,8 @@ class SensorSettings:
     """Faults of the sensor of a scenario (`rtcontrol.scenarios.Hardware`).
 
     ``scale`` is the unit of the spikes (the initial amplitude: x0 when
-    v0 = 0); ``step`` the ADC's resolution (0: none).
+    v0 = 0); ``step`` the ADC's resolution (0: none); ``y_range`` the full
+    scale (inf: none; 2 x0 by default with an ADC).
     """
 
     dt: float
@@ -55,7 +57,10 @@ class SensorSettings:
 
     @classmethod
     def from_scenario(cls, s) -> "SensorSettings":
-        y_range = 2.0 * s.amplitude if s.y_range is None else float(s.y_range)
+        if s.y_range is not None:
+            y_range = float(s.y_range)
+        else:
+            y_range = math.inf if s.y_bits is None else 2.0 * s.amplitude
         step = 0.0 if s.y_bits is None else 2.0 * y_range / 2.0 ** int(s.y_bits)
         return cls(float(s.dt), float(s.amplitude), float(s.y_dropout),
                    float(s.y_outlier[0]), float(s.y_outlier[1]), float(s.y_offset),

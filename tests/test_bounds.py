@@ -127,3 +127,9 @@ def test_duffing_loop_bound_along_a_run():
     assert np.all((0.001 < b["a3"][ok]) & (b["a3"][ok] < 0.05))
     b2 = crlb(res, 2e-3)
     np.testing.assert_allclose(b2["a2"][ok], 2 * b["a2"][ok], rtol=1e-9)
+
+
+def test_times_outside_the_run_are_refused():
+    res = rt.simulate_run(rt.LinearScenario())
+    with pytest.raises(ValueError, match="times must lie in the run"):
+        crlb(res, SIGMA, times=[1.0])

@@ -68,15 +68,30 @@ def test_offset_and_drift_add_to_y():
 
 def test_adc_clips_and_rounds_to_its_resolution():
     s = SensorSettings.from_scenario(LINEAR.replace(y_bits=10))
-    step = 2 * 2 * LINEAR.x0 / 2**10  # +-2 x0 over 1024 levels
+    step = 2 * 2 * LINEAR.x0 / 2**10  # +-2 x0 in 1024 codes
     assert s.args() == (step, 2 * LINEAR.x0)
     for x in (0.0, 0.3 * step, 0.6 * step, -0.013, 0.0171):
         y = sensor_output(x, 0.0, False, *s.args())
         assert abs(y - x) <= step / 2 and abs(y / step - round(y / step)) < 1e-9
-    assert sensor_output(1.0, 0.0, False, *s.args()) == pytest.approx(2 * LINEAR.x0)
+    # two's complement: codes -512 ... 511
+    assert sensor_output(1.0, 0.0, False, *s.args()) == pytest.approx(2 * LINEAR.x0 - step)
     assert sensor_output(-1.0, 0.0, False, *s.args()) == pytest.approx(-2 * LINEAR.x0)
     assert math.isnan(sensor_output(0.01, 0.0, True, *s.args()))
-    assert sensor_output(0.01, 1e-5, False, 0.0, 1.0) == 0.01 + 1e-5  # no ADC
+    assert sensor_output(0.01, 1e-5, False, 0.0, math.inf) == 0.01 + 1e-5  # ideal
+
+
+def test_a_b_bit_adc_has_2_to_the_b_codes():
+    s = SensorSettings.from_scenario(LINEAR.replace(y_bits=2))
+    codes = {sensor_output(x, 0.0, False, *s.args())
+             for x in np.linspace(-0.1, 0.1, 2001)}
+    assert len(codes) == 4
+
+
+def test_full_scale_clips_without_an_adc():
+    s = SensorSettings.from_scenario(LINEAR.replace(y_range=1e-3))
+    assert s.args() == (0.0, 1e-3)
+    assert sensor_output(0.01, 0.0, False, *s.args()) == 1e-3
+    assert SensorSettings.from_scenario(LINEAR).args() == (0.0, math.inf)
 
 
 # -- the actuator ------------------------------------------------------------
@@ -92,22 +107,32 @@ def test_actuator_clips_the_hidden_limit_and_flags_both():
 # -- the gate ----------------------------------------------------------------
 
 def test_gate_uses_a_normal_sample_rejects_a_spike_and_releases():
-    g = GateSettings.from_scenario(LINEAR)  # gate 8, gate_run 1
+    g = GateSettings.from_scenario(LINEAR)  # gate 8, gate_run 1, span 4 x0
     x = np.array([1e-10, 0.0])  # tracked innovation RMS 1e-5
     assert gate_output(x, 0.01 + 5e-5, False, 0.01, *g.output_args()) == (0.01 + 5e-5,
                                                                            1.0)
     # a spike: the prediction instead, the run of rejections counted
-    assert gate_output(x, 2.0, False, 0.01, *g.output_args()) == (0.01, 0.0)
-    gate_update(x, 2.0, False, 0.01, *g.args())
+    assert gate_output(x, 0.05, False, 0.01, *g.output_args()) == (0.01, 0.0)
+    gate_update(x, 0.05, False, 0.01, *g.args())
     assert x[1] == 1.0 and x[0] == 1e-10
-    # after gate_run rejections the gate accepts and restarts its RMS there
-    assert gate_output(x, 2.0, False, 0.01, *g.output_args()) == (2.0, 1.0)
-    gate_update(x, 2.0, False, 0.01, *g.args())
-    assert x[1] == 0.0 and x[0] == pytest.approx(1.99**2)
+    # after gate_run rejections the gate accepts; this innovation then sits
+    # at the threshold
+    assert gate_output(x, 0.05, False, 0.01, *g.output_args()) == (0.05, 1.0)
+    gate_update(x, 0.05, False, 0.01, *g.args())
+    assert x[1] == 0.0 and x[0] == pytest.approx(0.04**2 / 64)
     # a lost sample: the prediction, nothing counted
     y_used, ok = gate_output(x, math.nan, False, 0.01, *g.output_args())
     assert (y_used, ok) == (0.01, 0.0)
     assert gate_output(x, 0.02, True, 0.01, *g.output_args()) == (0.01, 0.0)
+
+
+def test_gate_never_uses_a_sample_beyond_its_span():
+    g = GateSettings.from_scenario(LINEAR)
+    x = np.array([1e-10, 0.0])
+    for _ in range(5):  # spikes in a row: never released
+        assert gate_output(x, 1e300, False, 0.01, *g.output_args()) == (0.01, 0.0)
+        gate_update(x, 1e300, False, 0.01, *g.args())
+    assert x[0] == 1e-10
 
 
 def test_gate_tracks_the_innovation_power():
@@ -276,3 +301,25 @@ def test_a_wild_sample_is_gated_and_the_force_stays_bounded():
         if k == 300:
             assert tr.row["lost"] == 1.0
     assert tr.row["lost"] == 0.0
+
+
+@pytest.mark.parametrize("seed", [2, 3])
+def test_spikes_in_a_row_never_open_the_gate(seed):
+    """1 % spikes of 100 x0 (10x the campaign's rate): two in a row happen
+    (seed 2: samples 6494, 6495). A gate that released the second and restarted
+    its RMS at it let later spikes through (force 5.3x, amplitude 0.897); the
+    span GATE_SPAN keeps every spike out (measured force 1.64-1.78x, seeds 1-5)."""
+    s = rt.LinearScenario(t_sim=FAULT_T_SIM, y_outlier=(0.01, 100.0))
+    r = rt.simulate_run(s, noise=SIGMA, seed=seed)
+    m = fault_metrics(r)
+    assert m["force"] <= 3.0 and 0.8 <= m["amp_min"] and m["amp_max"] <= 1.2
+    spikes = np.abs(r["y"] - r["x"]) > 10 * LINEAR.x0
+    assert spikes.sum() > 50 and np.all(r["ok"][spikes] == 0)
+
+
+def test_huge_finite_samples_never_reach_the_force():
+    sc = rt.LinearScenario()
+    ref = rt.simulate_run(sc, estimator="oe", engine="fast")
+    tr = rt.Tracker(sc, estimator="oe")
+    us = [tr.step(1e300 if k in (300, 301) else y) for k, y in enumerate(ref["y"][:600])]
+    assert np.all(np.isfinite(us))

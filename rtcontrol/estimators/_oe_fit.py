@@ -31,7 +31,7 @@ from ._fading import jacobi_orthogonalize, scaled_solve, scaled_svd
 from .arx import _to_physical
 
 __all__ = ["damped_step", "gauss_newton", "lstsq", "residual", "responses",
-           "restart", "restart_due", "window_power"]
+           "restart", "restart_due", "window_count", "window_power"]
 
 _EPS = float(np.finfo(float).eps)
 
@@ -424,7 +424,7 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
         identified).
     """
     ss = residual(lt[0], lt[1], lt[2], y, u, n0, n, dt, offset, z, X, r0)
-    rms = math.sqrt(ss / n)
+    rms = math.sqrt(ss / max(window_count(y, n0, n), 1))  # lost samples: weight 0
     scale = np.empty(3)
     for i in range(3):
         p = lt.copy()
@@ -473,6 +473,16 @@ def _drop_lost_rows(A, b, n, p):
             b[j] = 0.0
             for k in range(p):
                 A[j, k] = 0.0
+
+
+@jit
+def window_count(y, n0, n):
+    """Samples of the window ``y[n0:n0+n]`` that arrived (not NaN)."""
+    count = 0
+    for j in range(n0, n0 + n):
+        if not math.isnan(y[j]):
+            count += 1
+    return count
 
 
 @jit
@@ -556,7 +566,8 @@ def restart(lt, anchor, y, u, n0, n, dt, offset, lo, hi, span, spacing, z, X, r,
             if ss < best_ss:
                 best[:] = cand[i]
                 best_ss = ss
-    return best, math.sqrt(best_ss / n)  # nothing evaluable: the iterate, inf
+    # nothing evaluable: the iterate, inf
+    return best, math.sqrt(best_ss / max(window_count(y, n0, n), 1))
 
 
 @jit

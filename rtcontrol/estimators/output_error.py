@@ -54,7 +54,14 @@ import numpy as np
 
 from .._jit import jit
 from .._validation import check_integer, check_positive, check_record, check_sequence
-from ._oe_fit import gauss_newton, residual, restart, restart_due, window_power
+from ._oe_fit import (
+    gauss_newton,
+    residual,
+    restart,
+    restart_due,
+    window_count,
+    window_power,
+)
 
 __all__ = [
     "MC_COND",
@@ -246,7 +253,8 @@ def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1
     moved = max(abs(0.5 * ((new[2] - lt[2]) - (new[0] - lt[0]))) - n0_noise,
                 abs(new[1] - lt[1]) - n1_noise)
     converged = (math.isfinite(rms) and math.isfinite(new[0] + new[1] + new[2])
-                 and moved <= 1e-2)
+                 and moved <= 1e-2
+                 and 2 * window_count(y, n0, n) >= n)  # at most half the window lost
     return new, rms, (cond if math.isfinite(cond) else 0.0), se, converged, power
 
 
