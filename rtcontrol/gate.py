@@ -71,7 +71,7 @@ def gate_update(xg, y: float, lost: bool, xhat: float, gate: float, run: int,
 @dataclass(frozen=True)
 class GateSettings:
     """Settings of the gate of a scenario (`rtcontrol.scenarios.Hardware`);
-    ``gate`` inf when off."""
+    ``gate`` and ``span`` inf when off."""
 
     dt: float
     gate: float
@@ -87,7 +87,8 @@ class GateSettings:
     def from_scenario(cls, s) -> "GateSettings":
         a = float(s.amplitude)
         gate = math.inf if s.gate is None else float(s.gate)
-        return cls(float(s.dt), gate, int(s.gate_run), GATE_SPAN * a,
+        span = math.inf if s.gate is None else GATE_SPAN * a  # off: all of it
+        return cls(float(s.dt), gate, int(s.gate_run), span,
                    1.0 / int(s.N_gate), (GATE_FLOOR * a) ** 2, 0.01 * a)
 
     def output_args(self) -> tuple:

@@ -170,12 +170,15 @@ def test_chunks_do_not_change_the_fast_run():
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_fast_engine_reports_a_diverging_run():
-    # absurd noise (1e300 m) overflows the observer: both engines fail with
-    # context; python-control calls the NaN an "algebraic loop"
+    # absurd noise (1e300 m) with the innovation gate off overflows the
+    # observer: both engines fail with context; python-control calls the NaN
+    # an "algebraic loop". (With the gate, every such sample is lost and the
+    # loop runs on its predictions: tests/test_faults.py.)
+    wild = SHORT.replace(gate=None)
     with pytest.raises(SimulationError, match="simulation failed between t="):
-        rt.simulate_linear(SHORT, estimator="arx", noise=1e300, seed=0)
+        rt.simulate_linear(wild, estimator="arx", noise=1e300, seed=0)
     with pytest.raises(SimulationError, match=r"between t=.*non-finite signal at t="):
-        simulate_linear_fast(SHORT, noise=1e300, seed=0)
+        simulate_linear_fast(wild, noise=1e300, seed=0)
 
 
 # ---------------------------------------------------------------------------

@@ -323,3 +323,11 @@ def test_huge_finite_samples_never_reach_the_force():
     tr = rt.Tracker(sc, estimator="oe")
     us = [tr.step(1e300 if k in (300, 301) else y) for k, y in enumerate(ref["y"][:600])]
     assert np.all(np.isfinite(us))
+
+
+def test_a_sensor_of_pure_noise_is_ridden_out_on_predictions():
+    """Noise of 1e300 m: the gate loses every sample; the loop runs on the
+    observer's predictions, the estimates held at nominal, the force finite."""
+    r = rt.simulate_run(LINEAR, estimator="arx", engine="fast", noise=1e300, seed=0)
+    assert np.all(r["ok"] == 0) and np.all(np.isfinite(r["u"]))
+    assert np.all(r["held"] == 1.0)
