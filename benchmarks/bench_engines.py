@@ -32,7 +32,6 @@ import numpy as np
 
 import rtcontrol as rt
 from rtcontrol._jit import HAVE_NUMBA
-from rtcontrol.assembly import sensor_noise
 from rtcontrol.fast import _Plan
 
 BUDGET_US = 3.6  # one sample of the paper's MEMS loop
@@ -40,9 +39,9 @@ BUDGET_US = 3.6  # one sample of the paper's MEMS loop
 
 def _compiled_run_s(scenario, estimator) -> float:
     plan = _Plan(scenario, estimator)
-    n = sensor_noise(plan.timepts.size, 0.0, None)
+    w, lost = plan.disturbance(0.0, None)
     t0 = time.perf_counter()
-    plan.run(n, record_states=False, progress=False, chunks=1, stream=None)
+    plan.run(w, lost, record_states=False, progress=False, chunks=1, stream=None)
     return time.perf_counter() - t0
 
 

@@ -57,7 +57,6 @@ from rtcontrol.estimators._fading import (
 )
 from rtcontrol.estimators.arx import arx_regression, arx_solve, arx_to_physical
 from rtcontrol.estimators.modulating import modulating_plan, modulating_solve
-from rtcontrol.assembly import sensor_noise
 from rtcontrol.fast import _Plan, simulate_batch
 from rtcontrol.models import duffing_model
 
@@ -71,13 +70,13 @@ def _fast_step_us(scenario, repeat: int, estimator: str | None = None
     if estimator is None and scenario.kind == "linear":
         estimator = "arx"
     plan = _Plan(scenario, estimator)
-    n = sensor_noise(plan.timepts.size, 0.0, None)
+    w, lost = plan.disturbance(0.0, None)
     kw = {"record_states": False, "progress": False, "chunks": 1, "stream": None}
-    plan.run(n, **kw)  # compile (or load from cache) once
+    plan.run(w, lost, **kw)  # compile (or load from cache) once
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        plan.run(n, **kw)
+        plan.run(w, lost, **kw)
         times.append(time.perf_counter() - t0)
     steps = scenario.n_steps + 1
     return 1e6 * float(np.median(times)) / steps, 1e6 * min(times) / steps

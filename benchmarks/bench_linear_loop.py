@@ -57,8 +57,8 @@ from rtcontrol.observers import delta_obs_of, observer_step
 from rtcontrol.safety import chebyshev_lowpass, energy_residual, plausible, sos_step
 from rtcontrol.sampling import oscillator_zoh
 
-LOOP_KW = {"inplist": ["noise"], "outlist": rtcontrol.loops.LOOP_SIGNALS,
-           "inputs": ["noise"], "outputs": rtcontrol.loops.LOOP_SIGNALS,
+LOOP_KW = {"inplist": rtcontrol.loops.LOOP_INPUTS, "outlist": rtcontrol.loops.LOOP_SIGNALS,
+           "inputs": rtcontrol.loops.LOOP_INPUTS, "outputs": rtcontrol.loops.LOOP_SIGNALS,
            "check_unused": True}
 
 
@@ -98,7 +98,7 @@ def build_loops(scenario):
 
 def time_loops(loop, floor, timepts, x0_loop, x0_floor, repeat):
     """Per-time-point wall time of both loops, runs interleaved."""
-    u = np.zeros(timepts.size)
+    u = np.zeros((loop.ninputs, timepts.size))  # noise, lost
     runs = {"loop": [], "floor": []}
     for sys_, x0 in ((loop, x0_loop), (floor, x0_floor)):  # warm-up
         ct.input_output_response(sys_, timepts, u, initial_state=x0)
