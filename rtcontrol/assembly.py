@@ -16,10 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import check_choice, check_noise, check_seed
+from ._validation import check_choice
 from .registry import LoopKind, loop_kind
 
-__all__ = ["BLOCKS", "LoopParts", "loop_parts", "sensor_noise", "stack_states"]
+__all__ = ["BLOCKS", "LoopParts", "loop_parts", "stack_states"]
 
 #: Blocks of a loop, in the order the drivers evaluate them (Figures 2, 5).
 BLOCKS = ("plant", "actuator", "sensor", "gate", "estimator", "safety", "observer",
@@ -126,12 +126,3 @@ def stack_states(parts: dict, sizes) -> np.ndarray:
     blocks not in `parts` start at zero)."""
     return np.concatenate([np.asarray(parts.get(name, np.zeros(n)), float)
                            for name, n in sizes])
-
-
-def sensor_noise(n: int, noise: float, seed) -> np.ndarray:
-    """The sensor's Gaussian noise alone: `n` draws of N(0, noise**2) from
-    `numpy.random.default_rng(seed)` (the first draws of
-    `rtcontrol.sensor.SensorSettings.disturbance`, the same in every driver)."""
-    check_noise(noise)
-    check_seed(seed)
-    return np.random.default_rng(seed).standard_normal(n) * noise

@@ -2,11 +2,12 @@
 
 A sample is used when it arrived (finite, not lost) and its innovation
 ``e = y - xhat`` (xhat: the observer's prediction for this sample) is within
-`gate` times the tracked innovation RMS ``s``; otherwise the loop uses the
-observer's prediction instead (``y_used = xhat``): the observer then
-predicts without correcting, and the estimator's and the safety logic's
-windows stay uniformly sampled (a skipped sample would shift them by one
-sample against the force). ``s**2`` forgets exponentially over `N_gate`
+`gate` times the tracked innovation RMS ``s``; otherwise it is not used
+(``ok`` 0, ``y_used = xhat``): the observer predicts without correcting, the
+linear loop's estimator and energy check get NaN and leave the sample out of
+their windows (weight 0; the windows stay aligned with the force, a skipped
+sample would shift them by one), the Duffing loop's sliding integrals take
+the prediction (`gated`). ``s**2`` forgets exponentially over `N_gate`
 used samples, floored at `GATE_FLOOR` of the amplitude (noise-free runs). A
 real change of the plant moves the innovation for good, a spike for a
 sample or a few: after `gate_run` rejections in a row the gate accepts again

@@ -22,7 +22,6 @@ import pytest
 
 import rtcontrol as rt
 from rtcontrol.actuator import applied_force, saturated
-from rtcontrol.assembly import sensor_noise
 from rtcontrol.campaign import FAULT_T_SIM, fault_campaign, fault_metrics, linear_faults
 from rtcontrol.gate import GateSettings, gate_output, gate_update
 from rtcontrol.models import duffing_offset_physical
@@ -36,7 +35,8 @@ SIGMA = 2e-5  # 60 dB below x0 = 0.02 m
 
 def test_fault_free_disturbance_is_the_gaussian_noise():
     w, lost = SensorSettings.from_scenario(LINEAR).disturbance(500, SIGMA, 4)
-    np.testing.assert_array_equal(w, sensor_noise(500, SIGMA, 4))
+    # the draws a fault-free run had before the faults existed
+    np.testing.assert_array_equal(w, np.random.default_rng(4).standard_normal(500) * SIGMA)
     assert not lost.any()
 
 
@@ -331,3 +331,16 @@ def test_a_sensor_of_pure_noise_is_ridden_out_on_predictions():
     r = rt.simulate_run(LINEAR, estimator="arx", engine="fast", noise=1e300, seed=0)
     assert np.all(r["ok"] == 0) and np.all(np.isfinite(r["u"]))
     assert np.all(r["held"] == 1.0)
+
+
+@pytest.mark.parametrize("fault", [{"y_dropout": 0.2}, {"y_dropout": 0.5},
+                                   {"y_outlier": (0.05, 100.0)}, {"y_bits": 8}],
+                         ids=["dropout-20%", "dropout-50%", "spikes-5%", "8-bit"])
+def test_beyond_the_issues_levels_the_loop_still_holds(fault):
+    """A grid past the issue's levels (seed 1; measured seeds 1-2: w0 <= 5.5e-5,
+    d <= 9.7e-3, amplitude 1.00, force <= 1.87x)."""
+    s = rt.LinearScenario(t_sim=FAULT_T_SIM, **fault)
+    m = fault_metrics(rt.simulate_run(s, noise=SIGMA, seed=1))
+    assert m["finite"] and m["force"] <= 3.0
+    assert m["w0"] <= 2e-3 and m["d"] <= 2e-2
+    assert 0.8 <= m["amp_min"] and m["amp_max"] <= 1.2

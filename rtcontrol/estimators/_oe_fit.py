@@ -489,11 +489,11 @@ def window_count(y, n0, n):
 def window_power(y, n0, n):
     """Mean square of the window's samples ``y[n0:n0+n]`` that arrived (NaN:
     lost; 0 if none did)."""
-    acc, count = 0.0, 0
+    acc = 0.0
     for j in range(n0, n0 + n):
         if not math.isnan(y[j]):
             acc += y[j] * y[j]
-            count += 1
+    count = window_count(y, n0, n)
     return acc / count if count else 0.0
 
 
