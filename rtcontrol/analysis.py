@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
+from .estimators._se import read_se
+
 __all__ = [
     "CSV_COLUMNS",
     "TrackingResult",
@@ -173,8 +175,9 @@ class TrackingResult:
         return self.response.time
 
     def __getitem__(self, name: str) -> np.ndarray:
-        """Signal by name; raw estimates (``*_hat``, ``cond``) are NaN while
-        the estimator has no valid estimate."""
+        """Signal by name; raw estimates (``*_hat``, ``cond``) and their
+        standard errors (``*_se``) are NaN while the estimator has no valid
+        estimate; a standard error the data do not bound is inf."""
         if name == "t":
             return self.t
         if name not in self._signals:
@@ -182,7 +185,9 @@ class TrackingResult:
             if name not in labels:
                 raise KeyError(f"no signal {name!r}; signals are {labels}")
             values = np.array(self.response.y[labels.index(name)], float)
-            if (name.endswith("_hat") or name == "cond") and "valid" in labels:
+            if name.endswith("_se"):
+                values = read_se(values)
+            if (name.endswith(("_hat", "_se")) or name == "cond") and "valid" in labels:
                 valid = self.response.y[labels.index("valid")]
                 values[valid == 0] = np.nan
             self._signals[name] = values
@@ -198,16 +203,22 @@ class TrackingResult:
             return np.sqrt(self["c" + which] / self["m" + which])
         return self[name + which]
 
-    def columns(self) -> list:
-        """CSV columns of this result (the contract of the CLI)."""
+    def columns(self, se: bool = False) -> list:
+        """CSV columns of this result (the contract of the CLI); with `se`
+        the standard errors last (``m_se, d_se, c_se, w0_se`` or ``a2_se,
+        a3_se``)."""
         p = self.parameters
-        return (["t", "u", "y", "x", "v", "xhat", "vhat"] + list(p)
+        cols = (["t", "u", "y", "x", "v", "xhat", "vhat"] + list(p)
                 + [f"{k}_hat" for k in p] + [f"{k}_f" for k in p] + ["held", "sat"])
+        if se:
+            cols += [c for c in self.response.output_labels if c.endswith("_se")]
+        return cols
 
-    def to_csv(self, path) -> None:
-        """Write one row per sample with `columns` as header."""
+    def to_csv(self, path, se: bool = False) -> None:
+        """Write one row per sample with `columns` (`se`: with the standard
+        errors) as header."""
         from .io import write_columns
-        write_columns(path, {c: self[c] for c in self.columns()})
+        write_columns(path, {c: self[c] for c in self.columns(se)})
 
     def hold_spans(self) -> list:
         """(t_start, t_end) of every span in which the safety logic held."""

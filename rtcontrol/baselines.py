@@ -50,10 +50,11 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ._validation import check_integer, check_positive
 from .models import duffing_force
+from .estimators._se import SE_UNBOUNDED, bounded_se
 from .sampling import rk4_step
 
 __all__ = ["EKFModel", "duffing_ekf_model", "ekf_estimator", "ekf_initial_state",
-           "ekf_step", "ekf_tuning", "linear_ekf_model"]
+           "ekf_se", "ekf_step", "ekf_tuning", "linear_ekf_model"]
 
 
 class EKFModel:
@@ -72,12 +73,23 @@ class EKFModel:
         Names of the reported parameters (signals ``f'{name}_hat'``).
     theta_scale : ndarray
         Typical magnitude of each parameter in theta, for Q and P0.
+    gradients : callable
+        ``gradients(theta) -> ndarray (n_se, len(theta))``: the gradient of
+        each quantity with a standard error (signals ``f'{name}_se'``) with
+        respect to theta, for the delta method (`ekf_se`).
+    se_names : tuple of str
+        Those quantities: the reported parameters, and omega_0 (``'w0'``)
+        for the linear model.
     """
 
-    def __init__(self, n, f, jac, outputs, names, theta_scale):
+    def __init__(self, n, f, jac, outputs, names, theta_scale, gradients=None,
+                 se_names=None):
         self.n, self.f, self.jac, self.outputs = n, f, jac, outputs
         self.names = tuple(names)
         self.theta_scale = np.asarray(theta_scale, dtype=float)
+        k = len(self.theta_scale)
+        self.gradients = gradients or (lambda theta: np.eye(k))
+        self.se_names = tuple(se_names or names)
 
 
 def linear_ekf_model(m: float, d: float, c: float) -> EKFModel:
@@ -100,8 +112,15 @@ def linear_ekf_model(m: float, d: float, c: float) -> EKFModel:
         w2, g, b = z[2:]
         return 1.0 / b, g / b, w2 / b  # m, d, c
 
+    def gradients(theta):  # of m = 1/b, d = g/b, c = w2/b, omega_0 = sqrt(w2)
+        w2, g, b = theta
+        return np.array([[0.0, 0.0, -1.0 / b**2], [0.0, 1.0 / b, -g / b**2],
+                         [1.0 / b, 0.0, -w2 / b**2],
+                         [0.5 / math.sqrt(w2) if w2 > 0 else math.inf, 0.0, 0.0]])
+
     scale = (c / m, d / m, 1.0 / m)
-    return EKFModel(5, f, jac, outputs, ("m", "d", "c"), scale)
+    return EKFModel(5, f, jac, outputs, ("m", "d", "c"), scale, gradients,
+                    ("m", "d", "c", "w0"))
 
 
 def duffing_ekf_model(D: float, eps: float, scale=(2.0, 3.0)) -> EKFModel:
@@ -189,6 +208,21 @@ def ekf_step(model: EKFModel, z, P, y: float, u: float, dt: float, Q, R: float,
     return kf.x[:, 0].copy(), P_next
 
 
+def ekf_se(model: EKFModel, z, P) -> np.ndarray:
+    """Standard errors of ``model.se_names`` from the filter's covariance:
+    sqrt(g^T P_theta g) with g each quantity's gradient in theta (delta
+    method; exact for the Duffing model's a2, a3, which are theta). The
+    parameters' random walk (``Q``) inflates P by design. `SE_UNBOUNDED`
+    where not finite (`rtcontrol.estimators._se`)."""
+    k = len(model.theta_scale)
+    Pt = np.asarray(P, float)[-k:, -k:]
+    with np.errstate(all="ignore"):
+        G = model.gradients(np.asarray(z, float)[-k:])
+        var = np.einsum("ij,jk,ik->i", G, Pt, G)
+        se = np.sqrt(np.abs(var))
+    return np.array([bounded_se(v) for v in se])
+
+
 def ekf_tuning(model: EKFModel, dt: float, *, omega_0: float, x0: float,
                noise: float, q_theta: float, r_floor: float, p0_theta: float):
     """Return (Q, R, P0) from the noise level and the expected drift."""
@@ -245,11 +279,11 @@ def ekf_estimator(
         Inputs ``['y', 'u']`` (or, given ``inputs`` of three names, a third:
         0 where the sample is not to be used, `rtcontrol.gate`; a
         non-finite y is not used either), outputs ``['xhat', 'vhat', *[f'{p}_hat'],
-        'cond', 'valid']``: the prior estimate at t_k (from y up to k-1), the
-        reported parameters, the condition number of the parameter
-        covariance and a validity flag (0 if the last step produced a
+        'cond', 'valid', *[f'{q}_se']]``: the prior estimate at t_k (from y
+        up to k-1), the reported parameters, the condition number of the
+        parameter covariance, a validity flag (0 if the last step produced a
         non-finite value: the block then keeps its previous mean and
-        covariance). State: z, then P flattened, the condition number and the
+        covariance) and the standard errors of ``model.se_names`` (`ekf_se`). State: z, then P flattened, the condition number and the
         success flag of the last step; `ekf_initial_state` builds it.
     """
     dt = check_positive("dt", dt)
@@ -283,13 +317,16 @@ def ekf_estimator(
         with np.errstate(all="ignore"):
             p = np.array(model.outputs(z), float)
         valid = bool(np.all(np.isfinite(p))) and x[-1] == 1.0
+        se = ekf_se(model, z, x[n:n + n * n].reshape(n, n))
         if not valid:
             p = np.zeros_like(p)
-        return np.array([z[0], z[1], *p, x[-2], float(valid)])
+            se[:] = SE_UNBOUNDED
+        return np.array([z[0], z[1], *p, x[-2], float(valid), *se])
 
     kwargs.setdefault("inputs", ["y", "u"])
     kwargs.setdefault("outputs", ["xhat", "vhat", *[f"{p}_hat" for p in model.names],
-                                  "cond", "valid"])
+                                  "cond", "valid",
+                                  *[f"{p}_se" for p in model.se_names]])
     states = ["xhat", "vhat"] + [f"theta[{i}]" for i in range(n - 2)] + [
         f"P[{i},{j}]" for i in range(n) for j in range(n)] + ["cond", "ok"]
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)

@@ -124,6 +124,9 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings", help="scenario or tuning setting (table names)")
     run.add_argument("--out", metavar="FILE.csv")
+    run.add_argument("--se", action="store_true",
+                     help="add the standard errors of the raw estimates to the CSV "
+                          "(last columns: m_se,d_se,c_se,w0_se or a2_se,a3_se)")
     run.add_argument("--plot", metavar="FILE.png")
     run.add_argument("--quiet", action="store_true", help="no summary, no progress")
     run.add_argument("--engine", default="auto",
@@ -181,6 +184,8 @@ def _build_parser() -> argparse.ArgumentParser:
     est.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings")
     est.add_argument("--out", metavar="OUT.csv")
+    est.add_argument("--se", action="store_true",
+                     help="add the standard errors of the estimates (last columns)")
     est.add_argument("--plot", metavar="FILE.png")
     return p
 
@@ -268,7 +273,7 @@ def _run(args) -> int:
                           noise=args.noise, seed=args.seed,
                           progress=None if not args.quiet else False)
     if args.out:
-        result.to_csv(args.out)
+        result.to_csv(args.out, se=args.se)
     if args.plot:
         import matplotlib
         matplotlib.use("Agg")
@@ -478,7 +483,7 @@ def _estimate_model(args) -> int:
                               weights=s.weights)
     if args.out:
         write_columns(args.out, {k: est[k] for k in ["t"] + [
-            c for c in est if c.endswith("_hat")]})
+            c for c in est if c.endswith("_hat")] + _se_columns(args, est)})
     last = {k: v[np.isfinite(v)][-1] if np.isfinite(v).any() else np.nan
             for k, v in est.items() if k.endswith("_hat")}
     print("last sliding estimate: "
@@ -554,8 +559,14 @@ def _estimate_builtin(args) -> int:
     table = {k: est[k] for k in cols}
     if args.model == "linear":  # last: scripts read the columns before it by place
         table["valid"] = (est["valid"] == 1).astype(float)  # 0 before the window
+    table.update({k: est[k] for k in _se_columns(args, est)})
     write_columns(args.out, table)
     return 0
+
+
+def _se_columns(args, est) -> list:
+    """With ``--se``: the estimate's standard-error columns (they come last)."""
+    return [k for k in est if k.endswith("_se")] if args.se else []
 
 
 def main(argv=None) -> int:

@@ -121,7 +121,8 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_
 
     Outputs from the states (as ``input_output_response``: they depend on no
     input) into `out` = (u, xhat, vhat, m_hat, d_hat, c_hat, cond, valid,
-    m_f, d_f, c_f, held, sat, ok), then every block's update with the
+    m_se, d_se, c_se, w0_se, m_f, d_f, c_f, held, sat, ok; the loop's
+    ``sample_outputs``), then every block's update with the
     gate's ``y_used`` (`y`, or the observer's prediction where y is lost (not
     finite) or gated): the observer predicts there, while estimator and
     safety logic get NaN, which their windows leave out (weight 0). The estimator is `arx_update` (``est_kind`` 0) or
@@ -167,7 +168,7 @@ def _linear_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xe, xs, xo
     returns all states after the last update.
     """
     dt = plant_args[0]
-    out = np.empty(14)
+    out = np.empty(Y.shape[0] - 6)  # the sample's signals: all but y, x, v, m, d, c
     Phi, Gamma = oscillator_zoh(m_true[0], d_true[0], c_true[0], dt)
     for k in range(timepts.shape[0]):
         t = timepts[k]
@@ -190,8 +191,8 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
                     ctrl_out_args, out):
     """One sample of the Duffing loop (Section 4) without its plant; see
     `_linear_sample`. `out` = (u, xhat, vhat, a2_hat, a3_hat, cond, valid,
-    a2_f, a3_f, held, sat, ok). The states are advanced in place; returns u."""
-    est = duffing_estimates(xe, *est_out_args)  # a2_hat, a3_hat, cond, valid
+    a2_se, a3_se, a2_f, a3_f, held, sat, ok). The states are advanced in place; returns u."""
+    est = duffing_estimates(xe, *est_out_args)  # a2_hat, a3_hat, cond, valid, *_se
     filt = hold_output(xs, *hold_out_args)
     u = controller_output(xc, t, *ctrl_out_args)
     y_used, ok = _gate(y, xg, xo, gate_args)
@@ -213,7 +214,7 @@ def _duffing_run(timepts, noise, lost, a2_true, a3_true, xp, xg, xe, xs, xo, xc,
     """Advance the Duffing loop over ``timepts``; see `_linear_run`. The
     states are advanced in place: the caller's arrays are modified."""
     D, eps, dt, substeps = plant_args
-    out = np.empty(12)
+    out = np.empty(Y.shape[0] - 5)  # the sample's signals: all but y, x, v, a2, a3
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)

@@ -15,17 +15,21 @@ from dataclasses import dataclass
 __all__ = ["DUFFING_SIGNALS", "ENGINES", "LOOPS", "LOOP_SIGNALS", "LoopKind",
            "loop_kind", "resolve_engine"]
 
-#: Signals of the linear loop (Section 3, Figure 2), in the CSV's order; then
+#: Signals of the linear loop (Section 3, Figure 2): the estimator's outputs
+#: end with the standard errors of its raw estimates (``*_se``,
+#: `rtcontrol.estimators._se`; omega_0 = sqrt(c/m) has its own); then
 #: ``sat`` (the force was limited, `rtcontrol.actuator`) and ``ok`` (the
-#: sample was used, `rtcontrol.gate`).
+#: sample was used, `rtcontrol.gate`). The CSV's columns:
+#: `rtcontrol.analysis.CSV_COLUMNS`.
 LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
                 "m_hat", "d_hat", "c_hat", "cond", "valid",
+                "m_se", "d_se", "c_se", "w0_se",
                 "m_f", "d_f", "c_f", "held", "sat", "ok"]
 
 #: Signals of the Duffing loop (Section 4, Figure 5).
 DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
-                   "a2_hat", "a3_hat", "cond", "valid", "a2_f", "a3_f", "held", "sat",
-                   "ok"]
+                   "a2_hat", "a3_hat", "cond", "valid", "a2_se", "a3_se",
+                   "a2_f", "a3_f", "held", "sat", "ok"]
 
 #: Drivers: python-control (every estimator), the compiled per-sample loop,
 #: and 'auto' (compiled where it applies).
@@ -71,6 +75,20 @@ class LoopKind:
     peak_band: tuple
     compiled: tuple
     compiled_settings: tuple
+
+    @property
+    def se_names(self) -> tuple:
+        """Quantities with a standard error (signals ``f'{q}_se'``): the
+        parameters, and omega_0 (``'w0'``) in the linear loop."""
+        return tuple(s[:-3] for s in self.signals if s.endswith("_se"))
+
+    @property
+    def sample_outputs(self) -> list:
+        """What one sample of the loop writes (`rtcontrol.fast`'s sample
+        kernels, the Tracker): the signals from u on without y and the plant's
+        own (x, v and the true parameters)."""
+        plant = {"y", "x", "v", *self.parameters}
+        return [s for s in self.signals if s not in plant]
 
     @property
     def default(self) -> str:

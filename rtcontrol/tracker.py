@@ -31,7 +31,7 @@ from .registry import loop_kind
 __all__ = ["CHECKPOINT_VERSION", "Tracker"]
 
 #: Version of the `Tracker.checkpoint` format.
-CHECKPOINT_VERSION = 2  # 2: the gate's state (issue 17)
+CHECKPOINT_VERSION = 3  # 2: the gate's state (issue 17); 3: standard errors (issue 18)
 
 
 def _scenario_dict(scenario) -> dict:
@@ -121,9 +121,10 @@ class Tracker:
             self._kernel = _SAMPLE_KERNELS[kind.name]
             self._args = _sample_args(parts)
         self._call = None
-        # the sample kernel's outputs: u, xhat, vhat, *_hat, cond, valid, *_f,
-        # held, sat, ok
-        self._out = np.full(3 + len(p) + 2 + len(p) + 3, np.nan)
+        # the sample kernel's outputs (u, xhat, vhat, *_hat, cond, valid, *_se,
+        # *_f, held, sat, ok)
+        self._index = {name: i for i, name in enumerate(kind.sample_outputs)}
+        self._out = np.full(len(self._index), np.nan)
         self._t = self._y = math.nan
         self._states = [np.array(x[n], float) for n in self._names]
 
@@ -164,25 +165,23 @@ class Tracker:
             u_in = np.array([sig[name] for name in blk.input_labels], float)
             new.append(np.asarray(blk.updfcn(t, x, u_in, blk.params), float))
         self._states = new
-        p = self.kind.parameters
         act = self.parts.settings["actuator"].args()
         sig["sat"] = saturated(float(sig["u"]), *act)
-        names = (["u", "xhat", "vhat"] + [f"{q}_hat" for q in p] + ["cond", "valid"]
-                 + [f"{q}_f" for q in p] + ["held", "sat", "ok"])
-        self._out[:] = [sig[name] for name in names]
+        self._out[:] = [sig[name] for name in self._index]
         return sig["u"]
 
     @property
     def row(self) -> dict:
         """The last sample's row, keys `columns` (NaN before the first sample;
         the raw ``*_hat`` NaN while the estimator has no valid estimate)."""
-        n_p = len(self.kind.parameters)
-        o = self._out
+        o, i = self._out, self._index
         # raw estimates NaN while not valid, as in `TrackingResult` and its CSV
-        hats = o[3:3 + n_p] if o[4 + n_p] != 0 else [math.nan] * n_p
-        values = [self._t, o[0], self._y, o[1], o[2], *hats,
-                  *o[5 + n_p:7 + 2 * n_p], 1.0 - o[7 + 2 * n_p]]
-        return {c: float(v) for c, v in zip(self.columns, values)}
+        valid = o[i["valid"]] != 0
+        row = {"t": self._t, "y": self._y, "lost": 1.0 - o[i["ok"]]}
+        for c in self.columns:
+            if c not in row:
+                row[c] = o[i[c]] if valid or not c.endswith("_hat") else math.nan
+        return {c: float(row[c]) for c in self.columns}
 
     # -- checkpoints ------------------------------------------------------------
     def checkpoint(self) -> dict:

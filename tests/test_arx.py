@@ -342,10 +342,11 @@ def test_arx_estimator_signal_names():
     est = arx_estimator(DT_X)
     assert est.dt == DT_X
     assert est.input_labels == ["y", "u"]
-    assert est.output_labels == ["m_hat", "d_hat", "c_hat", "cond", "valid"]
+    assert est.output_labels == ["m_hat", "d_hat", "c_hat", "cond", "valid", "m_se",
+                                 "d_se", "c_se", "w0_se"]
     # recursive fit (arx_update): two previous samples of y and u, [R | Q^T b]
-    # (4 x 5), count, five outputs
-    assert est.nstates == 4 + 20 + 1 + 5
+    # (4 x 5), count, residual sum of squares, nine outputs
+    assert est.nstates == 4 + 20 + 1 + 1 + 9
 
 
 def test_arx_estimator_block_equals_offline(recording):

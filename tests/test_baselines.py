@@ -113,7 +113,7 @@ def test_block_is_a_pure_function_of_its_state():
     b = block.updfcn(0.0, x0, np.array([0.019, 1e-3]), block.params)
     np.testing.assert_array_equal(a, b)
     assert block.output_labels == ["xhat", "vhat", "m_hat", "d_hat", "c_hat",
-                                   "cond", "valid"]
+                                   "cond", "valid", "m_se", "d_se", "c_se", "w0_se"]
 
 
 def test_linear_loop_with_ekf_noise_free():
@@ -150,9 +150,9 @@ def test_a_failed_step_is_flagged_not_hidden():
     # an infinite force makes the prediction overflow: the step fails
     x1 = block.updfcn(0.0, x0, np.array([0.02, np.inf]), block.params)
     np.testing.assert_array_equal(x1[:-1], x0[:-1])  # mean and P kept
-    assert block.outfcn(0.0, x1, None, block.params)[-1] == 0.0  # valid = 0
+    assert block.outfcn(0.0, x1, None, block.params)[-5] == 0.0  # valid = 0 (then 4 *_se)
     x2 = block.updfcn(0.0, x1, np.array([0.02, 0.0]), block.params)
-    assert block.outfcn(0.0, x2, None, block.params)[-1] == 1.0
+    assert block.outfcn(0.0, x2, None, block.params)[-5] == 1.0
 
 
 def test_a_lost_measurement_is_the_prediction_alone():
@@ -160,7 +160,7 @@ def test_a_lost_measurement_is_the_prediction_alone():
     n = model.n
     for lost in (np.nan, np.inf, -np.inf):
         x1 = block.updfcn(0.0, x0, np.array([lost, 1e-3]), block.params)
-        assert block.outfcn(0.0, x1, None, block.params)[-1] == 1.0  # not a failure
+        assert block.outfcn(0.0, x1, None, block.params)[-5] == 1.0  # not a failure
         # no correction: the position variance grows (the prediction spreads
         # the velocity's into it); a measurement would have shrunk it
         P1, P = x1[n:n + n * n].reshape(n, n), x0[n:n + n * n].reshape(n, n)

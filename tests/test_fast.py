@@ -39,6 +39,7 @@ from rtcontrol.estimators._fading import (
     window_rows,
 )
 from rtcontrol.estimators.arx import (
+    ArxSettings,
     _physical_estimate,
     arx_regression,
     arx_update,
@@ -103,11 +104,12 @@ def test_qr_solve_flags_rank_deficiency():
 def test_first_block_estimate_is_the_window_solve():
     L = window_rows(0.8, 2e-5) + 2
     u, y = _recording(L, noise=0.0)  # 50 rows identify (m, d, c) only noise-free
-    x = np.zeros(30)
+    x = np.zeros(ArxSettings.state_size)
     for k in range(L):
         x = arx_update(x, y[k], u[k], 0.8, DT, False, L)
+    out = x[ArxSettings.outputs]  # m, d, c, cond, valid, *_se
     ref = _physical_estimate(y, u, 0.8, DT, "zoh")
-    assert x[29] == 1.0 and ref[4] == 1.0
+    assert out[4] == 1.0 and ref[4] == 1.0
     # same 50 rows, two backward-stable solvers (Givens QR, SVD): they agree
     # to ~cond * eps in the ARX coefficients, and the conversion to (m, d, c)
     # divides by delta dt (d) and omega_0**2 dt**2 (m, c), both small at 100
@@ -117,8 +119,8 @@ def test_first_block_estimate_is_the_window_solve():
     m, d, c = 100e-9, 3e-5, 30.0
     amplification = 1 / min(d / (2 * m) * DT, c / m * DT**2)
     rtol = 4 * ref[3] * np.finfo(float).eps * amplification
-    np.testing.assert_allclose(x[25:28], ref[:3], rtol=rtol)
-    np.testing.assert_allclose(x[25:28], [100e-9, 3e-5, 30.0], rtol=1e-6)
+    np.testing.assert_allclose(out[:3], ref[:3], rtol=rtol)
+    np.testing.assert_allclose(out[:3], [100e-9, 3e-5, 30.0], rtol=1e-6)
 
 
 # ---------------------------------------------------------------------------

@@ -140,7 +140,7 @@ def test_checkpoint_restored_in_a_fresh_process_continues_bit_identically(
 
 def test_restore_refuses_another_version_or_loop():
     state = rt.Tracker(estimator="arx").checkpoint()
-    with pytest.raises(ValueError, match="checkpoint version must be 2; got version=0"):
+    with pytest.raises(ValueError, match="checkpoint version must be 3; got version=0"):
         rt.Tracker.restore({**state, "version": 0})
     bad = json.loads(json.dumps(state))
     bad["states"]["estimator"] = [0.0] * 3

@@ -143,7 +143,7 @@ def weighted_lstsq(A, b, weights):
 
 
 @jit
-def qr_update(Rz, row, r: float) -> None:
+def qr_update(Rz, row, r: float) -> float:
     """Fade and update a triangular least-squares factor in place.
 
     Parameters
@@ -155,6 +155,13 @@ def qr_update(Rz, row, r: float) -> None:
         New row ``[a | b]`` with weight 1.
     r : float
         Fading factor; a row n samples old carries the weight r**n.
+
+    Returns
+    -------
+    float
+        What is left of the row's right-hand side after the rotations: the
+        residual sum of squares of the problem grows by its square (rotations
+        keep norms), ``RSS_new = r**2 RSS + e**2``.
 
     Notes
     -----
@@ -176,6 +183,7 @@ def qr_update(Rz, row, r: float) -> None:
             t1, t2 = Rz[i, j], a[j]
             Rz[i, j] = cs * t1 + sn * t2
             a[j] = cs * t2 - sn * t1
+    return a[p]
 
 
 @jit

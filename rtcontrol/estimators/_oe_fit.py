@@ -35,8 +35,10 @@ __all__ = ["damped_step", "gauss_newton", "lstsq", "residual", "responses",
 
 _EPS = float(np.finfo(float).eps)
 
-#: ln omega_0 = (ln c - ln m) / 2 and ln d as combinations of (ln m, ln d, ln c)
-_SE_DIRECTIONS = np.array([[-0.5, 0.0, 0.5], [0.0, 1.0, 0.0]])
+#: ln omega_0 = (ln c - ln m) / 2, ln d, ln m, ln c as combinations of the
+#: iterate (ln m, ln d, ln c): the rows of `gauss_newton`'s ``se``
+_SE_DIRECTIONS = np.array([[-0.5, 0.0, 0.5], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0],
+                           [0.0, 0.0, 1.0]])
 
 
 def _ar_coefficients(lt0, lt1, lt2, dt):
@@ -419,9 +421,13 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
         RMS residual at `lt`.
     cond : float
         Condition number of the scaled Jacobian (inf if singular).
-    se : ndarray, shape (2,)
-        Standard errors of (ln omega_0, ln d) per unit noise (inf where not
-        identified).
+    se : ndarray, shape (4,)
+        Standard errors of (ln omega_0, ln d, ln m, ln c) per unit noise
+        standard deviation, from (J^T J)^-1 of the profiled residual (the
+        window's initial state eliminated: variable projection gives the
+        same covariance of the parameters as the full problem); inf where
+        not identified. Undamped: a direction `mu` holds still has its
+        full uncertainty here.
     """
     ss = residual(lt[0], lt[1], lt[2], y, u, n0, n, dt, offset, z, X, r0)
     rms = math.sqrt(ss / max(window_count(y, n0, n), 1))  # lost samples: weight 0
@@ -431,7 +437,7 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
         p[i] += h
         residual(p[0], p[1], p[2], y, u, n0, n, dt, offset, z, X, r1)
         scale[i] = difference_column(r1, r0, h, J, i, n)
-    se = np.full(2, math.inf)
+    se = np.full(4, math.inf)
     for i in range(3):
         if not (scale[i] > 0 and math.isfinite(scale[i])):
             return lt.copy(), rms, math.inf, se
@@ -447,7 +453,7 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
     smax, smin = max(s[0], s[1], s[2]), min(s[0], s[1], s[2])
     cond = smax / smin if smin > 0 else math.inf
     # covariance of ln theta per unit noise variance: (J^T J)^-1
-    for k in range(2):
+    for k in range(4):
         acc = 0.0
         for j in range(3):
             w = 0.0

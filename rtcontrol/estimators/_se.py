@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._jit import jit
 
-__all__ = ["SE_UNBOUNDED", "bounded_se"]
+__all__ = ["SE_UNBOUNDED", "bounded_se", "read_se"]
 
 #: Stand-in for an unbounded standard error on a signal (finite: 0 * 1e300 = 0).
 SE_UNBOUNDED = 1e300
@@ -32,3 +34,11 @@ def bounded_se(se: float) -> float:
     if math.isfinite(se) and se < SE_UNBOUNDED:
         return abs(se)
     return SE_UNBOUNDED
+
+
+def read_se(values) -> np.ndarray:
+    """Standard errors as a signal carries them -> as a user reads them: a
+    copy with `SE_UNBOUNDED` as inf."""
+    out = np.array(values, float)
+    out[out >= SE_UNBOUNDED] = np.inf
+    return out

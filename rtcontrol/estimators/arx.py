@@ -52,6 +52,7 @@ from .._validation import (
     check_samples,
 )
 from ._fading import fading_weights, qr_solve, qr_update, weighted_lstsq, window_rows
+from ._se import SE_UNBOUNDED, bounded_se, read_se
 
 __all__ = [
     "ArxSettings",
@@ -182,7 +183,7 @@ def _to_physical(a1: float, a0: float, b2: float, b1: float, dt: float,
 
 @jit
 def _outputs(theta, cond: float, dt: float, tustin: bool, out) -> None:
-    """Write (m, d, c, cond, valid) of a fit into `out` (finite always)."""
+    """Write (m, d, c, cond, valid) of a fit into `out[:5]` (finite always)."""
     m, d, c = _to_physical(theta[0], theta[1], theta[2], theta[3], dt, tustin)
     valid = math.isfinite(m) and math.isfinite(d) and math.isfinite(c)
     if not valid:
@@ -194,6 +195,45 @@ def _outputs(theta, cond: float, dt: float, tustin: bool, out) -> None:
     out[4] = 1.0 if valid else 0.0
 
 
+@jit
+def _physical_se(theta, R, var_theta: float, dt: float, tustin: bool, out) -> None:
+    """Write the standard errors of (m, d, c, omega_0) into ``out[:4]``.
+
+    Delta method: Cov(theta) = var_theta (R^T R)^-1 with R the factor of
+    the weighted rows, so var(g) = var_theta ||R^-T grad g||**2, the gradient
+    of each of m, d, c, omega_0 = sqrt(c/m) (`_to_physical`) by central
+    differences (step 1e-7 of |theta_i|: the sensitive quantity, 1 - cos
+    omega_d dt ~ 2e-3 at Table 1's sampling, moves by ~1e-4 of itself, so
+    the truncation error is ~1e-8 relative). `SE_UNBOUNDED` if R is
+    singular or a gradient is not finite.
+    """
+    p = theta.shape[0]
+    G = np.empty((4, p))
+    for i in range(p):
+        h = 1e-7 * max(abs(theta[i]), 1e-300)
+        tp, tm = theta.copy(), theta.copy()
+        tp[i] += h
+        tm[i] -= h
+        mp, dp, cp = _to_physical(tp[0], tp[1], tp[2], tp[3], dt, tustin)
+        mm, dm, cm = _to_physical(tm[0], tm[1], tm[2], tm[3], dt, tustin)
+        G[0, i], G[1, i], G[2, i] = (mp - mm) / (2 * h), (dp - dm) / (2 * h), \
+            (cp - cm) / (2 * h)
+        w0p = math.sqrt(cp / mp) if cp / mp > 0 else math.nan
+        w0m = math.sqrt(cm / mm) if cm / mm > 0 else math.nan
+        G[3, i] = (w0p - w0m) / (2 * h)
+    for k in range(4):
+        # forward substitution R^T w = g (R upper triangular)
+        acc, ok = 0.0, var_theta >= 0
+        w = np.empty(p)
+        for i in range(p):
+            v = G[k, i]
+            for j in range(i):
+                v -= R[j, i] * w[j]
+            w[i] = v / R[i, i] if R[i, i] != 0 else math.inf
+            acc += w[i] * w[i]
+        out[k] = bounded_se(math.sqrt(var_theta * acc) if ok else math.inf)
+
+
 def _physical_estimate(y, u, r, dt, conversion):
     """Batch window estimate (SVD): (m, d, c, cond, valid); the reference."""
     theta, cond = arx_solve(y, u, r)
@@ -203,7 +243,10 @@ def _physical_estimate(y, u, r, dt, conversion):
     return tuple(out)
 
 
-N_STATE = 30  # y[k-1], y[k], u[k-1], u[k], [R | Q^T b] (4 x 5), count, outputs
+#: State: y[k-2], y[k-1], u[k-2], u[k-1], [R | Q^T b] (4 x 5), count, the fading
+#: residual sum of squares, outputs `_OUTPUTS` (9)
+N_STATE = 35
+_IO = 26  # first output
 
 #: A row this many times larger (max-norm) than everything the factor holds is
 #: a glitch, not the oscillator: in steady tracking the factor's entries are
@@ -236,11 +279,12 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
 
     Parameters
     ----------
-    x : ndarray, shape (30,)
+    x : ndarray, shape (35,)
         State: y[k-2], y[k-1], u[k-2], u[k-1] (the two previous samples),
         ``[R | Q^T b]`` (4 x 5, row-major) of the weighted rows so far, the
-        number of samples seen (saturating at L), and the outputs (m, d, c,
-        cond, valid).
+        number of samples seen (saturating at L), the weighted residual sum
+        of squares, and the outputs (m, d, c, cond, valid, m_se, d_se,
+        c_se, w0_se).
     yk, uk : float
         New sample: sensed position and held input.
     r, dt, tustin : float, float, bool
@@ -250,11 +294,25 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
 
     Returns
     -------
-    ndarray, shape (30,)
+    ndarray, shape (35,)
         The next state. Row added at sample k (from the third sample on):
         ``a1 y[k-1] + a0 y[k] - b2 u[k-2] - b1 u[k-1] = -y[k-2]``; a row
         `GLITCH_RATIO` times larger than the factor (or NaN) is left out and
         the outputs keep their values.
+
+    Notes
+    -----
+    Standard errors: weighted least squares with weights w_n = r**(2n)
+    (row n samples old) and white equation errors of variance s**2 has
+    Cov(theta) = s**2 (A^T W A)^-1 A^T W**2 A (A^T W A)^-1, which for rows
+    that change slowly is kappa s**2 (R^T R)^-1 with kappa = sum w**2 /
+    sum w; and E[RSS] = s**2 (sum w - p kappa), which gives s**2 from the
+    residual sum of squares carried in the state (`qr_update`). Mapped to
+    (m, d, c, omega_0) by `_physical_se`. The equation error of (4a) under
+    sensor noise is not white (a second difference of the noise, and the
+    regressors hold noise too: the estimate is biased, README "Noise
+    robustness"), so these are the errors of the fit as least squares
+    sees it; unbounded when sum w <= p kappa (too few effective rows).
     """
     xn = x.copy()
     count = min(x[24] + 1.0, float(L))
@@ -266,45 +324,58 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
         row[0], row[1], row[2], row[3], row[4] = x[1], yk, -x[2], -x[3], -x[0]
         if _is_glitch(row, Rz):
             return xn  # the fit and its outputs as they were
-        qr_update(Rz, row, r)
-        if not np.all(np.isfinite(Rz)):
+        e = qr_update(Rz, row, r)
+        rss = r * r * x[25] + e * e
+        if not (np.all(np.isfinite(Rz)) and math.isfinite(rss)):
             # a sample too large for the rotations (|y| near 1e308) made the
             # factor inf or NaN, which fading never removes: start the fit
             # again; the rows refill once the sample has left the two-sample
             # history, and estimates return L samples later
-            xn[4:25] = 0.0
-            xn[25:30] = 0.0
+            xn[4:N_STATE] = 0.0
             return xn
         xn[4:24] = Rz.ravel()
+        xn[25] = rss
         if count >= L:
             theta, cond = qr_solve(Rz, L - 2)
-            _outputs(theta, cond, dt, tustin, xn[25:30])
+            _outputs(theta, cond, dt, tustin, xn[_IO:_IO + 5])
+            rows = count - 2.0  # weights r**(2n) of the rows n = 0 ... rows-1
+            sw = (1.0 - r ** (2 * rows)) / (1.0 - r * r)
+            sw2 = (1.0 - r ** (4 * rows)) / (1.0 - r ** 4)
+            kappa = sw2 / sw
+            dof = sw - 4 * kappa
+            var = kappa * rss / dof if dof > 0 else math.inf
+            if xn[_IO + 4] != 0:
+                _physical_se(theta, Rz[:, :4], var, dt, tustin, xn[_IO + 5:N_STATE])
+            else:
+                xn[_IO + 5:N_STATE] = SE_UNBOUNDED
             return xn
-    xn[25:30] = 0.0
+    xn[_IO:_IO + 5] = 0.0
+    xn[_IO + 5:N_STATE] = SE_UNBOUNDED
     return xn
 
 
 @jit
 def _arx_sweep(y, u, r: float, dt: float, tustin: bool, L: int):
-    """Offline: state after each sample; rows (m, d, c, cond, valid)."""
-    out = np.empty((y.shape[0], 5))
+    """Offline: the outputs `_OUTPUTS` after each sample."""
+    out = np.empty((y.shape[0], N_STATE - _IO))
     x = np.zeros(N_STATE)
     for k in range(y.shape[0]):
         x = arx_update(x, y[k], u[k], r, dt, tustin, L)
-        out[k] = x[25:30]
+        out[k] = x[_IO:]
     return out
 
 
-_OUTPUTS = ("m_hat", "d_hat", "c_hat", "cond", "valid")
+_OUTPUTS = ("m_hat", "d_hat", "c_hat", "cond", "valid", "m_se", "d_se", "c_se",
+            "w0_se")
 _STATE_LABELS = (["y_prev[0]", "y_prev[1]", "u_prev[0]", "u_prev[1]"]
                  + [f"Rz[{i}][{j}]" for i in range(4) for j in range(5)]
-                 + ["count", *_OUTPUTS])
+                 + ["count", "rss", *_OUTPUTS])
 
 
 @dataclass(frozen=True)
 class ArxSettings:
     """Settings of `arx_estimator` (Section 3.2) and its state layout
-    (`N_STATE` numbers, the outputs (m, d, c, cond, valid) last)."""
+    (`N_STATE` numbers, the outputs `_OUTPUTS` last)."""
 
     dt: float
     r: float
@@ -312,7 +383,7 @@ class ArxSettings:
     conversion: str
 
     state_size = N_STATE
-    outputs = slice(25, 30)
+    outputs = slice(_IO, N_STATE)
 
     @classmethod
     def from_scenario(cls, s) -> "ArxSettings":
@@ -365,7 +436,8 @@ def arx_estimator(
     -------
     est : `control.NonlinearIOSystem`
         Discrete-time system, inputs ``['y', 'u']``, outputs
-        ``['m_hat', 'd_hat', 'c_hat', 'cond', 'valid']``. `valid` is 1.0 once
+        ``['m_hat', 'd_hat', 'c_hat', 'cond', 'valid', 'm_se', 'd_se', 'c_se',
+        'w0_se']``. `valid` is 1.0 once
         the window is full and the fit converts to finite (m, d, c); while it
         is 0.0 the estimates read 0 and `cond` reads 0 where it is undefined
         (python-control turns a NaN or inf signal into an "algebraic loop"
@@ -379,9 +451,11 @@ def arx_estimator(
 
     Notes
     -----
-    State (30 values, see `arx_update`): the two previous samples of y and
+    State (35 values, see `arx_update`): the two previous samples of y and
     u, the exponentially weighted QR factor of all rows so far, the number
-    of samples seen and the outputs (m, d, c, cond, valid). The fit is
+    of samples seen, the weighted residual sum of squares and the outputs
+    (m, d, c, cond, valid, m_se, d_se, c_se, w0_se: the standard errors of
+    the least-squares fit, `arx_update`). The fit is
     updated once per sample, in the update function (`arx_update`, the
     kernel the fast driver calls too); the output function only reads the
     state. Estimates start once L = rows + 2 samples were seen.
@@ -390,7 +464,7 @@ def arx_estimator(
     --------
     >>> est = arx_estimator(dt=3.6e-6)
     >>> est.nstates, est.output_labels[:3]
-    (30, ['m_hat', 'd_hat', 'c_hat'])
+    (35, ['m_hat', 'd_hat', 'c_hat'])
     """
     dt = check_positive("dt", dt)
     L = window_rows(r, tau) + 2
@@ -402,7 +476,7 @@ def arx_estimator(
                           tustin, L)
 
     def outfcn(t, x, u, params):
-        return x[25:30]
+        return x[_IO:N_STATE]
 
     kwargs.setdefault("inputs", ["y", "u"])
     kwargs.setdefault("outputs", list(_OUTPUTS))
@@ -431,9 +505,10 @@ def estimate_linear(
     Returns
     -------
     result : dict of ndarray
-        ``t, m_hat, d_hat, c_hat, cond, valid``; row k uses samples up to k
-        (NaN where no estimate exists yet or the fit is not convertible;
-        `valid` 1 where the block's `valid` is, else 0).
+        ``t, m_hat, d_hat, c_hat, cond, valid, m_se, d_se, c_se, w0_se``;
+        row k uses samples up to k (NaN where no estimate exists yet or the
+        fit is not convertible; `valid` 1 where the block's `valid` is, else
+        0); the standard errors as in `arx_update`.
 
     Raises
     ------
@@ -447,5 +522,9 @@ def estimate_linear(
     check_samples(t.size, L, f"window_rows(r={r}, tau={tau}) + 2")
     out = _arx_sweep(y, u, float(r), dt, conversion == "tustin", L)
     out[out[:, 4] == 0, :4] = np.nan  # no estimate: no estimate, no cond
-    return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
-            "cond": out[:, 3], "valid": out[:, 4]}
+    est = {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
+           "cond": out[:, 3], "valid": out[:, 4]}
+    for i, name in enumerate(_OUTPUTS[5:]):
+        est[name] = read_se(out[:, 5 + i])
+        est[name][out[:, 4] == 0] = np.nan
+    return est

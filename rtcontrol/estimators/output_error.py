@@ -54,6 +54,7 @@ import numpy as np
 
 from .._jit import jit
 from .._validation import check_integer, check_positive, check_record, check_sequence
+from ._se import bounded_se, read_se
 from ._oe_fit import (
     gauss_newton,
     residual,
@@ -76,7 +77,8 @@ __all__ = [
     "oe_update",
 ]
 
-OE_OUTPUTS = ["m_hat", "d_hat", "c_hat", "cond", "valid"]
+OE_OUTPUTS = ["m_hat", "d_hat", "c_hat", "cond", "valid", "m_se", "d_se", "c_se",
+              "w0_se"]
 
 #: `cond` above which m and c are not separately identified, only omega_0 and
 #: d (Section 5.1): in steady resonance the scaled Jacobian's condition
@@ -106,6 +108,7 @@ RESTART_SPAN, RESTART_SPACING = 3.0, 0.05
 FD_STEP, MAX_STEP = 1e-6, 0.2
 
 N_MEMORY = 11  # iterate (3), anchor (3), sigma2, failed, anchored, streak, n_win
+N_OUT = len(OE_OUTPUTS)
 
 
 def mc_identified(cond) -> np.ndarray:
@@ -197,7 +200,7 @@ class OESettings:
 
     @property
     def outputs(self) -> slice:
-        """State slice of the outputs (m_hat, d_hat, c_hat, cond, valid)."""
+        """State slice of the outputs `OE_OUTPUTS`."""
         i = 2 * self.window + 1 + N_MEMORY
         return slice(i, i + len(OE_OUTPUTS))
 
@@ -277,6 +280,21 @@ def _floor(sigma2, rms, power, anchored, L):
 
 
 @jit
+def _write_outputs(out, lt, cond, valid, se, sigma2):
+    """(m, d, c, cond, valid, m_se, d_se, c_se, w0_se) at ``lt``: the standard
+    errors are those of the window's fit (``se`` per unit noise, ln units, from
+    `gauss_newton`) times the tracked noise floor, by the delta method
+    (sd(p) = p sd(ln p)); `SE_UNBOUNDED` where not identified."""
+    sigma = math.sqrt(sigma2)
+    m, d, c = math.exp(lt[0]), math.exp(lt[1]), math.exp(lt[2])
+    out[0], out[1], out[2], out[3], out[4] = m, d, c, cond, valid
+    out[5] = bounded_se(m * sigma * se[2])
+    out[6] = bounded_se(d * sigma * se[1])
+    out[7] = bounded_se(c * sigma * se[3])
+    out[8] = bounded_se(math.sqrt(c / m) * sigma * se[0])
+
+
+@jit
 def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     """The tracker's update on windows y, u (Lb samples); writes the outputs.
 
@@ -306,25 +324,23 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     n = n_win if failed == 0 else L
     if reacquiring:
         if anchored:
-            _, rms, cond, _, _, power = _fit(lt_ok, y, u, Lb - L, L, dt, sigma2,
-                                             True, mu, offset, lo, hi, z, X, r0,
-                                             r1, J)
+            _, rms, cond, se, _, power = _fit(lt_ok, y, u, Lb - L, L, dt, sigma2,
+                                              True, mu, offset, lo, hi, z, X, r0,
+                                              r1, J)
             if _fits(rms, sigma2, power, tol2):
                 nxt[0:3], nxt[3:6] = lt_ok, lt_ok
                 nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = sigma2, 0, 1, streak + 1, L
-                out[0:3] = np.exp(lt_ok)
-                out[3], out[4] = cond, 1.0
+                _write_outputs(out, lt_ok, cond, 1.0, se, sigma2)
                 return nxt
         n = failed
         if n < n_min:  # too few samples since the jump (or the start)
             nxt[0:3], nxt[3:6] = lt, lt_ok
             nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = (sigma2, failed + 1,
                                                        1.0 if anchored else 0.0, 0, L)
-            if anchored:
+            out[:] = 0.0
+            if anchored:  # the held values, not a fit of this window
                 out[0:3] = np.exp(lt_ok)
-            else:
-                out[0:3] = 0.0
-            out[3], out[4] = 0.0, 0.0
+            out[5:9] = bounded_se(math.inf)
             return nxt
     n0 = Lb - n
     if failed and restart_due(n if failed < L else failed, n_min, L):
@@ -365,8 +381,7 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     nxt[0:3], nxt[3:6] = new, lt_ok
     nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = (sigma2, failed,
                                                1.0 if anchored else 0.0, streak, n_win)
-    out[0:3] = np.exp(lt)
-    out[3], out[4] = cond, 1.0 if ok else 0.0
+    _write_outputs(out, lt, cond, 1.0 if ok else 0.0, se, sigma2)
     return nxt
 
 
@@ -405,25 +420,26 @@ def oe_update(x, yk: float, uk: float, dt: float, L: int, Lb: int, n_min: int,
         mem = np.zeros(N_MEMORY)
         mem[0:3], mem[3:6] = lt_nom, lt_nom
         mem[7], mem[10] = 1.0, L
-    out = np.empty(5)
+    out = np.empty(N_OUT)
     xn[ic + 1:ic + 1 + N_MEMORY] = _track(mem, xn[0:Lb], xn[Lb:ic], dt, L, Lb,
                                           n_min, lo, hi, mu, tol2, offset, out)
     if not math.isfinite(out[0] + out[1] + out[2]):
         out[:] = 0.0
-    xn[ic + 1 + N_MEMORY:ic + 6 + N_MEMORY] = out
+        out[5:9] = bounded_se(math.inf)
+    xn[ic + 1 + N_MEMORY:ic + 1 + N_MEMORY + N_OUT] = out
     return xn
 
 
 @jit
 def _oe_sweep(y, u, n_state, dt, L, Lb, n_min, lt_nom, lo, hi, mu, tol2, offset):
     """Offline: the block's outputs after each sample."""
-    out = np.empty((y.shape[0], 5))
+    out = np.empty((y.shape[0], N_OUT))
     x = np.zeros(n_state)
     i = 2 * Lb + 1 + N_MEMORY
     for k in range(y.shape[0]):
         x = oe_update(x, y[k], u[k], dt, L, Lb, n_min, lt_nom, lo, hi, mu, tol2,
                       offset)
-        out[k] = x[i:i + 5]
+        out[k] = x[i:i + N_OUT]
     return out
 
 
@@ -566,12 +582,16 @@ def oe_estimator(dt: float, nominal, *, L: int = 150, mu: float = 500.0,
     Returns
     -------
     est : `control.NonlinearIOSystem`
-        Inputs ``['y', 'u']``, outputs ``['m_hat', 'd_hat', 'c_hat', 'cond',
-        'valid']`` (same as `arx_estimator`): the estimate tested on the
-        window up to sample k-1, valid 0 while the window fills or the fit
-        does not reach the noise floor or explains less than 3/4 of the
-        window's power (a window that does not excite the model). State
-        layout: `OESettings`.
+        Inputs ``['y', 'u']``, outputs `OE_OUTPUTS` ``['m_hat', 'd_hat',
+        'c_hat', 'cond', 'valid', 'm_se', 'd_se', 'c_se', 'w0_se']`` (same as
+        `arx_estimator`): the estimate tested on the window up to sample
+        k-1, valid 0 while the window fills or the fit does not reach the
+        noise floor or explains less than 3/4 of the window's power (a
+        window that does not excite the model); then the standard errors of
+        m, d, c and omega_0 = sqrt(c/m) from the window's Gauss-Newton
+        Jacobian and the tracked noise floor (`rtcontrol.estimators._se`;
+        in steady resonance those of m and c are large, ``cond`` > `MC_COND`:
+        Section 5.1). State layout: `OESettings`.
     """
     settings = OESettings(dt, nominal, L=L, L_max=L_max, mu=mu, kappa=kappa,
                           ratio=ratio, offset=offset)
@@ -596,9 +616,11 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
     Returns
     -------
     dict of ndarray
-        ``t, m_hat, d_hat, c_hat, cond, valid``; row k is the estimate
-        tested on samples k-L+1 ... k (fewer while re-acquiring; NaN before
-        the first fit, after n_min = L / 5 samples).
+        ``t, m_hat, d_hat, c_hat, cond, valid, m_se, d_se, c_se, w0_se``;
+        row k is the estimate tested on samples k-L+1 ... k (fewer while
+        re-acquiring; NaN before the first fit, after n_min = L / 5
+        samples), with the standard errors of `oe_estimator` (inf where a
+        direction is not identified).
     """
     L = check_integer("L", L, 10)
     t, u, y, dt = check_record(t, u, y, min_samples=L, name_of_min="L")
@@ -608,5 +630,8 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
         out = _oe_sweep(np.ascontiguousarray(y), np.ascontiguousarray(u),
                         st.state_size, *st.args())
     out[~np.any(out[:, :3] != 0, axis=1)] = np.nan  # no estimate yet
-    return {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
-            "cond": out[:, 3], "valid": out[:, 4]}
+    est = {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
+           "cond": out[:, 3], "valid": out[:, 4]}
+    for i, name in enumerate(OE_OUTPUTS[5:]):
+        est[name] = read_se(out[:, 5 + i])
+    return est
