@@ -49,7 +49,7 @@ from .plants import duffing_rk4
 from .registry import ENGINES, loop_kind, resolve_engine
 from .actuator import applied_force, saturated
 from .gate import gate_output, gate_update
-from .safety import hold_output, hold_update
+from .safety import hold_output, hold_update, tracked_se
 from .sampling import oscillator_zoh, zoh_step
 from .scenarios import DuffingScenario, LinearScenario
 from .sensor import sensor_output
@@ -146,7 +146,8 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_
     else:
         xe_n = oe_update(xe, y_fit, u, *oe_args)
     cand = est[:3].copy()
-    xs[:] = hold_update(xs, y_fit, u, cand, est[4], 0.0, *hold_args)
+    xs[:] = hold_update(xs, y_fit, u, cand, est[4], 0.0, tracked_se(cand, est[5:9]),
+                        *hold_args)
     xe[:] = xe_n
     xo_n = luenberger_update(xo, y_used, u, m_f, d_f, c_f, *obs_args)
     xc[:] = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)
@@ -199,7 +200,8 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
     _write_signals(out, u, xo, est, filt, saturated(u, *act_args), ok)
     sliding_step(xe, y_used, u, *est_args)  # in place: the rings are not copied
     cand = est[:2].copy()
-    xs[:] = hold_update(xs, y_used, u, cand, est[3], est[2], *hold_args)
+    xs[:] = hold_update(xs, y_used, u, cand, est[3], est[2],
+                        tracked_se(cand, est[4:6]), *hold_args)
     xo_n = high_gain_update(xo, y_used, u, filt[0], filt[1], *obs_args)
     xc[:] = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
     xo[:] = xo_n

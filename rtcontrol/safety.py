@@ -53,6 +53,7 @@ __all__ = [
     "rate_ok",
     "safety_filter",
     "sos_step",
+    "tracked_se",
 ]
 
 
@@ -233,11 +234,37 @@ ENERGY, RATE = 0, 1  # trust rules of `hold_update`
 
 
 @jit
+def tracked_se(cand, se) -> float:
+    """Largest relative standard error of the quantities the loop tracks.
+
+    Linear loop (`cand` = m, d, c; `se` = m_se, d_se, c_se, w0_se): those of
+    omega_0 = sqrt(c/m) and d, which steady resonance identifies (Section
+    5.1; m and c alone are not, and their errors are large by nature);
+    Duffing loop (a2, a3 and their errors): both. inf if not finite (no
+    estimate, an unbounded error).
+    """
+    worst = 0.0
+    if cand.shape[0] == 3:
+        ratio = cand[2] / cand[0] if cand[0] != 0 else 0.0
+        rel0 = se[3] / math.sqrt(ratio) if ratio > 0 else math.inf
+        worst = max(rel0, se[1] / abs(cand[1]) if cand[1] != 0 else math.inf)
+    else:
+        for i in range(cand.shape[0]):
+            rel = se[i] / abs(cand[i]) if cand[i] != 0 else math.inf
+            worst = max(worst, rel)
+    return worst if math.isfinite(worst) else math.inf
+
+
+@jit
 def hold_update(x, yk: float, uk: float, cand, valid: float, cond: float,
-                rule: int, p_nom, scale, sos, L: int, energy_tol: float,
-                ratio: float, limit: float, rate_max: float, cond_max: float,
-                dt: float):
+                se_rel: float, rule: int, p_nom, scale, sos, L: int,
+                energy_tol: float, ratio: float, limit: float, rate_max: float,
+                cond_max: float, se_max: float, dt: float):
     """Update kernel of both safety blocks: windows, trust, hold, low-pass.
+
+    A candidate whose relative standard error `se_rel` (`tracked_se`)
+    exceeds `se_max` is not trusted, under either rule (issue 18; inf turns
+    the test off).
 
     `rule` ENERGY (`safety_filter`): trust a valid, `plausible` candidate
     whose energy residual on the window of L samples is <= `energy_tol` or
@@ -263,7 +290,7 @@ def hold_update(x, yk: float, uk: float, cand, valid: float, cond: float,
     since, first = x[ic + 1] + 1.0, x[ic + 2] == 0
     trusted = p_nom + scale * x[it:io]
     ok = False
-    if count >= L:
+    if count >= L and se_rel <= se_max:
         if rule == 0:
             if valid != 0 and _plausible(cand, p_nom, ratio):
                 yw, uw = xn[:L], xn[L:2 * L]
@@ -313,30 +340,35 @@ def _hold_state_labels(names, L: int, ns: int) -> list:
 
 
 def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
-                 params, name, kwargs):
+                 params, name, kwargs, se_names=()):
     """Shared block around `hold_update`: windows, trust, hold, `held` flag.
 
-    `settings(params) -> (energy_tol, ratio, limit, rate_max, cond_max)` at
-    run time. The filter runs on e = (p - p_nom) / scale, scale = |p_nom| or
-    1 where p_nom is 0, so the zero state means "at nominal".
+    `settings(params) -> (energy_tol, ratio, limit, rate_max, cond_max,
+    se_max)` at run time. The filter runs on e = (p - p_nom) / scale, scale =
+    |p_nom| or 1 where p_nom is 0, so the zero state means "at nominal".
+    With `se_names` the block also reads those standard errors (inputs
+    ``f'{q}_se'``, last) for the `se_max` test.
     """
     n_p, ns, W = len(names), sos.shape[0], window
     scale = np.where(p_nom != 0, np.abs(p_nom), 1.0)
     L = W + 1 if W else 0
     sos = np.ascontiguousarray(sos, float)
 
+    n_se = len(se_names)
+
     def updfcn(t, x, u, params):
         cand = np.array(u[2:2 + n_p], float)
-        extra = u[2 + n_p:]  # (valid,) or (cond, valid)
+        extra = u[2 + n_p:len(u) - n_se]  # (valid,) or (cond, valid)
         valid, cond = float(extra[-1]), float(extra[0]) if len(extra) > 1 else 0.0
+        se_rel = tracked_se(cand, np.array(u[len(u) - n_se:], float)) if n_se else 0.0
         return hold_update(np.asarray(x, float), float(u[0]), float(u[1]), cand,
-                           valid, cond, rule, p_nom, scale, sos, L,
+                           valid, cond, se_rel, rule, p_nom, scale, sos, L,
                            *settings(params), dt)
 
     def outfcn(t, x, u, params):
         return hold_output(np.asarray(x, float), n_p, p_nom, scale)
 
-    kwargs.setdefault("inputs", inputs)
+    kwargs.setdefault("inputs", list(inputs) + [f"{q}_se" for q in se_names])
     kwargs.setdefault("outputs", [f"{k}_f" for k in names] + ["held"])
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name,
                     states=_hold_state_labels(names, L, ns),
@@ -353,6 +385,7 @@ def safety_filter(
     energy_tol: float = 0.05,
     N_energy: int = 25,
     trust_ratio: float = 10.0,
+    se_max: float | None = None,
     name: str = "safety",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -376,6 +409,10 @@ def safety_filter(
     trust_ratio : float, optional
         Estimates outside a factor `trust_ratio` (> 1) of the nominal values
         are not trusted (an outlier guard, not a tuning knob).
+    se_max : float, optional
+        Largest relative standard error of omega_0 and d of a trusted
+        estimate (`tracked_se`); the block then also reads ``m_se, d_se,
+        c_se, w0_se``. None: no such test.
     name : str, optional
         System name, used in specs such as ``'safety.held'``.
     **kwargs
@@ -385,8 +422,9 @@ def safety_filter(
     -------
     safety : `control.NonlinearIOSystem`
         Discrete-time system, inputs ``['y', 'u', 'm_hat', 'd_hat', 'c_hat',
-        'valid']``, outputs ``['m_f', 'd_f', 'c_f', 'held']``. Outputs lag the
-        inputs by one sample (they are read from the state).
+        'valid']`` (and the standard errors with `se_max`), outputs ``['m_f',
+        'd_f', 'c_f', 'held']``. Outputs lag the inputs by one sample (they
+        are read from the state).
 
     Raises
     ------
@@ -409,14 +447,21 @@ def safety_filter(
     if ratio <= 1:
         raise ValueError(f"trust_ratio must be > 1; got trust_ratio={trust_ratio!r}")
     sos = chebyshev_lowpass(filter_order, ripple, cutoff)
+    se_limit = _se_limit(se_max)
 
     def settings(params):
-        return float(params["energy_tol"]), ratio, math.inf, 1.0, 1.0
+        return float(params["energy_tol"]), ratio, math.inf, 1.0, 1.0, se_limit
 
     return _hold_filter(
         dt, ("m", "d", "c"), p_nom, sos, W, ENERGY, settings,
         inputs=["y", "u", "m_hat", "d_hat", "c_hat", "valid"],
-        params={"energy_tol": energy_tol}, name=name, kwargs=kwargs)
+        params={"energy_tol": energy_tol}, name=name, kwargs=kwargs,
+        se_names=("m", "d", "c", "w0") if se_max is not None else ())
+
+
+def _se_limit(se_max) -> float:
+    """`se_max` as `hold_update` takes it (None: inf, no test)."""
+    return math.inf if se_max is None else check_positive("se_max", se_max)
 
 
 def rate_limited_filter(
@@ -430,6 +475,7 @@ def rate_limited_filter(
     cutoff: float = 0.075,
     ripple: float = 0.5,
     filter_order: int = 2,
+    se_max: float | None = None,
     name: str = "safety",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -460,6 +506,9 @@ def rate_limited_filter(
         nonlinearity bound eps |a| x0**2 <= 1/2).
     cutoff, ripple, filter_order
         Chebyshev type-I low-pass, see `chebyshev_lowpass`.
+    se_max : float, optional
+        Largest relative standard error of a trusted estimate (`tracked_se`);
+        the block then also reads ``[f'{n}_se']``. None: no such test.
     name : str, optional
         System name.
     **kwargs
@@ -468,8 +517,8 @@ def rate_limited_filter(
     Returns
     -------
     safety : `control.NonlinearIOSystem`
-        Inputs ``['y', 'u', *[f'{n}_hat'], 'cond', 'valid']``, outputs
-        ``[*[f'{n}_f'], 'held']``.
+        Inputs ``['y', 'u', *[f'{n}_hat'], 'cond', 'valid']`` (and
+        ``[f'{n}_se']`` with `se_max`), outputs ``[*[f'{n}_f'], 'held']``.
     """
     dt = check_positive("dt", dt)
     names = tuple(names)
@@ -483,16 +532,17 @@ def rate_limited_filter(
     check_positive("cond_max", cond_max)
     limit = check_positive("limit", limit) if math.isfinite(limit) else math.inf
     sos = chebyshev_lowpass(filter_order, ripple, cutoff)
+    se_limit = _se_limit(se_max)
 
     def settings(params):
         return (1.0, 2.0, limit, float(params["rate_max"]),
-                float(params["cond_max"]))
+                float(params["cond_max"]), se_limit)
 
     return _hold_filter(
         dt, names, p_nom, sos, 0, RATE, settings,
         inputs=["y", "u", *[f"{k}_hat" for k in names], "cond", "valid"],
         params={"rate_max": rate_max, "cond_max": cond_max}, name=name,
-        kwargs=kwargs)
+        kwargs=kwargs, se_names=names if se_max is not None else ())
 
 
 @dataclass(frozen=True)
@@ -516,6 +566,7 @@ class HoldSettings:
     rate_max: float
     cond_max: float
     limit: float
+    se_max: float | None = None
 
     @classmethod
     def energy_rule(cls, s) -> "HoldSettings":
@@ -526,7 +577,7 @@ class HoldSettings:
                    ENERGY, cutoff=s.cutoff, ripple=s.ripple,
                    filter_order=s.filter_order, energy_tol=s.energy_tol,
                    N_energy=s.N_energy, trust_ratio=s.trust_ratio, rate_max=1.0,
-                   cond_max=1.0, limit=math.inf)
+                   cond_max=1.0, limit=math.inf, se_max=s.se_max)
 
     @classmethod
     def rate_rule(cls, s) -> "HoldSettings":
@@ -536,7 +587,7 @@ class HoldSettings:
         return cls(s.dt, names, tuple(0.0 for _ in names), RATE, cutoff=s.cutoff,
                    ripple=s.ripple, filter_order=s.filter_order, energy_tol=1.0,
                    N_energy=0, trust_ratio=2.0, rate_max=s.rate_max,
-                   cond_max=s.cond_max, limit=s.limit)
+                   cond_max=s.cond_max, limit=s.limit, se_max=s.se_max)
 
     @property
     def p_nom(self) -> np.ndarray:
@@ -572,10 +623,11 @@ class HoldSettings:
         return np.zeros(self.state_size)
 
     def args(self) -> tuple:
-        """Arguments of `hold_update` after (x, y, u, cand, valid, cond)."""
+        """Arguments of `hold_update` after (x, y, u, cand, valid, cond, se_rel)."""
         return (self.rule, self.p_nom, self.scale, self.sos, self.window,
                 float(self.energy_tol), float(self.trust_ratio), float(self.limit),
-                float(self.rate_max), float(self.cond_max), float(self.dt))
+                float(self.rate_max), float(self.cond_max), _se_limit(self.se_max),
+                float(self.dt))
 
     def output_args(self) -> tuple:
         """Arguments of `hold_output` after x."""
@@ -587,8 +639,10 @@ class HoldSettings:
                                  cutoff=self.cutoff, ripple=self.ripple,
                                  filter_order=self.filter_order,
                                  energy_tol=self.energy_tol, N_energy=self.N_energy,
-                                 trust_ratio=self.trust_ratio, name=name)
+                                 trust_ratio=self.trust_ratio, se_max=self.se_max,
+                                 name=name)
         return rate_limited_filter(self.dt, self.names, rate_max=self.rate_max,
                                    cond_max=self.cond_max, limit=self.limit,
                                    cutoff=self.cutoff, ripple=self.ripple,
-                                   filter_order=self.filter_order, name=name)
+                                   filter_order=self.filter_order,
+                                   se_max=self.se_max, name=name)

@@ -283,6 +283,10 @@ class LinearScenario(_Scenario, Hardware):
     trust_ratio : float
         Estimates outside a factor trust_ratio of the nominal values are not
         trusted (outlier guard).
+    se_max : float or None
+        Largest relative standard error of omega_0 and d (the estimator's
+        ``w0_se``, ``d_se``) of a trusted estimate; None: no such test
+        (`rtcontrol.safety.tracked_se`).
     q_theta, r_floor, p0_theta : float
         EKF baseline (`rtcontrol.baselines`): relative parameter random-walk
         per oscillation period, measurement-noise floor relative to x0, and
@@ -338,6 +342,7 @@ class LinearScenario(_Scenario, Hardware):
     energy_tol: float = 0.05
     N_energy: int = 25
     trust_ratio: float = 10.0
+    se_max: float | None = None
     q_theta: float = 0.05
     r_floor: float = 1e-6
     p0_theta: float = 0.5
@@ -483,6 +488,8 @@ def _check_common(s) -> int:
     check_positive("eta", s.eta, 10.0, "", 0.1)
     if s.u_max is not None:
         check_positive("u_max", s.u_max)
+    if s.se_max is not None:
+        check_positive("se_max", s.se_max)
     check_positive("ripple", s.ripple, MAX_RIPPLE_DB, "dB", MIN_RIPPLE_DB)
     for name in ("x0", "v0"):
         v = getattr(s, name)
@@ -563,6 +570,9 @@ class DuffingScenario(_Scenario, Hardware):
     rate_max, cond_max : float
         Critical rate of change of the estimates (per time unit) and largest
         accepted condition number.
+    se_max : float or None
+        Largest relative standard error of a2 and a3 of a trusted estimate;
+        None: no such test (`rtcontrol.safety.tracked_se`).
     a_max : float or None
         Largest accepted |a2|, |a3|; None: the weak-nonlinearity bound
         eps |a| A**2 <= 1/2 with A the initial amplitude (50 for Table 2).
@@ -601,6 +611,7 @@ class DuffingScenario(_Scenario, Hardware):
     obs_factor: float = 10.0
     rate_max: float = 1.0
     cond_max: float = 1e6
+    se_max: float | None = None
     a_max: float | None = None
     cutoff: float = 0.075
     ripple: float = 0.5

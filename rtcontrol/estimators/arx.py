@@ -218,8 +218,8 @@ def _physical_se(theta, R, var_theta: float, dt: float, tustin: bool, out) -> No
         mm, dm, cm = _to_physical(tm[0], tm[1], tm[2], tm[3], dt, tustin)
         G[0, i], G[1, i], G[2, i] = (mp - mm) / (2 * h), (dp - dm) / (2 * h), \
             (cp - cm) / (2 * h)
-        w0p = math.sqrt(cp / mp) if cp / mp > 0 else math.nan
-        w0m = math.sqrt(cm / mm) if cm / mm > 0 else math.nan
+        w0p = math.sqrt(cp / mp) if mp != 0 and cp / mp > 0 else math.nan
+        w0m = math.sqrt(cm / mm) if mm != 0 and cm / mm > 0 else math.nan
         G[3, i] = (w0p - w0m) / (2 * h)
     for k in range(4):
         # forward substitution R^T w = g (R upper triangular)
