@@ -342,14 +342,17 @@ def test_sliding_rows_and_estimates_equal_the_direct_window(M, quadrature):
         if k not in checks:
             continue
         A, b = modulating_rows(y[k - M:k + 1], u[k - M:k + 1], plan)
-        rows = x[-4 - blk:-4].reshape(2, 3)  # newest window's rows, in the state
+        # state tail (sliding_step): rows register, sigma2, cov (2 x 2),
+        # outputs (a2, a3, cond, valid, a2_se, a3_se)
+        tail = 1 + 4 + 6
+        rows = x[-tail - blk:-tail].reshape(2, 3)  # newest window's rows
         ref = np.column_stack([A, b])
         # drift between anchors: a few M eps of the row's size
         np.testing.assert_allclose(rows, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
         if k >= M + 1:
             theta, _ = modulating_solve(y[k - M - 1:k + 1], u[k - M - 1:k + 1], plan)
-            np.testing.assert_allclose(x[-4:-2], theta, rtol=1e-9)
-            assert x[-1] == 1.0
+            np.testing.assert_allclose(x[-6:-4], theta, rtol=1e-9)
+            assert x[-3] == 1.0
 
 
 

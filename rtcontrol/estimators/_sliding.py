@@ -32,6 +32,22 @@ state followed by `sliding_step`.
 The rows of the N_rts newest windows are solved by the Givens QR of
 `_fading` (`qr_update` with the window weights, `qr_solve`): the same
 column-scaled least squares as `weighted_lstsq`, the same condition number.
+
+Standard errors (`_se.py`'s convention; the math is that of
+`rtcontrol.estimators.modulating`, Notes of `modulating_fit`): white sensor
+noise n (variance sigma**2) moves the rows' residuals by G n, G the
+quadrature-weighted adjoint of (7)/(9) at theta_hat (`row_noise_gain`), so
+the least-squares estimate moves by Z n with Z = pinv(W A) W G, and
+Cov(theta) = sigma_hat**2 Z Z^T (the sandwich
+(A^T W^2 A)^-1 A^T W^2 C W^2 A (A^T W^2 A)^-1 with C = G G^T, W = diag(row
+weights)). pinv(W A) comes from the Givens factor R (Q = W A R^-1 by
+forward substitution, pinv = R^-1 Q^T), never from the normal equations.
+sigma_hat**2 is the mean over the L samples of the ring of (Delta^4 y)**2
+/ 70 (`noise_variance`). G depends on the window of y and on theta_hat, so
+this part costs O(M) per sample (`_se_window`); compiled, one-pass scalar
+loops, interpreted (numba absent), a NumPy form (`_se_window_numpy`) that
+does the same sums in another order (agreement ~1e-13 relative, tested):
+the interpreted loops would cost ~10 ms per sample at M = 200.
 """
 
 from __future__ import annotations
@@ -40,11 +56,12 @@ import math
 
 import numpy as np
 
-from .._jit import jit
+from .._jit import HAVE_NUMBA, jit
 from ._fading import qr_solve, qr_update
+from ._se import SE_UNBOUNDED, bounded_se
 
-__all__ = ["SlidingPlan", "sliding_plan", "sliding_state_size", "sliding_step",
-           "sliding_sweep", "sliding_update"]
+__all__ = ["SlidingPlan", "noise_variance", "sliding_outputs", "sliding_plan",
+           "sliding_state_size", "sliding_step", "sliding_sweep", "sliding_update"]
 
 
 class SlidingPlan:
@@ -72,13 +89,19 @@ class SlidingPlan:
         self.row_w = np.ascontiguousarray(plan.weights, float)
         self.n_unk = plan.S.shape[1]
         self.deg = plan.powers.shape[1]
+        # (-1)**k q_j w_l^(k)(tau_j) by derivative order k = 0, 1, 2 (plan.K is
+        # per term; terms of one order share it), and the coefficients of g'
+        self.Kk = np.zeros((n_w, 3, M + 1))
+        for t, k in enumerate(self.orders):
+            self.Kk[:, k, :] = plan.K[:, t, :]
+        self.dpowers = np.ascontiguousarray(plan.dpowers, float)
 
     def args(self):
         """Positional arguments of `sliding_update` after (x, yk, uk)."""
         return (self.M, self.N_rts, self.n_w, self.deg, self.n_unk, self.dt,
                 self.a, self.c_tab, self.s_tab, self.rot_c, self.rot_s,
                 self.w_even, self.w_odd, self.corr_idx, self.corr_w, self.powers,
-                self.orders, self.S, self.known, self.row_w)
+                self.orders, self.S, self.known, self.row_w, self.Kk, self.dpowers)
 
 
 def sliding_plan(plan, dt: float, q, orders) -> SlidingPlan:
@@ -90,7 +113,14 @@ def sliding_state_size(sp: SlidingPlan) -> int:
     """Length of the block state (layout: see `sliding_step`)."""
     L, nf = sp.M + sp.N_rts, sp.n_w + 1
     return (2 * L + 3 + 4 * nf * sp.deg + 2 * nf
-            + (sp.N_rts - 1) * sp.n_w * (sp.n_unk + 1) + sp.n_unk + 2)
+            + (sp.N_rts - 1) * sp.n_w * (sp.n_unk + 1)
+            + 1 + sp.n_unk * sp.n_unk + 2 * sp.n_unk + 2)
+
+
+def sliding_outputs(sp: SlidingPlan) -> int:
+    """Number of outputs, the last entries of the state: (theta, cond, valid,
+    theta_se)."""
+    return 2 * sp.n_unk + 2
 
 
 @jit
@@ -199,16 +229,143 @@ def _rows(x, L, head, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd,
 
 
 @jit
+def noise_variance(y) -> float:
+    """Estimate of the white-noise variance sigma**2 of `y` (oldest first).
+
+    The 4th difference of white noise has variance (1 + 16 + 36 + 16 + 1)
+    sigma**2 = 70 sigma**2, and it annihilates cubics: a sampled oscillation
+    A cos(omega t) contributes only (omega dt)**4 A (3e-6 A at the Duffing
+    scenario's dt = 0.042, omega = 1). So sigma_hat**2 = mean over the
+    window of (Delta^4 y)**2 / 70; 0 if `y` has fewer than 5 samples.
+    Relative spread of sigma_hat**2 for white noise: sqrt(2 * 2.63 / n)
+    (n = len(y) - 4 correlated differences; 16 % at n = 198).
+    """
+    n = y.shape[0] - 4
+    if n < 1:
+        return 0.0
+    acc = 0.0
+    for j in range(n):
+        d = y[j + 4] - 4.0 * (y[j + 3] + y[j + 1]) + 6.0 * y[j + 2] + y[j]
+        acc += d * d
+    return acc / (70.0 * n)
+
+
+@jit
+def _ls_gain(Rz, Aw, row_w):
+    """Hw = pinv(Aw) diag(row_w): d theta = Hw (d b) for the weighted LS.
+
+    `Aw` (n_rows, p) are the weighted rows whose Givens factor is
+    ``Rz = [R | Q^T b]``. With the column scaling of `qr_solve`
+    (R = Sc diag(scale)): Q = Aw diag(1/scale) Sc^-1 (forward substitution
+    per row), pinv(Aw) = diag(1/scale) Sc^-1 Q^T (back substitution).
+    """
+    p, n_rows = Rz.shape[0], Aw.shape[0]
+    scale = np.empty(p)
+    for j in range(p):
+        acc = 0.0
+        for i in range(j + 1):
+            acc += Rz[i, j] * Rz[i, j]
+        scale[j] = math.sqrt(acc)
+    Hw = np.empty((p, n_rows))
+    q = np.empty(p)
+    h = np.empty(p)
+    for r in range(n_rows):
+        for j in range(p):  # q Sc = Aw[r] / scale
+            acc = Aw[r, j] / scale[j]
+            for i in range(j):
+                acc -= q[i] * Rz[i, j] / scale[j]
+            q[j] = acc / (Rz[j, j] / scale[j])
+        for i in range(p - 1, -1, -1):  # Sc h = q
+            acc = q[i]
+            for j in range(i + 1, p):
+                acc -= Rz[i, j] / scale[j] * h[j]
+            h[i] = acc / (Rz[i, i] / scale[i])
+        for i in range(p):
+            Hw[i, r] = h[i] / scale[i] * row_w[r]
+    return Hw
+
+
+@jit
+def _order_coefficients(theta, S, known, orders, dpowers):
+    """cpk[k, p]: coefficient of y**p in sum over terms of order k of
+    coef_t g_t'(y), coef_t = known_t + S_t theta."""
+    cpk = np.zeros((3, dpowers.shape[1]))
+    for t in range(S.shape[0]):
+        coef = known[t]
+        for j in range(S.shape[1]):
+            coef += S[t, j] * theta[j]
+        for p in range(dpowers.shape[1]):
+            cpk[orders[t], p] += coef * dpowers[t, p]
+    return cpk
+
+
+def _se_window_loops(yw, M, N_rts, n_w, Kk, cpk, Hw):
+    """Z Z^T with Z = Hw G (see the module docstring), by scalar loops.
+
+    Contiguous inner loops over the samples (vectorised when compiled):
+    H_k(s) = sum_p cpk[k, p] y_s**p, then per row (i, w) its gain
+    g_j = -sum_k Kk[w, k, j] H_k(i + j) and Z[:, i + j] += Hw[:, row] g_j.
+    """
+    n_unk, L, dd = Hw.shape[0], yw.shape[0], cpk.shape[1]
+    Hk = np.zeros((3, L))
+    for k in range(3):
+        for p in range(dd - 1, -1, -1):  # Horner
+            c = cpk[k, p]
+            for s in range(L):
+                Hk[k, s] = Hk[k, s] * yw[s] + c
+    Z = np.zeros((n_unk, L))
+    g = np.empty(M + 1)
+    for i in range(N_rts):
+        for w in range(n_w):
+            for j in range(M + 1):
+                g[j] = -(Kk[w, 0, j] * Hk[0, i + j] + Kk[w, 1, j] * Hk[1, i + j]
+                         + Kk[w, 2, j] * Hk[2, i + j])
+            for u in range(n_unk):
+                c = Hw[u, i * n_w + w]
+                for j in range(M + 1):
+                    Z[u, i + j] += c * g[j]
+    ZZ = np.empty((n_unk, n_unk))
+    for u in range(n_unk):
+        for v in range(u + 1):
+            acc = 0.0
+            for s in range(L):
+                acc += Z[u, s] * Z[v, s]
+            ZZ[u, v] = acc
+            ZZ[v, u] = acc
+    return ZZ
+
+
+def _se_window_numpy(yw, M, N_rts, n_w, Kk, cpk, Hw):
+    """`_se_window_loops` in NumPy (interpreted kernels: ~50x faster)."""
+    Hk = cpk @ np.vander(yw, cpk.shape[1], increasing=True).T  # (3, L)
+    G = np.zeros((N_rts * n_w, yw.shape[0]))
+    for i in range(N_rts):
+        G[i * n_w:(i + 1) * n_w, i:i + M + 1] = -np.einsum("lkj,kj->lj", Kk,
+                                                           Hk[:, i:i + M + 1])
+    Z = Hw @ G
+    return Z @ Z.T
+
+
+# compiled: the one-pass loops; interpreted: NumPy (as `_fading._extreme_sv`)
+_se_window = jit(_se_window_loops) if HAVE_NUMBA else _se_window_numpy
+
+
+@jit
 def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
                  rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
-                 S, known, row_w) -> None:
+                 S, known, row_w, Kk, dpowers) -> None:
     """Advance the sliding modulating-function state by one sample, in place.
 
     State layout: ring buffers of y and u (L = M + N_rts each), the ring's
     write position, count (saturating at L), samples since the last anchor,
     E, O (nf x deg x 2 each, nf = n_w + 1), U (nf x 2), the rows of the
-    N_rts - 1 previous windows (oldest first, n_w x (n_unk + 1) each), the
-    outputs (theta, cond, valid).
+    N_rts - 1 previous windows (oldest first, n_w x (n_unk + 1) each),
+    sigma2 (the noise variance estimate `noise_variance` of the L samples
+    of the ring; 0 until L samples were seen), cov (n_unk x n_unk, row
+    major: the covariance of theta including sigma2; SE_UNBOUNDED on the
+    diagonal, 0 elsewhere, while not valid), then the outputs (theta, cond,
+    valid, theta_se): theta_se = sqrt(diag(cov)) through `bounded_se`,
+    SE_UNBOUNDED while not valid.
     """
     L, nf = M + N_rts, n_w + 1
     ih = 2 * L
@@ -218,7 +375,10 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
     iR = iU + nf * 2
     blk = n_w * (n_unk + 1)
     n_prev = (N_rts - 1) * blk
-    io = iR + n_prev
+    isg = iR + n_prev  # sigma2
+    ic = isg + 1  # cov
+    io = ic + n_unk * n_unk  # outputs
+    ise = io + n_unk + 2  # theta_se
     head, count_old = int(x[ih]), x[ih + 1]
     # the samples leaving the window and the input of the last interval,
     # read before the new sample overwrites the oldest slot
@@ -230,8 +390,11 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
     x[ih] = head
     count = min(count_old + 1.0, float(L))
     x[ih + 1] = count
-    for j in range(io, x.shape[0]):
+    for j in range(isg, x.shape[0]):
         x[j] = 0.0
+    for j in range(n_unk):  # not valid (yet): unbounded
+        x[ic + j * n_unk + j] = SE_UNBOUNDED
+        x[ise + j] = SE_UNBOUNDED
     if count < M + 1:  # no full window yet
         return
     since = x[ih + 2] + 1.0
@@ -248,6 +411,7 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
     if count >= L:
         Rz = np.zeros((n_unk, n_unk + 1))
         row = np.empty(n_unk + 1)
+        Aw = np.empty((N_rts * n_w, n_unk))
         nr = 0
         for win in range(N_rts):
             for i in range(n_w):
@@ -257,6 +421,8 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
                     else:
                         row[col] = rows[i, col]
                     row[col] *= row_w[nr]
+                for col in range(n_unk):
+                    Aw[nr, col] = row[col]
                 qr_update(Rz, row, 1.0)
                 nr += 1
         theta, cond = qr_solve(Rz, n_w * N_rts)
@@ -268,6 +434,19 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
             x[io + j] = theta[j] if valid else 0.0
         x[io + n_unk] = cond if math.isfinite(cond) else 0.0
         x[io + n_unk + 1] = 1.0 if valid else 0.0
+        yw = np.empty(L)  # the ring, oldest first
+        for j in range(L):
+            yw[j] = _ring(x, 0, L, head, L - 1 - j)
+        sigma2 = noise_variance(yw)
+        x[isg] = sigma2
+        if valid:
+            Hw = _ls_gain(Rz, Aw, row_w)
+            cpk = _order_coefficients(theta, S, known, orders, dpowers)
+            ZZ = _se_window(yw, M, N_rts, n_w, Kk, cpk, Hw)
+            for u in range(n_unk):
+                for v in range(n_unk):
+                    x[ic + u * n_unk + v] = sigma2 * ZZ[u, v]
+                x[ise + u] = bounded_se(math.sqrt(sigma2 * ZZ[u, u]))
     if N_rts > 1:  # shift the rows register (left, in order), newest last
         for j in range(n_prev - blk):
             x[iR + j] = x[iR + blk + j]
@@ -279,25 +458,26 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
 @jit
 def sliding_update(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
                    rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
-                   S, known, row_w):
+                   S, known, row_w, Kk, dpowers):
     """Update function of the block: `sliding_step` on a copy of the state."""
     xn = x.copy()
     sliding_step(xn, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab, rot_c,
                  rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders, S, known,
-                 row_w)
+                 row_w, Kk, dpowers)
     return xn
 
 
 @jit
 def sliding_sweep(y, u, n_state, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
                   rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders, S,
-                  known, row_w):
-    """Offline: outputs (theta, cond, valid) after each sample."""
-    out = np.empty((y.shape[0], n_unk + 2))
+                  known, row_w, Kk, dpowers):
+    """Offline: outputs (theta, cond, valid, theta_se) after each sample."""
+    n_out = 2 * n_unk + 2
+    out = np.empty((y.shape[0], n_out))
     x = np.zeros(n_state)
     for k in range(y.shape[0]):
         sliding_step(x, y[k], u[k], M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
                      rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
-                     S, known, row_w)
-        out[k] = x[n_state - n_unk - 2:]
+                     S, known, row_w, Kk, dpowers)
+        out[k] = x[n_state - n_out:]
     return out

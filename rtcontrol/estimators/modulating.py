@@ -38,6 +38,14 @@ of (7), G_j = -sum_t coef_t (-1)**k_t q_j w^(k_t)(tau_j) g_t'(y_j)
 overlapping windows are correlated, rows of fast weighting functions are
 noisy. G is evaluated at the data and at the plain least-squares pilot
 estimate (the unknown terms' g' depend on it); sigma cancels.
+
+Standard errors (outputs ``<p>_se`` after ``valid``, `_se.py`'s convention;
+`modulating_fit`): the same first-order noise model gives the covariance of
+the estimate, with sigma**2 estimated from the window itself
+(`noise_variance`, 4th differences of y): for 'ls' the sandwich
+sigma**2 (A^T W A)^-1 A^T W C W A (A^T W A)^-1 (W the squared row weights,
+C = G G^T at theta_hat), for 'gls' sigma**2 (A^T C^-1 A)^-1 (C at the
+pilot, the one the estimate used).
 """
 
 from __future__ import annotations
@@ -61,8 +69,16 @@ from .._validation import (
     check_samples,
 )
 from ..models import Model, duffing_model, duffing_offset_model, duffing_offset_physical
-from ._fading import weighted_lstsq
-from ._sliding import sliding_plan, sliding_state_size, sliding_sweep, sliding_update
+from ._fading import scaled_svd, weighted_lstsq
+from ._se import SE_UNBOUNDED, bounded_se
+from ._sliding import (
+    noise_variance,
+    sliding_outputs,
+    sliding_plan,
+    sliding_state_size,
+    sliding_sweep,
+    sliding_update,
+)
 from ._window import sliding_estimates, window_estimator
 
 __all__ = [
@@ -73,13 +89,17 @@ __all__ = [
     "ModulatingPlan",
     "cosine_weights",
     "estimate_modulating",
+    "gls_covariance",
     "gls_lstsq",
     "hann_weights",
+    "ls_covariance",
     "modulating_covariance",
     "modulating_estimator",
+    "modulating_fit",
     "modulating_plan",
     "modulating_rows",
     "modulating_solve",
+    "noise_variance",
     "quadrature_weights",
     "row_noise_gain",
     "smooth_weights",
@@ -432,19 +452,140 @@ def modulating_solve(y, u, plan: ModulatingPlan):
     return gls_lstsq(A, b, modulating_covariance(y, plan, theta))
 
 
+def _pinv(svd):
+    """Moore-Penrose inverse of A from ``svd = scaled_svd(A)`` (full rank)."""
+    scale, U, sv, Vt = svd
+    return (Vt.T / sv) @ U.T / scale[:, None]
+
+
+def ls_covariance(A, weights, C):
+    """Covariance of the row-weighted least-squares solution (sandwich).
+
+    theta = pinv(diag(w) A) diag(w) b, so rows with covariance C give
+    ``Cov = P C P^T`` with ``P = pinv(diag(w) A) diag(w)``: that is
+    (A^T W A)^-1 A^T W C W A (A^T W A)^-1 with W = diag(w**2), computed
+    from the column-scaled SVD (`scaled_svd`), not the normal equations.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n_rows, n_par)
+    weights : ndarray, shape (n_rows,)
+    C : ndarray, shape (n_rows, n_rows)
+        Row covariance (any scale: the result has the same).
+
+    Returns
+    -------
+    cov : ndarray, shape (n_par, n_par)
+        NaN if the weighted matrix has a zero column or the SVD fails.
+    """
+    svd = scaled_svd(A * weights[:, None])
+    if svd[1] is None:
+        return np.full((A.shape[1], A.shape[1]), np.nan)
+    P = _pinv(svd) * weights
+    return P @ C @ P.T
+
+
+def gls_covariance(A, C):
+    """Covariance (A^T C^-1 A)^-1 of the GLS solution (`gls_lstsq`).
+
+    From the whitened rows L^-1 A (C = L L^T): pinv(L^-1 A) pinv(L^-1 A)^T.
+    NaN if C is not positive definite or the SVD fails.
+    """
+    nan = np.full((A.shape[1], A.shape[1]), np.nan)
+    try:
+        Lc = scipy.linalg.cholesky(C, lower=True)
+    except (np.linalg.LinAlgError, ValueError):
+        return nan
+    svd = scaled_svd(scipy.linalg.solve_triangular(Lc, A, lower=True))
+    if svd[1] is None:
+        return nan
+    P = _pinv(svd)
+    return P @ P.T
+
+
+def modulating_fit(y, u, plan: ModulatingPlan):
+    """`modulating_solve` and the covariance of its estimate.
+
+    Parameters
+    ----------
+    y, u : ndarray, shape (plan.window,)
+        Sensed positions and held inputs, oldest first.
+    plan : ModulatingPlan
+
+    Returns
+    -------
+    theta, cond
+        As `modulating_solve` (the same values, bit for bit).
+    cov : ndarray, shape (n_unknowns, n_unknowns)
+        Covariance of `theta` (units of theta squared); NaN where `theta`
+        is NaN or it cannot be computed.
+
+    Notes
+    -----
+    With y = x + n, n white of variance sigma**2, the rows of (7)-(9) obey
+    b - A theta = G n to first order in n (`row_noise_gain`), so the rows
+    have covariance sigma**2 C, C = G G^T (`modulating_covariance`, at the
+    estimate: the unknown terms' g' depend on theta), and
+
+    - ``solver='ls'`` (row weights w): Cov = sigma**2 (A^T W A)^-1 A^T W C
+      W A (A^T W A)^-1, W = diag(w**2) (`ls_covariance`), C at theta_hat;
+    - ``solver='gls'``: Cov = sigma**2 (A^T C^-1 A)^-1 (`gls_covariance`),
+      with the C of the estimate (at the least-squares pilot).
+
+    First order in n: the errors in A (y enters A) are part of G; the
+    O(sigma**2) bias of the x**2, x**3 integrals is not a spread and is
+    left out. sigma**2 is estimated from the window, `noise_variance`
+    (tests/test_se_modulating.py measures its bias and spread).
+    """
+    M, n = plan.M, plan.N_rts
+    blocks = [modulating_rows(y[i:i + M + 1], u[i:i + M + 1], plan) for i in range(n)]
+    A = np.vstack([a for a, _ in blocks])
+    b = np.concatenate([b for _, b in blocks])
+    theta, cond = weighted_lstsq(A, b, plan.weights)
+    n_p = A.shape[1]
+    if not np.all(np.isfinite(theta)):
+        return theta, cond, np.full((n_p, n_p), np.nan)
+    sigma2 = noise_variance(np.ascontiguousarray(y, dtype=float))
+    C = modulating_covariance(y, plan, theta)
+    if plan.solver == "ls":
+        return theta, cond, sigma2 * ls_covariance(A, plan.weights, C)
+    theta, cond = gls_lstsq(A, b, C)
+    if not np.all(np.isfinite(theta)):
+        return theta, cond, np.full((n_p, n_p), np.nan)
+    return theta, cond, sigma2 * gls_covariance(A, C)
+
+
 def _estimate(y, u, plan):
-    """Kernel shared by block and offline path: (theta, cond, valid)."""
-    theta, cond = modulating_solve(y, u, plan)
+    """Kernel shared by block and offline path: (theta, cond, valid, se)."""
+    theta, cond, cov = modulating_fit(y, u, plan)
     valid = bool(np.all(np.isfinite(theta)))
     if not valid:
         theta = np.zeros_like(theta)
-    return theta, (cond if math.isfinite(cond) else 0.0), float(valid)
+        se = np.full(theta.shape, SE_UNBOUNDED)
+    else:
+        se = np.array([bounded_se(math.sqrt(v)) if v >= 0 else SE_UNBOUNDED
+                       for v in np.diag(cov)])
+    return theta, (cond if math.isfinite(cond) else 0.0), float(valid), se
 
 
 def _outputs(y, u, plan):
-    """Block / offline output vector (theta..., cond, valid)."""
-    theta, cond, valid = _estimate(y, u, plan)
-    return np.concatenate([theta, [cond, valid]])
+    """Block / offline output vector (theta..., cond, valid, theta_se...)."""
+    theta, cond, valid, se = _estimate(y, u, plan)
+    return np.concatenate([theta, [cond, valid], se])
+
+
+def _output_names(model: Model) -> list:
+    """``[f'{p}_hat'...] + ['cond', 'valid'] + [f'{p}_se'...]``."""
+    return ([f"{p}_hat" for p in model.unknowns] + ["cond", "valid"]
+            + [f"{p}_se" for p in model.unknowns])
+
+
+def _guard_se(out, n_p: int):
+    """Outputs with theta_se = SE_UNBOUNDED where not valid (a zero state)."""
+    if out[n_p + 1] == 0:
+        out = np.array(out, dtype=float)
+        out[n_p + 2:] = SE_UNBOUNDED
+    return out
 
 
 def modulating_estimator(
@@ -481,38 +622,61 @@ def modulating_estimator(
     -------
     est : `control.NonlinearIOSystem`
         Discrete-time system, inputs ``['y', 'u']``, outputs
-        ``[f'{p}_hat' for p in model.unknowns] + ['cond', 'valid']``. The
-        output at sample k uses the data up to k-1; `valid` is 0 (estimates
-        and `cond` read 0) until M + N_rts samples were seen.
+        ``[f'{p}_hat' for p in model.unknowns] + ['cond', 'valid']
+        + [f'{p}_se' for p in model.unknowns]``. The output at sample k uses
+        the data up to k-1; `valid` is 0 (estimates and `cond` read 0, the
+        standard errors `SE_UNBOUNDED`) until M + N_rts samples were seen.
+        ``<p>_se`` is the standard error of ``<p>_hat`` (same units) from the
+        first-order noise model of `modulating_fit`, with the noise level
+        estimated from the window (`noise_variance`).
     """
     plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
                                        quadrature=quadrature, weights=weights,
                                        solver=solver))
-    outputs = [f"{p}_hat" for p in model.unknowns] + ["cond", "valid"]
+    outputs, n_p = _output_names(model), len(model.unknowns)
     if weights != "cosine" or solver != "ls":  # the sliding sums: cosine, ls
-        return window_estimator(dt, plan.window, lambda yw, uw: _outputs(yw, uw, plan),
-                                outputs, name=name, kwargs=kwargs)
+        est = window_estimator(dt, plan.window, lambda yw, uw: _outputs(yw, uw, plan),
+                               outputs, name=name, kwargs=kwargs)
+        # the window block's outputs read 0 before the first solve
+        return ct.nlsys(est.updfcn,
+                        lambda t, x, u, p: _guard_se(est.outfcn(t, x, u, p), n_p),
+                        inputs=est.input_labels, outputs=est.output_labels,
+                        states=est.state_labels, dt=est.dt, name=est.name,
+                        params=est.params)
     sp = _sliding(plan, model, dt, quadrature)
     args, n_x, n_out = sp.args(), sliding_state_size(sp), len(outputs)
 
     def updfcn(t, x, u, params):
         return sliding_update(np.asarray(x, float), float(u[0]), float(u[1]), *args)
 
-    def outfcn(t, x, u, params):
-        return x[n_x - n_out:]
+    def outfcn(t, x, u, params):  # a zero initial state reads SE_UNBOUNDED
+        return _guard_se(x[n_x - n_out:], n_p)
 
     kwargs.setdefault("inputs", ["y", "u"])
     kwargs.setdefault("outputs", outputs)
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name,
-                    states=_sliding_state_labels(plan.window, n_x, outputs), **kwargs)
+                    states=_sliding_state_labels(plan.window, n_x, outputs, n_p),
+                    **kwargs)
 
 
-def _sliding_state_labels(L: int, n_x: int, outputs) -> list:
-    """Rings of y and u (L each), head, count, since_anchor, sums, outputs."""
+def _sliding_state_labels(L: int, n_x: int, outputs, n_p: int) -> list:
+    """Rings of y and u (L each), head, count, since_anchor, sums (and the
+    rows register), sigma2, cov (n_p x n_p, row major), outputs."""
+    n_sums = n_x - 2 * L - 3 - 1 - n_p * n_p - len(outputs)
     return ([f"y_ring[{j}]" for j in range(L)] + [f"u_ring[{j}]" for j in range(L)]
             + ["head", "count", "since_anchor"]
-            + [f"sums[{j}]" for j in range(n_x - 2 * L - 3 - len(outputs))]
+            + [f"sums[{j}]" for j in range(n_sums)]
+            + ["sigma2"] + [f"cov[{j}]" for j in range(n_p * n_p)]
             + list(outputs))
+
+
+def _sliding_initial_state(n_x: int, n_p: int) -> np.ndarray:
+    """Zeros, with cov's diagonal and theta_se at SE_UNBOUNDED (not valid)."""
+    x = np.zeros(n_x)
+    ic = n_x - (2 * n_p + 2) - n_p * n_p
+    x[ic + np.arange(n_p) * (n_p + 1)] = SE_UNBOUNDED
+    x[n_x - n_p:] = SE_UNBOUNDED
+    return x
 
 
 def _sliding(plan, model, dt, quadrature):
@@ -576,20 +740,22 @@ class ModulatingSettings:
 
     @property
     def n_outputs(self) -> int:
-        """(a2_hat, a3_hat, cond, valid): the last entries of the state."""
-        return len(self.model.unknowns) + 2
+        """Outputs (theta..., cond, valid, theta_se...) of the model's
+        unknowns: the last entries of the state (`sliding_step`)."""
+        return sliding_outputs(self.sliding)
 
     def initial_state(self) -> np.ndarray:
-        return np.zeros(self.state_size)
+        """Zeros; the covariance's diagonal and the SEs at SE_UNBOUNDED."""
+        return _sliding_initial_state(self.state_size, len(self.model.unknowns))
 
     def state_labels(self) -> list:
         sp = self.sliding
-        outputs = [f"{p}_hat" for p in self.model.unknowns] + ["cond", "valid"]
-        return _sliding_state_labels(sp.M + sp.N_rts, sliding_state_size(sp), outputs)
+        return _sliding_state_labels(sp.M + sp.N_rts, sliding_state_size(sp),
+                                     _output_names(self.model), sp.n_unk)
 
     def block(self, name: str = "estimator"):
-        """The python-control block; outputs a2_hat, a3_hat, cond, valid (with
-        `offset` converted by `duffing_estimates`)."""
+        """The python-control block; outputs a2_hat, a3_hat, cond, valid,
+        a2_se, a3_se (with `offset` converted by `duffing_estimates`)."""
         est = modulating_estimator(self.dt, self.model, name=name, **self._options())
         if not self.offset:
             return est
@@ -598,26 +764,63 @@ class ModulatingSettings:
                         lambda t, x, u, p: duffing_estimates(np.asarray(x, float),
                                                              *out_args),
                         inputs=est.input_labels,
-                        outputs=["a2_hat", "a3_hat", "cond", "valid"],
+                        outputs=["a2_hat", "a3_hat", "cond", "valid", "a2_se",
+                                 "a3_se"],
                         states=est.state_labels, dt=est.dt, name=name)
 
 
 @jit
+def offset_a2_gradient(b2: float, a3: float, o: float, eps: float):
+    """Gradient of a2 (`duffing_offset_physical`) by (b2, a3, p0) at o.
+
+    o solves F(o) = -o + eps (b2 o**2 + 2 a3 o**3) - p0 = 0 (a2 = b2 + 3 a3 o
+    substituted), so by implicit differentiation do/dz = -F_z / F_o with
+    F_o = -1 + eps (2 b2 o + 6 a3 o**2), F_b2 = eps o**2, F_a3 = 2 eps o**3,
+    F_p0 = -1; and da2 = db2 + 3 o da3 + 3 a3 do.
+    """
+    Fo = -1.0 + eps * (2.0 * b2 * o + 6.0 * a3 * o * o)
+    do_b2, do_a3, do_p0 = -eps * o * o / Fo, -2.0 * eps * o * o * o / Fo, 1.0 / Fo
+    return 1.0 + 3.0 * a3 * do_b2, 3.0 * o + 3.0 * a3 * do_a3, 3.0 * a3 * do_p0
+
+
+@jit
 def duffing_estimates(x, offset: bool, eps: float):
-    """(a2_hat, a3_hat, cond, valid) from the state of the Duffing estimator:
-    its last outputs, with `offset` (k1, b2, a3, p0, cond, valid) converted by
-    `duffing_offset_physical` (zeros while not valid, or where the
-    conversion diverges)."""
+    """(a2_hat, a3_hat, cond, valid, a2_se, a3_se) from the Duffing state.
+
+    The last entries of the state (`sliding_step`) are cov (n x n, row
+    major), then theta, cond, valid, theta_se (n unknowns). Without
+    `offset` they are read as they are. With `offset`, theta = (k1, b2, a3,
+    p0) is converted by `duffing_offset_physical`; a3_se is a3's own, a2_se
+    by the delta method, sqrt(g^T Cov g) with g the gradient of a2 by
+    (k1, b2, a3, p0) (`offset_a2_gradient`; a2 does not depend on k1) and
+    the full covariance of the unknowns. Zeros and SE_UNBOUNDED while not
+    valid or where the conversion diverges.
+    """
     n = x.shape[0]
-    out = np.zeros(4)
+    out = np.zeros(6)
+    out[4], out[5] = SE_UNBOUNDED, SE_UNBOUNDED
     if offset:
-        if x[n - 1] != 0:
-            a2, a3, _ = duffing_offset_physical(x[n - 5], x[n - 4], x[n - 3], eps)
-            if math.isfinite(a2) and math.isfinite(a3):  # else: not valid
-                out[0], out[1], out[2], out[3] = a2, a3, x[n - 2], x[n - 1]
+        io = n - 10  # k1, b2, a3, p0, cond, valid, 4 x se
+        ic = io - 16
+        if x[io + 5] != 0:
+            b2, a3, p0 = x[io + 1], x[io + 2], x[io + 3]
+            a2, a3_, o = duffing_offset_physical(b2, a3, p0, eps)
+            if math.isfinite(a2) and math.isfinite(a3_):  # else: not valid
+                out[0], out[1], out[2], out[3] = a2, a3_, x[io + 4], x[io + 5]
+                g1, g2, g3 = offset_a2_gradient(b2, a3, o, eps)
+                g = np.array([0.0, g1, g2, g3])
+                var = 0.0
+                for i in range(4):
+                    for j in range(4):
+                        var += g[i] * x[ic + 4 * i + j] * g[j]
+                out[4] = bounded_se(math.sqrt(var)) if var >= 0 else SE_UNBOUNDED
+                out[5] = x[io + 8]
     else:
+        io = n - 6
         for i in range(4):
-            out[i] = x[n - 4 + i]
+            out[i] = x[io + i]
+        if out[3] != 0:  # the zero initial state has no SE yet
+            out[4], out[5] = x[io + 4], x[io + 5]
     return out
 
 
@@ -640,9 +843,11 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
     Returns
     -------
     dict of ndarray
-        ``t``, ``f'{p}_hat'`` per unknown, ``cond`` and ``valid`` (1 where
-        the block would flag the estimate valid); row k uses samples up to k
-        (NaN before the first full set of windows).
+        ``t``, ``f'{p}_hat'`` per unknown, ``cond``, ``valid`` (1 where
+        the block would flag the estimate valid) and ``f'{p}_se'`` per
+        unknown (standard error of ``{p}_hat``, `modulating_fit`; inf where
+        the block writes SE_UNBOUNDED); row k uses samples up to k (NaN
+        before the first full set of windows and wherever ``{p}_hat`` is).
     """
     t, u, y, dt = check_record(t, u, y)
     plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
@@ -656,10 +861,15 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
         out = sliding_sweep(y, u, sliding_state_size(sp), *sp.args())
     else:
         out = sliding_estimates(y, u, L, lambda yw, uw: _outputs(yw, uw, plan),
-                                n_p + 2)
-    out[out[:, n_p + 1] == 0, :n_p + 1] = np.nan
+                                2 * n_p + 2)
+    se = out[:, n_p + 2:]
+    se[se >= SE_UNBOUNDED] = np.inf
+    no_estimate = ~(out[:, n_p + 1] > 0)  # not valid, or NaN: no row yet
+    out[no_estimate, :n_p + 1] = np.nan
+    se[no_estimate] = np.nan
     res = {"t": t}
     res.update({f"{p}_hat": out[:, i] for i, p in enumerate(model.unknowns)})
     res["cond"] = out[:, n_p]
     res["valid"] = (out[:, n_p + 1] > 0).astype(float)  # NaN rows: no estimate
+    res.update({f"{p}_se": se[:, i] for i, p in enumerate(model.unknowns)})
     return res
