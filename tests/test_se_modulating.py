@@ -184,8 +184,8 @@ def test_noise_free_data_give_a_small_se(trajectory):
     u, y = trajectory
     est = estimate_modulating(duffing_model(), T, u, y)
     for p in ("a2", "a3"):
-        se = est[f"{p}_se"][201:]
-        assert np.all(np.isfinite(se)) and np.all(se < 1e-4 * np.abs(est[f"{p}_hat"][201:]))
+        se, value = est[f"{p}_se"][201:], est[f"{p}_hat"][201:]
+        assert np.all(np.isfinite(se)) and np.all(se < 1e-4 * np.abs(value))
 
 
 @pytest.mark.parametrize("options",
