@@ -235,7 +235,7 @@ class OESettings:
 
 @jit
 def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1,
-         J):
+         J, age):
     """One Gauss-Newton step on the window, with the convergence test.
 
     The damping scales with the noise-to-signal power ratio: noise-free data
@@ -248,7 +248,7 @@ def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1
     if anchored and 0 < power < math.inf:
         damping = max(mu * sigma2 / power, 1e-14)
     new, rms, cond, se = gauss_newton(lt, y, u, n0, n, dt, damping, FD_STEP,
-                                      offset, MAX_STEP, lo, hi, z, X, r0, r1, J)
+                                      offset, MAX_STEP, lo, hi, z, X, r0, r1, J, age)
     n0_noise = n1_noise = 0.0
     if sigma2 > 0:
         n0_noise = 3 * math.sqrt(sigma2) * se[0]
@@ -284,14 +284,18 @@ def _write_outputs(out, lt, cond, valid, se, sigma2):
     """(m, d, c, cond, valid, m_se, d_se, c_se, w0_se) at ``lt``: the standard
     errors are those of the window's fit (``se`` per unit noise, ln units, from
     `gauss_newton`) times the tracked noise floor, by the delta method
-    (sd(p) = p sd(ln p)); `SE_UNBOUNDED` where not identified."""
+    (sd(p) = p sd(ln p)); `SE_UNBOUNDED` where not identified. omega_0 and
+    d: through the damped step, the error of the estimate the tracker moves
+    (the direction it holds does not move it); m and c: undamped, their
+    whole uncertainty, large where they are not identified (``cond`` >
+    `MC_COND`)."""
     sigma = math.sqrt(sigma2)
     m, d, c = math.exp(lt[0]), math.exp(lt[1]), math.exp(lt[2])
     out[0], out[1], out[2], out[3], out[4] = m, d, c, cond, valid
-    out[5] = bounded_se(m * sigma * se[2])
-    out[6] = bounded_se(d * sigma * se[1])
-    out[7] = bounded_se(c * sigma * se[3])
-    out[8] = bounded_se(math.sqrt(c / m) * sigma * se[0])
+    out[5] = bounded_se(m * sigma * se[6])
+    out[6] = bounded_se(d * sigma * se[5])
+    out[7] = bounded_se(c * sigma * se[7])
+    out[8] = bounded_se(math.sqrt(c / m) * sigma * se[4])
 
 
 @jit
@@ -326,7 +330,7 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
         if anchored:
             _, rms, cond, se, _, power = _fit(lt_ok, y, u, Lb - L, L, dt, sigma2,
                                               True, mu, offset, lo, hi, z, X, r0,
-                                              r1, J)
+                                              r1, J, 0.0)
             if _fits(rms, sigma2, power, tol2):
                 nxt[0:3], nxt[3:6] = lt_ok, lt_ok
                 nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = sigma2, 0, 1, streak + 1, L
@@ -347,7 +351,8 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
         lt, _ = restart(lt, lt_ok, y, u, n0, n, dt, offset, lo, hi, RESTART_SPAN,
                         RESTART_SPACING, z, X, r0, A)
     new, rms, cond, se, ok, power = _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu,
-                                         offset, lo, hi, z, X, r0, r1, J)
+                                         offset, lo, hi, z, X, r0, r1, J,
+                                         streak0 if failed == 0 else 0.0)
     if not reacquiring or not anchored:
         sigma2 = _floor(sigma2, rms, power, anchored, L)
     ok = ok and _fits(rms, sigma2, power, tol2)
@@ -519,7 +524,7 @@ def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = FD_STEP,
     new, rms, cond, _ = gauss_newton(np.array(log_theta, float), y, u, 0, n,
                                      float(dt), float(mu), float(h), bool(offset),
                                      float(max_step), lo, hi, z, X, r0, np.empty(n),
-                                     np.empty((n, 3)))
+                                     np.empty((n, 3)), 0.0)
     return new, rms, cond
 
 
