@@ -33,7 +33,7 @@ def _time_scale(t):
 
 
 def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False,
-                    names=None):
+                    names=None, band: bool = False):
     """Figure 3: real and estimated parameters over time.
 
     Parameters
@@ -47,6 +47,11 @@ def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False,
         Also draw the raw estimates (thin, grey).
     names : sequence of str, optional
         Parameters to plot (default: all), e.g. ``['a3']`` for Figure 8.
+    band : bool
+        Shade the raw estimate +- 2 standard errors (``<p>_se``, issue 18),
+        where the estimator gives a finite one; implies `raw`. The axis
+        limits follow the truth and the estimates, not the band (an
+        unidentified m or c has a band wider than the plot).
     """
     names = result.parameters if names is None else tuple(names)
     if axes is None:
@@ -55,9 +60,15 @@ def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False,
     s, xlabel = _time_scale(result.t)
     for ax, k in zip(axes, names):
         ax.plot(result.t * s, result[k], **_TRUE)
-        if raw:
+        if raw or band:
             ax.plot(result.t * s, result[k + "_hat"], color="0.6", lw=0.6,
                     label="raw estimate")
+        if band and k + "_se" in result.response.output_labels:
+            hat, se = result[k + "_hat"], result[k + "_se"]
+            ok = np.isfinite(hat) & np.isfinite(se)
+            ax.fill_between(result.t * s, np.where(ok, hat - 2 * se, np.nan),
+                            np.where(ok, hat + 2 * se, np.nan), where=ok,
+                            color="tab:blue", alpha=0.2, lw=0, label="raw +- 2 SE")
         ax.plot(result.t * s, result[k + which], label="estimated", **_EST)
         for a, b in result.hold_spans():
             ax.axvspan(a * s, b * s, color="0.85", lw=0, zorder=0)

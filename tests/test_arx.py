@@ -345,8 +345,8 @@ def test_arx_estimator_signal_names():
     assert est.output_labels == ["m_hat", "d_hat", "c_hat", "cond", "valid", "m_se",
                                  "d_se", "c_se", "w0_se"]
     # recursive fit (arx_update): two previous samples of y and u, [R | Q^T b]
-    # (4 x 5), count, residual sum of squares, nine outputs
-    assert est.nstates == 4 + 20 + 1 + 1 + 9
+    # (4 x 5), count, the twice-weighted factor, innovation sum and count, nine outputs
+    assert est.nstates == 4 + 20 + 1 + 20 + 2 + 9
 
 
 def test_arx_estimator_block_equals_offline(recording):

@@ -196,12 +196,14 @@ def _outputs(theta, cond: float, dt: float, tustin: bool, out) -> None:
 
 
 @jit
-def _physical_se(theta, R, var_theta: float, dt: float, tustin: bool, out) -> None:
+def _physical_se(theta, R, R2, var_e: float, dt: float, tustin: bool, out) -> None:
     """Write the standard errors of (m, d, c, omega_0) into ``out[:4]``.
 
-    Delta method: Cov(theta) = var_theta (R^T R)^-1 with R the factor of
-    the weighted rows, so var(g) = var_theta ||R^-T grad g||**2, the gradient
-    of each of m, d, c, omega_0 = sqrt(c/m) (`_to_physical`) by central
+    Weighted least squares with weights W and white equation errors of
+    variance `var_e`: Cov(theta) = var_e (A^T W A)^-1 A^T W**2 A (A^T W A)^-1
+    with A^T W A = R^T R and A^T W**2 A = R2^T R2, so for a gradient g
+    var = var_e ||R2 (R^T R)^-1 g||**2 (two triangular solves). The
+    gradients of m, d, c, omega_0 = sqrt(c/m) (`_to_physical`) by central
     differences (step 1e-7 of |theta_i|: the sensitive quantity, 1 - cos
     omega_d dt ~ 2e-3 at Table 1's sampling, moves by ~1e-4 of itself, so
     the truncation error is ~1e-8 relative). `SE_UNBOUNDED` if R is
@@ -222,31 +224,49 @@ def _physical_se(theta, R, var_theta: float, dt: float, tustin: bool, out) -> No
         w0m = math.sqrt(cm / mm) if mm != 0 and cm / mm > 0 else math.nan
         G[3, i] = (w0p - w0m) / (2 * h)
     for k in range(4):
-        # forward substitution R^T w = g (R upper triangular)
-        acc, ok = 0.0, var_theta >= 0
-        w = np.empty(p)
-        for i in range(p):
-            v = G[k, i]
-            for j in range(i):
-                v -= R[j, i] * w[j]
-            w[i] = v / R[i, i] if R[i, i] != 0 else math.inf
-            acc += w[i] * w[i]
-        out[k] = bounded_se(math.sqrt(var_theta * acc) if ok else math.inf)
+        _, acc = _sandwich(R, R2, G[k])
+        out[k] = bounded_se(math.sqrt(var_e * acc) if var_e >= 0 else math.inf)
 
 
-def _physical_estimate(y, u, r, dt, conversion):
-    """Batch window estimate (SVD): (m, d, c, cond, valid); the reference."""
-    theta, cond = arx_solve(y, u, r)
-    out = np.empty(5)
-    _outputs(np.asarray(theta, float), float(cond), float(dt),
-             conversion == "tustin", out)
-    return tuple(out)
+@jit
+def _sandwich(R, R2, g):
+    """(||R^-T g||**2, ||R2 (R^T R)^-1 g||**2) for upper triangular R, R2: the
+    quadratic forms of (A^T W A)^-1 and of the sandwich covariance; inf if R
+    is singular."""
+    p = g.shape[0]
+    w = np.empty(p)
+    plain = 0.0
+    for i in range(p):  # R^T w = g
+        if R[i, i] == 0:
+            return math.inf, math.inf
+        v = g[i]
+        for j in range(i):
+            v -= R[j, i] * w[j]
+        w[i] = v / R[i, i]
+        plain += w[i] * w[i]
+    for i in range(p - 1, -1, -1):  # R x = w (in place)
+        v = w[i]
+        for j in range(i + 1, p):
+            v -= R[i, j] * w[j]
+        w[i] = v / R[i, i]
+    acc = 0.0
+    for i in range(p):  # ||R2 x||**2
+        v = 0.0
+        for j in range(i, p):
+            v += R2[i, j] * w[j]
+        acc += v * v
+    return plain, acc
 
 
-#: State: y[k-2], y[k-1], u[k-2], u[k-1], [R | Q^T b] (4 x 5), count, the fading
-#: residual sum of squares, outputs `_OUTPUTS` (9)
-N_STATE = 35
-_IO = 26  # first output
+#: State: y[k-2], y[k-1], u[k-2], u[k-1], [R | Q^T b] (4 x 5), count, the
+#: factor of the rows weighted twice (4 x 5), the faded sum and count of the
+#: squared innovations, outputs `_OUTPUTS` (9)
+N_STATE = 56
+_IO = 47  # first output
+
+#: Memory of the equation-error variance, in windows: the innovations are
+#: independent, so their faded mean over 10 windows has ~5 % spread
+SIGMA_WINDOWS = 10
 
 #: A row this many times larger (max-norm) than everything the factor holds is
 #: a glitch, not the oscillator: in steady tracking the factor's entries are
@@ -279,12 +299,13 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
 
     Parameters
     ----------
-    x : ndarray, shape (35,)
+    x : ndarray, shape (56,)
         State: y[k-2], y[k-1], u[k-2], u[k-1] (the two previous samples),
         ``[R | Q^T b]`` (4 x 5, row-major) of the weighted rows so far, the
-        number of samples seen (saturating at L), the weighted residual sum
-        of squares, and the outputs (m, d, c, cond, valid, m_se, d_se,
-        c_se, w0_se).
+        number of samples seen (saturating at L), the factor of the rows
+        weighted r**(2n) (4 x 5, last column 0), the faded sum and count of
+        the squared innovations, and the outputs (m, d, c, cond, valid,
+        m_se, d_se, c_se, w0_se).
     yk, uk : float
         New sample: sensed position and held input.
     r, dt, tustin : float, float, bool
@@ -294,7 +315,7 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
 
     Returns
     -------
-    ndarray, shape (35,)
+    ndarray, shape (56,)
         The next state. Row added at sample k (from the third sample on):
         ``a1 y[k-1] + a0 y[k] - b2 u[k-2] - b1 u[k-1] = -y[k-2]``; a row
         `GLITCH_RATIO` times larger than the factor (or NaN) is left out and
@@ -302,17 +323,20 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
 
     Notes
     -----
-    Standard errors: weighted least squares with weights w_n = r**(2n)
-    (row n samples old) and white equation errors of variance s**2 has
-    Cov(theta) = s**2 (A^T W A)^-1 A^T W**2 A (A^T W A)^-1, which for rows
-    that change slowly is kappa s**2 (R^T R)^-1 with kappa = sum w**2 /
-    sum w; and E[RSS] = s**2 (sum w - p kappa), which gives s**2 from the
-    residual sum of squares carried in the state (`qr_update`). Mapped to
-    (m, d, c, omega_0) by `_physical_se`. The equation error of (4a) under
-    sensor noise is not white (a second difference of the noise, and the
-    regressors hold noise too: the estimate is biased, README "Noise
-    robustness"), so these are the errors of the fit as least squares
-    sees it; unbounded when sum w <= p kappa (too few effective rows).
+    Standard errors (`_physical_se`): weighted least squares with weights
+    w_n = r**(2n) (row n samples old) and white equation errors of variance
+    s**2 has Cov(theta) = s**2 (A^T W A)^-1 A^T W**2 A (A^T W A)^-1; the
+    state carries both factors (the second faded by r**2). s**2: what is
+    left of each new row after the rotations (`qr_update`) is its a-priori
+    error times the square root of the conversion factor, an innovation of
+    variance s**2 independent of the earlier ones (QR-RLS), so their faded
+    mean over `SIGMA_WINDOWS` windows estimates s**2, each scaled by its
+    variance relative to s**2 (1 for plain least squares; the window's own
+    residual has ~0.3 degrees of freedom at Table 1's r = 0.8). The
+    equation error of (4a) under sensor noise is not white (a second
+    difference of the noise, and the regressors hold noise too: the
+    estimate is biased, README "Noise robustness"), so these are the
+    errors of the fit as least squares sees it.
     """
     xn = x.copy()
     count = min(x[24] + 1.0, float(L))
@@ -324,9 +348,22 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
         row[0], row[1], row[2], row[3], row[4] = x[1], yk, -x[2], -x[3], -x[0]
         if _is_glitch(row, Rz):
             return xn  # the fit and its outputs as they were
+        R2z = x[25:45].copy().reshape((4, 5))
+        # the innovation's variance relative to the equation error's:
+        # (1 + a Cov(theta) a^T / s**2) / (1 + a (r**2 R^T R)^-1 a^T) before
+        # this row (with fading, Cov is the sandwich, not (R^T R)^-1)
+        q, c_a = _sandwich(Rz[:, :4], R2z[:, :4], row[:4])
+        gain = (1.0 + c_a) / (1.0 + q / (r * r))
         e = qr_update(Rz, row, r)
-        rss = r * r * x[25] + e * e
-        if not (np.all(np.isfinite(Rz)) and math.isfinite(rss)):
+        row[4] = 0.0
+        qr_update(R2z, row, r * r)
+        lam = 1.0 - 1.0 / (SIGMA_WINDOWS * L)
+        ss, ns = x[45], x[46]
+        if count >= 7 and gain > 0 and math.isfinite(gain):
+            # (the first four rows are absorbed whole, e = 0)
+            ss, ns = lam * ss + e * e / gain, lam * ns + 1.0
+        if not (np.all(np.isfinite(Rz)) and np.all(np.isfinite(R2z))
+                and math.isfinite(ss)):
             # a sample too large for the rotations (|y| near 1e308) made the
             # factor inf or NaN, which fading never removes: start the fit
             # again; the rows refill once the sample has left the two-sample
@@ -334,18 +371,15 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
             xn[4:N_STATE] = 0.0
             return xn
         xn[4:24] = Rz.ravel()
-        xn[25] = rss
+        xn[25:45] = R2z.ravel()
+        xn[45], xn[46] = ss, ns
         if count >= L:
             theta, cond = qr_solve(Rz, L - 2)
             _outputs(theta, cond, dt, tustin, xn[_IO:_IO + 5])
-            rows = count - 2.0  # weights r**(2n) of the rows n = 0 ... rows-1
-            sw = (1.0 - r ** (2 * rows)) / (1.0 - r * r)
-            sw2 = (1.0 - r ** (4 * rows)) / (1.0 - r ** 4)
-            kappa = sw2 / sw
-            dof = sw - 4 * kappa
-            var = kappa * rss / dof if dof > 0 else math.inf
+            var = ss / ns if ns > 0 else math.inf
             if xn[_IO + 4] != 0:
-                _physical_se(theta, Rz[:, :4], var, dt, tustin, xn[_IO + 5:N_STATE])
+                _physical_se(theta, Rz[:, :4], R2z[:, :4], var, dt, tustin,
+                             xn[_IO + 5:N_STATE])
             else:
                 xn[_IO + 5:N_STATE] = SE_UNBOUNDED
             return xn
@@ -369,7 +403,8 @@ _OUTPUTS = ("m_hat", "d_hat", "c_hat", "cond", "valid", "m_se", "d_se", "c_se",
             "w0_se")
 _STATE_LABELS = (["y_prev[0]", "y_prev[1]", "u_prev[0]", "u_prev[1]"]
                  + [f"Rz[{i}][{j}]" for i in range(4) for j in range(5)]
-                 + ["count", "rss", *_OUTPUTS])
+                 + ["count"] + [f"R2z[{i}][{j}]" for i in range(4) for j in range(5)]
+                 + ["innovation_ss", "innovation_n", *_OUTPUTS])
 
 
 @dataclass(frozen=True)
@@ -451,9 +486,10 @@ def arx_estimator(
 
     Notes
     -----
-    State (35 values, see `arx_update`): the two previous samples of y and
+    State (56 values, see `arx_update`): the two previous samples of y and
     u, the exponentially weighted QR factor of all rows so far, the number
-    of samples seen, the weighted residual sum of squares and the outputs
+    of samples seen, the factor of the rows weighted twice, the innovations'
+    faded sum of squares and count, and the outputs
     (m, d, c, cond, valid, m_se, d_se, c_se, w0_se: the standard errors of
     the least-squares fit, `arx_update`). The fit is
     updated once per sample, in the update function (`arx_update`, the
@@ -464,7 +500,7 @@ def arx_estimator(
     --------
     >>> est = arx_estimator(dt=3.6e-6)
     >>> est.nstates, est.output_labels[:3]
-    (35, ['m_hat', 'd_hat', 'c_hat'])
+    (56, ['m_hat', 'd_hat', 'c_hat'])
     """
     dt = check_positive("dt", dt)
     L = window_rows(r, tau) + 2
