@@ -421,10 +421,9 @@ def _tracked_variance(g: float, n: int, age: float) -> float:
     if g >= 1.0:
         return 1.0
     a = 1.0 - g
-    an1 = a ** (n - 1)
-    s1 = a * (1.0 - an1) / g  # sum_{l=1}^{n-1} a**l
-    s2 = a * (1.0 - n * an1 + (n - 1) * an1 * a) / (g * g)  # sum l a**l
-    steady = g / (2.0 - g) * (1.0 + 2.0 * (s1 - s2 / n))
+    lags = np.arange(1, n)
+    # the sum directly: its closed form cancels catastrophically for g << 1/n
+    steady = g / (2.0 - g) * (1.0 + 2.0 * np.sum((1.0 - lags / n) * a ** lags))
     start = a ** (2.0 * age)
     return min(max(steady * (1.0 - start) + start, 0.0), 1.0)
 

@@ -268,6 +268,11 @@ _IO = 47  # first output
 #: independent, so their faded mean over 10 windows has ~5 % spread
 SIGMA_WINDOWS = 10
 
+#: An innovation above OUTLIER times the estimated equation-error level counts
+#: as OUTLIER times it (a step's mismatch; a real rise of the noise is
+#: followed within a few windows)
+OUTLIER = 5.0
+
 #: A row this many times larger (max-norm) than everything the factor holds is
 #: a glitch, not the oscillator: in steady tracking the factor's entries are
 #: ~1.7 x the row's (fading sum of 50 similar rows, 1/sqrt(1 - r**2)), and a
@@ -360,8 +365,13 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
         lam = 1.0 - 1.0 / (SIGMA_WINDOWS * L)
         ss, ns = x[45], x[46]
         if count >= 7 and gain > 0 and math.isfinite(gain):
-            # (the first four rows are absorbed whole, e = 0)
-            ss, ns = lam * ss + e * e / gain, lam * ns + 1.0
+            # (the first four rows are absorbed whole, e = 0); a parameter
+            # step makes ~L innovations of the model's mismatch, not of the
+            # noise: each counts at most OUTLIER**2 times the estimate so far
+            contrib = e * e / gain
+            if ns > 0:
+                contrib = min(contrib, OUTLIER ** 2 * ss / ns)
+            ss, ns = lam * ss + contrib, lam * ns + 1.0
         if not (np.all(np.isfinite(Rz)) and np.all(np.isfinite(R2z))
                 and math.isfinite(ss)):
             # a sample too large for the rotations (|y| near 1e308) made the
