@@ -528,6 +528,12 @@ def _check_common(s) -> int:
     return n
 
 
+#: (M, n_w) of each weighting-function family when not given: Table 2's for
+#: its cosines; for Hann-windowed harmonics the measured best at 60 dB
+#: (README "Error bars"); Hann**4 ones as `smooth_weights`.
+WEIGHT_DEFAULTS = {"cosine": (200, 2), "smooth": (200, 5), "hann": (250, 5)}
+
+
 @dataclass(frozen=True)
 class DuffingScenario(_Scenario, Hardware):
     """Table 2 of the paper: modified Duffing oscillator (Section 4.4).
@@ -556,7 +562,14 @@ class DuffingScenario(_Scenario, Hardware):
         Hann**4-windowed harmonics; 'hann': Hann-windowed harmonics), row
         combination ('ls': the paper's fading-weighted least squares;
         'gls': generalised least squares with the rows' noise covariance,
-        see `modulating_plan`).
+        see `modulating_plan`). Default: 'hann' with 'gls', and M, n_w
+        None: the family's own (`WEIGHT_DEFAULTS`, resolved at
+        construction: hann M = 250, n_w = 5; cosine Table 2's M = 200,
+        n_w = 2; M at most the run's samples), chosen by measurement at 60 dB on seeds 6-25 (README
+        "Error bars"; ``benchmarks/bench_duffing_defaults.py``): Table 2's
+        ``weights=cosine solver=ls`` misses a3 <= 1 % (1.37 %); runs on
+        the python-control driver (the compiled one has Table 2's cosine
+        least squares only).
     N_exc, eta : int, float
         Excitation update interval (samples) and frequency ratio.
     u_max : float or None
@@ -596,13 +609,13 @@ class DuffingScenario(_Scenario, Hardware):
     a3: float = 1.5
     a2_step: tuple = (1 / 3, 3.0)
     a3_step: tuple = (2 / 3, 4.5)
-    M: int = 200
+    M: int | None = None
     N_rts: int = 2
     r: float = 0.8
-    n_w: int = 2
+    n_w: int | None = None
     quadrature: str = "simpson"
-    weights: str = "cosine"
-    solver: str = "ls"
+    weights: str = "hann"
+    solver: str = "gls"
     N_exc: int = 100
     eta: float = 1.0
     u_max: float | None = None
@@ -628,16 +641,28 @@ class DuffingScenario(_Scenario, Hardware):
         """Upper bound of the loop's state count over the estimators, and
         what sets it. Measured with `duffing_loop` (tests/test_scenarios.py):
         modulating 498 for Table 2 (M = 200, n_w = N_rts = 2), growing by
-        2 per sample of M and ~8 per window and weighting function; ekf 47."""
-        n = (2 * self.M + 8 * (self.n_w + 1) * (self.N_rts + 1)
-             + 2 * self.filter_order + 100)
+        2 per sample of M and ~8 per window and weighting function (the
+        sliding kernel of cosine least squares), or the window of M + N_rts
+        samples of y and u (the window estimator of the other settings);
+        ekf 47."""
+        if (self.weights, self.solver) == ("cosine", "ls"):
+            n = (2 * self.M + 8 * (self.n_w + 1) * (self.N_rts + 1)
+                 + 2 * self.filter_order + 100)
+        else:
+            n = 2 * (self.M + self.N_rts) + 2 * self.filter_order + 100
         return int(n), " (M, n_w, N_rts)"
 
     steady_window = 10.0  # time units: median over the last 10 of a segment
     peak_window = 200  # samples per resonance-amplitude window
 
     def __post_init__(self):
+        check_choice("weights", self.weights, tuple(WEIGHT_DEFAULTS))
+        M, n_w = WEIGHT_DEFAULTS[self.weights]
+        if self.n_w is None:  # the family's own
+            object.__setattr__(self, "n_w", n_w)
         n = _check_common(self)
+        if self.M is None:  # the family's own, at most the run
+            object.__setattr__(self, "M", min(M, n))
         for name in ("D", "eps", "rate_max", "cond_max"):
             check_positive(name, getattr(self, name))
         if self.a_max is not None:
@@ -651,11 +676,18 @@ class DuffingScenario(_Scenario, Hardware):
         check_integer("n_w", self.n_w, 1, MAX_N_W)
         check_integer("substeps", self.substeps, 1, MAX_SUBSTEPS)
         check_choice("quadrature", self.quadrature, QUADRATURES)
-        check_choice("weights", self.weights, ("cosine", "smooth", "hann"))
         check_choice("solver", self.solver, SOLVERS)
         check_choice("excitation", self.excitation, FORMS)
         _check_ekf(self)
         self._check_memory(n)
+
+    @classmethod
+    def table_2(cls, **changes) -> "DuffingScenario":
+        """Table 2's own estimator (cosine weights w1, w2, M = 200, fading least
+        squares), which the compiled driver runs; `changes` as keywords."""
+        changes.setdefault("weights", "cosine")
+        changes.setdefault("solver", "ls")
+        return cls(**changes)
 
     @property
     def estimator_settings(self) -> dict:

@@ -108,13 +108,19 @@ class Tracker:
         self.dt = float(scenario.dt)
         self.k = 0
         x = parts.initial_states()
-        if parts.estimator == "ekf":
+        if kind.compiled_refusal(parts.estimator, scenario) is not None:
+            # the EKF, or settings the compiled kernels do not cover: the
+            # python-control blocks of the same description
             from .loops import _blocks, duffing_ekf, linear_ekf
 
             self._blocks = _blocks(parts, self.noise)[3:]  # from the gate on
-            ekf = linear_ekf if kind.name == "linear" else duffing_ekf
-            x["ekf"] = ekf(scenario, self.noise)[1]
+            if parts.estimator == "ekf":
+                ekf = linear_ekf if kind.name == "linear" else duffing_ekf
+                x["ekf"] = ekf(scenario, self.noise)[1]
+            x.pop("estimator", None)  # its size is the block's (as in `loops`)
             self._names = [b.name for b in self._blocks]
+            x.update({b.name: np.zeros(b.nstates) for b in self._blocks
+                      if b.name not in x})
             self._kernel = None
         else:
             self._names = ["gate", "estimator", "safety", "observer", "controller"]
@@ -151,7 +157,8 @@ class Tracker:
         return float(u)
 
     def _python_step(self, t, y):
-        """The EKF loop through its python-control blocks: outputs from the
+        """The loop through its python-control blocks (the EKF, or settings the
+        compiled kernels do not cover): outputs from the
         states (they depend on no input), the gate's from y and xhat, then
         every update."""
         sig = {"y": y, "lost": 0.0}  # the gate takes a non-finite y as lost

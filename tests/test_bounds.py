@@ -117,7 +117,7 @@ def test_duffing_bound_equals_an_independent_integration():
 
 
 def test_duffing_loop_bound_along_a_run():
-    res = rt.simulate_run(rt.DuffingScenario())
+    res = rt.simulate_run(rt.DuffingScenario.table_2())
     b = crlb(res, 1e-3)
     ok = np.isfinite(b["a2"])
     assert b["t"].size == 11 and ok.sum() == 9  # 2 windows hold a step

@@ -315,7 +315,7 @@ def test_a_force_bound_binds_the_same_on_both_engines(loop):
     import rtcontrol as rt
 
     sc = (rt.LinearScenario(t_sim=0.4e-3, u_max=2e-3) if loop == "linear"
-          else rt.DuffingScenario(t_sim=20.0, u_max=0.1))  # forces reach ~0.2
+          else rt.DuffingScenario.table_2(t_sim=20.0, u_max=0.1))  # forces reach ~0.2
     a = rt.simulate_run(sc, engine="python-control", progress=False)
     b = rt.simulate_run(sc, engine="fast", progress=False)
     np.testing.assert_array_equal(a["u"], b["u"])

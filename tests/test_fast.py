@@ -361,7 +361,7 @@ def test_sliding_rows_and_estimates_equal_the_direct_window(M, quadrature):
 # ---------------------------------------------------------------------------
 # Duffing loop (Table 2) on the fast engine
 # ---------------------------------------------------------------------------
-DUFF = rt.DuffingScenario(t_sim=20.0)  # 476 samples: the estimator starts at 202
+DUFF = rt.DuffingScenario.table_2(t_sim=20.0)  # 476 samples: the estimator starts at 202
 
 
 def _assert_same_duffing(a, b):
@@ -396,7 +396,8 @@ def test_duffing_batch_and_cli(tmp_path):
     for engine in ("python-control", "fast"):
         out[engine] = tmp_path / f"{engine}.csv"
         assert main(["run", "duffing", "--quiet", "--engine", engine, "--set",
-                     "t_sim=20", "--out", str(out[engine])]) == 0
+                     "t_sim=20", "--set", "weights=cosine", "--set", "solver=ls",
+                     "--out", str(out[engine])]) == 0
     assert out["fast"].read_text() == out["python-control"].read_text()
 
 
@@ -435,7 +436,7 @@ def test_drivers_agree_on_table_1(estimator, noise, seed):
 @pytest.mark.parametrize("noise, seed", [(0.0, None), (SNR_60, 7)],
                          ids=["noise-free", "60dB"])
 def test_drivers_agree_on_table_2(noise, seed):
-    sc = rt.DuffingScenario()
+    sc = rt.DuffingScenario.table_2()
     noise *= sc.amplitude
     a = rt.simulate_run(sc, engine="python-control", noise=noise, seed=seed,
                         progress=False)

@@ -171,8 +171,8 @@ def test_ekf_loop_runs_through_lost_samples():
 
 
 def test_duffing_loops_agree_under_faults_and_with_the_offset_model():
-    s = rt.DuffingScenario(t_sim=33.6, y_dropout=0.05, y_outlier=(0.01, 10.0),
-                           y_offset=0.01, offset=1)
+    s = rt.DuffingScenario.table_2(t_sim=33.6, y_dropout=0.05, y_outlier=(0.01, 10.0),
+                                   y_offset=0.01, offset=1)
     a = rt.simulate_duffing(s, noise=1e-3, seed=2, progress=False)
     b = rt.simulate_run(s, engine="fast", noise=1e-3, seed=2)
     for name in ("u", "y", "a2_hat", "a3_hat", "a2_f", "a3_f", "held", "ok"):

@@ -258,6 +258,15 @@ def _sandwich(R, R2, g):
     return plain, acc
 
 
+def _physical_estimate(y, u, r, dt, conversion):
+    """Batch window estimate (SVD): (m, d, c, cond, valid); the reference."""
+    theta, cond = arx_solve(y, u, r)
+    out = np.empty(5)
+    _outputs(np.asarray(theta, float), float(cond), float(dt),
+             conversion == "tustin", out)
+    return tuple(out)
+
+
 #: State: y[k-2], y[k-1], u[k-2], u[k-1], [R | Q^T b] (4 x 5), count, the
 #: factor of the rows weighted twice (4 x 5), the faded sum and count of the
 #: squared innovations, outputs `_OUTPUTS` (9)
