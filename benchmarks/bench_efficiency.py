@@ -17,7 +17,8 @@ signals). The issue asks spread <= 1.5 x bound.
 The Duffing part: Table 2 at 60 dB (sigma = 1e-3), seeds 6-25, the raw a2,
 a3 of the modulating estimator at the end of each segment and one memory
 (M + N_rts = 202 samples) before, against `crlb_duffing_window` over that
-memory (the issue asks a2 <= 2 x bound; a3: the ratio).
+memory (the issue asks a2 <= 2 x bound; a3: the ratio); then the same for
+the default settings (Hann, GLS, memory 252 samples).
 """
 
 from __future__ import annotations
@@ -64,12 +65,12 @@ def main() -> int:
               f"{sd:.2e} | {b['d']:.2e} | {sd / b['d']:.2f} | {nan} |")
     for q, v in ratios.items():
         print(f"{q}: spread / bound median {np.median(v):.2f}, range {min(v):.2f}-{max(v):.2f}")
-    _duffing()
+    _duffing(DuffingScenario.table_2(), "Table 2 (cosine, ls)")
+    _duffing(DuffingScenario(), "default (hann, gls, n_w=5, M=250)")
     return 0
 
 
-def _duffing() -> None:
-    sc = DuffingScenario()
+def _duffing(sc, label) -> None:
     ref = simulate_run(sc)
     runs = [simulate_run(sc, noise=1e-3, seed=s) for s in SEEDS]
     n = sc.M + sc.N_rts
@@ -79,6 +80,7 @@ def _duffing() -> None:
         ends += [k - n, k]
     bound = crlb(ref, 1e-3, times=ref.t[ends])
     print()
+    print(f"Duffing, {label}, memory {n} samples:")
     print("| t | a2: spread | bound | ratio | a3: spread | bound | ratio | NaN |")
     print("|---|---|---|---|---|---|---|---|")
     for i, k in enumerate(ends):

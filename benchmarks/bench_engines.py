@@ -106,7 +106,7 @@ def main(argv=None) -> int:
           f"{np.__version__}, numba {'yes' if HAVE_NUMBA else 'no (interpreted)'}")
     rows = [("linear", "oe", rt.LinearScenario(), 5, 1.0 / 3.0),
             ("linear", "arx", rt.LinearScenario(), 10, 1.0 / 3.0),
-            ("duffing", "modulating", rt.DuffingScenario(), 5, 0.2)]
+            ("duffing", "modulating", rt.DuffingScenario.table_2(), 5, 0.2)]
     print(f"{'loop':<9}{'estimator':<12}{'compiled µs':>12}{'/ budget':>9}"
           f"{'python-control µs':>19}{'ratio':>8}")
     for loop, est, sc, factor, pc_share in rows:
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
     print(f"{'Tracker.step':<21}{'median µs':>10}{'p90 µs':>9}  (goal <= 25 µs compiled)")
     for loop, est, sc in (("linear", "oe", rt.LinearScenario()),
                           ("linear", "arx", rt.LinearScenario()),
-                          ("duffing", "modulating", rt.DuffingScenario()),
+                          ("duffing", "modulating", rt.DuffingScenario.table_2()),
                           ("linear", "ekf", rt.LinearScenario())):
         med, p90 = tracker_step_us(sc, est)
         print(f"{loop + ' ' + est:<21}{med:10.1f}{p90:9.1f}")

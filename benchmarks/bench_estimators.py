@@ -66,7 +66,7 @@ def record(model: str):
         sc = LinearScenario()
         res = loops.simulate_linear(sc, estimator="arx", noise=0.0, progress=False)
     else:
-        sc = DuffingScenario()
+        sc = DuffingScenario.table_2()
         res = loops.simulate_duffing(sc, estimator="modulating", noise=0.0,
                                      progress=False)
     return sc, np.array(res["y"]), np.array(res["u"])

@@ -172,11 +172,11 @@ def part_b(repeat: int, rows=(50, 100, 200, 500)) -> list:
 def part_d(repeat: int, Ms=(200, 500, 1000, 2000)) -> dict:
     """Duffing loop (Table 2): per step, and as the window grows to M = 2000
     (dt = 0.042 * 200 / M: the same window duration, more samples)."""
-    sc = rt.DuffingScenario()
+    sc = rt.DuffingScenario.table_2()
     out = {"fast": _fast_step_us(sc, repeat),
            "python-control": _pc_step_us(sc, 1), "M": []}
     for M in Ms:
-        sc = rt.DuffingScenario(M=M, dt=0.042 * 200 / M, t_sim=100.8)
+        sc = rt.DuffingScenario.table_2(M=M, dt=0.042 * 200 / M, t_sim=100.8)
         fast = _fast_step_us(sc, max(5, repeat // 2))
         res = rt.fast.simulate_duffing_fast(sc, record_states=False)
         plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,

@@ -44,7 +44,7 @@ def _duffing(seeds):
         worst = {"a2": 0.0, "a3": 0.0}
         held = 0.0
         for seed in run_seeds:
-            r = simulate_run(DuffingScenario(**kw), noise=noise, seed=seed)
+            r = simulate_run(DuffingScenario.table_2(**kw), noise=noise, seed=seed)
             for err in r.steady_state_errors(r.scenario.steady_window, "_f"):
                 for q in worst:
                     worst[q] = max(worst[q], err[q])
