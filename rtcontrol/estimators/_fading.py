@@ -255,6 +255,20 @@ _extreme_sv = jit(jacobi_extreme_sv) if HAVE_NUMBA else _lapack_extreme_sv
 
 
 @jit
+def column_norms(Rz):
+    """Norms of the first p columns of the upper triangular ``Rz`` (p x p+1):
+    those of the matrix it factors."""
+    p = Rz.shape[0]
+    scale = np.empty(p)
+    for j in range(p):
+        acc = 0.0
+        for i in range(j + 1):
+            acc += Rz[i, j] * Rz[i, j]
+        scale[j] = math.sqrt(acc)
+    return scale
+
+
+@jit
 def qr_solve(Rz, n_rows: int):
     """Solve the least-squares problem held in ``[R | Q^T b]``.
 
@@ -275,12 +289,8 @@ def qr_solve(Rz, n_rows: int):
     """
     p = Rz.shape[0]
     theta = np.full(p, np.nan)
-    scale = np.empty(p)
+    scale = column_norms(Rz)
     for j in range(p):
-        acc = 0.0
-        for i in range(j + 1):
-            acc += Rz[i, j] * Rz[i, j]
-        scale[j] = math.sqrt(acc)
         if not (scale[j] > 0 and math.isfinite(scale[j])):
             return theta, math.inf
     S = np.zeros((p, p))

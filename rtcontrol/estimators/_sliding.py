@@ -57,7 +57,7 @@ import math
 import numpy as np
 
 from .._jit import HAVE_NUMBA, jit
-from ._fading import qr_solve, qr_update
+from ._fading import column_norms, qr_solve, qr_update
 from ._se import SE_UNBOUNDED, bounded_se
 
 __all__ = ["SlidingPlan", "noise_variance", "sliding_outputs", "sliding_plan",
@@ -260,12 +260,7 @@ def _ls_gain(Rz, Aw, row_w):
     per row), pinv(Aw) = diag(1/scale) Sc^-1 Q^T (back substitution).
     """
     p, n_rows = Rz.shape[0], Aw.shape[0]
-    scale = np.empty(p)
-    for j in range(p):
-        acc = 0.0
-        for i in range(j + 1):
-            acc += Rz[i, j] * Rz[i, j]
-        scale[j] = math.sqrt(acc)
+    scale = column_norms(Rz)
     Hw = np.empty((p, n_rows))
     q = np.empty(p)
     h = np.empty(p)

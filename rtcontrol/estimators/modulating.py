@@ -504,13 +504,7 @@ def gls_covariance(A, C):
 
 
 def modulating_fit(y, u, plan: ModulatingPlan):
-    """`modulating_solve` and the covariance of its estimate.
-
-    Parameters
-    ----------
-    y, u : ndarray, shape (plan.window,)
-        Sensed positions and held inputs, oldest first.
-    plan : ModulatingPlan
+    """`modulating_solve` (same arguments) and the covariance of its estimate.
 
     Returns
     -------
