@@ -67,9 +67,9 @@ def crlb_window(y, u, dt: float, m: float, d: float, c: float, noise: float, *,
     z, X, r0 = _work(n)
     lt = np.log([m, d, c])
     wide = np.full(3, math.inf)
-    _, _, _, se = gauss_newton(lt, y, u, 0, n, dt, 0.0, FD_STEP, bool(offset), math.inf,
-                               -wide, wide, z, X, r0, np.empty(n), np.empty((n, 3)),
-                               0.0)
+    se = gauss_newton(lt, y, u, 0, n, dt, 0.0, FD_STEP, bool(offset), math.inf, -wide,
+                      wide, z, X, r0, np.empty(n), np.empty((n, 3)),
+                      np.empty((n, 3)))[3]
     return {"w0": float(noise * se[0]), "d": float(noise * se[1])}
 
 

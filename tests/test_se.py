@@ -21,10 +21,9 @@ import rtcontrol as rt
 from rtcontrol.baselines import ekf_se, linear_ekf_model
 from rtcontrol.bounds import crlb_window
 from rtcontrol.cli import main
-from rtcontrol.estimators._oe_fit import _tracked_variance
 from rtcontrol.estimators._se import SE_UNBOUNDED, bounded_se, read_se
 from rtcontrol.estimators.arx import arx_from_physical, estimate_linear
-from rtcontrol.estimators.output_error import MC_COND
+from rtcontrol.estimators.output_error import MC_COND, _propagate, _shift_sensitivity
 from rtcontrol.fast import simulate_run
 from rtcontrol.scenarios import DuffingScenario, LinearScenario
 
@@ -42,23 +41,34 @@ def test_the_signal_convention_of_an_unbounded_error():
     assert 0.0 * SE_UNBOUNDED == 0.0  # harmless on python-control's connection map
 
 
-# -- the tracker's smoothing -------------------------------------------------
+# -- the tracker's noise sensitivity ---------------------------------------------
 
-def test_tracked_variance_is_that_of_a_simulated_smoother():
-    # windows of n samples: the moving average of white noise has exactly the
-    # correlation 1 - l/n the factor assumes; an exponential smoother with
-    # gain g over it, in steady state. 4e5 samples, memory ~1/g = 50: ~8000
-    # independent stretches, so the variance ratio is known to ~2 % (1 sigma)
-    n, g = 60, 0.02
-    rng = np.random.default_rng(3)
-    e = scipy.signal.lfilter(np.ones(n) / n, [1.0], rng.normal(size=400_000))[n:]
-    smooth = scipy.signal.lfilter([g], [1.0, g - 1.0], e)[5000:]
-    measured = np.var(smooth) / np.var(e)
-    assert _tracked_variance(g, n, 1e9) == pytest.approx(measured, rel=0.08)
-    # each sample the window's own fit; a smoother just started: its start
-    assert _tracked_variance(1.0, n, 1e9) == 1.0
-    assert _tracked_variance(g, n, 0.0) == pytest.approx(1.0)
-    assert _tracked_variance(1e-9, n, 1e13) == pytest.approx(1e-9 * n / 2, rel=0.05)
+def test_propagated_covariance_is_that_of_the_composed_steps():
+    # the tracker's iterate after K damped steps is linear in the noise of
+    # every sample it saw: compose the steps' maps directly over the whole
+    # record (G, 3 x all samples) and compare with what the state keeps (H
+    # over the sliding window, the samples gone as a 3 x 3 covariance).
+    # Exact arithmetic up to rounding: rtol 1e-10 (products of ~40 3 x 3
+    # maps of norm ~1)
+    Lb, K = 6, 40
+    rng = np.random.default_rng(8)
+    maps = np.zeros((3, 3, Lb))
+    H, gone = np.zeros((3, Lb)), np.zeros((3, 3))
+    G = np.zeros((3, K + Lb))
+    for k in range(K):
+        maps[:] = 0.0
+        maps[0, :, :3] = np.eye(3) - 0.3 * rng.random((3, 3))  # M
+        maps[1] = rng.normal(size=(3, Lb))  # P over the window
+        maps[2] = rng.normal(size=(3, Lb))  # the undamped pseudo-inverse
+        if k > 0:
+            _shift_sensitivity(H, gone)
+        _propagate(H, gone, maps, k > 0)
+        if k == 0:
+            G[:, :Lb] = maps[2]
+        else:
+            G = maps[0, :, :3] @ G
+            G[:, k:k + Lb] += maps[1]
+    np.testing.assert_allclose(H @ H.T + gone, G @ G.T, rtol=1e-10)
 
 
 # -- ARX ------------------------------------------------------------------------

@@ -404,36 +404,10 @@ else:
 # -- one Gauss-Newton step and the global start point -------------------------
 
 @jit
-def _tracked_variance(g: float, n: int, age: float) -> float:
-    """Variance factor of a direction the tracker moves by the fraction `g` of
-    the window's Gauss-Newton step per sample: an exponential smoother, gain
-    g, of the window estimates along it, run for `age` samples from a start
-    as uncertain as one window (share (1-g)**(2 age)). Windows n samples
-    long l samples apart share n - l samples; with noise weights that are a
-    function of absolute time (the response's sensitivities) of even
-    energy over the window, their estimates correlate as 1 - l/n, so the
-    factor is g/(2-g) sum_l (1 - |l|/n) (1-g)**|l|: 1 for g = 1 (each sample
-    the window's own fit), ~ g n / 2 for g << 1/n. Measured against the
-    spread over seeds (benchmarks/bench_coverage.py, ``aux=tone``): 2.4x the
-    variance, i.e. conservative by 1.55 in the standard error; weights tied
-    to the window's position instead (sum_i w_i w_(i+l)) gave 0.6x.
-    """
-    if g >= 1.0:
-        return 1.0
-    a = 1.0 - g
-    lags = np.arange(1, n)
-    # the sum directly: its closed form cancels catastrophically for g << 1/n
-    steady = g / (2.0 - g) * (1.0 + 2.0 * np.sum((1.0 - lags / n) * a ** lags))
-    start = a ** (2.0 * age)
-    return min(max(steady * (1.0 - start) + start, 0.0), 1.0)
-
-
-@jit
 def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
-                 r1, J, age):
+                 r1, J, Js):
     """One damped Gauss-Newton step of the window fit at ``lt`` = (ln m, ln d,
-    ln c); ``lo``, ``hi`` bound the iterate; `age`: samples the tracker has
-    followed this fit (for the tracked errors of m and c, see ``se``).
+    ln c); ``lo``, ``hi`` bound the iterate.
 
     The Jacobian by forward differences (step `h` in ln units), columns
     scaled to unit norm; `mu` damps the scaled directions (singular value
@@ -447,23 +421,17 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
         RMS residual at `lt`.
     cond : float
         Condition number of the scaled Jacobian (inf if singular).
-    se : ndarray, shape (8,)
+    se : ndarray, shape (4,)
         Standard errors per unit noise standard deviation of (ln omega_0,
         ln d, ln m, ln c) from (J^T J)^-1 of the profiled residual (the
         window's initial state eliminated: variable projection gives the
-        same covariance of the parameters as the full problem; inf where
-        not identified), then the tracker's: (ln omega_0, ln d) through one
-        damped step (filter factors s / (s**2 + mu) on the scaled singular
-        directions), (ln m, ln c) through the damped steps of `age` samples
-        (`_tracked_variance`: a held direction keeps the error of the
-        windows it was last identified from; large where never identified).
-        The two differ where a direction is held: in steady resonance the
-        weak direction (m and c together, Section 5.1) is nearly but not
-        exactly orthogonal to d at an estimate away from the truth, and
-        its huge undamped variance leaks into ln d (measured 2-6x the
-        Cramer-Rao bound at the estimate, 1x at the truth), while the
-        tracker holds that direction and the estimates spread as the bound
-        says (benchmarks/bench_coverage.py).
+        same covariance of the parameters as the full problem); inf where
+        not identified. The window's own information, undamped (the
+        tracker's errors: `rtcontrol.estimators.output_error`).
+    V, s, scale : ndarray
+        The scaled Jacobian's right singular vectors (columns), singular
+        values and column scales (J = Js diag(scale), Js = U diag(s) V^T,
+        written into ``Js[:n]``).
     """
     ss = residual(lt[0], lt[1], lt[2], y, u, n0, n, dt, offset, z, X, r0)
     rms = math.sqrt(ss / max(window_count(y, n0, n), 1))  # lost samples: weight 0
@@ -473,11 +441,12 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
         p[i] += h
         residual(p[0], p[1], p[2], y, u, n0, n, dt, offset, z, X, r1)
         scale[i] = difference_column(r1, r0, h, J, i, n)
-    se = np.full(8, math.inf)
+    se = np.full(4, math.inf)
     for i in range(3):
         if not (scale[i] > 0 and math.isfinite(scale[i])):
-            return lt.copy(), rms, math.inf, se
+            return lt.copy(), rms, math.inf, se, np.eye(3), np.zeros(3), scale
     scale_columns(J, scale, n)
+    Js[:n] = J[:n]  # damped_step overwrites J
     dz, s, V = damped_step(J, r0, n, mu)
     step = dz / scale
     big = max(abs(step[0]), abs(step[1]), abs(step[2]))
@@ -488,27 +457,20 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
         new[i] = min(max(lt[i] + step[i], lo[i]), hi[i])
     smax, smin = max(s[0], s[1], s[2]), min(s[0], s[1], s[2])
     cond = smax / smin if smin > 0 else math.inf
-    # covariance of ln theta per unit noise variance: (J^T J)^-1, and the
-    # damped step's: V diag(s / (s**2 + mu))**2 V^T
-    tracked = np.ones(3)
-    for j in range(3):
-        if s[j] > 0:
-            tracked[j] = _tracked_variance(s[j] * s[j] / (s[j] * s[j] + mu), n, age)
-    for k in range(8):
+    # covariance of ln theta per unit noise variance: (J^T J)^-1
+    for k in range(4):
         acc = 0.0
         for j in range(3):
             w = 0.0
             for i in range(3):
-                w += V[i, j] * _SE_DIRECTIONS[k % 4, i] / scale[i]
-            if 4 <= k < 6:
-                acc += (w * s[j] / (s[j] * s[j] + mu)) ** 2
-            elif s[j] > 0:
-                acc += (tracked[j] if k >= 6 else 1.0) * (w / s[j]) ** 2
+                w += V[i, j] * _SE_DIRECTIONS[k, i] / scale[i]
+            if s[j] > 0:
+                acc += (w / s[j]) ** 2
             elif w != 0.0:
                 acc = math.inf
         if math.isfinite(acc):
             se[k] = math.sqrt(acc)
-    return new, rms, cond, se
+    return new, rms, cond, se, V, s, scale
 
 
 @jit

@@ -111,6 +111,13 @@ N_MEMORY = 11  # iterate (3), anchor (3), sigma2, failed, anchored, streak, n_wi
 N_OUT = len(OE_OUTPUTS)
 
 
+@jit
+def memory_size(Lb: int) -> int:
+    """The tracker's memory: `N_MEMORY`, the iterate's noise sensitivity over
+    the window (3 x Lb) and the covariance of the samples gone (3 x 3)."""
+    return N_MEMORY + 3 * Lb + 9
+
+
 def mc_identified(cond) -> np.ndarray:
     """True where the estimator's `cond` says m and c are separately identified."""
     cond = np.asarray(cond, float)
@@ -196,24 +203,26 @@ class OESettings:
 
     @property
     def state_size(self) -> int:
-        return 2 * self.window + 1 + N_MEMORY + len(OE_OUTPUTS)
+        return 2 * self.window + 1 + memory_size(self.window) + len(OE_OUTPUTS)
 
     @property
     def outputs(self) -> slice:
         """State slice of the outputs `OE_OUTPUTS`."""
-        i = 2 * self.window + 1 + N_MEMORY
+        i = 2 * self.window + 1 + memory_size(self.window)
         return slice(i, i + len(OE_OUTPUTS))
 
     @property
     def memory(self) -> slice:
         i = 2 * self.window + 1
-        return slice(i, i + N_MEMORY)
+        return slice(i, i + memory_size(self.window))
 
     def state_labels(self) -> list:
         Lb = self.window
         return ([f"y_win[{j}]" for j in range(Lb)] + [f"u_win[{j}]" for j in range(Lb)]
                 + ["count", "ln_m", "ln_d", "ln_c", "ln_m_ok", "ln_d_ok", "ln_c_ok",
                    "sigma2", "failed", "anchored", "streak", "n_win"]
+                + [f"H[{a}][{j}]" for a in range(3) for j in range(Lb)]
+                + [f"gone[{a}][{b}]" for a in range(3) for b in range(3)]
                 + list(OE_OUTPUTS))
 
     def initial_state(self) -> np.ndarray:
@@ -235,8 +244,9 @@ class OESettings:
 
 @jit
 def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1,
-         J, age):
-    """One Gauss-Newton step on the window, with the convergence test.
+         J, Js, maps):
+    """One Gauss-Newton step on the window, with the convergence test; its
+    noise maps into ``maps`` (`_noise_maps`).
 
     The damping scales with the noise-to-signal power ratio: noise-free data
     identify every direction, noisy data only the strong ones. Converged:
@@ -247,8 +257,10 @@ def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1
     damping = 1e-14
     if anchored and 0 < power < math.inf:
         damping = max(mu * sigma2 / power, 1e-14)
-    new, rms, cond, se = gauss_newton(lt, y, u, n0, n, dt, damping, FD_STEP,
-                                      offset, MAX_STEP, lo, hi, z, X, r0, r1, J, age)
+    new, rms, cond, se, V, s, scale = gauss_newton(lt, y, u, n0, n, dt, damping,
+                                                   FD_STEP, offset, MAX_STEP, lo, hi,
+                                                   z, X, r0, r1, J, Js)
+    _noise_maps(Js, V, s, scale, damping, n0, n, maps)
     n0_noise = n1_noise = 0.0
     if sigma2 > 0:
         n0_noise = 3 * math.sqrt(sigma2) * se[0]
@@ -259,6 +271,65 @@ def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1
                  and moved <= 1e-2
                  and 2 * window_count(y, n0, n) >= n)  # at most half the window lost
     return new, rms, (cond if math.isfinite(cond) else 0.0), se, converged, power
+
+
+@jit
+def _noise_maps(Js, V, s, scale, mu, n0, n, maps):
+    """How one damped Gauss-Newton step moves the iterate's error.
+
+    Linearised, the step maps the error e of (ln m, ln d, ln c) and the
+    window's noise w to ``M e + P w``: M = I - P J = diag(1/scale) V
+    diag(mu / (s**2 + mu)) V^T diag(scale), P = diag(1/scale) V diag(1 /
+    (s**2 + mu)) V^T Js^T (Js the scaled Jacobian, = U diag(s) V^T). Writes
+    ``maps[0]`` = M (3 x 3, in its first columns), ``maps[1]`` = P and
+    ``maps[2]`` = the undamped pseudo-inverse (mu = 0; zero along a
+    direction with s = 0) over the window's columns ``n0:n0+n`` (3 x Lb,
+    zero elsewhere).
+    """
+    maps[:, :, :] = 0.0
+    damp = np.zeros(3)
+    full = np.zeros(3)
+    for j in range(3):
+        s2 = s[j] * s[j]
+        if s2 + mu > 0:
+            damp[j] = 1.0 / (s2 + mu)
+        if s2 > 0:
+            full[j] = 1.0 / s2
+    Vs = np.ascontiguousarray(V) / np.expand_dims(scale, 1)  # diag(1/scale) V
+    maps[0, :, 0:3] = np.dot(Vs * (mu * damp), np.ascontiguousarray(V.T) * scale)
+    VtJ = np.dot(np.ascontiguousarray(V.T), np.ascontiguousarray(Js[:n].T))
+    maps[1, :, n0:n0 + n] = np.dot(Vs * damp, VtJ)
+    maps[2, :, n0:n0 + n] = np.dot(Vs * full, VtJ)
+
+
+@jit
+def _propagate(H, gone, maps, tracking):
+    """The tracker's noise sensitivity after one step, in place: ``H`` (3 x
+    Lb, the error's weights on the window's noise samples) and ``gone`` (3 x
+    3, the covariance from samples that left the window). Tracking: H <- M H
+    + P, gone <- M gone M^T; otherwise (a fresh start: the start point is the
+    window's own fit) H <- the undamped pseudo-inverse, gone <- 0."""
+    if not tracking:
+        H[:, :] = maps[2]
+        gone[:, :] = 0.0
+        return
+    M = maps[0, :, 0:3].copy()
+    H[:, :] = np.dot(M, H) + maps[1]
+    gone[:, :] = np.dot(np.dot(M, gone), M.T)
+
+
+@jit
+def _shift_sensitivity(H, gone):
+    """The window moves by one sample: the oldest column of H leaves into
+    ``gone``, a zero column enters."""
+    Lb = H.shape[1]
+    for a in range(3):
+        for b in range(3):
+            gone[a, b] += H[a, 0] * H[b, 0]
+    for a in range(3):
+        for c in range(Lb - 1):
+            H[a, c] = H[a, c + 1]
+        H[a, Lb - 1] = 0.0
 
 
 @jit
@@ -280,29 +351,35 @@ def _floor(sigma2, rms, power, anchored, L):
 
 
 @jit
-def _write_outputs(out, lt, cond, valid, se, sigma2):
+def _write_outputs(out, lt, cond, valid, cov, sigma2):
     """(m, d, c, cond, valid, m_se, d_se, c_se, w0_se) at ``lt``: the standard
-    errors are those of the window's fit (``se`` per unit noise, ln units, from
-    `gauss_newton`) times the tracked noise floor, by the delta method
-    (sd(p) = p sd(ln p)); `SE_UNBOUNDED` where not identified. omega_0 and
-    d: through the damped step, the error of the estimate the tracker moves
-    (the direction it holds does not move it); m and c: undamped, their
-    whole uncertainty, large where they are not identified (``cond`` >
-    `MC_COND`)."""
-    sigma = math.sqrt(sigma2)
+    errors from ``cov`` (covariance of the ln-parameters per unit noise
+    variance) times the tracked noise floor, by the delta method (sd(p) =
+    p sd(ln p)); `SE_UNBOUNDED` where not finite."""
     m, d, c = math.exp(lt[0]), math.exp(lt[1]), math.exp(lt[2])
     out[0], out[1], out[2], out[3], out[4] = m, d, c, cond, valid
-    out[5] = bounded_se(m * sigma * se[6])
-    out[6] = bounded_se(d * sigma * se[5])
-    out[7] = bounded_se(c * sigma * se[7])
-    out[8] = bounded_se(math.sqrt(c / m) * sigma * se[4])
+    w0 = 0.25 * (cov[0, 0] + cov[2, 2] - 2.0 * cov[0, 2])  # ln omega_0
+    out[5] = _se_of(m, cov[0, 0], sigma2)
+    out[6] = _se_of(d, cov[1, 1], sigma2)
+    out[7] = _se_of(c, cov[2, 2], sigma2)
+    out[8] = _se_of(math.sqrt(c / m), w0, sigma2)
+
+
+@jit
+def _se_of(p, var, sigma2):
+    """p sd(ln p) from the ln-variance per unit noise variance."""
+    if not math.isfinite(var):
+        return bounded_se(math.inf)
+    return bounded_se(p * math.sqrt(max(var, 0.0) * sigma2))
 
 
 @jit
 def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     """The tracker's update on windows y, u (Lb samples); writes the outputs.
 
-    `mem` is the memory (`N_MEMORY`); returns the next one. Modes by
+    `mem` is the memory (`memory_size`: `N_MEMORY` numbers, then the
+    iterate's noise sensitivity H (3 x Lb) and covariance of samples gone
+    (3 x 3), `_propagate`); returns the next one. Modes by
     ``failed``: 0 tracking, one Gauss-Newton step per sample on the last
     ``n_win`` samples (growing from L to Lb while the fit stays valid);
     1 ... L-1 re-acquiring after the start or a jump (at most ``failed``
@@ -312,29 +389,42 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     `SE_W0_MAX`, `SE_D_MAX`; a false alarm (noise) ends when the anchor fits
     the full window again. >= L: lost, the full window with a global start
     every L samples.
+
+    Standard errors: while tracking, those of the iterate through every
+    damped step it took (`_propagate`; a held direction keeps the error it
+    had when last identified, so m and c read large in steady resonance:
+    Section 5.1); after a start, a restart or re-acquisition, the window's
+    own (the undamped pseudo-inverse).
     """
     z = np.empty(Lb)
     r0 = np.empty(Lb)
     r1 = np.empty(Lb)
     X = np.empty((Lb, 3))
     J = np.empty((Lb, 3))
+    Js = np.empty((Lb, 3))
     A = np.empty((Lb, 4))
+    maps = np.empty((3, 3, Lb))
     lt, lt_ok = mem[0:3].copy(), mem[3:6].copy()
     sigma2, failed, anchored = mem[6], int(mem[7]), mem[8] > 0
     streak0 = mem[9]
     streak, n_win = streak0, int(mem[10])
-    nxt = np.empty(N_MEMORY)
+    nxt = mem.copy()
+    ih = N_MEMORY
+    H = nxt[ih:ih + 3 * Lb].reshape((3, Lb))
+    gone = nxt[ih + 3 * Lb:ih + 3 * Lb + 9].reshape((3, 3))
+    _shift_sensitivity(H, gone)
     reacquiring = 0 < failed < L
     n = n_win if failed == 0 else L
     if reacquiring:
         if anchored:
             _, rms, cond, se, _, power = _fit(lt_ok, y, u, Lb - L, L, dt, sigma2,
                                               True, mu, offset, lo, hi, z, X, r0,
-                                              r1, J, 0.0)
+                                              r1, J, Js, maps)
             if _fits(rms, sigma2, power, tol2):
                 nxt[0:3], nxt[3:6] = lt_ok, lt_ok
                 nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = sigma2, 0, 1, streak + 1, L
-                _write_outputs(out, lt_ok, cond, 1.0, se, sigma2)
+                _propagate(H, gone, maps, False)
+                _write_outputs(out, lt_ok, cond, 1.0, np.dot(H, H.T), sigma2)
                 return nxt
         n = failed
         if n < n_min:  # too few samples since the jump (or the start)
@@ -350,9 +440,13 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     if failed and restart_due(n if failed < L else failed, n_min, L):
         lt, _ = restart(lt, lt_ok, y, u, n0, n, dt, offset, lo, hi, RESTART_SPAN,
                         RESTART_SPACING, z, X, r0, A)
+    tracking = failed == 0
+    cov = np.dot(H, H.T) + gone  # of lt, the iterate this sample reports
     new, rms, cond, se, ok, power = _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu,
-                                         offset, lo, hi, z, X, r0, r1, J,
-                                         streak0 if failed == 0 else 0.0)
+                                         offset, lo, hi, z, X, r0, r1, J, Js, maps)
+    if not tracking:  # a start point, not the end of a run of steps
+        cov = np.dot(maps[2], maps[2].T)
+    _propagate(H, gone, maps, tracking)
     if not reacquiring or not anchored:
         sigma2 = _floor(sigma2, rms, power, anchored, L)
     ok = ok and _fits(rms, sigma2, power, tol2)
@@ -386,7 +480,7 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     nxt[0:3], nxt[3:6] = new, lt_ok
     nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = (sigma2, failed,
                                                1.0 if anchored else 0.0, streak, n_win)
-    _write_outputs(out, lt, cond, 1.0 if ok else 0.0, se, sigma2)
+    _write_outputs(out, lt, cond, 1.0 if ok else 0.0, cov, sigma2)
     return nxt
 
 
@@ -419,19 +513,20 @@ def oe_update(x, yk: float, uk: float, dt: float, L: int, Lb: int, n_min: int,
     xn[Lb:ic - 1] = x[Lb + 1:ic]
     xn[ic - 1] = uk
     xn[ic] = min(x[ic] + 1.0, float(Lb))
+    nm = memory_size(Lb)
     if x[ic] > 0:
-        mem = x[ic + 1:ic + 1 + N_MEMORY].copy()
+        mem = x[ic + 1:ic + 1 + nm].copy()
     else:  # the start is a re-acquisition without anchor
-        mem = np.zeros(N_MEMORY)
+        mem = np.zeros(nm)
         mem[0:3], mem[3:6] = lt_nom, lt_nom
         mem[7], mem[10] = 1.0, L
     out = np.empty(N_OUT)
-    xn[ic + 1:ic + 1 + N_MEMORY] = _track(mem, xn[0:Lb], xn[Lb:ic], dt, L, Lb,
-                                          n_min, lo, hi, mu, tol2, offset, out)
+    xn[ic + 1:ic + 1 + nm] = _track(mem, xn[0:Lb], xn[Lb:ic], dt, L, Lb, n_min, lo,
+                                    hi, mu, tol2, offset, out)
     if not math.isfinite(out[0] + out[1] + out[2]):
         out[:] = 0.0
         out[5:9] = bounded_se(math.inf)
-    xn[ic + 1 + N_MEMORY:ic + 1 + N_MEMORY + N_OUT] = out
+    xn[ic + 1 + nm:ic + 1 + nm + N_OUT] = out
     return xn
 
 
@@ -440,7 +535,7 @@ def _oe_sweep(y, u, n_state, dt, L, Lb, n_min, lt_nom, lo, hi, mu, tol2, offset)
     """Offline: the block's outputs after each sample."""
     out = np.empty((y.shape[0], N_OUT))
     x = np.zeros(n_state)
-    i = 2 * Lb + 1 + N_MEMORY
+    i = 2 * Lb + 1 + memory_size(Lb)
     for k in range(y.shape[0]):
         x = oe_update(x, y[k], u[k], dt, L, Lb, n_min, lt_nom, lo, hi, mu, tol2,
                       offset)
@@ -521,10 +616,10 @@ def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = FD_STEP,
     lo, hi = ((np.full(3, -math.inf), np.full(3, math.inf)) if box is None else
               (np.asarray(box[0], float), np.asarray(box[1], float)))
     z, X, r0 = _work(n)
-    new, rms, cond, _ = gauss_newton(np.array(log_theta, float), y, u, 0, n,
-                                     float(dt), float(mu), float(h), bool(offset),
-                                     float(max_step), lo, hi, z, X, r0, np.empty(n),
-                                     np.empty((n, 3)), 0.0)
+    new, rms, cond = gauss_newton(np.array(log_theta, float), y, u, 0, n, float(dt),
+                                  float(mu), float(h), bool(offset), float(max_step),
+                                  lo, hi, z, X, r0, np.empty(n), np.empty((n, 3)),
+                                  np.empty((n, 3)))[:3]
     return new, rms, cond
 
 
