@@ -399,9 +399,10 @@ class LinearScenario(_Scenario, Hardware):
     def _loop_states(self) -> tuple:
         """Upper bound of the loop's state count over the estimators, and
         what sets it. Measured with `linear_loop` (tests/test_scenarios.py):
-        oe 2 L_max + 2 N_energy + 3 filter_order + 38 (L_max = 2 L by
-        default); arx, ekf 2 N_energy + 3 filter_order + 51."""
-        n = 2 * self.oe_window + 2 * self.N_energy + 3 * self.filter_order + 100
+        oe 5 L_max + 2 N_energy + 3 filter_order + 47 (L_max = 2 L by
+        default: the windows of y and u and the error's sensitivity to
+        them, 3 per sample); arx, ekf 2 N_energy + 3 filter_order + 72."""
+        n = 5 * self.oe_window + 2 * self.N_energy + 3 * self.filter_order + 120
         return int(n), " (L_max, N_energy)"
     steady_window = 1e-4  # s: steady state = median over the last 0.1 ms
     peak_window = 100  # samples per resonance-amplitude window
