@@ -659,6 +659,9 @@ class DuffingScenario(_Scenario, Hardware):
     def __post_init__(self):
         check_choice("weights", self.weights, tuple(WEIGHT_DEFAULTS))
         M, n_w = WEIGHT_DEFAULTS[self.weights]
+        # settings left to the family; `replace` resolves them again
+        object.__setattr__(self, "_defaulted", tuple(
+            name for name in ("M", "n_w") if getattr(self, name) is None))
         if self.n_w is None:  # the family's own
             object.__setattr__(self, "n_w", n_w)
         n = _check_common(self)
@@ -681,6 +684,13 @@ class DuffingScenario(_Scenario, Hardware):
         check_choice("excitation", self.excitation, FORMS)
         _check_ekf(self)
         self._check_memory(n)
+
+    def replace(self, **settings):
+        """Return a copy with `settings` changed (validated); M and n_w left
+        to the weighting family follow the copy's family and run length."""
+        for name in self._defaulted:
+            settings.setdefault(name, None)
+        return super().replace(**settings)
 
     @classmethod
     def table_2(cls, **changes) -> "DuffingScenario":

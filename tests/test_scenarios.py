@@ -113,7 +113,7 @@ def test_plausible(p, ok):
          r"got t_sim=1000000000.0"),
         (LinearScenario, {"t_sim": 1e300, "dt": 1e-300}, r"at most 10000000 samples"),
         (LinearScenario, {"t_sim": 30.0}, r"t_sim must keep the recorded loop state "
-         r"within 4 GB \(756 states \(L_max, N_energy\)"),
+         r"within 4 GB \(1676 states \(L_max, N_energy\)"),
         (LinearScenario, {"N_exc": 1e30},
          r"N_exc must be an integer in \[1, 1001\] \(at most the run's samples\); "
          r"got N_exc=1e\+30"),

@@ -23,7 +23,17 @@ from rtcontrol.bounds import crlb_window
 from rtcontrol.cli import main
 from rtcontrol.estimators._se import SE_UNBOUNDED, bounded_se, read_se
 from rtcontrol.estimators.arx import arx_from_physical, estimate_linear
-from rtcontrol.estimators.output_error import MC_COND, _propagate, _shift_sensitivity
+from rtcontrol.estimators._oe_fit import gauss_newton
+from rtcontrol.estimators.output_error import (
+    FD_STEP,
+    MC_COND,
+    _shift_sensitivity,
+    noise_maps_loops,
+    noise_maps_numpy,
+    oe_step,
+    propagate_loops,
+    propagate_numpy,
+)
 from rtcontrol.fast import simulate_run
 from rtcontrol.scenarios import DuffingScenario, LinearScenario
 
@@ -43,7 +53,9 @@ def test_the_signal_convention_of_an_unbounded_error():
 
 # -- the tracker's noise sensitivity ---------------------------------------------
 
-def test_propagated_covariance_is_that_of_the_composed_steps():
+@pytest.mark.parametrize("propagate", [propagate_loops, propagate_numpy],
+                         ids=["loops", "numpy"])
+def test_propagated_covariance_is_that_of_the_composed_steps(propagate):
     # the tracker's iterate after K damped steps is linear in the noise of
     # every sample it saw: compose the steps' maps directly over the whole
     # record (G, 3 x all samples) and compare with what the state keeps (H
@@ -62,13 +74,60 @@ def test_propagated_covariance_is_that_of_the_composed_steps():
         maps[2] = rng.normal(size=(3, Lb))  # the undamped pseudo-inverse
         if k > 0:
             _shift_sensitivity(H, gone)
-        _propagate(H, gone, maps, k > 0)
+        propagate(H, gone, maps, k > 0)
         if k == 0:
             G[:, :Lb] = maps[2]
         else:
             G = maps[0, :, :3] @ G
             G[:, k:k + Lb] += maps[1]
     np.testing.assert_allclose(H @ H.T + gone, G @ G.T, rtol=1e-10)
+
+
+def _window(n=300, noise=0.0, seed=0):
+    """A driven window of Table 1's oscillator at two frequencies (exact ZOH)."""
+    from rtcontrol.sampling import oscillator_zoh
+
+    Phi, Gamma = oscillator_zoh(M, D, C, DT)
+    t = np.arange(n) * DT
+    u = D * W0 * S.x0 * (np.cos(W0 * t) + 0.5 * np.cos(1.3 * W0 * t))
+    x, y = np.array([S.x0, 0.0]), np.empty(n)
+    for k in range(n):
+        y[k] = x[0]
+        x = Phi @ x + np.ravel(Gamma) * u[k]
+    return y + np.random.default_rng(seed).normal(0, noise, n), u
+
+
+def test_noise_maps_are_the_linearised_gauss_newton_step():
+    # the maps against finite differences of the step itself (`oe_step`), at
+    # the truth on noise-free data (residual 0, so the step's derivative is
+    # the Gauss-Newton one, I - P J, exactly to first order): the iterate's
+    # error e -> M e, the noise w -> -P w (the residual is y - model).
+    # Differences of 1e-5 (ln units) and 1e-9 x0 against the FD Jacobian's
+    # own step 1e-6: agreement to ~1e-3 relative
+    y, u = _window()
+    n, mu = y.size, 1e-3
+    lt = np.log([M, D, C])
+    z, X, r0 = np.empty(n), np.empty((n, 3)), np.empty(n)
+    Js = np.empty((n, 3))
+    _, _, _, _, V, s, scale = gauss_newton(lt, y, u, 0, n, DT, mu, FD_STEP, False,
+                                           10.0, np.full(3, -50.0), np.full(3, 50.0),
+                                           z, X, r0, np.empty(n), np.empty((n, 3)), Js)
+    maps = np.zeros((3, 3, n))
+    assert not noise_maps_numpy(Js, V, s, scale, mu, 0, n, maps)
+    maps_loops = np.zeros((3, 3, n))
+    noise_maps_loops(Js, V, s, scale, mu, 0, n, maps_loops)
+    np.testing.assert_allclose(maps_loops, maps, rtol=1e-9, atol=1e-12 * np.abs(maps).max())
+    base = oe_step(lt, y, u, DT, mu=mu)[0]
+    for i in range(3):
+        de = np.zeros(3)
+        de[i] = 1e-5
+        moved = oe_step(lt + de, y, u, DT, mu=mu)[0] - base
+        np.testing.assert_allclose(moved, maps[0, :, :3] @ de, rtol=2e-3,
+                                   atol=2e-3 * 1e-5)
+    dw = np.random.default_rng(1).normal(0, 1e-9 * S.x0, n)
+    moved = oe_step(lt, y + dw, u, DT, mu=mu)[0] - base
+    np.testing.assert_allclose(moved, -maps[1] @ dw, rtol=2e-3,
+                               atol=2e-3 * np.abs(maps[1] @ dw).max())
 
 
 # -- ARX ------------------------------------------------------------------------

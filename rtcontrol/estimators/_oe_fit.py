@@ -431,7 +431,8 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
     V, s, scale : ndarray
         The scaled Jacobian's right singular vectors (columns), singular
         values and column scales (J = Js diag(scale), Js = U diag(s) V^T,
-        written into ``Js[:n]``).
+        written into ``Js[:n]``; I, 0, 1 and Js = 0 where a column vanishes
+        or is not finite).
     """
     ss = residual(lt[0], lt[1], lt[2], y, u, n0, n, dt, offset, z, X, r0)
     rms = math.sqrt(ss / max(window_count(y, n0, n), 1))  # lost samples: weight 0
@@ -444,7 +445,8 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
     se = np.full(4, math.inf)
     for i in range(3):
         if not (scale[i] > 0 and math.isfinite(scale[i])):
-            return lt.copy(), rms, math.inf, se, np.eye(3), np.zeros(3), scale
+            Js[:n] = 0.0  # no direction identified: the step does not move
+            return lt.copy(), rms, math.inf, se, np.eye(3), np.zeros(3), np.ones(3)
     scale_columns(J, scale, n)
     Js[:n] = J[:n]  # damped_step overwrites J
     dz, s, V = damped_step(J, r0, n, mu)

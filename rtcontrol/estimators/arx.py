@@ -388,6 +388,7 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
             # again; the rows refill once the sample has left the two-sample
             # history, and estimates return L samples later
             xn[4:N_STATE] = 0.0
+            xn[_IO + 5:N_STATE] = SE_UNBOUNDED
             return xn
         xn[4:24] = Rz.ravel()
         xn[25:45] = R2z.ravel()

@@ -753,14 +753,62 @@ class ModulatingSettings:
         est = modulating_estimator(self.dt, self.model, name=name, **self._options())
         if not self.offset:
             return est
+        names = ["a2_hat", "a3_hat", "cond", "valid", "a2_se", "a3_se"]
+        if (self.weights, self.solver) != ("cosine", "ls"):  # the window solve
+            plan = _check_rows(modulating_plan(self.model, self.dt, **self._options()))
+            win = window_estimator(self.dt, plan.window,
+                                   lambda yw, uw: _offset_window_outputs(
+                                       yw, uw, plan, float(self.eps)),
+                                   names, name=name, kwargs={})
+            return ct.nlsys(win.updfcn,
+                            lambda t, x, u, p: _guard_se(win.outfcn(t, x, u, p), 2),
+                            inputs=win.input_labels, outputs=names,
+                            states=win.state_labels, dt=win.dt, name=name)
         out_args = self.output_args()
         return ct.nlsys(est.updfcn,
                         lambda t, x, u, p: duffing_estimates(np.asarray(x, float),
                                                              *out_args),
                         inputs=est.input_labels,
-                        outputs=["a2_hat", "a3_hat", "cond", "valid", "a2_se",
-                                 "a3_se"],
-                        states=est.state_labels, dt=est.dt, name=name)
+                        outputs=names, states=est.state_labels, dt=est.dt,
+                        name=name)
+
+
+@jit
+def offset_outputs(theta, cond: float, valid: float, cov, eps: float):
+    """(a2_hat, a3_hat, cond, valid, a2_se, a3_se) of the offset-aware fit
+    theta = (k1, b2, a3, p0) with covariance `cov` (4 x 4): a2, a3 by
+    `duffing_offset_physical`; a3_se a3's own, a2_se by the delta method,
+    sqrt(g^T Cov g) with g the gradient of a2 by (k1, b2, a3, p0)
+    (`offset_a2_gradient`; a2 does not depend on k1). Zeros and
+    `SE_UNBOUNDED` while not valid or where the conversion diverges."""
+    out = np.zeros(6)
+    out[4], out[5] = SE_UNBOUNDED, SE_UNBOUNDED
+    if valid == 0:
+        return out
+    b2, a3, p0 = theta[1], theta[2], theta[3]
+    a2, a3_, o = duffing_offset_physical(b2, a3, p0, eps)
+    if not (math.isfinite(a2) and math.isfinite(a3_)):  # not valid
+        return out
+    out[0], out[1], out[2], out[3] = a2, a3_, cond, valid
+    g1, g2, g3 = offset_a2_gradient(b2, a3, o, eps)
+    g = np.array([0.0, g1, g2, g3])
+    var = 0.0
+    for i in range(4):
+        for j in range(4):
+            var += g[i] * cov[i, j] * g[j]
+    out[4] = bounded_se(math.sqrt(var)) if var >= 0 else SE_UNBOUNDED
+    out[5] = bounded_se(math.sqrt(cov[2, 2])) if cov[2, 2] >= 0 else SE_UNBOUNDED
+    return out
+
+
+def _offset_window_outputs(y, u, plan, eps):
+    """`offset_outputs` of the window solve (`modulating_fit`)."""
+    theta, cond, cov = modulating_fit(y, u, plan)
+    valid = 1.0 if np.all(np.isfinite(theta)) else 0.0
+    if not valid:
+        return offset_outputs(np.zeros(4), 0.0, 0.0, np.zeros((4, 4)), eps)
+    return offset_outputs(theta, cond if math.isfinite(cond) else 0.0, valid,
+                          np.where(np.isfinite(cov), cov, SE_UNBOUNDED), eps)
 
 
 @jit
@@ -796,19 +844,8 @@ def duffing_estimates(x, offset: bool, eps: float):
     if offset:
         io = n - 10  # k1, b2, a3, p0, cond, valid, 4 x se
         ic = io - 16
-        if x[io + 5] != 0:
-            b2, a3, p0 = x[io + 1], x[io + 2], x[io + 3]
-            a2, a3_, o = duffing_offset_physical(b2, a3, p0, eps)
-            if math.isfinite(a2) and math.isfinite(a3_):  # else: not valid
-                out[0], out[1], out[2], out[3] = a2, a3_, x[io + 4], x[io + 5]
-                g1, g2, g3 = offset_a2_gradient(b2, a3, o, eps)
-                g = np.array([0.0, g1, g2, g3])
-                var = 0.0
-                for i in range(4):
-                    for j in range(4):
-                        var += g[i] * x[ic + 4 * i + j] * g[j]
-                out[4] = bounded_se(math.sqrt(var)) if var >= 0 else SE_UNBOUNDED
-                out[5] = x[io + 8]
+        return offset_outputs(x[io:io + 4], x[io + 4], x[io + 5],
+                              x[ic:ic + 16].copy().reshape((4, 4)), eps)
     else:
         io = n - 6
         for i in range(4):

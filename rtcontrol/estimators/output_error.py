@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import jit
+from .._jit import HAVE_NUMBA, jit
 from .._validation import check_integer, check_positive, check_record, check_sequence
 from ._se import bounded_se, read_se
 from ._oe_fit import (
@@ -246,7 +246,8 @@ class OESettings:
 def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1,
          J, Js, maps):
     """One Gauss-Newton step on the window, with the convergence test; its
-    noise maps into ``maps`` (`_noise_maps`).
+    noise maps into ``maps`` (`noise_maps`; ``unbounded``: a direction the
+    window does not identify at all).
 
     The damping scales with the noise-to-signal power ratio: noise-free data
     identify every direction, noisy data only the strong ones. Converged:
@@ -260,7 +261,7 @@ def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1
     new, rms, cond, se, V, s, scale = gauss_newton(lt, y, u, n0, n, dt, damping,
                                                    FD_STEP, offset, MAX_STEP, lo, hi,
                                                    z, X, r0, r1, J, Js)
-    _noise_maps(Js, V, s, scale, damping, n0, n, maps)
+    unbounded = noise_maps(Js, V, s, scale, damping, n0, n, maps)
     n0_noise = n1_noise = 0.0
     if sigma2 > 0:
         n0_noise = 3 * math.sqrt(sigma2) * se[0]
@@ -270,52 +271,153 @@ def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1
     converged = (math.isfinite(rms) and math.isfinite(new[0] + new[1] + new[2])
                  and moved <= 1e-2
                  and 2 * window_count(y, n0, n) >= n)  # at most half the window lost
-    return new, rms, (cond if math.isfinite(cond) else 0.0), se, converged, power
+    return (new, rms, (cond if math.isfinite(cond) else 0.0), se, converged, power,
+            unbounded)
 
 
-@jit
-def _noise_maps(Js, V, s, scale, mu, n0, n, maps):
-    """How one damped Gauss-Newton step moves the iterate's error.
-
-    Linearised, the step maps the error e of (ln m, ln d, ln c) and the
-    window's noise w to ``M e + P w``: M = I - P J = diag(1/scale) V
-    diag(mu / (s**2 + mu)) V^T diag(scale), P = diag(1/scale) V diag(1 /
-    (s**2 + mu)) V^T Js^T (Js the scaled Jacobian, = U diag(s) V^T). Writes
-    ``maps[0]`` = M (3 x 3, in its first columns), ``maps[1]`` = P and
-    ``maps[2]`` = the undamped pseudo-inverse (mu = 0; zero along a
-    direction with s = 0) over the window's columns ``n0:n0+n`` (3 x Lb,
-    zero elsewhere).
-    """
-    maps[:, :, :] = 0.0
-    damp = np.zeros(3)
-    full = np.zeros(3)
+def _filter_factors(s, mu):
+    """1 / (s**2 + mu) and 1 / s**2 (0 where s = 0) per singular direction,
+    and whether a direction is not identified at all (s = 0)."""
+    damp, full = np.zeros(3), np.zeros(3)
+    unbounded = False
     for j in range(3):
         s2 = s[j] * s[j]
         if s2 + mu > 0:
             damp[j] = 1.0 / (s2 + mu)
         if s2 > 0:
             full[j] = 1.0 / s2
-    Vs = np.ascontiguousarray(V) / np.expand_dims(scale, 1)  # diag(1/scale) V
-    maps[0, :, 0:3] = np.dot(Vs * (mu * damp), np.ascontiguousarray(V.T) * scale)
-    VtJ = np.dot(np.ascontiguousarray(V.T), np.ascontiguousarray(Js[:n].T))
-    maps[1, :, n0:n0 + n] = np.dot(Vs * damp, VtJ)
-    maps[2, :, n0:n0 + n] = np.dot(Vs * full, VtJ)
+        else:
+            unbounded = True
+    return damp, full, unbounded
+
+
+_filter_factors_jit = jit(_filter_factors)
 
 
 @jit
-def _propagate(H, gone, maps, tracking):
-    """The tracker's noise sensitivity after one step, in place: ``H`` (3 x
-    Lb, the error's weights on the window's noise samples) and ``gone`` (3 x
-    3, the covariance from samples that left the window). Tracking: H <- M H
-    + P, gone <- M gone M^T; otherwise (a fresh start: the start point is the
-    window's own fit) H <- the undamped pseudo-inverse, gone <- 0."""
+def noise_maps_loops(Js, V, s, scale, mu, n0, n, maps):
+    """How one damped Gauss-Newton step moves the iterate's error (loops).
+
+    Linearised, the step maps the error e of (ln m, ln d, ln c) and the
+    window's noise w to ``M e - P w``: M = I - P J = diag(1/scale) V
+    diag(mu / (s**2 + mu)) V^T diag(scale), P = diag(1/scale) V diag(1 /
+    (s**2 + mu)) V^T Js^T (Js the scaled Jacobian, = U diag(s) V^T; the
+    sign of P w is that of the residual y - model and cancels in every
+    covariance). Writes ``maps[0]`` = M (3 x 3, in its first columns),
+    ``maps[1]`` = P and ``maps[2]`` = the undamped pseudo-inverse (mu = 0;
+    zero along a direction with s = 0) over the window's columns
+    ``n0:n0+n`` (3 x Lb, zero elsewhere). Returns True if a direction has
+    s = 0 (not identified: `_track` then reports no bound).
+    """
+    damp, full, unbounded = _filter_factors_jit(s, mu)
+    for k in range(3):
+        for c in range(maps.shape[2]):
+            maps[0, k, c] = 0.0
+            maps[1, k, c] = 0.0
+            maps[2, k, c] = 0.0
+    for j in range(3):
+        for a in range(3):
+            for b in range(3):
+                maps[0, a, b] += V[a, j] * (mu * damp[j]) * V[b, j] * scale[b] / scale[a]
+        for i in range(n):
+            proj = Js[i, 0] * V[0, j] + Js[i, 1] * V[1, j] + Js[i, 2] * V[2, j]
+            for a in range(3):
+                maps[1, a, n0 + i] += V[a, j] * damp[j] * proj / scale[a]
+                maps[2, a, n0 + i] += V[a, j] * full[j] * proj / scale[a]
+    return unbounded
+
+
+def noise_maps_numpy(Js, V, s, scale, mu, n0, n, maps):
+    """`noise_maps_loops` by matrix products."""
+    damp, full, unbounded = _filter_factors(s, mu)
+    maps[:] = 0.0
+    Vs = V / scale[:, None]  # diag(1/scale) V
+    maps[0, :, 0:3] = (Vs * (mu * damp)) @ (V.T * scale)
+    VtJ = V.T @ Js[:n].T
+    maps[1, :, n0:n0 + n] = (Vs * damp) @ VtJ
+    maps[2, :, n0:n0 + n] = (Vs * full) @ VtJ
+    return unbounded
+
+
+@jit
+def propagate_loops(H, gone, maps, tracking):
+    """The tracker's noise sensitivity after one step, in place (loops):
+    ``H`` (3 x Lb, the error's weights on the window's noise samples) and
+    ``gone`` (3 x 3, the covariance from samples that left the window).
+    Tracking: H <- M H + P, gone <- M gone M^T; otherwise (a fresh start:
+    the start point taken as the window's own fit) H <- the undamped
+    pseudo-inverse, gone <- 0."""
+    Lb = H.shape[1]
     if not tracking:
-        H[:, :] = maps[2]
-        gone[:, :] = 0.0
+        for a in range(3):
+            for c in range(Lb):
+                H[a, c] = maps[2, a, c]
+            for b in range(3):
+                gone[a, b] = 0.0
         return
     M = maps[0, :, 0:3].copy()
-    H[:, :] = np.dot(M, H) + maps[1]
-    gone[:, :] = np.dot(np.dot(M, gone), M.T)
+    for c in range(Lb):
+        h0, h1, h2 = H[0, c], H[1, c], H[2, c]
+        for a in range(3):
+            H[a, c] = M[a, 0] * h0 + M[a, 1] * h1 + M[a, 2] * h2 + maps[1, a, c]
+    G = np.zeros((3, 3))
+    for a in range(3):
+        for b in range(3):
+            for k in range(3):
+                G[a, b] += M[a, k] * gone[k, b]
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += G[a, k] * M[b, k]
+            gone[a, b] = acc
+
+
+def propagate_numpy(H, gone, maps, tracking):
+    """`propagate_loops` by matrix products."""
+    if not tracking:
+        H[:] = maps[2]
+        gone[:] = 0.0
+        return
+    M = maps[0, :, 0:3]
+    H[:] = M @ H + maps[1]
+    gone[:] = M @ gone @ M.T
+
+
+@jit
+def covariance_loops(H, gone):
+    """H H^T + gone (loops): the iterate's error covariance per unit noise
+    variance."""
+    C = gone.copy()
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for c in range(H.shape[1]):
+                acc += H[a, c] * H[b, c]
+            C[a, b] += acc
+    return C
+
+
+def covariance_numpy(H, gone):
+    """`covariance_loops` by a matrix product."""
+    return H @ H.T + gone
+
+
+if HAVE_NUMBA:  # pragma: no cover - depends on the environment
+    noise_maps, propagate, covariance = noise_maps_loops, propagate_loops, \
+        covariance_loops
+else:
+    noise_maps, propagate, covariance = noise_maps_numpy, propagate_numpy, \
+        covariance_numpy
+
+
+@jit
+def _window_covariance(H, gone, unbounded):
+    """The covariance of a fresh start (H the window's pseudo-inverse), inf
+    throughout if a direction is not identified at all."""
+    if unbounded:
+        return np.full((3, 3), math.inf)
+    return covariance(H, gone)
 
 
 @jit
@@ -417,14 +519,15 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     n = n_win if failed == 0 else L
     if reacquiring:
         if anchored:
-            _, rms, cond, se, _, power = _fit(lt_ok, y, u, Lb - L, L, dt, sigma2,
-                                              True, mu, offset, lo, hi, z, X, r0,
-                                              r1, J, Js, maps)
+            _, rms, cond, se, _, power, free = _fit(lt_ok, y, u, Lb - L, L, dt,
+                                                    sigma2, True, mu, offset, lo, hi,
+                                                    z, X, r0, r1, J, Js, maps)
             if _fits(rms, sigma2, power, tol2):
                 nxt[0:3], nxt[3:6] = lt_ok, lt_ok
                 nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = sigma2, 0, 1, streak + 1, L
-                _propagate(H, gone, maps, False)
-                _write_outputs(out, lt_ok, cond, 1.0, np.dot(H, H.T), sigma2)
+                propagate(H, gone, maps, False)
+                _write_outputs(out, lt_ok, cond, 1.0,
+                               _window_covariance(H, gone, free), sigma2)
                 return nxt
         n = failed
         if n < n_min:  # too few samples since the jump (or the start)
@@ -441,12 +544,15 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
         lt, _ = restart(lt, lt_ok, y, u, n0, n, dt, offset, lo, hi, RESTART_SPAN,
                         RESTART_SPACING, z, X, r0, A)
     tracking = failed == 0
-    cov = np.dot(H, H.T) + gone  # of lt, the iterate this sample reports
-    new, rms, cond, se, ok, power = _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu,
-                                         offset, lo, hi, z, X, r0, r1, J, Js, maps)
+    cov = covariance(H, gone)  # of lt, the iterate this sample reports
+    new, rms, cond, se, ok, power, free = _fit(lt, y, u, n0, n, dt, sigma2, anchored,
+                                               mu, offset, lo, hi, z, X, r0, r1, J,
+                                               Js, maps)
     if not tracking:  # a start point, not the end of a run of steps
-        cov = np.dot(maps[2], maps[2].T)
-    _propagate(H, gone, maps, tracking)
+        propagate(H, gone, maps, False)
+        cov = _window_covariance(H, gone, free)
+    else:
+        propagate(H, gone, maps, True)
     if not reacquiring or not anchored:
         sigma2 = _floor(sigma2, rms, power, anchored, L)
     ok = ok and _fits(rms, sigma2, power, tol2)
