@@ -15,7 +15,6 @@ import math
 import matplotlib
 import numpy as np
 import pytest
-import scipy.signal
 
 import rtcontrol as rt
 from rtcontrol.baselines import ekf_se, linear_ekf_model
@@ -27,12 +26,11 @@ from rtcontrol.estimators._oe_fit import gauss_newton
 from rtcontrol.estimators.output_error import (
     FD_STEP,
     MC_COND,
-    _shift_sensitivity,
+    advance_loops,
+    advance_numpy,
     noise_maps_loops,
     noise_maps_numpy,
     oe_step,
-    propagate_loops,
-    propagate_numpy,
 )
 from rtcontrol.fast import simulate_run
 from rtcontrol.scenarios import DuffingScenario, LinearScenario
@@ -53,9 +51,9 @@ def test_the_signal_convention_of_an_unbounded_error():
 
 # -- the tracker's noise sensitivity ---------------------------------------------
 
-@pytest.mark.parametrize("propagate", [propagate_loops, propagate_numpy],
+@pytest.mark.parametrize("advance", [advance_loops, advance_numpy],
                          ids=["loops", "numpy"])
-def test_propagated_covariance_is_that_of_the_composed_steps(propagate):
+def test_propagated_covariance_is_that_of_the_composed_steps(advance):
     # the tracker's iterate after K damped steps is linear in the noise of
     # every sample it saw: compose the steps' maps directly over the whole
     # record (G, 3 x all samples) and compare with what the state keeps (H
@@ -72,15 +70,14 @@ def test_propagated_covariance_is_that_of_the_composed_steps(propagate):
         maps[0, :, :3] = np.eye(3) - 0.3 * rng.random((3, 3))  # M
         maps[1] = rng.normal(size=(3, Lb))  # P over the window
         maps[2] = rng.normal(size=(3, Lb))  # the undamped pseudo-inverse
-        if k > 0:
-            _shift_sensitivity(H, gone)
-        propagate(H, gone, maps, k > 0)
+        C = advance(H, gone, maps, k > 0)
         if k == 0:
             G[:, :Lb] = maps[2]
         else:
             G = maps[0, :, :3] @ G
             G[:, k:k + Lb] += maps[1]
     np.testing.assert_allclose(H @ H.T + gone, G @ G.T, rtol=1e-10)
+    np.testing.assert_allclose(C, G @ G.T, rtol=1e-10)
 
 
 def _window(n=300, noise=0.0, seed=0):
@@ -113,9 +110,9 @@ def test_noise_maps_are_the_linearised_gauss_newton_step():
                                            10.0, np.full(3, -50.0), np.full(3, 50.0),
                                            z, X, r0, np.empty(n), np.empty((n, 3)), Js)
     maps = np.zeros((3, 3, n))
-    assert not noise_maps_numpy(Js, V, s, scale, mu, 0, n, maps)
+    assert not noise_maps_numpy(Js, V, s, scale, mu, 0, n, maps, True)
     maps_loops = np.zeros((3, 3, n))
-    noise_maps_loops(Js, V, s, scale, mu, 0, n, maps_loops)
+    noise_maps_loops(Js, V, s, scale, mu, 0, n, maps_loops, True)
     np.testing.assert_allclose(maps_loops, maps, rtol=1e-9, atol=1e-12 * np.abs(maps).max())
     base = oe_step(lt, y, u, DT, mu=mu)[0]
     for i in range(3):

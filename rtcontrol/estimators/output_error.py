@@ -114,8 +114,9 @@ N_OUT = len(OE_OUTPUTS)
 @jit
 def memory_size(Lb: int) -> int:
     """The tracker's memory: `N_MEMORY`, the iterate's noise sensitivity over
-    the window (3 x Lb) and the covariance of the samples gone (3 x 3)."""
-    return N_MEMORY + 3 * Lb + 9
+    the window (3 x Lb), the covariance of the samples gone (3 x 3) and the
+    iterate's error covariance (3 x 3)."""
+    return N_MEMORY + 3 * Lb + 18
 
 
 def mc_identified(cond) -> np.ndarray:
@@ -223,6 +224,7 @@ class OESettings:
                    "sigma2", "failed", "anchored", "streak", "n_win"]
                 + [f"H[{a}][{j}]" for a in range(3) for j in range(Lb)]
                 + [f"gone[{a}][{b}]" for a in range(3) for b in range(3)]
+                + [f"cov[{a}][{b}]" for a in range(3) for b in range(3)]
                 + list(OE_OUTPUTS))
 
     def initial_state(self) -> np.ndarray:
@@ -244,7 +246,7 @@ class OESettings:
 
 @jit
 def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1,
-         J, Js, maps):
+         J, Js, maps, full_map):
     """One Gauss-Newton step on the window, with the convergence test; its
     noise maps into ``maps`` (`noise_maps`; ``unbounded``: a direction the
     window does not identify at all).
@@ -261,7 +263,7 @@ def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1
     new, rms, cond, se, V, s, scale = gauss_newton(lt, y, u, n0, n, dt, damping,
                                                    FD_STEP, offset, MAX_STEP, lo, hi,
                                                    z, X, r0, r1, J, Js)
-    unbounded = noise_maps(Js, V, s, scale, damping, n0, n, maps)
+    unbounded = noise_maps(Js, V, s, scale, damping, n0, n, maps, full_map)
     n0_noise = n1_noise = 0.0
     if sigma2 > 0:
         n0_noise = 3 * math.sqrt(sigma2) * se[0]
@@ -295,7 +297,7 @@ _filter_factors_jit = jit(_filter_factors)
 
 
 @jit
-def noise_maps_loops(Js, V, s, scale, mu, n0, n, maps):
+def noise_maps_loops(Js, V, s, scale, mu, n0, n, maps, full_map):
     """How one damped Gauss-Newton step moves the iterate's error (loops).
 
     Linearised, the step maps the error e of (ln m, ln d, ln c) and the
@@ -304,31 +306,41 @@ def noise_maps_loops(Js, V, s, scale, mu, n0, n, maps):
     (s**2 + mu)) V^T Js^T (Js the scaled Jacobian, = U diag(s) V^T; the
     sign of P w is that of the residual y - model and cancels in every
     covariance). Writes ``maps[0]`` = M (3 x 3, in its first columns),
-    ``maps[1]`` = P and ``maps[2]`` = the undamped pseudo-inverse (mu = 0;
-    zero along a direction with s = 0) over the window's columns
-    ``n0:n0+n`` (3 x Lb, zero elsewhere). Returns True if a direction has
-    s = 0 (not identified: `_track` then reports no bound).
+    ``maps[1]`` = P and, with `full_map`, ``maps[2]`` = the undamped
+    pseudo-inverse (mu = 0; zero along a direction with s = 0) over the
+    window's columns ``n0:n0+n`` (3 x Lb, zero before). Returns True if a
+    direction has s = 0 (not identified: `_track` then reports no bound).
     """
     damp, full, unbounded = _filter_factors_jit(s, mu)
-    for k in range(3):
-        for c in range(maps.shape[2]):
-            maps[0, k, c] = 0.0
-            maps[1, k, c] = 0.0
-            maps[2, k, c] = 0.0
-    for j in range(3):
+    Ad = np.empty((3, 3))  # diag(1/scale) V diag(damp)
+    Af = np.empty((3, 3))
+    for a in range(3):
+        for j in range(3):
+            Ad[a, j] = V[a, j] * damp[j] / scale[a]
+            Af[a, j] = V[a, j] * full[j] / scale[a]
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for j in range(3):
+                acc += Ad[a, j] * mu * V[b, j]
+            maps[0, a, b] = acc * scale[b]
+        for c in range(n0):
+            maps[1, a, c] = 0.0
+            maps[2, a, c] = 0.0
+    for i in range(n):
+        p0 = Js[i, 0] * V[0, 0] + Js[i, 1] * V[1, 0] + Js[i, 2] * V[2, 0]
+        p1 = Js[i, 0] * V[0, 1] + Js[i, 1] * V[1, 1] + Js[i, 2] * V[2, 1]
+        p2 = Js[i, 0] * V[0, 2] + Js[i, 1] * V[1, 2] + Js[i, 2] * V[2, 2]
         for a in range(3):
-            for b in range(3):
-                maps[0, a, b] += V[a, j] * (mu * damp[j]) * V[b, j] * scale[b] / scale[a]
-        for i in range(n):
-            proj = Js[i, 0] * V[0, j] + Js[i, 1] * V[1, j] + Js[i, 2] * V[2, j]
+            maps[1, a, n0 + i] = Ad[a, 0] * p0 + Ad[a, 1] * p1 + Ad[a, 2] * p2
+        if full_map:
             for a in range(3):
-                maps[1, a, n0 + i] += V[a, j] * damp[j] * proj / scale[a]
-                maps[2, a, n0 + i] += V[a, j] * full[j] * proj / scale[a]
+                maps[2, a, n0 + i] = Af[a, 0] * p0 + Af[a, 1] * p1 + Af[a, 2] * p2
     return unbounded
 
 
-def noise_maps_numpy(Js, V, s, scale, mu, n0, n, maps):
-    """`noise_maps_loops` by matrix products."""
+def noise_maps_numpy(Js, V, s, scale, mu, n0, n, maps, full_map):
+    """`noise_maps_loops` by matrix products (``maps[2]`` always)."""
     damp, full, unbounded = _filter_factors(s, mu)
     maps[:] = 0.0
     Vs = V / scale[:, None]  # diag(1/scale) V
@@ -340,84 +352,99 @@ def noise_maps_numpy(Js, V, s, scale, mu, n0, n, maps):
 
 
 @jit
-def propagate_loops(H, gone, maps, tracking):
-    """The tracker's noise sensitivity after one step, in place (loops):
-    ``H`` (3 x Lb, the error's weights on the window's noise samples) and
-    ``gone`` (3 x 3, the covariance from samples that left the window).
-    Tracking: H <- M H + P, gone <- M gone M^T; otherwise (a fresh start:
-    the start point taken as the window's own fit) H <- the undamped
-    pseudo-inverse, gone <- 0."""
+def advance_loops(H, gone, maps, tracking):
+    """The tracker's noise sensitivity after one sample, in place (loops), and
+    its covariance.
+
+    ``H`` (3 x Lb) holds the iterate's error weights on the window's noise
+    samples, ``gone`` (3 x 3) the covariance from samples that left the
+    window. Tracking: the window moves on by one sample (the oldest column
+    into ``gone``), then the step's maps, H <- M H + P, gone <- M gone M^T;
+    otherwise (a fresh start: the start point taken as the window's own
+    fit) H <- the undamped pseudo-inverse, gone <- 0. Returns H H^T + gone,
+    the error covariance of the next iterate per unit noise variance (a
+    window move leaves it unchanged).
+    """
     Lb = H.shape[1]
+    C = np.zeros((3, 3))
     if not tracking:
+        for c in range(Lb):
+            h0, h1, h2 = maps[2, 0, c], maps[2, 1, c], maps[2, 2, c]
+            H[0, c], H[1, c], H[2, c] = h0, h1, h2
+            C[0, 0] += h0 * h0
+            C[0, 1] += h0 * h1
+            C[0, 2] += h0 * h2
+            C[1, 1] += h1 * h1
+            C[1, 2] += h1 * h2
+            C[2, 2] += h2 * h2
         for a in range(3):
-            for c in range(Lb):
-                H[a, c] = maps[2, a, c]
             for b in range(3):
                 gone[a, b] = 0.0
-        return
-    M = maps[0, :, 0:3].copy()
-    for c in range(Lb):
-        h0, h1, h2 = H[0, c], H[1, c], H[2, c]
+    else:
         for a in range(3):
-            H[a, c] = M[a, 0] * h0 + M[a, 1] * h1 + M[a, 2] * h2 + maps[1, a, c]
-    G = np.zeros((3, 3))
+            for b in range(3):
+                gone[a, b] += H[a, 0] * H[b, 0]
+        M = maps[0, :, 0:3].copy()
+        for c in range(Lb):
+            if c + 1 < Lb:
+                g0, g1, g2 = H[0, c + 1], H[1, c + 1], H[2, c + 1]
+            else:
+                g0 = g1 = g2 = 0.0
+            h0 = M[0, 0] * g0 + M[0, 1] * g1 + M[0, 2] * g2 + maps[1, 0, c]
+            h1 = M[1, 0] * g0 + M[1, 1] * g1 + M[1, 2] * g2 + maps[1, 1, c]
+            h2 = M[2, 0] * g0 + M[2, 1] * g1 + M[2, 2] * g2 + maps[1, 2, c]
+            H[0, c], H[1, c], H[2, c] = h0, h1, h2
+            C[0, 0] += h0 * h0
+            C[0, 1] += h0 * h1
+            C[0, 2] += h0 * h2
+            C[1, 1] += h1 * h1
+            C[1, 2] += h1 * h2
+            C[2, 2] += h2 * h2
+        G = np.zeros((3, 3))
+        for a in range(3):
+            for b in range(3):
+                for k in range(3):
+                    G[a, b] += M[a, k] * gone[k, b]
+        for a in range(3):
+            for b in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += G[a, k] * M[b, k]
+                gone[a, b] = acc
+    C[1, 0], C[2, 0], C[2, 1] = C[0, 1], C[0, 2], C[1, 2]
     for a in range(3):
         for b in range(3):
-            for k in range(3):
-                G[a, b] += M[a, k] * gone[k, b]
-    for a in range(3):
-        for b in range(3):
-            acc = 0.0
-            for k in range(3):
-                acc += G[a, k] * M[b, k]
-            gone[a, b] = acc
-
-
-def propagate_numpy(H, gone, maps, tracking):
-    """`propagate_loops` by matrix products."""
-    if not tracking:
-        H[:] = maps[2]
-        gone[:] = 0.0
-        return
-    M = maps[0, :, 0:3]
-    H[:] = M @ H + maps[1]
-    gone[:] = M @ gone @ M.T
-
-
-@jit
-def covariance_loops(H, gone):
-    """H H^T + gone (loops): the iterate's error covariance per unit noise
-    variance."""
-    C = gone.copy()
-    for a in range(3):
-        for b in range(3):
-            acc = 0.0
-            for c in range(H.shape[1]):
-                acc += H[a, c] * H[b, c]
-            C[a, b] += acc
+            C[a, b] += gone[a, b]
     return C
 
 
-def covariance_numpy(H, gone):
-    """`covariance_loops` by a matrix product."""
+def advance_numpy(H, gone, maps, tracking):
+    """`advance_loops` by matrix products."""
+    if not tracking:
+        H[:] = maps[2]
+        gone[:] = 0.0
+    else:
+        gone += np.outer(H[:, 0], H[:, 0])
+        H[:, :-1] = H[:, 1:]
+        H[:, -1] = 0.0
+        M = maps[0, :, 0:3]
+        H[:] = M @ H + maps[1]
+        gone[:] = M @ gone @ M.T
     return H @ H.T + gone
 
 
 if HAVE_NUMBA:  # pragma: no cover - depends on the environment
-    noise_maps, propagate, covariance = noise_maps_loops, propagate_loops, \
-        covariance_loops
+    noise_maps, advance = noise_maps_loops, advance_loops
 else:
-    noise_maps, propagate, covariance = noise_maps_numpy, propagate_numpy, \
-        covariance_numpy
+    noise_maps, advance = noise_maps_numpy, advance_numpy
 
 
 @jit
-def _window_covariance(H, gone, unbounded):
-    """The covariance of a fresh start (H the window's pseudo-inverse), inf
-    throughout if a direction is not identified at all."""
+def _bounded(C, unbounded):
+    """`C`, or inf throughout where a direction is not identified at all."""
     if unbounded:
         return np.full((3, 3), math.inf)
-    return covariance(H, gone)
+    return C.copy()
 
 
 @jit
@@ -481,7 +508,8 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
 
     `mem` is the memory (`memory_size`: `N_MEMORY` numbers, then the
     iterate's noise sensitivity H (3 x Lb) and covariance of samples gone
-    (3 x 3), `_propagate`); returns the next one. Modes by
+    (3 x 3) and the error covariance C (3 x 3), `advance`); returns the next
+    one. Modes by
     ``failed``: 0 tracking, one Gauss-Newton step per sample on the last
     ``n_win`` samples (growing from L to Lb while the fit stays valid);
     1 ... L-1 re-acquiring after the start or a jump (at most ``failed``
@@ -493,7 +521,7 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     every L samples.
 
     Standard errors: while tracking, those of the iterate through every
-    damped step it took (`_propagate`; a held direction keeps the error it
+    damped step it took (`advance`; a held direction keeps the error it
     had when last identified, so m and c read large in steady resonance:
     Section 5.1); after a start, a restart or re-acquisition, the window's
     own (the undamped pseudo-inverse).
@@ -514,20 +542,19 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     ih = N_MEMORY
     H = nxt[ih:ih + 3 * Lb].reshape((3, Lb))
     gone = nxt[ih + 3 * Lb:ih + 3 * Lb + 9].reshape((3, 3))
-    _shift_sensitivity(H, gone)
+    C = nxt[ih + 3 * Lb + 9:ih + 3 * Lb + 18].reshape((3, 3))  # of lt
     reacquiring = 0 < failed < L
     n = n_win if failed == 0 else L
     if reacquiring:
         if anchored:
             _, rms, cond, se, _, power, free = _fit(lt_ok, y, u, Lb - L, L, dt,
                                                     sigma2, True, mu, offset, lo, hi,
-                                                    z, X, r0, r1, J, Js, maps)
+                                                    z, X, r0, r1, J, Js, maps, True)
             if _fits(rms, sigma2, power, tol2):
                 nxt[0:3], nxt[3:6] = lt_ok, lt_ok
                 nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = sigma2, 0, 1, streak + 1, L
-                propagate(H, gone, maps, False)
-                _write_outputs(out, lt_ok, cond, 1.0,
-                               _window_covariance(H, gone, free), sigma2)
+                C[:, :] = advance(H, gone, maps, False)
+                _write_outputs(out, lt_ok, cond, 1.0, _bounded(C, free), sigma2)
                 return nxt
         n = failed
         if n < n_min:  # too few samples since the jump (or the start)
@@ -538,21 +565,20 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
             if anchored:  # the held values, not a fit of this window
                 out[0:3] = np.exp(lt_ok)
             out[5:9] = bounded_se(math.inf)
+            _shift_sensitivity(H, gone)  # no step: the iterate's error stays
             return nxt
     n0 = Lb - n
     if failed and restart_due(n if failed < L else failed, n_min, L):
         lt, _ = restart(lt, lt_ok, y, u, n0, n, dt, offset, lo, hi, RESTART_SPAN,
                         RESTART_SPACING, z, X, r0, A)
     tracking = failed == 0
-    cov = covariance(H, gone)  # of lt, the iterate this sample reports
+    cov = C.copy()  # of lt, the iterate this sample reports
     new, rms, cond, se, ok, power, free = _fit(lt, y, u, n0, n, dt, sigma2, anchored,
                                                mu, offset, lo, hi, z, X, r0, r1, J,
-                                               Js, maps)
+                                               Js, maps, not tracking)
+    C[:, :] = advance(H, gone, maps, tracking)
     if not tracking:  # a start point, not the end of a run of steps
-        propagate(H, gone, maps, False)
-        cov = _window_covariance(H, gone, free)
-    else:
-        propagate(H, gone, maps, True)
+        cov = _bounded(C, free)
     if not reacquiring or not anchored:
         sigma2 = _floor(sigma2, rms, power, anchored, L)
     ok = ok and _fits(rms, sigma2, power, tol2)
