@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import HAVE_NUMBA, jit
+from .._jit import HAVE_NUMBA, jit, jit_inline
 from .._validation import check_integer, check_positive, check_record, check_sequence
 from ._se import bounded_se, read_se
 from ._oe_fit import (
@@ -351,6 +351,17 @@ def noise_maps_numpy(Js, V, s, scale, mu, n0, n, maps, full_map):
     return unbounded
 
 
+@jit_inline
+def _add_outer(C, h0, h1, h2):
+    """C += h h^T (upper triangle)."""
+    C[0, 0] += h0 * h0
+    C[0, 1] += h0 * h1
+    C[0, 2] += h0 * h2
+    C[1, 1] += h1 * h1
+    C[1, 2] += h1 * h2
+    C[2, 2] += h2 * h2
+
+
 @jit
 def advance_loops(H, gone, maps, tracking):
     """The tracker's noise sensitivity after one sample, in place (loops), and
@@ -371,12 +382,7 @@ def advance_loops(H, gone, maps, tracking):
         for c in range(Lb):
             h0, h1, h2 = maps[2, 0, c], maps[2, 1, c], maps[2, 2, c]
             H[0, c], H[1, c], H[2, c] = h0, h1, h2
-            C[0, 0] += h0 * h0
-            C[0, 1] += h0 * h1
-            C[0, 2] += h0 * h2
-            C[1, 1] += h1 * h1
-            C[1, 2] += h1 * h2
-            C[2, 2] += h2 * h2
+            _add_outer(C, h0, h1, h2)
         for a in range(3):
             for b in range(3):
                 gone[a, b] = 0.0
@@ -394,12 +400,7 @@ def advance_loops(H, gone, maps, tracking):
             h1 = M[1, 0] * g0 + M[1, 1] * g1 + M[1, 2] * g2 + maps[1, 1, c]
             h2 = M[2, 0] * g0 + M[2, 1] * g1 + M[2, 2] * g2 + maps[1, 2, c]
             H[0, c], H[1, c], H[2, c] = h0, h1, h2
-            C[0, 0] += h0 * h0
-            C[0, 1] += h0 * h1
-            C[0, 2] += h0 * h2
-            C[1, 1] += h1 * h1
-            C[1, 2] += h1 * h2
-            C[2, 2] += h2 * h2
+            _add_outer(C, h0, h1, h2)
         G = np.zeros((3, 3))
         for a in range(3):
             for b in range(3):
