@@ -188,17 +188,20 @@ def oe_60db():
     return sc, simulate_run(sc), simulate_run(sc, noise=2e-5, seed=6)
 
 
-def test_oe_errors_of_omega_0_and_d_are_the_cramer_rao_bound(oe_60db):
+@pytest.mark.parametrize("noise, seed", [(2e-7, 7), (2e-6, 6), (2e-5, 6), (2e-5, 7)])
+def test_oe_errors_of_omega_0_and_d_are_the_cramer_rao_bound(oe_60db, noise, seed):
     # in steady resonance the tracker's errors of omega_0 and d against the
-    # bound of its window at the truth from the noise-free run (measured
-    # 0.97-1.01 over seeds 6-25, benchmarks/bench_coverage.py; 0.8-1.25
-    # covers the noise floor's own estimate, ~5 %, and the evaluation at the
-    # estimate instead of the truth)
-    sc, ref, res = oe_60db
+    # bound of its window at the truth from the noise-free run, 120 to 60 dB
+    # (measured 0.92-1.04; 0.8-1.25 covers the noise floor's own estimate,
+    # ~5 %, and the evaluation at the estimate instead of the truth). At 46
+    # dB and below (1e-4) d's ranges 0.6-1.5: the estimate is far enough
+    # from the truth for the linearisation to matter (not tested)
+    sc, ref, _ = oe_60db
+    res = simulate_run(sc, noise=noise, seed=seed)
     n = sc.oe_window
     for k in (ref.t.size - 1 - n, ref.t.size - 1):
         sl = slice(k - n + 1, k + 1)
-        bound = crlb_window(ref["x"][sl], ref["u"][sl], DT, M, D, C, 2e-5)
+        bound = crlb_window(ref["x"][sl], ref["u"][sl], DT, M, D, C, noise)
         assert res["valid"][k] == 1
         assert 0.8 <= res["w0_se"][k] / (W0 * bound["w0"]) <= 1.25
         assert 0.8 <= res["d_se"][k] / (D * bound["d"]) <= 1.25
