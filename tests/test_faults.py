@@ -25,6 +25,7 @@ from rtcontrol.actuator import applied_force, saturated
 from rtcontrol.campaign import FAULT_T_SIM, fault_campaign, fault_metrics, linear_faults
 from rtcontrol.gate import GateSettings, gate_output, gate_update
 from rtcontrol.models import duffing_offset_physical
+from rtcontrol.sampling import oscillator_zoh
 from rtcontrol.sensor import SensorSettings, sensor_output
 
 LINEAR = rt.LinearScenario()  # 1000 samples of Table 1
@@ -344,3 +345,23 @@ def test_beyond_the_issues_levels_the_loop_still_holds(fault):
     assert m["finite"] and m["force"] <= 3.0
     assert m["w0"] <= 2e-3 and m["d"] <= 2e-2
     assert 0.8 <= m["amp_min"] and m["amp_max"] <= 1.2
+
+
+def test_a_dropout_longer_than_the_window_is_ridden_out():
+    # 400 samples lost (the oe window holds 300): the estimator must come back
+    # once samples arrive again (a window without residual once set its noise
+    # floor to 0, and no fit was valid for the rest of the record)
+    sc = rt.LinearScenario(t_sim=0.009, m_step=(2.0, 1e-7), d_step=(2.0, 3e-5),
+                           c_step=(2.0, 30.0))
+    Phi, Gamma = oscillator_zoh(sc.m, sc.d, sc.c, sc.dt)
+    tr = rt.Tracker(sc, estimator="oe")
+    x, rng, hats = np.array([sc.x0, sc.v0]), np.random.default_rng(0), []
+    for k in range(2500):
+        y = x[0] + rng.normal(0, 2e-5) if not 1000 <= k < 1400 else math.nan
+        u = tr.step(y)
+        hats.append(tr.row["d_hat"])
+        x = Phi @ x + np.ravel(Gamma) * u
+    hats = np.array(hats)
+    assert np.isfinite(hats[500:1000]).all()
+    assert np.isfinite(hats[1800:]).all()  # valid again
+    np.testing.assert_allclose(hats[-1], sc.d, rtol=0.02)  # ~10 standard errors

@@ -580,7 +580,9 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     C[:, :] = advance(H, gone, maps, tracking)
     if not tracking:  # a start point, not the end of a run of steps
         cov = _bounded(C, free)
-    if not reacquiring or not anchored:
+    if (not reacquiring or not anchored) and 2 * window_count(y, n0, n) >= n:
+        # (a window mostly lost has no residual to learn the floor from: a
+        # dropout longer than the window once drove it to 0 for good)
         sigma2 = _floor(sigma2, rms, power, anchored, L)
     ok = ok and _fits(rms, sigma2, power, tol2)
     if reacquiring:
