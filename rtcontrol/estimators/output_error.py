@@ -488,7 +488,9 @@ def _write_outputs(out, lt, cond, valid, cov, sigma2):
     p sd(ln p)); `SE_UNBOUNDED` where not finite."""
     m, d, c = math.exp(lt[0]), math.exp(lt[1]), math.exp(lt[2])
     out[0], out[1], out[2], out[3], out[4] = m, d, c, cond, valid
-    w0 = 0.25 * (cov[0, 0] + cov[2, 2] - 2.0 * cov[0, 2])  # ln omega_0
+    w0 = math.inf  # ln omega_0's, where m's and c's are bounded
+    if math.isfinite(cov[0, 0] + cov[2, 2]):
+        w0 = 0.25 * (cov[0, 0] + cov[2, 2] - 2.0 * cov[0, 2])
     out[5] = _se_of(m, cov[0, 0], sigma2)
     out[6] = _se_of(d, cov[1, 1], sigma2)
     out[7] = _se_of(c, cov[2, 2], sigma2)
