@@ -175,7 +175,12 @@ def test_duffing_estimates_reads_the_sliding_state(trajectory):
     x2 = s2.initial_state()
     for k in range(K + 1):
         x2 = rt.estimators._sliding.sliding_update(x2, yn[k], u[k], *s2.args())
-    np.testing.assert_array_equal(duffing_estimates(x2, False, s2.eps), x2[-6:])
+    out2 = duffing_estimates(x2, False, s2.eps)
+    plan2 = modulating_plan(s2.model, DT)
+    L2 = plan2.window
+    theta2, _, cov2 = modulating_fit(yn[K - L2 + 1:K + 1], u[K - L2 + 1:K + 1], plan2)
+    np.testing.assert_allclose(out2[:2], theta2, rtol=1e-7)
+    np.testing.assert_allclose(out2[4:], np.sqrt(np.diag(cov2)), rtol=1e-7)
 
 
 def test_noise_free_data_give_a_small_se(trajectory):

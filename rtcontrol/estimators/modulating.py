@@ -761,16 +761,27 @@ class ModulatingSettings:
                                        yw, uw, plan, float(self.eps)),
                                    names, name=name, kwargs={})
             return ct.nlsys(win.updfcn,
-                            lambda t, x, u, p: _guard_se(win.outfcn(t, x, u, p), 2),
+                            _quiet(lambda t, x, u, p: _guard_se(win.outfcn(t, x, u, p),
+                                                                2)),
                             inputs=win.input_labels, outputs=names,
                             states=win.state_labels, dt=win.dt, name=name)
         out_args = self.output_args()
         return ct.nlsys(est.updfcn,
-                        lambda t, x, u, p: duffing_estimates(np.asarray(x, float),
-                                                             *out_args),
+                        _quiet(lambda t, x, u, p: duffing_estimates(
+                            np.asarray(x, float), *out_args)),
                         inputs=est.input_labels,
                         outputs=names, states=est.state_labels, dt=est.dt,
                         name=name)
+
+
+def _quiet(outfcn):
+    """`outfcn` without floating-point warnings: a diverging offset fixed point
+    (`duffing_offset_physical`) reads not converged, as in the compiled
+    driver, which runs under ``np.errstate(all='ignore')``."""
+    def quiet(t, x, u, params):
+        with np.errstate(all="ignore"):
+            return outfcn(t, x, u, params)
+    return quiet
 
 
 @jit
