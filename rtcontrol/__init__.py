@@ -27,6 +27,9 @@ Public names, by module:
 - tracker: `Tracker` (the loop without its plant, one sample at a time, for
   an instrument; checkpoints)
 - compare: `compare` (every estimator, same noise, one table)
+- sweeps: `sweep`, `random_points` (settings x noise x seeds -> a table, on
+  any executor: local processes or a Dask cluster); autotuning: `autotune`
+  (Section 6's knobs, scipy's differential evolution on the same executor)
 - campaign: `fault_campaign` (each sensor and actuator fault alone, issue 17)
 - bounds: `crlb`, `crlb_window` (Cramér–Rao bounds of omega_0 and d)
 - gate: `gated` (a block reading the innovation gate's ``y_used``, ``ok``)
@@ -48,7 +51,8 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "TrackingResult": "analysis",
     "ekf_estimator": "baselines",
-    "compare": "comparison", "fault_campaign": "campaign", "gated": "gate",
+    "compare": "comparison", "sweep": "sweeps", "random_points": "sweeps",
+    "autotune": "autotuning", "fault_campaign": "campaign", "gated": "gate",
     "crlb": "bounds", "crlb_window": "bounds",
     "controller": "controllers", "duffing_controller": "controllers",
     "duffing_excitation": "controllers", "matching_excitation": "controllers",
@@ -71,7 +75,8 @@ _EXPORTS = {
     "modified_duffing": "plants", "spring_mass_damper": "plants",
     "plot_comparison": "plotting", "plot_identifiability": "plotting",
     "plot_observer": "plotting", "plot_parameters": "plotting",
-    "plot_response": "plotting", "plot_result": "plotting", "plot_velocity": "plotting",
+    "plot_response": "plotting", "plot_result": "plotting", "plot_sweep": "plotting",
+    "plot_velocity": "plotting",
     "chebyshev_lowpass": "safety", "energy_residual": "safety",
     "rate_limited_filter": "safety", "safety_filter": "safety",
     "oscillator_zoh": "sampling", "rk4_step": "sampling", "sampled_plant": "sampling",
@@ -88,7 +93,7 @@ __all__ = [
     "DUFFING_SIGNALS", "DuffingScenario", "JUMP_GRID", "LOOP_SIGNALS",
     "LinearScenario", "Model",
     "StepSchedule", "Term", "Tracker", "TrackingResult", "arx_estimator", "arx_from_physical",
-    "arx_solve", "arx_to_physical", "chebyshev_lowpass", "compare", "controller",
+    "arx_solve", "arx_to_physical", "autotune", "chebyshev_lowpass", "compare", "controller",
     "duffing_controller", "duffing_excitation", "duffing_initial_state",
     "crlb", "crlb_window", "duffing_loop", "duffing_model", "duffing_offset_model",
     "ekf_estimator",
@@ -102,9 +107,10 @@ __all__ = [
     "oe_step",
     "oscillator_zoh", "plot_comparison", "plot_identifiability", "plot_observer",
     "plot_parameters", "plot_response",
-    "plot_result", "plot_velocity", "pole_sweep", "rate_limited_filter",
-    "rk4_step", "safety_filter", "sampled_plant", "simulate_batch",
+    "plot_result", "plot_sweep", "plot_velocity", "pole_sweep", "random_points",
+    "rate_limited_filter", "rk4_step", "safety_filter", "sampled_plant", "simulate_batch",
     "simulate_duffing", "simulate_linear", "simulate_run", "spring_mass_damper",
+    "sweep",
     "vanderpol_model",
     "velocity_noise_gain", "zoh_matrices",
 ]

@@ -10,6 +10,20 @@
                   --data IN.csv [--set NAME=VALUE ...] --out OUT.csv
     rtcontrol track linear|duffing [--estimator ...] [--set NAME=VALUE ...]
                   [--log FILE.csv] [--checkpoint FILE.json] [--resume FILE.json]
+    rtcontrol sweep linear|duffing --grid "NAME=V1;V2;..." [--grid ...]
+                  [--noise SIGMA[;SIGMA...]]... [--seeds N] [--estimator ...]
+                  [--set NAME=VALUE ...] [--workers N | --scheduler ADDRESS]
+                  --out FILE [--plot FILE.png]
+    rtcontrol tune linear|duffing [--knob "NAME=LOW;HIGH"]... [--noise SIGMA]
+                  [--seeds N] [--budget N] [--objective settle1|settle5]
+                  [--steady SECONDS] [--set NAME=VALUE ...]
+                  [--workers N | --scheduler ADDRESS] [--out FILE.csv]
+                  [--plot FILE.png]
+
+Values of --grid and --knob are separated by ``;`` (a step value such as
+``m_step=0.5,5e-8`` contains a comma). ``--scheduler ADDRESS`` runs on a
+Dask cluster (``pip install rtcontrol[dask]``); ``--scheduler local`` starts a
+`LocalCluster` of --workers processes.
 
 Bad input (out-of-range or unknown settings, a missing or malformed data
 file) exits with status 2 and one line on stderr, ``error: ...``.
@@ -47,8 +61,9 @@ def _field_types(cls) -> dict:
     return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
 
 
-def _convert(name: str, text: str, kind):
-    """Convert the text of ``--set name=text`` to the field's type."""
+def _convert(name: str, text: str, kind, flag: str = "set"):
+    """Convert the text of ``--set name=text`` (or of another `flag`) to the
+    field's type."""
     optional = False
     if isinstance(kind, types.UnionType) or typing.get_origin(kind) is typing.Union:
         args = [a for a in typing.get_args(kind) if a is not type(None)]
@@ -68,7 +83,7 @@ def _convert(name: str, text: str, kind):
     except ValueError:
         what = {int: "an integer", tuple: "FRACTION,VALUE"}.get(kind, "a number")
         raise UsageError(
-            f"--set {name} must be {what}{' or none' if optional else ''}; "
+            f"--{flag} {name} must be {what}{' or none' if optional else ''}; "
             f"got {name}={text!r}") from None
     return text
 
@@ -167,6 +182,38 @@ def _build_parser() -> argparse.ArgumentParser:
     trk.add_argument("--resume", metavar="FILE.json",
                      help="start from a checkpoint (its loop and settings; "
                      "--estimator and --set must not be given)")
+
+    for name, text in (("sweep", "run a loop over a grid of settings, noises, seeds"),
+                       ("tune", "auto-tune settings for the fastest settling")):
+        sw = sub.add_parser(name, help=text)
+        sw.add_argument("model", choices=list(RUN_ESTIMATORS))
+        if name == "sweep":
+            sw.add_argument("--grid", action="append", default=[],
+                            metavar='"NAME=V1;V2;..."', help="one axis of the grid")
+            sw.add_argument("--noise", action="append", default=None,
+                            metavar="SIGMA[;SIGMA...]")
+        else:
+            sw.add_argument("--knob", action="append", default=[],
+                            metavar='"NAME=LOW;HIGH"', help="a setting to tune")
+            sw.add_argument("--noise", type=float, default=0.0, metavar="SIGMA")
+            sw.add_argument("--budget", type=int, default=60, metavar="N")
+            sw.add_argument("--objective", choices=["settle1", "settle5"],
+                            default="settle1")
+            sw.add_argument("--steady", type=float, default=None, metavar="SECONDS")
+            sw.add_argument("--method", choices=["de", "random"], default="de")
+        sw.add_argument("--seeds", type=int, default=5, metavar="N",
+                        help="seeds 1..N" + ("" if name == "sweep" else
+                                             "; reported on N+1..2N"))
+        sw.add_argument("--estimator", default=None,
+                        help="default: the model's")
+        sw.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        dest="settings")
+        where = sw.add_mutually_exclusive_group()
+        where.add_argument("--workers", type=int, default=None, metavar="N")
+        where.add_argument("--scheduler", metavar="ADDRESS")
+        sw.add_argument("--out", metavar="FILE", required=name == "sweep")
+        sw.add_argument("--plot", metavar="FILE.png")
+        sw.add_argument("--quiet", action="store_true")
 
     est = sub.add_parser("estimate", help="estimate parameters from a recording")
     est.add_argument("model", nargs="?", choices=list(ESTIMATE_ESTIMATORS))
@@ -362,6 +409,119 @@ def _compare(args) -> int:
         result.plot().savefig(args.plot, dpi=120)
     if not args.quiet:
         print(result.table())
+    return 0
+
+
+def _values(flag: str, item: str, cls) -> tuple:
+    """``NAME=V1;V2;...`` -> (name, [values]) typed as the setting."""
+    name, sep, text = item.partition("=")
+    name = name.strip()
+    if not sep or not text.strip():
+        raise UsageError(f"--{flag} takes NAME=V1;V2;...; got {item!r}")
+    if name == "estimator":
+        return name, [v.strip() for v in text.split(";")]
+    kinds = _field_types(cls)
+    if name not in kinds:
+        raise UsageError(f"unknown setting {name!r}; known settings are "
+                         f"{', '.join(kinds)}")
+    return name, [_convert(name, v.strip(), kinds[name], flag) for v in text.split(";")]
+
+
+class _Dask:
+    """The executor of ``--scheduler``: a client of ADDRESS, or of a
+    LocalCluster for ``local``."""
+
+    def __init__(self, address: str, workers):
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise UsageError("--scheduler needs dask.distributed: pip install "
+                             "'rtcontrol[dask]'") from None
+        self.cluster = None
+        if address == "local":
+            self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                                        threads_per_worker=1, processes=True)
+            address = self.cluster
+        self.client = Client(address)
+
+    def __enter__(self):
+        return self.client.get_executor()
+
+    def __exit__(self, *exc):
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def _where(args):
+    import contextlib
+
+    if args.scheduler:
+        return _Dask(args.scheduler, args.workers)
+    return contextlib.nullcontext(None)
+
+
+def _sweep(args) -> int:
+    from .sweeps import sweep
+
+    estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
+    cls = LOOPS[args.model].scenario_class
+    scenario = cls(**parse_settings(args.settings, cls))
+    grid = dict(_values("grid", item, cls) for item in args.grid)
+    noises = []
+    for item in args.noise or ["0"]:
+        for v in item.split(";"):
+            try:
+                noises.append(float(v))
+            except ValueError:
+                raise UsageError(f"--noise must be numbers separated by ';'; got "
+                                 f"--noise={item!r}") from None
+    with _where(args) as executor:
+        result = sweep(args.model, grid, noises=noises, seeds=args.seeds,
+                       scenario=scenario, estimator=estimator, executor=executor,
+                       workers=args.workers, out=args.out,
+                       progress=None if not args.quiet else False)
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        result.plot().savefig(args.plot, dpi=120)
+    if not args.quiet:
+        print(result.table())
+        print(f"  wrote {args.out}" + (f", {args.plot}" if args.plot else ""))
+    return 0
+
+
+def _tune(args) -> int:
+    from .autotuning import autotune
+
+    estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
+    cls = LOOPS[args.model].scenario_class
+    scenario = cls(**parse_settings(args.settings, cls))
+    knobs = {}
+    for item in args.knob:
+        name, values = _values("knob", item, cls)
+        if len(values) != 2:
+            raise UsageError(f"--knob takes NAME=LOW;HIGH; got {item!r}")
+        knobs[name] = tuple(values)
+    n = args.seeds
+    with _where(args) as executor:
+        result = autotune(scenario, knobs or None, objective=args.objective,
+                          noise=args.noise, seeds=range(1, n + 1),
+                          report_seeds=range(n + 1, 2 * n + 1), budget=args.budget,
+                          estimator=estimator, method=args.method, steady=args.steady,
+                          executor=executor, workers=args.workers,
+                          progress=None if not args.quiet else False)
+    if args.out:
+        result.to_csv(args.out)
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        result.plot().savefig(args.plot, dpi=120)
+    if not args.quiet:
+        print(f"rtcontrol tune {args.model}: {result.evaluations} candidates on seeds "
+              f"1-{n}, {result.wall_s:.0f} s; report on seeds {n + 1}-{2 * n}")
+        print(result.table())
+        print("  best: " + " ".join(f"--set {k}={v!r}" for k, v in result.best.items()))
     return 0
 
 
@@ -575,7 +735,8 @@ def main(argv=None) -> int:
         args = _build_parser().parse_args(argv)
         _check_outputs(args)
         return {"run": _run, "compare": _compare, "estimate": _estimate,
-                "analyze": _analyze, "track": _track}[args.command](args)
+                "analyze": _analyze, "track": _track, "sweep": _sweep,
+                "tune": _tune}[args.command](args)
     except (UsageError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

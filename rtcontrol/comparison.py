@@ -38,81 +38,21 @@ in `rtcontrol.tuning`: observer design builds systems, studies run loops.
 
 from __future__ import annotations
 
+import functools
 import math
-import sys
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from ._validation import check_noise
-from .analysis import peak_ratio, relative_error, settling_time, steady_state_error
+from .metrics import estimator_cost, observer_merit, run_metrics  # noqa: F401
 from .registry import LOOPS, loop_kind
+from .sweeps import sweep
 from .tuning import velocity_noise_gain
 
 __all__ = ["ComparisonResult", "compare", "delta_obs_study", "estimator_cost",
            "observer_merit", "run_metrics"]
 
-
-
-def run_metrics(result, tracked, reported, band) -> dict:
-    """Figures of merit of one run (see the module docstring)."""
-    sc, t = result.scenario, result.t
-    segs = result.segments()
-    errs = {q: relative_error(result.quantity(q, "_f"), result.quantity(q, ""))
-            for q in set(tracked) | set(reported)}
-    worst = np.fmax.reduce([errs[q] for q in tracked])
-    out = {}
-    for tol, key in ((0.01, "settle1"), (0.05, "settle5")):
-        out[key] = [settling_time(t, worst, a, b, tol) for a, b in segs[1:]]
-    out["ss"] = {q: max(steady_state_error(t, errs[q], b, sc.steady_window)
-                        for a, b in segs) for q in reported}
-    ratios = peak_ratio(result["x"], sc.amplitude, sc.peak_window)
-    out["resonance"] = bool(ratios.min() >= band[0] and ratios.max() <= band[1])
-    return out
-
-
-def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
-    """Median cost in µs of one estimator sample on the run's signals."""
-    from .estimators.arx import _physical_estimate
-    from .estimators.modulating import _estimate, modulating_plan
-    from .models import duffing_model
-
-    sc, y, u = result.scenario, result["y"], result["u"]
-    times = []
-    if method == "arx":
-        from .estimators import window_rows
-        L = window_rows(sc.r, sc.tau) + 2
-        for k in range(L, min(L + n, y.size)):
-            t0 = time.perf_counter()
-            _physical_estimate(y[k - L:k], u[k - L:k], sc.r, sc.dt, sc.conversion)
-            times.append(time.perf_counter() - t0)
-    elif method == "oe":
-        from .estimators.output_error import OESettings, oe_update
-        st = OESettings.from_scenario(sc)
-        x, args = st.initial_state(), st.args()
-        for k in range(min(st.window + n, y.size)):
-            t0 = time.perf_counter()
-            x = oe_update(x, y[k], u[k], *args)
-            if k >= st.window:  # full windows only
-                times.append(time.perf_counter() - t0)
-    elif method == "modulating":
-        plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,
-                               **sc.estimator_settings)
-        L = plan.window
-        for k in range(L, min(L + n, y.size)):
-            t0 = time.perf_counter()
-            _estimate(y[k - L:k], u[k - L:k], plan)
-            times.append(time.perf_counter() - t0)
-    else:
-        from . import loops
-        builder = loops.linear_ekf if model == "linear" else loops.duffing_ekf
-        block, x = builder(sc, result.noise)
-        for k in range(min(n, y.size)):
-            t0 = time.perf_counter()
-            x = block.updfcn(0.0, x, np.array([y[k], u[k]]), block.params)
-            times.append(time.perf_counter() - t0)
-    return 1e6 * float(np.median(times))
 
 
 @dataclass
@@ -163,25 +103,9 @@ class ComparisonResult:
         return plot_comparison(self)
 
 
-def _simulate(scenario, method, noise, seed):
-    """One run, through `rtcontrol.fast.simulate_run` (the fast engine where
-    it applies: the same results)."""
-    from .fast import simulate_run
-    return simulate_run(scenario, estimator=method, noise=noise, seed=seed,
-                        progress=False)
-
-
-def _progress(i: int, n: int, label: str, stream) -> None:
-    bar = "#" * int(round(30 * i / n))
-    stream.write(f"\rcomparing [{bar:<30}] {i}/{n} {label:<24}")
-    if i == n:
-        stream.write("\n")
-    stream.flush()
-
-
 def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
-            scenario=None, methods=None, progress: bool | None = None
-            ) -> ComparisonResult:
+            scenario=None, methods=None, progress: bool | None = None,
+            workers: int = 1, executor=None) -> ComparisonResult:
     """Compare every estimator of `model`'s loop under the same noise.
 
     Parameters
@@ -197,14 +121,15 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
         Default: every estimator the loop supports.
     progress : bool, optional
         Progress bar on stderr (default: if stderr is a terminal).
+    workers, executor
+        Where the runs go (`rtcontrol.sweep`; default: this process).
 
     Returns
     -------
     ComparisonResult
     """
     kind = loop_kind(model)
-    supported, tracked, reported = kind.estimators, kind.tracked, kind.reported
-    band = kind.peak_band
+    supported, reported = kind.estimators, kind.reported
     scenario = kind.scenario_class() if scenario is None else scenario
     methods = tuple(supported if methods is None else methods)
     for m in methods:
@@ -214,56 +139,43 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
         raise ValueError(f"seeds must be an integer >= 1; got seeds={seeds!r}")
     for s in noises:
         check_noise(s)
-    stream = sys.stderr
-    show = stream.isatty() if progress is None else progress
-    plan = [(m, s, seed) for m in methods for s in noises
-            for seed in (range(1, int(seeds) + 1) if s > 0 else (1,))]
-    runs: dict = {}
-    examples = {}
-    for i, (m, s, seed) in enumerate(plan):
-        res = _simulate(scenario, m, s, seed)
-        runs.setdefault((m, s), []).append(run_metrics(res, tracked, reported, band))
-        if seed == 1 and s == noises[-1]:
-            examples[m] = res
-            runs[(m, s, "cost")] = estimator_cost(model, m, res)
-        if show:
-            _progress(i + 1, len(plan), f"{m} noise={s:g} seed={seed}", stream)
+    last = float(noises[-1])
+    grid = {"estimator": list(methods), "noise": [float(v) for v in noises]}
+    per = {float(v): int(seeds) if v > 0 else 1 for v in noises}
+    starts, i = [], 0
+    for m in methods:  # the row index of seed 1 of each (method, noise)
+        for v in noises:
+            starts.append((m, float(v), i))
+            i += per[float(v)]
+    keep = {i for m, v, i in starts if v == last}
+    table = sweep(model, grid, seeds=int(seeds), scenario=scenario,
+                  workers=workers, executor=executor, keep=keep.__contains__,
+                  progress=progress)
+    examples = {table.rows[i]["estimator"]: table.examples[i] for i in sorted(keep)}
+    cost = {m: estimator_cost(model, m, res) for m, res in examples.items()}
     rows = []
-    for m in methods:
-        for s in noises:
-            ms = runs[(m, s)]
-            row = {"method": m, "noise": float(s), "seeds": len(ms)}
-            n_steps = len(ms[0]["settle1"])
-            for key in ("settle1", "settle5"):
-                for i in range(n_steps):
-                    row[f"{key}_s{i + 1}"] = float(np.median([r[key][i] for r in ms]))
-            row["never1"] = float(np.mean([np.isinf(r["settle1"]) for r in ms]))
-            for q in reported:
-                vals = [r["ss"][q] for r in ms]
-                row[f"ss_{q}"] = float(np.median(vals))
-                row[f"ss_{q}_max"] = float(np.max(vals))
-            row["resonance"] = float(np.mean([r["resonance"] for r in ms]))
-            row["cost_us"] = float(runs.get((m, noises[-1], "cost"), math.nan))
-            rows.append(row)
+    for m, v, i in starts:
+        ms = table.rows[i:i + per[v]]
+        row = {"method": m, "noise": v, "seeds": len(ms)}
+        n_steps = sum(1 for k in ms[0] if k.startswith("settle1_s"))
+        for key in ("settle1", "settle5"):
+            for j in range(n_steps):
+                row[f"{key}_s{j + 1}"] = float(np.median([r[f"{key}_s{j + 1}"]
+                                                          for r in ms]))
+        row["never1"] = float(np.mean([np.isinf(r[f"settle1_s{j + 1}"])
+                                       for r in ms for j in range(n_steps)]))
+        for q in reported:
+            vals = [r[f"ss_{q}"] for r in ms]
+            row[f"ss_{q}"] = float(np.median(vals))
+            row[f"ss_{q}_max"] = float(np.max(vals))
+        row["resonance"] = float(np.mean([r["resonance"] for r in ms]))
+        row["cost_us"] = float(cost.get(m, math.nan))
+        rows.append(row)
     return ComparisonResult(model, rows, examples)
 
 
-def observer_merit(result, duration: float) -> dict:
-    """Peak and RMS position error of the observed state after each step.
-
-    Relative to the amplitude: max and RMS of |xhat - x| / x0 over the first
-    `duration` after each parameter step (all steps pooled).
-    """
-    t, err = result.t, np.abs(result["xhat"] - result["x"]) / result.scenario.amplitude
-    sel = np.zeros(t.size, bool)
-    for t_step in result.scenario.schedule.step_times:
-        sel |= (t >= t_step) & (t < t_step + duration)
-    rms = float(np.sqrt(np.mean(err[sel] ** 2)))
-    return {"peak": float(err[sel].max()), "rms": rms}
-
-
 def delta_obs_study(scenario, rates, *, duration: float | None = None,
-                    progress: bool = False) -> list:
+                    progress: bool = False, workers: int = 1, executor=None) -> list:
     """Figures of merit of the linear loop as delta_obs sweeps (computed).
 
     For each rate: the loop is simulated with ``delta_obs=rate`` (noise-free)
@@ -278,22 +190,27 @@ def delta_obs_study(scenario, rates, *, duration: float | None = None,
     list of dict
     """
     duration = 5e-4 if duration is None else duration
-    rows = []
-    for i, rate in enumerate(rates):
-        res = _simulate(scenario.replace(delta_obs=float(rate)), "arx", 0.0, None)
-        merit = observer_merit(res, duration)
-        ss = res.steady_state_errors(None, "_f")
-        rows.append({
-            "delta_obs": float(rate),
-            "peak_x_error": merit["peak"],
-            "rms_x_error": merit["rms"],
-            "settle_hat": max(res.settling_times(0.01, "_hat")),
-            "ss_error": max(max(e.values()) for e in ss),
-            "noise_gain": velocity_noise_gain(scenario.m, scenario.d, scenario.c,
-                                              [-float(rate)] * 2, scenario.dt),
-            "peak_ratio": float(res.peak_ratios().max()),
-        })
-        if progress:
-            print(f"delta_obs {rate:10.4g}: peak |xhat - x| / x0 "
-                  f"{merit['peak']:.3g}", flush=True)
-    return rows
+    table = sweep(scenario, {"delta_obs": [float(r) for r in rates]}, estimator="arx",
+                  metrics=functools.partial(_delta_obs_metrics, duration=duration),
+                  workers=workers, executor=executor, progress=progress)
+    return [{k: r[k] for k in _DELTA_OBS_COLUMNS} for r in table.rows]
+
+
+_DELTA_OBS_COLUMNS = ("delta_obs", "peak_x_error", "rms_x_error", "settle_hat",
+                      "ss_error", "noise_gain", "peak_ratio")
+
+
+def _delta_obs_metrics(res, duration: float) -> dict:
+    """One row of `delta_obs_study`."""
+    sc = res.scenario
+    merit = observer_merit(res, duration)
+    ss = res.steady_state_errors(None, "_f")
+    return {
+        "peak_x_error": merit["peak"],
+        "rms_x_error": merit["rms"],
+        "settle_hat": max(res.settling_times(0.01, "_hat")),
+        "ss_error": max(max(e.values()) for e in ss),
+        "noise_gain": velocity_noise_gain(sc.m, sc.d, sc.c, [-float(sc.delta_obs)] * 2,
+                                          sc.dt),
+        "peak_ratio": float(res.peak_ratios().max()),
+    }

@@ -21,7 +21,7 @@ import numpy as np
 
 __all__ = ["plot_comparison", "plot_identifiability", "plot_observer",
            "plot_parameters", "plot_response", "plot_result", "plot_validation",
-           "plot_velocity"]
+           "plot_sweep", "plot_velocity"]
 
 _UNITS = {"m": "kg", "d": "Ns/m", "c": "N/m"}
 _TRUE = dict(color="tab:red", lw=1.6, label="real")
@@ -165,6 +165,60 @@ def plot_comparison(comparison):
     ax.set_ylabel("steady-state error")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="x-small", ncol=2)
+    return fig
+
+
+def plot_sweep(result, x: str | None = None, y=None):
+    """Medians over seeds of sweep metrics against one setting.
+
+    One line per combination of the other settings, estimator and noise,
+    with the 25-75 % band over seeds; a log axis where the values span more
+    than a decade.
+
+    Parameters
+    ----------
+    result : rtcontrol.sweep.SweepResult
+    x : str, optional
+        Setting on the horizontal axis (default: the first swept one, else
+        the noise).
+    y : sequence of str, optional
+        Metrics, one panel each (default: ``settle1`` and ``ss_<q>`` of each
+        tracked quantity).
+    """
+    from .registry import LOOPS
+
+    rows = result.rows
+    x = (result.settings[0] if result.settings else "noise") if x is None else x
+    if y is None:
+        y = ["settle1"] + [f"ss_{q}" for q in LOOPS[result.model].tracked]
+    y = [y] if isinstance(y, str) else list(y)
+    others = [c for c in (*result.settings, "estimator", "noise") if c != x]
+    groups: dict = {}
+    for r in rows:
+        label = ", ".join(f"{c}={r[c]:g}" if isinstance(r[c], float) else f"{c}={r[c]}"
+                          for c in others if len({str(q[c]) for q in rows}) > 1)
+        groups.setdefault(label, {}).setdefault(r[x], []).append(r)
+    fig, axes = plt.subplots(len(y), 1, figsize=(7, 2.4 * len(y)), squeeze=False,
+                             constrained_layout=True)
+    for ax, q in zip(axes[:, 0], y):
+        for label, by_x in groups.items():
+            xs = sorted(by_x)
+            vals = [np.array([r[q] for r in by_x[v]], float) for v in xs]
+            med = [np.median(v) for v in vals]
+            ax.plot(xs, med, marker="o", label=label or None)
+            ax.fill_between(xs, [np.percentile(v, 25, method="nearest") for v in vals],
+                            [np.percentile(v, 75, method="nearest") for v in vals],
+                            alpha=0.2)
+        finite = np.array([r[q] for r in rows], float)
+        finite = finite[np.isfinite(finite) & (finite > 0)]
+        if finite.size and finite.max() > 10 * finite.min():
+            ax.set_yscale("log")
+        ax.set_ylabel(q)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[-1, 0].set_xlabel(x)
+    if any(groups):
+        axes[0, 0].legend(fontsize="x-small")
+    axes[0, 0].set_title(f"{result.model} sweep: median over seeds, 25-75 % band")
     return fig
 
 

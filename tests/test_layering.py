@@ -18,8 +18,9 @@ executed just as well, only later). From the bottom:
    ``plotting``, one layer down)
 7. loop drivers: ``loops``, ``fast``, ``tracker`` (the loop without its
    plant, sample by sample)
-8. studies over many runs: ``comparison`` (``compare``, ``delta_obs_study``),
-   ``campaign`` (the fault campaign)
+8. studies over many runs: ``metrics`` (one run's figures), ``sweeps``
+   (``sweep`` on an executor), ``comparison`` (``compare``,
+   ``delta_obs_study``), ``campaign`` (the fault campaign), ``autotuning``
 9. entry points: ``cli``, ``__main__``; the catalogue ``rtcontrol`` itself
    imports its names lazily, by string.
 
@@ -56,7 +57,7 @@ LAYERS = {
     5: ("plotting",),
     6: ("analysis",),
     7: ("loops", "fast", "tracker"),
-    8: ("comparison", "campaign"),
+    8: ("metrics", "sweeps", "comparison", "campaign", "autotuning"),
     9: ("cli", "__main__", ""),
 }
 

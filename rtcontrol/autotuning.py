@@ -1,0 +1,420 @@
+"""Auto-tuning of the loop's settings over noise seeds (paper Section 6).
+
+Section 6 ends on the open problem of the many tuning parameters
+("measurement time, controller update time, parameters of the low-pass
+filter, fading memory, observer dynamics"). `autotune` searches a box of
+such settings for the fastest settling after the scenario's steps, subject
+to the steady-state errors of the default settings and the resonance band,
+judging each candidate over several noise seeds, on the executor of
+`rtcontrol.sweep`.
+
+The problem (`TuneProblem`): a candidate's figures are medians over the
+tuning seeds of `rtcontrol.sweeps.sweep_metrics`; its settling time is the
+slowest step's (`objective`, 'settle1' or 'settle5'; never settled counts
+as the longest segment, `cap`), its error the largest ratio of
+``ss_<q>`` to the same figure of the default settings over the tracked
+quantities (1: as good as the default). A candidate is feasible if that
+ratio is at most 1 + `slack` (or within the bounds given as `constraints`) and its resonance
+share at least the default's. The optimiser minimises
+
+    settle / cap + 10 (sum of the relative constraint violations),
+
+which orders every feasible candidate before every infeasible one.
+
+The optimiser is scipy's `differential_evolution` (integer knobs through
+`integrality`, the default settings in the first population, the
+population evaluated in one batch on the executor through ``workers=``),
+chosen by measurement against CMA-ES, optuna's TPE and Latin-hypercube
+random search at the same budget (``benchmarks/bench_autotune.py``,
+README "Sweeps and auto-tuning"); ``method='random'`` is that random search.
+
+The result: the best feasible settings, the Pareto front of settling time
+against the error ratio over every candidate evaluated, and the default,
+the best and the front re-run on separate report seeds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+
+import numpy as np
+
+from .registry import loop_kind
+from .sweeps import _field_kinds, sweep, sweep_metrics
+
+__all__ = ["DEFAULT_KNOBS", "TuneProblem", "TuneResult", "autotune", "pareto_front"]
+
+#: Section 6's knobs per loop, with ranges around the paper's values:
+#: window / memory, update interval, low-pass cut-off and order, observer
+#: rate (``obs_factor``: delta_obs = obs_factor * delta of the estimates).
+DEFAULT_KNOBS = {
+    "linear": {"L": (60, 300), "N_exc": (10, 200), "cutoff": (0.02, 0.5),
+               "filter_order": (1, 4), "obs_factor": (2.0, 40.0)},
+    "duffing": {"M": (120, 400), "N_exc": (25, 200), "cutoff": (0.02, 0.5),
+                "filter_order": (1, 4), "rate_max": (0.01, 1.0)},
+}
+PENALTY = 10.0
+
+
+def pareto_front(points, x: str = "settle", y: str = "error") -> list:
+    """The candidates no other beats in both `x` and `y` (smaller is better),
+    sorted by `x`."""
+    pts = sorted(points, key=lambda p: (p[x], p[y]))
+    front, best = [], math.inf
+    for p in pts:
+        if p[y] < best:
+            front.append(p)
+            best = p[y]
+    return front
+
+
+@dataclasses.dataclass
+class TuneProblem:
+    """Candidates -> figures over seeds, on an executor (module docstring).
+
+    Parameters
+    ----------
+    scenario : LinearScenario or DuffingScenario
+        The base (the default settings are its values of the knobs).
+    knobs : dict
+        ``{name: (low, high)}``; settings typed int are searched as integers.
+    noise : float
+    seeds : sequence of int
+    estimator : str, optional
+    objective : {'settle1', 'settle5'}
+    constraints : dict, optional
+        ``{'ss_<q>': bound}`` replacing the default's figure as the bound of
+        that error, and ``'resonance'``: the least resonance share.
+    slack : float
+        Relative margin on the default's errors (0.05: a candidate 5 % worse
+        than the default in the median over seeds still counts as no worse;
+        the median of 5 seeds of a steady-state error scatters by about that
+        much between seed sets).
+    steady : float, optional
+        Steady-state window in s (default: the scenario's).
+    executor, workers
+        As in `rtcontrol.sweep`.
+    """
+
+    scenario: object
+    knobs: dict
+    noise: float = 0.0
+    seeds: tuple = (1, 2, 3, 4, 5)
+    estimator: str | None = None
+    objective: str = "settle1"
+    constraints: dict | None = None
+    slack: float = 0.05
+    steady: float | None = None
+    executor: object = None
+    workers: int | None = None
+    progress: bool = False
+
+    def __post_init__(self):
+        kind = loop_kind(self.scenario)
+        self.kind = kind
+        self.estimator = kind.default if self.estimator is None else self.estimator
+        if self.objective not in ("settle1", "settle5"):
+            raise ValueError("objective must be 'settle1' or 'settle5'; "
+                             f"got objective={self.objective!r}")
+        if not self.knobs:
+            raise ValueError("knobs must name at least one setting")
+        kinds = _field_kinds(type(self.scenario))
+        self.names = list(self.knobs)
+        for k in self.names:
+            if k not in kinds:
+                raise ValueError(f"unknown knob {k!r}; settings of "
+                                 f"{type(self.scenario).__name__} are {', '.join(kinds)}")
+            lo, hi = (float(v) for v in self.knobs[k])
+            if not hi > lo:
+                raise ValueError(f"knob {k} needs low < high; got {k}={self.knobs[k]!r}")
+        self.integer = np.array([kinds[k] is int for k in self.names])
+        self.bounds = [tuple(float(v) for v in self.knobs[k]) for k in self.names]
+        self.seeds = tuple(int(s) for s in self.seeds)
+        segs = np.diff([0.0, *self.scenario.schedule.step_times, self.scenario.t_sim])
+        self.cap = float(max(segs))
+        self.history: list = []
+        self._seen: dict = {}
+        self.bound: dict = {}
+        self.reference = self._figures([self.default_x()], self.seeds)[0]
+        for q in self.kind.tracked:
+            self.bound[f"ss_{q}"] = (1 + self.slack) * float(self.reference[f"ss_{q}"])
+        self.bound["resonance"] = float(self.reference["resonance"])
+        self.bound.update(self.constraints or {})
+        fig = self.score(dict(self.reference))
+        self._seen[self._key(self.default_x())] = fig
+        self.history.append(fig)
+
+    def _key(self, x) -> tuple:
+        return tuple(sorted(self.settings(x).items()))
+
+    def default_x(self) -> np.ndarray:
+        """The base scenario's values of the knobs, clipped to the box."""
+        x = []
+        for k, (lo, hi) in zip(self.names, self.bounds):
+            v = getattr(self.scenario, k)
+            x.append(min(max(float(lo if v is None else v), lo), hi))
+        return np.array(x)
+
+    def settings(self, x) -> dict:
+        """Scenario settings of a point of the box."""
+        return {k: int(round(v)) if i else float(v)
+                for k, v, i in zip(self.names, np.asarray(x, float), self.integer)}
+
+    def _figures(self, xs, seeds) -> list:
+        points = [self.settings(x) for x in xs]
+        res = sweep(self.scenario, points=points, noises=(self.noise,), seeds=list(seeds),
+                    estimator=self.estimator, executor=self.executor,
+                    metrics=functools.partial(sweep_metrics, steady=self.steady),
+                    workers=self.workers, progress=self.progress)
+        per = len(seeds) if self.noise > 0 else 1
+        out = []
+        for i, p in enumerate(points):
+            rows = res.rows[i * per:(i + 1) * per]
+            fig = dict(p)
+            for key in (self.objective, *(f"ss_{q}" for q in self.kind.reported),
+                        "resonance", "held"):
+                vals = np.array([r[key] for r in rows], float)
+                if key == self.objective:
+                    vals = np.minimum(vals, self.cap)
+                fig[key] = float(np.median(vals))
+            fig["settle"] = fig[self.objective]
+            out.append(fig)
+        return out
+
+    def score(self, fig: dict) -> dict:
+        """Add ``error`` (largest ratio to the default's), ``feasible`` and
+        the penalised ``cost`` to a candidate's figures."""
+        ratios = [fig[f"ss_{q}"] / max(self.reference[f"ss_{q}"], 1e-300)
+                  for q in self.kind.tracked]
+        fig["error"] = float(max(ratios))
+        viol = sum(max(0.0, fig[k] / max(b, 1e-300) - 1)
+                   for k, b in self.bound.items() if k != "resonance")
+        viol += max(0.0, self.bound["resonance"] - fig["resonance"])
+        fig["feasible"] = bool(viol == 0.0)
+        fig["cost"] = fig["settle"] / self.cap + PENALTY * viol
+        return fig
+
+    def evaluate(self, xs) -> list:
+        """Figures of candidates `xs` (one sweep over the new ones and the
+        tuning seeds; new ones appended to `history`, the default first)."""
+        keys = [self._key(x) for x in xs]
+        todo = list({k: x for k, x in zip(keys, xs) if k not in self._seen}.items())
+        if todo:
+            figs = self._figures([x for _, x in todo], self.seeds)
+            for (k, _), f in zip(todo, figs):
+                self._seen[k] = self.score(f)
+                self.history.append(self._seen[k])
+        return [self._seen[k] for k in keys]
+
+
+@dataclasses.dataclass
+class TuneResult:
+    """What `autotune` found.
+
+    ``best``: settings of the best feasible candidate (the default if none
+    is better); ``default``: the base settings; ``history``: every candidate
+    on the tuning seeds (figures as in `TuneProblem.score`); ``front``: its
+    Pareto front; ``report``: the default, the best and the front on the
+    report seeds (``which`` names them); ``evaluations``, ``wall_s``: the
+    cost of the search.
+    """
+
+    model: str
+    knobs: dict
+    best: dict
+    default: dict
+    history: list
+    front: list
+    report: list
+    bound: dict
+    objective: str
+    method: str
+    evaluations: int
+    wall_s: float
+    tune_seeds: tuple
+    report_seeds: tuple
+
+    def table(self) -> str:
+        """The report rows as aligned text."""
+        rows = self.report
+        cols = ["which", *self.knobs, "settle", "error", "feasible",
+                *(f"ss_{q}" for q in loop_kind(self.model).tracked), "resonance"]
+        text = [[f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c]) for c in cols]
+                for r in rows]
+        widths = [max(len(c), *(len(t[i]) for t in text)) for i, c in enumerate(cols)]
+        fmt = "  ".join(f"{{:>{w}}}" for w in widths)
+        return "\n".join([fmt.format(*cols)] + [fmt.format(*t) for t in text])
+
+    def to_csv(self, path) -> None:
+        """Every candidate (``set=tune``) and the report rows (``set=report``)."""
+        import csv
+
+        cols = ["set", "which", *self.knobs, "settle", "error", "feasible", "cost",
+                *(f"ss_{q}" for q in loop_kind(self.model).reported), "resonance", "held"]
+        with open(path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(cols)
+            for label, rows in (("tune", self.history), ("report", self.report)):
+                for r in rows:
+                    r = {"set": label, "which": r.get("which", "candidate"), **r}
+                    w.writerow([repr(r[c]) if isinstance(r[c], float) else r[c]
+                                for c in cols])
+
+    def plot(self):
+        """Settling time against the error ratio: every candidate, the front,
+        the default and the best, on the tuning and the report seeds."""
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6.5, 4.2), constrained_layout=True)
+        h = self.history
+        ax.scatter([p["error"] for p in h], [p["settle"] for p in h], s=10,
+                   c=["tab:gray" if p["feasible"] else "tab:pink" for p in h],
+                   label="candidates (tuning seeds; pink: infeasible)")
+        f = self.front
+        ax.step([p["error"] for p in f], [p["settle"] for p in f], where="post",
+                color="k", lw=1, label="Pareto front (tuning seeds)")
+        for which, mk, col in (("default", "s", "tab:blue"), ("best", "*", "tab:red")):
+            rs = [r for r in self.report if r["which"] == which]
+            ts = [p for p in (h if which == "best" else h[:1]) if
+                  all(p[k] == (self.best if which == "best" else self.default)[k]
+                      for k in self.knobs)][:1]
+            for r in rs:
+                ax.plot(r["error"], r["settle"], mk, color=col, ms=11,
+                        label=f"{which} (report seeds)")
+            for p in ts:
+                ax.plot(p["error"], p["settle"], mk, mfc="none", color=col, ms=11,
+                        label=f"{which} (tuning seeds)")
+        rf = [r for r in self.report if r["which"].startswith("front")]
+        if rf:
+            ax.plot([r["error"] for r in rf], [r["settle"] for r in rf], "x", color="k",
+                    label="front (report seeds)")
+        ax.axvline(1.0, color="tab:blue", lw=0.8, ls=":")
+        ax.set_xscale("log")
+        ax.set_xlabel("steady-state error / default's (worst tracked quantity)")
+        ax.set_ylabel(f"{self.objective} settling (s), median over seeds")
+        ax.set_title(f"{self.model}: {self.method}, {self.evaluations} candidates, "
+                     f"{self.wall_s:.0f} s")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize="x-small")
+        return fig
+
+
+def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=None,
+             noise: float = 0.0, seeds=range(1, 6), report_seeds=range(6, 11),
+             budget: int = 60, estimator: str | None = None, method: str = "de",
+             slack: float = 0.05, steady: float | None = None,
+             executor=None, workers: int | None = None, seed: int = 0,
+             progress: bool | None = None) -> TuneResult:
+    """Tune a loop's settings for the fastest settling (module docstring).
+
+    Parameters
+    ----------
+    scenario : LinearScenario or DuffingScenario
+        The base: its values of the knobs are the default compared against.
+    knobs : dict, optional
+        ``{name: (low, high)}`` (default `DEFAULT_KNOBS` of the loop).
+    objective : {'settle1', 'settle5'}
+        Settling to 1 % or 5 % (slowest step, median over seeds).
+    constraints : dict, optional
+        Bounds replacing the default's figures (`TuneProblem`).
+    slack, steady : float
+        As in `TuneProblem`.
+    noise : float
+        Sensor noise standard deviation (y units).
+    seeds, report_seeds : sequences of int
+        Seeds the search judges candidates on, and the separate seeds of the
+        report.
+    budget : int
+        Number of candidates evaluated (each over all `seeds`).
+    estimator : str, optional
+    method : {'de', 'random'}
+        scipy's differential evolution, or Latin-hypercube random search.
+    executor, workers
+        As in `rtcontrol.sweep`: a local pool of `workers` by default.
+    seed : int
+        Seed of the optimiser.
+    progress : bool, optional
+        One line per generation on stderr (default: when stderr is a
+        terminal).
+
+    Returns
+    -------
+    TuneResult
+    """
+    import sys
+
+    from scipy.optimize import differential_evolution
+    from scipy.stats import qmc
+
+    kind = loop_kind(scenario)
+    knobs = dict(DEFAULT_KNOBS[kind.name] if knobs is None else knobs)
+    if method not in ("de", "random"):
+        raise ValueError(f"method must be 'de' or 'random'; got method={method!r}")
+    budget = int(budget)
+    if budget < 4:
+        raise ValueError(f"budget must be an integer >= 4; got budget={budget!r}")
+    show = sys.stderr.isatty() if progress is None else progress
+    t0 = time.perf_counter()
+    if executor is None and (workers is None or int(workers) > 1):
+        import concurrent.futures as cf
+        import os
+        n = (os.cpu_count() or 1) if workers is None else int(workers)
+        with cf.ProcessPoolExecutor(n) as pool:
+            return autotune(scenario, knobs, objective=objective,
+                            constraints=constraints, noise=noise, seeds=seeds,
+                            report_seeds=report_seeds, budget=budget,
+                            estimator=estimator, method=method, slack=slack,
+                            steady=steady, executor=pool,
+                            seed=seed, progress=progress)
+    problem = TuneProblem(scenario, knobs, noise=noise, seeds=tuple(seeds),
+                          estimator=estimator, objective=objective,
+                          constraints=constraints, slack=slack, steady=steady,
+                          executor=executor,
+                          workers=1 if executor is None else None)
+    n = len(problem.names)
+    x_default = problem.default_x()
+    if method == "random":
+        unit = qmc.LatinHypercube(d=n, seed=seed).random(budget - 1)
+        lo, hi = np.array(problem.bounds).T
+        problem.evaluate(list(lo + unit * (hi - lo)))
+    else:
+        popsize = max(3, min(15, budget // (5 * n)))
+        generations = max(1, budget // (popsize * n))
+        cache: dict = {}
+
+        def batch(fn, xs):
+            xs = [np.asarray(x, float) for x in xs]
+            for x, fig in zip(xs, problem.evaluate(xs)):
+                cache[tuple(x)] = fig["cost"]
+            if show:
+                best = min(p["cost"] for p in problem.history)
+                sys.stderr.write(f"autotune: {len(problem.history)} candidates, "
+                                 f"best cost {best:.4g}\n")
+            return [fn(x) for x in xs]
+
+        differential_evolution(
+            lambda x: cache[tuple(np.asarray(x, float))], problem.bounds,
+            integrality=problem.integer, popsize=popsize, maxiter=generations - 1,
+            polish=False, updating="deferred", workers=batch, x0=x_default,
+            rng=seed, tol=0.0, init="latinhypercube")
+    history = problem.history
+    default = problem.settings(x_default)
+    feasible = [p for p in history if p["feasible"]]
+    best_fig = min(feasible or history, key=lambda p: p["cost"])
+    best = {k: best_fig[k] for k in problem.names}
+    front = pareto_front(history)
+    # the default, the best and the front on the report seeds
+    which = [("default", default), ("best", best)]
+    which += [(f"front{i + 1}", {k: p[k] for k in problem.names})
+              for i, p in enumerate(front)]
+    report_problem = dataclasses.replace(problem, seeds=tuple(report_seeds))
+    report = []
+    xs = [np.array([s[k] for k in problem.names], float) for _, s in which]
+    for (label, _), fig in zip(which, report_problem.evaluate(xs)):
+        report.append({**fig, "which": label})
+    return TuneResult(kind.name, knobs, best, default, history, front, report,
+                      problem.bound, objective, method, len(history),
+                      time.perf_counter() - t0, tuple(seeds), tuple(report_seeds))

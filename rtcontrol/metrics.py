@@ -1,0 +1,97 @@
+"""Figures of merit of one run, shared by the studies over many runs.
+
+`run_metrics` (settling per step, steady-state errors, resonance band) is
+what `rtcontrol.compare` aggregates and `rtcontrol.sweep` writes per row;
+`estimator_cost` times one estimator sample on a run's recorded signals;
+`observer_merit` the observer's error after the steps (the delta_obs
+study). See `rtcontrol.comparison` for the columns.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .analysis import peak_ratio, relative_error, settling_time, steady_state_error
+
+__all__ = ["estimator_cost", "observer_merit", "run_metrics"]
+
+
+def run_metrics(result, tracked, reported, band, steady=None) -> dict:
+    """Figures of merit of one run (`rtcontrol.comparison` lists them).
+
+    `steady`: the steady-state window in s (default the scenario's
+    ``steady_window``).
+    """
+    sc, t = result.scenario, result.t
+    steady = sc.steady_window if steady is None else steady
+    segs = result.segments()
+    errs = {q: relative_error(result.quantity(q, "_f"), result.quantity(q, ""))
+            for q in set(tracked) | set(reported)}
+    worst = np.fmax.reduce([errs[q] for q in tracked])
+    out = {}
+    for tol, key in ((0.01, "settle1"), (0.05, "settle5")):
+        out[key] = [settling_time(t, worst, a, b, tol) for a, b in segs[1:]]
+    out["ss"] = {q: max(steady_state_error(t, errs[q], b, steady)
+                        for a, b in segs) for q in reported}
+    ratios = peak_ratio(result["x"], sc.amplitude, sc.peak_window)
+    out["resonance"] = bool(ratios.min() >= band[0] and ratios.max() <= band[1])
+    return out
+
+
+def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
+    """Median cost in µs of one estimator sample on the run's signals."""
+    from .estimators.arx import _physical_estimate
+    from .estimators.modulating import _estimate, modulating_plan
+    from .models import duffing_model
+
+    sc, y, u = result.scenario, result["y"], result["u"]
+    times = []
+    if method == "arx":
+        from .estimators import window_rows
+        L = window_rows(sc.r, sc.tau) + 2
+        for k in range(L, min(L + n, y.size)):
+            t0 = time.perf_counter()
+            _physical_estimate(y[k - L:k], u[k - L:k], sc.r, sc.dt, sc.conversion)
+            times.append(time.perf_counter() - t0)
+    elif method == "oe":
+        from .estimators.output_error import OESettings, oe_update
+        st = OESettings.from_scenario(sc)
+        x, args = st.initial_state(), st.args()
+        for k in range(min(st.window + n, y.size)):
+            t0 = time.perf_counter()
+            x = oe_update(x, y[k], u[k], *args)
+            if k >= st.window:  # full windows only
+                times.append(time.perf_counter() - t0)
+    elif method == "modulating":
+        plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,
+                               **sc.estimator_settings)
+        L = plan.window
+        for k in range(L, min(L + n, y.size)):
+            t0 = time.perf_counter()
+            _estimate(y[k - L:k], u[k - L:k], plan)
+            times.append(time.perf_counter() - t0)
+    else:
+        from . import loops
+        builder = loops.linear_ekf if model == "linear" else loops.duffing_ekf
+        block, x = builder(sc, result.noise)
+        for k in range(min(n, y.size)):
+            t0 = time.perf_counter()
+            x = block.updfcn(0.0, x, np.array([y[k], u[k]]), block.params)
+            times.append(time.perf_counter() - t0)
+    return 1e6 * float(np.median(times))
+
+
+def observer_merit(result, duration: float) -> dict:
+    """Peak and RMS position error of the observed state after each step.
+
+    Relative to the amplitude: max and RMS of |xhat - x| / x0 over the first
+    `duration` after each parameter step (all steps pooled).
+    """
+    t, err = result.t, np.abs(result["xhat"] - result["x"]) / result.scenario.amplitude
+    sel = np.zeros(t.size, bool)
+    for t_step in result.scenario.schedule.step_times:
+        sel |= (t >= t_step) & (t < t_step + duration)
+    rms = float(np.sqrt(np.mean(err[sel] ** 2)))
+    return {"peak": float(err[sel].max()), "rms": rms}
