@@ -28,7 +28,7 @@ Table and CSV: one row per (estimator, SNR); for each quantity the median
 over seeds of the per-run worst steady-state error and the worst seed (the
 maximum over seeds); the settling time is the worst over steps and seeds.
 The CSV goes to --out (default benchmarks/noise_study.csv). Runs are spread
-over 2 worker processes (multiprocessing). Non-finite estimates count as an
+over 2 worker processes (`rtcontrol.sweep`). Non-finite estimates count as an
 error of inf.
 """
 
@@ -38,15 +38,12 @@ import argparse
 import csv
 import itertools
 import math
-import multiprocessing as mp
 import os
-import sys
 import time
 
 import numpy as np
 
 import rtcontrol
-from rtcontrol.fast import simulate_run
 
 X0 = 0.02  # m, initial position of Table 1: the signal amplitude
 ESTIMATORS = ("oe", "arx", "ekf")
@@ -112,30 +109,25 @@ def run_metrics(r, scenario) -> dict:
     return out
 
 
-def _one(job):
-    est, snr, seed, t_sim = job
-    sc = rtcontrol.LinearScenario(t_sim=t_sim)
-    t0 = time.perf_counter()
-    r = simulate_run(
-        sc, estimator=est, noise=sigma_of_snr(snr), seed=seed, progress=False
-    )
-    m = run_metrics(r, sc)
-    m["wall"] = time.perf_counter() - t0
-    return est, snr, seed, m
+def noise_metrics(r) -> dict:
+    """`run_metrics` of a run, as `rtcontrol.sweep` calls its metrics."""
+    return run_metrics(r, r.scenario)
 
 
 def study(estimators, snrs, seeds, t_sim, workers=WORKERS):
-    """All runs; returns {(est, snr): [metrics of each seed]}."""
-    jobs = [(e, s, k, t_sim) for e in estimators for s in snrs for k in seeds]
+    """All runs, through `rtcontrol.sweep` (a local pool of `workers`);
+    returns {(est, snr): [metrics of each seed]}."""
+    from rtcontrol.sweeps import sweep
+
+    noise = {sigma_of_snr(s): s for s in snrs}
+    table = sweep(rtcontrol.LinearScenario(t_sim=t_sim),
+                  {"estimator": list(estimators), "noise": list(noise)},
+                  seeds=list(seeds), metrics=noise_metrics, workers=workers,
+                  progress=True)
     res: dict = {}
-    with mp.get_context("spawn").Pool(workers) as pool:
-        for i, (e, s, k, m) in enumerate(pool.imap_unordered(_one, jobs), 1):
-            res.setdefault((e, s), []).append(m)
-            print(
-                f"  [{i}/{len(jobs)}] {e:>3} {s:g} dB seed {k}: {m['wall']:.1f} s",
-                file=sys.stderr,
-                flush=True,
-            )
+    for row in table.rows:
+        m = {k: row[k] for k in (*QUANTITIES, "settle", "held")}
+        res.setdefault((row["estimator"], noise[row["noise"]]), []).append(m)
     return res
 
 

@@ -54,7 +54,7 @@ DEFAULT_KNOBS = {
     "linear": {"L": (60, 300), "N_exc": (10, 200), "cutoff": (0.02, 0.5),
                "filter_order": (1, 4), "obs_factor": (2.0, 40.0)},
     "duffing": {"M": (120, 400), "N_exc": (25, 200), "cutoff": (0.02, 0.5),
-                "filter_order": (1, 4), "rate_max": (0.01, 1.0)},
+                "filter_order": (1, 4), "rate_max": (0.05, 3.0)},
 }
 PENALTY = 10.0
 
@@ -94,7 +94,10 @@ class TuneProblem:
         the median of 5 seeds of a steady-state error scatters by about that
         much between seed sets).
     steady : float, optional
-        Steady-state window in s (default: the scenario's).
+        Steady-state window (s or time units; default: a fifth of the
+        shortest segment, e.g. 1.8 ms of Table 1 at ``t_sim`` = 36 ms,
+        where the scenario's own 0.1 ms window, 28 samples, leaves the
+        median over 5 seeds of a 60 dB error scattering by tens of %).
     executor, workers
         As in `rtcontrol.sweep`.
     """
@@ -135,6 +138,8 @@ class TuneProblem:
         self.seeds = tuple(int(s) for s in self.seeds)
         segs = np.diff([0.0, *self.scenario.schedule.step_times, self.scenario.t_sim])
         self.cap = float(max(segs))
+        if self.steady is None:
+            self.steady = float(min(segs)) / 5
         self.history: list = []
         self._seen: dict = {}
         self.bound: dict = {}

@@ -23,7 +23,7 @@
 Values of --grid and --knob are separated by ``;`` (a step value such as
 ``m_step=0.5,5e-8`` contains a comma). ``--scheduler ADDRESS`` runs on a
 Dask cluster (``pip install rtcontrol[dask]``); ``--scheduler local`` starts a
-`LocalCluster` of --workers processes.
+`LocalCluster` of one process per core.
 
 Bad input (out-of-range or unknown settings, a missing or malformed data
 file) exits with status 2 and one line on stderr, ``error: ...``.
@@ -431,7 +431,7 @@ class _Dask:
     """The executor of ``--scheduler``: a client of ADDRESS, or of a
     LocalCluster for ``local``."""
 
-    def __init__(self, address: str, workers):
+    def __init__(self, address: str):
         try:
             from distributed import Client, LocalCluster
         except ImportError:
@@ -439,8 +439,9 @@ class _Dask:
                              "'rtcontrol[dask]'") from None
         self.cluster = None
         if address == "local":
-            self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
-                                        threads_per_worker=1, processes=True)
+            self.cluster = LocalCluster(n_workers=os.cpu_count() or 1,
+                                        threads_per_worker=1, processes=True,
+                                        dashboard_address=":0")
             address = self.cluster
         self.client = Client(address)
 
@@ -457,7 +458,7 @@ def _where(args):
     import contextlib
 
     if args.scheduler:
-        return _Dask(args.scheduler, args.workers)
+        return _Dask(args.scheduler)
     return contextlib.nullcontext(None)
 
 

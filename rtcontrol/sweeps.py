@@ -288,15 +288,21 @@ class _Store:
         self.columns = records[0]
         rows = [dict(zip(self.columns, r)) for r in records[1:]
                 if len(r) == len(self.columns)]
-        # rewrite what is sound, so appending continues on a clean line
+        self._sound = rows
+        return rows
+
+    def repair(self) -> None:
+        """Rewrite the rows `read` found sound, so that appending continues
+        on a clean line after a row cut short."""
+        if self.path is None or self.parquet or self.columns is None:
+            return
         tmp = self.path + ".tmp"
         with open(tmp, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(self.columns)
-            for r in rows:
+            for r in self._sound:
                 w.writerow([r[c] for c in self.columns])
         os.replace(tmp, self.path)
-        return rows
 
     def append(self, row: dict) -> None:
         if self.path is None:
@@ -500,7 +506,14 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
         base.replace(**settings) if settings else base
     store = _Store(out)
     done = {}
-    for record in store.read():
+    records = store.read()
+    head = [*names, *AXES]
+    if store.columns is not None and store.columns[:len(head)] != head:
+        raise ValueError(f"out={store.path!r} holds another sweep (columns "
+                         f"{', '.join(store.columns)}); this one's begin with "
+                         f"{', '.join(head)}")
+    store.repair()
+    for record in records:
         row = _parse_row(cls, record, names)
         done[_key({k: row[k] for k in names if k in row}, row["estimator"],
                   row["noise"], row["seed"])] = row
