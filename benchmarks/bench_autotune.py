@@ -92,6 +92,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--budget", type=int, default=100)
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--first", type=int, default=0, help="first optimiser seed")
     ap.add_argument("--methods", default="de,random,cma,tpe")
     ap.add_argument("--out", metavar="FILE.csv")
     args = ap.parse_args(argv)
@@ -99,7 +100,7 @@ def main(argv=None) -> int:
     sc = rtcontrol.LinearScenario(t_sim=0.036)
     with cf.ProcessPoolExecutor(2) as pool:
         for method in args.methods.split(","):
-            for rep in range(args.repeats):
+            for rep in range(args.first, args.first + args.repeats):
                 t0 = time.perf_counter()
                 if method in ("de", "random"):
                     res = autotune(sc, noise=2e-5, budget=args.budget, method=method,

@@ -3,7 +3,7 @@
     rtcontrol run linear|duffing [--estimator oe|arx|modulating|ekf] [--noise SIGMA]
                   [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
                   [--engine auto|python-control|fast]
-    rtcontrol compare linear|duffing [--noise SIGMA]... [--seeds N]
+    rtcontrol compare linear|duffing [--noise SIGMA]... [--seeds N] [--workers N]
                   [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
     rtcontrol analyze observer linear|duffing [--set delta_obs=...] [--plot FILE.png]
     rtcontrol estimate linear|duffing|vanderpol [--estimator oe|arx|modulating]
@@ -155,6 +155,8 @@ def _build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--noise", type=float, action="append", default=None,
                      metavar="SIGMA", help="noise level (repeat for several)")
     cmp.add_argument("--seeds", type=int, default=5, metavar="N")
+    cmp.add_argument("--workers", type=int, default=1, metavar="N",
+                     help="local worker processes (default 1: this process)")
     cmp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings")
     cmp.add_argument("--out", metavar="FILE.csv")
@@ -400,7 +402,7 @@ def _compare(args) -> int:
     scenario = cls(**parse_settings(args.settings, cls))
     noises = tuple(args.noise) if args.noise else (0.0,)
     result = compare(args.model, noises=noises, seeds=args.seeds, scenario=scenario,
-                     progress=None if not args.quiet else False)
+                     progress=None if not args.quiet else False, workers=args.workers)
     if args.out:
         result.to_csv(args.out)
     if args.plot:

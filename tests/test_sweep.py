@@ -364,3 +364,17 @@ def test_bad_command_lines_exit_2(argv, match, tmp_path, capsys):
     err = capsys.readouterr().err
     assert match in err and err.count("\n") == 1
     assert not (tmp_path / "o.csv").exists()
+
+
+def test_compare_on_two_workers_gives_the_same_rows():
+    from rtcontrol.comparison import compare
+
+    def rows(**kw):
+        r = compare("linear", noises=(0.0, 2e-5), seeds=2, methods=("arx",),
+                    progress=False, **kw)
+        return [{k: v for k, v in row.items() if k != "cost_us"} for row in r.rows], r
+
+    one, r1 = rows(workers=1)
+    two, r2 = rows(workers=2)
+    assert one == two and len(one) == 2 and one[1]["seeds"] == 2
+    assert list(r2.examples) == ["arx"] and r2.examples["arx"].noise == 2e-5
