@@ -19,8 +19,9 @@ every method) and is repeated with --repeats optimiser seeds (default 2):
 - ``random``: Latin-hypercube random search (`autotune(method='random')`);
 - ``cma``: CMA-ES (the ``cma`` package, if installed) on the unit box,
   integer knobs rounded, population = `autotune`'s DE population;
-- ``tpe``: optuna's TPE sampler (if installed), asked in batches of the same
-  size so that the executor is used alike.
+- ``tpe``: optuna's TPE sampler as `autotune` runs it (the default; asked
+  in batches of the DE population's size, so that the executor is used
+  alike).
 
 Reported per (method, repeat): the best feasible cost and settling time on
 the tuning seeds, and that candidate's settling and error ratio re-run on
@@ -30,7 +31,6 @@ seeds 6-10. Candidates run on one process pool of 2 workers.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import csv
 import sys
 import time
@@ -38,7 +38,8 @@ import time
 import numpy as np
 
 import rtcontrol
-from rtcontrol.autotuning import DEFAULT_KNOBS, TuneProblem, autotune
+from rtcontrol.autotuning import DEFAULT_KNOBS, TuneProblem, _batch_size, autotune
+from rtcontrol.sweeps import local_pool
 
 REPORT = (6, 7, 8, 9, 10)
 
@@ -49,43 +50,18 @@ def _problem(pool, seeds=(1, 2, 3, 4, 5)):
                        executor=pool)
 
 
-def _batches(budget: int, n: int) -> int:
-    """The batch size autotune's DE uses (its population)."""
-    return max(3, min(15, budget // (5 * n))) * n
-
-
 def run_cma(problem, budget: int, seed: int):
     import cma
     lo, hi = np.array(problem.bounds).T
     unit0 = (problem.default_x() - lo) / (hi - lo)
     problem.evaluate([problem.default_x()])
     es = cma.CMAEvolutionStrategy(unit0, 0.3, {"bounds": [0, 1], "seed": seed + 1,
-                                               "popsize": _batches(budget, len(lo)),
+                                               "popsize": _batch_size(budget, len(lo)),
                                                "verbose": -9})
     while len(problem.history) < budget:
         xs = es.ask()
         figs = problem.evaluate([lo + np.clip(x, 0, 1) * (hi - lo) for x in xs])
         es.tell(xs, [f["cost"] for f in figs])
-
-
-def run_tpe(problem, budget: int, seed: int):
-    import optuna
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
-    study.enqueue_trial(problem.settings(problem.default_x()))
-    batch = _batches(budget, len(problem.names))
-    while len(problem.history) < budget:
-        trials = [study.ask() for _ in range(min(batch, budget - len(problem.history)))]
-        xs = []
-        for tr in trials:
-            x = []
-            for k, (lo, hi), integer in zip(problem.names, problem.bounds,
-                                            problem.integer):
-                x.append(tr.suggest_int(k, int(lo), int(hi)) if integer
-                         else tr.suggest_float(k, lo, hi))
-            xs.append(np.array(x, float))
-        for tr, f in zip(trials, problem.evaluate(xs)):
-            study.tell(tr, f["cost"])
 
 
 def main(argv=None) -> int:
@@ -98,11 +74,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     rows = []
     sc = rtcontrol.LinearScenario(t_sim=0.036)
-    with cf.ProcessPoolExecutor(2) as pool:
+    with local_pool(2) as pool:
         for method in args.methods.split(","):
             for rep in range(args.first, args.first + args.repeats):
                 t0 = time.perf_counter()
-                if method in ("de", "random"):
+                if method in ("de", "tpe", "random"):
                     res = autotune(sc, noise=2e-5, budget=args.budget, method=method,
                                    executor=pool, seed=rep, report_seeds=REPORT,
                                    progress=False)
@@ -110,8 +86,7 @@ def main(argv=None) -> int:
                 else:
                     try:
                         problem = _problem(pool)
-                        {"cma": run_cma, "tpe": run_tpe}[method](problem, args.budget,
-                                                                 rep)
+                        run_cma(problem, args.budget, rep)
                     except ImportError as exc:
                         print(f"{method}: skipped ({exc})", file=sys.stderr)
                         break

@@ -21,12 +21,18 @@ share at least the default's. The optimiser minimises
 
 which orders every feasible candidate before every infeasible one.
 
-The optimiser is scipy's `differential_evolution` (integer knobs through
-`integrality`, the default settings in the first population, the
-population evaluated in one batch on the executor through ``workers=``),
-chosen by measurement against CMA-ES, optuna's TPE and Latin-hypercube
-random search at the same budget (``benchmarks/bench_autotune.py``,
-README "Sweeps and auto-tuning"); ``method='random'`` is that random search.
+The optimiser is optuna's TPE sampler (``method='tpe'``, ``pip install
+'rtcontrol[tune]'``), asked for a batch of candidates at a time so that the
+executor runs them in parallel, the default settings its first trial. Chosen
+by measurement against scipy's `differential_evolution` (``method='de'``:
+integer knobs through `integrality`, the default in the first population,
+each population one batch through ``workers=``), CMA-ES and Latin-hypercube
+random search (``method='random'``) at the same budget
+(``benchmarks/bench_autotune.py``, README "Sweeps and auto-tuning"): on the
+linear problem at 60 dB, 100 candidates, 5 optimiser seeds, TPE beat the
+default settings on the tuning seeds every time (median best cost 0.098,
+the default 0.117), DE once (median 0.117: the default); TPE's best also
+settled faster than the default on the report seeds in 3 of 5.
 
 The result: the best feasible settings, the Pareto front of settling time
 against the error ratio over every candidate evaluated, and the default,
@@ -43,7 +49,7 @@ import time
 import numpy as np
 
 from .registry import loop_kind
-from .sweeps import _field_kinds, sweep, sweep_metrics
+from .sweeps import _field_kinds, local_pool, sweep, sweep_metrics
 
 __all__ = ["DEFAULT_KNOBS", "TuneProblem", "TuneResult", "autotune", "pareto_front"]
 
@@ -307,9 +313,45 @@ class TuneResult:
         return fig
 
 
+def _batch_size(budget: int, n: int) -> int:
+    """Candidates per batch: the DE population, 3-15 per knob, about 5
+    generations of the budget."""
+    return max(3, min(15, budget // (5 * n))) * n
+
+
+def _tpe(problem, budget: int, seed: int, batch: int, show: bool) -> None:
+    """optuna's TPE sampler, asked in batches of `batch` candidates (one
+    batch on the executor at a time), the default settings first."""
+    import sys
+
+    try:
+        import optuna
+    except ImportError:
+        raise ValueError("method='tpe' needs optuna: pip install 'rtcontrol[tune]' "
+                         "(or method='de')") from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
+    study.enqueue_trial(problem.settings(problem.default_x()))
+    while len(problem.history) < budget:
+        trials = [study.ask() for _ in range(min(batch, budget - len(problem.history)))]
+        xs = [np.array([tr.suggest_int(k, int(lo), int(hi)) if integer
+                        else tr.suggest_float(k, lo, hi)
+                        for k, (lo, hi), integer in zip(problem.names, problem.bounds,
+                                                        problem.integer)], float)
+              for tr in trials]
+        for tr, fig in zip(trials, problem.evaluate(xs)):
+            study.tell(tr, fig["cost"])
+        if show:
+            best = min(p["cost"] for p in problem.history)
+            sys.stderr.write(f"autotune: {len(problem.history)} candidates, "
+                             f"best cost {best:.4g}\n")
+        if len(study.trials) >= 3 * budget:  # only repeats proposed (integer box)
+            break
+
+
 def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=None,
              noise: float = 0.0, seeds=range(1, 6), report_seeds=range(6, 11),
-             budget: int = 60, estimator: str | None = None, method: str = "de",
+             budget: int = 60, estimator: str | None = None, method: str = "tpe",
              slack: float = 0.05, steady: float | None = None,
              executor=None, workers: int | None = None, seed: int = 0,
              progress: bool | None = None) -> TuneResult:
@@ -335,8 +377,9 @@ def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=No
     budget : int
         Number of candidates evaluated (each over all `seeds`).
     estimator : str, optional
-    method : {'de', 'random'}
-        scipy's differential evolution, or Latin-hypercube random search.
+    method : {'tpe', 'de', 'random'}
+        optuna's TPE (needs optuna), scipy's differential evolution, or
+        Latin-hypercube random search.
     executor, workers
         As in `rtcontrol.sweep`: a local pool of `workers` by default.
     seed : int
@@ -356,18 +399,17 @@ def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=No
 
     kind = loop_kind(scenario)
     knobs = dict(DEFAULT_KNOBS[kind.name] if knobs is None else knobs)
-    if method not in ("de", "random"):
-        raise ValueError(f"method must be 'de' or 'random'; got method={method!r}")
+    if method not in ("de", "tpe", "random"):
+        raise ValueError(f"method must be 'de', 'tpe' or 'random'; got method={method!r}")
     budget = int(budget)
     if budget < 4:
         raise ValueError(f"budget must be an integer >= 4; got budget={budget!r}")
     show = sys.stderr.isatty() if progress is None else progress
     t0 = time.perf_counter()
     if executor is None and (workers is None or int(workers) > 1):
-        import concurrent.futures as cf
         import os
         n = (os.cpu_count() or 1) if workers is None else int(workers)
-        with cf.ProcessPoolExecutor(n) as pool:
+        with local_pool(n) as pool:
             return autotune(scenario, knobs, objective=objective,
                             constraints=constraints, noise=noise, seeds=seeds,
                             report_seeds=report_seeds, budget=budget,
@@ -381,12 +423,14 @@ def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=No
                           workers=1 if executor is None else None)
     n = len(problem.names)
     x_default = problem.default_x()
-    if method == "random":
+    if method == "tpe":
+        _tpe(problem, budget, seed, _batch_size(budget, n), show)
+    elif method == "random":
         unit = qmc.LatinHypercube(d=n, seed=seed).random(budget - 1)
         lo, hi = np.array(problem.bounds).T
         problem.evaluate(list(lo + unit * (hi - lo)))
     else:
-        popsize = max(3, min(15, budget // (5 * n)))
+        popsize = _batch_size(budget, n) // n
         generations = max(1, budget // (popsize * n))
         cache: dict = {}
 

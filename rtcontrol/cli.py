@@ -16,7 +16,7 @@
                   --out FILE [--plot FILE.png]
     rtcontrol tune linear|duffing [--knob "NAME=LOW;HIGH"]... [--noise SIGMA]
                   [--seeds N] [--budget N] [--objective settle1|settle5]
-                  [--steady SECONDS] [--set NAME=VALUE ...]
+                  [--steady SECONDS] [--method tpe|de|random] [--set NAME=VALUE ...]
                   [--workers N | --scheduler ADDRESS] [--out FILE.csv]
                   [--plot FILE.png]
 
@@ -202,7 +202,7 @@ def _build_parser() -> argparse.ArgumentParser:
             sw.add_argument("--objective", choices=["settle1", "settle5"],
                             default="settle1")
             sw.add_argument("--steady", type=float, default=None, metavar="SECONDS")
-            sw.add_argument("--method", choices=["de", "random"], default="de")
+            sw.add_argument("--method", choices=["tpe", "de", "random"], default="tpe")
         sw.add_argument("--seeds", type=int, default=5, metavar="N",
                         help="seeds 1..N" + ("" if name == "sweep" else
                                              "; reported on N+1..2N"))

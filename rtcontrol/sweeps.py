@@ -54,8 +54,8 @@ from ._validation import check_noise
 from .metrics import run_metrics
 from .registry import loop_kind
 
-__all__ = ["AXES", "TIMING", "SweepResult", "random_points", "run_point", "sweep",
-           "sweep_metrics"]
+__all__ = ["AXES", "TIMING", "SweepResult", "local_pool", "random_points", "run_point",
+           "sweep", "sweep_metrics"]
 
 #: Columns that depend on the machine and its load, not on the sweep.
 TIMING = ("wall_s", "cost_us")
@@ -130,6 +130,25 @@ def run_point(scenario, settings: dict, *, estimator: str, noise: float, seed: i
     row.update((metrics or sweep_metrics)(result))
     row.update(wall_s=wall, cost_us=1e6 * wall / max(result.t.size - 1, 1))
     return (row, result) if keep else row
+
+
+def _one_blas_thread() -> None:
+    """Initializer of a local pool's workers: BLAS on one thread each.
+
+    OpenBLAS starts a thread per core in every process; with one worker per
+    core they spin against each other. Measured (2 cores, 2 workers, the
+    Duffing default at 1e-4, 4 runs): 2.6 s a run alone, 11 s in the pool,
+    2.6 s in the pool on one BLAS thread. (Dask's workers set this
+    themselves.)
+    """
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
+def local_pool(workers: int) -> cf.ProcessPoolExecutor:
+    """A process pool of `workers` for `sweep`, BLAS on one thread per worker."""
+    return cf.ProcessPoolExecutor(int(workers), initializer=_one_blas_thread)
 
 
 def _run_task(task: _Task):
@@ -553,7 +572,7 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
         if n < 1:
             raise ValueError(f"workers must be an integer >= 1; got workers={workers!r}")
         if n > 1 and len(tasks) > 1:
-            own = executor = cf.ProcessPoolExecutor(min(n, len(tasks)))
+            own = executor = local_pool(min(n, len(tasks)))
     try:
         if executor is None:
             for task in tasks:

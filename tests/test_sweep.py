@@ -259,18 +259,28 @@ def test_pareto_front_keeps_exactly_the_undominated():
     assert [p["id"] for p in pareto_front(pts)] == [0, 1, 3]
 
 
-@pytest.fixture(scope="module")
-def tuned():
-    # noise-free (deterministic: one seed per candidate), ARX on Table 1
+@pytest.fixture(scope="module", params=["tpe", "de", "random"])
+def tuned(request):
+    # noise-free (deterministic: one seed per candidate), ARX on Table 1;
+    # optuna (tpe) is in the test extra
     return autotune(BASE, {"N_exc": (10, 100), "obs_factor": (2.0, 40.0)},
                     objective="settle5", budget=8, estimator="arx", workers=1,
-                    seeds=(1,), report_seeds=(2,), progress=False)
+                    seeds=(1,), report_seeds=(2,), method=request.param,
+                    progress=False)
+
+
+def test_tpe_without_optuna_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "optuna", None)  # import optuna -> ImportError
+    with pytest.raises(ValueError, match=r"pip install 'rtcontrol\[tune\]'"):
+        autotune(BASE, {"N_exc": (10, 100)}, budget=4, estimator="arx", workers=1,
+                 progress=False)
 
 
 def test_autotune_searches_the_box_and_never_loses_to_the_default(tuned):
     h = tuned.history
     assert h[0]["N_exc"] == BASE.N_exc and h[0]["obs_factor"] == BASE.obs_factor
     assert 4 <= len(h) <= 8 + 6  # the budget, and at most one more population
+    assert len({(p["N_exc"], p["obs_factor"]) for p in h}) == len(h)  # no repeats
     assert all(isinstance(p["N_exc"], int) and 10 <= p["N_exc"] <= 100 for p in h)
     assert all(2.0 <= p["obs_factor"] <= 40.0 for p in h)
     best = [p for p in h if all(p[k] == v for k, v in tuned.best.items())][0]
