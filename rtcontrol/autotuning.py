@@ -96,9 +96,9 @@ class TuneProblem:
         that error, and ``'resonance'``: the least resonance share.
     slack : float
         Relative margin on the default's errors (0.05: a candidate 5 % worse
-        than the default in the median over seeds still counts as no worse;
-        the median of 5 seeds of a steady-state error scatters by about that
-        much between seed sets).
+        than the default in the median over seeds still counts as no worse).
+        Measured: the default's median over seeds 1-5 and over 6-10 differ
+        by 2 % in d and 18 % in omega_0 (linear, 60 dB, ``t_sim`` 36 ms).
     steady : float, optional
         Steady-state window (s or time units; default: a fifth of the
         shortest segment, e.g. 1.8 ms of Table 1 at ``t_sim`` = 36 ms,
@@ -274,6 +274,33 @@ class TuneResult:
                     w.writerow([repr(r[c]) if isinstance(r[c], float) else r[c]
                                 for c in cols])
 
+    @classmethod
+    def from_csv(cls, path, model: str) -> "TuneResult":
+        """A result read back from `to_csv` (to plot or tabulate it again;
+        ``bound``, ``objective``, ``method``, seeds and cost not recorded)."""
+        import csv
+
+        kind = loop_kind(model)
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        meta = {"set", "which", "settle", "error", "feasible", "cost", "resonance",
+                "held", *(f"ss_{q}" for q in kind.reported)}
+        knobs = [k for k in rows[0] if k not in meta]
+        ints = {k for k, t in _field_kinds(kind.scenario_class).items() if t is int}
+
+        def parse(r):
+            out = {k: (r[k] if k in ("set", "which") else r[k] == "True"
+                       if k == "feasible" else int(r[k]) if k in ints else float(r[k]))
+                   for k in r}
+            return out
+
+        history = [parse(r) for r in rows if r["set"] == "tune"]
+        report = [parse(r) for r in rows if r["set"] == "report"]
+        pick = {r["which"]: {k: r[k] for k in knobs} for r in report}
+        return cls(model, {k: None for k in knobs}, pick["best"], pick["default"],
+                   history, pareto_front(history), report, {}, "settle", "tpe",
+                   len(history), math.nan, (), ())
+
     def plot(self):
         """Settling time against the error ratio: every candidate, the front,
         the default and the best, on the tuning and the report seeds."""
@@ -305,9 +332,10 @@ class TuneResult:
         ax.axvline(1.0, color="tab:blue", lw=0.8, ls=":")
         ax.set_xscale("log")
         ax.set_xlabel("steady-state error / default's (worst tracked quantity)")
-        ax.set_ylabel(f"{self.objective} settling (s), median over seeds")
-        ax.set_title(f"{self.model}: {self.method}, {self.evaluations} candidates, "
-                     f"{self.wall_s:.0f} s")
+        unit = "s" if self.model == "linear" else "time units"
+        ax.set_ylabel(f"{self.objective} settling ({unit}), median over seeds")
+        cost = "" if math.isnan(self.wall_s) else f", {self.wall_s:.0f} s"
+        ax.set_title(f"{self.model}: {self.method}, {self.evaluations} candidates{cost}")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize="x-small")
         return fig

@@ -250,7 +250,8 @@ def test_sweep_metrics_has_the_loops_columns():
 
 # -- auto-tuning -------------------------------------------------------------
 
-from rtcontrol.autotuning import TuneProblem, autotune, pareto_front  # noqa: E402
+from rtcontrol.autotuning import (  # noqa: E402
+    TuneProblem, TuneResult, autotune, pareto_front)
 
 
 def test_pareto_front_keeps_exactly_the_undominated():
@@ -315,6 +316,12 @@ def test_autotune_writes_candidates_and_report(tuned, tmp_path):
     assert len(rows) == len(tuned.history) + len(tuned.report)
     assert {r["set"] for r in rows} == {"tune", "report"}
     assert len(tuned.plot().axes) == 1
+    back = TuneResult.from_csv(tmp_path / "t.csv", "linear")
+    assert back.best == tuned.best and back.default == tuned.default
+    assert back.history == [{"set": "tune", "which": "candidate", **{
+        k: p[k] for k in back.history[0] if k not in ("set", "which")}}
+        for p in tuned.history]
+    assert len(back.front) == len(tuned.front) and len(back.plot().axes) == 1
 
 
 def test_a_default_outside_the_box_is_clipped_into_it():
