@@ -7,8 +7,8 @@ Run from the repository root::
     python benchmarks/bench_sweep.py --json sweep.json
 
 What it measures (issue 16). One sweep of the linear loop at 60 dB (noise
-2e-5), default estimator (oe), ``t_sim`` = 0.09 s (25 000 samples, about
-1.2 s a run on the compiled engine): ``N_exc`` in 8 values x seeds 1-5 = 40
+2e-5), default estimator (oe), ``t_sim`` = 0.12 s (33 000 samples, 1.1-2.5
+s a run on the compiled engine, depending on N_exc): ``N_exc`` in 8 values x seeds 1-5 = 40
 points. Each configuration runs in a fresh Python process and is timed from
 the process start to its exit, so start-up (imports, the pool, numba's
 cache) is included: 1 worker (in-process), 2 local workers (a process
@@ -28,7 +28,7 @@ import tempfile
 import time
 
 GRID = "N_exc=20;30;40;50;60;70;80;90"
-T_SIM = 0.09
+T_SIM = 0.12
 NOISE = 2e-5
 SEEDS = 5
 
