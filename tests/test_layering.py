@@ -51,7 +51,7 @@ LAYERS = {
     1: ("models", "model_parser", "io"),
     2: ("sampling", "plants", "observers", "controllers", "safety", "estimators",
         "sensor", "actuator", "gate",
-        "baselines"),
+        "baselines", "pll"),
     3: ("scenarios", "registry", "assembly", "identification", "bounds"),
     4: ("tuning",),
     5: ("plotting",),
