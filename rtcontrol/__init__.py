@@ -29,7 +29,8 @@ Public names, by module:
 - compare: `compare` (every estimator, same noise, one table)
 - sweeps: `sweep`, `random_points` (settings x noise x seeds -> a table, on
   any executor: local processes or a Dask cluster); autotuning: `autotune`
-  (Section 6's knobs, scipy's differential evolution on the same executor)
+  (Section 6's knobs, optuna's TPE or scipy's differential evolution, on the
+  same executor)
 - campaign: `fault_campaign` (each sensor and actuator fault alone, issue 17)
 - bounds: `crlb`, `crlb_window` (Cramér–Rao bounds of omega_0 and d)
 - gate: `gated` (a block reading the innovation gate's ``y_used``, ``ok``)

@@ -136,9 +136,23 @@ class TuneProblem:
             if k not in kinds:
                 raise ValueError(f"unknown knob {k!r}; settings of "
                                  f"{type(self.scenario).__name__} are {', '.join(kinds)}")
-            lo, hi = (float(v) for v in self.knobs[k])
-            if not hi > lo:
-                raise ValueError(f"knob {k} needs low < high; got {k}={self.knobs[k]!r}")
+            if kinds[k] not in (int, float):
+                raise ValueError(f"knob {k} must be a number setting (int or float); "
+                                 f"{k} is {kinds[k].__name__}")
+            box = tuple(self.knobs[k])
+            if not (len(box) == 2 and all(isinstance(v, (int, float)) and
+                                          math.isfinite(v) for v in box)
+                    and box[1] > box[0]):
+                raise ValueError(f"knob {k} needs two numbers low < high; got "
+                                 f"{k}={self.knobs[k]!r}")
+            if getattr(self.scenario, k) is None:
+                raise ValueError(
+                    f"knob {k} is None in the base scenario (it follows another "
+                    f"setting); give it a value with replace({k}=...) or tune "
+                    "what it follows")
+            for v in box:  # both ends are valid settings before the search
+                self.scenario.replace(**{k: int(round(v)) if kinds[k] is int else
+                                         float(v)})
         self.integer = np.array([kinds[k] is int for k in self.names])
         self.bounds = [tuple(float(v) for v in self.knobs[k]) for k in self.names]
         self.seeds = tuple(int(s) for s in self.seeds)
@@ -146,6 +160,17 @@ class TuneProblem:
         self.cap = float(max(segs))
         if self.steady is None:
             self.steady = float(min(segs)) / 5
+        if not (self.steady >= 2 * self.scenario.dt and self.steady <= min(segs)):
+            raise ValueError(f"steady must be in [2 dt, the shortest segment] = "
+                             f"[{2 * self.scenario.dt:g}, {min(segs):g}]; got "
+                             f"steady={self.steady!r}")
+        known = {f"ss_{q}" for q in self.kind.reported} | {"resonance"}
+        for k in (self.constraints or {}):
+            if k not in known:
+                raise ValueError(f"unknown constraint {k!r}; constraints are "
+                                 f"{', '.join(sorted(known))}")
+        if not self.slack >= 0:
+            raise ValueError(f"slack must be >= 0; got slack={self.slack!r}")
         self.history: list = []
         self._seen: dict = {}
         self.bound: dict = {}
@@ -204,8 +229,12 @@ class TuneProblem:
         viol = sum(max(0.0, fig[k] / max(b, 1e-300) - 1)
                    for k, b in self.bound.items() if k != "resonance")
         viol += max(0.0, self.bound["resonance"] - fig["resonance"])
+        figures = [fig["settle"], fig["error"], viol]
+        if not all(math.isfinite(v) for v in figures):  # NaN / inf: never feasible
+            viol = math.inf
         fig["feasible"] = bool(viol == 0.0)
-        fig["cost"] = fig["settle"] / self.cap + PENALTY * viol
+        fig["cost"] = (fig["settle"] / self.cap + PENALTY * viol if math.isfinite(viol)
+                       else 1.0 + 1e6)
         return fig
 
     def evaluate(self, xs) -> list:
@@ -432,6 +461,11 @@ def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=No
     budget = int(budget)
     if budget < 4:
         raise ValueError(f"budget must be an integer >= 4; got budget={budget!r}")
+    if workers is not None and int(workers) < 1:
+        raise ValueError(f"workers must be an integer >= 1; got workers={workers!r}")
+    if set(seeds) & set(report_seeds):
+        raise ValueError(f"report_seeds must differ from seeds; both hold "
+                         f"{sorted(set(seeds) & set(report_seeds))}")
     show = sys.stderr.isatty() if progress is None else progress
     t0 = time.perf_counter()
     if executor is None and (workers is None or int(workers) > 1):

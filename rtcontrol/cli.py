@@ -470,7 +470,13 @@ def _sweep(args) -> int:
     estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
     cls = LOOPS[args.model].scenario_class
     scenario = cls(**parse_settings(args.settings, cls))
-    grid = dict(_values("grid", item, cls) for item in args.grid)
+    grid = {}
+    for item in args.grid:
+        name, values = _values("grid", item, cls)
+        if name in grid:
+            raise UsageError(f"--grid {name} given twice; give its values once, "
+                             f"separated by ';'")
+        grid[name] = values
     noises = []
     for item in args.noise or ["0"]:
         for v in item.split(";"):
@@ -503,8 +509,8 @@ def _tune(args) -> int:
     knobs = {}
     for item in args.knob:
         name, values = _values("knob", item, cls)
-        if len(values) != 2:
-            raise UsageError(f"--knob takes NAME=LOW;HIGH; got {item!r}")
+        if len(values) != 2 or not all(isinstance(v, (int, float)) for v in values):
+            raise UsageError(f"--knob takes NAME=LOW;HIGH (two numbers); got {item!r}")
         knobs[name] = tuple(values)
     n = args.seeds
     with _where(args) as executor:

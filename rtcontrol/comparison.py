@@ -141,7 +141,8 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
         check_noise(s)
     last = float(noises[-1])
     grid = {"estimator": list(methods), "noise": [float(v) for v in noises]}
-    per = {float(v): int(seeds) if v > 0 else 1 for v in noises}
+    per = {float(v): int(seeds) if v > 0 or scenario.random_faults else 1
+           for v in noises}
     starts, i = [], 0
     for m in methods:  # the row index of seed 1 of each (method, noise)
         for v in noises:

@@ -200,10 +200,16 @@ def plot_sweep(result, x: str | None = None, y=None):
         groups.setdefault(label, {}).setdefault(r[x], []).append(r)
     fig, axes = plt.subplots(len(y), 1, figsize=(7, 2.4 * len(y)), squeeze=False,
                              constrained_layout=True)
+    values = list(dict.fromkeys(r[x] for r in rows))
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                  for v in values)
+    # None or tuples (a step) are categories, in the sweep's order
+    pos = {v: v for v in values} if numeric else {v: i for i, v in enumerate(values)}
     for ax, q in zip(axes[:, 0], y):
         for label, by_x in groups.items():
-            xs = sorted(by_x)
-            vals = [np.array([r[q] for r in by_x[v]], float) for v in xs]
+            keys = sorted(by_x, key=pos.__getitem__)
+            xs = [pos[v] for v in keys]
+            vals = [np.array([r[q] for r in by_x[v]], float) for v in keys]
             med = [np.median(v) for v in vals]
             ax.plot(xs, med, marker="o", label=label or None)
             ax.fill_between(xs, [np.percentile(v, 25, method="nearest") for v in vals],
@@ -216,6 +222,11 @@ def plot_sweep(result, x: str | None = None, y=None):
         ax.set_ylabel(q)
         ax.grid(True, which="both", alpha=0.3)
     axes[-1, 0].set_xlabel(x)
+    if not numeric:
+        for ax in axes[:, 0]:
+            ax.set_xticks(range(len(values)))
+            ax.set_xticklabels(["none" if v is None else ",".join(f"{e:g}" for e in v)
+                                if isinstance(v, tuple) else str(v) for v in values])
     if any(groups):
         axes[0, 0].legend(fontsize="x-small")
     axes[0, 0].set_title(f"{result.model} sweep: median over seeds, 25-75 % band")

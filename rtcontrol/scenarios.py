@@ -187,6 +187,12 @@ class Hardware:
     gate_run: int = 1
     offset: int = 0
 
+    @property
+    def random_faults(self) -> bool:
+        """True if the faults draw from the seed (lost samples, spikes): then
+        a run depends on its seed even without sensor noise."""
+        return self.y_dropout > 0 or self.y_outlier[0] > 0
+
 
 def _check_hardware(s) -> None:
     """Ranges of the `Hardware` settings."""

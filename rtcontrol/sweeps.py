@@ -41,6 +41,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import csv
 import dataclasses
+import importlib.util
 import itertools
 import json
 import os
@@ -160,25 +161,30 @@ def _run_task(task: _Task):
 
 # -- points ------------------------------------------------------------------
 
-def _field_kinds(cls) -> dict:
+def _field_kinds(cls, optional: bool = False) -> dict:
+    """Setting name -> its type (int, float, tuple, str); with `optional`,
+    name -> (type, whether None is allowed)."""
     hints = typing.get_type_hints(cls)
     out = {}
     for f in dataclasses.fields(cls):
         kind = hints[f.name]
-        args = [a for a in typing.get_args(kind) if a is not type(None)]
-        out[f.name] = args[0] if args else kind
+        args = typing.get_args(kind)
+        base = [a for a in args if a is not type(None)]
+        kind1 = base[0] if base else kind
+        out[f.name] = (kind1, type(None) in args) if optional else kind1
     return out
 
 
 def _normalise(cls, name: str, value):
     """`value` of setting `name` as the scenario field's type (a ValueError
     names an unknown setting)."""
-    kinds = _field_kinds(cls)
+    kinds = _field_kinds(cls, optional=True)
     if name not in kinds:
         raise ValueError(f"unknown setting {name!r} of {cls.__name__}; known "
                          f"settings are {', '.join(kinds)}")
-    kind = kinds[name]
-    if value is None or (isinstance(value, str) and value.lower() == "none"):
+    kind, optional = kinds[name]
+    if value is None or (optional and isinstance(value, str)
+                         and value.lower() == "none"):
         return None
     if kind is tuple:
         if isinstance(value, str):
@@ -286,6 +292,28 @@ class _Store:
         self.parquet = self.path is not None and self.path.endswith(".parquet")
         self.columns = None
         self.rows = []  # parquet: everything written so far
+        if self.parquet and importlib.util.find_spec("pyarrow") is None:
+            raise ValueError(f"out={self.path!r} (Parquet) needs pyarrow: pip "
+                             "install 'rtcontrol[parquet]' (or a .csv name)")
+
+    def identify(self, identity: dict) -> None:
+        """Check that the rows in the file come from a sweep of the same base
+        scenario, engine and metrics (kept beside it as ``<out>.sweep.json``),
+        or record them for a new file."""
+        if self.path is None:
+            return
+        side = self.path + ".sweep.json"
+        if os.path.exists(self.path) and os.path.exists(side):
+            with open(side) as f:
+                old = json.load(f)
+            diff = [k for k in identity if old.get(k) != identity[k]]
+            if diff:
+                raise ValueError(
+                    f"out={self.path!r} holds rows of another sweep: its "
+                    f"{', '.join(diff)} differ ({side}); use another file")
+            return
+        with open(side, "w") as f:
+            json.dump(identity, f, indent=1)
 
     def read(self) -> list:
         """Rows written by an earlier run (dicts of text or values)."""
@@ -338,8 +366,8 @@ class _Store:
         if self.parquet:
             import pyarrow as pa
             import pyarrow.parquet as pq
-            self.rows.append({k: _format(v) if isinstance(v, tuple) or v is None
-                              else v for k, v in row.items()})
+            self.rows.append({k: _format(v) if isinstance(v, tuple) else v
+                              for k, v in row.items()})
             tmp = self.path + ".tmp"
             pq.write_table(pa.Table.from_pylist(self.rows), tmp)
             os.replace(tmp, self.path)
@@ -348,8 +376,18 @@ class _Store:
             csv.writer(f).writerow([_format(row[c]) for c in self.columns])
 
 
+def _describe(metrics) -> str:
+    """A stable name of a metrics function (partials with their keywords)."""
+    if metrics is None:
+        return "rtcontrol.sweeps.sweep_metrics"
+    import functools
+    if isinstance(metrics, functools.partial):
+        return f"{_describe(metrics.func)}(*{metrics.args!r}, **{metrics.keywords!r})"
+    return f"{getattr(metrics, '__module__', '?')}.{getattr(metrics, '__qualname__', repr(metrics))}"
+
+
 def _key(point: dict, estimator, noise, seed) -> str:
-    return json.dumps([[k, _format(v)] for k, v in point.items()]
+    return json.dumps([[k, _format(v)] for k, v in sorted(point.items())]
                       + [_format(str(estimator)), _format(float(noise)), str(int(seed))])
 
 
@@ -465,7 +503,9 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
         Explicit points instead of a grid (e.g. `random_points`).
     noises : sequence of float
         Sensor noise standard deviations (y units). A noise of 0 runs once,
-        with seed 1 (the run is deterministic).
+        with the first seed, unless the point has random faults
+        (``y_dropout``, ``y_outlier``: `random_faults`), whose draws follow
+        the seed.
     seeds : int or sequence of int
         Seeds 1 ... seeds, or these seeds, for every noise level > 0.
     scenario : LinearScenario or DuffingScenario, optional
@@ -517,13 +557,16 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
                              f"got estimator={est!r}")
         if "noise" in p and tuple(noises) != (0.0,):
             raise ValueError("give noise in the grid or as noises, not both")
+        sc = base.replace(**settings) if settings else base  # valid before any run
         for level in ((p["noise"],) if "noise" in p else noises):
             check_noise(level)
-            for seed in (seed_list if level > 0 else seed_list[:1]):
+            # a run without noise and random faults does not depend on its seed
+            seeds_p = seed_list if level > 0 or sc.random_faults else seed_list[:1]
+            for seed in seeds_p:
                 plan.append((settings, est, float(level), int(seed)))
-    for settings, *_ in plan:  # every setting valid before anything runs
-        base.replace(**settings) if settings else base
     store = _Store(out)
+    store.identify({"model": kind.name, "scenario": repr(base), "engine": engine,
+                    "metrics": _describe(metrics)})
     done = {}
     records = store.read()
     head = [*names, *AXES]

@@ -262,11 +262,11 @@ def test_pareto_front_keeps_exactly_the_undominated():
 
 @pytest.fixture(scope="module", params=["tpe", "de", "random"])
 def tuned(request):
-    # noise-free (deterministic: one seed per candidate), ARX on Table 1;
-    # optuna (tpe) is in the test extra
+    # ARX on Table 1 at 80 dB, one tuning and one report seed (cheap); optuna
+    # (tpe) is in the test extra
     return autotune(BASE, {"N_exc": (10, 100), "obs_factor": (2.0, 40.0)},
                     objective="settle5", budget=8, estimator="arx", workers=1,
-                    seeds=(1,), report_seeds=(2,), method=request.param,
+                    noise=2e-6, seeds=(1,), report_seeds=(2,), method=request.param,
                     progress=False)
 
 
@@ -304,6 +304,8 @@ def test_autotune_reports_on_other_seeds(tuned):
     which = [r["which"] for r in tuned.report]
     assert which[:2] == ["default", "best"] and len(which) == 2 + len(tuned.front)
     assert tuned.report[0]["error"] == pytest.approx(1.0)  # the default vs itself
+    # the report ran other noise: the default's figures differ from the tuning's
+    assert tuned.report[0]["ss_w0"] != tuned.history[0]["ss_w0"]
     assert "settle" in tuned.table()
 
 
@@ -333,14 +335,22 @@ def test_a_default_outside_the_box_is_clipped_into_it():
 @pytest.mark.parametrize("kw, match", [
     ({"knobs": {"nope": (1, 2)}}, "unknown knob 'nope'"),
     ({"knobs": {"N_exc": (50, 10)}}, "low < high"),
+    ({"knobs": {"N_exc": (None, 10)}}, "two numbers low < high"),
+    ({"knobs": {"aux": (0, 1)}}, "knob aux must be a number setting"),
+    ({"knobs": {"delta_obs": (1e3, 1e4)}}, "knob delta_obs is None"),
+    ({"knobs": {"N_exc": (0, 10)}}, "N_exc"),  # an end that is no setting
+    ({"constraints": {"ss_omega": 0.1}}, "unknown constraint 'ss_omega'"),
+    ({"steady": 1e-9}, r"steady must be in \[2 dt"),
+    ({"workers": 0}, "workers must be an integer >= 1"),
+    ({"seeds": (1, 2), "report_seeds": (2, 3)}, "report_seeds must differ"),
     ({"budget": 2}, "budget must be an integer >= 4"),
     ({"method": "grid"}, "method must be"),
     ({"objective": "fast"}, "objective must be"),
 ])
 def test_autotune_bad_input_names_the_setting(kw, match):
-    kw = {"knobs": {"N_exc": (10, 100)}, **kw}
+    kw = {"knobs": {"N_exc": (10, 100)}, "workers": 1, **kw}
     with pytest.raises(ValueError, match=match):
-        autotune(BASE, estimator="arx", workers=1, progress=False, **kw)
+        autotune(BASE, estimator="arx", progress=False, **kw)
 
 
 def test_sweep_and_tune_on_the_command_line(tmp_path, capsys):
@@ -372,6 +382,9 @@ def test_sweep_and_tune_on_the_command_line(tmp_path, capsys):
     (["sweep", "linear", "--grid", "N_exc=5", "--workers", "2", "--scheduler",
       "local", "--out", "{o}"], "not allowed with"),
     (["tune", "linear", "--knob", "N_exc=10"], "NAME=LOW;HIGH"),
+    (["tune", "linear", "--knob", "y_bits=none;8"], "two numbers"),
+    (["sweep", "linear", "--grid", "N_exc=25", "--grid", "N_exc=50", "--out", "{o}"],
+     "given twice"),
     (["tune", "linear", "--knob", "N_exc=10;5", "--workers", "1"], "low < high"),
 ])
 def test_bad_command_lines_exit_2(argv, match, tmp_path, capsys):
@@ -395,3 +408,69 @@ def test_compare_on_two_workers_gives_the_same_rows():
     two, r2 = rows(workers=2)
     assert one == two and len(one) == 2 and one[1]["seeds"] == 2
     assert list(r2.examples) == ["arx"] and r2.examples["arx"].noise == 2e-5
+
+
+def test_text_settings_named_none_stay_text():
+    t = sweep("linear", {"aux": ["none", "steps"]}, scenario=BASE, estimator="arx",
+              workers=1, progress=False)
+    assert [r["aux"] for r in t.rows] == ["none", "steps"]
+    assert sweeps._normalise(type(BASE), "y_bits", "none") is None
+    assert sweeps._normalise(type(BASE), "aux", "none") == "none"
+
+
+def test_optional_settings_round_trip_through_the_files(tmp_path, monkeypatch):
+    grid = {"y_bits": [None, 12]}
+    for name in ("opt.csv", "opt.parquet"):
+        if name.endswith("parquet"):
+            pytest.importorskip("pyarrow")
+        out = tmp_path / name
+        first = sweep("linear", grid, scenario=BASE, estimator="arx", workers=1,
+                      out=out, progress=False)
+        with monkeypatch.context() as mp:
+            mp.setattr(sweeps, "run_point", lambda *a, **k: pytest.fail("recomputed"))
+            again = sweep("linear", grid, scenario=BASE, estimator="arx", workers=1,
+                          out=out, progress=False)
+        assert again.without_timing() == first.without_timing()
+        assert [r["y_bits"] for r in again.rows] == [None, 12]
+
+
+def test_a_file_of_another_base_scenario_is_refused(tmp_path):
+    out = tmp_path / "s.csv"
+    sweep("linear", {"N_exc": [25]}, scenario=BASE, estimator="arx", workers=1,
+          out=out, progress=False)
+    with pytest.raises(ValueError, match="scenario differ"):
+        sweep("linear", {"N_exc": [25]}, scenario=BASE.replace(r=0.6),
+              estimator="arx", workers=1, out=out, progress=False)
+
+
+def test_points_in_any_key_order_resume(tmp_path, monkeypatch):
+    out = tmp_path / "p.csv"
+    pts = [{"N_exc": 25, "cutoff": 0.075}, {"cutoff": 0.075, "N_exc": 50}]
+    sweep("linear", points=pts, scenario=BASE, estimator="arx", workers=1, out=out,
+          progress=False)
+    monkeypatch.setattr(sweeps, "run_point", lambda *a, **k: pytest.fail("recomputed"))
+    t = sweep("linear", points=pts, scenario=BASE, estimator="arx", workers=1,
+              out=out, progress=False)
+    assert [r["N_exc"] for r in t.rows] == [25, 50]
+    assert len(out.read_text().splitlines()) == 3
+
+
+def test_noise_free_runs_with_random_faults_run_every_seed():
+    t = sweep("linear", {"y_dropout": [0.0, 0.05]}, seeds=[4, 5], scenario=BASE,
+              estimator="arx", workers=1, progress=False)
+    assert [(r["y_dropout"], r["seed"]) for r in t.rows] == [
+        (0.0, 4), (0.05, 4), (0.05, 5)]
+
+
+@pytest.mark.parametrize("x", ["m_step", "y_bits"])
+def test_plot_takes_steps_and_none_as_categories(x):
+    import matplotlib
+    matplotlib.use("Agg")
+    grid = {"m_step": [(0.25, 110e-9), (0.25, 130e-9)]} if x == "m_step" else {
+        "y_bits": [None, 12]}
+    t = sweep("linear", grid, scenario=BASE, estimator="arx", workers=1,
+              progress=False)
+    fig = t.plot()
+    labels = [lab.get_text() for lab in fig.axes[-1].get_xticklabels()]
+    assert labels == (["0.25,1.1e-07", "0.25,1.3e-07"] if x == "m_step"
+                      else ["none", "12"])
