@@ -8,7 +8,8 @@ executed just as well, only later). From the bottom:
 1. models and data: ``models``, ``model_parser``, ``io``
 2. blocks, each a kernel plus its python-control factory: ``sampling``,
    ``plants``, ``observers``, ``controllers``, ``safety``, ``estimators``
-   (and its modules), ``baselines``, ``sensor``, ``actuator``, ``gate``
+   (and its modules), ``baselines``, ``sensor``, ``actuator``, ``gate``,
+   ``pll`` (the PLL baseline's kernels)
 3. settings, the loop descriptions and offline paths: ``scenarios``,
    ``registry`` (the loop kinds), ``assembly`` (a loop's block settings),
    ``identification``, ``bounds`` (Cramér–Rao bounds)
