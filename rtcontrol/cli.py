@@ -464,12 +464,28 @@ def _where(args):
     return contextlib.nullcontext(None)
 
 
+def _study(args):
+    """Estimator, scenario class and base scenario of `sweep` / `tune`."""
+    estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
+    cls = LOOPS[args.model].scenario_class
+    return estimator, cls, cls(**parse_settings(args.settings, cls))
+
+
+def _finish_study(args, result, lines) -> int:
+    """Write the plot of a sweep / tuning and print its summary lines."""
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        result.plot().savefig(args.plot, dpi=120)
+    if not args.quiet:
+        print("\n".join(lines))
+    return 0
+
+
 def _sweep(args) -> int:
     from .sweeps import sweep
 
-    estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
-    cls = LOOPS[args.model].scenario_class
-    scenario = cls(**parse_settings(args.settings, cls))
+    estimator, cls, scenario = _study(args)
     grid = {}
     for item in args.grid:
         name, values = _values("grid", item, cls)
@@ -490,22 +506,14 @@ def _sweep(args) -> int:
                        scenario=scenario, estimator=estimator, executor=executor,
                        workers=args.workers, out=args.out,
                        progress=None if not args.quiet else False)
-    if args.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        result.plot().savefig(args.plot, dpi=120)
-    if not args.quiet:
-        print(result.table())
-        print(f"  wrote {args.out}" + (f", {args.plot}" if args.plot else ""))
-    return 0
+    return _finish_study(args, result, [
+        result.table(), f"  wrote {args.out}" + (f", {args.plot}" if args.plot else "")])
 
 
 def _tune(args) -> int:
     from .autotuning import autotune
 
-    estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
-    cls = LOOPS[args.model].scenario_class
-    scenario = cls(**parse_settings(args.settings, cls))
+    estimator, cls, scenario = _study(args)
     knobs = {}
     for item in args.knob:
         name, values = _values("knob", item, cls)
@@ -522,16 +530,11 @@ def _tune(args) -> int:
                           progress=None if not args.quiet else False)
     if args.out:
         result.to_csv(args.out)
-    if args.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        result.plot().savefig(args.plot, dpi=120)
-    if not args.quiet:
-        print(f"rtcontrol tune {args.model}: {result.evaluations} candidates on seeds "
-              f"1-{n}, {result.wall_s:.0f} s; report on seeds {n + 1}-{2 * n}")
-        print(result.table())
-        print("  best: " + " ".join(f"--set {k}={v!r}" for k, v in result.best.items()))
-    return 0
+    return _finish_study(args, result, [
+        f"rtcontrol tune {args.model}: {result.evaluations} candidates on seeds "
+        f"1-{n}, {result.wall_s:.0f} s; report on seeds {n + 1}-{2 * n}",
+        result.table(),
+        "  best: " + " ".join(f"--set {k}={v!r}" for k, v in result.best.items())])
 
 
 def _analyze(args) -> int:
