@@ -12,8 +12,9 @@ Kernels (one sample each, plain floats, `rtcontrol._jit.jit`):
 - `lockin_lowpass`: the lock-in's low-pass, ``order`` identical first-order
   sections at ``w_lp`` (rad/s), as second-order sections for
   `rtcontrol.safety.sos_step` (the filters' one kernel);
-- `lockin_update`: mixer and low-pass, one sample; `lockin_phasor`: I, Q ->
-  amplitude and phase of y relative to the drive;
+- `lockin_update`: mixer, sync filter (`sync_average` over one 2 w period)
+  and low-pass, one sample; `lockin_phasor`: I, Q -> amplitude and phase of
+  y relative to the drive;
 - `pll_gains`: the documented tuning rule (below);
 - `pll_update`: one sample of the whole PLL + AGC.
 
@@ -39,6 +40,16 @@ within 6 %). Fewer sections pass the mixer's 2 w ripple: 2 sections let
 through 5 % of X, and the loop wandered by 2e-3 in frequency on Table 1. A PLL slower than the resonator
 (pll_k < 1) has a time constant 1 / (zeta w_n) > 9 ms on Table 1.
 
+**The sync filter.** Mixing a real signal leaves a term at 2 w of the size
+of X, which the sections only attenuate, and which, times Kp, rectifies into
+a frequency bias (measured, Table 1 with true != nominal, noise-free,
+4 sections at 10 w_n: 1.3e-4 at pll_k 8). Averaging the mixer over one 2 w
+period first (`sync_average`, n = round(pi / (w dt)) samples, as DSP
+lock-ins do) nulls it up to the rounding of n. Measured on Table 1's three
+steps (``t_sim`` 36 ms, 60 dB, seed 1, 2 sections at 10 w_n, pll_k 12):
+steady omega_0 4.5e-5 - 1.2e-4, d 0.4 - 1.0 % (without: 4e-4, 2-5 % at
+pll_k 8, and worse above).
+
 Status (session 7): kernels and their closed-form tests only; the loop's
 blocks (registry, python-control, compiled, Tracker) are issue 19's next
 step.
@@ -61,7 +72,7 @@ from ._validation import check_integer, check_positive
 from .safety import _sos_flat
 
 __all__ = ["PLL_ZETA", "lockin_lowpass", "lockin_phasor", "lockin_update", "pll_gains",
-           "pll_initial_state",
+           "pll_initial_state", "sync_average", "sync_capacity", "sync_length",
            "pll_update", "resonance_phase"]
 
 #: Damping of the phase and amplitude loops (Butterworth-like).
@@ -95,16 +106,43 @@ def lockin_lowpass(order: int, w_lp: float, dt: float) -> np.ndarray:
 
 
 @jit
-def lockin_update(z, y: float, theta: float, sos):
+def sync_average(ring, pos: int, mix, n: int):
+    """Write the mixer pair `mix` into the ring buffer at `pos` and return
+    (mean of the last `n` pairs, next position).
+
+    The lock-in's sync filter: over n = one period of 2 w (half a drive
+    period, `sync_length`) it nulls the mixer's 2 w term (and its
+    harmonics), which the low-pass sections alone only attenuate. `ring`
+    holds pairs as rows (capacity, 2)."""
+    cap = ring.shape[0]
+    ring[pos, 0], ring[pos, 1] = mix[0], mix[1]
+    n = min(max(n, 1), cap)
+    out = np.zeros(2)
+    for j in range(n):
+        r = (pos - j) % cap
+        out[0] += ring[r, 0]
+        out[1] += ring[r, 1]
+    return out / n, (pos + 1) % cap
+
+
+@jit
+def sync_length(w: float, dt: float) -> int:
+    """Samples in one period of 2 w: round(pi / (w dt))."""
+    return int(round(math.pi / (w * dt))) if w > 0.0 else 1
+
+
+@jit
+def lockin_update(z, ring, pos: int, y: float, theta: float, n_sync: int, sos):
     """One lock-in sample: mix y with the reference (2 cos theta, -2 sin
-    theta) and low-pass both; returns (I, Q, new filter state). On
-    y = X cos(theta + phi), I -> X cos phi, Q -> X sin phi, with a ripple at
-    twice the reference frequency of X |H(2 w)| (H: `sos`)."""
+    theta), average over `n_sync` samples (`sync_average`; 1: none) and
+    low-pass both; returns (I, Q, new filter state, next ring position).
+    On y = X cos(theta + phi), I -> X cos phi, Q -> X sin phi."""
     mix = np.empty(2)
     mix[0] = 2.0 * y * math.cos(theta)
     mix[1] = -2.0 * y * math.sin(theta)
-    out, zn = _sos_flat(sos, z, mix)
-    return out[0], out[1], zn
+    avg, pos_new = sync_average(ring, pos, mix, n_sync)
+    out, zn = _sos_flat(sos, z, avg)
+    return out[0], out[1], zn, pos_new
 
 
 @jit
@@ -135,14 +173,21 @@ def pll_gains(delta: float, pll_k: float, zeta: float):
 
 
 # state layout of `pll_update`
-THETA, OMEGA, INT_PHASE, AMP, INT_AMP, I_F, Q_F, N_LOCKED = range(8)
-N_HEAD = 8
+THETA, OMEGA, INT_PHASE, AMP, INT_AMP, I_F, Q_F, N_LOCKED, SYNC_POS = range(9)
+N_HEAD = 9
 
 
-def pll_initial_state(order: int, w_start: float, force: float) -> np.ndarray:
+def sync_capacity(w_start: float, dt: float) -> int:
+    """Ring-buffer rows of the sync filter: one 2 w period down to half the
+    start frequency."""
+    return 2 * sync_length(w_start, dt) + 2
+
+
+def pll_initial_state(order: int, w_start: float, force: float, dt: float) -> np.ndarray:
     """State at the start: phase 0, the NCO at `w_start`, the drive amplitude
-    `force` (the integrators hold it), the lock-in empty."""
-    x = np.zeros(N_HEAD + 4 * int(order))
+    `force` (the integrators hold it), the lock-in and its sync filter empty
+    (layout: head, 4 order filter states, 2 `sync_capacity` ring)."""
+    x = np.zeros(N_HEAD + 4 * int(order) + 2 * sync_capacity(w_start, dt))
     x[OMEGA], x[AMP], x[INT_AMP] = w_start, force, 0.0
     return x
 
@@ -155,7 +200,7 @@ def _wrap(a: float) -> float:
 @jit
 def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float,
                gain: float, m_nom: float, u_max: float, pll_k: float, zeta: float,
-               lock_tol: float, n_lock: float):
+               lock_tol: float, n_lock: float, sync: float):
     """One sample of the PLL + AGC; returns (new state, force u_k, w_hat,
     d_hat, locked).
 
@@ -182,6 +227,9 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
     lock_tol, n_lock : float
         Locked after `n_lock` samples in a row with |phase error| <
         `lock_tol` rad and |1 - X / x0| < `lock_tol`.
+    sync : float
+        1: the lock-in averages the mixer over one 2 w period first
+        (`sync_average`), 0: low-pass sections only.
     """
     xn = x.copy()
     theta, w = x[THETA], x[OMEGA]
@@ -189,8 +237,13 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
     ns = sos.shape[0]
     z = x[N_HEAD:N_HEAD + 4 * ns]
     if ok > 0.5:
-        i_f, q_f, zn = lockin_update(z, y, theta, sos)
+        ring = xn[N_HEAD + 4 * ns:].copy().reshape(-1, 2)
+        n_sync = sync_length(w, dt) if sync > 0.5 else 1
+        i_f, q_f, zn, pos = lockin_update(z, ring, int(x[SYNC_POS]), y, theta, n_sync,
+                                          sos)
         xn[N_HEAD:N_HEAD + 4 * ns] = zn
+        xn[N_HEAD + 4 * ns:] = ring.ravel()
+        xn[SYNC_POS] = pos
         xn[I_F], xn[Q_F] = i_f, q_f
     X, phi = lockin_phasor(xn[I_F], xn[Q_F])
     half = 0.5 * w * dt

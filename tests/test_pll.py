@@ -25,11 +25,12 @@ def _section(a, w, dt):
 def test_lockin_reads_amplitude_and_phase_of_a_sinusoid(order, phi):
     dt, X, w_lp = SC.dt, 0.3, 3000.0
     sos = pll.lockin_lowpass(order, w_lp, dt)
-    z = np.zeros(4 * order)
+    z, ring, pos = np.zeros(4 * order), np.zeros((8, 2)), 0
     n = int(40 / (w_lp * dt)) + 7  # 40 time constants: transient < e^-40 * order
     for k in range(n):
         theta = (W0 * k * dt) % (2 * math.pi)
-        i, q, z = pll.lockin_update(z, X * math.cos(theta + phi), theta, sos)
+        i, q, z, pos = pll.lockin_update(z, ring, pos, X * math.cos(theta + phi),
+                                         theta, 1, sos)  # no sync filter
     a = 1 - math.exp(-w_lp * dt)
     ripple = X * abs(_section(a, 2 * W0, dt)) ** order  # the 2 w term's bound
     assert abs(i - X * math.cos(phi)) <= ripple * 1.0001 + 1e-12
@@ -37,6 +38,24 @@ def test_lockin_reads_amplitude_and_phase_of_a_sinusoid(order, phi):
     amp, ph = pll.lockin_phasor(i, q)
     assert amp == pytest.approx(X, abs=1.0001 * ripple)
     assert ph == pytest.approx(phi, abs=1.0001 * ripple / X)
+
+
+def test_the_sync_filter_nulls_twice_the_reference_over_its_period():
+    # 2 w period of exactly 40 samples: the mean of the mixer over it is
+    # X cos phi, X sin phi to rounding, whatever the phase of the window
+    dt, X, phi, n = 1e-3, 0.7, -1.1, 40
+    w = math.pi / (n * dt)
+    assert pll.sync_length(w, dt) == n
+    ring, pos = np.zeros((pll.sync_capacity(w, dt), 2)), 0
+    for k in range(3 * n + 5):
+        theta = w * k * dt
+        y = X * math.cos(theta + phi)
+        mix = np.array([2 * y * math.cos(theta), -2 * y * math.sin(theta)])
+        avg, pos = pll.sync_average(ring, pos, mix, n)
+        if k >= n - 1:
+            assert avg == pytest.approx([X * math.cos(phi), X * math.sin(phi)],
+                                        abs=1e-12)
+    assert ring.shape == (2 * n + 2, 2)
 
 
 def test_lockin_lowpass_has_unit_dc_gain_and_checks_its_settings():
@@ -113,7 +132,7 @@ def test_the_kernel_follows_the_linearised_loop_after_a_small_step():
     dt, x0, pll_k, order = SC.dt, SC.x0, 5.0, 4
     gain = SC.d * W0
     sos = pll.lockin_lowpass(order, 10 * pll_k * DELTA, dt)
-    x = pll.pll_initial_state(order, W0, gain * x0)
+    x = pll.pll_initial_state(order, W0, gain * x0, dt)
     plant = np.array([x0, 0.0])
     c2 = SC.c * 1.001
     n0, n1 = 30000, 6000
@@ -122,7 +141,7 @@ def test_the_kernel_follows_the_linearised_loop_after_a_small_step():
         Phi, Gam = oscillator_zoh(SC.m, SC.d, SC.c if k < n0 else c2, dt)
         x, u, w[k], _, _ = pll.pll_update(
             x, plant[0], 1.0, sos, dt, x0, W0, gain, SC.m, 10 * gain * x0, pll_k,
-            pll.PLL_ZETA, 0.1, 100)
+            pll.PLL_ZETA, 0.1, 100, 0.0)
         plant = Phi @ plant + Gam.ravel() * u
     per = int(round(2 * math.pi / (W0 * dt)))
     before = np.mean(w[n0 - per:n0])
@@ -137,11 +156,11 @@ def test_the_kernel_follows_the_linearised_loop_after_a_small_step():
     assert sim[-2 * per] == pytest.approx(1.0, abs=0.02)
 
 
-def _closed_loop(n, w_start, pll_k=5.0, order=4, lost=()):
+def _closed_loop(n, w_start, pll_k=5.0, order=4, lost=(), sync=0.0):
     dt, x0 = SC.dt, SC.x0
     gain = SC.d * W0
     sos = pll.lockin_lowpass(order, 10 * pll_k * DELTA, dt)
-    x = pll.pll_initial_state(order, w_start, gain * x0)
+    x = pll.pll_initial_state(order, w_start, gain * x0, dt)
     plant = np.array([x0, 0.0])
     Phi, Gam = oscillator_zoh(SC.m, SC.d, SC.c, dt)
     out = np.empty((n, 4))
@@ -149,7 +168,7 @@ def _closed_loop(n, w_start, pll_k=5.0, order=4, lost=()):
         ok = 0.0 if k in lost else 1.0
         x, u, w, d_hat, locked = pll.pll_update(
             x, plant[0], ok, sos, dt, x0, w_start, gain, SC.m, 10 * gain * x0, pll_k,
-            pll.PLL_ZETA, 0.1, 100)
+            pll.PLL_ZETA, 0.1, 100, sync)
         out[k] = w, d_hat, plant[0], locked
         plant = Phi @ plant + Gam.ravel() * u
     return out
@@ -166,6 +185,19 @@ def test_the_pll_locks_on_the_sampled_resonator():
     assert np.mean(d_hat) / SC.d - 1 == pytest.approx(0, abs=1e-2)
     assert np.max(np.abs(y)) / SC.x0 == pytest.approx(1, abs=1e-2)
     assert np.all(locked == 1.0)
+
+
+def test_the_sync_filter_removes_the_ripple_bias():
+    # pll_k 8, 4 sections: the 2 w ripple times Kp biases the frequency;
+    # averaging over a 2 w period first removes most of it (noise-free)
+    per = int(round(2 * math.pi / (W0 * SC.dt)))
+    plain = _closed_loop(20000, W0 * 1.005, pll_k=8.0)[-per:, 0]
+    synced = _closed_loop(20000, W0 * 1.005, pll_k=8.0, sync=1.0)[-per:, 0]
+    bias_plain = abs(np.mean(plain) / W0 - 1)
+    bias_sync = abs(np.mean(synced) / W0 - 1)
+    # measured: bias 5.0e-4 -> 3.9e-6, ripple 2.1e-3 -> 1.6e-5 peak to peak
+    assert bias_sync < 0.05 * bias_plain and bias_sync < 1e-5
+    assert np.ptp(synced) < 0.05 * np.ptp(plain)
 
 
 def test_lost_samples_let_the_pll_coast():
