@@ -46,9 +46,10 @@ a frequency bias (measured, Table 1 with true != nominal, noise-free,
 4 sections at 10 w_n: 1.3e-4 at pll_k 8). Averaging the mixer over one 2 w
 period first (`sync_average`, n = round(pi / (w dt)) samples, as DSP
 lock-ins do) nulls it up to the rounding of n. Measured on Table 1's three
-steps (``t_sim`` 36 ms, 60 dB, seed 1, 2 sections at 10 w_n, pll_k 12):
-steady omega_0 4.5e-5 - 1.2e-4, d 0.4 - 1.0 % (without: 4e-4, 2-5 % at
-pll_k 8, and worse above).
+steps (``t_sim`` 36 ms, 60 dB, worst of seeds 1-5, 2 sections at 10 w_n,
+``benchmarks/bench_pll_kernels.py``): pll_k 10 steady omega_0 3.1e-5 -
+7.9e-5, d 0.24 - 0.65 %; without the sync filter (4 sections) 5.8e-4 -
+1.3e-3 and 7 - 13 %.
 
 Status (session 7): kernels and their closed-form tests only; the loop's
 blocks (registry, python-control, compiled, Tracker) are issue 19's next
