@@ -117,12 +117,14 @@ def test_a_row_cut_short_by_a_kill_is_run_again(tmp_path, serial):
     assert len(out.read_text().splitlines()) == 1 + len(serial.rows)
 
 
+# the python-control engine: a row takes ~0.3-1 s on any machine (the
+# compiled one takes 20 ms, and the whole sweep could end between two polls)
 _KILLED = """
 import sys, rtcontrol
 from rtcontrol.sweeps import sweep
 sweep("linear", {"N_exc": [20, 30, 40, 50, 60, 70]}, noises=(2e-5,), seeds=1,
       scenario=rtcontrol.LinearScenario(), estimator="arx", workers=1,
-      out=sys.argv[1], progress=False)
+      engine="python-control", out=sys.argv[1], progress=False)
 """
 
 
@@ -133,7 +135,7 @@ def test_a_sweep_killed_half_way_finishes_on_restart(tmp_path, monkeypatch):
     while time.monotonic() < deadline and proc.poll() is None:
         if out.exists() and len(out.read_text().splitlines()) >= 3:  # 2 rows
             break
-        time.sleep(0.05)
+        time.sleep(0.005)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     written = out.read_text().splitlines()[1:]
@@ -144,12 +146,13 @@ def test_a_sweep_killed_half_way_finishes_on_restart(tmp_path, monkeypatch):
     monkeypatch.setattr(sweeps, "run_point",
                         lambda *a, **k: ran.append(a[1]) or real(*a, **k))
     table = sweep("linear", {"N_exc": [20, 30, 40, 50, 60, 70]}, noises=(2e-5,),
-                  seeds=1, scenario=BASE, estimator="arx", workers=1, out=out,
-                  progress=False)
+                  seeds=1, scenario=BASE, estimator="arx", workers=1,
+                  engine="python-control", out=out, progress=False)
     assert len(ran) == 6 - n_written  # nothing written is recomputed
     assert [r["N_exc"] for r in table.rows] == [20, 30, 40, 50, 60, 70]
     fresh = sweep("linear", {"N_exc": [20, 30, 40, 50, 60, 70]}, noises=(2e-5,),
-                  seeds=1, scenario=BASE, estimator="arx", workers=1, progress=False)
+                  seeds=1, scenario=BASE, estimator="arx", workers=1,
+                  engine="python-control", progress=False)
     assert table.without_timing() == fresh.without_timing()
     assert out.read_text().splitlines()[1:1 + n_written] == written[:n_written]
 
