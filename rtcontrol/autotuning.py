@@ -49,7 +49,7 @@ import time
 import numpy as np
 
 from .registry import loop_kind
-from .sweeps import _field_kinds, local_pool, sweep, sweep_metrics
+from .sweeps import _field_kinds, aligned, local_pool, sweep, sweep_metrics
 
 __all__ = ["DEFAULT_KNOBS", "TuneProblem", "TuneResult", "autotune", "pareto_front"]
 
@@ -279,14 +279,9 @@ class TuneResult:
 
     def table(self) -> str:
         """The report rows as aligned text."""
-        rows = self.report
         cols = ["which", *self.knobs, "settle", "error", "feasible",
                 *(f"ss_{q}" for q in loop_kind(self.model).tracked), "resonance"]
-        text = [[f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c]) for c in cols]
-                for r in rows]
-        widths = [max(len(c), *(len(t[i]) for t in text)) for i, c in enumerate(cols)]
-        fmt = "  ".join(f"{{:>{w}}}" for w in widths)
-        return "\n".join([fmt.format(*cols)] + [fmt.format(*t) for t in text])
+        return aligned(cols, self.report, digits=4)
 
     def to_csv(self, path) -> None:
         """Every candidate (``set=tune``) and the report rows (``set=report``)."""

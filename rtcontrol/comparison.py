@@ -47,7 +47,7 @@ import numpy as np
 from ._validation import check_noise
 from .metrics import estimator_cost, observer_merit, run_metrics  # noqa: F401
 from .registry import LOOPS, loop_kind
-from .sweeps import sweep
+from .sweeps import aligned, sweep
 from .tuning import velocity_noise_gain
 
 __all__ = ["ComparisonResult", "compare", "delta_obs_study", "estimator_cost",
@@ -90,12 +90,7 @@ class ComparisonResult:
 
     def table(self) -> str:
         """The rows as aligned text."""
-        cols = self.columns()
-        text = [[f"{v:.3g}" if isinstance(v, float) else str(v) for v in r.values()]
-                for r in self.rows]
-        widths = [max(len(c), *(len(r[i]) for r in text)) for i, c in enumerate(cols)]
-        fmt = "  ".join(f"{{:>{w}}}" for w in widths)
-        return "\n".join([fmt.format(*cols)] + [fmt.format(*r) for r in text])
+        return aligned(self.columns(), self.rows)
 
     def plot(self):
         """Estimates of every method over time, and error versus noise."""

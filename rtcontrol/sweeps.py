@@ -55,7 +55,7 @@ from ._validation import check_noise
 from .metrics import run_metrics
 from .registry import loop_kind
 
-__all__ = ["AXES", "TIMING", "SweepResult", "local_pool", "random_points", "run_point",
+__all__ = ["AXES", "TIMING", "SweepResult", "aligned", "local_pool", "random_points", "run_point",
            "sweep", "sweep_metrics"]
 
 #: Columns that depend on the machine and its load, not on the sweep.
@@ -386,6 +386,16 @@ def _describe(metrics) -> str:
     return f"{getattr(metrics, '__module__', '?')}.{getattr(metrics, '__qualname__', repr(metrics))}"
 
 
+def aligned(columns, rows, digits: int = 3) -> str:
+    """`rows` (dicts) as right-aligned text under `columns`, floats to
+    `digits` significant digits: the tables of sweep, compare and autotune."""
+    text = [[f"{r[c]:.{digits}g}" if isinstance(r[c], float) else _format(r[c])
+             for c in columns] for r in rows]
+    widths = [max(len(c), *(len(t[i]) for t in text)) for i, c in enumerate(columns)]
+    fmt = "  ".join(f"{{:>{w}}}" for w in widths)
+    return "\n".join([fmt.format(*columns)] + [fmt.format(*t) for t in text])
+
+
 def _key(point: dict, estimator, noise, seed) -> str:
     return json.dumps([[k, _format(v)] for k, v in sorted(point.items())]
                       + [_format(str(estimator)), _format(float(noise)), str(int(seed))])
@@ -461,12 +471,7 @@ class SweepResult:
         rows = self.summary(metrics)
         if not rows:
             return ""
-        cols = list(rows[0])
-        text = [[f"{v:.3g}" if isinstance(v, float) else _format(v) for v in r.values()]
-                for r in rows]
-        widths = [max(len(c), *(len(r[i]) for r in text)) for i, c in enumerate(cols)]
-        fmt = "  ".join(f"{{:>{w}}}" for w in widths)
-        return "\n".join([fmt.format(*cols)] + [fmt.format(*r) for r in text])
+        return aligned(list(rows[0]), rows)
 
     def plot(self, x: str | None = None, y=None):
         """Medians over seeds (and the 25-75 % band) of metrics `y` against
