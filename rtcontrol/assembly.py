@@ -7,7 +7,9 @@ initial state and the state names. Every driver is built from it: the
 python-control loop (`rtcontrol.loops`) asks each settings object for its
 block, the compiled driver (`rtcontrol.fast`) for its kernel arguments, so
 the two never have to be kept in step by hand. With the EKF baseline the EKF
-replaces estimator and observer (python-control only).
+replaces estimator and observer (python-control only); with the PLL
+baseline (`rtcontrol.pll`) one block ``pll`` replaces estimator, safety,
+observer and controller.
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ from .registry import LoopKind, loop_kind
 __all__ = ["BLOCKS", "LoopParts", "loop_parts", "stack_states"]
 
 #: Blocks of a loop, in the order the drivers evaluate them (Figures 2, 5).
-BLOCKS = ("plant", "actuator", "sensor", "gate", "estimator", "safety", "observer",
-          "controller")
+BLOCKS = ("plant", "actuator", "sensor", "gate", "pll", "estimator", "safety",
+          "observer", "controller")
 
 
 @dataclass(frozen=True)
@@ -39,8 +41,9 @@ class LoopParts:
         Block name -> settings object (``plant``, ``actuator``, ``sensor``,
         ``gate``, ``estimator``, ``safety``, ``observer``, ``controller``; no
         ``estimator``, ``observer`` with the EKF, whose settings are
-        `rtcontrol.loops.linear_ekf` / `duffing_ekf`). Actuator and sensor
-        have no state.
+        `rtcontrol.loops.linear_ekf` / `duffing_ekf`; ``plant``,
+        ``actuator``, ``sensor``, ``gate``, ``pll`` with the PLL). Actuator
+        and sensor have no state.
     """
 
     kind: LoopKind
@@ -60,6 +63,9 @@ class LoopParts:
         estimates (Duffing), estimator and safety empty."""
         s, st = self.scenario, self.settings
         out = {"plant": st["plant"].initial_state(), "gate": st["gate"].initial_state()}
+        if "pll" in st:
+            out["pll"] = st["pll"].initial_state()
+            return out
         if "estimator" in st:
             out["estimator"] = st["estimator"].initial_state()
         out["safety"] = st["safety"].initial_state()
@@ -105,6 +111,12 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
     s = scenario
     st = {"plant": PlantSettings.from_scenario(s), "sensor": SensorSettings.from_scenario(s),
           "gate": GateSettings.from_scenario(s)}
+    if estimator == "pll":
+        from .pll import PLLSettings
+
+        st["pll"] = pll = PLLSettings.from_scenario(s)
+        st["actuator"] = ActuatorSettings.from_scenario(s, pll.u_max)
+        return LoopParts(kind, s, estimator, st)
     if kind.name == "linear":
         estimators = {"oe": OESettings, "arx": ArxSettings}
         st["safety"] = HoldSettings.energy_rule(s)

@@ -47,6 +47,7 @@ __all__ = [
     "controller",
     "controller_output",
     "controller_state",
+    "force_bound",
     "duffing_controller",
     "duffing_controller_state",
     "duffing_excitation",
@@ -523,6 +524,15 @@ def duffing_controller(
         update=update, u_max=u_max)
 
 
+def force_bound(s) -> float:
+    """The linear loop's force bound: the scenario's `u_max`, by default 10 x
+    the nominal resonant force d_nom omega_0 x0 (covers the jump grid)."""
+    if s.u_max is not None:
+        return float(s.u_max)
+    nom = s.nominal
+    return 10.0 * nom["d"] * math.sqrt(nom["c"] / nom["m"]) * s.amplitude
+
+
 @dataclass(frozen=True)
 class MatchingSettings:
     """Settings of `controller` (Section 3.1) and its state layout.
@@ -547,14 +557,11 @@ class MatchingSettings:
     @classmethod
     def from_scenario(cls, s) -> "MatchingSettings":
         """The amplitude set point is the scenario's amplitude; the force bound
-        its `u_max`, by default 10 x the nominal resonant force d omega_0 x0."""
-        nom = s.nominal
-        u_max = (10.0 * nom["d"] * math.sqrt(nom["c"] / nom["m"]) * s.amplitude
-                 if s.u_max is None else float(s.u_max))
+        its `u_max`, by default 10 x the nominal resonant force (`force_bound`)."""
         return cls(s.dt, N_exc=s.N_exc, eta=s.eta, x_set=s.amplitude,
                    amp_gain=s.amp_gain, aux=s.aux, aux_level=s.aux_level,
                    aux_ratio=s.aux_ratio, aux_step=s.aux_step, N_aux=s.N_aux,
-                   u_max=u_max)
+                   u_max=force_bound(s))
 
     @property
     def harmonics(self) -> np.ndarray:

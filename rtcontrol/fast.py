@@ -6,7 +6,9 @@ loop over the samples calls, in the order ``input_output_response``
 evaluates them (all outputs from the states, then every update), the
 *same* kernels the blocks call, with the arguments their settings objects
 give: `zoh_step` / `oscillator_zoh` or `duffing_rk4` for the plant,
-`oe_update`, `arx_update` or `sliding_step` for the estimator,
+`oe_update`, `arx_update` or `sliding_step` for the estimator (or
+`pll_signals` / `pll_update` for the PLL baseline in place of estimator,
+safety, observer and controller),
 `hold_update` / `hold_output` for the safety logic, `luenberger_update` or
 `high_gain_update` for the observer, `matching_update` or `duffing_update`
 and `controller_output` for the controller. Nothing is re-implemented here
@@ -46,6 +48,7 @@ from .estimators.output_error import oe_update
 from .loops import LOOP_INPUTS, _progress, simulate_duffing, simulate_linear
 from .observers import high_gain_update, luenberger_update
 from .plants import duffing_rk4
+from .pll import pll_signals, pll_update
 from .registry import ENGINES, loop_kind, resolve_engine
 from .actuator import applied_force, saturated
 from .gate import gate_output, gate_update
@@ -230,8 +233,57 @@ def _duffing_run(timepts, noise, lost, a2_true, a3_true, xp, xg, xe, xs, xo, xc,
     return xp, xg, xe, xs, xo, xc
 
 
-#: Per-sample kernels of each loop without its plant (`rtcontrol.tracker`).
-_SAMPLE_KERNELS = {"linear": _linear_sample, "duffing": _duffing_sample}
+@jit_inline
+def _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, out):
+    """One sample of the linear loop with the PLL + AGC baseline
+    (`rtcontrol.pll`) without its plant; see `_linear_sample`. The PLL's
+    outputs (`pll_signals`: u, xhat, vhat, the estimates, held) from its
+    state `xl`, the gate's from y and the lock-in's xhat, then the PLL's
+    update with the gate's ``y_used``, ``ok``. Returns u."""
+    pll_signals(xl, out, *pll_out_args)
+    y_used, ok = _gate(y, xg, out[1:2], gate_args)
+    n = out.shape[0]
+    out[n - 2], out[n - 1] = saturated(out[0], *act_args), ok
+    xl[:] = pll_update(xl, y_used, ok, *pll_args)
+    return out[0]
+
+
+@jit
+def _pll_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xl, plant_args,
+             sensor_args, gate_args, act_args, pll_out_args, pll_args, Y, X, k0):
+    """Advance the linear loop with the PLL over ``timepts``; see
+    `_linear_run` (same plant, sensor and records; `_pll_sample` in place of
+    `_linear_sample`)."""
+    dt = plant_args[0]
+    out = np.empty(Y.shape[0] - 6)
+    none = np.empty(0)
+    Phi, Gamma = oscillator_zoh(m_true[0], d_true[0], c_true[0], dt)
+    for k in range(timepts.shape[0]):
+        t = timepts[k]
+        y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
+        _record_states(X, k0 + k, xp, xg, xl, none, none, none)
+        u = _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, out)
+        _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out)
+        if k > 0 and (m_true[k] != m_true[k - 1] or d_true[k] != d_true[k - 1]
+                      or c_true[k] != c_true[k - 1]):  # a parameter step
+            Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
+        xp = zoh_step(Phi, Gamma, xp, applied_force(u, act_args[1]))
+    return xp, xg, xl
+
+
+#: Blocks with state of each loop's sample kernel after the plant, in the
+#: kernel's argument order (`rtcontrol.tracker`).
+_LOOP_BLOCKS = ("gate", "estimator", "safety", "observer", "controller")
+_PLL_BLOCKS = ("gate", "pll")
+
+
+def _sample_kernel(parts):
+    """(per-sample kernel without the plant, its state blocks) of a loop
+    description (`rtcontrol.tracker`)."""
+    if parts.estimator == "pll":
+        return _pll_sample, _PLL_BLOCKS
+    return {"linear": _linear_sample, "duffing": _duffing_sample}[parts.kind.name], \
+        _LOOP_BLOCKS
 
 
 def _sample_args(parts) -> tuple:
@@ -239,6 +291,8 @@ def _sample_args(parts) -> tuple:
     `out`: the blocks' `args()` of the description `parts`."""
     st, s = parts.settings, parts.scenario
     hardware = (st["gate"].args(), st["actuator"].args())
+    if parts.estimator == "pll":
+        return (*hardware, st["pll"].output_args(), st["pll"].args())
     common = (st["safety"].args(), st["safety"].output_args(), st["observer"].args(),
               st["controller"].args(), st["controller"].output_args())
     if parts.kind.name == "duffing":
@@ -272,14 +326,15 @@ class _Plan:
             resolve_engine("fast", parts.kind.name, parts.estimator, scenario)  # raises
         st = parts.settings
         x = parts.initial_states()
-        self.x0 = [x[b] for b in ("plant", "gate", "estimator", "safety", "observer",
-                                  "controller")]
+        _, blocks = _sample_kernel(parts)
+        self.x0 = [x[b] for b in ("plant", *blocks)]
         self.state_labels = parts.state_labels()
         self.sysname = parts.name
         self.timepts = scenario.timepts
         self.series = st["plant"].true_series(self.timepts)
         args = _sample_args(parts)
-        self.kernel = _linear_run if self.kind.name == "linear" else _duffing_run
+        self.kernel = (_pll_run if parts.estimator == "pll" else
+                       _linear_run if self.kind.name == "linear" else _duffing_run)
         self.sensor = st["sensor"]
         self.args = (st["plant"].args(), st["sensor"].args(), *args)
 

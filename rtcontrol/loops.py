@@ -98,6 +98,8 @@ def _blocks(parts, noise: float) -> list:
     # the linear loop's windows leave a sample out (NaN), the Duffing loop's
     # sliding integrals take the prediction (`rtcontrol.gate.gated`)
     mask = parts.kind.name == "linear"
+    if parts.estimator == "pll":  # estimator, safety, observer, controller in one
+        return blocks + [st["pll"].block()]
     if parts.estimator == "ekf":
         ekf = linear_ekf if parts.kind.name == "linear" else duffing_ekf
         blocks.append(ekf(parts.scenario, noise)[0])
@@ -111,8 +113,9 @@ def _blocks(parts, noise: float) -> list:
 
 def _initial_state(loop, scenario, noise: float) -> np.ndarray:
     """Initial state of a loop built by `_blocks` (see `LoopParts.initial_states`)."""
-    ekf = any(sub.name == "ekf" for sub in loop.syslist)
-    parts = loop_parts(scenario, "ekf" if ekf else None)
+    names = {sub.name for sub in loop.syslist}
+    ekf = "ekf" in names
+    parts = loop_parts(scenario, "ekf" if ekf else "pll" if "pll" in names else None)
     x = parts.initial_states()
     x.pop("estimator", None)  # zero either way; its size depends on the estimator
     if ekf:
@@ -158,11 +161,12 @@ def linear_loop(scenario: LinearScenario | None = None, estimator: str = "oe",
     ----------
     scenario : LinearScenario, optional
         Plant, schedule and tuning (default: Table 1).
-    estimator : {'oe', 'arx', 'ekf'}, optional
+    estimator : {'oe', 'arx', 'ekf', 'pll'}, optional
         Parameter estimator: the windowed output-error fit (default, holds
         under sensor noise), the paper's fading-memory ARX (Section 3.2,
-        for reproducing the paper), both with the Luenberger observer, or
-        the EKF baseline replacing both.
+        for reproducing the paper), both with the Luenberger observer, the
+        EKF baseline replacing both, or the PLL + AGC baseline
+        (`rtcontrol.pll`) replacing estimator, observer and controller.
     noise : float, optional
         Sensor noise standard deviation the EKF is tuned for.
     name : str, optional

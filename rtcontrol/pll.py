@@ -65,16 +65,19 @@ d = A sinc(w dt / 2) / (X w).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from ._jit import jit
 from ._validation import check_integer, check_positive
+from .estimators._se import SE_UNBOUNDED
 from .safety import _sos_flat
 
-__all__ = ["PLL_ZETA", "lockin_lowpass", "lockin_phasor", "lockin_update", "pll_gains",
-           "pll_initial_state", "sync_average", "sync_capacity", "sync_length",
-           "pll_update", "resonance_phase"]
+__all__ = ["PLLSettings", "PLL_SIGNALS", "PLL_ZETA", "pll_signals", "lockin_lowpass", "lockin_phasor", "lockin_update", "pll_gains",
+           "PLL_LOCK_TOL", "PLL_N_LOCK", "drive_damping", "pll_initial_state",
+           "pll_output", "pll_update", "resonance_phase", "sync_average",
+           "sync_capacity", "sync_length"]
 
 #: Damping of the phase and amplitude loops (Butterworth-like).
 PLL_ZETA = 1 / math.sqrt(2)
@@ -173,9 +176,19 @@ def pll_gains(delta: float, pll_k: float, zeta: float):
     return kp, ki, kp_a, ki_a
 
 
-# state layout of `pll_update`
-THETA, OMEGA, INT_PHASE, AMP, INT_AMP, I_F, Q_F, N_LOCKED, SYNC_POS = range(9)
-N_HEAD = 9
+# state layout of `pll_update`: drive phase and frequency, the phase loop's
+# integral, drive amplitude and the amplitude loop's integral, the lock-in's
+# filtered I and Q, samples in lock, the sync filter's ring position, and the
+# frequency and damping last measured in lock (held while unlocked)
+THETA, OMEGA, INT_PHASE, AMP, INT_AMP, I_F, Q_F, N_LOCKED, SYNC_POS, W_F, D_F = range(11)
+N_HEAD = 11
+
+#: Lock detector: locked after `PLL_N_LOCK` samples in a row with the phase
+#: error below `PLL_LOCK_TOL` rad and the amplitude error below
+#: `PLL_LOCK_TOL` (a tenth of x0): 100 samples are two drive periods on
+#: Table 1.
+PLL_LOCK_TOL = 0.1
+PLL_N_LOCK = 100
 
 
 def sync_capacity(w_start: float, dt: float) -> int:
@@ -184,12 +197,35 @@ def sync_capacity(w_start: float, dt: float) -> int:
     return 2 * sync_length(w_start, dt) + 2
 
 
-def pll_initial_state(order: int, w_start: float, force: float, dt: float) -> np.ndarray:
-    """State at the start: phase 0, the NCO at `w_start`, the drive amplitude
-    `force` (the integrators hold it), the lock-in and its sync filter empty
-    (layout: head, 4 order filter states, 2 `sync_capacity` ring)."""
-    x = np.zeros(N_HEAD + 4 * int(order) + 2 * sync_capacity(w_start, dt))
+def pll_initial_state(order: int, w_start: float, force: float, dt: float,
+                      d_start: float = math.nan, x_start: float | None = None,
+                      sos=None) -> np.ndarray:
+    """State at the start (layout: head, 4 `order` filter states, 2
+    `sync_capacity` ring).
+
+    The NCO at `w_start`, the drive amplitude `force`, the held damping
+    `d_start`. With `x_start` None: drive phase 0, the lock-in and its sync
+    filter empty. With `x_start` (the known initial deflection, the plant at
+    rest): the drive phase and the lock-in (its sections `sos`) start where
+    a resonator at resonance with amplitude `x_start` and y(0) = x_start
+    would have them, so the lock-in's prediction of y (the innovation gate's
+    xhat) is right from the first sample -- the same knowledge the observer
+    of the other estimators starts from.
+    """
+    cap = sync_capacity(w_start, dt)
+    x = np.zeros(N_HEAD + 4 * int(order) + 2 * cap)
     x[OMEGA], x[AMP], x[INT_AMP] = w_start, force, 0.0
+    x[W_F], x[D_F] = w_start, d_start
+    if x_start is not None:
+        phi = resonance_phase(w_start, dt)
+        x[THETA] = -phi  # y = X cos(theta + phi) = x_start at k = 0
+        i, q = x_start * math.cos(phi), x_start * math.sin(phi)
+        x[I_F], x[Q_F] = i, q
+        a = sos[0, 0]  # each section a / (1 - (1 - a) z^-1) in steady state
+        for s in range(int(order)):  # z0 = (1 - a) * output, channels I, Q
+            x[N_HEAD + 4 * s], x[N_HEAD + 4 * s + 1] = (1 - a) * i, (1 - a) * q
+        ring = x[N_HEAD + 4 * int(order):].reshape(-1, 2)
+        ring[:, 0], ring[:, 1] = i, q
     return x
 
 
@@ -199,11 +235,41 @@ def _wrap(a: float) -> float:
 
 
 @jit
+def drive_damping(amp: float, X: float, w: float, dt: float) -> float:
+    """Damping from the drive at resonance, d = A sinc(w dt / 2) / (X w)
+    (the held force's fundamental, module docstring); NaN without signal."""
+    if not (X > 0.0 and w > 0.0):
+        return math.nan
+    half = 0.5 * w * dt
+    return amp * (math.sin(half) / half) / (X * w)
+
+
+@jit
+def pll_output(x, dt: float, n_lock: float):
+    """What the PLL puts out at sample k, from its state alone (as every
+    block of the loop): (u, xhat, vhat, w_hat, d_hat, locked, w_f, d_f).
+
+    u = A cos theta is the drive; xhat, vhat = X cos(theta + phi),
+    -X w sin(theta + phi) the lock-in's model of the position (the
+    innovation gate's prediction); w_hat the NCO frequency, d_hat
+    `drive_damping`; w_f, d_f the raw values while locked, else the last
+    ones measured in lock.
+    """
+    theta, w, amp = x[THETA], x[OMEGA], x[AMP]
+    X, phi = lockin_phasor(x[I_F], x[Q_F])
+    d_hat = drive_damping(amp, X, w, dt)
+    locked = x[N_LOCKED] >= n_lock and math.isfinite(d_hat)
+    w_f, d_f = (w, d_hat) if locked else (x[W_F], x[D_F])
+    return (amp * math.cos(theta), X * math.cos(theta + phi),
+            -X * w * math.sin(theta + phi), w, d_hat, 1.0 if locked else 0.0, w_f, d_f)
+
+
+@jit
 def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float,
                gain: float, m_nom: float, u_max: float, pll_k: float, zeta: float,
                lock_tol: float, n_lock: float, sync: float):
-    """One sample of the PLL + AGC; returns (new state, force u_k, w_hat,
-    d_hat, locked).
+    """One sample of the PLL + AGC: the state at k + 1 from the state at k
+    and the sensed position (outputs: `pll_output`).
 
     Parameters
     ----------
@@ -220,7 +286,7 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         Sample time, amplitude set point.
     w_start, gain, m_nom : float
         The NCO's start frequency (the integrator's zero), the nominal
-        plant gain d w0 (AGC scale) and mass (delta = d_hat / 2 m_nom).
+        plant gain d w0 (AGC scale) and mass (delta = d_nom / 2 m_nom).
     u_max : float
         Largest drive amplitude.
     pll_k, zeta : float
@@ -234,7 +300,9 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
     """
     xn = x.copy()
     theta, w = x[THETA], x[OMEGA]
-    amp = x[AMP]
+    _, _, _, _, d_now, locked_now, _, _ = pll_output(x, dt, n_lock)
+    if locked_now > 0.5:  # what was measured in lock, held while unlocked
+        xn[W_F], xn[D_F] = w, d_now
     ns = sos.shape[0]
     z = x[N_HEAD:N_HEAD + 4 * ns]
     if ok > 0.5:
@@ -247,9 +315,6 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         xn[SYNC_POS] = pos
         xn[I_F], xn[Q_F] = i_f, q_f
     X, phi = lockin_phasor(xn[I_F], xn[Q_F])
-    half = 0.5 * w * dt
-    sinc = math.sin(half) / half if half > 0.0 else 1.0
-    d_hat = amp * sinc / (X * w) if X > 0.0 and w > 0.0 else math.nan
     # gains from the nominal half-bandwidth: following d_hat once locked
     # (within 3x of nominal) made the loop wander by 1-7 % on Table 1 at
     # pll_k 5-8 (d_hat is biased while the amplitude moves) - open
@@ -258,12 +323,10 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
     e_a = 1.0 - X / x0
     if ok > 0.5:
         xn[INT_PHASE] = x[INT_PHASE] + e * dt
-    if ok > 0.5:
         xn[OMEGA] = max(w_start + kp * e + ki * xn[INT_PHASE], 0.0)
-    # amplitude: PI in units of the nominal resonant force, within
-    # [0, u_max] (a negative amplitude would flip the drive's phase); the
-    # integrator stops while the output is at a limit (anti-windup)
-    if ok > 0.5:
+        # amplitude: PI in units of the nominal resonant force, within
+        # [0, u_max] (a negative amplitude would flip the drive's phase); the
+        # integrator stops while the output is at a limit (anti-windup)
         integ = x[INT_AMP] + e_a * dt
         a = gain * x0 * (1.0 + kp_a * e_a + ki_a * integ)
         if a < 0.0 or a > u_max:
@@ -271,8 +334,132 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         else:
             xn[INT_AMP] = integ
         xn[AMP] = a
-    locked = abs(e) < lock_tol and abs(e_a) < lock_tol
-    xn[N_LOCKED] = x[N_LOCKED] + 1.0 if locked else 0.0
-    u = amp * math.cos(theta)
+    in_tol = abs(e) < lock_tol and abs(e_a) < lock_tol
+    if ok > 0.5:
+        xn[N_LOCKED] = x[N_LOCKED] + 1.0 if in_tol else 0.0
     xn[THETA] = _wrap(theta + w * dt)
-    return xn, u, w, d_hat, 1.0 if xn[N_LOCKED] >= n_lock else 0.0
+    return xn
+
+
+#: The PLL block's outputs: the drive, the lock-in's model of the position,
+#: then the linear loop's estimator and safety signals
+#: (`rtcontrol.registry.LOOP_SIGNALS`) as far as a PLL measures them.
+PLL_SIGNALS = ["u", "xhat", "vhat", "m_hat", "d_hat", "c_hat", "cond", "valid",
+               "m_se", "d_se", "c_se", "w0_se", "m_f", "d_f", "c_f", "held"]
+
+
+@jit
+def pll_signals(x, out, m_nom: float, d_nom: float, dt: float, n_lock: float) -> None:
+    """Write the PLL's outputs (`PLL_SIGNALS`) of state `x` into `out`.
+
+    The PLL measures omega_0 (the NCO frequency) and d (the drive at
+    resonance); it does not separate m from c, so m stays at its nominal
+    value and c = m_nom w_hat**2 (``cond`` 1: no regression to condition).
+    ``valid`` is 1 once the lock-in sees a signal; ``held`` is 1 while the
+    lock detector says unlocked (the ``*_f`` keep the last values measured
+    in lock). It gives no standard errors (`SE_UNBOUNDED`).
+    """
+    u, xhat, vhat, w, d_hat, locked, w_f, d_f = pll_output(x, dt, n_lock)
+    valid = math.isfinite(d_hat)
+    out[0], out[1], out[2] = u, xhat, vhat
+    out[3], out[4], out[5] = m_nom, d_hat if valid else d_nom, m_nom * w * w
+    out[6], out[7] = 1.0, 1.0 if valid else 0.0
+    for i in range(8, 12):
+        out[i] = SE_UNBOUNDED
+    out[12], out[13], out[14] = m_nom, d_f, m_nom * w_f * w_f
+    out[15] = 1.0 - locked
+
+
+@dataclass(frozen=True)
+class PLLSettings:
+    """Settings of the PLL + AGC block of the linear loop (``estimator='pll'``),
+    from the scenario's nominal parameters and ``pll_k``, ``pll_order``,
+    ``pll_ratio``, ``pll_sync``.
+
+    The NCO starts at the nominal omega_0, the gains follow the tuning rule
+    at the nominal delta = d_nom / 2 m_nom, the lock-in's sections sit at
+    ``pll_ratio * pll_k * delta``; the drive amplitude is bounded by the
+    loop's force bound (`rtcontrol.controllers.force_bound`) and the AGC
+    holds the scenario's amplitude.
+    """
+
+    dt: float
+    x0: float
+    m_nom: float
+    d_nom: float
+    w_start: float
+    u_max: float
+    pll_k: float
+    order: int
+    ratio: float
+    sync: bool
+    zeta: float = PLL_ZETA
+    lock_tol: float = PLL_LOCK_TOL
+    n_lock: int = PLL_N_LOCK
+
+    @classmethod
+    def from_scenario(cls, s) -> "PLLSettings":
+        from .controllers import force_bound
+
+        nom = s.nominal
+        return cls(float(s.dt), float(s.amplitude), float(nom["m"]), float(nom["d"]),
+                   math.sqrt(nom["c"] / nom["m"]), force_bound(s), float(s.pll_k),
+                   int(s.pll_order), float(s.pll_ratio), bool(s.pll_sync))
+
+    @property
+    def gain(self) -> float:
+        """Nominal plant gain d omega_0: the force per unit amplitude at
+        resonance (the AGC's scale)."""
+        return self.d_nom * self.w_start
+
+    @property
+    def delta(self) -> float:
+        """Nominal half-bandwidth d / 2m in 1/s (the tuning rule's delta)."""
+        return self.d_nom / (2.0 * self.m_nom)
+
+    @property
+    def sos(self) -> np.ndarray:
+        return lockin_lowpass(self.order, self.ratio * self.pll_k * self.delta, self.dt)
+
+    def args(self) -> tuple:
+        """Arguments of `pll_update` after (x, y, ok)."""
+        return (self.sos, self.dt, self.x0, self.w_start, self.gain, self.m_nom,
+                self.u_max, self.pll_k, self.zeta, self.lock_tol, float(self.n_lock),
+                1.0 if self.sync else 0.0)
+
+    def output_args(self) -> tuple:
+        """Arguments of `pll_signals` after (x, out)."""
+        return (self.m_nom, self.d_nom, self.dt, float(self.n_lock))
+
+    def initial_state(self) -> np.ndarray:
+        """In lock with the nominal resonator at the known deflection
+        (`pll_initial_state` with ``x_start``)."""
+        return pll_initial_state(self.order, self.w_start, self.gain * self.x0, self.dt,
+                                 self.d_nom, x_start=self.x0, sos=self.sos)
+
+    def state_labels(self) -> list:
+        head = ["theta", "omega", "int_phase", "amp", "int_amp", "I", "Q", "n_locked",
+                "sync_pos", "w_f", "d_f"]
+        filt = [f"lp{s}_{j}_{ch}" for s in range(self.order) for j in range(2)
+                for ch in "IQ"]
+        cap = sync_capacity(self.w_start, self.dt)
+        ring = [f"ring{r}_{ch}" for r in range(cap) for ch in "IQ"]
+        return head + filt + ring
+
+    def block(self, name: str = "pll"):
+        """The PLL + AGC as a discrete python-control block: inputs
+        ``['y_used', 'ok']`` (the innovation gate's), outputs `PLL_SIGNALS`."""
+        import control as ct
+
+        args, out_args = self.args(), self.output_args()
+
+        def outfcn(t, x, u, params):
+            out = np.empty(len(PLL_SIGNALS))
+            pll_signals(np.asarray(x, float), out, *out_args)
+            return out
+
+        def updfcn(t, x, u, params):
+            return pll_update(np.asarray(x, float), float(u[0]), float(u[1]), *args)
+
+        return ct.nlsys(updfcn, outfcn, inputs=["y_used", "ok"], outputs=PLL_SIGNALS,
+                        states=self.state_labels(), dt=self.dt, name=name)

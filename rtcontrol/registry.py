@@ -116,10 +116,11 @@ class LoopKind:
 
 LOOPS = {
     "linear": LoopKind(
-        name="linear", scenario="LinearScenario", estimators=("oe", "arx", "ekf"),
+        name="linear", scenario="LinearScenario",
+        estimators=("oe", "arx", "ekf", "pll"),
         signals=LOOP_SIGNALS, parameters=("m", "d", "c"), tracked=("w0", "d"),
         reported=("m", "d", "c", "w0"), peak_band=(0.9, 1.1),
-        compiled=("oe", "arx"), compiled_settings=(("aux", "none"),)),
+        compiled=("oe", "arx", "pll"), compiled_settings=(("aux", "none"),)),
     "duffing": LoopKind(
         name="duffing", scenario="DuffingScenario", estimators=("modulating", "ekf"),
         signals=DUFFING_SIGNALS, parameters=("a2", "a3"), tracked=("a2", "a3"),

@@ -318,6 +318,14 @@ class LinearScenario(_Scenario, Hardware):
         delta (delta = d / 2m), the correcting force bounded by the resonant
         force. 0 is the paper's law, which keeps whatever amplitude the
         state has (a jump that lowers omega_0 can leave 1.4 x0).
+    pll_k, pll_order, pll_ratio, pll_sync : float, int, float, int
+        PLL + AGC baseline (``estimator='pll'``, `rtcontrol.pll`): natural
+        frequency of its phase and amplitude loops in units of the nominal
+        half-bandwidth d_nom / 2 m_nom (default 10: a PLL slower than the
+        resonator cannot follow Table 1's steps), the lock-in's low-pass
+        sections (1-8) and their cut-off in units of that natural frequency,
+        and 1 to average the mixer over one 2 omega period first (the sync
+        filter; 0: sections only).
     """
 
     dt: float = 3.6e-6
@@ -362,6 +370,10 @@ class LinearScenario(_Scenario, Hardware):
     aux_step: float = 0.005
     N_aux: int = 1
     amp_gain: float = 10.0
+    pll_k: float = 10.0
+    pll_order: int = 2
+    pll_ratio: float = 10.0
+    pll_sync: int = 1
 
     def __post_init__(self):
         n = _check_common(self)
@@ -396,6 +408,7 @@ class LinearScenario(_Scenario, Hardware):
             raise ValueError(
                 f"trust_ratio must be > 1; got trust_ratio={self.trust_ratio!r}")
         _check_ekf(self)
+        _check_pll(self)
         self._check_memory(n)
 
     # -- derived quantities -------------------------------------------------
@@ -450,6 +463,20 @@ class LinearScenario(_Scenario, Hardware):
             "c": self.c if self.c_nom is None else self.c_nom,
         }
 
+
+
+def _check_pll(s) -> None:
+    check_positive("pll_k", s.pll_k)
+    check_integer("pll_order", s.pll_order, 1, 8)
+    check_positive("pll_ratio", s.pll_ratio)
+    check_integer("pll_sync", s.pll_sync, 0, 1)
+    nom = s.nominal
+    w_lp = s.pll_ratio * s.pll_k * nom["d"] / (2 * nom["m"])
+    if not w_lp < math.pi / s.dt:
+        raise ValueError(
+            "pll_ratio * pll_k * d_nom / (2 m_nom) (the lock-in's cut-off) must be "
+            f"below the Nyquist frequency pi / dt = {math.pi / s.dt:.4g} rad/s; got "
+            f"{w_lp:.4g} rad/s (pll_k={s.pll_k!r}, pll_ratio={s.pll_ratio!r})")
 
 
 def _check_ekf(s) -> None:

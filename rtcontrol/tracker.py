@@ -6,7 +6,8 @@ sensed position y at t_k and returns the force u to hold over
 [t_k, t_{k+1}), the row alignment of the CSV contract. The estimators with a
 compiled kernel (`oe`, `arx`, `modulating`) run the same per-sample kernel
 as the compiled simulator (`rtcontrol.fast`), so a Tracker fed a plant step
-by step reproduces the simulated loop bit for bit; the EKF runs its
+by step reproduces the simulated loop bit for bit (and `pll`, the PLL
+baseline, likewise); the EKF runs its
 python-control block.
 
 A y that is NaN, inf or None is a lost sample: the estimator and the safety
@@ -94,7 +95,7 @@ class Tracker:
 
     def __init__(self, scenario=None, *, estimator: str | None = None,
                  noise: float = 0.0):
-        from .fast import _SAMPLE_KERNELS, _sample_args
+        from .fast import _sample_args, _sample_kernel
         from .scenarios import LinearScenario
 
         scenario = LinearScenario() if scenario is None else scenario
@@ -123,8 +124,8 @@ class Tracker:
                       if b.name not in x})
             self._kernel = None
         else:
-            self._names = ["gate", "estimator", "safety", "observer", "controller"]
-            self._kernel = _SAMPLE_KERNELS[kind.name]
+            self._kernel, names = _sample_kernel(parts)
+            self._names = list(names)
             self._args = _sample_args(parts)
         self._call = None
         # the sample kernel's outputs (u, xhat, vhat, *_hat, cond, valid, *_se,
