@@ -12,11 +12,12 @@ Kernels (one sample each, plain floats, `rtcontrol._jit.jit`):
 - `lockin_lowpass`: the lock-in's low-pass, ``order`` identical first-order
   sections at ``w_lp`` (rad/s), as second-order sections for
   `rtcontrol.safety.sos_step` (the filters' one kernel);
-- `lockin_update`: mixer, sync filter (`sync_average` over one 2 w period)
-  and low-pass, one sample; `lockin_phasor`: I, Q -> amplitude and phase of
-  y relative to the drive;
+- `lockin_update`: mixer, sync filter (`sync_average` over one drive
+  period) and low-pass, one sample; `lockin_phasor`: I, Q -> amplitude and
+  phase of y relative to the drive;
 - `pll_gains`: the documented tuning rule (below);
-- `pll_update`: one sample of the whole PLL + AGC.
+- `pll_output` / `pll_signals`: what the PLL puts out, from its state;
+  `pll_update`: one sample of the whole PLL + AGC.
 
 **Tuning rule.** Near resonance the phase e of the position relative to its
 resonant value (-90 degrees, less the hold's half-sample lag) follows the
@@ -32,28 +33,35 @@ damping is delta / (2 w_n) > zeta). The amplitude loop is the same
 envelope, X' = -delta (X - A / (d w0)): with A = g x0 (kp_a e_a + ki_a
 int(e_a)), e_a = 1 - X / x0 and g the nominal d w0, ``ki_a = w_n**2 /
 delta``, ``kp_a = 2 zeta w_n / delta - 1`` (0 if negative). Both assume a
-lock-in much faster than w_n. Its cut-off is ``lp_ratio * w_n``; with 10
-and 4 sections (what the tests use) the linearised loop's dominant pair sits
+lock-in much faster than w_n. Its cut-off is ``pll_ratio * w_n``; with 10
+and 4 sections (what the kernel tests use) the linearised loop's dominant pair sits
 at 1.47 w_n with damping 0.53, plus a real pole at 2.1 w_n
 (tests/test_pll.py; the kernel follows that linear model after a small step
-within 6 %). Fewer sections pass the mixer's 2 w ripple: 2 sections let
-through 5 % of X, and the loop wandered by 2e-3 in frequency on Table 1. A PLL slower than the resonator
-(pll_k < 1) has a time constant 1 / (zeta w_n) > 9 ms on Table 1.
+within 6 %). Without the sync filter, fewer sections pass the mixer's 2 w
+ripple: 2 sections let through 5 % of X, and the loop wandered by 2e-3 in
+frequency on Table 1. A PLL slower than the resonator (pll_k < 1) has a
+time constant 1 / (zeta w_n) > 9 ms on Table 1.
 
 **The sync filter.** Mixing a real signal leaves a term at 2 w of the size
 of X, which the sections only attenuate, and which, times Kp, rectifies into
 a frequency bias (measured, Table 1 with true != nominal, noise-free,
-4 sections at 10 w_n: 1.3e-4 at pll_k 8). Averaging the mixer over one 2 w
-period first (`sync_average`, n = round(pi / (w dt)) samples, as DSP
-lock-ins do) nulls it up to the rounding of n. Measured on Table 1's three
-steps (``t_sim`` 36 ms, 60 dB, worst of seeds 1-5, 2 sections at 10 w_n,
-``benchmarks/bench_pll_kernels.py``): pll_k 10 steady omega_0 3.1e-5 -
-7.9e-5, d 0.24 - 0.65 %; without the sync filter (4 sections) 5.8e-4 -
-1.3e-3 and 7 - 13 %.
+4 sections at 10 w_n: 1.3e-4 at pll_k 8); a sensor offset o mixes into a
+term 2 o cos theta at w. Averaging the mixer over one drive period first
+(`sync_average`, 2 pi / (w dt) samples, the oldest weighted by the
+fraction, as DSP lock-ins do) nulls both. Choices, measured on Table 1's
+steps (``t_sim`` 36 ms, noise-free, pll_k 10, steady omega_0 error per
+segment): half a period nulls the ripple but a 1 % offset moved omega_0 by
+3e-4 and d by 3 %; a window rounded to whole samples left 0.4 % of the
+ripple (omega_0 1.4e-4); a full fractional period with the sections at
+10 w_n rang after the mass step (its delay, half a period, costs phase
+margin: 1.4e-4 after 9 ms), at 20 w_n (default ``pll_ratio``) 5e-6 -
+2.3e-5, with or without the offset. At 60 dB, seeds 1-5 (tests/test_pll.py):
+omega_0 7e-6 - 3.1e-5, d 0.08 - 0.35 %.
 
-Status (session 7): kernels and their closed-form tests only; the loop's
-blocks (registry, python-control, compiled, Tracker) are issue 19's next
-step.
+**The loop.** `PLLSettings` builds the block of the linear loop
+(``estimator='pll'``), which replaces estimator, safety logic, observer and
+controller; every driver (python-control, compiled, Tracker) runs
+`pll_signals` (outputs from the state) and `pll_update`.
 
 **The hold.** The force is held over each sample, so its fundamental lags
 the sampled drive cos(theta_k) by w dt / 2 and is sinc(w dt / 2) smaller:
@@ -110,33 +118,41 @@ def lockin_lowpass(order: int, w_lp: float, dt: float) -> np.ndarray:
 
 
 @jit
-def sync_average(ring, pos: int, mix, n: int):
+def sync_average(ring, pos: int, mix, n: float):
     """Write the mixer pair `mix` into the ring buffer at `pos` and return
     (mean of the last `n` pairs, next position).
 
-    The lock-in's sync filter: over n = one period of 2 w (half a drive
-    period, `sync_length`) it nulls the mixer's 2 w term (and its
-    harmonics), which the low-pass sections alone only attenuate. `ring`
-    holds pairs as rows (capacity, 2)."""
+    The lock-in's sync filter: over n = one drive period (`sync_length`)
+    it nulls the mixer's terms at w (a sensor offset) and 2 w (and their
+    harmonics), which the low-pass sections alone only attenuate. A
+    fractional `n` weights the oldest pair by its fraction, so the window
+    is n samples long, not n rounded. `ring` holds pairs as rows
+    (capacity, 2)."""
     cap = ring.shape[0]
     ring[pos, 0], ring[pos, 1] = mix[0], mix[1]
-    n = min(max(n, 1), cap)
+    n = min(max(n, 1.0), cap - 1.0)
+    whole = int(n)
+    frac = n - whole
     out = np.zeros(2)
-    for j in range(n):
+    for j in range(whole):
         r = (pos - j) % cap
         out[0] += ring[r, 0]
         out[1] += ring[r, 1]
+    if frac > 0.0:
+        r = (pos - whole) % cap
+        out[0] += frac * ring[r, 0]
+        out[1] += frac * ring[r, 1]
     return out / n, (pos + 1) % cap
 
 
 @jit
-def sync_length(w: float, dt: float) -> int:
-    """Samples in one period of 2 w: round(pi / (w dt))."""
-    return int(round(math.pi / (w * dt))) if w > 0.0 else 1
+def sync_length(w: float, dt: float) -> float:
+    """Samples in one drive period, 2 pi / (w dt) (fractional)."""
+    return 2.0 * math.pi / (w * dt) if w > 0.0 else 1.0
 
 
 @jit
-def lockin_update(z, ring, pos: int, y: float, theta: float, n_sync: int, sos):
+def lockin_update(z, ring, pos: int, y: float, theta: float, n_sync: float, sos):
     """One lock-in sample: mix y with the reference (2 cos theta, -2 sin
     theta), average over `n_sync` samples (`sync_average`; 1: none) and
     low-pass both; returns (I, Q, new filter state, next ring position).
@@ -192,9 +208,9 @@ PLL_N_LOCK = 100
 
 
 def sync_capacity(w_start: float, dt: float) -> int:
-    """Ring-buffer rows of the sync filter: one 2 w period down to half the
+    """Ring-buffer rows of the sync filter: one drive period down to half the
     start frequency."""
-    return 2 * sync_length(w_start, dt) + 2
+    return 2 * int(sync_length(w_start, dt)) + 3
 
 
 def pll_initial_state(order: int, w_start: float, force: float, dt: float,
@@ -278,8 +294,12 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
     y : float
         Sensed position at t_k.
     ok : float
-        1 if the sample is usable, 0 if lost: the lock-in, the frequency
-        and the amplitude then coast (the NCO keeps turning).
+        1 if the sample is usable, 0 if lost (`y` is then not read): the
+        lock-in takes its own model of y (its sync window, one drive
+        period of consecutive samples, stays aligned: skipping the sample
+        let the 2 w ripple through and moved omega_0 by 1e-3 at 5 %
+        dropouts), the frequency and the amplitude coast (the NCO keeps
+        turning).
     sos : ndarray
         `lockin_lowpass`.
     dt, x0 : float
@@ -295,7 +315,7 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         Locked after `n_lock` samples in a row with |phase error| <
         `lock_tol` rad and |1 - X / x0| < `lock_tol`.
     sync : float
-        1: the lock-in averages the mixer over one 2 w period first
+        1: the lock-in averages the mixer over one drive period first
         (`sync_average`), 0: low-pass sections only.
     """
     xn = x.copy()
@@ -305,15 +325,16 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         xn[W_F], xn[D_F] = w, d_now
     ns = sos.shape[0]
     z = x[N_HEAD:N_HEAD + 4 * ns]
-    if ok > 0.5:
-        ring = xn[N_HEAD + 4 * ns:].copy().reshape(-1, 2)
-        n_sync = sync_length(w, dt) if sync > 0.5 else 1
-        i_f, q_f, zn, pos = lockin_update(z, ring, int(x[SYNC_POS]), y, theta, n_sync,
-                                          sos)
-        xn[N_HEAD:N_HEAD + 4 * ns] = zn
-        xn[N_HEAD + 4 * ns:] = ring.ravel()
-        xn[SYNC_POS] = pos
-        xn[I_F], xn[Q_F] = i_f, q_f
+    if not ok > 0.5:  # lost: the lock-in takes its own model of y, so the
+        X0, phi0 = lockin_phasor(x[I_F], x[Q_F])  # sync window stays a period
+        y = X0 * math.cos(theta + phi0)
+    ring = xn[N_HEAD + 4 * ns:].copy().reshape(-1, 2)
+    n_sync = sync_length(w, dt) if sync > 0.5 else 1.0
+    i_f, q_f, zn, pos = lockin_update(z, ring, int(x[SYNC_POS]), y, theta, n_sync, sos)
+    xn[N_HEAD:N_HEAD + 4 * ns] = zn
+    xn[N_HEAD + 4 * ns:] = ring.ravel()
+    xn[SYNC_POS] = pos
+    xn[I_F], xn[Q_F] = i_f, q_f
     X, phi = lockin_phasor(xn[I_F], xn[Q_F])
     # gains from the nominal half-bandwidth: following d_hat once locked
     # (within 3x of nominal) made the loop wander by 1-7 % on Table 1 at

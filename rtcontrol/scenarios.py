@@ -372,7 +372,7 @@ class LinearScenario(_Scenario, Hardware):
     amp_gain: float = 10.0
     pll_k: float = 10.0
     pll_order: int = 2
-    pll_ratio: float = 10.0
+    pll_ratio: float = 20.0
     pll_sync: int = 1
 
     def __post_init__(self):

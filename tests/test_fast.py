@@ -411,7 +411,7 @@ def test_duffing_batch_and_cli(tmp_path):
 SNR_60 = 1e-3  # 60 dB: noise standard deviation 1e-3 of the amplitude
 
 
-@pytest.mark.parametrize("estimator", ["oe", "arx"])
+@pytest.mark.parametrize("estimator", ["oe", "arx", "pll"])
 @pytest.mark.parametrize("noise, seed", [(0.0, None), (SNR_60, 7)],
                          ids=["noise-free", "60dB"])
 def test_drivers_agree_on_table_1(estimator, noise, seed):

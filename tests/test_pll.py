@@ -8,6 +8,7 @@ import pytest
 
 import rtcontrol
 from rtcontrol import pll
+from rtcontrol.controllers import force_bound
 from rtcontrol.sampling import oscillator_zoh
 
 SC = rtcontrol.LinearScenario()
@@ -40,22 +41,32 @@ def test_lockin_reads_amplitude_and_phase_of_a_sinusoid(order, phi):
     assert ph == pytest.approx(phi, abs=1.0001 * ripple / X)
 
 
-def test_the_sync_filter_nulls_twice_the_reference_over_its_period():
-    # 2 w period of exactly 40 samples: the mean of the mixer over it is
-    # X cos phi, X sin phi to rounding, whatever the phase of the window
-    dt, X, phi, n = 1e-3, 0.7, -1.1, 40
-    w = math.pi / (n * dt)
+def test_the_sync_filter_nulls_the_offset_and_twice_the_reference_over_a_period():
+    # a drive period of exactly 40 samples: the mean of the mixer over it is
+    # X cos phi, X sin phi to rounding, whatever the phase of the window,
+    # with a sensor offset o (mixed to w) and the 2 w term both nulled
+    dt, X, phi, o, n = 1e-3, 0.7, -1.1, 0.05, 40
+    w = 2 * math.pi / (n * dt)
     assert pll.sync_length(w, dt) == n
     ring, pos = np.zeros((pll.sync_capacity(w, dt), 2)), 0
     for k in range(3 * n + 5):
         theta = w * k * dt
-        y = X * math.cos(theta + phi)
+        y = o + X * math.cos(theta + phi)
         mix = np.array([2 * y * math.cos(theta), -2 * y * math.sin(theta)])
         avg, pos = pll.sync_average(ring, pos, mix, n)
         if k >= n - 1:
             assert avg == pytest.approx([X * math.cos(phi), X * math.sin(phi)],
                                         abs=1e-12)
-    assert ring.shape == (2 * n + 2, 2)
+    assert ring.shape == (2 * n + 3, 2)
+
+
+def test_a_fractional_sync_window_weights_the_oldest_sample():
+    # 2.5 samples: the two newest in full, the third at half weight
+    ring, pos = np.zeros((6, 2)), 0
+    for v in (1.0, 2.0, 3.0, 4.0):
+        avg, pos = pll.sync_average(ring, pos, np.array([v, -v]), 2.5)
+    assert avg == pytest.approx([(4 + 3 + 0.5 * 2) / 2.5, -(4 + 3 + 0.5 * 2) / 2.5],
+                                rel=1e-15)
 
 
 def test_lockin_lowpass_has_unit_dc_gain_and_checks_its_settings():
@@ -139,9 +150,9 @@ def test_the_kernel_follows_the_linearised_loop_after_a_small_step():
     w = np.empty(n0 + n1)
     for k in range(n0 + n1):
         Phi, Gam = oscillator_zoh(SC.m, SC.d, SC.c if k < n0 else c2, dt)
-        x, u, w[k], _, _ = pll.pll_update(
-            x, plant[0], 1.0, sos, dt, x0, W0, gain, SC.m, 10 * gain * x0, pll_k,
-            pll.PLL_ZETA, 0.1, 100, 0.0)
+        u, _, _, w[k], _, _, _, _ = pll.pll_output(x, dt, 100)
+        x = pll.pll_update(x, plant[0], 1.0, sos, dt, x0, W0, gain, SC.m,
+                           10 * gain * x0, pll_k, pll.PLL_ZETA, 0.1, 100, 0.0)
         plant = Phi @ plant + Gam.ravel() * u
     per = int(round(2 * math.pi / (W0 * dt)))
     before = np.mean(w[n0 - per:n0])
@@ -166,9 +177,9 @@ def _closed_loop(n, w_start, pll_k=5.0, order=4, lost=(), sync=0.0):
     out = np.empty((n, 4))
     for k in range(n):
         ok = 0.0 if k in lost else 1.0
-        x, u, w, d_hat, locked = pll.pll_update(
-            x, plant[0], ok, sos, dt, x0, w_start, gain, SC.m, 10 * gain * x0, pll_k,
-            pll.PLL_ZETA, 0.1, 100, sync)
+        u, _, _, w, d_hat, locked, _, _ = pll.pll_output(x, dt, 100)
+        x = pll.pll_update(x, plant[0], ok, sos, dt, x0, w_start, gain, SC.m,
+                           10 * gain * x0, pll_k, pll.PLL_ZETA, 0.1, 100, sync)
         out[k] = w, d_hat, plant[0], locked
         plant = Phi @ plant + Gam.ravel() * u
     return out
@@ -189,7 +200,7 @@ def test_the_pll_locks_on_the_sampled_resonator():
 
 def test_the_sync_filter_removes_the_ripple_bias():
     # pll_k 8, 4 sections: the 2 w ripple times Kp biases the frequency;
-    # averaging over a 2 w period first removes most of it (noise-free)
+    # averaging over a drive period first removes most of it (noise-free)
     per = int(round(2 * math.pi / (W0 * SC.dt)))
     plain = _closed_loop(20000, W0 * 1.005, pll_k=8.0)[-per:, 0]
     synced = _closed_loop(20000, W0 * 1.005, pll_k=8.0, sync=1.0)[-per:, 0]
@@ -207,5 +218,102 @@ def test_lost_samples_let_the_pll_coast():
     out = _closed_loop(n, W0 * 1.005, lost=gap)
     # during the gap the NCO keeps the last frequency, and the run goes on
     assert np.all(out[2000:2011, 0] == out[2000, 0])
-    assert np.all(np.isfinite(out))
-    assert np.array_equal(out[:2000], ref[:2000])
+    assert np.all(np.isfinite(out[1:]))  # d_hat: NaN before the lock-in's first sample
+    assert np.array_equal(out[:2000], ref[:2000], equal_nan=True)
+
+
+# -- the PLL as a block of the linear loop (estimator 'pll') -----------------
+
+NOISE_SC = rtcontrol.LinearScenario(t_sim=0.036)  # Table 1's steps, 9 ms segments
+SEGMENTS = (0.0, 0.009, 0.018, 0.027, 0.036)
+
+
+def _segment_errors(r):
+    """Per segment: (median |w_f / omega_0 - 1| and |d_f / d - 1| over its
+    last 2 ms, time after the segment's start from which w_f stays within
+    1 % of omega_0, held share in the last 2 ms)."""
+    t = r.t
+    w_err = np.abs(r.quantity("w0", "_f") / r.quantity("w0") - 1)
+    d_err = np.abs(r["d_f"] / r["d"] - 1)
+    out = []
+    for a, b in zip(SEGMENTS[:-1], SEGMENTS[1:]):
+        seg = (t >= a) & (t < b)
+        last = (t >= b - 2e-3) & (t < b)
+        outside = np.flatnonzero(w_err[seg] >= 0.01)
+        settle = 0.0 if outside.size == 0 else t[seg][outside[-1]] + NOISE_SC.dt - a
+        out.append((np.median(w_err[last]), np.median(d_err[last]), settle,
+                    np.mean(r["held"][last])))
+    return out
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_the_pll_tracks_the_noise_scenario(seed):
+    # issue 19: 60 dB (2e-5 m), from the nominal start (omega_0 2 % and
+    # delta 21 % off the true values)
+    r = rtcontrol.simulate_run(NOISE_SC, estimator="pll", noise=2e-5, seed=seed,
+                               progress=False)
+    for w_err, d_err, settle, held in _segment_errors(r):
+        # measured on seeds 1-5: omega_0 7e-6 - 3.1e-5, d 0.08 - 0.35 %
+        # (the issue asks 1e-4 and 2 %)
+        assert w_err < 1e-4 and d_err < 0.02
+        assert settle < 7e-3  # within 1 % and staying, inside the segment
+        assert held == 0.0  # locked
+    u = r["u"]
+    assert np.all(np.isfinite(u))
+    assert np.max(np.abs(u)) <= force_bound(NOISE_SC)
+    per = int(round(2 * math.pi / (W0 * NOISE_SC.dt)))
+    n = r.t.size // per * per
+    peaks = np.max(np.abs(r["x"][:n]).reshape(-1, per), axis=1) / NOISE_SC.x0
+    assert 0.8 <= peaks.min() and peaks.max() <= 1.2
+    # what a PLL measures: omega_0 and d; m stays nominal, c = m w**2
+    m_nom = NOISE_SC.nominal["m"]
+    assert np.all(r["m_f"] == m_nom)
+    np.testing.assert_allclose(r["c_f"], m_nom * (r.quantity("w0", "_f")) ** 2,
+                               rtol=1e-12)
+
+
+@pytest.mark.parametrize("setting, message", [
+    ({"pll_k": 0.0}, r"^pll_k must be positive and finite; got pll_k=0.0"),
+    ({"pll_order": 9}, r"^pll_order must be an integer in \[1, 8\]; got pll_order=9"),
+    ({"pll_ratio": -1.0}, r"^pll_ratio must be positive and finite; got pll_ratio=-1.0"),
+    ({"pll_sync": 2}, r"^pll_sync must be an integer in \[0, 1\]; got pll_sync=2"),
+    # 20 x 1e4 x d_nom / 2 m_nom = 20 x 1e4 x 119.4 1/s
+    ({"pll_k": 1e4}, r"the lock-in's cut-off\) must be below the Nyquist frequency "
+                     r"pi / dt = 8.727e\+05 rad/s; got 2.388e\+07 rad/s \(pll_k=10000.0"),
+], ids=["pll_k", "pll_order", "pll_ratio", "pll_sync", "nyquist"])
+def test_pll_settings_out_of_range_are_refused(setting, message):
+    with pytest.raises(ValueError, match=message):
+        rtcontrol.LinearScenario(**setting)
+
+
+def test_cli_refuses_a_bad_pll_setting_with_exit_2(tmp_path, capsys):
+    from rtcontrol.cli import main
+
+    code = main(["run", "linear", "--estimator", "pll", "--set", "pll_order=9",
+                 "--quiet", "--out", str(tmp_path / "o.csv")])
+    assert code == 2
+    assert "pll_order must be an integer in [1, 8]" in capsys.readouterr().err
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_unlocked_the_pll_holds_what_it_measured_in_lock():
+    # a 30 % drop of omega_0 (c halved) is far outside the lock-in's phase
+    # range: the detector unlocks, held goes to 1 and the used estimates
+    # keep the last locked values until the loop has pulled in again
+    sc = rtcontrol.LinearScenario(t_sim=0.018).with_jump({"c": 0.5})
+    r = rtcontrol.simulate_run(sc, estimator="pll", progress=False)
+    held, w_f, c_f = r["held"], r.quantity("w0", "_f"), r["c_f"]
+    t_jump = 0.5 * sc.t_sim
+    before = (r.t < t_jump) & (r.t > t_jump - 1e-3)
+    assert np.all(held[before] == 0)
+    unlocked = np.flatnonzero((held == 1) & (r.t >= t_jump))
+    assert unlocked.size > 0
+    a, b = unlocked[0], unlocked[-1]
+    # held: constant over each unlocked run; locked again at the end
+    runs = np.split(unlocked, np.flatnonzero(np.diff(unlocked) > 1) + 1)
+    for run in runs:
+        assert np.all(w_f[run] == w_f[run[0]])
+        assert np.all(c_f[run] == c_f[run[0]])
+    assert held[-1] == 0 and b < r.t.size - 1
+    assert abs(w_f[-1] / r.quantity("w0")[-1] - 1) < 1e-3
+    assert r.t[a] - t_jump < 1e-3  # the detector sees the jump within 1 ms

@@ -73,6 +73,7 @@ def _drive(tracker, scenario, noise, seed, plant="package", n=None):
 
 
 @pytest.mark.parametrize("loop, estimator", [("linear", "oe"), ("linear", "arx"),
+                                             ("linear", "pll"),
                                              ("duffing", "modulating")])
 @pytest.mark.parametrize("snr", [0.0, SNR_60], ids=["noise-free", "60dB"])
 def test_tracker_fed_the_plant_reproduces_the_simulated_loop(loop, estimator, snr):
@@ -113,6 +114,7 @@ def test_ekf_tracker_reproduces_the_python_control_loop():
 
 
 @pytest.mark.parametrize("loop, estimator", [("linear", "oe"), ("linear", "ekf"),
+                                             ("linear", "pll"),
                                              ("duffing", "modulating")])
 def test_checkpoint_restored_in_a_fresh_process_continues_bit_identically(
         tmp_path, loop, estimator):
