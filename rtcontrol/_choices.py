@@ -8,12 +8,15 @@ can validate a setting without importing python-control or scipy.
 
 from __future__ import annotations
 
-__all__ = ["AUX", "CONVERSIONS", "FORMS", "INPUTS", "QUADRATURES", "SOLVERS"]
+__all__ = ["AUX", "CONVERSIONS", "FORMS", "INPUTS", "OBSERVERS", "QUADRATURES", "SOLVERS"]
 
 #: Controllers: form of the Duffing excitation (Section 4.1)
 FORMS = ("exact", "paper")
 #: Controllers: auxiliary excitation added to the matching one
 AUX = ("none", "steps", "tone")
+#: Linear loop: the state observer the excitation is designed from, or none
+#: (the paper's observer-free variant, Section 6)
+OBSERVERS = ("luenberger", "none")
 #: ARX estimator: conversion of the ARX coefficients to (m, d, c)
 CONVERSIONS = ("zoh", "tustin")
 #: Modulating estimator: quadrature of the x integrals, model of the input

@@ -114,6 +114,11 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
     if estimator == "pll":
         from .pll import PLLSettings
 
+        if s.observer == "none":
+            raise ValueError("observer='none' runs the estimators' observer-free drive; "
+                             "the PLL has its own oscillator (got estimator='pll', "
+                             "observer='none')")
+
         st["pll"] = pll = PLLSettings.from_scenario(s)
         st["actuator"] = ActuatorSettings.from_scenario(s, pll.u_max)
         return LoopParts(kind, s, estimator, st)

@@ -7,7 +7,8 @@ every method) and summarises each (method, noise level) in one row:
 ==================  =========================================================
 column              meaning
 ==================  =========================================================
-method              estimator name (``--estimator``)
+method              estimator name (``--estimator``); ``<estimator>+free``
+                    with the observer-free drive (``observer='none'``)
 noise               sensor noise standard deviation (y units)
 seeds               number of seeds (1 for noise 0: the run is deterministic)
 settle1_s<i>        median over seeds of the time after step i until every
@@ -113,7 +114,10 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     scenario : LinearScenario or DuffingScenario, optional
         Default: the paper's table.
     methods : sequence of str, optional
-        Default: every estimator the loop supports.
+        Default: every estimator the loop supports, then its variants
+        (`rtcontrol.registry.LoopKind.methods`: the linear loop adds
+        ``'oe+free'``, the observer-free drive; any ``'<estimator>+free'``
+        but ``'pll+free'`` may be asked for).
     progress : bool, optional
         Progress bar on stderr (default: if stderr is a terminal).
     workers, executor
@@ -124,18 +128,22 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     ComparisonResult
     """
     kind = loop_kind(model)
-    supported, reported = kind.estimators, kind.reported
+    reported = kind.reported
     scenario = kind.scenario_class() if scenario is None else scenario
-    methods = tuple(supported if methods is None else methods)
-    for m in methods:
-        if m not in supported:
-            raise ValueError(f"method must be one of {', '.join(supported)}; got {m!r}")
+    methods = tuple(kind.methods if methods is None else methods)
+    setups = {m: kind.method_setup(m) for m in methods}
     if int(seeds) < 1:
         raise ValueError(f"seeds must be an integer >= 1; got seeds={seeds!r}")
     for s in noises:
         check_noise(s)
     last = float(noises[-1])
-    grid = {"estimator": list(methods), "noise": [float(v) for v in noises]}
+    observer = scenario.observer if kind.name == "linear" else None
+    points = []
+    for m in methods:
+        est, settings = setups[m]
+        extra = {} if observer is None else {"observer": settings.get("observer",
+                                                                        observer)}
+        points += [{"estimator": est, **extra, "noise": float(v)} for v in noises]
     per = {float(v): int(seeds) if v > 0 or scenario.random_faults else 1
            for v in noises}
     starts, i = [], 0
@@ -144,11 +152,11 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
             starts.append((m, float(v), i))
             i += per[float(v)]
     keep = {i for m, v, i in starts if v == last}
-    table = sweep(model, grid, seeds=int(seeds), scenario=scenario,
+    table = sweep(model, points=points, seeds=int(seeds), scenario=scenario,
                   workers=workers, executor=executor, keep=keep.__contains__,
                   progress=progress)
-    examples = {table.rows[i]["estimator"]: table.examples[i] for i in sorted(keep)}
-    cost = {m: estimator_cost(model, m, res) for m, res in examples.items()}
+    examples = {m: table.examples[i] for m, v, i in starts if v == last}
+    cost = {m: estimator_cost(model, setups[m][0], res) for m, res in examples.items()}
     rows = []
     for m, v, i in starts:
         ms = table.rows[i:i + per[v]]

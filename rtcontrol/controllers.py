@@ -56,6 +56,7 @@ __all__ = [
     "harmonic_sample",
     "harmonic_value",
     "matching_excitation",
+    "free_excitation",
     "matching_update",
 ]
 
@@ -229,17 +230,39 @@ def controller_output(x, t: float, harmonics, dt: float, u_max: float) -> float:
 
 
 @jit
+def free_excitation(F_re: float, F_im: float, Omega_old: float, t_a: float, t: float,
+                    m: float, c: float, eta: float):
+    """The observer-free drive of Section 6 at an update at `t`: (F, Omega).
+
+    "A signal of constant amplitude with time-varying frequency according
+    to the estimated system parameters": |F| stays that of the present
+    phasor (the first design's), Omega = eta sqrt(c / m), and the phase
+    continues the present drive's, arg F_old + Omega_old (t - t_a), so the
+    force has no jump. No state estimate enters.
+    """
+    Omega = eta * math.sqrt(c / m)
+    amp = math.hypot(F_re, F_im)
+    phase = math.atan2(F_im, F_re) + Omega_old * (t - t_a)
+    return complex(amp * math.cos(phase), amp * math.sin(phase)), Omega
+
+
+@jit
 def matching_update(x, t: float, x_a: float, v_a: float, m: float, d: float,
                     c: float, eta: float, N_exc: int, x_set: float = 0.0,
-                    amp_gain: float = 0.0):
+                    amp_gain: float = 0.0, free: bool = False):
     """Update kernel of `controller`: redesign when the count is 0, else count.
 
     State ``[F_re, F_im, Omega, t_a, count]``; see `controller_state`.
+    `free`: the observer-free drive (`free_excitation`) in place of the
+    matching law (x_a, v_a, d then unused).
     """
     count = int(x[4])
     xn = x.copy()
     if count == 0:
-        F, Omega = matching_excitation(x_a, v_a, m, d, c, eta, x_set, amp_gain)
+        if free:
+            F, Omega = free_excitation(x[0], x[1], x[2], x[3], t, m, c, eta)
+        else:
+            F, Omega = matching_excitation(x_a, v_a, m, d, c, eta, x_set, amp_gain)
         xn[0], xn[1], xn[2], xn[3] = F.real, F.imag, Omega, t
         xn[4] = 1 % N_exc
     else:
@@ -353,6 +376,7 @@ def controller(
     x_set: float = 0.0,
     amp_gain: float = 0.0,
     u_max: float = math.inf,
+    free: bool = False,
     name: str = "controller",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -383,6 +407,10 @@ def controller(
         (`matching_excitation`); ``params`` keys. 0: the paper's law.
     u_max : float, optional
         The commanded force is bounded to [-u_max, u_max] (default: not).
+    free : bool, optional
+        The observer-free drive of Section 6 (`free_excitation`): constant
+        amplitude, frequency from the estimates; xhat, vhat are not used.
+        Needs ``aux='none'``.
     name : str, optional
         System name used in specs such as ``'controller.u'``.
     **kwargs
@@ -416,6 +444,9 @@ def controller(
     amp_gain = check_nonnegative("amp_gain", amp_gain)
     u_max = _check_u_max(u_max)
     check_choice("aux", aux, AUX)
+    if free and aux != "none":
+        raise ValueError(f"free=True (the observer-free drive) needs aux='none'; "
+                         f"got aux={aux!r}")
     if aux != "none":
         check_positive("aux_level", aux_level)
         check_positive("aux_ratio", aux_ratio)
@@ -445,7 +476,8 @@ def controller(
         xa, va, m, d, c = (float(v) for v in u)
         return matching_update(np.asarray(x, float), float(t), xa, va, m, d, c,
                                float(params["eta"]), int(params["N_exc"]),
-                               float(params["x_set"]), float(params["amp_gain"]))
+                               float(params["x_set"]), float(params["amp_gain"]),
+                               bool(free))
 
     # the compiled kernel covers the paper's law; the identifiability
     # excitations ('steps', 'tone') keep the generic update
@@ -553,6 +585,7 @@ class MatchingSettings:
     aux_step: float
     N_aux: int
     u_max: float
+    free: bool = False
 
     @classmethod
     def from_scenario(cls, s) -> "MatchingSettings":
@@ -561,7 +594,7 @@ class MatchingSettings:
         return cls(s.dt, N_exc=s.N_exc, eta=s.eta, x_set=s.amplitude,
                    amp_gain=s.amp_gain, aux=s.aux, aux_level=s.aux_level,
                    aux_ratio=s.aux_ratio, aux_step=s.aux_step, N_aux=s.N_aux,
-                   u_max=force_bound(s))
+                   u_max=force_bound(s), free=s.observer == "none")
 
     @property
     def harmonics(self) -> np.ndarray:
@@ -570,7 +603,7 @@ class MatchingSettings:
     def args(self) -> tuple:
         """Arguments of `matching_update` after (x, t, x_a, v_a, m, d, c)."""
         return (float(self.eta), int(self.N_exc), float(self.x_set),
-                float(self.amp_gain))
+                float(self.amp_gain), bool(self.free))
 
     def output_args(self) -> tuple:
         """Arguments of `controller_output` after (x, t)."""
@@ -591,7 +624,7 @@ class MatchingSettings:
                           aux_level=self.aux_level, aux_ratio=self.aux_ratio,
                           aux_step=self.aux_step, N_aux=self.N_aux,
                           x_set=self.x_set, amp_gain=self.amp_gain,
-                          u_max=self.u_max, name=name)
+                          u_max=self.u_max, free=self.free, name=name)
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,8 @@ def run_metrics(result, tracked, reported, band, steady=None) -> dict:
 
 
 def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
-    """Median cost in µs of one estimator sample on the run's signals."""
+    """Median cost in µs of one estimator sample on the run's signals (the
+    PLL: its outputs and update, which include observer and controller)."""
     from .estimators.arx import _physical_estimate
     from .estimators.modulating import _estimate, modulating_plan
     from .models import duffing_model
@@ -64,6 +65,16 @@ def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
             x = oe_update(x, y[k], u[k], *args)
             if k >= st.window:  # full windows only
                 times.append(time.perf_counter() - t0)
+    elif method == "pll":  # the whole PLL: outputs and update
+        from .pll import PLL_SIGNALS, PLLSettings, pll_signals, pll_update
+        st = PLLSettings.from_scenario(sc)
+        x, args, out_args = st.initial_state(), st.args(), st.output_args()
+        out = np.empty(len(PLL_SIGNALS))
+        for k in range(min(n, y.size)):
+            t0 = time.perf_counter()
+            pll_signals(x, out, *out_args)
+            x = pll_update(x, y[k], 1.0, *args)
+            times.append(time.perf_counter() - t0)
     elif method == "modulating":
         plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,
                                **sc.estimator_settings)

@@ -58,6 +58,10 @@ class LoopKind:
         reports (``'w0'`` is omega_0 = sqrt(c/m)).
     peak_band : (float, float)
         Band of the peak amplitude ratio `compare` counts as at resonance.
+    variants : tuple of str
+        Further methods `compare` lists by default: ``'<estimator>+free'``
+        is that estimator with the observer-free drive (``observer='none'``,
+        the paper's Section 6); `method_setup` reads any such name.
     compiled : tuple of str
         Estimators the compiled driver runs.
     compiled_settings : tuple of (str, object)
@@ -75,6 +79,30 @@ class LoopKind:
     peak_band: tuple
     compiled: tuple
     compiled_settings: tuple
+    variants: tuple = ()
+
+    @property
+    def methods(self) -> tuple:
+        """What `compare` runs by default: the estimators, then `variants`."""
+        return (*self.estimators, *self.variants)
+
+    def method_setup(self, method: str) -> tuple:
+        """(estimator, scenario settings) of a `compare` method name:
+        ``'oe'`` -> ('oe', {}), ``'oe+free'`` -> ('oe', {'observer': 'none'}).
+
+        Raises
+        ------
+        ValueError
+            If the loop runs no such method.
+        """
+        est, plus, variant = str(method).partition("+")
+        free = [e for e in self.estimators if e != "pll"] if self.name == "linear" else []
+        if not plus and est in self.estimators:
+            return est, {}
+        if plus and variant == "free" and est in free:
+            return est, {"observer": "none"}
+        names = [*self.estimators, *(f"{e}+free" for e in free)]
+        raise ValueError(f"method must be one of {', '.join(names)}; got {method!r}")
 
     @property
     def se_names(self) -> tuple:
@@ -120,7 +148,8 @@ LOOPS = {
         estimators=("oe", "arx", "ekf", "pll"),
         signals=LOOP_SIGNALS, parameters=("m", "d", "c"), tracked=("w0", "d"),
         reported=("m", "d", "c", "w0"), peak_band=(0.9, 1.1),
-        compiled=("oe", "arx", "pll"), compiled_settings=(("aux", "none"),)),
+        compiled=("oe", "arx", "pll"), compiled_settings=(("aux", "none"),),
+        variants=("oe+free",)),
     "duffing": LoopKind(
         name="duffing", scenario="DuffingScenario", estimators=("modulating", "ekf"),
         signals=DUFFING_SIGNALS, parameters=("a2", "a3"), tracked=("a2", "a3"),

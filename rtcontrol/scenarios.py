@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._choices import AUX, CONVERSIONS, FORMS, QUADRATURES, SOLVERS
+from ._choices import AUX, CONVERSIONS, FORMS, OBSERVERS, QUADRATURES, SOLVERS
 from ._validation import (
     MAX_FILTER_ORDER,
     MAX_N_W,
@@ -318,6 +318,16 @@ class LinearScenario(_Scenario, Hardware):
         delta (delta = d / 2m), the correcting force bounded by the resonant
         force. 0 is the paper's law, which keeps whatever amplitude the
         state has (a jump that lowers omega_0 can leave 1.4 x0).
+    observer : {'luenberger', 'none'}
+        'none': the paper's observer-free variant (Section 6, "a signal of
+        constant amplitude with time-varying frequency according to the
+        estimated system parameters"): the drive keeps the amplitude of its
+        first design and follows eta sqrt(c_f / m_f), phase-continuous, at
+        every update (`rtcontrol.controllers.free_excitation`); no state
+        estimate enters it. The observer still predicts y for the
+        innovation gate (sensor faults, `rtcontrol.gate`) unless ``gate``
+        is None. Needs ``aux='none'``; not with the PLL (it has its own
+        oscillator).
     pll_k, pll_order, pll_ratio, pll_sync : float, int, float, int
         PLL + AGC baseline (``estimator='pll'``, `rtcontrol.pll`): natural
         frequency of its phase and amplitude loops in units of the nominal
@@ -370,6 +380,7 @@ class LinearScenario(_Scenario, Hardware):
     aux_step: float = 0.005
     N_aux: int = 1
     amp_gain: float = 10.0
+    observer: str = "luenberger"
     pll_k: float = 10.0
     pll_order: int = 2
     pll_ratio: float = 20.0
@@ -382,6 +393,10 @@ class LinearScenario(_Scenario, Hardware):
         check_integer("L", self.L, 10, max(n, _DEFAULT_L),
                       f"at most the run's samples or {_DEFAULT_L}")
         check_choice("aux", self.aux, AUX)
+        check_choice("observer", self.observer, OBSERVERS)
+        if self.observer == "none" and self.aux != "none":
+            raise ValueError("observer='none' (the observer-free drive) needs "
+                             f"aux='none'; got aux={self.aux!r}")
         check_positive("aux_level", self.aux_level)
         check_positive("aux_ratio", self.aux_ratio)
         check_open_interval("aux_step", self.aux_step, 0, 1)

@@ -21,7 +21,8 @@ def test_rows_cover_every_method_and_noise(short_linear):
     rows = short_linear.rows
     assert [(r["method"], r["noise"], r["seeds"]) for r in rows] == [
         ("oe", 0.0, 1), ("oe", 1e-7, 2), ("arx", 0.0, 1), ("arx", 1e-7, 2),
-        ("ekf", 0.0, 1), ("ekf", 1e-7, 2)]
+        ("ekf", 0.0, 1), ("ekf", 1e-7, 2), ("pll", 0.0, 1), ("pll", 1e-7, 2),
+        ("oe+free", 0.0, 1), ("oe+free", 1e-7, 2)]
     cols = short_linear.columns()
     assert cols[:3] == ["method", "noise", "seeds"]
     for name in ("settle1_s1", "settle5_s3", "never1", "ss_w0", "ss_d_max",
@@ -34,7 +35,13 @@ def test_methods_see_the_same_noise(short_linear):
     noise = {m: r.response.inputs[0] for m, r in ex.items()}
     np.testing.assert_array_equal(noise["arx"], noise["ekf"])
     np.testing.assert_array_equal(noise["arx"], noise["oe"])
+    np.testing.assert_array_equal(noise["arx"], noise["pll"])
+    np.testing.assert_array_equal(noise["arx"], noise["oe+free"])
     assert np.std(noise["arx"]) > 0
+    # the variant is the estimator with the observer-free drive
+    assert ex["oe+free"].scenario.observer == "none"
+    assert ex["oe"].scenario.observer == "luenberger"
+    assert ex["oe+free"].estimator == "oe"
 
 
 def test_noise_free_arx_row_matches_its_own_run(short_linear):
@@ -58,11 +65,20 @@ def test_compare_cli_writes_csv(tmp_path):
     "kw, message",
     [({"seeds": 0}, "seeds must be an integer >= 1"),
      ({"noises": (-1.0,)}, "noise must be >= 0"),
-     ({"methods": ("kalman",)}, "method must be one of")],
-    ids=["seeds", "noise", "method"])
+     ({"methods": ("kalman",)}, "method must be one of"),
+     ({"methods": ("modulating+free",)}, "method must be one of modulating, ekf; "
+                                        "got 'modulating\\+free'")],
+    ids=["seeds", "noise", "method", "no-free-duffing"])
 def test_compare_rejects_bad_settings(kw, message):
     with pytest.raises(ValueError, match=message):
         compare("duffing", scenario=DuffingScenario(t_sim=10.0), **kw)
+
+
+@pytest.mark.parametrize("method", ["pll+free", "oe+fast", "oe+"])
+def test_compare_names_the_linear_methods(method):
+    with pytest.raises(ValueError, match=r"method must be one of oe, arx, ekf, pll, "
+                                         r"oe\+free, arx\+free, ekf\+free; got "):
+        compare("linear", methods=(method,), scenario=LinearScenario(t_sim=1e-3))
 
 
 def test_observer_merit_prefers_a_faster_observer_than_the_paper():
