@@ -29,7 +29,53 @@ import numpy as np
 
 from ._validation import check_positive, check_record
 
-__all__ = ["crlb", "crlb_duffing_window", "crlb_window"]
+__all__ = ["allan_bound", "crlb", "crlb_duffing_window", "crlb_window"]
+
+
+def allan_bound(tau, dt: float, noise: float, amplitude: float, m: float, d: float,
+                c: float):
+    """Allan deviation of omega_0 an efficient estimator reaches at `tau`.
+
+    A resonator held at resonance in steady state, y = X cos(omega_0 t +
+    phi) + white noise of deviation sigma, the force known: the amplitude
+    and phase of y carry the parameters, X through d (at resonance
+    dX / d omega_0 = 0) and phi = arg H(j Omega) through omega_0 with
+    d phi / d omega_0 = 1 / delta at Omega = omega_0 (delta = d / 2m; the
+    same slope that makes Q a gain). The phase of a sinusoid of known
+    frequency from N = tau / dt samples has the Cramér–Rao bound
+    2 sigma**2 / (N X**2), so
+
+        var(omega_0) >= delta**2 2 sigma**2 dt / (tau X**2).
+
+    An estimator of consecutive, disjoint windows tau at this bound has
+    independent successive estimates, so its Allan variance equals it:
+
+        sigma_A(tau) = (delta / omega_0) sqrt(2 dt / tau) sigma / X,
+
+    the white-frequency slope tau**-1/2. A tracker whose memory M spans
+    windows correlates neighbouring averages; at tau >= M that changes its
+    Allan variance by a term of order M / (3 tau), so below tau = M the
+    comparison says nothing. tests/test_bounds.py checks the formula
+    against the Fisher information of the sampled steady state.
+
+    Parameters
+    ----------
+    tau : float or array_like
+        Averaging time(s) in s.
+    dt, noise, amplitude : float
+        Sample time, sensor noise deviation, amplitude X of y.
+    m, d, c : float
+        The resonator (constant).
+
+    Returns
+    -------
+    float or ndarray
+        Relative Allan deviation of omega_0.
+    """
+    for name, v in (("dt", dt), ("amplitude", amplitude), ("m", m), ("d", d), ("c", c)):
+        check_positive(name, v)
+    w0, delta = math.sqrt(c / m), d / (2.0 * m)
+    return (delta / w0) * np.sqrt(2.0 * dt / np.asarray(tau, float)) * noise / amplitude
 
 
 def crlb_window(y, u, dt: float, m: float, d: float, c: float, noise: float, *,

@@ -4,7 +4,9 @@
 what `rtcontrol.compare` aggregates and `rtcontrol.sweep` writes per row;
 `estimator_cost` times one estimator sample on a run's recorded signals;
 `observer_merit` the observer's error after the steps (the delta_obs
-study). See `rtcontrol.comparison` for the columns.
+study); `allan_deviation` the frequency stability of an estimate (issue
+19, next to `rtcontrol.bounds.allan_bound`). See `rtcontrol.comparison`
+for the columns.
 """
 
 from __future__ import annotations
@@ -15,7 +17,49 @@ import numpy as np
 
 from .analysis import peak_ratio, relative_error, settling_time, steady_state_error
 
-__all__ = ["estimator_cost", "observer_merit", "run_metrics"]
+__all__ = ["allan_deviation", "estimator_cost", "observer_merit", "run_metrics"]
+
+
+def allan_deviation(y, dt: float, taus) -> np.ndarray:
+    """Overlapping Allan deviation of the fractional frequency `y`.
+
+    sigma(tau)**2 = sum_i (x_(i+2n) - 2 x_(i+n) + x_i)**2 / (2 tau**2 (N - 2n))
+    with x the integral of y (x_i = dt sum_(j<i) y_j), n = tau / dt rounded
+    and N + 1 phase points: half the mean square difference of consecutive
+    tau-averages, over every start sample. White frequency noise of
+    per-sample deviation s gives s sqrt(dt / tau); a drift a t gives
+    a tau / sqrt(2).
+
+    Parameters
+    ----------
+    y : array_like
+        Fractional frequency (e.g. w_hat / omega_0 - 1), uniformly sampled,
+        finite.
+    dt : float
+    taus : array_like
+        Averaging times in s, each at least dt and at most a third of the
+        record (at least 2 tau of differences).
+
+    Returns
+    -------
+    ndarray
+        The deviation at each tau (NaN where the record is too short).
+    """
+    from ._validation import check_finite_array, check_positive
+
+    y = check_finite_array("y", y)
+    check_positive("dt", dt)
+    x = np.concatenate([[0.0], np.cumsum(y) * dt])
+    N = x.size - 1
+    out = []
+    for tau in np.atleast_1d(np.asarray(taus, float)):
+        n = int(round(tau / dt))
+        if n < 1 or N - 2 * n < 1:
+            out.append(np.nan)
+            continue
+        d2 = x[2 * n:] - 2 * x[n:-n] + x[:-2 * n]
+        out.append(np.sqrt(np.mean(d2 * d2) / 2) / (n * dt))
+    return np.array(out)
 
 
 def run_metrics(result, tracked, reported, band, steady=None) -> dict:

@@ -133,3 +133,57 @@ def test_times_outside_the_run_are_refused():
     res = rt.simulate_run(rt.LinearScenario())
     with pytest.raises(ValueError, match="times must lie in the run"):
         crlb(res, SIGMA, times=[1.0])
+
+
+# -- Allan deviation and its efficient-estimator bound (issue 19) -------------
+
+def test_allan_deviation_of_white_frequency_noise_and_of_a_drift():
+    from rtcontrol.metrics import allan_deviation
+
+    rng = np.random.default_rng(11)
+    s, dt, n = 1e-3, 1e-3, 200_000
+    taus = np.array([1, 10, 100]) * dt
+    adev = allan_deviation(s * rng.standard_normal(n), dt, taus)
+    # white FM: s sqrt(dt / tau); the overlapping estimate at n_avg = tau/dt
+    # has about (N / n_avg) * 0.75 degrees of freedom (>= 1500 here), so its
+    # relative spread is below 1 / sqrt(2 * 1500) = 1.8 %: 6 %
+    np.testing.assert_allclose(adev, s * np.sqrt(dt / taus), rtol=0.06)
+    # a drift a t: every second difference is a tau**2, so exactly a tau / sqrt(2)
+    a = 0.3
+    t = np.arange(5000) * dt
+    np.testing.assert_allclose(allan_deviation(a * t, dt, taus), a * taus / math.sqrt(2),
+                               rtol=1e-9)
+    assert np.isnan(allan_deviation(np.zeros(10), dt, [6 * dt]))[0]
+
+
+def test_allan_bound_is_the_fisher_information_of_the_sampled_steady_state():
+    import scipy.signal
+
+    from rtcontrol.bounds import allan_bound
+
+    m, d, c, dt, sigma, X = 1e-7, 3e-5, 30.0, 3.6e-6, 2e-5, 0.02
+    w0 = math.sqrt(c / m)
+    n = 4000  # 40 periods, 2 / delta
+    t = np.arange(n) * dt
+
+    def steady(omega_0, dd):  # y of the ZOH plant driven at w0 in steady state
+        cc = m * omega_0 ** 2
+        A = np.array([[0, 1], [-cc / m, -dd / m]])
+        B = np.array([[0], [1 / m]])
+        Ad, Bd, Cd, _, _ = scipy.signal.cont2discrete(
+            (A, B, np.array([[1.0, 0.0]]), np.zeros((1, 1))), dt, "zoh")
+        z = np.exp(1j * w0 * dt)
+        H = (Cd @ np.linalg.solve(z * np.eye(2) - Ad, Bd))[0, 0]
+        F = X * d * w0  # the force that gives amplitude X at the truth
+        return np.real(F * H * np.exp(1j * w0 * t))
+
+    J = np.empty((n, 2))
+    for j, (p, h) in enumerate(((w0, 1e-6 * w0), (d, 1e-6 * d))):
+        up = steady(p + h, d) if j == 0 else steady(w0, p + h)
+        dn = steady(p - h, d) if j == 0 else steady(w0, p - h)
+        J[:, j] = (up - dn) / (2 * h)
+    cov = sigma ** 2 * np.linalg.inv(J.T @ J)
+    # the closed form assumes the continuous phase slope 1/delta and drops
+    # sum cos(2 w0 t) / N terms: O(1/(Q^2)) and O(1/(N w0 dt)) = 1e-4 apart
+    assert math.sqrt(cov[0, 0]) / w0 == pytest.approx(
+        allan_bound(n * dt, dt, sigma, X, m, d, c), rel=2e-3)
