@@ -224,7 +224,7 @@ def test_random_points_are_a_latin_hypercube_of_typed_settings():
     ({"grid": {"N_exc": 5}}, r"grid\['N_exc'\] must be a sequence"),
     ({"grid": {"N_exc": [2.5]}}, "N_exc must be an integer"),
     ({"grid": {"N_exc": [0]}}, "N_exc"),
-    ({"grid": {"estimator": ["pll"]}}, "estimator must be one of"),
+    ({"grid": {"estimator": ["kalman"]}}, "estimator must be one of"),
     ({"workers": 0}, "workers must be an integer >= 1"),
     ({"seeds": 0}, "seeds must be an integer >= 1"),
     ({"noises": (-1.0,)}, "noise"),
