@@ -144,8 +144,9 @@ def test_limits_are_refused_with_name_and_range(cls, setting, message):
 @pytest.mark.parametrize(
     "cls, settings, estimators",
     [
-        (LinearScenario, [{}, {"L": 300, "N_energy": 100}, {"filter_order": 6}],
-         ("oe", "arx", "ekf")),
+        (LinearScenario, [{}, {"L": 300, "N_energy": 100}, {"filter_order": 6},
+                          {"L": 10, "pll_order": 8}, {"L": 10, "dt": 1e-6}],
+         ("oe", "arx", "ekf", "pll")),
         (DuffingScenario, [{}, {"n_w": 5, "N_rts": 10, "M": 50}, {"filter_order": 6}],
          ("modulating", "ekf")),
     ],
