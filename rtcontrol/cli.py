@@ -1,6 +1,6 @@
 """Command-line interface: argument parsing only.
 
-    rtcontrol run linear|duffing [--estimator oe|arx|modulating|ekf] [--noise SIGMA]
+    rtcontrol run linear|duffing [--estimator oe|arx|modulating|ekf|pll] [--noise SIGMA]
                   [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
                   [--engine auto|python-control|fast]
     rtcontrol compare linear|duffing [--noise SIGMA]... [--seeds N] [--workers N]
@@ -310,6 +310,13 @@ def _summary(model, result) -> str:
                      f"{share:.1f} % of samples; elsewhere only omega_0 = sqrt(c/m) "
                      "and d are (Section 5.1; --set aux=tone adds a tone that "
                      "identifies them)")
+    if result.estimator == "pll":
+        lines.append("  the PLL measures omega_0 (its oscillator) and d (the drive at "
+                     "resonance) only: m_f stays at m_nom, c_f = m_nom omega_0**2; held "
+                     "while its lock detector says unlocked")
+    if getattr(sc, "observer", None) == "none":
+        lines.append("  observer=none: the paper's observer-free drive (constant "
+                     "amplitude, frequency from the estimates; Section 6)")
     return "\n".join(lines)
 
 

@@ -317,3 +317,18 @@ def test_unlocked_the_pll_holds_what_it_measured_in_lock():
     assert held[-1] == 0 and b < r.t.size - 1
     assert abs(w_f[-1] / r.quantity("w0")[-1] - 1) < 1e-3
     assert r.t[a] - t_jump < 1e-3  # the detector sees the jump within 1 ms
+
+
+def test_cli_runs_the_pll_and_says_what_it_measures(tmp_path, capsys):
+    from rtcontrol.analysis import CSV_COLUMNS
+    from rtcontrol.cli import main
+
+    out = tmp_path / "pll.csv"
+    assert main(["run", "linear", "--estimator", "pll", "--noise", "2e-5", "--seed", "1",
+                 "--out", str(out)]) == 0
+    err = capsys.readouterr()
+    assert "m_f stays at m_nom, c_f = m_nom omega_0**2" in err.out + err.err
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    assert list(data.dtype.names) == CSV_COLUMNS
+    assert np.all(np.isfinite(data["u"]))
+    assert np.all(data["m_f"] == rtcontrol.LinearScenario().nominal["m"])
