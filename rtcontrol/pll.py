@@ -200,9 +200,11 @@ THETA, OMEGA, INT_PHASE, AMP, INT_AMP, I_F, Q_F, N_LOCKED, SYNC_POS, W_F, D_F = 
 N_HEAD = 11
 
 #: Lock detector: locked after `PLL_N_LOCK` samples in a row with the phase
-#: error below `PLL_LOCK_TOL` rad and the amplitude error below
-#: `PLL_LOCK_TOL` (a tenth of x0): 100 samples are two drive periods on
-#: Table 1.
+#: error below `PLL_LOCK_TOL` rad and a signal (the lock-in's amplitude
+#: above half the set point). 100 samples are one drive period on Table 1.
+#: The phase alone, as a lock-in's detector: requiring the amplitude within
+#: 10 % as well changed nothing measurable on Table 1's steps (the phase
+#: error is the last to settle).
 PLL_LOCK_TOL = 0.1
 PLL_N_LOCK = 100
 
@@ -313,7 +315,7 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         Tuning rule.
     lock_tol, n_lock : float
         Locked after `n_lock` samples in a row with |phase error| <
-        `lock_tol` rad and |1 - X / x0| < `lock_tol`.
+        `lock_tol` rad and the lock-in's amplitude above x0 / 2.
     sync : float
         1: the lock-in averages the mixer over one drive period first
         (`sync_average`), 0: low-pass sections only.
@@ -355,7 +357,7 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         else:
             xn[INT_AMP] = integ
         xn[AMP] = a
-    in_tol = abs(e) < lock_tol and abs(e_a) < lock_tol
+    in_tol = abs(e) < lock_tol and X > 0.5 * x0  # in phase, with a signal
     if ok > 0.5:
         xn[N_LOCKED] = x[N_LOCKED] + 1.0 if in_tol else 0.0
     xn[THETA] = _wrap(theta + w * dt)
