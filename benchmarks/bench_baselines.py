@@ -4,6 +4,7 @@ Run from the repository root (about 10 minutes on 2 cores)::
 
     python benchmarks/bench_baselines.py            # both studies
     python benchmarks/bench_baselines.py --quick    # short smoke run, nothing written
+    python benchmarks/bench_baselines.py --replot   # the figures again from the CSVs
 
 One command, two figures with their CSVs:
 
@@ -129,6 +130,16 @@ def write_csv(path, rows) -> None:
             w.writerow({k: repr(v) if isinstance(v, float) else v for k, v in r.items()})
 
 
+def read_csv(path) -> list:
+    def value(v):
+        try:
+            return float(v) if v not in ("True", "False") else v == "True"
+        except ValueError:
+            return v
+    with open(path) as f:
+        return [{k: value(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
 def plot_speed(rows, path) -> None:
     import matplotlib.pyplot as plt
 
@@ -143,6 +154,11 @@ def plot_speed(rows, path) -> None:
                         textcoords="offset points", xytext=(4, 3), fontsize=7,
                         color=line.get_color(),
                         weight="bold" if r["default"] else "normal")
+    never = [f"{r['method']} {r['knob']}={r['value']:g}" for r in rows
+             if not math.isfinite(r["settle_periods"])]
+    if never:
+        ax.text(0.02, 0.02, "never settled (held or lost): " + ", ".join(never),
+                transform=ax.transAxes, fontsize=7, wrap=True)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("settling to 1 % after a -5 % frequency step (periods)")
@@ -166,8 +182,11 @@ def plot_allan(rows, path) -> None:
             y = np.array([r["adev"] for r in rm])
             mem = rm[0]["memory_s"] / (rm[0]["tau_s"] / rm[0]["tau_periods"])
             held = rm[0]["held"]  # a held estimate repeats itself: no stability shown
+            if held > 0.5:
+                ax.plot([], [], " ", label=f"{method}: held {100 * held:.0f} %, not shown")
+                continue
             name = method if held < 0.01 else f"{method} (held {100 * held:.0f} %)"
-            line, = ax.plot(x, y, "o-" if held < 0.5 else "o:", ms=3, label=name)
+            line, = ax.plot(x, y, "o-", ms=3, label=name)
             short = x < mem
             ax.plot(x[short], y[short], "o", ms=6, mfc="white",
                     color=line.get_color())
@@ -180,7 +199,8 @@ def plot_allan(rows, path) -> None:
         ax.set_xlabel("averaging time (periods)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("Allan deviation of omega_0 (fractional)")
-    axes[1].legend(fontsize=8, title="open: tau < memory", title_fontsize=7)
+    for ax in axes:
+        ax.legend(fontsize=7, title="open: tau < memory", title_fontsize=7)
     fig.suptitle("Frequency stability, 0.36 s at constant parameters (Table 1, seed 1)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -190,7 +210,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short runs, nothing written")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--replot", action="store_true",
+                    help="redraw the figures from the CSVs, run nothing")
     a = ap.parse_args(argv)
+    if a.replot:
+        plot_speed(read_csv(HERE / "speed_accuracy.csv"), HERE / "speed_accuracy.png")
+        plot_allan(read_csv(HERE / "allan.csv"), HERE / "allan.png")
+        return 0
     seeds, t_speed, t_allan = (1, 0.012, 0.06) if a.quick else (3, 0.018, 0.36)
     t0 = time.perf_counter()
     print("speed against accuracy ...", flush=True)
