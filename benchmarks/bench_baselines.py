@@ -1,6 +1,6 @@
 """The PLL baseline and the observer-free variant next to the estimators (issue 19).
 
-Run from the repository root (about 10 minutes on 2 cores)::
+Run from the repository root (about 3 minutes on 2 cores)::
 
     python benchmarks/bench_baselines.py            # both studies
     python benchmarks/bench_baselines.py --quick    # short smoke run, nothing written
@@ -33,7 +33,6 @@ One command, two figures with their CSVs:
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import csv
 import math
 import pathlib
@@ -43,6 +42,7 @@ import time
 import numpy as np
 
 import rtcontrol as rt
+from rtcontrol.analysis import settling_time
 from rtcontrol.bounds import allan_bound
 from rtcontrol.metrics import allan_deviation
 from rtcontrol.registry import LOOPS
@@ -91,11 +91,7 @@ def speed_metrics(res) -> dict:
     sc, t = res.scenario, res.t
     err = _omega_error(res)
     t_step, t_end = STEP_AT * sc.t_sim, sc.t_sim
-    after = t >= t_step
-    outside = np.flatnonzero(after & (np.abs(err) >= 0.01))
-    settle = (t[outside[-1]] + sc.dt - t_step) if outside.size else 0.0
-    if outside.size and outside[-1] == t.size - 1:
-        settle = math.inf
+    settle = settling_time(t, np.abs(err), t_step, t_end + sc.dt, 0.01)
     w0_new = float(res.quantity("w0")[-1])
     last = t >= t_end - 2e-3
     return {"settle_s": float(settle), "settle_periods": float(settle * w0_new / (2 * math.pi)),

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import check_choice
+from ._validation import check_choice, check_state_memory
 from .registry import LoopKind, loop_kind
 
 __all__ = ["BLOCKS", "LoopParts", "loop_parts", "stack_states"]
@@ -121,7 +121,10 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
 
         st["pll"] = pll = PLLSettings.from_scenario(s)
         st["actuator"] = ActuatorSettings.from_scenario(s, pll.u_max)
-        return LoopParts(kind, s, estimator, st)
+        parts = LoopParts(kind, s, estimator, st)
+        check_state_memory(s.t_sim, s.dt, s.timepts.size, len(parts.state_labels()),
+                           " (the PLL's sync filter)")
+        return parts
     if kind.name == "linear":
         estimators = {"oe": OESettings, "arx": ArxSettings}
         st["safety"] = HoldSettings.energy_rule(s)

@@ -56,11 +56,14 @@ __all__ = ["DEFAULT_KNOBS", "TuneProblem", "TuneResult", "autotune", "pareto_fro
 #: Section 6's knobs per loop, with ranges around the paper's values:
 #: window / memory, update interval, low-pass cut-off and order, observer
 #: rate (``obs_factor``: delta_obs = obs_factor * delta of the estimates).
+#: The PLL baseline (``estimator='pll'``) has its own: loop speed, lock-in
+#: cut-off and sections (`rtcontrol.pll`; the others do not reach it).
 DEFAULT_KNOBS = {
     "linear": {"L": (60, 300), "N_exc": (10, 200), "cutoff": (0.02, 0.5),
                "filter_order": (1, 4), "obs_factor": (2.0, 40.0)},
     "duffing": {"M": (120, 400), "N_exc": (25, 200), "cutoff": (0.02, 0.5),
                 "filter_order": (1, 4), "rate_max": (0.05, 3.0)},
+    "pll": {"pll_k": (4.0, 30.0), "pll_ratio": (8.0, 40.0), "pll_order": (1, 4)},
 }
 PENALTY = 10.0
 
@@ -450,7 +453,8 @@ def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=No
     from scipy.stats import qmc
 
     kind = loop_kind(scenario)
-    knobs = dict(DEFAULT_KNOBS[kind.name] if knobs is None else knobs)
+    default = "pll" if estimator == "pll" else kind.name
+    knobs = dict(DEFAULT_KNOBS[default] if knobs is None else knobs)
     if method not in ("de", "tpe", "random"):
         raise ValueError(f"method must be 'de', 'tpe' or 'random'; got method={method!r}")
     budget = int(budget)

@@ -72,10 +72,16 @@ def allan_bound(tau, dt: float, noise: float, amplitude: float, m: float, d: flo
     float or ndarray
         Relative Allan deviation of omega_0.
     """
+    from ._validation import check_noise
+
     for name, v in (("dt", dt), ("amplitude", amplitude), ("m", m), ("d", d), ("c", c)):
         check_positive(name, v)
+    check_noise(noise)
+    tau = np.asarray(tau, float)
+    if not np.all(tau > 0):
+        raise ValueError(f"tau must be > 0; got tau={tau.tolist()!r}")
     w0, delta = math.sqrt(c / m), d / (2.0 * m)
-    return (delta / w0) * np.sqrt(2.0 * dt / np.asarray(tau, float)) * noise / amplitude
+    return (delta / w0) * np.sqrt(2.0 * dt / tau) * noise / amplitude
 
 
 def crlb_window(y, u, dt: float, m: float, d: float, c: float, noise: float, *,

@@ -147,7 +147,7 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--engine", default="auto",
                      choices=list(ENGINES),
                      help="simulator: python-control, or the compiled driver "
-                     "(linear oe and arx, Duffing modulating loops; auto: fast "
+                     "(linear oe, arx and pll, Duffing modulating loops; auto: fast "
                      "where it applies; same results)")
 
     cmp = sub.add_parser("compare", help="compare every estimator in the same loop")

@@ -130,8 +130,17 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     kind = loop_kind(model)
     reported = kind.reported
     scenario = kind.scenario_class() if scenario is None else scenario
-    methods = tuple(kind.methods if methods is None else methods)
+    if methods is None:  # the loop's methods that run on this scenario
+        methods = [m for m in kind.methods if _runs(kind, m, scenario)]
     setups = {m: kind.method_setup(m) for m in methods}
+    # rows say what ran: on an observer-free scenario every estimator is '+free'
+    labels = {m: _label(m, est, st, scenario) for m, (est, st) in setups.items()}
+    seen, kept = set(), []
+    for m in methods:  # one row per label ('oe' and 'oe+free' alike when free)
+        if labels[m] not in seen:
+            seen.add(labels[m])
+            kept.append(m)
+    methods = kept
     if int(seeds) < 1:
         raise ValueError(f"seeds must be an integer >= 1; got seeds={seeds!r}")
     for s in noises:
@@ -155,12 +164,13 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     table = sweep(model, points=points, seeds=int(seeds), scenario=scenario,
                   workers=workers, executor=executor, keep=keep.__contains__,
                   progress=progress)
-    examples = {m: table.examples[i] for m, v, i in starts if v == last}
-    cost = {m: estimator_cost(model, setups[m][0], res) for m, res in examples.items()}
+    examples = {labels[m]: table.examples[i] for m, v, i in starts if v == last}
+    est_of = {labels[m]: setups[m][0] for m in methods}
+    cost = {m: estimator_cost(model, est_of[m], res) for m, res in examples.items()}
     rows = []
     for m, v, i in starts:
         ms = table.rows[i:i + per[v]]
-        row = {"method": m, "noise": v, "seeds": len(ms)}
+        row = {"method": labels[m], "noise": v, "seeds": len(ms)}
         n_steps = sum(1 for k in ms[0] if k.startswith("settle1_s"))
         for key in ("settle1", "settle5"):
             for j in range(n_steps):
@@ -173,9 +183,27 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
             row[f"ss_{q}"] = float(np.median(vals))
             row[f"ss_{q}_max"] = float(np.max(vals))
         row["resonance"] = float(np.mean([r["resonance"] for r in ms]))
-        row["cost_us"] = float(cost.get(m, math.nan))
+        row["cost_us"] = float(cost.get(labels[m], math.nan))
         rows.append(row)
     return ComparisonResult(model, rows, examples)
+
+
+def _runs(kind, method: str, scenario) -> bool:
+    """Whether a default method runs on `scenario`: not the PLL on an
+    observer-free scenario (it has its own oscillator), no observer-free
+    variant with an identifiability excitation (it needs ``aux='none'``)."""
+    est, settings = kind.method_setup(method)
+    if est == "pll":
+        return getattr(scenario, "observer", None) != "none"
+    return not (settings.get("observer") == "none" and getattr(scenario, "aux", "none")
+                != "none")
+
+
+def _label(method: str, est: str, settings: dict, scenario) -> str:
+    """The row's name: ``'<estimator>+free'`` wherever the drive is
+    observer-free (the method's variant, or the scenario's ``observer``)."""
+    free = settings.get("observer") == "none" or getattr(scenario, "observer", None) == "none"
+    return f"{est}+free" if free and est != "pll" else method
 
 
 def delta_obs_study(scenario, rates, *, duration: float | None = None,

@@ -23,10 +23,11 @@ __all__ = ["allan_deviation", "estimator_cost", "observer_merit", "run_metrics"]
 def allan_deviation(y, dt: float, taus) -> np.ndarray:
     """Overlapping Allan deviation of the fractional frequency `y`.
 
-    sigma(tau)**2 = sum_i (x_(i+2n) - 2 x_(i+n) + x_i)**2 / (2 tau**2 (N - 2n))
-    with x the integral of y (x_i = dt sum_(j<i) y_j), n = tau / dt rounded
-    and N + 1 phase points: half the mean square difference of consecutive
-    tau-averages, over every start sample. White frequency noise of
+    sigma(tau)**2 = sum_i (x_(i+2n) - 2 x_(i+n) + x_i)**2 / (2 tau**2 (N + 1 - 2n))
+    with x the integral of y (x_i = dt sum_(j<i) y_j, N + 1 phase points
+    for N samples), n = tau / dt rounded, the sum over its N + 1 - 2n terms:
+    half the mean square difference of consecutive tau-averages, over every
+    start sample. White frequency noise of
     per-sample deviation s gives s sqrt(dt / tau); a drift a t gives
     a tau / sqrt(2).
 
@@ -37,13 +38,13 @@ def allan_deviation(y, dt: float, taus) -> np.ndarray:
         finite.
     dt : float
     taus : array_like
-        Averaging times in s, each at least dt and at most a third of the
-        record (at least 2 tau of differences).
+        Averaging times in s, each at least dt.
 
     Returns
     -------
     ndarray
-        The deviation at each tau (NaN where the record is too short).
+        The deviation at each tau (NaN where the record is shorter than
+        2 tau).
     """
     from ._validation import check_finite_array, check_positive
 
@@ -51,10 +52,13 @@ def allan_deviation(y, dt: float, taus) -> np.ndarray:
     check_positive("dt", dt)
     x = np.concatenate([[0.0], np.cumsum(y) * dt])
     N = x.size - 1
+    taus = np.atleast_1d(np.asarray(taus, float))
+    if not np.all(taus >= dt):
+        raise ValueError(f"taus must be at least dt = {dt:g} s; got taus={taus.tolist()!r}")
     out = []
-    for tau in np.atleast_1d(np.asarray(taus, float)):
+    for tau in taus:
         n = int(round(tau / dt))
-        if n < 1 or N - 2 * n < 1:
+        if N - 2 * n < 1:
             out.append(np.nan)
             continue
         d2 = x[2 * n:] - 2 * x[n:-n] + x[:-2 * n]
@@ -117,7 +121,8 @@ def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
         for k in range(min(n, y.size)):
             t0 = time.perf_counter()
             pll_signals(x, out, *out_args)
-            x = pll_update(x, y[k], 1.0, *args)
+            ok = 1.0 if np.isfinite(y[k]) else 0.0  # a lost sample: the lock-in coasts
+            x = pll_update(x, y[k], ok, *args)
             times.append(time.perf_counter() - t0)
     elif method == "modulating":
         plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,

@@ -30,11 +30,13 @@ dw = dw_0 + Kp e + Ki int(e) the linearised loop is
 so natural frequency ``w_n = pll_k * delta`` and damping ``zeta`` give
 ``Ki = w_n**2``, ``Kp = 2 zeta w_n - delta`` (0 if negative: then the
 damping is delta / (2 w_n) > zeta). The amplitude loop is the same
-envelope, X' = -delta (X - A / (d w0)): with A = g x0 (kp_a e_a + ki_a
-int(e_a)), e_a = 1 - X / x0 and g the nominal d w0, ``ki_a = w_n**2 /
+envelope, X' = -delta (X - A / (d w0)): with A = g x0 (1 + kp_a e_a + ki_a
+int(e_a)) (the nominal resonant force as feedforward, plus the PI
+correction), e_a = 1 - X / x0 and g the nominal d w0, ``ki_a = w_n**2 /
 delta``, ``kp_a = 2 zeta w_n / delta - 1`` (0 if negative). Both assume a
 lock-in much faster than w_n. Its cut-off is ``pll_ratio * w_n``; with 10
-and 4 sections (what the kernel tests use) the linearised loop's dominant pair sits
+and 4 sections (what the kernel tests use) the linearised loop's dominant
+pair sits
 at 1.47 w_n with damping 0.53, plus a real pole at 2.1 w_n
 (tests/test_pll.py; the kernel follows that linear model after a small step
 within 6 %). Without the sync filter, fewer sections pass the mixer's 2 w
@@ -82,9 +84,10 @@ from ._validation import check_integer, check_positive
 from .estimators._se import SE_UNBOUNDED
 from .safety import _sos_flat
 
-__all__ = ["PLLSettings", "PLL_SIGNALS", "PLL_ZETA", "pll_signals", "lockin_lowpass", "lockin_phasor", "lockin_update", "pll_gains",
-           "PLL_LOCK_TOL", "PLL_N_LOCK", "drive_damping", "pll_initial_state",
-           "pll_output", "pll_update", "resonance_phase", "sync_average",
+__all__ = ["PLLSettings", "PLL_LOCK_TOL", "PLL_N_LOCK", "PLL_SIGNAL", "PLL_SIGNALS",
+           "PLL_ZETA", "drive_damping", "lockin_lowpass", "lockin_phasor",
+           "lockin_update", "pll_gains", "pll_initial_state", "pll_output",
+           "pll_signals", "pll_update", "resonance_phase", "sync_average",
            "sync_capacity", "sync_length"]
 
 #: Damping of the phase and amplitude loops (Butterworth-like).
@@ -201,12 +204,14 @@ N_HEAD = 11
 
 #: Lock detector: locked after `PLL_N_LOCK` samples in a row with the phase
 #: error below `PLL_LOCK_TOL` rad and a signal (the lock-in's amplitude
-#: above half the set point). 100 samples are one drive period on Table 1.
-#: The phase alone, as a lock-in's detector: requiring the amplitude within
-#: 10 % as well changed nothing measurable on Table 1's steps (the phase
-#: error is the last to settle).
+#: above `PLL_SIGNAL` of the set point). 100 samples are one drive period
+#: on Table 1. The phase, as a lock-in's detector: requiring the amplitude
+#: within 10 % as well changed nothing measurable on Table 1's steps (the
+#: phase error is the last to settle), and a force limit at half the needed
+#: force (amplitude 0.45-0.62 x0) must not read as unlocked.
 PLL_LOCK_TOL = 0.1
 PLL_N_LOCK = 100
+PLL_SIGNAL = 0.1
 
 
 def sync_capacity(w_start: float, dt: float) -> int:
@@ -226,9 +231,12 @@ def pll_initial_state(order: int, w_start: float, force: float, dt: float,
     filter empty. With `x_start` (the known initial deflection, the plant at
     rest): the drive phase and the lock-in (its sections `sos`) start where
     a resonator at resonance with amplitude `x_start` and y(0) = x_start
-    would have them, so the lock-in's prediction of y (the innovation gate's
-    xhat) is right from the first sample -- the same knowledge the observer
-    of the other estimators starts from.
+    would have them: the sync filter's ring holds the mixer's history of
+    that resonance (a constant there would be averaged with the first real
+    samples' 2 w ripple: omega off by 1.5 % in the first period), the
+    sections its steady output. So the lock-in's prediction of y (the
+    innovation gate's xhat) is right from the first sample -- the same
+    knowledge the observer of the other estimators starts from.
     """
     cap = sync_capacity(w_start, dt)
     x = np.zeros(N_HEAD + 4 * int(order) + 2 * cap)
@@ -243,7 +251,11 @@ def pll_initial_state(order: int, w_start: float, force: float, dt: float,
         for s in range(int(order)):  # z0 = (1 - a) * output, channels I, Q
             x[N_HEAD + 4 * s], x[N_HEAD + 4 * s + 1] = (1 - a) * i, (1 - a) * q
         ring = x[N_HEAD + 4 * int(order):].reshape(-1, 2)
-        ring[:, 0], ring[:, 1] = i, q
+        # ring[-j % cap] is sample -j (the first sample is written at 0)
+        j = np.arange(cap)
+        theta = x[THETA] - j * w_start * dt
+        y = x_start * np.cos(theta + phi)
+        ring[-j % cap, 0], ring[-j % cap, 1] = 2 * y * np.cos(theta), -2 * y * np.sin(theta)
     return x
 
 
@@ -315,7 +327,7 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         Tuning rule.
     lock_tol, n_lock : float
         Locked after `n_lock` samples in a row with |phase error| <
-        `lock_tol` rad and the lock-in's amplitude above x0 / 2.
+        `lock_tol` rad and the lock-in's amplitude above `PLL_SIGNAL` x0.
     sync : float
         1: the lock-in averages the mixer over one drive period first
         (`sync_average`), 0: low-pass sections only.
@@ -357,7 +369,7 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         else:
             xn[INT_AMP] = integ
         xn[AMP] = a
-    in_tol = abs(e) < lock_tol and X > 0.5 * x0  # in phase, with a signal
+    in_tol = abs(e) < lock_tol and X > PLL_SIGNAL * x0  # in phase, with a signal
     if ok > 0.5:
         xn[N_LOCKED] = x[N_LOCKED] + 1.0 if in_tol else 0.0
     xn[THETA] = _wrap(theta + w * dt)

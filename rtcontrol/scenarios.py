@@ -334,7 +334,7 @@ class LinearScenario(_Scenario, Hardware):
         half-bandwidth d_nom / 2 m_nom (default 10: a PLL slower than the
         resonator cannot follow Table 1's steps), the lock-in's low-pass
         sections (1-8) and their cut-off in units of that natural frequency,
-        and 1 to average the mixer over one 2 omega period first (the sync
+        and 1 to average the mixer over one drive period first (the sync
         filter; 0: sections only).
     """
 
@@ -435,15 +435,11 @@ class LinearScenario(_Scenario, Hardware):
         what sets it. Measured with `linear_loop` (tests/test_scenarios.py):
         oe 5 L_max + 2 N_energy + 3 filter_order + 47 (L_max = 2 L by
         default: the windows of y and u and the error's sensitivity to
-        them, 3 per sample); arx, ekf 2 N_energy + 3 filter_order + 72; pll
-        11 + 4 pll_order + 2 (2 floor(2 pi / (omega_nom dt)) + 3) (its sync
-        filter's ring, `rtcontrol.pll.sync_capacity`) + 2 (plant) + 2 (gate)."""
+        them, 3 per sample); arx, ekf 2 N_energy + 3 filter_order + 72. The
+        PLL's own count (its sync filter's ring grows as 1 / dt) is checked
+        where its loop is built (`rtcontrol.assembly.loop_parts`), so it does
+        not limit the other estimators' runs."""
         n = 5 * self.oe_window + 2 * self.N_energy + 3 * self.filter_order + 120
-        nom = self.nominal
-        ring = 2 * int(2 * math.pi / (math.sqrt(nom["c"] / nom["m"]) * self.dt)) + 3
-        pll = 11 + 4 * self.pll_order + 2 * ring + 4
-        if pll > n:
-            return int(pll), " (the PLL's sync filter)"
         return int(n), " (L_max, N_energy)"
     steady_window = 1e-4  # s: steady state = median over the last 0.1 ms
     peak_window = 100  # samples per resonance-amplitude window

@@ -81,6 +81,18 @@ def test_compare_names_the_linear_methods(method):
         compare("linear", methods=(method,), scenario=LinearScenario(t_sim=1e-3))
 
 
+@pytest.mark.parametrize("setting, methods", [
+    ({"aux": "tone"}, ["oe", "arx", "ekf", "pll"]),
+    ({"observer": "none"}, ["oe+free", "arx+free", "ekf+free"]),
+], ids=["aux-tone", "observer-free"])
+def test_default_methods_are_those_the_scenario_runs(setting, methods):
+    # the observer-free variant needs aux='none', the PLL an observer setting
+    # of its own; on an observer-free scenario every row says '+free'
+    sc = LinearScenario(t_sim=4e-4, **setting)
+    rows = compare("linear", scenario=sc, progress=False).rows
+    assert [r["method"] for r in rows] == methods
+
+
 def test_observer_merit_prefers_a_faster_observer_than_the_paper():
     # Table 1: delta = d / 2m, omega_0 = sqrt(c / m)
     sc = LinearScenario()

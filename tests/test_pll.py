@@ -256,7 +256,10 @@ def test_the_pll_tracks_the_noise_scenario(seed):
         # measured on seeds 1-5: omega_0 7e-6 - 3.1e-5, d 0.08 - 0.35 %
         # (the issue asks 1e-4 and 2 %)
         assert w_err < 1e-4 and d_err < 0.02
-        assert settle < 7e-3  # within 1 % and staying, inside the segment
+        # within 1 % and staying before the last 2 ms of the 9 ms segment
+        # (the steady window); measured 2.3 ms from the start, 2.8-2.9 ms
+        # after the m and c steps, 0 after the d step
+        assert settle < 7e-3
         assert held == 0.0  # locked
     u = r["u"]
     assert np.all(np.isfinite(u))

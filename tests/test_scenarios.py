@@ -144,9 +144,8 @@ def test_limits_are_refused_with_name_and_range(cls, setting, message):
 @pytest.mark.parametrize(
     "cls, settings, estimators",
     [
-        (LinearScenario, [{}, {"L": 300, "N_energy": 100}, {"filter_order": 6},
-                          {"L": 10, "pll_order": 8}, {"L": 10, "dt": 1e-6}],
-         ("oe", "arx", "ekf", "pll")),
+        (LinearScenario, [{}, {"L": 300, "N_energy": 100}, {"filter_order": 6}],
+         ("oe", "arx", "ekf")),
         (DuffingScenario, [{}, {"n_w": 5, "N_rts": 10, "M": 50}, {"filter_order": 6}],
          ("modulating", "ekf")),
     ],
@@ -162,3 +161,15 @@ def test_state_bound_holds_the_loop_states(cls, settings, estimators):
         bound = s._loop_states()[0]
         counts = [loop(s, estimator=e).nstates for e in estimators]
         assert max(counts) <= bound < 2 * max(counts), (kw, counts, bound)
+
+
+def test_the_pll_memory_is_checked_for_the_pll_alone():
+    # its sync filter's ring grows as 1 / dt: at dt = 3.6e-7 the PLL's loop
+    # has ~4000 states, the oe loop's bound 1690; t_sim = 0.08 fits the
+    # latter (0.107 s) and not the former
+    from rtcontrol.assembly import loop_parts
+
+    s = LinearScenario(dt=3.6e-7, t_sim=0.08)
+    loop_parts(s, "oe")
+    with pytest.raises(ValueError, match=r"the PLL's sync filter\) x 8 B per sample"):
+        loop_parts(s, "pll")
