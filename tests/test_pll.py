@@ -136,6 +136,34 @@ def test_the_default_lockin_detunes_the_rule_by_what_its_lag_costs():
     assert all(abs(p) > 10 * wn for p in poles[3:])
 
 
+def _default_phase_loop(pll_k):
+    """Open phase loop of the default lock-in (tests' DELTA, `LinearScenario`'s
+    pll_order 2 at pll_ratio 20 w_n, the sync filter's moving average over
+    one period T as its delay T / 2, 6th-order Pade; its gain at w_n is
+    sinc(w_n T / 2) = 1 - 2e-3 at pll_k 10)."""
+    kp, ki, _, _ = pll.pll_gains(DELTA, pll_k, pll.PLL_ZETA)
+    sc = rtcontrol.LinearScenario()
+    lp = ct.tf([1], [1 / (sc.pll_ratio * pll_k * DELTA), 1]) ** sc.pll_order
+    sync = ct.tf(*ct.pade(math.pi / W0, 6))
+    return ct.tf([1], [1, DELTA]) * ct.tf([kp, ki], [1, 0]) * lp * sync
+
+
+def test_the_default_lockin_leaves_the_loop_its_margin():
+    # pll_k 10 (default): dominant pair at 1.56 w_n, damping 0.61, phase
+    # margin 35 degrees; at pll_k 20 the same lags (fixed in time: the sync
+    # filter's T / 2) leave 10 degrees and a pair damped 0.12, at pll_k 40
+    # the loop is unstable -- why the speed-accuracy benchmark finds pll_k
+    # 20 four times noisier and pll_k 40 losing lock (README)
+    wn = 10.0 * DELTA
+    loop = _default_phase_loop(10.0)
+    poles = sorted(ct.feedback(loop, 1).poles(), key=abs)
+    assert abs(poles[0]) / wn == pytest.approx(1.56, abs=0.02)
+    assert -poles[0].real / abs(poles[0]) == pytest.approx(0.61, abs=0.02)
+    assert ct.stability_margins(loop)[1] == pytest.approx(35.2, abs=1.0)
+    assert ct.stability_margins(_default_phase_loop(20.0))[1] < 15.0
+    assert np.max(ct.feedback(_default_phase_loop(40.0), 1).poles().real) > 0
+
+
 def test_the_kernel_follows_the_linearised_loop_after_a_small_step():
     # lock on the true resonator, then step omega_0 by +0.05 % (c +0.1 %):
     # the NCO frequency (mean over each drive period, removing the 2 w
