@@ -283,6 +283,32 @@ def test_known_force_limit_gives_the_amplitude_the_force_allows(seed):
     assert m["force"] <= 0.5 * (1 + 1e-12) and m["sat"] > 0.5
 
 
+def test_a_force_limit_leaves_d_at_the_information_limit_of_the_window():
+    """Why issue 17's d <= 2 % under a known 50 % force limit in the stepped
+    campaign is not met (README "Faults"): the Cramér-Rao bound of d from
+    the output-error estimator's longest window (2 L = 300 samples) at
+    60 dB, at the end of each segment, seed 1. Fault-free the bound is
+    0.18-0.42 % (the amplitude regulation's transients identify d); at half
+    the force it is 0.33-3.2 % (measured), so a 2 % criterion sits at one
+    standard deviation of the best unbiased estimate from that window. A
+    window of 2000 samples would bring it to 0.07-0.14 %, which the jump
+    re-acquisition (issue 12) does not allow the default."""
+    from rtcontrol.bounds import crlb
+
+    base = rt.LinearScenario(t_sim=FAULT_T_SIM)
+    times = [0.0085, 0.0175, 0.0265, 0.0355]
+    bounds = {}
+    for name in ("none", "u_max"):
+        r = rt.simulate_run(base.replace(**linear_faults(base)[name]), noise=SIGMA,
+                            seed=1, progress=False)
+        bounds[name] = crlb(r, SIGMA, times=times)["d"]
+        if name == "u_max":
+            long = crlb(r, SIGMA, window=2000, times=times)["d"]
+    assert np.max(bounds["none"]) < 0.005
+    assert np.max(bounds["u_max"]) > 0.02  # measured 3.2e-2 in segment 1
+    assert np.max(long) < 0.002
+
+
 def test_fault_metrics_of_a_clean_run():
     r = rt.simulate_run(LINEAR)
     m = fault_metrics(r, steady=2e-4)
