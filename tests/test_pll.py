@@ -363,3 +363,23 @@ def test_cli_runs_the_pll_and_says_what_it_measures(tmp_path, capsys):
     assert list(data.dtype.names) == CSV_COLUMNS
     assert np.all(np.isfinite(data["u"]))
     assert np.all(data["m_f"] == rtcontrol.LinearScenario().nominal["m"])
+
+
+@pytest.mark.parametrize("jump, relocks", [
+    ("m-20%", True), ("c+20%", True), ("d+150%", True), ("c-50%", True),
+    ("c+150%", False), ("m+150%,c-50%", False)])
+def test_the_pll_relocks_within_its_pull_in_range_only(jump, relocks):
+    # the jump grid of issue 12 at mid-run of 18 ms, noise-free: within
+    # ~30 % of omega_0 the PLL pulls in again (measured 3.2-5.6 ms for
+    # these; oe: 0.6-0.9 ms); beyond (x1.58, x0.45) it locks on nothing
+    # within the 9 ms and holds: the > 100 % jumps the adaptive loop
+    # re-acquires are outside a PLL's reach (README)
+    sc = rtcontrol.LinearScenario(t_sim=0.018).with_jump(rtcontrol.JUMP_GRID[jump], at=0.5)
+    r = rtcontrol.simulate_run(sc, estimator="pll", progress=False)
+    (settle,) = r.resonance_settling_times(0.01, 0.05, "_f")
+    err = abs(r.quantity("w0", "_f")[-1] / r.quantity("w0")[-1] - 1)
+    assert np.all(np.isfinite(r["u"]))
+    if relocks:
+        assert settle < 6e-3 and err < 2e-4 and r["held"][-1] == 0
+    else:
+        assert math.isinf(settle) and err > 0.1 and r["held"][-1] == 1
