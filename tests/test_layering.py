@@ -9,7 +9,7 @@ executed just as well, only later). From the bottom:
 2. blocks, each a kernel plus its python-control factory: ``sampling``,
    ``plants``, ``observers``, ``controllers``, ``safety``, ``estimators``
    (and its modules), ``baselines``, ``sensor``, ``actuator``, ``gate``,
-   ``pll`` (the PLL baseline's kernels)
+   ``pll`` (the PLL baseline's kernels), ``mimo`` (several degrees of freedom)
 3. settings, the loop descriptions and offline paths: ``scenarios``,
    ``registry`` (the loop kinds), ``assembly`` (a loop's block settings),
    ``identification``, ``bounds`` (Cramér–Rao bounds)
@@ -52,7 +52,7 @@ LAYERS = {
     1: ("models", "model_parser", "io"),
     2: ("sampling", "plants", "observers", "controllers", "safety", "estimators",
         "sensor", "actuator", "gate",
-        "baselines", "pll"),
+        "baselines", "pll", "mimo"),
     3: ("scenarios", "registry", "assembly", "identification", "bounds"),
     4: ("tuning",),
     5: ("plotting",),

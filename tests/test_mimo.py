@@ -1,0 +1,106 @@
+"""Several degrees of freedom (issue 20, Section 5.2.1): the models and the
+paper's way of estimating them offline (`rtcontrol.mimo`,
+`rtcontrol.estimators.mimo_arx`).
+
+References are independent of the code under test: the two-mass system's
+undamped modes from det(K - w**2 M) = 0 in closed form, and the records
+from `scipy.signal.cont2discrete` (the estimator inverts with `logm`).
+"""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from rtcontrol.estimators.mimo_arx import estimate_twomass
+from rtcontrol.mimo import (TWOMASS_PARAMETERS, chain_matrices, mechanical_state_space,
+                            twomass_matrices, twomass_parameters)
+
+#: around Table 1: 100 and 120 ng, 30 N/m to the walls, a 4 N/m coupling:
+#: modes at 16.29e3 and 18.92e3 rad/s (16 % apart), Q 65 and 63
+TRUE = {"m1": 100e-9, "m2": 120e-9, "c1": 30.0, "c12": 4.0, "c2": 30.0,
+        "d1": 3e-5, "d2": 3e-5}
+DT = 3.6e-6
+
+
+def test_two_mass_matrices_and_their_undamped_modes():
+    M, D, K = twomass_matrices(**TRUE)
+    np.testing.assert_array_equal(K, [[34.0, -4.0], [-4.0, 34.0]])
+    assert twomass_parameters(M, D, K) == pytest.approx(TRUE, rel=1e-15)
+    Mc, Dc, Kc = chain_matrices((100e-9, 120e-9), (30.0, 4.0, 30.0), (3e-5, 3e-5))
+    np.testing.assert_array_equal(Kc, K)
+    # det(K - w2 M) = 0: m1 m2 w2**2 - (m1 k22 + m2 k11) w2 + det K = 0
+    m1, m2, k11, k22, k12 = 100e-9, 120e-9, 34.0, 34.0, -4.0
+    b, c = -(m1 * k22 + m2 * k11), k11 * k22 - k12 * k12
+    w2 = np.sort(np.roots([m1 * m2, b, c]).real)
+    A, _, _ = mechanical_state_space(M, np.zeros((2, 2)), K)
+    ev = np.sort(np.abs(np.linalg.eigvals(A)))[::2]
+    np.testing.assert_allclose(ev, np.sqrt(w2), rtol=1e-12)
+
+
+def test_chain_refuses_mismatched_lists_and_bad_values():
+    with pytest.raises(ValueError, match="a chain of 2 masses needs 3 springs and 2 "
+                                         "dampers; got 2 springs, 2 dampers"):
+        chain_matrices((1.0, 1.0), (1.0, 1.0), (0.0, 0.0))
+    with pytest.raises(ValueError, match=r"^masses must be > 0"):
+        chain_matrices((1.0, -1.0), (1.0, 1.0, 1.0), (0.0, 0.0))
+    with pytest.raises(ValueError, match=r"^c12 must be positive"):
+        twomass_matrices(**{**TRUE, "c12": 0.0})
+
+
+def _record(n, seed=5):
+    """Exact ZOH record of the two-mass system under two independent
+    multisines (five tones each between 0.5 and 2 omega_0, random phases),
+    from scipy's cont2discrete."""
+    A, B, C = mechanical_state_space(*twomass_matrices(**TRUE))
+    Ad, Bd, *_ = scipy.signal.cont2discrete((A, B, C, np.zeros((2, 2))), DT, "zoh")
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * DT
+    w0 = 17e3
+    u = np.zeros((n, 2))
+    for j in range(2):
+        for f in rng.uniform(0.5, 2.0, 5):
+            u[:, j] += 2e-3 * np.sin(f * w0 * t + rng.uniform(0, 2 * math.pi))
+    x = np.zeros(4)
+    y = np.empty((n, 2))
+    for k in range(n):
+        y[k] = C @ x
+        x = Ad @ x + Bd @ u[k]
+    return t, u, y
+
+
+def test_offline_exact_record_gives_all_seven_parameters_from_sample_2L():
+    # issue 20: exact ZOH data, untuned system, two independent multisines:
+    # every parameter within 1e-6 from sample 2 L on. The column-scaled
+    # regression of a window has cond ~3e2, logm and the final fit add
+    # little: rounding leaves ~1e-11 (measured 7e-11, d2)
+    L = 300
+    t, u, y = _record(4 * L)
+    est = estimate_twomass(t, u, y, L=L, every=25)
+    assert np.all(np.isnan(est["m1_hat"][:L - 1]))
+    for p in TWOMASS_PARAMETERS:
+        err = np.abs(est[f"{p}_hat"][2 * L:] / TRUE[p] - 1)
+        assert np.max(err) < 1e-6, (p, np.max(err))
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"L": 10}, r"^L must be an integer >= 20; got L=10$"),
+    ({"L": 20, "every": 0}, r"^every must be an integer >= 1; got every=0$"),
+], ids=["L", "every"])
+def test_offline_settings_are_checked(kw, message):
+    t, u, y = _record(100)
+    with pytest.raises(ValueError, match=message):
+        estimate_twomass(t, u, y, **kw)
+
+
+def test_offline_refuses_bad_records():
+    t, u, y = _record(100)
+    with pytest.raises(ValueError, match=r"two columns"):
+        estimate_twomass(t, u[:, 0], y)
+    with pytest.raises(ValueError, match=r"equal lengths; got len\(t\)=100, len\(u\)=99"):
+        estimate_twomass(t, u[:-1], y, L=20)
+    y = y.copy()
+    y[7, 1] = np.nan
+    with pytest.raises(ValueError, match=r"^y2 must be finite"):
+        estimate_twomass(t, u, y, L=20)
