@@ -108,7 +108,8 @@ def parse_settings(items, cls, allowed=None) -> dict:
 #: what `run`, `compare` and `analyze` run: the loops of the registry
 RUN_ESTIMATORS = {k: kind.estimators for k, kind in LOOPS.items()}
 ESTIMATE_ESTIMATORS = {"linear": ("oe", "arx", "modulating"),
-                       "duffing": ("modulating",), "vanderpol": ("modulating",)}
+                       "duffing": ("modulating",), "vanderpol": ("modulating",),
+                       "twomass": ("arx",)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -698,6 +699,8 @@ def _estimate_builtin(args) -> int:
 
     estimator = _estimator(args.model, args.estimator, ESTIMATE_ESTIMATORS)
     data = None
+    if args.model == "twomass":
+        return _estimate_twomass(args)
     if estimator == "arx":
         settings = parse_settings(args.settings, LinearScenario,
                                   allowed=("r", "tau", "conversion"))
@@ -740,6 +743,25 @@ def _estimate_builtin(args) -> int:
         table["valid"] = (est["valid"] == 1).astype(float)  # 0 before the window
     table.update({k: est[k] for k in _se_columns(args, est)})
     write_columns(args.out, table)
+    return 0
+
+
+def _estimate_twomass(args) -> int:
+    """``estimate twomass``: columns t,u1,u2,y1,y2 in; t and the seven
+    parameters' estimates out (issue 20's contract)."""
+    from .estimators.mimo_arx import MimoArxSettings, estimate_twomass
+    from .io import read_recording, write_columns
+    from .mimo import TWOMASS_PARAMETERS
+
+    if args.se:
+        raise UsageError("--se: the two-mass estimator gives no standard errors yet")
+    s = MimoArxSettings(**parse_settings(args.settings, MimoArxSettings))
+    data = read_recording(args.data, ("t", "u1", "u2", "y1", "y2"))
+    u = np.column_stack([data["u1"], data["u2"]])
+    y = np.column_stack([data["y1"], data["y2"]])
+    est = estimate_twomass(data["t"], u, y, L=s.L, every=s.every)
+    write_columns(args.out, {"t": est["t"],
+                             **{f"{p}_hat": est[f"{p}_hat"] for p in TWOMASS_PARAMETERS}})
     return 0
 
 

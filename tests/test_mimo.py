@@ -104,3 +104,29 @@ def test_offline_refuses_bad_records():
     y[7, 1] = np.nan
     with pytest.raises(ValueError, match=r"^y2 must be finite"):
         estimate_twomass(t, u, y, L=20)
+
+
+def test_cli_estimate_twomass_reads_and_writes_the_contract(tmp_path):
+    from rtcontrol.cli import main
+
+    L = 200
+    t, u, y = _record(3 * L)
+    data = tmp_path / "in.csv"
+    with open(data, "w") as f:
+        f.write("t,u1,u2,y1,y2\n")
+        for k in range(t.size):
+            f.write(",".join(repr(float(v)) for v in (t[k], *u[k], *y[k])) + "\n")
+    out = tmp_path / "out.csv"
+    assert main(["estimate", "twomass", "--data", str(data), "--out", str(out),
+                 "--set", f"L={L}", "--set", "every=50"]) == 0
+    table = np.genfromtxt(out, delimiter=",", names=True)
+    assert list(table.dtype.names) == ["t"] + [f"{p}_hat" for p in TWOMASS_PARAMETERS]
+    np.testing.assert_allclose(table["t"], t, rtol=1e-15)
+    for p in TWOMASS_PARAMETERS:
+        np.testing.assert_allclose(table[f"{p}_hat"][2 * L:], TRUE[p], rtol=1e-6)
+    # bad input: exit 2 with the setting named, a missing column named
+    assert main(["estimate", "twomass", "--data", str(data), "--out", str(out),
+                 "--set", "L=5"]) == 2
+    (tmp_path / "bad.csv").write_text("t,u1,y1,y2\n0,0,0,0\n")
+    assert main(["estimate", "twomass", "--data", str(tmp_path / "bad.csv"),
+                 "--out", str(out)]) == 2

@@ -27,13 +27,24 @@ Status (session 8): the offline path on exact and noisy records
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.linalg
 
 from .._validation import check_finite_array, check_integer, check_positive
 from ..mimo import TWOMASS_PARAMETERS, twomass_parameters
 
-__all__ = ["arx_to_mechanical", "arx_window", "estimate_twomass"]
+__all__ = ["MimoArxSettings", "arx_to_mechanical", "arx_window", "estimate_twomass"]
+
+
+@dataclass(frozen=True)
+class MimoArxSettings:
+    """Settings of `estimate_twomass` (``rtcontrol estimate twomass --set``):
+    window `L` in samples, and an estimate every `every` samples."""
+
+    L: int = 300
+    every: int = 1
 
 
 def arx_window(y, u):
