@@ -130,3 +130,38 @@ def test_cli_estimate_twomass_reads_and_writes_the_contract(tmp_path):
     (tmp_path / "bad.csv").write_text("t,u1,y1,y2\n0,0,0,0\n")
     assert main(["estimate", "twomass", "--data", str(tmp_path / "bad.csv"),
                  "--out", str(out)]) == 2
+
+
+# -- output error: what measures better under noise (issue 20, item 3) --------
+
+NOMINAL = {k: v * (1.03 if i % 2 else 0.97) for i, (k, v) in enumerate(TRUE.items())}
+
+
+def test_output_error_fits_an_exact_record_from_a_start_3_percent_off():
+    from rtcontrol.estimators.mimo_oe import estimate_twomass_oe
+
+    L = 300
+    t, u, y = _record(4 * L)
+    est = estimate_twomass_oe(t, u, y, nominal=NOMINAL, L=L, every=L)
+    for p in TWOMASS_PARAMETERS:  # measured <= 1e-13 (Gauss-Newton to rounding)
+        np.testing.assert_allclose(est[f"{p}_hat"][2 * L:], TRUE[p], rtol=1e-9)
+
+
+def test_output_error_beats_the_arx_under_sensor_noise():
+    # 60 dB of the record's amplitude, seed 1: the ARX's equation error makes
+    # the noise a regressor error (measured: d 9x off, c12 130 %), the output
+    # error stays at the noise (measured: d 0.2-0.4 %, the rest <= 0.1 %;
+    # bound 1 %, about the CRB of d from a 300-sample window times 3)
+    from rtcontrol.estimators.mimo_oe import estimate_twomass_oe
+
+    L = 300
+    t, u, y = _record(3 * L)
+    yn = y + 1e-3 * np.max(np.abs(y)) * np.random.default_rng(1).standard_normal(y.shape)
+    oe = estimate_twomass_oe(t, u, yn, nominal=NOMINAL, L=L, every=L)
+    arx = estimate_twomass(t, u, yn, L=L, every=L)
+    for p in TWOMASS_PARAMETERS:
+        err_oe = np.abs(oe[f"{p}_hat"][2 * L:] / TRUE[p] - 1)
+        assert np.max(err_oe) < 0.01, (p, np.max(err_oe))
+    err = {name: np.max(np.abs(e["d1_hat"][2 * L:] / TRUE["d1"] - 1)) for name, e in
+           (("oe", oe), ("arx", arx))}
+    assert err["arx"] > 10 * err["oe"]
