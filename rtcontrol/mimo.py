@@ -20,12 +20,14 @@ controller, CLI, notebook) is issue 20's next step.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ._validation import check_positive
 
 __all__ = ["TWOMASS_PARAMETERS", "chain_matrices", "mechanical_state_space",
-           "twomass_matrices", "twomass_parameters"]
+           "twomass_matrices", "twomass_parameters", "twomass_plant"]
 
 #: The physical parameters of the two-mass system, in this order.
 TWOMASS_PARAMETERS = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
@@ -94,3 +96,58 @@ def mechanical_state_space(M, D, K, B=None, C=None):
     Bc = np.vstack([np.zeros((n, B.shape[1])), Minv @ B])
     Cc = np.hstack([C, np.zeros((C.shape[0], n))])
     return A, Bc, Cc
+
+
+@functools.lru_cache(maxsize=64)
+def _twomass_zoh(values: tuple, dt: float):
+    from .sampling import zoh_matrices
+
+    A, B, _ = mechanical_state_space(*twomass_matrices(*values))
+    return zoh_matrices(A, B, dt)
+
+
+def twomass_plant(schedule=None, *, m1: float = 100e-9, m2: float = 120e-9,
+                  c1: float = 30.0, c12: float = 4.0, c2: float = 30.0,
+                  d1: float = 3e-5, d2: float = 3e-5, name: str = "plant"):
+    """The two-mass system as a continuous `control.NonlinearIOSystem`.
+
+    States ``['q1', 'q2', 'v1', 'v2']``, inputs ``['u1', 'u2']``, outputs
+    ``['y1', 'y2', 'v1', 'v2', 'm1', 'm2', 'c1', 'c12', 'c2', 'd1', 'd2']``
+    (the true parameters are outputs, as in `rtcontrol.plants`).
+    `schedule(t) -> dict` overrides the parameters over time; its ``model``
+    (`rtcontrol.plants.PlantModel`) carries the exact ZOH map, so
+    `rtcontrol.sampling.sampled_plant` samples it exactly, the parameters
+    frozen at each interval's midpoint. Defaults: around Table 1, modes at
+    16.3e3 and 18.9e3 rad/s (16 % apart), Q 65 and 63.
+    """
+    import control as ct
+
+    from .plants import PlantModel
+
+    values = dict(m1=m1, m2=m2, c1=c1, c12=c12, c2=c2, d1=d1, d2=d2)
+    twomass_matrices(**values)  # checks
+
+    def _p(p):
+        return tuple(float(p[k]) for k in TWOMASS_PARAMETERS)
+
+    def rhs(x, u, p):
+        A, B, _ = mechanical_state_space(*twomass_matrices(*_p(p)))
+        return A @ np.asarray(x, float) + B @ np.asarray(u, float)
+
+    def output(x, u, p):
+        return np.concatenate([np.asarray(x, float), _p(p)])
+
+    model = PlantModel(TWOMASS_PARAMETERS, rhs, output, schedule,
+                       zoh=lambda p, dt: _twomass_zoh(_p(p), float(dt)))
+
+    def updfcn(t, x, u, params):
+        return rhs(x, u, model.parameters(t, params))
+
+    def outfcn(t, x, u, params):
+        return output(x, u, model.parameters(t, params))
+
+    sys = ct.nlsys(updfcn, outfcn, inputs=["u1", "u2"],
+                   outputs=["y1", "y2", "v1", "v2", *TWOMASS_PARAMETERS],
+                   states=["q1", "q2", "v1", "v2"], params=values, name=name)
+    sys.model = model
+    return sys

@@ -29,7 +29,7 @@ from ._jit import interpreted, jit
 from ._validation import MAX_SUBSTEPS, check_integer, check_positive
 
 __all__ = ["oscillator_zoh", "oscillator_zoh_cached", "rk4_pair", "rk4_step",
-           "sampled_plant", "zoh_matrices", "zoh_step"]
+           "sampled_plant", "zoh_matrices", "zoh_step", "zoh_step_vector"]
 
 
 @jit
@@ -120,6 +120,22 @@ def zoh_step(Phi, Gamma, x, u: float):
         for j in range(n):
             acc += Phi[i, j] * x[j]
         xn[i] = acc + Gamma[i] * u
+    return xn
+
+
+@jit
+def zoh_step_vector(Phi, Gamma, x, u):
+    """Return ``Phi @ x + Gamma @ u`` by explicit sums: `zoh_step` for several
+    inputs (`rtcontrol.mimo`)."""
+    n, m = Gamma.shape
+    xn = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += Phi[i, j] * x[j]
+        for j in range(m):
+            acc += Gamma[i, j] * u[j]
+        xn[i] = acc
     return xn
 
 
@@ -278,7 +294,12 @@ def sampled_plant(
     n_sub = (20 if substeps is None
              else check_integer("substeps", substeps, 1, MAX_SUBSTEPS))
 
-    if exact:
+    if exact and plant.ninputs > 1:  # several inputs: Gamma is n x m
+        def updfcn(t, x, u, params):
+            Phi, Gamma = model.zoh(model.parameters(t + 0.5 * dt, params), dt)
+            return zoh_step_vector(Phi, Gamma, np.asarray(x, float),
+                                   np.asarray(u, float))
+    elif exact:
         def updfcn(t, x, u, params):
             Phi, Gamma = model.zoh(model.parameters(t + 0.5 * dt, params), dt)
             return zoh_step(Phi, Gamma, np.asarray(x, float), float(u[0]))

@@ -165,3 +165,39 @@ def test_output_error_beats_the_arx_under_sensor_noise():
     err = {name: np.max(np.abs(e["d1_hat"][2 * L:] / TRUE["d1"] - 1)) for name, e in
            (("oe", oe), ("arx", arx))}
     assert err["arx"] > 10 * err["oe"]
+
+
+def test_sampled_two_mass_plant_is_the_exact_zoh_through_parameter_steps():
+    # issue 20, item 1: the continuous plant through the sampled-data
+    # wrapper, m1 +10 % at a third and c12 -20 % at two thirds of the run,
+    # against scipy's ZOH of each segment (the same exponential by another
+    # code path: equal to rounding, 1e-12 of the amplitude)
+    import control as ct
+
+    from rtcontrol.mimo import twomass_plant
+    from rtcontrol.sampling import sampled_plant
+
+    n = 600
+    t1, t2 = 200 * DT, 400 * DT
+
+    def schedule(t):
+        return {"m1": TRUE["m1"] * (1.1 if t >= t1 else 1.0),
+                "c12": TRUE["c12"] * (0.8 if t >= t2 else 1.0)}
+
+    plant = sampled_plant(twomass_plant(schedule, **TRUE), DT)
+    assert plant.input_labels == ["u1", "u2"]
+    assert plant.output_labels[:2] == ["y1", "y2"]
+    t, u, _ = _record(n)
+    resp = ct.input_output_response(plant, t, u.T, initial_state=[1e-3, 0, 0, 0])
+    x = np.array([1e-3, 0.0, 0.0, 0.0])
+    ref = np.empty((n, 2))
+    for k in range(n):
+        p = {**TRUE, **schedule(t[k] + 0.5 * DT)}
+        A, B, C = mechanical_state_space(*twomass_matrices(**p))
+        Ad, Bd, *_ = scipy.signal.cont2discrete((A, B, C, np.zeros((2, 2))), DT, "zoh")
+        ref[k] = x[:2]
+        x = Ad @ x + Bd @ u[k]
+    y = resp.outputs[:2].T
+    np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+    m1 = resp.outputs[plant.output_labels.index("m1")]
+    assert m1[199] == TRUE["m1"] and m1[200] == pytest.approx(1.1 * TRUE["m1"])
