@@ -13,9 +13,16 @@ dampers d1 (m1 - ground), d2 (m2 - ground); forces u1 on m1, u2 on m2;
 positions y1, y2 sensed. `chain_matrices` builds any chain of masses and
 springs.
 
-Status (session 8): the models and the offline estimator
-(`rtcontrol.estimators.mimo_arx`); the loop (plant block, observer,
-controller, CLI, notebook) is issue 20's next step.
+Modes (`modal_analysis`: frequencies, damping ratios, mass-normalised
+shapes), the observer gain of the n-DOF ZOH model (`observer_gain`, one
+pole pair per mode) and the matching excitation of one mode
+(`modal_excitation`: the SISO law of Section 3.1 in modal coordinates, the
+force shaped M phi_i) are the loop's pieces.
+
+Status (session 8): models, modes, observer gain, modal excitation and the
+offline estimators (`rtcontrol.estimators.mimo_arx`, `mimo_oe`); the loop
+itself (scenario, blocks, drivers, CLI ``run twomass``, notebook) is issue
+20's next step.
 """
 
 from __future__ import annotations
@@ -27,7 +34,8 @@ import numpy as np
 from ._validation import check_positive
 
 __all__ = ["TWOMASS_PARAMETERS", "chain_matrices", "mechanical_state_space",
-           "twomass_matrices", "twomass_parameters", "twomass_plant"]
+           "modal_analysis", "modal_excitation", "observer_gain", "twomass_matrices",
+           "twomass_parameters", "twomass_plant"]
 
 #: The physical parameters of the two-mass system, in this order.
 TWOMASS_PARAMETERS = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
@@ -151,3 +159,109 @@ def twomass_plant(schedule=None, *, m1: float = 100e-9, m2: float = 120e-9,
                    states=["q1", "q2", "v1", "v2"], params=values, name=name)
     sys.model = model
     return sys
+
+
+def modal_analysis(M, D, K):
+    """Modes of M q'' + D q' + K q = 0, lowest first.
+
+    Returns
+    -------
+    omega, zeta : ndarray, shape (n,)
+        Modal angular frequency |lambda| and damping ratio -Re(lambda) /
+        |lambda| of each pair of eigenvalues of (10)'s state matrix (the
+        estimator's CSV columns ``w<i>``, ``zeta<i>``).
+    shapes : ndarray, shape (n, n)
+        Column i: the undamped mode shape of mode i (K phi = w**2 M phi),
+        mass-normalised (phi^T M phi = 1), largest entry positive. A force
+        M phi_i excites mode i alone where the damping is proportional
+        (phi_j^T M phi_i = 0 for j != i).
+    """
+    import scipy.linalg
+
+    M, D, K = (np.atleast_2d(np.asarray(a, float)) for a in (M, D, K))
+    A, _, _ = mechanical_state_space(M, D, K)
+    lam = np.linalg.eigvals(A)
+    lam = np.sort_complex(lam[lam.imag > 0])
+    lam = lam[np.argsort(np.abs(lam))]
+    w2, phi = scipy.linalg.eigh(K, M)
+    order = np.argsort(w2)
+    phi = phi[:, order]
+    for i in range(phi.shape[1]):
+        j = np.argmax(np.abs(phi[:, i]))
+        phi[:, i] *= np.sign(phi[j, i]) / np.sqrt(phi[:, i] @ M @ phi[:, i])
+    return np.abs(lam), -lam.real / np.abs(lam), phi
+
+
+def observer_gain(Phi, C, omega, rate, dt: float) -> np.ndarray:
+    """Gain L of the observer x_(k+1) = Phi x_k + Gamma u_k + L (y_k - C x_k).
+
+    The error e_(k+1) = (Phi - L C) e_k gets the poles exp((-rate_i +- j
+    omega_i) dt), one pair per mode (`control.place` on the dual system):
+    each mode's error decays at its own `rate_i` while keeping its
+    frequency, as the SISO observer's double pole at ``obs_ratio * omega_0``
+    does. (`control.place` calls the same scipy routine and lets its
+    robustness warning through; it is caught here and the poles checked.)
+
+    Parameters
+    ----------
+    Phi, C : ndarray
+        The ZOH model (n x n) and its output matrix (p x n).
+    omega, rate : sequence of float
+        Per mode: frequency and decay rate in rad/s, 1/s (n / 2 modes).
+    dt : float
+    """
+    import warnings
+
+    import scipy.signal
+
+    omega, rate = np.atleast_1d(omega), np.atleast_1d(rate)
+    if omega.size * 2 != Phi.shape[0] or rate.size != omega.size:
+        raise ValueError(f"omega and rate need one value per mode ({Phi.shape[0] // 2}); "
+                         f"got {omega.size} and {rate.size}")
+    for name, v in (("omega", omega), ("rate", rate)):
+        if not np.all(v > 0):
+            raise ValueError(f"{name} must be > 0; got {name}={v.tolist()!r}")
+    poles = np.concatenate([np.exp((-rate + 1j * omega) * dt),
+                            np.exp((-rate - 1j * omega) * dt)])
+    Phi, C = np.asarray(Phi, float), np.asarray(C, float)
+    with warnings.catch_warnings():
+        # the pairs sit close together near z = 1: the YT method's robustness
+        # iteration (the freedom left after placing) does not converge, which
+        # it reports as a warning; the placement is checked below
+        warnings.filterwarnings("ignore", message="Convergence was not reached")
+        L = scipy.signal.place_poles(Phi.T, C.T, poles).gain_matrix.T
+    got = np.sort_complex(np.linalg.eigvals(Phi - L @ C))
+    if not np.allclose(got, np.sort_complex(poles), rtol=0, atol=1e-8):
+        raise ValueError(f"the observer poles could not be placed (got {got}); "
+                         "is the model observable from C?")
+    return L
+
+
+def modal_excitation(q, v, M, D, K, phi, mode: int, x_set: float, eta: float = 1.0,
+                     amp_gain: float = 10.0):
+    """The matching excitation of Section 3.1 for one mode: (F, Omega).
+
+    In mass-normalised modal coordinates (`modal_analysis`'s shapes phi)
+    mode i is the oscillator eta_i'' + 2 zeta_i w_i eta_i' + w_i**2 eta_i =
+    phi_i^T u; the force u = M phi_i f reaches mode i alone (phi_j^T M phi_i
+    = 0), so the SISO law (`rtcontrol.controllers.matching_excitation`,
+    m = 1, d = phi_i^T D phi_i, c = phi_i^T K phi_i) on the modal state
+    (phi_i^T M q, phi_i^T M v) gives f's phasor. The set point `x_set` is
+    the mode's largest physical amplitude (its modal amplitude x_set /
+    max |phi_i|).
+
+    Returns
+    -------
+    F : ndarray of complex, shape (n,)
+        Force phasors: u(t) = Re{F exp(j Omega (t - t_a))}.
+    Omega : float
+    """
+    from .controllers import matching_excitation
+
+    p = np.asarray(phi)[:, mode]
+    Mp = np.asarray(M) @ p
+    eta_q, eta_v = float(Mp @ np.asarray(q, float)), float(Mp @ np.asarray(v, float))
+    d_i, c_i = float(p @ np.asarray(D) @ p), float(p @ np.asarray(K) @ p)
+    f, Omega = matching_excitation(eta_q, eta_v, 1.0, d_i, c_i, eta,
+                                   x_set / np.max(np.abs(p)), amp_gain)
+    return Mp * f, Omega

@@ -201,3 +201,86 @@ def test_sampled_two_mass_plant_is_the_exact_zoh_through_parameter_steps():
     np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
     m1 = resp.outputs[plant.output_labels.index("m1")]
     assert m1[199] == TRUE["m1"] and m1[200] == pytest.approx(1.1 * TRUE["m1"])
+
+
+def test_modal_analysis_of_proportional_damping_is_the_closed_form():
+    # D = a M + b K (Rayleigh): the undamped shapes diagonalise D too, and
+    # zeta_i = a / (2 w_i) + b w_i / 2 with w_i the undamped frequency; the
+    # damped pair's modulus is w_i itself
+    from rtcontrol.mimo import modal_analysis
+
+    M, _, K = twomass_matrices(**TRUE)
+    a, b = 200.0, 1e-7
+    D = a * M + b * K
+    omega, zeta, phi = modal_analysis(M, D, K)
+    w2 = np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real)
+    np.testing.assert_allclose(omega, np.sqrt(w2), rtol=1e-12)
+    np.testing.assert_allclose(zeta, a / (2 * omega) + b * omega / 2, rtol=1e-9)
+    np.testing.assert_allclose(phi.T @ M @ phi, np.eye(2), atol=1e-12)
+    np.testing.assert_allclose(phi.T @ D @ phi, np.diag(2 * zeta * omega), rtol=1e-9,
+                               atol=1e-12 * np.max(np.abs(phi.T @ D @ phi)))
+    # the default system: the issue's 10-25 % apart, Q of each mode 50-100
+    omega, zeta, _ = modal_analysis(*twomass_matrices(**TRUE))
+    assert 0.10 <= omega[1] / omega[0] - 1 <= 0.25
+    assert np.all((1 / (2 * zeta) >= 50) & (1 / (2 * zeta) <= 100))
+
+
+def test_observer_gain_places_one_pair_per_mode():
+    from rtcontrol.mimo import modal_analysis, observer_gain
+    from rtcontrol.sampling import zoh_matrices
+
+    M, D, K = twomass_matrices(**TRUE)
+    A, B, C = mechanical_state_space(M, D, K)
+    Phi, _ = zoh_matrices(A, B, DT)
+    omega, _, _ = modal_analysis(M, D, K)
+    rate = 0.43 * omega  # the SISO default's obs_ratio
+    L = observer_gain(Phi, C, omega, rate, DT)
+    want = np.concatenate([np.exp((-rate + 1j * omega) * DT),
+                           np.exp((-rate - 1j * omega) * DT)])
+    got = np.linalg.eigvals(Phi - L @ C)
+    # eigenvalues of a 4 x 4 real matrix at |z| ~ 0.98: to rounding x its
+    # condition (place's eigenvector basis), 1e-9
+    np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(want), atol=1e-9)
+    with pytest.raises(ValueError, match=r"one value per mode \(2\); got 1 and 1"):
+        observer_gain(Phi, C, omega[:1], rate[:1], DT)
+
+
+def _drive_mode(M, D, K, mode, n=5000, N_exc=50, x_set=0.02):
+    """Open-loop run of the exact ZOH plant from mode `mode`'s shape at
+    x_set, driven by `modal_excitation` redesigned every N_exc samples from
+    the true state; returns (driven mode's amplitude, the other's) over the
+    last half, relative to x_set."""
+    from rtcontrol.controllers import harmonic_sample
+    from rtcontrol.mimo import modal_analysis, modal_excitation
+    from rtcontrol.sampling import zoh_matrices
+
+    A, B, _ = mechanical_state_space(M, D, K)
+    Phi, Gam = zoh_matrices(A, B, DT)
+    omega, _, phi = modal_analysis(M, D, K)
+    x = np.zeros(4)
+    x[:2] = x_set * phi[:, mode] / np.max(np.abs(phi[:, mode]))
+    amps = np.empty((n, 2))
+    for k in range(n):
+        if k % N_exc == 0:
+            F, Om = modal_excitation(x[:2], x[2:], M, D, K, phi, mode, x_set)
+            t_a = k * DT
+        u = np.array([harmonic_sample((F[j],), (1,), Om, k * DT - t_a, DT)
+                      for j in range(2)])
+        x = Phi @ x + Gam @ u
+        eta, eta_v = phi.T @ M @ x[:2], phi.T @ M @ x[2:]
+        amps[k] = np.hypot(eta, eta_v / omega) * np.max(np.abs(phi), axis=0) / x_set
+    return amps[n // 2:, mode], amps[n // 2:, 1 - mode]
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_modal_excitation_holds_its_mode_and_leaves_the_other(mode):
+    # proportional damping (D = 300 M): the modes decouple exactly, so the
+    # other mode stays at rounding; the default damping (d1 = d2, m1 != m2)
+    # couples them through phi_j^T D phi_i: measured 0.38-0.43 % of x_set
+    M, _, K = twomass_matrices(**TRUE)
+    own, other = _drive_mode(M, 300.0 * M, K, mode)
+    np.testing.assert_allclose(own, 1.0, atol=1e-4)
+    assert np.max(other) < 1e-9
+    own, other = _drive_mode(*twomass_matrices(**TRUE), mode)
+    np.testing.assert_allclose(own, 1.0, atol=1e-4)
+    assert np.max(other) < 0.01
