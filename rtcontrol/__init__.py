@@ -84,6 +84,7 @@ _EXPORTS = {
     "zoh_matrices": "sampling",
     "DuffingScenario": "scenarios", "JUMP_GRID": "scenarios",
     "LinearScenario": "scenarios", "StepSchedule": "scenarios",
+    "TwoMassScenario": "scenarios",
     "mismatch_system": "tuning", "observer_error_system": "tuning",
     "observer_filter": "tuning", "observer_poles": "tuning", "pole_sweep": "tuning",
     "velocity_noise_gain": "tuning",
@@ -93,7 +94,7 @@ _EXPORTS = {
 __all__ = [
     "DUFFING_SIGNALS", "DuffingScenario", "JUMP_GRID", "LOOP_SIGNALS",
     "LinearScenario", "Model",
-    "StepSchedule", "Term", "Tracker", "TrackingResult", "arx_estimator", "arx_from_physical",
+    "StepSchedule", "Term", "Tracker", "TrackingResult", "TwoMassScenario", "arx_estimator", "arx_from_physical",
     "arx_solve", "arx_to_physical", "autotune", "chebyshev_lowpass", "compare", "controller",
     "duffing_controller", "duffing_excitation", "duffing_initial_state",
     "crlb", "crlb_window", "duffing_loop", "duffing_model", "duffing_offset_model",

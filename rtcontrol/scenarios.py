@@ -34,7 +34,8 @@ from ._validation import (
     check_unit_interval,
 )
 
-__all__ = ["JUMP_GRID", "DuffingScenario", "Hardware", "LinearScenario", "StepSchedule"]
+__all__ = ["JUMP_GRID", "DuffingScenario", "Hardware", "LinearScenario", "StepSchedule",
+           "TWOMASS_MODES", "TwoMassScenario"]
 
 #: The jump grid around Table 1 (issue 12): factors per parameter of one
 #: jump, for `LinearScenario.with_jump`; the last two move omega_0 by x2.24
@@ -769,3 +770,95 @@ class DuffingScenario(_Scenario, Hardware):
     def amplitude(self) -> float:
         """Initial amplitude of the linear part (omega_0 = 1), eq. (2a)."""
         return math.hypot(self.x0, self.v0)
+
+
+#: Modes a two-mass run tracks (``modes``): the lower, the upper, or both.
+TWOMASS_MODES = ("1", "2", "1,2")
+
+
+@dataclass(frozen=True)
+class TwoMassScenario(_Scenario):
+    """Issue 20's two-mass system (`rtcontrol.mimo`): plant, steps and settings.
+
+    Around Table 1: m1 = 100 ng, m2 = 120 ng, c1 = c2 = 30 N/m, c12 = 4 N/m,
+    d1 = d2 = 3e-5 Ns/m (modes 16.3e3 and 18.9e3 rad/s, 16 % apart, Q 65 and
+    63); a mass step on m1 (+10 %) at t_sim / 3 and a coupling-spring step
+    (c12 -20 %) at 2 t_sim / 3; every other ``<p>_step`` is (1.0, value):
+    none inside the run.
+
+    Parameters
+    ----------
+    dt, t_sim : float
+        As `LinearScenario` (Table 1's dt).
+    x0 : float
+        Set point of each tracked mode's largest physical amplitude in m.
+    m1, m2, c1, c12, c2, d1, d2 : float
+        Initial true parameters.
+    m1_step ... d2_step : (float, float)
+        ``(fraction of t_sim, new value)``.
+    modes : {'1', '2', '1,2'}
+        The mode(s) the loop tracks and excites.
+    N_exc : int
+        Excitation update interval in samples.
+    L : int
+        Output-error window in samples (`rtcontrol.estimators.mimo_oe`).
+    obs_ratio : float
+        Observer decay rate per mode as a multiple of its frequency
+        (`rtcontrol.mimo.observer_gain`; the SISO default 0.43).
+
+    Status (session 8): the scenario and the loop's pieces exist; the loop
+    (registry entry, drivers, ``rtcontrol run twomass``) is issue 20's
+    next step.
+    """
+
+    dt: float = 3.6e-6
+    t_sim: float = 0.018
+    x0: float = 0.02
+    m1: float = 100e-9
+    m2: float = 120e-9
+    c1: float = 30.0
+    c12: float = 4.0
+    c2: float = 30.0
+    d1: float = 3e-5
+    d2: float = 3e-5
+    m1_step: tuple = (1 / 3, 110e-9)
+    m2_step: tuple = (1.0, 120e-9)
+    c1_step: tuple = (1.0, 30.0)
+    c12_step: tuple = (2 / 3, 3.2)
+    c2_step: tuple = (1.0, 30.0)
+    d1_step: tuple = (1.0, 3e-5)
+    d2_step: tuple = (1.0, 3e-5)
+    modes: str = "1,2"
+    N_exc: int = 50
+    L: int = 300
+    obs_ratio: float = 0.43
+
+    kind = "twomass"
+    parameters = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
+
+    def __post_init__(self):
+        for name in ("dt", "t_sim", "x0", "obs_ratio", *self.parameters):
+            check_positive(name, getattr(self, name))
+        n = check_run_length(self.t_sim, self.dt)
+        for name in self.parameters:
+            step = getattr(self, f"{name}_step")
+            ok = isinstance(step, tuple) and len(step) == 2
+            if ok:
+                frac, value = (float(v) for v in step)
+                ok = 0 <= frac and math.isfinite(frac) and value > 0 and math.isfinite(value)
+            if not ok:
+                raise ValueError(
+                    f"{name}_step must be (FRACTION >= 0, VALUE > 0), on the command "
+                    f"line FRACTION,VALUE; got {name}_step={step!r}")
+        check_choice("modes", self.modes, TWOMASS_MODES)
+        check_integer("N_exc", self.N_exc, 1, n, _RUN)
+        check_integer("L", self.L, 20, n, _RUN)
+
+    @property
+    def tracked_modes(self) -> tuple:
+        """Indices (0: the lower) of the modes the loop tracks."""
+        return tuple(int(m) - 1 for m in self.modes.split(","))
+
+    @property
+    def amplitude(self) -> float:
+        return float(self.x0)

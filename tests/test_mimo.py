@@ -284,3 +284,36 @@ def test_modal_excitation_holds_its_mode_and_leaves_the_other(mode):
     own, other = _drive_mode(*twomass_matrices(**TRUE), mode)
     np.testing.assert_allclose(own, 1.0, atol=1e-4)
     assert np.max(other) < 0.01
+
+
+def test_two_mass_scenario_schedule_and_settings():
+    from rtcontrol.mimo import modal_analysis
+    from rtcontrol.scenarios import TwoMassScenario
+
+    s = TwoMassScenario()
+    sched = s.schedule
+    third = s.t_sim / 3
+    assert sched(0.0) == {**TRUE}
+    assert sched(third + s.dt)["m1"] == pytest.approx(1.1 * TRUE["m1"])
+    assert sched(2 * third + s.dt)["c12"] == pytest.approx(0.8 * TRUE["c12"])
+    assert s.tracked_modes == (0, 1)
+    assert TwoMassScenario(modes="2").tracked_modes == (1,)
+    # the ranges: modes 10-25 % apart, Q 50-100, before and after the steps
+    for t in (0.0, third + s.dt, 2 * third + s.dt):
+        omega, zeta, _ = modal_analysis(*twomass_matrices(**sched(t)))
+        assert 0.10 <= omega[1] / omega[0] - 1 <= 0.25
+        assert np.all((0.5 / zeta >= 50) & (0.5 / zeta <= 100))
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"modes": "3"}, r"^modes must be one of"),
+    ({"c12": 0.0}, r"^c12 must be positive"),
+    ({"m1_step": (0.5, -1.0)}, r"^m1_step must be \(FRACTION >= 0, VALUE > 0\)"),
+    ({"L": 5}, r"^L must be an integer >= 20; got L=5$"),
+    ({"dt": -1.0}, r"^dt must be positive"),
+], ids=["modes", "c12", "step", "L", "dt"])
+def test_two_mass_scenario_refuses_bad_settings(kw, message):
+    from rtcontrol.scenarios import TwoMassScenario
+
+    with pytest.raises(ValueError, match=message):
+        TwoMassScenario(**kw)
