@@ -94,7 +94,8 @@ _EXPORTS = {
 __all__ = [
     "DUFFING_SIGNALS", "DuffingScenario", "JUMP_GRID", "LOOP_SIGNALS",
     "LinearScenario", "Model",
-    "StepSchedule", "Term", "Tracker", "TrackingResult", "TwoMassScenario", "arx_estimator", "arx_from_physical",
+    "StepSchedule", "Term", "Tracker", "TrackingResult", "TwoMassScenario",
+    "arx_estimator", "arx_from_physical",
     "arx_solve", "arx_to_physical", "autotune", "chebyshev_lowpass", "compare", "controller",
     "duffing_controller", "duffing_excitation", "duffing_initial_state",
     "crlb", "crlb_window", "duffing_loop", "duffing_model", "duffing_offset_model",
