@@ -120,8 +120,9 @@ def twomass_plant(schedule=None, *, m1: float = 100e-9, m2: float = 120e-9,
     """The two-mass system as a continuous `control.NonlinearIOSystem`.
 
     States ``['q1', 'q2', 'v1', 'v2']``, inputs ``['u1', 'u2']``, outputs
-    ``['y1', 'y2', 'v1', 'v2', 'm1', 'm2', 'c1', 'c12', 'c2', 'd1', 'd2']``
-    (the true parameters are outputs, as in `rtcontrol.plants`).
+    ``['x1', 'x2', 'v1', 'v2', 'm1', 'm2', 'c1', 'c12', 'c2', 'd1', 'd2']``
+    (the true positions and velocities, and the true parameters, as in
+    `rtcontrol.plants`; a sensor makes y1, y2 of x1, x2).
     `schedule(t) -> dict` overrides the parameters over time; its ``model``
     (`rtcontrol.plants.PlantModel`) carries the exact ZOH map, so
     `rtcontrol.sampling.sampled_plant` samples it exactly, the parameters
@@ -155,7 +156,7 @@ def twomass_plant(schedule=None, *, m1: float = 100e-9, m2: float = 120e-9,
         return output(x, u, model.parameters(t, params))
 
     sys = ct.nlsys(updfcn, outfcn, inputs=["u1", "u2"],
-                   outputs=["y1", "y2", "v1", "v2", *TWOMASS_PARAMETERS],
+                   outputs=["x1", "x2", "v1", "v2", *TWOMASS_PARAMETERS],
                    states=["q1", "q2", "v1", "v2"], params=values, name=name)
     sys.model = model
     return sys

@@ -186,7 +186,7 @@ def test_sampled_two_mass_plant_is_the_exact_zoh_through_parameter_steps():
 
     plant = sampled_plant(twomass_plant(schedule, **TRUE), DT)
     assert plant.input_labels == ["u1", "u2"]
-    assert plant.output_labels[:2] == ["y1", "y2"]
+    assert plant.output_labels[:4] == ["x1", "x2", "v1", "v2"]
     t, u, _ = _record(n)
     resp = ct.input_output_response(plant, t, u.T, initial_state=[1e-3, 0, 0, 0])
     x = np.array([1e-3, 0.0, 0.0, 0.0])
