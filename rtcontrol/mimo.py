@@ -33,7 +33,7 @@ import numpy as np
 
 from ._validation import check_positive
 
-__all__ = ["TWOMASS_PARAMETERS", "chain_matrices", "mechanical_state_space",
+__all__ = ["TWOMASS_PARAMETERS", "chain_matrices", "check_modes", "mechanical_state_space",
            "modal_analysis", "modal_excitation", "observer_gain", "twomass_matrices",
            "twomass_parameters", "twomass_plant"]
 
@@ -90,6 +90,25 @@ def twomass_parameters(M, D, K) -> dict:
             "c2": K[1, 1] - c12, "d1": D[0, 0], "d2": D[1, 1]}
 
 
+def check_modes(M, D, K, dt: float, what: str = "") -> None:
+    """Raise ValueError unless every mode of (M, D, K) oscillates (damping
+    ratio < 1) and is resolved by the sample time (omega dt < pi, the
+    Nyquist limit of the ZOH model and of its principal logarithm). numpy
+    only (scenarios check with it before python-control loads)."""
+    A, _, _ = mechanical_state_space(M, D, K)
+    lam = np.linalg.eigvals(A)
+    lam = lam[lam.imag > 0]
+    n = np.atleast_2d(M).shape[0]
+    if lam.size != n:
+        raise ValueError(f"every mode must oscillate (damping ratio < 1){what}: "
+                         f"{n - lam.size} of {n} modes are overdamped")
+    w = float(np.max(np.abs(lam)))
+    if not w * dt < np.pi:
+        raise ValueError(f"dt must resolve every mode (omega dt < pi){what}: the "
+                         f"fastest mode has omega = {w:.4g} rad/s, so dt < {np.pi / w:.4g} "
+                         f"s; got dt={dt!r}")
+
+
 def mechanical_state_space(M, D, K, B=None, C=None):
     """Continuous (A, B, C) of M q'' + D q' + K q = B u, y = C q, state (q, q').
 
@@ -127,7 +146,7 @@ def twomass_plant(schedule=None, *, m1: float = 100e-9, m2: float = 120e-9,
     (`rtcontrol.plants.PlantModel`) carries the exact ZOH map, so
     `rtcontrol.sampling.sampled_plant` samples it exactly, the parameters
     frozen at each interval's midpoint. Defaults: around Table 1, modes at
-    16.3e3 and 18.9e3 rad/s (16 % apart), Q 65 and 63.
+    16.3e3 and 18.9e3 rad/s (16 % apart), Q 63 and 65.
     """
     import control as ct
 
@@ -184,6 +203,10 @@ def modal_analysis(M, D, K):
     lam = np.linalg.eigvals(A)
     lam = np.sort_complex(lam[lam.imag > 0])
     lam = lam[np.argsort(np.abs(lam))]
+    n = M.shape[0]
+    if lam.size != n:
+        raise ValueError(f"every mode must oscillate (damping ratio < 1): {n - lam.size} "
+                         f"of {n} are overdamped with these M, D, K")
     w2, phi = scipy.linalg.eigh(K, M)
     order = np.argsort(w2)
     phi = phi[:, order]
@@ -200,8 +223,10 @@ def observer_gain(Phi, C, omega, rate, dt: float) -> np.ndarray:
     omega_i) dt), one pair per mode (`control.place` on the dual system):
     each mode's error decays at its own `rate_i` while keeping its
     frequency, as the SISO observer's double pole at ``obs_ratio * omega_0``
-    does. (`control.place` calls the same scipy routine and lets its
-    robustness warning through; it is caught here and the poles checked.)
+    does. The placement is scipy's `place_poles` (what `control.place`
+    calls): its robustness iteration does not converge for pairs this close
+    to z = 1 and warns, which `control.place` passes on; here the warning
+    is caught and the placed poles are checked instead.
 
     Parameters
     ----------
@@ -257,8 +282,10 @@ def modal_excitation(q, v, M, D, K, phi, mode: int, x_set: float, eta: float = 1
         Force phasors: u(t) = Re{F exp(j Omega (t - t_a))}.
     Omega : float
     """
+    from ._validation import check_integer
     from .controllers import matching_excitation
 
+    check_integer("mode", mode, 0, np.asarray(phi).shape[1] - 1)
     p = np.asarray(phi)[:, mode]
     Mp = np.asarray(M) @ p
     eta_q, eta_v = float(Mp @ np.asarray(q, float)), float(Mp @ np.asarray(v, float))

@@ -781,8 +781,8 @@ class TwoMassScenario(_Scenario):
     """Issue 20's two-mass system (`rtcontrol.mimo`): plant, steps and settings.
 
     Around Table 1: m1 = 100 ng, m2 = 120 ng, c1 = c2 = 30 N/m, c12 = 4 N/m,
-    d1 = d2 = 3e-5 Ns/m (modes 16.3e3 and 18.9e3 rad/s, 16 % apart, Q 65 and
-    63); a mass step on m1 (+10 %) at t_sim / 3 and a coupling-spring step
+    d1 = d2 = 3e-5 Ns/m (modes 16.3e3 and 18.9e3 rad/s, 16 % apart, Q 63 and
+    65); a mass step on m1 (+10 %) at t_sim / 3 and a coupling-spring step
     (c12 -20 %) at 2 t_sim / 3; every other ``<p>_step`` is (1.0, value):
     none inside the run.
 
@@ -844,8 +844,13 @@ class TwoMassScenario(_Scenario):
             step = getattr(self, f"{name}_step")
             ok = isinstance(step, tuple) and len(step) == 2
             if ok:
-                frac, value = (float(v) for v in step)
-                ok = 0 <= frac and math.isfinite(frac) and value > 0 and math.isfinite(value)
+                try:
+                    frac, value = (float(v) for v in step)
+                except (TypeError, ValueError):
+                    ok = False
+                else:
+                    ok = (0 <= frac and math.isfinite(frac) and value > 0
+                          and math.isfinite(value))
             if not ok:
                 raise ValueError(
                     f"{name}_step must be (FRACTION >= 0, VALUE > 0), on the command "
@@ -853,6 +858,13 @@ class TwoMassScenario(_Scenario):
         check_choice("modes", self.modes, TWOMASS_MODES)
         check_integer("N_exc", self.N_exc, 1, n, _RUN)
         check_integer("L", self.L, 20, n, _RUN)
+        from .mimo import check_modes, twomass_matrices
+
+        sched = self.schedule
+        for t in (0.0, *sched.step_times):  # the plant before and after each step
+            p = sched(t)
+            check_modes(*twomass_matrices(*(p[k] for k in self.parameters)), self.dt,
+                        f" (the plant at t={t:g})")
 
     @property
     def tracked_modes(self) -> tuple:

@@ -18,7 +18,7 @@ from rtcontrol.mimo import (TWOMASS_PARAMETERS, chain_matrices, mechanical_state
                             twomass_matrices, twomass_parameters)
 
 #: around Table 1: 100 and 120 ng, 30 N/m to the walls, a 4 N/m coupling:
-#: modes at 16.29e3 and 18.92e3 rad/s (16 % apart), Q 65 and 63
+#: modes at 16.29e3 and 18.92e3 rad/s (16 % apart), Q 63 and 65
 TRUE = {"m1": 100e-9, "m2": 120e-9, "c1": 30.0, "c12": 4.0, "c2": 30.0,
         "d1": 3e-5, "d2": 3e-5}
 DT = 3.6e-6
@@ -74,7 +74,7 @@ def test_offline_exact_record_gives_all_seven_parameters_from_sample_2L():
     # issue 20: exact ZOH data, untuned system, two independent multisines:
     # every parameter within 1e-6 from sample 2 L on. The column-scaled
     # regression of a window has cond ~3e2, logm and the final fit add
-    # little: rounding leaves ~1e-11 (measured 7e-11, d2)
+    # little: rounding leaves ~1e-10 (measured 2e-10 from the first window)
     L = 300
     t, u, y = _record(4 * L)
     est = estimate_twomass(t, u, y, L=L, every=25)
@@ -147,24 +147,112 @@ def test_output_error_fits_an_exact_record_from_a_start_3_percent_off():
         np.testing.assert_allclose(est[f"{p}_hat"][2 * L:], TRUE[p], rtol=1e-9)
 
 
+def _crlb(y, u, sigma):
+    """Cramer-Rao bound (relative, per parameter) of one window of the
+    output-error model at the truth: sigma**2 (J^T J)^-1 with J the
+    sensitivity of the projected residual to the log-parameters by central
+    differences (the initial state eliminated, as the estimator does)."""
+    from rtcontrol.estimators.mimo_oe import oe_window_residual
+
+    lt = np.log([TRUE[p] for p in TWOMASS_PARAMETERS])
+    J = np.empty((y.size, lt.size))
+    for j in range(lt.size):
+        h = np.zeros(lt.size)
+        h[j] = 1e-6
+        J[:, j] = (oe_window_residual(lt + h, y, u, DT)
+                   - oe_window_residual(lt - h, y, u, DT)) / 2e-6
+    return sigma * np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
+
+
 def test_output_error_beats_the_arx_under_sensor_noise():
     # 60 dB of the record's amplitude, seed 1: the ARX's equation error makes
-    # the noise a regressor error (measured: d 9x off, c12 130 %), the output
-    # error stays at the noise (measured: d 0.2-0.4 %, the rest <= 0.1 %;
-    # bound 1 %, about the CRB of d from a 300-sample window times 3)
+    # the noise a regressor error (measured: d 9x off, c12 130 %); the output
+    # error stays within 4 of its window's Cramer-Rao standard deviations
+    # (the bound of d from 300 samples is 0.5-0.9 %, d2 4 % in the first
+    # window: 4 sigma fails with probability 6e-5 per parameter)
     from rtcontrol.estimators.mimo_oe import estimate_twomass_oe
 
     L = 300
     t, u, y = _record(3 * L)
-    yn = y + 1e-3 * np.max(np.abs(y)) * np.random.default_rng(1).standard_normal(y.shape)
+    sigma = 1e-3 * np.max(np.abs(y))
+    yn = y + sigma * np.random.default_rng(1).standard_normal(y.shape)
     oe = estimate_twomass_oe(t, u, yn, nominal=NOMINAL, L=L, every=L)
     arx = estimate_twomass(t, u, yn, L=L, every=L)
-    for p in TWOMASS_PARAMETERS:
-        err_oe = np.abs(oe[f"{p}_hat"][2 * L:] / TRUE[p] - 1)
-        assert np.max(err_oe) < 0.01, (p, np.max(err_oe))
-    err = {name: np.max(np.abs(e["d1_hat"][2 * L:] / TRUE["d1"] - 1)) for name, e in
-           (("oe", oe), ("arx", arx))}
-    assert err["arx"] > 10 * err["oe"]
+    for k in (2 * L - 1, 3 * L - 1):  # the windows fitted from sample 2 L on
+        bound = _crlb(y[k - L + 1:k + 1], u[k - L + 1:k + 1], sigma)
+        err = np.array([oe[f"{p}_hat"][k] / TRUE[p] - 1 for p in TWOMASS_PARAMETERS])
+        assert np.all(np.abs(err) <= 4 * bound), (k, err / bound)
+    d_err = {name: np.max(np.abs(e["d1_hat"][2 * L:] / TRUE["d1"] - 1)) for name, e in
+             (("oe", oe), ("arx", arx))}
+    assert d_err["arx"] > 10 * d_err["oe"]
+
+
+# -- what the estimators refuse (review of session 8) ---------------------------
+
+@pytest.mark.parametrize("forces", ["constant", "equal"])
+def test_forces_that_do_not_excite_both_masses_are_refused(forces, tmp_path):
+    from rtcontrol.cli import main
+
+    t, u, y = _record(400)
+    u = np.full_like(u, 1e-3) if forces == "constant" else np.column_stack([u[:, 0]] * 2)
+    A, B, C = mechanical_state_space(*twomass_matrices(**TRUE))
+    Ad, Bd, *_ = scipy.signal.cont2discrete((A, B, C, np.zeros((2, 2))), DT, "zoh")
+    x = np.zeros(4)
+    for k in range(t.size):
+        y[k] = C @ x
+        x = Ad @ x + Bd @ u[k]
+    with pytest.raises(ValueError, match=r"no window of L = 100 samples identifies the "
+                                         r"two masses"):
+        estimate_twomass(t, u, y, L=100)
+    data, out = tmp_path / "in.csv", tmp_path / "out.csv"
+    with open(data, "w") as f:
+        f.write("t,u1,u2,y1,y2\n")
+        for k in range(t.size):
+            f.write(",".join(repr(float(v)) for v in (t[k], *u[k], *y[k])) + "\n")
+    assert main(["estimate", "twomass", "--data", str(data), "--out", str(out),
+                 "--set", "L=100"]) == 2
+    assert not out.exists()
+
+
+def test_a_short_record_or_one_with_a_gap_is_refused():
+    t, u, y = _record(400)
+    with pytest.raises(ValueError, match=r"^t must be a uniform grid"):
+        estimate_twomass(np.delete(t, 200), np.delete(u, 200, 0), np.delete(y, 200, 0),
+                         L=100)
+    with pytest.raises(ValueError, match=r"^data must have at least L = 300 samples; "
+                                         r"got 100$"):
+        estimate_twomass(t[:100], u[:100], y[:100])
+
+
+def test_output_error_refusals_name_the_setting():
+    from rtcontrol.estimators.mimo_oe import estimate_twomass_oe
+
+    t, u, y = _record(100)
+    y = y.copy()
+    y[7, 1] = np.nan
+    with pytest.raises(ValueError, match=r"^y2 must be finite"):
+        estimate_twomass_oe(t, u, y, nominal=NOMINAL, L=50)
+    with pytest.raises(ValueError, match=r"^nominal m1 must be positive"):
+        estimate_twomass_oe(t, u, np.nan_to_num(y), nominal={**NOMINAL, "m1": -1.0}, L=50)
+
+
+def test_overdamped_modes_and_bad_mode_indices_are_refused():
+    from rtcontrol.mimo import modal_analysis, modal_excitation
+    from rtcontrol.scenarios import TwoMassScenario
+
+    M, D, K = twomass_matrices(**{**TRUE, "d1": 1.0})
+    with pytest.raises(ValueError, match=r"every mode must oscillate"):
+        modal_analysis(M, D, K)
+    with pytest.raises(ValueError, match=r"every mode must oscillate .*the plant at t=0"):
+        TwoMassScenario(d1=1.0)
+    with pytest.raises(ValueError, match=r"^dt must resolve every mode .* got dt=0.0004"):
+        TwoMassScenario(dt=4e-4, t_sim=0.2)
+    with pytest.raises(ValueError, match=r"^m1_step must be \(FRACTION"):
+        TwoMassScenario(m1_step=("a", 1e-7))
+    M, D, K = twomass_matrices(**TRUE)
+    _, _, phi = modal_analysis(M, D, K)
+    with pytest.raises(ValueError, match=r"^mode must be an integer >= 0; got mode=-1"):
+        modal_excitation(np.zeros(2), np.zeros(2), M, D, K, phi, -1, 0.02)
 
 
 def test_sampled_two_mass_plant_is_the_exact_zoh_through_parameter_steps():

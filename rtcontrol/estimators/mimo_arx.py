@@ -32,10 +32,18 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .._validation import check_finite_array, check_integer, check_positive
+from .._validation import (check_finite_array, check_integer, check_positive,
+                           check_samples, check_uniform_grid)
 from ..mimo import TWOMASS_PARAMETERS, twomass_parameters
+from ._fading import scaled_solve, scaled_svd
 
-__all__ = ["MimoArxSettings", "arx_to_mechanical", "arx_window", "estimate_twomass"]
+__all__ = ["COND_MAX", "MimoArxSettings", "arx_to_mechanical", "arx_window",
+           "check_twomass_record", "estimate_twomass"]
+
+#: Largest condition number of a window's column-scaled regression that is
+#: trusted: exact multisine records give ~3e2, forces that do not excite the
+#: two masses independently (u1 = u2, a constant) 1e16 and more.
+COND_MAX = 1e10
 
 
 @dataclass(frozen=True)
@@ -64,35 +72,47 @@ def arx_window(y, u):
     y, u = np.asarray(y, float), np.asarray(u, float)
     p = y.shape[1]
     Phi = np.hstack([y[1:-1], y[:-2], u[1:-1], u[:-2]])
-    Y = y[2:]
-    scale = np.sqrt(np.mean(Phi * Phi, axis=0))
-    scale[scale == 0] = 1.0
-    sol, _, _, sv = np.linalg.lstsq(Phi / scale, Y, rcond=None)
-    theta = sol / scale[:, None]
+    svd = scaled_svd(Phi)  # NaN on rank loss (a force that excites nothing)
+    cols = [scaled_solve(svd, y[2:, j]) for j in range(p)]
+    theta = np.column_stack([c[0] for c in cols])
+    cond = max(c[1] for c in cols)
     q = u.shape[1]
     A1, A2 = -theta[:p].T, -theta[p:2 * p].T
     B1, B2 = theta[2 * p:2 * p + q].T, theta[2 * p + q:].T
-    cond = sv[0] / sv[-1] if sv[-1] > 0 else np.inf
     return (A1, A2, B1, B2), float(cond)
 
 
 def arx_to_mechanical(A1, A2, B1, B2, dt: float, omega_ref: float):
-    """(M, D, K) of a mechanical chain from its ZOH ARX (module docstring).
+    """(M, D, K) of a mechanical chain from its ZOH ARX (module docstring),
+    or None where the ARX is no sampled oscillator: an eigenvalue of Phi on
+    the negative real axis or at an angle of pi (sampled too slowly: the
+    principal logarithm would alias), or a fit that fails.
 
     `omega_ref`: the frequencies of the final fit are 0.5, 0.8, 1.2 and 2
     times it (around the modes)."""
     p = A1.shape[0]
     I, Z = np.eye(p), np.zeros((p, p))
     Phi = np.block([[-A1, I], [-A2, Z]])
+    if not np.all(np.isfinite(Phi)):
+        return None
+    ev = np.linalg.eigvals(Phi)
+    if np.any(np.abs(np.angle(ev)) > np.pi * (1 - 1e-6)) or np.any(np.abs(ev) == 0):
+        return None
     Gam = np.vstack([B1, B2])
-    Ac = scipy.linalg.logm(Phi).real / dt
-    Bc = np.linalg.solve(Phi - np.eye(2 * p), Ac @ Gam)
+    try:
+        Ac = scipy.linalg.logm(Phi).real / dt
+        Bc = np.linalg.solve(Phi - np.eye(2 * p), Ac @ Gam)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
     Cc = np.hstack([I, Z])
     rows, rhs = [], []
     for f in (0.5, 0.8, 1.2, 2.0):
         s = 1j * f * omega_ref
-        G = Cc @ np.linalg.solve(s * np.eye(2 * p) - Ac, Bc)
-        Gi = np.linalg.inv(G)
+        try:
+            G = Cc @ np.linalg.solve(s * np.eye(2 * p) - Ac, Bc)
+            Gi = np.linalg.inv(G)
+        except np.linalg.LinAlgError:
+            return None
         # unknowns m1, m2, c1, c12, c2, d1, d2 of the two-mass chain
         eqs = [([s * s, 0, 1, 1, 0, s, 0], Gi[0, 0]), ([0, 0, 0, -1, 0, 0, 0], Gi[0, 1]),
                ([0, 0, 0, -1, 0, 0, 0], Gi[1, 0]), ([0, s * s, 0, 1, 1, 0, s], Gi[1, 1])]
@@ -100,9 +120,9 @@ def arx_to_mechanical(A1, A2, B1, B2, dt: float, omega_ref: float):
             coef = np.asarray(coef, complex)
             rows += [coef.real, coef.imag]
             rhs += [value.real, value.imag]
-    A, b = np.array(rows), np.array(rhs)
-    scale = np.sqrt(np.mean(A * A, axis=0))
-    x = np.linalg.lstsq(A / scale, b, rcond=None)[0] / scale
+    x, _ = scaled_solve(scaled_svd(np.array(rows)), np.array(rhs))
+    if not np.all(np.isfinite(x)):
+        return None
     m1, m2, c1, c12, c2, d1, d2 = x
     M = np.diag([m1, m2])
     D = np.diag([d1, d2])
@@ -113,6 +133,10 @@ def arx_to_mechanical(A1, A2, B1, B2, dt: float, omega_ref: float):
 def estimate_twomass(t, u, y, *, L: int = 300, every: int = 1,
                      omega_ref: float | None = None) -> dict:
     """Sliding-window estimates of the two-mass system's seven parameters.
+
+    The record must be sampled faster than its modes (omega dt < pi): the
+    sampled model of a slower record is that of the modes' aliases, and no
+    record can tell them apart (`TwoMassScenario` checks its own dt).
 
     Parameters
     ----------
@@ -135,6 +159,45 @@ def estimate_twomass(t, u, y, *, L: int = 300, every: int = 1,
         (NaN before the first window is full, at sample L - 1) and
         ``cond`` of each window's regression.
     """
+    t, u, y, dt = check_twomass_record(t, u, y, L)
+    every = check_integer("every", every, 1)
+    if omega_ref is not None:
+        check_positive("omega_ref", omega_ref)
+    n = t.size
+    out = {f"{p}_hat": np.full(n, np.nan) for p in TWOMASS_PARAMETERS}
+    out["cond"] = np.full(n, np.nan)
+    nan = {p: np.nan for p in TWOMASS_PARAMETERS}
+    last = None
+    for k in range(L - 1, n):
+        if (k - (L - 1)) % every == 0:
+            (A1, A2, B1, B2), cond = arx_window(y[k - L + 1:k + 1], u[k - L + 1:k + 1])
+            mech = None
+            if cond <= COND_MAX:
+                w_ref = omega_ref
+                if w_ref is None:
+                    Phi = np.block([[-A1, np.eye(2)], [-A2, np.zeros((2, 2))]])
+                    w_ref = float(np.max(np.abs(np.log(np.linalg.eigvals(Phi + 0j)))) / dt)
+                mech = arx_to_mechanical(A1, A2, B1, B2, dt, w_ref)
+            last = (nan if mech is None else twomass_parameters(*mech)), cond
+        for p_name, v in last[0].items():
+            out[f"{p_name}_hat"][k] = v
+        out["cond"][k] = last[1]
+    if np.all(np.isnan(out["m1_hat"])):
+        raise ValueError(
+            f"no window of L = {L} samples identifies the two masses (condition number "
+            f"of every window's regression above {COND_MAX:g}, or no sampled "
+            "oscillator): u1 and u2 must excite both masses independently, and dt "
+            "must resolve the modes (omega dt < pi)")
+    out["t"] = t
+    return out
+
+
+def check_twomass_record(t, u, y, L: int):
+    """Check a two-mass record; return (t, u, y, dt) as float arrays.
+
+    Raises ValueError naming what is wrong: u, y without two columns,
+    unequal lengths, a non-finite value (column and row), a non-uniform
+    time grid, fewer than L samples, L < 20."""
     t = check_finite_array("t", t)
     u, y = np.asarray(u, float), np.asarray(y, float)
     if u.ndim != 2 or y.ndim != 2 or u.shape[1] != 2 or y.shape[1] != 2:
@@ -146,25 +209,7 @@ def estimate_twomass(t, u, y, *, L: int = 300, every: int = 1,
     for name, a in (("u", u), ("y", y)):
         for j in range(2):
             check_finite_array(f"{name}{j + 1}", a[:, j])
-    L = check_integer("L", L, 20, t.size, "at most the record's samples")
-    every = check_integer("every", every, 1)
-    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
-    check_positive("dt", dt)
-    n = t.size
-    out = {f"{p}_hat": np.full(n, np.nan) for p in TWOMASS_PARAMETERS}
-    out["cond"] = np.full(n, np.nan)
-    last = None
-    for k in range(L - 1, n):
-        if (k - (L - 1)) % every == 0:
-            (A1, A2, B1, B2), cond = arx_window(y[k - L + 1:k + 1], u[k - L + 1:k + 1])
-            if omega_ref is None:
-                Phi = np.block([[-A1, np.eye(2)], [-A2, np.zeros((2, 2))]])
-                omega_ref = float(np.max(np.abs(np.log(np.linalg.eigvals(Phi + 0j))))
-                                  / dt)
-            M, D, K = arx_to_mechanical(A1, A2, B1, B2, dt, omega_ref)
-            last = twomass_parameters(M, D, K), cond
-        for p_name, v in last[0].items():
-            out[f"{p_name}_hat"][k] = v
-        out["cond"][k] = last[1]
-    out["t"] = t
-    return out
+    L = check_integer("L", L, 20)
+    check_samples(t.size, L, "L")
+    dt = check_uniform_grid("t", t)
+    return t, u, y, dt

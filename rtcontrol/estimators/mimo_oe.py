@@ -12,7 +12,8 @@ differences, warm-started from the previous window. Unlike the ARX
 a regressor error (biased: d off by 900 % at 60 dB, tests/test_mimo.py),
 the output error is the maximum-likelihood fit under white sensor noise.
 
-Status (session 8): offline, numpy (about 50 ms a window); the loop's
+Status (session 8): offline, numpy (about 0.7 s for 20 steps on a
+300-sample window); the loop's
 per-sample kernel is issue 20's next step.
 """
 
@@ -20,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import check_finite_array, check_integer
+from .._validation import check_integer, check_positive
 from ..mimo import TWOMASS_PARAMETERS, mechanical_state_space, twomass_matrices
 from ..sampling import zoh_matrices
 
@@ -106,19 +107,16 @@ def estimate_twomass_oe(t, u, y, *, nominal: dict, L: int = 300, every: int = 25
         ``t``, the ``*_hat`` columns (NaN before the first full window) and
         ``rms`` (each fit's residual RMS).
     """
-    t = check_finite_array("t", t)
-    u, y = np.asarray(u, float), np.asarray(y, float)
-    if u.shape != (t.size, 2) or y.shape != (t.size, 2):
-        raise ValueError(f"u and y must be of shape (len(t), 2) = ({t.size}, 2); got "
-                         f"u {u.shape}, y {y.shape}")
-    L = check_integer("L", L, 20, t.size, "at most the record's samples")
+    from .mimo_arx import check_twomass_record
+
+    t, u, y, dt = check_twomass_record(t, u, y, L)
     every = check_integer("every", every, 1)
+    iters = check_integer("iters", iters, 1)
     missing = [p for p in TWOMASS_PARAMETERS if p not in nominal]
     if missing:
         raise ValueError(f"nominal must give {', '.join(TWOMASS_PARAMETERS)}; "
                          f"missing {', '.join(missing)}")
-    dt = float(np.median(np.diff(t)))
-    lt = np.log([float(nominal[p]) for p in TWOMASS_PARAMETERS])
+    lt = np.log([check_positive(f"nominal {p}", nominal[p]) for p in TWOMASS_PARAMETERS])
     out = {f"{p}_hat": np.full(t.size, np.nan) for p in TWOMASS_PARAMETERS}
     out["rms"] = np.full(t.size, np.nan)
     rms = np.nan
