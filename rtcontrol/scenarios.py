@@ -532,6 +532,24 @@ def _check_sampling(s) -> None:
                              f"ratio); got {what}={d!r} (ratio {zeta:.3g})")
 
 
+def _check_step(name: str, step, positive: bool = False) -> None:
+    """A ``<name>_step`` setting: (FRACTION >= 0, finite VALUE), VALUE > 0 with
+    `positive`; anything else (a non-number included) is named."""
+    ok = isinstance(step, tuple) and len(step) == 2
+    if ok:
+        try:
+            frac, value = (float(v) for v in step)
+        except (TypeError, ValueError):
+            ok = False
+        else:
+            ok = (0 <= frac and math.isfinite(frac) and math.isfinite(value)
+                  and (value > 0 or not positive))
+    if not ok:
+        what = "VALUE > 0" if positive else "finite VALUE"
+        raise ValueError(f"{name}_step must be (FRACTION >= 0, {what}), on the command "
+                         f"line FRACTION,VALUE; got {name}_step={step!r}")
+
+
 def _check_common(s) -> int:
     """Checks both tables share; return the number of samples."""
     for name in ("dt", "t_sim", "obs_factor"):
@@ -557,15 +575,7 @@ def _check_common(s) -> int:
                          "amplitude, so there would be nothing to track); "
                          "got x0=0, v0=0")
     for name in s.parameters:
-        step = getattr(s, f"{name}_step")
-        ok = isinstance(step, tuple) and len(step) == 2
-        if ok:
-            frac, value = (float(v) for v in step)
-            ok = 0 <= frac and math.isfinite(frac) and math.isfinite(value)
-        if not ok:
-            raise ValueError(
-                f"{name}_step must be (FRACTION >= 0, finite VALUE), on the command "
-                f"line FRACTION,VALUE; got {name}_step={step!r}")
+        _check_step(name, getattr(s, f"{name}_step"))
     if s.delta_obs is not None:
         check_positive("delta_obs", s.delta_obs)
     check_open_interval("r", s.r, 0, 1)
@@ -841,20 +851,7 @@ class TwoMassScenario(_Scenario):
             check_positive(name, getattr(self, name))
         n = check_run_length(self.t_sim, self.dt)
         for name in self.parameters:
-            step = getattr(self, f"{name}_step")
-            ok = isinstance(step, tuple) and len(step) == 2
-            if ok:
-                try:
-                    frac, value = (float(v) for v in step)
-                except (TypeError, ValueError):
-                    ok = False
-                else:
-                    ok = (0 <= frac and math.isfinite(frac) and value > 0
-                          and math.isfinite(value))
-            if not ok:
-                raise ValueError(
-                    f"{name}_step must be (FRACTION >= 0, VALUE > 0), on the command "
-                    f"line FRACTION,VALUE; got {name}_step={step!r}")
+            _check_step(name, getattr(self, f"{name}_step"), positive=True)
         check_choice("modes", self.modes, TWOMASS_MODES)
         check_integer("N_exc", self.N_exc, 1, n, _RUN)
         check_integer("L", self.L, 20, n, _RUN)

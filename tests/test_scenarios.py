@@ -173,3 +173,10 @@ def test_the_pll_memory_is_checked_for_the_pll_alone():
     loop_parts(s, "oe")
     with pytest.raises(ValueError, match=r"the PLL's sync filter\) x 8 B per sample"):
         loop_parts(s, "pll")
+
+
+@pytest.mark.parametrize("step", [("a", 1e-7), (0.5, None), (0.5,)], ids=["text", "none", "short"])
+def test_a_step_that_is_not_two_numbers_is_named(step):
+    # one check (`_check_step`) for every scenario's steps
+    with pytest.raises(ValueError, match=r"^m_step must be \(FRACTION >= 0, finite VALUE\)"):
+        LinearScenario(m_step=step)

@@ -38,7 +38,7 @@ from ..mimo import TWOMASS_PARAMETERS, twomass_parameters
 from ._fading import scaled_solve, scaled_svd
 
 __all__ = ["COND_MAX", "MimoArxSettings", "arx_to_mechanical", "arx_window",
-           "check_twomass_record", "estimate_twomass"]
+           "check_twomass_record", "estimate_twomass", "sliding_fits"]
 
 #: Largest condition number of a window's column-scaled regression that is
 #: trusted: exact multisine records give ~3e2, forces that do not excite the
@@ -166,22 +166,22 @@ def estimate_twomass(t, u, y, *, L: int = 300, every: int = 1,
     n = t.size
     out = {f"{p}_hat": np.full(n, np.nan) for p in TWOMASS_PARAMETERS}
     out["cond"] = np.full(n, np.nan)
-    nan = {p: np.nan for p in TWOMASS_PARAMETERS}
-    last = None
-    for k in range(L - 1, n):
-        if (k - (L - 1)) % every == 0:
-            (A1, A2, B1, B2), cond = arx_window(y[k - L + 1:k + 1], u[k - L + 1:k + 1])
-            mech = None
-            if cond <= COND_MAX:
-                w_ref = omega_ref
-                if w_ref is None:
-                    Phi = np.block([[-A1, np.eye(2)], [-A2, np.zeros((2, 2))]])
-                    w_ref = float(np.max(np.abs(np.log(np.linalg.eigvals(Phi + 0j)))) / dt)
-                mech = arx_to_mechanical(A1, A2, B1, B2, dt, w_ref)
-            last = (nan if mech is None else twomass_parameters(*mech)), cond
-        for p_name, v in last[0].items():
-            out[f"{p_name}_hat"][k] = v
-        out["cond"][k] = last[1]
+    nan = {f"{p}_hat": np.nan for p in TWOMASS_PARAMETERS}
+
+    def fit(yw, uw):
+        (A1, A2, B1, B2), cond = arx_window(yw, uw)
+        mech = None
+        if cond <= COND_MAX:
+            w_ref = omega_ref
+            if w_ref is None:
+                Phi = np.block([[-A1, np.eye(2)], [-A2, np.zeros((2, 2))]])
+                w_ref = float(np.max(np.abs(np.log(np.linalg.eigvals(Phi + 0j)))) / dt)
+            mech = arx_to_mechanical(A1, A2, B1, B2, dt, w_ref)
+        est = nan if mech is None else {f"{k}_hat": v
+                                        for k, v in twomass_parameters(*mech).items()}
+        return {**est, "cond": cond}
+
+    sliding_fits(out, y, u, L, every, fit)
     if np.all(np.isnan(out["m1_hat"])):
         raise ValueError(
             f"no window of L = {L} samples identifies the two masses (condition number "
@@ -190,6 +190,19 @@ def estimate_twomass(t, u, y, *, L: int = 300, every: int = 1,
             "must resolve the modes (omega dt < pi)")
     out["t"] = t
     return out
+
+
+def sliding_fits(out: dict, y, u, L: int, every: int, fit) -> None:
+    """The sliding window of both two-mass estimators: at samples L - 1,
+    L - 1 + every, ... ``fit(y_window, u_window) -> {column: value}``; the
+    samples between hold the last fit; columns of `out` (NaN-filled,
+    length len(y)) are written in place."""
+    last = None
+    for k in range(L - 1, y.shape[0]):
+        if (k - (L - 1)) % every == 0:
+            last = fit(y[k - L + 1:k + 1], u[k - L + 1:k + 1])
+        for name, v in last.items():
+            out[name][k] = v
 
 
 def check_twomass_record(t, u, y, L: int):

@@ -107,7 +107,7 @@ def estimate_twomass_oe(t, u, y, *, nominal: dict, L: int = 300, every: int = 25
         ``t``, the ``*_hat`` columns (NaN before the first full window) and
         ``rms`` (each fit's residual RMS).
     """
-    from .mimo_arx import check_twomass_record
+    from .mimo_arx import check_twomass_record, sliding_fits
 
     t, u, y, dt = check_twomass_record(t, u, y, L)
     every = check_integer("every", every, 1)
@@ -119,13 +119,13 @@ def estimate_twomass_oe(t, u, y, *, nominal: dict, L: int = 300, every: int = 25
     lt = np.log([check_positive(f"nominal {p}", nominal[p]) for p in TWOMASS_PARAMETERS])
     out = {f"{p}_hat": np.full(t.size, np.nan) for p in TWOMASS_PARAMETERS}
     out["rms"] = np.full(t.size, np.nan)
-    rms = np.nan
-    for k in range(L - 1, t.size):
-        if (k - (L - 1)) % every == 0:
-            lt, rms = oe_window_fit(lt, y[k - L + 1:k + 1], u[k - L + 1:k + 1], dt,
-                                    iters=iters)
-        for i, p in enumerate(TWOMASS_PARAMETERS):
-            out[f"{p}_hat"][k] = np.exp(lt[i])
-        out["rms"][k] = rms
+    start = [lt]  # warm start: each window from the previous fit
+
+    def fit(yw, uw):
+        start[0], rms = oe_window_fit(start[0], yw, uw, dt, iters=iters)
+        return {**{f"{p}_hat": v for p, v in zip(TWOMASS_PARAMETERS, np.exp(start[0]))},
+                "rms": rms}
+
+    sliding_fits(out, y, u, L, every, fit)
     out["t"] = t
     return out
