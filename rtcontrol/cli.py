@@ -107,6 +107,11 @@ def parse_settings(items, cls, allowed=None) -> dict:
 
 #: what `run`, `compare` and `analyze` run: the loops of the registry
 RUN_ESTIMATORS = {k: kind.estimators for k, kind in LOOPS.items()}
+
+
+def _loops(command: str) -> list:
+    """The loops a command takes (`rtcontrol.registry.LoopKind.commands`)."""
+    return [k for k, kind in LOOPS.items() if command in kind.commands]
 ESTIMATE_ESTIMATORS = {"linear": ("oe", "arx", "modulating"),
                        "duffing": ("modulating",), "vanderpol": ("modulating",),
                        "twomass": ("arx",)}
@@ -152,7 +157,7 @@ def _build_parser() -> argparse.ArgumentParser:
                      "where it applies; same results)")
 
     cmp = sub.add_parser("compare", help="compare every estimator in the same loop")
-    cmp.add_argument("model", choices=list(RUN_ESTIMATORS))
+    cmp.add_argument("model", choices=_loops("compare"))
     cmp.add_argument("--noise", type=float, action="append", default=None,
                      metavar="SIGMA", help="noise level (repeat for several)")
     cmp.add_argument("--seeds", type=int, default=5, metavar="N")
@@ -166,14 +171,14 @@ def _build_parser() -> argparse.ArgumentParser:
 
     ana = sub.add_parser("analyze", help="analysis tools")
     ana.add_argument("what", choices=["observer"])
-    ana.add_argument("model", choices=list(RUN_ESTIMATORS))
+    ana.add_argument("model", choices=_loops("analyze"))
     ana.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings")
     ana.add_argument("--plot", metavar="FILE.png")
 
     trk = sub.add_parser("track", help="the loop without its plant: sensed "
                          "positions on stdin, forces on stdout, one per line")
-    trk.add_argument("model", choices=list(RUN_ESTIMATORS))
+    trk.add_argument("model", choices=_loops("track"))
     trk.add_argument("--estimator", default=None,
                      choices=sorted({e for v in RUN_ESTIMATORS.values() for e in v}))
     trk.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -189,7 +194,7 @@ def _build_parser() -> argparse.ArgumentParser:
     for name, text in (("sweep", "run a loop over a grid of settings, noises, seeds"),
                        ("tune", "auto-tune settings for the fastest settling")):
         sw = sub.add_parser(name, help=text)
-        sw.add_argument("model", choices=list(RUN_ESTIMATORS))
+        sw.add_argument("model", choices=_loops(name))
         if name == "sweep":
             sw.add_argument("--grid", action="append", default=[],
                             metavar='"NAME=V1;V2;..."', help="one axis of the grid")
@@ -321,6 +326,27 @@ def _summary(model, result) -> str:
     return "\n".join(lines)
 
 
+def _twomass_summary(result) -> str:
+    sc = result.scenario
+    lines = [f"rtcontrol run twomass --estimator oe: modes {sc.modes}, {result.t.size} "
+             f"samples, noise {result.noise:g}"]
+    for i in sc.tracked_modes:
+        n = i + 1
+        for q in (f"w{n}_f", f"zeta{n}_f"):
+            st = ", ".join(f"{1e3 * v:.3f} ms" for v in result.settling_times(q))
+            ss = ", ".join(f"{v:.2e}" for v in result.steady_state(q))
+            lines.append(f"  {q}: settling to 1 % after the steps {st}; "
+                         f"steady-state error per segment {ss}")
+        a = result[f"a{n}"][sc.L:] / sc.x0
+        lines.append(f"  mode {n} amplitude / x0 after the first window: "
+                     f"{a.min():.3f} ... {a.max():.3f}")
+    ident = np.mean(np.isfinite(result["m1_hat"]))
+    lines.append(f"  held: {100 * np.mean(result['held']):.1f} % of samples; the seven "
+                 f"parameters identified in {100 * ident:.1f} % (they need both modes "
+                 "excited: Section 5.1's limit)")
+    return "\n".join(lines)
+
+
 def _run(args) -> int:
     estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
     cls = LOOPS[args.model].scenario_class
@@ -337,7 +363,8 @@ def _run(args) -> int:
         fig = result.plot()
         fig.savefig(args.plot, dpi=120)
     if not args.quiet:
-        print(_summary(args.model, result))
+        print(_twomass_summary(result) if args.model == "twomass"
+              else _summary(args.model, result))
         for path in (args.out, args.plot):
             if path:
                 print(f"  wrote {path}")

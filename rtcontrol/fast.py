@@ -460,15 +460,23 @@ def simulate_duffing_fast(
                           record_states=record_states)
 
 
+def _simulate_twomass(scenario, estimator: str = "oe", **kw):
+    from .twomass_loop import simulate_twomass
+
+    return simulate_twomass(scenario, **kw)
+
+
 #: The python-control run of each loop kind.
-_PYTHON_CONTROL = {"linear": simulate_linear, "duffing": simulate_duffing}
+_PYTHON_CONTROL = {"linear": simulate_linear, "duffing": simulate_duffing,
+                   "twomass": _simulate_twomass}
 
 
 def simulate_run(scenario=None, *, estimator: str | None = None,
                  engine: str = "auto", **kw) -> TrackingResult:
     """One run of `scenario`'s loop on the engine `resolve_engine` picks.
 
-    `scenario` is a LinearScenario (default: Table 1) or a DuffingScenario;
+    `scenario` is a LinearScenario (default: Table 1), a DuffingScenario or
+    a TwoMassScenario (python-control only, `rtcontrol.twomass_loop`);
     `estimator` defaults to the loop's (`rtcontrol.registry.LOOPS`);
     `kw` as in `simulate_linear` (noise, seed, progress, chunks).
     """

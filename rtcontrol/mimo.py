@@ -255,7 +255,9 @@ def observer_gain(Phi, C, omega, rate, dt: float) -> np.ndarray:
         # iteration (the freedom left after placing) does not converge, which
         # it reports as a warning; the placement is checked below
         warnings.filterwarnings("ignore", message="Convergence was not reached")
-        L = scipy.signal.place_poles(Phi.T, C.T, poles).gain_matrix.T
+        # maxiter 2: the robustness iteration does not converge here anyway
+        # (150 ms at the default 30, for a gain the check below accepts)
+        L = scipy.signal.place_poles(Phi.T, C.T, poles, maxiter=2).gain_matrix.T
     got = np.sort_complex(np.linalg.eigvals(Phi - L @ C))
     if not np.allclose(got, np.sort_complex(poles), rtol=0, atol=1e-8):
         raise ValueError(f"the observer poles could not be placed (got {got}); "

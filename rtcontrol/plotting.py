@@ -19,7 +19,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["plot_comparison", "plot_identifiability", "plot_observer",
+__all__ = ["plot_comparison", "plot_identifiability", "plot_observer", "plot_twomass",
            "plot_parameters", "plot_response", "plot_result", "plot_validation",
            "plot_sweep", "plot_velocity"]
 
@@ -340,4 +340,41 @@ def plot_validation(t, y, x_sim, *, title: str = ""):
         ax.grid(True, alpha=0.3)
     if title:
         fig.suptitle(title, fontsize="small")
+    return fig
+
+
+def plot_twomass(result, axes=None):
+    """The two-mass loop (issue 20) in one figure: per tracked mode the true
+    (solid red) and used (dashed blue) modal frequency and damping ratio,
+    the modal amplitudes against their set point, and the forces."""
+    s = result.scenario
+    modes = [i + 1 for i in s.tracked_modes]
+    if axes is None:
+        fig, axes = plt.subplots(2 * len(modes) + 2, 1, sharex=True,
+                                 figsize=(8, 2.0 * (2 * len(modes) + 2)))
+    fig = axes[0].figure
+    k, label = _time_scale(result.t)
+    t = k * result.t
+    row = 0
+    for n in modes:
+        for q, unit in ((f"w{n}", "rad/s"), (f"zeta{n}", "")):
+            ax = axes[row]
+            ax.plot(t, result[q], **_TRUE)
+            ax.plot(t, result[f"{q}_f"], label="used", **_EST)
+            ax.set_ylabel(f"{q} {unit}".strip())
+            row += 1
+    axes[0].legend(loc="best", fontsize=8)
+    ax = axes[row]
+    for n in modes:
+        ax.plot(t, result[f"a{n}"] / s.x0, lw=1.0, label=f"mode {n}")
+    ax.axhspan(0.9, 1.1, color="0.9", zorder=0)
+    ax.set_ylabel("amplitude / x0")
+    ax.legend(loc="best", fontsize=8)
+    ax = axes[row + 1]
+    ax.plot(t, result["u1"], lw=0.6, label="u1")
+    ax.plot(t, result["u2"], lw=0.6, label="u2")
+    ax.set_ylabel("force in N")
+    ax.set_xlabel(label)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
     return fig

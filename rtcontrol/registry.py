@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["DUFFING_SIGNALS", "ENGINES", "LOOPS", "LOOP_SIGNALS", "LoopKind",
+__all__ = ["DUFFING_SIGNALS", "ENGINES", "LOOPS", "LOOP_SIGNALS", "LoopKind", "TWOMASS_SIGNALS",
            "loop_kind", "resolve_engine"]
 
 #: Signals of the linear loop (Section 3, Figure 2): the estimator's outputs
@@ -31,6 +31,16 @@ DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
                    "a2_hat", "a3_hat", "cond", "valid", "a2_se", "a3_se",
                    "a2_f", "a3_f", "held", "sat", "ok"]
 
+#: Signals of the two-mass loop (issue 20; `rtcontrol.twomass_loop`) with
+#: both modes tracked: a run's CSV keeps the columns of its tracked modes.
+TWOMASS_SIGNALS = (["u1", "u2", "y1", "y2", "x1", "x2"]
+                   + [f"{q}{i}{s}" for i in (1, 2) for q in ("w", "zeta")
+                      for s in ("", "_hat", "_f")]
+                   + ["a1", "a2"]
+                   + [f"{p}{s}" for s in ("", "_hat")
+                      for p in ("m1", "m2", "c1", "c12", "c2", "d1", "d2")]
+                   + ["held"])
+
 #: Drivers: python-control (every estimator), the compiled per-sample loop,
 #: and 'auto' (compiled where it applies).
 ENGINES = ("auto", "python-control", "fast")
@@ -43,7 +53,7 @@ class LoopKind:
     Attributes
     ----------
     name : str
-        'linear' or 'duffing' (the CLI's model argument).
+        'linear', 'duffing' or 'twomass' (the CLI's model argument).
     scenario : str
         Class name of its scenario in `rtcontrol.scenarios`.
     estimators : tuple of str
@@ -67,6 +77,8 @@ class LoopKind:
     compiled_settings : tuple of (str, object)
         Scenario settings the compiled driver needs at these values (the
         compiled kernels cover the paper's laws).
+    commands : tuple of str
+        The command-line tools that take this loop (``run`` always).
     """
 
     name: str
@@ -80,6 +92,7 @@ class LoopKind:
     compiled: tuple
     compiled_settings: tuple
     variants: tuple = ()
+    commands: tuple = ("run", "compare", "analyze", "track", "sweep", "tune")
 
     @property
     def methods(self) -> tuple:
@@ -156,6 +169,12 @@ LOOPS = {
         reported=("a2", "a3"), peak_band=(0.8, 1.2),
         compiled=("modulating",),
         compiled_settings=(("weights", "cosine"), ("solver", "ls"))),
+    # python-control only (`rtcontrol.twomass_loop`); `run` only
+    "twomass": LoopKind(
+        name="twomass", scenario="TwoMassScenario", estimators=("oe",),
+        signals=TWOMASS_SIGNALS, parameters=("m1", "m2", "c1", "c12", "c2", "d1", "d2"),
+        tracked=("w1", "w2", "zeta1", "zeta2"), reported=("w1", "w2", "zeta1", "zeta2"),
+        peak_band=(0.9, 1.1), compiled=(), compiled_settings=(), commands=("run",)),
 }
 
 
@@ -166,7 +185,8 @@ def loop_kind(what) -> LoopKind:
         if isinstance(what, str):
             raise ValueError(f"model must be one of {', '.join(map(repr, LOOPS))}; "
                              f"got model={what!r}")
-        raise TypeError("scenario must be a LinearScenario or DuffingScenario; got "
+        raise TypeError("scenario must be a LinearScenario, DuffingScenario or "
+                        "TwoMassScenario; got "
                         f"{type(what).__name__}")
     return LOOPS[name]
 
@@ -174,6 +194,8 @@ def loop_kind(what) -> LoopKind:
 def _compiled_summary() -> str:
     parts = []
     for kind in LOOPS.values():
+        if not kind.compiled:
+            continue
         est = " and ".join(kind.compiled)
         opts = ", ".join(f"{k}={v!r}" for k, v in kind.compiled_settings)
         parts.append(f"the {kind.name} loop with the {est} estimator"

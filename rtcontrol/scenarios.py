@@ -815,6 +815,22 @@ class TwoMassScenario(_Scenario):
     obs_ratio : float
         Observer decay rate per mode as a multiple of its frequency
         (`rtcontrol.mimo.observer_gain`; the SISO default 0.43).
+    eta, amp_gain : float
+        Frequency ratio and amplitude gain of each mode's matching law
+        (`rtcontrol.controllers.matching_excitation`; as `LinearScenario`).
+    iters : int
+        Most Levenberg-Marquardt steps per window fit
+        (`rtcontrol.estimators.mimo_oe.oe_window_update`).
+    sigma_ref : float
+        Sensor noise in m at which identifiability is judged where the
+        residual is smaller (default: 60 dB, 1e-3 x0).
+    width : float
+        Relative prior width of each window fit around the estimate at the
+        window's noise (`rtcontrol.estimators.mimo_oe.oe_window_update`).
+    w_se_max, zeta_se_max : float
+        The model takes a fit only while every tracked mode's frequency and
+        damping ratio have relative standard errors at most these
+        (`rtcontrol.mimo_blocks.ModalHoldSettings`).
 
     Status (session 8): the scenario and the loop's pieces exist; the loop
     (registry entry, drivers, ``rtcontrol run twomass``) is issue 20's
@@ -842,13 +858,23 @@ class TwoMassScenario(_Scenario):
     N_exc: int = 50
     L: int = 300
     obs_ratio: float = 0.43
+    eta: float = 1.0
+    amp_gain: float = 10.0
+    iters: int = 6
+    sigma_ref: float = 2e-5
+    width: float = 0.05
+    w_se_max: float = 1e-3
+    zeta_se_max: float = 0.05
 
     kind = "twomass"
     parameters = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
 
     def __post_init__(self):
-        for name in ("dt", "t_sim", "x0", "obs_ratio", *self.parameters):
+        for name in ("dt", "t_sim", "x0", "obs_ratio", "eta", "sigma_ref", "width", "w_se_max",
+                     "zeta_se_max", *self.parameters):
             check_positive(name, getattr(self, name))
+        check_nonnegative("amp_gain", self.amp_gain)
+        check_integer("iters", self.iters, 1, 50)
         n = check_run_length(self.t_sim, self.dt)
         for name in self.parameters:
             _check_step(name, getattr(self, f"{name}_step"), positive=True)

@@ -19,31 +19,56 @@ per-sample kernel is issue 20's next step.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+import scipy.signal
 
 from .._validation import check_integer, check_positive
 from ..mimo import TWOMASS_PARAMETERS, mechanical_state_space, twomass_matrices
 from ..sampling import zoh_matrices
 
-__all__ = ["estimate_twomass_oe", "oe_window_residual", "oe_window_fit"]
+__all__ = ["MODAL", "MimoOESettings", "OE_MIMO_OUTPUTS", "estimate_twomass_oe",
+           "modal_quantities", "oe_window_fit", "oe_window_jacobian", "oe_window_residual",
+           "oe_window_update", "standard_errors", "window_information", "fuse",
+           "CHANGE_CHI2"]
 
 FD_STEP = 1e-6  # relative step of the central differences (ln parameters)
 
 
+def _state_space(theta):
+    """Continuous (A, B) of the two-mass system at `theta` (order
+    `TWOMASS_PARAMETERS`, unchecked): `rtcontrol.mimo.mechanical_state_space`
+    of `twomass_matrices` written out, for the fit's inner loop."""
+    m1, m2, c1, c12, c2, d1, d2 = theta
+    A = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                  [-(c1 + c12) / m1, c12 / m1, -d1 / m1, 0.0],
+                  [c12 / m2, -(c2 + c12) / m2, 0.0, -d2 / m2]])
+    B = np.array([[0.0, 0.0], [0.0, 0.0], [1.0 / m1, 0.0], [0.0, 1.0 / m2]])
+    return A, B
+
+
 def _response(lt, u, dt):
-    """(forced response (L, 2) from zero state, observability (2L, 4))."""
-    A, B, C = mechanical_state_space(*twomass_matrices(*np.exp(lt)))
+    """(forced response (L, 2) from zero state, observability (2L, 4)).
+
+    In the eigenbasis of the ZOH model (Phi = V diag(lam) V^-1, four
+    distinct eigenvalues for oscillating modes) each modal state is a
+    first-order recursion, run by `scipy.signal.lfilter`; C Phi^k =
+    (C V) diag(lam^k) V^-1."""
+    A, B = _state_space(np.exp(lt))
     Phi, Gam = zoh_matrices(A, B, dt)
+    C = np.eye(2, 4)
+    lam, V = np.linalg.eig(Phi)
+    Vi = np.linalg.inv(V)
+    W, CV = Vi @ Gam, C @ V
     L = u.shape[0]
-    x = np.zeros(4)
-    y = np.empty((L, 2))
-    O = np.empty((L, 2, 4))
-    Ck = C.copy()
-    for k in range(L):
-        y[k] = C @ x
-        O[k] = Ck
-        x = Phi @ x + Gam @ u[k]
-        Ck = Ck @ Phi
+    z = np.empty((L, lam.size), complex)
+    for i in range(lam.size):  # z_(k+1) = lam z_k + W u_k, z_0 = 0
+        z[:, i] = scipy.signal.lfilter([0.0, 1.0], [1.0, -lam[i]], u @ W[i])
+    y = (z @ CV.T).real
+    powers = np.exp(np.log(lam)[None, :] * np.arange(L)[:, None])  # lam**k, (L, 4)
+    T = (CV.T[:, :, None] * Vi[:, None, :]).reshape(lam.size, -1)  # C V_i x Vi_i
+    O = (powers @ T).real
     return y, O.reshape(2 * L, 4)
 
 
@@ -52,8 +77,8 @@ def oe_window_residual(lt, y, u, dt: float):
     both outputs), for ln-parameters `lt` (order `TWOMASS_PARAMETERS`)."""
     yf, O = _response(np.asarray(lt, float), u, dt)
     r = (y - yf).ravel()
-    x0, *_ = np.linalg.lstsq(O, r, rcond=None)
-    return r - O @ x0
+    Q, _ = np.linalg.qr(O)
+    return r - Q @ (Q.T @ r)
 
 
 def oe_window_fit(lt0, y, u, dt: float, *, iters: int = 20, tol: float = 1e-12):
@@ -129,3 +154,320 @@ def estimate_twomass_oe(t, u, y, *, nominal: dict, L: int = 300, every: int = 25
     sliding_fits(out, y, u, L, every, fit)
     out["t"] = t
     return out
+
+
+def oe_window_jacobian(lt, y, u, dt: float):
+    """(residual, Jacobian d residual / d ln-parameters) of one window, the
+    Jacobian by central differences of `FD_STEP`."""
+    lt = np.asarray(lt, float)
+    r = oe_window_residual(lt, y, u, dt)
+    J = np.empty((r.size, lt.size))
+    for j in range(lt.size):
+        h = np.zeros(lt.size)
+        h[j] = FD_STEP
+        J[:, j] = (oe_window_residual(lt + h, y, u, dt)
+                   - oe_window_residual(lt - h, y, u, dt)) / (2 * FD_STEP)
+    return r, J
+
+
+def modal_quantities(lt) -> np.ndarray:
+    """(omega_1, omega_2, zeta_1, zeta_2) of ln-parameters `lt`, lowest mode
+    first (`rtcontrol.mimo.modal_analysis` without the shapes), or NaN where a
+    mode does not oscillate."""
+    A, _ = _state_space(np.exp(np.asarray(lt, float)))
+    lam = np.linalg.eigvals(A)
+    lam = lam[lam.imag > 0]
+    if lam.size != 2:
+        return np.full(4, np.nan)
+    lam = lam[np.argsort(np.abs(lam))]
+    return np.concatenate([np.abs(lam), -lam.real / np.abs(lam)])
+
+
+def standard_errors(lt, info) -> np.ndarray:
+    """Relative standard errors of (omega_1, omega_2, zeta_1, zeta_2, the
+    seven parameters) from the Fisher information `info` of the
+    ln-parameters.
+
+    A window fit's information under white sensor noise of standard
+    deviation sigma is J^T J / sigma**2 (the initial state already projected
+    out of the residual, so J is the profile's Jacobian); a quantity
+    q(theta) has the relative variance g^T info^-1 g with g = d ln q /
+    d ln theta (central differences of `modal_quantities`). A direction the
+    data do not see (a mode the forces leave unexcited) has a vanishing
+    eigenvalue and gives the quantities that depend on it an unbounded
+    error (inf).
+    """
+    lt = np.asarray(lt, float)
+    ev, V = np.linalg.eigh(np.asarray(info, float))
+    q0 = modal_quantities(lt)
+    G = np.empty((lt.size, 4))
+    for j in range(lt.size):
+        h = np.zeros(lt.size)
+        h[j] = FD_STEP
+        G[j] = (np.log(modal_quantities(lt + h)) - np.log(modal_quantities(lt - h))) \
+            / (2 * FD_STEP)
+    grads = np.hstack([G, np.eye(lt.size)])  # columns: the 11 quantities
+    proj = V.T @ grads  # (7, 11)
+    seen = ev > max(float(ev[-1]), 0.0) * 1e-13
+    var = np.sum(np.where(seen[:, None], proj * proj / np.where(seen, ev, 1.0)[:, None],
+                          0.0), axis=0)
+    blind = np.any((~seen[:, None]) & (np.abs(proj) > 1e-6), axis=0)
+    se = np.where(blind, np.inf, np.sqrt(var))
+    se[:4] = np.where(np.isfinite(q0), se[:4], np.inf)
+    return se
+
+
+def window_information(J, sigma: float, width: float, share: float = 1.0):
+    """Fisher information a window fit adds to the estimate.
+
+    J^T J / sigma**2 in the directions one window determines better than
+    `width` (relative), none in the others: per singular value s of J the
+    weight (s / sigma)**2 * s**2 / (s**2 + (sigma / width)**2), the share of
+    the window's information that `oe_window_update`'s prior of that width
+    lets into the fit. Without this restriction, directions no window
+    identifies (the other mode's parameters while one mode is excited) would
+    gain information window by window while their values never move.
+    `share`: the window's weight (N_exc / L for windows that overlap).
+    """
+    _, S, Vt = np.linalg.svd(J, full_matrices=False)
+    s2 = S * S
+    w = share * s2 / sigma ** 2 * s2 / (s2 + (sigma / width) ** 2)
+    return (Vt.T * w) @ Vt
+
+
+def oe_window_update(lt0, y, u, dt: float, *, iters: int = 6, rcond: float = 1e-5,
+                     width: float = 0.05, max_step: float = 0.3, tol: float = 1e-9):
+    """A few Levenberg-Marquardt steps on one window from `lt0` (the loop's
+    warm start).
+
+    Each step is -V diag(s / (s**2 + lam)) U^T r from the SVD of the
+    Jacobian, lam = max((rcond s_max)**2, (rms / width)**2) (raised
+    tenfold while a step does not lower the cost). The second term is a
+    prior of relative width `width` around the start at the window's
+    noise level (its residual RMS): a direction one window determines
+    worse than `width` keeps its previous value instead of taking up the
+    noise, which is how one excited mode leaves the other's parameters
+    alone. Noise-free windows (RMS -> 0) are fitted exactly; repeated
+    windows move a damped direction on toward the data (a proximal
+    iteration). A step is scaled down to at most `max_step` in any
+    ln-parameter; the steps end after `iters`, or after one below `tol`.
+
+    Returns
+    -------
+    lt, rms, J, cond
+        The ln-parameters, the residual RMS, the Jacobian at `lt` and the
+        condition number of that Jacobian (its singular values' ratio).
+    """
+    lt = np.array(lt0, float)
+    r, J = oe_window_jacobian(lt, y, u, dt)
+    cost = r @ r
+    for _ in range(iters):
+        U, S, Vt = np.linalg.svd(J, full_matrices=False)
+        lam = max((rcond * S[0]) ** 2, cost / r.size / (width * width))
+        Ur = U.T @ r
+        for _ in range(8):
+            step = -Vt.T @ (S / (S * S + lam) * Ur)
+            big = np.max(np.abs(step))
+            if big > max_step:
+                step *= max_step / big
+            new = lt + step
+            if np.all(np.isfinite(modal_quantities(new))):
+                r_new = oe_window_residual(new, y, u, dt)
+                if r_new @ r_new < cost:
+                    break
+            lam *= 10.0
+        else:
+            break
+        lt, r, cost = new, r_new, r_new @ r_new
+        if np.max(np.abs(step)) < tol:
+            break  # converged: the Jacobian at lt is the last one's
+        J = oe_window_jacobian(lt, y, u, dt)[1]
+    S = np.linalg.svd(J, compute_uv=False)
+    cond = float(S[0] / S[-1]) if S[-1] > 0 else np.inf
+    return lt, float(np.sqrt(cost / r.size)), J, cond
+
+
+#: The estimator block's outputs: its estimate of the seven parameters
+#: (``<p>_est``, the window fits fused since the last detected change), the
+#: estimate's modal quantities (``<q>_hat``), those of the latest window fit
+#: alone (``<q>_win``), the
+#: relative standard errors of the estimate (`standard_errors`) at the
+#: windows' own noise (``<q>_se``) and at no less than `sigma_ref`
+#: (``<q>_se_ref``: what a sensor of that noise would identify), and of the
+#: latest window: its Jacobian's condition number, residual RMS, whether a
+#: fit exists yet and whether it restarted the memory (a change).
+MODAL = ("w1", "w2", "zeta1", "zeta2")
+OE_MIMO_OUTPUTS = ([f"{p}_est" for p in TWOMASS_PARAMETERS]
+                   + [f"{q}_hat" for q in MODAL] + [f"{q}_win" for q in MODAL]
+                   + [f"{q}_se" for q in (*MODAL, *TWOMASS_PARAMETERS)]
+                   + [f"{q}_se_ref" for q in (*MODAL, *TWOMASS_PARAMETERS)]
+                   + ["cond", "rms", "fitted", "reset"])
+
+#: A window fit restarts the estimate when the estimate's residual on that
+#: window exceeds the fit's by more than this many noise variances (the
+#: excess is chi-square with 7 degrees of freedom while the estimate is
+#: consistent: 50 is beyond its 1e-7 quantile).
+CHANGE_CHI2 = 50.0
+
+
+def fuse(lt_est, info_est, lt_fit, info_fit):
+    """Information-weighted combination of the estimate and a new window
+    fit, both ln-parameters with their Fisher information: the least-squares
+    estimate of constant parameters from both. Directions neither sees keep
+    the fit's values (a tiny ridge toward it)."""
+    info = info_est + info_fit
+    ridge = 1e-12 * max(float(np.trace(info)), 1e-300) * np.eye(lt_fit.size)
+    lt = np.linalg.solve(info + ridge, info_est @ lt_est + info_fit @ lt_fit
+                         + ridge @ lt_fit)
+    return lt, info
+
+
+@dataclass(frozen=True)
+class MimoOESettings:
+    """Settings of the two-mass loop's estimator block and its state layout.
+
+    Parameters
+    ----------
+    dt : float
+    nominal : tuple of 7 float
+        Parameters the first fit starts from (order `TWOMASS_PARAMETERS`).
+    L, N_exc : int
+        Window and fit interval in samples (a fit every N_exc samples once
+        L are recorded, right after the controller's update).
+    iters : int
+        Most Levenberg-Marquardt steps per fit (warm start: one in steady
+        state; after a parameter step up to 6, tests/test_twomass_loop.py).
+    sigma_ref : float
+        Sensor noise in m the standard errors assume where the residual is
+        smaller (noise-free data): identifiability is judged at this level.
+    width : float
+        Prior width of a window fit around the estimate, relative, at the
+        window's noise (`oe_window_update`).
+
+    Notes
+    -----
+    Every fit runs `oe_window_update` from the estimate, then either fuses
+    the fit into the estimate (`fuse`; each window's information weighted
+    N_exc / L, since consecutive windows share all but N_exc samples, and
+    by the window's own noise, its residual RMS) or, where the estimate no
+    longer explains the window (`CHANGE_CHI2`: a parameter step), restarts
+    the estimate from the fit. The standard errors come from a second sum
+    of the same informations with the noise floored at `sigma_ref`. So the estimate's
+    memory reaches back to the last change instead of one window: in steady
+    state at 60 dB the damping ratios of a single window are 6-80 % uncertain
+    (the resonant forces leave the modal masses weakly identified), the
+    fused ones about 1 % (README).
+
+    State: the window of (u1, u2, y1, y2), oldest first (4 L numbers), the
+    sample count, the samples since the last fit, the estimate's
+    information and the one at `sigma_ref` (7 x 7 each) and the outputs
+    (`OE_MIMO_OUTPUTS`).
+    """
+
+    dt: float
+    nominal: tuple
+    L: int
+    N_exc: int
+    iters: int = 6
+    sigma_ref: float = 2e-5
+    width: float = 0.05
+
+    def __post_init__(self):
+        check_positive("dt", self.dt)
+        check_integer("L", self.L, 20)
+        check_integer("N_exc", self.N_exc, 1)
+        check_integer("iters", self.iters, 1)
+        check_positive("sigma_ref", self.sigma_ref)
+        if len(self.nominal) != len(TWOMASS_PARAMETERS):
+            raise ValueError(f"nominal must give {len(TWOMASS_PARAMETERS)} values "
+                             f"({', '.join(TWOMASS_PARAMETERS)}); got {len(self.nominal)}")
+        for p, v in zip(TWOMASS_PARAMETERS, self.nominal):
+            check_positive(f"nominal {p}", v)
+
+    @classmethod
+    def from_scenario(cls, s) -> "MimoOESettings":
+        """The settings a `TwoMassScenario` gives the estimator."""
+        return cls(s.dt, tuple(float(getattr(s, p)) for p in TWOMASS_PARAMETERS),
+                   s.L, s.N_exc, s.iters, s.sigma_ref, s.width)
+
+    @property
+    def n_window(self) -> int:
+        return 4 * self.L
+
+    def state_labels(self) -> list:
+        w = [f"{s}[{k}]" for k in range(self.L) for s in ("u1", "u2", "y1", "y2")]
+        info = [f"{m}[{i},{j}]" for m in ("info", "info_ref")
+                for i in range(7) for j in range(7)]
+        return w + ["n", "count"] + info + OE_MIMO_OUTPUTS
+
+    @property
+    def n_memory(self) -> int:
+        """Where the outputs start in the state."""
+        return self.n_window + 2 + 98
+
+    def initial_state(self) -> np.ndarray:
+        x = np.zeros(self.n_memory + len(OE_MIMO_OUTPUTS))
+        out = x[self.n_memory:]
+        out[:7] = self.nominal
+        out[7:11] = out[11:15] = modal_quantities(np.log(self.nominal))
+        out[15:37] = np.inf
+        out[37] = np.inf  # cond
+        return x
+
+    def update(self, x, u1, u2, y1, y2) -> np.ndarray:
+        """One sample: record (u, y), fit the window every N_exc samples."""
+        x = np.array(x, float)
+        W, L = self.n_window, self.L
+        x[:W - 4] = x[4:W]
+        x[W - 4:W] = (u1, u2, y1, y2)
+        n = int(x[W]) + 1
+        x[W] = min(n, L)
+        count = int(x[W + 1])
+        x[W + 1] = (count + 1) % self.N_exc
+        if n >= L and count == 0:
+            rec = x[:W].reshape(L, 4)
+            y, u = rec[:, 2:], rec[:, :2]
+            info = x[W + 2:W + 51].reshape(7, 7)
+            info_ref = x[W + 51:W + 100].reshape(7, 7)
+            out = x[self.n_memory:]
+            lt_est = np.log(out[:7])
+            lt, rms, J, cond = oe_window_update(lt_est, y, u, self.dt, iters=self.iters,
+                                                width=self.width)
+            # the fit's noise: its residual (floored far below any sensor)
+            sigma = max(rms, 1e-12 * float(np.sqrt(np.mean(y * y))), 1e-300)
+            share = self.N_exc / L
+            r_est = oe_window_residual(lt_est, y, u, self.dt)
+            excess = (r_est @ r_est - rms * rms * r_est.size) / (sigma * sigma)
+            reset = out[39] < 0.5 or not excess <= CHANGE_CHI2
+            info_fit = window_information(J, sigma, self.width, share)
+            ref_fit = window_information(J, max(rms, self.sigma_ref), self.width, share)
+            if reset:
+                lt_new, info_new, ref_new = lt, info_fit, ref_fit
+            else:
+                lt_new, info_new = fuse(lt_est, info, lt, info_fit)
+                ref_new = info_ref + ref_fit
+            x[W + 2:W + 51] = info_new.ravel()
+            x[W + 51:W + 100] = ref_new.ravel()
+            out[:7] = np.exp(lt_new)
+            out[7:11] = modal_quantities(lt_new)
+            out[11:15] = modal_quantities(lt)
+            out[15:26] = standard_errors(lt_new, info_new)
+            out[26:37] = standard_errors(lt_new, ref_new)
+            out[37:41] = cond, rms, 1.0, float(reset)
+        return x
+
+    def block(self, name: str = "estimator"):
+        import control as ct
+
+        W = self.n_memory
+
+        def updfcn(t, x, u, params):
+            return self.update(x, *u)
+
+        def outfcn(t, x, u, params):
+            out = np.asarray(x[W:], float)
+            return np.where(np.isfinite(out), out, 1e300)  # no inf on the wires
+
+        return ct.nlsys(updfcn, outfcn, inputs=["u1", "u2", "y1", "y2"],
+                        outputs=OE_MIMO_OUTPUTS, states=self.state_labels(),
+                        dt=self.dt, name=name)

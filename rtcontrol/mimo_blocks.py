@@ -1,0 +1,259 @@
+"""The two-mass loop's hold, observer and controller blocks (issue 20, item 4).
+
+Each block's settings object owns its kernel, state layout and
+python-control block, as the SISO blocks do (`rtcontrol.safety`,
+`rtcontrol.observers`, `rtcontrol.controllers`); `rtcontrol.twomass_loop`
+joins them.
+
+- `ModalHoldSettings`: the safety logic. The model in use (``<p>_f``) takes
+  a window's fit only while every tracked mode's frequency and damping
+  ratio are identified (relative standard errors at most `w_se_max`,
+  `zeta_se_max`); otherwise it holds the last (``held`` = 1).
+- `ModalObserverSettings`: the observer of the n-DOF ZOH model rebuilt from
+  the model in use, poles placed per mode (`rtcontrol.mimo.observer_gain`).
+- `ModalControllerSettings`: every N_exc samples the matching excitation of
+  each tracked mode (`rtcontrol.mimo.modal_excitation`, Section 3.1 in modal
+  coordinates), superposed; each force component is held with the ZOH
+  midpoint correction of `rtcontrol.controllers.harmonic_value`.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validation import check_integer, check_nonnegative, check_positive
+from .mimo import (TWOMASS_PARAMETERS, mechanical_state_space, modal_analysis,
+                   modal_excitation, observer_gain, twomass_matrices)
+
+__all__ = ["ModalControllerSettings", "ModalHoldSettings", "ModalObserverSettings",
+           "model_in_use"]
+
+_F = [f"{p}_f" for p in TWOMASS_PARAMETERS]
+
+
+@functools.lru_cache(maxsize=32)
+def model_in_use(theta: tuple, dt: float, obs_ratio: float):
+    """(M, D, K, Phi, Gamma, L_obs, omega, shapes) of parameters `theta`: the
+    ZOH model, its observer gain (decay rate ``obs_ratio * omega_i`` per
+    mode) and its modes; cached, since the model changes only at a fit."""
+    from .sampling import zoh_matrices
+
+    M, D, K = twomass_matrices(*theta)
+    A, B, C = mechanical_state_space(M, D, K)
+    Phi, Gam = zoh_matrices(A, B, dt)
+    omega, _, phi = modal_analysis(M, D, K)
+    L = observer_gain(Phi, C, omega, obs_ratio * omega, dt)
+    return M, D, K, Phi, Gam, L, omega, phi
+
+
+@dataclass(frozen=True)
+class ModalHoldSettings:
+    """The two-mass loop's safety block: which fit the model takes.
+
+    Parameters
+    ----------
+    dt : float
+    nominal : tuple of 7 float
+        The model in use until the first accepted fit.
+    tracked : tuple of int
+        Modes (0: the lower) whose frequency and damping must be identified.
+    w_se_max, zeta_se_max : float
+        Largest relative standard errors (`rtcontrol.estimators.mimo_oe.
+        standard_errors`) of a tracked mode's frequency and damping ratio at
+        which the estimate is taken.
+
+    Notes
+    -----
+    State: the model in use (7 parameters) and ``held``.
+    """
+
+    dt: float
+    nominal: tuple
+    tracked: tuple
+    w_se_max: float
+    zeta_se_max: float
+
+    def __post_init__(self):
+        check_positive("w_se_max", self.w_se_max)
+        check_positive("zeta_se_max", self.zeta_se_max)
+
+    @classmethod
+    def from_scenario(cls, s) -> "ModalHoldSettings":
+        return cls(s.dt, tuple(float(getattr(s, p)) for p in TWOMASS_PARAMETERS),
+                   s.tracked_modes, s.w_se_max, s.zeta_se_max)
+
+    def state_labels(self) -> list:
+        return [*TWOMASS_PARAMETERS, "held"]
+
+    def initial_state(self) -> np.ndarray:
+        return np.array([*self.nominal, 1.0])
+
+    def accepts(self, w_se, zeta_se, fitted) -> bool:
+        """Whether a fit with these standard errors (per mode) is taken."""
+        return bool(fitted) and all(w_se[i] <= self.w_se_max
+                                    and zeta_se[i] <= self.zeta_se_max
+                                    for i in self.tracked)
+
+    def update(self, x, fit, w_se, zeta_se, fitted) -> np.ndarray:
+        if self.accepts(w_se, zeta_se, fitted):
+            return np.array([*fit, 0.0])
+        return np.array([*x[:7], 1.0])
+
+    def block(self, name: str = "safety"):
+        import control as ct
+
+        from .estimators.mimo_oe import MODAL
+
+        inputs = ([f"{p}_est" for p in TWOMASS_PARAMETERS]
+                  + [f"{q}_se" for q in MODAL] + ["fitted"])
+
+        def updfcn(t, x, u, params):
+            return self.update(x, u[:7], u[7:9], u[9:11], u[11] > 0.5)
+
+        def outfcn(t, x, u, params):
+            return np.asarray(x, float)
+
+        return ct.nlsys(updfcn, outfcn, inputs=inputs, outputs=[*_F, "held"],
+                        states=self.state_labels(), dt=self.dt, name=name)
+
+
+@dataclass(frozen=True)
+class ModalObserverSettings:
+    """The Luenberger observer of the two-mass ZOH model in use.
+
+    x_(k+1) = Phi x_k + Gamma u_k + L (y_k - C x_k), (Phi, Gamma, L) from
+    the model in use (`model_in_use`); output x_k (the prediction from
+    y up to k - 1), state (q1, q2, v1, v2).
+    """
+
+    dt: float
+    obs_ratio: float
+
+    def __post_init__(self):
+        check_positive("obs_ratio", self.obs_ratio)
+
+    @classmethod
+    def from_scenario(cls, s) -> "ModalObserverSettings":
+        return cls(s.dt, s.obs_ratio)
+
+    def state_labels(self) -> list:
+        return ["qhat1", "qhat2", "vhat1", "vhat2"]
+
+    def initial_state(self, q0) -> np.ndarray:
+        """At the known initial deflection, velocity unknown (zero)."""
+        return np.array([*q0, 0.0, 0.0])
+
+    def update(self, x, y, u, theta) -> np.ndarray:
+        *_, Phi, Gam, L, _, _ = model_in_use(tuple(theta), self.dt, self.obs_ratio)
+        x = np.asarray(x, float)
+        return Phi @ x + Gam @ u + L @ (y - x[:2])
+
+    def block(self, name: str = "observer"):
+        import control as ct
+
+        def updfcn(t, x, u, params):
+            return self.update(x, u[:2], u[2:4], u[4:11])
+
+        def outfcn(t, x, u, params):
+            return np.asarray(x, float)
+
+        return ct.nlsys(updfcn, outfcn, inputs=["y1", "y2", "u1", "u2", *_F],
+                        outputs=self.state_labels(), states=self.state_labels(),
+                        dt=self.dt, name=name)
+
+
+@dataclass(frozen=True)
+class ModalControllerSettings:
+    """The matching excitation of each tracked mode, superposed.
+
+    Parameters
+    ----------
+    dt : float
+    tracked : tuple of int
+    N_exc : int
+        Update interval in samples.
+    x_set : float
+        Set point of each tracked mode's largest physical amplitude in m.
+    eta, amp_gain : float
+        As `rtcontrol.controllers.matching_excitation`.
+    obs_ratio : float
+        The observer's (the model in use is shared, `model_in_use`).
+
+    Notes
+    -----
+    State: per tracked mode (F1_re, F2_re, F1_im, F2_im, Omega), then the
+    anchor time t_a and the samples since the last update.
+    """
+
+    dt: float
+    tracked: tuple
+    N_exc: int
+    x_set: float
+    eta: float
+    amp_gain: float
+    obs_ratio: float
+
+    def __post_init__(self):
+        check_integer("N_exc", self.N_exc, 1)
+        check_positive("x_set", self.x_set)
+        check_positive("eta", self.eta)
+        check_nonnegative("amp_gain", self.amp_gain)
+
+    @classmethod
+    def from_scenario(cls, s) -> "ModalControllerSettings":
+        return cls(s.dt, s.tracked_modes, s.N_exc, s.x0, s.eta, s.amp_gain, s.obs_ratio)
+
+    def state_labels(self) -> list:
+        per = [f"mode{i + 1}_{s}" for i in self.tracked
+               for s in ("F1_re", "F2_re", "F1_im", "F2_im", "Omega")]
+        return per + ["t_a", "count"]
+
+    def design(self, q, v, theta, t: float) -> np.ndarray:
+        """The state right after an update at `t` from the state (q, v)."""
+        M, D, K, *_, phi = model_in_use(tuple(theta), self.dt, self.obs_ratio)
+        x = []
+        for i in self.tracked:
+            F, Omega = modal_excitation(q, v, M, D, K, phi, i, self.x_set, self.eta,
+                                        self.amp_gain)
+            x += [F.real[0], F.real[1], F.imag[0], F.imag[1], Omega]
+        return np.array([*x, t, 1 % self.N_exc])
+
+    def initial_state(self, q0, theta) -> np.ndarray:
+        return self.design(q0, np.zeros(2), theta, 0.0)
+
+    def update(self, x, t: float, q, v, theta) -> np.ndarray:
+        if int(x[-1]) == 0:
+            return self.design(q, v, theta, t)
+        x = np.array(x, float)
+        x[-1] = (int(x[-1]) + 1) % self.N_exc
+        return x
+
+    def output(self, x, t: float) -> np.ndarray:
+        """(u1, u2) held over [t, t + dt)."""
+        from .controllers import harmonic_value
+
+        one = np.ones(1)
+        tau = t - x[-2]
+        u = np.zeros(2)
+        for k in range(len(self.tracked)):
+            F1r, F2r, F1i, F2i, Omega = x[5 * k:5 * k + 5]
+            u[0] += harmonic_value(np.array([F1r]), np.array([F1i]), one, Omega, tau, self.dt)
+            u[1] += harmonic_value(np.array([F2r]), np.array([F2i]), one, Omega, tau, self.dt)
+        return u
+
+    def block(self, name: str = "controller"):
+        import control as ct
+
+        def updfcn(t, x, u, params):
+            return self.update(x, float(t), u[:2], u[2:4], u[4:11])
+
+        def outfcn(t, x, u, params):
+            return self.output(np.asarray(x, float), float(t))
+
+        return ct.nlsys(updfcn, outfcn,
+                        inputs=["qhat1", "qhat2", "vhat1", "vhat2", *_F],
+                        outputs=["u1", "u2"], states=self.state_labels(), dt=self.dt,
+                        name=name)

@@ -1,0 +1,291 @@
+"""The two-mass resonance-tracking loop (paper Section 5.2.1, issue 20).
+
+    plant (exact ZOH) --x1, x2--> sensor (+ noise1, noise2) --y1, y2--> estimator --> safety
+         ^                                               \\-----> observer --> controller
+         \\---------------------------- u1, u2 ---------------------------------------/
+
+joined with `control.interconnect` by signal name and run with
+`control.input_output_response` (`simulate_twomass`). The blocks: the
+sampled `rtcontrol.mimo.twomass_plant`; the windowed output-error fit of
+the seven parameters (`rtcontrol.estimators.mimo_oe.MimoOESettings`); the
+hold, observer and controller of `rtcontrol.mimo_blocks`. Only the
+python-control driver runs this loop: the compiled driver's kernels are the
+SISO loops' (their fit is a 3-parameter solve), and the MIMO fit is numpy
+linear algebra that a compiled loop would not speed up (about 15 ms per fit,
+one fit per N_exc samples).
+
+The result (`TwoMassResult`) has the issue's CSV columns: ``t, u1, u2, y1,
+y2`` (and the true x1, x2); per tracked mode i the true, raw and used modal
+angular frequency and damping ratio (``w<i>, w<i>_hat, w<i>_f, zeta<i>,
+zeta<i>_hat, zeta<i>_f``: raw is the estimator's output, used is what
+the safety logic passes on) and the true modal amplitude ``a<i>`` (its
+largest physical amplitude, in m); the true parameters and their
+estimates ``<p>_hat``
+(NaN where the data do not identify them at the reference noise
+``sigma_ref``: either mode's frequency or damping ratio with a relative
+standard error above `TwoMassScenario.w_se_max`, ``zeta_se_max``, the
+parameter's above `P_SE_MAX`, or before the first fit) and ``held``. The
+seven parameters need both modes excited.
+"""
+
+from __future__ import annotations
+
+import sys as _sys
+
+import numpy as np
+
+from .mimo import TWOMASS_PARAMETERS, modal_analysis, twomass_matrices
+
+__all__ = ["P_SE_MAX", "TwoMassResult", "simulate_twomass", "twomass_loop",
+           "twomass_initial_state"]
+
+#: A physical parameter's estimate is reported (``<p>_hat``) where its
+#: relative standard error at the window's noise is at most this.
+P_SE_MAX = 0.05
+
+
+def _sensor(dt: float):
+    import control as ct
+
+    def outfcn(t, x, u, params):
+        return np.asarray(u[:2], float) + np.asarray(u[2:], float)
+
+    return ct.nlsys(None, outfcn, inputs=["x1", "x2", "noise1", "noise2"],
+                    outputs=["y1", "y2"], dt=dt, name="sensor")
+
+
+def _parts(s):
+    from .estimators.mimo_oe import MimoOESettings
+    from .mimo_blocks import ModalControllerSettings, ModalHoldSettings, ModalObserverSettings
+
+    return {"estimator": MimoOESettings.from_scenario(s),
+            "safety": ModalHoldSettings.from_scenario(s),
+            "observer": ModalObserverSettings.from_scenario(s),
+            "controller": ModalControllerSettings.from_scenario(s)}
+
+
+def initial_deflection(s) -> np.ndarray:
+    """q at t = 0: each tracked mode at its set point (the nominal shapes,
+    largest entry x0), at rest, as the SISO loop starts at (x0, 0)."""
+    M, D, K = twomass_matrices(*(getattr(s, p) for p in TWOMASS_PARAMETERS))
+    _, _, phi = modal_analysis(M, D, K)
+    return sum(s.x0 * phi[:, i] / np.max(np.abs(phi[:, i])) for i in s.tracked_modes)
+
+
+def twomass_loop(s):
+    """The closed loop of a `TwoMassScenario` as a `control.InterconnectedSystem`
+    (inputs ``noise1, noise2``; outputs: every block's signals)."""
+    import control as ct
+
+    from .mimo import twomass_plant
+    from .sampling import sampled_plant
+
+    st = _parts(s)
+    values = {p: getattr(s, p) for p in TWOMASS_PARAMETERS}
+    plant = sampled_plant(twomass_plant(s.schedule, **values), s.dt, name="plant")
+    blocks = [plant, _sensor(s.dt)] + [st[b].block(b) for b in
+                                       ("estimator", "safety", "observer", "controller")]
+    outputs = []
+    for b in blocks:
+        outputs += [o for o in b.output_labels if o not in outputs]
+    return ct.interconnect(blocks, inplist=["noise1", "noise2"], inputs=["noise1", "noise2"],
+                           outlist=outputs, outputs=outputs, check_unused=False,
+                           name="twomass_loop")
+
+
+def twomass_initial_state(loop, s) -> np.ndarray:
+    """Plant and observer at `initial_deflection` (observer velocity
+    unknown: zero), controller designed there at t = 0 from the nominal
+    model, estimator empty, safety at the nominal model (held)."""
+    st = _parts(s)
+    q0 = initial_deflection(s)
+    nominal = st["estimator"].nominal
+    x = {"plant": np.array([*q0, 0.0, 0.0]),
+         "estimator": st["estimator"].initial_state(),
+         "safety": st["safety"].initial_state(),
+         "observer": st["observer"].initial_state(q0),
+         "controller": st["controller"].initial_state(q0, nominal)}
+    return np.concatenate([x.get(sub.name, np.zeros(sub.nstates)) for sub in loop.syslist])
+
+
+def simulate_twomass(s=None, *, noise: float = 0.0, seed: int | None = None,
+                     progress: bool | None = None, chunks: int = 20) -> "TwoMassResult":
+    """Run the two-mass loop of `s` (default `TwoMassScenario()`).
+
+    `noise`: standard deviation in m of independent Gaussian noise on each
+    sensor (seed `seed`); the run is split into `chunks` calls of
+    `control.input_output_response` to show progress on stderr (default:
+    when stderr is a terminal).
+    """
+    import control as ct
+
+    from ._validation import check_integer, check_nonnegative
+    from .errors import SimulationError
+    from .loops import _progress
+    from .scenarios import TwoMassScenario
+
+    s = TwoMassScenario() if s is None else s
+    noise = check_nonnegative("noise", noise)
+    chunks = check_integer("chunks", chunks, 1)
+    loop = twomass_loop(s)
+    x = twomass_initial_state(loop, s)
+    timepts = s.timepts
+    w = np.random.default_rng(seed).normal(0.0, 1.0, (2, timepts.size)) * noise
+    show = _sys.stderr.isatty() if progress is None else progress
+    edges = np.unique(np.linspace(0, timepts.size - 1, chunks + 1).astype(int))
+    pieces = []
+    for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        try:
+            resp = ct.input_output_response(loop, timepts[a:b + 1], w[:, a:b + 1],
+                                            initial_state=x)
+        except (RuntimeError, FloatingPointError, OverflowError,
+                np.linalg.LinAlgError, ValueError) as exc:
+            raise SimulationError(timepts[a], timepts[b], exc) from exc
+        x = resp.states[:, -1]
+        pieces.append(resp)
+        if show:
+            _progress((i + 1) / (len(edges) - 1), _sys.stderr)
+    return TwoMassResult.from_responses(pieces, s, noise, seed)
+
+
+class TwoMassResult:
+    """A two-mass run: `signals` (name -> array over `t`), the scenario,
+    noise and seed. Columns: the module docstring."""
+
+    def __init__(self, signals: dict, scenario, noise: float, seed):
+        self.signals, self.scenario, self.noise, self.seed = signals, scenario, noise, seed
+
+    @classmethod
+    def from_responses(cls, pieces, s, noise, seed) -> "TwoMassResult":
+        labels = pieces[0].output_labels
+        y = np.hstack([pieces[0].outputs] + [p.outputs[:, 1:] for p in pieces[1:]])
+        t = np.concatenate([pieces[0].time] + [p.time[1:] for p in pieces[1:]])
+        raw = {name: y[i] for i, name in enumerate(labels)}
+        sig = {"t": t}
+        for k in ("u1", "u2", "y1", "y2", "x1", "x2"):
+            sig[k] = raw[k]
+        true = np.column_stack([raw[p] for p in TWOMASS_PARAMETERS])
+        used = np.column_stack([raw[f"{p}_f"] for p in TWOMASS_PARAMETERS])
+        fitted = raw["fitted"] > 0.5
+        tw, tz, amp = _modal_tracks(true, np.vstack([raw["x1"], raw["x2"]]),
+                                    np.vstack([raw["v1"], raw["v2"]]))
+        fw, fz, _ = _modal_tracks(used)
+        for i in s.tracked_modes:
+            n = i + 1
+            for q, tr, f in (("w", tw, fw), ("zeta", tz, fz)):
+                sig[f"{q}{n}"] = tr[i]
+                sig[f"{q}{n}_hat"] = np.where(fitted, raw[f"{q}{n}_hat"], np.nan)
+                sig[f"{q}{n}_f"] = f[i]
+                sig[f"{q}{n}_win"] = np.where(fitted, raw[f"{q}{n}_win"], np.nan)
+                sig[f"{q}{n}_se"] = _se(raw[f"{q}{n}_se"], fitted)
+                sig[f"{q}{n}_se_ref"] = _se(raw[f"{q}{n}_se_ref"], fitted)
+            sig[f"a{n}"] = amp[i]
+        for j, p in enumerate(TWOMASS_PARAMETERS):
+            sig[p] = true[:, j]
+        # the seven parameters need both modes: reported where the loop excites
+        # both (an untracked mode is excited only while the model in use is
+        # wrong, by the force shape of that model: not a measurement the loop
+        # controls) and both modes' frequencies and damping ratios are
+        # identified at the reference noise, and the parameter itself
+        both = np.all([_se(raw[f"{q}{n}_se_ref"], fitted) <= lim for n in (1, 2)
+                       for q, lim in (("w", s.w_se_max), ("zeta", s.zeta_se_max))], axis=0)
+        both &= len(s.tracked_modes) == 2
+        for p in TWOMASS_PARAMETERS:
+            se = _se(raw[f"{p}_se_ref"], fitted)
+            sig[f"{p}_hat"] = np.where(both & (se <= P_SE_MAX), raw[f"{p}_est"], np.nan)
+        sig["cond"] = np.where(fitted, raw["cond"], np.nan)
+        sig["held"] = raw["held"]
+        return cls(sig, s, noise, seed)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.signals["t"]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+    @property
+    def columns(self) -> list:
+        """The CSV's columns: those of the issue, then the standard errors
+        of the modal estimates and ``cond``."""
+        se = [c for c in self.signals if c.endswith(("_se", "_se_ref", "_win"))]
+        return [c for c in self.signals if c not in se and c != "cond"] + se + ["cond"]
+
+    def to_csv(self, path, se: bool = True) -> None:
+        """Write `columns` (without the standard errors and cond if not `se`)."""
+        cols = self.columns if se else [c for c in self.columns
+                                        if not c.endswith(("_se", "_se_ref", "_win"))
+                                        and c != "cond"]
+        data = np.column_stack([self.signals[c] for c in cols])
+        np.savetxt(path, data, delimiter=",", header=",".join(cols),
+                   comments="", fmt="%.10g")
+
+    def segments(self) -> list:
+        """(start, end) times of the parameter segments: a step starts at the
+        first sample whose true parameters differ (the plant takes each
+        interval's midpoint value, `rtcontrol.sampling.sampled_plant`)."""
+        true = np.column_stack([self.signals[p] for p in TWOMASS_PARAMETERS])
+        change = np.flatnonzero(np.any(np.diff(true, axis=0) != 0, axis=1)) + 1
+        edges = [0.0, *self.t[change], float(self.t[-1]) + 1e-12]
+        return list(zip(edges[:-1], edges[1:]))
+
+    def steady_state(self, name: str, relative: bool = True) -> list:
+        """Per segment: median over its last fifth of |estimate - truth|
+        (relative) for ``'w1_f'``, ``'zeta2_hat'``, ``'c12_hat'`` ..., or of
+        the signal itself for any other name."""
+        out = []
+        for a, b in self.segments():
+            sel = (self.t >= b - 0.2 * (b - a)) & (self.t < b)
+            x = self.signals[name][sel]
+            truth_name = name.rsplit("_", 1)[0] if name.endswith(("_f", "_hat")) else None
+            if truth_name is None:
+                out.append(float(np.median(x)))
+                continue
+            truth = self.signals[truth_name][sel]
+            err = np.abs(x - truth) / (np.abs(truth) if relative else 1.0)
+            out.append(float(np.median(err)))
+        return out
+
+    def settling_times(self, name: str, tol: float = 0.01) -> list:
+        """Per step: time from the step until |estimate/truth - 1| stays <= tol
+        (inf if it never does)."""
+        from .analysis import settling_time
+
+        truth = self.signals[name.rsplit("_", 1)[0]]
+        err = np.abs(self.signals[name] / truth - 1.0)
+        out = []
+        for a, b in self.segments()[1:]:
+            out.append(settling_time(self.t, err, a, b, tol))
+        return out
+
+    def plot(self, axes=None):
+        """Modal frequencies (true and used), damping ratios, amplitudes and
+        forces over time, in one figure."""
+        from .plotting import plot_twomass
+
+        return plot_twomass(self, axes)
+
+
+def _se(se, fitted):
+    se = np.where(se >= 1e299, np.inf, se)
+    return np.where(fitted, se, np.nan)
+
+
+def _modal_tracks(theta, q=None, v=None):
+    """Modal frequencies, damping ratios (n_modes, N) of parameter rows
+    `theta` (N, 7), and with states q, v (2, N) the modal amplitudes (largest
+    physical amplitude of each mode's part of the motion)."""
+    N = theta.shape[0]
+    w, z, a = np.zeros((2, N)), np.zeros((2, N)), np.full((2, N), np.nan)
+    rows, inverse = np.unique(theta, axis=0, return_inverse=True)
+    for r, row in enumerate(rows):
+        sel = inverse.ravel() == r
+        M, D, K = twomass_matrices(*row)
+        om, ze, phi = modal_analysis(M, D, K)
+        w[:, sel], z[:, sel] = om[:, None], ze[:, None]
+        if q is not None:
+            for i in range(2):
+                Mp = M @ phi[:, i]
+                eta, deta = Mp @ q[:, sel], Mp @ v[:, sel]
+                a[i, sel] = np.hypot(eta, deta / om[i]) * np.max(np.abs(phi[:, i]))
+    return w, z, a
