@@ -860,7 +860,7 @@ class TwoMassScenario(_Scenario):
     obs_ratio: float = 0.43
     eta: float = 1.0
     amp_gain: float = 10.0
-    iters: int = 6
+    iters: int = 20
     sigma_ref: float = 2e-5
     width: float = 0.05
     w_se_max: float = 1e-3

@@ -172,9 +172,10 @@ class TwoMassResult:
         fw, fz, _ = _modal_tracks(used)
         for i in s.tracked_modes:
             n = i + 1
-            for q, tr, f in (("w", tw, fw), ("zeta", tz, fz)):
+            for q, tr, f, lim in (("w", tw, fw, s.w_se_max), ("zeta", tz, fz, s.zeta_se_max)):
                 sig[f"{q}{n}"] = tr[i]
-                sig[f"{q}{n}_hat"] = np.where(fitted, raw[f"{q}{n}_hat"], np.nan)
+                se = _se(raw[f"{q}{n}_se"], fitted)  # NaN where not identified
+                sig[f"{q}{n}_hat"] = np.where(se <= lim, raw[f"{q}{n}_hat"], np.nan)
                 sig[f"{q}{n}_f"] = f[i]
                 sig[f"{q}{n}_win"] = np.where(fitted, raw[f"{q}{n}_win"], np.nan)
                 sig[f"{q}{n}_se"] = _se(raw[f"{q}{n}_se"], fitted)

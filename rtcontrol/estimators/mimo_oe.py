@@ -314,11 +314,13 @@ def fuse(lt_est, info_est, lt_fit, info_fit):
     """Information-weighted combination of the estimate and a new window
     fit, both ln-parameters with their Fisher information: the least-squares
     estimate of constant parameters from both. Directions neither sees keep
-    the fit's values (a tiny ridge toward it)."""
+    the estimate's values (a tiny ridge toward it): else the warm-started
+    fits, each free to move there by the prior's width, would walk them
+    away window by window."""
     info = info_est + info_fit
     ridge = 1e-12 * max(float(np.trace(info)), 1e-300) * np.eye(lt_fit.size)
     lt = np.linalg.solve(info + ridge, info_est @ lt_est + info_fit @ lt_fit
-                         + ridge @ lt_fit)
+                         + ridge @ lt_est)
     return lt, info
 
 
@@ -368,7 +370,7 @@ class MimoOESettings:
     nominal: tuple
     L: int
     N_exc: int
-    iters: int = 6
+    iters: int = 20
     sigma_ref: float = 2e-5
     width: float = 0.05
 

@@ -1,0 +1,266 @@
+"""The two-mass loop (issue 20): its kernels against closed forms, and the
+issue's criteria measured on the loop's CSV signals.
+
+References: the window's model response against `scipy.signal.cont2discrete`
+and `dlsim`; the fusion and the information weights against their closed
+forms for diagonal problems; the standard errors against an explicit
+inverse. The loop criteria are the issue's (steady state = median over the
+last fifth of each segment); each loop run takes about 15 s, so the runs
+are shared by the tests that read them (module fixtures).
+"""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from rtcontrol.estimators import mimo_oe
+from rtcontrol.mimo import TWOMASS_PARAMETERS, mechanical_state_space, twomass_matrices
+from rtcontrol.scenarios import TwoMassScenario
+
+TRUE = {"m1": 100e-9, "m2": 120e-9, "c1": 30.0, "c12": 4.0, "c2": 30.0,
+        "d1": 3e-5, "d2": 3e-5}
+LT = np.log([TRUE[p] for p in TWOMASS_PARAMETERS])
+DT = 3.6e-6
+
+
+# -- kernels ----------------------------------------------------------------
+
+def test_window_response_is_the_zoh_plant_of_cont2discrete():
+    A, B, C = mechanical_state_space(*twomass_matrices(**TRUE))
+    Phi, Gam, *_ = scipy.signal.cont2discrete((A, B, C, np.zeros((2, 2))), DT, "zoh")
+    u = np.random.default_rng(3).normal(size=(200, 2))
+    _, y_ref, _ = scipy.signal.dlsim((Phi, Gam, C, np.zeros((2, 2)), DT), u)
+    y, O = mimo_oe._response(LT, u, DT)
+    scale = np.max(np.abs(y_ref))
+    # eigen-decomposition of a well-separated 4 x 4 map: rounding ~1e-13
+    np.testing.assert_allclose(y, y_ref, rtol=0, atol=1e-10 * scale)
+    for k in (0, 1, 57, 199):
+        np.testing.assert_allclose(O[2 * k:2 * k + 2], C @ np.linalg.matrix_power(Phi, k),
+                                   rtol=0, atol=1e-10)
+
+
+def test_window_information_keeps_only_what_one_window_determines():
+    J = np.diag([1e3, 10.0, 1e-3])  # singular values, sigma 1, width 0.05: 20
+    info = mimo_oe.window_information(J, 1.0, 0.05, share=0.5)
+    s2 = np.array([1e6, 100.0, 1e-6])
+    expected = 0.5 * s2 * s2 / (s2 + 400.0)  # closed form of the docstring
+    np.testing.assert_allclose(np.diag(info), expected, rtol=1e-12)
+    assert info[0, 0] == pytest.approx(0.5e6, rel=1e-3)  # seen: all of it
+    assert info[2, 2] < 1e-14  # unseen: none
+
+
+def test_fusion_is_the_information_weighted_mean():
+    a, b = np.full(7, 0.1), np.full(7, -0.2)
+    Ia, Ib = np.diag(np.arange(1.0, 8.0)), np.diag(np.full(7, 3.0))
+    lt, info = mimo_oe.fuse(a, Ia, b, Ib)
+    w = np.arange(1.0, 8.0)
+    # the ridge (1e-12 of the information's trace) moves it by < 1e-11
+    np.testing.assert_allclose(lt, (w * 0.1 - 3.0 * 0.2) / (w + 3.0), rtol=0, atol=1e-11)
+    np.testing.assert_allclose(info, Ia + Ib)
+
+
+def test_standard_errors_are_the_explicit_inverse_and_inf_where_blind():
+    rng = np.random.default_rng(1)
+    J = rng.normal(size=(40, 7))
+    info = J.T @ J
+    se = mimo_oe.standard_errors(LT, info)
+    cov = np.linalg.inv(info)
+    np.testing.assert_allclose(se[4:], np.sqrt(np.diag(cov)), rtol=1e-9)
+    # a modal quantity: its gradient by finite differences of the closed form
+    q = mimo_oe.modal_quantities(LT)
+    g = np.array([(np.log(mimo_oe.modal_quantities(LT + h)[0]) - np.log(q[0])) / 1e-7
+                  for h in np.eye(7) * 1e-7])
+    assert se[0] == pytest.approx(math.sqrt(g @ cov @ g), rel=1e-4)  # one-sided FD
+    blind = info.copy()
+    blind[:, 3] = blind[3, :] = 0.0  # c12 unseen: it and what depends on it
+    se_b = mimo_oe.standard_errors(LT, blind)
+    assert np.isinf(se_b[4 + 3]) and np.all(np.isinf(se_b[:4]))
+    assert np.isfinite(se_b[4])  # m1 alone is seen
+
+
+def test_window_update_recovers_a_10_percent_step_on_an_exact_window():
+    from rtcontrol.estimators.mimo_arx import check_twomass_record  # noqa: F401
+    u = np.random.default_rng(4).normal(size=(300, 2)) * 1e-3
+    y, _ = mimo_oe._response(LT, u, DT)
+    start = LT + np.log([1.1, 1.0, 1.0, 0.8, 1.0, 1.0, 1.0])
+    lt, rms, J, cond = mimo_oe.oe_window_update(start, y, u, DT, iters=20)
+    # exact data: Levenberg-Marquardt to rounding (measured 1e-12)
+    np.testing.assert_allclose(np.exp(lt - LT), 1.0, rtol=0, atol=1e-8)
+    assert rms < 1e-12 * np.max(np.abs(y)) and cond < 1e4
+
+
+def test_the_prior_width_keeps_unseen_directions_at_the_start():
+    # a window that excites mode 1 alone (its shape, at its frequency) leaves
+    # the parameters only mode 2 would show where they were under noise
+    from rtcontrol.mimo import modal_analysis
+
+    M, D, K = twomass_matrices(**TRUE)
+    w, _, phi = modal_analysis(M, D, K)
+    t = np.arange(300) * DT
+    u = np.outer(np.cos(w[0] * t), M @ phi[:, 0]) * 1e-3
+    y, _ = mimo_oe._response(LT, u, DT)
+    y = y + np.random.default_rng(5).normal(size=y.shape) * 1e-3 * np.max(np.abs(y))
+    start = LT + 0.02
+    lt, *_ = mimo_oe.oe_window_update(start, y, u, DT)
+    q = mimo_oe.modal_quantities(lt) / mimo_oe.modal_quantities(LT) - 1
+    assert abs(q[0]) < 1e-3  # mode 1's frequency: from the data
+    assert np.max(np.abs(lt - start)) < 0.2  # nothing ran away
+
+
+def test_the_estimator_settings_refuse_bad_values():
+    s = TwoMassScenario()
+    with pytest.raises(ValueError, match=r"^width must be positive"):
+        s.replace(width=0.0)
+    with pytest.raises(ValueError, match=r"^sigma_ref must be positive"):
+        s.replace(sigma_ref=-1.0)
+    with pytest.raises(ValueError, match=r"^iters must be an integer"):
+        s.replace(iters=0)
+    with pytest.raises(ValueError, match=r"^zeta_se_max must be positive"):
+        s.replace(zeta_se_max=0.0)
+    with pytest.raises(ValueError, match=r"^nominal must give 7 values"):
+        mimo_oe.MimoOESettings(DT, (1.0,) * 6, 300, 50)
+
+
+def test_controller_superposes_the_modes_and_holds_with_the_zoh_correction():
+    from rtcontrol.mimo_blocks import ModalControllerSettings
+
+    theta = tuple(TRUE[p] for p in TWOMASS_PARAMETERS)
+    q, v = np.array([0.01, 0.015]), np.array([30.0, -50.0])
+    both = ModalControllerSettings(DT, (0, 1), 50, 0.02, 1.0, 10.0, 0.43)
+    one = [ModalControllerSettings(DT, (i,), 50, 0.02, 1.0, 10.0, 0.43) for i in (0, 1)]
+    xb = both.design(q, v, theta, 0.0)
+    xs = [c.design(q, v, theta, 0.0) for c in one]
+    for t in (0.0, 7 * DT, 49 * DT):
+        np.testing.assert_allclose(both.output(xb, t),
+                                   one[0].output(xs[0], t) + one[1].output(xs[1], t),
+                                   rtol=1e-12)
+    # the staircase's fundamental is the designed phasor: each held value is
+    # Re{F e^{j Omega (tau + dt/2)}} / sinc(Omega dt / 2)
+    F1r, F2r, F1i, F2i, Om = xs[0][:5]
+    tau = 7 * DT
+    mid = F1r * np.cos(Om * (tau + DT / 2)) - F1i * np.sin(Om * (tau + DT / 2))
+    sinc = np.sin(Om * DT / 2) / (Om * DT / 2)
+    assert one[0].output(xs[0], tau)[0] == pytest.approx(mid / sinc, rel=1e-12)
+
+
+# -- the loop ---------------------------------------------------------------
+
+def _run(**kw):
+    from rtcontrol.twomass_loop import simulate_twomass
+
+    noise = kw.pop("noise", 0.0)
+    seed = kw.pop("seed", None)
+    return simulate_twomass(TwoMassScenario(**kw), noise=noise, seed=seed,
+                            progress=False)
+
+
+@pytest.fixture(scope="module")
+def both():
+    return _run()
+
+
+@pytest.fixture(scope="module", params=["1", "2"])
+def single(request):
+    return request.param, _run(modes=request.param)
+
+
+def _periods(r, n=5):
+    """n periods of the slower mode (at its lowest frequency in the run)."""
+    from rtcontrol.mimo import modal_analysis
+
+    rows = np.unique(np.column_stack([r[p] for p in TWOMASS_PARAMETERS]), axis=0)
+    w_slow = min(modal_analysis(*twomass_matrices(*row))[0][0] for row in rows)
+    return n * 2 * math.pi / w_slow
+
+
+def test_noise_free_both_modes_steady_state_and_settling(both):
+    r = both
+    for n in (1, 2):
+        # issue: 1e-6 and 1e-4; measured <= 3e-13 and <= 1e-8
+        assert max(r.steady_state(f"w{n}_f")) < 1e-6
+        assert max(r.steady_state(f"zeta{n}_f")) < 1e-4
+        assert max(r.steady_state(f"w{n}_hat")) < 1e-6
+        assert max(r.steady_state(f"zeta{n}_hat")) < 1e-4
+        # inside 1 % within 5 periods of the slower mode, and staying
+        # (measured 1.0-1.7 ms against 2.0 ms)
+        for q in (f"w{n}_f", f"zeta{n}_f"):
+            assert max(r.settling_times(q)) <= _periods(r)
+
+
+def test_noise_free_both_modes_amplitudes_stay_at_their_set_points(both):
+    r, s = both, both.scenario
+    steps = [a for a, _ in r.segments()[1:]]
+    allow = np.zeros(r.t.size, bool)
+    for ts in steps:  # a step changes the modes themselves: the recovery
+        allow |= (r.t >= ts) & (r.t < ts + _periods(r))
+    keep = (np.arange(r.t.size) >= s.L) & ~allow
+    for n in (1, 2):
+        a = r[f"a{n}"][keep] / s.x0
+        assert a.min() >= 0.9 and a.max() <= 1.1  # measured 0.95 ... 1.06
+        after = r[f"a{n}"][allow] / s.x0  # and back inside the band by then
+        assert after.min() > 0.7
+
+
+def test_noise_free_both_modes_identify_the_seven_parameters(both):
+    r = both
+    for p in TWOMASS_PARAMETERS:
+        err = r.steady_state(f"{p}_hat")
+        assert max(err) < 1e-6, (p, err)  # measured <= 1e-8
+
+
+def test_one_mode_tracked_measures_that_mode_only(single):
+    mode, r = single
+    n = int(mode)
+    other = 3 - n
+    assert f"w{other}" not in r.signals and f"w{other}_hat" not in r.signals
+    assert max(r.steady_state(f"w{n}_f")) < 1e-6  # measured <= 3e-6 ... see README
+    assert max(r.steady_state(f"zeta{n}_f")) < 1e-4
+    for q in (f"w{n}_f", f"zeta{n}_f"):
+        assert max(r.settling_times(q)) <= _periods(r)
+    # the seven parameters need both modes: never reported as measured
+    for p in TWOMASS_PARAMETERS:
+        assert np.all(np.isnan(r[f"{p}_hat"])), p
+    assert 0 < np.mean(r["held"]) < 1  # it holds when the data say nothing
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_60_dB_both_modes(seed):
+    s = TwoMassScenario()
+    r = _run(noise=1e-3 * s.x0, seed=seed)
+    for n in (1, 2):
+        # issue: 1e-4 and 2 %; measured <= 9e-6 and <= 1.5 % (seed 2, the
+        # first segment, which starts in steady state)
+        assert max(r.steady_state(f"w{n}_f")) < 1e-4
+        assert max(r.steady_state(f"zeta{n}_f")) < 0.02
+    assert np.all(np.isfinite(r["u1"])) and np.all(np.isfinite(r["u2"]))
+
+
+def test_the_result_writes_the_issue_columns(both, tmp_path):
+    path = tmp_path / "run.csv"
+    both.to_csv(path, se=False)
+    header = path.read_text().splitlines()[0].split(",")
+    assert header[:5] == ["t", "u1", "u2", "y1", "y2"]
+    for n in (1, 2):
+        for q in ("w", "zeta"):
+            assert [f"{q}{n}", f"{q}{n}_hat", f"{q}{n}_f"] == \
+                header[header.index(f"{q}{n}"):header.index(f"{q}{n}") + 3]
+    for p in TWOMASS_PARAMETERS:
+        assert p in header and f"{p}_hat" in header
+    assert header[-1] == "held"
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    assert data.shape == (both.t.size, len(header))
+
+
+def test_cli_run_twomass(tmp_path):
+    from rtcontrol.cli import main
+
+    out = tmp_path / "t.csv"
+    assert main(["run", "twomass", "--set", "t_sim=0.002", "--set", "modes=2",
+                 "--quiet", "--out", str(out)]) == 0
+    header = out.read_text().splitlines()[0].split(",")
+    assert "w2_f" in header and "w1" not in header
+    assert main(["run", "twomass", "--set", "modes=3", "--quiet"]) == 2
+    assert main(["run", "twomass", "--engine", "fast", "--quiet",
+                 "--set", "t_sim=0.002"]) == 2
