@@ -461,7 +461,7 @@ def simulate_duffing_fast(
 
 
 def _simulate_twomass(scenario, estimator: str = "oe", **kw):
-    from .twomass_loop import simulate_twomass
+    from .twomass import simulate_twomass
 
     return simulate_twomass(scenario, **kw)
 
@@ -476,7 +476,7 @@ def simulate_run(scenario=None, *, estimator: str | None = None,
     """One run of `scenario`'s loop on the engine `resolve_engine` picks.
 
     `scenario` is a LinearScenario (default: Table 1), a DuffingScenario or
-    a TwoMassScenario (python-control only, `rtcontrol.twomass_loop`);
+    a TwoMassScenario (python-control only, `rtcontrol.twomass`);
     `estimator` defaults to the loop's (`rtcontrol.registry.LOOPS`);
     `kw` as in `simulate_linear` (noise, seed, progress, chunks).
     """

@@ -2,7 +2,7 @@
 
 Each block's settings object owns its kernel, state layout and
 python-control block, as the SISO blocks do (`rtcontrol.safety`,
-`rtcontrol.observers`, `rtcontrol.controllers`); `rtcontrol.twomass_loop`
+`rtcontrol.observers`, `rtcontrol.controllers`); `rtcontrol.twomass`
 joins them.
 
 - `ModalHoldSettings`: the safety logic. The model in use (``<p>_f``) takes

@@ -31,7 +31,7 @@ DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
                    "a2_hat", "a3_hat", "cond", "valid", "a2_se", "a3_se",
                    "a2_f", "a3_f", "held", "sat", "ok"]
 
-#: Signals of the two-mass loop (issue 20; `rtcontrol.twomass_loop`) with
+#: Signals of the two-mass loop (issue 20; `rtcontrol.twomass`) with
 #: both modes tracked: a run's CSV keeps the columns of its tracked modes.
 TWOMASS_SIGNALS = (["u1", "u2", "y1", "y2", "x1", "x2"]
                    + [f"{q}{i}{s}" for i in (1, 2) for q in ("w", "zeta")
@@ -169,7 +169,7 @@ LOOPS = {
         reported=("a2", "a3"), peak_band=(0.8, 1.2),
         compiled=("modulating",),
         compiled_settings=(("weights", "cosine"), ("solver", "ls"))),
-    # python-control only (`rtcontrol.twomass_loop`); `run` only
+    # python-control only (`rtcontrol.twomass`); `run` only
     "twomass": LoopKind(
         name="twomass", scenario="TwoMassScenario", estimators=("oe",),
         signals=TWOMASS_SIGNALS, parameters=("m1", "m2", "c1", "c12", "c2", "d1", "d2"),

@@ -9,7 +9,8 @@ executed just as well, only later). From the bottom:
 2. blocks, each a kernel plus its python-control factory: ``sampling``,
    ``plants``, ``observers``, ``controllers``, ``safety``, ``estimators``
    (and its modules), ``baselines``, ``sensor``, ``actuator``, ``gate``,
-   ``pll`` (the PLL baseline's kernels), ``mimo`` (several degrees of freedom)
+   ``pll`` (the PLL baseline's kernels), ``mimo`` (several degrees of freedom),
+   ``mimo_blocks`` (the two-mass loop's hold, observer, controller)
 3. settings, the loop descriptions and offline paths: ``scenarios``,
    ``registry`` (the loop kinds), ``assembly`` (a loop's block settings),
    ``identification``, ``bounds`` (Cramér–Rao bounds)
@@ -18,7 +19,7 @@ executed just as well, only later). From the bottom:
 6. results and metrics: ``analysis`` (``TrackingResult.plot`` imports
    ``plotting``, one layer down)
 7. loop drivers: ``loops``, ``fast``, ``tracker`` (the loop without its
-   plant, sample by sample)
+   plant, sample by sample), ``twomass`` (the two-mass loop)
 8. studies over many runs: ``metrics`` (one run's figures), ``sweeps``
    (``sweep`` on an executor), ``comparison`` (``compare``,
    ``delta_obs_study``), ``campaign`` (the fault campaign), ``autotuning``
@@ -52,12 +53,12 @@ LAYERS = {
     1: ("models", "model_parser", "io"),
     2: ("sampling", "plants", "observers", "controllers", "safety", "estimators",
         "sensor", "actuator", "gate",
-        "baselines", "pll", "mimo"),
+        "baselines", "pll", "mimo", "mimo_blocks"),
     3: ("scenarios", "registry", "assembly", "identification", "bounds"),
     4: ("tuning",),
     5: ("plotting",),
     6: ("analysis",),
-    7: ("loops", "fast", "tracker"),
+    7: ("loops", "fast", "tracker", "twomass"),
     8: ("metrics", "sweeps", "comparison", "campaign", "autotuning"),
     9: ("cli", "__main__", ""),
 }

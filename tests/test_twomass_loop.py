@@ -148,7 +148,7 @@ def test_controller_superposes_the_modes_and_holds_with_the_zoh_correction():
 # -- the loop ---------------------------------------------------------------
 
 def _run(**kw):
-    from rtcontrol.twomass_loop import simulate_twomass
+    from rtcontrol.twomass import simulate_twomass
 
     noise = kw.pop("noise", 0.0)
     seed = kw.pop("seed", None)

@@ -338,7 +338,7 @@ class MimoOESettings:
         L are recorded, right after the controller's update).
     iters : int
         Most Levenberg-Marquardt steps per fit (warm start: one in steady
-        state; after a parameter step up to 6, tests/test_twomass_loop.py).
+        state; after a parameter step more, tests/test_twomass_loop.py).
     sigma_ref : float
         Sensor noise in m the standard errors assume where the residual is
         smaller (noise-free data): identifiability is judged at this level.
@@ -353,8 +353,9 @@ class MimoOESettings:
     N_exc / L, since consecutive windows share all but N_exc samples, and
     by the window's own noise, its residual RMS) or, where the estimate no
     longer explains the window (`CHANGE_CHI2`: a parameter step), restarts
-    the estimate from the fit. The standard errors come from a second sum
-    of the same informations with the noise floored at `sigma_ref`. So the estimate's
+    the estimate from the fit. The standard errors ``_se_ref`` come from a
+    second sum of the same informations (the same directions) with the
+    noise floored at `sigma_ref`. So the estimate's
     memory reaches back to the last change instead of one window: in steady
     state at 60 dB the damping ratios of a single window are 6-80 % uncertain
     (the resonant forces leave the modal masses weakly identified), the
@@ -435,14 +436,17 @@ class MimoOESettings:
             lt_est = np.log(out[:7])
             lt, rms, J, cond = oe_window_update(lt_est, y, u, self.dt, iters=self.iters,
                                                 width=self.width)
-            # the fit's noise: its residual (floored far below any sensor)
-            sigma = max(rms, 1e-12 * float(np.sqrt(np.mean(y * y))), 1e-300)
+            # the fit's noise: its residual RMS, floored at 1e-9 of the signal
+            # (far below any sensor: else the rounding differences of
+            # noise-free fits, 1e-13, read as changes)
+            sigma = max(rms, 1e-9 * float(np.sqrt(np.mean(y * y))), 1e-300)
             share = self.N_exc / L
             r_est = oe_window_residual(lt_est, y, u, self.dt)
             excess = (r_est @ r_est - rms * rms * r_est.size) / (sigma * sigma)
             reset = out[39] < 0.5 or not excess <= CHANGE_CHI2
             info_fit = window_information(J, sigma, self.width, share)
-            ref_fit = window_information(J, max(rms, self.sigma_ref), self.width, share)
+            # the same directions, their information at no less than sigma_ref
+            ref_fit = info_fit * (sigma / max(rms, self.sigma_ref)) ** 2
             if reset:
                 lt_new, info_new, ref_new = lt, info_fit, ref_fit
             else:
