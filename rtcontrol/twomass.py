@@ -183,6 +183,8 @@ class TwoMassResult:
             sig[f"a{n}"] = amp[i]
         for j, p in enumerate(TWOMASS_PARAMETERS):
             sig[p] = true[:, j]
+        for j, p in enumerate(TWOMASS_PARAMETERS):
+            sig[f"{p}_f"] = used[:, j]  # the model in use (CSV: with the extras)
         # the seven parameters need both modes: reported where the loop excites
         # both (an untracked mode is excited only while the model in use is
         # wrong, by the force shape of that model: not a measurement the loop
@@ -207,16 +209,19 @@ class TwoMassResult:
 
     @property
     def columns(self) -> list:
-        """The CSV's columns: those of the issue, then the standard errors
-        of the modal estimates and ``cond``."""
-        se = [c for c in self.signals if c.endswith(("_se", "_se_ref", "_win"))]
+        """The CSV's columns: those of the issue, then the extras (the
+        standard errors, the window's own modal estimates ``<q>_win``, the
+        model in use ``<p>_f`` and ``cond``; `to_csv` writes them with
+        ``se=True``, the CLI with ``--se``)."""
+        se = [c for c in self.signals if c.endswith(_EXTRAS)
+              or c in {f"{p}_f" for p in TWOMASS_PARAMETERS}]
         return [c for c in self.signals if c not in se and c != "cond"] + se + ["cond"]
 
     def to_csv(self, path, se: bool = True) -> None:
         """Write `columns` (without the standard errors and cond if not `se`)."""
+        extras = {f"{p}_f" for p in TWOMASS_PARAMETERS} | {"cond"}
         cols = self.columns if se else [c for c in self.columns
-                                        if not c.endswith(("_se", "_se_ref", "_win"))
-                                        and c != "cond"]
+                                        if not c.endswith(_EXTRAS) and c not in extras]
         data = np.column_stack([self.signals[c] for c in cols])
         np.savetxt(path, data, delimiter=",", header=",".join(cols),
                    comments="", fmt="%.10g")
@@ -265,6 +270,9 @@ class TwoMassResult:
         from .plotting import plot_twomass
 
         return plot_twomass(self, axes)
+
+
+_EXTRAS = ("_se", "_se_ref", "_win")
 
 
 def _se(se, fitted):
