@@ -6,9 +6,10 @@ python-control block, as the SISO blocks do (`rtcontrol.safety`,
 joins them.
 
 - `ModalHoldSettings`: the safety logic. The model in use (``<p>_f``) takes
-  a window's fit only while every tracked mode's frequency and damping
-  ratio are identified (relative standard errors at most `w_se_max`,
-  `zeta_se_max`); otherwise it holds the last (``held`` = 1).
+  the estimate only while every tracked mode's frequency and damping ratio
+  are identified (relative standard errors at most `w_se_max`,
+  `zeta_se_max`) and the latest window is consistent (no misfit across a
+  parameter step); otherwise it holds the last (``held`` = 1).
 - `ModalObserverSettings`: the observer of the n-DOF ZOH model rebuilt from
   the model in use, poles placed per mode (`rtcontrol.mimo.observer_gain`).
 - `ModalControllerSettings`: every N_exc samples the matching excitation of
@@ -91,14 +92,16 @@ class ModalHoldSettings:
     def initial_state(self) -> np.ndarray:
         return np.array([*self.nominal, 1.0])
 
-    def accepts(self, w_se, zeta_se, fitted) -> bool:
-        """Whether a fit with these standard errors (per mode) is taken."""
-        return bool(fitted) and all(w_se[i] <= self.w_se_max
-                                    and zeta_se[i] <= self.zeta_se_max
-                                    for i in self.tracked)
+    def accepts(self, w_se, zeta_se, fitted, consistent=True) -> bool:
+        """Whether an estimate with these standard errors (per mode) is
+        taken: fitted, its latest window consistent, every tracked mode
+        identified."""
+        return bool(fitted) and bool(consistent) and all(
+            w_se[i] <= self.w_se_max and zeta_se[i] <= self.zeta_se_max
+            for i in self.tracked)
 
-    def update(self, x, fit, w_se, zeta_se, fitted) -> np.ndarray:
-        if self.accepts(w_se, zeta_se, fitted):
+    def update(self, x, fit, w_se, zeta_se, fitted, consistent=True) -> np.ndarray:
+        if self.accepts(w_se, zeta_se, fitted, consistent):
             return np.array([*fit, 0.0])
         return np.array([*x[:7], 1.0])
 
@@ -108,10 +111,10 @@ class ModalHoldSettings:
         from .estimators.mimo_oe import MODAL
 
         inputs = ([f"{p}_est" for p in TWOMASS_PARAMETERS]
-                  + [f"{q}_se" for q in MODAL] + ["fitted"])
+                  + [f"{q}_se" for q in MODAL] + ["fitted", "consistent"])
 
         def updfcn(t, x, u, params):
-            return self.update(x, u[:7], u[7:9], u[9:11], u[11] > 0.5)
+            return self.update(x, u[:7], u[7:9], u[9:11], u[11] > 0.5, u[12] > 0.5)
 
         def outfcn(t, x, u, params):
             return np.asarray(x, float)

@@ -864,7 +864,7 @@ class TwoMassScenario(_Scenario):
     sigma_ref: float = 2e-5
     width: float = 0.05
     w_se_max: float = 1e-3
-    zeta_se_max: float = 0.05
+    zeta_se_max: float = 0.1
 
     kind = "twomass"
     parameters = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")

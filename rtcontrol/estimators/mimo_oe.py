@@ -31,7 +31,7 @@ from ..sampling import zoh_matrices
 __all__ = ["MODAL", "MimoOESettings", "OE_MIMO_OUTPUTS", "estimate_twomass_oe",
            "modal_quantities", "oe_window_fit", "oe_window_jacobian", "oe_window_residual",
            "oe_window_update", "standard_errors", "window_information", "fuse",
-           "CHANGE_CHI2"]
+           "CHANGE_CHI2", "CONSISTENT"]
 
 FD_STEP = 1e-6  # relative step of the central differences (ln parameters)
 
@@ -295,19 +295,26 @@ def oe_window_update(lt0, y, u, dt: float, *, iters: int = 6, rcond: float = 1e-
 #: windows' own noise (``<q>_se``) and at no less than `sigma_ref`
 #: (``<q>_se_ref``: what a sensor of that noise would identify), and of the
 #: latest window: its Jacobian's condition number, residual RMS, whether a
-#: fit exists yet and whether it restarted the memory (a change).
+#: fit exists yet, whether it restarted the memory (a change) and whether it
+#: is consistent (its RMS within `CONSISTENT` of the noise: a window across a
+#: parameter step is a misfit, whatever its standard errors say).
 MODAL = ("w1", "w2", "zeta1", "zeta2")
 OE_MIMO_OUTPUTS = ([f"{p}_est" for p in TWOMASS_PARAMETERS]
                    + [f"{q}_hat" for q in MODAL] + [f"{q}_win" for q in MODAL]
                    + [f"{q}_se" for q in (*MODAL, *TWOMASS_PARAMETERS)]
                    + [f"{q}_se_ref" for q in (*MODAL, *TWOMASS_PARAMETERS)]
-                   + ["cond", "rms", "fitted", "reset"])
+                   + ["cond", "rms", "fitted", "reset", "consistent"])
 
 #: A window fit restarts the estimate when the estimate's residual on that
 #: window exceeds the fit's by more than this many noise variances (the
 #: excess is chi-square with 7 degrees of freedom while the estimate is
 #: consistent: 50 is beyond its 1e-7 quantile).
 CHANGE_CHI2 = 50.0
+
+#: A fit is consistent while its residual RMS is at most this multiple of
+#: the noise estimate (the smallest recent RMS; the RMS of 600 residuals
+#: scatters by about 3 %, the smallest of a few dozen lies some 8 % low).
+CONSISTENT = 1.3
 
 
 def fuse(lt_est, info_est, lt_fit, info_fit):
@@ -363,8 +370,8 @@ class MimoOESettings:
 
     State: the window of (u1, u2, y1, y2), oldest first (4 L numbers), the
     sample count, the samples since the last fit, the estimate's
-    information and the one at `sigma_ref` (7 x 7 each) and the outputs
-    (`OE_MIMO_OUTPUTS`).
+    information and the one at `sigma_ref` (7 x 7 each), the noise
+    estimate and the outputs (`OE_MIMO_OUTPUTS`).
     """
 
     dt: float
@@ -401,12 +408,12 @@ class MimoOESettings:
         w = [f"{s}[{k}]" for k in range(self.L) for s in ("u1", "u2", "y1", "y2")]
         info = [f"{m}[{i},{j}]" for m in ("info", "info_ref")
                 for i in range(7) for j in range(7)]
-        return w + ["n", "count"] + info + OE_MIMO_OUTPUTS
+        return w + ["n", "count"] + info + ["noise"] + OE_MIMO_OUTPUTS
 
     @property
     def n_memory(self) -> int:
         """Where the outputs start in the state."""
-        return self.n_window + 2 + 98
+        return self.n_window + 2 + 98 + 1
 
     def initial_state(self) -> np.ndarray:
         x = np.zeros(self.n_memory + len(OE_MIMO_OUTPUTS))
@@ -440,6 +447,10 @@ class MimoOESettings:
             # (far below any sensor: else the rounding differences of
             # noise-free fits, 1e-13, read as changes)
             sigma = max(rms, 1e-9 * float(np.sqrt(np.mean(y * y))), 1e-300)
+            # the sensor's noise: the smallest fit RMS, let rise 5 % per fit
+            noise = x[self.n_memory - 1]
+            noise = sigma if not noise > 0 else min(sigma, 1.05 * noise)
+            x[self.n_memory - 1] = noise
             share = self.N_exc / L
             r_est = oe_window_residual(lt_est, y, u, self.dt)
             excess = (r_est @ r_est - rms * rms * r_est.size) / (sigma * sigma)
@@ -459,7 +470,7 @@ class MimoOESettings:
             out[11:15] = modal_quantities(lt)
             out[15:26] = standard_errors(lt_new, info_new)
             out[26:37] = standard_errors(lt_new, ref_new)
-            out[37:41] = cond, rms, 1.0, float(reset)
+            out[37:42] = cond, rms, 1.0, float(reset), float(sigma <= CONSISTENT * noise)
         return x
 
     def block(self, name: str = "estimator"):
