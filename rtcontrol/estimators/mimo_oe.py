@@ -355,7 +355,10 @@ class MimoOESettings:
 
     Notes
     -----
-    Every fit runs `oe_window_update` from the estimate, then either fuses
+    Every fit runs `oe_window_update` from the estimate. A fit whose RMS is
+    above `CONSISTENT` times the noise estimate (the smallest recent RMS) is
+    a misfit, a window across a parameter step: the estimate stays. Else it
+    either fuses
     the fit into the estimate (`fuse`; each window's information weighted
     N_exc / L, since consecutive windows share all but N_exc samples, and
     by the window's own noise, its residual RMS) or, where the estimate no
@@ -440,6 +443,7 @@ class MimoOESettings:
             info = x[W + 2:W + 51].reshape(7, 7)
             info_ref = x[W + 51:W + 100].reshape(7, 7)
             out = x[self.n_memory:]
+            first = out[39] < 0.5  # no fit yet
             lt_est = np.log(out[:7])
             lt, rms, J, cond = oe_window_update(lt_est, y, u, self.dt, iters=self.iters,
                                                 width=self.width)
@@ -451,10 +455,18 @@ class MimoOESettings:
             noise = x[self.n_memory - 1]
             noise = sigma if not noise > 0 else min(sigma, 1.05 * noise)
             x[self.n_memory - 1] = noise
+            consistent = sigma <= CONSISTENT * noise
+            out[11:15] = modal_quantities(lt)
+            out[37:42] = cond, rms, 1.0, 0.0, float(consistent)
+            if not consistent:
+                # a misfit (a window across a parameter step): nothing in it
+                # about constant parameters; the estimate stays, and the next
+                # fit starts from it, not from this window's fit
+                return x
             share = self.N_exc / L
             r_est = oe_window_residual(lt_est, y, u, self.dt)
             excess = (r_est @ r_est - rms * rms * r_est.size) / (sigma * sigma)
-            reset = out[39] < 0.5 or not excess <= CHANGE_CHI2
+            reset = first or not excess <= CHANGE_CHI2
             info_fit = window_information(J, sigma, self.width, share)
             # the same directions, their information at no less than sigma_ref
             ref_fit = info_fit * (sigma / max(rms, self.sigma_ref)) ** 2
@@ -467,10 +479,9 @@ class MimoOESettings:
             x[W + 51:W + 100] = ref_new.ravel()
             out[:7] = np.exp(lt_new)
             out[7:11] = modal_quantities(lt_new)
-            out[11:15] = modal_quantities(lt)
             out[15:26] = standard_errors(lt_new, info_new)
             out[26:37] = standard_errors(lt_new, ref_new)
-            out[37:42] = cond, rms, 1.0, float(reset), float(sigma <= CONSISTENT * noise)
+            out[40] = float(reset)
         return x
 
     def block(self, name: str = "estimator"):
