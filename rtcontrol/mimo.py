@@ -19,10 +19,8 @@ pole pair per mode) and the matching excitation of one mode
 (`modal_excitation`: the SISO law of Section 3.1 in modal coordinates, the
 force shaped M phi_i) are the loop's pieces.
 
-Status (session 8): models, modes, observer gain, modal excitation and the
-offline estimators (`rtcontrol.estimators.mimo_arx`, `mimo_oe`); the loop
-itself (scenario, blocks, drivers, CLI ``run twomass``, notebook) is issue
-20's next step.
+The loop built from these pieces: `rtcontrol.twomass` (its blocks in
+`rtcontrol.mimo_blocks`, its estimator `rtcontrol.estimators.mimo_oe`).
 """
 
 from __future__ import annotations

@@ -832,9 +832,7 @@ class TwoMassScenario(_Scenario):
         damping ratio have relative standard errors at most these
         (`rtcontrol.mimo_blocks.ModalHoldSettings`).
 
-    Status (session 8): the scenario and the loop's pieces exist; the loop
-    (registry entry, drivers, ``rtcontrol run twomass``) is issue 20's
-    next step.
+    The loop: `rtcontrol.twomass` (``rtcontrol run twomass``).
     """
 
     dt: float = 3.6e-6

@@ -81,7 +81,6 @@ def test_standard_errors_are_the_explicit_inverse_and_inf_where_blind():
 
 
 def test_window_update_recovers_a_10_percent_step_on_an_exact_window():
-    from rtcontrol.estimators.mimo_arx import check_twomass_record  # noqa: F401
     u = np.random.default_rng(4).normal(size=(300, 2)) * 1e-3
     y, _ = mimo_oe._response(LT, u, DT)
     start = LT + np.log([1.1, 1.0, 1.0, 0.8, 1.0, 1.0, 1.0])
@@ -184,7 +183,7 @@ def test_noise_free_both_modes_steady_state_and_settling(both):
         assert max(r.steady_state(f"w{n}_hat")) < 1e-6
         assert max(r.steady_state(f"zeta{n}_hat")) < 1e-4
         # inside 1 % within 5 periods of the slower mode, and staying
-        # (measured 1.0-1.7 ms against 2.0 ms)
+        # (measured 1.2 ms against 2.0 ms)
         for q in (f"w{n}_f", f"zeta{n}_f"):
             assert max(r.settling_times(q)) <= _periods(r)
 
@@ -207,7 +206,7 @@ def test_noise_free_both_modes_identify_the_seven_parameters(both):
     r = both
     for p in TWOMASS_PARAMETERS:
         err = r.steady_state(f"{p}_hat")
-        assert max(err) < 1e-6, (p, err)  # measured <= 1e-8
+        assert max(err) < 1e-6, (p, err)  # measured <= 5e-8
 
 
 def test_one_mode_tracked_measures_that_mode_only(single):
@@ -215,7 +214,8 @@ def test_one_mode_tracked_measures_that_mode_only(single):
     n = int(mode)
     other = 3 - n
     assert f"w{other}" not in r.signals and f"w{other}_hat" not in r.signals
-    assert max(r.steady_state(f"w{n}_f")) < 1e-6  # measured <= 3e-6 ... see README
+    # issue: as with both modes; measured <= 8e-12 and <= 3.3e-6, 1.2 ms
+    assert max(r.steady_state(f"w{n}_f")) < 1e-6
     assert max(r.steady_state(f"zeta{n}_f")) < 1e-4
     for q in (f"w{n}_f", f"zeta{n}_f"):
         assert max(r.settling_times(q)) <= _periods(r)
@@ -230,8 +230,9 @@ def test_60_dB_both_modes(seed):
     s = TwoMassScenario()
     r = _run(noise=1e-3 * s.x0, seed=seed)
     for n in (1, 2):
-        # issue: 1e-4 and 2 %; measured <= 9e-6 and <= 1.5 % (seed 2, the
-        # first segment, which starts in steady state)
+        # issue: 1e-4 and 2 %; measured <= 3.7e-6 and <= 1.5 % (seed 5, the
+        # first segment, which starts in steady state: the 2 % is about 1.4
+        # times the worst of five seeds, a statistical margin, not rounding)
         assert max(r.steady_state(f"w{n}_f")) < 1e-4
         assert max(r.steady_state(f"zeta{n}_f")) < 0.02
     assert np.all(np.isfinite(r["u1"])) and np.all(np.isfinite(r["u2"]))

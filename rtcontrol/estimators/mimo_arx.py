@@ -20,9 +20,9 @@ the known structure (the question Section 5.2.1 leaves open) enters here:
 C = [I, 0] fixes the realisation, the chain structure (diagonal M and D,
 K of springs) the final fit.
 
-Status (session 8): the offline path on exact and noisy records
-(tests/test_mimo.py); the output-error alternative and the loop are issue
-20's next steps.
+The offline path on exact and noisy records (tests/test_mimo.py); the loop
+uses the output error (`rtcontrol.estimators.mimo_oe`), which sensor noise
+does not bias.
 """
 
 from __future__ import annotations

@@ -12,9 +12,10 @@ differences, warm-started from the previous window. Unlike the ARX
 a regressor error (biased: d off by 900 % at 60 dB, tests/test_mimo.py),
 the output error is the maximum-likelihood fit under white sensor noise.
 
-Status (session 8): offline, numpy (about 0.7 s for 20 steps on a
-300-sample window); the loop's
-per-sample kernel is issue 20's next step.
+The loop's block (`MimoOESettings`) runs `oe_window_update` every N_exc
+samples, warm-started, and fuses the fits since the last change (about
+15 ms per fit: each residual is four first-order recursions in the model's
+eigenbasis).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 import scipy.signal
 
 from .._validation import check_integer, check_positive
-from ..mimo import TWOMASS_PARAMETERS, mechanical_state_space, twomass_matrices
+from ..mimo import TWOMASS_PARAMETERS
 from ..sampling import zoh_matrices
 
 __all__ = ["MODAL", "MimoOESettings", "OE_MIMO_OUTPUTS", "estimate_twomass_oe",
