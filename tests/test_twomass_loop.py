@@ -188,18 +188,25 @@ def test_noise_free_both_modes_steady_state_and_settling(both):
             assert max(r.settling_times(q)) <= _periods(r)
 
 
-def test_noise_free_both_modes_amplitudes_stay_at_their_set_points(both):
-    r, s = both, both.scenario
-    steps = [a for a, _ in r.segments()[1:]]
+def _check_amplitudes(r):
+    """Each tracked modal amplitude within 0.9-1.1 of its set point from the
+    first window on, but for 5 periods of the slower mode after each step:
+    a step changes the modes themselves (measured 0.77 at the m1 step, back
+    inside after 1.85 ms)."""
+    s = r.scenario
     allow = np.zeros(r.t.size, bool)
-    for ts in steps:  # a step changes the modes themselves: the recovery
+    for ts, _ in r.segments()[1:]:
         allow |= (r.t >= ts) & (r.t < ts + _periods(r))
     keep = (np.arange(r.t.size) >= s.L) & ~allow
-    for n in (1, 2):
-        a = r[f"a{n}"][keep] / s.x0
-        assert a.min() >= 0.9 and a.max() <= 1.1  # measured 0.95 ... 1.06
-        after = r[f"a{n}"][allow] / s.x0  # and back inside the band by then
-        assert after.min() > 0.7
+    for i in s.tracked_modes:
+        a = r[f"a{i + 1}"] / s.x0
+        assert a[keep].min() >= 0.9 and a[keep].max() <= 1.1  # measured 0.92 ... 1.06
+        assert a[allow].min() > 0.7
+        assert 0.9 <= a[allow][-1] <= 1.1  # back inside by then
+
+
+def test_noise_free_both_modes_amplitudes_stay_at_their_set_points(both):
+    _check_amplitudes(both)
 
 
 def test_noise_free_both_modes_identify_the_seven_parameters(both):
@@ -219,6 +226,7 @@ def test_one_mode_tracked_measures_that_mode_only(single):
     assert max(r.steady_state(f"zeta{n}_f")) < 1e-4
     for q in (f"w{n}_f", f"zeta{n}_f"):
         assert max(r.settling_times(q)) <= _periods(r)
+    _check_amplitudes(r)
     # the seven parameters need both modes: never reported as measured
     for p in TWOMASS_PARAMETERS:
         assert np.all(np.isnan(r[f"{p}_hat"])), p
