@@ -452,7 +452,7 @@ def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=No
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
 
-    kind = loop_kind(scenario)
+    kind = loop_kind(scenario).require("tune")
     default = "pll" if estimator == "pll" else kind.name
     knobs = dict(DEFAULT_KNOBS[default] if knobs is None else knobs)
     if method not in ("de", "tpe", "random"):

@@ -127,7 +127,7 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     -------
     ComparisonResult
     """
-    kind = loop_kind(model)
+    kind = loop_kind(model).require("compare")
     reported = kind.reported
     scenario = kind.scenario_class() if scenario is None else scenario
     if methods is None:  # the loop's methods that run on this scenario

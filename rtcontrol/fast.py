@@ -461,8 +461,10 @@ def simulate_duffing_fast(
 
 
 def _simulate_twomass(scenario, estimator: str = "oe", **kw):
+    from ._validation import check_choice
     from .twomass import simulate_twomass
 
+    check_choice("estimator", estimator, loop_kind("twomass").estimators)
     return simulate_twomass(scenario, **kw)
 
 

@@ -35,6 +35,15 @@ __all__ = ["ModalControllerSettings", "ModalHoldSettings", "ModalObserverSetting
 _F = [f"{p}_f" for p in TWOMASS_PARAMETERS]
 
 
+def _check_tracked(tracked) -> tuple:
+    """The tracked mode indices: a non-empty set of 0 (lower), 1 (upper)."""
+    t = tuple(tracked)
+    if not t or len(set(t)) != len(t) or not set(t) <= {0, 1}:
+        raise ValueError(f"tracked must be distinct mode indices from (0, 1); "
+                         f"got tracked={tracked!r}")
+    return t
+
+
 @functools.lru_cache(maxsize=32)
 def model_in_use(theta: tuple, dt: float, obs_ratio: float):
     """(M, D, K, Phi, Gamma, L_obs, omega, shapes) of parameters `theta`: the
@@ -78,6 +87,8 @@ class ModalHoldSettings:
     zeta_se_max: float
 
     def __post_init__(self):
+        check_positive("dt", self.dt)
+        _check_tracked(self.tracked)
         check_positive("w_se_max", self.w_se_max)
         check_positive("zeta_se_max", self.zeta_se_max)
 
@@ -136,6 +147,7 @@ class ModalObserverSettings:
     obs_ratio: float
 
     def __post_init__(self):
+        check_positive("dt", self.dt)
         check_positive("obs_ratio", self.obs_ratio)
 
     @classmethod
@@ -200,6 +212,8 @@ class ModalControllerSettings:
     obs_ratio: float
 
     def __post_init__(self):
+        check_positive("dt", self.dt)
+        _check_tracked(self.tracked)
         check_integer("N_exc", self.N_exc, 1)
         check_positive("x_set", self.x_set)
         check_positive("eta", self.eta)

@@ -117,6 +117,16 @@ class LoopKind:
         names = [*self.estimators, *(f"{e}+free" for e in free)]
         raise ValueError(f"method must be one of {', '.join(names)}; got {method!r}")
 
+    def require(self, command: str) -> "LoopKind":
+        """Return self; raise ValueError unless `command` (``'compare'``,
+        ``'sweep'``, ``'tune'``, ``'track'`` ...) takes this loop."""
+        if command not in self.commands:
+            takes = [k for k, v in LOOPS.items() if command in v.commands]
+            raise ValueError(f"{command} takes the {', '.join(takes)} loops; got the "
+                             f"{self.name} loop (it runs with simulate_run / "
+                             f"rtcontrol run only)")
+        return self
+
     @property
     def se_names(self) -> tuple:
         """Quantities with a standard error (signals ``f'{q}_se'``): the

@@ -868,9 +868,16 @@ class TwoMassScenario(_Scenario):
     parameters = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
 
     def __post_init__(self):
-        for name in ("dt", "t_sim", "x0", "obs_ratio", "eta", "sigma_ref", "width", "w_se_max",
+        # squares of positions and forces stay finite (as LinearScenario's 1e100)
+        check_positive("x0", self.x0, 1e100, "m", 1e-100)
+        for name in ("dt", "t_sim", "sigma_ref", "width", "w_se_max",
                      "zeta_se_max", *self.parameters):
             check_positive(name, getattr(self, name))
+        # Omega / omega_i near resonance, as LinearScenario
+        check_positive("eta", self.eta, 10.0, "", 0.1)
+        # the observer poles exp(-obs_ratio omega dt) stay placeable (measured:
+        # 20 places, 50 does not)
+        check_positive("obs_ratio", self.obs_ratio, 10.0)
         check_nonnegative("amp_gain", self.amp_gain)
         check_integer("iters", self.iters, 1, 50)
         n = check_run_length(self.t_sim, self.dt)
@@ -884,8 +891,11 @@ class TwoMassScenario(_Scenario):
         sched = self.schedule
         for t in (0.0, *sched.step_times):  # the plant before and after each step
             p = sched(t)
-            check_modes(*twomass_matrices(*(p[k] for k in self.parameters)), self.dt,
-                        f" (the plant at t={t:g})")
+            M, D, K = twomass_matrices(*(p[k] for k in self.parameters))
+            check_modes(M, D, K, self.dt, f" (the plant at t={t:g})")
+            check_modes(M, D, K, self.dt / self.eta,
+                        f" at the excitation frequency eta omega (eta={self.eta:g}, "
+                        f"the plant at t={t:g})")
 
     @property
     def tracked_modes(self) -> tuple:

@@ -543,7 +543,7 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
     """
     if not isinstance(model, str):
         scenario, model = model, loop_kind(model).name
-    kind = loop_kind(model)
+    kind = loop_kind(model).require("sweep")
     base = kind.scenario_class() if scenario is None else scenario
     cls = type(base)
     pts = _points(cls, grid, points)

@@ -100,7 +100,7 @@ class Tracker:
 
         scenario = LinearScenario() if scenario is None else scenario
         self.scenario, self.noise = scenario, float(noise)
-        self.kind = kind = loop_kind(scenario)
+        self.kind = kind = loop_kind(scenario).require("track")
         self.parts = parts = loop_parts(scenario, estimator)
         self.estimator = parts.estimator
         p = kind.parameters

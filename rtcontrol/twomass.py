@@ -40,7 +40,8 @@ __all__ = ["P_SE_MAX", "TwoMassResult", "simulate_twomass", "twomass_loop",
            "twomass_initial_state"]
 
 #: A physical parameter's estimate is reported (``<p>_hat``) where its
-#: relative standard error at the window's noise is at most this.
+#: relative standard error at the reference noise (``<p>_se_ref``: no less
+#: than ``sigma_ref``) is at most this.
 P_SE_MAX = 0.05
 
 
@@ -132,7 +133,13 @@ def simulate_twomass(s=None, *, noise: float = 0.0, seed: int | None = None,
     timepts = s.timepts
     w = np.random.default_rng(seed).normal(0.0, 1.0, (2, timepts.size)) * noise
     show = _sys.stderr.isatty() if progress is None else progress
-    edges = np.unique(np.linspace(0, timepts.size - 1, chunks + 1).astype(int))
+    edges = np.linspace(0, timepts.size - 1, chunks + 1).astype(int)
+    # input_output_response also updates the state at a chunk's last sample,
+    # which the next chunk repeats: end chunks between fits (the estimator
+    # fits at samples k = 0 mod N_exc), not on them
+    inner = edges[1:-1] - edges[1:-1] % s.N_exc + s.N_exc // 2
+    edges = np.unique(np.clip(np.concatenate([[0], inner, [timepts.size - 1]]),
+                              0, timepts.size - 1))
     pieces = []
     for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
         try:
@@ -208,20 +215,27 @@ class TwoMassResult:
         return self.signals[name]
 
     @property
-    def columns(self) -> list:
-        """The CSV's columns: those of the issue, then the extras (the
-        standard errors, the window's own modal estimates ``<q>_win``, the
-        model in use ``<p>_f`` and ``cond``; `to_csv` writes them with
-        ``se=True``, the CLI with ``--se``)."""
-        se = [c for c in self.signals if c.endswith(_EXTRAS)
-              or c in {f"{p}_f" for p in TWOMASS_PARAMETERS}]
-        return [c for c in self.signals if c not in se and c != "cond"] + se + ["cond"]
+    def issue_columns(self) -> list:
+        """The CSV contract of issue 20, in its order: ``t, u1, u2, y1, y2``,
+        per tracked mode ``w<i>, w<i>_hat, w<i>_f, zeta<i>, zeta<i>_hat,
+        zeta<i>_f``, the seven true parameters, their ``*_hat``, ``held``."""
+        cols = ["t", "u1", "u2", "y1", "y2"]
+        for i in self.scenario.tracked_modes:
+            cols += [f"{q}{i + 1}{s}" for q in ("w", "zeta") for s in ("", "_hat", "_f")]
+        return (cols + list(TWOMASS_PARAMETERS)
+                + [f"{p}_hat" for p in TWOMASS_PARAMETERS] + ["held"])
 
-    def to_csv(self, path, se: bool = True) -> None:
-        """Write `columns` (without the standard errors and cond if not `se`)."""
-        extras = {f"{p}_f" for p in TWOMASS_PARAMETERS} | {"cond"}
-        cols = self.columns if se else [c for c in self.columns
-                                        if not c.endswith(_EXTRAS) and c not in extras]
+    @property
+    def columns(self) -> list:
+        """Every column: `issue_columns`, then the extras (true x1, x2, the
+        modal amplitudes ``a<i>``, the standard errors, the window's own
+        modal estimates ``<q>_win``, the model in use ``<p>_f``, ``cond``)."""
+        first = self.issue_columns
+        return first + [c for c in self.signals if c not in first]
+
+    def to_csv(self, path, se: bool = False) -> None:
+        """Write `issue_columns`, with `se` (the CLI's ``--se``) all `columns`."""
+        cols = self.columns if se else self.issue_columns
         data = np.column_stack([self.signals[c] for c in cols])
         np.savetxt(path, data, delimiter=",", header=",".join(cols),
                    comments="", fmt="%.10g")
@@ -270,9 +284,6 @@ class TwoMassResult:
         from .plotting import plot_twomass
 
         return plot_twomass(self, axes)
-
-
-_EXTRAS = ("_se", "_se_ref", "_win")
 
 
 def _se(se, fitted):

@@ -91,8 +91,9 @@ def test_window_update_recovers_a_10_percent_step_on_an_exact_window():
 
 
 def test_the_prior_width_keeps_unseen_directions_at_the_start():
-    # a window that excites mode 1 alone (its shape, at its frequency) leaves
-    # the parameters only mode 2 would show where they were under noise
+    # a window that excites mode 1 alone (its shape, at its frequency) under
+    # 60 dB noise: the fit takes mode 1's frequency from the data and leaves
+    # the directions the window does not see (s < noise / width) at the start
     from rtcontrol.mimo import modal_analysis
 
     M, D, K = twomass_matrices(**TRUE)
@@ -100,12 +101,68 @@ def test_the_prior_width_keeps_unseen_directions_at_the_start():
     t = np.arange(300) * DT
     u = np.outer(np.cos(w[0] * t), M @ phi[:, 0]) * 1e-3
     y, _ = mimo_oe._response(LT, u, DT)
-    y = y + np.random.default_rng(5).normal(size=y.shape) * 1e-3 * np.max(np.abs(y))
-    start = LT + 0.02
-    lt, *_ = mimo_oe.oe_window_update(start, y, u, DT)
-    q = mimo_oe.modal_quantities(lt) / mimo_oe.modal_quantities(LT) - 1
-    assert abs(q[0]) < 1e-3  # mode 1's frequency: from the data
-    assert np.max(np.abs(lt - start)) < 0.2  # nothing ran away
+    sigma = 1e-3 * np.max(np.abs(y))
+    y = y + np.random.default_rng(5).normal(size=y.shape) * sigma
+    start = LT + np.array([0.04, -0.02, 0.03, 0.06, -0.04, 0.02, -0.03])
+    q_start = mimo_oe.modal_quantities(start)[0] / mimo_oe.modal_quantities(LT)[0] - 1
+    lt, *_ = mimo_oe.oe_window_update(start, y, u, DT, width=0.05, noise=sigma)
+    q = mimo_oe.modal_quantities(lt)[0] / mimo_oe.modal_quantities(LT)[0] - 1
+    assert abs(q_start) > 5e-3 and abs(q) < 1e-3  # mode 1's frequency: the data's
+    _, S, Vt = np.linalg.svd(mimo_oe.oe_window_jacobian(LT, y, u, DT)[1])
+    unseen = S < sigma / 0.05  # the window determines them worse than the width
+    assert unseen.any()  # measured: one, at s = 0.13 noise / width
+    lt_ls, *_ = mimo_oe.oe_window_update(start, y, u, DT, noise=None)  # no prior
+    moved, moved_ls = Vt[unseen] @ (lt - start), Vt[unseen] @ (lt_ls - start)
+    # the MAP moves s**2 / (s**2 + (noise / width)**2) of the way: 0.02 here
+    # (measured 0.008 against the least-squares 0.14)
+    assert np.all(np.abs(moved) < 0.2 * np.abs(moved_ls))
+
+
+def test_the_estimator_block_records_fits_holds_a_misfit_and_restarts():
+    L, N = 40, 10
+    st = mimo_oe.MimoOESettings(DT, tuple(TRUE[p] for p in TWOMASS_PARAMETERS), L, N,
+                                sigma_ref=1e-6)
+    rng = np.random.default_rng(2)
+    u = rng.normal(size=(200, 2)) * 1e-3
+    theta2 = dict(TRUE, c12=0.8 * TRUE["c12"])
+    lt2 = np.log([theta2[p] for p in TWOMASS_PARAMETERS])
+    y1, _ = mimo_oe._response(LT, u[:100], DT)
+    # the plant changes at sample 100, from its state there (exact ZOH)
+    A, B, C = mechanical_state_space(*twomass_matrices(**TRUE))
+    Phi, Gam, *_ = scipy.signal.cont2discrete((A, B, C, np.zeros((2, 2))), DT, "zoh")
+    xs = np.zeros(4)
+    for k in range(100):
+        xs = Phi @ xs + Gam @ u[k]
+    A2, B2, _ = mechanical_state_space(*twomass_matrices(**theta2))
+    Phi2, Gam2, *_ = scipy.signal.cont2discrete((A2, B2, C, np.zeros((2, 2))), DT, "zoh")
+    y2 = np.empty((100, 2))
+    for k in range(100):
+        y2[k] = C @ xs
+        xs = Phi2 @ xs + Gam2 @ u[100 + k]
+    y = np.vstack([y1, y2])
+    x = st.initial_state()
+    out0 = st.n_memory
+    names = mimo_oe.OE_MIMO_OUTPUTS
+    log = []
+    for k in range(200):
+        x = st.update(x, u[k, 0], u[k, 1], y[k, 0], y[k, 1])
+        out = dict(zip(names, x[out0:]))
+        log.append(out)
+        if k == L + 5:  # the window: the last L samples, oldest first
+            np.testing.assert_array_equal(x[:4 * L].reshape(L, 4),
+                                          np.hstack([u, y])[k - L + 1:k + 1])
+    est = lambda k: np.log([log[k][f"{p}_est"] for p in TWOMASS_PARAMETERS])  # noqa: E731
+    assert log[L - 2]["fitted"] == 0 and log[50]["fitted"] == 1
+    np.testing.assert_allclose(est(99), LT, rtol=0, atol=1e-8)  # exact data
+    # windows across the change (y from sample 101 on is the new plant's)
+    # are misfits: the estimate stays
+    across = [k for k in range(101, 100 + L) if k % N == 0]
+    assert across and all(log[k]["consistent"] == 0 for k in across)
+    np.testing.assert_array_equal(est(100 + L - 1), est(100))
+    # the first clean window restarts it at the new plant
+    k = next(k for k in range(100 + L, 200) if log[k]["reset"] == 1)
+    assert k <= 100 + L + N
+    np.testing.assert_allclose(est(k), lt2, rtol=0, atol=1e-6)
 
 
 def test_the_estimator_settings_refuse_bad_values():
@@ -250,14 +307,11 @@ def test_the_result_writes_the_issue_columns(both, tmp_path):
     path = tmp_path / "run.csv"
     both.to_csv(path, se=False)
     header = path.read_text().splitlines()[0].split(",")
-    assert header[:5] == ["t", "u1", "u2", "y1", "y2"]
-    for n in (1, 2):
-        for q in ("w", "zeta"):
-            assert [f"{q}{n}", f"{q}{n}_hat", f"{q}{n}_f"] == \
-                header[header.index(f"{q}{n}"):header.index(f"{q}{n}") + 3]
-    for p in TWOMASS_PARAMETERS:
-        assert p in header and f"{p}_hat" in header
-    assert header[-1] == "held"
+    P = list(TWOMASS_PARAMETERS)
+    assert header == (["t", "u1", "u2", "y1", "y2"]
+                      + [f"{q}{n}{s}" for n in (1, 2) for q in ("w", "zeta")
+                         for s in ("", "_hat", "_f")]
+                      + P + [f"{p}_hat" for p in P] + ["held"])  # the issue's contract
     data = np.loadtxt(path, delimiter=",", skiprows=1)
     assert data.shape == (both.t.size, len(header))
 

@@ -31,7 +31,7 @@ from ..sampling import zoh_matrices
 
 __all__ = ["MODAL", "MimoOESettings", "OE_MIMO_OUTPUTS", "estimate_twomass_oe",
            "modal_quantities", "oe_window_fit", "oe_window_jacobian", "oe_window_residual",
-           "oe_window_update", "standard_errors", "window_information", "fuse",
+           "oe_window_update", "standard_errors", "window_information", "fuse", "innovation",
            "CHANGE_CHI2", "CONSISTENT"]
 
 FD_STEP = 1e-6  # relative step of the central differences (ln parameters)
@@ -236,56 +236,70 @@ def window_information(J, sigma: float, width: float, share: float = 1.0):
     return (Vt.T * w) @ Vt
 
 
-def oe_window_update(lt0, y, u, dt: float, *, iters: int = 6, rcond: float = 1e-5,
-                     width: float = 0.05, max_step: float = 0.3, tol: float = 1e-9):
-    """A few Levenberg-Marquardt steps on one window from `lt0` (the loop's
-    warm start).
+def oe_window_update(lt0, y, u, dt: float, *, iters: int = 20, rcond: float = 1e-5,
+                     width: float = 0.05, noise: float | None = None,
+                     max_step: float = 0.3, tol: float = 1e-9):
+    """Fit one window from `lt0` (the loop's warm start): the maximum a
+    posteriori estimate under a prior of relative width `width` around
+    `lt0`.
 
-    Each step is -V diag(s / (s**2 + lam)) U^T r from the SVD of the
-    Jacobian, lam = max((rcond s_max)**2, (rms / width)**2) (raised
-    tenfold while a step does not lower the cost). The second term is a
-    prior of relative width `width` around the start at the window's
-    noise level (its residual RMS): a direction one window determines
-    worse than `width` keeps its previous value instead of taking up the
-    noise, which is how one excited mode leaves the other's parameters
-    alone. Noise-free windows (RMS -> 0) are fitted exactly; repeated
-    windows move a damped direction on toward the data (a proximal
-    iteration). A step is scaled down to at most `max_step` in any
+    Minimises |r(lt)|**2 + lam |lt - lt0|**2 with lam = (noise / width)**2
+    (`noise`: the sensor's standard deviation per sample; None: no prior,
+    the least-squares fit), by Levenberg-Marquardt: each step solves
+    the damped normal equations in the Jacobian's singular basis, the
+    damping mu = max((rcond s_max)**2, (rms / width)**2) around the
+    iterate (a trust region that scales with the misfit), tenfold up while
+    a step does not lower the cost; the damping leaves the minimum where it
+    is, the prior (around `lt0`, fixed) moves it. A direction one
+    window determines worse than `width` (s < noise / width) stays near
+    `lt0` instead of taking up the noise: how one excited mode leaves the
+    other's parameters alone. Noise-free windows (noise -> 0) are fitted
+    exactly. A step is scaled down to at most `max_step` in any
     ln-parameter; the steps end after `iters`, or after one below `tol`.
 
     Returns
     -------
     lt, rms, J, cond
-        The ln-parameters, the residual RMS, the Jacobian at `lt` and the
-        condition number of that Jacobian (its singular values' ratio).
+        The ln-parameters, the residual RMS (data only), the Jacobian at
+        `lt` and the condition number of that Jacobian (its singular
+        values' ratio).
     """
-    lt = np.array(lt0, float)
+    lt0 = np.array(lt0, float)
+    lt = lt0.copy()
     r, J = oe_window_jacobian(lt, y, u, dt)
-    cost = r @ r
+    lam = 0.0 if noise is None else (float(noise) / width) ** 2
+
+    def total(r, lt):
+        d = lt - lt0
+        return r @ r + lam * (d @ d)
+
+    cost = total(r, lt)
     for _ in range(iters):
         U, S, Vt = np.linalg.svd(J, full_matrices=False)
-        lam = max((rcond * S[0]) ** 2, cost / r.size / (width * width))
-        Ur = U.T @ r
-        for _ in range(8):
-            step = -Vt.T @ (S / (S * S + lam) * Ur)
+        # the damping: a trust region around the iterate that scales with the
+        # misfit (cautious far from the fit, Gauss-Newton near it)
+        mu = max((rcond * S[0]) ** 2, r @ r / r.size / (width * width))
+        g = Vt @ (J.T @ r + lam * (lt - lt0))  # gradient in the singular basis
+        for _ in range(12):
+            step = -Vt.T @ (g / (S * S + lam + mu))
             big = np.max(np.abs(step))
             if big > max_step:
                 step *= max_step / big
             new = lt + step
             if np.all(np.isfinite(modal_quantities(new))):
                 r_new = oe_window_residual(new, y, u, dt)
-                if r_new @ r_new < cost:
+                if total(r_new, new) < cost:
                     break
-            lam *= 10.0
+            mu *= 10.0
         else:
             break
-        lt, r, cost = new, r_new, r_new @ r_new
+        lt, r, cost = new, r_new, total(r_new, new)
         if np.max(np.abs(step)) < tol:
             break  # converged: the Jacobian at lt is the last one's
         J = oe_window_jacobian(lt, y, u, dt)[1]
     S = np.linalg.svd(J, compute_uv=False)
     cond = float(S[0] / S[-1]) if S[-1] > 0 else np.inf
-    return lt, float(np.sqrt(cost / r.size)), J, cond
+    return lt, float(np.sqrt(r @ r / r.size)), J, cond
 
 
 #: The estimator block's outputs: its estimate of the seven parameters
@@ -306,16 +320,28 @@ OE_MIMO_OUTPUTS = ([f"{p}_est" for p in TWOMASS_PARAMETERS]
                    + [f"{q}_se_ref" for q in (*MODAL, *TWOMASS_PARAMETERS)]
                    + ["cond", "rms", "fitted", "reset", "consistent"])
 
-#: A window fit restarts the estimate when the estimate's residual on that
-#: window exceeds the fit's by more than this many noise variances (the
-#: excess is chi-square with 7 degrees of freedom while the estimate is
-#: consistent: 50 is beyond its 1e-7 quantile).
+#: A window fit restarts the estimate when its `innovation` exceeds this:
+#: chi-square with at most 7 degrees of freedom while the parameters are
+#: constant (its upper 1e-7 quantile is 45.7).
 CHANGE_CHI2 = 50.0
 
 #: A fit is consistent while its residual RMS is at most this multiple of
 #: the noise estimate (the smallest recent RMS; the RMS of 600 residuals
 #: scatters by about 3 %, the smallest of a few dozen lies some 8 % low).
 CONSISTENT = 1.3
+
+
+def innovation(lt_est, info_est, lt_fit, J, sigma: float, width: float) -> float:
+    """The squared Mahalanobis distance between a window fit and the
+    estimate: d^T (C_fit + C_est)^-1 d with d = lt_fit - lt_est and C the
+    inverse informations, written I_fit (I_fit + I_est)^-1 I_est so that
+    directions either does not see (singular informations) count nothing.
+    I_fit is the window's own (`window_information`, weight 1)."""
+    d = np.asarray(lt_fit, float) - np.asarray(lt_est, float)
+    I_fit = window_information(J, sigma, width, 1.0)
+    total = I_fit + info_est
+    ridge = 1e-12 * max(float(np.trace(total)), 1e-300) * np.eye(d.size)
+    return float(d @ I_fit @ np.linalg.solve(total + ridge, info_est @ d))
 
 
 def fuse(lt_est, info_est, lt_fit, info_fit):
@@ -345,8 +371,7 @@ class MimoOESettings:
         Window and fit interval in samples (a fit every N_exc samples once
         L are recorded, right after the controller's update).
     iters : int
-        Most Levenberg-Marquardt steps per fit (warm start: one in steady
-        state; after a parameter step more, tests/test_twomass_loop.py).
+        Most Levenberg-Marquardt steps per fit (`oe_window_update`).
     sigma_ref : float
         Sensor noise in m the standard errors assume where the residual is
         smaller (noise-free data): identifiability is judged at this level.
@@ -356,21 +381,22 @@ class MimoOESettings:
 
     Notes
     -----
-    Every fit runs `oe_window_update` from the estimate. A fit whose RMS is
-    above `CONSISTENT` times the noise estimate (the smallest recent RMS) is
-    a misfit, a window across a parameter step: the estimate stays. Else it
-    either fuses
-    the fit into the estimate (`fuse`; each window's information weighted
-    N_exc / L, since consecutive windows share all but N_exc samples, and
-    by the window's own noise, its residual RMS) or, where the estimate no
-    longer explains the window (`CHANGE_CHI2`: a parameter step), restarts
-    the estimate from the fit. The standard errors ``_se_ref`` come from a
+    Every fit runs `oe_window_update` from the estimate (its prior scaled by
+    the noise estimate: the smallest recent fit RMS). A fit whose RMS is
+    above `CONSISTENT` times the noise estimate is a misfit, a window across
+    a parameter step: the estimate stays. Else it either fuses the fit into
+    the estimate (`fuse`; each window's information weighted N_exc / L,
+    since consecutive windows share all but N_exc samples, and by the
+    window's own noise, its residual RMS) or, where fit and estimate differ
+    by more than their uncertainties allow (`innovation` above
+    `CHANGE_CHI2`: a parameter step), restarts the estimate from the fit
+    (that window weighted 1). The standard errors ``_se_ref`` come from a
     second sum of the same informations (the same directions) with the
-    noise floored at `sigma_ref`. So the estimate's
-    memory reaches back to the last change instead of one window: in steady
-    state at 60 dB the damping ratios of a single window are 6-80 % uncertain
-    (the resonant forces leave the modal masses weakly identified), the
-    fused ones about 1 % (README).
+    noise floored at `sigma_ref`. So the estimate's memory reaches back to
+    the last change instead of one window: in steady state at 60 dB the
+    damping ratios of a single window are 6-80 % uncertain (the resonant
+    forces leave the modal masses weakly identified), the fused ones about
+    1 % (README).
 
     State: the window of (u1, u2, y1, y2), oldest first (4 L numbers), the
     sample count, the samples since the last fit, the estimate's
@@ -388,6 +414,7 @@ class MimoOESettings:
 
     def __post_init__(self):
         check_positive("dt", self.dt)
+        check_positive("width", self.width)
         check_integer("L", self.L, 20)
         check_integer("N_exc", self.N_exc, 1)
         check_integer("iters", self.iters, 1)
@@ -446,14 +473,15 @@ class MimoOESettings:
             out = x[self.n_memory:]
             first = out[39] < 0.5  # no fit yet
             lt_est = np.log(out[:7])
-            lt, rms, J, cond = oe_window_update(lt_est, y, u, self.dt, iters=self.iters,
-                                                width=self.width)
-            # the fit's noise: its residual RMS, floored at 1e-9 of the signal
-            # (far below any sensor: else the rounding differences of
-            # noise-free fits, 1e-13, read as changes)
-            sigma = max(rms, 1e-9 * float(np.sqrt(np.mean(y * y))), 1e-300)
+            noise = x[self.n_memory - 1]  # the sensor noise seen so far
+            lt, rms, J, cond = oe_window_update(
+                lt_est, y, u, self.dt, iters=self.iters, width=self.width,
+                noise=noise if noise > 0 else None)
+            # the fit's noise: its residual RMS, floored 120 dB below
+            # sigma_ref (far below any sensor: else the rounding differences
+            # of noise-free fits, 1e-13, would read as changes)
+            sigma = max(rms, 1e-6 * self.sigma_ref)
             # the sensor's noise: the smallest fit RMS, let rise 5 % per fit
-            noise = x[self.n_memory - 1]
             noise = sigma if not noise > 0 else min(sigma, 1.05 * noise)
             x[self.n_memory - 1] = noise
             consistent = sigma <= CONSISTENT * noise
@@ -464,10 +492,11 @@ class MimoOESettings:
                 # about constant parameters; the estimate stays, and the next
                 # fit starts from it, not from this window's fit
                 return x
-            share = self.N_exc / L
-            r_est = oe_window_residual(lt_est, y, u, self.dt)
-            excess = (r_est @ r_est - rms * rms * r_est.size) / (sigma * sigma)
-            reset = first or not excess <= CHANGE_CHI2
+            reset = first or not innovation(lt_est, info, lt, J, sigma,
+                                            self.width) <= CHANGE_CHI2
+            # a window shares all but N_exc samples with the previous one; the
+            # first after a change shares nothing with the memory
+            share = 1.0 if reset else min(1.0, self.N_exc / L)
             info_fit = window_information(J, sigma, self.width, share)
             # the same directions, their information at no less than sigma_ref
             ref_fit = info_fit * (sigma / max(rms, self.sigma_ref)) ** 2
