@@ -3,11 +3,15 @@
     rtcontrol run linear|duffing [--estimator oe|arx|modulating|ekf|pll] [--noise SIGMA]
                   [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
                   [--engine auto|python-control|fast]
+    rtcontrol run twomass [--set modes=1|2|1,2] [--estimator oe] [--noise SIGMA]
+                  [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--se]
+                  [--plot FILE.png]
     rtcontrol compare linear|duffing [--noise SIGMA]... [--seeds N] [--workers N]
                   [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
     rtcontrol analyze observer linear|duffing [--set delta_obs=...] [--plot FILE.png]
     rtcontrol estimate linear|duffing|vanderpol [--estimator oe|arx|modulating]
                   --data IN.csv [--set NAME=VALUE ...] --out OUT.csv
+    rtcontrol estimate twomass --data IN.csv [--set L=N] [--set every=N] --out OUT.csv
     rtcontrol track linear|duffing [--estimator ...] [--set NAME=VALUE ...]
                   [--log FILE.csv] [--checkpoint FILE.json] [--resume FILE.json]
     rtcontrol sweep linear|duffing --grid "NAME=V1;V2;..." [--grid ...]
@@ -147,7 +151,8 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", metavar="FILE.csv")
     run.add_argument("--se", action="store_true",
                      help="add the standard errors of the raw estimates to the CSV "
-                          "(last columns: m_se,d_se,c_se,w0_se or a2_se,a3_se)")
+                          "(last columns: m_se,d_se,c_se,w0_se or a2_se,a3_se; twomass: "
+                          "every extra column after the issue's)")
     run.add_argument("--plot", metavar="FILE.png")
     run.add_argument("--quiet", action="store_true", help="no summary, no progress")
     run.add_argument("--engine", default="auto",

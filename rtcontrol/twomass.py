@@ -11,8 +11,8 @@ the seven parameters (`rtcontrol.estimators.mimo_oe.MimoOESettings`); the
 hold, observer and controller of `rtcontrol.mimo_blocks`. Only the
 python-control driver runs this loop: the compiled driver's kernels are the
 SISO loops' (their fit is a 3-parameter solve), and the MIMO fit is numpy
-linear algebra that a compiled loop would not speed up (about 15 ms per fit,
-one fit per N_exc samples).
+linear algebra that a compiled loop would not speed up (1-20
+Levenberg-Marquardt steps of about 4 ms per fit, one fit per N_exc samples).
 
 The result (`TwoMassResult`) has the issue's CSV columns: ``t, u1, u2, y1,
 y2`` (and the true x1, x2); per tracked mode i the true, raw and used modal

@@ -13,9 +13,9 @@ a regressor error (biased: d off by 900 % at 60 dB, tests/test_mimo.py),
 the output error is the maximum-likelihood fit under white sensor noise.
 
 The loop's block (`MimoOESettings`) runs `oe_window_update` every N_exc
-samples, warm-started, and fuses the fits since the last change (about
-15 ms per fit: each residual is four first-order recursions in the model's
-eigenbasis).
+samples, warm-started, and fuses the fits since the last change (each
+Levenberg-Marquardt step costs 15 residuals, about 4 ms: a residual is four
+first-order recursions in the model's eigenbasis).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from ..sampling import zoh_matrices
 __all__ = ["MODAL", "MimoOESettings", "OE_MIMO_OUTPUTS", "estimate_twomass_oe",
            "modal_quantities", "oe_window_fit", "oe_window_jacobian", "oe_window_residual",
            "oe_window_update", "standard_errors", "window_information", "fuse", "innovation",
-           "CHANGE_CHI2", "CONSISTENT"]
+           "CHANGE_CHI2", "CONSISTENT", "RATIO"]
 
 FD_STEP = 1e-6  # relative step of the central differences (ln parameters)
 
@@ -83,34 +83,10 @@ def oe_window_residual(lt, y, u, dt: float):
 
 
 def oe_window_fit(lt0, y, u, dt: float, *, iters: int = 20, tol: float = 1e-12):
-    """Levenberg-Gauss-Newton fit of one window from `lt0`; returns
-    (ln-parameters, residual RMS)."""
-    lt = np.array(lt0, float)
-    r = oe_window_residual(lt, y, u, dt)
-    cost = r @ r
-    lam = 1e-6
-    for _ in range(iters):
-        J = np.empty((r.size, lt.size))
-        for j in range(lt.size):
-            h = np.zeros(lt.size)
-            h[j] = FD_STEP
-            J[:, j] = (oe_window_residual(lt + h, y, u, dt)
-                       - oe_window_residual(lt - h, y, u, dt)) / (2 * FD_STEP)
-        JtJ, g = J.T @ J, J.T @ r
-        while True:
-            step = np.linalg.solve(JtJ + lam * np.diag(np.diag(JtJ)), -g)
-            new = lt + step
-            r_new = oe_window_residual(new, y, u, dt)
-            if r_new @ r_new <= cost:
-                lt, r, cost = new, r_new, r_new @ r_new
-                lam = max(lam / 10, 1e-12)
-                break
-            lam *= 10
-            if lam > 1e8:
-                return lt, float(np.sqrt(cost / r.size))
-        if np.max(np.abs(step)) < tol:
-            break
-    return lt, float(np.sqrt(cost / r.size))
+    """Least-squares fit of one window from `lt0` (`oe_window_update`
+    without a prior); returns (ln-parameters, residual RMS)."""
+    lt, rms, _, _ = oe_window_update(lt0, y, u, dt, iters=iters, tol=tol)
+    return lt, rms
 
 
 def estimate_twomass_oe(t, u, y, *, nominal: dict, L: int = 300, every: int = 25,
@@ -157,18 +133,23 @@ def estimate_twomass_oe(t, u, y, *, nominal: dict, L: int = 300, every: int = 25
     return out
 
 
+def _central(f, lt) -> np.ndarray:
+    """Central differences of `FD_STEP`: column j is d f / d lt_j."""
+    lt = np.asarray(lt, float)
+    cols = []
+    for j in range(lt.size):
+        h = np.zeros(lt.size)
+        h[j] = FD_STEP
+        cols.append((f(lt + h) - f(lt - h)) / (2 * FD_STEP))
+    return np.column_stack(cols)
+
+
 def oe_window_jacobian(lt, y, u, dt: float):
     """(residual, Jacobian d residual / d ln-parameters) of one window, the
     Jacobian by central differences of `FD_STEP`."""
     lt = np.asarray(lt, float)
-    r = oe_window_residual(lt, y, u, dt)
-    J = np.empty((r.size, lt.size))
-    for j in range(lt.size):
-        h = np.zeros(lt.size)
-        h[j] = FD_STEP
-        J[:, j] = (oe_window_residual(lt + h, y, u, dt)
-                   - oe_window_residual(lt - h, y, u, dt)) / (2 * FD_STEP)
-    return r, J
+    return (oe_window_residual(lt, y, u, dt),
+            _central(lambda x: oe_window_residual(x, y, u, dt), lt))
 
 
 def modal_quantities(lt) -> np.ndarray:
@@ -201,12 +182,7 @@ def standard_errors(lt, info) -> np.ndarray:
     lt = np.asarray(lt, float)
     ev, V = np.linalg.eigh(np.asarray(info, float))
     q0 = modal_quantities(lt)
-    G = np.empty((lt.size, 4))
-    for j in range(lt.size):
-        h = np.zeros(lt.size)
-        h[j] = FD_STEP
-        G[j] = (np.log(modal_quantities(lt + h)) - np.log(modal_quantities(lt - h))) \
-            / (2 * FD_STEP)
+    G = _central(lambda x: np.log(modal_quantities(x)), lt).T  # (7, 4)
     grads = np.hstack([G, np.eye(lt.size)])  # columns: the 11 quantities
     proj = V.T @ grads  # (7, 11)
     seen = ev > max(float(ev[-1]), 0.0) * 1e-13
@@ -330,6 +306,10 @@ CHANGE_CHI2 = 50.0
 #: scatters by about 3 %, the smallest of a few dozen lies some 8 % low).
 CONSISTENT = 1.3
 
+#: A fit is plausible within this factor of the nominal parameters (as the
+#: SISO output error's ``ratio``): the scenarios' steps are 10-20 %.
+RATIO = 10.0
+
 
 def innovation(lt_est, info_est, lt_fit, J, sigma: float, width: float) -> float:
     """The squared Mahalanobis distance between a window fit and the
@@ -382,9 +362,11 @@ class MimoOESettings:
     Notes
     -----
     Every fit runs `oe_window_update` from the estimate (its prior scaled by
-    the noise estimate: the smallest recent fit RMS). A fit whose RMS is
-    above `CONSISTENT` times the noise estimate is a misfit, a window across
-    a parameter step: the estimate stays. Else it either fuses the fit into
+    the noise estimate: the smallest recent fit RMS; `sigma_ref` before the
+    first). A fit whose RMS is above `CONSISTENT` times the noise estimate
+    is a misfit, a window across a parameter step, and so is one outside a
+    factor `RATIO` of the nominal or without two resolved oscillating
+    modes: the estimate stays. Else it either fuses the fit into
     the estimate (`fuse`; each window's information weighted N_exc / L,
     since consecutive windows share all but N_exc samples, and by the
     window's own noise, its residual RMS) or, where fit and estimate differ
@@ -410,7 +392,7 @@ class MimoOESettings:
     N_exc: int
     iters: int = 20
     sigma_ref: float = 2e-5
-    width: float = 0.05
+    width: float = 0.5
 
     def __post_init__(self):
         check_positive("dt", self.dt)
@@ -476,7 +458,7 @@ class MimoOESettings:
             noise = x[self.n_memory - 1]  # the sensor noise seen so far
             lt, rms, J, cond = oe_window_update(
                 lt_est, y, u, self.dt, iters=self.iters, width=self.width,
-                noise=noise if noise > 0 else None)
+                noise=noise if noise > 0 else self.sigma_ref)
             # the fit's noise: its residual RMS, floored 120 dB below
             # sigma_ref (far below any sensor: else the rounding differences
             # of noise-free fits, 1e-13, would read as changes)
@@ -484,8 +466,13 @@ class MimoOESettings:
             # the sensor's noise: the smallest fit RMS, let rise 5 % per fit
             noise = sigma if not noise > 0 else min(sigma, 1.05 * noise)
             x[self.n_memory - 1] = noise
-            consistent = sigma <= CONSISTENT * noise
-            out[11:15] = modal_quantities(lt)
+            # a fit outside a factor RATIO of the nominal, or without two
+            # oscillating modes, is no plant of this family: a misfit too
+            q = modal_quantities(lt)
+            plausible = (np.all(np.isfinite(q)) and np.max(q[:2]) * self.dt < np.pi
+                         and np.all(np.abs(lt - np.log(self.nominal)) <= np.log(RATIO)))
+            consistent = plausible and sigma <= CONSISTENT * noise
+            out[11:15] = q
             out[37:42] = cond, rms, 1.0, 0.0, float(consistent)
             if not consistent:
                 # a misfit (a window across a parameter step): nothing in it
@@ -505,6 +492,9 @@ class MimoOESettings:
             else:
                 lt_new, info_new = fuse(lt_est, info, lt, info_fit)
                 ref_new = info_ref + ref_fit
+            if not np.all(np.isfinite(modal_quantities(lt_new))):
+                out[41] = 0.0  # the fused model is no oscillator: keep the estimate
+                return x
             x[W + 2:W + 51] = info_new.ravel()
             x[W + 51:W + 100] = ref_new.ravel()
             out[:7] = np.exp(lt_new)
