@@ -860,7 +860,7 @@ class TwoMassScenario(_Scenario):
     amp_gain: float = 10.0
     iters: int = 20
     sigma_ref: float = 2e-5
-    width: float = 0.5
+    width: float = 0.05
     w_se_max: float = 1e-3
     zeta_se_max: float = 0.1
 

@@ -31,7 +31,7 @@ from ..sampling import zoh_matrices
 
 __all__ = ["MODAL", "MimoOESettings", "OE_MIMO_OUTPUTS", "estimate_twomass_oe",
            "modal_quantities", "oe_window_fit", "oe_window_jacobian", "oe_window_residual",
-           "oe_window_update", "standard_errors", "window_information", "fuse", "innovation",
+           "oe_window_update", "standard_errors", "window_information", "fuse",
            "CHANGE_CHI2", "CONSISTENT", "RATIO"]
 
 FD_STEP = 1e-6  # relative step of the central differences (ln parameters)
@@ -296,9 +296,15 @@ OE_MIMO_OUTPUTS = ([f"{p}_est" for p in TWOMASS_PARAMETERS]
                    + [f"{q}_se_ref" for q in (*MODAL, *TWOMASS_PARAMETERS)]
                    + ["cond", "rms", "fitted", "reset", "consistent"])
 
-#: A window fit restarts the estimate when its `innovation` exceeds this:
-#: chi-square with at most 7 degrees of freedom while the parameters are
-#: constant (its upper 1e-7 quantile is 45.7).
+#: A window fit restarts the estimate when the estimate's residual on that
+#: window exceeds the fit's by more than this many noise variances (chi-square
+#: with at most 7 degrees of freedom for a linear model and constant
+#: parameters, upper 1e-7 quantile 45.7). Measured with one mode tracked at
+#: 60 dB and no parameter change: it fires on about 1 fit in 3 (the weakly
+#: seen directions make the excess larger than the linear theory), so the
+#: memory restarts and the loop holds more than it must; a Mahalanobis test
+#: of fit against estimate fired less but let a steady-state estimate 34-41 %
+#: off in damping pass the gate (session 9), so the conservative test stays.
 CHANGE_CHI2 = 50.0
 
 #: A fit is consistent while its residual RMS is at most this multiple of
@@ -309,19 +315,6 @@ CONSISTENT = 1.3
 #: A fit is plausible within this factor of the nominal parameters (as the
 #: SISO output error's ``ratio``): the scenarios' steps are 10-20 %.
 RATIO = 10.0
-
-
-def innovation(lt_est, info_est, lt_fit, J, sigma: float, width: float) -> float:
-    """The squared Mahalanobis distance between a window fit and the
-    estimate: d^T (C_fit + C_est)^-1 d with d = lt_fit - lt_est and C the
-    inverse informations, written I_fit (I_fit + I_est)^-1 I_est so that
-    directions either does not see (singular informations) count nothing.
-    I_fit is the window's own (`window_information`, weight 1)."""
-    d = np.asarray(lt_fit, float) - np.asarray(lt_est, float)
-    I_fit = window_information(J, sigma, width, 1.0)
-    total = I_fit + info_est
-    ridge = 1e-12 * max(float(np.trace(total)), 1e-300) * np.eye(d.size)
-    return float(d @ I_fit @ np.linalg.solve(total + ridge, info_est @ d))
 
 
 def fuse(lt_est, info_est, lt_fit, info_fit):
@@ -369,10 +362,10 @@ class MimoOESettings:
     modes: the estimate stays. Else it either fuses the fit into
     the estimate (`fuse`; each window's information weighted N_exc / L,
     since consecutive windows share all but N_exc samples, and by the
-    window's own noise, its residual RMS) or, where fit and estimate differ
-    by more than their uncertainties allow (`innovation` above
-    `CHANGE_CHI2`: a parameter step), restarts the estimate from the fit
-    (that window weighted 1). The standard errors ``_se_ref`` come from a
+    window's own noise, its residual RMS) or, where the estimate explains
+    the window worse than the fit by more than `CHANGE_CHI2` noise variances
+    (a parameter step), restarts the estimate from the fit.
+    The standard errors ``_se_ref`` come from a
     second sum of the same informations (the same directions) with the
     noise floored at `sigma_ref`. So the estimate's memory reaches back to
     the last change instead of one window: in steady state at 60 dB the
@@ -392,7 +385,7 @@ class MimoOESettings:
     N_exc: int
     iters: int = 20
     sigma_ref: float = 2e-5
-    width: float = 0.5
+    width: float = 0.05
 
     def __post_init__(self):
         check_positive("dt", self.dt)
@@ -479,11 +472,15 @@ class MimoOESettings:
                 # about constant parameters; the estimate stays, and the next
                 # fit starts from it, not from this window's fit
                 return x
-            reset = first or not innovation(lt_est, info, lt, J, sigma,
-                                            self.width) <= CHANGE_CHI2
-            # a window shares all but N_exc samples with the previous one; the
-            # first after a change shares nothing with the memory
-            share = 1.0 if reset else min(1.0, self.N_exc / L)
+            r_est = oe_window_residual(lt_est, y, u, self.dt)
+            excess = (r_est @ r_est - rms * rms * r_est.size) / (sigma * sigma)
+            reset = first or not excess <= CHANGE_CHI2
+            # a window shares all but N_exc samples with the previous one. The
+            # first after a change shares nothing with the memory, but counts
+            # N_exc / L too: conservative (measured: at full weight a lone
+            # steady-state window of one mode at 60 dB passed the gate with a
+            # damping ratio 34 % off)
+            share = min(1.0, self.N_exc / L)
             info_fit = window_information(J, sigma, self.width, share)
             # the same directions, their information at no less than sigma_ref
             ref_fit = info_fit * (sigma / max(rms, self.sigma_ref)) ** 2
