@@ -211,6 +211,35 @@ def _progress(fraction: float, stream) -> None:
     stream.flush()
 
 
+#: What a failing run raises inside `control.input_output_response` (a NaN
+#: reaches python-control as "algebraic loop", a RuntimeError).
+RUN_ERRORS = (RuntimeError, FloatingPointError, OverflowError, np.linalg.LinAlgError)
+
+
+def run_chunks(loop, timepts, inputs, x, edges, progress=None,
+               errors=RUN_ERRORS) -> list:
+    """`control.input_output_response` of `loop` over consecutive chunks
+    [edges[i], edges[i + 1]] of `timepts` from state `x`, the last state of
+    each chunk starting the next (the discrete state carries everything, so
+    the pieces equal one call); progress on stderr (default: when it is a
+    terminal). `errors` raised inside become `SimulationError` naming the
+    chunk. Returns the responses."""
+    stream = _sys.stderr
+    show = stream.isatty() if progress is None else progress
+    pieces = []
+    for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        try:
+            resp = ct.input_output_response(loop, timepts[a:b + 1], inputs[:, a:b + 1],
+                                            initial_state=x)
+        except errors as exc:
+            raise SimulationError(timepts[a], timepts[b], exc) from exc
+        x = resp.states[:, -1]
+        pieces.append(resp)
+        if show:
+            _progress((i + 1) / (len(edges) - 1), stream)
+    return pieces
+
+
 def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
              seed: int | None = None, progress: bool | None = None,
              chunks: int = 20, **result_kw) -> TrackingResult:
@@ -225,22 +254,8 @@ def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
     w, lost = SensorSettings.from_scenario(scenario).disturbance(timepts.size, noise,
                                                                  seed)
     n = np.vstack([w, lost.astype(float)])
-    stream = _sys.stderr
-    show = stream.isatty() if progress is None else progress
-    x = initial_state
     edges = np.unique(np.linspace(0, timepts.size - 1, chunks + 1).astype(int))
-    pieces = []
-    for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
-        try:
-            resp = ct.input_output_response(loop, timepts[a:b + 1], n[:, a:b + 1],
-                                            initial_state=x)
-        except (RuntimeError, FloatingPointError, OverflowError,
-                np.linalg.LinAlgError) as exc:  # python-control: NaN -> "loop"
-            raise SimulationError(timepts[a], timepts[b], exc) from exc
-        x = resp.states[:, -1]
-        pieces.append(resp)
-        if show:
-            _progress((i + 1) / (len(edges) - 1), stream)
+    pieces = run_chunks(loop, timepts, n, initial_state, edges, progress)
     result = TrackingResult.from_responses(pieces, scenario=scenario, noise=noise,
                                            seed=seed, **result_kw)
     result.response.y[result.response.output_labels.index("y"), lost] = np.nan

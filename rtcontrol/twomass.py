@@ -30,8 +30,6 @@ seven parameters need both modes excited.
 
 from __future__ import annotations
 
-import sys as _sys
-
 import numpy as np
 
 from .mimo import TWOMASS_PARAMETERS, modal_analysis, twomass_matrices
@@ -118,11 +116,8 @@ def simulate_twomass(s=None, *, noise: float = 0.0, seed: int | None = None,
     `control.input_output_response` to show progress on stderr (default:
     when stderr is a terminal).
     """
-    import control as ct
-
     from ._validation import check_integer, check_nonnegative
-    from .errors import SimulationError
-    from .loops import _progress
+    from .loops import RUN_ERRORS, run_chunks
     from .scenarios import TwoMassScenario
 
     s = TwoMassScenario() if s is None else s
@@ -132,7 +127,6 @@ def simulate_twomass(s=None, *, noise: float = 0.0, seed: int | None = None,
     x = twomass_initial_state(loop, s)
     timepts = s.timepts
     w = np.random.default_rng(seed).normal(0.0, 1.0, (2, timepts.size)) * noise
-    show = _sys.stderr.isatty() if progress is None else progress
     edges = np.linspace(0, timepts.size - 1, chunks + 1).astype(int)
     # input_output_response also updates the state at a chunk's last sample,
     # which the next chunk repeats: end chunks between fits (the estimator
@@ -140,18 +134,8 @@ def simulate_twomass(s=None, *, noise: float = 0.0, seed: int | None = None,
     inner = edges[1:-1] - edges[1:-1] % s.N_exc + s.N_exc // 2
     edges = np.unique(np.clip(np.concatenate([[0], inner, [timepts.size - 1]]),
                               0, timepts.size - 1))
-    pieces = []
-    for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
-        try:
-            resp = ct.input_output_response(loop, timepts[a:b + 1], w[:, a:b + 1],
-                                            initial_state=x)
-        except (RuntimeError, FloatingPointError, OverflowError,
-                np.linalg.LinAlgError, ValueError) as exc:
-            raise SimulationError(timepts[a], timepts[b], exc) from exc
-        x = resp.states[:, -1]
-        pieces.append(resp)
-        if show:
-            _progress((i + 1) / (len(edges) - 1), _sys.stderr)
+    # a ValueError inside is a model the observer cannot be placed for
+    pieces = run_chunks(loop, timepts, w, x, edges, progress, (*RUN_ERRORS, ValueError))
     return TwoMassResult.from_responses(pieces, s, noise, seed)
 
 
