@@ -20,8 +20,13 @@ Public names, by module:
   `matching_excitation`, `duffing_excitation`
 - safety: `safety_filter` (3.4), `rate_limited_filter` (4.1), kernels
 - baselines: `ekf_estimator` (filterpy EKF, joint state and parameters)
+- initial: `initial_state` (the start every block declares, for any
+  `control.interconnect` of rtcontrol's blocks and the user's own),
+  `declare_initial_state` (a user block's start)
+- assembly: `loop_parts` (a scenario's loop: every block's settings)
 - loops: `linear_loop`, `duffing_loop`, their initial states,
-  `simulate_linear`, `simulate_duffing`, signal lists
+  `simulate` (any composed loop -> `TrackingResult`), `simulate_linear`,
+  `simulate_duffing`, signal lists
 - fast: `simulate_batch`, `simulate_run` (the same kernels in one compiled
   loop, `engine='auto'|'fast'|'python-control'`)
 - tracker: `Tracker` (the loop without its plant, one sample at a time, for
@@ -64,6 +69,8 @@ _EXPORTS = {
     "modulating_solve": "estimators", "oe_estimator": "estimators",
     "oe_step": "estimators",
     "simulate_batch": "fast", "simulate_run": "fast", "Tracker": "tracker",
+    "declare_initial_state": "initial", "initial_state": "initial",
+    "loop_parts": "assembly", "simulate": "loops",
     "DUFFING_SIGNALS": "loops", "LOOP_SIGNALS": "loops",
     "duffing_initial_state": "loops", "duffing_loop": "loops",
     "linear_initial_state": "loops", "linear_loop": "loops",
@@ -101,12 +108,12 @@ __all__ = [
     "arx_estimator", "arx_from_physical",
     "arx_solve", "arx_to_physical", "autotune", "chebyshev_lowpass", "compare", "controller",
     "duffing_controller", "duffing_excitation", "duffing_initial_state",
-    "crlb", "crlb_window", "duffing_loop", "duffing_model", "duffing_offset_model",
+    "crlb", "crlb_window", "declare_initial_state", "duffing_loop", "duffing_model", "duffing_offset_model",
     "ekf_estimator",
     "energy_residual", "fault_campaign", "gated",
     "estimate_linear", "estimate_modulating", "estimate_output_error",
-    "high_gain_observer",
-    "linear_initial_state", "linear_loop", "linear_model", "luenberger_gain",
+    "high_gain_observer", "initial_state",
+    "linear_initial_state", "linear_loop", "linear_model", "loop_parts", "luenberger_gain",
     "luenberger_observer", "matching_excitation", "mismatch_system",
     "modified_duffing", "modulating_estimator", "modulating_solve",
     "observer_error_system", "observer_filter", "observer_poles", "oe_estimator",
@@ -114,7 +121,8 @@ __all__ = [
     "oscillator_zoh", "plot_comparison", "plot_identifiability", "plot_observer",
     "plot_parameters", "plot_response",
     "plot_result", "plot_sweep", "plot_velocity", "pole_sweep", "random_points",
-    "rate_limited_filter", "rk4_step", "safety_filter", "sampled_plant", "simulate_batch",
+    "rate_limited_filter", "rk4_step", "safety_filter", "sampled_plant", "simulate",
+    "simulate_batch",
     "simulate_duffing", "simulate_linear", "simulate_run", "simulate_twomass",
     "spring_mass_damper", "plot_twomass", "twomass_loop",
     "sweep",

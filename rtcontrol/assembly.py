@@ -57,27 +57,14 @@ class LoopParts:
         return f"{self.kind.name}_loop"
 
     def initial_states(self) -> dict:
-        """Initial state per block (not the EKF's): plant at (x0, v0), observer
-        at (x0, 0) (the deflection known, the velocity not), controller designed
+        """Initial state per block with a state (not the EKF's), each from its
+        settings' ``initial_state(scenario)``: plant at (x0, v0), observer at
+        (x0, 0) (the deflection known, the velocity not), controller designed
         at t = 0 from that state and the nominal parameters (linear) or zero
-        estimates (Duffing), estimator and safety empty."""
-        s, st = self.scenario, self.settings
-        out = {"plant": st["plant"].initial_state(), "gate": st["gate"].initial_state()}
-        if "pll" in st:
-            out["pll"] = st["pll"].initial_state()
-            return out
-        if "estimator" in st:
-            out["estimator"] = st["estimator"].initial_state()
-        out["safety"] = st["safety"].initial_state()
-        if "observer" in st:
-            out["observer"] = st["observer"].initial_state(s.x0)
-        if self.kind.name == "linear":
-            nom = s.nominal
-            out["controller"] = st["controller"].initial_state(s.x0, nom["m"], nom["d"],
-                                                               nom["c"])
-        else:
-            out["controller"] = st["controller"].initial_state(s.x0)
-        return out
+        estimates (Duffing), estimator and safety empty. The python-control
+        blocks declare the same states (`rtcontrol.initial`)."""
+        return {name: st.initial_state(self.scenario)
+                for name, st in self.settings.items() if st.state_labels()}
 
     def state_labels(self) -> list:
         """Loop state names as `control.interconnect` writes them

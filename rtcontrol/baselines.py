@@ -49,6 +49,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ._validation import check_integer, check_positive
+from .initial import declare_initial_state
 from .models import duffing_force
 from .estimators._se import SE_UNBOUNDED, bounded_se
 from .sampling import rk4_step
@@ -251,6 +252,8 @@ def ekf_estimator(
     Q,
     R: float,
     substeps: int = 2,
+    theta0=None,
+    P0=None,
     name: str = "ekf",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -268,6 +271,10 @@ def ekf_estimator(
         Measurement noise variance (positive).
     substeps : int, optional
         RK4 sub-steps of the prediction.
+    theta0, P0 : array_like, optional
+        The prior's parameters and covariance (see `ekf_tuning`). Given
+        both, the block declares its initial state for a scenario
+        (`rtcontrol.initial`): `ekf_initial_state` at the scenario's x0.
     name : str, optional
         System name.
     **kwargs
@@ -329,4 +336,9 @@ def ekf_estimator(
                                   *[f"{p}_se" for p in model.se_names]])
     states = ["xhat", "vhat"] + [f"theta[{i}]" for i in range(n - 2)] + [
         f"P[{i},{j}]" for i in range(n) for j in range(n)] + ["cond", "ok"]
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
+    ekf = ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=states, **kwargs)
+    if theta0 is None or P0 is None:
+        return ekf
+    theta0, P0 = np.array(theta0, float), np.array(P0, float)
+    return declare_initial_state(
+        ekf, lambda s: ekf_initial_state(model, s.x0, theta0, P0))

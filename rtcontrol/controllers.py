@@ -30,6 +30,7 @@ import numpy as np
 
 from ._choices import AUX, FORMS
 from ._jit import jit
+from .initial import declare_initial_state
 from ._validation import (
     check_choice,
     check_integer,
@@ -302,6 +303,21 @@ def duffing_controller_state(x_a, v_a, a2, a3, *, D=0.1, eps=0.01, eta=1.0,
     return _state(U, Omega, t_a, N_exc)
 
 
+def matching_start(scenario, **design) -> np.ndarray:
+    """The state a linear loop's controller starts from: the excitation
+    designed at t = 0 from (x0, 0) and the scenario's nominal parameters
+    (`controller_state` with `design`: eta, N_exc, aux, aux_step)."""
+    nom = scenario.nominal
+    return controller_state(scenario.x0, 0.0, nom["m"], nom["d"], nom["c"], **design)
+
+
+def duffing_start(scenario, **design) -> np.ndarray:
+    """The state the Duffing loop's controller starts from: the excitation
+    designed at t = 0 from (x0, 0) with the estimates at zero (Section 4.4;
+    `duffing_controller_state` with `design`: D, eps, eta, form, N_exc)."""
+    return duffing_controller_state(scenario.x0, 0.0, 0.0, 0.0, **design)
+
+
 def _check_u_max(u_max) -> float:
     """The force bound: positive, or inf (none)."""
     u_max = float(u_max)
@@ -318,13 +334,14 @@ def _controller_state_labels(harmonics) -> list:
 
 
 def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
-                         kwargs, update=None, u_max=math.inf):
+                         kwargs, start, update=None, u_max=math.inf):
     """Block: redesign every N_exc samples, output the ZOH-compensated sample.
 
     `design(u, params) -> (U, Omega)` from the block inputs at an update.
     State: [Re U, Im U, Omega, t_a, count] (count: samples since update).
     `update(t, x, u, params)`, if given, replaces the update function (a
-    compiled kernel doing the same).
+    compiled kernel doing the same). `start(scenario)`: the declared
+    initial state (`rtcontrol.initial`).
     """
     H = len(harmonics)
     harm = np.asarray(harmonics, float)
@@ -344,8 +361,9 @@ def _harmonic_controller(dt, design, harmonics, *, N_exc, inputs, params, name,
     kwargs.setdefault("inputs", inputs)
     kwargs.setdefault("outputs", ["u"])
     kwargs.setdefault("states", _controller_state_labels(harmonics))
-    return ct.nlsys(updfcn if update is None else update, outfcn, dt=dt, name=name,
-                    params={"N_exc": N_exc, **params}, **kwargs)
+    return declare_initial_state(
+        ct.nlsys(updfcn if update is None else update, outfcn, dt=dt, name=name,
+                 params={"N_exc": N_exc, **params}, **kwargs), start)
 
 
 def aux_eta(t: float, eta: float, aux: str, aux_step: float, period: float) -> float:
@@ -486,7 +504,8 @@ def controller(
         inputs=["xhat", "vhat", "m_f", "d_f", "c_f"],
         params={"eta": eta, "x_set": float(x_set), "amp_gain": float(amp_gain)},
         name=name, kwargs=kwargs, update=update if aux == "none" else None,
-        u_max=u_max)
+        u_max=u_max, start=lambda s: matching_start(s, eta=eta, N_exc=N_exc, aux=aux,
+                                                    aux_step=aux_step))
 
 
 def duffing_controller(
@@ -553,7 +572,8 @@ def duffing_controller(
         dt, design, (0, 1, 2, 3), N_exc=N_exc,
         inputs=["xhat", "vhat", "a2_f", "a3_f"],
         params={"eta": eta, "D": D, "eps": eps}, name=name, kwargs=kwargs,
-        update=update, u_max=u_max)
+        update=update, u_max=u_max,
+        start=lambda s: duffing_start(s, D=D, eps=eps, eta=eta, form=form, N_exc=N_exc))
 
 
 def force_bound(s) -> float:
@@ -610,10 +630,10 @@ class MatchingSettings:
         return (np.ascontiguousarray(self.harmonics, float), float(self.dt),
                 float(self.u_max))
 
-    def initial_state(self, x0: float, m: float, d: float, c: float) -> np.ndarray:
-        """Excitation designed at t = 0 from (x0, 0) and (m, d, c)."""
-        return controller_state(x0, 0.0, m, d, c, eta=self.eta, N_exc=self.N_exc,
-                                aux=self.aux, aux_step=self.aux_step)
+    def initial_state(self, scenario) -> np.ndarray:
+        """Excitation designed at t = 0 (`matching_start`)."""
+        return matching_start(scenario, eta=self.eta, N_exc=self.N_exc, aux=self.aux,
+                              aux_step=self.aux_step)
 
     def state_labels(self) -> list:
         return _controller_state_labels((1, self.aux_ratio) if self.aux == "tone"
@@ -657,11 +677,10 @@ class DuffingControllerSettings:
         return (float(self.D), float(self.eps), float(self.eta),
                 self.form == "exact", int(self.N_exc))
 
-    def initial_state(self, x0: float) -> np.ndarray:
-        """Excitation designed at t = 0 from (x0, 0), the estimates at zero."""
-        return duffing_controller_state(x0, 0.0, 0.0, 0.0, D=self.D, eps=self.eps,
-                                        eta=self.eta, form=self.form,
-                                        N_exc=self.N_exc)
+    def initial_state(self, scenario) -> np.ndarray:
+        """Excitation designed at t = 0, the estimates at zero (`duffing_start`)."""
+        return duffing_start(scenario, D=self.D, eps=self.eps, eta=self.eta,
+                             form=self.form, N_exc=self.N_exc)
 
     def state_labels(self) -> list:
         return _controller_state_labels((0, 1, 2, 3))

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import jit
+from .initial import declare_initial_state, declared_initial_state
 
 __all__ = ["GATE_FLOOR", "GateSettings", "gate_output", "gate_update", "gated"]
 
@@ -100,7 +101,7 @@ class GateSettings:
         """Arguments of `gate_update` after (x, y, lost, xhat)."""
         return (self.gate, self.run, self.span, self.alpha, self.floor2)
 
-    def initial_state(self) -> np.ndarray:
+    def initial_state(self, scenario=None) -> np.ndarray:
         return np.array([self.s0 ** 2, 0.0])
 
     def state_labels(self) -> list:
@@ -122,9 +123,10 @@ class GateSettings:
             gate_update(xn, float(u[0]), u[1] > 0.5, float(u[2]), *args)
             return xn
 
-        return ct.nlsys(updfcn, outfcn, inputs=["y", "lost", "xhat"],
-                        outputs=["y_used", "ok"], states=self.state_labels(),
-                        dt=self.dt, name=name)
+        return declare_initial_state(
+            ct.nlsys(updfcn, outfcn, inputs=["y", "lost", "xhat"],
+                     outputs=["y_used", "ok"], states=self.state_labels(),
+                     dt=self.dt, name=name), self.initial_state())
 
 
 def gated(block, mask: bool = True):
@@ -143,6 +145,7 @@ def gated(block, mask: bool = True):
     if not mask:
         block.set_inputs(inputs)
         return block
+    declared = declared_initial_state(block)
     i_y = inputs.index("y_used")
 
     def signals(u):
@@ -151,8 +154,9 @@ def gated(block, mask: bool = True):
             v[i_y] = math.nan
         return v
 
-    return ct.nlsys(lambda t, x, u, p: block.updfcn(t, x, signals(u), p),
-                    lambda t, x, u, p: block.outfcn(t, x, signals(u), p),
-                    inputs=inputs + ["ok"], outputs=block.output_labels,
-                    states=block.state_labels, dt=block.dt, params=block.params,
-                    name=block.name)
+    wrapped = ct.nlsys(lambda t, x, u, p: block.updfcn(t, x, signals(u), p),
+                       lambda t, x, u, p: block.outfcn(t, x, signals(u), p),
+                       inputs=inputs + ["ok"], outputs=block.output_labels,
+                       states=block.state_labels, dt=block.dt, params=block.params,
+                       name=block.name)
+    return wrapped if declared is None else declare_initial_state(wrapped, declared)

@@ -35,7 +35,7 @@ import numpy as np
 
 from ._validation import check_integer
 from .analysis import TrackingResult
-from .assembly import loop_parts, stack_states
+from .assembly import loop_parts
 from .baselines import (
     duffing_ekf_model,
     ekf_estimator,
@@ -44,8 +44,10 @@ from .baselines import (
     linear_ekf_model,
 )
 from .errors import SimulationError
-from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS
+from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS, loop_kind
 from .gate import gated
+from .initial import at_rest
+from .initial import initial_state as initial_state_of
 from .scenarios import DuffingScenario, LinearScenario
 from .sensor import SensorSettings
 
@@ -111,19 +113,6 @@ def _blocks(parts, noise: float) -> list:
     return blocks + [st["controller"].block()]
 
 
-def _initial_state(loop, scenario, noise: float) -> np.ndarray:
-    """Initial state of a loop built by `_blocks` (see `LoopParts.initial_states`)."""
-    names = {sub.name for sub in loop.syslist}
-    ekf = "ekf" in names
-    parts = loop_parts(scenario, "ekf" if ekf else "pll" if "pll" in names else None)
-    x = parts.initial_states()
-    x.pop("estimator", None)  # zero either way; its size depends on the estimator
-    if ekf:
-        ekf_of = linear_ekf if parts.kind.name == "linear" else duffing_ekf
-        x["ekf"] = ekf_of(scenario, noise)[1]
-    return stack_states(x, [(sub.name, sub.nstates) for sub in loop.syslist])
-
-
 def linear_ekf(s: LinearScenario, noise: float = 0.0):
     """Return (block, initial block state) of the EKF tuned for `s` and `noise`.
 
@@ -136,8 +125,8 @@ def linear_ekf(s: LinearScenario, noise: float = 0.0):
                           x0=s.amplitude, noise=noise, q_theta=s.q_theta,
                           r_floor=s.r_floor, p0_theta=s.p0_theta)
     theta0 = model.theta_scale  # (omega_0**2, 2 delta, 1/m) of the nominal
-    return (ekf_estimator(s.dt, model, Q=Q, R=R, inputs=EKF_INPUTS),
-            ekf_initial_state(model, s.x0, theta0, P0))
+    return (ekf_estimator(s.dt, model, Q=Q, R=R, inputs=EKF_INPUTS, theta0=theta0,
+                          P0=P0), ekf_initial_state(model, s.x0, theta0, P0))
 
 
 def linear_blocks(scenario: LinearScenario, estimator: str = "oe",
@@ -192,15 +181,16 @@ def linear_loop(scenario: LinearScenario | None = None, estimator: str = "oe",
 
 def linear_initial_state(loop: ct.InterconnectedSystem,
                          scenario: LinearScenario, noise: float = 0.0) -> np.ndarray:
-    """Return the initial state of `linear_loop(scenario)`.
+    """Return the initial state of `linear_loop(scenario)` (`initial_state`).
 
     Plant at (x0, v0); observer at (x0, 0): the initial deflection is taken
     as known (the noise-free position the device is set to), the velocity
     unknown; controller designed at t = 0 from that state and the nominal
     parameters; estimator and safety in their zero state (no estimate yet,
-    filter at nominal); with the EKF, its prior at the nominal parameters.
+    filter at nominal); with the EKF, its prior at the nominal parameters
+    (fixed when the loop was built for its `noise`, which is not read here).
     """
-    return _initial_state(loop, scenario, noise)
+    return initial_state_of(loop, scenario)
 
 
 def _progress(fraction: float, stream) -> None:
@@ -240,25 +230,80 @@ def run_chunks(loop, timepts, inputs, x, edges, progress=None,
     return pieces
 
 
-def simulate(loop, scenario, initial_state, *, noise: float = 0.0,
+def simulate(loop, scenario, initial_state=None, *, noise: float = 0.0,
              seed: int | None = None, progress: bool | None = None,
-             chunks: int = 20, **result_kw) -> TrackingResult:
-    """Run `loop` over ``scenario.timepts`` with seeded sensor noise.
+             chunks: int = 20, estimator: str | None = None,
+             **result_kw) -> TrackingResult:
+    """Run a closed loop over ``scenario.timepts`` with seeded sensor noise.
 
-    The run is split into `chunks` consecutive `control.input_output_response`
-    calls (to report progress); the discrete state carries everything, so the
-    result equals one call.
+    Parameters
+    ----------
+    loop : `control.InterconnectedSystem`
+        Any discrete loop at ``scenario.dt`` whose inputs are among
+        ``noise`` (the sensor's additive noise in m) and ``lost`` (1.0 where
+        a sample is lost), e.g. `linear_loop` or a loop composed of
+        rtcontrol's blocks and the user's own.
+    scenario : LinearScenario or DuffingScenario
+    initial_state : array_like, optional
+        Default: `rtcontrol.initial.initial_state` (every block's declared
+        start).
+    noise : float, optional
+        Standard deviation of the sensor noise in m.
+    seed : int, optional
+        Seed of the noise (and of the scenario's sensor faults).
+    progress : bool, optional
+        Progress bar on stderr (default: when stderr is a terminal).
+    chunks : int, optional
+        The run is split into this many consecutive
+        `control.input_output_response` calls (to report progress); the
+        discrete state carries everything, so the result equals one call.
+    estimator : str, optional
+        The estimator's name in the result (default: the loop's default).
+
+    Returns
+    -------
+    TrackingResult
+
+    Raises
+    ------
+    ValueError
+        If the loop would start at rest (plant state and force zero: a
+        discrete loop started at zero stays there, see `rtcontrol.initial`),
+        or has an input other than ``noise`` and ``lost``, or the scenario
+        loses samples and the loop has no ``lost`` input.
     """
     chunks = check_integer("chunks", chunks, 1)
     timepts = scenario.timepts
+    x0 = (initial_state_of(loop, scenario) if initial_state is None
+          else np.asarray(initial_state, float))
+    if x0.shape != (loop.nstates,):
+        raise ValueError(f"initial_state must have the loop's {loop.nstates} states; "
+                         f"got shape {x0.shape}")
     w, lost = SensorSettings.from_scenario(scenario).disturbance(timepts.size, noise,
                                                                  seed)
-    n = np.vstack([w, lost.astype(float)])
+    signals = {"noise": w, "lost": lost.astype(float)}
+    unknown = [s for s in loop.input_labels if s not in signals]
+    if unknown:
+        raise ValueError(f"the loop's inputs must be among 'noise', 'lost'; got "
+                         f"{', '.join(map(repr, unknown))}")
+    if lost.any() and "lost" not in loop.input_labels:
+        raise ValueError(f"the scenario loses samples (y_dropout={scenario.y_dropout}) "
+                         f"but the loop has no 'lost' input")
+    if at_rest(loop, x0):
+        raise ValueError(
+            "the loop starts at rest (plant state and force u zero) and would stay "
+            "there: pass initial_state=rt.initial_state(loop, scenario), or omit it; a "
+            "block of your own declares its start with rt.declare_initial_state(block, "
+            "state)")
+    n = np.vstack([signals[s] for s in loop.input_labels])
     edges = np.unique(np.linspace(0, timepts.size - 1, chunks + 1).astype(int))
-    pieces = run_chunks(loop, timepts, n, initial_state, edges, progress)
+    pieces = run_chunks(loop, timepts, n, x0, edges, progress)
+    estimator = loop_kind(scenario).default if estimator is None else estimator
+    result_kw.setdefault("parameters", tuple(scenario.parameters))
     result = TrackingResult.from_responses(pieces, scenario=scenario, noise=noise,
-                                           seed=seed, **result_kw)
-    result.response.y[result.response.output_labels.index("y"), lost] = np.nan
+                                           seed=seed, estimator=estimator, **result_kw)
+    if "y" in result.response.output_labels:
+        result.response.y[result.response.output_labels.index("y"), lost] = np.nan
     return result
 
 
@@ -316,8 +361,8 @@ def duffing_ekf(s: DuffingScenario, noise: float = 0.0):
     Q, R, P0 = ekf_tuning(model, s.dt, omega_0=1.0, x0=s.amplitude, noise=noise,
                           q_theta=s.q_theta, r_floor=s.r_floor,
                           p0_theta=s.p0_theta)
-    return (ekf_estimator(s.dt, model, Q=Q, R=R, inputs=EKF_INPUTS),
-            ekf_initial_state(model, s.x0, (0.0, 0.0), P0))
+    return (ekf_estimator(s.dt, model, Q=Q, R=R, inputs=EKF_INPUTS, theta0=(0.0, 0.0),
+                          P0=P0), ekf_initial_state(model, s.x0, (0.0, 0.0), P0))
 
 
 def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating",
@@ -346,7 +391,7 @@ def duffing_initial_state(loop, scenario: DuffingScenario,
                           noise: float = 0.0) -> np.ndarray:
     """Initial state of `duffing_loop`: plant at (x0, v0), observer at (x0, 0),
     controller designed at t = 0 with the estimates at zero (Section 4.4)."""
-    return _initial_state(loop, scenario, noise)
+    return initial_state_of(loop, scenario)
 
 
 def simulate_duffing(

@@ -100,7 +100,7 @@ class ModalHoldSettings:
     def state_labels(self) -> list:
         return [*TWOMASS_PARAMETERS, "held"]
 
-    def initial_state(self) -> np.ndarray:
+    def initial_state(self, scenario=None) -> np.ndarray:
         return np.array([*self.nominal, 1.0])
 
     def accepts(self, w_se, zeta_se, fitted, consistent=True) -> bool:

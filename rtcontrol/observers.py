@@ -23,6 +23,7 @@ import numpy as np
 
 from ._jit import jit
 from ._validation import check_positive
+from .initial import declare_initial_state
 from .models import duffing_force
 from .sampling import oscillator_zoh
 
@@ -112,6 +113,12 @@ def high_gain_update(x, y: float, uk: float, a2: float, a3: float, D: float,
     return observer_step(x, y, force, 1.0, 2.0 * D, 1.0, dt, rate)
 
 
+def observer_initial_state(scenario) -> np.ndarray:
+    """The state an observer starts from: at the known initial deflection
+    x0, the velocity unknown (0)."""
+    return np.array([float(scenario.x0), 0.0])
+
+
 def luenberger_observer(
     dt: float,
     *,
@@ -186,7 +193,9 @@ def luenberger_observer(
     kwargs.setdefault("states", ["xhat", "vhat"])
     params = {"delta_obs": delta_obs, "obs_factor": obs_factor,
               "obs_ratio": obs_ratio}
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, params=params, **kwargs)
+    return declare_initial_state(
+        ct.nlsys(updfcn, outfcn, dt=dt, name=name, params=params, **kwargs),
+        observer_initial_state)
 
 
 def high_gain_observer(
@@ -252,7 +261,9 @@ def high_gain_observer(
     kwargs.setdefault("outputs", ["xhat", "vhat"])
     kwargs.setdefault("states", ["xhat", "vhat"])
     params = {"D": D, "eps": eps, "delta_obs": delta_obs, "obs_factor": obs_factor}
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, params=params, **kwargs)
+    return declare_initial_state(
+        ct.nlsys(updfcn, outfcn, dt=dt, name=name, params=params, **kwargs),
+        observer_initial_state)
 
 
 @jit
@@ -287,9 +298,8 @@ class LuenbergerSettings:
                 0.0 if self.obs_ratio is None else float(self.obs_ratio),
                 float(self.dt))
 
-    def initial_state(self, x0: float) -> np.ndarray:
-        """At the known initial deflection, velocity unknown (0)."""
-        return np.array([float(x0), 0.0])
+    def initial_state(self, scenario) -> np.ndarray:
+        return observer_initial_state(scenario)
 
     def state_labels(self) -> list:
         return ["xhat", "vhat"]
@@ -322,8 +332,8 @@ class HighGainSettings:
                 0.0 if self.delta_obs is None else float(self.delta_obs),
                 float(self.obs_factor), float(self.dt))
 
-    def initial_state(self, x0: float) -> np.ndarray:
-        return np.array([float(x0), 0.0])
+    def initial_state(self, scenario) -> np.ndarray:
+        return observer_initial_state(scenario)
 
     def state_labels(self) -> list:
         return ["xhat", "vhat"]

@@ -21,10 +21,17 @@ import numpy as np
 
 from ._jit import jit
 from ._validation import check_positive
+from .initial import declare_initial_state
 from .models import duffing_force
 from .sampling import oscillator_zoh_cached, rk4_pair
 
-__all__ = ["PlantModel", "PlantSettings", "modified_duffing", "spring_mass_damper"]
+__all__ = ["PlantModel", "PlantSettings", "modified_duffing", "plant_initial_state",
+           "spring_mass_damper"]
+
+
+def plant_initial_state(scenario) -> np.ndarray:
+    """The state a plant starts from: the scenario's (x0, v0)."""
+    return np.array([float(scenario.x0), float(scenario.v0)])
 
 
 @dataclass(frozen=True)
@@ -151,7 +158,7 @@ def spring_mass_damper(
     kwargs.setdefault("states", ["x", "v"])
     sys = ct.nlsys(updfcn, outfcn, dt=0, name=name, params=params, **kwargs)
     sys.model = model
-    return sys
+    return declare_initial_state(sys, plant_initial_state)
 
 
 def _duffing_rhs(x, u, p):
@@ -253,7 +260,7 @@ def modified_duffing(
     kwargs.setdefault("states", ["x", "v"])
     sys = ct.nlsys(updfcn, outfcn, dt=0, name=name, params=params, **kwargs)
     sys.model = model
-    return sys
+    return declare_initial_state(sys, plant_initial_state)
 
 
 @dataclass(frozen=True)
@@ -286,8 +293,8 @@ class PlantSettings:
         return cls("linear", s.dt, s.schedule, tuple(s.parameters), s.x0, s.v0,
                    (("m", s.m), ("d", s.d), ("c", s.c)))
 
-    def initial_state(self) -> np.ndarray:
-        return np.array([float(self.x0), float(self.v0)])
+    def initial_state(self, scenario) -> np.ndarray:
+        return plant_initial_state(scenario)
 
     def state_labels(self) -> list:
         return ["x", "v"]

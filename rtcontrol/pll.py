@@ -80,6 +80,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import jit
+from .initial import declare_initial_state
 from ._validation import check_integer, check_positive
 from .estimators._se import SE_UNBOUNDED
 from .safety import _sos_flat
@@ -466,7 +467,7 @@ class PLLSettings:
         """Arguments of `pll_signals` after (x, out)."""
         return (self.m_nom, self.d_nom, self.dt, float(self.n_lock))
 
-    def initial_state(self) -> np.ndarray:
+    def initial_state(self, scenario=None) -> np.ndarray:
         """In lock with the nominal resonator at the known deflection
         (`pll_initial_state` with ``x_start``)."""
         return pll_initial_state(self.order, self.w_start, self.gain * self.x0, self.dt,
@@ -496,5 +497,7 @@ class PLLSettings:
         def updfcn(t, x, u, params):
             return pll_update(np.asarray(x, float), float(u[0]), float(u[1]), *args)
 
-        return ct.nlsys(updfcn, outfcn, inputs=["y_used", "ok"], outputs=PLL_SIGNALS,
-                        states=self.state_labels(), dt=self.dt, name=name)
+        return declare_initial_state(
+            ct.nlsys(updfcn, outfcn, inputs=["y_used", "ok"], outputs=PLL_SIGNALS,
+                     states=self.state_labels(), dt=self.dt, name=name),
+            self.initial_state())

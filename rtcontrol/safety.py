@@ -618,7 +618,7 @@ class HoldSettings:
     def state_labels(self) -> list:
         return _hold_state_labels(self.names, self.window, self.sos.shape[0])
 
-    def initial_state(self) -> np.ndarray:
+    def initial_state(self, scenario=None) -> np.ndarray:
         """Nothing trusted yet: the filter at nominal."""
         return np.zeros(self.state_size)
 

@@ -27,6 +27,7 @@ import scipy.linalg
 
 from ._jit import interpreted, jit
 from ._validation import MAX_SUBSTEPS, check_integer, check_positive
+from .initial import declare_initial_state, declared_initial_state
 
 __all__ = ["oscillator_zoh", "oscillator_zoh_cached", "rk4_pair", "rk4_step",
            "sampled_plant", "zoh_matrices", "zoh_step", "zoh_step_vector"]
@@ -323,8 +324,10 @@ def sampled_plant(
         def outfcn(t, x, u, params):
             return plant.outfcn(t, x, u, params)
 
-    return ct.nlsys(
+    sampled = ct.nlsys(
         updfcn, outfcn, dt=dt, name=plant.name if name is None else name,
         inputs=plant.input_labels, outputs=plant.output_labels,
         states=plant.state_labels, params=dict(plant.params),
     )
+    declared = declared_initial_state(plant)
+    return sampled if declared is None else declare_initial_state(sampled, declared)

@@ -4,7 +4,8 @@ Every module of `rtcontrol` has a layer; a module imports only modules of
 its own layer or below (counting the imports inside functions, which are
 executed just as well, only later). From the bottom:
 
-0. foundations: ``_jit``, ``_validation``, ``_choices``, ``errors``
+0. foundations: ``_jit``, ``_validation``, ``_choices``, ``errors``,
+   ``initial`` (the initial states blocks declare)
 1. models and data: ``models``, ``model_parser``, ``io``
 2. blocks, each a kernel plus its python-control factory: ``sampling``,
    ``plants``, ``observers``, ``controllers``, ``safety``, ``estimators``
@@ -49,7 +50,7 @@ import rtcontrol
 ROOT = pathlib.Path(rtcontrol.__file__).parent
 
 LAYERS = {
-    0: ("_jit", "_validation", "_choices", "errors"),
+    0: ("_jit", "_validation", "_choices", "errors", "initial"),
     1: ("models", "model_parser", "io"),
     2: ("sampling", "plants", "observers", "controllers", "safety", "estimators",
         "sensor", "actuator", "gate",

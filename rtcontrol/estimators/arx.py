@@ -444,7 +444,7 @@ class ArxSettings:
     def from_scenario(cls, s) -> "ArxSettings":
         return cls(s.dt, r=s.r, tau=s.tau, conversion=s.conversion)
 
-    def initial_state(self) -> np.ndarray:
+    def initial_state(self, scenario=None) -> np.ndarray:
         return np.zeros(N_STATE)
 
     def state_labels(self) -> list:

@@ -421,7 +421,7 @@ class MimoOESettings:
         """Where the outputs start in the state."""
         return self.n_window + 2 + 98 + 1
 
-    def initial_state(self) -> np.ndarray:
+    def initial_state(self, scenario=None) -> np.ndarray:
         x = np.zeros(self.n_memory + len(OE_MIMO_OUTPUTS))
         out = x[self.n_memory:]
         out[:7] = self.nominal

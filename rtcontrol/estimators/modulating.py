@@ -738,7 +738,7 @@ class ModulatingSettings:
         unknowns: the last entries of the state (`sliding_step`)."""
         return sliding_outputs(self.sliding)
 
-    def initial_state(self) -> np.ndarray:
+    def initial_state(self, scenario=None) -> np.ndarray:
         """Zeros; the covariance's diagonal and the SEs at SE_UNBOUNDED."""
         return _sliding_initial_state(self.state_size, len(self.model.unknowns))
 

@@ -1,0 +1,131 @@
+"""A loop composed by the user: the README's example, and the initial states
+every block declares (`rtcontrol.initial`).
+
+The README's "Compose your own loop" block runs as written: the package's
+plant, ARX estimator, safety filter and controller, an observer of the
+user's own named ``my_observer``, `ct.interconnect`, `rt.initial_state`,
+`ct.input_output_response`. It must track Table 1 noise-free: the ARX is
+exact on noise-free data (eq. (5) is the exact ZOH map, KNOWN.md), so each
+raw estimate settles within its fading memory (about 3 effective rows of
+50 samples, 0.18 ms; 1 % is 1e4 times the rounding of the solve).
+"""
+
+import pathlib
+import re
+
+import control as ct
+import numpy as np
+import pytest
+
+import rtcontrol as rt
+from rtcontrol.estimators import window_rows
+
+README = pathlib.Path(__file__).parents[1] / "README.md"
+
+
+def _readme_block() -> str:
+    text = README.read_text()
+    section = text.split("## Compose your own loop", 1)[1]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+@pytest.fixture(scope="module")
+def composed():
+    """The README's namespace after its block ran (loop, s, x0, resp)."""
+    ns = {}
+    exec(compile(_readme_block(), "README.md", "exec"), ns)
+    return ns
+
+
+def test_the_readme_block_is_short_and_names_the_users_observer():
+    code = _readme_block()
+    assert len(code.strip().splitlines()) <= 35
+    assert 'name="my_observer"' in code
+
+
+def test_the_composed_loop_tracks_table_1(composed):
+    s, resp = composed["s"], composed["resp"]
+    result = rt.TrackingResult(resp, s, estimator="arx")
+    # every raw estimate within 1 % no later than 0.2 ms after each step
+    settle = result.settling_times(0.01, "_hat")
+    assert len(settle) == 3
+    assert max(settle) <= 0.2e-3, settle
+    # at resonance, amplitude at its set point, from the first full window on
+    first = window_rows(s.r, s.tau) + 2
+    x = np.abs(result["x"][first:])
+    n = x.size // s.peak_window
+    peaks = x[:n * s.peak_window].reshape(n, -1).max(axis=1) / s.amplitude
+    assert np.all((peaks >= 0.9) & (peaks <= 1.1)), peaks
+
+
+def test_the_users_block_starts_where_it_declares(composed):
+    loop, s, x0 = composed["loop"], composed["s"], composed["x0"]
+    labels = loop.state_labels
+    assert x0[labels.index("my_observer_xhat")] == s.x0
+    assert x0[labels.index("my_observer_vhat")] == 0.0
+    assert x0[labels.index("plant_x")] == s.x0
+    # the controller's excitation is designed at t = 0 from (x0, 0) and the
+    # nominal parameters: the matching law's closed form
+    nom = s.nominal
+    F, Omega = rt.matching_excitation(s.x0, 0.0, nom["m"], nom["d"], nom["c"], s.eta)
+    assert x0[labels.index("controller_F_re")] == pytest.approx(F.real, rel=1e-12)
+    assert x0[labels.index("controller_Omega")] == pytest.approx(Omega, rel=1e-12)
+
+
+def test_simulate_runs_the_composed_loop_as_one_call(composed):
+    loop, s, resp = composed["loop"], composed["s"], composed["resp"]
+    result = rt.simulate(loop, s, chunks=3)
+    assert isinstance(result, rt.TrackingResult)
+    # chunks carry the discrete state: the same floats as one call
+    np.testing.assert_array_equal(result["u"], resp.outputs["u"])
+
+
+def test_simulate_refuses_a_loop_at_rest(composed):
+    loop, s = composed["loop"], composed["s"]
+    with pytest.raises(ValueError, match=r"starts at rest.*rt\.initial_state"):
+        rt.simulate(loop, s, initial_state=np.zeros(loop.nstates))
+
+
+def test_a_block_that_declares_nothing_starts_at_zero():
+    s = rt.LinearScenario()
+    plant = rt.sampled_plant(rt.spring_mass_damper(s.schedule), s.dt)
+    mine = ct.nlsys(lambda t, z, u, p: z, lambda t, z, u, p: z, inputs=["x"],
+                    outputs=["w"], states=3, dt=s.dt, name="anything")
+    loop = ct.interconnect([plant, mine], inplist=["u"], inputs=["u"],
+                           outlist=["w"], outputs=["w"], check_unused=False)
+    x0 = rt.initial_state(loop, s)
+    np.testing.assert_array_equal(x0, [s.x0, s.v0, 0.0, 0.0, 0.0])
+    # nested interconnections keep their blocks' declarations
+    outer = ct.interconnect([loop], inplist=["u"], inputs=["u"], outlist=["w"],
+                            outputs=["w"])
+    np.testing.assert_array_equal(rt.initial_state(outer, s), x0)
+
+
+def test_a_declaration_of_the_wrong_size_is_refused():
+    block = ct.nlsys(lambda t, z, u, p: z, None, inputs=1, states=2, dt=1e-6,
+                     name="mine")
+    with pytest.raises(ValueError, match="'mine' must be 2 finite numbers"):
+        rt.declare_initial_state(block, [1.0])
+    rt.declare_initial_state(block, lambda s: [np.nan, 0.0])
+    with pytest.raises(ValueError, match="'mine' must be 2 finite numbers"):
+        rt.initial_state(block, rt.LinearScenario())
+
+
+@pytest.mark.parametrize("model, estimator", [
+    ("linear", "oe"), ("linear", "arx"), ("linear", "ekf"), ("linear", "pll"),
+    ("duffing", "modulating"), ("duffing", "ekf")])
+def test_declared_states_are_the_loop_descriptions(model, estimator):
+    """The python-control blocks declare what `loop_parts` gives the compiled
+    driver and the Tracker; the estimators' windows start empty (zero) in
+    python-control, as their kernels read a zero state (no estimate yet)."""
+    kind = rt.registry.LOOPS[model]
+    s = kind.scenario_class()
+    build = rt.linear_loop if model == "linear" else rt.duffing_loop
+    loop = build(s, estimator)
+    x0 = rt.initial_state(loop, s)
+    parts = rt.loop_parts(s, estimator).initial_states()
+    for sub, off in zip(loop.syslist, loop.state_offset):
+        if sub.name in parts and sub.name != "estimator":
+            np.testing.assert_array_equal(x0[off:off + sub.nstates], parts[sub.name],
+                                          err_msg=sub.name)
+    assert not rt.initial.at_rest(loop, x0)
