@@ -48,23 +48,21 @@ import time
 
 import numpy as np
 
-from .registry import loop_kind
+from .registry import LOOPS, loop_kind
+from .observers import RATE_PRECEDENCE, overridden_by
 from .sweeps import _field_kinds, aligned, local_pool, sweep, sweep_metrics
 
-__all__ = ["DEFAULT_KNOBS", "TuneProblem", "TuneResult", "autotune", "pareto_front"]
+__all__ = ["DEFAULT_KNOBS", "TuneProblem", "TuneResult", "autotune", "check_knobs",
+           "pareto_front"]
 
-#: Section 6's knobs per loop, with ranges around the paper's values:
-#: window / memory, update interval, low-pass cut-off and order, observer
-#: rate (``obs_factor``: delta_obs = obs_factor * delta of the estimates).
-#: The PLL baseline (``estimator='pll'``) has its own: loop speed, lock-in
-#: cut-off and sections (`rtcontrol.pll`; the others do not reach it).
-DEFAULT_KNOBS = {
-    "linear": {"L": (60, 300), "N_exc": (10, 200), "cutoff": (0.02, 0.5),
-               "filter_order": (1, 4), "obs_factor": (2.0, 40.0)},
-    "duffing": {"M": (120, 400), "N_exc": (25, 200), "cutoff": (0.02, 0.5),
-                "filter_order": (1, 4), "rate_max": (0.05, 3.0)},
-    "pll": {"pll_k": (4.0, 30.0), "pll_ratio": (8.0, 40.0), "pll_order": (1, 4)},
-}
+#: Section 6's knobs per loop (`rtcontrol.registry.LoopKind.default_knobs`),
+#: with ranges around the paper's values: window / memory, update interval,
+#: low-pass cut-off and order, observer rate (linear: ``obs_ratio``,
+#: delta_obs = obs_ratio * omega_0). The PLL baseline (``estimator='pll'``)
+#: has its own: loop speed, lock-in cut-off and sections (`rtcontrol.pll`).
+DEFAULT_KNOBS = {"linear": LOOPS["linear"].default_knobs("oe"),
+                 "duffing": LOOPS["duffing"].default_knobs(),
+                 "pll": LOOPS["linear"].default_knobs("pll")}
 PENALTY = 10.0
 
 
@@ -78,6 +76,51 @@ def pareto_front(points, x: str = "settle", y: str = "error") -> list:
             front.append(p)
             best = p[y]
     return front
+
+
+def check_knobs(scenario, knobs) -> dict:
+    """Check `knobs` (``{name: (low, high)}``) against `scenario`; return the
+    type of every setting of the scenario.
+
+    Raises
+    ------
+    ValueError
+        If a knob is no number setting of the scenario, its box is not two
+        numbers low < high or holds an invalid setting, or it cannot act: it
+        follows another setting (None), or another overrides it (the
+        observer's rate settings, `rtcontrol.observers.RATE_PRECEDENCE`).
+    """
+    if not knobs:
+        raise ValueError("knobs must name at least one setting")
+    kinds = _field_kinds(type(scenario))
+    for k in knobs:
+        if k not in kinds:
+            raise ValueError(f"unknown knob {k!r}; settings of "
+                             f"{type(scenario).__name__} are {', '.join(kinds)}")
+        if kinds[k] not in (int, float):
+            raise ValueError(f"knob {k} must be a number setting (int or float); "
+                             f"{k} is {kinds[k].__name__}")
+        box = tuple(knobs[k])
+        if not (len(box) == 2 and all(isinstance(v, (int, float)) and
+                                      math.isfinite(v) for v in box)
+                and box[1] > box[0]):
+            raise ValueError(f"knob {k} needs two numbers low < high; got "
+                             f"{k}={knobs[k]!r}")
+        over = overridden_by(k, scenario)
+        if over:
+            name, value = over[0]
+            raise ValueError(
+                f"knob {k} cannot act: {name}={value!r} overrides it (the "
+                f"observer's rate is the first of {', '.join(RATE_PRECEDENCE)} "
+                f"that is set); tune {name}, or set {name}=none")
+        if getattr(scenario, k) is None:
+            raise ValueError(
+                f"knob {k} is None in the base scenario (it follows another "
+                f"setting); give it a value with replace({k}=...) or tune "
+                "what it follows")
+        for v in box:  # both ends are valid settings before the search
+            scenario.replace(**{k: int(round(v)) if kinds[k] is int else float(v)})
+    return kinds
 
 
 @dataclasses.dataclass
@@ -131,31 +174,8 @@ class TuneProblem:
         if self.objective not in ("settle1", "settle5"):
             raise ValueError("objective must be 'settle1' or 'settle5'; "
                              f"got objective={self.objective!r}")
-        if not self.knobs:
-            raise ValueError("knobs must name at least one setting")
-        kinds = _field_kinds(type(self.scenario))
+        kinds = check_knobs(self.scenario, self.knobs)
         self.names = list(self.knobs)
-        for k in self.names:
-            if k not in kinds:
-                raise ValueError(f"unknown knob {k!r}; settings of "
-                                 f"{type(self.scenario).__name__} are {', '.join(kinds)}")
-            if kinds[k] not in (int, float):
-                raise ValueError(f"knob {k} must be a number setting (int or float); "
-                                 f"{k} is {kinds[k].__name__}")
-            box = tuple(self.knobs[k])
-            if not (len(box) == 2 and all(isinstance(v, (int, float)) and
-                                          math.isfinite(v) for v in box)
-                    and box[1] > box[0]):
-                raise ValueError(f"knob {k} needs two numbers low < high; got "
-                                 f"{k}={self.knobs[k]!r}")
-            if getattr(self.scenario, k) is None:
-                raise ValueError(
-                    f"knob {k} is None in the base scenario (it follows another "
-                    f"setting); give it a value with replace({k}=...) or tune "
-                    "what it follows")
-            for v in box:  # both ends are valid settings before the search
-                self.scenario.replace(**{k: int(round(v)) if kinds[k] is int else
-                                         float(v)})
         self.integer = np.array([kinds[k] is int for k in self.names])
         self.bounds = [tuple(float(v) for v in self.knobs[k]) for k in self.names]
         self.seeds = tuple(int(s) for s in self.seeds)
@@ -453,8 +473,7 @@ def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=No
     from scipy.stats import qmc
 
     kind = loop_kind(scenario).require("tune")
-    default = "pll" if estimator == "pll" else kind.name
-    knobs = dict(DEFAULT_KNOBS[default] if knobs is None else knobs)
+    knobs = kind.default_knobs(estimator) if knobs is None else dict(knobs)
     if method not in ("de", "tpe", "random"):
         raise ValueError(f"method must be 'de', 'tpe' or 'random'; got method={method!r}")
     budget = int(budget)
@@ -465,6 +484,7 @@ def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=No
     if set(seeds) & set(report_seeds):
         raise ValueError(f"report_seeds must differ from seeds; both hold "
                          f"{sorted(set(seeds) & set(report_seeds))}")
+    check_knobs(scenario, knobs)  # before a pool starts
     show = sys.stderr.isatty() if progress is None else progress
     t0 = time.perf_counter()
     if executor is None and (workers is None or int(workers) > 1):

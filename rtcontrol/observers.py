@@ -27,9 +27,9 @@ from .initial import declare_initial_state
 from .models import duffing_force
 from .sampling import oscillator_zoh
 
-__all__ = ["HighGainSettings", "LuenbergerSettings", "delta_obs_of",
+__all__ = ["HighGainSettings", "LuenbergerSettings", "RATE_PRECEDENCE", "delta_obs_of",
            "high_gain_observer", "high_gain_update", "luenberger_gain",
-           "luenberger_observer", "luenberger_update", "observer_step"]
+           "luenberger_observer", "luenberger_update", "observer_step", "overridden_by"]
 
 
 @jit
@@ -44,6 +44,22 @@ def luenberger_gain(Phi, p1: float, p0: float) -> np.ndarray:
     L = np.empty(2)
     L[0], L[1] = l1, l2
     return L
+
+
+#: The observer's rate settings in their precedence (`observer_rate`): each
+#: is used only while every setting before it is None, so a setting is
+#: overridden by those before it.
+RATE_PRECEDENCE = ("delta_obs", "obs_ratio", "obs_factor")
+
+
+def overridden_by(name: str, scenario) -> list:
+    """The (setting, value) pairs of `scenario` that override the observer
+    rate setting `name` (empty if it acts, or is no rate setting)."""
+    if name not in RATE_PRECEDENCE:
+        return []
+    before = RATE_PRECEDENCE[:RATE_PRECEDENCE.index(name)]
+    return [(k, getattr(scenario, k)) for k in before
+            if getattr(scenario, k, None) is not None]
 
 
 @jit

@@ -10,7 +10,7 @@ command line can check its arguments before python-control is loaded.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 __all__ = ["DUFFING_SIGNALS", "ENGINES", "LOOPS", "LOOP_SIGNALS", "LoopKind", "TWOMASS_SIGNALS",
            "loop_kind", "resolve_engine"]
@@ -79,6 +79,9 @@ class LoopKind:
         compiled kernels cover the paper's laws).
     commands : tuple of str
         The command-line tools that take this loop (``run`` always).
+    knobs : dict
+        `rtcontrol.autotune`'s default knobs, ``{name: (low, high)}``, per
+        estimator; ``'*'`` for every estimator not named.
     """
 
     name: str
@@ -93,6 +96,13 @@ class LoopKind:
     compiled_settings: tuple
     variants: tuple = ()
     commands: tuple = ("run", "compare", "analyze", "track", "sweep", "tune")
+    knobs: dict = field(default_factory=dict, compare=False)
+
+    def default_knobs(self, estimator: str | None = None) -> dict:
+        """`rtcontrol.autotune`'s default knobs for `estimator` (default: the
+        loop's)."""
+        estimator = self.default if estimator is None else estimator
+        return dict(self.knobs.get(estimator, self.knobs.get("*", {})))
 
     @property
     def methods(self) -> tuple:
@@ -172,13 +182,22 @@ LOOPS = {
         signals=LOOP_SIGNALS, parameters=("m", "d", "c"), tracked=("w0", "d"),
         reported=("m", "d", "c", "w0"), peak_band=(0.9, 1.1),
         compiled=("oe", "arx", "pll"), compiled_settings=(("aux", "none"),),
-        variants=("oe+free",)),
+        variants=("oe+free",),
+        # Section 6's knobs around the paper's values: window, update interval,
+        # low-pass cut-off and order, observer rate (obs_ratio: delta_obs =
+        # obs_ratio * omega_0); the PLL's own: loop speed, lock-in cut-off, sections
+        knobs={"*": {"L": (60, 300), "N_exc": (10, 200), "cutoff": (0.02, 0.5),
+                     "filter_order": (1, 4), "obs_ratio": (0.05, 2.0)},
+               "pll": {"pll_k": (4.0, 30.0), "pll_ratio": (8.0, 40.0),
+                       "pll_order": (1, 4)}}),
     "duffing": LoopKind(
         name="duffing", scenario="DuffingScenario", estimators=("modulating", "ekf"),
         signals=DUFFING_SIGNALS, parameters=("a2", "a3"), tracked=("a2", "a3"),
         reported=("a2", "a3"), peak_band=(0.8, 1.2),
         compiled=("modulating",),
-        compiled_settings=(("weights", "cosine"), ("solver", "ls"))),
+        compiled_settings=(("weights", "cosine"), ("solver", "ls")),
+        knobs={"*": {"M": (120, 400), "N_exc": (25, 200), "cutoff": (0.02, 0.5),
+                     "filter_order": (1, 4), "rate_max": (0.05, 3.0)}}),
     # python-control only (`rtcontrol.twomass`); `run` only
     "twomass": LoopKind(
         name="twomass", scenario="TwoMassScenario", estimators=("oe",),

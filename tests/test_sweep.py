@@ -267,7 +267,7 @@ def test_pareto_front_keeps_exactly_the_undominated():
 def tuned(request):
     # ARX on Table 1 at 80 dB, one tuning and one report seed (cheap); optuna
     # (tpe) is in the test extra
-    return autotune(BASE, {"N_exc": (10, 100), "obs_factor": (2.0, 40.0)},
+    return autotune(BASE, {"N_exc": (10, 100), "obs_ratio": (0.05, 2.0)},
                     objective="settle5", budget=8, estimator="arx", workers=1,
                     noise=2e-6, seeds=(1,), report_seeds=(2,), method=request.param,
                     progress=False)
@@ -282,11 +282,11 @@ def test_tpe_without_optuna_says_what_to_install(monkeypatch):
 
 def test_autotune_searches_the_box_and_never_loses_to_the_default(tuned):
     h = tuned.history
-    assert h[0]["N_exc"] == BASE.N_exc and h[0]["obs_factor"] == BASE.obs_factor
+    assert h[0]["N_exc"] == BASE.N_exc and h[0]["obs_ratio"] == BASE.obs_ratio
     assert 4 <= len(h) <= 8 + 6  # the budget, and at most one more population
-    assert len({(p["N_exc"], p["obs_factor"]) for p in h}) == len(h)  # no repeats
+    assert len({(p["N_exc"], p["obs_ratio"]) for p in h}) == len(h)  # no repeats
     assert all(isinstance(p["N_exc"], int) and 10 <= p["N_exc"] <= 100 for p in h)
-    assert all(2.0 <= p["obs_factor"] <= 40.0 for p in h)
+    assert all(0.05 <= p["obs_ratio"] <= 2.0 for p in h)
     best = [p for p in h if all(p[k] == v for k, v in tuned.best.items())][0]
     assert best["feasible"] and best["cost"] == min(p["cost"] for p in h
                                                     if p["feasible"])
@@ -341,6 +341,11 @@ def test_a_default_outside_the_box_is_clipped_into_it():
     ({"knobs": {"N_exc": (None, 10)}}, "two numbers low < high"),
     ({"knobs": {"aux": (0, 1)}}, "knob aux must be a number setting"),
     ({"knobs": {"delta_obs": (1e3, 1e4)}}, "knob delta_obs is None"),
+    # the observer's rate: delta_obs, else obs_ratio, else obs_factor
+    ({"knobs": {"obs_factor": (2.0, 40.0)}},
+     "knob obs_factor cannot act: obs_ratio=0.43 overrides it"),
+    ({"scenario": BASE.replace(delta_obs=5e3), "knobs": {"obs_ratio": (0.1, 1.0)}},
+     "knob obs_ratio cannot act: delta_obs=5000.0 overrides it"),
     ({"knobs": {"N_exc": (0, 10)}}, "N_exc"),  # an end that is no setting
     ({"constraints": {"ss_omega": 0.1}}, "unknown constraint 'ss_omega'"),
     ({"steady": 1e-9}, r"steady must be in \[2 dt"),
@@ -351,9 +356,17 @@ def test_a_default_outside_the_box_is_clipped_into_it():
     ({"objective": "fast"}, "objective must be"),
 ])
 def test_autotune_bad_input_names_the_setting(kw, match):
-    kw = {"knobs": {"N_exc": (10, 100)}, "workers": 1, **kw}
+    kw = {"scenario": BASE, "knobs": {"N_exc": (10, 100)}, "workers": 1, **kw}
     with pytest.raises(ValueError, match=match):
-        autotune(BASE, estimator="arx", progress=False, **kw)
+        autotune(estimator="arx", progress=False, **kw)
+
+
+def test_every_default_knob_acts_under_the_default_scenarios():
+    for kind in rtcontrol.registry.LOOPS.values():
+        for est in kind.estimators if "tune" in kind.commands else ():
+            knobs = kind.default_knobs(est)
+            assert knobs, (kind.name, est)
+            rtcontrol.autotuning.check_knobs(kind.scenario_class(), knobs)
 
 
 def test_sweep_and_tune_on_the_command_line(tmp_path, capsys):
@@ -389,6 +402,8 @@ def test_sweep_and_tune_on_the_command_line(tmp_path, capsys):
     (["sweep", "linear", "--grid", "N_exc=25", "--grid", "N_exc=50", "--out", "{o}"],
      "given twice"),
     (["tune", "linear", "--knob", "N_exc=10;5", "--workers", "1"], "low < high"),
+    (["tune", "linear", "--knob", "obs_factor=2;40", "--budget", "4"],
+     "knob obs_factor cannot act: obs_ratio=0.43 overrides it"),
 ])
 def test_bad_command_lines_exit_2(argv, match, tmp_path, capsys):
     from rtcontrol.cli import main
