@@ -43,10 +43,10 @@ def row(modes: str, noise_rel: float, seed) -> list:
         a = r[f"a{n}"][s.L:] / s.x0
         out.append({
             "modes": modes, "noise": noise_rel, "seed": seed, "mode": n,
-            "w_ss": max(r.steady_state(f"w{n}_f")),
-            "zeta_ss": max(r.steady_state(f"zeta{n}_f")),
-            "w_settle_ms": 1e3 * max(r.settling_times(f"w{n}_f")),
-            "zeta_settle_ms": 1e3 * max(r.settling_times(f"zeta{n}_f")),
+            "w_ss": max(e[f"w{n}"] for e in r.steady_state_errors()),
+            "zeta_ss": max(e[f"zeta{n}"] for e in r.steady_state_errors()),
+            "w_settle_ms": 1e3 * max(r.settling_times(0.01, "_f", [f"w{n}"])),
+            "zeta_settle_ms": 1e3 * max(r.settling_times(0.01, "_f", [f"zeta{n}"])),
             "amp_min": float(a.min()), "amp_max": float(a.max()),
             "held": float(np.mean(r["held"])),
             "physical_reported": float(np.mean(np.isfinite(r["m1_hat"]))),

@@ -28,6 +28,7 @@ from .estimators._se import read_se
 
 __all__ = [
     "CSV_COLUMNS",
+    "LoopResult",
     "TrackingResult",
     "excitation_level",
     "harmonic_fit",
@@ -126,8 +127,61 @@ def excitation_level(t, y, omega, window: int) -> np.ndarray:
     return out
 
 
+class LoopResult:
+    """What every loop's result offers, with the same names and signatures
+    (`TrackingResult` for the linear and Duffing loops,
+    `rtcontrol.twomass.TwoMassResult`).
+
+    A result gives its sample times `t`, signals by name (``result['x']``),
+    the constant-parameter `segments`, and `quantity` (a tracked quantity's
+    true value, raw estimate ``'_hat'`` or the value in use ``'_f'``); the
+    figures below are computed from them. `tracked` names the quantities the
+    figures cover by default.
+    """
+
+    tracked: tuple = ()
+
+    def quantity(self, name: str, which: str = "") -> np.ndarray:
+        """Signal ``name + which``."""
+        return self[name + which]
+
+    def relative_errors(self, suffix: str = "_f", names=None) -> dict:
+        """|estimate - truth| / |truth| of each quantity in `names` (default
+        `tracked`): the ``suffix`` signal (``'_hat'`` raw, ``'_f'`` in use)
+        against the true one."""
+        names = self.tracked if names is None else tuple(names)
+        return {q: relative_error(self.quantity(q, suffix), self.quantity(q))
+                for q in names}
+
+    def steady_window(self, t_start: float, t_end: float) -> float:
+        """Length of the steady-state window at the end of a segment."""
+        return 0.2 * (t_end - t_start)
+
+    def settling_times(self, tol: float = 0.01, suffix: str = "_hat",
+                       names=None) -> list:
+        """Per step: time until every quantity in `names` (default `tracked`)
+        is within `tol` (relative) and stays until the next step; inf if it
+        never does (a NaN estimate counts as outside)."""
+        errs = list(self.relative_errors(suffix, names).values())
+        err = np.fmax.reduce(errs)
+        err[np.isnan(np.c_[errs]).any(axis=0)] = np.inf
+        return [settling_time(self.t, err, a, b, tol) for a, b in self.segments()[1:]]
+
+    def steady_state_errors(self, window: float | None = None, suffix: str = "_f",
+                            names=None) -> list:
+        """Per segment: dict of the median relative error of each quantity in
+        `names` (default `tracked`) over the last `window` of the segment
+        (default `steady_window`)."""
+        errs = self.relative_errors(suffix, names)
+        out = []
+        for a, b in self.segments():
+            w = self.steady_window(a, b) if window is None else window
+            out.append({k: steady_state_error(self.t, e, b, w) for k, e in errs.items()})
+        return out
+
+
 @dataclass
-class TrackingResult:
+class TrackingResult(LoopResult):
     """Result of a loop simulation.
 
     Attributes
@@ -193,6 +247,11 @@ class TrackingResult:
             self._signals[name] = values
         return self._signals[name]
 
+    @property
+    def tracked(self) -> tuple:
+        """The plant parameters (the figures' default quantities)."""
+        return tuple(self.parameters)
+
     def quantity(self, name: str, which: str = "") -> np.ndarray:
         """Signal of a parameter, or of omega_0 = sqrt(c/m) for ``'w0'``.
 
@@ -236,14 +295,11 @@ class TrackingResult:
 
     def errors(self, suffix: str = "_f") -> dict:
         """Relative error of each parameter's ``*_hat`` or ``*_f`` signal."""
-        return {k: relative_error(self[k + suffix], self[k]) for k in self.parameters}
+        return self.relative_errors(suffix)
 
-    def settling_times(self, tol: float = 0.01, suffix: str = "_hat") -> list:
-        """Per step: time until every parameter is within `tol` and stays."""
-        err = np.fmax.reduce(list(self.errors(suffix).values()))
-        err[np.isnan(np.c_[list(self.errors(suffix).values())]).any(axis=0)] = np.inf
-        segs = self.segments()
-        return [settling_time(self.t, err, a, b, tol) for a, b in segs[1:]]
+    def steady_window(self, t_start: float, t_end: float) -> float:
+        """The scenario's steady-state window (``scenario.steady_window``)."""
+        return self.scenario.steady_window
 
     def resonance_errors(self, suffix: str = "_f") -> dict:
         """Relative errors of omega_0 = sqrt(c/m) and d (linear loop): what
@@ -261,15 +317,6 @@ class TrackingResult:
         worst[np.isnan(e["w0"]) | np.isnan(e["d"])] = np.inf
         return [settling_time(self.t, worst, a, b, 1.0)
                 for a, b in self.segments()[1:]]
-
-    def steady_state_errors(self, window: float | None = None,
-                            suffix: str = "_f") -> list:
-        """Per segment: dict of median relative error over its last `window`
-        (default: the scenario's steady window)."""
-        window = self.scenario.steady_window if window is None else window
-        errs = self.errors(suffix)
-        return [{k: steady_state_error(self.t, e, b, window) for k, e in errs.items()}
-                for a, b in self.segments()]
 
     def peak_ratios(self, window: int | None = None) -> np.ndarray:
         """Peak |x| per `window` samples (default: the scenario's) over the

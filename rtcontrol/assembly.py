@@ -3,7 +3,8 @@
 `loop_parts` turns a scenario and an estimator into `LoopParts`: per block
 (plant, estimator, safety, observer, controller; the sensor has no state)
 the settings object its module owns, with the kernel's arguments, the
-initial state and the state names. Every driver is built from it: the
+initial state and the state names; which classes, the loop's entry in
+`rtcontrol.registry.LOOPS` says. Every driver is built from it: the
 python-control loop (`rtcontrol.loops`) asks each settings object for its
 block, the compiled driver (`rtcontrol.fast`) for its kernel arguments, so
 the two never have to be kept in step by hand. With the EKF baseline the EKF
@@ -14,6 +15,7 @@ observer and controller.
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,56 +78,42 @@ class LoopParts:
 def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
     """Describe the loop of `scenario` with `estimator` (default: the loop's).
 
+    Each block's settings come from its class in the loop's registry entry
+    (`rtcontrol.registry.LoopKind.blocks`), built from the scenario in that
+    order; the actuator takes the force bound of the block before it. A
+    block whose settings carry a ``memory_note`` (the PLL's sync filter
+    grows as 1 / dt) bounds the memory of the loop's recorded states.
+
     Raises
     ------
     ValueError
-        If the loop does not run `estimator`.
+        If the loop does not run `estimator`, or a block refuses the
+        scenario.
     """
-    from .actuator import ActuatorSettings
-    from .controllers import DuffingControllerSettings, MatchingSettings
-    from .estimators.arx import ArxSettings
-    from .estimators.modulating import ModulatingSettings
-    from .estimators.output_error import OESettings
-    from .observers import HighGainSettings, LuenbergerSettings
-    from .plants import PlantSettings
-    from .gate import GateSettings
-    from .safety import HoldSettings
-    from .sensor import SensorSettings
-
     kind = loop_kind(scenario)
     estimator = kind.default if estimator is None else estimator
     check_choice("estimator", estimator, kind.estimators)
-    s = scenario
-    st = {"plant": PlantSettings.from_scenario(s), "sensor": SensorSettings.from_scenario(s),
-          "gate": GateSettings.from_scenario(s)}
-    if estimator == "pll":
-        from .pll import PLLSettings
+    st = {}
+    for name, ref in kind.blocks_of(estimator):
+        build = _constructor(ref)
+        st[name] = build(scenario, previous.u_max) if name == "actuator" else build(scenario)
+        previous = st[name]
+    parts = LoopParts(kind, scenario, estimator, st)
+    for block in st.values():
+        note = getattr(block, "memory_note", None)
+        if note is not None:
+            check_state_memory(scenario.t_sim, scenario.dt, scenario.timepts.size,
+                               len(parts.state_labels()), note)
+    return parts
 
-        if s.observer == "none":
-            raise ValueError("observer='none' runs the estimators' observer-free drive; "
-                             "the PLL has its own oscillator (got estimator='pll', "
-                             "observer='none')")
 
-        st["pll"] = pll = PLLSettings.from_scenario(s)
-        st["actuator"] = ActuatorSettings.from_scenario(s, pll.u_max)
-        parts = LoopParts(kind, s, estimator, st)
-        check_state_memory(s.t_sim, s.dt, s.timepts.size, len(parts.state_labels()),
-                           " (the PLL's sync filter)")
-        return parts
-    if kind.name == "linear":
-        estimators = {"oe": OESettings, "arx": ArxSettings}
-        st["safety"] = HoldSettings.energy_rule(s)
-        observer, controller = LuenbergerSettings, MatchingSettings
-    else:
-        estimators = {"modulating": ModulatingSettings}
-        st["safety"] = HoldSettings.rate_rule(s)
-        observer, controller = HighGainSettings, DuffingControllerSettings
-    if estimator != "ekf":
-        st["estimator"] = estimators[estimator].from_scenario(s)
-        st["observer"] = observer.from_scenario(s)
-    st["controller"] = ctrl = controller.from_scenario(s)
-    st["actuator"] = ActuatorSettings.from_scenario(s, ctrl.output_args()[2])
-    return LoopParts(kind, s, estimator, st)
+def _constructor(ref: str):
+    """The constructor ``'module:Class[.method]'`` names (default
+    ``from_scenario``), imported from the package."""
+    module, _, path = ref.partition(":")
+    cls_name, _, method = path.partition(".")
+    cls = getattr(importlib.import_module(f".{module}", __package__), cls_name)
+    return getattr(cls, method or "from_scenario")
 
 
 def stack_states(parts: dict, sizes) -> np.ndarray:

@@ -337,10 +337,11 @@ def _twomass_summary(result) -> str:
              f"samples, noise {result.noise:g}"]
     for i in sc.tracked_modes:
         n = i + 1
-        for q in (f"w{n}_f", f"zeta{n}_f"):
-            st = ", ".join(f"{1e3 * v:.3f} ms" for v in result.settling_times(q))
-            ss = ", ".join(f"{v:.2e}" for v in result.steady_state(q))
-            lines.append(f"  {q}: settling to 1 % after the steps {st}; "
+        for q in (f"w{n}", f"zeta{n}"):
+            st = ", ".join(f"{1e3 * v:.3f} ms"
+                           for v in result.settling_times(0.01, "_f", [q]))
+            ss = ", ".join(f"{e[q]:.2e}" for e in result.steady_state_errors())
+            lines.append(f"  {q}_f: settling to 1 % after the steps {st}; "
                          f"steady-state error per segment {ss}")
         a = result[f"a{n}"][sc.L:] / sc.x0
         lines.append(f"  mode {n} amplitude / x0 after the first window: "

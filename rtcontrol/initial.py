@@ -36,14 +36,15 @@ def declare_initial_state(block, state):
     block : `control.NonlinearIOSystem`
         Any python-control system (an rtcontrol block or the user's own).
     state : array_like or callable
-        The initial state (``block.nstates`` finite numbers, in the order
-        of ``block.state_labels``), or a function of the scenario that
-        returns it: ``lambda s: [s.x0, 0.0]``.
+        The initial state (``block.nstates`` numbers, none NaN; inf may
+        stand for "unbounded", as an estimator's standard errors before its
+        first fit), in the order of ``block.state_labels``, or a function of
+        the scenario that returns it: ``lambda s: [s.x0, 0.0]``.
 
     Raises
     ------
     ValueError
-        If `state` is an array of the wrong size or not finite.
+        If `state` is an array of the wrong size or holds NaN.
     """
     if not callable(state):
         state = _checked(block, state)
@@ -63,9 +64,9 @@ def _checked(block, state) -> np.ndarray:
     except (TypeError, ValueError):
         raise ValueError(f"initial state of block {block.name!r} must be numbers; "
                          f"got {state!r}") from None
-    if x.size != block.nstates or not np.all(np.isfinite(x)):
+    if x.size != block.nstates or np.any(np.isnan(x)):
         raise ValueError(f"initial state of block {block.name!r} must be "
-                         f"{block.nstates} finite numbers; got {x.size}: {x}")
+                         f"{block.nstates} numbers, none NaN; got {x.size}: {x}")
     return x
 
 

@@ -26,12 +26,13 @@ The loop built from these pieces: `rtcontrol.twomass` (its blocks in
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 
 import numpy as np
 
 from ._validation import check_positive
 
-__all__ = ["TWOMASS_PARAMETERS", "chain_matrices", "check_modes", "mechanical_state_space",
+__all__ = ["TWOMASS_PARAMETERS", "TwoMassPlantSettings", "initial_deflection", "chain_matrices", "check_modes", "mechanical_state_space",
            "modal_analysis", "modal_excitation", "observer_gain", "twomass_matrices",
            "twomass_parameters", "twomass_plant"]
 
@@ -177,6 +178,45 @@ def twomass_plant(schedule=None, *, m1: float = 100e-9, m2: float = 120e-9,
                    states=["q1", "q2", "v1", "v2"], params=values, name=name)
     sys.model = model
     return sys
+
+
+def initial_deflection(s) -> np.ndarray:
+    """q at t = 0 of a `TwoMassScenario`: each tracked mode at its set point
+    (the nominal shapes, largest entry x0), at rest, as the SISO loop starts
+    at (x0, 0)."""
+    M, D, K = twomass_matrices(*(getattr(s, p) for p in TWOMASS_PARAMETERS))
+    _, _, phi = modal_analysis(M, D, K)
+    return sum(s.x0 * phi[:, i] / np.max(np.abs(phi[:, i])) for i in s.tracked_modes)
+
+
+@dataclass(frozen=True)
+class TwoMassPlantSettings:
+    """The sampled two-mass plant of a `TwoMassScenario`: its schedule and
+    initial parameters; it starts at `initial_deflection`, at rest."""
+
+    dt: float
+    schedule: object
+    values: tuple  # the seven parameters at t = 0, TWOMASS_PARAMETERS order
+
+    @classmethod
+    def from_scenario(cls, s) -> "TwoMassPlantSettings":
+        return cls(float(s.dt), s.schedule,
+                   tuple(float(getattr(s, p)) for p in TWOMASS_PARAMETERS))
+
+    def state_labels(self) -> list:
+        return ["q1", "q2", "v1", "v2"]
+
+    def initial_state(self, scenario) -> np.ndarray:
+        return np.array([*initial_deflection(scenario), 0.0, 0.0])
+
+    def block(self, name: str = "plant"):
+        """`twomass_plant` sampled exactly (`rtcontrol.sampling.sampled_plant`)."""
+        from .initial import declare_initial_state
+        from .sampling import sampled_plant
+
+        plant = twomass_plant(self.schedule, **dict(zip(TWOMASS_PARAMETERS, self.values)))
+        return declare_initial_state(sampled_plant(plant, self.dt, name=name),
+                                     self.initial_state)
 
 
 def modal_analysis(M, D, K):

@@ -26,8 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validation import check_integer, check_nonnegative, check_positive
-from .mimo import (TWOMASS_PARAMETERS, mechanical_state_space, modal_analysis,
-                   modal_excitation, observer_gain, twomass_matrices)
+from .initial import declare_initial_state
+from .mimo import (TWOMASS_PARAMETERS, initial_deflection, mechanical_state_space,
+                   modal_analysis, modal_excitation, observer_gain, twomass_matrices)
 
 __all__ = ["ModalControllerSettings", "ModalHoldSettings", "ModalObserverSettings",
            "model_in_use"]
@@ -130,8 +131,9 @@ class ModalHoldSettings:
         def outfcn(t, x, u, params):
             return np.asarray(x, float)
 
-        return ct.nlsys(updfcn, outfcn, inputs=inputs, outputs=[*_F, "held"],
-                        states=self.state_labels(), dt=self.dt, name=name)
+        block = ct.nlsys(updfcn, outfcn, inputs=inputs, outputs=[*_F, "held"],
+                         states=self.state_labels(), dt=self.dt, name=name)
+        return declare_initial_state(block, self.initial_state)
 
 
 @dataclass(frozen=True)
@@ -157,9 +159,10 @@ class ModalObserverSettings:
     def state_labels(self) -> list:
         return ["qhat1", "qhat2", "vhat1", "vhat2"]
 
-    def initial_state(self, q0) -> np.ndarray:
-        """At the known initial deflection, velocity unknown (zero)."""
-        return np.array([*q0, 0.0, 0.0])
+    def initial_state(self, scenario) -> np.ndarray:
+        """At the known initial deflection (`initial_deflection`), velocity
+        unknown (zero)."""
+        return np.array([*initial_deflection(scenario), 0.0, 0.0])
 
     def update(self, x, y, u, theta) -> np.ndarray:
         *_, Phi, Gam, L, _, _ = model_in_use(tuple(theta), self.dt, self.obs_ratio)
@@ -175,9 +178,10 @@ class ModalObserverSettings:
         def outfcn(t, x, u, params):
             return np.asarray(x, float)
 
-        return ct.nlsys(updfcn, outfcn, inputs=["y1", "y2", "u1", "u2", *_F],
-                        outputs=self.state_labels(), states=self.state_labels(),
-                        dt=self.dt, name=name)
+        block = ct.nlsys(updfcn, outfcn, inputs=["y1", "y2", "u1", "u2", *_F],
+                         outputs=self.state_labels(), states=self.state_labels(),
+                         dt=self.dt, name=name)
+        return declare_initial_state(block, self.initial_state)
 
 
 @dataclass(frozen=True)
@@ -238,8 +242,11 @@ class ModalControllerSettings:
             x += [F.real[0], F.real[1], F.imag[0], F.imag[1], Omega]
         return np.array([*x, t, 1 % self.N_exc])
 
-    def initial_state(self, q0, theta) -> np.ndarray:
-        return self.design(q0, np.zeros(2), theta, 0.0)
+    def initial_state(self, scenario) -> np.ndarray:
+        """Designed at t = 0 at `initial_deflection`, at rest, from the
+        scenario's (nominal) parameters."""
+        theta = [float(getattr(scenario, p)) for p in TWOMASS_PARAMETERS]
+        return self.design(initial_deflection(scenario), np.zeros(2), theta, 0.0)
 
     def update(self, x, t: float, q, v, theta) -> np.ndarray:
         if int(x[-1]) == 0:
@@ -270,7 +277,7 @@ class ModalControllerSettings:
         def outfcn(t, x, u, params):
             return self.output(np.asarray(x, float), float(t))
 
-        return ct.nlsys(updfcn, outfcn,
-                        inputs=["qhat1", "qhat2", "vhat1", "vhat2", *_F],
-                        outputs=["u1", "u2"], states=self.state_labels(), dt=self.dt,
-                        name=name)
+        block = ct.nlsys(updfcn, outfcn, inputs=["qhat1", "qhat2", "vhat1", "vhat2", *_F],
+                         outputs=["u1", "u2"], states=self.state_labels(), dt=self.dt,
+                         name=name)
+        return declare_initial_state(block, self.initial_state)

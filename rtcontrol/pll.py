@@ -433,10 +433,20 @@ class PLLSettings:
     lock_tol: float = PLL_LOCK_TOL
     n_lock: int = PLL_N_LOCK
 
+    #: Its sync filter's ring grows as 1 / dt: the loop's recorded states are
+    #: bounded with it (`rtcontrol.assembly.loop_parts`).
+    memory_note = " (the PLL's sync filter)"
+
     @classmethod
     def from_scenario(cls, s) -> "PLLSettings":
+        """Raises ValueError with ``observer='none'`` (the estimators'
+        observer-free drive: the PLL has its own oscillator)."""
         from .controllers import force_bound
 
+        if s.observer == "none":
+            raise ValueError("observer='none' runs the estimators' observer-free drive; "
+                             "the PLL has its own oscillator (got estimator='pll', "
+                             "observer='none')")
         nom = s.nominal
         return cls(float(s.dt), float(s.amplitude), float(nom["m"]), float(nom["d"]),
                    math.sqrt(nom["c"] / nom["m"]), force_bound(s), float(s.pll_k),

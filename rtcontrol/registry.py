@@ -82,6 +82,16 @@ class LoopKind:
     knobs : dict
         `rtcontrol.autotune`'s default knobs, ``{name: (low, high)}``, per
         estimator; ``'*'`` for every estimator not named.
+    blocks : dict
+        Per estimator, the loop's blocks with state or settings as ``(name,
+        'module:Class[.constructor]')`` in the order `rtcontrol.loop_parts`
+        builds them from a scenario (constructor default ``from_scenario``);
+        the ``actuator`` takes the force bound of the block before it (the one
+        that commands the force). With the EKF (``ekf``) the EKF, built by
+        `ekf`, replaces estimator and observer.
+    ekf : str
+        ``'module:function'`` building the EKF block of a scenario (for
+        `scenario, noise`: (block, initial state)); empty if the loop has none.
     """
 
     name: str
@@ -97,6 +107,12 @@ class LoopKind:
     variants: tuple = ()
     commands: tuple = ("run", "compare", "analyze", "track", "sweep", "tune")
     knobs: dict = field(default_factory=dict, compare=False)
+    blocks: dict = field(default_factory=dict, compare=False)
+    ekf: str = ""
+
+    def blocks_of(self, estimator: str) -> tuple:
+        """(name, reference) of the blocks of the loop with `estimator`."""
+        return self.blocks[estimator]
 
     def default_knobs(self, estimator: str | None = None) -> dict:
         """`rtcontrol.autotune`'s default knobs for `estimator` (default: the
@@ -175,6 +191,25 @@ class LoopKind:
         return None
 
 
+#: Blocks every SISO loop has before its estimator (Figures 2, 5).
+_SENSING = (("plant", "plants:PlantSettings"), ("sensor", "sensor:SensorSettings"),
+            ("gate", "gate:GateSettings"))
+_ACTUATOR = (("actuator", "actuator:ActuatorSettings"),)
+
+
+def _adaptive(estimator, safety, observer, controller) -> tuple:
+    """The paper's loop: sensing, estimator, safety, observer, controller,
+    actuator; `estimator` and `observer` None with the EKF."""
+    blocks = [("estimator", estimator), ("safety", safety), ("observer", observer),
+              ("controller", controller)]
+    return (*_SENSING, *((b, ref) for b, ref in blocks if ref), *_ACTUATOR)
+
+
+_LINEAR = ("safety:HoldSettings.energy_rule", "observers:LuenbergerSettings",
+           "controllers:MatchingSettings")
+_DUFFING = ("safety:HoldSettings.rate_rule", "observers:HighGainSettings",
+            "controllers:DuffingControllerSettings")
+
 LOOPS = {
     "linear": LoopKind(
         name="linear", scenario="LinearScenario",
@@ -189,7 +224,12 @@ LOOPS = {
         knobs={"*": {"L": (60, 300), "N_exc": (10, 200), "cutoff": (0.02, 0.5),
                      "filter_order": (1, 4), "obs_ratio": (0.05, 2.0)},
                "pll": {"pll_k": (4.0, 30.0), "pll_ratio": (8.0, 40.0),
-                       "pll_order": (1, 4)}}),
+                       "pll_order": (1, 4)}},
+        blocks={"oe": _adaptive("estimators.output_error:OESettings", *_LINEAR),
+                "arx": _adaptive("estimators.arx:ArxSettings", *_LINEAR),
+                "ekf": _adaptive(None, _LINEAR[0], None, _LINEAR[2]),
+                "pll": (*_SENSING, ("pll", "pll:PLLSettings"), *_ACTUATOR)},
+        ekf="loops:linear_ekf"),
     "duffing": LoopKind(
         name="duffing", scenario="DuffingScenario", estimators=("modulating", "ekf"),
         signals=DUFFING_SIGNALS, parameters=("a2", "a3"), tracked=("a2", "a3"),
@@ -197,13 +237,24 @@ LOOPS = {
         compiled=("modulating",),
         compiled_settings=(("weights", "cosine"), ("solver", "ls")),
         knobs={"*": {"M": (120, 400), "N_exc": (25, 200), "cutoff": (0.02, 0.5),
-                     "filter_order": (1, 4), "rate_max": (0.05, 3.0)}}),
+                     "filter_order": (1, 4), "rate_max": (0.05, 3.0)}},
+        blocks={"modulating": _adaptive("estimators.modulating:ModulatingSettings",
+                                        *_DUFFING),
+                "ekf": _adaptive(None, _DUFFING[0], None, _DUFFING[2])},
+        ekf="loops:duffing_ekf"),
     # python-control only (`rtcontrol.twomass`); `run` only
     "twomass": LoopKind(
         name="twomass", scenario="TwoMassScenario", estimators=("oe",),
         signals=TWOMASS_SIGNALS, parameters=("m1", "m2", "c1", "c12", "c2", "d1", "d2"),
         tracked=("w1", "w2", "zeta1", "zeta2"), reported=("w1", "w2", "zeta1", "zeta2"),
-        peak_band=(0.9, 1.1), compiled=(), compiled_settings=(), commands=("run",)),
+        peak_band=(0.9, 1.1), compiled=(), compiled_settings=(), commands=("run",),
+        # no gate and no actuator yet: two sensed channels, forces unbounded
+        blocks={"oe": (("plant", "mimo:TwoMassPlantSettings"),
+                       ("sensor", "sensor:SensorSettings"),
+                       ("estimator", "estimators.mimo_oe:MimoOESettings"),
+                       ("safety", "mimo_blocks:ModalHoldSettings"),
+                       ("observer", "mimo_blocks:ModalObserverSettings"),
+                       ("controller", "mimo_blocks:ModalControllerSettings"))}),
 }
 
 

@@ -94,6 +94,8 @@ class _Scenario:
     """
 
     parameters: tuple = ()
+    #: Signal suffixes of the sensed positions (`rtcontrol.sensor`): one, x -> y.
+    channels = ("",)
 
     @property
     def n_steps(self) -> int:
@@ -866,6 +868,12 @@ class TwoMassScenario(_Scenario):
 
     kind = "twomass"
     parameters = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
+    channels = ("1", "2")  # x1, x2 -> y1, y2
+
+    @property
+    def amplitude(self) -> float:
+        """The set point of each tracked mode's largest amplitude, x0."""
+        return float(self.x0)
 
     def __post_init__(self):
         # squares of positions and forces stay finite (as LinearScenario's 1e100)

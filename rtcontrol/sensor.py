@@ -36,13 +36,23 @@ def sensor_output(x: float, w: float, lost: bool, step: float,
     return y
 
 
+#: The sensor settings of a scenario (`rtcontrol.scenarios.Hardware`) that
+#: has none: no fault.
+FAULT_FREE = {"y_range": None, "y_bits": None, "y_dropout": 0.0,
+              "y_outlier": (0.0, 0.0), "y_offset": 0.0, "y_drift": 0.0}
+
+
 @dataclass(frozen=True)
 class SensorSettings:
     """Faults of the sensor of a scenario (`rtcontrol.scenarios.Hardware`).
 
     ``scale`` is the unit of the spikes (the initial amplitude: x0 when
     v0 = 0); ``step`` the ADC's resolution (0: none); ``y_range`` the full
-    scale (inf: none; 2 x0 by default with an ADC).
+    scale (inf: none; 2 x0 by default with an ADC). ``channels``: the
+    signal suffixes of the positions it senses, ``('',)`` for x -> y,
+    ``('1', '2')`` for x1, x2 -> y1, y2 (the scenario's ``channels``); a
+    scenario without sensor settings (the two-mass loop's) has a
+    fault-free sensor.
     """
 
     dt: float
@@ -54,17 +64,20 @@ class SensorSettings:
     drift: float
     step: float
     y_range: float
+    channels: tuple = ("",)
 
     @classmethod
     def from_scenario(cls, s) -> "SensorSettings":
-        if s.y_range is not None:
-            y_range = float(s.y_range)
+        f = {k: getattr(s, k, v) for k, v in FAULT_FREE.items()}
+        if f["y_range"] is not None:
+            y_range = float(f["y_range"])
         else:
-            y_range = math.inf if s.y_bits is None else 2.0 * s.amplitude
-        step = 0.0 if s.y_bits is None else 2.0 * y_range / 2.0 ** int(s.y_bits)
-        return cls(float(s.dt), float(s.amplitude), float(s.y_dropout),
-                   float(s.y_outlier[0]), float(s.y_outlier[1]), float(s.y_offset),
-                   float(s.y_drift), step, y_range)
+            y_range = math.inf if f["y_bits"] is None else 2.0 * s.amplitude
+        step = 0.0 if f["y_bits"] is None else 2.0 * y_range / 2.0 ** int(f["y_bits"])
+        return cls(float(s.dt), float(s.amplitude), float(f["y_dropout"]),
+                   float(f["y_outlier"][0]), float(f["y_outlier"][1]),
+                   float(f["y_offset"]), float(f["y_drift"]), step, y_range,
+                   tuple(s.channels))
 
     def args(self) -> tuple:
         """Arguments of `sensor_output` after (x, w, lost)."""
@@ -83,14 +96,15 @@ class SensorSettings:
 
         Returns
         -------
-        w : ndarray of float
+        w : ndarray of float, shape (n,) (one channel) or (channels, n)
             noise + offset + drift t + spikes (SCALE x scale, random sign).
-        lost : ndarray of bool
+        lost : ndarray of bool, shape (n,)
         """
         check_noise(noise)
         check_seed(seed)
         rng = np.random.default_rng(seed)
-        w = rng.standard_normal(n) * noise
+        c = len(self.channels)
+        w = rng.standard_normal(n if c == 1 else (c, n)) * noise
         faults = rng.random((3, n))
         lost = faults[0] < self.dropout
         spikes = faults[1] < self.outlier_rate
@@ -103,16 +117,19 @@ class SensorSettings:
 
     def block(self, name: str = "sensor"):
         """The sensor as a python-control block: inputs ``['x', 'noise']``
-        (noise: the disturbance `w`), output ``['y']``. A lost sample is not
-        a NaN here (a NaN signal stops ``interconnect``): the gate takes the
-        loop's input ``lost`` (`rtcontrol.gate`)."""
+        (noise: the disturbance `w`), output ``['y']`` (per channel c:
+        ``x<c>``, ``noise<c>`` -> ``y<c>``). A lost sample is not a NaN here
+        (a NaN signal stops ``interconnect``): the gate takes the loop's
+        input ``lost`` (`rtcontrol.gate`)."""
         import control as ct
 
         step, y_range = self.args()
+        n = len(self.channels)
 
         def outfcn(t, x, u, params):
-            return np.array([sensor_output(float(u[0]), float(u[1]), False, step,
-                                           y_range)])
+            return np.array([sensor_output(float(u[i]), float(u[n + i]), False, step,
+                                           y_range) for i in range(n)])
 
-        return ct.nlsys(None, outfcn, inputs=["x", "noise"], outputs=["y"], dt=self.dt,
-                        name=name)
+        return ct.nlsys(None, outfcn, inputs=[*(f"x{c}" for c in self.channels),
+                                              *(f"noise{c}" for c in self.channels)],
+                        outputs=[f"y{c}" for c in self.channels], dt=self.dt, name=name)

@@ -32,7 +32,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mimo import TWOMASS_PARAMETERS, modal_analysis, twomass_matrices
+from .analysis import LoopResult
+from .mimo import TWOMASS_PARAMETERS, initial_deflection, modal_analysis, twomass_matrices
 
 __all__ = ["P_SE_MAX", "TwoMassResult", "simulate_twomass", "twomass_loop",
            "twomass_initial_state"]
@@ -43,68 +44,32 @@ __all__ = ["P_SE_MAX", "TwoMassResult", "simulate_twomass", "twomass_loop",
 P_SE_MAX = 0.05
 
 
-def _sensor(dt: float):
-    import control as ct
-
-    def outfcn(t, x, u, params):
-        return np.asarray(u[:2], float) + np.asarray(u[2:], float)
-
-    return ct.nlsys(None, outfcn, inputs=["x1", "x2", "noise1", "noise2"],
-                    outputs=["y1", "y2"], dt=dt, name="sensor")
-
-
-def _parts(s):
-    from .estimators.mimo_oe import MimoOESettings
-    from .mimo_blocks import ModalControllerSettings, ModalHoldSettings, ModalObserverSettings
-
-    return {"estimator": MimoOESettings.from_scenario(s),
-            "safety": ModalHoldSettings.from_scenario(s),
-            "observer": ModalObserverSettings.from_scenario(s),
-            "controller": ModalControllerSettings.from_scenario(s)}
-
-
-def initial_deflection(s) -> np.ndarray:
-    """q at t = 0: each tracked mode at its set point (the nominal shapes,
-    largest entry x0), at rest, as the SISO loop starts at (x0, 0)."""
-    M, D, K = twomass_matrices(*(getattr(s, p) for p in TWOMASS_PARAMETERS))
-    _, _, phi = modal_analysis(M, D, K)
-    return sum(s.x0 * phi[:, i] / np.max(np.abs(phi[:, i])) for i in s.tracked_modes)
-
-
 def twomass_loop(s):
     """The closed loop of a `TwoMassScenario` as a `control.InterconnectedSystem`
-    (inputs ``noise1, noise2``; outputs: every block's signals)."""
+    (inputs ``noise1, noise2``; outputs: every block's signals), built from
+    its description (`rtcontrol.assembly.loop_parts`)."""
     import control as ct
 
-    from .mimo import twomass_plant
-    from .sampling import sampled_plant
+    from .assembly import loop_parts
 
-    st = _parts(s)
-    values = {p: getattr(s, p) for p in TWOMASS_PARAMETERS}
-    plant = sampled_plant(twomass_plant(s.schedule, **values), s.dt, name="plant")
-    blocks = [plant, _sensor(s.dt)] + [st[b].block(b) for b in
-                                       ("estimator", "safety", "observer", "controller")]
+    parts = loop_parts(s)
+    blocks = [st.block(name) for name, st in parts.settings.items()]
     outputs = []
     for b in blocks:
         outputs += [o for o in b.output_labels if o not in outputs]
     return ct.interconnect(blocks, inplist=["noise1", "noise2"], inputs=["noise1", "noise2"],
                            outlist=outputs, outputs=outputs, check_unused=False,
-                           name="twomass_loop")
+                           name=parts.name)
 
 
 def twomass_initial_state(loop, s) -> np.ndarray:
-    """Plant and observer at `initial_deflection` (observer velocity
-    unknown: zero), controller designed there at t = 0 from the nominal
-    model, estimator empty, safety at the nominal model (held)."""
-    st = _parts(s)
-    q0 = initial_deflection(s)
-    nominal = st["estimator"].nominal
-    x = {"plant": np.array([*q0, 0.0, 0.0]),
-         "estimator": st["estimator"].initial_state(),
-         "safety": st["safety"].initial_state(),
-         "observer": st["observer"].initial_state(q0),
-         "controller": st["controller"].initial_state(q0, nominal)}
-    return np.concatenate([x.get(sub.name, np.zeros(sub.nstates)) for sub in loop.syslist])
+    """Plant and observer at `rtcontrol.mimo.initial_deflection` (observer
+    velocity unknown: zero), controller designed there at t = 0 from the
+    nominal model, estimator empty, safety at the nominal model (held): the
+    blocks' declared states (`rtcontrol.initial.initial_state`)."""
+    from .initial import initial_state
+
+    return initial_state(loop, s)
 
 
 def simulate_twomass(s=None, *, noise: float = 0.0, seed: int | None = None,
@@ -123,10 +88,12 @@ def simulate_twomass(s=None, *, noise: float = 0.0, seed: int | None = None,
     s = TwoMassScenario() if s is None else s
     noise = check_nonnegative("noise", noise)
     chunks = check_integer("chunks", chunks, 1)
+    from .sensor import SensorSettings
+
     loop = twomass_loop(s)
     x = twomass_initial_state(loop, s)
     timepts = s.timepts
-    w = np.random.default_rng(seed).normal(0.0, 1.0, (2, timepts.size)) * noise
+    w, _ = SensorSettings.from_scenario(s).disturbance(timepts.size, noise, seed)
     edges = np.linspace(0, timepts.size - 1, chunks + 1).astype(int)
     # input_output_response also updates the state at a chunk's last sample,
     # which the next chunk repeats: end chunks between fits (the estimator
@@ -139,12 +106,16 @@ def simulate_twomass(s=None, *, noise: float = 0.0, seed: int | None = None,
     return TwoMassResult.from_responses(pieces, s, noise, seed)
 
 
-class TwoMassResult:
+class TwoMassResult(LoopResult):
     """A two-mass run: `signals` (name -> array over `t`), the scenario,
-    noise and seed. Columns: the module docstring."""
+    noise and seed; the figures of `rtcontrol.analysis.LoopResult` over the
+    tracked modes' frequencies and damping ratios (``w1, zeta1, ...``).
+    Columns: the module docstring."""
 
     def __init__(self, signals: dict, scenario, noise: float, seed):
         self.signals, self.scenario, self.noise, self.seed = signals, scenario, noise, seed
+        self.tracked = tuple(f"{q}{i + 1}" for i in scenario.tracked_modes
+                             for q in ("w", "zeta"))
 
     @classmethod
     def from_responses(cls, pieces, s, noise, seed) -> "TwoMassResult":
@@ -198,76 +169,42 @@ class TwoMassResult:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
 
-    @property
-    def issue_columns(self) -> list:
-        """The CSV contract of issue 20, in its order: ``t, u1, u2, y1, y2``,
-        per tracked mode ``w<i>, w<i>_hat, w<i>_f, zeta<i>, zeta<i>_hat,
-        zeta<i>_f``, the seven true parameters, their ``*_hat``, ``held``."""
+    def columns(self, se: bool = False) -> list:
+        """The CSV's columns: ``t, u1, u2, y1, y2``, per tracked mode ``w<i>,
+        w<i>_hat, w<i>_f, zeta<i>, zeta<i>_hat, zeta<i>_f``, the seven true
+        parameters, their ``*_hat``, ``held``; with `se` (the CLI's ``--se``)
+        then the extras (true x1, x2, the modal amplitudes ``a<i>``, the
+        standard errors, the window's own modal estimates ``<q>_win``, the
+        model in use ``<p>_f``, ``cond``)."""
         cols = ["t", "u1", "u2", "y1", "y2"]
         for i in self.scenario.tracked_modes:
             cols += [f"{q}{i + 1}{s}" for q in ("w", "zeta") for s in ("", "_hat", "_f")]
-        return (cols + list(TWOMASS_PARAMETERS)
-                + [f"{p}_hat" for p in TWOMASS_PARAMETERS] + ["held"])
-
-    @property
-    def columns(self) -> list:
-        """Every column: `issue_columns`, then the extras (true x1, x2, the
-        modal amplitudes ``a<i>``, the standard errors, the window's own
-        modal estimates ``<q>_win``, the model in use ``<p>_f``, ``cond``)."""
-        first = self.issue_columns
-        return first + [c for c in self.signals if c not in first]
+        cols += list(TWOMASS_PARAMETERS) + [f"{p}_hat" for p in TWOMASS_PARAMETERS]
+        cols.append("held")
+        return cols + [c for c in self.signals if c not in cols] if se else cols
 
     def to_csv(self, path, se: bool = False) -> None:
-        """Write `issue_columns`, with `se` (the CLI's ``--se``) all `columns`."""
-        cols = self.columns if se else self.issue_columns
-        data = np.column_stack([self.signals[c] for c in cols])
-        np.savetxt(path, data, delimiter=",", header=",".join(cols),
-                   comments="", fmt="%.10g")
+        """Write one row per sample with `columns` (`se`: with the extras)."""
+        from .io import write_columns
+
+        write_columns(path, {c: self.signals[c] for c in self.columns(se)})
 
     def segments(self) -> list:
         """(start, end) times of the parameter segments: a step starts at the
         first sample whose true parameters differ (the plant takes each
-        interval's midpoint value, `rtcontrol.sampling.sampled_plant`)."""
+        interval's midpoint value, `rtcontrol.sampling.sampled_plant`); the
+        last ends a sample after the last sample."""
         true = np.column_stack([self.signals[p] for p in TWOMASS_PARAMETERS])
         change = np.flatnonzero(np.any(np.diff(true, axis=0) != 0, axis=1)) + 1
-        edges = [0.0, *self.t[change], float(self.t[-1]) + 1e-12]
+        edges = [0.0, *self.t[change], float(self.t[-1]) + self.scenario.dt]
         return list(zip(edges[:-1], edges[1:]))
 
-    def steady_state(self, name: str, relative: bool = True) -> list:
-        """Per segment: median over its last fifth of |estimate - truth|
-        (relative) for ``'w1_f'``, ``'zeta2_hat'``, ``'c12_hat'`` ..., or of
-        the signal itself for any other name."""
-        out = []
-        for a, b in self.segments():
-            sel = (self.t >= b - 0.2 * (b - a)) & (self.t < b)
-            x = self.signals[name][sel]
-            truth_name = name.rsplit("_", 1)[0] if name.endswith(("_f", "_hat")) else None
-            if truth_name is None:
-                out.append(float(np.median(x)))
-                continue
-            truth = self.signals[truth_name][sel]
-            err = np.abs(x - truth) / (np.abs(truth) if relative else 1.0)
-            out.append(float(np.median(err)))
-        return out
-
-    def settling_times(self, name: str, tol: float = 0.01) -> list:
-        """Per step: time from the step until |estimate/truth - 1| stays <= tol
-        (inf if it never does)."""
-        from .analysis import settling_time
-
-        truth = self.signals[name.rsplit("_", 1)[0]]
-        err = np.abs(self.signals[name] / truth - 1.0)
-        out = []
-        for a, b in self.segments()[1:]:
-            out.append(settling_time(self.t, err, a, b, tol))
-        return out
-
-    def plot(self, axes=None):
+    def plot(self, **kwargs):
         """Modal frequencies (true and used), damping ratios, amplitudes and
-        forces over time, in one figure."""
+        forces over time, in one figure (`rtcontrol.plotting.plot_twomass`)."""
         from .plotting import plot_twomass
 
-        return plot_twomass(self, axes)
+        return plot_twomass(self, **kwargs)
 
 
 def _se(se, fitted):

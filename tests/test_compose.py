@@ -104,10 +104,10 @@ def test_a_block_that_declares_nothing_starts_at_zero():
 def test_a_declaration_of_the_wrong_size_is_refused():
     block = ct.nlsys(lambda t, z, u, p: z, None, inputs=1, states=2, dt=1e-6,
                      name="mine")
-    with pytest.raises(ValueError, match="'mine' must be 2 finite numbers"):
+    with pytest.raises(ValueError, match="'mine' must be 2 numbers, none NaN"):
         rt.declare_initial_state(block, [1.0])
     rt.declare_initial_state(block, lambda s: [np.nan, 0.0])
-    with pytest.raises(ValueError, match="'mine' must be 2 finite numbers"):
+    with pytest.raises(ValueError, match="'mine' must be 2 numbers, none NaN"):
         rt.initial_state(block, rt.LinearScenario())
 
 

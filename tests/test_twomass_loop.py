@@ -222,6 +222,11 @@ def single(request):
     return request.param, _run(modes=request.param)
 
 
+def _ss(r, q, suffix):
+    """Worst segment's steady-state relative error of quantity q."""
+    return max(e[q] for e in r.steady_state_errors(suffix=suffix, names=[q]))
+
+
 def _periods(r, n=5):
     """n periods of the slower mode (at its lowest frequency in the run)."""
     from rtcontrol.mimo import modal_analysis
@@ -235,14 +240,13 @@ def test_noise_free_both_modes_steady_state_and_settling(both):
     r = both
     for n in (1, 2):
         # issue: 1e-6 and 1e-4; measured <= 3e-13 and <= 1e-8
-        assert max(r.steady_state(f"w{n}_f")) < 1e-6
-        assert max(r.steady_state(f"zeta{n}_f")) < 1e-4
-        assert max(r.steady_state(f"w{n}_hat")) < 1e-6
-        assert max(r.steady_state(f"zeta{n}_hat")) < 1e-4
+        assert max(_ss(r, f"w{n}", "_f")) < 1e-6
+        assert max(_ss(r, f"zeta{n}", "_f")) < 1e-4
+        assert max(_ss(r, f"w{n}", "_hat")) < 1e-6
+        assert max(_ss(r, f"zeta{n}", "_hat")) < 1e-4
         # inside 1 % within 5 periods of the slower mode, and staying
         # (measured 1.2 ms against 2.0 ms)
-        for q in (f"w{n}_f", f"zeta{n}_f"):
-            assert max(r.settling_times(q)) <= _periods(r)
+        assert max(r.settling_times(0.01, "_f", [f"w{n}", f"zeta{n}"])) <= _periods(r)
 
 
 def _check_amplitudes(r):
@@ -269,7 +273,7 @@ def test_noise_free_both_modes_amplitudes_stay_at_their_set_points(both):
 def test_noise_free_both_modes_identify_the_seven_parameters(both):
     r = both
     for p in TWOMASS_PARAMETERS:
-        err = r.steady_state(f"{p}_hat")
+        err = [e[p] for e in r.steady_state_errors(suffix="_hat", names=[p])]
         assert max(err) < 1e-6, (p, err)  # measured <= 5e-8
 
 
@@ -279,10 +283,9 @@ def test_one_mode_tracked_measures_that_mode_only(single):
     other = 3 - n
     assert f"w{other}" not in r.signals and f"w{other}_hat" not in r.signals
     # issue: as with both modes; measured <= 8e-12 and <= 3.3e-6, 1.2 ms
-    assert max(r.steady_state(f"w{n}_f")) < 1e-6
-    assert max(r.steady_state(f"zeta{n}_f")) < 1e-4
-    for q in (f"w{n}_f", f"zeta{n}_f"):
-        assert max(r.settling_times(q)) <= _periods(r)
+    assert max(_ss(r, f"w{n}", "_f")) < 1e-6
+    assert max(_ss(r, f"zeta{n}", "_f")) < 1e-4
+    assert max(r.settling_times(0.01, "_f", [f"w{n}", f"zeta{n}"])) <= _periods(r)
     _check_amplitudes(r)
     # the seven parameters need both modes: never reported as measured
     for p in TWOMASS_PARAMETERS:
@@ -298,8 +301,8 @@ def test_60_dB_both_modes(seed):
         # issue: 1e-4 and 2 %; measured <= 3.7e-6 and <= 1.5 % (seed 5, the
         # first segment, which starts in steady state: the 2 % is about 1.4
         # times the worst of five seeds, a statistical margin, not rounding)
-        assert max(r.steady_state(f"w{n}_f")) < 1e-4
-        assert max(r.steady_state(f"zeta{n}_f")) < 0.02
+        assert max(_ss(r, f"w{n}", "_f")) < 1e-4
+        assert max(_ss(r, f"zeta{n}", "_f")) < 0.02
     assert np.all(np.isfinite(r["u1"])) and np.all(np.isfinite(r["u2"]))
 
 

@@ -26,6 +26,7 @@ import numpy as np
 import scipy.signal
 
 from .._validation import check_integer, check_positive
+from ..initial import declare_initial_state
 from ..mimo import TWOMASS_PARAMETERS
 from ..sampling import zoh_matrices
 
@@ -513,6 +514,7 @@ class MimoOESettings:
             out = np.asarray(x[W:], float)
             return np.where(np.isfinite(out), out, 1e300)  # no inf on the wires
 
-        return ct.nlsys(updfcn, outfcn, inputs=["u1", "u2", "y1", "y2"],
-                        outputs=OE_MIMO_OUTPUTS, states=self.state_labels(),
-                        dt=self.dt, name=name)
+        block = ct.nlsys(updfcn, outfcn, inputs=["u1", "u2", "y1", "y2"],
+                         outputs=OE_MIMO_OUTPUTS, states=self.state_labels(),
+                         dt=self.dt, name=name)
+        return declare_initial_state(block, self.initial_state)
