@@ -15,13 +15,12 @@ observer and controller.
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from ._validation import check_choice, check_state_memory
-from .registry import LoopKind, loop_kind
+from .registry import LoopKind, loop_kind, resolve
 
 __all__ = ["BLOCKS", "LoopParts", "loop_parts", "stack_states"]
 
@@ -109,11 +108,8 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
 
 def _constructor(ref: str):
     """The constructor ``'module:Class[.method]'`` names (default
-    ``from_scenario``), imported from the package."""
-    module, _, path = ref.partition(":")
-    cls_name, _, method = path.partition(".")
-    cls = getattr(importlib.import_module(f".{module}", __package__), cls_name)
-    return getattr(cls, method or "from_scenario")
+    ``from_scenario``)."""
+    return resolve(ref if "." in ref.partition(":")[2] else ref + ".from_scenario")
 
 
 def stack_states(parts: dict, sizes) -> np.ndarray:

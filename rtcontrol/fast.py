@@ -29,7 +29,6 @@ lists as compiled), ``'auto'`` (default): ``'fast'`` where it applies, else
 
 from __future__ import annotations
 
-import math
 import sys as _sys
 
 import control as ct
@@ -51,7 +50,7 @@ from .plants import duffing_rk4
 from .pll import pll_signals, pll_update
 from .registry import ENGINES, loop_kind, resolve_engine
 from .actuator import applied_force, saturated
-from .gate import gate_output, gate_update
+from .gate import gate_fit, gate_output, gate_update
 from .safety import hold_output, hold_update, tracked_se
 from .sampling import oscillator_zoh, zoh_step
 from .scenarios import DuffingScenario, LinearScenario
@@ -108,12 +107,15 @@ def _write_signals(out, u, xo, est, filt, sat, ok):
 
 @jit_inline
 def _gate(y, xg, xo, gate_args):
-    """The gate of a sample (`rtcontrol.gate`): (y_used, ok), its state
-    advanced in place. A non-finite y is a lost sample."""
-    gate, run, span = gate_args[0], gate_args[1], gate_args[2]
+    """The gate of a sample (`rtcontrol.gate`): (y_used, ok, y_fit), its
+    state advanced in place; `gate_args` is (its update's arguments, its
+    ``mask``), y_fit what estimator and safety read (`gate_fit`). A
+    non-finite y is a lost sample."""
+    args, mask = gate_args
+    gate, run, span = args[0], args[1], args[2]
     y_used, ok = gate_output(xg, y, False, xo[0], gate, run, span)
-    gate_update(xg, y, False, xo[0], *gate_args)
-    return y_used, ok
+    gate_update(xg, y, False, xo[0], *args)
+    return y_used, ok, gate_fit(y_used, ok, mask)
 
 
 @jit_inline
@@ -141,9 +143,8 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_
     filt = hold_output(xs, *hold_out_args)
     u = controller_output(xc, t, *ctrl_out_args)
     m_f, d_f, c_f = filt[0], filt[1], filt[2]
-    y_used, ok = _gate(y, xg, xo, gate_args)
+    y_used, ok, y_fit = _gate(y, xg, xo, gate_args)
     _write_signals(out, u, xo, est, filt, saturated(u, *act_args), ok)
-    y_fit = y_used if ok else math.nan  # the windows mask a lost sample
     if est_kind == 0:
         xe_n = arx_update(xe, y_fit, u, *arx_args)
     else:
@@ -199,11 +200,11 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
     est = duffing_estimates(xe, *est_out_args)  # a2_hat, a3_hat, cond, valid, *_se
     filt = hold_output(xs, *hold_out_args)
     u = controller_output(xc, t, *ctrl_out_args)
-    y_used, ok = _gate(y, xg, xo, gate_args)
+    y_used, ok, y_fit = _gate(y, xg, xo, gate_args)
     _write_signals(out, u, xo, est, filt, saturated(u, *act_args), ok)
-    sliding_step(xe, y_used, u, *est_args)  # in place: the rings are not copied
+    sliding_step(xe, y_fit, u, *est_args)  # in place: the rings are not copied
     cand = est[:2].copy()
-    xs[:] = hold_update(xs, y_used, u, cand, est[3], est[2],
+    xs[:] = hold_update(xs, y_fit, u, cand, est[3], est[2],
                         tracked_se(cand, est[4:6]), *hold_args)
     xo_n = high_gain_update(xo, y_used, u, filt[0], filt[1], *obs_args)
     xc[:] = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
@@ -241,7 +242,7 @@ def _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, out):
     state `xl`, the gate's from y and the lock-in's xhat, then the PLL's
     update with the gate's ``y_used``, ``ok``. Returns u."""
     pll_signals(xl, out, *pll_out_args)
-    y_used, ok = _gate(y, xg, out[1:2], gate_args)
+    y_used, ok, _ = _gate(y, xg, out[1:2], gate_args)
     n = out.shape[0]
     out[n - 2], out[n - 1] = saturated(out[0], *act_args), ok
     xl[:] = pll_update(xl, y_used, ok, *pll_args)
@@ -290,7 +291,7 @@ def _sample_args(parts) -> tuple:
     """Settings arguments of the loop's sample kernel after the states, before
     `out`: the blocks' `args()` of the description `parts`."""
     st, s = parts.settings, parts.scenario
-    hardware = (st["gate"].args(), st["actuator"].args())
+    hardware = ((st["gate"].args(), st["gate"].mask), st["actuator"].args())
     if parts.estimator == "pll":
         return (*hardware, st["pll"].output_args(), st["pll"].args())
     common = (st["safety"].args(), st["safety"].output_args(), st["observer"].args(),

@@ -29,7 +29,8 @@ import numpy as np
 from ._jit import jit
 from .initial import declare_initial_state, declared_initial_state
 
-__all__ = ["GATE_FLOOR", "GateSettings", "gate_output", "gate_update", "gated"]
+__all__ = ["GATE_FLOOR", "GateSettings", "gate_fit", "gate_output", "gate_update",
+           "gated"]
 
 #: Floor of the tracked innovation RMS, relative to the amplitude.
 GATE_FLOOR = 1e-6
@@ -70,10 +71,19 @@ def gate_update(xg, y: float, lost: bool, xhat: float, gate: float, run: int,
         xg[1] += 1.0
 
 
+@jit
+def gate_fit(y_used: float, ok: float, mask: bool) -> float:
+    """What a block that leaves an unused sample out of its window reads:
+    NaN where the sample is not used (with `mask`), else `y_used`."""
+    return math.nan if mask and not ok else y_used
+
+
 @dataclass(frozen=True)
 class GateSettings:
     """Settings of the gate of a scenario (`rtcontrol.scenarios.Hardware`);
-    ``gate`` and ``span`` inf when off."""
+    ``gate`` and ``span`` inf when off. With ``mask`` (`masking`: the linear
+    loop's windows) the blocks in `MASKED` read NaN where a sample is not
+    used (`gate_fit`), else they read the prediction."""
 
     dt: float
     gate: float
@@ -82,16 +92,30 @@ class GateSettings:
     alpha: float
     floor2: float
     s0: float
+    mask: bool = False
 
     n_state = 2
+    #: The blocks that read `gate_fit` with ``mask`` (the observer always
+    #: reads ``y_used``: it predicts without correcting).
+    MASKED = ("estimator", "safety")
 
     @classmethod
-    def from_scenario(cls, s) -> "GateSettings":
+    def from_scenario(cls, s, mask: bool = False) -> "GateSettings":
         a = float(s.amplitude)
         gate = math.inf if s.gate is None else float(s.gate)
         span = math.inf if s.gate is None else GATE_SPAN * a  # off: all of it
         return cls(float(s.dt), gate, int(s.gate_run), span,
-                   1.0 / int(s.N_gate), (GATE_FLOOR * a) ** 2, 0.01 * a)
+                   1.0 / int(s.N_gate), (GATE_FLOOR * a) ** 2, 0.01 * a, bool(mask))
+
+    @classmethod
+    def masking(cls, s) -> "GateSettings":
+        """The gate of a loop whose windows leave unused samples out (the
+        linear loop's estimators and energy check, weight 0)."""
+        return cls.from_scenario(s, mask=True)
+
+    def masks(self, block: str) -> bool:
+        """Whether `block` reads NaN where a sample is not used."""
+        return self.mask and block in self.MASKED
 
     def output_args(self) -> tuple:
         """Arguments of `gate_output` after (x, y, lost, xhat)."""
@@ -150,8 +174,7 @@ def gated(block, mask: bool = True):
 
     def signals(u):
         v = np.array(u[:-1], float)
-        if not u[-1] > 0.5:
-            v[i_y] = math.nan
+        v[i_y] = gate_fit(v[i_y], float(u[-1] > 0.5), True)
         return v
 
     wrapped = ct.nlsys(lambda t, x, u, p: block.updfcn(t, x, signals(u), p),

@@ -44,7 +44,7 @@ from .baselines import (
     linear_ekf_model,
 )
 from .errors import SimulationError
-from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS, loop_kind
+from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS, loop_kind, resolve
 from .gate import gated
 from .initial import at_rest
 from .initial import initial_state as initial_state_of
@@ -88,6 +88,12 @@ def _connect(blocks, signals, name):
                            name=name)
 
 
+def ekf_block(kind, scenario, noise: float = 0.0):
+    """(block, initial state) of the EKF baseline of `kind`'s loop for
+    `scenario`, tuned for `noise` (`rtcontrol.registry.LoopKind.ekf`)."""
+    return resolve(kind.ekf)(scenario, noise)
+
+
 def _blocks(parts, noise: float) -> list:
     """The python-control blocks of a loop description (`BLOCKS` order):
     the plant driven by the actuator's applied force ``u_a``, the sensor,
@@ -97,20 +103,15 @@ def _blocks(parts, noise: float) -> list:
     plant = st["plant"].block()
     plant.set_inputs(["u_a"])
     blocks = [plant, st["actuator"].block(), st["sensor"].block(), st["gate"].block()]
-    # the linear loop's windows leave a sample out (NaN), the Duffing loop's
-    # sliding integrals take the prediction (`rtcontrol.gate.gated`)
-    mask = parts.kind.name == "linear"
-    if parts.estimator == "pll":  # estimator, safety, observer, controller in one
-        return blocks + [st["pll"].block()]
-    if parts.estimator == "ekf":
-        ekf = linear_ekf if parts.kind.name == "linear" else duffing_ekf
-        blocks.append(ekf(parts.scenario, noise)[0])
-    else:
-        blocks.append(gated(st["estimator"].block(), mask))
-    blocks.append(gated(st["safety"].block(), mask))
-    if "observer" in st:
-        blocks.append(gated(st["observer"].block(), False))
-    return blocks + [st["controller"].block()]
+    gate = st["gate"]
+    if parts.estimator == parts.kind.ekf_estimator:  # the EKF: estimator and observer
+        blocks.append(ekf_block(parts.kind, parts.scenario, noise)[0])
+    for name in ("pll", "estimator", "safety", "observer", "controller"):
+        if name in st:  # blocks that read y read the gate's y_used
+            block = st[name].block()
+            blocks.append(gated(block, gate.masks(name)) if "y" in block.input_labels
+                          else block)
+    return blocks
 
 
 def linear_ekf(s: LinearScenario, noise: float = 0.0):

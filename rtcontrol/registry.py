@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 __all__ = ["DUFFING_SIGNALS", "ENGINES", "LOOPS", "LOOP_SIGNALS", "LoopKind", "TWOMASS_SIGNALS",
-           "loop_kind", "resolve_engine"]
+           "loop_kind", "resolve", "resolve_engine"]
 
 #: Signals of the linear loop (Section 3, Figure 2): the estimator's outputs
 #: end with the standard errors of its raw estimates (``*_se``,
@@ -114,6 +114,11 @@ class LoopKind:
         """(name, reference) of the blocks of the loop with `estimator`."""
         return self.blocks[estimator]
 
+    @property
+    def ekf_estimator(self) -> str | None:
+        """The estimator name of the EKF baseline (None: the loop has none)."""
+        return "ekf" if self.ekf else None
+
     def default_knobs(self, estimator: str | None = None) -> dict:
         """`rtcontrol.autotune`'s default knobs for `estimator` (default: the
         loop's)."""
@@ -191,18 +196,21 @@ class LoopKind:
         return None
 
 
-#: Blocks every SISO loop has before its estimator (Figures 2, 5).
+#: Blocks every SISO loop has before its estimator (Figures 2, 5); the linear
+#: loop's windows leave an unused sample out (`rtcontrol.gate.gate_fit`), the
+#: Duffing loop's sliding integrals take the prediction.
 _SENSING = (("plant", "plants:PlantSettings"), ("sensor", "sensor:SensorSettings"),
-            ("gate", "gate:GateSettings"))
+            ("gate", "gate:GateSettings.masking"))
+_DUFFING_SENSING = (*_SENSING[:2], ("gate", "gate:GateSettings"))
 _ACTUATOR = (("actuator", "actuator:ActuatorSettings"),)
 
 
-def _adaptive(estimator, safety, observer, controller) -> tuple:
+def _adaptive(estimator, safety, observer, controller, sensing=_SENSING) -> tuple:
     """The paper's loop: sensing, estimator, safety, observer, controller,
     actuator; `estimator` and `observer` None with the EKF."""
     blocks = [("estimator", estimator), ("safety", safety), ("observer", observer),
               ("controller", controller)]
-    return (*_SENSING, *((b, ref) for b, ref in blocks if ref), *_ACTUATOR)
+    return (*sensing, *((b, ref) for b, ref in blocks if ref), *_ACTUATOR)
 
 
 _LINEAR = ("safety:HoldSettings.energy_rule", "observers:LuenbergerSettings",
@@ -239,8 +247,9 @@ LOOPS = {
         knobs={"*": {"M": (120, 400), "N_exc": (25, 200), "cutoff": (0.02, 0.5),
                      "filter_order": (1, 4), "rate_max": (0.05, 3.0)}},
         blocks={"modulating": _adaptive("estimators.modulating:ModulatingSettings",
-                                        *_DUFFING),
-                "ekf": _adaptive(None, _DUFFING[0], None, _DUFFING[2])},
+                                        *_DUFFING, _DUFFING_SENSING),
+                "ekf": _adaptive(None, _DUFFING[0], None, _DUFFING[2],
+                                 _DUFFING_SENSING)},
         ekf="loops:duffing_ekf"),
     # python-control only (`rtcontrol.twomass`); `run` only
     "twomass": LoopKind(
@@ -256,6 +265,18 @@ LOOPS = {
                        ("observer", "mimo_blocks:ModalObserverSettings"),
                        ("controller", "mimo_blocks:ModalControllerSettings"))}),
 }
+
+
+def resolve(ref: str):
+    """The object ``'module:name[.attribute]'`` names in the package (imported
+    on first use, so that this module imports nothing numerical)."""
+    import importlib
+
+    module, _, path = ref.partition(":")
+    obj = importlib.import_module(f"rtcontrol.{module}")
+    for part in path.split("."):
+        obj = getattr(obj, part)
+    return obj
 
 
 def loop_kind(what) -> LoopKind:
