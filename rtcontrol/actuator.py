@@ -40,6 +40,9 @@ class ActuatorSettings:
     u_max: float
     u_hidden_max: float
 
+    #: A static block: its outputs read its input.
+    feedthrough = True
+
     @classmethod
     def from_scenario(cls, s, u_max: float) -> "ActuatorSettings":
         """`u_max`: the controller's resolved bound (its settings' `u_max`)."""

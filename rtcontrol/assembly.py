@@ -22,11 +22,14 @@ import numpy as np
 from ._validation import check_choice, check_state_memory
 from .registry import LoopKind, loop_kind, resolve
 
-__all__ = ["BLOCKS", "LoopParts", "loop_parts", "stack_states"]
+__all__ = ["BLOCKS", "INSTRUMENT", "LoopParts", "evaluation_order", "loop_parts",
+           "stack_states"]
 
 #: Blocks of a loop, in the order the drivers evaluate them (Figures 2, 5).
 BLOCKS = ("plant", "actuator", "sensor", "gate", "pll", "estimator", "safety",
           "observer", "controller")
+#: The blocks an instrument brings (the loop without them: `rtcontrol.Tracker`).
+INSTRUMENT = ("plant", "actuator", "sensor")
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,16 @@ class LoopParts:
         blocks declare the same states (`rtcontrol.initial`)."""
         return {name: st.initial_state(self.scenario)
                 for name, st in self.settings.items() if st.state_labels()}
+
+    def feedthrough(self) -> set:
+        """The blocks whose outputs read their inputs (their settings'
+        ``feedthrough``; the others' come from their states alone)."""
+        return {b for b, st in self.settings.items() if getattr(st, "feedthrough", False)}
+
+    def state_blocks(self) -> list:
+        """The blocks with state, in `BLOCKS` order."""
+        return [b for b in BLOCKS if b in self.settings
+                and self.settings[b].state_labels()]
 
     def state_labels(self) -> list:
         """Loop state names as `control.interconnect` writes them
@@ -110,6 +123,36 @@ def _constructor(ref: str):
     """The constructor ``'module:Class[.method]'`` names (default
     ``from_scenario``)."""
     return resolve(ref if "." in ref.partition(":")[2] else ref + ".from_scenario")
+
+
+def evaluation_order(blocks, feedthrough) -> list:
+    """`blocks` (python-control systems) in an order in which each output can
+    be computed once: first those whose outputs come from their states alone,
+    then the blocks named in `feedthrough` each after the blocks whose
+    signals it reads.
+
+    Raises
+    ------
+    ValueError
+        If the feedthrough blocks read each other in a circle (an algebraic
+        loop).
+    """
+    first = [b for b in blocks if b.name not in feedthrough]
+    rest = [b for b in blocks if b.name in feedthrough]
+    known = {s for b in first for s in b.output_labels}
+    producers = {s for b in rest for s in b.output_labels}
+    order = list(first)
+    while rest:
+        ready = [b for b in rest
+                 if all(s in known or s not in producers for s in b.input_labels)]
+        if not ready:
+            raise ValueError("algebraic loop between blocks "
+                             f"{', '.join(b.name for b in rest)}")
+        for b in ready:
+            order.append(b)
+            rest.remove(b)
+            known.update(b.output_labels)
+    return order
 
 
 def stack_states(parts: dict, sizes) -> np.ndarray:

@@ -37,18 +37,18 @@ import numpy as np
 from ._jit import HAVE_NUMBA, jit, jit_inline
 from ._validation import check_integer
 from .analysis import TrackingResult
-from .assembly import loop_parts
+from .assembly import INSTRUMENT, loop_parts
 from .controllers import controller_output, duffing_update, matching_update
 from .errors import SimulationError
 from .estimators._sliding import sliding_step
 from .estimators.arx import arx_update
 from .estimators.modulating import duffing_estimates
 from .estimators.output_error import oe_update
-from .loops import LOOP_INPUTS, _progress, simulate_duffing, simulate_linear
+from .loops import LOOP_INPUTS, _progress
 from .observers import high_gain_update, luenberger_update
 from .plants import duffing_rk4
 from .pll import pll_signals, pll_update
-from .registry import ENGINES, loop_kind, resolve_engine
+from .registry import ENGINES, loop_kind, resolve, resolve_engine
 from .actuator import applied_force, saturated
 from .gate import gate_fit, gate_output, gate_update
 from .safety import hold_output, hold_update, tracked_se
@@ -58,10 +58,6 @@ from .sensor import sensor_output
 
 __all__ = ["ENGINES", "HAVE_NUMBA", "resolve_engine", "simulate_batch",
            "simulate_duffing_fast", "simulate_linear_fast", "simulate_run"]
-
-#: Estimator kernels of the compiled linear loop (`_linear_run`'s ``est_kind``).
-_LINEAR_ESTIMATORS = {"arx": 0, "oe": 1}
-
 
 @jit
 def _record_states(X, j, xp, xg, xe, xs, xo, xc):
@@ -272,44 +268,60 @@ def _pll_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xl, plant_arg
     return xp, xg, xl
 
 
-#: Blocks with state of each loop's sample kernel after the plant, in the
-#: kernel's argument order (`rtcontrol.tracker`).
-_LOOP_BLOCKS = ("gate", "estimator", "safety", "observer", "controller")
-_PLL_BLOCKS = ("gate", "pll")
-
-
 def _sample_kernel(parts):
     """(per-sample kernel without the plant, its state blocks) of a loop
-    description (`rtcontrol.tracker`)."""
-    if parts.estimator == "pll":
-        return _pll_sample, _PLL_BLOCKS
-    return {"linear": _linear_sample, "duffing": _duffing_sample}[parts.kind.name], \
-        _LOOP_BLOCKS
+    description (`rtcontrol.tracker`): the kernel its registry entry names
+    (`rtcontrol.registry.LoopKind.kernels`), its blocks those of the
+    description with state, but the instrument's (`INSTRUMENT`), in loop
+    order."""
+    sample = resolve(parts.kind.kernels[parts.estimator][1])
+    return sample, tuple(b for b in parts.state_blocks() if b not in INSTRUMENT)
 
 
 def _sample_args(parts) -> tuple:
     """Settings arguments of the loop's sample kernel after the states, before
     `out`: the blocks' `args()` of the description `parts`."""
-    st, s = parts.settings, parts.scenario
-    hardware = ((st["gate"].args(), st["gate"].mask), st["actuator"].args())
-    if parts.estimator == "pll":
-        return (*hardware, st["pll"].output_args(), st["pll"].args())
-    common = (st["safety"].args(), st["safety"].output_args(), st["observer"].args(),
-              st["controller"].args(), st["controller"].output_args())
-    if parts.kind.name == "duffing":
-        est = st["estimator"]
-        return (*hardware, est.args(), est.output_args(), *common)
+    return resolve(parts.kind.kernels[parts.estimator][2])(parts)
+
+
+def _hardware_args(st) -> tuple:
+    """The gate's (its update's arguments, its mask) and the actuator's."""
+    return ((st["gate"].args(), st["gate"].mask), st["actuator"].args())
+
+
+def _pll_args(parts) -> tuple:
+    """`_pll_sample`'s settings: gate, actuator, the PLL's outputs and update."""
+    st = parts.settings
+    return (*_hardware_args(st), st["pll"].output_args(), st["pll"].args())
+
+
+def _adaptive_args(st) -> tuple:
+    """Safety, observer and controller settings of the adaptive loops."""
+    return (st["safety"].args(), st["safety"].output_args(), st["observer"].args(),
+            st["controller"].args(), st["controller"].output_args())
+
+
+def _duffing_args(parts) -> tuple:
+    """`_duffing_sample`'s settings (`LoopParts`)."""
+    st = parts.settings
+    est = st["estimator"]
+    return (*_hardware_args(st), est.args(), est.output_args(), *_adaptive_args(st))
+
+
+def _linear_args(parts) -> tuple:
+    """`_linear_sample`'s settings: the estimator's kernel switch and both
+    kernels' arguments (numba compiles both branches; the unused one is that
+    of the scenario's settings, never run)."""
     from .estimators.arx import ArxSettings
     from .estimators.output_error import OESettings
 
+    st, s = parts.settings, parts.scenario
     est = st["estimator"]
-    # both kernels' arguments (numba compiles both branches); the unused one
-    # is that of the scenario's settings, never run
-    arx = est if parts.estimator == "arx" else ArxSettings.from_scenario(s)
-    oe = est if parts.estimator == "oe" else OESettings.from_scenario(s)
+    arx = est if isinstance(est, ArxSettings) else ArxSettings.from_scenario(s)
+    oe = est if isinstance(est, OESettings) else OESettings.from_scenario(s)
     out = est.outputs
-    return (*hardware, _LINEAR_ESTIMATORS[parts.estimator], arx.args(), oe.args(),
-            (out.start, out.stop), *common)
+    return (*_hardware_args(st), int(isinstance(est, OESettings)), arx.args(),
+            oe.args(), (out.start, out.stop), *_adaptive_args(st))
 
 
 class _Plan:
@@ -334,8 +346,7 @@ class _Plan:
         self.timepts = scenario.timepts
         self.series = st["plant"].true_series(self.timepts)
         args = _sample_args(parts)
-        self.kernel = (_pll_run if parts.estimator == "pll" else
-                       _linear_run if self.kind.name == "linear" else _duffing_run)
+        self.kernel = resolve(self.kind.kernels[parts.estimator][0])
         self.sensor = st["sensor"]
         self.args = (st["plant"].args(), st["sensor"].args(), *args)
 
@@ -461,19 +472,6 @@ def simulate_duffing_fast(
                           record_states=record_states)
 
 
-def _simulate_twomass(scenario, estimator: str = "oe", **kw):
-    from ._validation import check_choice
-    from .twomass import simulate_twomass
-
-    check_choice("estimator", estimator, loop_kind("twomass").estimators)
-    return simulate_twomass(scenario, **kw)
-
-
-#: The python-control run of each loop kind.
-_PYTHON_CONTROL = {"linear": simulate_linear, "duffing": simulate_duffing,
-                   "twomass": _simulate_twomass}
-
-
 def simulate_run(scenario=None, *, estimator: str | None = None,
                  engine: str = "auto", **kw) -> TrackingResult:
     """One run of `scenario`'s loop on the engine `resolve_engine` picks.
@@ -488,7 +486,7 @@ def simulate_run(scenario=None, *, estimator: str | None = None,
     estimator = kind.default if estimator is None else estimator
     if resolve_engine(engine, kind.name, estimator, scenario) == "fast":
         return _simulate_fast(scenario, estimator, **kw)
-    return _PYTHON_CONTROL[kind.name](scenario, estimator=estimator, **kw)
+    return resolve(kind.simulate)(scenario, estimator=estimator, **kw)
 
 
 def simulate_batch(
@@ -553,7 +551,7 @@ def simulate_batch(
                                 chunks=1, stream=stream)
                 results.append(plan.result(Y, X, w, lost, noise=level, seed=seed))
             else:
-                results.append(_PYTHON_CONTROL[kind.name](
+                results.append(resolve(kind.simulate)(
                     sc, estimator=estimator, noise=level, seed=seed, progress=False))
             done += 1
             if show:

@@ -95,6 +95,8 @@ class GateSettings:
     mask: bool = False
 
     n_state = 2
+    #: Its outputs read its inputs (y, lost and the observer's xhat).
+    feedthrough = True
     #: The blocks that read `gate_fit` with ``mask`` (the observer always
     #: reads ``y_used``: it predicts without correcting).
     MASKED = ("estimator", "safety")

@@ -72,8 +72,11 @@ class LoopKind:
         Further methods `compare` lists by default: ``'<estimator>+free'``
         is that estimator with the observer-free drive (``observer='none'``,
         the paper's Section 6); `method_setup` reads any such name.
-    compiled : tuple of str
-        Estimators the compiled driver runs.
+    kernels : dict
+        Per estimator the compiled driver runs: its run kernel, its
+        per-sample kernel (the loop without its plant: the Tracker's) and the
+        function giving the sample kernel's settings arguments, as
+        ``'module:name'`` (`rtcontrol.fast`).
     compiled_settings : tuple of (str, object)
         Scenario settings the compiled driver needs at these values (the
         compiled kernels cover the paper's laws).
@@ -92,6 +95,9 @@ class LoopKind:
     ekf : str
         ``'module:function'`` building the EKF block of a scenario (for
         `scenario, noise`: (block, initial state)); empty if the loop has none.
+    simulate : str
+        ``'module:function'``: the loop's python-control run (`scenario`,
+        ``estimator=``, ``noise=``, ``seed=``, ``progress=``, ``chunks=``).
     """
 
     name: str
@@ -102,13 +108,14 @@ class LoopKind:
     tracked: tuple
     reported: tuple
     peak_band: tuple
-    compiled: tuple
-    compiled_settings: tuple
+    kernels: dict = field(compare=False)
+    compiled_settings: tuple = ()
     variants: tuple = ()
     commands: tuple = ("run", "compare", "analyze", "track", "sweep", "tune")
     knobs: dict = field(default_factory=dict, compare=False)
     blocks: dict = field(default_factory=dict, compare=False)
     ekf: str = ""
+    simulate: str = ""
 
     def blocks_of(self, estimator: str) -> tuple:
         """(name, reference) of the blocks of the loop with `estimator`."""
@@ -124,6 +131,11 @@ class LoopKind:
         loop's)."""
         estimator = self.default if estimator is None else estimator
         return dict(self.knobs.get(estimator, self.knobs.get("*", {})))
+
+    @property
+    def compiled(self) -> tuple:
+        """Estimators the compiled driver runs."""
+        return tuple(self.kernels)
 
     @property
     def methods(self) -> tuple:
@@ -213,6 +225,7 @@ def _adaptive(estimator, safety, observer, controller, sensing=_SENSING) -> tupl
     return (*sensing, *((b, ref) for b, ref in blocks if ref), *_ACTUATOR)
 
 
+_LINEAR_KERNELS = ("fast:_linear_run", "fast:_linear_sample", "fast:_linear_args")
 _LINEAR = ("safety:HoldSettings.energy_rule", "observers:LuenbergerSettings",
            "controllers:MatchingSettings")
 _DUFFING = ("safety:HoldSettings.rate_rule", "observers:HighGainSettings",
@@ -224,7 +237,9 @@ LOOPS = {
         estimators=("oe", "arx", "ekf", "pll"),
         signals=LOOP_SIGNALS, parameters=("m", "d", "c"), tracked=("w0", "d"),
         reported=("m", "d", "c", "w0"), peak_band=(0.9, 1.1),
-        compiled=("oe", "arx", "pll"), compiled_settings=(("aux", "none"),),
+        kernels={"oe": _LINEAR_KERNELS, "arx": _LINEAR_KERNELS,
+                 "pll": ("fast:_pll_run", "fast:_pll_sample", "fast:_pll_args")},
+        compiled_settings=(("aux", "none"),),
         variants=("oe+free",),
         # Section 6's knobs around the paper's values: window, update interval,
         # low-pass cut-off and order, observer rate (obs_ratio: delta_obs =
@@ -237,12 +252,13 @@ LOOPS = {
                 "arx": _adaptive("estimators.arx:ArxSettings", *_LINEAR),
                 "ekf": _adaptive(None, _LINEAR[0], None, _LINEAR[2]),
                 "pll": (*_SENSING, ("pll", "pll:PLLSettings"), *_ACTUATOR)},
-        ekf="loops:linear_ekf"),
+        ekf="loops:linear_ekf", simulate="loops:simulate_linear"),
     "duffing": LoopKind(
         name="duffing", scenario="DuffingScenario", estimators=("modulating", "ekf"),
         signals=DUFFING_SIGNALS, parameters=("a2", "a3"), tracked=("a2", "a3"),
         reported=("a2", "a3"), peak_band=(0.8, 1.2),
-        compiled=("modulating",),
+        kernels={"modulating": ("fast:_duffing_run", "fast:_duffing_sample",
+                                "fast:_duffing_args")},
         compiled_settings=(("weights", "cosine"), ("solver", "ls")),
         knobs={"*": {"M": (120, 400), "N_exc": (25, 200), "cutoff": (0.02, 0.5),
                      "filter_order": (1, 4), "rate_max": (0.05, 3.0)}},
@@ -250,13 +266,14 @@ LOOPS = {
                                         *_DUFFING, _DUFFING_SENSING),
                 "ekf": _adaptive(None, _DUFFING[0], None, _DUFFING[2],
                                  _DUFFING_SENSING)},
-        ekf="loops:duffing_ekf"),
+        ekf="loops:duffing_ekf", simulate="loops:simulate_duffing"),
     # python-control only (`rtcontrol.twomass`); `run` only
     "twomass": LoopKind(
         name="twomass", scenario="TwoMassScenario", estimators=("oe",),
         signals=TWOMASS_SIGNALS, parameters=("m1", "m2", "c1", "c12", "c2", "d1", "d2"),
         tracked=("w1", "w2", "zeta1", "zeta2"), reported=("w1", "w2", "zeta1", "zeta2"),
-        peak_band=(0.9, 1.1), compiled=(), compiled_settings=(), commands=("run",),
+        peak_band=(0.9, 1.1), kernels={}, commands=("run",),
+        simulate="twomass:simulate_twomass",
         # no gate and no actuator yet: two sensed channels, forces unbounded
         blocks={"oe": (("plant", "mimo:TwoMassPlantSettings"),
                        ("sensor", "sensor:SensorSettings"),

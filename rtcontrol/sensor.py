@@ -66,6 +66,9 @@ class SensorSettings:
     y_range: float
     channels: tuple = ("",)
 
+    #: A static block: its output reads its inputs.
+    feedthrough = True
+
     @classmethod
     def from_scenario(cls, s) -> "SensorSettings":
         f = {k: getattr(s, k, v) for k, v in FAULT_FREE.items()}

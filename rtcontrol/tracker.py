@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from .actuator import saturated
-from .assembly import loop_parts
+from .assembly import INSTRUMENT, evaluation_order, loop_parts
 from .registry import loop_kind
 
 __all__ = ["CHECKPOINT_VERSION", "Tracker"]
@@ -111,17 +111,16 @@ class Tracker:
         x = parts.initial_states()
         if kind.compiled_refusal(parts.estimator, scenario) is not None:
             # the EKF, or settings the compiled kernels do not cover: the
-            # python-control blocks of the same description
-            from .loops import _blocks, duffing_ekf, linear_ekf
+            # python-control blocks of the same description, without the
+            # instrument's, each from its declared state, in the order their
+            # signals need
+            from .initial import initial_state
+            from .loops import _blocks
 
-            self._blocks = _blocks(parts, self.noise)[3:]  # from the gate on
-            if parts.estimator == "ekf":
-                ekf = linear_ekf if kind.name == "linear" else duffing_ekf
-                x["ekf"] = ekf(scenario, self.noise)[1]
-            x.pop("estimator", None)  # its size is the block's (as in `loops`)
+            blocks = [b for b in _blocks(parts, self.noise) if b.name not in INSTRUMENT]
+            self._blocks = evaluation_order(blocks, parts.feedthrough())
             self._names = [b.name for b in self._blocks]
-            x.update({b.name: np.zeros(b.nstates) for b in self._blocks
-                      if b.name not in x})
+            x = {b.name: initial_state(b, scenario) for b in self._blocks}
             self._kernel = None
         else:
             self._kernel, names = _sample_kernel(parts)
@@ -159,12 +158,11 @@ class Tracker:
 
     def _python_step(self, t, y):
         """The loop through its python-control blocks (the EKF, or settings the
-        compiled kernels do not cover): outputs from the
-        states (they depend on no input), the gate's from y and xhat, then
-        every update."""
+        compiled kernels do not cover): every output in `evaluation_order`
+        (from the states first; then the blocks whose outputs read their
+        inputs, the gate's from y and xhat), then every update."""
         sig = {"y": y, "lost": 0.0}  # the gate takes a non-finite y as lost
-        for blk, x in sorted(zip(self._blocks, self._states),
-                             key=lambda bx: bx[0].name == "gate"):
+        for blk, x in zip(self._blocks, self._states):
             u_in = np.array([sig.get(name, 0.0) for name in blk.input_labels], float)
             out = blk.outfcn(t, x, u_in, blk.params)
             sig.update(zip(blk.output_labels, np.atleast_1d(out)))

@@ -72,20 +72,24 @@ def twomass_initial_state(loop, s) -> np.ndarray:
     return initial_state(loop, s)
 
 
-def simulate_twomass(s=None, *, noise: float = 0.0, seed: int | None = None,
-                     progress: bool | None = None, chunks: int = 20) -> "TwoMassResult":
-    """Run the two-mass loop of `s` (default `TwoMassScenario()`).
+def simulate_twomass(s=None, *, estimator: str = "oe", noise: float = 0.0,
+                     seed: int | None = None, progress: bool | None = None,
+                     chunks: int = 20) -> "TwoMassResult":
+    """Run the two-mass loop of `s` (default `TwoMassScenario()`) with
+    `estimator` (the loop's one, ``'oe'``).
 
     `noise`: standard deviation in m of independent Gaussian noise on each
     sensor (seed `seed`); the run is split into `chunks` calls of
     `control.input_output_response` to show progress on stderr (default:
     when stderr is a terminal).
     """
-    from ._validation import check_integer, check_nonnegative
+    from ._validation import check_choice, check_integer, check_nonnegative
     from .loops import RUN_ERRORS, run_chunks
+    from .registry import LOOPS
     from .scenarios import TwoMassScenario
 
     s = TwoMassScenario() if s is None else s
+    check_choice("estimator", estimator, LOOPS["twomass"].estimators)
     noise = check_nonnegative("noise", noise)
     chunks = check_integer("chunks", chunks, 1)
     from .sensor import SensorSettings

@@ -129,3 +129,64 @@ def test_declared_states_are_the_loop_descriptions(model, estimator):
             np.testing.assert_array_equal(x0[off:off + sub.nstates], parts[sub.name],
                                           err_msg=sub.name)
     assert not rt.initial.at_rest(loop, x0)
+
+
+def test_every_loop_is_described_by_its_registry_entry():
+    """`loop_parts` builds each loop, the two-mass one included, from the
+    settings classes its registry entry names; every block has a state
+    layout and, if it has a state, an initial state of that size."""
+    for kind in rt.registry.LOOPS.values():
+        s = kind.scenario_class()
+        for est in kind.estimators:
+            parts = rt.loop_parts(s, est)
+            assert [b for b, _ in kind.blocks_of(est)] == list(parts.settings)
+            x = parts.initial_states()
+            for name in parts.state_blocks():
+                assert x[name].shape == (len(parts.settings[name].state_labels()),)
+
+
+def test_the_two_mass_loop_starts_where_its_description_says():
+    s = rt.TwoMassScenario()
+    loop, parts = rt.twomass_loop(s), rt.loop_parts(s)
+    x0, want = rt.initial_state(loop, s), parts.initial_states()
+    assert [sub.name for sub in loop.syslist if sub.nstates] == parts.state_blocks()
+    for sub, off in zip(loop.syslist, loop.state_offset):
+        if sub.nstates:
+            np.testing.assert_array_equal(x0[off:off + sub.nstates], want[sub.name])
+    # one mode tracked: the plant at that mode's nominal shape, largest entry x0
+    one = s.replace(modes="2")
+    q0 = rt.initial_state(rt.twomass_loop(one), one)[:2]
+    assert np.max(np.abs(q0)) == pytest.approx(s.x0, rel=1e-12)
+
+
+def test_both_results_share_their_methods():
+    import inspect
+
+    from rtcontrol.analysis import LoopResult
+    for name in ("settling_times", "steady_state_errors", "relative_errors", "columns",
+                 "to_csv", "segments", "plot", "quantity"):
+        a = inspect.signature(getattr(rt.TrackingResult, name))
+        b = inspect.signature(getattr(rt.TwoMassResult, name))
+        assert a == b, (name, a, b)
+    assert issubclass(rt.TrackingResult, LoopResult)
+    assert issubclass(rt.TwoMassResult, LoopResult)
+
+
+def test_the_trackers_python_path_evaluates_in_the_derived_order():
+    """The gate reads the observer's xhat (or the EKF's): it comes after every
+    block whose outputs come from its state; the instrument's blocks (plant,
+    actuator, sensor) are not the Tracker's."""
+    for s in (rt.LinearScenario(), rt.DuffingScenario()):
+        tr = rt.Tracker(s, estimator="ekf")
+        assert tr._names[-1] == "gate"
+        assert not set(tr._names) & set(rt.assembly.INSTRUMENT)
+
+
+def test_an_algebraic_loop_between_feedthrough_blocks_is_named():
+    a = ct.nlsys(None, lambda t, x, u, p: u, inputs=["q"], outputs=["p"], dt=1.0,
+                 name="a")
+    b = ct.nlsys(None, lambda t, x, u, p: u, inputs=["p"], outputs=["q"], dt=1.0,
+                 name="b")
+    with pytest.raises(ValueError, match="algebraic loop between blocks a, b"):
+        rt.assembly.evaluation_order([a, b], {"a", "b"})
+    assert [x.name for x in rt.assembly.evaluation_order([b, a], {"b"})] == ["a", "b"]

@@ -240,10 +240,10 @@ def test_noise_free_both_modes_steady_state_and_settling(both):
     r = both
     for n in (1, 2):
         # issue: 1e-6 and 1e-4; measured <= 3e-13 and <= 1e-8
-        assert max(_ss(r, f"w{n}", "_f")) < 1e-6
-        assert max(_ss(r, f"zeta{n}", "_f")) < 1e-4
-        assert max(_ss(r, f"w{n}", "_hat")) < 1e-6
-        assert max(_ss(r, f"zeta{n}", "_hat")) < 1e-4
+        assert _ss(r, f"w{n}", "_f") < 1e-6
+        assert _ss(r, f"zeta{n}", "_f") < 1e-4
+        assert _ss(r, f"w{n}", "_hat") < 1e-6
+        assert _ss(r, f"zeta{n}", "_hat") < 1e-4
         # inside 1 % within 5 periods of the slower mode, and staying
         # (measured 1.2 ms against 2.0 ms)
         assert max(r.settling_times(0.01, "_f", [f"w{n}", f"zeta{n}"])) <= _periods(r)
@@ -283,8 +283,8 @@ def test_one_mode_tracked_measures_that_mode_only(single):
     other = 3 - n
     assert f"w{other}" not in r.signals and f"w{other}_hat" not in r.signals
     # issue: as with both modes; measured <= 8e-12 and <= 3.3e-6, 1.2 ms
-    assert max(_ss(r, f"w{n}", "_f")) < 1e-6
-    assert max(_ss(r, f"zeta{n}", "_f")) < 1e-4
+    assert _ss(r, f"w{n}", "_f") < 1e-6
+    assert _ss(r, f"zeta{n}", "_f") < 1e-4
     assert max(r.settling_times(0.01, "_f", [f"w{n}", f"zeta{n}"])) <= _periods(r)
     _check_amplitudes(r)
     # the seven parameters need both modes: never reported as measured
@@ -301,8 +301,8 @@ def test_60_dB_both_modes(seed):
         # issue: 1e-4 and 2 %; measured <= 3.7e-6 and <= 1.5 % (seed 5, the
         # first segment, which starts in steady state: the 2 % is about 1.4
         # times the worst of five seeds, a statistical margin, not rounding)
-        assert max(_ss(r, f"w{n}", "_f")) < 1e-4
-        assert max(_ss(r, f"zeta{n}", "_f")) < 0.02
+        assert _ss(r, f"w{n}", "_f") < 1e-4
+        assert _ss(r, f"zeta{n}", "_f") < 0.02
     assert np.all(np.isfinite(r["u1"])) and np.all(np.isfinite(r["u2"]))
 
 
