@@ -47,6 +47,7 @@ import numpy as np
 
 from ._validation import check_noise
 from .metrics import estimator_cost, observer_merit, run_metrics  # noqa: F401
+from .assembly import loop_parts
 from .registry import LOOPS, loop_kind
 from .sweeps import aligned, sweep
 from .tuning import velocity_noise_gain
@@ -146,7 +147,7 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     for s in noises:
         check_noise(s)
     last = float(noises[-1])
-    observer = scenario.observer if kind.name == "linear" else None
+    observer = getattr(scenario, "observer", None)  # the loops with a choice
     points = []
     for m in methods:
         est, settings = setups[m]
@@ -189,14 +190,16 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
 
 
 def _runs(kind, method: str, scenario) -> bool:
-    """Whether a default method runs on `scenario`: not the PLL on an
-    observer-free scenario (it has its own oscillator), no observer-free
-    variant with an identifiability excitation (it needs ``aux='none'``)."""
+    """Whether a default method runs on `scenario`: its loop's blocks take
+    the scenario with the method's settings (the PLL refuses an
+    observer-free scenario, it has its own oscillator; the observer-free
+    variant an identifiability excitation, it needs ``aux='none'``)."""
     est, settings = kind.method_setup(method)
-    if est == "pll":
-        return getattr(scenario, "observer", None) != "none"
-    return not (settings.get("observer") == "none" and getattr(scenario, "aux", "none")
-                != "none")
+    try:
+        loop_parts(scenario.replace(**settings) if settings else scenario, est)
+    except ValueError:
+        return False
+    return True
 
 
 def _label(method: str, est: str, settings: dict, scenario) -> str:

@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from .analysis import peak_ratio, relative_error, settling_time, steady_state_error
+from .registry import loop_kind, resolve
 
 __all__ = ["allan_deviation", "estimator_cost", "observer_merit", "run_metrics"]
 
@@ -90,57 +91,90 @@ def run_metrics(result, tracked, reported, band, steady=None) -> dict:
 
 def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
     """Median cost in µs of one estimator sample on the run's signals (the
-    PLL: its outputs and update, which include observer and controller)."""
+    PLL: its outputs and update, which include observer and controller); the
+    probe of each estimator is the one its loop's registry entry names
+    (`rtcontrol.registry.LoopKind.costs`)."""
+    kind = loop_kind(model)
+    return 1e6 * float(np.median(resolve(kind.costs[method])(result, n)))
+
+
+def _timed(step, ks) -> list:
+    """Seconds `step(k)` takes for each k of `ks`."""
+    times = []
+    for k in ks:
+        t0 = time.perf_counter()
+        step(k)
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def arx_cost(result, n: int) -> list:
+    """Seconds per sample of the ARX window solve (`_physical_estimate`)."""
+    from .estimators import window_rows
     from .estimators.arx import _physical_estimate
+
+    sc, y, u = result.scenario, result["y"], result["u"]
+    L = window_rows(sc.r, sc.tau) + 2
+    return _timed(lambda k: _physical_estimate(y[k - L:k], u[k - L:k], sc.r, sc.dt,
+                                               sc.conversion), range(L, min(L + n, y.size)))
+
+
+def oe_cost(result, n: int) -> list:
+    """Seconds per sample of `oe_update` over full windows."""
+    from .estimators.output_error import OESettings, oe_update
+
+    sc, y, u = result.scenario, result["y"], result["u"]
+    st = OESettings.from_scenario(sc)
+    x, args = [st.initial_state()], st.args()
+
+    def step(k):
+        x[0] = oe_update(x[0], y[k], u[k], *args)
+
+    _timed(step, range(min(st.window, y.size)))  # fill the window first
+    return _timed(step, range(st.window, min(st.window + n, y.size)))
+
+
+def pll_cost(result, n: int) -> list:
+    """Seconds per sample of the whole PLL: its outputs and update (a lost
+    sample: the lock-in coasts)."""
+    from .pll import PLL_SIGNALS, PLLSettings, pll_signals, pll_update
+
+    y = result["y"]
+    st = PLLSettings.from_scenario(result.scenario)
+    x, args, out_args = [st.initial_state()], st.args(), st.output_args()
+    out = np.empty(len(PLL_SIGNALS))
+
+    def step(k):
+        pll_signals(x[0], out, *out_args)
+        x[0] = pll_update(x[0], y[k], 1.0 if np.isfinite(y[k]) else 0.0, *args)
+
+    return _timed(step, range(min(n, y.size)))
+
+
+def modulating_cost(result, n: int) -> list:
+    """Seconds per sample of the modulating-function window solve."""
     from .estimators.modulating import _estimate, modulating_plan
     from .models import duffing_model
 
     sc, y, u = result.scenario, result["y"], result["u"]
-    times = []
-    if method == "arx":
-        from .estimators import window_rows
-        L = window_rows(sc.r, sc.tau) + 2
-        for k in range(L, min(L + n, y.size)):
-            t0 = time.perf_counter()
-            _physical_estimate(y[k - L:k], u[k - L:k], sc.r, sc.dt, sc.conversion)
-            times.append(time.perf_counter() - t0)
-    elif method == "oe":
-        from .estimators.output_error import OESettings, oe_update
-        st = OESettings.from_scenario(sc)
-        x, args = st.initial_state(), st.args()
-        for k in range(min(st.window + n, y.size)):
-            t0 = time.perf_counter()
-            x = oe_update(x, y[k], u[k], *args)
-            if k >= st.window:  # full windows only
-                times.append(time.perf_counter() - t0)
-    elif method == "pll":  # the whole PLL: outputs and update
-        from .pll import PLL_SIGNALS, PLLSettings, pll_signals, pll_update
-        st = PLLSettings.from_scenario(sc)
-        x, args, out_args = st.initial_state(), st.args(), st.output_args()
-        out = np.empty(len(PLL_SIGNALS))
-        for k in range(min(n, y.size)):
-            t0 = time.perf_counter()
-            pll_signals(x, out, *out_args)
-            ok = 1.0 if np.isfinite(y[k]) else 0.0  # a lost sample: the lock-in coasts
-            x = pll_update(x, y[k], ok, *args)
-            times.append(time.perf_counter() - t0)
-    elif method == "modulating":
-        plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt,
-                               **sc.estimator_settings)
-        L = plan.window
-        for k in range(L, min(L + n, y.size)):
-            t0 = time.perf_counter()
-            _estimate(y[k - L:k], u[k - L:k], plan)
-            times.append(time.perf_counter() - t0)
-    else:
-        from . import loops
-        builder = loops.linear_ekf if model == "linear" else loops.duffing_ekf
-        block, x = builder(sc, result.noise)
-        for k in range(min(n, y.size)):
-            t0 = time.perf_counter()
-            x = block.updfcn(0.0, x, np.array([y[k], u[k]]), block.params)
-            times.append(time.perf_counter() - t0)
-    return 1e6 * float(np.median(times))
+    plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt, **sc.estimator_settings)
+    L = plan.window
+    return _timed(lambda k: _estimate(y[k - L:k], u[k - L:k], plan),
+                  range(L, min(L + n, y.size)))
+
+
+def ekf_cost(result, n: int) -> list:
+    """Seconds per sample of the EKF block's update."""
+    from .loops import ekf_block
+
+    sc, y, u = result.scenario, result["y"], result["u"]
+    block, x0 = ekf_block(loop_kind(sc), sc, result.noise)
+    x = [x0]
+
+    def step(k):
+        x[0] = block.updfcn(0.0, x[0], np.array([y[k], u[k]]), block.params)
+
+    return _timed(step, range(min(n, y.size)))
 
 
 def observer_merit(result, duration: float) -> dict:

@@ -98,6 +98,9 @@ class LoopKind:
     simulate : str
         ``'module:function'``: the loop's python-control run (`scenario`,
         ``estimator=``, ``noise=``, ``seed=``, ``progress=``, ``chunks=``).
+    costs : dict
+        Per estimator, ``'module:function'`` timing its samples on a run's
+        signals (`rtcontrol.metrics.estimator_cost`).
     """
 
     name: str
@@ -116,6 +119,7 @@ class LoopKind:
     blocks: dict = field(default_factory=dict, compare=False)
     ekf: str = ""
     simulate: str = ""
+    costs: dict = field(default_factory=dict, compare=False)
 
     def blocks_of(self, estimator: str) -> tuple:
         """(name, reference) of the blocks of the loop with `estimator`."""
@@ -252,7 +256,9 @@ LOOPS = {
                 "arx": _adaptive("estimators.arx:ArxSettings", *_LINEAR),
                 "ekf": _adaptive(None, _LINEAR[0], None, _LINEAR[2]),
                 "pll": (*_SENSING, ("pll", "pll:PLLSettings"), *_ACTUATOR)},
-        ekf="loops:linear_ekf", simulate="loops:simulate_linear"),
+        ekf="loops:linear_ekf", simulate="loops:simulate_linear",
+        costs={"oe": "metrics:oe_cost", "arx": "metrics:arx_cost",
+               "ekf": "metrics:ekf_cost", "pll": "metrics:pll_cost"}),
     "duffing": LoopKind(
         name="duffing", scenario="DuffingScenario", estimators=("modulating", "ekf"),
         signals=DUFFING_SIGNALS, parameters=("a2", "a3"), tracked=("a2", "a3"),
@@ -266,7 +272,8 @@ LOOPS = {
                                         *_DUFFING, _DUFFING_SENSING),
                 "ekf": _adaptive(None, _DUFFING[0], None, _DUFFING[2],
                                  _DUFFING_SENSING)},
-        ekf="loops:duffing_ekf", simulate="loops:simulate_duffing"),
+        ekf="loops:duffing_ekf", simulate="loops:simulate_duffing",
+        costs={"modulating": "metrics:modulating_cost", "ekf": "metrics:ekf_cost"}),
     # python-control only (`rtcontrol.twomass`); `run` only
     "twomass": LoopKind(
         name="twomass", scenario="TwoMassScenario", estimators=("oe",),
