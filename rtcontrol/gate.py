@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import interpreted, jit
 from .initial import declare_initial_state, declared_initial_state
 
 __all__ = ["GATE_FLOOR", "GateSettings", "gate_fit", "gate_output", "gate_update",
@@ -174,9 +174,11 @@ def gated(block, mask: bool = True):
     declared = declared_initial_state(block)
     i_y = inputs.index("y_used")
 
+    fit = interpreted(gate_fit)  # called from Python: no dispatch
+
     def signals(u):
         v = np.array(u[:-1], float)
-        v[i_y] = gate_fit(v[i_y], float(u[-1] > 0.5), True)
+        v[i_y] = fit(v[i_y], u[-1] > 0.5, True)
         return v
 
     wrapped = ct.nlsys(lambda t, x, u, p: block.updfcn(t, x, signals(u), p),

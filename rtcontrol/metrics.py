@@ -93,9 +93,11 @@ def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
     """Median cost in µs of one estimator sample on the run's signals (the
     PLL: its outputs and update, which include observer and controller); the
     probe of each estimator is the one its loop's registry entry names
-    (`rtcontrol.registry.LoopKind.costs`)."""
-    kind = loop_kind(model)
-    return 1e6 * float(np.median(resolve(kind.costs[method])(result, n)))
+    (`rtcontrol.registry.LoopKind.costs`); NaN for an estimator without one."""
+    probe = loop_kind(model).costs.get(method)
+    if probe is None:
+        return float("nan")
+    return 1e6 * float(np.median(resolve(probe)(result, n)))
 
 
 def _timed(step, ks) -> list:

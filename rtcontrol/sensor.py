@@ -129,9 +129,14 @@ class SensorSettings:
         step, y_range = self.args()
         n = len(self.channels)
 
-        def outfcn(t, x, u, params):
-            return np.array([sensor_output(float(u[i]), float(u[n + i]), False, step,
-                                           y_range) for i in range(n)])
+        if n == 1:
+            def outfcn(t, x, u, params):
+                return np.array([sensor_output(float(u[0]), float(u[1]), False, step,
+                                               y_range)])
+        else:
+            def outfcn(t, x, u, params):
+                return np.array([sensor_output(float(u[i]), float(u[n + i]), False,
+                                               step, y_range) for i in range(n)])
 
         return ct.nlsys(None, outfcn, inputs=[*(f"x{c}" for c in self.channels),
                                               *(f"noise{c}" for c in self.channels)],
