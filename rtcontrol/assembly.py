@@ -22,8 +22,8 @@ import numpy as np
 from ._validation import check_choice, check_state_memory
 from .registry import LoopKind, loop_kind, resolve
 
-__all__ = ["BLOCKS", "INSTRUMENT", "LoopParts", "evaluation_order", "loop_parts",
-           "stack_states"]
+__all__ = ["BLOCKS", "INSTRUMENT", "LoopParts", "connections", "ekf_block",
+           "evaluation_order", "loop_parts", "stack_states"]
 
 #: Blocks of a loop, in the order the drivers evaluate them (Figures 2, 5).
 BLOCKS = ("plant", "actuator", "sensor", "gate", "pll", "estimator", "safety",
@@ -45,7 +45,7 @@ class LoopParts:
         Block name -> settings object (``plant``, ``actuator``, ``sensor``,
         ``gate``, ``estimator``, ``safety``, ``observer``, ``controller``; no
         ``estimator``, ``observer`` with the EKF, whose settings are
-        `rtcontrol.loops.linear_ekf` / `duffing_ekf`; ``plant``,
+        `rtcontrol.baselines.linear_ekf` / `duffing_ekf`; ``plant``,
         ``actuator``, ``sensor``, ``gate``, ``pll`` with the PLL). Actuator
         and sensor have no state.
     """
@@ -69,6 +69,31 @@ class LoopParts:
         blocks declare the same states (`rtcontrol.initial`)."""
         return {name: st.initial_state(self.scenario)
                 for name, st in self.settings.items() if st.state_labels()}
+
+    def blocks(self, noise: float = 0.0) -> list:
+        """The python-control blocks of the loop, in `BLOCKS` order (the EKF
+        where the estimator's would be, tuned for `noise`), wired by signal
+        name: the plant reads the actuator's applied force ``u_a`` where the
+        loop has an actuator, and where it has a gate every block that reads
+        ``y`` reads the gate's ``y_used`` instead (`rtcontrol.gate.gated`;
+        NaN where the gate's settings mask that block, `GateSettings.masks`)."""
+        from .gate import gated
+
+        st, out = self.settings, []
+        gate = st.get("gate")
+        for name in BLOCKS:
+            if name == "estimator" and self.estimator == self.kind.ekf_estimator:
+                out.append(ekf_block(self.kind, self.scenario, noise)[0])
+            if name not in st:
+                continue
+            block = st[name].block(name)
+            if name == "plant" and "actuator" in st:
+                block.set_inputs(["u_a" if s == "u" else s for s in block.input_labels])
+            elif gate is not None and name not in INSTRUMENT and name != "gate" \
+                    and "y" in block.input_labels:
+                block = gated(block, gate.masks(name))
+            out.append(block)
+        return out
 
     def feedthrough(self) -> set:
         """The blocks whose outputs read their inputs (their settings'
@@ -105,7 +130,7 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
     kind = loop_kind(scenario)
     estimator = kind.default if estimator is None else estimator
     check_choice("estimator", estimator, kind.estimators)
-    st = {}
+    st, previous = {}, None
     for name, ref in kind.blocks_of(estimator):
         build = _constructor(ref)
         st[name] = build(scenario, previous.u_max) if name == "actuator" else build(scenario)
@@ -123,6 +148,35 @@ def _constructor(ref: str):
     """The constructor ``'module:Class[.method]'`` names (default
     ``from_scenario``)."""
     return resolve(ref if "." in ref.partition(":")[2] else ref + ".from_scenario")
+
+
+def ekf_block(kind, scenario, noise: float = 0.0):
+    """(block, initial state) of the EKF baseline of `kind`'s loop for
+    `scenario`, tuned for `noise` (`rtcontrol.registry.LoopKind.ekf`)."""
+    return resolve(kind.ekf)(scenario, noise)
+
+
+def connections(blocks) -> dict:
+    """Who feeds whom, by signal name, as `control.interconnect` joins
+    `blocks`: ``(block, input) -> (block, output)`` of the one block that
+    outputs that signal, ``('', signal)`` where none does (an input of the
+    loop).
+
+    Raises
+    ------
+    ValueError
+        If two blocks output the same signal (`control.interconnect` would
+        sum them without a word).
+    """
+    producer = {}
+    for b in blocks:
+        for s in b.output_labels:
+            if s in producer:
+                raise ValueError(f"signal {s!r} has two producers: blocks "
+                                 f"{producer[s]!r} and {b.name!r}")
+            producer[s] = b.name
+    return {(b.name, s): (producer[s], s) if s in producer else ("", s)
+            for b in blocks for s in b.input_labels}
 
 
 def evaluation_order(blocks, feedthrough) -> list:

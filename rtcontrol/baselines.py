@@ -54,8 +54,9 @@ from .models import duffing_force
 from .estimators._se import SE_UNBOUNDED, bounded_se
 from .sampling import rk4_step
 
-__all__ = ["EKFModel", "duffing_ekf_model", "ekf_estimator", "ekf_initial_state",
-           "ekf_se", "ekf_step", "ekf_tuning", "linear_ekf_model"]
+__all__ = ["EKFModel", "EKF_INPUTS", "duffing_ekf", "duffing_ekf_model", "ekf_estimator",
+           "ekf_initial_state", "ekf_se", "ekf_step", "ekf_tuning", "linear_ekf",
+           "linear_ekf_model"]
 
 
 class EKFModel:
@@ -342,3 +343,36 @@ def ekf_estimator(
     theta0, P0 = np.array(theta0, float), np.array(P0, float)
     return declare_initial_state(
         ekf, lambda s: ekf_initial_state(model, s.x0, theta0, P0))
+
+
+#: The EKF's inputs in the loop: the gate's y_used and ok (not used: predict).
+EKF_INPUTS = ["y_used", "u", "ok"]
+
+
+def linear_ekf(s, noise: float = 0.0):
+    """Return (block, initial block state) of the EKF tuned for `s` and `noise`.
+
+    Model `linear_ekf_model` at the nominal parameters; Q, R, P0 by
+    `ekf_tuning` from the scenario's q_theta, r_floor, p0_theta and `noise`.
+    """
+    nom = s.nominal
+    model = linear_ekf_model(nom["m"], nom["d"], nom["c"])
+    Q, R, P0 = ekf_tuning(model, s.dt, omega_0=math.sqrt(nom["c"] / nom["m"]),
+                          x0=s.amplitude, noise=noise, q_theta=s.q_theta,
+                          r_floor=s.r_floor, p0_theta=s.p0_theta)
+    theta0 = model.theta_scale  # (omega_0**2, 2 delta, 1/m) of the nominal
+    return (ekf_estimator(s.dt, model, Q=Q, R=R, inputs=EKF_INPUTS, theta0=theta0,
+                          P0=P0), ekf_initial_state(model, s.x0, theta0, P0))
+
+
+def duffing_ekf(s, noise: float = 0.0):
+    """Return (block, initial block state) of the EKF tuned for `s` and `noise`.
+
+    Model `duffing_ekf_model` (a2, a3 start at 0, as the estimator's do).
+    """
+    model = duffing_ekf_model(s.D, s.eps)
+    Q, R, P0 = ekf_tuning(model, s.dt, omega_0=1.0, x0=s.amplitude, noise=noise,
+                          q_theta=s.q_theta, r_floor=s.r_floor,
+                          p0_theta=s.p0_theta)
+    return (ekf_estimator(s.dt, model, Q=Q, R=R, inputs=EKF_INPUTS, theta0=(0.0, 0.0),
+                          P0=P0), ekf_initial_state(model, s.x0, (0.0, 0.0), P0))

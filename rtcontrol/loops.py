@@ -27,7 +27,6 @@ their schedules.
 
 from __future__ import annotations
 
-import math
 import sys as _sys
 
 import control as ct
@@ -36,16 +35,9 @@ import numpy as np
 from ._validation import check_integer
 from .analysis import TrackingResult
 from .assembly import loop_parts
-from .baselines import (
-    duffing_ekf_model,
-    ekf_estimator,
-    ekf_initial_state,
-    ekf_tuning,
-    linear_ekf_model,
-)
+from .baselines import duffing_ekf, linear_ekf
 from .errors import SimulationError
-from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS, loop_kind, resolve
-from .gate import gated
+from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS, loop_kind
 from .initial import at_rest
 from .initial import initial_state as initial_state_of
 from .scenarios import DuffingScenario, LinearScenario
@@ -77,57 +69,12 @@ ESTIMATORS = LOOPS["linear"].estimators
 LOOP_INPUTS = ["noise", "lost"]
 
 
-#: The EKF's inputs in the loop: the gate's y_used and ok (not used: predict).
-EKF_INPUTS = ["y_used", "u", "ok"]
-
 
 def _connect(blocks, signals, name):
     """Join `blocks` by signal name: inputs `LOOP_INPUTS`, outputs `signals`."""
     return ct.interconnect(blocks, inplist=LOOP_INPUTS, outlist=signals,
                            inputs=LOOP_INPUTS, outputs=signals, check_unused=True,
                            name=name)
-
-
-def ekf_block(kind, scenario, noise: float = 0.0):
-    """(block, initial state) of the EKF baseline of `kind`'s loop for
-    `scenario`, tuned for `noise` (`rtcontrol.registry.LoopKind.ekf`)."""
-    return resolve(kind.ekf)(scenario, noise)
-
-
-def _blocks(parts, noise: float) -> list:
-    """The python-control blocks of a loop description (`BLOCKS` order):
-    the plant driven by the actuator's applied force ``u_a``, the sensor,
-    the gate, then estimator (or EKF), safety, observer reading the gate's
-    ``y_used``, and the controller."""
-    st = parts.settings
-    plant = st["plant"].block()
-    plant.set_inputs(["u_a"])
-    blocks = [plant, st["actuator"].block(), st["sensor"].block(), st["gate"].block()]
-    gate = st["gate"]
-    if parts.estimator == parts.kind.ekf_estimator:  # the EKF: estimator and observer
-        blocks.append(ekf_block(parts.kind, parts.scenario, noise)[0])
-    for name in ("pll", "estimator", "safety", "observer", "controller"):
-        if name in st:  # blocks that read y read the gate's y_used
-            block = st[name].block()
-            blocks.append(gated(block, gate.masks(name)) if "y" in block.input_labels
-                          else block)
-    return blocks
-
-
-def linear_ekf(s: LinearScenario, noise: float = 0.0):
-    """Return (block, initial block state) of the EKF tuned for `s` and `noise`.
-
-    Model `linear_ekf_model` at the nominal parameters; Q, R, P0 by
-    `ekf_tuning` from the scenario's q_theta, r_floor, p0_theta and `noise`.
-    """
-    nom = s.nominal
-    model = linear_ekf_model(nom["m"], nom["d"], nom["c"])
-    Q, R, P0 = ekf_tuning(model, s.dt, omega_0=math.sqrt(nom["c"] / nom["m"]),
-                          x0=s.amplitude, noise=noise, q_theta=s.q_theta,
-                          r_floor=s.r_floor, p0_theta=s.p0_theta)
-    theta0 = model.theta_scale  # (omega_0**2, 2 delta, 1/m) of the nominal
-    return (ekf_estimator(s.dt, model, Q=Q, R=R, inputs=EKF_INPUTS, theta0=theta0,
-                          P0=P0), ekf_initial_state(model, s.x0, theta0, P0))
 
 
 def linear_blocks(scenario: LinearScenario, estimator: str = "oe",
@@ -139,7 +86,7 @@ def linear_blocks(scenario: LinearScenario, estimator: str = "oe",
     Luenberger observer. With 'ekf' the EKF replaces estimator and observer;
     `noise` (the sensor's standard deviation) sets its measurement variance.
     """
-    return _blocks(loop_parts(scenario, estimator), noise)
+    return loop_parts(scenario, estimator).blocks(noise)
 
 
 def linear_loop(scenario: LinearScenario | None = None, estimator: str = "oe",
@@ -353,23 +300,10 @@ def simulate_linear(
 DUFFING_ESTIMATORS = LOOPS["duffing"].estimators
 
 
-def duffing_ekf(s: DuffingScenario, noise: float = 0.0):
-    """Return (block, initial block state) of the EKF tuned for `s` and `noise`.
-
-    Model `duffing_ekf_model` (a2, a3 start at 0, as the estimator's do).
-    """
-    model = duffing_ekf_model(s.D, s.eps)
-    Q, R, P0 = ekf_tuning(model, s.dt, omega_0=1.0, x0=s.amplitude, noise=noise,
-                          q_theta=s.q_theta, r_floor=s.r_floor,
-                          p0_theta=s.p0_theta)
-    return (ekf_estimator(s.dt, model, Q=Q, R=R, inputs=EKF_INPUTS, theta0=(0.0, 0.0),
-                          P0=P0), ekf_initial_state(model, s.x0, (0.0, 0.0), P0))
-
-
 def duffing_blocks(scenario: DuffingScenario, estimator: str = "modulating",
                    noise: float = 0.0) -> list:
     """Return the blocks of the Duffing loop for `scenario` (unconnected)."""
-    return _blocks(loop_parts(scenario, estimator), noise)
+    return loop_parts(scenario, estimator).blocks(noise)
 
 
 def duffing_loop(scenario: DuffingScenario | None = None,

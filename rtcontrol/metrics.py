@@ -167,7 +167,7 @@ def modulating_cost(result, n: int) -> list:
 
 def ekf_cost(result, n: int) -> list:
     """Seconds per sample of the EKF block's update."""
-    from .loops import ekf_block
+    from .assembly import ekf_block
 
     sc, y, u = result.scenario, result["y"], result["u"]
     block, x0 = ekf_block(loop_kind(sc), sc, result.noise)

@@ -256,7 +256,7 @@ LOOPS = {
                 "arx": _adaptive("estimators.arx:ArxSettings", *_LINEAR),
                 "ekf": _adaptive(None, _LINEAR[0], None, _LINEAR[2]),
                 "pll": (*_SENSING, ("pll", "pll:PLLSettings"), *_ACTUATOR)},
-        ekf="loops:linear_ekf", simulate="loops:simulate_linear",
+        ekf="baselines:linear_ekf", simulate="loops:simulate_linear",
         costs={"oe": "metrics:oe_cost", "arx": "metrics:arx_cost",
                "ekf": "metrics:ekf_cost", "pll": "metrics:pll_cost"}),
     "duffing": LoopKind(
@@ -272,7 +272,7 @@ LOOPS = {
                                         *_DUFFING, _DUFFING_SENSING),
                 "ekf": _adaptive(None, _DUFFING[0], None, _DUFFING[2],
                                  _DUFFING_SENSING)},
-        ekf="loops:duffing_ekf", simulate="loops:simulate_duffing",
+        ekf="baselines:duffing_ekf", simulate="loops:simulate_duffing",
         costs={"modulating": "metrics:modulating_cost", "ekf": "metrics:ekf_cost"}),
     # python-control only (`rtcontrol.twomass`); `run` only
     "twomass": LoopKind(

@@ -870,11 +870,6 @@ class TwoMassScenario(_Scenario):
     parameters = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
     channels = ("1", "2")  # x1, x2 -> y1, y2
 
-    @property
-    def amplitude(self) -> float:
-        """The set point of each tracked mode's largest amplitude, x0."""
-        return float(self.x0)
-
     def __post_init__(self):
         # squares of positions and forces stay finite (as LinearScenario's 1e100)
         check_positive("x0", self.x0, 1e100, "m", 1e-100)
@@ -912,4 +907,5 @@ class TwoMassScenario(_Scenario):
 
     @property
     def amplitude(self) -> float:
+        """The set point of each tracked mode's largest amplitude, x0."""
         return float(self.x0)

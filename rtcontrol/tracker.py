@@ -115,9 +115,8 @@ class Tracker:
             # instrument's, each from its declared state, in the order their
             # signals need
             from .initial import initial_state
-            from .loops import _blocks
 
-            blocks = [b for b in _blocks(parts, self.noise) if b.name not in INSTRUMENT]
+            blocks = [b for b in parts.blocks(self.noise) if b.name not in INSTRUMENT]
             self._blocks = evaluation_order(blocks, parts.feedthrough())
             self._names = [b.name for b in self._blocks]
             x = {b.name: initial_state(b, scenario) for b in self._blocks}

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from .analysis import LoopResult
-from .mimo import TWOMASS_PARAMETERS, initial_deflection, modal_analysis, twomass_matrices
+from .mimo import TWOMASS_PARAMETERS, modal_analysis, twomass_matrices
 
 __all__ = ["P_SE_MAX", "TwoMassResult", "simulate_twomass", "twomass_loop",
            "twomass_initial_state"]
@@ -53,7 +53,7 @@ def twomass_loop(s):
     from .assembly import loop_parts
 
     parts = loop_parts(s)
-    blocks = [st.block(name) for name, st in parts.settings.items()]
+    blocks = parts.blocks()
     outputs = []
     for b in blocks:
         outputs += [o for o in b.output_labels if o not in outputs]

@@ -190,3 +190,52 @@ def test_an_algebraic_loop_between_feedthrough_blocks_is_named():
     with pytest.raises(ValueError, match="algebraic loop between blocks a, b"):
         rt.assembly.evaluation_order([a, b], {"a", "b"})
     assert [x.name for x in rt.assembly.evaluation_order([b, a], {"b"})] == ["a", "b"]
+
+
+def _python_control_wiring(loop) -> dict:
+    """(block, input) -> (block, output), or ('', loop input), decoded from
+    python-control's own maps of an interconnected loop."""
+    ins = [(s.name, lab) for s in loop.syslist for lab in s.input_labels]
+    outs = [(s.name, lab) for s in loop.syslist for lab in s.output_labels]
+    wiring = {}
+    for i, port in enumerate(ins):
+        src = [outs[j] for j in np.flatnonzero(loop.connect_map[i])]
+        ext = [("", loop.input_labels[j]) for j in np.flatnonzero(loop.input_map[i])]
+        assert len(src + ext) == 1, (port, src, ext)  # one producer, no sum
+        wiring[port] = (src + ext)[0]
+    return wiring
+
+
+@pytest.mark.parametrize("model, estimator", [
+    (m, e) for m, kind in rt.registry.LOOPS.items() for e in kind.estimators])
+def test_the_wiring_table_is_what_python_control_connects(model, estimator):
+    """`connections` of the description's blocks, by signal name, equals
+    python-control's connect and input maps of the built loop, and every
+    loop output is some block's output of that name (the output map)."""
+    kind = rt.registry.LOOPS[model]
+    s = kind.scenario_class()
+    parts = rt.loop_parts(s, estimator)
+    blocks = parts.blocks()
+    if model == "twomass":
+        loop = rt.twomass_loop(s)
+    else:
+        loop = (rt.linear_loop if model == "linear" else rt.duffing_loop)(s, estimator)
+    assert [b.name for b in blocks] == [b.name for b in loop.syslist]
+    assert rt.assembly.connections(blocks) == _python_control_wiring(loop)
+    outs = [(b.name, lab) for b in loop.syslist for lab in b.output_labels]
+    for k, name in enumerate(loop.output_labels):
+        (j,) = np.flatnonzero(loop.output_map[k])
+        assert outs[j][1] == name
+    # where the compiled driver runs, the states python-control stacks are
+    # the description's, block by block (the compiled driver's layout)
+    if kind.compiled_refusal(estimator, s) is None:
+        assert loop.state_labels == parts.state_labels()
+
+
+def test_two_producers_of_a_signal_are_named():
+    a = ct.nlsys(None, lambda t, x, u, p: u, inputs=["u"], outputs=["y"], dt=1.0,
+                 name="a")
+    b = ct.nlsys(None, lambda t, x, u, p: u, inputs=["u"], outputs=["y"], dt=1.0,
+                 name="b")
+    with pytest.raises(ValueError, match="'y' has two producers: blocks 'a' and 'b'"):
+        rt.assembly.connections([a, b])
