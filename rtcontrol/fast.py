@@ -72,33 +72,41 @@ def _record_states(X, j, xp, xg, xe, xs, xo, xc):
 
 
 @jit
-def _record(Y, j, k, y, xp, true, out):
-    """Write column j of the signals `Y`: u, y, x, v, xhat, vhat, the true
-    parameters (sample k of each array in `true`), then the estimator's and
-    the safety block's outputs, sat and ok (``out[3:]``, `_linear_sample`'s
-    layout)."""
-    Y[0, j], Y[1, j], Y[2, j], Y[3, j] = out[0], y, xp[0], xp[1]
-    Y[4, j], Y[5, j] = out[1], out[2]
-    row = 6
+def _record(Y, j, k, y, xp, true, out, rows):
+    """Write column j of the signals `Y`: y, the plant's x, v, the true
+    parameters (sample k of each array in `true`) and the sample's signals
+    `out`, each to its row in `rows` (`_layout`: derived from the loop's
+    signal names)."""
+    Y[rows[0], j], Y[rows[1], j], Y[rows[2], j] = y, xp[0], xp[1]
+    r = 3
     for values in true:
-        Y[row, j] = values[k]
-        row += 1
-    for i in range(3, out.shape[0]):
-        Y[row + i - 3, j] = out[i]
+        Y[rows[r], j] = values[k]
+        r += 1
+    for i in range(out.shape[0]):
+        Y[rows[r + i], j] = out[i]
 
 
 @jit_inline
-def _write_signals(out, u, xo, est, filt, sat, ok):
-    """``out = (u, xhat, vhat, *est, *filt, sat, ok)``: the signals of a
-    sample."""
-    out[0], out[1], out[2] = u, xo[0], xo[1]
+def _pick(a, index):
+    """``a[index]`` for a tuple of indices, as a new array."""
+    out = np.empty(len(index))
+    for i in range(len(index)):
+        out[i] = a[index[i]]
+    return out
+
+
+@jit_inline
+def _write_signals(out, pos, u, xo, est, filt, sat, ok):
+    """The signals of a sample, (u, xhat, vhat, *est, *filt, sat, ok), each
+    to its place in `out` (``pos``, `_route`: derived from the names)."""
+    out[pos[0]], out[pos[1]], out[pos[2]] = u, xo[0], xo[1]
     n = est.shape[0]
     for i in range(n):
-        out[3 + i] = est[i]
+        out[pos[3 + i]] = est[i]
     for i in range(filt.shape[0]):
-        out[3 + n + i] = filt[i]
-    out[3 + n + filt.shape[0]] = sat
-    out[4 + n + filt.shape[0]] = ok
+        out[pos[3 + n + i]] = filt[i]
+    out[pos[3 + n + filt.shape[0]]] = sat
+    out[pos[4 + n + filt.shape[0]]] = ok
 
 
 @jit_inline
@@ -116,8 +124,8 @@ def _gate(y, xg, xo, gate_args):
 
 @jit_inline
 def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_args,
-                   oe_args, est_out, hold_args, hold_out_args, obs_args, ctrl_args,
-                   ctrl_out_args, out):
+                   oe_args, est_out, route, hold_args, hold_out_args, obs_args,
+                   ctrl_args, ctrl_out_args, out):
     """One sample of the linear loop without its plant.
 
     Outputs from the states (as ``input_output_response``: they depend on no
@@ -127,7 +135,8 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_
     gate's ``y_used`` (`y`, or the observer's prediction where y is lost (not
     finite) or gated): the observer predicts there, while estimator and
     safety logic get NaN, which their windows leave out (weight 0). The estimator is `arx_update` (``est_kind`` 0) or
-    `oe_update` (1), its outputs at ``xe[est_out[0]:est_out[1]]``; the
+    `oe_update` (1), its outputs at ``xe[est_out[0]:est_out[1]]``, read
+    by name through `route` (`_route`); the
     ``*_args`` are the blocks' settings (`LoopParts`), the controller's
     output arguments (harmonics, dt, u_max) in ``ctrl_out_args``, the
     actuator's (u_max, u_hidden_max) in ``act_args``. The states are
@@ -140,14 +149,16 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_
     u = controller_output(xc, t, *ctrl_out_args)
     m_f, d_f, c_f = filt[0], filt[1], filt[2]
     y_used, ok, y_fit = _gate(y, xg, xo, gate_args)
-    _write_signals(out, u, xo, est, filt, saturated(u, *act_args), ok)
+    hat, i_valid, i_cond, se, pos = route
+    _write_signals(out, pos, u, xo, est, filt, saturated(u, *act_args), ok)
+    cand = _pick(est, hat)
+    valid, cond = est[i_valid], est[i_cond] if i_cond >= 0 else 0.0
+    se_rel = tracked_se(cand, _pick(est, se))
     if est_kind == 0:
         xe_n = arx_update(xe, y_fit, u, *arx_args)
     else:
         xe_n = oe_update(xe, y_fit, u, *oe_args)
-    cand = est[:3].copy()
-    xs[:] = hold_update(xs, y_fit, u, cand, est[4], 0.0, tracked_se(cand, est[5:9]),
-                        *hold_args)
+    xs[:] = hold_update(xs, y_fit, u, cand, valid, cond, se_rel, *hold_args)
     xe[:] = xe_n
     xo_n = luenberger_update(xo, y_used, u, m_f, d_f, c_f, *obs_args)
     xc[:] = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)
@@ -158,8 +169,8 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_
 @jit
 def _linear_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xe, xs, xo, xc,
                 plant_args, sensor_args, gate_args, act_args, est_kind, arx_args,
-                oe_args, est_out, hold_args, hold_out_args, obs_args, ctrl_args,
-                ctrl_out_args, Y, X, k0):
+                oe_args, est_out, route, hold_args, hold_out_args, obs_args, ctrl_args,
+                ctrl_out_args, rows, Y, X, k0):
     """Advance the linear loop over ``timepts`` (samples k0 ... k0 + n - 1):
     per sample the sensed position (`sensor_output` of the disturbance
     `noise` and the `lost` samples), `_linear_sample`, the plant's ZOH step
@@ -176,9 +187,9 @@ def _linear_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xe, xs, xo
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
         _record_states(X, k0 + k, xp, xg, xe, xs, xo, xc)
         u = _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind,
-                           arx_args, oe_args, est_out, hold_args, hold_out_args,
+                           arx_args, oe_args, est_out, route, hold_args, hold_out_args,
                            obs_args, ctrl_args, ctrl_out_args, out)
-        _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out)
+        _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out, rows)
         if k > 0 and (m_true[k] != m_true[k - 1] or d_true[k] != d_true[k - 1]
                       or c_true[k] != c_true[k - 1]):  # a parameter step
             Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
@@ -188,7 +199,7 @@ def _linear_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xe, xs, xo
 
 @jit_inline
 def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
-                    est_out_args, hold_args, hold_out_args, obs_args, ctrl_args,
+                    est_out_args, route, hold_args, hold_out_args, obs_args, ctrl_args,
                     ctrl_out_args, out):
     """One sample of the Duffing loop (Section 4) without its plant; see
     `_linear_sample`. `out` = (u, xhat, vhat, a2_hat, a3_hat, cond, valid,
@@ -197,11 +208,13 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
     filt = hold_output(xs, *hold_out_args)
     u = controller_output(xc, t, *ctrl_out_args)
     y_used, ok, y_fit = _gate(y, xg, xo, gate_args)
-    _write_signals(out, u, xo, est, filt, saturated(u, *act_args), ok)
+    hat, i_valid, i_cond, se, pos = route
+    _write_signals(out, pos, u, xo, est, filt, saturated(u, *act_args), ok)
     sliding_step(xe, y_fit, u, *est_args)  # in place: the rings are not copied
-    cand = est[:2].copy()
-    xs[:] = hold_update(xs, y_fit, u, cand, est[3], est[2],
-                        tracked_se(cand, est[4:6]), *hold_args)
+    cand = _pick(est, hat)
+    valid, cond = est[i_valid], est[i_cond] if i_cond >= 0 else 0.0
+    xs[:] = hold_update(xs, y_fit, u, cand, valid, cond, tracked_se(cand, _pick(est, se)),
+                        *hold_args)
     xo_n = high_gain_update(xo, y_used, u, filt[0], filt[1], *obs_args)
     xc[:] = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
     xo[:] = xo_n
@@ -211,8 +224,8 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
 @jit
 def _duffing_run(timepts, noise, lost, a2_true, a3_true, xp, xg, xe, xs, xo, xc,
                  plant_args, sensor_args, gate_args, act_args, est_args, est_out_args,
-                 hold_args, hold_out_args, obs_args, ctrl_args, ctrl_out_args, Y, X,
-                 k0):
+                 route, hold_args, hold_out_args, obs_args, ctrl_args, ctrl_out_args,
+                 rows, Y, X, k0):
     """Advance the Duffing loop over ``timepts``; see `_linear_run`. The
     states are advanced in place: the caller's arrays are modified."""
     D, eps, dt, substeps = plant_args
@@ -222,9 +235,9 @@ def _duffing_run(timepts, noise, lost, a2_true, a3_true, xp, xg, xe, xs, xo, xc,
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
         _record_states(X, k0 + k, xp, xg, xe, xs, xo, xc)
         u = _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
-                            est_out_args, hold_args, hold_out_args, obs_args,
+                            est_out_args, route, hold_args, hold_out_args, obs_args,
                             ctrl_args, ctrl_out_args, out)
-        _record(Y, k0 + k, k, y, xp, (a2_true, a3_true), out)
+        _record(Y, k0 + k, k, y, xp, (a2_true, a3_true), out, rows)
         xp = duffing_rk4(xp, applied_force(u, act_args[1]), D, eps, a2_true[k],
                          a3_true[k], dt, substeps)
     return xp, xg, xe, xs, xo, xc
@@ -247,7 +260,7 @@ def _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, out):
 
 @jit
 def _pll_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xl, plant_args,
-             sensor_args, gate_args, act_args, pll_out_args, pll_args, Y, X, k0):
+             sensor_args, gate_args, act_args, pll_out_args, pll_args, rows, Y, X, k0):
     """Advance the linear loop with the PLL over ``timepts``; see
     `_linear_run` (same plant, sensor and records; `_pll_sample` in place of
     `_linear_sample`)."""
@@ -260,7 +273,7 @@ def _pll_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xl, plant_arg
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
         _record_states(X, k0 + k, xp, xg, xl, none, none, none)
         u = _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, out)
-        _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out)
+        _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out, rows)
         if k > 0 and (m_true[k] != m_true[k - 1] or d_true[k] != d_true[k - 1]
                       or c_true[k] != c_true[k - 1]):  # a parameter step
             Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
@@ -290,9 +303,41 @@ def _hardware_args(st) -> tuple:
 
 
 def _pll_args(parts) -> tuple:
-    """`_pll_sample`'s settings: gate, actuator, the PLL's outputs and update."""
+    """`_pll_sample`'s settings: gate, actuator, the PLL's outputs and update
+    (the PLL writes its signals, then sat and ok: the loop's sample outputs in
+    that order, checked here by name)."""
+    from .pll import PLL_SIGNALS
+
     st = parts.settings
+    if [*PLL_SIGNALS, "sat", "ok"] != parts.kind.sample_outputs:
+        raise RuntimeError("the PLL's signals are not the loop's sample outputs")
     return (*_hardware_args(st), st["pll"].output_args(), st["pll"].args())
+
+
+def _route(parts) -> tuple:
+    """Where the compiled sample reads and writes signals, derived from the
+    port names the blocks' settings declare (``input_labels``,
+    ``output_labels``, as their python-control blocks do): the indices among
+    the estimator's outputs of the raw estimates, ``valid`` and ``cond`` the
+    safety reads (-1: not read), of the standard errors (``<q>_se`` of the
+    loop's `se_names`), and the place in the loop's sample outputs of each
+    signal the sample writes (u, xhat, vhat, the estimator's outputs, the
+    safety's, sat, ok)."""
+    st = parts.settings
+    est, reads = st["estimator"].output_labels(), st["safety"].input_labels()
+    hat = tuple(est.index(s) for s in reads if s in est and s.endswith("_hat"))
+    i_cond = est.index("cond") if "cond" in reads else -1
+    se = tuple(est.index(f"{q}_se") for q in parts.kind.se_names)
+    written = ["u", "xhat", "vhat", *est, *st["safety"].output_labels(), "sat", "ok"]
+    pos = np.array([parts.kind.sample_outputs.index(s) for s in written], np.int64)
+    return hat, est.index("valid"), i_cond, se, pos
+
+
+def _layout(kind) -> np.ndarray:
+    """The row of `Y` (the loop's signals) of each value `_record` writes:
+    y, x, v, the true parameters, then the sample's outputs."""
+    order = ["y", "x", "v", *kind.parameters, *kind.sample_outputs]
+    return np.array([kind.signals.index(s) for s in order], np.int64)
 
 
 def _adaptive_args(st) -> tuple:
@@ -305,7 +350,8 @@ def _duffing_args(parts) -> tuple:
     """`_duffing_sample`'s settings (`LoopParts`)."""
     st = parts.settings
     est = st["estimator"]
-    return (*_hardware_args(st), est.args(), est.output_args(), *_adaptive_args(st))
+    return (*_hardware_args(st), est.args(), est.output_args(), _route(parts),
+            *_adaptive_args(st))
 
 
 def _linear_args(parts) -> tuple:
@@ -321,7 +367,7 @@ def _linear_args(parts) -> tuple:
     oe = est if isinstance(est, OESettings) else OESettings.from_scenario(s)
     out = est.outputs
     return (*_hardware_args(st), int(isinstance(est, OESettings)), arx.args(),
-            oe.args(), (out.start, out.stop), *_adaptive_args(st))
+            oe.args(), (out.start, out.stop), _route(parts), *_adaptive_args(st))
 
 
 class _Plan:
@@ -348,7 +394,8 @@ class _Plan:
         args = _sample_args(parts)
         self.kernel = resolve(self.kind.kernels[parts.estimator][0])
         self.sensor = st["sensor"]
-        self.args = (st["plant"].args(), st["sensor"].args(), *args)
+        self.args = (st["plant"].args(), st["sensor"].args(), *args,
+                     _layout(parts.kind))
 
     def run(self, noise_values, lost, *, record_states: bool, progress: bool,
             chunks: int, stream):

@@ -27,6 +27,7 @@ non-positive or overdamped leaves this block.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -233,6 +234,15 @@ def _bounded(p, limit: float) -> bool:
 ENERGY, RATE = 0, 1  # trust rules of `hold_update`
 
 
+def rule_inputs(rule: int, names, se_names=()) -> list:
+    """The inputs of a safety block: y, u, the raw estimates ``<p>_hat``,
+    ``cond`` (the rate rule's conditioning test), ``valid``, then the
+    standard errors ``<q>_se`` it tests against ``se_max``."""
+    cond = ["cond"] if rule == RATE else []
+    return (["y", "u", *[f"{k}_hat" for k in names], *cond, "valid"]
+            + [f"{q}_se" for q in se_names])
+
+
 @jit
 def tracked_se(cand, se) -> float:
     """Largest relative standard error of the quantities the loop tracks.
@@ -355,11 +365,13 @@ def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
     sos = np.ascontiguousarray(sos, float)
 
     n_se = len(se_names)
+    i_valid = list(inputs).index("valid")  # the rule's inputs by name
+    i_cond = list(inputs).index("cond") if "cond" in inputs else None
 
     def updfcn(t, x, u, params):
         cand = np.array(u[2:2 + n_p], float)
-        extra = u[2 + n_p:len(u) - n_se]  # (valid,) or (cond, valid)
-        valid, cond = float(extra[-1]), float(extra[0]) if len(extra) > 1 else 0.0
+        valid = float(u[i_valid])
+        cond = 0.0 if i_cond is None else float(u[i_cond])
         se_rel = tracked_se(cand, np.array(u[len(u) - n_se:], float)) if n_se else 0.0
         return hold_update(np.asarray(x, float), float(u[0]), float(u[1]), cand,
                            valid, cond, se_rel, rule, p_nom, scale, sos, L,
@@ -369,7 +381,7 @@ def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
         return hold_output(np.asarray(x, float), n_p, p_nom, scale)
 
     kwargs.setdefault("inputs", list(inputs) + [f"{q}_se" for q in se_names])
-    kwargs.setdefault("outputs", [f"{k}_f" for k in names] + ["held"])
+    kwargs.setdefault("outputs", [f"{k}_f" for k in names] + ["held"])  # output_labels
     return ct.nlsys(updfcn, outfcn, dt=dt, name=name,
                     states=_hold_state_labels(names, L, ns),
                     params=params, **kwargs)
@@ -454,7 +466,7 @@ def safety_filter(
 
     return _hold_filter(
         dt, ("m", "d", "c"), p_nom, sos, W, ENERGY, settings,
-        inputs=["y", "u", "m_hat", "d_hat", "c_hat", "valid"],
+        inputs=rule_inputs(ENERGY, ("m", "d", "c")),
         params={"energy_tol": energy_tol}, name=name, kwargs=kwargs,
         se_names=("m", "d", "c", "w0") if se_max is not None else ())
 
@@ -540,7 +552,7 @@ def rate_limited_filter(
 
     return _hold_filter(
         dt, names, p_nom, sos, 0, RATE, settings,
-        inputs=["y", "u", *[f"{k}_hat" for k in names], "cond", "valid"],
+        inputs=rule_inputs(RATE, names),
         params={"rate_max": rate_max, "cond_max": cond_max}, name=name,
         kwargs=kwargs, se_names=names if se_max is not None else ())
 
@@ -603,8 +615,9 @@ class HoldSettings:
         """Samples of the energy window (0: none)."""
         return int(self.N_energy) + 1 if self.rule == ENERGY else 0
 
-    @property
+    @functools.cached_property
     def sos(self) -> np.ndarray:
+        """The Chebyshev low-pass sections (computed once per settings)."""
         return np.ascontiguousarray(
             chebyshev_lowpass(self.filter_order, self.ripple, self.cutoff), float)
 
@@ -617,6 +630,16 @@ class HoldSettings:
 
     def state_labels(self) -> list:
         return _hold_state_labels(self.names, self.window, self.sos.shape[0])
+
+    def input_labels(self) -> list:
+        """The block's inputs (`rule_inputs`; the standard errors with
+        ``se_max``)."""
+        se = () if self.se_max is None else (
+            ("m", "d", "c", "w0") if self.rule == ENERGY else self.names)
+        return rule_inputs(self.rule, self.names, se)
+
+    def output_labels(self) -> list:
+        return [f"{k}_f" for k in self.names] + ["held"]
 
     def initial_state(self, scenario=None) -> np.ndarray:
         """Nothing trusted yet: the filter at nominal."""

@@ -239,3 +239,20 @@ def test_two_producers_of_a_signal_are_named():
                  name="b")
     with pytest.raises(ValueError, match="'y' has two producers: blocks 'a' and 'b'"):
         rt.assembly.connections([a, b])
+
+
+@pytest.mark.parametrize("model, estimator", [
+    (m, e) for m, kind in rt.registry.LOOPS.items() for e in kind.compiled])
+def test_the_ports_settings_declare_are_their_blocks(model, estimator):
+    """The compiled driver routes by the port names the settings declare (it
+    builds no python-control block); those are the blocks' own labels."""
+    kind = rt.registry.LOOPS[model]
+    s = kind.scenario_class().replace(**dict(kind.compiled_settings))  # what it runs
+    parts = rt.loop_parts(s, estimator)
+    for name, st in parts.settings.items():
+        block = st.block(name)
+        if hasattr(st, "input_labels"):
+            assert st.input_labels() == block.input_labels, name
+        if hasattr(st, "output_labels"):
+            assert st.output_labels() == block.output_labels, name
+        assert st.state_labels() == block.state_labels, name

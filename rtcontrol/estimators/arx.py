@@ -450,6 +450,9 @@ class ArxSettings:
     def state_labels(self) -> list:
         return list(_STATE_LABELS)
 
+    def output_labels(self) -> list:
+        return list(_OUTPUTS)
+
     def args(self) -> tuple:
         """Arguments of `arx_update` after (x, y, u)."""
         return (float(self.r), float(self.dt), self.conversion == "tustin",

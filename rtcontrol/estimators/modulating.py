@@ -738,6 +738,11 @@ class ModulatingSettings:
         unknowns: the last entries of the state (`sliding_step`)."""
         return sliding_outputs(self.sliding)
 
+    def output_labels(self) -> list:
+        """a2_hat, a3_hat, cond, valid, a2_se, a3_se (with `offset` too: the
+        block converts its coefficients, `duffing_estimates`)."""
+        return _output_names(duffing_model(self.D, self.eps))
+
     def initial_state(self, scenario=None) -> np.ndarray:
         """Zeros; the covariance's diagonal and the SEs at SE_UNBOUNDED."""
         return _sliding_initial_state(self.state_size, len(self.model.unknowns))
@@ -753,7 +758,7 @@ class ModulatingSettings:
         est = modulating_estimator(self.dt, self.model, name=name, **self._options())
         if not self.offset:
             return est
-        names = ["a2_hat", "a3_hat", "cond", "valid", "a2_se", "a3_se"]
+        names = self.output_labels()
         if (self.weights, self.solver) != ("cosine", "ls"):  # the window solve
             plan = _check_rows(modulating_plan(self.model, self.dt, **self._options()))
             win = window_estimator(self.dt, plan.window,

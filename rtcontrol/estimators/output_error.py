@@ -227,6 +227,9 @@ class OESettings:
                 + [f"cov[{a}][{b}]" for a in range(3) for b in range(3)]
                 + list(OE_OUTPUTS))
 
+    def output_labels(self) -> list:
+        return list(OE_OUTPUTS)
+
     def initial_state(self, scenario=None) -> np.ndarray:
         """Empty windows, no estimate yet."""
         return np.zeros(self.state_size)
