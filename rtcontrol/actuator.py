@@ -56,6 +56,13 @@ class ActuatorSettings:
     def state_labels(self) -> list:
         return []
 
+    def input_labels(self) -> list:
+        return ["u"]
+
+    def output_labels(self) -> list:
+        """The applied force and the limit flag."""
+        return ["u_a", "sat"]
+
     def block(self, name: str = "actuator"):
         """Static python-control block: input ``['u']``, outputs ``['u_a',
         'sat']`` (the applied force, the limit flag)."""
@@ -67,5 +74,5 @@ class ActuatorSettings:
             uk = float(u[0])
             return np.array([applied_force(uk, hidden), saturated(uk, u_max, hidden)])
 
-        return ct.nlsys(None, outfcn, inputs=["u"], outputs=["u_a", "sat"], dt=self.dt,
-                        name=name)
+        return ct.nlsys(None, outfcn, inputs=self.input_labels(),
+                        outputs=self.output_labels(), dt=self.dt, name=name)

@@ -70,28 +70,54 @@ class LoopParts:
         return {name: st.initial_state(self.scenario)
                 for name, st in self.settings.items() if st.state_labels()}
 
-    def blocks(self, noise: float = 0.0) -> list:
-        """The python-control blocks of the loop, in `BLOCKS` order (the EKF
-        where the estimator's would be, tuned for `noise`), wired by signal
-        name: the plant reads the actuator's applied force ``u_a`` where the
-        loop has an actuator, and where it has a gate every block that reads
-        ``y`` reads the gate's ``y_used`` instead (`rtcontrol.gate.gated`;
-        NaN where the gate's settings mask that block, `GateSettings.masks`)."""
-        from .gate import gated
-
+    def ports(self) -> list:
+        """The wiring table: ``(block, inputs, outputs)`` of every block in
+        `BLOCKS` order (the EKF where the estimator's would be), each from
+        the ports its settings declare, joined by the loop's rules: the plant
+        reads the actuator's applied force ``u_a`` where the loop has an
+        actuator; where it has a gate, every block that reads ``y`` reads the
+        gate's ``y_used`` instead and, if the gate's settings mask it
+        (`GateSettings.masks`), the gate's ``ok`` too."""
         st, out = self.settings, []
         gate = st.get("gate")
         for name in BLOCKS:
             if name == "estimator" and self.estimator == self.kind.ekf_estimator:
-                out.append(ekf_block(self.kind, self.scenario, noise)[0])
+                ekf = ekf_block(self.kind, self.scenario)[0]
+                out.append((ekf.name, list(ekf.input_labels), list(ekf.output_labels)))
             if name not in st:
                 continue
-            block = st[name].block(name)
+            inputs = st[name].input_labels()
             if name == "plant" and "actuator" in st:
-                block.set_inputs(["u_a" if s == "u" else s for s in block.input_labels])
-            elif gate is not None and name not in INSTRUMENT and name != "gate" \
-                    and "y" in block.input_labels:
+                inputs = ["u_a" if s == "u" else s for s in inputs]
+            elif self._gated(name, inputs):
+                inputs = ["y_used" if s == "y" else s for s in inputs]
+                inputs += ["ok"] if gate.masks(name) else []
+            out.append((name, inputs, st[name].output_labels()))
+        return out
+
+    def _gated(self, name: str, inputs) -> bool:
+        """Whether block `name` reads the gate's y_used where it reads y."""
+        return ("gate" in self.settings and name not in INSTRUMENT and name != "gate"
+                and "y" in inputs)
+
+    def blocks(self, noise: float = 0.0) -> list:
+        """The python-control blocks of the loop (the EKF tuned for `noise`),
+        wired as `ports` says (`rtcontrol.gate.gated` for the gated blocks)."""
+        from .gate import gated
+
+        st, gate, out = self.settings, self.settings.get("gate"), []
+        for name, inputs, outputs in self.ports():
+            if name not in st:  # the EKF
+                out.append(ekf_block(self.kind, self.scenario, noise)[0])
+                continue
+            block = st[name].block(name)
+            if name == "plant":
+                block.set_inputs(inputs)
+            elif self._gated(name, block.input_labels):
                 block = gated(block, gate.masks(name))
+            if list(block.input_labels) != inputs or list(block.output_labels) != outputs:
+                raise RuntimeError(f"block {name!r} has other ports than its settings "
+                                   f"declare: {block.input_labels} -> {block.output_labels}")
             out.append(block)
         return out
 
@@ -156,11 +182,12 @@ def ekf_block(kind, scenario, noise: float = 0.0):
     return resolve(kind.ekf)(scenario, noise)
 
 
-def connections(blocks) -> dict:
-    """Who feeds whom, by signal name, as `control.interconnect` joins
-    `blocks`: ``(block, input) -> (block, output)`` of the one block that
-    outputs that signal, ``('', signal)`` where none does (an input of the
-    loop).
+def connections(ports) -> dict:
+    """Who feeds whom, by signal name, as `control.interconnect` joins blocks
+    with these `ports` (``(name, inputs, outputs)``, `LoopParts.ports`, or
+    python-control systems): ``(block, input) -> (block, output)`` of the one
+    block that outputs that signal, ``('', signal)`` where none does (an
+    input of the loop).
 
     Raises
     ------
@@ -168,15 +195,17 @@ def connections(blocks) -> dict:
         If two blocks output the same signal (`control.interconnect` would
         sum them without a word).
     """
+    ports = [p if isinstance(p, tuple) else (p.name, p.input_labels, p.output_labels)
+             for p in ports]
     producer = {}
-    for b in blocks:
-        for s in b.output_labels:
+    for name, _, outputs in ports:
+        for s in outputs:
             if s in producer:
                 raise ValueError(f"signal {s!r} has two producers: blocks "
-                                 f"{producer[s]!r} and {b.name!r}")
-            producer[s] = b.name
-    return {(b.name, s): (producer[s], s) if s in producer else ("", s)
-            for b in blocks for s in b.input_labels}
+                                 f"{producer[s]!r} and {name!r}")
+            producer[s] = name
+    return {(name, s): (producer[s], s) if s in producer else ("", s)
+            for name, inputs, _ in ports for s in inputs}
 
 
 def evaluation_order(blocks, feedthrough) -> list:

@@ -276,6 +276,11 @@ def _zoh_sample(F: complex, Omega: float, tau: float, dt: float) -> float:
     return harmonic_sample((F,), (1,), Omega, tau, dt)
 
 
+#: Ports of the controllers: the observed state and the estimates in use.
+MATCHING_INPUTS = ["xhat", "vhat", "m_f", "d_f", "c_f"]
+DUFFING_CONTROLLER_INPUTS = ["xhat", "vhat", "a2_f", "a3_f"]
+
+
 def _state(U, Omega, t_a, N_exc):
     U = np.atleast_1d(U)
     return np.concatenate([U.real, U.imag, [Omega, t_a, 1 % int(N_exc)]])
@@ -501,7 +506,7 @@ def controller(
     # excitations ('steps', 'tone') keep the generic update
     return _harmonic_controller(
         dt, design, harmonics, N_exc=N_exc,
-        inputs=["xhat", "vhat", "m_f", "d_f", "c_f"],
+        inputs=MATCHING_INPUTS,
         params={"eta": eta, "x_set": float(x_set), "amp_gain": float(amp_gain)},
         name=name, kwargs=kwargs, update=update if aux == "none" else None,
         u_max=u_max, start=lambda s: matching_start(s, eta=eta, N_exc=N_exc, aux=aux,
@@ -570,7 +575,7 @@ def duffing_controller(
 
     return _harmonic_controller(
         dt, design, (0, 1, 2, 3), N_exc=N_exc,
-        inputs=["xhat", "vhat", "a2_f", "a3_f"],
+        inputs=DUFFING_CONTROLLER_INPUTS,
         params={"eta": eta, "D": D, "eps": eps}, name=name, kwargs=kwargs,
         update=update, u_max=u_max,
         start=lambda s: duffing_start(s, D=D, eps=eps, eta=eta, form=form, N_exc=N_exc))
@@ -639,6 +644,12 @@ class MatchingSettings:
         return _controller_state_labels((1, self.aux_ratio) if self.aux == "tone"
                                         else (1,))
 
+    def input_labels(self) -> list:
+        return list(MATCHING_INPUTS)
+
+    def output_labels(self) -> list:
+        return ["u"]
+
     def block(self, name: str = "controller"):
         return controller(self.dt, N_exc=self.N_exc, eta=self.eta, aux=self.aux,
                           aux_level=self.aux_level, aux_ratio=self.aux_ratio,
@@ -684,6 +695,12 @@ class DuffingControllerSettings:
 
     def state_labels(self) -> list:
         return _controller_state_labels((0, 1, 2, 3))
+
+    def input_labels(self) -> list:
+        return list(DUFFING_CONTROLLER_INPUTS)
+
+    def output_labels(self) -> list:
+        return ["u"]
 
     def block(self, name: str = "controller"):
         return duffing_controller(self.dt, D=self.D, eps=self.eps, N_exc=self.N_exc,

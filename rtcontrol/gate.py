@@ -133,6 +133,13 @@ class GateSettings:
     def state_labels(self) -> list:
         return ["s2", "rejected"]
 
+    def input_labels(self) -> list:
+        """The sensed y, the lost flag and the observer's prediction."""
+        return ["y", "lost", "xhat"]
+
+    def output_labels(self) -> list:
+        return ["y_used", "ok"]
+
     def block(self, name: str = "gate"):
         """The gate as a python-control block: inputs ``['y', 'lost',
         'xhat']``, outputs ``['y_used', 'ok']``."""
@@ -150,8 +157,8 @@ class GateSettings:
             return xn
 
         return declare_initial_state(
-            ct.nlsys(updfcn, outfcn, inputs=["y", "lost", "xhat"],
-                     outputs=["y_used", "ok"], states=self.state_labels(),
+            ct.nlsys(updfcn, outfcn, inputs=self.input_labels(),
+                     outputs=self.output_labels(), states=self.state_labels(),
                      dt=self.dt, name=name), self.initial_state())
 
 

@@ -38,6 +38,8 @@ __all__ = ["TWOMASS_PARAMETERS", "TwoMassPlantSettings", "initial_deflection", "
 
 #: The physical parameters of the two-mass system, in this order.
 TWOMASS_PARAMETERS = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
+#: The two-mass plant's outputs: true positions, velocities and parameters.
+TWOMASS_OUTPUTS = ["x1", "x2", "v1", "v2", *TWOMASS_PARAMETERS]
 
 
 def chain_matrices(masses, springs, dampers):
@@ -173,8 +175,7 @@ def twomass_plant(schedule=None, *, m1: float = 100e-9, m2: float = 120e-9,
     def outfcn(t, x, u, params):
         return output(x, u, model.parameters(t, params))
 
-    sys = ct.nlsys(updfcn, outfcn, inputs=["u1", "u2"],
-                   outputs=["x1", "x2", "v1", "v2", *TWOMASS_PARAMETERS],
+    sys = ct.nlsys(updfcn, outfcn, inputs=["u1", "u2"], outputs=TWOMASS_OUTPUTS,
                    states=["q1", "q2", "v1", "v2"], params=values, name=name)
     sys.model = model
     return sys
@@ -205,6 +206,13 @@ class TwoMassPlantSettings:
 
     def state_labels(self) -> list:
         return ["q1", "q2", "v1", "v2"]
+
+    def input_labels(self) -> list:
+        return ["u1", "u2"]
+
+    def output_labels(self) -> list:
+        """The true positions and velocities, and the true parameters."""
+        return list(TWOMASS_OUTPUTS)
 
     def initial_state(self, scenario) -> np.ndarray:
         return np.array([*initial_deflection(scenario), 0.0, 0.0])

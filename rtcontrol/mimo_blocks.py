@@ -117,13 +117,18 @@ class ModalHoldSettings:
             return np.array([*fit, 0.0])
         return np.array([*x[:7], 1.0])
 
-    def block(self, name: str = "safety"):
-        import control as ct
-
+    def input_labels(self) -> list:
+        """The fit's parameters, its modal standard errors, fitted, consistent."""
         from .estimators.mimo_oe import MODAL
 
-        inputs = ([f"{p}_est" for p in TWOMASS_PARAMETERS]
-                  + [f"{q}_se" for q in MODAL] + ["fitted", "consistent"])
+        return ([f"{p}_est" for p in TWOMASS_PARAMETERS]
+                + [f"{q}_se" for q in MODAL] + ["fitted", "consistent"])
+
+    def output_labels(self) -> list:
+        return [*_F, "held"]
+
+    def block(self, name: str = "safety"):
+        import control as ct
 
         def updfcn(t, x, u, params):
             return self.update(x, u[:7], u[7:9], u[9:11], u[11] > 0.5, u[12] > 0.5)
@@ -131,8 +136,9 @@ class ModalHoldSettings:
         def outfcn(t, x, u, params):
             return np.asarray(x, float)
 
-        block = ct.nlsys(updfcn, outfcn, inputs=inputs, outputs=[*_F, "held"],
-                         states=self.state_labels(), dt=self.dt, name=name)
+        block = ct.nlsys(updfcn, outfcn, inputs=self.input_labels(),
+                         outputs=self.output_labels(), states=self.state_labels(),
+                         dt=self.dt, name=name)
         return declare_initial_state(block, self.initial_state)
 
 
@@ -159,6 +165,13 @@ class ModalObserverSettings:
     def state_labels(self) -> list:
         return ["qhat1", "qhat2", "vhat1", "vhat2"]
 
+    def input_labels(self) -> list:
+        return ["y1", "y2", "u1", "u2", *_F]
+
+    def output_labels(self) -> list:
+        """Its state: the observed modal coordinates and velocities."""
+        return self.state_labels()
+
     def initial_state(self, scenario) -> np.ndarray:
         """At the known initial deflection (`initial_deflection`), velocity
         unknown (zero)."""
@@ -178,8 +191,8 @@ class ModalObserverSettings:
         def outfcn(t, x, u, params):
             return np.asarray(x, float)
 
-        block = ct.nlsys(updfcn, outfcn, inputs=["y1", "y2", "u1", "u2", *_F],
-                         outputs=self.state_labels(), states=self.state_labels(),
+        block = ct.nlsys(updfcn, outfcn, inputs=self.input_labels(),
+                         outputs=self.output_labels(), states=self.state_labels(),
                          dt=self.dt, name=name)
         return declare_initial_state(block, self.initial_state)
 
@@ -242,6 +255,12 @@ class ModalControllerSettings:
             x += [F.real[0], F.real[1], F.imag[0], F.imag[1], Omega]
         return np.array([*x, t, 1 % self.N_exc])
 
+    def input_labels(self) -> list:
+        return ["qhat1", "qhat2", "vhat1", "vhat2", *_F]
+
+    def output_labels(self) -> list:
+        return ["u1", "u2"]
+
     def initial_state(self, scenario) -> np.ndarray:
         """Designed at t = 0 at `initial_deflection`, at rest, from the
         scenario's (nominal) parameters."""
@@ -277,7 +296,7 @@ class ModalControllerSettings:
         def outfcn(t, x, u, params):
             return self.output(np.asarray(x, float), float(t))
 
-        block = ct.nlsys(updfcn, outfcn, inputs=["qhat1", "qhat2", "vhat1", "vhat2", *_F],
-                         outputs=["u1", "u2"], states=self.state_labels(), dt=self.dt,
-                         name=name)
+        block = ct.nlsys(updfcn, outfcn, inputs=self.input_labels(),
+                         outputs=self.output_labels(), states=self.state_labels(),
+                         dt=self.dt, name=name)
         return declare_initial_state(block, self.initial_state)

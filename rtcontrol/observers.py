@@ -46,6 +46,11 @@ def luenberger_gain(Phi, p1: float, p0: float) -> np.ndarray:
     return L
 
 
+#: Ports of the observers: the sensed y, the force, the estimates in use.
+LUENBERGER_INPUTS = ["y", "u", "m_f", "d_f", "c_f"]
+HIGH_GAIN_INPUTS = ["y", "u", "a2_f", "a3_f"]
+OBSERVER_OUTPUTS = ["xhat", "vhat"]
+
 #: The observer's rate settings in their precedence (`observer_rate`): each
 #: is used only while every setting before it is None, so a setting is
 #: overridden by those before it.
@@ -204,8 +209,8 @@ def luenberger_observer(
     def outfcn(t, x, u, params):
         return x
 
-    kwargs.setdefault("inputs", ["y", "u", "m_f", "d_f", "c_f"])
-    kwargs.setdefault("outputs", ["xhat", "vhat"])
+    kwargs.setdefault("inputs", LUENBERGER_INPUTS)
+    kwargs.setdefault("outputs", OBSERVER_OUTPUTS)
     kwargs.setdefault("states", ["xhat", "vhat"])
     params = {"delta_obs": delta_obs, "obs_factor": obs_factor,
               "obs_ratio": obs_ratio}
@@ -273,8 +278,8 @@ def high_gain_observer(
     def outfcn(t, x, u, params):
         return x
 
-    kwargs.setdefault("inputs", ["y", "u", "a2_f", "a3_f"])
-    kwargs.setdefault("outputs", ["xhat", "vhat"])
+    kwargs.setdefault("inputs", HIGH_GAIN_INPUTS)
+    kwargs.setdefault("outputs", OBSERVER_OUTPUTS)
     kwargs.setdefault("states", ["xhat", "vhat"])
     params = {"D": D, "eps": eps, "delta_obs": delta_obs, "obs_factor": obs_factor}
     return declare_initial_state(
@@ -320,6 +325,12 @@ class LuenbergerSettings:
     def state_labels(self) -> list:
         return ["xhat", "vhat"]
 
+    def input_labels(self) -> list:
+        return list(LUENBERGER_INPUTS)
+
+    def output_labels(self) -> list:
+        return list(OBSERVER_OUTPUTS)
+
     def block(self, name: str = "observer"):
         return luenberger_observer(self.dt, delta_obs=self.delta_obs,
                                    obs_factor=self.obs_factor,
@@ -353,6 +364,12 @@ class HighGainSettings:
 
     def state_labels(self) -> list:
         return ["xhat", "vhat"]
+
+    def input_labels(self) -> list:
+        return list(HIGH_GAIN_INPUTS)
+
+    def output_labels(self) -> list:
+        return list(OBSERVER_OUTPUTS)
 
     def block(self, name: str = "observer"):
         return high_gain_observer(self.dt, D=self.D, eps=self.eps,

@@ -29,6 +29,12 @@ __all__ = ["PlantModel", "PlantSettings", "modified_duffing", "plant_initial_sta
            "spring_mass_damper"]
 
 
+def plant_outputs(parameters) -> list:
+    """A plant's outputs: position, velocity and its true parameters (so that
+    they appear in a run's result next to their estimates)."""
+    return ["x", "v", *parameters]
+
+
 def plant_initial_state(scenario) -> np.ndarray:
     """The state a plant starts from: the scenario's (x0, v0)."""
     return np.array([float(scenario.x0), float(scenario.v0)])
@@ -154,7 +160,7 @@ def spring_mass_damper(
         return model.output(x, u, model.parameters(t, params))
 
     kwargs.setdefault("inputs", ["u"])
-    kwargs.setdefault("outputs", ["x", "v", "m", "d", "c"])
+    kwargs.setdefault("outputs", plant_outputs(("m", "d", "c")))
     kwargs.setdefault("states", ["x", "v"])
     sys = ct.nlsys(updfcn, outfcn, dt=0, name=name, params=params, **kwargs)
     sys.model = model
@@ -256,7 +262,7 @@ def modified_duffing(
         return model.output(x, u, model.parameters(t, params))
 
     kwargs.setdefault("inputs", ["u"])
-    kwargs.setdefault("outputs", ["x", "v", "a2", "a3"])
+    kwargs.setdefault("outputs", plant_outputs(("a2", "a3")))
     kwargs.setdefault("states", ["x", "v"])
     sys = ct.nlsys(updfcn, outfcn, dt=0, name=name, params=params, **kwargs)
     sys.model = model
@@ -298,6 +304,12 @@ class PlantSettings:
 
     def state_labels(self) -> list:
         return ["x", "v"]
+
+    def input_labels(self) -> list:
+        return ["u"]
+
+    def output_labels(self) -> list:
+        return plant_outputs(self.parameters)
 
     def args(self) -> tuple:
         """Kernel arguments besides the state, input and true parameters:

@@ -492,6 +492,13 @@ class PLLSettings:
         ring = [f"ring{r}_{ch}" for r in range(cap) for ch in "IQ"]
         return head + filt + ring
 
+    def input_labels(self) -> list:
+        """The innovation gate's y_used and ok."""
+        return ["y_used", "ok"]
+
+    def output_labels(self) -> list:
+        return list(PLL_SIGNALS)
+
     def block(self, name: str = "pll"):
         """The PLL + AGC as a discrete python-control block: inputs
         ``['y_used', 'ok']`` (the innovation gate's), outputs `PLL_SIGNALS`."""
@@ -508,6 +515,7 @@ class PLLSettings:
             return pll_update(np.asarray(x, float), float(u[0]), float(u[1]), *args)
 
         return declare_initial_state(
-            ct.nlsys(updfcn, outfcn, inputs=["y_used", "ok"], outputs=PLL_SIGNALS,
-                     states=self.state_labels(), dt=self.dt, name=name),
+            ct.nlsys(updfcn, outfcn, inputs=self.input_labels(),
+                     outputs=self.output_labels(), states=self.state_labels(),
+                     dt=self.dt, name=name),
             self.initial_state())

@@ -89,6 +89,13 @@ class SensorSettings:
     def state_labels(self) -> list:
         return []
 
+    def input_labels(self) -> list:
+        """Per channel c the position ``x<c>``, then the disturbances ``noise<c>``."""
+        return [*(f"x{c}" for c in self.channels), *(f"noise{c}" for c in self.channels)]
+
+    def output_labels(self) -> list:
+        return [f"y{c}" for c in self.channels]
+
     def disturbance(self, n: int, noise: float, seed):
         """The additive disturbance `w` and the lost samples of `n` samples.
 
@@ -138,6 +145,5 @@ class SensorSettings:
                 return np.array([sensor_output(float(u[i]), float(u[n + i]), False,
                                                step, y_range) for i in range(n)])
 
-        return ct.nlsys(None, outfcn, inputs=[*(f"x{c}" for c in self.channels),
-                                              *(f"noise{c}" for c in self.channels)],
-                        outputs=[f"y{c}" for c in self.channels], dt=self.dt, name=name)
+        return ct.nlsys(None, outfcn, inputs=self.input_labels(),
+                        outputs=self.output_labels(), dt=self.dt, name=name)

@@ -221,6 +221,8 @@ def test_the_wiring_table_is_what_python_control_connects(model, estimator):
     else:
         loop = (rt.linear_loop if model == "linear" else rt.duffing_loop)(s, estimator)
     assert [b.name for b in blocks] == [b.name for b in loop.syslist]
+    # the table from the settings' declared ports, no block built
+    assert rt.assembly.connections(parts.ports()) == _python_control_wiring(loop)
     assert rt.assembly.connections(blocks) == _python_control_wiring(loop)
     outs = [(b.name, lab) for b in loop.syslist for lab in b.output_labels]
     for k, name in enumerate(loop.output_labels):

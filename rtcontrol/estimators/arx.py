@@ -450,6 +450,10 @@ class ArxSettings:
     def state_labels(self) -> list:
         return list(_STATE_LABELS)
 
+    def input_labels(self) -> list:
+        """The sensed y and the force u."""
+        return ["y", "u"]
+
     def output_labels(self) -> list:
         return list(_OUTPUTS)
 

@@ -422,6 +422,12 @@ class MimoOESettings:
         """Where the outputs start in the state."""
         return self.n_window + 2 + 98 + 1
 
+    def input_labels(self) -> list:
+        return ["u1", "u2", "y1", "y2"]
+
+    def output_labels(self) -> list:
+        return list(OE_MIMO_OUTPUTS)
+
     def initial_state(self, scenario=None) -> np.ndarray:
         x = np.zeros(self.n_memory + len(OE_MIMO_OUTPUTS))
         out = x[self.n_memory:]
@@ -514,7 +520,7 @@ class MimoOESettings:
             out = np.asarray(x[W:], float)
             return np.where(np.isfinite(out), out, 1e300)  # no inf on the wires
 
-        block = ct.nlsys(updfcn, outfcn, inputs=["u1", "u2", "y1", "y2"],
-                         outputs=OE_MIMO_OUTPUTS, states=self.state_labels(),
+        block = ct.nlsys(updfcn, outfcn, inputs=self.input_labels(),
+                         outputs=self.output_labels(), states=self.state_labels(),
                          dt=self.dt, name=name)
         return declare_initial_state(block, self.initial_state)

@@ -738,6 +738,10 @@ class ModulatingSettings:
         unknowns: the last entries of the state (`sliding_step`)."""
         return sliding_outputs(self.sliding)
 
+    def input_labels(self) -> list:
+        """The sensed y and the force u."""
+        return ["y", "u"]
+
     def output_labels(self) -> list:
         """a2_hat, a3_hat, cond, valid, a2_se, a3_se (with `offset` too: the
         block converts its coefficients, `duffing_estimates`)."""

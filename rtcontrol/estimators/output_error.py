@@ -227,6 +227,10 @@ class OESettings:
                 + [f"cov[{a}][{b}]" for a in range(3) for b in range(3)]
                 + list(OE_OUTPUTS))
 
+    def input_labels(self) -> list:
+        """The sensed y and the force u."""
+        return ["y", "u"]
+
     def output_labels(self) -> list:
         return list(OE_OUTPUTS)
 
