@@ -182,11 +182,14 @@ def test_the_trackers_python_path_evaluates_in_the_derived_order():
         assert not set(tr._names) & set(rt.assembly.INSTRUMENT)
 
 
+def _static(name, inputs, outputs):
+    """A static pass-through block."""
+    return ct.nlsys(None, lambda t, x, u, p: u, inputs=inputs, outputs=outputs, dt=1.0,
+                    name=name)
+
+
 def test_an_algebraic_loop_between_feedthrough_blocks_is_named():
-    a = ct.nlsys(None, lambda t, x, u, p: u, inputs=["q"], outputs=["p"], dt=1.0,
-                 name="a")
-    b = ct.nlsys(None, lambda t, x, u, p: u, inputs=["p"], outputs=["q"], dt=1.0,
-                 name="b")
+    a, b = _static("a", ["q"], ["p"]), _static("b", ["p"], ["q"])
     with pytest.raises(ValueError, match="algebraic loop between blocks a, b"):
         rt.assembly.evaluation_order([a, b], {"a", "b"})
     assert [x.name for x in rt.assembly.evaluation_order([b, a], {"b"})] == ["a", "b"]
@@ -235,10 +238,7 @@ def test_the_wiring_table_is_what_python_control_connects(model, estimator):
 
 
 def test_two_producers_of_a_signal_are_named():
-    a = ct.nlsys(None, lambda t, x, u, p: u, inputs=["u"], outputs=["y"], dt=1.0,
-                 name="a")
-    b = ct.nlsys(None, lambda t, x, u, p: u, inputs=["u"], outputs=["y"], dt=1.0,
-                 name="b")
+    a, b = _static("a", ["u"], ["y"]), _static("b", ["u"], ["y"])
     with pytest.raises(ValueError, match="'y' has two producers: blocks 'a' and 'b'"):
         rt.assembly.connections([a, b])
 
