@@ -9,7 +9,7 @@ give: `zoh_step` / `oscillator_zoh` or `duffing_rk4` for the plant,
 `oe_update`, `arx_update` or `sliding_step` for the estimator (or
 `pll_signals` / `pll_update` for the PLL baseline in place of estimator,
 safety, observer and controller),
-`hold_update` / `hold_output` for the safety logic, `luenberger_update` or
+`energy_hold_update` or `rate_hold_update` and `hold_output` for the safety logic, `luenberger_update` or
 `high_gain_update` for the observer, `matching_update` or `duffing_update`
 and `controller_output` for the controller. Nothing is re-implemented here
 and no python-control system is built: the driver only wires signals, as
@@ -51,7 +51,7 @@ from .pll import pll_signals, pll_update
 from .registry import ENGINES, loop_kind, resolve, resolve_engine
 from .actuator import applied_force, saturated
 from .gate import gate_fit, gate_output, gate_update
-from .safety import hold_output, hold_update, tracked_se
+from .safety import energy_hold_update, hold_output, rate_hold_update, tracked_se
 from .sampling import oscillator_zoh, zoh_step
 from .scenarios import DuffingScenario, LinearScenario
 from .sensor import sensor_output
@@ -149,16 +149,16 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_
     u = controller_output(xc, t, *ctrl_out_args)
     m_f, d_f, c_f = filt[0], filt[1], filt[2]
     y_used, ok, y_fit = _gate(y, xg, xo, gate_args)
-    hat, i_valid, i_cond, se, pos = route
+    hat, i_valid, _, se, pos = route  # the energy rule reads no cond
     _write_signals(out, pos, u, xo, est, filt, saturated(u, *act_args), ok)
     cand = _pick(est, hat)
-    valid, cond = est[i_valid], est[i_cond] if i_cond >= 0 else 0.0
+    valid = est[i_valid]
     se_rel = tracked_se(cand, _pick(est, se))
     if est_kind == 0:
         xe_n = arx_update(xe, y_fit, u, *arx_args)
     else:
         xe_n = oe_update(xe, y_fit, u, *oe_args)
-    xs[:] = hold_update(xs, y_fit, u, cand, valid, cond, se_rel, *hold_args)
+    xs[:] = energy_hold_update(xs, y_fit, u, cand, valid, se_rel, hold_args)
     xe[:] = xe_n
     xo_n = luenberger_update(xo, y_used, u, m_f, d_f, c_f, *obs_args)
     xc[:] = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)
@@ -212,9 +212,9 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
     _write_signals(out, pos, u, xo, est, filt, saturated(u, *act_args), ok)
     sliding_step(xe, y_fit, u, *est_args)  # in place: the rings are not copied
     cand = _pick(est, hat)
-    valid, cond = est[i_valid], est[i_cond] if i_cond >= 0 else 0.0
-    xs[:] = hold_update(xs, y_fit, u, cand, valid, cond, tracked_se(cand, _pick(est, se)),
-                        *hold_args)
+    valid, cond = est[i_valid], est[i_cond]  # the rate rule reads cond
+    xs[:] = rate_hold_update(xs, y_fit, u, cand, valid, cond,
+                             tracked_se(cand, _pick(est, se)), hold_args)
     xo_n = high_gain_update(xo, y_used, u, filt[0], filt[1], *obs_args)
     xc[:] = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
     xo[:] = xo_n

@@ -30,6 +30,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import control as ct
 import numpy as np
@@ -46,10 +47,14 @@ from ._validation import (
 )
 
 __all__ = [
+    "EnergyPlan",
     "HoldSettings",
+    "RatePlan",
     "chebyshev_lowpass",
+    "energy_hold_update",
     "energy_residual",
     "plausible",
+    "rate_hold_update",
     "rate_limited_filter",
     "rate_ok",
     "safety_filter",
@@ -231,7 +236,7 @@ def _bounded(p, limit: float) -> bool:
     return True
 
 
-ENERGY, RATE = 0, 1  # trust rules of `hold_update`
+ENERGY, RATE = 0, 1  # trust rules (`energy_hold_update`, `rate_hold_update`)
 
 
 def rule_inputs(rule: int, names, se_names=()) -> list:
@@ -265,67 +270,139 @@ def tracked_se(cand, se) -> float:
     return worst if math.isfinite(worst) else math.inf
 
 
+class EnergyPlan(NamedTuple):
+    """What `energy_hold_update` needs (`safety_filter`, the linear loop):
+    nominal parameters and their scale, the low-pass sections, the energy
+    window of L samples, its tolerance, the plausibility ratio, the
+    standard-error bound (inf: none) and dt."""
+
+    p_nom: np.ndarray
+    scale: np.ndarray
+    sos: np.ndarray
+    L: int
+    energy_tol: float
+    ratio: float
+    se_max: float
+    dt: float
+
+
+class RatePlan(NamedTuple):
+    """What `rate_hold_update` needs (`rate_limited_filter`, the Duffing
+    loop): nominal parameters and their scale, the low-pass sections, the
+    bound on |p|, the critical rate, the conditioning bound, the
+    standard-error bound (inf: none) and dt."""
+
+    p_nom: np.ndarray
+    scale: np.ndarray
+    sos: np.ndarray
+    limit: float
+    rate_max: float
+    cond_max: float
+    se_max: float
+    dt: float
+
+
 @jit
-def hold_update(x, yk: float, uk: float, cand, valid: float, cond: float,
-                se_rel: float, rule: int, p_nom, scale, sos, L: int,
-                energy_tol: float, ratio: float, limit: float, rate_max: float,
-                cond_max: float, se_max: float, dt: float):
-    """Update kernel of both safety blocks: windows, trust, hold, low-pass.
-
-    A candidate whose relative standard error `se_rel` (`tracked_se`)
-    exceeds `se_max` is not trusted, under either rule (issue 18; inf turns
-    the test off).
-
-    `rule` ENERGY (`safety_filter`): trust a valid, `plausible` candidate
-    whose energy residual on the window of L samples is <= `energy_tol` or
-    below that of the trusted values; filtered values must be plausible.
-    RATE (`rate_limited_filter`, L = 0): trust a valid candidate with
-    0 < cond <= `cond_max`, all |p| <= `limit` and, after the first, a rate
-    within `rate_max`; filtered values must be bounded. Otherwise the
-    trusted values are held. State layout: see `_hold_filter`.
-    """
-    n_p, ns = cand.shape[0], sos.shape[0]
+def _hold_shift(x, yk: float, uk: float, L: int):
+    """The shared start of both safety updates: a copy of the state with
+    the windows of y and u shifted by one sample (L > 0) and the sample
+    count advanced. State layout: see `_hold_filter`."""
     ic = 2 * L  # count, since, any accepted
-    iz = ic + 3
-    it = iz + 2 * ns * n_p
-    io = it + n_p
     xn = x.copy()
     if L > 0:  # shift registers of y and u, oldest first
         xn[0:L - 1] = x[1:L]
         xn[L - 1] = yk
         xn[L:2 * L - 1] = x[L + 1:2 * L]
         xn[2 * L - 1] = uk
-    count = min(x[ic] + 1.0, float(max(L, 1)))
-    xn[ic] = count
-    since, first = x[ic + 1] + 1.0, x[ic + 2] == 0
-    trusted = p_nom + scale * x[it:io]
-    ok = False
-    if count >= L and se_rel <= se_max:
-        if rule == 0:
-            if valid != 0 and _plausible(cand, p_nom, ratio):
-                yw, uw = xn[:L], xn[L:2 * L]
-                rho = energy_residual(yw, uw, cand[0], cand[1], cand[2], dt)
-                ok = rho <= energy_tol or rho < energy_residual(
-                    yw, uw, trusted[0], trusted[1], trusted[2], dt)
-        elif valid != 0 and 0 < cond <= cond_max and _bounded(cand, limit):
-            ok = first or _rate_ok(cand, trusted, rate_max, dt, since)
+    xn[ic] = min(x[ic] + 1.0, float(max(L, 1)))
+    return xn
+
+
+@jit
+def _hold_filter_step(x, xn, cand, ok: bool, L: int, p_nom, scale, sos):
+    """The shared end: take the candidate if `ok`, low-pass the trusted
+    values (in `xn`); returns the filtered values p_f (the caller checks
+    them, `_hold_write`)."""
+    n_p, ns = cand.shape[0], sos.shape[0]
+    ic = 2 * L
+    iz = ic + 3
+    it = iz + 2 * ns * n_p
+    since = x[ic + 1] + 1.0
+    trusted = p_nom + scale * x[it:it + n_p]
     if ok:
         trusted, since = cand.copy(), 0.0
         xn[ic + 2] = 1.0
     xn[ic + 1] = since
     e_in = (trusted - p_nom) / scale
     e_f, zn = _sos_flat(sos, x[iz:it], e_in)
-    p_f = p_nom + scale * e_f
-    if rule == 0:
-        fine = _plausible(p_f, p_nom, ratio)
-    else:
-        fine = _bounded(p_f, limit)
+    xn[iz:it] = zn
+    xn[it:it + n_p] = e_in
+    return p_nom + scale * e_f, trusted
+
+
+@jit
+def _hold_write(xn, p_f, trusted, fine: bool, ok: bool, p_nom, scale) -> None:
+    """Store the filtered values (the trusted ones where not `fine`) and
+    the held flag."""
+    n_p = p_f.shape[0]
+    io = xn.shape[0] - n_p - 1
     if not fine:
         p_f = trusted
-    xn[iz:it] = zn
-    xn[it:io] = e_in
     xn[io:io + n_p] = (p_f - p_nom) / scale
     xn[io + n_p] = 1.0 if ok else 0.0
+
+
+@jit
+def energy_hold_update(x, yk: float, uk: float, cand, valid: float, se_rel: float,
+                       plan):
+    """Update kernel of `safety_filter` (`plan`: an `EnergyPlan`).
+
+    Trusts a valid, `plausible` candidate whose relative standard error
+    `se_rel` (`tracked_se`) is at most ``se_max`` and whose energy residual on
+    the window of L samples is <= ``energy_tol`` or below that of the
+    trusted values; otherwise the trusted values are held. The filtered
+    values must be plausible. State layout: see `_hold_filter`.
+    """
+    L, p_nom, scale = plan.L, plan.p_nom, plan.scale
+    n_p, ns = cand.shape[0], plan.sos.shape[0]
+    xn = _hold_shift(x, yk, uk, L)
+    it = 2 * L + 3 + 2 * ns * n_p
+    trusted = p_nom + scale * x[it:it + n_p]
+    ok = False
+    if xn[2 * L] >= L and se_rel <= plan.se_max:
+        if valid != 0 and _plausible(cand, p_nom, plan.ratio):
+            yw, uw = xn[:L], xn[L:2 * L]
+            rho = energy_residual(yw, uw, cand[0], cand[1], cand[2], plan.dt)
+            ok = rho <= plan.energy_tol or rho < energy_residual(
+                yw, uw, trusted[0], trusted[1], trusted[2], plan.dt)
+    p_f, trusted = _hold_filter_step(x, xn, cand, ok, L, p_nom, scale, plan.sos)
+    _hold_write(xn, p_f, trusted, _plausible(p_f, p_nom, plan.ratio), ok, p_nom, scale)
+    return xn
+
+
+@jit
+def rate_hold_update(x, yk: float, uk: float, cand, valid: float, cond: float,
+                     se_rel: float, plan):
+    """Update kernel of `rate_limited_filter` (`plan`: a `RatePlan`; no
+    window).
+
+    Trusts a valid candidate with relative standard error `se_rel` at most
+    ``se_max``, 0 < cond <= ``cond_max``, all |p| <= ``limit`` and, after
+    the first, a rate within ``rate_max``; otherwise the trusted values are
+    held. The filtered values must be bounded.
+    """
+    p_nom, scale = plan.p_nom, plan.scale
+    n_p, ns = cand.shape[0], plan.sos.shape[0]
+    xn = _hold_shift(x, yk, uk, 0)
+    it = 3 + 2 * ns * n_p
+    trusted = p_nom + scale * x[it:it + n_p]
+    since, first = x[1] + 1.0, x[2] == 0
+    ok = False
+    if se_rel <= plan.se_max:
+        if valid != 0 and 0 < cond <= plan.cond_max and _bounded(cand, plan.limit):
+            ok = first or _rate_ok(cand, trusted, plan.rate_max, plan.dt, since)
+    p_f, trusted = _hold_filter_step(x, xn, cand, ok, 0, p_nom, scale, plan.sos)
+    _hold_write(xn, p_f, trusted, _bounded(p_f, plan.limit), ok, p_nom, scale)
     return xn
 
 
@@ -351,10 +428,12 @@ def _hold_state_labels(names, L: int, ns: int) -> list:
 
 def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
                  params, name, kwargs, se_names=()):
-    """Shared block around `hold_update`: windows, trust, hold, `held` flag.
+    """Shared block around the rule's kernel (`energy_hold_update` or
+    `rate_hold_update`): windows, trust, hold, `held` flag.
 
-    `settings(params) -> (energy_tol, ratio, limit, rate_max, cond_max,
-    se_max)` at run time. The filter runs on e = (p - p_nom) / scale, scale =
+    `settings(params)` gives the rule's run-time settings: (energy_tol,
+    ratio, se_max) or (limit, rate_max, cond_max, se_max), the rest of its
+    plan (`EnergyPlan`, `RatePlan`). The filter runs on e = (p - p_nom) / scale, scale =
     |p_nom| or 1 where p_nom is 0, so the zero state means "at nominal".
     With `se_names` the block also reads those standard errors (inputs
     ``f'{q}_se'``, last) for the `se_max` test.
@@ -371,11 +450,13 @@ def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
     def updfcn(t, x, u, params):
         cand = np.array(u[2:2 + n_p], float)
         valid = float(u[i_valid])
-        cond = 0.0 if i_cond is None else float(u[i_cond])
         se_rel = tracked_se(cand, np.array(u[len(u) - n_se:], float)) if n_se else 0.0
-        return hold_update(np.asarray(x, float), float(u[0]), float(u[1]), cand,
-                           valid, cond, se_rel, rule, p_nom, scale, sos, L,
-                           *settings(params), dt)
+        x, y, uk = np.asarray(x, float), float(u[0]), float(u[1])
+        if rule == ENERGY:
+            plan = EnergyPlan(p_nom, scale, sos, L, *settings(params), dt)
+            return energy_hold_update(x, y, uk, cand, valid, se_rel, plan)
+        plan = RatePlan(p_nom, scale, sos, *settings(params), dt)
+        return rate_hold_update(x, y, uk, cand, valid, float(u[i_cond]), se_rel, plan)
 
     def outfcn(t, x, u, params):
         return hold_output(np.asarray(x, float), n_p, p_nom, scale)
@@ -462,7 +543,7 @@ def safety_filter(
     se_limit = _se_limit(se_max)
 
     def settings(params):
-        return float(params["energy_tol"]), ratio, math.inf, 1.0, 1.0, se_limit
+        return float(params["energy_tol"]), ratio, se_limit
 
     return _hold_filter(
         dt, ("m", "d", "c"), p_nom, sos, W, ENERGY, settings,
@@ -472,7 +553,7 @@ def safety_filter(
 
 
 def _se_limit(se_max) -> float:
-    """`se_max` as `hold_update` takes it (None: inf, no test)."""
+    """`se_max` as the hold kernels take it (None: inf, no test)."""
     return math.inf if se_max is None else check_positive("se_max", se_max)
 
 
@@ -547,8 +628,7 @@ def rate_limited_filter(
     se_limit = _se_limit(se_max)
 
     def settings(params):
-        return (1.0, 2.0, limit, float(params["rate_max"]),
-                float(params["cond_max"]), se_limit)
+        return limit, float(params["rate_max"]), float(params["cond_max"]), se_limit
 
     return _hold_filter(
         dt, names, p_nom, sos, 0, RATE, settings,
@@ -560,7 +640,7 @@ def rate_limited_filter(
 @dataclass(frozen=True)
 class HoldSettings:
     """Settings of a safety block (`safety_filter` or `rate_limited_filter`)
-    and the arguments of its kernels `hold_update`, `hold_output`.
+    and the arguments of its kernels (`energy_hold_update` or `rate_hold_update`, `hold_output`).
 
     Build with `energy_rule` (linear loop) or `rate_rule` (Duffing loop).
     """
@@ -645,12 +725,17 @@ class HoldSettings:
         """Nothing trusted yet: the filter at nominal."""
         return np.zeros(self.state_size)
 
-    def args(self) -> tuple:
-        """Arguments of `hold_update` after (x, y, u, cand, valid, cond, se_rel)."""
-        return (self.rule, self.p_nom, self.scale, self.sos, self.window,
-                float(self.energy_tol), float(self.trust_ratio), float(self.limit),
-                float(self.rate_max), float(self.cond_max), _se_limit(self.se_max),
-                float(self.dt))
+    def args(self):
+        """The plan of the rule's kernel: an `EnergyPlan` (`energy_hold_update`)
+        or a `RatePlan` (`rate_hold_update`)."""
+        p_nom = np.asarray(self.p_nom, float)
+        if self.rule == ENERGY:
+            return EnergyPlan(p_nom, self.scale, self.sos, self.window,
+                              float(self.energy_tol), float(self.trust_ratio),
+                              _se_limit(self.se_max), float(self.dt))
+        return RatePlan(p_nom, self.scale, self.sos, float(self.limit),
+                        float(self.rate_max), float(self.cond_max),
+                        _se_limit(self.se_max), float(self.dt))
 
     def output_args(self) -> tuple:
         """Arguments of `hold_output` after x."""
