@@ -36,7 +36,7 @@ import control as ct
 import numpy as np
 import scipy.signal
 
-from ._jit import jit
+from ._jit import jit, jit_inline
 from ._validation import (
     MAX_FILTER_ORDER,
     MAX_RIPPLE_DB,
@@ -302,7 +302,7 @@ class RatePlan(NamedTuple):
     dt: float
 
 
-@jit
+@jit_inline
 def _hold_shift(x, yk: float, uk: float, L: int):
     """The shared start of both safety updates: a copy of the state with
     the windows of y and u shifted by one sample (L > 0) and the sample
@@ -318,17 +318,16 @@ def _hold_shift(x, yk: float, uk: float, L: int):
     return xn
 
 
-@jit
-def _hold_filter_step(x, xn, cand, ok: bool, L: int, p_nom, scale, sos):
-    """The shared end: take the candidate if `ok`, low-pass the trusted
-    values (in `xn`); returns the filtered values p_f (the caller checks
-    them, `_hold_write`)."""
+@jit_inline
+def _hold_filter_step(x, xn, cand, ok: bool, trusted, L: int, p_nom, scale, sos):
+    """The shared end: take the candidate if `ok` (else keep `trusted`),
+    low-pass the trusted values (in `xn`); returns the filtered values p_f
+    (the caller checks them, `_hold_write`) and the trusted ones."""
     n_p, ns = cand.shape[0], sos.shape[0]
     ic = 2 * L
     iz = ic + 3
     it = iz + 2 * ns * n_p
     since = x[ic + 1] + 1.0
-    trusted = p_nom + scale * x[it:it + n_p]
     if ok:
         trusted, since = cand.copy(), 0.0
         xn[ic + 2] = 1.0
@@ -340,7 +339,7 @@ def _hold_filter_step(x, xn, cand, ok: bool, L: int, p_nom, scale, sos):
     return p_nom + scale * e_f, trusted
 
 
-@jit
+@jit_inline
 def _hold_write(xn, p_f, trusted, fine: bool, ok: bool, p_nom, scale) -> None:
     """Store the filtered values (the trusted ones where not `fine`) and
     the held flag."""
@@ -375,7 +374,7 @@ def energy_hold_update(x, yk: float, uk: float, cand, valid: float, se_rel: floa
             rho = energy_residual(yw, uw, cand[0], cand[1], cand[2], plan.dt)
             ok = rho <= plan.energy_tol or rho < energy_residual(
                 yw, uw, trusted[0], trusted[1], trusted[2], plan.dt)
-    p_f, trusted = _hold_filter_step(x, xn, cand, ok, L, p_nom, scale, plan.sos)
+    p_f, trusted = _hold_filter_step(x, xn, cand, ok, trusted, L, p_nom, scale, plan.sos)
     _hold_write(xn, p_f, trusted, _plausible(p_f, p_nom, plan.ratio), ok, p_nom, scale)
     return xn
 
@@ -401,7 +400,8 @@ def rate_hold_update(x, yk: float, uk: float, cand, valid: float, cond: float,
     if se_rel <= plan.se_max:
         if valid != 0 and 0 < cond <= plan.cond_max and _bounded(cand, plan.limit):
             ok = first or _rate_ok(cand, trusted, plan.rate_max, plan.dt, since)
-    p_f, trusted = _hold_filter_step(x, xn, cand, ok, 0, p_nom, scale, plan.sos)
+    p_f, trusted = _hold_filter_step(x, xn, cand, ok, trusted, 0, p_nom, scale,
+                                     plan.sos)
     _hold_write(xn, p_f, trusted, _bounded(p_f, plan.limit), ok, p_nom, scale)
     return xn
 
