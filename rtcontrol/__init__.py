@@ -36,7 +36,7 @@ Public names, by module:
   any executor: local processes or a Dask cluster); autotuning: `autotune`
   (Section 6's knobs, optuna's TPE or scipy's differential evolution, on the
   same executor)
-- campaign: `fault_campaign` (each sensor and actuator fault alone, issue 17)
+- campaign: `fault_campaign` (each sensor and actuator fault alone)
 - bounds: `crlb`, `crlb_window` (Cramér–Rao bounds of omega_0 and d)
 - gate: `gated` (a block reading the innovation gate's ``y_used``, ``ok``)
 - tuning: `observer_error_system`, `observer_filter`, `mismatch_system`,

@@ -17,13 +17,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 
 from ._validation import check_choice, check_state_memory
 from .registry import LoopKind, loop_kind, resolve
 
 __all__ = ["BLOCKS", "INSTRUMENT", "LoopParts", "connections", "ekf_block",
-           "evaluation_order", "loop_parts", "stack_states"]
+           "evaluation_order", "loop_parts"]
 
 #: Blocks of a loop, in the order the drivers evaluate them (Figures 2, 5).
 BLOCKS = ("plant", "actuator", "sensor", "gate", "pll", "estimator", "safety",
@@ -236,10 +235,3 @@ def evaluation_order(blocks, feedthrough) -> list:
             rest.remove(b)
             known.update(b.output_labels)
     return order
-
-
-def stack_states(parts: dict, sizes) -> np.ndarray:
-    """Loop state from per-block states (`sizes`: (name, n) in loop order;
-    blocks not in `parts` start at zero)."""
-    return np.concatenate([np.asarray(parts.get(name, np.zeros(n)), float)
-                           for name, n in sizes])

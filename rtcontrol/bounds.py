@@ -1,4 +1,4 @@
-"""Cramér–Rao bounds of the linear loop's parameters (issue 18, item 2).
+"""Cramér–Rao bounds of the linear loop's parameters.
 
 White Gaussian sensor noise of standard deviation sigma on y: the Fisher
 information of the output-error model of a window (eq. (5) driven by the

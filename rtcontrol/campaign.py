@@ -1,5 +1,5 @@
 """The fault campaign: each fault of a real sensor and actuator alone, on
-the paper's linear scenario at 60 dB (issue 17; README "Faults").
+the paper's linear scenario at 60 dB (README "Faults").
 
 `fault_campaign` runs Table 1 (``t_sim`` 36 ms: steps of m, d, c at 9, 18,
 27 ms) with each fault of `linear_faults` for every estimator and seed and
@@ -30,7 +30,7 @@ def resonant_force(s) -> float:
 
 
 def linear_faults(s) -> dict:
-    """The faults of the campaign at the issue's levels, by name -> settings:
+    """The faults of the campaign at their target levels, by name -> settings:
     5 % lost samples, spikes of 100 x0 at 0.1 %, an offset of 1 % x0, a drift
     to 1 % x0 over the run (each also with the estimator's offset fit,
     ``offset=1``), a 10-bit ADC (+-2 x0), and a known / a hidden force limit

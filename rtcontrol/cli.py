@@ -152,7 +152,7 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--se", action="store_true",
                      help="add the standard errors of the raw estimates to the CSV "
                           "(last columns: m_se,d_se,c_se,w0_se or a2_se,a3_se; twomass: "
-                          "every extra column after the issue's)")
+                          "every extra column after the contract's)")
     run.add_argument("--plot", metavar="FILE.png")
     run.add_argument("--quiet", action="store_true", help="no summary, no progress")
     run.add_argument("--engine", default="auto",
@@ -781,7 +781,7 @@ def _estimate_builtin(args) -> int:
 
 def _estimate_twomass(args) -> int:
     """``estimate twomass``: columns t,u1,u2,y1,y2 in; t and the seven
-    parameters' estimates out (issue 20's contract)."""
+    parameters' estimates out (the two-mass CSV contract)."""
     from .estimators.mimo_arx import MimoArxSettings, estimate_twomass
     from .io import read_recording, write_columns
     from .mimo import TWOMASS_PARAMETERS

@@ -4,8 +4,8 @@
 what `rtcontrol.compare` aggregates and `rtcontrol.sweep` writes per row;
 `estimator_cost` times one estimator sample on a run's recorded signals;
 `observer_merit` the observer's error after the steps (the delta_obs
-study); `allan_deviation` the frequency stability of an estimate (issue
-19, next to `rtcontrol.bounds.allan_bound`). See `rtcontrol.comparison`
+study); `allan_deviation` the frequency stability of an estimate (next
+to `rtcontrol.bounds.allan_bound`). See `rtcontrol.comparison`
 for the columns.
 """
 

@@ -1,4 +1,4 @@
-"""Linear mechanical systems with several degrees of freedom (paper Section 5.2.1, issue 20).
+"""Linear mechanical systems with several degrees of freedom (paper Section 5.2.1).
 
 M q'' + D q' + K q = B u, y = C q: the state-space model (10) with state
 (q, q'),
@@ -7,7 +7,7 @@ M q'' + D q' + K q = B u, y = C q: the state-space model (10) with state
 
 sampled exactly with a zero-order hold (`rtcontrol.sampling.zoh_matrices`).
 
-The built-in test case of issue 20 is the two-mass system `twomass_matrices`:
+The built-in test case is the two-mass system `twomass_matrices`:
 masses m1, m2; springs c1 (ground - m1), c12 (m1 - m2), c2 (m2 - ground);
 dampers d1 (m1 - ground), d2 (m2 - ground); forces u1 on m1, u2 on m2;
 positions y1, y2 sensed. `chain_matrices` builds any chain of masses and

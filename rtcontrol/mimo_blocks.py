@@ -1,4 +1,4 @@
-"""The two-mass loop's hold, observer and controller blocks (issue 20, item 4).
+"""The two-mass loop's hold, observer and controller blocks.
 
 Each block's settings object owns its kernel, state layout and
 python-control block, as the SISO blocks do (`rtcontrol.safety`,

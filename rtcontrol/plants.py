@@ -271,8 +271,8 @@ def modified_duffing(
 
 @dataclass(frozen=True)
 class PlantSettings:
-    """The sampled plant of a scenario: kind, schedule, initial state, kernel
-    arguments.
+    """The sampled plant of a scenario: kind, schedule, kernel arguments; it
+    starts at the scenario's (x0, v0) (`plant_initial_state`).
 
     ``kind`` 'linear' is eq. (1) sampled exactly (`oscillator_zoh`), with
     true (m, d, c) from the schedule; 'duffing' is eq. (6) by RK4 with
@@ -283,8 +283,6 @@ class PlantSettings:
     dt: float
     schedule: Callable
     parameters: tuple
-    x0: float
-    v0: float
     defaults: tuple = ()  # (name, value) of the plant's params
     substeps: int = 1
 
@@ -293,10 +291,10 @@ class PlantSettings:
     @classmethod
     def from_scenario(cls, s) -> "PlantSettings":
         if s.kind == "duffing":
-            return cls("duffing", s.dt, s.schedule, tuple(s.parameters), s.x0, s.v0,
+            return cls("duffing", s.dt, s.schedule, tuple(s.parameters),
                        (("D", s.D), ("eps", s.eps), ("a2", s.a2), ("a3", s.a3)),
                        int(s.substeps))
-        return cls("linear", s.dt, s.schedule, tuple(s.parameters), s.x0, s.v0,
+        return cls("linear", s.dt, s.schedule, tuple(s.parameters),
                    (("m", s.m), ("d", s.d), ("c", s.c)))
 
     def initial_state(self, scenario) -> np.ndarray:

@@ -1,5 +1,5 @@
 """Phase-locked loop with amplitude control: the baseline users run today
-(issue 19; not in the paper).
+(not in the paper).
 
 A lock-in demodulates the sensed position against the drive, a PI
 controller steers the drive frequency until the position lags the force by

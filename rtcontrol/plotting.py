@@ -48,7 +48,7 @@ def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False,
     names : sequence of str, optional
         Parameters to plot (default: all), e.g. ``['a3']`` for Figure 8.
     band : bool
-        Shade the raw estimate +- 2 standard errors (``<p>_se``, issue 18),
+        Shade the raw estimate +- 2 standard errors (``<p>_se``),
         where the estimator gives a finite one; implies `raw`. The axis
         limits follow the truth and the estimates, not the band (an
         unidentified m or c has a band wider than the plot).
@@ -344,7 +344,7 @@ def plot_validation(t, y, x_sim, *, title: str = ""):
 
 
 def plot_twomass(result, axes=None):
-    """The two-mass loop (issue 20) in one figure: per tracked mode the true
+    """The two-mass loop in one figure: per tracked mode the true
     (solid red) and used (dashed blue) modal frequency and damping ratio,
     the modal amplitudes against their set point, and the forces."""
     s = result.scenario

@@ -31,7 +31,7 @@ DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
                    "a2_hat", "a3_hat", "cond", "valid", "a2_se", "a3_se",
                    "a2_f", "a3_f", "held", "sat", "ok"]
 
-#: Signals of the two-mass loop (issue 20; `rtcontrol.twomass`) with
+#: Signals of the two-mass loop (`rtcontrol.twomass`) with
 #: both modes tracked: a run's CSV keeps the columns of its tracked modes.
 TWOMASS_SIGNALS = (["u1", "u2", "y1", "y2", "x1", "x2"]
                    + [f"{q}{i}{s}" for i in (1, 2) for q in ("w", "zeta")

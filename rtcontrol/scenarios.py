@@ -37,7 +37,7 @@ from ._validation import (
 __all__ = ["JUMP_GRID", "DuffingScenario", "Hardware", "LinearScenario", "StepSchedule",
            "TWOMASS_MODES", "TwoMassScenario"]
 
-#: The jump grid around Table 1 (issue 12): factors per parameter of one
+#: The jump grid around Table 1: factors per parameter of one
 #: jump, for `LinearScenario.with_jump`; the last two move omega_0 by x2.24
 #: and x0.45 at once.
 JUMP_GRID = {
@@ -128,7 +128,7 @@ class _Scenario:
 
 @dataclass(frozen=True)
 class Hardware:
-    """Faults of a real sensor and actuator, and the innovation gate (issue 17).
+    """Faults of a real sensor and actuator, and the innovation gate.
 
     A mixin of both scenarios; the drivers inject the faults (seeded with the
     noise seed, `rtcontrol.sensor`, `rtcontrol.actuator`) and every loop
@@ -168,7 +168,7 @@ class Hardware:
         have no offset term: the setting does not change them); 0: none (default in both
         loops: measured, the offset column slows the output-error
         re-acquisition after a jump of m +150 % at 60 dB from 0.7 ms to
-        3.6-4.3 ms, seeds 1-5, beyond the jump issue's 1.5 ms; the offset
+        3.6-4.3 ms, seeds 1-5, beyond the jump target of 1.5 ms; the offset
         model costs the Duffing loop a3 2.4 % noise-free, cond ~1.5e5).
     gate_run : int
         After this many samples rejected in a row, the gate accepts again
@@ -790,7 +790,7 @@ TWOMASS_MODES = ("1", "2", "1,2")
 
 @dataclass(frozen=True)
 class TwoMassScenario(_Scenario):
-    """Issue 20's two-mass system (`rtcontrol.mimo`): plant, steps and settings.
+    """The two-mass system (`rtcontrol.mimo`): plant, steps and settings.
 
     Around Table 1: m1 = 100 ng, m2 = 120 ng, c1 = c2 = 30 N/m, c12 = 4 N/m,
     d1 = d2 = 3e-5 Ns/m (modes 16.3e3 and 18.9e3 rad/s, 16 % apart, Q 63 and

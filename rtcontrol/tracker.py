@@ -32,7 +32,7 @@ from .registry import loop_kind
 __all__ = ["CHECKPOINT_VERSION", "Tracker"]
 
 #: Version of the `Tracker.checkpoint` format.
-CHECKPOINT_VERSION = 3  # 2: the gate's state (issue 17); 3: standard errors (issue 18)
+CHECKPOINT_VERSION = 3  # 2: the gate's state; 3: standard errors
 
 
 def _scenario_dict(scenario) -> dict:

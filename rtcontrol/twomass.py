@@ -1,4 +1,4 @@
-"""The two-mass resonance-tracking loop (paper Section 5.2.1, issue 20).
+"""The two-mass resonance-tracking loop (paper Section 5.2.1).
 
     plant (exact ZOH) --x1, x2--> sensor (+ noise1, noise2) --y1, y2--> estimator --> safety
          ^                                               \\-----> observer --> controller
@@ -14,7 +14,7 @@ SISO loops' (their fit is a 3-parameter solve), and the MIMO fit is numpy
 linear algebra that a compiled loop would not speed up (1-20
 Levenberg-Marquardt steps of about 4 ms per fit, one fit per N_exc samples).
 
-The result (`TwoMassResult`) has the issue's CSV columns: ``t, u1, u2, y1,
+The result (`TwoMassResult`) has the CSV columns of its contract: ``t, u1, u2, y1,
 y2`` (and the true x1, x2); per tracked mode i the true, raw and used modal
 angular frequency and damping ratio (``w<i>, w<i>_hat, w<i>_f, zeta<i>,
 zeta<i>_hat, zeta<i>_f``: raw is the estimator's output, used is what

@@ -2,7 +2,7 @@
 
 Each estimator outputs, after ``(<p>_hat..., cond, valid)``, the standard
 error ``<p>_se`` of each raw estimate (same units as ``<p>_hat``) from its
-own information (issue 18): the output-error fit's Gauss-Newton Jacobian,
+own information: the output-error fit's Gauss-Newton Jacobian,
 the ARX least-squares covariance, the modulating-function rows' covariance,
 the EKF's P. A direction the data do not identify (Section 5.1) has an
 unbounded standard error.

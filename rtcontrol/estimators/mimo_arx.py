@@ -1,5 +1,5 @@
 """The paper's way for several degrees of freedom: a MIMO difference equation
-from the ZOH transfer matrix, solved by least squares (Section 5.2.1, issue 20).
+from the ZOH transfer matrix, solved by least squares (Section 5.2.1).
 
 With positions of every mass sensed (C = [I, 0]) the sampled model of
 M q'' + D q' + K q = u has observability index 2, so its transfer matrix is

@@ -1,4 +1,4 @@
-"""Windowed output error for the two-mass system (issue 20, item 3).
+"""Windowed output error for the two-mass system.
 
 The SISO default (`rtcontrol.estimators.output_error`) generalised to the
 MIMO ZOH model: over a window of L samples, the model output is the free
