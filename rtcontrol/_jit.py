@@ -27,7 +27,7 @@ import hashlib
 import os
 import pathlib
 
-__all__ = ["HAVE_NUMBA", "interpreted", "jit", "jit_inline"]
+__all__ = ["HAVE_NUMBA", "interpreted", "jit", "jit_inline", "plan_update"]
 
 try:  # pragma: no cover - depends on the environment
     if os.environ.get("RTCONTROL_JIT", "1") == "0":
@@ -83,3 +83,28 @@ def jit_inline(fn):
 def interpreted(kernel):
     """The plain-Python form of a `jit` kernel, for Python-callable arguments."""
     return getattr(kernel, "py_func", kernel)
+
+
+def plan_update(x, y: float, u: float, plan):
+    """``type(plan).kernel(x, y, u, plan)``: the update kernel a block's plan
+    names (a NamedTuple whose class attribute ``kernel`` is its update
+    function, e.g. `rtcontrol.estimators.output_error.OEPlan`).
+
+    A compiled caller chooses the kernel when it is compiled, from the plan's
+    type (numba's ``overload``): one driver serves every estimator whose plan
+    names a kernel, and compiles only the kernel it runs.
+    """
+    return type(plan).kernel(x, y, u, plan)
+
+
+if _numba is not None:
+    from numba.extending import overload as _overload
+
+    @_overload(plan_update)
+    def _plan_update_typed(x, y, u, plan):
+        kernel = plan.instance_class.kernel
+
+        def impl(x, y, u, plan):
+            return kernel(x, y, u, plan)
+
+        return impl

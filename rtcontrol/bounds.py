@@ -108,20 +108,18 @@ def crlb_window(y, u, dt: float, m: float, d: float, c: float, noise: float, *,
         ``w0``, ``d``: the bounds of the relative standard deviations
         sd(omega_0)/omega_0 and sd(d)/d (inf where not identified).
     """
-    from .estimators._oe_fit import gauss_newton
-    from .estimators.output_error import FD_STEP, _work
+    from .estimators._oe_fit import FitStep, fit_work, gauss_newton
+    from .estimators.output_error import FD_STEP
 
     t = np.arange(np.asarray(y).size) * check_positive("dt", dt)
     _, u, y, _ = check_record(t, u, y, min_samples=10)
     for name, v in (("m", m), ("d", d), ("c", c), ("noise", noise)):
         check_positive(name, v)
     n = y.size
-    z, X, r0 = _work(n)
     lt = np.log([m, d, c])
     wide = np.full(3, math.inf)
-    se = gauss_newton(lt, y, u, 0, n, dt, 0.0, FD_STEP, bool(offset), math.inf, -wide,
-                      wide, z, X, r0, np.empty(n), np.empty((n, 3)),
-                      np.empty((n, 3)))[3]
+    step = FitStep(float(dt), bool(offset), -wide, wide, FD_STEP, math.inf)
+    se = gauss_newton(lt, y, u, 0, n, 0.0, step, fit_work(n))[3]
     return {"w0": float(noise * se[0]), "d": float(noise * se[1])}
 
 

@@ -30,20 +30,19 @@ lists as compiled), ``'auto'`` (default): ``'fast'`` where it applies, else
 from __future__ import annotations
 
 import sys as _sys
+from typing import NamedTuple
 
 import control as ct
 import numpy as np
 
-from ._jit import HAVE_NUMBA, jit, jit_inline
+from ._jit import HAVE_NUMBA, jit, jit_inline, plan_update
 from ._validation import check_integer
 from .analysis import TrackingResult
 from .assembly import INSTRUMENT, loop_parts
 from .controllers import controller_output, duffing_update, matching_update
 from .errors import SimulationError
 from .estimators._sliding import sliding_step
-from .estimators.arx import arx_update
 from .estimators.modulating import duffing_estimates
-from .estimators.output_error import oe_update
 from .loops import LOOP_INPUTS, _progress
 from .observers import high_gain_update, luenberger_update
 from .plants import duffing_rk4
@@ -59,13 +58,33 @@ from .sensor import sensor_output
 __all__ = ["ENGINES", "HAVE_NUMBA", "resolve_engine", "simulate_batch",
            "simulate_duffing_fast", "simulate_linear_fast", "simulate_run"]
 
+class SamplePlan(NamedTuple):
+    """The blocks' settings one sample of an adaptive loop reads (each block's
+    ``args()`` or ``output_args()``, `_sample_plan`): the gate's (its
+    update's arguments, its ``mask``), the actuator's, the estimator's
+    update and the reading of its outputs (a state slice, or the arguments
+    of `duffing_estimates`), the routing `_route`, the safety logic's update
+    and outputs, the observer's, the controller's update and outputs."""
+
+    gate: tuple
+    actuator: tuple
+    estimator: tuple
+    estimator_out: tuple
+    route: tuple
+    safety: NamedTuple
+    safety_out: tuple
+    observer: tuple
+    controller: tuple
+    controller_out: tuple
+
+
 @jit
-def _record_states(X, j, xp, xg, xe, xs, xo, xc):
+def _record_states(X, j, states):
     """Write the loop states into column j of `X` (if it has columns), block by
     block in loop order."""
     if X.shape[1]:
         off = 0
-        for blk in (xp, xg, xe, xs, xo, xc):
+        for blk in states:
             for i in range(blk.shape[0]):
                 X[off + i, j] = blk[i]
             off += blk.shape[0]
@@ -123,10 +142,9 @@ def _gate(y, xg, xo, gate_args):
 
 
 @jit_inline
-def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_args,
-                   oe_args, est_out, route, hold_args, hold_out_args, obs_args,
-                   ctrl_args, ctrl_out_args, out):
-    """One sample of the linear loop without its plant.
+def _linear_sample(t, y, xg, xe, xs, xo, xc, plan, out):
+    """One sample of the linear loop without its plant (`plan`: its
+    `SamplePlan`).
 
     Outputs from the states (as ``input_output_response``: they depend on no
     input) into `out` = (u, xhat, vhat, m_hat, d_hat, c_hat, cond, valid,
@@ -134,111 +152,105 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind, arx_
     ``sample_outputs``), then every block's update with the
     gate's ``y_used`` (`y`, or the observer's prediction where y is lost (not
     finite) or gated): the observer predicts there, while estimator and
-    safety logic get NaN, which their windows leave out (weight 0). The estimator is `arx_update` (``est_kind`` 0) or
-    `oe_update` (1), its outputs at ``xe[est_out[0]:est_out[1]]``, read
-    by name through `route` (`_route`); the
-    ``*_args`` are the blocks' settings (`LoopParts`), the controller's
-    output arguments (harmonics, dt, u_max) in ``ctrl_out_args``, the
-    actuator's (u_max, u_hidden_max) in ``act_args``. The states are
-    advanced in place (no array is returned: a caller in Python pays for
-    each one); returns u.
+    safety logic get NaN, which their windows leave out (weight 0). The
+    estimator's update is the kernel its plan names (`plan_update`: `arx_update`
+    or `oe_update`), its outputs at ``xe[e0:e1]`` (``plan.estimator_out``),
+    read by name through ``plan.route`` (`_route`). The states are advanced
+    in place (no array is returned: a caller in Python pays for each one);
+    returns u.
     """
-    e0, e1 = est_out
+    e0, e1 = plan.estimator_out
     est = xe[e0:e1]
-    filt = hold_output(xs, *hold_out_args)
-    u = controller_output(xc, t, *ctrl_out_args)
+    filt = hold_output(xs, *plan.safety_out)
+    u = controller_output(xc, t, *plan.controller_out)
     m_f, d_f, c_f = filt[0], filt[1], filt[2]
-    y_used, ok, y_fit = _gate(y, xg, xo, gate_args)
-    hat, i_valid, _, se, pos = route  # the energy rule reads no cond
-    _write_signals(out, pos, u, xo, est, filt, saturated(u, *act_args), ok)
+    y_used, ok, y_fit = _gate(y, xg, xo, plan.gate)
+    hat, i_valid, _, se, pos = plan.route  # the energy rule reads no cond
+    _write_signals(out, pos, u, xo, est, filt, saturated(u, *plan.actuator), ok)
     cand = _pick(est, hat)
     valid = est[i_valid]
     se_rel = tracked_se(cand, _pick(est, se))
-    if est_kind == 0:
-        xe_n = arx_update(xe, y_fit, u, *arx_args)
-    else:
-        xe_n = oe_update(xe, y_fit, u, *oe_args)
-    xs[:] = energy_hold_update(xs, y_fit, u, cand, valid, se_rel, hold_args)
+    xe_n = plan_update(xe, y_fit, u, plan.estimator[0])
+    xs[:] = energy_hold_update(xs, y_fit, u, cand, valid, se_rel, plan.safety)
     xe[:] = xe_n
-    xo_n = luenberger_update(xo, y_used, u, m_f, d_f, c_f, *obs_args)
-    xc[:] = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *ctrl_args)
+    xo_n = luenberger_update(xo, y_used, u, m_f, d_f, c_f, *plan.observer)
+    xc[:] = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *plan.controller)
     xo[:] = xo_n
     return u
 
 
 @jit
-def _linear_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xe, xs, xo, xc,
-                plant_args, sensor_args, gate_args, act_args, est_kind, arx_args,
-                oe_args, est_out, route, hold_args, hold_out_args, obs_args, ctrl_args,
-                ctrl_out_args, rows, Y, X, k0):
+def _linear_run(timepts, noise, lost, true, states, plant_args, sensor_args,
+                sample_args, rows, Y, X, k0):
     """Advance the linear loop over ``timepts`` (samples k0 ... k0 + n - 1):
     per sample the sensed position (`sensor_output` of the disturbance
     `noise` and the `lost` samples), `_linear_sample`, the plant's ZOH step
     with the applied force (its matrices recomputed where the true
-    parameters change). Signals go to column k0 + k of `Y`, states to `X`
-    if it has columns. The controller-side states are advanced in place;
-    returns all states after the last update.
+    parameters (m, d, c) = `true` change). `states`: the blocks' states in
+    loop order, the plant's first; `sample_args`: `_linear_sample`'s
+    settings (`_linear_args`). Signals go to column k0 + k of `Y`,
+    states to `X` if it has columns. The controller-side states are
+    advanced in place; returns all states after the last update.
     """
+    xp, xg, xe, xs, xo, xc = states
+    m_true, d_true, c_true = true
+    plan, = sample_args
     dt = plant_args[0]
     out = np.empty(Y.shape[0] - 6)  # the sample's signals: all but y, x, v, m, d, c
     Phi, Gamma = oscillator_zoh(m_true[0], d_true[0], c_true[0], dt)
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
-        _record_states(X, k0 + k, xp, xg, xe, xs, xo, xc)
-        u = _linear_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_kind,
-                           arx_args, oe_args, est_out, route, hold_args, hold_out_args,
-                           obs_args, ctrl_args, ctrl_out_args, out)
-        _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out, rows)
+        _record_states(X, k0 + k, (xp, xg, xe, xs, xo, xc))
+        u = _linear_sample(t, y, xg, xe, xs, xo, xc, plan, out)
+        _record(Y, k0 + k, k, y, xp, true, out, rows)
         if k > 0 and (m_true[k] != m_true[k - 1] or d_true[k] != d_true[k - 1]
                       or c_true[k] != c_true[k - 1]):  # a parameter step
             Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
-        xp = zoh_step(Phi, Gamma, xp, applied_force(u, act_args[1]))
+        xp = zoh_step(Phi, Gamma, xp, applied_force(u, plan.actuator[1]))
     return xp, xg, xe, xs, xo, xc
 
 
 @jit_inline
-def _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
-                    est_out_args, route, hold_args, hold_out_args, obs_args, ctrl_args,
-                    ctrl_out_args, out):
+def _duffing_sample(t, y, xg, xe, xs, xo, xc, plan, out):
     """One sample of the Duffing loop (Section 4) without its plant; see
     `_linear_sample`. `out` = (u, xhat, vhat, a2_hat, a3_hat, cond, valid,
     a2_se, a3_se, a2_f, a3_f, held, sat, ok). The states are advanced in place; returns u."""
-    est = duffing_estimates(xe, *est_out_args)  # a2_hat, a3_hat, cond, valid, *_se
-    filt = hold_output(xs, *hold_out_args)
-    u = controller_output(xc, t, *ctrl_out_args)
-    y_used, ok, y_fit = _gate(y, xg, xo, gate_args)
-    hat, i_valid, i_cond, se, pos = route
-    _write_signals(out, pos, u, xo, est, filt, saturated(u, *act_args), ok)
-    sliding_step(xe, y_fit, u, *est_args)  # in place: the rings are not copied
+    est = duffing_estimates(xe, *plan.estimator_out)  # a2_hat, a3_hat, cond, valid, *_se
+    filt = hold_output(xs, *plan.safety_out)
+    u = controller_output(xc, t, *plan.controller_out)
+    y_used, ok, y_fit = _gate(y, xg, xo, plan.gate)
+    hat, i_valid, i_cond, se, pos = plan.route
+    _write_signals(out, pos, u, xo, est, filt, saturated(u, *plan.actuator), ok)
+    sliding_step(xe, y_fit, u, plan.estimator[0])  # in place: the rings are not copied
     cand = _pick(est, hat)
     valid, cond = est[i_valid], est[i_cond]  # the rate rule reads cond
     xs[:] = rate_hold_update(xs, y_fit, u, cand, valid, cond,
-                             tracked_se(cand, _pick(est, se)), hold_args)
-    xo_n = high_gain_update(xo, y_used, u, filt[0], filt[1], *obs_args)
-    xc[:] = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *ctrl_args)
+                             tracked_se(cand, _pick(est, se)), plan.safety)
+    xo_n = high_gain_update(xo, y_used, u, filt[0], filt[1], *plan.observer)
+    xc[:] = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *plan.controller)
     xo[:] = xo_n
     return u
 
 
 @jit
-def _duffing_run(timepts, noise, lost, a2_true, a3_true, xp, xg, xe, xs, xo, xc,
-                 plant_args, sensor_args, gate_args, act_args, est_args, est_out_args,
-                 route, hold_args, hold_out_args, obs_args, ctrl_args, ctrl_out_args,
-                 rows, Y, X, k0):
-    """Advance the Duffing loop over ``timepts``; see `_linear_run`. The
-    states are advanced in place: the caller's arrays are modified."""
+def _duffing_run(timepts, noise, lost, true, states, plant_args, sensor_args,
+                 sample_args, rows, Y, X, k0):
+    """Advance the Duffing loop over ``timepts``; see `_linear_run` (`true`:
+    the series of a2, a3). The states are advanced in place: the caller's
+    arrays are modified."""
+    xp, xg, xe, xs, xo, xc = states
+    a2_true, a3_true = true
+    plan, = sample_args
     D, eps, dt, substeps = plant_args
     out = np.empty(Y.shape[0] - 5)  # the sample's signals: all but y, x, v, a2, a3
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
-        _record_states(X, k0 + k, xp, xg, xe, xs, xo, xc)
-        u = _duffing_sample(t, y, xg, xe, xs, xo, xc, gate_args, act_args, est_args,
-                            est_out_args, route, hold_args, hold_out_args, obs_args,
-                            ctrl_args, ctrl_out_args, out)
-        _record(Y, k0 + k, k, y, xp, (a2_true, a3_true), out, rows)
-        xp = duffing_rk4(xp, applied_force(u, act_args[1]), D, eps, a2_true[k],
+        _record_states(X, k0 + k, (xp, xg, xe, xs, xo, xc))
+        u = _duffing_sample(t, y, xg, xe, xs, xo, xc, plan, out)
+        _record(Y, k0 + k, k, y, xp, true, out, rows)
+        xp = duffing_rk4(xp, applied_force(u, plan.actuator[1]), D, eps, a2_true[k],
                          a3_true[k], dt, substeps)
     return xp, xg, xe, xs, xo, xc
 
@@ -259,21 +271,23 @@ def _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, out):
 
 
 @jit
-def _pll_run(timepts, noise, lost, m_true, d_true, c_true, xp, xg, xl, plant_args,
-             sensor_args, gate_args, act_args, pll_out_args, pll_args, rows, Y, X, k0):
+def _pll_run(timepts, noise, lost, true, states, plant_args, sensor_args, sample_args,
+             rows, Y, X, k0):
     """Advance the linear loop with the PLL over ``timepts``; see
-    `_linear_run` (same plant, sensor and records; `_pll_sample` in place of
-    `_linear_sample`)."""
+    `_linear_run` (same plant, sensor and records; `_pll_sample` with its
+    settings `sample_args` (`_pll_args`) in place of `_linear_sample`)."""
+    xp, xg, xl = states
+    m_true, d_true, c_true = true
+    gate_args, act_args, pll_out_args, pll_args = sample_args
     dt = plant_args[0]
     out = np.empty(Y.shape[0] - 6)
-    none = np.empty(0)
     Phi, Gamma = oscillator_zoh(m_true[0], d_true[0], c_true[0], dt)
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
-        _record_states(X, k0 + k, xp, xg, xl, none, none, none)
+        _record_states(X, k0 + k, (xp, xg, xl))
         u = _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, out)
-        _record(Y, k0 + k, k, y, xp, (m_true, d_true, c_true), out, rows)
+        _record(Y, k0 + k, k, y, xp, true, out, rows)
         if k > 0 and (m_true[k] != m_true[k - 1] or d_true[k] != d_true[k - 1]
                       or c_true[k] != c_true[k - 1]):  # a parameter step
             Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
@@ -340,34 +354,28 @@ def _layout(kind) -> np.ndarray:
     return np.array([kind.signals.index(s) for s in order], np.int64)
 
 
-def _adaptive_args(st) -> tuple:
-    """Safety, observer and controller settings of the adaptive loops."""
-    return (st["safety"].args(), st["safety"].output_args(), st["observer"].args(),
-            st["controller"].args(), st["controller"].output_args())
+def _sample_plan(parts, estimator_out: tuple) -> tuple:
+    """The `SamplePlan` of an adaptive loop's description `parts` (as the
+    one argument of its sample kernel), the estimator's outputs read with
+    `estimator_out`."""
+    st = parts.settings
+    return (SamplePlan(*_hardware_args(st), st["estimator"].args(), estimator_out,
+                       _route(parts), st["safety"].args(), st["safety"].output_args(),
+                       st["observer"].args(), st["controller"].args(),
+                       st["controller"].output_args()),)
 
 
 def _duffing_args(parts) -> tuple:
-    """`_duffing_sample`'s settings (`LoopParts`)."""
-    st = parts.settings
-    est = st["estimator"]
-    return (*_hardware_args(st), est.args(), est.output_args(), _route(parts),
-            *_adaptive_args(st))
+    """`_duffing_sample`'s settings: the estimator's outputs converted by
+    `duffing_estimates`."""
+    return _sample_plan(parts, parts.settings["estimator"].output_args())
 
 
 def _linear_args(parts) -> tuple:
-    """`_linear_sample`'s settings: the estimator's kernel switch and both
-    kernels' arguments (numba compiles both branches; the unused one is that
-    of the scenario's settings, never run)."""
-    from .estimators.arx import ArxSettings
-    from .estimators.output_error import OESettings
-
-    st, s = parts.settings, parts.scenario
-    est = st["estimator"]
-    arx = est if isinstance(est, ArxSettings) else ArxSettings.from_scenario(s)
-    oe = est if isinstance(est, OESettings) else OESettings.from_scenario(s)
-    out = est.outputs
-    return (*_hardware_args(st), int(isinstance(est, OESettings)), arx.args(),
-            oe.args(), (out.start, out.stop), _route(parts), *_adaptive_args(st))
+    """`_linear_sample`'s settings: the estimator's outputs, a slice of its
+    state."""
+    out = parts.settings["estimator"].outputs
+    return _sample_plan(parts, (out.start, out.stop))
 
 
 class _Plan:
@@ -394,8 +402,7 @@ class _Plan:
         args = _sample_args(parts)
         self.kernel = resolve(self.kind.kernels[parts.estimator][0])
         self.sensor = st["sensor"]
-        self.args = (st["plant"].args(), st["sensor"].args(), *args,
-                     _layout(parts.kind))
+        self.args = (st["plant"].args(), st["sensor"].args(), args, _layout(parts.kind))
 
     def run(self, noise_values, lost, *, record_states: bool, progress: bool,
             chunks: int, stream):
@@ -408,8 +415,8 @@ class _Plan:
             try:
                 with np.errstate(all="ignore"):
                     state = self.kernel(T[a:b], noise_values[a:b], lost[a:b],
-                                        *[v[a:b] for v in self.series], *state,
-                                        *self.args, Y, X, a)
+                                        tuple(v[a:b] for v in self.series),
+                                        tuple(state), *self.args, Y, X, a)
             except (ValueError, OverflowError, ZeroDivisionError,
                     FloatingPointError) as exc:  # interpreted kernels raise
                 raise SimulationError(T[a], T[b - 1], exc) from exc

@@ -76,6 +76,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -88,7 +89,7 @@ from .safety import _sos_flat
 __all__ = ["PLLSettings", "PLL_LOCK_TOL", "PLL_N_LOCK", "PLL_SIGNAL", "PLL_SIGNALS",
            "PLL_ZETA", "drive_damping", "lockin_lowpass", "lockin_phasor",
            "lockin_update", "pll_gains", "pll_initial_state", "pll_output",
-           "pll_signals", "pll_update", "resonance_phase", "sync_average",
+           "PLLPlan", "pll_signals", "pll_update", "resonance_phase", "sync_average",
            "sync_capacity", "sync_length"]
 
 #: Damping of the phase and amplitude loops (Butterworth-like).
@@ -295,10 +296,36 @@ def pll_output(x, dt: float, n_lock: float):
             -X * w * math.sin(theta + phi), w, d_hat, 1.0 if locked else 0.0, w_f, d_f)
 
 
+class PLLPlan(NamedTuple):
+    """What `pll_update` needs (`PLLSettings.args`).
+
+    sos: the lock-in's low-pass sections (`lockin_lowpass`); dt, x0: sample
+    time, amplitude set point; w_start, gain, m_nom: the NCO's start
+    frequency (the integrator's zero), the nominal plant gain d w0 (AGC
+    scale) and mass (delta = d_nom / 2 m_nom); u_max: largest drive
+    amplitude; pll_k, zeta: tuning rule; lock_tol, n_lock: locked after
+    n_lock samples in a row with |phase error| < lock_tol rad and the
+    lock-in's amplitude above `PLL_SIGNAL` x0; sync: 1 if the lock-in
+    averages the mixer over one drive period first (`sync_average`), 0 for
+    the low-pass sections only.
+    """
+
+    sos: np.ndarray
+    dt: float
+    x0: float
+    w_start: float
+    gain: float
+    m_nom: float
+    u_max: float
+    pll_k: float
+    zeta: float
+    lock_tol: float
+    n_lock: float
+    sync: float
+
+
 @jit
-def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float,
-               gain: float, m_nom: float, u_max: float, pll_k: float, zeta: float,
-               lock_tol: float, n_lock: float, sync: float):
+def pll_update(x, y: float, ok: float, p):
     """One sample of the PLL + AGC: the state at k + 1 from the state at k
     and the sensed position (outputs: `pll_output`).
 
@@ -315,27 +342,13 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         let the 2 w ripple through and moved omega_0 by 1e-3 at 5 %
         dropouts), the frequency and the amplitude coast (the NCO keeps
         turning).
-    sos : ndarray
-        `lockin_lowpass`.
-    dt, x0 : float
-        Sample time, amplitude set point.
-    w_start, gain, m_nom : float
-        The NCO's start frequency (the integrator's zero), the nominal
-        plant gain d w0 (AGC scale) and mass (delta = d_nom / 2 m_nom).
-    u_max : float
-        Largest drive amplitude.
-    pll_k, zeta : float
-        Tuning rule.
-    lock_tol, n_lock : float
-        Locked after `n_lock` samples in a row with |phase error| <
-        `lock_tol` rad and the lock-in's amplitude above `PLL_SIGNAL` x0.
-    sync : float
-        1: the lock-in averages the mixer over one drive period first
-        (`sync_average`), 0: low-pass sections only.
+    p : PLLPlan
+        The PLL's settings (`PLLSettings.args`).
     """
+    sos, dt, x0, w_start, gain = p.sos, p.dt, p.x0, p.w_start, p.gain
     xn = x.copy()
     theta, w = x[THETA], x[OMEGA]
-    _, _, _, _, d_now, locked_now, _, _ = pll_output(x, dt, n_lock)
+    _, _, _, _, d_now, locked_now, _, _ = pll_output(x, dt, p.n_lock)
     if locked_now > 0.5:  # what was measured in lock, held while unlocked
         xn[W_F], xn[D_F] = w, d_now
     ns = sos.shape[0]
@@ -344,7 +357,7 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         X0, phi0 = lockin_phasor(x[I_F], x[Q_F])  # sync window stays a period
         y = X0 * math.cos(theta + phi0)
     ring = xn[N_HEAD + 4 * ns:].copy().reshape(-1, 2)
-    n_sync = sync_length(w, dt) if sync > 0.5 else 1.0
+    n_sync = sync_length(w, dt) if p.sync > 0.5 else 1.0
     i_f, q_f, zn, pos = lockin_update(z, ring, int(x[SYNC_POS]), y, theta, n_sync, sos)
     xn[N_HEAD:N_HEAD + 4 * ns] = zn
     xn[N_HEAD + 4 * ns:] = ring.ravel()
@@ -354,7 +367,7 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
     # gains from the nominal half-bandwidth: following d_hat once locked
     # (within 3x of nominal) made the loop wander by 1-7 % on Table 1 at
     # pll_k 5-8 (d_hat is biased while the amplitude moves) - open
-    kp, ki, kp_a, ki_a = pll_gains(0.5 * gain / (w_start * m_nom), pll_k, zeta)
+    kp, ki, kp_a, ki_a = pll_gains(0.5 * gain / (w_start * p.m_nom), p.pll_k, p.zeta)
     e = _wrap(phi - resonance_phase(w, dt))
     e_a = 1.0 - X / x0
     if ok > 0.5:
@@ -365,12 +378,12 @@ def pll_update(x, y: float, ok: float, sos, dt: float, x0: float, w_start: float
         # integrator stops while the output is at a limit (anti-windup)
         integ = x[INT_AMP] + e_a * dt
         a = gain * x0 * (1.0 + kp_a * e_a + ki_a * integ)
-        if a < 0.0 or a > u_max:
-            a = min(max(a, 0.0), u_max)
+        if a < 0.0 or a > p.u_max:
+            a = min(max(a, 0.0), p.u_max)
         else:
             xn[INT_AMP] = integ
         xn[AMP] = a
-    in_tol = abs(e) < lock_tol and X > PLL_SIGNAL * x0  # in phase, with a signal
+    in_tol = abs(e) < p.lock_tol and X > PLL_SIGNAL * x0  # in phase, with a signal
     if ok > 0.5:
         xn[N_LOCKED] = x[N_LOCKED] + 1.0 if in_tol else 0.0
     xn[THETA] = _wrap(theta + w * dt)
@@ -468,10 +481,10 @@ class PLLSettings:
         return lockin_lowpass(self.order, self.ratio * self.pll_k * self.delta, self.dt)
 
     def args(self) -> tuple:
-        """Arguments of `pll_update` after (x, y, ok)."""
-        return (self.sos, self.dt, self.x0, self.w_start, self.gain, self.m_nom,
-                self.u_max, self.pll_k, self.zeta, self.lock_tol, float(self.n_lock),
-                1.0 if self.sync else 0.0)
+        """Arguments of `pll_update` after (x, y, ok): its `PLLPlan`."""
+        return (PLLPlan(self.sos, self.dt, self.x0, self.w_start, self.gain,
+                        self.m_nom, self.u_max, self.pll_k, self.zeta, self.lock_tol,
+                        float(self.n_lock), 1.0 if self.sync else 0.0),)
 
     def output_args(self) -> tuple:
         """Arguments of `pll_signals` after (x, out)."""

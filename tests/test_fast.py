@@ -39,6 +39,7 @@ from rtcontrol.estimators._fading import (
     window_rows,
 )
 from rtcontrol.estimators.arx import (
+    ArxPlan,
     ArxSettings,
     _physical_estimate,
     arx_regression,
@@ -106,7 +107,7 @@ def test_first_block_estimate_is_the_window_solve():
     u, y = _recording(L, noise=0.0)  # 50 rows identify (m, d, c) only noise-free
     x = np.zeros(ArxSettings.state_size)
     for k in range(L):
-        x = arx_update(x, y[k], u[k], 0.8, DT, False, L)
+        x = arx_update(x, y[k], u[k], ArxPlan(0.8, DT, False, L))
     out = x[ArxSettings.outputs]  # m, d, c, cond, valid, *_se
     ref = _physical_estimate(y, u, 0.8, DT, "zoh")
     assert out[4] == 1.0 and ref[4] == 1.0

@@ -179,8 +179,9 @@ def test_the_kernel_follows_the_linearised_loop_after_a_small_step():
     for k in range(n0 + n1):
         Phi, Gam = oscillator_zoh(SC.m, SC.d, SC.c if k < n0 else c2, dt)
         u, _, _, w[k], _, _, _, _ = pll.pll_output(x, dt, 100)
-        x = pll.pll_update(x, plant[0], 1.0, sos, dt, x0, W0, gain, SC.m,
-                           10 * gain * x0, pll_k, pll.PLL_ZETA, 0.1, 100, 0.0)
+        x = pll.pll_update(x, plant[0], 1.0, pll.PLLPlan(
+            sos, dt, x0, W0, gain, SC.m, 10 * gain * x0, pll_k, pll.PLL_ZETA, 0.1,
+            100.0, 0.0))
         plant = Phi @ plant + Gam.ravel() * u
     per = int(round(2 * math.pi / (W0 * dt)))
     before = np.mean(w[n0 - per:n0])
@@ -206,8 +207,9 @@ def _closed_loop(n, w_start, pll_k=5.0, order=4, lost=(), sync=0.0):
     for k in range(n):
         ok = 0.0 if k in lost else 1.0
         u, _, _, w, d_hat, locked, _, _ = pll.pll_output(x, dt, 100)
-        x = pll.pll_update(x, plant[0], ok, sos, dt, x0, w_start, gain, SC.m,
-                           10 * gain * x0, pll_k, pll.PLL_ZETA, 0.1, 100, sync)
+        x = pll.pll_update(x, plant[0], ok, pll.PLLPlan(
+            sos, dt, x0, w_start, gain, SC.m, 10 * gain * x0, pll_k, pll.PLL_ZETA, 0.1,
+            100.0, sync))
         out[k] = w, d_hat, plant[0], locked
         plant = Phi @ plant + Gam.ravel() * u
     return out

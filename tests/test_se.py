@@ -22,7 +22,7 @@ from rtcontrol.bounds import crlb_window
 from rtcontrol.cli import main
 from rtcontrol.estimators._se import SE_UNBOUNDED, bounded_se, read_se
 from rtcontrol.estimators.arx import arx_from_physical, estimate_linear
-from rtcontrol.estimators._oe_fit import gauss_newton
+from rtcontrol.estimators._oe_fit import FitStep, fit_work, gauss_newton
 from rtcontrol.estimators.output_error import (
     FD_STEP,
     MC_COND,
@@ -104,11 +104,10 @@ def test_noise_maps_are_the_linearised_gauss_newton_step():
     y, u = _window()
     n, mu = y.size, 1e-3
     lt = np.log([M, D, C])
-    z, X, r0 = np.empty(n), np.empty((n, 3)), np.empty(n)
-    Js = np.empty((n, 3))
-    _, _, _, _, V, s, scale = gauss_newton(lt, y, u, 0, n, DT, mu, FD_STEP, False,
-                                           10.0, np.full(3, -50.0), np.full(3, 50.0),
-                                           z, X, r0, np.empty(n), np.empty((n, 3)), Js)
+    work = fit_work(n)
+    step = FitStep(DT, False, np.full(3, -50.0), np.full(3, 50.0), FD_STEP, 10.0)
+    _, _, _, _, V, s, scale = gauss_newton(lt, y, u, 0, n, mu, step, work)
+    Js = work.Js
     maps = np.zeros((3, 3, n))
     assert not noise_maps_numpy(Js, V, s, scale, mu, 0, n, maps, True)
     maps_loops = np.zeros((3, 3, n))

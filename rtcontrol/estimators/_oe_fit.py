@@ -21,6 +21,7 @@ loops interpreted against the NumPy forms).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import scipy.signal
@@ -30,8 +31,9 @@ from ..sampling import oscillator_zoh
 from ._fading import jacobi_orthogonalize, scaled_solve, scaled_svd
 from .arx import _to_physical
 
-__all__ = ["damped_step", "gauss_newton", "lstsq", "residual", "responses",
-           "restart", "restart_due", "window_count", "window_power"]
+__all__ = ["FitStep", "FitWork", "damped_step", "fit_work", "gauss_newton", "lstsq",
+           "residual", "responses", "restart", "restart_due", "window_count",
+           "window_power"]
 
 _EPS = float(np.finfo(float).eps)
 
@@ -403,16 +405,53 @@ else:
 
 # -- one Gauss-Newton step and the global start point -------------------------
 
-@jit
-def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
-                 r1, J, Js):
-    """One damped Gauss-Newton step of the window fit at ``lt`` = (ln m, ln d,
-    ln c); ``lo``, ``hi`` bound the iterate.
+class FitStep(NamedTuple):
+    """The model and the step rules of the window fit: sample time, sensor
+    offset eliminated or not, the box ``lo`` ... ``hi`` of the ln-iterate,
+    the forward-difference step ``h`` (ln units) and the largest change of
+    an ln-parameter per step."""
 
-    The Jacobian by forward differences (step `h` in ln units), columns
-    scaled to unit norm; `mu` damps the scaled directions (singular value
-    s moves by s**2 / (s**2 + mu) of the Gauss-Newton step); no
-    ln-parameter moves by more than `max_step`.
+    dt: float
+    offset: bool
+    lo: np.ndarray
+    hi: np.ndarray
+    h: float
+    max_step: float
+
+
+class FitWork(NamedTuple):
+    """Scratch arrays of the window fit for windows of up to n samples
+    (`fit_work`): the responses z (n) and X (n, 3), residuals r0, r1, the
+    Jacobian J and its scaled copy Js (n, 3), the restart's rows A (n, 4) and
+    the noise maps (3, 3, n)."""
+
+    z: np.ndarray
+    X: np.ndarray
+    r0: np.ndarray
+    r1: np.ndarray
+    J: np.ndarray
+    Js: np.ndarray
+    A: np.ndarray
+    maps: np.ndarray
+
+
+@jit
+def fit_work(n: int) -> FitWork:
+    """`FitWork` for windows of up to `n` samples."""
+    return FitWork(np.empty(n), np.empty((n, 3)), np.empty(n), np.empty(n),
+                   np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 4)),
+                   np.empty((3, 3, n)))
+
+
+@jit
+def gauss_newton(lt, y, u, n0, n, mu, step, w):
+    """One damped Gauss-Newton step of the window fit at ``lt`` = (ln m, ln d,
+    ln c); `step` (`FitStep`) bounds the iterate, `w` (`FitWork`) is scratch.
+
+    The Jacobian by forward differences (step ``step.h`` in ln units),
+    columns scaled to unit norm; `mu` damps the scaled directions (singular
+    value s moves by s**2 / (s**2 + mu) of the Gauss-Newton step); no
+    ln-parameter moves by more than ``step.max_step``.
 
     Returns
     -------
@@ -434,6 +473,8 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
         written into ``Js[:n]``; I, 0, 1 and Js = 0 where a column vanishes
         or is not finite).
     """
+    dt, offset, lo, hi, h = step.dt, step.offset, step.lo, step.hi, step.h
+    z, X, r0, r1, J, Js = w.z, w.X, w.r0, w.r1, w.J, w.Js
     ss = residual(lt[0], lt[1], lt[2], y, u, n0, n, dt, offset, z, X, r0)
     rms = math.sqrt(ss / max(window_count(y, n0, n), 1))  # lost samples: weight 0
     scale = np.empty(3)
@@ -450,13 +491,13 @@ def gauss_newton(lt, y, u, n0, n, dt, mu, h, offset, max_step, lo, hi, z, X, r0,
     scale_columns(J, scale, n)
     Js[:n] = J[:n]  # damped_step overwrites J
     dz, s, V = damped_step(J, r0, n, mu)
-    step = dz / scale
-    big = max(abs(step[0]), abs(step[1]), abs(step[2]))
-    if big > max_step:
-        step *= max_step / big
+    move = dz / scale
+    big = max(abs(move[0]), abs(move[1]), abs(move[2]))
+    if big > step.max_step:
+        move *= step.max_step / big
     new = np.empty(3)
     for i in range(3):
-        new[i] = min(max(lt[i] + step[i], lo[i]), hi[i])
+        new[i] = min(max(lt[i] + move[i], lo[i]), hi[i])
     smax, smin = max(s[0], s[1], s[2]), min(s[0], s[1], s[2])
     cond = smax / smin if smin > 0 else math.inf
     # covariance of ln theta per unit noise variance: (J^T J)^-1
@@ -511,8 +552,7 @@ def window_power(y, n0, n):
 
 
 @jit
-def restart(lt, anchor, y, u, n0, n, dt, offset, lo, hi, span, spacing, z, X, r,
-            A):
+def restart(lt, anchor, y, u, n0, n, step, span, spacing, w):
     """Global start point of the window fit: the best of `lt`, `anchor`, the
     ARX fit of the window and a grid of omega_0.
 
@@ -522,7 +562,8 @@ def restart(lt, anchor, y, u, n0, n, dt, offset, lo, hi, span, spacing, z, X, r,
     delta = d / 2m of `lt`; per point the response is linear in 1/m and in
     the initial state, so both are fitted by least squares (a search over
     omega_0 alone). Each candidate, clipped to [lo, hi], is judged by its
-    residual on the window; the first of equal ones wins.
+    residual on the window; the first of equal ones wins. `step`
+    (`FitStep`): model and box; `w` (`FitWork`): scratch.
 
     Returns
     -------
@@ -530,6 +571,8 @@ def restart(lt, anchor, y, u, n0, n, dt, offset, lo, hi, span, spacing, z, X, r,
     rms : float
         Its RMS residual.
     """
+    dt, offset, lo, hi = step.dt, step.offset, step.lo, step.hi
+    z, X, r, A = w.z, w.X, w.r0, w.A
     lm, ld, lc = lt[0], lt[1], lt[2]
     l2delta = ld - lm  # ln(2 delta) = ln(d / m)
     w_span = math.log(span)

@@ -53,6 +53,7 @@ the interpreted loops would cost ~10 ms per sample at M = 200.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -64,49 +65,71 @@ __all__ = ["SlidingPlan", "noise_variance", "sliding_outputs", "sliding_plan",
            "sliding_state_size", "sliding_step", "sliding_sweep", "sliding_update"]
 
 
-class SlidingPlan:
-    """Arrays of the sliding evaluation for one `ModulatingPlan` (cosine weights)."""
+class SlidingPlan(NamedTuple):
+    """What the sliding kernels need for one `ModulatingPlan` (cosine
+    weights), built by `sliding_plan`: the window (M samples, N_rts windows,
+    n_w weights), the model's term powers and orders, the selection of the
+    unknowns S and the known coefficients, the row weights, the weights'
+    frequencies a_i with their phase tables e^{j a tau_j} and one-sample
+    rotations e^{j a dt}, the parity quadrature weights and their
+    corrections, and the standard errors' weight tables Kk, dpowers."""
 
-    def __init__(self, plan, dt: float, q: np.ndarray, orders: np.ndarray):
-        M, n_w = plan.M, plan.K.shape[0]
-        self.M, self.N_rts, self.n_w = M, plan.N_rts, n_w
-        self.dt = float(dt)
-        self.a = np.array([2 * math.pi * i / (M * dt) for i in range(n_w + 1)])
-        tau = (np.arange(M + 1) - M) * dt
-        ph = self.a[:, None] * tau[None, :]
-        self.c_tab, self.s_tab = np.cos(ph), np.sin(ph)  # e^{j a tau_j}
-        self.rot_c, self.rot_s = np.cos(self.a * dt), np.sin(self.a * dt)
-        self.w_even = float(q[2]) if M >= 2 else float(q[0])
-        self.w_odd = float(q[1])
-        pattern = np.where(np.arange(M + 1) % 2 == 0, self.w_even, self.w_odd)
-        corr = q - pattern
-        self.corr_idx = np.flatnonzero(corr != 0).astype(np.int64)
-        self.corr_w = corr[self.corr_idx].copy()
-        self.powers = np.ascontiguousarray(plan.powers, float)
-        self.orders = np.ascontiguousarray(orders, np.int64)
-        self.S = np.ascontiguousarray(plan.S, float)
-        self.known = np.ascontiguousarray(plan.known, float)
-        self.row_w = np.ascontiguousarray(plan.weights, float)
-        self.n_unk = plan.S.shape[1]
-        self.deg = plan.powers.shape[1]
-        # (-1)**k q_j w_l^(k)(tau_j) by derivative order k = 0, 1, 2 (plan.K is
-        # per term; terms of one order share it), and the coefficients of g'
-        self.Kk = np.zeros((n_w, 3, M + 1))
-        for t, k in enumerate(self.orders):
-            self.Kk[:, k, :] = plan.K[:, t, :]
-        self.dpowers = np.ascontiguousarray(plan.dpowers, float)
+    M: int
+    N_rts: int
+    n_w: int
+    deg: int
+    n_unk: int
+    dt: float
+    a: np.ndarray
+    c_tab: np.ndarray
+    s_tab: np.ndarray
+    rot_c: np.ndarray
+    rot_s: np.ndarray
+    w_even: float
+    w_odd: float
+    corr_idx: np.ndarray
+    corr_w: np.ndarray
+    powers: np.ndarray
+    orders: np.ndarray
+    S: np.ndarray
+    known: np.ndarray
+    row_w: np.ndarray
+    Kk: np.ndarray
+    dpowers: np.ndarray
 
-    def args(self):
-        """Positional arguments of `sliding_update` after (x, yk, uk)."""
-        return (self.M, self.N_rts, self.n_w, self.deg, self.n_unk, self.dt,
-                self.a, self.c_tab, self.s_tab, self.rot_c, self.rot_s,
-                self.w_even, self.w_odd, self.corr_idx, self.corr_w, self.powers,
-                self.orders, self.S, self.known, self.row_w, self.Kk, self.dpowers)
+    def args(self) -> tuple:
+        """Arguments of `sliding_update` after (x, yk, uk): the plan itself."""
+        return (self,)
 
 
 def sliding_plan(plan, dt: float, q, orders) -> SlidingPlan:
-    """Build the `SlidingPlan` of a cosine-weight `ModulatingPlan`."""
-    return SlidingPlan(plan, dt, np.asarray(q, float), np.asarray(orders))
+    """Build the `SlidingPlan` of a cosine-weight `ModulatingPlan` with the
+    quadrature weights `q` (M + 1) and the derivative order of each term."""
+    q, orders = np.asarray(q, float), np.ascontiguousarray(orders, np.int64)
+    M, n_w = plan.M, plan.K.shape[0]
+    dt = float(dt)
+    a = np.array([2 * math.pi * i / (M * dt) for i in range(n_w + 1)])
+    tau = (np.arange(M + 1) - M) * dt
+    ph = a[:, None] * tau[None, :]
+    w_even = float(q[2]) if M >= 2 else float(q[0])
+    w_odd = float(q[1])
+    corr = q - np.where(np.arange(M + 1) % 2 == 0, w_even, w_odd)
+    corr_idx = np.flatnonzero(corr != 0).astype(np.int64)
+    # (-1)**k q_j w_l^(k)(tau_j) by derivative order k = 0, 1, 2 (plan.K is
+    # per term; terms of one order share it), and the coefficients of g'
+    Kk = np.zeros((n_w, 3, M + 1))
+    for t, k in enumerate(orders):
+        Kk[:, k, :] = plan.K[:, t, :]
+    return SlidingPlan(
+        M=int(M), N_rts=int(plan.N_rts), n_w=int(n_w), deg=int(plan.powers.shape[1]),
+        n_unk=int(plan.S.shape[1]), dt=dt, a=a, c_tab=np.cos(ph), s_tab=np.sin(ph),
+        rot_c=np.cos(a * dt), rot_s=np.sin(a * dt), w_even=w_even, w_odd=w_odd,
+        corr_idx=corr_idx, corr_w=corr[corr_idx].copy(),
+        powers=np.ascontiguousarray(plan.powers, float), orders=orders,
+        S=np.ascontiguousarray(plan.S, float),
+        known=np.ascontiguousarray(plan.known, float),
+        row_w=np.ascontiguousarray(plan.weights, float), Kk=Kk,
+        dpowers=np.ascontiguousarray(plan.dpowers, float))
 
 
 def sliding_state_size(sp: SlidingPlan) -> int:
@@ -130,8 +153,9 @@ def _ring(x, base, L, head, age):
 
 
 @jit
-def _anchor(x, L, head, M, nf, deg, c_tab, s_tab, iE, iO, iU):
+def _anchor(x, head, p, iE, iO, iU):
     """Parity sums E, O and U directly from the window (newest M + 1 samples)."""
+    M, L, nf, deg, c_tab, s_tab = p.M, p.M + p.N_rts, p.n_w + 1, p.deg, p.c_tab, p.s_tab
     for f in range(nf):
         for p in range(deg):
             for k in range(2):
@@ -155,9 +179,10 @@ def _anchor(x, L, head, M, nf, deg, c_tab, s_tab, iE, iO, iU):
 
 
 @jit
-def _slide(x, y_old, u_old, y_new, u_new, M, nf, deg, c_tab, s_tab, rot_c, rot_s,
-           iE, iO, iU):
+def _slide(x, y_old, u_old, y_new, u_new, p, iE, iO, iU):
     """Move the sums on by one sample (see the module docstring)."""
+    M, nf, deg, c_tab, s_tab = p.M, p.n_w + 1, p.deg, p.c_tab, p.s_tab
+    rot_c, rot_s = p.rot_c, p.rot_s
     for f in range(nf):
         rc, rs = rot_c[f], -rot_s[f]  # e^{-j a dt}
         c0, s0 = c_tab[f, 0], s_tab[f, 0]
@@ -183,9 +208,12 @@ def _slide(x, y_old, u_old, y_new, u_new, M, nf, deg, c_tab, s_tab, rot_c, rot_s
 
 
 @jit
-def _rows(x, L, head, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd,
-          corr_idx, corr_w, powers, orders, S, known, iE, iO, iU, out):
+def _rows(x, head, p, iE, iO, iU, out):
     """Rows [A | b] (n_w, n_unk + 1) of the newest window from the sums."""
+    M, L, n_w, deg, n_unk, dt, a = p.M, p.M + p.N_rts, p.n_w, p.deg, p.n_unk, p.dt, p.a
+    c_tab, s_tab, w_even, w_odd = p.c_tab, p.s_tab, p.w_even, p.w_odd
+    corr_idx, corr_w, powers, orders, S, known = (p.corr_idx, p.corr_w, p.powers,
+                                                  p.orders, p.S, p.known)
     nf = n_w + 1
     C = np.empty((nf, deg, 2))
     for f in range(nf):
@@ -346,9 +374,7 @@ _se_window = jit(_se_window_loops) if HAVE_NUMBA else _se_window_numpy
 
 
 @jit
-def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
-                 rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
-                 S, known, row_w, Kk, dpowers) -> None:
+def sliding_step(x, yk, uk, p) -> None:
     """Advance the sliding modulating-function state by one sample, in place.
 
     State layout: ring buffers of y and u (L = M + N_rts each), the ring's
@@ -360,8 +386,9 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
     major: the covariance of theta including sigma2; SE_UNBOUNDED on the
     diagonal, 0 elsewhere, while not valid), then the outputs (theta, cond,
     valid, theta_se): theta_se = sqrt(diag(cov)) through `bounded_se`,
-    SE_UNBOUNDED while not valid.
+    SE_UNBOUNDED while not valid. `p`: the `SlidingPlan`.
     """
+    M, N_rts, n_w, deg, n_unk = p.M, p.N_rts, p.n_w, p.deg, p.n_unk
     L, nf = M + N_rts, n_w + 1
     ih = 2 * L
     iE = ih + 3
@@ -394,15 +421,13 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
         return
     since = x[ih + 2] + 1.0
     if count_old < M + 1 or since >= M:  # first full window, or re-anchor
-        _anchor(x, L, head, M, nf, deg, c_tab, s_tab, iE, iO, iU)
+        _anchor(x, head, p, iE, iO, iU)
         since = 0.0
     else:
-        _slide(x, y_old, u_old, yk, u_prev, M, nf, deg, c_tab, s_tab, rot_c, rot_s,
-               iE, iO, iU)
+        _slide(x, y_old, u_old, yk, u_prev, p, iE, iO, iU)
     x[ih + 2] = since
     rows = np.empty((n_w, n_unk + 1))
-    _rows(x, L, head, M, n_w, deg, n_unk, dt, a, c_tab, s_tab, w_even, w_odd,
-          corr_idx, corr_w, powers, orders, S, known, iE, iO, iU, rows)
+    _rows(x, head, p, iE, iO, iU, rows)
     if count >= L:
         Rz = np.zeros((n_unk, n_unk + 1))
         row = np.empty(n_unk + 1)
@@ -415,7 +440,7 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
                         row[col] = x[iR + win * blk + i * (n_unk + 1) + col]
                     else:
                         row[col] = rows[i, col]
-                    row[col] *= row_w[nr]
+                    row[col] *= p.row_w[nr]
                 for col in range(n_unk):
                     Aw[nr, col] = row[col]
                 qr_update(Rz, row, 1.0)
@@ -435,9 +460,9 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
         sigma2 = noise_variance(yw)
         x[isg] = sigma2
         if valid:
-            Hw = _ls_gain(Rz, Aw, row_w)
-            cpk = _order_coefficients(theta, S, known, orders, dpowers)
-            ZZ = _se_window(yw, M, N_rts, n_w, Kk, cpk, Hw)
+            Hw = _ls_gain(Rz, Aw, p.row_w)
+            cpk = _order_coefficients(theta, p.S, p.known, p.orders, p.dpowers)
+            ZZ = _se_window(yw, M, N_rts, n_w, p.Kk, cpk, Hw)
             for u in range(n_unk):
                 for v in range(n_unk):
                     x[ic + u * n_unk + v] = sigma2 * ZZ[u, v]
@@ -451,28 +476,20 @@ def sliding_step(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
 
 
 @jit
-def sliding_update(x, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
-                   rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
-                   S, known, row_w, Kk, dpowers):
+def sliding_update(x, yk, uk, p):
     """Update function of the block: `sliding_step` on a copy of the state."""
     xn = x.copy()
-    sliding_step(xn, yk, uk, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab, rot_c,
-                 rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders, S, known,
-                 row_w, Kk, dpowers)
+    sliding_step(xn, yk, uk, p)
     return xn
 
 
 @jit
-def sliding_sweep(y, u, n_state, M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
-                  rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders, S,
-                  known, row_w, Kk, dpowers):
+def sliding_sweep(y, u, n_state, p):
     """Offline: outputs (theta, cond, valid, theta_se) after each sample."""
-    n_out = 2 * n_unk + 2
+    n_out = 2 * p.n_unk + 2
     out = np.empty((y.shape[0], n_out))
     x = np.zeros(n_state)
     for k in range(y.shape[0]):
-        sliding_step(x, y[k], u[k], M, N_rts, n_w, deg, n_unk, dt, a, c_tab, s_tab,
-                     rot_c, rot_s, w_even, w_odd, corr_idx, corr_w, powers, orders,
-                     S, known, row_w, Kk, dpowers)
+        sliding_step(x, y[k], u[k], p)
         out[k] = x[n_state - n_out:]
     return out

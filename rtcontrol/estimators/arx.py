@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import control as ct
 import numpy as np
@@ -61,6 +62,7 @@ __all__ = [
     "arx_from_physical",
     "arx_solve",
     "arx_to_physical",
+    "ArxPlan",
     "arx_update",
     "estimate_linear",
 ]
@@ -306,9 +308,19 @@ def _is_glitch(row, Rz) -> bool:
     return ref > 0.0 and not big <= GLITCH_RATIO * ref
 
 
+class ArxPlan(NamedTuple):
+    """What `arx_update` needs (`ArxSettings.args`): the fading factor r,
+    the sample time, Tustin (else exact ZOH) conversion, and L, the samples
+    of the paper's window (rows + 2)."""
+
+    r: float
+    dt: float
+    tustin: bool
+    L: int
+
+
 @jit
-def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
-               L: int):
+def arx_update(x, yk: float, uk: float, p):
     """Update kernel of the ARX block: one sample into the recursive fit.
 
     Parameters
@@ -322,10 +334,10 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
         m_se, d_se, c_se, w0_se).
     yk, uk : float
         New sample: sensed position and held input.
-    r, dt, tustin : float, float, bool
-        Fading factor, sample time, Tustin (else exact ZOH) conversion.
-    L : int
-        Samples of the paper's window (rows + 2): estimates from then on.
+    p : ArxPlan
+        Fading factor r, sample time, Tustin (else exact ZOH) conversion, and
+        L, the samples of the paper's window (rows + 2): estimates from
+        then on (`ArxSettings.args`).
 
     Returns
     -------
@@ -352,6 +364,7 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
     estimate is biased, README "Noise robustness"), so these are the
     errors of the fit as least squares sees it.
     """
+    r, dt, tustin, L = p.r, p.dt, p.tustin, p.L
     xn = x.copy()
     count = min(x[24] + 1.0, float(L))
     xn[24] = count
@@ -408,13 +421,16 @@ def arx_update(x, yk: float, uk: float, r: float, dt: float, tustin: bool,
     return xn
 
 
+ArxPlan.kernel = arx_update
+
+
 @jit
-def _arx_sweep(y, u, r: float, dt: float, tustin: bool, L: int):
-    """Offline: the outputs `_OUTPUTS` after each sample."""
+def _arx_sweep(y, u, p):
+    """Offline: the outputs `_OUTPUTS` after each sample (`p`: `ArxPlan`)."""
     out = np.empty((y.shape[0], N_STATE - _IO))
     x = np.zeros(N_STATE)
     for k in range(y.shape[0]):
-        x = arx_update(x, y[k], u[k], r, dt, tustin, L)
+        x = arx_update(x, y[k], u[k], p)
         out[k] = x[_IO:]
     return out
 
@@ -458,9 +474,9 @@ class ArxSettings:
         return list(_OUTPUTS)
 
     def args(self) -> tuple:
-        """Arguments of `arx_update` after (x, y, u)."""
-        return (float(self.r), float(self.dt), self.conversion == "tustin",
-                window_rows(self.r, self.tau) + 2)
+        """Arguments of `arx_update` after (x, y, u): its `ArxPlan`."""
+        return (ArxPlan(float(self.r), float(self.dt), self.conversion == "tustin",
+                        window_rows(self.r, self.tau) + 2),)
 
     def block(self, name: str = "estimator"):
         return arx_estimator(self.dt, r=self.r, tau=self.tau,
@@ -532,11 +548,10 @@ def arx_estimator(
     dt = check_positive("dt", dt)
     L = window_rows(r, tau) + 2
     check_choice("conversion", conversion, CONVERSIONS)
-    tustin, r = conversion == "tustin", float(r)
+    plan = ArxPlan(float(r), dt, conversion == "tustin", L)
 
     def updfcn(t, x, u, params):
-        return arx_update(np.asarray(x, float), float(u[0]), float(u[1]), r, dt,
-                          tustin, L)
+        return arx_update(np.asarray(x, float), float(u[0]), float(u[1]), plan)
 
     def outfcn(t, x, u, params):
         return x[_IO:N_STATE]
@@ -583,7 +598,7 @@ def estimate_linear(
     check_choice("conversion", conversion, CONVERSIONS)
     L = window_rows(r, tau) + 2
     check_samples(t.size, L, f"window_rows(r={r}, tau={tau}) + 2")
-    out = _arx_sweep(y, u, float(r), dt, conversion == "tustin", L)
+    out = _arx_sweep(y, u, ArxPlan(float(r), dt, conversion == "tustin", L))
     out[out[:, 4] == 0, :4] = np.nan  # no estimate: no estimate, no cond
     est = {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
            "cond": out[:, 3], "valid": out[:, 4]}

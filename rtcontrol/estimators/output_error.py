@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -56,6 +57,8 @@ from .._jit import HAVE_NUMBA, jit, jit_inline
 from .._validation import check_integer, check_positive, check_record, check_sequence
 from ._se import bounded_se, read_se
 from ._oe_fit import (
+    FitStep,
+    fit_work,
     gauss_newton,
     residual,
     restart,
@@ -67,6 +70,7 @@ from ._oe_fit import (
 __all__ = [
     "MC_COND",
     "OE_OUTPUTS",
+    "OEPlan",
     "OESettings",
     "mc_identified",
     "estimate_output_error",
@@ -109,6 +113,21 @@ FD_STEP, MAX_STEP = 1e-6, 0.2
 
 N_MEMORY = 11  # iterate (3), anchor (3), sigma2, failed, anchored, streak, n_win
 N_OUT = len(OE_OUTPUTS)
+
+
+class OEPlan(NamedTuple):
+    """What `oe_update` needs (`OESettings.args`): the window L, the longest
+    window Lb, the samples n_min before a first fit, ln of the nominal
+    (m, d, c), the damping mu per unit noise-to-signal ratio, the trust
+    test's (1 + kappa)**2, and the fit's model and box (`FitStep`)."""
+
+    L: int
+    Lb: int
+    n_min: int
+    lt_nom: np.ndarray
+    mu: float
+    tol2: float
+    step: FitStep
 
 
 @jit
@@ -242,21 +261,22 @@ class OESettings:
         return oe_block(self, name=name)
 
     def args(self) -> tuple:
-        """Arguments of `oe_update` after (x, y, u)."""
+        """Arguments of `oe_update` after (x, y, u): its `OEPlan`."""
         lt_nom = np.log(np.asarray(self.nominal, float))
         w = math.log(self.ratio)
-        return (self.dt, self.L, self.window, self.n_min, lt_nom, lt_nom - w,
-                lt_nom + w, self.mu, (1 + self.kappa) ** 2, self.offset)
+        step = FitStep(float(self.dt), self.offset, lt_nom - w, lt_nom + w, FD_STEP,
+                       MAX_STEP)
+        return (OEPlan(int(self.L), int(self.window), int(self.n_min), lt_nom,
+                       float(self.mu), float((1 + self.kappa) ** 2), step),)
 
 
 # -- the tracker: one update per sample -----------------------------------------
 
 @jit
-def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1,
-         J, Js, maps, full_map):
+def _fit(lt, y, u, n0, n, sigma2, anchored, mu, step, w, full_map):
     """One Gauss-Newton step on the window, with the convergence test; its
-    noise maps into ``maps`` (`noise_maps`; ``unbounded``: a direction the
-    window does not identify at all).
+    noise maps into ``w.maps`` (`noise_maps`; ``unbounded``: a direction the
+    window does not identify at all). `step`, `w`: see `gauss_newton`.
 
     The damping scales with the noise-to-signal power ratio: noise-free data
     identify every direction, noisy data only the strong ones. Converged:
@@ -267,10 +287,8 @@ def _fit(lt, y, u, n0, n, dt, sigma2, anchored, mu, offset, lo, hi, z, X, r0, r1
     damping = 1e-14
     if anchored and 0 < power < math.inf:
         damping = max(mu * sigma2 / power, 1e-14)
-    new, rms, cond, se, V, s, scale = gauss_newton(lt, y, u, n0, n, dt, damping,
-                                                   FD_STEP, offset, MAX_STEP, lo, hi,
-                                                   z, X, r0, r1, J, Js)
-    unbounded = noise_maps(Js, V, s, scale, damping, n0, n, maps, full_map)
+    new, rms, cond, se, V, s, scale = gauss_newton(lt, y, u, n0, n, damping, step, w)
+    unbounded = noise_maps(w.Js, V, s, scale, damping, n0, n, w.maps, full_map)
     n0_noise = n1_noise = 0.0
     if sigma2 > 0:
         n0_noise = 3 * math.sqrt(sigma2) * se[0]
@@ -513,8 +531,9 @@ def _se_of(p, var, sigma2):
 
 
 @jit
-def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
-    """The tracker's update on windows y, u (Lb samples); writes the outputs.
+def _track(mem, y, u, p, out):
+    """The tracker's update on windows y, u (Lb samples; `p`: the `OEPlan`);
+    writes the outputs.
 
     `mem` is the memory (`memory_size`: `N_MEMORY` numbers, then the
     iterate's noise sensitivity H (3 x Lb) and covariance of samples gone
@@ -536,14 +555,8 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     Section 5.1); after a start, a restart or re-acquisition, the window's
     own (the undamped pseudo-inverse).
     """
-    z = np.empty(Lb)
-    r0 = np.empty(Lb)
-    r1 = np.empty(Lb)
-    X = np.empty((Lb, 3))
-    J = np.empty((Lb, 3))
-    Js = np.empty((Lb, 3))
-    A = np.empty((Lb, 4))
-    maps = np.empty((3, 3, Lb))
+    L, Lb, n_min, mu, tol2, step = p.L, p.Lb, p.n_min, p.mu, p.tol2, p.step
+    w = fit_work(Lb)
     lt, lt_ok = mem[0:3].copy(), mem[3:6].copy()
     sigma2, failed, anchored = mem[6], int(mem[7]), mem[8] > 0
     streak0 = mem[9]
@@ -557,13 +570,12 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
     n = n_win if failed == 0 else L
     if reacquiring:
         if anchored:
-            _, rms, cond, se, _, power, free = _fit(lt_ok, y, u, Lb - L, L, dt,
-                                                    sigma2, True, mu, offset, lo, hi,
-                                                    z, X, r0, r1, J, Js, maps, True)
+            _, rms, cond, se, _, power, free = _fit(lt_ok, y, u, Lb - L, L, sigma2,
+                                                    True, mu, step, w, True)
             if _fits(rms, sigma2, power, tol2):
                 nxt[0:3], nxt[3:6] = lt_ok, lt_ok
                 nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = sigma2, 0, 1, streak + 1, L
-                C[:, :] = advance(H, gone, maps, False)
+                C[:, :] = advance(H, gone, w.maps, False)
                 _write_outputs(out, lt_ok, cond, 1.0, _bounded(C, free), sigma2)
                 return nxt
         n = failed
@@ -579,14 +591,12 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
             return nxt
     n0 = Lb - n
     if failed and restart_due(n if failed < L else failed, n_min, L):
-        lt, _ = restart(lt, lt_ok, y, u, n0, n, dt, offset, lo, hi, RESTART_SPAN,
-                        RESTART_SPACING, z, X, r0, A)
+        lt, _ = restart(lt, lt_ok, y, u, n0, n, step, RESTART_SPAN, RESTART_SPACING, w)
     tracking = failed == 0
     cov = C.copy()  # of lt, the iterate this sample reports
-    new, rms, cond, se, ok, power, free = _fit(lt, y, u, n0, n, dt, sigma2, anchored,
-                                               mu, offset, lo, hi, z, X, r0, r1, J,
-                                               Js, maps, not tracking)
-    C[:, :] = advance(H, gone, maps, tracking)
+    new, rms, cond, se, ok, power, free = _fit(lt, y, u, n0, n, sigma2, anchored, mu,
+                                               step, w, not tracking)
+    C[:, :] = advance(H, gone, w.maps, tracking)
     if not tracking:  # a start point, not the end of a run of steps
         cov = _bounded(C, free)
     if (not reacquiring or not anchored) and 2 * window_count(y, n0, n) >= n:
@@ -629,8 +639,7 @@ def _track(mem, y, u, dt, L, Lb, n_min, lo, hi, mu, tol2, offset, out):
 
 
 @jit
-def oe_update(x, yk: float, uk: float, dt: float, L: int, Lb: int, n_min: int,
-              lt_nom, lo, hi, mu: float, tol2: float, offset: bool):
+def oe_update(x, yk: float, uk: float, p):
     """Update kernel of the output-error block: one sample into the fit.
 
     Parameters
@@ -639,10 +648,9 @@ def oe_update(x, yk: float, uk: float, dt: float, L: int, Lb: int, n_min: int,
         State, layout of `OESettings` (windows, count, memory, outputs).
     yk, uk : float
         New sample: sensed position and held input.
-    dt, L, Lb, n_min, lt_nom, lo, hi, mu, tol2, offset
-        `OESettings.args`: sample time, window, longest window, samples
-        before a first fit, ln of the nominal (m, d, c), the box of the
-        ln-iterates, damping, (1 + kappa)**2, offset elimination.
+    p : OEPlan
+        `OESettings.args`: windows, samples before a first fit, ln of the
+        nominal (m, d, c), damping, (1 + kappa)**2, the fit's model and box.
 
     Returns
     -------
@@ -650,6 +658,7 @@ def oe_update(x, yk: float, uk: float, dt: float, L: int, Lb: int, n_min: int,
         The next state; its outputs are the estimate tested on the window
         up to this sample (zeros, valid 0, until the first fit; never NaN).
     """
+    Lb = p.Lb
     ic = 2 * Lb
     xn = np.empty_like(x)
     xn[0:Lb - 1] = x[1:Lb]
@@ -662,11 +671,10 @@ def oe_update(x, yk: float, uk: float, dt: float, L: int, Lb: int, n_min: int,
         mem = x[ic + 1:ic + 1 + nm].copy()
     else:  # the start is a re-acquisition without anchor
         mem = np.zeros(nm)
-        mem[0:3], mem[3:6] = lt_nom, lt_nom
-        mem[7], mem[10] = 1.0, L
+        mem[0:3], mem[3:6] = p.lt_nom, p.lt_nom
+        mem[7], mem[10] = 1.0, p.L
     out = np.empty(N_OUT)
-    xn[ic + 1:ic + 1 + nm] = _track(mem, xn[0:Lb], xn[Lb:ic], dt, L, Lb, n_min, lo,
-                                    hi, mu, tol2, offset, out)
+    xn[ic + 1:ic + 1 + nm] = _track(mem, xn[0:Lb], xn[Lb:ic], p, out)
     if not math.isfinite(out[0] + out[1] + out[2]):
         out[:] = 0.0
         out[5:9] = bounded_se(math.inf)
@@ -674,24 +682,22 @@ def oe_update(x, yk: float, uk: float, dt: float, L: int, Lb: int, n_min: int,
     return xn
 
 
+OEPlan.kernel = oe_update
+
+
 @jit
-def _oe_sweep(y, u, n_state, dt, L, Lb, n_min, lt_nom, lo, hi, mu, tol2, offset):
+def _oe_sweep(y, u, n_state, p):
     """Offline: the block's outputs after each sample."""
     out = np.empty((y.shape[0], N_OUT))
     x = np.zeros(n_state)
-    i = 2 * Lb + 1 + memory_size(Lb)
+    i = 2 * p.Lb + 1 + memory_size(p.Lb)
     for k in range(y.shape[0]):
-        x = oe_update(x, y[k], u[k], dt, L, Lb, n_min, lt_nom, lo, hi, mu, tol2,
-                      offset)
+        x = oe_update(x, y[k], u[k], p)
         out[k] = x[i:i + N_OUT]
     return out
 
 
 # -- single windows (for tests and studies) ------------------------------------
-
-def _work(n):
-    return np.empty(n), np.empty((n, 3)), np.empty(n)
-
 
 def oe_residual(log_theta, y, u, dt: float, offset: bool = False):
     """Output-error residual of one window, initial state eliminated.
@@ -717,9 +723,10 @@ def oe_residual(log_theta, y, u, dt: float, offset: bool = False):
     y = np.ascontiguousarray(y, float)
     u = np.ascontiguousarray(u, float)
     lt = np.asarray(log_theta, float)
-    z, X, r = _work(y.size)
-    residual(lt[0], lt[1], lt[2], y, u, 0, y.size, float(dt), bool(offset), z, X, r)
-    return r
+    w = fit_work(y.size)
+    residual(lt[0], lt[1], lt[2], y, u, 0, y.size, float(dt), bool(offset), w.z, w.X,
+             w.r0)
+    return w.r0
 
 
 def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = FD_STEP,
@@ -759,11 +766,9 @@ def oe_step(log_theta, y, u, dt: float, *, mu: float = 1e-6, h: float = FD_STEP,
     n = y.size
     lo, hi = ((np.full(3, -math.inf), np.full(3, math.inf)) if box is None else
               (np.asarray(box[0], float), np.asarray(box[1], float)))
-    z, X, r0 = _work(n)
-    new, rms, cond = gauss_newton(np.array(log_theta, float), y, u, 0, n, float(dt),
-                                  float(mu), float(h), bool(offset), float(max_step),
-                                  lo, hi, z, X, r0, np.empty(n), np.empty((n, 3)),
-                                  np.empty((n, 3)))[:3]
+    step = FitStep(float(dt), bool(offset), lo, hi, float(h), float(max_step))
+    new, rms, cond = gauss_newton(np.array(log_theta, float), y, u, 0, n, float(mu),
+                                  step, fit_work(n))[:3]
     return new, rms, cond
 
 
