@@ -47,7 +47,9 @@ Public names, by module:
 """
 
 import importlib
+import importlib.abc
 import importlib.util
+import sys
 
 __version__ = "0.1.0"
 
@@ -55,48 +57,48 @@ __version__ = "0.1.0"
 # and the command line's argument parsing do not load python-control,
 # scipy or matplotlib
 _EXPORTS = {
-    "TrackingResult": "analysis",
-    "ekf_estimator": "baselines",
-    "compare": "comparison", "sweep": "sweeps", "random_points": "sweeps",
-    "autotune": "autotuning", "fault_campaign": "campaign", "gated": "gate",
-    "crlb": "bounds", "crlb_window": "bounds",
-    "controller": "controllers", "duffing_controller": "controllers",
-    "duffing_excitation": "controllers", "matching_excitation": "controllers",
+    "TrackingResult": "loops.results",
+    "ekf_estimator": "blocks.ekf",
+    "compare": "studies.comparison", "sweep": "studies.sweeps", "random_points": "studies.sweeps",
+    "autotune": "studies.autotune", "fault_campaign": "studies.campaign", "gated": "blocks.gate",
+    "crlb": "design.bounds", "crlb_window": "design.bounds",
+    "controller": "blocks.controllers", "duffing_controller": "blocks.controllers",
+    "duffing_excitation": "blocks.controllers", "matching_excitation": "blocks.controllers",
     "arx_estimator": "estimators", "arx_from_physical": "estimators",
     "arx_solve": "estimators", "arx_to_physical": "estimators",
     "estimate_linear": "estimators", "estimate_modulating": "estimators",
     "estimate_output_error": "estimators", "modulating_estimator": "estimators",
     "modulating_solve": "estimators", "oe_estimator": "estimators",
     "oe_step": "estimators",
-    "simulate_batch": "fast", "simulate_run": "fast", "Tracker": "tracker",
+    "simulate_batch": "loops.compiled", "simulate_run": "loops.compiled", "Tracker": "loops.tracker",
     "declare_initial_state": "initial", "initial_state": "initial",
-    "loop_parts": "assembly", "simulate": "loops",
-    "DUFFING_SIGNALS": "loops", "LOOP_SIGNALS": "loops",
-    "duffing_initial_state": "loops", "duffing_loop": "loops",
-    "linear_initial_state": "loops", "linear_loop": "loops",
-    "simulate_duffing": "loops", "simulate_linear": "loops",
+    "loop_parts": "loops.assembly", "simulate": "loops.python_control",
+    "DUFFING_SIGNALS": "loops.python_control", "LOOP_SIGNALS": "loops.python_control",
+    "duffing_initial_state": "loops.python_control", "duffing_loop": "loops.python_control",
+    "linear_initial_state": "loops.python_control", "linear_loop": "loops.python_control",
+    "simulate_duffing": "loops.python_control", "simulate_linear": "loops.python_control",
     "Model": "models", "Term": "models", "duffing_model": "models",
     "duffing_offset_model": "models",
     "linear_model": "models", "vanderpol_model": "models",
-    "high_gain_observer": "observers", "luenberger_gain": "observers",
-    "luenberger_observer": "observers",
-    "modified_duffing": "plants", "spring_mass_damper": "plants",
+    "high_gain_observer": "blocks.observers", "luenberger_gain": "blocks.observers",
+    "luenberger_observer": "blocks.observers",
+    "modified_duffing": "blocks.plants", "spring_mass_damper": "blocks.plants",
     "plot_comparison": "plotting", "plot_identifiability": "plotting",
     "plot_observer": "plotting", "plot_parameters": "plotting",
     "plot_response": "plotting", "plot_result": "plotting", "plot_sweep": "plotting",
     "plot_velocity": "plotting",
-    "chebyshev_lowpass": "safety", "energy_residual": "safety",
-    "rate_limited_filter": "safety", "safety_filter": "safety",
+    "chebyshev_lowpass": "blocks.safety", "energy_residual": "blocks.safety",
+    "rate_limited_filter": "blocks.safety", "safety_filter": "blocks.safety",
     "oscillator_zoh": "sampling", "rk4_step": "sampling", "sampled_plant": "sampling",
     "zoh_matrices": "sampling",
-    "DuffingScenario": "scenarios", "JUMP_GRID": "scenarios",
-    "LinearScenario": "scenarios", "StepSchedule": "scenarios",
-    "TwoMassScenario": "scenarios",
-    "TwoMassResult": "twomass", "simulate_twomass": "twomass",
-    "twomass_loop": "twomass", "plot_twomass": "plotting",
-    "mismatch_system": "tuning", "observer_error_system": "tuning",
-    "observer_filter": "tuning", "observer_poles": "tuning", "pole_sweep": "tuning",
-    "velocity_noise_gain": "tuning",
+    "DuffingScenario": "loops.scenarios", "JUMP_GRID": "loops.scenarios",
+    "LinearScenario": "loops.scenarios", "StepSchedule": "loops.scenarios",
+    "TwoMassScenario": "loops.scenarios",
+    "TwoMassResult": "loops.twomass", "simulate_twomass": "loops.twomass",
+    "twomass_loop": "loops.twomass", "plot_twomass": "plotting",
+    "mismatch_system": "design.observer_tuning", "observer_error_system": "design.observer_tuning",
+    "observer_filter": "design.observer_tuning", "observer_poles": "design.observer_tuning", "pole_sweep": "design.observer_tuning",
+    "velocity_noise_gain": "design.observer_tuning",
 }
 
 
@@ -129,6 +131,46 @@ __all__ = [
     "vanderpol_model",
     "velocity_noise_gain", "zoh_matrices",
 ]
+
+
+#: Module paths of earlier versions -> where the module lives now: importing
+#: an old path gives the module itself (`_Moved`), so code and pickles that
+#: name the old path keep working.
+MOVED = {
+    "plants": "blocks.plants", "sensor": "blocks.sensor", "actuator": "blocks.actuator",
+    "gate": "blocks.gate", "observers": "blocks.observers",
+    "controllers": "blocks.controllers", "safety": "blocks.safety", "pll": "blocks.pll",
+    "baselines": "blocks.ekf", "mimo_blocks": "blocks.modal",
+    "registry": "loops.registry", "scenarios": "loops.scenarios",
+    "assembly": "loops.assembly", "fast": "loops.compiled", "tracker": "loops.tracker",
+    "analysis": "loops.results", "twomass": "loops.twomass",
+    "metrics": "studies.metrics", "sweeps": "studies.sweeps",
+    "comparison": "studies.comparison", "campaign": "studies.campaign",
+    "autotuning": "studies.autotune", "tuning": "design.observer_tuning",
+    "bounds": "design.bounds", "identification": "design.identification",
+}
+
+
+class _Moved(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Finds ``rtcontrol.<old>`` (`MOVED`) as the module at its new path."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        head, _, old = fullname.partition(".")
+        if head == __name__ and old in MOVED:
+            return importlib.util.spec_from_loader(fullname, self)
+        return None
+
+    def create_module(self, spec):
+        module = importlib.import_module(f"{__name__}.{MOVED[spec.name.partition('.')[2]]}")
+        self.spec = module.__spec__  # importlib sets the old path's next
+        return module
+
+    def exec_module(self, module):  # the module ran at its new path
+        module.__spec__ = self.spec
+
+
+if not any(isinstance(f, _Moved) for f in sys.meta_path):
+    sys.meta_path.append(_Moved())
 
 
 def __getattr__(name: str):

@@ -1,8 +1,8 @@
 """Valid values of the blocks' string settings, without the numerical stack.
 
-The blocks own these choices and re-export them (`rtcontrol.controllers.AUX`,
+The blocks own these choices and re-export them (`rtcontrol.blocks.controllers.AUX`,
 `rtcontrol.estimators.arx.CONVERSIONS`, ...); they are written here so that
-`rtcontrol.scenarios`, and through it the command line's argument checks,
+`rtcontrol.loops.scenarios`, and through it the command line's argument checks,
 can validate a setting without importing python-control or scipy.
 """
 

@@ -4,7 +4,7 @@
 identity: the kernels are plain Python/NumPy either way, written with
 explicit scalar loops (no BLAS calls, no pairwise sums) so that the compiled
 and the interpreted kernel do the same floating-point operations in the same
-order. The python-control blocks and the fast driver (`rtcontrol.fast`) call
+order. The python-control blocks and the fast driver (`rtcontrol.loops.compiled`) call
 the same decorated functions, so within one process both paths run the same
 code. Compiled code is cached on disk (``__pycache__``): the compile time
 is paid once per installation, not per run (benchmarks/README.md).

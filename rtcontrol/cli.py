@@ -48,7 +48,7 @@ __all__ = ["main"]
 
 
 from .errors import SimulationError  # noqa: E402
-from .registry import ENGINES, LOOPS  # noqa: E402
+from .loops.registry import ENGINES, LOOPS  # noqa: E402
 
 
 class UsageError(Exception):
@@ -114,7 +114,7 @@ RUN_ESTIMATORS = {k: kind.estimators for k, kind in LOOPS.items()}
 
 
 def _loops(command: str) -> list:
-    """The loops a command takes (`rtcontrol.registry.LoopKind.commands`)."""
+    """The loops a command takes (`rtcontrol.loops.registry.LoopKind.commands`)."""
     return [k for k, kind in LOOPS.items() if command in kind.commands]
 ESTIMATE_ESTIMATORS = {"linear": ("oe", "arx", "modulating"),
                        "duffing": ("modulating",), "vanderpol": ("modulating",),
@@ -357,7 +357,7 @@ def _run(args) -> int:
     estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
     cls = LOOPS[args.model].scenario_class
     scenario = cls(**parse_settings(args.settings, cls))
-    from .fast import simulate_run
+    from .loops.compiled import simulate_run
     result = simulate_run(scenario, estimator=estimator, engine=args.engine,
                           noise=args.noise, seed=args.seed,
                           progress=None if not args.quiet else False)
@@ -386,7 +386,7 @@ def _track(args) -> int:
     """
     import json
 
-    from .tracker import Tracker
+    from .loops.tracker import Tracker
 
     if args.checkpoint:
         _check_writable("checkpoint", args.checkpoint)
@@ -437,7 +437,7 @@ def _track(args) -> int:
 
 
 def _compare(args) -> int:
-    from .comparison import compare
+    from .studies.comparison import compare
 
     cls = LOOPS[args.model].scenario_class
     scenario = cls(**parse_settings(args.settings, cls))
@@ -524,7 +524,7 @@ def _finish_study(args, result, lines) -> int:
 
 
 def _sweep(args) -> int:
-    from .sweeps import sweep
+    from .studies.sweeps import sweep
 
     estimator, cls, scenario = _study(args)
     grid = {}
@@ -552,7 +552,7 @@ def _sweep(args) -> int:
 
 
 def _tune(args) -> int:
-    from .autotuning import autotune
+    from .studies.autotune import autotune
 
     estimator, cls, scenario = _study(args)
     knobs = {}
@@ -579,7 +579,7 @@ def _tune(args) -> int:
 
 
 def _analyze(args) -> int:
-    from .tuning import observer_report
+    from .design.observer_tuning import observer_report
 
     cls = LOOPS[args.model].scenario_class
     s = cls(**parse_settings(args.settings, cls))
@@ -608,7 +608,7 @@ def _analyze(args) -> int:
 
 def _estimate_model(args) -> int:
     from .estimators.modulating import estimate_modulating
-    from .identification import auto_window, batch_estimate, validate
+    from .design.identification import auto_window, batch_estimate, validate
     from .io import load_recording, write_columns
     from .model_parser import parse_model
 
@@ -728,7 +728,7 @@ def _estimate_builtin(args) -> int:
     from .estimators.output_error import estimate_output_error
     from .io import read_recording, write_columns
     from .models import duffing_model, linear_model, vanderpol_model
-    from .scenarios import LinearScenario
+    from .loops.scenarios import LinearScenario
 
     estimator = _estimator(args.model, args.estimator, ESTIMATE_ESTIMATORS)
     data = None

@@ -14,7 +14,7 @@ scenario; a block that declares nothing starts at zero.
 
 `control.input_output_response` cannot be told to use a declaration; pass
 ``initial_state=initial_state(loop, scenario)``, or run the loop with
-`rtcontrol.loops.simulate`, which does so and refuses a loop that would
+`rtcontrol.loops.python_control.simulate`, which does so and refuses a loop that would
 start at rest (`at_rest`).
 """
 

@@ -19,22 +19,21 @@ pole pair per mode) and the matching excitation of one mode
 (`modal_excitation`: the SISO law of Section 3.1 in modal coordinates, the
 force shaped M phi_i) are the loop's pieces.
 
-The loop built from these pieces: `rtcontrol.twomass` (its blocks in
-`rtcontrol.mimo_blocks`, its estimator `rtcontrol.estimators.mimo_oe`).
+The loop built from these pieces: `rtcontrol.loops.twomass` (its blocks in
+`rtcontrol.blocks.modal`, its estimator `rtcontrol.estimators.mimo_oe`).
 """
 
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
 
 import numpy as np
 
 from ._validation import check_positive
 
-__all__ = ["TWOMASS_PARAMETERS", "TwoMassPlantSettings", "initial_deflection", "chain_matrices", "check_modes", "mechanical_state_space",
-           "modal_analysis", "modal_excitation", "observer_gain", "twomass_matrices",
-           "twomass_parameters", "twomass_plant"]
+__all__ = ["TWOMASS_OUTPUTS", "TWOMASS_PARAMETERS", "chain_matrices", "check_modes",
+           "initial_deflection", "mechanical_state_space", "modal_analysis",
+           "observer_gain", "twomass_matrices", "twomass_parameters"]
 
 #: The physical parameters of the two-mass system, in this order.
 TWOMASS_PARAMETERS = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
@@ -134,53 +133,6 @@ def _twomass_zoh(values: tuple, dt: float):
     return zoh_matrices(A, B, dt)
 
 
-def twomass_plant(schedule=None, *, m1: float = 100e-9, m2: float = 120e-9,
-                  c1: float = 30.0, c12: float = 4.0, c2: float = 30.0,
-                  d1: float = 3e-5, d2: float = 3e-5, name: str = "plant"):
-    """The two-mass system as a continuous `control.NonlinearIOSystem`.
-
-    States ``['q1', 'q2', 'v1', 'v2']``, inputs ``['u1', 'u2']``, outputs
-    ``['x1', 'x2', 'v1', 'v2', 'm1', 'm2', 'c1', 'c12', 'c2', 'd1', 'd2']``
-    (the true positions and velocities, and the true parameters, as in
-    `rtcontrol.plants`; a sensor makes y1, y2 of x1, x2).
-    `schedule(t) -> dict` overrides the parameters over time; its ``model``
-    (`rtcontrol.plants.PlantModel`) carries the exact ZOH map, so
-    `rtcontrol.sampling.sampled_plant` samples it exactly, the parameters
-    frozen at each interval's midpoint. Defaults: around Table 1, modes at
-    16.3e3 and 18.9e3 rad/s (16 % apart), Q 63 and 65.
-    """
-    import control as ct
-
-    from .plants import PlantModel
-
-    values = dict(m1=m1, m2=m2, c1=c1, c12=c12, c2=c2, d1=d1, d2=d2)
-    twomass_matrices(**values)  # checks
-
-    def _p(p):
-        return tuple(float(p[k]) for k in TWOMASS_PARAMETERS)
-
-    def rhs(x, u, p):
-        A, B, _ = mechanical_state_space(*twomass_matrices(*_p(p)))
-        return A @ np.asarray(x, float) + B @ np.asarray(u, float)
-
-    def output(x, u, p):
-        return np.concatenate([np.asarray(x, float), _p(p)])
-
-    model = PlantModel(TWOMASS_PARAMETERS, rhs, output, schedule,
-                       zoh=lambda p, dt: _twomass_zoh(_p(p), float(dt)))
-
-    def updfcn(t, x, u, params):
-        return rhs(x, u, model.parameters(t, params))
-
-    def outfcn(t, x, u, params):
-        return output(x, u, model.parameters(t, params))
-
-    sys = ct.nlsys(updfcn, outfcn, inputs=["u1", "u2"], outputs=TWOMASS_OUTPUTS,
-                   states=["q1", "q2", "v1", "v2"], params=values, name=name)
-    sys.model = model
-    return sys
-
-
 def initial_deflection(s) -> np.ndarray:
     """q at t = 0 of a `TwoMassScenario`: each tracked mode at its set point
     (the nominal shapes, largest entry x0), at rest, as the SISO loop starts
@@ -188,43 +140,6 @@ def initial_deflection(s) -> np.ndarray:
     M, D, K = twomass_matrices(*(getattr(s, p) for p in TWOMASS_PARAMETERS))
     _, _, phi = modal_analysis(M, D, K)
     return sum(s.x0 * phi[:, i] / np.max(np.abs(phi[:, i])) for i in s.tracked_modes)
-
-
-@dataclass(frozen=True)
-class TwoMassPlantSettings:
-    """The sampled two-mass plant of a `TwoMassScenario`: its schedule and
-    initial parameters; it starts at `initial_deflection`, at rest."""
-
-    dt: float
-    schedule: object
-    values: tuple  # the seven parameters at t = 0, TWOMASS_PARAMETERS order
-
-    @classmethod
-    def from_scenario(cls, s) -> "TwoMassPlantSettings":
-        return cls(float(s.dt), s.schedule,
-                   tuple(float(getattr(s, p)) for p in TWOMASS_PARAMETERS))
-
-    def state_labels(self) -> list:
-        return ["q1", "q2", "v1", "v2"]
-
-    def input_labels(self) -> list:
-        return ["u1", "u2"]
-
-    def output_labels(self) -> list:
-        """The true positions and velocities, and the true parameters."""
-        return list(TWOMASS_OUTPUTS)
-
-    def initial_state(self, scenario) -> np.ndarray:
-        return np.array([*initial_deflection(scenario), 0.0, 0.0])
-
-    def block(self, name: str = "plant"):
-        """`twomass_plant` sampled exactly (`rtcontrol.sampling.sampled_plant`)."""
-        from .initial import declare_initial_state
-        from .sampling import sampled_plant
-
-        plant = twomass_plant(self.schedule, **dict(zip(TWOMASS_PARAMETERS, self.values)))
-        return declare_initial_state(sampled_plant(plant, self.dt, name=name),
-                                     self.initial_state)
 
 
 def modal_analysis(M, D, K):
@@ -311,33 +226,3 @@ def observer_gain(Phi, C, omega, rate, dt: float) -> np.ndarray:
     return L
 
 
-def modal_excitation(q, v, M, D, K, phi, mode: int, x_set: float, eta: float = 1.0,
-                     amp_gain: float = 10.0):
-    """The matching excitation of Section 3.1 for one mode: (F, Omega).
-
-    In mass-normalised modal coordinates (`modal_analysis`'s shapes phi)
-    mode i is the oscillator eta_i'' + 2 zeta_i w_i eta_i' + w_i**2 eta_i =
-    phi_i^T u; the force u = M phi_i f reaches mode i alone (phi_j^T M phi_i
-    = 0), so the SISO law (`rtcontrol.controllers.matching_excitation`,
-    m = 1, d = phi_i^T D phi_i, c = phi_i^T K phi_i) on the modal state
-    (phi_i^T M q, phi_i^T M v) gives f's phasor. The set point `x_set` is
-    the mode's largest physical amplitude (its modal amplitude x_set /
-    max |phi_i|).
-
-    Returns
-    -------
-    F : ndarray of complex, shape (n,)
-        Force phasors: u(t) = Re{F exp(j Omega (t - t_a))}.
-    Omega : float
-    """
-    from ._validation import check_integer
-    from .controllers import matching_excitation
-
-    check_integer("mode", mode, 0, np.asarray(phi).shape[1] - 1)
-    p = np.asarray(phi)[:, mode]
-    Mp = np.asarray(M) @ p
-    eta_q, eta_v = float(Mp @ np.asarray(q, float)), float(Mp @ np.asarray(v, float))
-    d_i, c_i = float(p @ np.asarray(D) @ p), float(p @ np.asarray(K) @ p)
-    f, Omega = matching_excitation(eta_q, eta_v, 1.0, d_i, c_i, eta,
-                                   x_set / np.max(np.abs(p)), amp_gain)
-    return Mp * f, Omega

@@ -10,7 +10,7 @@
 
 Results are taken as they come (anything with ``t``, signals by name,
 ``quantity``, ``parameters``, ``hold_spans``): this module imports no result
-or loop module, so that `rtcontrol.analysis.TrackingResult.plot` can import
+or loop module, so that `rtcontrol.loops.results.TrackingResult.plot` can import
 it (tests/test_layering.py).
 """
 
@@ -136,7 +136,7 @@ def plot_comparison(comparison):
 
     Parameters
     ----------
-    comparison : rtcontrol.comparison.ComparisonResult
+    comparison : rtcontrol.studies.comparison.ComparisonResult
     """
     tracked, reported = comparison.tracked, comparison.reported
     fig, axes = plt.subplots(len(tracked) + 1, 1, figsize=(8, 2.4 * (len(tracked) + 1)),
@@ -177,7 +177,7 @@ def plot_sweep(result, x: str | None = None, y=None):
 
     Parameters
     ----------
-    result : rtcontrol.sweep.SweepResult
+    result : rtcontrol.studies.sweeps.SweepResult
     x : str, optional
         Setting on the horizontal axis (default: the first swept one, else
         the noise).
@@ -185,12 +185,10 @@ def plot_sweep(result, x: str | None = None, y=None):
         Metrics, one panel each (default: ``settle1`` and ``ss_<q>`` of each
         tracked quantity).
     """
-    from .registry import LOOPS
-
     rows = result.rows
     x = (result.settings[0] if result.settings else "noise") if x is None else x
     if y is None:
-        y = ["settle1"] + [f"ss_{q}" for q in LOOPS[result.model].tracked]
+        y = ["settle1"] + [f"ss_{q}" for q in result.tracked]
     y = [y] if isinstance(y, str) else list(y)
     others = [c for c in (*result.settings, "estimator", "noise") if c != x]
     groups: dict = {}
@@ -250,7 +248,7 @@ def plot_observer(m: float, d: float, c: float, delta_obs: float, dt: float,
     """
     import control as ct
 
-    from .tuning import observer_filter, pole_sweep, velocity_noise_gain
+    from .design.observer_tuning import observer_filter, pole_sweep, velocity_noise_gain
 
     delta, w0 = d / (2 * m), np.sqrt(c / m)
     sweep = np.geomspace(delta, 3 * w0, 40) if sweep is None else np.asarray(sweep)

@@ -111,7 +111,7 @@ def zoh_step(Phi, Gamma, x, u: float):
     """Return ``Phi @ x + Gamma * u`` by explicit sums (kernel of the plant).
 
     Written out rather than ``@`` so that the python-control block and the
-    fast driver (`rtcontrol.fast`) do the same operations in the same order
+    fast driver (`rtcontrol.loops.compiled`) do the same operations in the same order
     (a BLAS call may fuse multiply and add).
     """
     n = x.shape[0]
@@ -172,7 +172,7 @@ def rk4_pair(f, x, v, a0, am, a1, h: float, p):
     """Advance the state (x, v) by one classical RK4 step of size `h`.
 
     The one RK4 of the package: the sampled plants, the simulated models of
-    `rtcontrol.identification` and `rk4_step` call it.
+    `rtcontrol.design.identification` and `rk4_step` call it.
 
     Parameters
     ----------
@@ -255,7 +255,7 @@ def sampled_plant(
     ----------
     plant : `control.NonlinearIOSystem`
         Continuous-time plant (``dt=0``). If it carries a
-        `rtcontrol.plants.PlantModel` in ``plant.model``, its parameters are
+        `rtcontrol.blocks.plants.PlantModel` in ``plant.model``, its parameters are
         frozen at each interval midpoint; if that model has an exact ZOH map
         and `substeps` is None, the map is used.
     dt : float
@@ -280,7 +280,7 @@ def sampled_plant(
 
     Examples
     --------
-    >>> from rtcontrol.plants import spring_mass_damper
+    >>> from rtcontrol.blocks.plants import spring_mass_damper
     >>> sys = sampled_plant(spring_mass_damper(), dt=3.6e-6)
     >>> sys.dt, sys.output_labels
     (3.6e-06, ['x', 'v', 'm', 'd', 'c'])

@@ -1,30 +1,26 @@
 """Layering of the package: imports go down, never in a circle.
 
-Every module of `rtcontrol` has a layer; a module imports only modules of
-its own layer or below (counting the imports inside functions, which are
-executed just as well, only later). From the bottom:
+The package is a few packages by role and some modules at the top; each
+has a layer, and a module imports only from its own layer or below
+(counting the imports inside functions, which are executed just as well,
+only later). From the bottom:
 
 0. foundations: ``_jit``, ``_validation``, ``_choices``, ``errors``,
    ``initial`` (the initial states blocks declare)
-1. models and data: ``models``, ``model_parser``, ``io``
-2. blocks, each a kernel plus its python-control factory: ``sampling``,
-   ``plants``, ``observers``, ``controllers``, ``safety``, ``estimators``
-   (and its modules), ``baselines``, ``sensor``, ``actuator``, ``gate``,
-   ``pll`` (the PLL baseline's kernels), ``mimo`` (several degrees of freedom),
-   ``mimo_blocks`` (the two-mass loop's hold, observer, controller)
-3. settings, the loop descriptions and offline paths: ``scenarios``,
-   ``registry`` (the loop kinds), ``assembly`` (a loop's block settings),
-   ``identification``, ``bounds`` (Cramér–Rao bounds)
-4. observer design on the blocks (systems, no loop runs): ``tuning``
-5. figures, on duck-typed results (imports no result module): ``plotting``
-6. results and metrics: ``analysis`` (``TrackingResult.plot`` imports
-   ``plotting``, one layer down)
-7. loop drivers: ``loops``, ``fast``, ``tracker`` (the loop without its
-   plant, sample by sample), ``twomass`` (the two-mass loop)
-8. studies over many runs: ``metrics`` (one run's figures), ``sweeps``
-   (``sweep`` on an executor), ``comparison`` (``compare``,
-   ``delta_obs_study``), ``campaign`` (the fault campaign), ``autotuning``
-9. entry points: ``cli``, ``__main__``; the catalogue ``rtcontrol`` itself
+1. models and data: ``models``, ``model_parser``, ``io``, ``sampling``,
+   ``mimo`` (several degrees of freedom, modal coordinates)
+2. ``estimators``: the parameter estimators, each a kernel plus its block
+3. ``blocks``: plants, sensor, actuator, gate, observers, controllers,
+   safety, the PLL and EKF baselines, the two-mass loop's modal blocks
+4. ``design``: observer tuning, Cramér–Rao bounds, identification (no loop
+   runs)
+5. ``plotting``: figures, on duck-typed results (imports no result module)
+6. ``loops``: inside it, from the bottom: the descriptions (``registry``,
+   ``scenarios``, ``assembly``), ``results`` (whose ``plot`` imports
+   ``plotting``, one layer down), the engines (``python_control``,
+   ``compiled``, ``tracker``, ``twomass``)
+7. ``studies``: many runs (metrics, sweeps, comparison, campaign, autotune)
+8. entry points: ``cli``, ``__main__``; the catalogue ``rtcontrol`` itself
    imports its names lazily, by string.
 
 Importing ``a.b.c`` also runs the package ``a.b`` first, so that package is an
@@ -51,17 +47,21 @@ ROOT = pathlib.Path(rtcontrol.__file__).parent
 
 LAYERS = {
     0: ("_jit", "_validation", "_choices", "errors", "initial"),
-    1: ("models", "model_parser", "io"),
-    2: ("sampling", "plants", "observers", "controllers", "safety", "estimators",
-        "sensor", "actuator", "gate",
-        "baselines", "pll", "mimo", "mimo_blocks"),
-    3: ("scenarios", "registry", "assembly", "identification", "bounds"),
-    4: ("tuning",),
+    1: ("models", "model_parser", "io", "sampling", "mimo"),
+    2: ("estimators",),
+    3: ("blocks",),
+    4: ("design",),
     5: ("plotting",),
-    6: ("analysis",),
-    7: ("loops", "fast", "tracker", "twomass"),
-    8: ("metrics", "sweeps", "comparison", "campaign", "autotuning"),
-    9: ("cli", "__main__", ""),
+    6: ("loops",),
+    7: ("studies",),
+    8: ("cli", "__main__", ""),
+}
+
+#: Layers inside a package, where its modules depend on each other in order
+#: (any other package's modules form one layer)
+INNER = {
+    "loops": {0: ("", "registry", "scenarios", "assembly"), 1: ("results",),
+              2: ("python_control", "compiled", "tracker", "twomass")},
 }
 
 
@@ -137,13 +137,19 @@ def find_cycle(graph: dict) -> list:
     return []
 
 
-def layer_of(module: str) -> int:
-    """Layer of a dotted module name (a subpackage's modules share its layer)."""
+def layer_of(module: str) -> tuple:
+    """(layer, layer inside its package) of a dotted module name."""
     rel = module.split(".")[1:]
     top = rel[0] if rel else ""
     for layer, names in LAYERS.items():
         if top in names:
-            return layer
+            inner = INNER.get(top)
+            if inner is None:
+                return layer, 0
+            sub = rel[1] if len(rel) > 1 else ""
+            for k, subs in inner.items():
+                if sub in subs:
+                    return layer, k
     raise KeyError(module)
 
 
@@ -154,10 +160,10 @@ def test_cycle_finder_finds_a_cycle_and_no_false_one():
 
 def test_graph_sees_imports_inside_functions():
     graph = import_graph()
-    # analysis imports plotting only inside TrackingResult.plot
-    assert "rtcontrol.plotting" in graph["rtcontrol.analysis"]
-    # an absolute submodule import also runs its package
-    assert "rtcontrol.estimators" in graph["rtcontrol.identification"]
+    # results imports plotting only inside TrackingResult.plot
+    assert "rtcontrol.plotting" in graph["rtcontrol.loops.results"]
+    # a submodule import also runs its package
+    assert "rtcontrol.estimators" in graph["rtcontrol.design.identification"]
 
 
 def test_package_has_no_import_cycle():
@@ -167,7 +173,7 @@ def test_package_has_no_import_cycle():
 
 def test_every_module_has_a_layer():
     missing = [m for m in import_graph() if not _has_layer(m)]
-    assert not missing, f"add these modules to LAYERS in {__file__}: {missing}"
+    assert not missing, f"add these modules to LAYERS or INNER in {__file__}: {missing}"
 
 
 def _has_layer(module: str) -> bool:
@@ -210,10 +216,12 @@ def test_import_rtcontrol_imports_neither_pyplot_nor_control():
     assert "control" not in modules
 
 
-def test_scenarios_import_without_the_numerical_stack():
+@pytest.mark.parametrize("path", ["rtcontrol.loops.scenarios", "rtcontrol.scenarios"],
+                         ids=["path", "earlier-path"])
+def test_scenarios_import_without_the_numerical_stack(path):
     # the CLI checks --set values by building the scenario: it must be light
-    rc, _, modules = _imported_at_runtime("-c", "import rtcontrol.scenarios")
-    assert rc == 0 and "rtcontrol.scenarios" in modules
+    rc, _, modules = _imported_at_runtime("-c", f"import {path}")
+    assert rc == 0 and path in modules
     heavy = sorted(m for m in modules if m.split(".")[0] in ("control", "scipy",
                                                              "matplotlib"))
     assert not heavy, f"import rtcontrol.scenarios loads {heavy[:5]}"
@@ -242,3 +250,13 @@ def test_help_exits_0():
     # loose: catches an import of the numerical stack on a loaded machine only
     # roughly; the 0.5 s goal is measured in benchmarks/README.md
     assert elapsed < 5.0
+
+
+@pytest.mark.parametrize("old", sorted(rtcontrol.MOVED))
+def test_an_earlier_module_path_is_the_module_at_its_new_path(old):
+    import importlib
+
+    new = importlib.import_module(f"rtcontrol.{rtcontrol.MOVED[old]}")
+    assert importlib.import_module(f"rtcontrol.{old}") is new
+    assert getattr(rtcontrol, old) is new
+    assert new.__spec__.name == new.__name__ == f"rtcontrol.{rtcontrol.MOVED[old]}"

@@ -237,7 +237,8 @@ def test_output_error_refusals_name_the_setting():
 
 
 def test_overdamped_modes_and_bad_mode_indices_are_refused():
-    from rtcontrol.mimo import modal_analysis, modal_excitation
+    from rtcontrol.blocks.modal import modal_excitation
+    from rtcontrol.mimo import modal_analysis
     from rtcontrol.scenarios import TwoMassScenario
 
     M, D, K = twomass_matrices(**{**TRUE, "d1": 1.0})
@@ -262,7 +263,7 @@ def test_sampled_two_mass_plant_is_the_exact_zoh_through_parameter_steps():
     # code path: equal to rounding, 1e-12 of the amplitude)
     import control as ct
 
-    from rtcontrol.mimo import twomass_plant
+    from rtcontrol.blocks.plants import twomass_plant
     from rtcontrol.sampling import sampled_plant
 
     n = 600
@@ -339,7 +340,8 @@ def _drive_mode(M, D, K, mode, n=5000, N_exc=50, x_set=0.02):
     the true state; returns (driven mode's amplitude, the other's) over the
     last half, relative to x_set."""
     from rtcontrol.controllers import harmonic_sample
-    from rtcontrol.mimo import modal_analysis, modal_excitation
+    from rtcontrol.blocks.modal import modal_excitation
+    from rtcontrol.mimo import modal_analysis
     from rtcontrol.sampling import zoh_matrices
 
     A, B, _ = mechanical_state_space(M, D, K)

@@ -7,7 +7,7 @@ The least-squares problem is solved with column scaling and a thin SVD
 (1e4-1e7) and normal equations would square that. `scaled_svd` (the
 factors) and `scaled_solve` (the solution) are that solver for every batch
 least-squares problem of the package: `weighted_lstsq` here, the batch
-identification of `rtcontrol.identification`.
+identification of `rtcontrol.design.identification`.
 
 The recursive form (`qr_update`, `qr_solve`) keeps the triangular factor
 R and Q^T b of the weighted problem instead of the rows: each new row enters
@@ -64,7 +64,7 @@ def scaled_svd(A):
     """Return the column norms of `A` and the thin SVD of `A` scaled by them.
 
     The one column-scaled SVD of the package: `weighted_lstsq`, the batch
-    identification (`rtcontrol.identification.batch_estimate`) and the
+    identification (`rtcontrol.design.identification.batch_estimate`) and the
     output-error steps factor their systems here.
 
     Parameters

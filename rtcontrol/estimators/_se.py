@@ -10,7 +10,7 @@ unbounded standard error.
 A python-control signal must be finite: `control.interconnect` multiplies
 every output by its connection weight, and 0 * inf = NaN. So a block writes
 an unbounded (or not computable) standard error as `SE_UNBOUNDED`, and
-`rtcontrol.analysis.TrackingResult` reads it back as inf (and as NaN where
+`rtcontrol.loops.results.TrackingResult` reads it back as inf (and as NaN where
 the estimate itself is not valid, like ``<p>_hat``).
 """
 

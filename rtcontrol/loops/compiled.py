@@ -1,7 +1,7 @@
 """Compiled driver of the tracking loops: the blocks' kernels in one loop.
 
-The loop is built from its description (`rtcontrol.assembly.loop_parts`),
-the same one the python-control loop (`rtcontrol.loops`) is built from: one
+The loop is built from its description (`rtcontrol.loops.assembly.loop_parts`),
+the same one the python-control loop (`rtcontrol.loops.python_control`) is built from: one
 loop over the samples calls, in the order ``input_output_response``
 evaluates them (all outputs from the states, then every update), the
 *same* kernels the blocks call, with the arguments their settings objects
@@ -22,7 +22,7 @@ plain Python. `simulate_batch` runs many seeds or settings and returns one
 `TrackingResult` per run, with the signals, names and CSV of a single run.
 
 Engines (``engine=``, CLI ``--engine``): ``'python-control'`` (the
-reference, every estimator), ``'fast'`` (what `rtcontrol.registry.LOOPS`
+reference, every estimator), ``'fast'`` (what `rtcontrol.loops.registry.LOOPS`
 lists as compiled), ``'auto'`` (default): ``'fast'`` where it applies, else
 ``'python-control'``.
 """
@@ -35,25 +35,25 @@ from typing import NamedTuple
 import control as ct
 import numpy as np
 
-from ._jit import HAVE_NUMBA, jit, jit_inline, plan_update
-from ._validation import check_integer
-from .analysis import TrackingResult
+from .._jit import HAVE_NUMBA, jit, jit_inline, plan_update
+from .._validation import check_integer
+from .results import TrackingResult
 from .assembly import INSTRUMENT, loop_parts
-from .controllers import controller_output, duffing_update, matching_update
-from .errors import SimulationError
-from .estimators._sliding import sliding_step
-from .estimators.modulating import duffing_estimates
-from .loops import LOOP_INPUTS, _progress
-from .observers import high_gain_update, luenberger_update
-from .plants import duffing_rk4
-from .pll import pll_signals, pll_update
+from ..blocks.controllers import controller_output, duffing_update, matching_update
+from ..errors import SimulationError
+from ..estimators._sliding import sliding_step
+from ..estimators.modulating import duffing_estimates
+from .python_control import LOOP_INPUTS, _progress
+from ..blocks.observers import high_gain_update, luenberger_update
+from ..blocks.plants import duffing_rk4
+from ..blocks.pll import pll_signals, pll_update
 from .registry import ENGINES, loop_kind, resolve, resolve_engine
-from .actuator import applied_force, saturated
-from .gate import gate_fit, gate_output, gate_update
-from .safety import energy_hold_update, hold_output, rate_hold_update, tracked_se
-from .sampling import oscillator_zoh, zoh_step
+from ..blocks.actuator import applied_force, saturated
+from ..blocks.gate import gate_fit, gate_output, gate_update
+from ..blocks.safety import energy_hold_update, hold_output, rate_hold_update, tracked_se
+from ..sampling import oscillator_zoh, zoh_step
 from .scenarios import DuffingScenario, LinearScenario
-from .sensor import sensor_output
+from ..blocks.sensor import sensor_output
 
 __all__ = ["ENGINES", "HAVE_NUMBA", "resolve_engine", "simulate_batch",
            "simulate_duffing_fast", "simulate_linear_fast", "simulate_run"]
@@ -130,7 +130,7 @@ def _write_signals(out, pos, u, xo, est, filt, sat, ok):
 
 @jit_inline
 def _gate(y, xg, xo, gate_args):
-    """The gate of a sample (`rtcontrol.gate`): (y_used, ok, y_fit), its
+    """The gate of a sample (`rtcontrol.blocks.gate`): (y_used, ok, y_fit), its
     state advanced in place; `gate_args` is (its update's arguments, its
     ``mask``), y_fit what estimator and safety read (`gate_fit`). A
     non-finite y is a lost sample."""
@@ -258,7 +258,7 @@ def _duffing_run(timepts, noise, lost, true, states, plant_args, sensor_args,
 @jit_inline
 def _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, out):
     """One sample of the linear loop with the PLL + AGC baseline
-    (`rtcontrol.pll`) without its plant; see `_linear_sample`. The PLL's
+    (`rtcontrol.blocks.pll`) without its plant; see `_linear_sample`. The PLL's
     outputs (`pll_signals`: u, xhat, vhat, the estimates, held) from its
     state `xl`, the gate's from y and the lock-in's xhat, then the PLL's
     update with the gate's ``y_used``, ``ok``. Returns u."""
@@ -297,8 +297,8 @@ def _pll_run(timepts, noise, lost, true, states, plant_args, sensor_args, sample
 
 def _sample_kernel(parts):
     """(per-sample kernel without the plant, its state blocks) of a loop
-    description (`rtcontrol.tracker`): the kernel its registry entry names
-    (`rtcontrol.registry.LoopKind.kernels`), its blocks those of the
+    description (`rtcontrol.loops.tracker`): the kernel its registry entry names
+    (`rtcontrol.loops.registry.LoopKind.kernels`), its blocks those of the
     description with state, but the instrument's (`INSTRUMENT`), in loop
     order."""
     sample = resolve(parts.kind.kernels[parts.estimator][1])
@@ -320,7 +320,7 @@ def _pll_args(parts) -> tuple:
     """`_pll_sample`'s settings: gate, actuator, the PLL's outputs and update
     (the PLL writes its signals, then sat and ok: the loop's sample outputs in
     that order, checked here by name)."""
-    from .pll import PLL_SIGNALS
+    from ..blocks.pll import PLL_SIGNALS
 
     st = parts.settings
     if [*PLL_SIGNALS, "sat", "ok"] != parts.kind.sample_outputs:
@@ -380,7 +380,7 @@ def _linear_args(parts) -> tuple:
 
 class _Plan:
     """Everything the driver needs for one scenario and estimator, built once
-    from its loop description (`rtcontrol.assembly.loop_parts`): the blocks'
+    from its loop description (`rtcontrol.loops.assembly.loop_parts`): the blocks'
     initial states and kernel arguments, the true-parameter series."""
 
     def __init__(self, scenario, estimator: str | None = None):
@@ -531,8 +531,8 @@ def simulate_run(scenario=None, *, estimator: str | None = None,
     """One run of `scenario`'s loop on the engine `resolve_engine` picks.
 
     `scenario` is a LinearScenario (default: Table 1), a DuffingScenario or
-    a TwoMassScenario (python-control only, `rtcontrol.twomass`);
-    `estimator` defaults to the loop's (`rtcontrol.registry.LOOPS`);
+    a TwoMassScenario (python-control only, `rtcontrol.loops.twomass`);
+    `estimator` defaults to the loop's (`rtcontrol.loops.registry.LOOPS`);
     `kw` as in `simulate_linear` (noise, seed, progress, chunks).
     """
     scenario = LinearScenario() if scenario is None else scenario
@@ -568,7 +568,7 @@ def simulate_batch(
     noise : float, optional
         Sensor noise standard deviation where a setting gives none.
     estimator : str, optional
-        Default: the loop's (`rtcontrol.registry.LOOPS`).
+        Default: the loop's (`rtcontrol.loops.registry.LOOPS`).
     engine : str, optional
         As in `resolve_engine` (per setting).
     progress : bool, optional

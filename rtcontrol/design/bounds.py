@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from ._validation import check_positive, check_record
+from .._validation import check_positive, check_record
 
 __all__ = ["allan_bound", "crlb", "crlb_duffing_window", "crlb_window"]
 
@@ -72,7 +72,7 @@ def allan_bound(tau, dt: float, noise: float, amplitude: float, m: float, d: flo
     float or ndarray
         Relative Allan deviation of omega_0.
     """
-    from ._validation import check_noise
+    from .._validation import check_noise
 
     for name, v in (("dt", dt), ("amplitude", amplitude), ("m", m), ("d", d), ("c", c)):
         check_positive(name, v)
@@ -108,8 +108,8 @@ def crlb_window(y, u, dt: float, m: float, d: float, c: float, noise: float, *,
         ``w0``, ``d``: the bounds of the relative standard deviations
         sd(omega_0)/omega_0 and sd(d)/d (inf where not identified).
     """
-    from .estimators._oe_fit import FitStep, fit_work, gauss_newton
-    from .estimators.output_error import FD_STEP
+    from ..estimators._oe_fit import FitStep, fit_work, gauss_newton
+    from ..estimators.output_error import FD_STEP
 
     t = np.arange(np.asarray(y).size) * check_positive("dt", dt)
     _, u, y, _ = check_record(t, u, y, min_samples=10)
@@ -124,7 +124,7 @@ def crlb_window(y, u, dt: float, m: float, d: float, c: float, noise: float, *,
 
 
 def _duffing_response(x0, u, D, eps, a2, a3, dt, substeps):
-    from .plants import duffing_rk4
+    from ..blocks.plants import duffing_rk4
 
     x = np.array(x0, float)
     y = np.empty(u.size)

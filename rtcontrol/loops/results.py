@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from .estimators._se import read_se
+from ..estimators._se import read_se
 
 __all__ = [
     "CSV_COLUMNS",
@@ -130,7 +130,7 @@ def excitation_level(t, y, omega, window: int) -> np.ndarray:
 class LoopResult:
     """What every loop's result offers, with the same names and signatures
     (`TrackingResult` for the linear and Duffing loops,
-    `rtcontrol.twomass.TwoMassResult`).
+    `rtcontrol.loops.twomass.TwoMassResult`).
 
     A result gives its sample times `t`, signals by name (``result['x']``),
     the constant-parameter `segments`, and `quantity` (a tracked quantity's
@@ -276,7 +276,7 @@ class TrackingResult(LoopResult):
     def to_csv(self, path, se: bool = False) -> None:
         """Write one row per sample with `columns` (`se`: with the standard
         errors) as header."""
-        from .io import write_columns
+        from ..io import write_columns
         write_columns(path, {c: self[c] for c in self.columns(se)})
 
     def hold_spans(self) -> list:
@@ -371,5 +371,5 @@ class TrackingResult(LoopResult):
     # -- plots --------------------------------------------------------------
     def plot(self, **kwargs):
         """Plot the paper's figures for this run in one figure."""
-        from .plotting import plot_result
+        from ..plotting import plot_result
         return plot_result(self, **kwargs)

@@ -27,9 +27,9 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from ._validation import check_choice, check_positive
-from .observers import luenberger_gain
-from .sampling import oscillator_zoh
+from .._validation import check_choice, check_positive
+from ..blocks.observers import luenberger_gain
+from ..sampling import oscillator_zoh
 
 __all__ = [
     "RULES",
@@ -221,16 +221,16 @@ def _central_jacobian(fun, x0, h: float) -> np.ndarray:
 def tracking_core(scenario) -> ct.InterconnectedSystem:
     """Plant, sensor, observer and controller with the estimates as inputs.
 
-    The linear loop of `rtcontrol.loops.linear_loop` with estimator and
+    The linear loop of `rtcontrol.loops.python_control.linear_loop` with estimator and
     safety logic cut out: inputs ``['noise', 'm_f', 'd_f', 'c_f']`` (held
     constant: the converged estimates), outputs ``['x', 'v', 'xhat', 'vhat',
     'u']``. Its N_exc-sample map is smooth, unlike the loop's (the safety
     logic switches), so it can be linearised.
     """
-    from .controllers import controller
-    from .observers import luenberger_observer
-    from .plants import spring_mass_damper
-    from .sampling import sampled_plant
+    from ..blocks.controllers import controller
+    from ..blocks.observers import luenberger_observer
+    from ..blocks.plants import spring_mass_damper
+    from ..sampling import sampled_plant
 
     s = scenario
     plant = sampled_plant(spring_mass_damper(None, m=s.m, d=s.d, c=s.c), s.dt)
@@ -283,7 +283,7 @@ def update_map_eigenvalues(scenario, *, rel: float = 1e-6) -> np.ndarray:
         phase, by design); the observer error contributes about
         exp(-delta_obs N_exc dt); < 1 elsewhere means locally stable.
     """
-    from .controllers import controller_state
+    from ..blocks.controllers import controller_state
 
     s = scenario
     core = tracking_core(s)
@@ -315,7 +315,7 @@ def observer_report(scenario) -> dict:
 
     Linear scenario: the model (m, d, c) of the initial true parameters;
     Duffing: its linear part (1, 2D, 1). delta_obs is the scenario's, or
-    its rule (`rtcontrol.observers.delta_obs_of`).
+    its rule (`rtcontrol.blocks.observers.delta_obs_of`).
 
     Returns
     -------
@@ -324,7 +324,7 @@ def observer_report(scenario) -> dict:
         poles_discrete, poly_continuous, poly_discrete, gain_continuous,
         noise_gain``.
     """
-    from .observers import delta_obs_of
+    from ..blocks.observers import delta_obs_of
 
     s = scenario
     if s.kind == "duffing":

@@ -34,7 +34,7 @@ Everything is computed on the values the controller uses (``*_f``).
 `delta_obs_study` compares observer rates the same way: it simulates the
 linear loop once per delta_obs and reports the observer's error after the
 steps (`observer_merit`) next to the estimates' settling. It lives here, not
-in `rtcontrol.tuning`: observer design builds systems, studies run loops.
+in `rtcontrol.design.observer_tuning`: observer design builds systems, studies run loops.
 """
 
 from __future__ import annotations
@@ -45,12 +45,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import check_noise
+from .._validation import check_noise
 from .metrics import estimator_cost, observer_merit, run_metrics  # noqa: F401
-from .assembly import loop_parts
-from .registry import LOOPS, loop_kind
+from ..loops.assembly import loop_parts
+from ..loops.registry import LOOPS, loop_kind
 from .sweeps import aligned, sweep
-from .tuning import velocity_noise_gain
+from ..design.observer_tuning import velocity_noise_gain
 
 __all__ = ["ComparisonResult", "compare", "delta_obs_study", "estimator_cost",
            "observer_merit", "run_metrics"]
@@ -96,7 +96,7 @@ class ComparisonResult:
 
     def plot(self):
         """Estimates of every method over time, and error versus noise."""
-        from .plotting import plot_comparison
+        from ..plotting import plot_comparison
         return plot_comparison(self)
 
 
@@ -116,7 +116,7 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
         Default: the paper's table.
     methods : sequence of str, optional
         Default: every estimator the loop supports, then its variants
-        (`rtcontrol.registry.LoopKind.methods`: the linear loop adds
+        (`rtcontrol.loops.registry.LoopKind.methods`: the linear loop adds
         ``'oe+free'``, the observer-free drive; any ``'<estimator>+free'``
         but ``'pll+free'`` may be asked for).
     progress : bool, optional

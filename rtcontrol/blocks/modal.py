@@ -1,8 +1,8 @@
 """The two-mass loop's hold, observer and controller blocks.
 
 Each block's settings object owns its kernel, state layout and
-python-control block, as the SISO blocks do (`rtcontrol.safety`,
-`rtcontrol.observers`, `rtcontrol.controllers`); `rtcontrol.twomass`
+python-control block, as the SISO blocks do (`rtcontrol.blocks.safety`,
+`rtcontrol.blocks.observers`, `rtcontrol.blocks.controllers`); `rtcontrol.loops.twomass`
 joins them.
 
 - `ModalHoldSettings`: the safety logic. The model in use (``<p>_f``) takes
@@ -13,9 +13,9 @@ joins them.
 - `ModalObserverSettings`: the observer of the n-DOF ZOH model rebuilt from
   the model in use, poles placed per mode (`rtcontrol.mimo.observer_gain`).
 - `ModalControllerSettings`: every N_exc samples the matching excitation of
-  each tracked mode (`rtcontrol.mimo.modal_excitation`, Section 3.1 in modal
+  each tracked mode (`modal_excitation`, Section 3.1 in modal
   coordinates), superposed; each force component is held with the ZOH
-  midpoint correction of `rtcontrol.controllers.harmonic_value`.
+  midpoint correction of `rtcontrol.blocks.controllers.harmonic_value`.
 """
 
 from __future__ import annotations
@@ -25,10 +25,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import check_integer, check_nonnegative, check_positive
-from .initial import declare_initial_state
-from .mimo import (TWOMASS_PARAMETERS, initial_deflection, mechanical_state_space,
-                   modal_analysis, modal_excitation, observer_gain, twomass_matrices)
+from .._validation import check_integer, check_nonnegative, check_positive
+from ..initial import declare_initial_state
+from .controllers import matching_excitation
+from ..mimo import (TWOMASS_PARAMETERS, initial_deflection, mechanical_state_space,
+                   modal_analysis, observer_gain, twomass_matrices)
 
 __all__ = ["ModalControllerSettings", "ModalHoldSettings", "ModalObserverSettings",
            "model_in_use"]
@@ -50,7 +51,7 @@ def model_in_use(theta: tuple, dt: float, obs_ratio: float):
     """(M, D, K, Phi, Gamma, L_obs, omega, shapes) of parameters `theta`: the
     ZOH model, its observer gain (decay rate ``obs_ratio * omega_i`` per
     mode) and its modes; cached, since the model changes only at a fit."""
-    from .sampling import zoh_matrices
+    from ..sampling import zoh_matrices
 
     M, D, K = twomass_matrices(*theta)
     A, B, C = mechanical_state_space(M, D, K)
@@ -58,6 +59,37 @@ def model_in_use(theta: tuple, dt: float, obs_ratio: float):
     omega, _, phi = modal_analysis(M, D, K)
     L = observer_gain(Phi, C, omega, obs_ratio * omega, dt)
     return M, D, K, Phi, Gam, L, omega, phi
+
+
+
+def modal_excitation(q, v, M, D, K, phi, mode: int, x_set: float, eta: float = 1.0,
+                     amp_gain: float = 10.0):
+    """The matching excitation of Section 3.1 for one mode: (F, Omega).
+
+    In mass-normalised modal coordinates (`modal_analysis`'s shapes phi)
+    mode i is the oscillator eta_i'' + 2 zeta_i w_i eta_i' + w_i**2 eta_i =
+    phi_i^T u; the force u = M phi_i f reaches mode i alone (phi_j^T M phi_i
+    = 0), so the SISO law (`rtcontrol.blocks.controllers.matching_excitation`,
+    m = 1, d = phi_i^T D phi_i, c = phi_i^T K phi_i) on the modal state
+    (phi_i^T M q, phi_i^T M v) gives f's phasor. The set point `x_set` is
+    the mode's largest physical amplitude (its modal amplitude x_set /
+    max |phi_i|).
+
+    Returns
+    -------
+    F : ndarray of complex, shape (n,)
+        Force phasors: u(t) = Re{F exp(j Omega (t - t_a))}.
+    Omega : float
+    """
+    from .._validation import check_integer
+    check_integer("mode", mode, 0, np.asarray(phi).shape[1] - 1)
+    p = np.asarray(phi)[:, mode]
+    Mp = np.asarray(M) @ p
+    eta_q, eta_v = float(Mp @ np.asarray(q, float)), float(Mp @ np.asarray(v, float))
+    d_i, c_i = float(p @ np.asarray(D) @ p), float(p @ np.asarray(K) @ p)
+    f, Omega = matching_excitation(eta_q, eta_v, 1.0, d_i, c_i, eta,
+                                   x_set / np.max(np.abs(p)), amp_gain)
+    return Mp * f, Omega
 
 
 @dataclass(frozen=True)
@@ -119,7 +151,7 @@ class ModalHoldSettings:
 
     def input_labels(self) -> list:
         """The fit's parameters, its modal standard errors, fitted, consistent."""
-        from .estimators.mimo_oe import MODAL
+        from ..estimators.mimo_oe import MODAL
 
         return ([f"{p}_est" for p in TWOMASS_PARAMETERS]
                 + [f"{q}_se" for q in MODAL] + ["fitted", "consistent"])
@@ -210,7 +242,7 @@ class ModalControllerSettings:
     x_set : float
         Set point of each tracked mode's largest physical amplitude in m.
     eta, amp_gain : float
-        As `rtcontrol.controllers.matching_excitation`.
+        As `rtcontrol.blocks.controllers.matching_excitation`.
     obs_ratio : float
         The observer's (the model in use is shared, `model_in_use`).
 

@@ -6,9 +6,9 @@
 
 joined with `control.interconnect` by signal name and run with
 `control.input_output_response` (`simulate_twomass`). The blocks: the
-sampled `rtcontrol.mimo.twomass_plant`; the windowed output-error fit of
+sampled `rtcontrol.blocks.plants.twomass_plant`; the windowed output-error fit of
 the seven parameters (`rtcontrol.estimators.mimo_oe.MimoOESettings`); the
-hold, observer and controller of `rtcontrol.mimo_blocks`. Only the
+hold, observer and controller of `rtcontrol.blocks.modal`. Only the
 python-control driver runs this loop: the compiled driver's kernels are the
 SISO loops' (their fit is a 3-parameter solve), and the MIMO fit is numpy
 linear algebra that a compiled loop would not speed up (1-20
@@ -32,8 +32,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .analysis import LoopResult
-from .mimo import TWOMASS_PARAMETERS, modal_analysis, twomass_matrices
+from .results import LoopResult
+from ..mimo import TWOMASS_PARAMETERS, modal_analysis, twomass_matrices
 
 __all__ = ["P_SE_MAX", "TwoMassResult", "simulate_twomass", "twomass_loop",
            "twomass_initial_state"]
@@ -47,7 +47,7 @@ P_SE_MAX = 0.05
 def twomass_loop(s):
     """The closed loop of a `TwoMassScenario` as a `control.InterconnectedSystem`
     (inputs ``noise1, noise2``; outputs: every block's signals), built from
-    its description (`rtcontrol.assembly.loop_parts`)."""
+    its description (`rtcontrol.loops.assembly.loop_parts`)."""
     import control as ct
 
     from .assembly import loop_parts
@@ -67,7 +67,7 @@ def twomass_initial_state(loop, s) -> np.ndarray:
     velocity unknown: zero), controller designed there at t = 0 from the
     nominal model, estimator empty, safety at the nominal model (held): the
     blocks' declared states (`rtcontrol.initial.initial_state`)."""
-    from .initial import initial_state
+    from ..initial import initial_state
 
     return initial_state(loop, s)
 
@@ -83,8 +83,8 @@ def simulate_twomass(s=None, *, estimator: str = "oe", noise: float = 0.0,
     `control.input_output_response` to show progress on stderr (default:
     when stderr is a terminal).
     """
-    from ._validation import check_choice, check_integer, check_nonnegative
-    from .loops import RUN_ERRORS, run_chunks
+    from .._validation import check_choice, check_integer, check_nonnegative
+    from .python_control import RUN_ERRORS, run_chunks
     from .registry import LOOPS
     from .scenarios import TwoMassScenario
 
@@ -92,7 +92,7 @@ def simulate_twomass(s=None, *, estimator: str = "oe", noise: float = 0.0,
     check_choice("estimator", estimator, LOOPS["twomass"].estimators)
     noise = check_nonnegative("noise", noise)
     chunks = check_integer("chunks", chunks, 1)
-    from .sensor import SensorSettings
+    from ..blocks.sensor import SensorSettings
 
     loop = twomass_loop(s)
     x = twomass_initial_state(loop, s)
@@ -112,7 +112,7 @@ def simulate_twomass(s=None, *, estimator: str = "oe", noise: float = 0.0,
 
 class TwoMassResult(LoopResult):
     """A two-mass run: `signals` (name -> array over `t`), the scenario,
-    noise and seed; the figures of `rtcontrol.analysis.LoopResult` over the
+    noise and seed; the figures of `rtcontrol.loops.results.LoopResult` over the
     tracked modes' frequencies and damping ratios (``w1, zeta1, ...``).
     Columns: the module docstring."""
 
@@ -189,7 +189,7 @@ class TwoMassResult(LoopResult):
 
     def to_csv(self, path, se: bool = False) -> None:
         """Write one row per sample with `columns` (`se`: with the extras)."""
-        from .io import write_columns
+        from ..io import write_columns
 
         write_columns(path, {c: self.signals[c] for c in self.columns(se)})
 
@@ -206,7 +206,7 @@ class TwoMassResult(LoopResult):
     def plot(self, **kwargs):
         """Modal frequencies (true and used), damping ratios, amplitudes and
         forces over time, in one figure (`rtcontrol.plotting.plot_twomass`)."""
-        from .plotting import plot_twomass
+        from ..plotting import plot_twomass
 
         return plot_twomass(self, **kwargs)
 

@@ -1,11 +1,11 @@
 """The loop without its plant, one sample at a time: an instrument's driver.
 
 `Tracker` is one more driver of the loop description
-(`rtcontrol.assembly.loop_parts`): per sample ``u = tr.step(y)`` takes the
+(`rtcontrol.loops.assembly.loop_parts`): per sample ``u = tr.step(y)`` takes the
 sensed position y at t_k and returns the force u to hold over
 [t_k, t_{k+1}), the row alignment of the CSV contract. The estimators with a
 compiled kernel (`oe`, `arx`, `modulating`) run the same per-sample kernel
-as the compiled simulator (`rtcontrol.fast`), so a Tracker fed a plant step
+as the compiled simulator (`rtcontrol.loops.compiled`), so a Tracker fed a plant step
 by step reproduces the simulated loop bit for bit (and `pll`, the PLL
 baseline, likewise); the EKF runs its
 python-control block.
@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from .actuator import saturated
+from ..blocks.actuator import saturated
 from .assembly import INSTRUMENT, evaluation_order, loop_parts
 from .registry import loop_kind
 
@@ -70,7 +70,7 @@ class Tracker:
         Settings of the loop (default: Table 1); its plant, schedule and
         t_sim are not used.
     estimator : str, optional
-        Default: the loop's (`rtcontrol.registry.LOOPS`).
+        Default: the loop's (`rtcontrol.loops.registry.LOOPS`).
     noise : float, optional
         Sensor noise standard deviation the EKF is tuned for.
 
@@ -82,7 +82,7 @@ class Tracker:
         Names of `row`: ``t, u, y, xhat, vhat``, the raw estimates, the used
         estimates, ``held``, ``sat`` (the force sits at u_max),
         ``lost`` (1: the sample was not used, lost or rejected by the
-        innovation gate, `rtcontrol.gate`).
+        innovation gate, `rtcontrol.blocks.gate`).
 
     Examples
     --------
@@ -95,7 +95,7 @@ class Tracker:
 
     def __init__(self, scenario=None, *, estimator: str | None = None,
                  noise: float = 0.0):
-        from .fast import _sample_args, _sample_kernel
+        from .compiled import _sample_args, _sample_kernel
         from .scenarios import LinearScenario
 
         scenario = LinearScenario() if scenario is None else scenario
@@ -114,7 +114,7 @@ class Tracker:
             # python-control blocks of the same description, without the
             # instrument's, each from its declared state, in the order their
             # signals need
-            from .initial import initial_state
+            from ..initial import initial_state
 
             blocks = [b for b in parts.blocks(self.noise) if b.name not in INSTRUMENT]
             self._blocks = evaluation_order(blocks, parts.feedthrough())

@@ -48,11 +48,11 @@ import control as ct
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from ._validation import check_integer, check_positive
-from .initial import declare_initial_state
-from .models import duffing_force
-from .estimators._se import SE_UNBOUNDED, bounded_se
-from .sampling import rk4_step
+from .._validation import check_integer, check_positive
+from ..initial import declare_initial_state
+from ..models import duffing_force
+from ..estimators._se import SE_UNBOUNDED, bounded_se
+from ..sampling import rk4_step
 
 __all__ = ["EKFModel", "EKF_INPUTS", "duffing_ekf", "duffing_ekf_model", "ekf_estimator",
            "ekf_initial_state", "ekf_se", "ekf_step", "ekf_tuning", "linear_ekf",
@@ -285,7 +285,7 @@ def ekf_estimator(
     -------
     ekf : `control.NonlinearIOSystem`
         Inputs ``['y', 'u']`` (or, given ``inputs`` of three names, a third:
-        0 where the sample is not to be used, `rtcontrol.gate`; a
+        0 where the sample is not to be used, `rtcontrol.blocks.gate`; a
         non-finite y is not used either), outputs ``['xhat', 'vhat', *[f'{p}_hat'],
         'cond', 'valid', *[f'{q}_se']]``: the prior estimate at t_k (from y
         up to k-1), the reported parameters, the condition number of the

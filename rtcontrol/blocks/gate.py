@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import interpreted, jit
-from .initial import declare_initial_state, declared_initial_state
+from .._jit import interpreted, jit
+from ..initial import declare_initial_state, declared_initial_state
 
 __all__ = ["GATE_FLOOR", "GateSettings", "gate_fit", "gate_output", "gate_update",
            "gated"]
@@ -80,7 +80,7 @@ def gate_fit(y_used: float, ok: float, mask: bool) -> float:
 
 @dataclass(frozen=True)
 class GateSettings:
-    """Settings of the gate of a scenario (`rtcontrol.scenarios.Hardware`);
+    """Settings of the gate of a scenario (`rtcontrol.loops.scenarios.Hardware`);
     ``gate`` and ``span`` inf when off. With ``mask`` (`masking`: the linear
     loop's windows) the blocks in `MASKED` read NaN where a sample is not
     used (`gate_fit`), else they read the prediction."""

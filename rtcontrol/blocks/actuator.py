@@ -1,7 +1,7 @@
 """The actuator: the force the plant receives, and whether it was limited.
 
 The controller bounds its own force to +-u_max (the limit it knows,
-`rtcontrol.controllers.controller_output`); the actuator may clip it
+`rtcontrol.blocks.controllers.controller_output`); the actuator may clip it
 further to +-u_hidden_max, a limit the loop does not know (the estimator
 then sees the commanded force, not the applied one). ``sat`` is 1 where the
 force was limited by either.
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import jit
+from .._jit import jit
 
 __all__ = ["ActuatorSettings", "applied_force", "saturated"]
 

@@ -25,16 +25,16 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
-from ._jit import interpreted
-from ._validation import (
+from .._jit import interpreted
+from .._validation import (
     check_choice,
     check_integer,
     check_record,
 )
-from .estimators._fading import scaled_solve, scaled_svd
-from .estimators.modulating import INPUTS, modulating_plan, modulating_rows
-from .models import Model
-from .sampling import rk4_pair
+from ..estimators._fading import scaled_solve, scaled_svd
+from ..estimators.modulating import INPUTS, modulating_plan, modulating_rows
+from ..models import Model
+from ..sampling import rk4_pair
 
 __all__ = ["BatchEstimate", "auto_window", "band_limited", "batch_estimate",
            "simulate_model", "validate"]

@@ -1,8 +1,8 @@
 """The tracking loops rtcontrol runs: one entry per loop kind.
 
 Everything that answers "which loop runs which estimator" reads this table:
-the command line, the drivers (`rtcontrol.loops` on python-control,
-`rtcontrol.fast` compiled), `compare` and the observer tools. A scenario
+the command line, the drivers (`rtcontrol.loops.python_control` on python-control,
+`rtcontrol.loops.compiled` compiled), `compare` and the observer tools. A scenario
 names its loop (``scenario.kind``), so no caller guesses the kind from the
 scenario's type or fields. The module imports nothing numerical, so the
 command line can check its arguments before python-control is loaded.
@@ -18,9 +18,9 @@ __all__ = ["DUFFING_SIGNALS", "ENGINES", "LOOPS", "LOOP_SIGNALS", "LoopKind", "T
 #: Signals of the linear loop (Section 3, Figure 2): the estimator's outputs
 #: end with the standard errors of its raw estimates (``*_se``,
 #: `rtcontrol.estimators._se`; omega_0 = sqrt(c/m) has its own); then
-#: ``sat`` (the force was limited, `rtcontrol.actuator`) and ``ok`` (the
-#: sample was used, `rtcontrol.gate`). The CSV's columns:
-#: `rtcontrol.analysis.CSV_COLUMNS`.
+#: ``sat`` (the force was limited, `rtcontrol.blocks.actuator`) and ``ok`` (the
+#: sample was used, `rtcontrol.blocks.gate`). The CSV's columns:
+#: `rtcontrol.loops.results.CSV_COLUMNS`.
 LOOP_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
                 "m_hat", "d_hat", "c_hat", "cond", "valid",
                 "m_se", "d_se", "c_se", "w0_se",
@@ -31,7 +31,7 @@ DUFFING_SIGNALS = ["u", "y", "x", "v", "xhat", "vhat", "a2", "a3",
                    "a2_hat", "a3_hat", "cond", "valid", "a2_se", "a3_se",
                    "a2_f", "a3_f", "held", "sat", "ok"]
 
-#: Signals of the two-mass loop (`rtcontrol.twomass`) with
+#: Signals of the two-mass loop (`rtcontrol.loops.twomass`) with
 #: both modes tracked: a run's CSV keeps the columns of its tracked modes.
 TWOMASS_SIGNALS = (["u1", "u2", "y1", "y2", "x1", "x2"]
                    + [f"{q}{i}{s}" for i in (1, 2) for q in ("w", "zeta")
@@ -55,7 +55,7 @@ class LoopKind:
     name : str
         'linear', 'duffing' or 'twomass' (the CLI's model argument).
     scenario : str
-        Class name of its scenario in `rtcontrol.scenarios`.
+        Class name of its scenario in `rtcontrol.loops.scenarios`.
     estimators : tuple of str
         Estimators the loop runs (python-control driver); the first is the
         default.
@@ -76,7 +76,7 @@ class LoopKind:
         Per estimator the compiled driver runs: its run kernel, its
         per-sample kernel (the loop without its plant: the Tracker's) and the
         function giving the sample kernel's settings arguments, as
-        ``'module:name'`` (`rtcontrol.fast`).
+        ``'module:name'`` (`rtcontrol.loops.compiled`).
     compiled_settings : tuple of (str, object)
         Scenario settings the compiled driver needs at these values (the
         compiled kernels cover the paper's laws).
@@ -100,7 +100,7 @@ class LoopKind:
         ``estimator=``, ``noise=``, ``seed=``, ``progress=``, ``chunks=``).
     costs : dict
         Per estimator, ``'module:function'`` timing its samples on a run's
-        signals (`rtcontrol.metrics.estimator_cost`).
+        signals (`rtcontrol.studies.metrics.estimator_cost`).
     """
 
     name: str
@@ -182,7 +182,7 @@ class LoopKind:
 
     @property
     def sample_outputs(self) -> list:
-        """What one sample of the loop writes (`rtcontrol.fast`'s sample
+        """What one sample of the loop writes (`rtcontrol.loops.compiled`'s sample
         kernels, the Tracker): the signals from u on without y and the plant's
         own (x, v and the true parameters)."""
         plant = {"y", "x", "v", *self.parameters}
@@ -213,12 +213,12 @@ class LoopKind:
 
 
 #: Blocks every SISO loop has before its estimator (Figures 2, 5); the linear
-#: loop's windows leave an unused sample out (`rtcontrol.gate.gate_fit`), the
+#: loop's windows leave an unused sample out (`rtcontrol.blocks.gate.gate_fit`), the
 #: Duffing loop's sliding integrals take the prediction.
-_SENSING = (("plant", "plants:PlantSettings"), ("sensor", "sensor:SensorSettings"),
-            ("gate", "gate:GateSettings.masking"))
-_DUFFING_SENSING = (*_SENSING[:2], ("gate", "gate:GateSettings"))
-_ACTUATOR = (("actuator", "actuator:ActuatorSettings"),)
+_SENSING = (("plant", "blocks.plants:PlantSettings"), ("sensor", "blocks.sensor:SensorSettings"),
+            ("gate", "blocks.gate:GateSettings.masking"))
+_DUFFING_SENSING = (*_SENSING[:2], ("gate", "blocks.gate:GateSettings"))
+_ACTUATOR = (("actuator", "blocks.actuator:ActuatorSettings"),)
 
 
 def _adaptive(estimator, safety, observer, controller, sensing=_SENSING) -> tuple:
@@ -229,11 +229,11 @@ def _adaptive(estimator, safety, observer, controller, sensing=_SENSING) -> tupl
     return (*sensing, *((b, ref) for b, ref in blocks if ref), *_ACTUATOR)
 
 
-_LINEAR_KERNELS = ("fast:_linear_run", "fast:_linear_sample", "fast:_linear_args")
-_LINEAR = ("safety:HoldSettings.energy_rule", "observers:LuenbergerSettings",
-           "controllers:MatchingSettings")
-_DUFFING = ("safety:HoldSettings.rate_rule", "observers:HighGainSettings",
-            "controllers:DuffingControllerSettings")
+_LINEAR_KERNELS = ("loops.compiled:_linear_run", "loops.compiled:_linear_sample", "loops.compiled:_linear_args")
+_LINEAR = ("blocks.safety:HoldSettings.energy_rule", "blocks.observers:LuenbergerSettings",
+           "blocks.controllers:MatchingSettings")
+_DUFFING = ("blocks.safety:HoldSettings.rate_rule", "blocks.observers:HighGainSettings",
+            "blocks.controllers:DuffingControllerSettings")
 
 LOOPS = {
     "linear": LoopKind(
@@ -242,7 +242,7 @@ LOOPS = {
         signals=LOOP_SIGNALS, parameters=("m", "d", "c"), tracked=("w0", "d"),
         reported=("m", "d", "c", "w0"), peak_band=(0.9, 1.1),
         kernels={"oe": _LINEAR_KERNELS, "arx": _LINEAR_KERNELS,
-                 "pll": ("fast:_pll_run", "fast:_pll_sample", "fast:_pll_args")},
+                 "pll": ("loops.compiled:_pll_run", "loops.compiled:_pll_sample", "loops.compiled:_pll_args")},
         compiled_settings=(("aux", "none"),),
         variants=("oe+free",),
         # Section 6's knobs around the paper's values: window, update interval,
@@ -255,16 +255,16 @@ LOOPS = {
         blocks={"oe": _adaptive("estimators.output_error:OESettings", *_LINEAR),
                 "arx": _adaptive("estimators.arx:ArxSettings", *_LINEAR),
                 "ekf": _adaptive(None, _LINEAR[0], None, _LINEAR[2]),
-                "pll": (*_SENSING, ("pll", "pll:PLLSettings"), *_ACTUATOR)},
-        ekf="baselines:linear_ekf", simulate="loops:simulate_linear",
-        costs={"oe": "metrics:oe_cost", "arx": "metrics:arx_cost",
-               "ekf": "metrics:ekf_cost", "pll": "metrics:pll_cost"}),
+                "pll": (*_SENSING, ("pll", "blocks.pll:PLLSettings"), *_ACTUATOR)},
+        ekf="blocks.ekf:linear_ekf", simulate="loops.python_control:simulate_linear",
+        costs={"oe": "studies.metrics:oe_cost", "arx": "studies.metrics:arx_cost",
+               "ekf": "studies.metrics:ekf_cost", "pll": "studies.metrics:pll_cost"}),
     "duffing": LoopKind(
         name="duffing", scenario="DuffingScenario", estimators=("modulating", "ekf"),
         signals=DUFFING_SIGNALS, parameters=("a2", "a3"), tracked=("a2", "a3"),
         reported=("a2", "a3"), peak_band=(0.8, 1.2),
-        kernels={"modulating": ("fast:_duffing_run", "fast:_duffing_sample",
-                                "fast:_duffing_args")},
+        kernels={"modulating": ("loops.compiled:_duffing_run", "loops.compiled:_duffing_sample",
+                                "loops.compiled:_duffing_args")},
         compiled_settings=(("weights", "cosine"), ("solver", "ls")),
         knobs={"*": {"M": (120, 400), "N_exc": (25, 200), "cutoff": (0.02, 0.5),
                      "filter_order": (1, 4), "rate_max": (0.05, 3.0)}},
@@ -272,22 +272,22 @@ LOOPS = {
                                         *_DUFFING, _DUFFING_SENSING),
                 "ekf": _adaptive(None, _DUFFING[0], None, _DUFFING[2],
                                  _DUFFING_SENSING)},
-        ekf="baselines:duffing_ekf", simulate="loops:simulate_duffing",
-        costs={"modulating": "metrics:modulating_cost", "ekf": "metrics:ekf_cost"}),
-    # python-control only (`rtcontrol.twomass`); `run` only
+        ekf="blocks.ekf:duffing_ekf", simulate="loops.python_control:simulate_duffing",
+        costs={"modulating": "studies.metrics:modulating_cost", "ekf": "studies.metrics:ekf_cost"}),
+    # python-control only (`rtcontrol.loops.twomass`); `run` only
     "twomass": LoopKind(
         name="twomass", scenario="TwoMassScenario", estimators=("oe",),
         signals=TWOMASS_SIGNALS, parameters=("m1", "m2", "c1", "c12", "c2", "d1", "d2"),
         tracked=("w1", "w2", "zeta1", "zeta2"), reported=("w1", "w2", "zeta1", "zeta2"),
         peak_band=(0.9, 1.1), kernels={}, commands=("run",),
-        simulate="twomass:simulate_twomass",
+        simulate="loops.twomass:simulate_twomass",
         # no gate and no actuator yet: two sensed channels, forces unbounded
-        blocks={"oe": (("plant", "mimo:TwoMassPlantSettings"),
-                       ("sensor", "sensor:SensorSettings"),
+        blocks={"oe": (("plant", "blocks.plants:TwoMassPlantSettings"),
+                       ("sensor", "blocks.sensor:SensorSettings"),
                        ("estimator", "estimators.mimo_oe:MimoOESettings"),
-                       ("safety", "mimo_blocks:ModalHoldSettings"),
-                       ("observer", "mimo_blocks:ModalObserverSettings"),
-                       ("controller", "mimo_blocks:ModalControllerSettings"))}),
+                       ("safety", "blocks.modal:ModalHoldSettings"),
+                       ("observer", "blocks.modal:ModalObserverSettings"),
+                       ("controller", "blocks.modal:ModalControllerSettings"))}),
 }
 
 

@@ -21,11 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import jit
-from ._validation import check_positive
-from .initial import declare_initial_state
-from .models import duffing_force
-from .sampling import oscillator_zoh
+from .._jit import jit
+from .._validation import check_positive
+from ..initial import declare_initial_state
+from ..models import duffing_force
+from ..sampling import oscillator_zoh
 
 __all__ = ["HighGainSettings", "LuenbergerSettings", "RATE_PRECEDENCE", "delta_obs_of",
            "high_gain_observer", "high_gain_update", "luenberger_gain",

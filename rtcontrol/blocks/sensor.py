@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._jit import jit
-from ._validation import check_noise, check_seed
+from .._jit import jit
+from .._validation import check_noise, check_seed
 
 __all__ = ["SensorSettings", "sensor_output"]
 
@@ -36,7 +36,7 @@ def sensor_output(x: float, w: float, lost: bool, step: float,
     return y
 
 
-#: The sensor settings of a scenario (`rtcontrol.scenarios.Hardware`) that
+#: The sensor settings of a scenario (`rtcontrol.loops.scenarios.Hardware`) that
 #: has none: no fault.
 FAULT_FREE = {"y_range": None, "y_bits": None, "y_dropout": 0.0,
               "y_outlier": (0.0, 0.0), "y_offset": 0.0, "y_drift": 0.0}
@@ -44,7 +44,7 @@ FAULT_FREE = {"y_range": None, "y_bits": None, "y_dropout": 0.0,
 
 @dataclass(frozen=True)
 class SensorSettings:
-    """Faults of the sensor of a scenario (`rtcontrol.scenarios.Hardware`).
+    """Faults of the sensor of a scenario (`rtcontrol.loops.scenarios.Hardware`).
 
     ``scale`` is the unit of the spikes (the initial amplitude: x0 when
     v0 = 0); ``step`` the ADC's resolution (0: none); ``y_range`` the full
@@ -130,7 +130,7 @@ class SensorSettings:
         (noise: the disturbance `w`), output ``['y']`` (per channel c:
         ``x<c>``, ``noise<c>`` -> ``y<c>``). A lost sample is not a NaN here
         (a NaN signal stops ``interconnect``): the gate takes the loop's
-        input ``lost`` (`rtcontrol.gate`)."""
+        input ``lost`` (`rtcontrol.blocks.gate`)."""
         import control as ct
 
         step, y_range = self.args()

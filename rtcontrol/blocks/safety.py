@@ -36,8 +36,8 @@ import control as ct
 import numpy as np
 import scipy.signal
 
-from ._jit import jit, jit_inline
-from ._validation import (
+from .._jit import jit, jit_inline
+from .._validation import (
     MAX_FILTER_ORDER,
     MAX_RIPPLE_DB,
     MIN_RIPPLE_DB,

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .analysis import relative_error
+from ..loops.results import relative_error
 
 __all__ = ["FAULT_T_SIM", "fault_campaign", "fault_metrics", "linear_faults",
            "resonant_force"]
@@ -101,8 +101,8 @@ def fault_campaign(estimators=("oe",), seeds=range(1, 6), *, noise: float = 2e-5
         worst over seeds of each `fault_metrics` figure (smallest
         ``amp_min``, ``finite`` of all seeds).
     """
-    from .fast import simulate_run
-    from .scenarios import LinearScenario
+    from ..loops.compiled import simulate_run
+    from ..loops.scenarios import LinearScenario
 
     base = LinearScenario(t_sim=FAULT_T_SIM) if scenario is None else scenario
     table = linear_faults(base)

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._choices import AUX, CONVERSIONS, FORMS, OBSERVERS, QUADRATURES, SOLVERS
-from ._validation import (
+from .._choices import AUX, CONVERSIONS, FORMS, OBSERVERS, QUADRATURES, SOLVERS
+from .._validation import (
     MAX_FILTER_ORDER,
     MAX_N_W,
     MAX_RIPPLE_DB,
@@ -94,7 +94,7 @@ class _Scenario:
     """
 
     parameters: tuple = ()
-    #: Signal suffixes of the sensed positions (`rtcontrol.sensor`): one, x -> y.
+    #: Signal suffixes of the sensed positions (`rtcontrol.blocks.sensor`): one, x -> y.
     channels = ("",)
 
     @property
@@ -131,8 +131,8 @@ class Hardware:
     """Faults of a real sensor and actuator, and the innovation gate.
 
     A mixin of both scenarios; the drivers inject the faults (seeded with the
-    noise seed, `rtcontrol.sensor`, `rtcontrol.actuator`) and every loop
-    runs the gate (`rtcontrol.gate`). Defaults: an ideal sensor and actuator.
+    noise seed, `rtcontrol.blocks.sensor`, `rtcontrol.blocks.actuator`) and every loop
+    runs the gate (`rtcontrol.blocks.gate`). Defaults: an ideal sensor and actuator.
 
     Parameters
     ----------
@@ -295,9 +295,9 @@ class LinearScenario(_Scenario, Hardware):
     se_max : float or None
         Largest relative standard error of omega_0 and d (the estimator's
         ``w0_se``, ``d_se``) of a trusted estimate; None: no such test
-        (`rtcontrol.safety.tracked_se`).
+        (`rtcontrol.blocks.safety.tracked_se`).
     q_theta, r_floor, p0_theta : float
-        EKF baseline (`rtcontrol.baselines`): relative parameter random-walk
+        EKF baseline (`rtcontrol.blocks.ekf`): relative parameter random-walk
         per oscillation period, measurement-noise floor relative to x0, and
         initial relative parameter uncertainty.
     L_max : int or None
@@ -309,7 +309,7 @@ class LinearScenario(_Scenario, Hardware):
         noise-to-signal power ratio, and trust margin (valid if the fit RMS
         is within 1 + kappa of the tracked noise floor).
     aux, aux_level, aux_ratio, aux_step, N_aux : str, float, float, float, int
-        Identifiability excitation (`rtcontrol.controllers.controller`):
+        Identifiability excitation (`rtcontrol.blocks.controllers.controller`):
         'none' (the paper), 'tone' (a second force component aux_level |F|
         at aux_ratio Omega; measured: m and c within 1 % at 60 dB) or
         'steps' (frequency ratio eta (1 +- aux_step), alternating every
@@ -326,13 +326,13 @@ class LinearScenario(_Scenario, Hardware):
         constant amplitude with time-varying frequency according to the
         estimated system parameters"): the drive keeps the amplitude of its
         first design and follows eta sqrt(c_f / m_f), phase-continuous, at
-        every update (`rtcontrol.controllers.free_excitation`); no state
+        every update (`rtcontrol.blocks.controllers.free_excitation`); no state
         estimate enters it. The observer still predicts y for the
-        innovation gate (sensor faults, `rtcontrol.gate`) unless ``gate``
+        innovation gate (sensor faults, `rtcontrol.blocks.gate`) unless ``gate``
         is None. Needs ``aux='none'``; not with the PLL (it has its own
         oscillator).
     pll_k, pll_order, pll_ratio, pll_sync : float, int, float, int
-        PLL + AGC baseline (``estimator='pll'``, `rtcontrol.pll`): natural
+        PLL + AGC baseline (``estimator='pll'``, `rtcontrol.blocks.pll`): natural
         frequency of its phase and amplitude loops in units of the nominal
         half-bandwidth d_nom / 2 m_nom (default 10: a PLL slower than the
         resonator cannot follow Table 1's steps), the lock-in's low-pass
@@ -430,7 +430,7 @@ class LinearScenario(_Scenario, Hardware):
         self._check_memory(n)
 
     # -- derived quantities -------------------------------------------------
-    kind = "linear"  # the loop (`rtcontrol.registry.LOOPS`)
+    kind = "linear"  # the loop (`rtcontrol.loops.registry.LOOPS`)
     parameters = ("m", "d", "c")
 
     def _loop_states(self) -> tuple:
@@ -440,7 +440,7 @@ class LinearScenario(_Scenario, Hardware):
         default: the windows of y and u and the error's sensitivity to
         them, 3 per sample); arx, ekf 2 N_energy + 3 filter_order + 72. The
         PLL's own count (its sync filter's ring grows as 1 / dt) is checked
-        where its loop is built (`rtcontrol.assembly.loop_parts`), so it does
+        where its loop is built (`rtcontrol.loops.assembly.loop_parts`), so it does
         not limit the other estimators' runs."""
         n = 5 * self.oe_window + 2 * self.N_energy + 3 * self.filter_order + 120
         return int(n), " (L_max, N_energy)"
@@ -650,7 +650,7 @@ class DuffingScenario(_Scenario, Hardware):
         accepted condition number.
     se_max : float or None
         Largest relative standard error of a2 and a3 of a trusted estimate;
-        None: no such test (`rtcontrol.safety.tracked_se`).
+        None: no such test (`rtcontrol.blocks.safety.tracked_se`).
     a_max : float or None
         Largest accepted |a2|, |a3|; None: the weak-nonlinearity bound
         eps |a| A**2 <= 1/2 with A the initial amplitude (50 for Table 2).
@@ -699,7 +699,7 @@ class DuffingScenario(_Scenario, Hardware):
     r_floor: float = 1e-6
     p0_theta: float = 1.0
 
-    kind = "duffing"  # the loop (`rtcontrol.registry.LOOPS`)
+    kind = "duffing"  # the loop (`rtcontrol.loops.registry.LOOPS`)
     parameters = ("a2", "a3")
 
     def _loop_states(self) -> tuple:
@@ -819,7 +819,7 @@ class TwoMassScenario(_Scenario):
         (`rtcontrol.mimo.observer_gain`; the SISO default 0.43).
     eta, amp_gain : float
         Frequency ratio and amplitude gain of each mode's matching law
-        (`rtcontrol.controllers.matching_excitation`; as `LinearScenario`).
+        (`rtcontrol.blocks.controllers.matching_excitation`; as `LinearScenario`).
     iters : int
         Most Levenberg-Marquardt steps per window fit
         (`rtcontrol.estimators.mimo_oe.oe_window_update`).
@@ -832,9 +832,9 @@ class TwoMassScenario(_Scenario):
     w_se_max, zeta_se_max : float
         The model takes a fit only while every tracked mode's frequency and
         damping ratio have relative standard errors at most these
-        (`rtcontrol.mimo_blocks.ModalHoldSettings`).
+        (`rtcontrol.blocks.modal.ModalHoldSettings`).
 
-    The loop: `rtcontrol.twomass` (``rtcontrol run twomass``).
+    The loop: `rtcontrol.loops.twomass` (``rtcontrol run twomass``).
     """
 
     dt: float = 3.6e-6
@@ -889,7 +889,7 @@ class TwoMassScenario(_Scenario):
         check_choice("modes", self.modes, TWOMASS_MODES)
         check_integer("N_exc", self.N_exc, 1, n, _RUN)
         check_integer("L", self.L, 20, n, _RUN)
-        from .mimo import check_modes, twomass_matrices
+        from ..mimo import check_modes, twomass_matrices
 
         sched = self.schedule
         for t in (0.0, *sched.step_times):  # the plant before and after each step

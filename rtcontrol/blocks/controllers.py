@@ -28,10 +28,10 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from ._choices import AUX, FORMS
-from ._jit import jit
-from .initial import declare_initial_state
-from ._validation import (
+from .._choices import AUX, FORMS
+from .._jit import jit
+from ..initial import declare_initial_state
+from .._validation import (
     check_choice,
     check_integer,
     check_nonnegative,

@@ -32,16 +32,16 @@ import sys as _sys
 import control as ct
 import numpy as np
 
-from ._validation import check_integer
-from .analysis import TrackingResult
+from .._validation import check_integer
+from .results import TrackingResult
 from .assembly import loop_parts
-from .baselines import duffing_ekf, linear_ekf
-from .errors import SimulationError
+from ..blocks.ekf import duffing_ekf, linear_ekf
+from ..errors import SimulationError
 from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS, loop_kind
-from .initial import at_rest
-from .initial import initial_state as initial_state_of
+from ..initial import at_rest
+from ..initial import initial_state as initial_state_of
 from .scenarios import DuffingScenario, LinearScenario
-from .sensor import SensorSettings
+from ..blocks.sensor import SensorSettings
 
 __all__ = [
     "DUFFING_SIGNALS",
@@ -103,7 +103,7 @@ def linear_loop(scenario: LinearScenario | None = None, estimator: str = "oe",
         under sensor noise), the paper's fading-memory ARX (Section 3.2,
         for reproducing the paper), both with the Luenberger observer, the
         EKF baseline replacing both, or the PLL + AGC baseline
-        (`rtcontrol.pll`) replacing estimator, observer and controller.
+        (`rtcontrol.blocks.pll`) replacing estimator, observer and controller.
     noise : float, optional
         Sensor noise standard deviation the EKF is tuned for.
     name : str, optional

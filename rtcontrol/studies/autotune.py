@@ -9,7 +9,7 @@ judging each candidate over several noise seeds, on the executor of
 `rtcontrol.sweep`.
 
 The problem (`TuneProblem`): a candidate's figures are medians over the
-tuning seeds of `rtcontrol.sweeps.sweep_metrics`; its settling time is the
+tuning seeds of `rtcontrol.studies.sweeps.sweep_metrics`; its settling time is the
 slowest step's (`objective`, 'settle1' or 'settle5'; never settled counts
 as the longest segment, `cap`), its error the largest ratio of
 ``ss_<q>`` to the same figure of the default settings over the tracked
@@ -48,18 +48,18 @@ import time
 
 import numpy as np
 
-from .registry import LOOPS, loop_kind
-from .observers import RATE_PRECEDENCE, overridden_by
+from ..loops.registry import LOOPS, loop_kind
+from ..blocks.observers import RATE_PRECEDENCE, overridden_by
 from .sweeps import _field_kinds, aligned, local_pool, sweep, sweep_metrics
 
 __all__ = ["DEFAULT_KNOBS", "TuneProblem", "TuneResult", "autotune", "check_knobs",
            "pareto_front"]
 
-#: Section 6's knobs per loop (`rtcontrol.registry.LoopKind.default_knobs`),
+#: Section 6's knobs per loop (`rtcontrol.loops.registry.LoopKind.default_knobs`),
 #: with ranges around the paper's values: window / memory, update interval,
 #: low-pass cut-off and order, observer rate (linear: ``obs_ratio``,
 #: delta_obs = obs_ratio * omega_0). The PLL baseline (``estimator='pll'``)
-#: has its own: loop speed, lock-in cut-off and sections (`rtcontrol.pll`).
+#: has its own: loop speed, lock-in cut-off and sections (`rtcontrol.blocks.pll`).
 DEFAULT_KNOBS = {"linear": LOOPS["linear"].default_knobs("oe"),
                  "duffing": LOOPS["duffing"].default_knobs(),
                  "pll": LOOPS["linear"].default_knobs("pll")}
@@ -88,7 +88,7 @@ def check_knobs(scenario, knobs) -> dict:
         If a knob is no number setting of the scenario, its box is not two
         numbers low < high or holds an invalid setting, or it cannot act: it
         follows another setting (None), or another overrides it (the
-        observer's rate settings, `rtcontrol.observers.RATE_PRECEDENCE`).
+        observer's rate settings, `rtcontrol.blocks.observers.RATE_PRECEDENCE`).
     """
     if not knobs:
         raise ValueError("knobs must name at least one setting")

@@ -4,12 +4,12 @@
 (plant, estimator, safety, observer, controller; the sensor has no state)
 the settings object its module owns, with the kernel's arguments, the
 initial state and the state names; which classes, the loop's entry in
-`rtcontrol.registry.LOOPS` says. Every driver is built from it: the
-python-control loop (`rtcontrol.loops`) asks each settings object for its
-block, the compiled driver (`rtcontrol.fast`) for its kernel arguments, so
+`rtcontrol.loops.registry.LOOPS` says. Every driver is built from it: the
+python-control loop (`rtcontrol.loops.python_control`) asks each settings object for its
+block, the compiled driver (`rtcontrol.loops.compiled`) for its kernel arguments, so
 the two never have to be kept in step by hand. With the EKF baseline the EKF
 replaces estimator and observer (python-control only); with the PLL
-baseline (`rtcontrol.pll`) one block ``pll`` replaces estimator, safety,
+baseline (`rtcontrol.blocks.pll`) one block ``pll`` replaces estimator, safety,
 observer and controller.
 """
 
@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
-from ._validation import check_choice, check_state_memory
+from .._validation import check_choice, check_state_memory
 from .registry import LoopKind, loop_kind, resolve
 
 __all__ = ["BLOCKS", "INSTRUMENT", "LoopParts", "connections", "ekf_block",
@@ -44,7 +44,7 @@ class LoopParts:
         Block name -> settings object (``plant``, ``actuator``, ``sensor``,
         ``gate``, ``estimator``, ``safety``, ``observer``, ``controller``; no
         ``estimator``, ``observer`` with the EKF, whose settings are
-        `rtcontrol.baselines.linear_ekf` / `duffing_ekf`; ``plant``,
+        `rtcontrol.blocks.ekf.linear_ekf` / `duffing_ekf`; ``plant``,
         ``actuator``, ``sensor``, ``gate``, ``pll`` with the PLL). Actuator
         and sensor have no state.
     """
@@ -101,8 +101,8 @@ class LoopParts:
 
     def blocks(self, noise: float = 0.0) -> list:
         """The python-control blocks of the loop (the EKF tuned for `noise`),
-        wired as `ports` says (`rtcontrol.gate.gated` for the gated blocks)."""
-        from .gate import gated
+        wired as `ports` says (`rtcontrol.blocks.gate.gated` for the gated blocks)."""
+        from ..blocks.gate import gated
 
         st, gate, out = self.settings, self.settings.get("gate"), []
         for name, inputs, outputs in self.ports():
@@ -141,7 +141,7 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
     """Describe the loop of `scenario` with `estimator` (default: the loop's).
 
     Each block's settings come from its class in the loop's registry entry
-    (`rtcontrol.registry.LoopKind.blocks`), built from the scenario in that
+    (`rtcontrol.loops.registry.LoopKind.blocks`), built from the scenario in that
     order; the actuator takes the force bound of the block before it. A
     block whose settings carry a ``memory_note`` (the PLL's sync filter
     grows as 1 / dt) bounds the memory of the loop's recorded states.
@@ -177,7 +177,7 @@ def _constructor(ref: str):
 
 def ekf_block(kind, scenario, noise: float = 0.0):
     """(block, initial state) of the EKF baseline of `kind`'s loop for
-    `scenario`, tuned for `noise` (`rtcontrol.registry.LoopKind.ekf`)."""
+    `scenario`, tuned for `noise` (`rtcontrol.loops.registry.LoopKind.ekf`)."""
     return resolve(kind.ekf)(scenario, noise)
 
 

@@ -19,14 +19,16 @@ from typing import Callable
 import control as ct
 import numpy as np
 
-from ._jit import jit
-from ._validation import check_positive
-from .initial import declare_initial_state
-from .models import duffing_force
-from .sampling import oscillator_zoh_cached, rk4_pair
+from .._jit import jit
+from .._validation import check_positive
+from ..initial import declare_initial_state
+from ..mimo import (TWOMASS_OUTPUTS, TWOMASS_PARAMETERS, _twomass_zoh, initial_deflection,
+                    mechanical_state_space, twomass_matrices)
+from ..models import duffing_force
+from ..sampling import oscillator_zoh_cached, rk4_pair
 
-__all__ = ["PlantModel", "PlantSettings", "modified_duffing", "plant_initial_state",
-           "spring_mass_damper"]
+__all__ = ["PlantModel", "PlantSettings", "TwoMassPlantSettings", "modified_duffing",
+           "plant_initial_state", "spring_mass_damper", "twomass_plant"]
 
 
 def plant_outputs(parameters) -> list:
@@ -109,7 +111,7 @@ def spring_mass_damper(
     ----------
     schedule : callable, optional
         ``schedule(t) -> dict`` of time-varying parameters (e.g.
-        `rtcontrol.scenarios.LinearScenario.schedule`); values it returns
+        `rtcontrol.loops.scenarios.LinearScenario.schedule`); values it returns
         override ``params``.
     m, d, c : float, optional
         Mass in kg, damping in Ns/m and stiffness in N/m used where the
@@ -225,7 +227,7 @@ def modified_duffing(
     ----------
     schedule : callable, optional
         ``schedule(t) -> dict`` of time-varying parameters (a2, a3), e.g.
-        `rtcontrol.scenarios.DuffingScenario.schedule`.
+        `rtcontrol.loops.scenarios.DuffingScenario.schedule`.
     D, eps : float, optional
         Damping ratio and small parameter (Table 2: 0.1, 1/100).
     a2, a3 : float, optional
@@ -328,10 +330,93 @@ class PlantSettings:
         return [values[k] for k in self.parameters]
 
     def block(self, name: str = "plant"):
-        from .sampling import sampled_plant
+        from ..sampling import sampled_plant
 
         if self.kind == "duffing":
             return sampled_plant(modified_duffing(self.schedule, **dict(self.defaults)),
                                  self.dt, substeps=self.substeps)
         return sampled_plant(spring_mass_damper(self.schedule, **dict(self.defaults)),
                              self.dt)
+
+
+# -- the two-mass system (Section 5.2) ------------------------------------------
+
+def twomass_plant(schedule=None, *, m1: float = 100e-9, m2: float = 120e-9,
+                  c1: float = 30.0, c12: float = 4.0, c2: float = 30.0,
+                  d1: float = 3e-5, d2: float = 3e-5, name: str = "plant"):
+    """The two-mass system as a continuous `control.NonlinearIOSystem`.
+
+    States ``['q1', 'q2', 'v1', 'v2']``, inputs ``['u1', 'u2']``, outputs
+    ``['x1', 'x2', 'v1', 'v2', 'm1', 'm2', 'c1', 'c12', 'c2', 'd1', 'd2']``
+    (the true positions and velocities, and the true parameters, as in
+    `rtcontrol.blocks.plants`; a sensor makes y1, y2 of x1, x2).
+    `schedule(t) -> dict` overrides the parameters over time; its ``model``
+    (`rtcontrol.blocks.plants.PlantModel`) carries the exact ZOH map, so
+    `rtcontrol.sampling.sampled_plant` samples it exactly, the parameters
+    frozen at each interval's midpoint. Defaults: around Table 1, modes at
+    16.3e3 and 18.9e3 rad/s (16 % apart), Q 63 and 65.
+    """
+    import control as ct
+
+    values = dict(m1=m1, m2=m2, c1=c1, c12=c12, c2=c2, d1=d1, d2=d2)
+    twomass_matrices(**values)  # checks
+
+    def _p(p):
+        return tuple(float(p[k]) for k in TWOMASS_PARAMETERS)
+
+    def rhs(x, u, p):
+        A, B, _ = mechanical_state_space(*twomass_matrices(*_p(p)))
+        return A @ np.asarray(x, float) + B @ np.asarray(u, float)
+
+    def output(x, u, p):
+        return np.concatenate([np.asarray(x, float), _p(p)])
+
+    model = PlantModel(TWOMASS_PARAMETERS, rhs, output, schedule,
+                       zoh=lambda p, dt: _twomass_zoh(_p(p), float(dt)))
+
+    def updfcn(t, x, u, params):
+        return rhs(x, u, model.parameters(t, params))
+
+    def outfcn(t, x, u, params):
+        return output(x, u, model.parameters(t, params))
+
+    sys = ct.nlsys(updfcn, outfcn, inputs=["u1", "u2"], outputs=TWOMASS_OUTPUTS,
+                   states=["q1", "q2", "v1", "v2"], params=values, name=name)
+    sys.model = model
+    return sys
+
+
+@dataclass(frozen=True)
+class TwoMassPlantSettings:
+    """The sampled two-mass plant of a `TwoMassScenario`: its schedule and
+    initial parameters; it starts at `initial_deflection`, at rest."""
+
+    dt: float
+    schedule: object
+    values: tuple  # the seven parameters at t = 0, TWOMASS_PARAMETERS order
+
+    @classmethod
+    def from_scenario(cls, s) -> "TwoMassPlantSettings":
+        return cls(float(s.dt), s.schedule,
+                   tuple(float(getattr(s, p)) for p in TWOMASS_PARAMETERS))
+
+    def state_labels(self) -> list:
+        return ["q1", "q2", "v1", "v2"]
+
+    def input_labels(self) -> list:
+        return ["u1", "u2"]
+
+    def output_labels(self) -> list:
+        """The true positions and velocities, and the true parameters."""
+        return list(TWOMASS_OUTPUTS)
+
+    def initial_state(self, scenario) -> np.ndarray:
+        return np.array([*initial_deflection(scenario), 0.0, 0.0])
+
+    def block(self, name: str = "plant"):
+        """`twomass_plant` sampled exactly (`rtcontrol.sampling.sampled_plant`)."""
+        from ..sampling import sampled_plant
+
+        plant = twomass_plant(self.schedule, **dict(zip(TWOMASS_PARAMETERS, self.values)))
+        return declare_initial_state(sampled_plant(plant, self.dt, name=name),
+                                     self.initial_state)

@@ -11,7 +11,7 @@ Kernels (one sample each, plain floats, `rtcontrol._jit.jit`):
 
 - `lockin_lowpass`: the lock-in's low-pass, ``order`` identical first-order
   sections at ``w_lp`` (rad/s), as second-order sections for
-  `rtcontrol.safety.sos_step` (the filters' one kernel);
+  `rtcontrol.blocks.safety.sos_step` (the filters' one kernel);
 - `lockin_update`: mixer, sync filter (`sync_average` over one drive
   period) and low-pass, one sample; `lockin_phasor`: I, Q -> amplitude and
   phase of y relative to the drive;
@@ -80,10 +80,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._jit import jit
-from .initial import declare_initial_state
-from ._validation import check_integer, check_positive
-from .estimators._se import SE_UNBOUNDED
+from .._jit import jit
+from ..initial import declare_initial_state
+from .._validation import check_integer, check_positive
+from ..estimators._se import SE_UNBOUNDED
 from .safety import _sos_flat
 
 __all__ = ["PLLSettings", "PLL_LOCK_TOL", "PLL_N_LOCK", "PLL_SIGNAL", "PLL_SIGNALS",
@@ -392,7 +392,7 @@ def pll_update(x, y: float, ok: float, p):
 
 #: The PLL block's outputs: the drive, the lock-in's model of the position,
 #: then the linear loop's estimator and safety signals
-#: (`rtcontrol.registry.LOOP_SIGNALS`) as far as a PLL measures them.
+#: (`rtcontrol.loops.registry.LOOP_SIGNALS`) as far as a PLL measures them.
 PLL_SIGNALS = ["u", "xhat", "vhat", "m_hat", "d_hat", "c_hat", "cond", "valid",
                "m_se", "d_se", "c_se", "w0_se", "m_f", "d_f", "c_f", "held"]
 
@@ -428,7 +428,7 @@ class PLLSettings:
     The NCO starts at the nominal omega_0, the gains follow the tuning rule
     at the nominal delta = d_nom / 2 m_nom, the lock-in's sections sit at
     ``pll_ratio * pll_k * delta``; the drive amplitude is bounded by the
-    loop's force bound (`rtcontrol.controllers.force_bound`) and the AGC
+    loop's force bound (`rtcontrol.blocks.controllers.force_bound`) and the AGC
     holds the scenario's amplitude.
     """
 
@@ -447,7 +447,7 @@ class PLLSettings:
     n_lock: int = PLL_N_LOCK
 
     #: Its sync filter's ring grows as 1 / dt: the loop's recorded states are
-    #: bounded with it (`rtcontrol.assembly.loop_parts`).
+    #: bounded with it (`rtcontrol.loops.assembly.loop_parts`).
     memory_note = " (the PLL's sync filter)"
 
     @classmethod

@@ -5,7 +5,7 @@ what `rtcontrol.compare` aggregates and `rtcontrol.sweep` writes per row;
 `estimator_cost` times one estimator sample on a run's recorded signals;
 `observer_merit` the observer's error after the steps (the delta_obs
 study); `allan_deviation` the frequency stability of an estimate (next
-to `rtcontrol.bounds.allan_bound`). See `rtcontrol.comparison`
+to `rtcontrol.design.bounds.allan_bound`). See `rtcontrol.studies.comparison`
 for the columns.
 """
 
@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from .analysis import peak_ratio, relative_error, settling_time, steady_state_error
-from .registry import loop_kind, resolve
+from ..loops.results import peak_ratio, relative_error, settling_time, steady_state_error
+from ..loops.registry import loop_kind, resolve
 
 __all__ = ["allan_deviation", "estimator_cost", "observer_merit", "run_metrics"]
 
@@ -47,7 +47,7 @@ def allan_deviation(y, dt: float, taus) -> np.ndarray:
         The deviation at each tau (NaN where the record is shorter than
         2 tau).
     """
-    from ._validation import check_finite_array, check_positive
+    from .._validation import check_finite_array, check_positive
 
     y = check_finite_array("y", y)
     check_positive("dt", dt)
@@ -68,7 +68,7 @@ def allan_deviation(y, dt: float, taus) -> np.ndarray:
 
 
 def run_metrics(result, tracked, reported, band, steady=None) -> dict:
-    """Figures of merit of one run (`rtcontrol.comparison` lists them).
+    """Figures of merit of one run (`rtcontrol.studies.comparison` lists them).
 
     `steady`: the steady-state window in s (default the scenario's
     ``steady_window``).
@@ -93,7 +93,7 @@ def estimator_cost(model: str, method: str, result, n: int = 200) -> float:
     """Median cost in µs of one estimator sample on the run's signals (the
     PLL: its outputs and update, which include observer and controller); the
     probe of each estimator is the one its loop's registry entry names
-    (`rtcontrol.registry.LoopKind.costs`); NaN for an estimator without one."""
+    (`rtcontrol.loops.registry.LoopKind.costs`); NaN for an estimator without one."""
     probe = loop_kind(model).costs.get(method)
     if probe is None:
         return float("nan")
@@ -112,8 +112,8 @@ def _timed(step, ks) -> list:
 
 def arx_cost(result, n: int) -> list:
     """Seconds per sample of the ARX window solve (`_physical_estimate`)."""
-    from .estimators import window_rows
-    from .estimators.arx import _physical_estimate
+    from ..estimators import window_rows
+    from ..estimators.arx import _physical_estimate
 
     sc, y, u = result.scenario, result["y"], result["u"]
     L = window_rows(sc.r, sc.tau) + 2
@@ -123,7 +123,7 @@ def arx_cost(result, n: int) -> list:
 
 def oe_cost(result, n: int) -> list:
     """Seconds per sample of `oe_update` over full windows."""
-    from .estimators.output_error import OESettings, oe_update
+    from ..estimators.output_error import OESettings, oe_update
 
     sc, y, u = result.scenario, result["y"], result["u"]
     st = OESettings.from_scenario(sc)
@@ -139,7 +139,7 @@ def oe_cost(result, n: int) -> list:
 def pll_cost(result, n: int) -> list:
     """Seconds per sample of the whole PLL: its outputs and update (a lost
     sample: the lock-in coasts)."""
-    from .pll import PLL_SIGNALS, PLLSettings, pll_signals, pll_update
+    from ..blocks.pll import PLL_SIGNALS, PLLSettings, pll_signals, pll_update
 
     y = result["y"]
     st = PLLSettings.from_scenario(result.scenario)
@@ -155,8 +155,8 @@ def pll_cost(result, n: int) -> list:
 
 def modulating_cost(result, n: int) -> list:
     """Seconds per sample of the modulating-function window solve."""
-    from .estimators.modulating import _estimate, modulating_plan
-    from .models import duffing_model
+    from ..estimators.modulating import _estimate, modulating_plan
+    from ..models import duffing_model
 
     sc, y, u = result.scenario, result["y"], result["u"]
     plan = modulating_plan(duffing_model(sc.D, sc.eps), sc.dt, **sc.estimator_settings)
@@ -167,7 +167,7 @@ def modulating_cost(result, n: int) -> list:
 
 def ekf_cost(result, n: int) -> list:
     """Seconds per sample of the EKF block's update."""
-    from .assembly import ekf_block
+    from ..loops.assembly import ekf_block
 
     sc, y, u = result.scenario, result["y"], result["u"]
     block, x0 = ekf_block(loop_kind(sc), sc, result.noise)

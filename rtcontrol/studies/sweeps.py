@@ -3,7 +3,7 @@
 `sweep` runs a loop over a grid of scenario settings (or a list of points,
 or random samples of a box), noise levels and seeds, and returns a tidy
 table: one row per (point, estimator, noise, seed), the settings as columns,
-then the figures of merit of `rtcontrol.metrics.run_metrics`:
+then the figures of merit of `rtcontrol.studies.metrics.run_metrics`:
 
 ==================  =========================================================
 column              meaning
@@ -51,9 +51,9 @@ import typing
 
 import numpy as np
 
-from ._validation import check_noise
+from .._validation import check_noise
 from .metrics import run_metrics
-from .registry import loop_kind
+from ..loops.registry import loop_kind
 
 __all__ = ["AXES", "TIMING", "SweepResult", "aligned", "local_pool", "random_points", "run_point",
            "sweep", "sweep_metrics"]
@@ -108,7 +108,7 @@ def run_point(scenario, settings: dict, *, estimator: str, noise: float, seed: i
         Base scenario; ``scenario.replace(**settings)`` is run.
     settings : dict
     estimator, noise, seed, engine
-        As in `rtcontrol.fast.simulate_run`.
+        As in `rtcontrol.loops.compiled.simulate_run`.
     metrics : callable, optional
         ``metrics(result) -> dict`` of numbers (default `sweep_metrics`).
     keep : bool
@@ -119,7 +119,7 @@ def run_point(scenario, settings: dict, *, estimator: str, noise: float, seed: i
     dict or (dict, TrackingResult)
         The row: settings, estimator, noise, seed, metrics, timing.
     """
-    from .fast import simulate_run
+    from ..loops.compiled import simulate_run
 
     sc = scenario.replace(**settings) if settings else scenario
     t0 = time.perf_counter()
@@ -229,7 +229,7 @@ def random_points(space: dict, n: int, *, scenario=None, seed: int = 0) -> list:
     """
     from scipy.stats import qmc
 
-    from .scenarios import LinearScenario
+    from ..loops.scenarios import LinearScenario
 
     cls = type(scenario) if scenario is not None and not isinstance(scenario, type) \
         else (scenario or LinearScenario)
@@ -379,7 +379,7 @@ class _Store:
 def _describe(metrics) -> str:
     """A stable name of a metrics function (partials with their keywords)."""
     if metrics is None:
-        return "rtcontrol.sweeps.sweep_metrics"
+        return "rtcontrol.studies.sweeps.sweep_metrics"
     import functools
     if isinstance(metrics, functools.partial):
         return f"{_describe(metrics.func)}(*{metrics.args!r}, **{metrics.keywords!r})"
@@ -429,6 +429,14 @@ class SweepResult:
     rows: list
     examples: dict = dataclasses.field(default_factory=dict)
 
+    @property
+    def tracked(self) -> tuple:
+        """The quantities the loop tracks (its registry entry): the
+        ``ss_<q>`` columns."""
+        from ..loops.registry import LOOPS
+
+        return LOOPS[self.model].tracked
+
     def columns(self) -> list:
         return list(self.rows[0]) if self.rows else []
 
@@ -476,7 +484,7 @@ class SweepResult:
     def plot(self, x: str | None = None, y=None):
         """Medians over seeds (and the 25-75 % band) of metrics `y` against
         setting `x` (default: the first swept setting; `plot_sweep`)."""
-        from .plotting import plot_sweep
+        from ..plotting import plot_sweep
         return plot_sweep(self, x=x, y=y)
 
 
@@ -498,7 +506,7 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
     Parameters
     ----------
     model : {'linear', 'duffing'} or scenario
-        The loop (`rtcontrol.registry.LOOPS`); a scenario also sets
+        The loop (`rtcontrol.loops.registry.LOOPS`); a scenario also sets
         `scenario`.
     grid : dict, optional
         ``{setting: [values]}``: every combination is a point. The names are
@@ -518,7 +526,7 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
     estimator : str, optional
         Default: the loop's.
     engine : str
-        As in `rtcontrol.fast.simulate_run`.
+        As in `rtcontrol.loops.compiled.simulate_run`.
     metrics : callable, optional
         ``metrics(result) -> dict`` (default `sweep_metrics`); must be
         picklable for a process pool (a module-level function or a
