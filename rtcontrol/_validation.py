@@ -41,6 +41,7 @@ __all__ = [
 #: Limits of what a run or an estimate may ask for (README "Limits"): beyond
 #: them a run does not fit in memory or time, or the numerics overflow.
 MAX_SAMPLES = 10_000_000  # samples per run
+MAX_SEEDS = 10_000  # seeds per study (compare, sweep, tune)
 MAX_STATE_BYTES = 4e9  # every engine records the loop state at every sample
 MAX_SUBSTEPS = 1000  # RK4 sub-steps per sample
 # Chebyshev pass-band ripple: 10 dB already lets the gain vary by a factor
@@ -293,3 +294,30 @@ def check_noise(noise) -> float:
     if not (math.isfinite(v) and v >= 0):
         raise ValueError(f"noise must be >= 0 and finite; got noise={_show(noise)}")
     return v
+
+
+def check_seeds(seeds, name: str = "seeds") -> list:
+    """The seeds of a study as a list of ints: ``N`` (an integer: 1 ... N) or
+    a sequence of integers, at most `MAX_SEEDS` of them, no repeats; checked
+    before any list is built."""
+    import itertools
+
+    if isinstance(seeds, Integral) and not isinstance(seeds, bool):
+        n = check_integer(name, seeds, 1, MAX_SEEDS, "seeds per study")
+        return list(range(1, n + 1))
+    try:
+        head = list(itertools.islice(iter(seeds), MAX_SEEDS + 1))
+    except TypeError:
+        raise TypeError(f"{name} must be an integer or a sequence of integers; "
+                        f"got {name}={_show(seeds)}") from None
+    if not head:
+        raise ValueError(f"{name} must not be empty")
+    if len(head) > MAX_SEEDS:
+        got = f"{len(seeds)}" if hasattr(seeds, "__len__") else "more"
+        raise ValueError(f"{name} must hold at most {MAX_SEEDS} seeds (seeds per "
+                         f"study); got {got}")
+    out = [check_integer(f"{name} entry", v, 0) for v in head]
+    if len(set(out)) != len(out):
+        dup = next(v for i, v in enumerate(out) if v in out[:i])
+        raise ValueError(f"{name} must not repeat a seed; got {dup} twice")
+    return out

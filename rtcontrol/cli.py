@@ -561,7 +561,9 @@ def _tune(args) -> int:
         if len(values) != 2 or not all(isinstance(v, (int, float)) for v in values):
             raise UsageError(f"--knob takes NAME=LOW;HIGH (two numbers); got {item!r}")
         knobs[name] = tuple(values)
-    n = args.seeds
+    from ._validation import MAX_SEEDS, check_integer
+
+    n = check_integer("seeds", args.seeds, 1, MAX_SEEDS, "seeds per study")
     with _where(args) as executor:
         result = autotune(scenario, knobs or None, objective=args.objective,
                           noise=args.noise, seeds=range(1, n + 1),

@@ -7,6 +7,7 @@ the same contract, or a finished run with finite, bounded u.
 
 import csv
 import math
+import re
 
 import numpy as np
 import pytest
@@ -303,3 +304,46 @@ def test_campaign_estimate_linear(tmp_path_factory, capsys, edits, estimator, te
     # sign included: the loop's safety logic judges plausibility)
     for name in ("m_hat", "d_hat", "c_hat"):
         assert np.all(np.isfinite(est[name][valid]))
+
+
+# -- sizes a user gives are capped before anything is allocated -------------------
+
+@pytest.mark.parametrize("argv", [
+    ["compare", "linear", "--seeds", "1000000000", "--set", "t_sim=0.001"],
+    ["sweep", "linear", "--grid", "N_exc=25;50", "--seeds", "1000000000",
+     "--set", "t_sim=0.001"],
+    ["tune", "linear", "--seeds", "1000000000", "--budget", "4", "--set", "t_sim=0.001"],
+], ids=["compare", "sweep", "tune"])
+def test_seed_counts_are_capped(argv, tmp_path, capsys):
+    from rtcontrol._validation import MAX_SEEDS
+
+    _refused(capsys, tmp_path, [*argv, "--quiet", "--out", str(tmp_path / "o.csv")],
+             f"seeds must be an integer in [1, {MAX_SEEDS}] (seeds per study); "
+             "got seeds=1000000000")
+
+
+@pytest.mark.parametrize("seeds, message", [
+    (range(1, 10**9), "at most 10000 seeds"),
+    ((1, 2, 2), "must not repeat a seed; got 2 twice"),
+    ((), "must not be empty"),
+    (True, "must be an integer or a sequence"),
+])
+def test_seed_sequences_are_checked_without_being_built(seeds, message):
+    from rtcontrol._validation import check_seeds
+
+    with pytest.raises((ValueError, TypeError), match=re.escape(message)):
+        check_seeds(seeds)
+    assert check_seeds(3) == [1, 2, 3] and check_seeds(range(4, 6)) == [4, 5]
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["estimate", "duffing", "--set", "M=1e9"], "data must have at least M + N_rts = "),
+    (["estimate", "--model", "m*ddx + d*dx + c*x = u", "--batch", "--set", "M=1e9"],
+     "M must be an integer in [4, "),
+], ids=["duffing", "model-batch"])
+def test_window_longer_than_the_record_is_refused_before_allocating(
+        argv, match, tmp_path, capsys):
+    rec = tmp_path / "rec.csv"
+    _record(rec)
+    _refused(capsys, tmp_path, [*argv, "--data", str(rec), "--out",
+                                str(tmp_path / "o.csv")], match)

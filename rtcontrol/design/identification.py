@@ -136,7 +136,8 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
     """
     t, u, y, dt = check_record(t, u, y)
     check_choice("input", input, INPUTS)
-    M = auto_window(t, y) if M is None else check_integer("M", M, 4)
+    M = auto_window(t, y) if M is None else check_integer(
+        "M", M, 4, max(4, t.size // 3), "windows of M + 1 samples: 3 at least")
     plan = modulating_plan(model, dt, M=M, N_rts=1, n_w=n_w, quadrature=quadrature,
                            input=input, weights=weights)
     p = len(model.unknowns)

@@ -901,11 +901,14 @@ def estimate_modulating(model: Model, t, u, y, *, M: int = 200, N_rts: int = 2,
         before the first full set of windows and wherever ``{p}_hat`` is).
     """
     t, u, y, dt = check_record(t, u, y)
+    # the window must fit the record before the plan's tables (M + 1 per
+    # weight and term) are allocated
+    check_samples(t.size, check_integer("M", M, 1) + check_integer("N_rts", N_rts, 1),
+                  "M + N_rts")
     plan = _check_rows(modulating_plan(model, dt, M=M, N_rts=N_rts, r=r, n_w=n_w,
                                        quadrature=quadrature, input=input,
                                        weights=weights, solver=solver))
     L = plan.window
-    check_samples(t.size, L, "M + N_rts")
     n_p = len(model.unknowns)
     if weights == "cosine" and input == "zoh" and solver == "ls":  # as the block
         sp = _sliding(plan, model, dt, quadrature)

@@ -189,6 +189,16 @@ class LoopKind:
         return [s for s in self.signals if s not in plant]
 
     @property
+    def track_columns(self) -> list:
+        """The row of one tracked sample (`rtcontrol.loops.tracker.Tracker.row`,
+        the columns of ``rtcontrol track``): t, u, y, the observer's xhat,
+        vhat, the raw and the used estimates of the parameters, held, sat
+        and lost."""
+        p = self.parameters
+        return (["t", "u", "y", "xhat", "vhat"] + [f"{q}_hat" for q in p]
+                + [f"{q}_f" for q in p] + ["held", "sat", "lost"])
+
+    @property
     def default(self) -> str:
         """The estimator a run uses when none is given."""
         return self.estimators[0]

@@ -103,9 +103,7 @@ class Tracker:
         self.kind = kind = loop_kind(scenario).require("track")
         self.parts = parts = loop_parts(scenario, estimator)
         self.estimator = parts.estimator
-        p = kind.parameters
-        self.columns = (["t", "u", "y", "xhat", "vhat"] + [f"{q}_hat" for q in p]
-                        + [f"{q}_f" for q in p] + ["held", "sat", "lost"])
+        self.columns = kind.track_columns
         self.dt = float(scenario.dt)
         self.k = 0
         x = parts.initial_states()

@@ -48,6 +48,7 @@ import time
 
 import numpy as np
 
+from .._validation import check_seeds
 from ..loops.registry import LOOPS, loop_kind
 from ..blocks.observers import RATE_PRECEDENCE, overridden_by
 from .sweeps import _field_kinds, aligned, local_pool, sweep, sweep_metrics
@@ -178,7 +179,7 @@ class TuneProblem:
         self.names = list(self.knobs)
         self.integer = np.array([kinds[k] is int for k in self.names])
         self.bounds = [tuple(float(v) for v in self.knobs[k]) for k in self.names]
-        self.seeds = tuple(int(s) for s in self.seeds)
+        self.seeds = tuple(check_seeds(self.seeds))
         segs = np.diff([0.0, *self.scenario.schedule.step_times, self.scenario.t_sim])
         self.cap = float(max(segs))
         if self.steady is None:
@@ -481,6 +482,8 @@ def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=No
         raise ValueError(f"budget must be an integer >= 4; got budget={budget!r}")
     if workers is not None and int(workers) < 1:
         raise ValueError(f"workers must be an integer >= 1; got workers={workers!r}")
+    seeds = check_seeds(seeds)
+    report_seeds = check_seeds(report_seeds, "report_seeds")
     if set(seeds) & set(report_seeds):
         raise ValueError(f"report_seeds must differ from seeds; both hold "
                          f"{sorted(set(seeds) & set(report_seeds))}")

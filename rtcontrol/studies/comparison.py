@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validation import check_noise
+from .._validation import MAX_SEEDS, check_integer, check_noise
 from .metrics import estimator_cost, observer_merit, run_metrics  # noqa: F401
 from ..loops.assembly import loop_parts
 from ..loops.registry import LOOPS, loop_kind
@@ -142,8 +142,7 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
             seen.add(labels[m])
             kept.append(m)
     methods = kept
-    if int(seeds) < 1:
-        raise ValueError(f"seeds must be an integer >= 1; got seeds={seeds!r}")
+    seeds = check_integer("seeds", seeds, 1, MAX_SEEDS, "seeds per study")
     for s in noises:
         check_noise(s)
     last = float(noises[-1])

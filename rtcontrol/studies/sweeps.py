@@ -51,7 +51,7 @@ import typing
 
 import numpy as np
 
-from .._validation import check_noise
+from .._validation import check_noise, check_seeds
 from .metrics import run_metrics
 from ..loops.registry import loop_kind
 
@@ -272,14 +272,7 @@ def _points(cls, grid, points) -> list:
 
 
 def _seed_list(seeds) -> list:
-    if isinstance(seeds, (int, np.integer)):
-        if int(seeds) < 1:
-            raise ValueError(f"seeds must be an integer >= 1; got seeds={seeds!r}")
-        return list(range(1, int(seeds) + 1))
-    seeds = [int(s) for s in seeds]
-    if not seeds:
-        raise ValueError("seeds must not be empty")
-    return seeds
+    return check_seeds(seeds)
 
 
 # -- the file ----------------------------------------------------------------
