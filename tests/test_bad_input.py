@@ -339,7 +339,7 @@ def test_seed_sequences_are_checked_without_being_built(seeds, message):
 @pytest.mark.parametrize("argv, match", [
     (["estimate", "duffing", "--set", "M=1e9"], "data must have at least M + N_rts = "),
     (["estimate", "--model", "m*ddx + d*dx + c*x = u", "--batch", "--set", "M=1e9"],
-     "M must be an integer in [4, "),
+     "data must hold at least 5 windows of M + 1 = 1000000001 samples"),
 ], ids=["duffing", "model-batch"])
 def test_window_longer_than_the_record_is_refused_before_allocating(
         argv, match, tmp_path, capsys):

@@ -92,6 +92,19 @@ def modal_excitation(q, v, M, D, K, phi, mode: int, x_set: float, eta: float = 1
     return Mp * f, Omega
 
 
+
+def _state_block(settings, name: str, update):
+    """The discrete python-control block of `settings` whose outputs are its
+    state: ``update(x, u)`` the next state, its start the one the settings
+    declare."""
+    import control as ct
+
+    block = ct.nlsys(lambda t, x, u, params: update(x, u),
+                     lambda t, x, u, params: np.asarray(x, float),
+                     inputs=settings.input_labels(), outputs=settings.output_labels(),
+                     states=settings.state_labels(), dt=settings.dt, name=name)
+    return declare_initial_state(block, settings.initial_state)
+
 @dataclass(frozen=True)
 class ModalHoldSettings:
     """The two-mass loop's safety block: which fit the model takes.
@@ -160,18 +173,8 @@ class ModalHoldSettings:
         return [*_F, "held"]
 
     def block(self, name: str = "safety"):
-        import control as ct
-
-        def updfcn(t, x, u, params):
-            return self.update(x, u[:7], u[7:9], u[9:11], u[11] > 0.5, u[12] > 0.5)
-
-        def outfcn(t, x, u, params):
-            return np.asarray(x, float)
-
-        block = ct.nlsys(updfcn, outfcn, inputs=self.input_labels(),
-                         outputs=self.output_labels(), states=self.state_labels(),
-                         dt=self.dt, name=name)
-        return declare_initial_state(block, self.initial_state)
+        return _state_block(self, name, lambda x, u: self.update(
+            x, u[:7], u[7:9], u[9:11], u[11] > 0.5, u[12] > 0.5))
 
 
 @dataclass(frozen=True)
@@ -215,18 +218,7 @@ class ModalObserverSettings:
         return Phi @ x + Gam @ u + L @ (y - x[:2])
 
     def block(self, name: str = "observer"):
-        import control as ct
-
-        def updfcn(t, x, u, params):
-            return self.update(x, u[:2], u[2:4], u[4:11])
-
-        def outfcn(t, x, u, params):
-            return np.asarray(x, float)
-
-        block = ct.nlsys(updfcn, outfcn, inputs=self.input_labels(),
-                         outputs=self.output_labels(), states=self.state_labels(),
-                         dt=self.dt, name=name)
-        return declare_initial_state(block, self.initial_state)
+        return _state_block(self, name, lambda x, u: self.update(x, u[:2], u[2:4], u[4:11]))
 
 
 @dataclass(frozen=True)

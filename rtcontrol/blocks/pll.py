@@ -36,29 +36,18 @@ correction), e_a = 1 - X / x0 and g the nominal d w0, ``ki_a = w_n**2 /
 delta``, ``kp_a = 2 zeta w_n / delta - 1`` (0 if negative). Both assume a
 lock-in much faster than w_n. Its cut-off is ``pll_ratio * w_n``; with 10
 and 4 sections (what the kernel tests use) the linearised loop's dominant
-pair sits
-at 1.47 w_n with damping 0.53, plus a real pole at 2.1 w_n
-(tests/test_pll.py; the kernel follows that linear model after a small step
-within 6 %). Without the sync filter, fewer sections pass the mixer's 2 w
-ripple: 2 sections let through 5 % of X, and the loop wandered by 2e-3 in
-frequency on Table 1. A PLL slower than the resonator (pll_k < 1) has a
+pair sits at 1.47 w_n with damping 0.53, plus a real pole at 2.1 w_n
+(tests/test_pll.py). A PLL slower than the resonator (pll_k < 1) has a
 time constant 1 / (zeta w_n) > 9 ms on Table 1.
 
 **The sync filter.** Mixing a real signal leaves a term at 2 w of the size
 of X, which the sections only attenuate, and which, times Kp, rectifies into
-a frequency bias (measured, Table 1 with true != nominal, noise-free,
-4 sections at 10 w_n: 1.3e-4 at pll_k 8); a sensor offset o mixes into a
-term 2 o cos theta at w. Averaging the mixer over one drive period first
-(`sync_average`, 2 pi / (w dt) samples, the oldest weighted by the
-fraction, as DSP lock-ins do) nulls both. Choices, measured on Table 1's
-steps (``t_sim`` 36 ms, noise-free, pll_k 10, steady omega_0 error per
-segment): half a period nulls the ripple but a 1 % offset moved omega_0 by
-3e-4 and d by 3 %; a window rounded to whole samples left 0.4 % of the
-ripple (omega_0 1.4e-4); a full fractional period with the sections at
-10 w_n rang after the mass step (its delay, half a period, costs phase
-margin: 1.4e-4 after 9 ms), at 20 w_n (default ``pll_ratio``) 5e-6 -
-2.3e-5, with or without the offset. At 60 dB, seeds 1-5 (tests/test_pll.py):
-omega_0 7e-6 - 3.1e-5, d 0.08 - 0.35 %.
+a frequency bias; a sensor offset o mixes into a term 2 o cos theta at w.
+Averaging the mixer over one drive period first (`sync_average`,
+2 pi / (w dt) samples, the oldest weighted by the fraction, as DSP lock-ins
+do) nulls both. The choices (a full fractional period, the sections at
+20 w_n) were measured on Table 1's steps: benchmarks/README.md, "The PLL's
+lock-in".
 
 **The loop.** `PLLSettings` builds the block of the linear loop
 (``estimator='pll'``), which replaces estimator, safety logic, observer and

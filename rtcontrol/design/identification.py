@@ -136,17 +136,16 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
     """
     t, u, y, dt = check_record(t, u, y)
     check_choice("input", input, INPUTS)
-    M = auto_window(t, y) if M is None else check_integer(
-        "M", M, 4, max(4, t.size // 3), "windows of M + 1 samples: 3 at least")
-    plan = modulating_plan(model, dt, M=M, N_rts=1, n_w=n_w, quadrature=quadrature,
-                           input=input, weights=weights)
+    M = auto_window(t, y) if M is None else check_integer("M", M, 4)
     p = len(model.unknowns)
     starts = range(0, t.size - M, M + 1)
     G = len(starts)
-    if G < p + 2:
+    if G < p + 2:  # before the plan's tables (M + 1 per weight) are allocated
         raise ValueError(
             f"data must hold at least {p + 2} windows of M + 1 = {M + 1} samples "
             f"for {p} unknowns; got {t.size} samples ({G} windows)")
+    plan = modulating_plan(model, dt, M=M, N_rts=1, n_w=n_w, quadrature=quadrature,
+                           input=input, weights=weights)
     rows = [modulating_rows(y[j:j + M + 1], u[j:j + M + 1], plan) for j in starts]
     A = np.vstack([a for a, _ in rows])
     b = np.concatenate([r for _, r in rows])

@@ -300,12 +300,8 @@ OE_MIMO_OUTPUTS = ([f"{p}_est" for p in TWOMASS_PARAMETERS]
 #: A window fit restarts the estimate when the estimate's residual on that
 #: window exceeds the fit's by more than this many noise variances (chi-square
 #: with at most 7 degrees of freedom for a linear model and constant
-#: parameters, upper 1e-7 quantile 45.7). Measured with one mode tracked at
-#: 60 dB and no parameter change: it fires on about 1 fit in 3 (the weakly
-#: seen directions make the excess larger than the linear theory), so the
-#: memory restarts and the loop holds more than it must; a Mahalanobis test
-#: of fit against estimate fired less but let a steady-state estimate 34-41 %
-#: off in damping pass the gate (session 9), so the conservative test stays.
+#: parameters, upper 1e-7 quantile 45.7); why this test and not a
+#: Mahalanobis one: benchmarks/README.md, "The two-mass change test".
 CHANGE_CHI2 = 50.0
 
 #: A fit is consistent while its residual RMS is at most this multiple of

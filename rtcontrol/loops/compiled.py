@@ -115,10 +115,10 @@ def _pick(a, index):
 
 
 @jit_inline
-def _write_signals(out, pos, u, xo, est, filt, sat, ok):
+def _write_signals(out, pos, u, xhat, vhat, est, filt, sat, ok):
     """The signals of a sample, (u, xhat, vhat, *est, *filt, sat, ok), each
     to its place in `out` (``pos``, `_route`: derived from the names)."""
-    out[pos[0]], out[pos[1]], out[pos[2]] = u, xo[0], xo[1]
+    out[pos[0]], out[pos[1]], out[pos[2]] = u, xhat, vhat
     n = est.shape[0]
     for i in range(n):
         out[pos[3 + i]] = est[i]
@@ -129,15 +129,14 @@ def _write_signals(out, pos, u, xo, est, filt, sat, ok):
 
 
 @jit_inline
-def _gate(y, xg, xo, gate_args):
+def _gate(y, xg, xhat, gate_args):
     """The gate of a sample (`rtcontrol.blocks.gate`): (y_used, ok, y_fit), its
-    state advanced in place; `gate_args` is (its update's arguments, its
-    ``mask``), y_fit what estimator and safety read (`gate_fit`). A
-    non-finite y is a lost sample."""
-    args, mask = gate_args
-    gate, run, span = args[0], args[1], args[2]
-    y_used, ok = gate_output(xg, y, False, xo[0], gate, run, span)
-    gate_update(xg, y, False, xo[0], *args)
+    state advanced in place; `gate_args` is (its output's arguments, its
+    update's, its ``mask``), y_fit what estimator and safety read
+    (`gate_fit`). A non-finite y is a lost sample."""
+    out_args, args, mask = gate_args
+    y_used, ok = gate_output(xg, y, False, xhat, *out_args)
+    gate_update(xg, y, False, xhat, *args)
     return y_used, ok, gate_fit(y_used, ok, mask)
 
 
@@ -163,10 +162,11 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, plan, out):
     est = xe[e0:e1]
     filt = hold_output(xs, *plan.safety_out)
     u = controller_output(xc, t, *plan.controller_out)
-    m_f, d_f, c_f = filt[0], filt[1], filt[2]
-    y_used, ok, y_fit = _gate(y, xg, xo, plan.gate)
-    hat, i_valid, _, se, pos = plan.route  # the energy rule reads no cond
-    _write_signals(out, pos, u, xo, est, filt, saturated(u, *plan.actuator), ok)
+    hat, i_valid, _, se, pos, par, xv = plan.route  # the energy rule reads no cond
+    m_f, d_f, c_f = filt[par[0]], filt[par[1]], filt[par[2]]
+    xhat, vhat = xo[xv[0]], xo[xv[1]]
+    y_used, ok, y_fit = _gate(y, xg, xhat, plan.gate)
+    _write_signals(out, pos, u, xhat, vhat, est, filt, saturated(u, *plan.actuator), ok)
     cand = _pick(est, hat)
     valid = est[i_valid]
     se_rel = tracked_se(cand, _pick(est, se))
@@ -174,7 +174,7 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, plan, out):
     xs[:] = energy_hold_update(xs, y_fit, u, cand, valid, se_rel, plan.safety)
     xe[:] = xe_n
     xo_n = luenberger_update(xo, y_used, u, m_f, d_f, c_f, *plan.observer)
-    xc[:] = matching_update(xc, t, xo[0], xo[1], m_f, d_f, c_f, *plan.controller)
+    xc[:] = matching_update(xc, t, xhat, vhat, m_f, d_f, c_f, *plan.controller)
     xo[:] = xo_n
     return u
 
@@ -219,16 +219,18 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, plan, out):
     est = duffing_estimates(xe, *plan.estimator_out)  # a2_hat, a3_hat, cond, valid, *_se
     filt = hold_output(xs, *plan.safety_out)
     u = controller_output(xc, t, *plan.controller_out)
-    y_used, ok, y_fit = _gate(y, xg, xo, plan.gate)
-    hat, i_valid, i_cond, se, pos = plan.route
-    _write_signals(out, pos, u, xo, est, filt, saturated(u, *plan.actuator), ok)
+    hat, i_valid, i_cond, se, pos, par, xv = plan.route
+    a2_f, a3_f = filt[par[0]], filt[par[1]]
+    xhat, vhat = xo[xv[0]], xo[xv[1]]
+    y_used, ok, y_fit = _gate(y, xg, xhat, plan.gate)
+    _write_signals(out, pos, u, xhat, vhat, est, filt, saturated(u, *plan.actuator), ok)
     sliding_step(xe, y_fit, u, plan.estimator[0])  # in place: the rings are not copied
     cand = _pick(est, hat)
     valid, cond = est[i_valid], est[i_cond]  # the rate rule reads cond
     xs[:] = rate_hold_update(xs, y_fit, u, cand, valid, cond,
                              tracked_se(cand, _pick(est, se)), plan.safety)
-    xo_n = high_gain_update(xo, y_used, u, filt[0], filt[1], *plan.observer)
-    xc[:] = duffing_update(xc, t, xo[0], xo[1], filt[0], filt[1], *plan.controller)
+    xo_n = high_gain_update(xo, y_used, u, a2_f, a3_f, *plan.observer)
+    xc[:] = duffing_update(xc, t, xhat, vhat, a2_f, a3_f, *plan.controller)
     xo[:] = xo_n
     return u
 
@@ -256,18 +258,19 @@ def _duffing_run(timepts, noise, lost, true, states, plant_args, sensor_args,
 
 
 @jit_inline
-def _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, out):
+def _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, io, out):
     """One sample of the linear loop with the PLL + AGC baseline
     (`rtcontrol.blocks.pll`) without its plant; see `_linear_sample`. The PLL's
     outputs (`pll_signals`: u, xhat, vhat, the estimates, held) from its
     state `xl`, the gate's from y and the lock-in's xhat, then the PLL's
-    update with the gate's ``y_used``, ``ok``. Returns u."""
+    update with the gate's ``y_used``, ``ok``; ``io`` the places of u, xhat,
+    sat and ok among the outputs (`_pll_args`). Returns u."""
+    i_u, i_xhat, i_sat, i_ok = io
     pll_signals(xl, out, *pll_out_args)
-    y_used, ok, _ = _gate(y, xg, out[1:2], gate_args)
-    n = out.shape[0]
-    out[n - 2], out[n - 1] = saturated(out[0], *act_args), ok
+    y_used, ok, _ = _gate(y, xg, out[i_xhat], gate_args)
+    out[i_sat], out[i_ok] = saturated(out[i_u], *act_args), ok
     xl[:] = pll_update(xl, y_used, ok, *pll_args)
-    return out[0]
+    return out[i_u]
 
 
 @jit
@@ -278,7 +281,7 @@ def _pll_run(timepts, noise, lost, true, states, plant_args, sensor_args, sample
     settings `sample_args` (`_pll_args`) in place of `_linear_sample`)."""
     xp, xg, xl = states
     m_true, d_true, c_true = true
-    gate_args, act_args, pll_out_args, pll_args = sample_args
+    gate_args, act_args, pll_out_args, pll_args, io = sample_args
     dt = plant_args[0]
     out = np.empty(Y.shape[0] - 6)
     Phi, Gamma = oscillator_zoh(m_true[0], d_true[0], c_true[0], dt)
@@ -286,7 +289,8 @@ def _pll_run(timepts, noise, lost, true, states, plant_args, sensor_args, sample
         t = timepts[k]
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
         _record_states(X, k0 + k, (xp, xg, xl))
-        u = _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, out)
+        u = _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, io,
+                        out)
         _record(Y, k0 + k, k, y, xp, true, out, rows)
         if k > 0 and (m_true[k] != m_true[k - 1] or d_true[k] != d_true[k - 1]
                       or c_true[k] != c_true[k - 1]):  # a parameter step
@@ -312,20 +316,23 @@ def _sample_args(parts) -> tuple:
 
 
 def _hardware_args(st) -> tuple:
-    """The gate's (its update's arguments, its mask) and the actuator's."""
-    return ((st["gate"].args(), st["gate"].mask), st["actuator"].args())
+    """The gate's (its output's and update's arguments, its mask) and the
+    actuator's."""
+    gate = st["gate"]
+    return ((gate.output_args(), gate.args(), gate.mask), st["actuator"].args())
 
 
 def _pll_args(parts) -> tuple:
-    """`_pll_sample`'s settings: gate, actuator, the PLL's outputs and update
-    (the PLL writes its signals, then sat and ok: the loop's sample outputs in
-    that order, checked here by name)."""
-    from ..blocks.pll import PLL_SIGNALS
-
+    """`_pll_sample`'s settings: gate, actuator, the PLL's outputs and update,
+    and the places of u, xhat, sat and ok among the loop's sample outputs (the
+    PLL writes its signals in place: they must be the first of them, checked
+    here by name)."""
     st = parts.settings
-    if [*PLL_SIGNALS, "sat", "ok"] != parts.kind.sample_outputs:
+    names, signals = parts.kind.sample_outputs, st["pll"].output_labels()
+    if names[:len(signals)] != signals:
         raise RuntimeError("the PLL's signals are not the loop's sample outputs")
-    return (*_hardware_args(st), st["pll"].output_args(), st["pll"].args())
+    io = tuple(names.index(s) for s in ("u", "xhat", "sat", "ok"))
+    return (*_hardware_args(st), st["pll"].output_args(), st["pll"].args(), io)
 
 
 def _route(parts) -> tuple:
@@ -334,17 +341,28 @@ def _route(parts) -> tuple:
     ``output_labels``, as their python-control blocks do): the indices among
     the estimator's outputs of the raw estimates, ``valid`` and ``cond`` the
     safety reads (-1: not read), of the standard errors (``<q>_se`` of the
-    loop's `se_names`), and the place in the loop's sample outputs of each
+    loop's `se_names`), the place in the loop's sample outputs of each
     signal the sample writes (u, xhat, vhat, the estimator's outputs, the
-    safety's, sat, ok)."""
+    safety's, sat, ok), the indices among the safety's outputs of the used
+    parameters controller and observer read (in the order of the
+    controller's inputs; the observer reads the same, in the same order), and
+    those of xhat, vhat in the observer's state (its outputs)."""
     st = parts.settings
     est, reads = st["estimator"].output_labels(), st["safety"].input_labels()
     hat = tuple(est.index(s) for s in reads if s in est and s.endswith("_hat"))
     i_cond = est.index("cond") if "cond" in reads else -1
     se = tuple(est.index(f"{q}_se") for q in parts.kind.se_names)
-    written = ["u", "xhat", "vhat", *est, *st["safety"].output_labels(), "sat", "ok"]
+    filt = st["safety"].output_labels()
+    written = ["u", "xhat", "vhat", *est, *filt, "sat", "ok"]
     pos = np.array([parts.kind.sample_outputs.index(s) for s in written], np.int64)
-    return hat, est.index("valid"), i_cond, se, pos
+    used = [s for s in st["controller"].input_labels() if s in filt]
+    if [s for s in st["observer"].input_labels() if s in filt] != used:
+        raise RuntimeError("observer and controller read the used parameters in "
+                           "another order")
+    obs = st["observer"]
+    xv = tuple(obs.state_labels().index(s) for s in obs.output_labels())
+    return (hat, est.index("valid"), i_cond, se, pos, tuple(filt.index(s) for s in used),
+            xv)
 
 
 def _layout(kind) -> np.ndarray:

@@ -165,17 +165,13 @@ class Hardware:
         `y_offset`): the output-error estimator a constant per window
         (Section 5.1's p0), the modulating estimator the offset-aware model
         `rtcontrol.models.duffing_offset_model` (the ARX and EKF baselines
-        have no offset term: the setting does not change them); 0: none (default in both
-        loops: measured, the offset column slows the output-error
-        re-acquisition after a jump of m +150 % at 60 dB from 0.7 ms to
-        3.6-4.3 ms, seeds 1-5, beyond the jump target of 1.5 ms; the offset
-        model costs the Duffing loop a3 2.4 % noise-free, cond ~1.5e5).
+        have no offset term: the setting does not change them); 0: none
+        (default in both loops; the cost of the offset term is measured in
+        benchmarks/README.md, "Offset estimation").
     gate_run : int
         After this many samples rejected in a row, the gate accepts again
         and restarts its RMS there (a real change is persistent, a spike is
-        not). Default 1: measured on the jump c+150 % at 60 dB (seeds 1-5),
-        two samples left out after the jump can cost the output-error
-        re-acquisition 3 ms (seed 4: 0.94 -> 3.7 ms), one costs nothing.
+        not). Default 1 (benchmarks/README.md, "The gate's run length").
     """
 
     y_dropout: float = 0.0
