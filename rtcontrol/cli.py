@@ -297,62 +297,6 @@ def _estimator(model: str, estimator, table: dict) -> str:
     return estimator
 
 
-def _summary(model, result) -> str:
-    sc = result.scenario
-    unit, scale = ("ms", 1e3) if model == "linear" else ("", 1.0)
-    lines = [f"rtcontrol run {model} --estimator {result.estimator}: "
-             f"{result.t.size} samples, noise {result.noise:g}"]
-    for tol in (0.01, 0.05):
-        for which in ("_hat", "_f"):
-            st = result.settling_times(tol, which)
-            lines.append(f"  settling to {tol:.0%} ({which[1:]}): "
-                         + ", ".join(f"{scale * s:.3f} {unit}".rstrip() for s in st))
-    for i, e in enumerate(result.steady_state_errors(sc.steady_window, "_f")):
-        lines.append(f"  segment {i + 1} steady-state error (f): "
-                     + ", ".join(f"{k} {v:.2e}" for k, v in e.items()))
-    pr = result.peak_ratios(sc.peak_window)
-    lines.append(f"  peak |x| / x0 per {sc.peak_window} samples: "
-                 f"{pr.min():.3f} ... {pr.max():.3f}")
-    lines.append(f"  held: {100 * np.mean(result['held']):.1f} % of samples")
-    if result.estimator == "oe":
-        from .estimators.output_error import MC_COND, mc_identified
-        share = 100 * np.mean(mc_identified(result["cond"]))
-        lines.append(f"  m and c separately identified (cond <= {MC_COND:g}) in "
-                     f"{share:.1f} % of samples; elsewhere only omega_0 = sqrt(c/m) "
-                     "and d are (Section 5.1; --set aux=tone adds a tone that "
-                     "identifies them)")
-    if result.estimator == "pll":
-        lines.append("  the PLL measures omega_0 (its oscillator) and d (the drive at "
-                     "resonance) only: m_f stays at m_nom, c_f = m_nom omega_0**2; held "
-                     "while its lock detector says unlocked")
-    if getattr(sc, "observer", None) == "none":
-        lines.append("  observer=none: the paper's observer-free drive (constant "
-                     "amplitude, frequency from the estimates; Section 6)")
-    return "\n".join(lines)
-
-
-def _twomass_summary(result) -> str:
-    sc = result.scenario
-    lines = [f"rtcontrol run twomass --estimator oe: modes {sc.modes}, {result.t.size} "
-             f"samples, noise {result.noise:g}"]
-    for i in sc.tracked_modes:
-        n = i + 1
-        for q in (f"w{n}", f"zeta{n}"):
-            st = ", ".join(f"{1e3 * v:.3f} ms"
-                           for v in result.settling_times(0.01, "_f", [q]))
-            ss = ", ".join(f"{e[q]:.2e}" for e in result.steady_state_errors())
-            lines.append(f"  {q}_f: settling to 1 % after the steps {st}; "
-                         f"steady-state error per segment {ss}")
-        a = result[f"a{n}"][sc.L:] / sc.x0
-        lines.append(f"  mode {n} amplitude / x0 after the first window: "
-                     f"{a.min():.3f} ... {a.max():.3f}")
-    ident = np.mean(np.isfinite(result["m1_hat"]))
-    lines.append(f"  held: {100 * np.mean(result['held']):.1f} % of samples; the seven "
-                 f"parameters identified in {100 * ident:.1f} % (they need both modes "
-                 "excited: Section 5.1's limit)")
-    return "\n".join(lines)
-
-
 def _run(args) -> int:
     estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
     cls = LOOPS[args.model].scenario_class
@@ -369,8 +313,8 @@ def _run(args) -> int:
         fig = result.plot()
         fig.savefig(args.plot, dpi=120)
     if not args.quiet:
-        print(_twomass_summary(result) if args.model == "twomass"
-              else _summary(args.model, result))
+        head = f"rtcontrol run {args.model} --estimator {result.estimator}: "
+        print(head + result.summary())
         for path in (args.out, args.plot):
             if path:
                 print(f"  wrote {path}")

@@ -243,13 +243,18 @@ def test_two_producers_of_a_signal_are_named():
         rt.assembly.connections([a, b])
 
 
-@pytest.mark.parametrize("model, estimator", [
-    (m, e) for m, kind in rt.registry.LOOPS.items() for e in kind.compiled])
-def test_the_ports_settings_declare_are_their_blocks(model, estimator):
+@pytest.mark.parametrize("model, estimator, compiled", [
+    *((m, e, True) for m, kind in rt.registry.LOOPS.items() for e in kind.compiled),
+    *((m, kind.default, False) for m, kind in rt.registry.LOOPS.items())])
+def test_the_ports_settings_declare_are_their_blocks(model, estimator, compiled):
     """The compiled driver routes by the port names the settings declare (it
-    builds no python-control block); those are the blocks' own labels."""
+    builds no python-control block); those are the blocks' own labels, with
+    the settings it compiles and with the defaults (the Duffing default
+    solves a window per sample)."""
     kind = rt.registry.LOOPS[model]
-    s = kind.scenario_class().replace(**dict(kind.compiled_settings))  # what it runs
+    s = kind.scenario_class()
+    if compiled:
+        s = s.replace(**dict(kind.compiled_settings))  # what it runs
     parts = rt.loop_parts(s, estimator)
     for name, st in parts.settings.items():
         block = st.block(name)
@@ -258,3 +263,5 @@ def test_the_ports_settings_declare_are_their_blocks(model, estimator):
         if hasattr(st, "output_labels"):
             assert st.output_labels() == block.output_labels, name
         assert st.state_labels() == block.state_labels, name
+        if block.nstates:
+            assert len(st.initial_state(s)) == block.nstates, name

@@ -408,6 +408,13 @@ def pll_signals(x, out, m_nom: float, d_nom: float, dt: float, n_lock: float) ->
     out[15] = 1.0 - locked
 
 
+def run_note(result) -> str:
+    """What a run's summary says about the PLL: what it measures."""
+    return ("the PLL measures omega_0 (its oscillator) and d (the drive at resonance) "
+            "only: m_f stays at m_nom, c_f = m_nom omega_0**2; held while its lock "
+            "detector says unlocked")
+
+
 @dataclass(frozen=True)
 class PLLSettings:
     """Settings of the PLL + AGC block of the linear loop (``estimator='pll'``),

@@ -729,8 +729,14 @@ class ModulatingSettings:
         return self.sliding.args()
 
     @property
+    def sliding_kernel(self) -> bool:
+        """Whether the block runs the sliding kernel (cosine weights, plain
+        least squares), else a solve of the window per sample."""
+        return (self.weights, self.solver) == ("cosine", "ls")
+
+    @property
     def state_size(self) -> int:
-        return sliding_state_size(self.sliding)
+        return len(self.state_labels())
 
     @property
     def n_outputs(self) -> int:
@@ -748,10 +754,20 @@ class ModulatingSettings:
         return _output_names(duffing_model(self.D, self.eps))
 
     def initial_state(self, scenario=None) -> np.ndarray:
-        """Zeros; the covariance's diagonal and the SEs at SE_UNBOUNDED."""
-        return _sliding_initial_state(self.state_size, len(self.model.unknowns))
+        """Zeros; for the sliding kernel the covariance's diagonal and the SEs
+        at SE_UNBOUNDED (the window block reads those from a zero state)."""
+        if not self.sliding_kernel:
+            return np.zeros(self.state_size)
+        sp = self.sliding
+        return _sliding_initial_state(sliding_state_size(sp), len(self.model.unknowns))
 
     def state_labels(self) -> list:
+        """The sliding kernel's layout (`sliding_step`), or the window
+        block's: the windows of y and u, the count, the outputs."""
+        if not self.sliding_kernel:
+            L = self.M + self.N_rts
+            return ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
+                    + ["count"] + self.output_labels())
         sp = self.sliding
         return _sliding_state_labels(sp.M + sp.N_rts, sliding_state_size(sp),
                                      _output_names(self.model), sp.n_unk)

@@ -144,6 +144,15 @@ def mc_identified(cond) -> np.ndarray:
     return np.isfinite(cond) & (cond > 0) & (cond <= MC_COND)
 
 
+def run_note(result) -> str:
+    """What a run's summary says about this estimator: the share of samples
+    in which m and c are separately identified (`mc_identified`)."""
+    share = 100 * np.mean(mc_identified(result["cond"]))
+    return (f"m and c separately identified (cond <= {MC_COND:g}) in {share:.1f} % of "
+            "samples; elsewhere only omega_0 = sqrt(c/m) and d are (Section 5.1; "
+            "--set aux=tone adds a tone that identifies them)")
+
+
 @dataclass(frozen=True)
 class OESettings:
     """Settings of the output-error estimator and its state layout.

@@ -101,6 +101,11 @@ class LoopKind:
     costs : dict
         Per estimator, ``'module:function'`` timing its samples on a run's
         signals (`rtcontrol.studies.metrics.estimator_cost`).
+    notes : dict
+        Per estimator, ``'module:function'`` giving the line a run's summary
+        adds about what that estimator measures (``result -> str``).
+    time_unit : (str, float)
+        The unit a summary gives times in, and seconds -> that unit.
     """
 
     name: str
@@ -120,6 +125,8 @@ class LoopKind:
     ekf: str = ""
     simulate: str = ""
     costs: dict = field(default_factory=dict, compare=False)
+    notes: dict = field(default_factory=dict, compare=False)
+    time_unit: tuple = ("", 1.0)
 
     def blocks_of(self, estimator: str) -> tuple:
         """(name, reference) of the blocks of the loop with `estimator`."""
@@ -268,7 +275,9 @@ LOOPS = {
                 "pll": (*_SENSING, ("pll", "blocks.pll:PLLSettings"), *_ACTUATOR)},
         ekf="blocks.ekf:linear_ekf", simulate="loops.python_control:simulate_linear",
         costs={"oe": "studies.metrics:oe_cost", "arx": "studies.metrics:arx_cost",
-               "ekf": "studies.metrics:ekf_cost", "pll": "studies.metrics:pll_cost"}),
+               "ekf": "studies.metrics:ekf_cost", "pll": "studies.metrics:pll_cost"},
+        notes={"oe": "estimators.output_error:run_note", "pll": "blocks.pll:run_note"},
+        time_unit=("ms", 1e3)),
     "duffing": LoopKind(
         name="duffing", scenario="DuffingScenario", estimators=("modulating", "ekf"),
         signals=DUFFING_SIGNALS, parameters=("a2", "a3"), tracked=("a2", "a3"),

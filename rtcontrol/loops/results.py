@@ -318,6 +318,36 @@ class TrackingResult(LoopResult):
         return [settling_time(self.t, worst, a, b, 1.0)
                 for a, b in self.segments()[1:]]
 
+    def summary(self) -> str:
+        """Lines that say how the run went: samples and noise, settling times
+        to 1 % and 5 % (raw and in use) after each step, the steady-state
+        errors per segment, the peak amplitude, the share of samples held,
+        and what the estimator measures (its registry note)."""
+        from .registry import loop_kind, resolve
+
+        sc, kind = self.scenario, loop_kind(self.scenario)
+        unit, scale = kind.time_unit
+        lines = [f"{self.t.size} samples, noise {self.noise:g}"]
+        for tol in (0.01, 0.05):
+            for which in ("_hat", "_f"):
+                st = self.settling_times(tol, which)
+                lines.append(f"  settling to {tol:.0%} ({which[1:]}): "
+                             + ", ".join(f"{scale * s:.3f} {unit}".rstrip() for s in st))
+        for i, e in enumerate(self.steady_state_errors(sc.steady_window, "_f")):
+            lines.append(f"  segment {i + 1} steady-state error (f): "
+                         + ", ".join(f"{k} {v:.2e}" for k, v in e.items()))
+        pr = self.peak_ratios(sc.peak_window)
+        lines.append(f"  peak |x| / x0 per {sc.peak_window} samples: "
+                     f"{pr.min():.3f} ... {pr.max():.3f}")
+        lines.append(f"  held: {100 * np.mean(self['held']):.1f} % of samples")
+        note = kind.notes.get(self.estimator)
+        if note:
+            lines.append("  " + resolve(note)(self))
+        if getattr(sc, "observer", None) == "none":
+            lines.append("  observer=none: the paper's observer-free drive (constant "
+                         "amplitude, frequency from the estimates; Section 6)")
+        return "\n".join(lines)
+
     def peak_ratios(self, window: int | None = None) -> np.ndarray:
         """Peak |x| per `window` samples (default: the scenario's) over the
         initial amplitude."""

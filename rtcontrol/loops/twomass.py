@@ -121,6 +121,33 @@ class TwoMassResult(LoopResult):
         self.tracked = tuple(f"{q}{i + 1}" for i in scenario.tracked_modes
                              for q in ("w", "zeta"))
 
+    estimator = "oe"
+
+    def summary(self) -> str:
+        """Lines that say how the run went: per tracked mode the settling of
+        its frequency and damping ratio in use after each step and their
+        steady-state errors, its amplitude after the first window; the share
+        of samples held and of samples with all seven parameters
+        identified."""
+        sc = self.scenario
+        lines = [f"modes {sc.modes}, {self.t.size} samples, noise {self.noise:g}"]
+        for i in sc.tracked_modes:
+            n = i + 1
+            for q in (f"w{n}", f"zeta{n}"):
+                st = ", ".join(f"{1e3 * v:.3f} ms"
+                               for v in self.settling_times(0.01, "_f", [q]))
+                ss = ", ".join(f"{e[q]:.2e}" for e in self.steady_state_errors())
+                lines.append(f"  {q}_f: settling to 1 % after the steps {st}; "
+                             f"steady-state error per segment {ss}")
+            a = self[f"a{n}"][sc.L:] / sc.x0
+            lines.append(f"  mode {n} amplitude / x0 after the first window: "
+                         f"{a.min():.3f} ... {a.max():.3f}")
+        ident = np.mean(np.isfinite(self["m1_hat"]))
+        lines.append(f"  held: {100 * np.mean(self['held']):.1f} % of samples; the seven "
+                     f"parameters identified in {100 * ident:.1f} % (they need both "
+                     "modes excited: Section 5.1's limit)")
+        return "\n".join(lines)
+
     @classmethod
     def from_responses(cls, pieces, s, noise, seed) -> "TwoMassResult":
         labels = pieces[0].output_labels
