@@ -260,3 +260,33 @@ def test_an_earlier_module_path_is_the_module_at_its_new_path(old):
     assert importlib.import_module(f"rtcontrol.{old}") is new
     assert getattr(rtcontrol, old) is new
     assert new.__spec__.name == new.__name__ == f"rtcontrol.{rtcontrol.MOVED[old]}"
+
+
+def _jit_kernels():
+    """(module path, line, name, positional arguments) of every function the
+    package compiles (decorated ``jit`` / ``jit_inline``, or passed to them)."""
+    out = []
+    for path in sorted(ROOT.rglob("*.py")):
+        tree = ast.parse(path.read_text(), str(path))
+        functions = {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+        compiled = {n.name for n in functions.values()
+                    if any(ast.unparse(d).split("(")[0] in ("jit", "jit_inline")
+                           for d in n.decorator_list)}
+        for node in ast.walk(tree):  # _se_window = jit(_se_window_loops) ...
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                    and node.func.id in ("jit", "jit_inline") and node.args
+                    and isinstance(node.args[0], ast.Name)):
+                compiled.add(node.args[0].id)
+        for name in compiled & set(functions):
+            fn = functions[name]
+            n = len(fn.args.posonlyargs) + len(fn.args.args)
+            out.append((path.relative_to(ROOT.parent), fn.lineno, name, n))
+    return out
+
+
+def test_no_compiled_kernel_takes_more_than_12_positional_arguments():
+    kernels = _jit_kernels()
+    assert len(kernels) > 100  # the scan sees them at all
+    wide = sorted(f"{p}:{line} {name} ({n})" for p, line, name, n in kernels if n > 12)
+    assert not wide, ("kernels with more than 12 positional arguments (pass a "
+                      "plan, a NamedTuple of their settings):\n" + "\n".join(wide))
