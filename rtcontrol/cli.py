@@ -338,13 +338,17 @@ def _track(args) -> int:
         if args.estimator or args.settings:
             raise UsageError("--resume takes the loop's estimator and settings from "
                              "the checkpoint; do not give --estimator or --set")
-        with open(args.resume) as f:
-            try:
+        try:
+            with open(args.resume, encoding="utf-8") as f:
                 state = json.load(f)
-            except json.JSONDecodeError as exc:
-                raise UsageError(f"--resume must be a checkpoint (JSON); got "
-                                 f"--resume={args.resume!r}: {exc}") from None
-        tr = Tracker.restore(state)
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            why = "nested too deep" if isinstance(exc, RecursionError) else exc
+            raise UsageError(f"--resume must be a checkpoint (JSON); got "
+                             f"--resume={args.resume!r}: {why}") from None
+        try:
+            tr = Tracker.restore(state)
+        except ValueError as exc:
+            raise UsageError(f"--resume={args.resume!r}: {exc}") from None
         if tr.kind.name != args.model:
             raise UsageError(f"--resume holds a {tr.kind.name} loop; got model "
                              f"{args.model!r}")

@@ -60,7 +60,7 @@ LAYERS = {
 #: Layers inside a package, where its modules depend on each other in order
 #: (any other package's modules form one layer)
 INNER = {
-    "loops": {0: ("", "registry", "scenarios", "assembly"), 1: ("results",),
+    "loops": {0: ("", "registry", "scenarios", "assembly"), 1: ("results", "checkpoint"),
               2: ("python_control", "compiled", "tracker", "twomass")},
 }
 

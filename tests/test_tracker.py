@@ -142,11 +142,15 @@ def test_checkpoint_restored_in_a_fresh_process_continues_bit_identically(
 
 def test_restore_refuses_another_version_or_loop():
     state = rt.Tracker(estimator="arx").checkpoint()
-    with pytest.raises(ValueError, match="checkpoint version must be 3; got version=0"):
+    from rtcontrol.loops.checkpoint import CHECKPOINT_VERSION, checksum
+
+    with pytest.raises(ValueError, match=f"checkpoint version must be "
+                                         f"{CHECKPOINT_VERSION}; got version=0"):
         rt.Tracker.restore({**state, "version": 0})
     bad = json.loads(json.dumps(state))
     bad["states"]["estimator"] = [0.0] * 3
-    with pytest.raises(ValueError, match="state of estimator has 3 values"):
+    bad["checksum"] = checksum(bad)
+    with pytest.raises(ValueError, match="states.estimator must be a list of 56 numbers"):
         rt.Tracker.restore(bad)
 
 

@@ -221,12 +221,16 @@ def harmonic_sample(U, harmonics, Omega: float, tau: float, dt: float) -> float:
 @jit
 def controller_output(x, t: float, harmonics, dt: float, u_max: float) -> float:
     """Output kernel of the controllers: the held sample at `t` from the state,
-    bounded to [-u_max, u_max] (the actuator limit the controller knows).
+    bounded to [-u_max, u_max] (the actuator limit the controller knows); 0
+    where the state gives no number (NaN), so that the actuator never
+    receives one.
 
     State layout ``[Re U (H), Im U (H), Omega, t_a, count]``.
     """
     H = harmonics.shape[0]
     u = harmonic_value(x[:H], x[H:2 * H], harmonics, x[2 * H], t - x[2 * H + 1], dt)
+    if math.isnan(u):  # a state that cannot be trusted sends no force
+        return 0.0
     return min(max(u, -u_max), u_max)
 
 
@@ -640,6 +644,13 @@ class MatchingSettings:
         return matching_start(scenario, eta=self.eta, N_exc=self.N_exc, aux=self.aux,
                               aux_step=self.aux_step)
 
+    def state_bounds(self, scenario) -> dict:
+        """What a restored state may hold (`rtcontrol.loops.checkpoint`): the
+        frequency in (0, pi / dt], the count within one update interval;
+        the phasors and anchor time any finite number (the output is
+        bounded to u_max)."""
+        return {"Omega": (0.0, math.pi / self.dt), "count": (0.0, self.N_exc - 1.0)}
+
     def state_labels(self) -> list:
         return _controller_state_labels((1, self.aux_ratio) if self.aux == "tone"
                                         else (1,))
@@ -692,6 +703,13 @@ class DuffingControllerSettings:
         """Excitation designed at t = 0, the estimates at zero (`duffing_start`)."""
         return duffing_start(scenario, D=self.D, eps=self.eps, eta=self.eta,
                              form=self.form, N_exc=self.N_exc)
+
+    def state_bounds(self, scenario) -> dict:
+        """What a restored state may hold (`rtcontrol.loops.checkpoint`): the
+        frequency in (0, pi / dt], the count within one update interval;
+        the phasors and anchor time any finite number (the output is
+        bounded to u_max)."""
+        return {"Omega": (0.0, math.pi / self.dt), "count": (0.0, self.N_exc - 1.0)}
 
     def state_labels(self) -> list:
         return _controller_state_labels((0, 1, 2, 3))

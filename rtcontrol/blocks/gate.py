@@ -130,6 +130,11 @@ class GateSettings:
     def initial_state(self, scenario=None) -> np.ndarray:
         return np.array([self.s0 ** 2, 0.0])
 
+    def state_bounds(self, scenario=None) -> dict:
+        """What a restored state may hold (`rtcontrol.loops.checkpoint`): a
+        mean square and a count, neither negative."""
+        return {"s2": (0.0, math.inf), "rejected": (0.0, math.inf)}
+
     def state_labels(self) -> list:
         return ["s2", "rejected"]
 

@@ -322,6 +322,13 @@ class LuenbergerSettings:
     def initial_state(self, scenario) -> np.ndarray:
         return observer_initial_state(scenario)
 
+    def state_bounds(self, scenario) -> dict:
+        """What a restored state may hold (`rtcontrol.loops.checkpoint`):
+        xhat within 1e3 amplitudes, vhat within 1e3 amplitudes per sample
+        at the Nyquist rate (no real estimate comes near either)."""
+        a = 1e3 * float(scenario.amplitude)
+        return {"xhat": (-a, a), "vhat": (-a * math.pi / self.dt, a * math.pi / self.dt)}
+
     def state_labels(self) -> list:
         return ["xhat", "vhat"]
 
@@ -361,6 +368,13 @@ class HighGainSettings:
 
     def initial_state(self, scenario) -> np.ndarray:
         return observer_initial_state(scenario)
+
+    def state_bounds(self, scenario) -> dict:
+        """What a restored state may hold (`rtcontrol.loops.checkpoint`):
+        xhat within 1e3 amplitudes, vhat within 1e3 amplitudes per sample
+        at the Nyquist rate (no real estimate comes near either)."""
+        a = 1e3 * float(scenario.amplitude)
+        return {"xhat": (-a, a), "vhat": (-a * math.pi / self.dt, a * math.pi / self.dt)}
 
     def state_labels(self) -> list:
         return ["xhat", "vhat"]

@@ -492,6 +492,12 @@ class PLLSettings:
         return pll_initial_state(self.order, self.w_start, self.gain * self.x0, self.dt,
                                  self.d_nom, x_start=self.x0, sos=self.sos)
 
+    def state_bounds(self, scenario=None) -> dict:
+        """What a restored state may hold (`rtcontrol.loops.checkpoint`): the
+        drive amplitude within [0, u_max] (as the AGC keeps it), the NCO
+        frequency within [0, pi / dt]."""
+        return {"amp": (0.0, self.u_max), "omega": (0.0, math.pi / self.dt)}
+
     def state_labels(self) -> list:
         head = ["theta", "omega", "int_phase", "amp", "int_amp", "I", "Q", "n_locked",
                 "sync_pos", "w_f", "d_f"]

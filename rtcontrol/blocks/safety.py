@@ -660,6 +660,10 @@ class HoldSettings:
     limit: float
     se_max: float | None = None
 
+    #: State slots that hold the sensed position's window: NaN there marks a
+    #: lost sample (`rtcontrol.loops.checkpoint`), anywhere else no number is.
+    lost_slots = ("y_win",)
+
     @classmethod
     def energy_rule(cls, s) -> "HoldSettings":
         """The linear loop's block (plausibility, energy balance) of scenario `s`."""

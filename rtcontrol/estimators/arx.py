@@ -456,6 +456,10 @@ class ArxSettings:
     state_size = N_STATE
     outputs = slice(_IO, N_STATE)
 
+    #: State slots that hold the sensed position's window: NaN there marks a
+    #: lost sample (`rtcontrol.loops.checkpoint`), anywhere else no number is.
+    lost_slots = ("y_prev",)
+
     @classmethod
     def from_scenario(cls, s) -> "ArxSettings":
         return cls(s.dt, r=s.r, tau=s.tau, conversion=s.conversion)

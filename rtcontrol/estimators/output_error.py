@@ -212,6 +212,10 @@ class OESettings:
         set_(self, "ratio", float(self.ratio))
         set_(self, "offset", bool(self.offset))
 
+    #: State slots that hold the sensed position's window: NaN there marks a
+    #: lost sample (`rtcontrol.loops.checkpoint`), anywhere else no number is.
+    lost_slots = ("y_win",)
+
     @classmethod
     def from_scenario(cls, s) -> "OESettings":
         """The settings a `LinearScenario` gives the estimator."""

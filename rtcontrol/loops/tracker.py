@@ -21,31 +21,21 @@ for bit.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import numpy as np
 
 from ..blocks.actuator import saturated
 from .assembly import INSTRUMENT, evaluation_order, loop_parts
+from .checkpoint import CHECKPOINT_VERSION, check_checkpoint, check_last, check_states
+from .checkpoint import checksum
 from .registry import loop_kind
 
 __all__ = ["CHECKPOINT_VERSION", "Tracker"]
 
-#: Version of the `Tracker.checkpoint` format.
-CHECKPOINT_VERSION = 3  # 2: the gate's state; 3: standard errors
-
-
 def _scenario_dict(scenario) -> dict:
     return {f.name: getattr(scenario, f.name) for f in dataclasses.fields(scenario)}
-
-
-def _tuples(value):
-    """JSON gives lists where a scenario holds tuples (steps): back to tuples."""
-    return tuple(map(_tuples, value)) if isinstance(value, list) else value
-
-
-def _scenario_from(kind, fields: dict):
-    return kind.scenario_class(**{k: _tuples(v) for k, v in fields.items()})
 
 
 def _fast_call(kernel, args):
@@ -189,8 +179,9 @@ class Tracker:
     # -- checkpoints ------------------------------------------------------------
     def checkpoint(self) -> dict:
         """A plain state (JSON-serialisable: lists, floats, strings) from which
-        `restore` resumes bit for bit."""
-        return {
+        `restore` resumes bit for bit (`rtcontrol.loops.checkpoint`: the
+        format, with a checksum over everything else)."""
+        state = {
             "version": CHECKPOINT_VERSION,
             "loop": self.kind.name,
             "estimator": self.estimator,
@@ -201,30 +192,30 @@ class Tracker:
             "states": {n: [float(v) for v in x]
                        for n, x in zip(self._names, self._states)},
         }
+        # as JSON writes them: tuples (steps) are lists there
+        state = json.loads(json.dumps(state, allow_nan=True))
+        state["checksum"] = checksum(state)
+        return state
 
     @classmethod
     def restore(cls, state: dict) -> "Tracker":
-        """Rebuild a Tracker from `checkpoint`'s state.
+        """Rebuild a Tracker from `checkpoint`'s state, validated in full
+        first (`rtcontrol.loops.checkpoint.check_checkpoint`).
 
         Raises
         ------
         ValueError
-            If the state is of another version or does not fit the loop.
+            Naming the field of `state` that is missing, of another type,
+            out of range, or edited (checksum), or if it does not fit the
+            loop.
         """
-        version = state.get("version") if isinstance(state, dict) else None
-        if version != CHECKPOINT_VERSION:
-            raise ValueError(f"checkpoint version must be {CHECKPOINT_VERSION}; "
-                             f"got version={version!r}")
-        kind = loop_kind(state["loop"])
-        tr = cls(_scenario_from(kind, state["scenario"]),
-                 estimator=state["estimator"], noise=state["noise"])
-        for i, name in enumerate(tr._names):
-            x = np.array(state["states"][name], float)
-            if x.shape != tr._states[i].shape:
-                raise ValueError(f"checkpoint state of {name} has {x.size} values; "
-                                 f"the loop's has {tr._states[i].size}")
-            tr._states[i] = x
-        tr.k = int(state["k"])
-        last = [float(v) for v in state["last"]]
+        ck = check_checkpoint(state)
+        tr = cls(ck["scenario"], estimator=ck["estimator"], noise=ck["noise"])
+        settings = dict(tr.parts.settings)
+        tr._states = [np.array(x, float) for x in check_states(
+            ck["states"], tr._names, settings, [x.size for x in tr._states],
+            tr.scenario)]
+        tr.k = ck["k"]
+        last = check_last(ck["last"], 2 + tr._out.size)
         tr._t, tr._y, tr._out[:] = last[0], last[1], last[2:]
         return tr

@@ -1,0 +1,184 @@
+"""Checkpoints of a `rtcontrol.loops.tracker.Tracker`: their format and their check.
+
+A checkpoint is a plain JSON object: ``version``, ``loop``, ``estimator``,
+``noise``, ``scenario`` (every field of the loop's scenario), ``k`` (samples
+taken), ``last`` (the last row's t, y and the sample kernel's outputs),
+``states`` (every block's state by block name) and ``checksum``, the SHA-256
+of the rest in a canonical form. The checksum detects a file edited or cut
+short (corruption, not an adversary: anyone can recompute it).
+
+`check_checkpoint` validates all of it before a Tracker is rebuilt, and
+raises ValueError naming the field: the version, the loop and an estimator
+it runs, every scenario field (through the scenario's own checks, as
+``--set``), ``k`` a non-negative integer, ``last`` of the row's length, every
+block state present and of its exact length, and per state slot what it may
+hold: NaN only where a block's settings declare a window of the sensed
+position (``lost_slots``: NaN is the lost-sample mark there), elsewhere a
+finite number within the block's declared ``state_bounds``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from numbers import Integral, Real
+
+from .registry import LOOPS
+
+__all__ = ["CHECKPOINT_VERSION", "KEYS", "check_checkpoint", "checksum"]
+
+#: Version of the checkpoint format (4: the checksum; 3: without it, read too).
+CHECKPOINT_VERSION = 4
+#: The keys of a checkpoint, in the order `Tracker.checkpoint` writes them.
+KEYS = ("version", "loop", "estimator", "noise", "scenario", "k", "last", "states",
+        "checksum")
+
+
+def checksum(state: dict) -> str:
+    """SHA-256 (hex) of `state` without its ``checksum``, as canonical JSON
+    (sorted keys, no spaces; floats as Python writes them, which read back
+    to the same floats)."""
+    body = {k: v for k, v in state.items() if k != "checksum"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _fail(field: str, what: str, value=None) -> ValueError:
+    shown = "" if value is None else f"; got {field}={_short(value)}"
+    return ValueError(f"checkpoint {field} must be {what}{shown}")
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _real(field: str, v, *, nan: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, Real):
+        raise _fail(field, "a number", v)
+    v = float(v)
+    if math.isnan(v) and nan:
+        return v
+    if not math.isfinite(v):
+        raise _fail(field, "finite" + (" or NaN" if nan else ""), v)
+    return v
+
+
+def check_checkpoint(state) -> dict:
+    """Validate a checkpoint (see the module) and return it with the
+    scenario built: ``{..., 'scenario': <scenario>, 'kind': <LoopKind>}``.
+
+    Raises
+    ------
+    ValueError
+        Naming the first field that is missing, of the wrong type, out of
+        range or edited (checksum).
+    """
+    if not isinstance(state, dict):
+        raise ValueError(f"checkpoint must be a JSON object; got {type(state).__name__}")
+    version = state.get("version")
+    if isinstance(version, bool) or version not in (CHECKPOINT_VERSION, 3):
+        raise ValueError(f"checkpoint version must be {CHECKPOINT_VERSION}; "
+                         f"got version={_short(version)}")
+    keys = KEYS if version == CHECKPOINT_VERSION else KEYS[:-1]
+    missing = [k for k in keys if k not in state]
+    if missing:
+        raise ValueError(f"checkpoint misses {', '.join(missing)}")
+    extra = sorted(set(state) - set(keys))
+    if extra:
+        raise ValueError(f"checkpoint has unknown fields {', '.join(map(str, extra))}")
+    if version == CHECKPOINT_VERSION and state["checksum"] != checksum(state):
+        raise ValueError("checkpoint checksum does not match its contents (the file "
+                         "was edited or cut short)")
+    loop = state["loop"]
+    if not isinstance(loop, str) or loop not in LOOPS or "track" not in LOOPS[loop].commands:
+        tracked = [k for k, v in LOOPS.items() if "track" in v.commands]
+        raise _fail("loop", f"one of {', '.join(tracked)}", loop)
+    kind = LOOPS[loop]
+    if not isinstance(state["estimator"], str) or state["estimator"] not in kind.estimators:
+        raise _fail("estimator", f"one the {loop} loop runs ({', '.join(kind.estimators)})",
+                    state["estimator"])
+    noise = _real("noise", state["noise"])
+    if noise < 0:
+        raise _fail("noise", ">= 0", noise)
+    scenario = _scenario(kind, state["scenario"])
+    k = state["k"]
+    if isinstance(k, bool) or not isinstance(k, Integral) or not 0 <= k <= 2 ** 53:
+        raise _fail("k", "an integer in [0, 2**53] (samples taken)", k)
+    return {**state, "kind": kind, "scenario": scenario, "noise": noise, "k": int(k)}
+
+
+def _tuples(value):
+    """JSON gives lists where a scenario holds tuples (steps): back to tuples."""
+    return tuple(map(_tuples, value)) if isinstance(value, list) else value
+
+
+def _scenario(kind, fields):
+    """The scenario of `fields` (every field of the loop's scenario class,
+    checked as ``--set`` checks them)."""
+    cls = kind.scenario_class
+    if not isinstance(fields, dict):
+        raise _fail("scenario", f"an object of the {cls.__name__} fields", fields)
+    names = [f.name for f in dataclasses.fields(cls)]
+    missing = [n for n in names if n not in fields]
+    extra = sorted(set(fields) - set(names))
+    if missing or extra:
+        raise ValueError(f"checkpoint scenario must hold exactly the {cls.__name__} "
+                         f"fields; " + ("misses " + ", ".join(missing[:5]) if missing
+                                        else "unknown " + ", ".join(extra[:5])))
+    try:
+        return cls(**{k: _tuples(v) for k, v in fields.items()})
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"checkpoint scenario: {exc}") from None
+
+
+def check_states(states, names, settings, sizes, scenario) -> list:
+    """The block states of a checkpoint as lists of floats, each checked
+    against its block: present, of its size, and each slot NaN only in the
+    block's ``lost_slots``, else finite and within its ``state_bounds``."""
+    if not isinstance(states, dict):
+        raise _fail("states", "an object of block states", states)
+    extra = sorted(set(states) - set(names))
+    if extra:
+        raise ValueError(f"checkpoint states has unknown blocks {', '.join(extra)}")
+    out = []
+    for name, size in zip(names, sizes):
+        field = f"states.{name}"
+        x = states.get(name)
+        if not isinstance(x, list) or len(x) != size:
+            n = len(x) if isinstance(x, list) else None
+            raise _fail(field, f"a list of {size} numbers",
+                        f"<{n} values>" if n is not None else x)
+        st = settings.get(name)
+        labels = st.state_labels() if st is not None else [f"x{i}" for i in range(size)]
+        lost = getattr(st, "lost_slots", ())
+        bounds = st.state_bounds(scenario) if hasattr(st, "state_bounds") else {}
+        values = []
+        for i, (label, v) in enumerate(zip(labels, x)):
+            prefix = label.split("[")[0]
+            f = f"{field}[{i}] ({label})"
+            v = _real(f, v, nan=prefix in lost)
+            lo, hi = bounds.get(prefix, (-math.inf, math.inf))
+            if not (math.isnan(v) or lo <= v <= hi):
+                raise _fail(f, f"in [{lo:g}, {hi:g}]", v)
+            values.append(v)
+        out.append(values)
+    return out
+
+
+def check_last(last, size: int) -> list:
+    """The last row (t, y, the sample's outputs): NaN before the first sample
+    (and y where it was lost), else finite; y may be any number."""
+    if not isinstance(last, list) or len(last) != size:
+        n = len(last) if isinstance(last, list) else None
+        raise _fail("last", f"a list of {size} numbers (t, y and the loop's "
+                    "sample outputs)", f"<{n} values>" if n is not None else last)
+    out = []
+    for i, v in enumerate(last):
+        if i == 1 and isinstance(v, Real) and not isinstance(v, bool):
+            out.append(float(v))  # y as it came: a lost one may be inf
+        else:
+            out.append(_real(f"last[{i}]", v, nan=True))
+    return out

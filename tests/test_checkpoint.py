@@ -1,0 +1,209 @@
+"""Tracker checkpoints: a damaged or tampered file is refused naming the field,
+or restores a Tracker whose answers are finite and bounded.
+
+Every case starts from a valid checkpoint of a Tracker that ran 300 samples
+of a cosine at the amplitude (windows full, estimates in use); the edits are
+the ones an instrument's file system or a hand editor produces: a key
+deleted, a type changed, a non-finite or huge value, a list cut short, the
+JSON nested too deep.
+"""
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import rtcontrol as rt
+from rtcontrol.loops.checkpoint import CHECKPOINT_VERSION, KEYS, checksum
+
+
+def _fed(estimator="arx", scenario=None, n=300):
+    tr = rt.Tracker(scenario, estimator=estimator)
+    a = tr.scenario.amplitude
+    for k in range(n):
+        tr.step(a * math.cos(0.11 * k) if k % 37 != 5 else math.nan)  # some lost
+    return tr
+
+
+@pytest.fixture(scope="module")
+def state():
+    return _fed().checkpoint()
+
+
+def _at(block, label):
+    """Index of a state slot of the Table 1 arx Tracker's block."""
+    return rt.Tracker(estimator="arx").parts.settings[block].state_labels().index(label)
+
+
+def _resealed(state):
+    """`state` with its checksum recomputed: an edit the checksum does not
+    catch, so that the field's own check is what refuses it."""
+    state = copy.deepcopy(state)
+    state["checksum"] = checksum(state)
+    return state
+
+
+def test_a_checkpoint_round_trips_through_json_bit_identically(state):
+    tr = rt.Tracker.restore(json.loads(json.dumps(state)))
+    ref = _fed()
+    a = ref.scenario.amplitude
+    for k in range(300, 400):
+        y = a * math.cos(0.11 * k)
+        assert tr.step(y) == ref.step(y)
+
+
+@pytest.mark.parametrize("key", KEYS)
+def test_a_missing_key_is_named(state, key):
+    bad = {k: v for k, v in state.items() if k != key}
+    with pytest.raises(ValueError, match=key if key != "version" else "version must be"):
+        rt.Tracker.restore(bad)
+
+
+def test_an_edit_breaks_the_checksum(state):
+    bad = copy.deepcopy(state)
+    bad["scenario"]["dt"] *= 2
+    with pytest.raises(ValueError, match="checksum does not match"):
+        rt.Tracker.restore(bad)
+    cut = copy.deepcopy(state)
+    cut["states"]["estimator"] = cut["states"]["estimator"][:-1]
+    with pytest.raises(ValueError, match="checksum does not match"):
+        rt.Tracker.restore(cut)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda s: s.update(version=3.5), "version must be 4"),
+    (lambda s: s.update(version=True), "version must be 4"),
+    (lambda s: s.update(loop="twomass"), "loop must be one of linear, duffing"),
+    (lambda s: s.update(loop=["linear"]), "loop must be one of"),
+    (lambda s: s.update(estimator="modulating"), "estimator must be one the linear"),
+    (lambda s: s.update(noise=-1.0), "noise must be >= 0"),
+    (lambda s: s.update(noise=math.nan), "noise must be finite"),
+    (lambda s: s.update(noise="0"), "noise must be a number"),
+    (lambda s: s.update(scenario=[1, 2]), "scenario must be an object"),
+    (lambda s: s.update(scenario={}), "scenario must hold exactly the LinearScenario fields"),
+    (lambda s: s["scenario"].update(dt=-1.0), "checkpoint scenario: dt must be"),
+    (lambda s: s["scenario"].update(bogus=1), "unknown bogus"),
+    (lambda s: s.update(k=-5), "k must be an integer in"),
+    (lambda s: s.update(k=2.5), "k must be an integer in"),
+    (lambda s: s.update(k=True), "k must be an integer in"),
+    (lambda s: s.update(k=1e300), "k must be an integer in"),
+    (lambda s: s.update(last=[0.0, 0.0, 1.0]), r"last must be a list of \d+ numbers"),
+    (lambda s: s["last"].__setitem__(4, math.inf), r"last\[4\] must be finite or NaN"),
+    (lambda s: s["states"].pop("observer"), "states.observer must be a list"),
+    (lambda s: s["states"].update(extra=[0.0]), "unknown blocks extra"),
+    (lambda s: s["states"].update(observer=[math.nan, 0.0]),
+     r"states.observer\[0\] \(xhat\) must be finite"),
+    (lambda s: s["states"].update(observer=[1e308, 0.0]),
+     r"states.observer\[0\] \(xhat\) must be in"),
+    (lambda s: s["states"].update(controller=[math.inf] * 5),
+     r"states.controller\[0\] \(F_re\) must be finite"),
+    (lambda s: s["states"]["gate"].__setitem__(0, -1.0), r"states.gate\[0\] \(s2\) must be in"),
+    (lambda s: s["states"]["safety"].__setitem__(_at("safety", "count"), math.nan),
+     r"states.safety\[\d+\] \(count\) must be finite"),
+    (lambda s: s["states"]["estimator"].__setitem__(30, math.inf),
+     r"states.estimator\[30\] \(R2z\[1\]\[0\]\) must be finite"),
+    (lambda s: s["states"]["estimator"].__setitem__(30, "x"),
+     r"states.estimator\[30\] .* must be a number"),
+], ids=lambda v: v if isinstance(v, str) else "")
+def test_a_damaged_field_is_named(state, edit, message):
+    bad = copy.deepcopy(state)
+    edit(bad)
+    with pytest.raises(ValueError, match=message):
+        rt.Tracker.restore(_resealed(bad))
+
+
+def test_a_window_may_hold_the_lost_sample_mark(state):
+    ok = copy.deepcopy(state)
+    i = rt.Tracker(estimator="arx").parts.settings["safety"].state_labels().index("y_win[3]")
+    ok["states"]["safety"][i] = math.nan
+    assert np.isfinite(rt.Tracker.restore(_resealed(ok)).step(1e-3))
+
+
+def test_a_version_3_checkpoint_without_checksum_is_read(state):
+    old = {k: v for k, v in copy.deepcopy(state).items() if k != "checksum"}
+    old["version"] = 3
+    tr = rt.Tracker.restore(old)
+    assert tr.checkpoint()["version"] == CHECKPOINT_VERSION
+
+
+def test_the_cli_refuses_a_deep_or_damaged_checkpoint_in_one_line(tmp_path, state):
+    import subprocess
+    import sys
+
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({**state, "k": "x"}))
+    for path, message in ((deep, "--resume must be a checkpoint (JSON)"),
+                          (bad, "checksum does not match")):
+        run = subprocess.run([sys.executable, "-m", "rtcontrol", "track", "linear",
+                              "--resume", str(path)], input="1e-3\n",
+                             capture_output=True, text=True, timeout=60)
+        assert run.returncode == 2, run.stderr
+        assert run.stderr.count("\n") == 1 and message in run.stderr, run.stderr
+        assert run.stdout == ""
+
+
+# -- a campaign over every field --------------------------------------------------
+
+_VALUES = st.one_of(st.none(), st.booleans(), st.text(max_size=3),
+                    st.floats(allow_nan=True, allow_infinity=True),
+                    st.integers(-10**20, 10**20), st.lists(st.floats(), max_size=3),
+                    st.just({}))
+
+
+def _paths(state):
+    """Every (container, key) of the checkpoint's JSON tree."""
+    out = []
+
+    def walk(node):
+        items = node.items() if isinstance(node, dict) else enumerate(node)
+        for key, value in items:
+            out.append((node, key))
+            if isinstance(value, (dict, list)) and len(value) < 2000:
+                walk(value)
+
+    walk(state)
+    return out
+
+
+@pytest.fixture(scope="module")
+def states():
+    return {est: _fed(est).checkpoint() for est in ("arx", "oe", "ekf", "pll")} | {
+        "modulating": _fed("modulating", rt.DuffingScenario()).checkpoint()}
+
+
+@settings(max_examples=150, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                 HealthCheck.too_slow])
+@given(est=st.sampled_from(["arx", "oe", "ekf", "pll", "modulating"]),
+       pick=st.integers(0, 10**9), action=st.sampled_from(["delete", "replace"]),
+       value=_VALUES, reseal=st.booleans())
+def test_campaign_checkpoint_edits_are_refused_or_answer_finite(states, est, pick,
+                                                                 action, value, reseal):
+    bad = copy.deepcopy(states[est])
+    paths = _paths(bad)
+    node, key = paths[pick % len(paths)]
+    if action == "delete":
+        if isinstance(node, dict):
+            del node[key]
+        else:
+            node.pop(key)
+    else:
+        node[key] = value
+    if reseal and "checksum" in bad:
+        bad["checksum"] = checksum(bad)
+    try:
+        tr = rt.Tracker.restore(bad)
+    except ValueError:
+        return
+    a = tr.scenario.amplitude
+    u_max = tr.parts.settings["actuator"].u_max
+    for k in range(50):
+        u = tr.step(a * math.cos(0.11 * k))
+        assert math.isfinite(u) and abs(u) <= u_max
+        assert all(math.isfinite(v) or math.isnan(v) for v in tr.row.values())
