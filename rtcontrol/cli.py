@@ -311,7 +311,7 @@ def _run(args) -> int:
         import matplotlib
         matplotlib.use("Agg")
         fig = result.plot()
-        fig.savefig(args.plot, dpi=120)
+        _save_figure(fig, args.plot)
     if not args.quiet:
         head = f"rtcontrol run {args.model} --estimator {result.estimator}: "
         print(head + result.summary())
@@ -321,16 +321,25 @@ def _run(args) -> int:
     return 0
 
 
+class _Stop(Exception):
+    """A signal arrived while `track` waited for its next line."""
+
+
 def _track(args) -> int:
     """One sensed position per line on stdin -> one force per line on stdout.
 
     Flushed per sample. A line that is not a finite number is a lost sample
-    (reported on stderr; the force continues). End of input writes the log
-    (17 significant digits) and exits 0.
+    (reported on stderr, rate-limited: `rtcontrol.reporter.Reporter`; the
+    force continues). End of input, or a reader that closed stdout, writes
+    the log (17 significant digits) and the checkpoint and exits 0; SIGINT or
+    SIGTERM finishes the sample in hand, writes them too, says so in one line
+    and exits 130 or 143.
     """
     import json
+    import signal
 
     from .loops.tracker import Tracker
+    from .reporter import Reporter
 
     if args.checkpoint:
         _check_writable("checkpoint", args.checkpoint)
@@ -357,31 +366,87 @@ def _track(args) -> int:
         cls = LOOPS[args.model].scenario_class
         tr = Tracker(cls(**parse_settings(args.settings, cls)), estimator=estimator)
     rows = [] if args.out else None
-    out, err = sys.stdout, sys.stderr
-    for n, line in enumerate(sys.stdin, 1):
-        text = line.strip()
-        try:
-            y = float(text)
-        except ValueError:
-            y = float("nan")
-        if not np.isfinite(y):
-            err.write(f"line {n}: lost sample ({text[:40]!r} is not a finite "
-                      "number)\n")
-            err.flush()
-        u = tr.step(y)
-        out.write(f"{u:.17g}\n")
-        out.flush()
-        if rows is not None:
-            rows.append(list(tr.row.values()))
+    out, report = sys.stdout, Reporter(sys.stderr)
+    stop = {"signal": None, "reading": False}
+
+    def on_signal(signum, frame):
+        stop["signal"] = signum
+        if stop["reading"]:  # waiting for a line: stop now
+            raise _Stop
+
+    handlers = {sig: signal.signal(sig, on_signal)
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    n = 0
+    try:
+        while stop["signal"] is None:
+            stop["reading"] = True
+            try:
+                line = sys.stdin.readline()
+            except _Stop:
+                break
+            finally:
+                stop["reading"] = False
+            if not line:
+                break
+            n += 1
+            text = line.strip()
+            try:
+                y = float(text)
+            except ValueError:
+                y = float("nan")
+            if not np.isfinite(y):
+                report.report("lost-sample", f"line {n}: lost sample ({text[:40]!r} "
+                              "is not a finite number)")
+            u = tr.step(y)
+            try:
+                out.write(f"{u:.17g}\n")
+                out.flush()
+            except BrokenPipeError:  # the reader is gone: end as at end of input
+                _silence_stdout()
+                break
+            if rows is not None:
+                rows.append(list(tr.row.values()))
+    finally:
+        for sig, old in handlers.items():
+            signal.signal(sig, old)
+    report.close()
     if rows is not None:
-        with open(args.out, "w") as f:
+        with _atomic(args.out) as f:
             f.write(",".join(tr.columns) + "\n")
             for r in rows:
                 f.write(",".join(f"{v:.17g}" for v in r) + "\n")
     if args.checkpoint:
-        with open(args.checkpoint, "w") as f:
+        with _atomic(args.checkpoint) as f:
             json.dump(tr.checkpoint(), f)
+    if stop["signal"] is not None:
+        name = signal.Signals(stop["signal"]).name
+        wrote = [p for p in (args.out, args.checkpoint) if p]
+        sys.stderr.write(f"rtcontrol track: stopped by {name} after {tr.k} samples"
+                         + (f"; wrote {', '.join(wrote)}" if wrote else "") + "\n")
+        return 128 + stop["signal"]
     return 0
+
+
+def _silence_stdout() -> None:
+    """After a reader closed stdout: point it at /dev/null, so that the
+    interpreter's own flush at exit does not fail again."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+
+
+def _atomic(path, **kwargs):
+    """`rtcontrol.io.atomic_write`: the file appears whole or not at all."""
+    from .io import atomic_write
+
+    return atomic_write(path, **kwargs)
+
+
+def _save_figure(fig, path) -> None:
+    """`fig` written to `path` in the format its extension names, whole or not
+    at all."""
+    with _atomic(path, mode="wb") as f:
+        fig.savefig(f, dpi=120, format=os.path.splitext(path)[1][1:].lower())
 
 
 def _compare(args) -> int:
@@ -397,7 +462,7 @@ def _compare(args) -> int:
     if args.plot:
         import matplotlib
         matplotlib.use("Agg")
-        result.plot().savefig(args.plot, dpi=120)
+        _save_figure(result.plot(), args.plot)
     if not args.quiet:
         print(result.table())
     return 0
@@ -465,7 +530,7 @@ def _finish_study(args, result, lines) -> int:
     if args.plot:
         import matplotlib
         matplotlib.use("Agg")
-        result.plot().savefig(args.plot, dpi=120)
+        _save_figure(result.plot(), args.plot)
     if not args.quiet:
         print("\n".join(lines))
     return 0
@@ -550,8 +615,8 @@ def _analyze(args) -> int:
         import matplotlib
         matplotlib.use("Agg")
         from .plotting import plot_observer
-        plot_observer(r["m"], r["d"], r["c"], r["delta_obs"], s.dt).savefig(
-            args.plot, dpi=120)
+        _save_figure(plot_observer(r["m"], r["d"], r["c"], r["delta_obs"], s.dt),
+                     args.plot)
         print(f"  wrote {args.plot}")
     return 0
 
@@ -609,7 +674,7 @@ def _estimate_model(args) -> int:
         theta = [est.params_[n] for n in model.unknowns]
         if args.out:
             import csv
-            with open(args.out, "w", newline="") as f:
+            with _atomic(args.out, newline="") as f:
                 w = csv.writer(f)
                 w.writerow(["name", "value", "stderr"])
                 for n in model.unknowns:
@@ -638,8 +703,8 @@ def _estimate_model(args) -> int:
             from .plotting import plot_validation
             label = "validation" if args.validate else "data"
             tt, yy, val = results[label]
-            plot_validation(tt, yy, val["x_sim"], title=f"{args.model_text} "
-                            f"({label} recording)").savefig(args.plot, dpi=120)
+            _save_figure(plot_validation(tt, yy, val["x_sim"], title=f"{args.model_text} "
+                                         f"({label} recording)"), args.plot)
         return 0
     est = estimate_modulating(model, t, u, y, M=M, N_rts=s.N_rts, r=s.r,
                               n_w=s.n_w, quadrature=s.quadrature, input=input_mode,
@@ -764,8 +829,14 @@ def main(argv=None) -> int:
     except (UsageError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of stdout went away
+        _silence_stdout()
+        print("error: standard output was closed by its reader (broken pipe)",
+              file=sys.stderr)
+        return 1
     except OSError as exc:
-        print(f"error: {exc.strerror or exc}: {exc.filename!r}", file=sys.stderr)
+        where = f": {exc.filename!r}" if exc.filename is not None else ""
+        print(f"error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     except SimulationError as exc:  # not bad input: the run itself failed
         print(f"error: {exc}", file=sys.stderr)

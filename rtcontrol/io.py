@@ -12,9 +12,12 @@ Rows in messages about CSV files count data rows from 1 (the header is row
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
+import os
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -22,7 +25,7 @@ import numpy as np
 
 from ._validation import check_positive, check_uniform_grid
 
-__all__ = ["load_recording", "read_recording", "write_columns"]
+__all__ = ["atomic_write", "load_recording", "read_recording", "write_columns"]
 
 
 def _not_finite(what: str, value, where: str) -> ValueError:
@@ -287,11 +290,35 @@ def load_recording(path, *, columns=None, fs=None) -> dict:
     return {"t": t, "u": data["u"], "y": data["y"]}
 
 
+@contextlib.contextmanager
+def atomic_write(path, mode: str = "w", **kwargs):
+    """Open a temporary file beside `path` for writing; on success it
+    replaces `path` (``os.replace``: the file appears whole or not at all),
+    on an error or an interrupt it is removed and `path` is left as it was.
+    A full disk or an unwritable folder raises OSError naming `path`."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".part",
+                               dir=folder)
+    try:
+        with os.fdopen(fd, mode, **kwargs) as f:
+            yield f
+            f.flush()
+        os.replace(tmp, path)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.filename is None:
+            raise OSError(exc.errno, exc.strerror, path) from None
+        raise
+
+
 def write_columns(path, data: dict) -> None:
-    """Write equal-length arrays as CSV columns, in the order of `data`."""
+    """Write equal-length arrays as CSV columns, in the order of `data`
+    (`atomic_write`)."""
     names = list(data)
     table = np.column_stack([np.asarray(data[k], float) for k in names])
-    with open(path, "w", newline="") as f:
+    with atomic_write(path, newline="") as f:
         w = csv.writer(f)
         w.writerow(names)
         for row in table:

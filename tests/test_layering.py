@@ -6,7 +6,8 @@ has a layer, and a module imports only from its own layer or below
 only later). From the bottom:
 
 0. foundations: ``_jit``, ``_validation``, ``_choices``, ``errors``,
-   ``initial`` (the initial states blocks declare)
+   ``initial`` (the initial states blocks declare), ``reporter`` (stderr lines,
+   rate-limited)
 1. models and data: ``models``, ``model_parser``, ``io``, ``sampling``,
    ``mimo`` (several degrees of freedom, modal coordinates)
 2. ``estimators``: the parameter estimators, each a kernel plus its block
@@ -46,7 +47,7 @@ import rtcontrol
 ROOT = pathlib.Path(rtcontrol.__file__).parent
 
 LAYERS = {
-    0: ("_jit", "_validation", "_choices", "errors", "initial"),
+    0: ("_jit", "_validation", "_choices", "errors", "initial", "reporter"),
     1: ("models", "model_parser", "io", "sampling", "mimo"),
     2: ("estimators",),
     3: ("blocks",),

@@ -48,6 +48,7 @@ import time
 
 import numpy as np
 
+from ..io import atomic_write
 from .._validation import check_seeds
 from ..loops.registry import LOOPS, loop_kind
 from ..blocks.observers import RATE_PRECEDENCE, overridden_by
@@ -313,7 +314,7 @@ class TuneResult:
 
         cols = ["set", "which", *self.knobs, "settle", "error", "feasible", "cost",
                 *(f"ss_{q}" for q in loop_kind(self.model).reported), "resonance", "held"]
-        with open(path, "w", newline="") as f:
+        with atomic_write(path, newline="") as f:
             w = csv.writer(f)
             w.writerow(cols)
             for label, rows in (("tune", self.history), ("report", self.report)):

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..io import atomic_write
 from .._validation import MAX_SEEDS, check_integer, check_noise
 from .metrics import estimator_cost, observer_merit, run_metrics  # noqa: F401
 from ..loops.assembly import loop_parts
@@ -83,7 +84,7 @@ class ComparisonResult:
     def to_csv(self, path) -> None:
         """Write the rows; floats as repr, inf for never."""
         import csv
-        with open(path, "w", newline="") as f:
+        with atomic_write(path, newline="") as f:
             w = csv.writer(f)
             w.writerow(self.columns())
             for row in self.rows:

@@ -51,6 +51,7 @@ import typing
 
 import numpy as np
 
+from ..io import atomic_write
 from .._validation import check_noise, check_seeds
 from .metrics import run_metrics
 from ..loops.registry import loop_kind
@@ -133,8 +134,42 @@ def run_point(scenario, settings: dict, *, estimator: str, noise: float, seed: i
     return (row, result) if keep else row
 
 
+def _end_with_parent(parent: int) -> None:
+    """Make this worker end when its parent does, even one killed by SIGKILL
+    (which it cannot catch): on Linux the kernel sends SIGTERM at the
+    parent's death (``PR_SET_PDEATHSIG``); everywhere a daemon thread checks
+    once a second that the parent still lives and ends the worker if not."""
+    import signal
+    import threading
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux
+        pass
+    if os.getppid() != parent:  # died before the line above
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="rtcontrol-parent-watch").start()
+
+
+def _worker_start(parent: int) -> None:
+    """Initializer of a local pool's workers (`_end_with_parent`,
+    `_one_blas_thread`)."""
+    _end_with_parent(parent)
+    _one_blas_thread()
+
+
 def _one_blas_thread() -> None:
-    """Initializer of a local pool's workers: BLAS on one thread each.
+    """BLAS on one thread in each of a local pool's workers.
 
     OpenBLAS starts a thread per core in every process; with one worker per
     core they spin against each other. Measured (2 cores, 2 workers, the
@@ -148,8 +183,10 @@ def _one_blas_thread() -> None:
 
 
 def local_pool(workers: int) -> cf.ProcessPoolExecutor:
-    """A process pool of `workers` for `sweep`, BLAS on one thread per worker."""
-    return cf.ProcessPoolExecutor(int(workers), initializer=_one_blas_thread)
+    """A process pool of `workers` for `sweep`, BLAS on one thread per worker;
+    the workers end with this process, however it ends."""
+    return cf.ProcessPoolExecutor(int(workers), initializer=_worker_start,
+                                  initargs=(os.getpid(),))
 
 
 def _run_task(task: _Task):
@@ -438,7 +475,7 @@ class SweepResult:
 
     def to_csv(self, path) -> None:
         """Write the rows (floats exactly, inf for never)."""
-        with open(path, "w", newline="") as f:
+        with atomic_write(path, newline="") as f:
             w = csv.writer(f)
             w.writerow(self.columns())
             for r in self.rows:
