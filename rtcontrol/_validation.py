@@ -120,13 +120,16 @@ def check_unit_interval(name: str, value) -> float:
 
 
 def check_integer(name: str, value, minimum: int, maximum: int | None = None,
-                  why: str = "") -> int:
+                  why: str = "", *, flag: bool = False) -> int:
     """Return `value` as int; raise unless it is an integer >= `minimum`.
 
     With `maximum`, also unless it is <= `maximum`; `why` says where the
-    maximum comes from (e.g. "the run's samples").
+    maximum comes from (e.g. "the run's samples"). A bool is refused
+    (TypeError) unless the setting is a `flag` (0 or 1, True or False).
     """
     shown = _show(value)
+    if isinstance(value, bool) and not flag:
+        raise TypeError(f"{name} must be an integer, not a bool; got {name}={shown}")
     if isinstance(value, bool) or not isinstance(value, Integral):
         if isinstance(value, Real) and float(value).is_integer():
             value = int(value)

@@ -272,11 +272,26 @@ def _check_writable(flag: str, path: str) -> None:
 
 def _check_outputs(args) -> None:
     """Refuse unwritable --out / --plot paths and unknown plot formats before
-    anything runs (so that a refusal writes no file)."""
-    for flag in ("out", "plot"):
-        path = getattr(args, flag, None)
-        if path is not None:
-            _check_writable("log" if args.command == "track" else flag, path)
+    anything runs (so that a refusal writes no file): an empty path, an
+    output that is one of the inputs, a folder that is not writable."""
+    inputs = {os.path.realpath(p) for p in _inputs(args)}
+    written = [(f, getattr(args, f, None)) for f in ("out", "plot", "checkpoint")]
+    for flag, path in written:
+        if path is None:
+            continue
+        name = "log" if args.command == "track" and flag == "out" else flag
+        if not str(path).strip():
+            raise UsageError(f"--{name} must name a file; got --{name}=''")
+        resumed = flag == "checkpoint" and os.path.realpath(path) == os.path.realpath(
+            getattr(args, "resume", None) or "")  # resume and checkpoint one file
+        if os.path.realpath(path) in inputs and not resumed:
+            raise UsageError(f"--{name} must not be an input file (it would be "
+                             f"overwritten); got --{name}={path!r}")
+        _check_writable(name, path)
+    paths = [os.path.realpath(p) for _, p in written if p]
+    if len(set(paths)) != len(paths):
+        raise UsageError("the output files must differ; got "
+                         + ", ".join(f"--{f}={p!r}" for f, p in written if p))
     if getattr(args, "plot", None):
         from matplotlib.backend_bases import FigureCanvasBase
         formats = sorted(FigureCanvasBase.get_supported_filetypes())
@@ -284,6 +299,15 @@ def _check_outputs(args) -> None:
         if ext not in formats:
             raise UsageError(f"--plot format must be one of {', '.join(formats)} (the "
                              f"file's extension); got --plot={args.plot!r}")
+
+
+def _inputs(args) -> list:
+    """The files a command reads (--data, --validate, --resume)."""
+    out = []
+    for flag in ("data", "validate", "resume"):
+        value = getattr(args, flag, None)
+        out += value if isinstance(value, list) else [value] if value else []
+    return out
 
 
 def _estimator(model: str, estimator, table: dict) -> str:
@@ -480,7 +504,12 @@ def _values(flag: str, item: str, cls) -> tuple:
     if name not in kinds:
         raise UsageError(f"unknown setting {name!r}; known settings are "
                          f"{', '.join(kinds)}")
-    return name, [_convert(name, v.strip(), kinds[name], flag) for v in text.split(";")]
+    values = [_convert(name, v.strip(), kinds[name], flag) for v in text.split(";")]
+    if flag == "grid":
+        twice = [v for i, v in enumerate(values) if v in values[:i]]
+        if twice:
+            raise UsageError(f"--grid {name} holds {twice[0]!r} twice; got {item!r}")
+    return name, values
 
 
 class _Dask:
@@ -573,6 +602,8 @@ def _tune(args) -> int:
         name, values = _values("knob", item, cls)
         if len(values) != 2 or not all(isinstance(v, (int, float)) for v in values):
             raise UsageError(f"--knob takes NAME=LOW;HIGH (two numbers); got {item!r}")
+        if name in knobs:
+            raise UsageError(f"--knob {name} given twice; got {item!r}")
         knobs[name] = tuple(values)
     from ._validation import MAX_SEEDS, check_integer
 

@@ -34,9 +34,10 @@ def _not_finite(what: str, value, where: str) -> ValueError:
 
 
 def _parse_value(what: str, text: str, where: str) -> float:
-    """Return `text` as a finite float; raise `_not_finite` otherwise."""
+    """Return `text` as a finite float; raise `_not_finite` otherwise (a
+    number as CSV writes one: Python's digit separators, ``1_0``, are not)."""
     try:
-        v = float(text)
+        v = float(text) if "_" not in text else math.nan
     except ValueError:
         v = math.nan
     if not math.isfinite(v):
@@ -53,8 +54,21 @@ def _check_finite_values(what: str, values: np.ndarray) -> None:
 
 
 def _check_file(path: Path) -> None:
-    if not path.is_file():
-        raise ValueError(f"data file not found: {str(path)!r}")
+    """Raise unless `path` is a regular file (a directory, a device or a
+    named pipe is named as such)."""
+    import stat
+
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise ValueError(f"data file not found: {str(path)!r}") from None
+    except OSError as exc:
+        raise ValueError(f"cannot read data file {str(path)!r}: {exc.strerror}") from None
+    if not stat.S_ISREG(mode):
+        kind = ("a directory" if stat.S_ISDIR(mode) else
+                "a named pipe" if stat.S_ISFIFO(mode) else
+                "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "not a file")
+        raise ValueError(f"data file {str(path)!r} is not a regular file ({kind})")
 
 
 def _read_csv_columns(path: Path, columns) -> dict:
@@ -65,17 +79,29 @@ def _read_csv_columns(path: Path, columns) -> dict:
     """
     _check_file(path)
     try:
-        text = path.read_bytes().decode("utf-8-sig")  # Excel writes a BOM
+        raw = path.read_bytes()
+        if b"\0" in raw[:4096]:
+            raise UnicodeDecodeError("utf-8", raw, raw.index(b"\0"),
+                                     raw.index(b"\0") + 1, "a NUL byte")
+        text = raw.decode("utf-8-sig")  # Excel writes a BOM
         rows = list(csv.reader(io.StringIO(text, newline="")))
     except UnicodeDecodeError as exc:
+        hint = ("; a MATLAB file is read by estimate --model" if raw[:6] == b"MATLAB"
+                else "")
         raise ValueError(
-            f"data file {str(path)!r} is not UTF-8 text "
-            f"({exc.reason} at byte {exc.start})") from None
+            f"data file {str(path)!r} is not a text CSV file "
+            f"({exc.reason} at byte {exc.start}){hint}") from None
     except (OSError, csv.Error) as exc:
         raise ValueError(f"cannot read data file {str(path)!r}: {exc}") from None
     if not rows:
         raise ValueError(f"data file {str(path)!r} is empty")
     header = [h.strip() for h in rows[0]]
+    twice = sorted({h for h in header if header.count(h) > 1 and h})
+    if twice:
+        raise ValueError(f"data file {str(path)!r} names the column(s) "
+                         f"{', '.join(twice)} more than once")
+    if len(set(columns)) != len(columns):
+        raise ValueError(f"columns must differ; got {', '.join(columns)}")
     missing = [c for c in columns if c not in header]
     if missing:
         raise ValueError(
@@ -101,7 +127,7 @@ def _read_csv_columns(path: Path, columns) -> dict:
 
     out = {c: np.empty(n) for c in columns}
     for r, row in enumerate(data[:n], start=1):
-        if len(row) <= max(idx):
+        if len(row) <= max(idx) or any(f.strip() for f in row[len(header):]):
             raise ValueError(
                 f"data row {r} has {len(row)} values; the header has {len(header)}")
         for c, i in zip(columns, idx):
@@ -133,7 +159,7 @@ def read_recording(path, columns=("t", "u", "y")) -> dict:
         have unequal lengths, or the time column is not uniform.
     """
     columns = tuple(columns)
-    out = _read_csv_columns(Path(path), tuple(dict.fromkeys(columns)))
+    out = _read_csv_columns(Path(path), columns)
     check_uniform_grid(f"data column {columns[0]}", out[columns[0]], row_offset=1)
     return out
 
@@ -178,6 +204,8 @@ def _column_names(columns, timed: bool) -> dict:
         names[k] = names[k].strip()
         if not names[k]:
             raise ValueError(f"columns must not hold empty names; got {shown}")
+    if len({names[k] for k in keys}) != len(keys):
+        raise ValueError(f"columns must name different columns; got {shown}")
     return {k: names[k] for k in keys}
 
 

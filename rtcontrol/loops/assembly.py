@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 
 from .._validation import check_choice, check_state_memory
-from .registry import LoopKind, loop_kind, resolve
+from .registry import LoopKind, check_scenario, loop_kind, resolve
 
 __all__ = ["BLOCKS", "INSTRUMENT", "LoopParts", "connections", "ekf_block",
            "evaluation_order", "loop_parts"]
@@ -152,7 +152,7 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
         If the loop does not run `estimator`, or a block refuses the
         scenario.
     """
-    kind = loop_kind(scenario)
+    kind = loop_kind(check_scenario(scenario))
     estimator = kind.default if estimator is None else estimator
     check_choice("estimator", estimator, kind.estimators)
     st, previous = {}, None

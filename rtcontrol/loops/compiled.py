@@ -47,7 +47,7 @@ from .python_control import LOOP_INPUTS, _progress
 from ..blocks.observers import high_gain_update, luenberger_update
 from ..blocks.plants import duffing_rk4
 from ..blocks.pll import pll_signals, pll_update
-from .registry import ENGINES, loop_kind, resolve, resolve_engine
+from .registry import ENGINES, check_scenario, loop_kind, resolve, resolve_engine
 from ..blocks.actuator import applied_force, saturated
 from ..blocks.gate import gate_fit, gate_output, gate_update
 from ..blocks.safety import energy_hold_update, hold_output, rate_hold_update, tracked_se
@@ -553,7 +553,7 @@ def simulate_run(scenario=None, *, estimator: str | None = None,
     `estimator` defaults to the loop's (`rtcontrol.loops.registry.LOOPS`);
     `kw` as in `simulate_linear` (noise, seed, progress, chunks).
     """
-    scenario = LinearScenario() if scenario is None else scenario
+    scenario = LinearScenario() if scenario is None else check_scenario(scenario)
     kind = loop_kind(scenario)
     estimator = kind.default if estimator is None else estimator
     if resolve_engine(engine, kind.name, estimator, scenario) == "fast":
@@ -602,7 +602,7 @@ def simulate_batch(
         Settings-major: ``results[i * len(seeds) + j]`` is setting i, seed j;
         each with the signals, names and CSV of a single run.
     """
-    base = LinearScenario() if scenario is None else scenario
+    base = LinearScenario() if scenario is None else check_scenario(scenario)
     kind = loop_kind(base)
     estimator = kind.default if estimator is None else estimator
     seeds, settings = list(seeds), [dict(st) for st in settings]

@@ -310,6 +310,16 @@ LOOPS = {
 }
 
 
+def check_scenario(scenario, name: str = "scenario"):
+    """Return `scenario`; raise TypeError unless it is one of the loops'
+    scenarios (`LinearScenario`, `DuffingScenario`, `TwoMassScenario`)."""
+    classes = tuple(kind.scenario_class for kind in LOOPS.values())
+    if not isinstance(scenario, classes):
+        raise TypeError(f"{name} must be a {', '.join(c.__name__ for c in classes)}; "
+                        f"got {name}={scenario!r} ({type(scenario).__name__})")
+    return scenario
+
+
 def resolve(ref: str):
     """The object ``'module:name[.attribute]'`` names in the package (imported
     on first use, so that this module imports nothing numerical)."""

@@ -126,7 +126,7 @@ class _Scenario:
         return dataclasses.replace(self, **settings)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Hardware:
     """Faults of a real sensor and actuator, and the innovation gate.
 
@@ -217,11 +217,11 @@ def _check_hardware(s) -> None:
         check_positive("gate", s.gate, 1e6, "", 1.0)
     check_integer("N_gate", s.N_gate, 1, MAX_SAMPLES)
     check_integer("gate_run", s.gate_run, 1, MAX_SAMPLES)
-    check_integer("offset", s.offset, 0, 1)
+    check_integer("offset", s.offset, 0, 1, flag=True)
 
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class LinearScenario(_Scenario, Hardware):
     """Table 1 of the paper: linear oscillator, model and loop settings.
 
@@ -486,7 +486,7 @@ def _check_pll(s) -> None:
     check_positive("pll_k", s.pll_k)
     check_integer("pll_order", s.pll_order, 1, 8)
     check_positive("pll_ratio", s.pll_ratio)
-    check_integer("pll_sync", s.pll_sync, 0, 1)
+    check_integer("pll_sync", s.pll_sync, 0, 1, flag=True)
     nom = s.nominal
     w_lp = s.pll_ratio * s.pll_k * nom["d"] / (2 * nom["m"])
     if not w_lp < math.pi / s.dt:
@@ -595,7 +595,7 @@ def _check_common(s) -> int:
 WEIGHT_DEFAULTS = {"cosine": (200, 2), "smooth": (200, 5), "hann": (250, 5)}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class DuffingScenario(_Scenario, Hardware):
     """Table 2 of the paper: modified Duffing oscillator (Section 4.4).
 
@@ -784,7 +784,7 @@ class DuffingScenario(_Scenario, Hardware):
 TWOMASS_MODES = ("1", "2", "1,2")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class TwoMassScenario(_Scenario):
     """The two-mass system (`rtcontrol.mimo`): plant, steps and settings.
 
