@@ -693,7 +693,8 @@ def _estimate_model(args) -> int:
     if batch and not simulated and (args.validate or args.plot):
         raise UsageError("--validate and --plot need a model with a ddx term")
     input_mode = args.input or "interpolate"
-    data = load_recording(args.data, columns=args.columns, fs=args.fs)
+    data = _informative(load_recording(args.data, columns=args.columns, fs=args.fs),
+                        args.data)
     other = (load_recording(args.validate, columns=args.columns, fs=args.fs)
              if args.validate else None)  # fail early on a bad second file
     t, u, y = data["t"], data["u"], data["y"]
@@ -768,6 +769,19 @@ def _estimate(args) -> int:
     return _estimate_builtin(args)
 
 
+def _informative(data: dict, path: str) -> dict:
+    """`data` (t, u, y); raise UsageError if it cannot identify a model driven
+    by u: y constant (a stuck sensor) or u zero everywhere (u fixes the
+    model's scale)."""
+    if np.ptp(data["y"]) == 0:
+        raise UsageError(f"--data={path!r}: y is constant ({data['y'][0]:g}: a stuck "
+                         "sensor?); a record without motion identifies nothing")
+    if not np.any(data["u"]):
+        raise UsageError(f"--data={path!r}: u is zero everywhere; the force fixes "
+                         "the model's scale, so nothing is identified")
+    return data
+
+
 def _estimate_builtin(args) -> int:
     from .estimators.arx import estimate_linear
     from .estimators.modulating import estimate_modulating
@@ -786,7 +800,7 @@ def _estimate_builtin(args) -> int:
         defaults = LinearScenario()
         kw = {k: settings.get(k, getattr(defaults, k))
               for k in ("r", "tau", "conversion")}
-        data = read_recording(args.data, ("t", "u", "y"))
+        data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
         with np.errstate(over="ignore"):  # a huge sample: rows read NaN, valid 0
             est = estimate_linear(data["t"], data["u"], data["y"], **kw)
     elif estimator == "oe":
@@ -795,7 +809,7 @@ def _estimate_builtin(args) -> int:
         settings = parse_settings(args.settings, LinearScenario, allowed=names)
         sc = LinearScenario(**settings)  # validated as in `run`
         nom = sc.nominal
-        data = read_recording(args.data, ("t", "u", "y"))
+        data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
         est = estimate_output_error(data["t"], data["u"], data["y"],
                                     nominal=(nom["m"], nom["d"], nom["c"]), L=sc.L,
                                     L_max=sc.L_max, mu=sc.mu, kappa=sc.kappa,
@@ -812,10 +826,14 @@ def _estimate_builtin(args) -> int:
         model = {"linear": lambda: linear_model(offset=offset),
                  "duffing": lambda: duffing_model(s.D, s.eps, offset=offset),
                  "vanderpol": lambda: vanderpol_model(offset=offset)}[args.model]()
-        data = read_recording(args.data, ("t", "u", "y"))
+        data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
         est = estimate_modulating(model, data["t"], data["u"], data["y"], M=s.M,
                                   N_rts=s.N_rts, r=s.r, n_w=s.n_w,
                                   quadrature=s.quadrature)
+    if not np.any(np.asarray(est["valid"]) == 1):
+        raise UsageError(f"no window of --data={args.data!r} identifies the model "
+                         "(valid is 0 on every row): record more samples, or a "
+                         "richer input")
     cols = ["t"] + [k for k in est if k.endswith("_hat")]
     table = {k: est[k] for k in cols}
     if args.model == "linear":  # last: scripts read the columns before it by place
@@ -854,9 +872,16 @@ def main(argv=None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         _check_outputs(args)
-        return {"run": _run, "compare": _compare, "estimate": _estimate,
-                "analyze": _analyze, "track": _track, "sweep": _sweep,
-                "tune": _tune}[args.command](args)
+        command = {"run": _run, "compare": _compare, "estimate": _estimate,
+                   "analyze": _analyze, "track": _track, "sweep": _sweep,
+                   "tune": _tune}[args.command]
+        # stderr carries the command's own lines only: every result is checked
+        # (finite, or refused in one line), so numpy's warnings add nothing
+        import warnings
+
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return command(args)
     except (UsageError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

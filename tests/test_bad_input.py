@@ -1,4 +1,4 @@
-"""Issue 13: bad input is refused before anything runs, legal input runs finite.
+"""Bad input is refused before anything runs, legal input runs finite.
 
 Each refusal: exit 2, exactly one line on stderr, no output file. A property
 based campaign (hypothesis) over ``--set`` values and recorded data checks
@@ -7,6 +7,7 @@ the same contract, or a finished run with finite, bounded u.
 
 import csv
 import math
+import os
 import re
 
 import numpy as np
@@ -345,5 +346,107 @@ def test_window_longer_than_the_record_is_refused_before_allocating(
         argv, match, tmp_path, capsys):
     rec = tmp_path / "rec.csv"
     _record(rec)
+    _refused(capsys, tmp_path, [*argv, "--data", str(rec), "--out",
+                                str(tmp_path / "o.csv")], match)
+
+
+# -- data files and paths that are not what they claim ----------------------------
+
+def _csv(path, text):
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda d: str(d), "is not a regular file (a directory)"),
+    (lambda d: os.devnull, "is not a regular file (a device)"),
+    (lambda d: (os.mkfifo(d / "fifo"), str(d / "fifo"))[1], "is not a regular file (a named pipe)"),
+    (lambda d: (d.joinpath("b.mat").write_bytes(b"MATLAB 5.0 MAT-file\0\0\x01"),
+                str(d / "b.mat"))[1], "is not a text CSV file"),
+    (lambda d: _csv(d / "dup.csv", "t,y,u,y\n0,1,2,3\n"), "names the column(s) y more than once"),
+    (lambda d: _csv(d / "extra.csv", "t,u,y\n0,1,2\n3.6e-6,1,2,9\n"),
+     "data row 2 has 4 values; the header has 3"),
+    (lambda d: _csv(d / "sep.csv", "t,u,y\n0,1_0,2\n"), "got '1_0' in data row 1"),
+], ids=["directory", "device", "fifo", "mat-file", "repeated-column", "extra-field",
+        "digit-separator"])
+def test_data_that_is_not_a_csv_recording_is_named(tmp_path, capsys, make, match):
+    data = make(tmp_path)
+    _refused(capsys, tmp_path, ["estimate", "linear", "--data", data, "--out",
+                                str(tmp_path / "o.csv")], match)
+
+
+def test_a_trailing_empty_field_is_no_extra_value(tmp_path):
+    rec = tmp_path / "rec.csv"
+    t, u, y = _record(rec)
+    rec.write_text("".join(line + ",\n" for line in rec.read_text().splitlines()))
+    got = rt.io.read_recording(rec)
+    np.testing.assert_array_equal(got["y"], y)
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["estimate", "linear", "--data", "{rec}", "--out", "{rec}"],
+     "--out must not be an input file"),
+    (["estimate", "linear", "--data", "{rec}", "--out", ""], "--out must name a file"),
+    (["estimate", "--model", "m*ddx + d*dx + c*x = u", "--batch", "--data", "{rec}",
+      "--columns", "t,t,y", "--out", "{tmp}/o.csv"], "columns must name different columns"),
+    (["sweep", "linear", "--grid", "N_exc=25;25", "--out", "{tmp}/o.csv"],
+     "--grid N_exc holds 25 twice"),
+    (["tune", "linear", "--knob", "L=60;120", "--knob", "L=80;90", "--budget", "4",
+      "--out", "{tmp}/o.csv"], "--knob L given twice"),
+], ids=["out-is-data", "out-empty", "columns-repeated", "grid-repeated", "knob-twice"])
+def test_outputs_and_lists_that_repeat_are_refused(tmp_path, capsys, argv, match):
+    rec = tmp_path / "rec.csv"
+    _record(rec)
+    before = rec.read_text()
+    argv = [a.replace("{rec}", str(rec)).replace("{tmp}", str(tmp_path)) for a in argv]
+    _refused(capsys, tmp_path, argv, match)
+    assert rec.read_text() == before
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"y_bits": True}, "y_bits must be an integer, not a bool"),
+    ({"N_exc": True}, "N_exc must be an integer, not a bool"),
+    ({"gate_run": False}, "gate_run must be an integer, not a bool"),
+])
+def test_a_bool_is_no_integer_setting(kw, match):
+    with pytest.raises(TypeError, match=match):
+        rt.LinearScenario(**kw)
+    assert rt.LinearScenario(offset=True).offset  # a flag takes one
+
+
+def test_scenarios_take_keywords_only_and_entry_points_name_a_wrong_type():
+    with pytest.raises(TypeError, match="positional"):
+        rt.LinearScenario(0.1)
+    with pytest.raises(TypeError, match="scenario must be a LinearScenario"):
+        rt.simulate_run("linear")
+    with pytest.raises(TypeError, match="scenario must be a LinearScenario"):
+        rt.loop_parts({"dt": 1e-6})
+    with pytest.raises(TypeError, match="scenario must be a LinearScenario"):
+        rt.simulate_batch("duffing")
+
+
+def test_a_duffing_plant_the_rk4_step_cannot_hold_is_refused_before_the_run():
+    with pytest.raises(ValueError, match=r"D \* dt / substeps must be <= 2.5 .* set "
+                                         r"dt <= 0.0025"):
+        rt.DuffingScenario(D=1e6, t_sim=8.4)
+    with pytest.raises(ValueError, match="set substeps >= 34"):
+        rt.DuffingScenario(D=2000.0)  # 2000 * 0.042 / 20 = 4.2
+    rt.DuffingScenario(D=2000.0, substeps=34)  # within the limit: accepted
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda t, u, y: (t, u, np.full_like(y, 1e-3)), "y is constant (0.001: a stuck sensor?)"),
+    (lambda t, u, y: (t, u, np.full_like(y, 1e308)), "y is constant"),
+    (lambda t, u, y: (t, 0 * u, y), "u is zero everywhere"),
+], ids=["stuck", "stuck-1e308", "no-force"])
+@pytest.mark.parametrize("argv", [["estimate", "linear", "--estimator", "arx"],
+                                  ["estimate", "linear", "--estimator", "oe"],
+                                  ["estimate", "--model", "m*ddx + d*dx + c*x = u"]],
+                         ids=["arx", "oe", "model"])
+def test_a_record_that_identifies_nothing_is_refused(tmp_path, capsys, edit, match, argv):
+    rec = tmp_path / "rec.csv"
+    t, u, y = edit(*_record(tmp_path / "src.csv", n=2000))
+    _held_csv(rec, t, u, y)
+    (tmp_path / "src.csv").unlink()
     _refused(capsys, tmp_path, [*argv, "--data", str(rec), "--out",
                                 str(tmp_path / "o.csv")], match)

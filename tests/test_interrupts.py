@@ -121,15 +121,12 @@ def test_an_interrupted_write_leaves_the_old_file(tmp_path):
 def test_a_full_disk_names_the_file(tmp_path, monkeypatch, capsys):
     import errno
 
-    import numpy as np
+    from test_bad_input import _record
 
     from rtcontrol.cli import main
 
     rec = tmp_path / "rec.csv"
-    t = np.arange(400) * 3.6e-6
-    u = 1e-3 * np.sin(2e4 * t)
-    rec.write_text("t,u,y\n" + "".join(f"{a:.17g},{b:.17g},{1e-4 * b:.17g}\n"
-                                         for a, b in zip(t, u)))
+    _record(rec, n=2000)
     out = tmp_path / "est.csv"
     real = os.replace
 

@@ -44,11 +44,12 @@ def test_csv_round_trip_renamed_columns(tmp_path, columns):
     check(load_recording(path, columns=columns), t, u, y)
 
 
-def test_csv_one_column_for_two_signals(tmp_path):
+def test_one_column_for_two_signals_is_refused(tmp_path):
     t, u, _ = signals()
     path = tmp_path / "rec.csv"
     write_columns(path, {"t": t, "u": u})
-    check(load_recording(path, columns="t,u,u"), t, u, u)
+    with pytest.raises(ValueError, match="columns must name different columns"):
+        load_recording(path, columns="t,u,u")
 
 
 @pytest.mark.parametrize(
@@ -151,7 +152,7 @@ ERRORS = [
     ("missing-mat-file", "rec.mat", None, {}, r"data file not found: '.*rec\.mat'"),
     ("empty", "rec.csv", csv(""), {}, r"data file '.*' is empty"),
     ("not-utf8", "rec.csv", raw(b"t,u,y\n0,0,\xff\n"), {},
-     r"data file '.*' is not UTF-8 text \(invalid start byte at byte 10\)"),
+     r"data file '.*' is not a text CSV file \(invalid start byte at byte 10\)"),
     ("missing-column", "rec.csv", csv("t,u\n0,1\n1,2\n"), {},
      r"data file '.*' lacks column\(s\) y; it has t, u$"),
     ("missing-renamed-column", "rec.csv", csv(GOOD_CSV), {"columns": "time,u,x"},

@@ -173,7 +173,45 @@ def test_parquet_files_are_written_and_resumed(tmp_path, serial, monkeypatch):
 def test_a_file_of_another_sweep_is_refused(tmp_path):
     out = tmp_path / "other.csv"
     out.write_text("a,b\n1,2\n")
-    with pytest.raises(ValueError, match="holds another sweep"):
+    with pytest.raises(ValueError, match="exists without .*other.csv.sweep.json"):
+        _small(workers=1, out=out)
+    (tmp_path / "other.csv.sweep.json").write_text("{}")
+    with pytest.raises(ValueError, match="holds rows of another sweep"):
+        _small(workers=1, out=out)
+
+
+def test_resume_checks_every_row_against_the_plan(tmp_path, serial):
+    out = tmp_path / "sweep.csv"
+    _small(workers=1, out=out)
+    lines = out.read_text().splitlines(keepends=True)
+    dup = tmp_path / "dup.csv"
+    dup.write_text("".join(lines + [lines[3]]))
+    (tmp_path / "dup.csv.sweep.json").write_text(
+        (tmp_path / "sweep.csv.sweep.json").read_text())
+    with pytest.raises(ValueError, match=f"row {len(lines)} repeats row 3"):
+        _small(workers=1, out=dup)
+    # a smaller plan: the rows of the point it leaves out are foreign
+    with pytest.raises(ValueError, match="row .* is not in this sweep's plan"):
+        sweep("linear", {"N_exc": [25], "m_step": GRID["m_step"]}, noises=NOISES,
+              seeds=2, scenario=BASE, estimator="arx", progress=False, workers=1,
+              out=out)
+    (tmp_path / "sweep.csv.sweep.json").unlink()
+    with pytest.raises(ValueError, match="exists without"):
+        _small(workers=1, out=out)
+
+
+@pytest.mark.parametrize("workers", [0, -2])
+def test_a_refused_sweep_writes_nothing(tmp_path, workers):
+    with pytest.raises(ValueError, match="workers must be an integer >= 1"):
+        _small(workers=workers, out=tmp_path / "s.csv")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_corrupt_sweep_file_is_named(tmp_path):
+    out = tmp_path / "bad.csv"
+    out.write_bytes(b"\xff\xfe\x00garbage")
+    (tmp_path / "bad.csv.sweep.json").write_text("{")
+    with pytest.raises(ValueError, match="bad.csv.sweep.json is not a sweep's description"):
         _small(workers=1, out=out)
 
 

@@ -221,16 +221,12 @@ def harmonic_sample(U, harmonics, Omega: float, tau: float, dt: float) -> float:
 @jit
 def controller_output(x, t: float, harmonics, dt: float, u_max: float) -> float:
     """Output kernel of the controllers: the held sample at `t` from the state,
-    bounded to [-u_max, u_max] (the actuator limit the controller knows); 0
-    where the state gives no number (NaN), so that the actuator never
-    receives one.
+    bounded to [-u_max, u_max] (the actuator limit the controller knows).
 
     State layout ``[Re U (H), Im U (H), Omega, t_a, count]``.
     """
     H = harmonics.shape[0]
     u = harmonic_value(x[:H], x[H:2 * H], harmonics, x[2 * H], t - x[2 * H + 1], dt)
-    if math.isnan(u):  # a state that cannot be trusted sends no force
-        return 0.0
     return min(max(u, -u_max), u_max)
 
 

@@ -171,6 +171,14 @@ def run_chunks(loop, timepts, inputs, x, edges, progress=None,
                                             initial_state=x)
         except errors as exc:
             raise SimulationError(timepts[a], timepts[b], exc) from exc
+        bad = ~np.all(np.isfinite(resp.outputs), axis=0)
+        if np.any(bad):  # what the controller's output guard kept from u
+            k = int(np.flatnonzero(bad)[0])
+            name = resp.output_labels[int(np.flatnonzero(~np.isfinite(
+                resp.outputs[:, k]))[0])]
+            raise SimulationError(timepts[a], timepts[b], FloatingPointError(
+                f"non-finite signal at t={resp.time[k]:.6g} ({name}, python-control "
+                "engine)"))
         x = resp.states[:, -1]
         pieces.append(resp)
         if show:

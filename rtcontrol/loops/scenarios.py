@@ -589,6 +589,10 @@ def _check_common(s) -> int:
     return n
 
 
+#: Largest D dt / substeps of the Duffing plant's RK4 step (its real-axis
+#: stability limit is 2.785: a margin below it).
+RK4_LIMIT = 2.5
+
 #: (M, n_w) of each weighting-function family when not given: Table 2's for
 #: its cosines; for Hann-windowed harmonics the measured best at 60 dB
 #: (README "Error bars"); Hann**4 ones as `smooth_weights`.
@@ -739,6 +743,16 @@ class DuffingScenario(_Scenario, Hardware):
         check_integer("N_rts", self.N_rts, 1, n, _RUN)
         check_integer("n_w", self.n_w, 1, MAX_N_W)
         check_integer("substeps", self.substeps, 1, MAX_SUBSTEPS)
+        # the plant's RK4 step is stable on the damping pole -D (large D) only
+        # while D h <= 2.78 (RK4's real stability limit), h = dt / substeps
+        h = self.dt / self.substeps
+        if self.D * h > RK4_LIMIT:
+            need = math.ceil(self.D * self.dt / RK4_LIMIT)
+            fix = (f"substeps >= {need}" if need <= MAX_SUBSTEPS
+                   else f"dt <= {RK4_LIMIT * MAX_SUBSTEPS / self.D:g}")
+            raise ValueError(f"D * dt / substeps must be <= {RK4_LIMIT} (the plant's "
+                             f"RK4 step is unstable beyond); got D={self.D!r}, "
+                             f"dt={self.dt!r}, substeps={self.substeps!r}: set {fix}")
         check_choice("quadrature", self.quadrature, QUADRATURES)
         check_choice("solver", self.solver, SOLVERS)
         check_choice("excitation", self.excitation, FORMS)

@@ -126,6 +126,8 @@ class Tracker:
         """Take the sensed position at t_k; return the force over [t_k, t_{k+1}).
 
         A y that is None, NaN or inf (or not a number) is a lost sample.
+        The force is always a finite number: where the loop's state gives
+        none (a diverged loop), it is 0 and the row says ``held``.
         """
         try:
             y = float(y)
@@ -139,9 +141,14 @@ class Tracker:
             u = self._call(t, y, *self._states, *self._args, self._out)  # in place
         else:
             u = self._python_step(t, y)
+        u = float(u)
+        if not math.isfinite(u):  # a state that gives no force: send none, hold
+            u = 0.0
+            self._out[self._index["u"]] = 0.0
+            self._out[self._index["held"]] = 1.0
         self._t, self._y = t, y
         self.k += 1
-        return float(u)
+        return u
 
     def _python_step(self, t, y):
         """The loop through its python-control blocks (the EKF, or settings the

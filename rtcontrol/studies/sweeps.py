@@ -52,7 +52,7 @@ import typing
 import numpy as np
 
 from ..io import atomic_write
-from .._validation import check_noise, check_seeds
+from .._validation import check_integer, check_noise, check_seeds
 from .metrics import run_metrics
 from ..loops.registry import loop_kind
 
@@ -326,24 +326,36 @@ class _Store:
             raise ValueError(f"out={self.path!r} (Parquet) needs pyarrow: pip "
                              "install 'rtcontrol[parquet]' (or a .csv name)")
 
-    def identify(self, identity: dict) -> None:
+    def identify(self, identity: dict, exists_only: bool = False) -> None:
         """Check that the rows in the file come from a sweep of the same base
-        scenario, engine and metrics (kept beside it as ``<out>.sweep.json``),
-        or record them for a new file."""
+        scenario, engine and metrics (kept beside it as ``<out>.sweep.json``;
+        an existing file without it is refused), or record them for a new
+        file (not with `exists_only`: the checks of the rows come first)."""
         if self.path is None:
             return
         side = self.path + ".sweep.json"
-        if os.path.exists(self.path) and os.path.exists(side):
-            with open(side) as f:
-                old = json.load(f)
+        if os.path.exists(self.path):
+            if not os.path.exists(side):
+                raise ValueError(
+                    f"out={self.path!r} exists without {side} beside it (not a "
+                    "sweep's file, or its description was deleted); use another file")
+            try:
+                with open(side) as f:
+                    old = json.load(f)
+                if not isinstance(old, dict):
+                    raise ValueError("not an object")
+            except (ValueError, RecursionError, UnicodeDecodeError) as exc:
+                raise ValueError(f"{side} is not a sweep's description (JSON): "
+                                 f"{exc}") from None
             diff = [k for k in identity if old.get(k) != identity[k]]
             if diff:
                 raise ValueError(
                     f"out={self.path!r} holds rows of another sweep: its "
                     f"{', '.join(diff)} differ ({side}); use another file")
             return
-        with open(side, "w") as f:
-            json.dump(identity, f, indent=1)
+        if not exists_only:
+            with open(side, "w") as f:
+                json.dump(identity, f, indent=1)
 
     def read(self) -> list:
         """Rows written by an earlier run (dicts of text or values)."""
@@ -354,12 +366,16 @@ class _Store:
             self.rows = pq.read_table(self.path).to_pylist()
             self.columns = list(self.rows[0]) if self.rows else None
             return list(self.rows)
-        with open(self.path, newline="") as f:
-            text = f.read()
-        lines = text.splitlines(keepends=True)
-        if lines and not lines[-1].endswith("\n"):
-            lines.pop()  # a row cut short by a kill
-        records = list(csv.reader(lines))
+        try:
+            with open(self.path, newline="", encoding="utf-8") as f:
+                text = f.read()
+            lines = text.splitlines(keepends=True)
+            if lines and not lines[-1].endswith("\n"):
+                lines.pop()  # a row cut short by a kill
+            records = list(csv.reader(lines))
+        except (UnicodeDecodeError, csv.Error) as exc:
+            raise ValueError(f"out={self.path!r} is not a sweep's CSV ({exc}); use "
+                             "another file") from None
         if not records:
             return []
         self.columns = records[0]
@@ -607,9 +623,12 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
             seeds_p = seed_list if level > 0 or sc.random_faults else seed_list[:1]
             for seed in seeds_p:
                 plan.append((settings, est, float(level), int(seed)))
+    n_workers = (os.cpu_count() or 1) if workers is None else workers
+    if executor is None:  # before anything is written
+        check_integer("workers", n_workers, 1)
     store = _Store(out)
     store.identify({"model": kind.name, "scenario": repr(base), "engine": engine,
-                    "metrics": _describe(metrics)})
+                    "metrics": _describe(metrics)}, exists_only=True)
     done = {}
     records = store.read()
     head = [*names, *AXES]
@@ -617,11 +636,28 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
         raise ValueError(f"out={store.path!r} holds another sweep (columns "
                          f"{', '.join(store.columns)}); this one's begin with "
                          f"{', '.join(head)}")
+    planned = {_key(*task): i for i, task in enumerate(plan)}
+    first = {}
+    for r, record in enumerate(records, start=1):
+        try:
+            row = _parse_row(cls, record, names)
+            key = _key({k: row[k] for k in names if k in row}, row["estimator"],
+                       row["noise"], row["seed"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"out={store.path!r} row {r} is not a row of this tool's "
+                             f"sweeps ({exc}); use another file") from None
+        if key not in planned:
+            raise ValueError(f"out={store.path!r} row {r} is not in this sweep's plan "
+                             f"(estimator {row['estimator']}, noise {row['noise']:g}, "
+                             f"seed {row['seed']}); use another file")
+        if key in first:
+            raise ValueError(f"out={store.path!r} row {r} repeats row {first[key]}; "
+                             "use another file")
+        first[key] = r
+        done[key] = row
+    store.identify({"model": kind.name, "scenario": repr(base), "engine": engine,
+                    "metrics": _describe(metrics)})
     store.repair()
-    for record in records:
-        row = _parse_row(cls, record, names)
-        done[_key({k: row[k] for k in names if k in row}, row["estimator"],
-                  row["noise"], row["seed"])] = row
     rows: list = [None] * len(plan)
     tasks = []
     for i, (settings, est, level, seed) in enumerate(plan):
@@ -654,9 +690,7 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
         _progress(n_done, total, "(from the file)", stream)
     own = None
     if executor is None:
-        n = (os.cpu_count() or 1) if workers is None else int(workers)
-        if n < 1:
-            raise ValueError(f"workers must be an integer >= 1; got workers={workers!r}")
+        n = int(n_workers)
         if n > 1 and len(tasks) > 1:
             own = executor = local_pool(min(n, len(tasks)))
     try:
