@@ -867,6 +867,38 @@ def _se_columns(args, est) -> list:
     return [k for k in est if k.endswith("_se")] if args.se else []
 
 
+class _on_sigterm:
+    """While a command runs (in the main thread), SIGTERM ends the process at
+    once, its half-written outputs removed (`rtcontrol.io.remove_pending`),
+    with one line and exit status 143. (Raising from the handler, as Ctrl-C
+    does, could land inside a compilation.)"""
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self.old = None
+        if threading.current_thread() is threading.main_thread():
+            def terminated(signum, frame):
+                from .io import remove_pending
+
+                remove_pending()
+                sys.stderr.write("rtcontrol: stopped by SIGTERM; no output was left "
+                                 "half-written\n")
+                sys.stderr.flush()
+                os._exit(143)
+
+            self.old = signal.signal(signal.SIGTERM, terminated)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGTERM, self.old)
+        return False
+
+
 def main(argv=None) -> int:
     """Run the CLI; return the exit status (2 for bad input)."""
     try:
@@ -879,12 +911,16 @@ def main(argv=None) -> int:
         # (finite, or refused in one line), so numpy's warnings add nothing
         import warnings
 
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
+        with warnings.catch_warnings(), np.errstate(all="ignore"), _on_sigterm():
             warnings.simplefilter("ignore", RuntimeWarning)
             return command(args)
     except (UsageError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: the writes in progress cleaned up
+        print("rtcontrol: stopped by SIGINT; no output was left half-written",
+              file=sys.stderr)
+        return 130
     except BrokenPipeError:  # the reader of stdout went away
         _silence_stdout()
         print("error: standard output was closed by its reader (broken pipe)",

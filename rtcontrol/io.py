@@ -318,6 +318,19 @@ def load_recording(path, *, columns=None, fs=None) -> dict:
     return {"t": t, "u": data["u"], "y": data["y"]}
 
 
+#: Temporary files `atomic_write` has open: what a process that must end at
+#: once (SIGTERM) removes first (`remove_pending`).
+PENDING: set = set()
+
+
+def remove_pending() -> None:
+    """Remove the temporary files of the writes in progress."""
+    for tmp in list(PENDING):
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        PENDING.discard(tmp)
+
+
 @contextlib.contextmanager
 def atomic_write(path, mode: str = "w", **kwargs):
     """Open a temporary file beside `path` for writing; on success it
@@ -328,6 +341,7 @@ def atomic_write(path, mode: str = "w", **kwargs):
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".part",
                                dir=folder)
+    PENDING.add(tmp)
     try:
         with os.fdopen(fd, mode, **kwargs) as f:
             yield f
@@ -339,6 +353,8 @@ def atomic_write(path, mode: str = "w", **kwargs):
         if isinstance(exc, OSError) and exc.filename is None:
             raise OSError(exc.errno, exc.strerror, path) from None
         raise
+    finally:
+        PENDING.discard(tmp)
 
 
 def write_columns(path, data: dict) -> None:

@@ -59,10 +59,13 @@ from numbers import Real
 from ._validation import _show
 from .models import Model, Term
 
-__all__ = ["MAX_POWER", "ModelSyntaxError", "parse_model"]
+__all__ = ["MAX_POWER", "MAX_TEXT", "ModelSyntaxError", "parse_model"]
 
 #: Largest total power of x in one term (x^n, or x^n*dx with g of degree n+1).
 MAX_POWER = 32
+#: Longest model text in characters (an equation of a few dozen terms fits
+#: in a few hundred).
+MAX_TEXT = 10_000
 
 RESERVED = ("x", "dx", "ddx", "u")
 
@@ -445,6 +448,9 @@ def parse_model(text: str, *, known: Mapping | None = None,
     if not isinstance(name, str):
         raise TypeError(f"name must be a string; got name={_show(name)}")
     known = _check_known(known)
+    if len(text) > MAX_TEXT:
+        raise ModelSyntaxError(f"model text must be at most {MAX_TEXT} characters; "
+                               f"got {len(text)}")
     if not text.strip():
         raise ModelSyntaxError("model text is empty; expected e.g. "
                                f"'m*ddx + d*dx + c*x = u'; got {text!r}", text=text)

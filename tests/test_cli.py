@@ -150,7 +150,7 @@ def _write(path, text):
         ("t,u,y\n0,0,0\n1e-6,0,inf\n", r"column y must be finite"),
         ("t,u,y\n0,0,0\n1e-6,0,abc\n", r"column y must be finite .*'abc'"),
         ("t,u,y\n0,0,0\n1e-6,0,0\n3e-6,0,0\n", r"t must be a uniform grid"),
-        ("t,u,y\n" + "".join(f"{i}e-6,0,0\n" for i in range(10)),
+        ("t,u,y\n" + "".join(f"{i}e-6,{i % 2},{i}e-9\n" for i in range(10)),
          r"at least L = 150 samples"),
         ("", r"is empty"),
     ],

@@ -180,3 +180,35 @@ def _alive(pid: int) -> bool:
             return f.read().split(")")[-1].split()[0] != "Z"
     except OSError:
         return True
+
+
+_SIGTERM_RUN = """
+import os, signal, sys, threading
+import rtcontrol.loops.compiled  # imported before the signal comes
+from rtcontrol.cli import main
+threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGTERM)).start()
+sys.exit(main(["run", "linear", "--quiet", "--set", "t_sim=0.6", "--engine", "fast",
+               "--out", sys.argv[1]]))
+"""
+
+
+def test_sigterm_during_a_run_leaves_no_output(tmp_path):
+    # long enough to be running when the signal comes (compiled: ~10 s)
+    out = tmp_path / "o.csv"
+    run = subprocess.run([sys.executable, "-c", _SIGTERM_RUN, str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 143, run.stderr
+    assert run.stderr == ("rtcontrol: stopped by SIGTERM; no output was left "
+                          "half-written\n")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sizes_are_capped_before_anything_is_built():
+    from rtcontrol.model_parser import MAX_TEXT, parse_model
+    from rtcontrol.studies.sweeps import MAX_POINTS, sweep
+
+    with pytest.raises(ValueError, match=f"at most {MAX_TEXT} characters; got "):
+        parse_model("m*ddx + " * 2000 + "c*x = u")
+    grid = {"N_exc": range(1, 1001), "L": range(10, 1010)}
+    with pytest.raises(ValueError, match=f"at most {MAX_POINTS} points; got 1000 x 1000"):
+        sweep("linear", grid)

@@ -54,3 +54,28 @@ def test_unknown_name_is_an_attribute_error():
         assert "no_such_name" in str(exc)
     else:
         raise AssertionError("no AttributeError")
+
+
+def test_every_name_the_readme_cites_is_where_it_says():
+    """``rt.<name>`` and ``rtcontrol.<module>[.<name>]`` in the README resolve."""
+    import importlib
+    import pathlib
+    import re
+
+    text = (pathlib.Path(__file__).parents[1] / "README.md").read_text()
+    refs = set(re.findall(r"\b(rt|rtcontrol)\.([A-Za-z_][A-Za-z0-9_.]*[A-Za-z0-9_])", text))
+    assert len(refs) > 20
+    missing = []
+    for root, path in sorted(refs):
+        parts = path.split(".")
+        obj = importlib.import_module("rtcontrol")
+        for i, part in enumerate(parts):
+            try:
+                obj = getattr(obj, part)
+            except AttributeError:
+                try:
+                    obj = importlib.import_module("rtcontrol." + ".".join(parts[:i + 1]))
+                except ImportError:
+                    missing.append(f"{root}.{path}")
+                    break
+    assert not missing, f"the README cites names that do not exist: {missing}"

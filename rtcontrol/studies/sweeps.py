@@ -44,6 +44,7 @@ import dataclasses
 import importlib.util
 import itertools
 import json
+import math
 import os
 import sys
 import time
@@ -284,6 +285,10 @@ def random_points(space: dict, n: int, *, scenario=None, seed: int = 0) -> list:
     return points
 
 
+#: Largest number of points of a sweep's grid (before noises and seeds).
+MAX_POINTS = 100_000
+
+
 def _points(cls, grid, points) -> list:
     if grid is not None and points is not None:
         raise ValueError("give grid or points, not both")
@@ -294,8 +299,14 @@ def _points(cls, grid, points) -> list:
                 raise ValueError(f"grid[{name!r}] must be a sequence of values; "
                                  f"got {values!r}")
         names = list(grid)
-        points = [dict(zip(names, combo))
-                  for combo in itertools.product(*(list(grid[k]) for k in names))]
+        values = [list(itertools.islice(grid[k], MAX_POINTS + 1)) for k in names]
+        n = math.prod(len(v) for v in values)
+        if n > MAX_POINTS:
+            raise ValueError(f"grid must give at most {MAX_POINTS} points; got "
+                             + " x ".join(str(len(v)) for v in values))
+        points = [dict(zip(names, combo)) for combo in itertools.product(*values)]
+    elif len(points) > MAX_POINTS:
+        raise ValueError(f"points must be at most {MAX_POINTS}; got {len(points)}")
     out = []
     keys = set(dict(points[0])) if points else set()
     for p in points:
