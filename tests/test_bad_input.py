@@ -75,11 +75,11 @@ def test_issue_commands_refused_in_one_line(argv, match, tmp_path, capsys):
 def test_estimate_model_refusals_write_nothing(tmp_path, capsys):
     data = tmp_path / "in.csv"
     _record(data, n=3000)
-    many = "m*ddx + d*dx + " + " + ".join(f"k{i}*x" for i in range(1, 3000)) + " = u"
+    many = "m*ddx + d*dx + " + " + ".join(f"k{i}*x" for i in range(1, 60)) + " = u"
     base = ["estimate", "--data", str(data), "--batch",
             "--out", str(tmp_path / "o.csv")]
     _refused(capsys, tmp_path, [*base, "--model", many],
-             "a model must have at most 50 unknowns; got 3001 unknowns")
+             "a model must have at most 50 unknowns; got 61 unknowns")
     plot = ["--plot", str(tmp_path / "o.xyz")]
     _refused(capsys, tmp_path, [*base, "--model", "m*ddx + d*dx + c*x = u", *plot],
              "--plot format must be one of")
@@ -450,3 +450,36 @@ def test_a_record_that_identifies_nothing_is_refused(tmp_path, capsys, edit, mat
     (tmp_path / "src.csv").unlink()
     _refused(capsys, tmp_path, [*argv, "--data", str(rec), "--out",
                                 str(tmp_path / "o.csv")], match)
+
+
+# -- stderr: the command's own lines, no numpy warning ------------------------------
+
+@pytest.mark.parametrize("argv, rc", [
+    (["analyze", "observer", "linear", "--set", "delta_obs=1e300"], 2),
+    (["run", "linear", "--quiet", "--set", "cutoff=1e-15", "--set", "t_sim=4e-4"], 0),
+    (["run", "linear", "--quiet", "--noise", "1e308", "--set", "t_sim=4e-4"], 0),
+    (["compare", "linear", "--quiet", "--seeds", "1", "--set", "t_sim=0.001"], 0),
+], ids=["refused", "cutoff-tiny", "noise-huge", "compare-short"])
+def test_stderr_carries_no_numpy_warning(tmp_path, argv, rc):
+    import subprocess
+    import sys
+
+    out = [] if argv[0] == "analyze" else ["--out", str(tmp_path / "o.csv")]
+    run = subprocess.run([sys.executable, "-W", "default", "-m", "rtcontrol", *argv, *out],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == rc, run.stderr
+    assert "Warning" not in run.stderr, run.stderr
+    assert run.stderr.count("\n") == (1 if rc else 0), run.stderr
+
+
+def test_a_reader_that_closes_stdout_is_named(tmp_path):
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-m", "rtcontrol", "run", "linear",
+                          "--set", "t_sim=4e-4"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    p.stdout.close()  # the reader goes away before the summary is printed
+    err = p.stderr.read()
+    assert p.wait(timeout=300) == 1
+    assert err == "error: standard output was closed by its reader (broken pipe)\n"
