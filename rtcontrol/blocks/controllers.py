@@ -590,8 +590,23 @@ def force_bound(s) -> float:
     return 10.0 * nom["d"] * math.sqrt(nom["c"] / nom["m"]) * s.amplitude
 
 
+class _ControllerState:
+    """What both controllers' settings share: the bounds of a restored state
+    (`rtcontrol.loops.checkpoint`) and the output u."""
+
+    def state_bounds(self, scenario) -> dict:
+        """What a restored state may hold (`rtcontrol.loops.checkpoint`): the
+        frequency in (0, pi / dt], the count within one update interval;
+        the phasors and anchor time any finite number (the output is
+        bounded to u_max)."""
+        return {"Omega": (0.0, math.pi / self.dt), "count": (0.0, self.N_exc - 1.0)}
+
+    def output_labels(self) -> list:
+        return ["u"]
+
+
 @dataclass(frozen=True)
-class MatchingSettings:
+class MatchingSettings(_ControllerState):
     """Settings of `controller` (Section 3.1) and its state layout.
 
     State: [F_re, F_im, Omega, t_a, count] (with ``aux='tone'`` the phasors
@@ -640,13 +655,6 @@ class MatchingSettings:
         return matching_start(scenario, eta=self.eta, N_exc=self.N_exc, aux=self.aux,
                               aux_step=self.aux_step)
 
-    def state_bounds(self, scenario) -> dict:
-        """What a restored state may hold (`rtcontrol.loops.checkpoint`): the
-        frequency in (0, pi / dt], the count within one update interval;
-        the phasors and anchor time any finite number (the output is
-        bounded to u_max)."""
-        return {"Omega": (0.0, math.pi / self.dt), "count": (0.0, self.N_exc - 1.0)}
-
     def state_labels(self) -> list:
         return _controller_state_labels((1, self.aux_ratio) if self.aux == "tone"
                                         else (1,))
@@ -654,8 +662,6 @@ class MatchingSettings:
     def input_labels(self) -> list:
         return list(MATCHING_INPUTS)
 
-    def output_labels(self) -> list:
-        return ["u"]
 
     def block(self, name: str = "controller"):
         return controller(self.dt, N_exc=self.N_exc, eta=self.eta, aux=self.aux,
@@ -666,7 +672,7 @@ class MatchingSettings:
 
 
 @dataclass(frozen=True)
-class DuffingControllerSettings:
+class DuffingControllerSettings(_ControllerState):
     """Settings of `duffing_controller` (Section 4.1); state [Re U_0..3,
     Im U_0..3, Omega, t_a, count]."""
 
@@ -700,21 +706,12 @@ class DuffingControllerSettings:
         return duffing_start(scenario, D=self.D, eps=self.eps, eta=self.eta,
                              form=self.form, N_exc=self.N_exc)
 
-    def state_bounds(self, scenario) -> dict:
-        """What a restored state may hold (`rtcontrol.loops.checkpoint`): the
-        frequency in (0, pi / dt], the count within one update interval;
-        the phasors and anchor time any finite number (the output is
-        bounded to u_max)."""
-        return {"Omega": (0.0, math.pi / self.dt), "count": (0.0, self.N_exc - 1.0)}
-
     def state_labels(self) -> list:
         return _controller_state_labels((0, 1, 2, 3))
 
     def input_labels(self) -> list:
         return list(DUFFING_CONTROLLER_INPUTS)
 
-    def output_labels(self) -> list:
-        return ["u"]
 
     def block(self, name: str = "controller"):
         return duffing_controller(self.dt, D=self.D, eps=self.eps, N_exc=self.N_exc,

@@ -297,16 +297,37 @@ def luenberger_update(x, y: float, u: float, m: float, d: float, c: float,
                          observer_rate(m, d, delta_obs, obs_factor, c, obs_ratio))
 
 
+class _ObserverState:
+    """What both observers' settings share: the state (xhat, vhat), its start
+    and bounds, the outputs (the state)."""
+
+    n_state = 2
+
+    def initial_state(self, scenario) -> np.ndarray:
+        return observer_initial_state(scenario)
+
+    def state_bounds(self, scenario) -> dict:
+        """What a restored state may hold (`rtcontrol.loops.checkpoint`):
+        xhat within 1e3 amplitudes, vhat within 1e3 amplitudes per sample
+        at the Nyquist rate (no real estimate comes near either)."""
+        a = 1e3 * float(scenario.amplitude)
+        return {"xhat": (-a, a), "vhat": (-a * math.pi / self.dt, a * math.pi / self.dt)}
+
+    def state_labels(self) -> list:
+        return ["xhat", "vhat"]
+
+    def output_labels(self) -> list:
+        return list(OBSERVER_OUTPUTS)
+
+
 @dataclass(frozen=True)
-class LuenbergerSettings:
+class LuenbergerSettings(_ObserverState):
     """Settings of `luenberger_observer` (Section 3.3); state (xhat, vhat)."""
 
     dt: float
     delta_obs: float | None
     obs_factor: float
     obs_ratio: float | None
-
-    n_state = 2
 
     @classmethod
     def from_scenario(cls, s) -> "LuenbergerSettings":
@@ -319,24 +340,10 @@ class LuenbergerSettings:
                 0.0 if self.obs_ratio is None else float(self.obs_ratio),
                 float(self.dt))
 
-    def initial_state(self, scenario) -> np.ndarray:
-        return observer_initial_state(scenario)
-
-    def state_bounds(self, scenario) -> dict:
-        """What a restored state may hold (`rtcontrol.loops.checkpoint`):
-        xhat within 1e3 amplitudes, vhat within 1e3 amplitudes per sample
-        at the Nyquist rate (no real estimate comes near either)."""
-        a = 1e3 * float(scenario.amplitude)
-        return {"xhat": (-a, a), "vhat": (-a * math.pi / self.dt, a * math.pi / self.dt)}
-
-    def state_labels(self) -> list:
-        return ["xhat", "vhat"]
 
     def input_labels(self) -> list:
         return list(LUENBERGER_INPUTS)
 
-    def output_labels(self) -> list:
-        return list(OBSERVER_OUTPUTS)
 
     def block(self, name: str = "observer"):
         return luenberger_observer(self.dt, delta_obs=self.delta_obs,
@@ -345,7 +352,7 @@ class LuenbergerSettings:
 
 
 @dataclass(frozen=True)
-class HighGainSettings:
+class HighGainSettings(_ObserverState):
     """Settings of `high_gain_observer` (Section 4.3); state (xhat, vhat)."""
 
     dt: float
@@ -353,8 +360,6 @@ class HighGainSettings:
     eps: float
     delta_obs: float | None
     obs_factor: float
-
-    n_state = 2
 
     @classmethod
     def from_scenario(cls, s) -> "HighGainSettings":
@@ -366,24 +371,10 @@ class HighGainSettings:
                 0.0 if self.delta_obs is None else float(self.delta_obs),
                 float(self.obs_factor), float(self.dt))
 
-    def initial_state(self, scenario) -> np.ndarray:
-        return observer_initial_state(scenario)
-
-    def state_bounds(self, scenario) -> dict:
-        """What a restored state may hold (`rtcontrol.loops.checkpoint`):
-        xhat within 1e3 amplitudes, vhat within 1e3 amplitudes per sample
-        at the Nyquist rate (no real estimate comes near either)."""
-        a = 1e3 * float(scenario.amplitude)
-        return {"xhat": (-a, a), "vhat": (-a * math.pi / self.dt, a * math.pi / self.dt)}
-
-    def state_labels(self) -> list:
-        return ["xhat", "vhat"]
 
     def input_labels(self) -> list:
         return list(HIGH_GAIN_INPUTS)
 
-    def output_labels(self) -> list:
-        return list(OBSERVER_OUTPUTS)
 
     def block(self, name: str = "observer"):
         return high_gain_observer(self.dt, D=self.D, eps=self.eps,
