@@ -5,7 +5,7 @@ Run from the repository root::
     python benchmarks/bench_duffing_defaults.py          # seeds 6-25, ~3 min
 
 What it measures. Table 2 (``rtcontrol run duffing``) at 60 dB (sigma =
-1e-3) on seeds 6-25 (the earlier study, README "Generalised least squares",
+1e-3) on seeds 6-25 (the earlier study, docs/duffing.md, "Generalised least squares",
 used seeds 1-5), for each candidate setting:
 
 - per seed the worst-segment steady-state error of ``a2_f`` and ``a3_f``

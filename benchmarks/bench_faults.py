@@ -16,7 +16,7 @@ segment's resonant force d omega_0 x0. The Duffing rows: Table 2 at 60 dB
 0.01 (offset model on), worst steady-state error of a2, a3 over segments
 and seeds (seeds 0-4 as the README's noise figure).
 
-Prints a Markdown table (README "Faults").
+Prints a Markdown table (docs/faults.md, "Faults").
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ of each segment) and the held share after the jump.
 
     python benchmarks/bench_jumps.py [--estimators oe,arx,ekf] [--out FILE.csv]
 
-Prints a markdown table (README "Jumps") and writes the CSV.
+Prints a markdown table (docs/linear.md, "Jumps") and writes the CSV.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The two-mass loop against issue 20's criteria (README, "Several modes").
+"""The two-mass loop against issue 20's criteria (docs/two-mass.md, "Several modes").
 
 Run from the repository root (about 5 minutes on 2 cores)::
 

@@ -38,7 +38,7 @@ __all__ = [
 ]
 
 
-#: Limits of what a run or an estimate may ask for (README "Limits"): beyond
+#: Limits of what a run or an estimate may ask for (docs/command-line.md, "Limits"): beyond
 #: them a run does not fit in memory or time, or the numerics overflow.
 MAX_SAMPLES = 10_000_000  # samples per run
 MAX_SEEDS = 10_000  # seeds per study (compare, sweep, tune)

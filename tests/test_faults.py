@@ -12,7 +12,7 @@ Conventions checked here:
 - a NaN or inf sample never stops a run and never reaches the force;
 - the fault campaign (`rtcontrol.campaign`) at 60 dB meets the issue's
   figures with the default estimator (seeds 1-2 here; seeds 1-5 in
-  benchmarks/bench_faults.py and README "Faults").
+  benchmarks/bench_faults.py and docs/faults.md, "Faults").
 """
 
 import math
@@ -285,7 +285,7 @@ def test_known_force_limit_gives_the_amplitude_the_force_allows(seed):
 
 def test_a_force_limit_leaves_d_at_the_information_limit_of_the_window():
     """Why issue 17's d <= 2 % under a known 50 % force limit in the stepped
-    campaign is not met (README "Faults"): the Cramér-Rao bound of d from
+    campaign is not met (docs/faults.md, "Faults"): the Cramér-Rao bound of d from
     the output-error estimator's longest window (2 L = 300 samples) at
     60 dB, at the end of each segment, seed 1. Fault-free the bound is
     0.18-0.42 % (the amplitude regulation's transients identify d); at half

@@ -13,7 +13,7 @@ state: median over the last 0.5 ms of a segment noise-free, 2 ms at
 60 dB. Noise-free, the exact ZOH plant makes the post-jump window exactly
 fitted by one model, so the steady errors sit at rounding level
 (measured <= 1e-11; the bound 1e-6 is the issue's); the settling times
-measured are in README ("Jumps").
+measured are in docs/linear.md ("Jumps").
 """
 
 import math

@@ -57,12 +57,15 @@ def test_unknown_name_is_an_attribute_error():
 
 
 def test_every_name_the_readme_cites_is_where_it_says():
-    """``rt.<name>`` and ``rtcontrol.<module>[.<name>]`` in the README resolve."""
+    """``rt.<name>`` and ``rtcontrol.<module>[.<name>]`` in the README and the
+    docs pages resolve."""
     import importlib
     import pathlib
     import re
 
-    text = (pathlib.Path(__file__).parents[1] / "README.md").read_text()
+    root = pathlib.Path(__file__).parents[1]
+    text = "\n".join(p.read_text() for p in [root / "README.md",
+                                              *sorted((root / "docs").glob("*.md"))])
     refs = set(re.findall(r"\b(rt|rtcontrol)\.([A-Za-z_][A-Za-z0-9_.]*[A-Za-z0-9_])", text))
     assert len(refs) > 20
     missing = []
@@ -79,3 +82,16 @@ def test_every_name_the_readme_cites_is_where_it_says():
                     missing.append(f"{root}.{path}")
                     break
     assert not missing, f"the README cites names that do not exist: {missing}"
+
+
+def test_the_readme_is_a_five_minute_page_whose_links_exist():
+    import pathlib
+    import re
+
+    root = pathlib.Path(__file__).parents[1]
+    readme = (root / "README.md").read_text()
+    assert len(readme.split()) <= 1500  # wc -w, code blocks included
+    for page in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:
+        for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", page.read_text()):
+            if "://" not in target:
+                assert (page.parent / target).exists(), f"{page.name} links {target}"

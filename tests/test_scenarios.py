@@ -103,7 +103,7 @@ def test_plausible(p, ok):
 
 
 # ---------------------------------------------------------------------------
-# limits (README "Limits"): checked before anything runs
+# limits (docs/command-line.md, "Limits"): checked before anything runs
 # ---------------------------------------------------------------------------
 @pytest.mark.parametrize(
     "cls, setting, message",

@@ -10,7 +10,7 @@ independent plant (scipy's expm-based ZOH, which differs from eq. (5) by
 ~2e-15 of the position per sample) the loop amplifies that difference
 through the estimators' conditioning (scaled Jacobian ~1e4, ARX ~1e6-1e7):
 measured 5e-10 (oe) and 1.3e-8 (arx) of the force amplitude noise-free
-(README "Tracker"), so that comparison asserts 1e-6 and the resonance.
+(docs/instrument.md, "Tracker"), so that comparison asserts 1e-6 and the resonance.
 """
 
 import json

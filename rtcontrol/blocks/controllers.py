@@ -110,7 +110,7 @@ def matching_excitation(x_a: float, v_a: float, m: float, d: float, c: float,
         # bounded to [-2 xhat, xhat]: at most the resonant force again on
         # top, at most that force reversed as a brake (unbounded, the
         # correction acts on the observer's transient after a jump and
-        # undershoots to 0.5 x0; measured, README "Jumps")
+        # undershoots to 0.5 x0; measured, docs/linear.md, "Jumps")
         target = xhat + min(max(amp_gain * (x_set - xhat), -2.0 * xhat), xhat)
     re, im = (c - m * (Omega * Omega)) * xhat, d * Omega * target
     cs, sn = math.cos(phi_x), math.sin(phi_x)
@@ -378,7 +378,7 @@ def aux_eta(t: float, eta: float, aux: str, aux_step: float, period: float) -> f
     frequency alternates between eta (1 + aux_step) and eta (1 - aux_step)
     every `period` seconds, so the data see c - m Omega**2 at two
     frequencies and m, c become separately identifiable (Section 5.1). The
-    matching law keeps the amplitude; the cost is force (see README).
+    matching law keeps the amplitude; the cost is force (docs/linear.md).
     """
     if aux != "steps":
         return eta
@@ -422,7 +422,7 @@ def controller(
         every `N_aux` updates (`aux_eta`).
     aux_level, aux_ratio : float, optional
         Tone amplitude relative to |F| and its frequency ratio (measured
-        choice: 0.5 at 0.8 Omega, README).
+        choice: 0.5 at 0.8 Omega, docs/linear.md).
     aux_step, N_aux : float, int, optional
         Relative frequency step and step period in updates.
     x_set, amp_gain : float, optional

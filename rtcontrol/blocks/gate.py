@@ -35,7 +35,7 @@ __all__ = ["GATE_FLOOR", "GateSettings", "gate_fit", "gate_output", "gate_update
 #: Floor of the tracked innovation RMS, relative to the amplitude.
 GATE_FLOOR = 1e-6
 #: Largest innovation ever used, in amplitudes (a jump that lowers omega_0
-#: raises the amplitude to at most ~1.4 x0, README "Jumps").
+#: raises the amplitude to at most ~1.4 x0, docs/linear.md, "Jumps").
 GATE_SPAN = 4.0
 
 

@@ -26,7 +26,7 @@ estimate (after L = N + 3 samples) uses exactly the window's rows
 n = 0 ... N; later ones also keep rows older than N, with weights below
 r**(N+1) < tau (Table 1: < 1.5e-5; squared, in the objective, < 2e-10),
 and the loop tests of the window version (tests/test_loop.py) hold
-unchanged (the comparison with the window solve: README.md, "Performance").
+unchanged (the comparison with the window solve: docs/performance.md).
 The alternative, a sliding-window QR with a hyperbolic downdate of the row
 leaving the window, is not backward stable and needs the window in the
 state again.
@@ -361,7 +361,7 @@ def arx_update(x, yk: float, uk: float, p):
     residual has ~0.3 degrees of freedom at Table 1's r = 0.8). The
     equation error of (4a) under sensor noise is not white (a second
     difference of the noise, and the regressors hold noise too: the
-    estimate is biased, README "Noise robustness"), so these are the
+    estimate is biased, docs/linear.md, "Noise robustness"), so these are the
     errors of the fit as least squares sees it.
     """
     r, dt, tustin, L = p.r, p.dt, p.tustin, p.L

@@ -368,7 +368,7 @@ class MimoOESettings:
     the last change instead of one window: in steady state at 60 dB the
     damping ratios of a single window are 6-80 % uncertain (the resonant
     forces leave the modal masses weakly identified), the fused ones about
-    1 % (README).
+    1 % (docs/two-mass.md).
 
     State: the window of (u1, u2, y1, y2), oldest first (4 L numbers), the
     sample count, the samples since the last fit, the estimate's

@@ -1,6 +1,6 @@
 """Windowed output-error estimator of the linear oscillator (noise-robust).
 
-Why (measured, README "Noise robustness"): the paper's ARX equation (4a) is
+Why (measured, docs/linear.md, "Noise robustness"): the paper's ARX equation (4a) is
 a second difference of a signal sampled ~100x faster than it oscillates,
 so sensor noise of 1e-9 of the amplitude already breaks it; the
 modulating-function rows of (1) cancel two large terms (m x'' and c x, Q
@@ -86,7 +86,7 @@ OE_OUTPUTS = ["m_hat", "d_hat", "c_hat", "cond", "valid", "m_se", "d_se", "c_se"
 
 #: `cond` above which m and c are not separately identified, only omega_0 and
 #: d (Section 5.1): in steady resonance the scaled Jacobian's condition
-#: number is ~1e4, with the identifiability tone ~1e3 (README "Noise
+#: number is ~1e4, with the identifiability tone ~1e3 (docs/linear.md, "Noise
 #: robustness").
 MC_COND = 3e3
 

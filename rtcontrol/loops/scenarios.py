@@ -264,10 +264,10 @@ class LinearScenario(_Scenario, Hardware):
     obs_ratio : float or None
         Observer decay rate as a multiple of the current omega_0 estimate
         when `delta_obs` is None (default 0.43, the optimum of the delta_obs
-        study, README "Observer tuning"; it follows omega_0 through jumps).
+        study, docs/observer-tuning.md, "Observer tuning"; it follows omega_0 through jumps).
         None: the paper's ``obs_factor * delta``, whose double pole at
         0.08 omega_0 amplifies the observer error after a jump ~13-fold
-        (omega_0 / delta_obs) before it decays (README "Jumps").
+        (omega_0 / delta_obs) before it decays (docs/linear.md, "Jumps").
     m_nom, d_nom, c_nom : float or None
         Nominal parameters used until the first trusted estimate; None
         takes the initial true value. Default: the lower ends of Table 1's
@@ -298,7 +298,7 @@ class LinearScenario(_Scenario, Hardware):
         initial relative parameter uncertainty.
     L_max : int or None
         Longest window of the output-error estimator (>= L; None: 2 L): in
-        steady state the window grows from L to L_max (README "Jumps").
+        steady state the window grows from L to L_max (docs/linear.md, "Jumps").
     L, mu, kappa : int, float, float
         Output-error estimator (`rtcontrol.estimators.output_error`, the
         default ``estimator='oe'``): window in samples, damping per unit
@@ -595,7 +595,7 @@ RK4_LIMIT = 2.5
 
 #: (M, n_w) of each weighting-function family when not given: Table 2's for
 #: its cosines; for Hann-windowed harmonics the measured best at 60 dB
-#: (README "Error bars"); Hann**4 ones as `smooth_weights`.
+#: (docs/error-bars.md, "Error bars"); Hann**4 ones as `smooth_weights`.
 WEIGHT_DEFAULTS = {"cosine": (200, 2), "smooth": (200, 5), "hann": (250, 5)}
 
 
@@ -630,8 +630,7 @@ class DuffingScenario(_Scenario, Hardware):
         see `modulating_plan`). Default: 'hann' with 'gls', and M, n_w
         None: the family's own (`WEIGHT_DEFAULTS`, resolved at
         construction: hann M = 250, n_w = 5; cosine Table 2's M = 200,
-        n_w = 2; M at most the run's samples), chosen by measurement at 60 dB on seeds 6-25 (README
-        "Error bars"; ``benchmarks/bench_duffing_defaults.py``): Table 2's
+        n_w = 2; M at most the run's samples), chosen by measurement at 60 dB on seeds 6-25 (docs/error-bars.md, "Error bars"; ``benchmarks/bench_duffing_defaults.py``): Table 2's
         ``weights=cosine solver=ls`` misses a3 <= 1 % (1.37 %); runs on
         the python-control driver (the compiled one has Table 2's cosine
         least squares only).

@@ -28,7 +28,7 @@ by measurement against scipy's `differential_evolution` (``method='de'``:
 integer knobs through `integrality`, the default in the first population,
 each population one batch through ``workers=``), CMA-ES and Latin-hypercube
 random search (``method='random'``) at the same budget
-(``benchmarks/bench_autotune.py``, README "Sweeps and auto-tuning"): on the
+(``benchmarks/bench_autotune.py``, docs/sweeps.md, "Sweeps and auto-tuning"): on the
 linear problem at 60 dB, 100 candidates, 5 optimiser seeds, TPE beat the
 default settings on the tuning seeds every time (median best cost 0.098,
 the default 0.117), DE once (median 0.117: the default); TPE's best also

@@ -1,5 +1,5 @@
 """The fault campaign: each fault of a real sensor and actuator alone, on
-the paper's linear scenario at 60 dB (README "Faults").
+the paper's linear scenario at 60 dB (docs/faults.md, "Faults").
 
 `fault_campaign` runs Table 1 (``t_sim`` 36 ms: steps of m, d, c at 9, 18,
 27 ms) with each fault of `linear_faults` for every estimator and seed and
