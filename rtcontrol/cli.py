@@ -135,17 +135,59 @@ class ModulatingSettings:
     offset: int = 0
 
 
-def _build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="rtcontrol", description="Resonance tracking by adaptive control.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+#: One line per estimator, for the help texts.
+ESTIMATOR_HELP = {
+    "oe": "windowed output error: the linear default, robust to sensor noise",
+    "arx": "the paper's ARX fit with fading memory, eqs. (4)-(5)",
+    "modulating": "modulating functions, eqs. (7)-(9): the Duffing default",
+    "ekf": "extended Kalman filter on state and parameters (filterpy): the baseline",
+    "pll": "phase-locked loop with amplitude control: the instrument makers' baseline",
+}
 
-    run = sub.add_parser("run", help="simulate a resonance-tracking loop")
+
+def _estimator_help(table: dict) -> str:
+    """The ``--estimator`` help: each estimator with its line and the loops
+    that run it (the first is a loop's default)."""
+    names = dict.fromkeys(e for v in table.values() for e in v)
+    return "; ".join(f"{e}: {ESTIMATOR_HELP[e]}" for e in names
+                     if e in ESTIMATOR_HELP) + " (default: the loop's first)"
+
+
+class _Help(argparse.RawDescriptionHelpFormatter):
+    """Defaults shown (where there is one to show), examples kept as written."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if ("default" not in text and action.default not in (None, False, [])
+                and action.default is not argparse.SUPPRESS and action.option_strings):
+            text += " (default: %(default)s)"
+        return text
+
+
+def _command(sub, name: str, text: str, example: str):
+    return sub.add_parser(name, help=text, description=text[0].upper() + text[1:] + ".",
+                          epilog="example:\n  " + example, formatter_class=_Help)
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    p = _Parser(prog="rtcontrol", description="Resonance tracking by adaptive control: "
+                "keep a vibrating system at resonance and measure its parameters.",
+                epilog="'rtcontrol COMMAND --help' for a command's options; "
+                "'rtcontrol settings linear' for the --set names.")
+    p.add_argument("--version", action="version", version=f"rtcontrol {__version__}")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
+
+    run = _command(sub, "run", "simulate a resonance-tracking loop",
+                   "rtcontrol run linear --estimator arx --noise 2e-9 --plot linear.png")
     run.add_argument("model", choices=list(RUN_ESTIMATORS))
-    run.add_argument("--estimator", default=None,
+    run.add_argument("--estimator", default=None, help=_estimator_help(RUN_ESTIMATORS),
                      choices=sorted({e for v in RUN_ESTIMATORS.values() for e in v}))
     run.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
                      help="std. dev. of Gaussian sensor noise on y, in y's units")
-    run.add_argument("--seed", type=int, default=None, metavar="N")
+    run.add_argument("--seed", type=int, default=None, metavar="N",
+                     help="seed of the sensor noise (default: a fresh one)")
     run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings", help="scenario or tuning setting (table names)")
     run.add_argument("--out", metavar="FILE.csv")
@@ -161,7 +203,8 @@ def _build_parser() -> argparse.ArgumentParser:
                      "(linear oe, arx and pll, Duffing modulating loops; auto: fast "
                      "where it applies; same results)")
 
-    cmp = sub.add_parser("compare", help="compare every estimator in the same loop")
+    cmp = _command(sub, "compare", "compare every estimator in the same loop",
+                   "rtcontrol compare linear --noise 0 --noise 2e-9 --plot compare.png")
     cmp.add_argument("model", choices=_loops("compare"))
     cmp.add_argument("--noise", type=float, action="append", default=None,
                      metavar="SIGMA", help="noise level (repeat for several)")
@@ -174,17 +217,19 @@ def _build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--plot", metavar="FILE.png")
     cmp.add_argument("--quiet", action="store_true")
 
-    ana = sub.add_parser("analyze", help="analysis tools")
+    ana = _command(sub, "analyze", "analyse the observer: poles, noise gain, Bode plots",
+                   "rtcontrol analyze observer linear --set obs_ratio=0.5 --plot obs.png")
     ana.add_argument("what", choices=["observer"])
     ana.add_argument("model", choices=_loops("analyze"))
     ana.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings")
     ana.add_argument("--plot", metavar="FILE.png")
 
-    trk = sub.add_parser("track", help="the loop without its plant: sensed "
-                         "positions on stdin, forces on stdout, one per line")
+    trk = _command(sub, "track", "the loop without its plant: sensed positions on "
+                   "stdin, forces on stdout, one per line",
+                   "my_daq | rtcontrol track linear --log log.csv --checkpoint ck.json")
     trk.add_argument("model", choices=_loops("track"))
-    trk.add_argument("--estimator", default=None,
+    trk.add_argument("--estimator", default=None, help=_estimator_help(RUN_ESTIMATORS),
                      choices=sorted({e for v in RUN_ESTIMATORS.values() for e in v}))
     trk.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings", help="scenario or tuning setting (table names)")
@@ -196,9 +241,12 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="start from a checkpoint (its loop and settings; "
                      "--estimator and --set must not be given)")
 
-    for name, text in (("sweep", "run a loop over a grid of settings, noises, seeds"),
-                       ("tune", "auto-tune settings for the fastest settling")):
-        sw = sub.add_parser(name, help=text)
+    for name, text, example in (
+            ("sweep", "run a loop over a grid of settings, noises, seeds",
+             'rtcontrol sweep linear --grid "N_exc=25;50" --noise "0;2e-9" --out s.csv'),
+            ("tune", "auto-tune settings for the fastest settling",
+             'rtcontrol tune linear --knob "obs_ratio=0.05;2" --budget 40 --out t.csv')):
+        sw = _command(sub, name, text, example)
         sw.add_argument("model", choices=_loops(name))
         if name == "sweep":
             sw.add_argument("--grid", action="append", default=[],
@@ -217,8 +265,7 @@ def _build_parser() -> argparse.ArgumentParser:
         sw.add_argument("--seeds", type=int, default=5, metavar="N",
                         help="seeds 1..N" + ("" if name == "sweep" else
                                              "; reported on N+1..2N"))
-        sw.add_argument("--estimator", default=None,
-                        help="default: the model's")
+        sw.add_argument("--estimator", default=None, help=_estimator_help(RUN_ESTIMATORS))
         sw.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         dest="settings")
         where = sw.add_mutually_exclusive_group()
@@ -228,11 +275,14 @@ def _build_parser() -> argparse.ArgumentParser:
         sw.add_argument("--plot", metavar="FILE.png")
         sw.add_argument("--quiet", action="store_true")
 
-    est = sub.add_parser("estimate", help="estimate parameters from a recording")
+    est = _command(sub, "estimate", "estimate parameters from a recording",
+                   'rtcontrol estimate --model "m*ddx + d*dx + c*x = u" --batch --data '
+                   'rec.csv')
     est.add_argument("model", nargs="?", choices=list(ESTIMATE_ESTIMATORS))
     est.add_argument("--model", dest="model_text", metavar='"EQUATION"',
                      help='user model, e.g. "m*ddx + d*dx + k1*x + k3*x^3 + p0 = u"')
     est.add_argument("--estimator", default=None,
+                     help=_estimator_help(ESTIMATE_ESTIMATORS),
                      choices=sorted({e for v in ESTIMATE_ESTIMATORS.values()
                                      for e in v}))
     est.add_argument("--data", required=True, metavar="FILE")
@@ -247,7 +297,48 @@ def _build_parser() -> argparse.ArgumentParser:
     est.add_argument("--se", action="store_true",
                      help="add the standard errors of the estimates (last columns)")
     est.add_argument("--plot", metavar="FILE.png")
+
+    st = _command(sub, "settings", "list a loop's settings (the --set names) with their "
+                  "defaults and meaning", "rtcontrol settings linear")
+    st.add_argument("model", choices=list(LOOPS))
     return p
+
+
+def _settings_table(cls) -> list:
+    """(name, default, meaning) of every field of a scenario class: the
+    meaning is the first sentence of its entry in the class's (and its
+    bases') numpydoc Parameters."""
+    import inspect
+    import re
+
+    meaning = {}
+    for klass in cls.__mro__:
+        doc = inspect.getdoc(klass) or ""
+        if "Parameters\n----------" not in doc:
+            continue
+        body = doc.split("Parameters\n----------", 1)[1]
+        body = re.split(r"\n\n[A-Z][a-z]+\n-+", body)[0]
+        for m in re.finditer(r"^(\w+(?:, \w+)*)(?: : [^\n]*)?\n((?:    .*\n?)+)", body, re.M):
+            text = " ".join(m.group(2).split())
+            first = re.split(r"(?<=[a-z0-9)])\. ", text)[0].rstrip(".")
+            for name in m.group(1).split(", "):
+                meaning.setdefault(name, first)
+    out = []
+    for f in dataclasses.fields(cls):
+        default = (f.default if f.default is not dataclasses.MISSING
+                   else f.default_factory() if f.default_factory is not dataclasses.MISSING
+                   else "")
+        out.append((f.name, default, meaning.get(f.name, "")))
+    return out
+
+
+def _settings(args) -> int:
+    rows = _settings_table(LOOPS[args.model].scenario_class)
+    width = max(len(n) for n, _, _ in rows)
+    dwidth = min(24, max(len(repr(d)) for _, d, _ in rows))
+    for name, default, text in rows:
+        print(f"{name:<{width}}  {default!r:<{dwidth}}  {text}")
+    return 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -904,9 +995,12 @@ def main(argv=None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         _check_outputs(args)
+        if args.command is None:  # a bare rtcontrol: what it does and its commands
+            _build_parser().print_help()
+            return 0
         command = {"run": _run, "compare": _compare, "estimate": _estimate,
                    "analyze": _analyze, "track": _track, "sweep": _sweep,
-                   "tune": _tune}[args.command]
+                   "tune": _tune, "settings": _settings}[args.command]
         # stderr carries the command's own lines only: every result is checked
         # (finite, or refused in one line), so numpy's warnings add nothing
         import warnings

@@ -374,3 +374,38 @@ def test_estimate_user_model_from_mat_without_time(recordings, tmp_path, capsys)
     rc = main(["estimate", "--model", "m*ddx + c*x = u", "--data", str(mat),
                "--columns", "F,Y", "--fs", repr(fs), "--batch"])
     assert rc == 2 and "lacks variable(s) Y" in capsys.readouterr().err
+
+
+def test_the_cli_explains_itself(capsys):
+    import rtcontrol as rt
+    from rtcontrol.cli import ESTIMATOR_HELP
+
+    with pytest.raises(SystemExit) as ex:
+        main(["--version"])
+    assert ex.value.code == 0 and capsys.readouterr().out == f"rtcontrol {rt.__version__}\n"
+    assert main([]) == 0  # a bare rtcontrol: what it does, its commands
+    out = capsys.readouterr().out
+    for command in ("run", "compare", "analyze", "track", "sweep", "tune", "estimate",
+                    "settings"):
+        assert f"\n    {command} " in out, command
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    out = capsys.readouterr().out
+    for est, line in ESTIMATOR_HELP.items():
+        assert f"{est}: {' '.join(line.split()[:2])}" in " ".join(out.split()), est
+    assert "example:\n  rtcontrol run linear" in out
+
+
+@pytest.mark.parametrize("model", ["linear", "duffing", "twomass"])
+def test_settings_lists_every_setting_with_default_and_meaning(model, capsys):
+    import dataclasses
+
+    import rtcontrol as rt
+
+    cls = rt.registry.LOOPS[model].scenario_class
+    assert main(["settings", model]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    names = [f.name for f in dataclasses.fields(cls)]
+    assert [line.split()[0] for line in lines] == names
+    described = [line for line in lines if len(line.split(None, 2)) == 3]
+    assert len(described) >= 0.75 * len(names)  # most settings say what they are
