@@ -71,3 +71,12 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
         failure = None
     if failure is not None:  # outside the except: no chained traceback
         pytest.fail(f"{path.name} failed:\n{failure}", pytrace=False)
+
+
+def test_every_notebook_cell_has_an_id():
+    import json
+    import pathlib
+
+    for path in sorted((pathlib.Path(__file__).parents[1] / "notebooks").glob("*.ipynb")):
+        cells = json.loads(path.read_text())["cells"]
+        assert all("id" in c for c in cells), path.name
