@@ -113,7 +113,7 @@ def test_loop_equals_direct_input_output_response():
     resp = ct.input_output_response(loop, sc.timepts, 0.0,
                                     initial_state=rt.linear_initial_state(loop, sc))
     res = rt.simulate_linear(sc)
-    np.testing.assert_array_equal(resp.outputs, res.response.outputs)
+    np.testing.assert_array_equal(resp.outputs, res.raw.outputs)  # as the engine gave it
     assert resp.outputs["u"].shape == (sc.timepts.size,)
 
 
@@ -139,3 +139,33 @@ def test_hold_spans_cover_the_start(default_run):
     spans = default_run.hold_spans()
     assert spans[0][0] == 0.0  # nothing trusted before the first window
     assert all(b > a for a, b in spans)
+
+
+def test_the_response_holds_nan_where_there_is_no_estimate():
+    res = rt.simulate_run(rt.LinearScenario(t_sim=0.4e-3), estimator="arx")
+    y, labels = res.response.outputs, res.response.output_labels
+    valid = res.response.outputs["valid"] != 0
+    assert not valid[0] and valid[-1]  # a window first, then estimates
+    for name in ("m_hat", "cond", "m_se"):
+        assert np.all(np.isnan(res.response.outputs[name][~valid])), name
+        assert np.all(np.isfinite(res.response.outputs[name][valid])), name
+    assert np.nanmax(np.abs(y)) < 1e100  # no placeholder left
+    raw = res.raw.outputs
+    assert np.all(raw["m_hat"][~valid] == 0)  # the engine's placeholder, kept in raw
+    df = res.response.to_pandas()
+    assert list(df.columns[1:]) == labels[:len(df.columns) - 1] or "m_hat" in df.columns
+    assert float(np.nanmax(np.abs(df.select_dtypes("number").to_numpy()))) < 1e100
+
+
+def test_to_pandas_names_its_extra_when_pandas_is_missing(monkeypatch):
+    import importlib.util
+
+    from rtcontrol.loops import results
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "pandas" else real(name, *a))
+    res = rt.simulate_run(rt.LinearScenario(t_sim=0.4e-3), estimator="arx")
+    with pytest.raises(ImportError, match=r"pip install 'rtcontrol\[pandas\]'"):
+        res.response.to_pandas()
+    assert results is not None

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from ..estimators._se import read_se
+from ..estimators._se import SE_UNBOUNDED
 
 __all__ = [
     "CSV_COLUMNS",
@@ -127,6 +127,20 @@ def excitation_level(t, y, omega, window: int) -> np.ndarray:
     return out
 
 
+def _pandas_named(response) -> None:
+    """Make ``response.to_pandas()`` say which extra it needs when pandas is
+    not installed (python-control's own error does not)."""
+    import importlib.util
+
+    if importlib.util.find_spec("pandas") is not None:
+        return
+
+    def to_pandas(*args, **kwargs):
+        raise ImportError("to_pandas() needs pandas: pip install 'rtcontrol[pandas]'")
+
+    response.to_pandas = to_pandas
+
+
 class LoopResult:
     """What every loop's result offers, with the same names and signatures
     (`TrackingResult` for the linear and Duffing loops,
@@ -187,7 +201,15 @@ class TrackingResult(LoopResult):
     Attributes
     ----------
     response : `control.TimeResponseData`
-        python-control's response; ``response.outputs`` by signal name.
+        python-control's response; ``response.outputs`` by signal name,
+        NaN where the estimator has no valid estimate (raw estimates, cond,
+        standard errors) and where a standard error is not bounded (the run
+        carries placeholders there: 0 and 1e300, as python-control's
+        signals cannot carry NaN; the states' 1e300 too).
+        ``response.to_pandas()`` needs pandas
+        (``pip install 'rtcontrol[pandas]'``).
+    raw : `control.TimeResponseData`
+        The response as the engine produced it, placeholders included.
     scenario : object
         The scenario that was simulated.
     estimator : str
@@ -205,6 +227,31 @@ class TrackingResult(LoopResult):
     seed: int | None = None
     parameters: tuple = PARAMETERS
     _signals: dict = field(default_factory=dict, repr=False)
+    raw: ct.TimeResponseData | None = field(default=None, repr=False)
+    _unbounded: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        if self.raw is not None:  # already cleaned (a copy of a result)
+            return
+        self.raw, r = self.response, self.response
+        labels = r.output_labels
+        y = np.array(r.y, float)
+        valid = y[labels.index("valid")] != 0 if "valid" in labels else None
+        for i, name in enumerate(labels):
+            if name.endswith("_se"):
+                self._unbounded[name] = y[i] >= SE_UNBOUNDED
+                y[i, self._unbounded[name]] = np.nan
+            if valid is not None and (name.endswith(("_hat", "_se")) or name == "cond"):
+                y[i, ~valid] = np.nan
+        states = np.array(r.x, float) if r.x is not None and np.size(r.x) else None
+        if states is not None:  # the kernels' unbounded placeholders
+            states[np.abs(states) >= SE_UNBOUNDED] = np.nan
+        self.response = ct.TimeResponseData(
+            r.time, y, states, r.u, output_labels=labels,
+            state_labels=r.state_labels if states is not None else None,
+            input_labels=r.input_labels, sysname=r.sysname, title=r.title,
+            issiso=False, plot_inputs=False)
+        _pandas_named(self.response)
 
     @classmethod
     def from_responses(cls, pieces, **kw) -> "TrackingResult":
@@ -239,11 +286,10 @@ class TrackingResult(LoopResult):
             if name not in labels:
                 raise KeyError(f"no signal {name!r}; signals are {labels}")
             values = np.array(self.response.y[labels.index(name)], float)
-            if name.endswith("_se"):
-                values = read_se(values)
-            if (name.endswith(("_hat", "_se")) or name == "cond") and "valid" in labels:
-                valid = self.response.y[labels.index("valid")]
-                values[valid == 0] = np.nan
+            if name in self._unbounded:  # a valid estimate the data do not bound: inf
+                ok = (self.response.y[labels.index("valid")] != 0 if "valid" in labels
+                      else True)
+                values[self._unbounded[name] & ok] = np.inf
             self._signals[name] = values
         return self._signals[name]
 
