@@ -24,6 +24,18 @@ __all__ = ["plot_comparison", "plot_identifiability", "plot_observer", "plot_two
            "plot_sweep", "plot_velocity"]
 
 _UNITS = {"m": "kg", "d": "Ns/m", "c": "N/m"}
+#: The linear loop's signals in SI units (the Duffing loop is normalised:
+#: time units, no unit on x, v, u)
+_SIGNAL_UNITS = {"x": "m", "v": "m/s", "u": "N", "y": "m"}
+#: Legend places outside the axes, so that no legend covers data.
+_OUTSIDE = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+                fontsize="small")
+
+
+def _label(result, name: str) -> str:
+    """Axis label of a signal, with its unit in the linear (SI) loop."""
+    unit = _SIGNAL_UNITS.get(name) if "m" in tuple(result.parameters) else None
+    return f"{name} in {unit}" if unit else name
 _TRUE = dict(color="tab:red", lw=1.6, label="real")
 _EST = dict(color="tab:blue", ls="--", lw=1.2)
 
@@ -70,8 +82,9 @@ def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False,
                             np.where(ok, hat + 2 * se, np.nan), where=ok,
                             color="tab:blue", alpha=0.2, lw=0, label="raw +- 2 SE")
         ax.plot(result.t * s, result[k + which], label="estimated", **_EST)
-        for a, b in result.hold_spans():
-            ax.axvspan(a * s, b * s, color="0.85", lw=0, zorder=0)
+        for i, (a, b) in enumerate(result.hold_spans()):
+            ax.axvspan(a * s, b * s, color="0.85", lw=0, zorder=0,
+                       label="held (safety logic)" if i == 0 else None)
         ax.set_ylabel(f"{k} in {_UNITS[k]}" if k in _UNITS else k)
         est = result[k + which]
         lo = min(result[k].min(), np.nanmin(est))
@@ -79,7 +92,7 @@ def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False,
         pad = 0.1 * (hi - lo) if hi > lo else 0.2 * abs(hi)
         ax.set_ylim(lo - pad, hi + pad)  # the whole excursion, overshoots too
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper left", fontsize="small")
+    axes[0].legend(**_OUTSIDE)
     axes[-1].set_xlabel(xlabel)
     return axes
 
@@ -90,15 +103,15 @@ def plot_response(result, ax=None):
         _, ax = plt.subplots(figsize=(7, 2.5))
     s, xlabel = _time_scale(result.t)
     ax.plot(result.t * s, result["x"], color="tab:red", lw=1.0, label="x")
-    ax.set_ylabel("x")
+    ax.set_ylabel(_label(result, "x"))
     ax2 = ax.twinx()
     ax2.plot(result.t * s, result["u"], color="tab:blue", ls="--", lw=0.8, label="u")
-    ax2.set_ylabel("u")
+    ax2.set_ylabel(_label(result, "u"))
     ax.set_xlabel(xlabel)
     ax.grid(True, alpha=0.3)
     lines = ax.get_lines() + ax2.get_lines()
-    ax.legend(lines, [ln.get_label() for ln in lines], loc="upper right",
-              fontsize="small")
+    ax.legend(lines, [ln.get_label() for ln in lines],
+              **{**_OUTSIDE, "bbox_to_anchor": (1.08, 1.0)})  # beside the right axis
     return ax
 
 
@@ -109,9 +122,9 @@ def plot_velocity(result, ax=None):
     s, xlabel = _time_scale(result.t)
     ax.plot(result.t * s, result["v"], **_TRUE)
     ax.plot(result.t * s, result["vhat"], label="observed", **_EST)
-    ax.set_ylabel("v")
+    ax.set_ylabel(_label(result, "v"))
     ax.set_xlabel(xlabel)
-    ax.legend(loc="upper right", fontsize="small")
+    ax.legend(**_OUTSIDE)
     ax.grid(True, alpha=0.3)
     return ax
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 import time
 
-__all__ = ["Reporter"]
+__all__ = ["Reporter", "show_progress"]
 
 
 class Reporter:
@@ -69,3 +69,12 @@ class Reporter:
             self.stream.flush()
         except (BrokenPipeError, ValueError):  # the reader is gone: say nothing
             pass
+
+
+def show_progress(progress, stream) -> bool:
+    """Whether to draw a progress bar on `stream`: as `progress` says, or by
+    default on a terminal and in Jupyter (its output shows ``\\r`` bars)."""
+    if progress is not None:
+        return bool(progress)
+    isatty = getattr(stream, "isatty", None)
+    return bool(isatty and isatty()) or "ipykernel" in sys.modules

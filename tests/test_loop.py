@@ -169,3 +169,22 @@ def test_to_pandas_names_its_extra_when_pandas_is_missing(monkeypatch):
     with pytest.raises(ImportError, match=r"pip install 'rtcontrol\[pandas\]'"):
         res.response.to_pandas()
     assert results is not None
+
+
+def test_the_quickstart_figure_has_units_and_names_the_hold_bands():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    res = rt.simulate_run(rt.LinearScenario(t_sim=1e-3), progress=False)
+    fig = res.plot()
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert all(" in " in lab for lab in labels), labels  # a unit on every axis
+    assert any(ax.get_xlabel() == "t in ms" for ax in fig.axes)
+    _, names = fig.axes[0].get_legend_handles_labels()
+    assert "held (safety logic)" in names
+    for ax in fig.axes:  # legends sit beside the axes, not over the data
+        legend = ax.get_legend()
+        if legend is not None:
+            fig.canvas.draw()
+            box, area = legend.get_window_extent(), ax.get_window_extent()
+            assert box.x0 >= area.x1 - 1, labels

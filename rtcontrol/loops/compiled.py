@@ -30,11 +30,13 @@ lists as compiled), ``'auto'`` (default): ``'fast'`` where it applies, else
 from __future__ import annotations
 
 import sys as _sys
+import time as _time
 from typing import NamedTuple
 
 import control as ct
 import numpy as np
 
+from ..reporter import show_progress
 from .._jit import HAVE_NUMBA, jit, jit_inline, plan_update
 from .._validation import check_integer
 from .results import TrackingResult
@@ -396,6 +398,19 @@ def _linear_args(parts) -> tuple:
     return _sample_plan(parts, (out.start, out.stop))
 
 
+def _not_compiled(kernel) -> bool:
+    """Whether numba has not compiled `kernel` yet, in this process or its
+    cache (no cache index on disk): its first call will compile it."""
+    if not HAVE_NUMBA or kernel.signatures:
+        return False
+    try:
+        import os
+
+        return not os.path.exists(kernel._cache._cache_file._index_path)
+    except AttributeError:  # another numba: say nothing
+        return False
+
+
 class _Plan:
     """Everything the driver needs for one scenario and estimator, built once
     from its loop description (`rtcontrol.loops.assembly.loop_parts`): the blocks'
@@ -429,6 +444,12 @@ class _Plan:
         X = np.empty((sum(x.size for x in self.x0), T.size if record_states else 0))
         state = [x.copy() for x in self.x0]
         edges = np.unique(np.linspace(0, T.size, chunks + 1).astype(int))
+        compiling = progress and _not_compiled(self.kernel)
+        if compiling:
+            stream.write("rtcontrol: compiling the loop's kernels (once: they are "
+                         "cached for the next runs) ...\n")
+            stream.flush()
+            t0 = _time.perf_counter()
         for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
             try:
                 with np.errstate(all="ignore"):
@@ -444,6 +465,8 @@ class _Plan:
                 bad = a + int(np.flatnonzero(~np.all(fin, 0))[0])
                 raise SimulationError(T[a], T[b - 1], FloatingPointError(
                     f"non-finite signal at t={T[bad]:.6g} (fast engine)"))
+            if compiling and i == 0:
+                stream.write(f"rtcontrol: compiled in {_time.perf_counter() - t0:.0f} s\n")
             if progress:
                 _progress((i + 1) / (len(edges) - 1), stream)
         return Y, (X if record_states else None)
@@ -471,7 +494,7 @@ def _simulate_fast(scenario, estimator, *, noise=0.0, seed=None, progress=None,
     plan = _Plan(scenario, estimator)
     w, lost = plan.disturbance(noise, seed)
     stream = _sys.stderr
-    show = stream.isatty() if progress is None else progress
+    show = show_progress(progress, stream)
     Y, X = plan.run(w, lost, record_states=record_states, progress=show,
                     chunks=chunks, stream=stream)
     return plan.result(Y, X, w, lost, noise=noise, seed=seed)
@@ -609,7 +632,7 @@ def simulate_batch(
     if not seeds or not settings:
         raise ValueError("seeds and settings must not be empty")
     stream = _sys.stderr
-    show = stream.isatty() if progress is None else progress
+    show = show_progress(progress, stream)
     total, done, results = len(seeds) * len(settings), 0, []
     for st in settings:
         level = float(st.pop("noise", noise))

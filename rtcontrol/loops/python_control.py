@@ -32,6 +32,7 @@ import sys as _sys
 import control as ct
 import numpy as np
 
+from ..reporter import show_progress
 from .._validation import check_integer
 from .results import TrackingResult
 from .assembly import loop_parts
@@ -163,7 +164,7 @@ def run_chunks(loop, timepts, inputs, x, edges, progress=None,
     terminal). `errors` raised inside become `SimulationError` naming the
     chunk. Returns the responses."""
     stream = _sys.stderr
-    show = stream.isatty() if progress is None else progress
+    show = show_progress(progress, stream)
     pieces = []
     for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
         try:

@@ -50,6 +50,7 @@ import numpy as np
 
 from ..io import atomic_write
 from .._validation import check_seeds
+from ..reporter import show_progress
 from ..loops.registry import LOOPS, loop_kind
 from ..blocks.observers import RATE_PRECEDENCE, overridden_by
 from .sweeps import _field_kinds, aligned, local_pool, sweep, sweep_metrics
@@ -489,7 +490,7 @@ def autotune(scenario, knobs=None, *, objective: str = "settle1", constraints=No
         raise ValueError(f"report_seeds must differ from seeds; both hold "
                          f"{sorted(set(seeds) & set(report_seeds))}")
     check_knobs(scenario, knobs)  # before a pool starts
-    show = sys.stderr.isatty() if progress is None else progress
+    show = show_progress(progress, sys.stderr)
     t0 = time.perf_counter()
     if executor is None and (workers is None or int(workers) > 1):
         import os

@@ -52,6 +52,7 @@ import typing
 
 import numpy as np
 
+from ..reporter import show_progress
 from ..io import atomic_write
 from .._validation import check_integer, check_noise, check_seeds
 from .metrics import run_metrics
@@ -679,7 +680,7 @@ def sweep(model="linear", grid: dict | None = None, *, points=None,
             tasks.append(_Task(i, base, tuple(settings.items()), est, level, seed,
                                engine, metrics, bool(keep and keep(i))))
     stream = sys.stderr
-    show = stream.isatty() if progress is None else progress
+    show = show_progress(progress, stream)
     examples = {}
     n_done, total = len(plan) - len(tasks), len(plan)
 
