@@ -580,6 +580,8 @@ def _compare(args) -> int:
         _save_figure(result.plot(), args.plot)
     if not args.quiet:
         print(result.table())
+    for line in result.unsettled():  # a figure the user should not trust
+        print(f"note: {line}", file=sys.stderr)
     return 0
 
 

@@ -469,7 +469,8 @@ def test_stderr_carries_no_numpy_warning(tmp_path, argv, rc):
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == rc, run.stderr
     assert "Warning" not in run.stderr, run.stderr
-    assert run.stderr.count("\n") == (1 if rc else 0), run.stderr
+    lines = [ln for ln in run.stderr.splitlines() if not ln.startswith("note: ")]
+    assert len(lines) == (1 if rc else 0), run.stderr  # notes: what not to trust
 
 
 def test_a_reader_that_closes_stdout_is_named(tmp_path):

@@ -102,3 +102,11 @@ def test_observer_merit_prefers_a_faster_observer_than_the_paper():
     assert fast["peak_x_error"] < 0.3 * paper["peak_x_error"]  # measured 0.07 vs 0.82
     assert fast["noise_gain"] < paper["noise_gain"]
     assert fast["settle_hat"] <= 0.2e-3 and paper["settle_hat"] <= 0.2e-3
+
+
+def test_compare_names_the_methods_whose_segments_are_too_short():
+    short = compare("linear", noises=(0.0,), seeds=1,
+                    scenario=LinearScenario(t_sim=0.001), progress=False)
+    notes = short.unsettled()
+    assert any(n.startswith("pll at noise 0 did not settle") for n in notes)
+    assert all("0.25 ms the shortest" in n for n in notes)

@@ -81,6 +81,25 @@ class ComparisonResult:
     def columns(self) -> list:
         return list(self.rows[0]) if self.rows else []
 
+    @property
+    def segment_note(self) -> str:
+        """The shortest constant-parameter segment of the runs, in words."""
+        if not self.examples:
+            return "t_sim / the number of steps"
+        segs = next(iter(self.examples.values())).segments()
+        unit, scale = LOOPS[self.model].time_unit
+        shortest = min(b - a for a, b in segs)
+        return f"{scale * shortest:.3g} {unit}".rstrip() + " the shortest"
+
+    def unsettled(self) -> list:
+        """One line per method and noise whose estimates never settled to 1 %
+        within a segment for some (seed, step) pair: the segments are too
+        short for that method at this t_sim (or it fails there)."""
+        return [f"{r['method']} at noise {r['noise']:g} did not settle to 1 % within a "
+                f"segment in {100 * r['never1']:.0f} % of the steps: its segments "
+                f"({self.segment_note}) may be too short for it; raise t_sim"
+                for r in self.rows if r.get("never1", 0) > 0]
+
     def to_csv(self, path) -> None:
         """Write the rows; floats as repr, inf for never."""
         import csv
