@@ -258,7 +258,8 @@ a = rt.simulate_linear(sc, estimator="arx", noise=1e-6, seed=3, progress=False)
 b = simulate_linear_fast(sc, noise=1e-6, seed=3, progress=False)
 names = ["u", "y", "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f"]
 json.dump({"numba": HAVE_NUMBA,
-           "same": bool(np.array_equal(a.response.outputs, b.response.outputs)),
+           "same": bool(np.array_equal(a.response.outputs, b.response.outputs,
+                                       equal_nan=True)),
            "fast": {k: [float(v) for v in b[k]] for k in names}}, sys.stdout)
 """
 
