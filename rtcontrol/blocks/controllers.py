@@ -236,7 +236,7 @@ def free_excitation(F_re: float, F_im: float, Omega_old: float, t_a: float, t: f
     """The observer-free drive of Section 6 at an update at `t`: (F, Omega).
 
     "A signal of constant amplitude with time-varying frequency according
-    to the estimated system parameters": |F| stays that of the present
+    to the estimated system parameters": abs(F) stays that of the present
     phasor (the first design's), Omega = eta sqrt(c / m), and the phase
     continues the present drive's, arg F_old + Omega_old (t - t_a), so the
     force has no jump. No state estimate enters.
@@ -415,13 +415,13 @@ def controller(
         Frequency ratio Omega / omega_0 (paper: 1); ``params`` key.
     aux : {'none', 'steps', 'tone'}, optional
         Identifiability excitation (Sections 5.1, 6): 'tone' adds a force
-        Re{aux_level |F| e^{j aux_ratio Omega t}} (|F| the resonant force
+        Re{aux_level abs(F) e^{j aux_ratio Omega t}} (abs(F) the resonant force
         amplitude, phase continuous in absolute time; its steady response
         is taken out of the observed state before the resonant harmonic is
         anchored); 'steps' alternates the frequency ratio by +-`aux_step`
         every `N_aux` updates (`aux_eta`).
     aux_level, aux_ratio : float, optional
-        Tone amplitude relative to |F| and its frequency ratio (measured
+        Tone amplitude relative to abs(F) and its frequency ratio (measured
         choice: 0.5 at 0.8 Omega, docs/linear.md).
     aux_step, N_aux : float, int, optional
         Relative frequency step and step period in updates.

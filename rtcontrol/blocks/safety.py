@@ -218,7 +218,7 @@ def _rate_ok(cand, trusted, rate_max: float, dt: float, since: float) -> bool:
 
 
 def rate_ok(cand, trusted, rate_max, dt: float, since: int) -> bool:
-    """Return True if every |cand - trusted| <= rate_max * dt * since.
+    """Return True if every abs(cand - trusted) <= rate_max * dt * since.
 
     `since` is the number of samples since `trusted` was accepted, so that
     after a hold the bound grows with the time the estimate had to move.
@@ -289,7 +289,7 @@ class EnergyPlan(NamedTuple):
 class RatePlan(NamedTuple):
     """What `rate_hold_update` needs (`rate_limited_filter`, the Duffing
     loop): nominal parameters and their scale, the low-pass sections, the
-    bound on |p|, the critical rate, the conditioning bound, the
+    bound on abs(p), the critical rate, the conditioning bound, the
     standard-error bound (inf: none) and dt."""
 
     p_nom: np.ndarray
@@ -386,7 +386,7 @@ def rate_hold_update(x, yk: float, uk: float, cand, valid: float, cond: float,
     window).
 
     Trusts a valid candidate with relative standard error `se_rel` at most
-    ``se_max``, 0 < cond <= ``cond_max``, all |p| <= ``limit`` and, after
+    ``se_max``, 0 < cond <= ``cond_max``, all abs(p) <= ``limit`` and, after
     the first, a rate within ``rate_max``; otherwise the trusted values are
     held. The filtered values must be bounded.
     """
@@ -434,7 +434,7 @@ def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
     `settings(params)` gives the rule's run-time settings: (energy_tol,
     ratio, se_max) or (limit, rate_max, cond_max, se_max), the rest of its
     plan (`EnergyPlan`, `RatePlan`). The filter runs on e = (p - p_nom) / scale, scale =
-    |p_nom| or 1 where p_nom is 0, so the zero state means "at nominal".
+    abs(p_nom) or 1 where p_nom is 0, so the zero state means "at nominal".
     With `se_names` the block also reads those standard errors (inputs
     ``f'{q}_se'``, last) for the `se_max` test.
     """
@@ -596,7 +596,7 @@ def rate_limited_filter(
     limit : float, optional
         Largest accepted magnitude of any estimate (an outlier guard that
         also applies to the first estimate; the Duffing loop uses the weak
-        nonlinearity bound eps |a| x0**2 <= 1/2).
+        nonlinearity bound eps abs(a) x0**2 <= 1/2).
     cutoff, ripple, filter_order
         Chebyshev type-I low-pass, see `chebyshev_lowpass`.
     se_max : float, optional

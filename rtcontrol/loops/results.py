@@ -5,16 +5,16 @@
 adds the CSV contract, hold spans and the metrics below, all computed from
 the sampled signals:
 
-- `relative_error`: |estimate - truth| / |truth|;
+- `relative_error`: abs(estimate - truth) / abs(truth);
 - `settling_time`: time after a step until the error enters a band and
   stays there until the next step;
 - `steady_state_error`: median error over the last `window` s of a segment;
-- `peak_ratio`: peak |x| per window of samples, divided by a reference;
+- `peak_ratio`: peak abs(x) per window of samples, divided by a reference;
 - `harmonic_fit`: residual RMS, amplitude and offset of x about one harmonic
   (how harmonic the response stays, Section 3.1);
 - `TrackingResult.cross_coupling`: how far the other parameters move after
   a step of one (Section 4.4's "about 20 %");
-- `TrackingResult.velocity_rms_error`: RMS(vhat - v) relative to |v|max.
+- `TrackingResult.velocity_rms_error`: RMS(vhat - v) relative to abs(v) max.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ PARAMETERS = ("m", "d", "c")
 
 
 def relative_error(estimate, truth) -> np.ndarray:
-    """Return |estimate - truth| / |truth| elementwise (NaN stays NaN)."""
+    """Return abs(estimate - truth) / abs(truth) elementwise (NaN stays NaN)."""
     estimate, truth = np.asarray(estimate, float), np.asarray(truth, float)
     return np.abs(estimate - truth) / np.abs(truth)
 
@@ -75,7 +75,7 @@ def steady_state_error(t, error, t_end: float, window: float) -> float:
 
 
 def peak_ratio(x, reference: float, window: int) -> np.ndarray:
-    """Peak |x| in consecutive windows of `window` samples over `reference`."""
+    """Peak abs(x) in consecutive windows of `window` samples over `reference`."""
     x = np.abs(np.asarray(x, float))
     n = x.size // window
     return x[:n * window].reshape(n, window).max(axis=1) / abs(reference)
@@ -160,7 +160,7 @@ class LoopResult:
         return self[name + which]
 
     def relative_errors(self, suffix: str = "_f", names=None) -> dict:
-        """|estimate - truth| / |truth| of each quantity in `names` (default
+        """abs(estimate - truth) / abs(truth) of each quantity in `names` (default
         `tracked`): the ``suffix`` signal (``'_hat'`` raw, ``'_f'`` in use)
         against the true one."""
         names = self.tracked if names is None else tuple(names)
@@ -395,7 +395,7 @@ class TrackingResult(LoopResult):
         return "\n".join(lines)
 
     def peak_ratios(self, window: int | None = None) -> np.ndarray:
-        """Peak |x| per `window` samples (default: the scenario's) over the
+        """Peak abs(x) per `window` samples (default: the scenario's) over the
         initial amplitude."""
         window = self.scenario.peak_window if window is None else window
         return peak_ratio(self["x"], self.scenario.amplitude, window)
@@ -439,7 +439,7 @@ class TrackingResult(LoopResult):
                 "level": excitation_level(self.t, self["y"], omega, window)}
 
     def velocity_rms_error(self, t_from: float = 0.0) -> float:
-        """RMS(vhat - v) from `t_from` on, relative to max |v| there."""
+        """RMS(vhat - v) from `t_from` on, relative to max abs(v) there."""
         sel = self.t >= t_from
         err = self["vhat"][sel] - self["v"][sel]
         return float(np.sqrt(np.mean(err**2)) / np.abs(self["v"][sel]).max())

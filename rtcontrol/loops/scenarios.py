@@ -306,7 +306,7 @@ class LinearScenario(_Scenario, Hardware):
         is within 1 + kappa of the tracked noise floor).
     aux, aux_level, aux_ratio, aux_step, N_aux : str, float, float, float, int
         Identifiability excitation (`rtcontrol.blocks.controllers.controller`):
-        'none' (the paper), 'tone' (a second force component aux_level |F|
+        'none' (the paper), 'tone' (a second force component aux_level abs(F)
         at aux_ratio Omega; measured: m and c within 1 % at 60 dB) or
         'steps' (frequency ratio eta (1 +- aux_step), alternating every
         N_aux updates). With 'none' only omega_0 and d are identifiable in
@@ -651,8 +651,8 @@ class DuffingScenario(_Scenario, Hardware):
         Largest relative standard error of a2 and a3 of a trusted estimate;
         None: no such test (`rtcontrol.blocks.safety.tracked_se`).
     a_max : float or None
-        Largest accepted |a2|, |a3|; None: the weak-nonlinearity bound
-        eps |a| A**2 <= 1/2 with A the initial amplitude (50 for Table 2).
+        Largest accepted abs(a2), abs(a3); None: the weak-nonlinearity bound
+        eps abs(a) A**2 <= 1/2 with A the initial amplitude (50 for Table 2).
     cutoff, ripple, filter_order
         Chebyshev low-pass of the estimates.
     substeps : int
@@ -782,7 +782,7 @@ class DuffingScenario(_Scenario, Hardware):
 
     @property
     def limit(self) -> float:
-        """Largest accepted |a2|, |a3| (`a_max`, or eps |a| A**2 <= 1/2)."""
+        """Largest accepted abs(a2), abs(a3) (`a_max`, or eps abs(a) A**2 <= 1/2)."""
         if self.a_max is not None:
             return float(self.a_max)
         return 0.5 / (self.eps * self.amplitude**2)
