@@ -80,3 +80,11 @@ def test_every_notebook_cell_has_an_id():
     for path in sorted((pathlib.Path(__file__).parents[1] / "notebooks").glob("*.ipynb")):
         cells = json.loads(path.read_text())["cells"]
         assert all("id" in c for c in cells), path.name
+
+
+def test_no_notebook_names_an_internal_issue():
+    import pathlib
+    import re
+
+    for path in sorted((pathlib.Path(__file__).parents[1] / "notebooks").glob("*.ipynb")):
+        assert not re.search(r"(?i)issue \d", path.read_text()), path.name
