@@ -92,6 +92,8 @@ def test_the_readme_is_a_five_minute_page_whose_links_exist():
     readme = (root / "README.md").read_text()
     assert len(readme.split()) <= 1500  # wc -w, code blocks included
     for page in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:
-        for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", page.read_text()):
+        text = page.read_text()
+        for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text) + re.findall(
+                r"^:file: (\S+)", text, re.M):
             if "://" not in target:
                 assert (page.parent / target).exists(), f"{page.name} links {target}"
