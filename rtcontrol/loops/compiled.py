@@ -42,7 +42,7 @@ from .._validation import check_integer
 from .results import TrackingResult
 from .assembly import INSTRUMENT, loop_parts
 from ..blocks.controllers import controller_output, duffing_update, matching_update
-from ..errors import SimulationError
+from ..errors import SimulationError, check_finite_signals
 from ..estimators._sliding import sliding_step
 from ..estimators.modulating import duffing_estimates
 from .python_control import LOOP_INPUTS, _progress
@@ -459,12 +459,7 @@ class _Plan:
             except (ValueError, OverflowError, ZeroDivisionError,
                     FloatingPointError) as exc:  # interpreted kernels raise
                 raise SimulationError(T[a], T[b - 1], exc) from exc
-            fin = np.isfinite(Y[:, a:b])
-            fin[1] = True  # y: NaN where a sample is lost
-            if not np.all(fin):
-                bad = a + int(np.flatnonzero(~np.all(fin, 0))[0])
-                raise SimulationError(T[a], T[b - 1], FloatingPointError(
-                    f"non-finite signal at t={T[bad]:.6g} (fast engine)"))
+            check_finite_signals(Y[:, a:b], T[a:b], self.signals, T[a], T[b - 1], "fast")
             if compiling and i == 0:
                 stream.write(f"rtcontrol: compiled in {_time.perf_counter() - t0:.0f} s\n")
             if progress:

@@ -37,7 +37,7 @@ from .._validation import check_integer
 from .results import TrackingResult
 from .assembly import loop_parts
 from ..blocks.ekf import duffing_ekf, linear_ekf
-from ..errors import SimulationError
+from ..errors import SimulationError, check_finite_signals
 from .registry import DUFFING_SIGNALS, LOOP_SIGNALS, LOOPS, loop_kind
 from ..initial import at_rest
 from ..initial import initial_state as initial_state_of
@@ -172,14 +172,8 @@ def run_chunks(loop, timepts, inputs, x, edges, progress=None,
                                             initial_state=x)
         except errors as exc:
             raise SimulationError(timepts[a], timepts[b], exc) from exc
-        bad = ~np.all(np.isfinite(resp.outputs), axis=0)
-        if np.any(bad):  # what the controller's output guard kept from u
-            k = int(np.flatnonzero(bad)[0])
-            name = resp.output_labels[int(np.flatnonzero(~np.isfinite(
-                resp.outputs[:, k]))[0])]
-            raise SimulationError(timepts[a], timepts[b], FloatingPointError(
-                f"non-finite signal at t={resp.time[k]:.6g} ({name}, python-control "
-                "engine)"))
+        check_finite_signals(np.atleast_2d(resp.outputs), resp.time, resp.output_labels,
+                             timepts[a], timepts[b], "python-control", exempt=())
         x = resp.states[:, -1]
         pieces.append(resp)
         if show:

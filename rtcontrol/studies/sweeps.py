@@ -401,13 +401,11 @@ class _Store:
         on a clean line after a row cut short."""
         if self.path is None or self.parquet or self.columns is None:
             return
-        tmp = self.path + ".tmp"
-        with open(tmp, "w", newline="") as f:
+        with atomic_write(self.path, newline="") as f:
             w = csv.writer(f)
             w.writerow(self.columns)
             for r in self._sound:
                 w.writerow([r[c] for c in self.columns])
-        os.replace(tmp, self.path)
 
     def append(self, row: dict) -> None:
         if self.path is None:
@@ -426,9 +424,8 @@ class _Store:
             import pyarrow.parquet as pq
             self.rows.append({k: _format(v) if isinstance(v, tuple) else v
                               for k, v in row.items()})
-            tmp = self.path + ".tmp"
-            pq.write_table(pa.Table.from_pylist(self.rows), tmp)
-            os.replace(tmp, self.path)
+            with atomic_write(self.path, mode="wb") as f:
+                pq.write_table(pa.Table.from_pylist(self.rows), f)
             return
         with open(self.path, "a", newline="") as f:
             csv.writer(f).writerow([_format(row[c]) for c in self.columns])
