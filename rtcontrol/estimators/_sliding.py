@@ -454,9 +454,11 @@ def sliding_step(x, yk, uk, p) -> None:
             x[io + j] = theta[j] if valid else 0.0
         x[io + n_unk] = cond if math.isfinite(cond) else 0.0
         x[io + n_unk + 1] = 1.0 if valid else 0.0
-        yw = np.empty(L)  # the ring, oldest first
-        for j in range(L):
-            yw[j] = _ring(x, 0, L, head, L - 1 - j)
+        yw = np.empty(L)  # the ring, oldest first: the oldest is at head
+        for j in range(L - head):  # two copies, no modulo per sample
+            yw[j] = x[head + j]
+        for j in range(head):
+            yw[L - head + j] = x[j]
         sigma2 = noise_variance(yw)
         x[isg] = sigma2
         if valid:
