@@ -116,9 +116,18 @@ RUN_ESTIMATORS = {k: kind.estimators for k, kind in LOOPS.items()}
 def _loops(command: str) -> list:
     """The loops a command takes (`rtcontrol.loops.registry.LoopKind.commands`)."""
     return [k for k, kind in LOOPS.items() if command in kind.commands]
-ESTIMATE_ESTIMATORS = {"linear": ("oe", "arx", "modulating"),
-                       "duffing": ("modulating",), "vanderpol": ("modulating",),
-                       "twomass": ("arx",)}
+#: The built-in models of ``estimate`` (the loops' and Van der Pol's): their
+#: estimators (the first is the default), the model the modulating fit takes
+#: (``'module:function'``, keywords offset and the ``--set`` names after it),
+#: and whether the CSV ends with the windows' valid column (the linear
+#: contract: scripts read the columns before it by place).
+ESTIMATE_MODELS = {
+    "linear": (("oe", "arx", "modulating"), ("models:linear_model",), True),
+    "duffing": (("modulating",), ("models:duffing_model", "D", "eps"), False),
+    "vanderpol": (("modulating",), ("models:vanderpol_model",), False),
+    "twomass": (("arx",), (), False),
+}
+ESTIMATE_ESTIMATORS = {k: v[0] for k, v in ESTIMATE_MODELS.items()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -875,61 +884,75 @@ def _informative(data: dict, path: str) -> dict:
     return data
 
 
-def _estimate_builtin(args) -> int:
+def _offline_arx(args) -> tuple:
+    """(record, estimates) of ``estimate --estimator arx`` (eqs. (4)-(5))."""
     from .estimators.arx import estimate_linear
-    from .estimators.modulating import estimate_modulating
-    from .estimators.output_error import estimate_output_error
-    from .io import read_recording, write_columns
-    from .models import duffing_model, linear_model, vanderpol_model
+    from .io import read_recording
     from .loops.scenarios import LinearScenario
 
+    names = ("r", "tau", "conversion")
+    settings = parse_settings(args.settings, LinearScenario, allowed=names)
+    defaults = LinearScenario()
+    kw = {k: settings.get(k, getattr(defaults, k)) for k in names}
+    data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
+    with np.errstate(over="ignore"):  # a huge sample: rows read NaN, valid 0
+        return data, estimate_linear(data["t"], data["u"], data["y"], **kw)
+
+
+def _offline_oe(args) -> tuple:
+    """(record, estimates) of ``estimate --estimator oe`` (windowed output error)."""
+    from .estimators.output_error import estimate_output_error
+    from .io import read_recording
+    from .loops.scenarios import LinearScenario
+
+    names = ("L", "L_max", "mu", "kappa", "m_nom", "d_nom", "c_nom", "trust_ratio")
+    sc = LinearScenario(**parse_settings(args.settings, LinearScenario, allowed=names))
+    nom = sc.nominal
+    data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
+    return data, estimate_output_error(data["t"], data["u"], data["y"],
+                                       nominal=(nom["m"], nom["d"], nom["c"]), L=sc.L,
+                                       L_max=sc.L_max, mu=sc.mu, kappa=sc.kappa,
+                                       ratio=sc.trust_ratio)
+
+
+def _offline_modulating(args) -> tuple:
+    """(record, estimates) of ``estimate --estimator modulating`` (eqs. (7)-(9))
+    on the model's equation of `ESTIMATE_MODELS`."""
+    from .estimators.modulating import estimate_modulating
+    from .io import read_recording
+    from .loops.registry import resolve
+
+    ref, *model_names = ESTIMATE_MODELS[args.model][1]
+    allowed = ["M", "N_rts", "r", "n_w", "quadrature", "offset", *model_names]
+    s = ModulatingSettings(**parse_settings(args.settings, ModulatingSettings,
+                                            allowed=allowed))
+    if s.offset not in (0, 1):
+        raise ValueError(f"offset must be 0 or 1; got offset={s.offset!r}")
+    model = resolve(ref)(*(getattr(s, k) for k in model_names), offset=bool(s.offset))
+    data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
+    return data, estimate_modulating(model, data["t"], data["u"], data["y"], M=s.M,
+                                     N_rts=s.N_rts, r=s.r, n_w=s.n_w,
+                                     quadrature=s.quadrature)
+
+
+#: The offline fit of each estimator of ``estimate`` (single-channel models).
+OFFLINE_FITS = {"arx": _offline_arx, "oe": _offline_oe, "modulating": _offline_modulating}
+
+
+def _estimate_builtin(args) -> int:
+    from .io import write_columns
+
     estimator = _estimator(args.model, args.estimator, ESTIMATE_ESTIMATORS)
-    data = None
-    if args.model == "twomass":
+    if not ESTIMATE_MODELS[args.model][1]:  # no single-channel model: two-mass
         return _estimate_twomass(args)
-    if estimator == "arx":
-        settings = parse_settings(args.settings, LinearScenario,
-                                  allowed=("r", "tau", "conversion"))
-        defaults = LinearScenario()
-        kw = {k: settings.get(k, getattr(defaults, k))
-              for k in ("r", "tau", "conversion")}
-        data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
-        with np.errstate(over="ignore"):  # a huge sample: rows read NaN, valid 0
-            est = estimate_linear(data["t"], data["u"], data["y"], **kw)
-    elif estimator == "oe":
-        names = ("L", "L_max", "mu", "kappa", "m_nom", "d_nom", "c_nom",
-                 "trust_ratio")
-        settings = parse_settings(args.settings, LinearScenario, allowed=names)
-        sc = LinearScenario(**settings)  # validated as in `run`
-        nom = sc.nominal
-        data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
-        est = estimate_output_error(data["t"], data["u"], data["y"],
-                                    nominal=(nom["m"], nom["d"], nom["c"]), L=sc.L,
-                                    L_max=sc.L_max, mu=sc.mu, kappa=sc.kappa,
-                                    ratio=sc.trust_ratio)
-    else:
-        allowed = ["M", "N_rts", "r", "n_w", "quadrature", "offset"]
-        if args.model == "duffing":
-            allowed += ["D", "eps"]
-        s = ModulatingSettings(**parse_settings(args.settings, ModulatingSettings,
-                                                allowed=allowed))
-        if s.offset not in (0, 1):
-            raise ValueError(f"offset must be 0 or 1; got offset={s.offset!r}")
-        offset = bool(s.offset)
-        model = {"linear": lambda: linear_model(offset=offset),
-                 "duffing": lambda: duffing_model(s.D, s.eps, offset=offset),
-                 "vanderpol": lambda: vanderpol_model(offset=offset)}[args.model]()
-        data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
-        est = estimate_modulating(model, data["t"], data["u"], data["y"], M=s.M,
-                                  N_rts=s.N_rts, r=s.r, n_w=s.n_w,
-                                  quadrature=s.quadrature)
+    data, est = OFFLINE_FITS[estimator](args)
     if not np.any(np.asarray(est["valid"]) == 1):
         raise UsageError(f"no window of --data={args.data!r} identifies the model "
                          "(valid is 0 on every row): record more samples, or a "
                          "richer input")
     cols = ["t"] + [k for k in est if k.endswith("_hat")]
     table = {k: est[k] for k in cols}
-    if args.model == "linear":  # last: scripts read the columns before it by place
+    if ESTIMATE_MODELS[args.model][2]:  # last: scripts read the columns before it by place
         table["valid"] = (est["valid"] == 1).astype(float)  # 0 before the window
     table.update({k: est[k] for k in _se_columns(args, est)})
     write_columns(args.out, table)

@@ -27,7 +27,8 @@ from ..mimo import (TWOMASS_OUTPUTS, TWOMASS_PARAMETERS, _twomass_zoh, initial_d
 from ..models import duffing_force
 from ..sampling import oscillator_zoh_cached, rk4_pair
 
-__all__ = ["PlantModel", "PlantSettings", "TwoMassPlantSettings", "modified_duffing",
+__all__ = ["PlantModel", "DuffingPlantSettings", "LinearPlantSettings", "PlantSettings",
+           "TwoMassPlantSettings", "modified_duffing",
            "plant_initial_state", "spring_mass_damper", "twomass_plant"]
 
 
@@ -273,15 +274,15 @@ def modified_duffing(
 
 @dataclass(frozen=True)
 class PlantSettings:
-    """The sampled plant of a scenario: kind, schedule, kernel arguments; it
+    """The sampled plant of a scenario: schedule and kernel arguments; it
     starts at the scenario's (x0, v0) (`plant_initial_state`).
 
-    ``kind`` 'linear' is eq. (1) sampled exactly (`oscillator_zoh`), with
-    true (m, d, c) from the schedule; 'duffing' is eq. (6) by RK4 with
-    `substeps` per sample, true (a2, a3) from the schedule.
+    `LinearPlantSettings` is eq. (1) sampled exactly (`oscillator_zoh`), with
+    true (m, d, c) from the schedule; `DuffingPlantSettings` is eq. (6) by
+    RK4 with `substeps` per sample, true (a2, a3) from the schedule.
+    ``PlantSettings.from_scenario`` gives the one of the scenario's loop.
     """
 
-    kind: str
     dt: float
     schedule: Callable
     parameters: tuple
@@ -289,15 +290,13 @@ class PlantSettings:
     substeps: int = 1
 
     n_state = 2
+    kind = ""  # the loop kind whose plant this is (subclasses)
 
     @classmethod
     def from_scenario(cls, s) -> "PlantSettings":
-        if s.kind == "duffing":
-            return cls("duffing", s.dt, s.schedule, tuple(s.parameters),
-                       (("D", s.D), ("eps", s.eps), ("a2", s.a2), ("a3", s.a3)),
-                       int(s.substeps))
-        return cls("linear", s.dt, s.schedule, tuple(s.parameters),
-                   (("m", s.m), ("d", s.d), ("c", s.c)))
+        if cls is PlantSettings:  # the plant of the scenario's loop
+            return {c.kind: c for c in cls.__subclasses__()}[s.kind].from_scenario(s)
+        raise NotImplementedError(cls.__name__)
 
     def initial_state(self, scenario) -> np.ndarray:
         return plant_initial_state(scenario)
@@ -311,14 +310,6 @@ class PlantSettings:
     def output_labels(self) -> list:
         return plant_outputs(self.parameters)
 
-    def args(self) -> tuple:
-        """Kernel arguments besides the state, input and true parameters:
-        (dt,) for the ZOH plant, (D, eps, dt, substeps) for `duffing_rk4`."""
-        if self.kind == "duffing":
-            p = dict(self.defaults)
-            return float(p["D"]), float(p["eps"]), float(self.dt), int(self.substeps)
-        return (float(self.dt),)
-
     def true_series(self, timepts) -> list:
         """True parameters per sample interval, as the sampled plant evaluates
         the schedule: at the interval midpoint t_k + dt/2 (same floats)."""
@@ -329,14 +320,54 @@ class PlantSettings:
             values[name][mid >= t_step] = float(value)
         return [values[k] for k in self.parameters]
 
+
+@dataclass(frozen=True)
+class LinearPlantSettings(PlantSettings):
+    """The spring-mass-damper of eq. (1), sampled exactly (ZOH)."""
+
+    kind = "linear"
+
+    @classmethod
+    def from_scenario(cls, s) -> "LinearPlantSettings":
+        return cls(s.dt, s.schedule, tuple(s.parameters),
+                   (("m", s.m), ("d", s.d), ("c", s.c)))
+
+    def args(self) -> tuple:
+        """Kernel arguments besides the state, input and true parameters:
+        ``(dt,)`` (`rtcontrol.sampling.oscillator_zoh`)."""
+        return (float(self.dt),)
+
     def block(self, name: str = "plant"):
         from ..sampling import sampled_plant
 
-        if self.kind == "duffing":
-            return sampled_plant(modified_duffing(self.schedule, **dict(self.defaults)),
-                                 self.dt, substeps=self.substeps)
         return sampled_plant(spring_mass_damper(self.schedule, **dict(self.defaults)),
                              self.dt)
+
+
+@dataclass(frozen=True)
+class DuffingPlantSettings(PlantSettings):
+    """The modified Duffing oscillator of eq. (6), RK4 with `substeps` per
+    sample."""
+
+    kind = "duffing"
+
+    @classmethod
+    def from_scenario(cls, s) -> "DuffingPlantSettings":
+        return cls(s.dt, s.schedule, tuple(s.parameters),
+                   (("D", s.D), ("eps", s.eps), ("a2", s.a2), ("a3", s.a3)),
+                   int(s.substeps))
+
+    def args(self) -> tuple:
+        """Kernel arguments besides the state, input and true parameters:
+        ``(D, eps, dt, substeps)`` (`duffing_rk4`)."""
+        p = dict(self.defaults)
+        return float(p["D"]), float(p["eps"]), float(self.dt), int(self.substeps)
+
+    def block(self, name: str = "plant"):
+        from ..sampling import sampled_plant
+
+        return sampled_plant(modified_duffing(self.schedule, **dict(self.defaults)),
+                             self.dt, substeps=self.substeps)
 
 
 # -- the two-mass system (Section 5.2) ------------------------------------------

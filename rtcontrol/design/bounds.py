@@ -207,10 +207,7 @@ def crlb(result, noise: float, *, window: int | None = None, times=None) -> dict
         ``a2``, ``a3`` (Duffing).
     """
     sc, t = result.scenario, result.t
-    duffing = sc.kind == "duffing"
-    if window is None:
-        window = sc.M + sc.N_rts if duffing else sc.oe_window
-    n = int(window)
+    n = int(sc.memory if window is None else window)
     if times is None:
         ends = np.arange(n - 1, t.size, n)
     else:
@@ -219,21 +216,15 @@ def crlb(result, noise: float, *, window: int | None = None, times=None) -> dict
             raise ValueError(f"times must lie in the run, [{t[0]:g}, {t[-1]:g}]; got "
                              f"times from {times.min():g} to {times.max():g}")
         ends = np.minimum(np.searchsorted(t, times - 1e-12), t.size - 1)
-    keys = ("a2", "a3") if duffing else ("w0", "d")
+    keys = sc.bounded
     out = {"t": t[ends], **{q: np.full(ends.size, np.nan) for q in keys}}
     p = {k: result[k] for k in sc.parameters}
     for i, k in enumerate(ends):
         sl = slice(k - n + 1, k + 1)
         if k - n + 1 < 0 or any(np.ptp(v[sl]) for v in p.values()):
             continue  # not a full window, or a step inside it
-        if duffing:
-            j = k - n + 1
-            b = crlb_duffing_window((result["x"][j], result["v"][j]), result["u"][sl],
-                                    sc.dt, sc.D, sc.eps, p["a2"][k], p["a3"][k], noise,
-                                    substeps=sc.substeps)
-        else:
-            b = crlb_window(result["x"][sl], result["u"][sl], sc.dt, p["m"][k],
-                            p["d"][k], p["c"][k], noise, offset=bool(sc.offset))
+        b = sc.window_crlb(result["x"][sl], result["v"][sl], result["u"][sl],
+                           {q: v[k] for q, v in p.items()}, noise)
         for q in keys:
             out[q][i] = b[q]
     return out

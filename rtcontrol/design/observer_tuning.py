@@ -327,12 +327,7 @@ def observer_report(scenario) -> dict:
     from ..blocks.observers import delta_obs_of
 
     s = scenario
-    if s.kind == "duffing":
-        model, (m, d, c) = "duffing", (1.0, 2.0 * s.D, 1.0)
-        rule = "obs_factor * D * omega_0"
-    else:
-        model, (m, d, c) = "linear", (s.m, s.d, s.c)
-        rule = "obs_factor * delta" if s.obs_ratio is None else "obs_ratio * omega_0"
+    model, ((m, d, c), rule) = s.kind, s.observed_model
     rate = delta_obs_of(m, d, s.delta_obs, s.obs_factor, c,
                         getattr(s, "obs_ratio", None))
     poles = [-rate, -rate]

@@ -72,6 +72,8 @@ class LoopKind:
         Further methods `compare` lists by default: ``'<estimator>+free'``
         is that estimator with the observer-free drive (``observer='none'``,
         the paper's Section 6); `method_setup` reads any such name.
+    free : tuple of str
+        The estimators that also run with the observer-free drive.
     kernels : dict
         Per estimator the compiled driver runs: its run kernel, its
         per-sample kernel (the loop without its plant: the Tracker's) and the
@@ -119,6 +121,7 @@ class LoopKind:
     kernels: dict = field(compare=False)
     compiled_settings: tuple = ()
     variants: tuple = ()
+    free: tuple = ()
     commands: tuple = ("run", "compare", "analyze", "track", "sweep", "tune")
     knobs: dict = field(default_factory=dict, compare=False)
     blocks: dict = field(default_factory=dict, compare=False)
@@ -155,7 +158,8 @@ class LoopKind:
 
     def method_setup(self, method: str) -> tuple:
         """(estimator, scenario settings) of a `compare` method name:
-        ``'oe'`` -> ('oe', {}), ``'oe+free'`` -> ('oe', {'observer': 'none'}).
+        ``'oe'`` -> ('oe', {}), ``'oe+free'`` -> ('oe', {'observer': 'none'})
+        for the estimators in `free`.
 
         Raises
         ------
@@ -163,7 +167,7 @@ class LoopKind:
             If the loop runs no such method.
         """
         est, plus, variant = str(method).partition("+")
-        free = [e for e in self.estimators if e != "pll"] if self.name == "linear" else []
+        free = self.free
         if not plus and est in self.estimators:
             return est, {}
         if plus and variant == "free" and est in free:
@@ -232,9 +236,10 @@ class LoopKind:
 #: Blocks every SISO loop has before its estimator (Figures 2, 5); the linear
 #: loop's windows leave an unused sample out (`rtcontrol.blocks.gate.gate_fit`), the
 #: Duffing loop's sliding integrals take the prediction.
-_SENSING = (("plant", "blocks.plants:PlantSettings"), ("sensor", "blocks.sensor:SensorSettings"),
-            ("gate", "blocks.gate:GateSettings.masking"))
-_DUFFING_SENSING = (*_SENSING[:2], ("gate", "blocks.gate:GateSettings"))
+_SENSING = (("plant", "blocks.plants:LinearPlantSettings"),
+            ("sensor", "blocks.sensor:SensorSettings"), ("gate", "blocks.gate:GateSettings.masking"))
+_DUFFING_SENSING = (("plant", "blocks.plants:DuffingPlantSettings"), _SENSING[1],
+                    ("gate", "blocks.gate:GateSettings"))
 _ACTUATOR = (("actuator", "blocks.actuator:ActuatorSettings"),)
 
 
@@ -261,7 +266,7 @@ LOOPS = {
         kernels={"oe": _LINEAR_KERNELS, "arx": _LINEAR_KERNELS,
                  "pll": ("loops.compiled:_pll_run", "loops.compiled:_pll_sample", "loops.compiled:_pll_args")},
         compiled_settings=(("aux", "none"),),
-        variants=("oe+free",),
+        variants=("oe+free",), free=("oe", "arx", "ekf"),
         # Section 6's knobs around the paper's values: window, update interval,
         # low-pass cut-off and order, observer rate (obs_ratio: delta_obs =
         # obs_ratio * omega_0); the PLL's own: loop speed, lock-in cut-off, sections

@@ -480,6 +480,31 @@ class LinearScenario(_Scenario, Hardware):
             "c": self.c if self.c_nom is None else self.c_nom,
         }
 
+    @property
+    def observed_model(self) -> tuple:
+        """(m, d, c) the observer's error dynamics are designed for (the
+        initial true parameters) and the rule of its rate when `delta_obs`
+        is not set (`rtcontrol.design.observer_report`)."""
+        rule = "obs_factor * delta" if self.obs_ratio is None else "obs_ratio * omega_0"
+        return (self.m, self.d, self.c), rule
+
+    #: What `rtcontrol.design.crlb` bounds per window: omega_0 and d.
+    bounded = ("w0", "d")
+
+    @property
+    def memory(self) -> int:
+        """Samples the estimator remembers: the output-error estimator's
+        longest window (`oe_window`)."""
+        return self.oe_window
+
+    def window_crlb(self, x, v, u, p: dict, noise: float) -> dict:
+        """Cramér–Rao bound of one window of true positions `x`, velocities
+        `v` and forces `u` at parameters `p` (`rtcontrol.design.crlb_window`)."""
+        from ..design.bounds import crlb_window
+
+        return crlb_window(x, u, self.dt, p["m"], p["d"], p["c"], noise,
+                           offset=bool(self.offset))
+
 
 
 def _check_pll(s) -> None:
@@ -791,6 +816,30 @@ class DuffingScenario(_Scenario, Hardware):
     def amplitude(self) -> float:
         """Initial amplitude of the linear part (omega_0 = 1), eq. (2a)."""
         return math.hypot(self.x0, self.v0)
+
+    @property
+    def observed_model(self) -> tuple:
+        """(m, d, c) of the linear part the high-gain observer's error
+        dynamics are designed for, (1, 2 D, 1), and the rule of its rate
+        when `delta_obs` is not set (`rtcontrol.design.observer_report`)."""
+        return (1.0, 2.0 * self.D, 1.0), "obs_factor * D * omega_0"
+
+    #: What `rtcontrol.design.crlb` bounds per window: a2 and a3.
+    bounded = ("a2", "a3")
+
+    @property
+    def memory(self) -> int:
+        """Samples the modulating estimator remembers: M + N_rts."""
+        return self.M + self.N_rts
+
+    def window_crlb(self, x, v, u, p: dict, noise: float) -> dict:
+        """Cramér–Rao bound of one window from its first true state
+        (``x[0], v[0]``) and its forces `u` at parameters `p`
+        (`rtcontrol.design.crlb_duffing_window`)."""
+        from ..design.bounds import crlb_duffing_window
+
+        return crlb_duffing_window((x[0], v[0]), u, self.dt, self.D, self.eps,
+                                   p["a2"], p["a3"], noise, substeps=self.substeps)
 
 
 #: Modes a two-mass run tracks (``modes``): the lower, the upper, or both.

@@ -382,8 +382,9 @@ class TuneResult:
         ax.axvline(1.0, color="tab:blue", lw=0.8, ls=":")
         ax.set_xscale("log")
         ax.set_xlabel("steady-state error / default's (worst tracked quantity)")
-        unit = "s" if self.model == "linear" else "time units"
-        ax.set_ylabel(f"{self.objective} settling ({unit}), median over seeds")
+        unit, scale = LOOPS[self.model].time_unit  # settling times are in seconds
+        ax.yaxis.set_major_formatter(lambda v, _: f"{v * scale:g}")
+        ax.set_ylabel(f"{self.objective} settling ({unit or 'time units'}), median over seeds")
         cost = "" if math.isnan(self.wall_s) else f", {self.wall_s:.0f} s"
         ax.set_title(f"{self.model}: {self.method}, {self.evaluations} candidates{cost}")
         ax.grid(True, which="both", alpha=0.3)
