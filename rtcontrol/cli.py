@@ -434,8 +434,7 @@ def _run(args) -> int:
     if args.plot:
         import matplotlib
         matplotlib.use("Agg")
-        fig = result.plot()
-        _save_figure(fig, args.plot)
+        _save_figure(result.plot(), args.plot)
     if not args.quiet:
         head = f"rtcontrol run {args.model} --estimator {result.estimator}: "
         print(head + result.summary())
@@ -566,11 +565,11 @@ def _atomic(path, **kwargs):
     return atomic_write(path, **kwargs)
 
 
-def _save_figure(fig, path) -> None:
-    """`fig` written to `path` in the format its extension names, whole or not
-    at all."""
+def _save_figure(cplt, path) -> None:
+    """The figure of `cplt` (a `control.ControlPlot`) written to `path` in the
+    format its extension names, whole or not at all."""
     with _atomic(path, mode="wb") as f:
-        fig.savefig(f, dpi=120, format=os.path.splitext(path)[1][1:].lower())
+        cplt.figure.savefig(f, dpi=120, format=os.path.splitext(path)[1][1:].lower())
 
 
 def _compare(args) -> int:

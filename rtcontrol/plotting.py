@@ -8,6 +8,12 @@
 - `plot_velocity`: Figure 9: true and observed velocity.
 - `plot_result`: all of them for one run, in one figure.
 
+Every helper returns a `control.ControlPlot`, as python-control's plotting
+functions do: ``.figure``, ``.axes`` (a 2-D array of the panels' Axes, one
+column for stacked panels), ``.lines`` (per panel its Line2D list),
+``.legend`` and ``.set_plot_title(title)``; save with
+``cplt.figure.savefig(path)``.
+
 Results are taken as they come (anything with ``t``, signals by name,
 ``quantity``, ``parameters``, ``hold_spans``): this module imports no result
 or loop module, so that `rtcontrol.loops.results.TrackingResult.plot` can import
@@ -16,12 +22,14 @@ it (tests/test_layering.py).
 
 from __future__ import annotations
 
+import math
+
 import matplotlib.pyplot as plt
 import numpy as np
 
 __all__ = ["plot_comparison", "plot_identifiability", "plot_observer", "plot_twomass",
            "plot_parameters", "plot_response", "plot_result", "plot_validation",
-           "plot_sweep", "plot_velocity"]
+           "plot_sweep", "plot_tuning", "plot_velocity"]
 
 _UNITS = {"m": "kg", "d": "Ns/m", "c": "N/m"}
 #: The linear loop's signals in SI units (the Duffing loop is normalised:
@@ -30,6 +38,24 @@ _SIGNAL_UNITS = {"x": "m", "v": "m/s", "u": "N", "y": "m"}
 #: Legend places outside the axes, so that no legend covers data.
 _OUTSIDE = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
                 fontsize="small")
+
+
+def _control_plot(axes, figure=None):
+    """The `control.ControlPlot` of `axes` (one Axes, a column of them, or a
+    2-D array), with each panel's lines and legend."""
+    import control as ct
+
+    grid = np.empty(np.shape(axes), dtype=object)
+    for idx, ax in np.ndenumerate(np.asarray(axes, dtype=object)):
+        grid[idx] = ax
+    grid = grid.reshape(-1, 1) if grid.ndim < 2 else grid
+    lines = np.empty(grid.shape, dtype=object)
+    legend = np.empty(grid.shape, dtype=object)
+    for idx, ax in np.ndenumerate(grid):
+        lines[idx] = list(ax.get_lines())
+        legend[idx] = ax.get_legend()
+    return ct.ControlPlot(lines, grid, grid[0, 0].figure if figure is None else figure,
+                          legend)
 
 
 def _label(result, name: str) -> str:
@@ -64,6 +90,11 @@ def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False,
         where the estimator gives a finite one; implies `raw`. The axis
         limits follow the truth and the estimates, not the band (an
         unidentified m or c has a band wider than the plot).
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
     """
     names = result.parameters if names is None else tuple(names)
     if axes is None:
@@ -94,11 +125,17 @@ def plot_parameters(result, axes=None, *, which: str = "_f", raw: bool = False,
         ax.grid(True, alpha=0.3)
     axes[0].legend(**_OUTSIDE)
     axes[-1].set_xlabel(xlabel)
-    return axes
+    return _control_plot(list(axes))
 
 
 def plot_response(result, ax=None):
-    """Figure 4: position x (solid red) and excitation u (dashed blue)."""
+    """Figure 4: position x (solid red) and excitation u (dashed blue).
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
+    """
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 2.5))
     s, xlabel = _time_scale(result.t)
@@ -112,11 +149,17 @@ def plot_response(result, ax=None):
     lines = ax.get_lines() + ax2.get_lines()
     ax.legend(lines, [ln.get_label() for ln in lines],
               **{**_OUTSIDE, "bbox_to_anchor": (1.08, 1.0)})  # beside the right axis
-    return ax
+    return _control_plot([ax])
 
 
 def plot_velocity(result, ax=None):
-    """Figure 9: real (solid red) and observed (dashed blue) velocity."""
+    """Figure 9: real (solid red) and observed (dashed blue) velocity.
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
+    """
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 2.5))
     s, xlabel = _time_scale(result.t)
@@ -126,11 +169,17 @@ def plot_velocity(result, ax=None):
     ax.set_xlabel(xlabel)
     ax.legend(**_OUTSIDE)
     ax.grid(True, alpha=0.3)
-    return ax
+    return _control_plot([ax])
 
 
 def plot_result(result, *, raw: bool = True):
-    """All figures of one run: parameters, velocity, position and excitation."""
+    """All figures of one run: parameters, velocity, position and excitation.
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
+    """
     n = len(result.parameters)
     fig, axes = plt.subplots(n + 2, 1, sharex=True, figsize=(8, 2.0 * (n + 2)),
                              constrained_layout=True)
@@ -141,7 +190,7 @@ def plot_result(result, *, raw: bool = True):
         ax.set_xlabel("")
     title = f"{result.estimator}, noise {result.noise:g}"
     fig.suptitle(f"Resonance tracking ({title})")
-    return fig
+    return _control_plot(axes, fig)
 
 
 def plot_comparison(comparison):
@@ -150,6 +199,11 @@ def plot_comparison(comparison):
     Parameters
     ----------
     comparison : rtcontrol.studies.comparison.ComparisonResult
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
     """
     tracked, reported = comparison.tracked, comparison.reported
     fig, axes = plt.subplots(len(tracked) + 1, 1, figsize=(8, 2.4 * (len(tracked) + 1)),
@@ -163,22 +217,24 @@ def plot_comparison(comparison):
         ax.set_ylabel("omega_0" if q == "w0" else q)
         ax.grid(True, alpha=0.3)
         ax.set_xlabel(xlabel)
-    axes[0].legend(loc="upper left", fontsize="small")
+    axes[0].legend(**_OUTSIDE)
     axes[0].set_title(
         f"estimates used by the controller, noise {first.noise:g}, seed 1")
     ax = axes[-1]
     noises = sorted({r["noise"] for r in comparison.rows})
     floor = min([n for n in noises if n > 0], default=1.0) / 10
-    for m in dict.fromkeys(r["method"] for r in comparison.rows):
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, m in enumerate(dict.fromkeys(r["method"] for r in comparison.rows)):
         for q, ls in zip(reported, ("-", "--", ":", "-.")):
             pts = [(max(r["noise"], floor), r[f"ss_{q}"]) for r in comparison.rows
                    if r["method"] == m]
-            ax.loglog(*zip(*pts), ls=ls, marker="o", label=f"{m}: {q}")
+            ax.loglog(*zip(*pts), ls=ls, marker="o", color=colours[i % len(colours)],
+                      label=f"{m}: {q}")
     ax.set_xlabel(f"sensor noise (0 plotted at {floor:g})")
-    ax.set_ylabel("steady-state error")
+    ax.set_ylabel("steady-state error (colour: method, line: quantity)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize="x-small", ncol=2)
-    return fig
+    ax.legend(**{**_OUTSIDE, "fontsize": "x-small"})
+    return _control_plot(axes, fig)
 
 
 def plot_sweep(result, x: str | None = None, y=None):
@@ -197,6 +253,11 @@ def plot_sweep(result, x: str | None = None, y=None):
     y : sequence of str, optional
         Metrics, one panel each (default: ``settle1`` and ``ss_<q>`` of each
         tracked quantity).
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
     """
     rows = result.rows
     x = (result.settings[0] if result.settings else "noise") if x is None else x
@@ -241,7 +302,7 @@ def plot_sweep(result, x: str | None = None, y=None):
     if any(groups):
         axes[0, 0].legend(fontsize="x-small")
     axes[0, 0].set_title(f"{result.model} sweep: median over seeds, 25-75 % band")
-    return fig
+    return _control_plot(axes, fig)
 
 
 def plot_observer(m: float, d: float, c: float, delta_obs: float, dt: float,
@@ -258,6 +319,11 @@ def plot_observer(m: float, d: float, c: float, delta_obs: float, dt: float,
         Sample time of the discrete observer.
     sweep : array_like, optional
         Rates for the pole map (default: delta to 3 omega_0, log-spaced).
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
     """
     import control as ct
 
@@ -310,12 +376,18 @@ def plot_observer(m: float, d: float, c: float, delta_obs: float, dt: float,
     ax.set_title("noise amplification of the velocity estimate")
     ax.legend(fontsize="x-small")
     ax.grid(True, which="both", alpha=0.3)
-    return fig
+    return _control_plot(axes, fig)
 
 
 def plot_identifiability(result, window: int | None = None):
     """Estimates next to the estimator's condition number and the excitation
-    level (Section 5.1), with the spans where the safety logic held shaded."""
+    level (Section 5.1), with the spans where the safety logic held shaded.
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
+    """
     ident = result.identifiability(window)
     n = len(result.parameters)
     fig, axes = plt.subplots(n + 2, 1, sharex=True, figsize=(8, 2.0 * (n + 2)),
@@ -333,11 +405,17 @@ def plot_identifiability(result, window: int | None = None):
         ax.set_xlabel("")
     axes[-1].set_xlabel(xlabel)
     fig.suptitle("Identifiability over time (shaded: estimate held)")
-    return fig
+    return _control_plot(axes, fig)
 
 
 def plot_validation(t, y, x_sim, *, title: str = ""):
-    """Measured and simulated output and their difference (model validation)."""
+    """Measured and simulated output and their difference (model validation).
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
+    """
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 4.5),
                              constrained_layout=True)
     axes[0].plot(t, y, color="tab:red", lw=1.0, label="measured y")
@@ -351,13 +429,19 @@ def plot_validation(t, y, x_sim, *, title: str = ""):
         ax.grid(True, alpha=0.3)
     if title:
         fig.suptitle(title, fontsize="small")
-    return fig
+    return _control_plot(axes, fig)
 
 
 def plot_twomass(result, axes=None):
     """The two-mass loop in one figure: per tracked mode the true
     (solid red) and used (dashed blue) modal frequency and damping ratio,
-    the modal amplitudes against their set point, and the forces."""
+    the modal amplitudes against their set point, and the forces.
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
+    """
     s = result.scenario
     modes = [i + 1 for i in s.tracked_modes]
     if axes is None:
@@ -388,4 +472,57 @@ def plot_twomass(result, axes=None):
     ax.set_xlabel(label)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    return fig
+    return _control_plot(list(axes), fig)
+
+
+def plot_tuning(result, time_unit=("s", 1.0)):
+    """Settling time against the error ratio of an auto-tuning: every
+    candidate, the Pareto front, the default and the best, on the tuning and
+    the report seeds.
+
+    Parameters
+    ----------
+    result : rtcontrol.studies.autotune.TuneResult
+    time_unit : (str, float)
+        Unit of the settling axis and seconds -> that unit.
+
+    Returns
+    -------
+    cplt : control.ControlPlot
+        The figure, its Axes (2-D array) and lines.
+    """
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.2), constrained_layout=True)
+    h = result.history
+    ax.scatter([p["error"] for p in h], [p["settle"] for p in h], s=10,
+               c=["tab:gray" if p["feasible"] else "tab:pink" for p in h],
+               label="candidates (tuning seeds; pink: infeasible)")
+    f = result.front
+    ax.step([p["error"] for p in f], [p["settle"] for p in f], where="post",
+            color="k", lw=1, label="Pareto front (tuning seeds)")
+    for which, mk, col in (("default", "s", "tab:blue"), ("best", "*", "tab:red")):
+        rs = [r for r in result.report if r["which"] == which]
+        ts = [p for p in (h if which == "best" else h[:1]) if
+              all(p[k] == (result.best if which == "best" else result.default)[k]
+                  for k in result.knobs)][:1]
+        for r in rs:
+            ax.plot(r["error"], r["settle"], mk, color=col, ms=11,
+                    label=f"{which} (report seeds)")
+        for p in ts:
+            ax.plot(p["error"], p["settle"], mk, mfc="none", color=col, ms=11,
+                    label=f"{which} (tuning seeds)")
+    rf = [r for r in result.report if r["which"].startswith("front")]
+    if rf:
+        ax.plot([r["error"] for r in rf], [r["settle"] for r in rf], "x", color="k",
+                label="front (report seeds)")
+    ax.axvline(1.0, color="tab:blue", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_xlabel("steady-state error / default's (worst tracked quantity)")
+    unit, scale = time_unit  # settling times are in seconds
+    ax.yaxis.set_major_formatter(lambda v, _: f"{v * scale:g}")
+    ax.set_ylabel(f"{result.objective} settling ({unit or 'time units'}), median over seeds")
+    cost = "" if math.isnan(result.wall_s) else f", {result.wall_s:.0f} s"
+    ax.set_title(f"{result.model}: {result.method}, {result.evaluations} candidates{cost}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="x-small")
+    return _control_plot([ax], fig)

@@ -176,7 +176,9 @@ def test_the_quickstart_figure_has_units_and_names_the_hold_bands():
 
     matplotlib.use("Agg")
     res = rt.simulate_run(rt.LinearScenario(t_sim=1e-3), progress=False)
-    fig = res.plot()
+    cplt = res.plot()
+    assert isinstance(cplt, ct.ControlPlot) and cplt.axes.shape == (5, 1)
+    fig = cplt.figure
     labels = [ax.get_ylabel() for ax in fig.axes]
     assert all(" in " in lab for lab in labels), labels  # a unit on every axis
     assert any(ax.get_xlabel() == "t in ms" for ax in fig.axes)

@@ -314,6 +314,6 @@ def test_plot_parameters_shows_the_two_se_band(oe_60db):
     from matplotlib.collections import PolyCollection
 
     _, _, res = oe_60db
-    axes = rt.plotting.plot_parameters(res, band=True)
+    axes = rt.plotting.plot_parameters(res, band=True).axes[:, 0]
     assert all(any(isinstance(c, PolyCollection) for c in ax.collections)
                for ax in axes)

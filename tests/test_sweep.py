@@ -234,7 +234,7 @@ def test_summary_is_the_median_over_seeds(serial):
 def test_plot_draws_a_panel_per_metric(serial):
     import matplotlib
     matplotlib.use("Agg")
-    fig = serial.plot(y=["settle5", "ss_w0", "ss_d"])
+    fig = serial.plot(y=["settle5", "ss_w0", "ss_d"]).figure
     assert len(fig.axes) == 3 and fig.axes[-1].get_xlabel() == "N_exc"
 
 
@@ -526,7 +526,7 @@ def test_plot_takes_steps_and_none_as_categories(x):
         "y_bits": [None, 12]}
     t = sweep("linear", grid, scenario=BASE, estimator="arx", workers=1,
               progress=False)
-    fig = t.plot()
+    fig = t.plot().figure
     labels = [lab.get_text() for lab in fig.axes[-1].get_xticklabels()]
     assert labels == (["0.25,1.1e-07", "0.25,1.3e-07"] if x == "m_step"
                       else ["none", "12"])

@@ -353,43 +353,11 @@ class TuneResult:
 
     def plot(self):
         """Settling time against the error ratio: every candidate, the front,
-        the default and the best, on the tuning and the report seeds."""
-        import matplotlib.pyplot as plt
+        the default and the best, on the tuning and the report seeds
+        (`rtcontrol.plotting.plot_tuning`)."""
+        from ..plotting import plot_tuning
 
-        fig, ax = plt.subplots(figsize=(6.5, 4.2), constrained_layout=True)
-        h = self.history
-        ax.scatter([p["error"] for p in h], [p["settle"] for p in h], s=10,
-                   c=["tab:gray" if p["feasible"] else "tab:pink" for p in h],
-                   label="candidates (tuning seeds; pink: infeasible)")
-        f = self.front
-        ax.step([p["error"] for p in f], [p["settle"] for p in f], where="post",
-                color="k", lw=1, label="Pareto front (tuning seeds)")
-        for which, mk, col in (("default", "s", "tab:blue"), ("best", "*", "tab:red")):
-            rs = [r for r in self.report if r["which"] == which]
-            ts = [p for p in (h if which == "best" else h[:1]) if
-                  all(p[k] == (self.best if which == "best" else self.default)[k]
-                      for k in self.knobs)][:1]
-            for r in rs:
-                ax.plot(r["error"], r["settle"], mk, color=col, ms=11,
-                        label=f"{which} (report seeds)")
-            for p in ts:
-                ax.plot(p["error"], p["settle"], mk, mfc="none", color=col, ms=11,
-                        label=f"{which} (tuning seeds)")
-        rf = [r for r in self.report if r["which"].startswith("front")]
-        if rf:
-            ax.plot([r["error"] for r in rf], [r["settle"] for r in rf], "x", color="k",
-                    label="front (report seeds)")
-        ax.axvline(1.0, color="tab:blue", lw=0.8, ls=":")
-        ax.set_xscale("log")
-        ax.set_xlabel("steady-state error / default's (worst tracked quantity)")
-        unit, scale = LOOPS[self.model].time_unit  # settling times are in seconds
-        ax.yaxis.set_major_formatter(lambda v, _: f"{v * scale:g}")
-        ax.set_ylabel(f"{self.objective} settling ({unit or 'time units'}), median over seeds")
-        cost = "" if math.isnan(self.wall_s) else f", {self.wall_s:.0f} s"
-        ax.set_title(f"{self.model}: {self.method}, {self.evaluations} candidates{cost}")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize="x-small")
-        return fig
+        return plot_tuning(self, LOOPS[self.model].time_unit)
 
 
 def _batch_size(budget: int, n: int) -> int:
