@@ -1,20 +1,43 @@
 """Sphinx configuration of the rtcontrol documentation (``pip install -e '.[docs]'``;
 ``sphinx-build -W -b html docs docs/_build/html``). Builds offline: no
-intersphinx fetch, MathJax not needed (no math markup in the pages)."""
+intersphinx fetch, MathJax not needed (no math markup in the pages).
+
+The notebooks (``docs/notebooks`` links to ``notebooks/``) are executed at
+build time by myst-nb, on short horizons (``RTCONTROL_FAST=1``, as in the
+tests); ``RTCONTROL_FAST=0 sphinx-build ...`` builds them at full length.
+Executed notebooks are cached per horizon under ``docs/_build``.
+"""
 
 import os
 import sys
 
-os.environ.setdefault("RTCONTROL_JIT", "0")  # document the kernels' Python source
+_JIT = os.environ.get("RTCONTROL_JIT")
+os.environ["RTCONTROL_JIT"] = "0"  # document the kernels' Python source
 sys.path.insert(0, os.path.abspath(".."))
 
 import rtcontrol  # noqa: E402
 
+# the notebooks' kernels inherit this environment: compiled kernels (as a
+# user runs them), figures inline, the horizon chosen above
+if _JIT is None:
+    del os.environ["RTCONTROL_JIT"]
+else:
+    os.environ["RTCONTROL_JIT"] = _JIT
+os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
+_FAST = os.environ.setdefault("RTCONTROL_FAST", "1")
+
 project = "rtcontrol"
 author = "the rtcontrol developers"
 release = version = rtcontrol.__version__
-extensions = ["myst_parser", "numpydoc", "sphinx.ext.autodoc", "sphinx.ext.autosummary"]
-source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
+extensions = ["myst_nb", "numpydoc", "sphinx.ext.autodoc", "sphinx.ext.autosummary"]
+source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}  # .rst first: autosummary writes it
+nb_execution_mode = "cache"
+nb_execution_cache_path = os.path.join(os.path.dirname(__file__), "_build",
+                                       f".jupyter_cache_{'short' if _FAST != '0' else 'full'}")
+nb_execution_timeout = 900  # s per cell (the full-length sweeps of notebook 04)
+nb_execution_raise_on_error = True  # a failing cell fails the build
+nb_execution_in_temp = True  # files the notebooks write go to a temporary folder
+nb_merge_streams = True
 root_doc = "index"
 exclude_patterns = ["_build"]
 html_theme = "pydata_sphinx_theme"
