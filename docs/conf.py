@@ -16,6 +16,16 @@ os.environ["RTCONTROL_JIT"] = "0"  # document the kernels' Python source
 sys.path.insert(0, os.path.abspath(".."))
 
 import rtcontrol  # noqa: E402
+from rtcontrol._settings import markdown_table  # noqa: E402
+from rtcontrol.loops.registry import LOOPS  # noqa: E402
+
+# the settings tables (settings.md) from the scenarios' declarations, as
+# ``rtcontrol settings`` prints them
+_GENERATED = os.path.join(os.path.dirname(os.path.abspath(__file__)), "generated")
+os.makedirs(_GENERATED, exist_ok=True)
+for _name, _kind in LOOPS.items():
+    with open(os.path.join(_GENERATED, f"settings-{_name}.inc"), "w") as _f:
+        _f.write(markdown_table(_kind.scenario_class))
 
 # the notebooks' kernels inherit this environment: compiled kernels (as a
 # user runs them), figures inline, the horizon chosen above

@@ -313,40 +313,16 @@ def _build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _settings_table(cls) -> list:
-    """(name, default, meaning) of every field of a scenario class: the
-    meaning is the first sentence of its entry in the class's (and its
-    bases') numpydoc Parameters."""
-    import inspect
-    import re
-
-    meaning = {}
-    for klass in cls.__mro__:
-        doc = inspect.getdoc(klass) or ""
-        if "Parameters\n----------" not in doc:
-            continue
-        body = doc.split("Parameters\n----------", 1)[1]
-        body = re.split(r"\n\n[A-Z][a-z]+\n-+", body)[0]
-        for m in re.finditer(r"^(\w+(?:, \w+)*)(?: : [^\n]*)?\n((?:    .*\n?)+)", body, re.M):
-            text = " ".join(m.group(2).split())
-            first = re.split(r"(?<=[a-z0-9)])\. ", text)[0].rstrip(".")
-            for name in m.group(1).split(", "):
-                meaning.setdefault(name, first)
-    out = []
-    for f in dataclasses.fields(cls):
-        default = (f.default if f.default is not dataclasses.MISSING
-                   else f.default_factory() if f.default_factory is not dataclasses.MISSING
-                   else "")
-        out.append((f.name, default, meaning.get(f.name, "")))
-    return out
-
-
 def _settings(args) -> int:
-    rows = _settings_table(LOOPS[args.model].scenario_class)
-    width = max(len(n) for n, _, _ in rows)
-    dwidth = min(24, max(len(repr(d)) for _, d, _ in rows))
-    for name, default, text in rows:
-        print(f"{name:<{width}}  {default!r:<{dwidth}}  {text}")
+    from ._settings import default_text, describe
+
+    rows = [(n, default_text(d), u, a, m)
+            for n, d, u, a, m in describe(LOOPS[args.model].scenario_class)]
+    widths = [min(cap, max(len(r[i]) for r in rows))
+              for i, cap in enumerate((14, 20, 16, 30))]
+    head = ("setting", "default", "unit", "allowed", "meaning")
+    for row in (head, *rows):
+        print("  ".join(f"{v:<{w}}" for v, w in zip(row, widths)) + "  " + row[4])
     return 0
 
 

@@ -1,6 +1,7 @@
 """Command-line contract: subcommands, ``--set``, CSV columns, exit code 2."""
 
 import csv
+import dataclasses
 import re
 import subprocess
 import sys
@@ -397,15 +398,43 @@ def test_the_cli_explains_itself(capsys):
 
 
 @pytest.mark.parametrize("model", ["linear", "duffing", "twomass"])
-def test_settings_lists_every_setting_with_default_and_meaning(model, capsys):
+def test_settings_lists_every_setting_with_default_unit_range_and_meaning(model, capsys):
     import dataclasses
 
     import rtcontrol as rt
+    from rtcontrol._settings import describe
 
     cls = rt.registry.LOOPS[model].scenario_class
     assert main(["settings", model]) == 0
     lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["setting", "default", "unit", "allowed", "meaning"]
     names = [f.name for f in dataclasses.fields(cls)]
-    assert [line.split()[0] for line in lines] == names
-    described = [line for line in lines if len(line.split(None, 2)) == 3]
-    assert len(described) >= 0.75 * len(names)  # most settings say what they are
+    assert sorted(line.split()[0] for line in lines[1:]) == sorted(names)
+    rows = describe(cls)
+    assert all(allowed and meaning for _, _, _, allowed, meaning in rows), [
+        r[0] for r in rows if not (r[3] and r[4])]
+    for (name, default, unit, allowed, meaning), line in zip(rows, lines[1:]):
+        assert line.split()[0] == name and allowed in line and meaning in line
+
+
+def test_every_declared_range_is_the_one_the_scenario_enforces():
+    """Per setting, a value just outside its declared range is refused with a
+    message naming the setting (and the declared default is accepted)."""
+    import rtcontrol as rt
+    from rtcontrol._settings import Integer, Open, Positive
+
+    for cls in (rt.LinearScenario, rt.DuffingScenario, rt.TwoMassScenario):
+        cls()  # every default allowed
+        for f in dataclasses.fields(cls):
+            allowed = f.metadata["allowed"]
+            if isinstance(allowed, Positive):
+                bad = [0.0, -1.0] + ([allowed.high * 1.01] if allowed.high else [])
+            elif isinstance(allowed, Open):
+                bad = [allowed.low, allowed.high]
+            elif isinstance(allowed, Integer):
+                bad = [allowed.low - 1]
+            else:
+                continue
+            for value in bad:
+                with pytest.raises((ValueError, TypeError), match=rf"\b{f.name}\b"):
+                    cls(**{f.name: value})

@@ -47,7 +47,7 @@ import rtcontrol
 ROOT = pathlib.Path(rtcontrol.__file__).parent
 
 LAYERS = {
-    0: ("_jit", "_validation", "_choices", "errors", "initial", "reporter"),
+    0: ("_jit", "_validation", "_settings", "_choices", "errors", "initial", "reporter"),
     1: ("models", "model_parser", "io", "sampling", "mimo"),
     2: ("estimators",),
     3: ("blocks",),

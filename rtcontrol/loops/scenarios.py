@@ -17,6 +17,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._choices import AUX, CONVERSIONS, FORMS, OBSERVERS, QUADRATURES, SOLVERS
+from .._settings import (
+    Choice,
+    Custom,
+    Finite,
+    Integer,
+    NonNegative,
+    Open,
+    Positive,
+    Rate,
+    check_settings,
+    documented,
+    setting,
+)
 from .._validation import (
     MAX_FILTER_ORDER,
     MAX_N_W,
@@ -24,10 +37,7 @@ from .._validation import (
     MAX_SAMPLES,
     MAX_SUBSTEPS,
     MIN_RIPPLE_DB,
-    check_choice,
     check_integer,
-    check_nonnegative,
-    check_open_interval,
     check_positive,
     check_run_length,
     check_state_memory,
@@ -126,6 +136,66 @@ class _Scenario:
         return dataclasses.replace(self, **settings)
 
 
+_RUN = "at most the run's samples"
+
+
+def _samples(s) -> int:
+    """Samples of the run of `s` (t_sim, dt), at least the loop's peak window."""
+    n = check_run_length(s.t_sim, s.dt)
+    window = getattr(s, "peak_window", 0)
+    if n < window:
+        raise ValueError(
+            f"t_sim must span at least {window} samples of dt={s.dt!r} "
+            f"(t_sim >= {(window - 1) * s.dt:g}); got t_sim={s.t_sim!r}")
+    return n
+
+
+def _check_outlier(name: str, out) -> None:
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise ValueError(f"{name} must be (RATE, SCALE), on the command line "
+                         f"RATE,SCALE; got {name}={out!r}")
+    check_unit_interval(f"{name} rate", out[0])
+    check_positive(f"{name} scale", out[1])
+
+
+def _check_step(name: str, step, positive: bool = False) -> None:
+    """A ``<name>_step`` setting: (FRACTION >= 0, finite VALUE), VALUE > 0 with
+    `positive`; anything else (a non-number included) is named."""
+    ok = isinstance(step, tuple) and len(step) == 2
+    if ok:
+        try:
+            frac, value = (float(v) for v in step)
+        except (TypeError, ValueError):
+            ok = False
+        else:
+            ok = (0 <= frac and math.isfinite(frac) and math.isfinite(value)
+                  and (value > 0 or not positive))
+    if not ok:
+        what = "VALUE > 0" if positive else "finite VALUE"
+        raise ValueError(f"{name}_step must be (FRACTION >= 0, {what}), on the command "
+                         f"line FRACTION,VALUE; got {name}_step={step!r}")
+
+
+def _linear_step(name: str, step) -> None:
+    _check_step(name.removesuffix("_step"), step)
+    check_positive(name, step[1])
+
+
+def _check_above_one(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 1:
+        raise ValueError(f"{name} must be > 1; got {name}={value!r}")
+
+
+#: A step of a parameter: (fraction of t_sim, new value).
+_STEP = Custom(lambda name, v: _check_step(name.removesuffix("_step"), v),
+               "(FRACTION >= 0, finite VALUE)")
+_POSITIVE_STEP = Custom(lambda name, v: _check_step(name.removesuffix("_step"), v, True),
+                        "(FRACTION >= 0, VALUE > 0)")
+_LINEAR_STEP = Custom(_linear_step, "(FRACTION >= 0, VALUE > 0)")
+_IN_RUN = Integer(1, _samples, _RUN)
+
+
+@documented
 @dataclass(frozen=True, kw_only=True)
 class Hardware:
     """Faults of a real sensor and actuator, and the innovation gate.
@@ -134,57 +204,42 @@ class Hardware:
     noise seed, `rtcontrol.blocks.sensor`, `rtcontrol.blocks.actuator`) and every loop
     runs the gate (`rtcontrol.blocks.gate`). Defaults: an ideal sensor and actuator.
 
-    Parameters
-    ----------
-    y_dropout : float
-        Probability that a sample is lost (y NaN), in [0, 1).
-    y_outlier : (float, float)
-        ``(RATE, SCALE)``: probability of a spike per sample, in [0, 1), and
-        its size in units of the initial amplitude (x0 when v0 = 0; random
-        sign), > 0.
-    y_bits : int or None
-        ADC resolution: 2**y_bits codes of 2 y_range / 2**y_bits over the
-        full scale (mid-tread); None: no quantisation.
-    y_range : float or None
-        Sensor full scale: y is clipped to +-y_range (default: 2 x0 with an
-        ADC, none without).
-    y_offset, y_drift : float
-        Sensor offset, and its change per unit time (s, or the Duffing
-        loop's time unit), added to y.
-    u_hidden_max : float or None
-        Actuator limit the controller does not know: the plant receives
-        the commanded force clipped to +-u_hidden_max (None: none).
-    gate : float or None
-        Innovation gate: a sample whose innovation y - xhat exceeds `gate`
-        times the tracked innovation RMS is treated as lost (None: off).
-    N_gate : int
-        Samples over which the innovation RMS is tracked (exponential
-        forgetting).
-    offset : int
-        1: the estimator also fits a sensor offset (distinct from the fault
-        `y_offset`): the output-error estimator a constant per window
-        (Section 5.1's p0), the modulating estimator the offset-aware model
-        `rtcontrol.models.duffing_offset_model` (the ARX and EKF baselines
-        have no offset term: the setting does not change them); 0: none
-        (default in both loops; the cost of the offset term is measured in
-        benchmarks/README.md, "Offset estimation").
-    gate_run : int
-        After this many samples rejected in a row, the gate accepts again
-        and restarts its RMS there (a real change is persistent, a spike is
-        not). Default 1 (benchmarks/README.md, "The gate's run length").
     """
 
-    y_dropout: float = 0.0
-    y_outlier: tuple = (0.0, 100.0)
-    y_bits: int | None = None
-    y_range: float | None = None
-    y_offset: float = 0.0
-    y_drift: float = 0.0
-    u_hidden_max: float | None = None
-    gate: float | None = 8.0
-    N_gate: int = 100
-    gate_run: int = 1
-    offset: int = 0
+    y_dropout: float = setting(0.0, "", Rate(), "Probability that a sample is lost (y NaN).")
+    y_outlier: tuple = setting((0.0, 100.0), "(1, x0)", Custom(
+        _check_outlier, "(RATE in [0, 1), SCALE > 0)"),
+        "``(RATE, SCALE)``: probability of a spike per sample and its size in units of the "
+        "initial amplitude (x0 when v0 = 0; random sign).")
+    y_bits: int | None = setting(None, "bits", Integer(1, 52, "the float64 mantissa",
+                                                       optional=True),
+        "ADC resolution: 2**y_bits codes of 2 y_range / 2**y_bits over the full scale "
+        "(mid-tread); None: no quantisation.")
+    y_range: float | None = setting(None, "as y", Positive(optional=True),
+        "Sensor full scale: y is clipped to +-y_range (None: 2 x0 with an ADC, none "
+        "without).")
+    y_offset: float = setting(0.0, "as y", Finite(), "Sensor offset, added to y.")
+    y_drift: float = setting(0.0, "y per time unit", Finite(),
+        "Change of the sensor offset per unit time (s, or the Duffing loop's time unit).")
+    u_hidden_max: float | None = setting(None, "as u", Positive(optional=True),
+        "Actuator limit the controller does not know: the plant receives the commanded "
+        "force clipped to +-u_hidden_max (None: none).")
+    gate: float | None = setting(8.0, "innovation RMS", Positive(1e6, 1.0, optional=True),
+        "Innovation gate: a sample whose innovation y - xhat exceeds `gate` times the "
+        "tracked innovation RMS is treated as lost (None: off).")
+    N_gate: int = setting(100, "samples", Integer(1, MAX_SAMPLES),
+        "Samples over which the innovation RMS is tracked (exponential forgetting).")
+    gate_run: int = setting(1, "samples", Integer(1, MAX_SAMPLES),
+        "Samples rejected in a row after which the gate accepts again and restarts its "
+        "RMS there (a real change is persistent, a spike is not; benchmarks/README.md, "
+        "\"The gate's run length\").")
+    offset: int = setting(0, "", Integer(0, 1, flag=True),
+        "1: the estimator also fits a sensor offset (distinct from the fault `y_offset`): "
+        "the output-error estimator a constant per window (Section 5.1's p0), the "
+        "modulating estimator the offset-aware model "
+        "`rtcontrol.models.duffing_offset_model` (the ARX and EKF baselines have no "
+        "offset term: the setting does not change them); 0: none (benchmarks/README.md, "
+        "\"Offset estimation\").")
 
     @property
     def random_faults(self) -> bool:
@@ -193,34 +248,7 @@ class Hardware:
         return self.y_dropout > 0 or self.y_outlier[0] > 0
 
 
-def _check_hardware(s) -> None:
-    """Ranges of the `Hardware` settings."""
-    check_unit_interval("y_dropout", s.y_dropout)
-    out = s.y_outlier
-    if not (isinstance(out, tuple) and len(out) == 2):
-        raise ValueError("y_outlier must be (RATE, SCALE), on the command line "
-                         f"RATE,SCALE; got y_outlier={out!r}")
-    check_unit_interval("y_outlier rate", out[0])
-    check_positive("y_outlier scale", out[1])
-    if s.y_bits is not None:
-        check_integer("y_bits", s.y_bits, 1, 52, "the float64 mantissa")
-    if s.y_range is not None:
-        check_positive("y_range", s.y_range)
-    for name in ("y_offset", "y_drift"):
-        v = float(getattr(s, name))
-        if not (math.isfinite(v) and abs(v) <= 1e100):
-            raise ValueError(f"{name} must be finite, in [-1e+100, 1e+100]; "
-                             f"got {name}={getattr(s, name)!r}")
-    if s.u_hidden_max is not None:
-        check_positive("u_hidden_max", s.u_hidden_max)
-    if s.gate is not None:
-        check_positive("gate", s.gate, 1e6, "", 1.0)
-    check_integer("N_gate", s.N_gate, 1, MAX_SAMPLES)
-    check_integer("gate_run", s.gate_run, 1, MAX_SAMPLES)
-    check_integer("offset", s.offset, 0, 1, flag=True)
-
-
-
+@documented
 @dataclass(frozen=True, kw_only=True)
 class LinearScenario(_Scenario, Hardware):
     """Table 1 of the paper: linear oscillator, model and loop settings.
@@ -229,199 +257,145 @@ class LinearScenario(_Scenario, Hardware):
     m (100 → 120 ng) at t_sim/4, d (3.0e-5 → 4.0e-5 Ns/m) at t_sim/2 and
     c (30 → 25 N/m) at 3 t_sim/4.
 
-    Parameters
-    ----------
-    dt, t_sim : float
-        Sample time and simulation time in s. The number of samples is
-        ``round(t_sim / dt) + 1`` (samples t_0 ... t_N).
-    x0, v0 : float
-        Initial position (m) and velocity (m/s) of the plant.
-    m, d, c : float
-        Initial true mass (kg), damping (Ns/m), stiffness (N/m).
-    m_step, d_step, c_step : (float, float)
-        ``(fraction of t_sim, new value)`` of each step; fraction in [0, 1]
-        (a fraction of 1 or more means no step inside the run).
-    r, tau : float
-        Fading-memory factor and tolerance (Section 3.2): rows n = 0 ... N
-        with N the smallest integer > 4 such that r**N < tau.
-    conversion : {'zoh', 'tustin'}
-        ARX → (m, d, c) conversion: exact inversion of (5), or the paper's
-        Tustin approximation.
-    N_exc : int
-        Excitation update interval in samples.
-    eta : float
-        Frequency ratio Omega / omega_0 (paper: 1).
-    u_max : float or None
-        Largest force the controller commands, in N (an actuator limit it
-        knows); None: 10 x the nominal resonant force d_nom omega_0 x0
-        (covers the jump grid, `JUMP_GRID`).
-    delta_obs : float or None
-        Observer decay rate in 1/s; None follows ``obs_factor * delta``
-        with delta = d_f / (2 m_f) from the current estimates.
-    obs_factor : float
-        Multiple of the estimated delta used when `delta_obs` and
-        `obs_ratio` are None (the paper's Table 1: 10 delta).
-    obs_ratio : float or None
-        Observer decay rate as a multiple of the current omega_0 estimate
-        when `delta_obs` is None (default 0.43, the optimum of the delta_obs
-        study, docs/observer-tuning.md, "Observer tuning"; it follows omega_0 through jumps).
-        None: the paper's ``obs_factor * delta``, whose double pole at
-        0.08 omega_0 amplifies the observer error after a jump ~13-fold
-        (omega_0 / delta_obs) before it decays (docs/linear.md, "Jumps").
-    m_nom, d_nom, c_nom : float or None
-        Nominal parameters used until the first trusted estimate; None
-        takes the initial true value. Default: the lower ends of Table 1's
-        ranges (80 ng, 1.91e-5 Ns/m, 25 N/m), deliberately not the true
-        initial values: a loop started exactly in its own steady state has
-        no transient, and the ARX system is then nearly of rank 2 (cond
-        1e9-1e10, Section 5.1), which costs accuracy until the first step.
-    cutoff : float
-        Chebyshev low-pass cut-off as a fraction of the Nyquist frequency.
-    ripple : float
-        Pass-band ripple of the Chebyshev type-I filter in dB.
-    filter_order : int
-        Order of the Chebyshev filter.
-    energy_tol : float
-        Largest accepted relative energy-balance residual of an estimate.
-    N_energy : int
-        Window of the energy-balance check in samples.
-    trust_ratio : float
-        Estimates outside a factor trust_ratio of the nominal values are not
-        trusted (outlier guard).
-    se_max : float or None
-        Largest relative standard error of omega_0 and d (the estimator's
-        ``w0_se``, ``d_se``) of a trusted estimate; None: no such test
-        (`rtcontrol.blocks.safety.tracked_se`).
-    q_theta, r_floor, p0_theta : float
-        EKF baseline (`rtcontrol.blocks.ekf`): relative parameter random-walk
-        per oscillation period, measurement-noise floor relative to x0, and
-        initial relative parameter uncertainty.
-    L_max : int or None
-        Longest window of the output-error estimator (>= L; None: 2 L): in
-        steady state the window grows from L to L_max (docs/linear.md, "Jumps").
-    L, mu, kappa : int, float, float
-        Output-error estimator (`rtcontrol.estimators.output_error`, the
-        default ``estimator='oe'``): window in samples, damping per unit
-        noise-to-signal power ratio, and trust margin (valid if the fit RMS
-        is within 1 + kappa of the tracked noise floor).
-    aux, aux_level, aux_ratio, aux_step, N_aux : str, float, float, float, int
-        Identifiability excitation (`rtcontrol.blocks.controllers.controller`):
-        'none' (the paper), 'tone' (a second force component aux_level abs(F)
-        at aux_ratio Omega; measured: m and c within 1 % at 60 dB) or
-        'steps' (frequency ratio eta (1 +- aux_step), alternating every
-        N_aux updates). With 'none' only omega_0 and d are identifiable in
-        steady state (Section 5.1).
-    amp_gain : float
-        Amplitude regulation of the controller (`matching_excitation`): the
-        amplitude returns to the initial amplitude at the rate amp_gain *
-        delta (delta = d / 2m), the correcting force bounded by the resonant
-        force. 0 is the paper's law, which keeps whatever amplitude the
-        state has (a jump that lowers omega_0 can leave 1.4 x0).
-    observer : {'luenberger', 'none'}
-        'none': the paper's observer-free variant (Section 6, "a signal of
-        constant amplitude with time-varying frequency according to the
-        estimated system parameters"): the drive keeps the amplitude of its
-        first design and follows eta sqrt(c_f / m_f), phase-continuous, at
-        every update (`rtcontrol.blocks.controllers.free_excitation`); no state
-        estimate enters it. The observer still predicts y for the
-        innovation gate (sensor faults, `rtcontrol.blocks.gate`) unless ``gate``
-        is None. Needs ``aux='none'``; not with the PLL (it has its own
-        oscillator).
-    pll_k, pll_order, pll_ratio, pll_sync : float, int, float, int
-        PLL + AGC baseline (``estimator='pll'``, `rtcontrol.blocks.pll`): natural
-        frequency of its phase and amplitude loops in units of the nominal
-        half-bandwidth d_nom / 2 m_nom (default 10: a PLL slower than the
-        resonator cannot follow Table 1's steps), the lock-in's low-pass
-        sections (1-8) and their cut-off in units of that natural frequency,
-        and 1 to average the mixer over one drive period first (the sync
-        filter; 0: sections only).
     """
 
-    dt: float = 3.6e-6
-    t_sim: float = 3.6e-3
-    x0: float = 0.02
-    v0: float = 0.0
-    m: float = 100e-9
-    d: float = 3.0e-5
-    c: float = 30.0
-    m_step: tuple = (0.25, 120e-9)
-    d_step: tuple = (0.5, 4.0e-5)
-    c_step: tuple = (0.75, 25.0)
-    r: float = 0.8
-    tau: float = 2e-5
-    conversion: str = "zoh"
-    N_exc: int = 50
-    eta: float = 1.0
-    u_max: float | None = None
-    delta_obs: float | None = None
-    obs_factor: float = 10.0
-    obs_ratio: float | None = 0.43
-    m_nom: float | None = 80e-9
-    d_nom: float | None = 1.91e-5
-    c_nom: float | None = 25.0
-    cutoff: float = 0.075
-    ripple: float = 0.5
-    filter_order: int = 2
-    energy_tol: float = 0.05
-    N_energy: int = 25
-    trust_ratio: float = 10.0
-    se_max: float | None = None
-    q_theta: float = 0.05
-    r_floor: float = 1e-6
-    p0_theta: float = 0.5
-    L: int = _DEFAULT_L
-    L_max: int | None = None
-    mu: float = 500.0
-    kappa: float = 0.25
-    aux: str = "none"
-    aux_level: float = 0.5
-    aux_ratio: float = 0.8
-    aux_step: float = 0.005
-    N_aux: int = 1
-    amp_gain: float = 10.0
-    observer: str = "luenberger"
-    pll_k: float = 10.0
-    pll_order: int = 2
-    pll_ratio: float = 20.0
-    pll_sync: int = 1
+    dt: float = setting(3.6e-6, "s", Positive(),
+        "Sample time. A run has ``round(t_sim / dt) + 1`` samples (t_0 ... t_N).")
+    t_sim: float = setting(3.6e-3, "s", Positive(), "Simulation time.")
+    x0: float = setting(0.02, "m", Finite(), "Initial position of the plant.")
+    v0: float = setting(0.0, "m/s", Finite(), "Initial velocity of the plant.")
+    m: float = setting(100e-9, "kg", Positive(), "Initial true mass.")
+    d: float = setting(3.0e-5, "Ns/m", Positive(), "Initial true damping.")
+    c: float = setting(30.0, "N/m", Positive(), "Initial true stiffness.")
+    m_step: tuple = setting((0.25, 120e-9), "(1, kg)", _LINEAR_STEP, "``(fraction of t_sim, new value)`` of the step of m (a fraction of 1 or more: no step inside the run).")
+    d_step: tuple = setting((0.5, 4.0e-5), "(1, Ns/m)", _LINEAR_STEP, "``(fraction of t_sim, new value)`` of the step of d (a fraction of 1 or more: no step inside the run).")
+    c_step: tuple = setting((0.75, 25.0), "(1, N/m)", _LINEAR_STEP, "``(fraction of t_sim, new value)`` of the step of c (a fraction of 1 or more: no step inside the run).")
+    r: float = setting(0.8, "", Open(0, 1),
+        "Fading-memory factor of the ARX fit (Section 3.2): rows n = 0 ... N with N the "
+        "smallest integer > 4 such that r**N < tau.")
+    tau: float = setting(2e-5, "", Open(0, 1),
+        "Tolerance that sets the ARX fit's number of rows (see `r`).")
+    conversion: str = setting("zoh", "", Choice(CONVERSIONS),
+        "ARX to (m, d, c) conversion: 'zoh' the exact inversion of (5), 'tustin' the "
+        "paper's Tustin approximation.")
+    N_exc: int = setting(50, "samples", _IN_RUN, "Excitation update interval.")
+    # Omega / omega_0 near resonance, the loop's purpose (measured: eta =
+    # 1e-300 makes a NaN in the oe loop)
+    eta: float = setting(1.0, "", Positive(10.0, 0.1),
+        "Frequency ratio Omega / omega_0 (paper: 1).")
+    u_max: float | None = setting(None, "N", Positive(optional=True),
+        "Largest force the controller commands (an actuator limit it knows); None: 10 x "
+        "the nominal resonant force d_nom omega_0 x0 (covers the jump grid, `JUMP_GRID`).")
+    delta_obs: float | None = setting(None, "1/s", Positive(optional=True),
+        "Observer decay rate; None: the rule of `obs_ratio`, or of `obs_factor`.")
+    obs_factor: float = setting(10.0, "", Positive(),
+        "Observer decay rate as a multiple of the estimated delta = d_f / (2 m_f) when "
+        "`delta_obs` and `obs_ratio` are None (the paper's Table 1: 10 delta).")
+    obs_ratio: float | None = setting(0.43, "", Positive(optional=True),
+        "Observer decay rate as a multiple of the current omega_0 estimate when "
+        "`delta_obs` is None (the optimum of the delta_obs study, docs/observer-tuning.md; "
+        "it follows omega_0 through jumps). None: the paper's ``obs_factor * delta``, whose "
+        "double pole at 0.08 omega_0 amplifies the observer error after a jump about "
+        "omega_0 / delta_obs-fold before it decays (docs/linear.md, \"Jumps\").")
+    m_nom: float | None = setting(80e-9, "kg", Positive(optional=True),
+        "Nominal mass used until the first trusted estimate; None: the initial true value. "
+        "The defaults of m_nom, d_nom, c_nom are the lower ends of Table 1's ranges, "
+        "deliberately not the true initial values: a loop started exactly in its own "
+        "steady state has no transient, and the ARX system is then nearly of rank 2 "
+        "(Section 5.1), which costs accuracy until the first step.")
+    d_nom: float | None = setting(1.91e-5, "Ns/m", Positive(optional=True),
+        "Nominal damping used until the first trusted estimate (see `m_nom`).")
+    c_nom: float | None = setting(25.0, "N/m", Positive(optional=True),
+        "Nominal stiffness used until the first trusted estimate (see `m_nom`).")
+    cutoff: float = setting(0.075, "Nyquist", Open(0, 1),
+        "Cut-off of the estimates' Chebyshev low-pass as a fraction of the Nyquist "
+        "frequency.")
+    ripple: float = setting(0.5, "dB", Positive(MAX_RIPPLE_DB, MIN_RIPPLE_DB, "dB"),
+        "Pass-band ripple of the Chebyshev type-I filter.")
+    filter_order: int = setting(2, "", Integer(1, MAX_FILTER_ORDER),
+        "Order of the Chebyshev filter.")
+    energy_tol: float = setting(0.05, "", Positive(),
+        "Largest accepted relative energy-balance residual of an estimate.")
+    N_energy: int = setting(25, "samples", Integer(4, _samples, _RUN),
+        "Window of the energy-balance check.")
+    trust_ratio: float = setting(10.0, "", Custom(_check_above_one, "> 1"),
+        "Estimates outside a factor trust_ratio of the nominal values are not trusted "
+        "(outlier guard).")
+    se_max: float | None = setting(None, "", Positive(optional=True),
+        "Largest relative standard error of omega_0 and d (the estimator's ``w0_se``, "
+        "``d_se``) of a trusted estimate; None: no such test "
+        "(`rtcontrol.blocks.safety.tracked_se`).")
+    q_theta: float = setting(0.05, "", Positive(),
+        "EKF baseline (`rtcontrol.blocks.ekf`): relative parameter random walk per "
+        "oscillation period.")
+    r_floor: float = setting(1e-6, "x0", Positive(),
+        "EKF baseline: measurement-noise floor relative to x0.")
+    p0_theta: float = setting(0.5, "", Positive(),
+        "EKF baseline: initial relative parameter uncertainty.")
+    # a window longer than the run never fills; the default stays legal
+    # for short runs (the oe estimator then holds the nominal values)
+    L: int = setting(_DEFAULT_L, "samples", Integer(
+        10, lambda s: max(_samples(s), _DEFAULT_L), f"at most the run's samples or {_DEFAULT_L}"),
+        "Window of the output-error estimator (`rtcontrol.estimators.output_error`, the "
+        "default ``estimator='oe'``); the window after a jump grows back to L.")
+    L_max: int | None = setting(None, "samples", Integer(10, optional=True),
+        "Longest window of the output-error estimator (>= L; None: 2 L): in steady state "
+        "the window grows from L to L_max (docs/linear.md, \"Jumps\").")
+    mu: float = setting(500.0, "", Positive(),
+        "Damping of the output-error fit per unit noise-to-signal power ratio.")
+    kappa: float = setting(0.25, "", Positive(),
+        "Trust margin of the output-error fit: valid if its RMS is within 1 + kappa of "
+        "the tracked noise floor.")
+    aux: str = setting("none", "", Choice(AUX),
+        "Identifiability excitation (`rtcontrol.blocks.controllers.controller`): 'none' "
+        "(the paper), 'tone' (a second force component aux_level abs(F) at aux_ratio "
+        "Omega) or 'steps' (frequency ratio eta (1 +- aux_step), alternating every N_aux "
+        "updates). With 'none' only omega_0 and d are identifiable in steady state "
+        "(Section 5.1).")
+    aux_level: float = setting(0.5, "abs(F)", Positive(),
+        "Amplitude of the 'tone' excitation relative to the resonant force.")
+    aux_ratio: float = setting(0.8, "Omega", Positive(),
+        "Frequency of the 'tone' excitation relative to Omega.")
+    aux_step: float = setting(0.005, "", Open(0, 1),
+        "Relative frequency step of the 'steps' excitation.")
+    N_aux: int = setting(1, "updates", _IN_RUN,
+        "Excitation updates between the frequency steps of the 'steps' excitation.")
+    amp_gain: float = setting(10.0, "delta", NonNegative(),
+        "Amplitude regulation of the controller (`matching_excitation`): the amplitude "
+        "returns to the initial amplitude at the rate amp_gain * delta (delta = d / 2m), "
+        "the correcting force bounded by the resonant force. 0 is the paper's law, which "
+        "keeps whatever amplitude the state has (a jump that lowers omega_0 can leave "
+        "1.4 x0).")
+    observer: str = setting("luenberger", "", Choice(OBSERVERS),
+        "'luenberger' (Section 3.3), or 'none': the paper's observer-free variant "
+        "(Section 6, \"a signal of constant amplitude with time-varying frequency "
+        "according to the estimated system parameters\"): the drive keeps the amplitude "
+        "of its first design and follows eta sqrt(c_f / m_f), phase-continuous, at every "
+        "update (`rtcontrol.blocks.controllers.free_excitation`); no state estimate "
+        "enters it. The observer still predicts y for the innovation gate "
+        "(`rtcontrol.blocks.gate`) unless ``gate`` is None. 'none' needs ``aux='none'``; "
+        "not with the PLL (it has its own oscillator).")
+    pll_k: float = setting(10.0, "d_nom / 2 m_nom", Positive(),
+        "PLL + AGC baseline (``estimator='pll'``, `rtcontrol.blocks.pll`): natural "
+        "frequency of its phase and amplitude loops in units of the nominal "
+        "half-bandwidth (a PLL slower than the resonator cannot follow Table 1's steps).")
+    pll_order: int = setting(2, "sections", Integer(1, 8),
+        "PLL baseline: the lock-in's low-pass sections.")
+    pll_ratio: float = setting(20.0, "", Positive(),
+        "PLL baseline: the lock-in's cut-off in units of the loops' natural frequency.")
+    pll_sync: int = setting(1, "", Integer(0, 1, flag=True),
+        "PLL baseline: 1 averages the mixer over one drive period first (the sync "
+        "filter); 0: the sections only.")
 
     def __post_init__(self):
+        check_settings(self)
         n = _check_common(self)
-        # a window longer than the run never fills; the default stays legal
-        # for short runs (the oe estimator then holds the nominal values)
-        check_integer("L", self.L, 10, max(n, _DEFAULT_L),
-                      f"at most the run's samples or {_DEFAULT_L}")
-        check_choice("aux", self.aux, AUX)
-        check_choice("observer", self.observer, OBSERVERS)
         if self.observer == "none" and self.aux != "none":
             raise ValueError("observer='none' (the observer-free drive) needs "
                              f"aux='none'; got aux={self.aux!r}")
-        check_positive("aux_level", self.aux_level)
-        check_positive("aux_ratio", self.aux_ratio)
-        check_open_interval("aux_step", self.aux_step, 0, 1)
-        check_integer("N_aux", self.N_aux, 1, n, _RUN)
-        check_positive("mu", self.mu)
         if self.L_max is not None:
             check_integer("L_max", self.L_max, self.L)
-        check_nonnegative("amp_gain", self.amp_gain)
-        if self.obs_ratio is not None:
-            check_positive("obs_ratio", self.obs_ratio)
-        check_positive("kappa", self.kappa)
-        for name in ("m", "d", "c", "energy_tol"):
-            check_positive(name, getattr(self, name))
-        for name in self.parameters:
-            check_positive(f"{name}_step", getattr(self, f"{name}_step")[1])
-        for name in ("m_nom", "d_nom", "c_nom"):
-            if getattr(self, name) is not None:
-                check_positive(name, getattr(self, name))
-        check_open_interval("tau", self.tau, 0, 1)
-        check_choice("conversion", self.conversion, CONVERSIONS)
-        check_integer("N_energy", self.N_energy, 4, n, _RUN)
         _check_sampling(self)
-        if not float(self.trust_ratio) > 1:
-            raise ValueError(
-                f"trust_ratio must be > 1; got trust_ratio={self.trust_ratio!r}")
-        _check_ekf(self)
         _check_pll(self)
         self._check_memory(n)
 
@@ -508,10 +482,7 @@ class LinearScenario(_Scenario, Hardware):
 
 
 def _check_pll(s) -> None:
-    check_positive("pll_k", s.pll_k)
-    check_integer("pll_order", s.pll_order, 1, 8)
-    check_positive("pll_ratio", s.pll_ratio)
-    check_integer("pll_sync", s.pll_sync, 0, 1, flag=True)
+    """The lock-in's cut-off below the Nyquist frequency."""
     nom = s.nominal
     w_lp = s.pll_ratio * s.pll_k * nom["d"] / (2 * nom["m"])
     if not w_lp < math.pi / s.dt:
@@ -519,14 +490,6 @@ def _check_pll(s) -> None:
             "pll_ratio * pll_k * d_nom / (2 m_nom) (the lock-in's cut-off) must be "
             f"below the Nyquist frequency pi / dt = {math.pi / s.dt:.4g} rad/s; got "
             f"{w_lp:.4g} rad/s (pll_k={s.pll_k!r}, pll_ratio={s.pll_ratio!r})")
-
-
-def _check_ekf(s) -> None:
-    for name in ("q_theta", "r_floor", "p0_theta"):
-        check_positive(name, getattr(s, name))
-
-
-_RUN = "at most the run's samples"
 
 
 def _check_sampling(s) -> None:
@@ -555,63 +518,14 @@ def _check_sampling(s) -> None:
                              f"ratio); got {what}={d!r} (ratio {zeta:.3g})")
 
 
-def _check_step(name: str, step, positive: bool = False) -> None:
-    """A ``<name>_step`` setting: (FRACTION >= 0, finite VALUE), VALUE > 0 with
-    `positive`; anything else (a non-number included) is named."""
-    ok = isinstance(step, tuple) and len(step) == 2
-    if ok:
-        try:
-            frac, value = (float(v) for v in step)
-        except (TypeError, ValueError):
-            ok = False
-        else:
-            ok = (0 <= frac and math.isfinite(frac) and math.isfinite(value)
-                  and (value > 0 or not positive))
-    if not ok:
-        what = "VALUE > 0" if positive else "finite VALUE"
-        raise ValueError(f"{name}_step must be (FRACTION >= 0, {what}), on the command "
-                         f"line FRACTION,VALUE; got {name}_step={step!r}")
-
-
 def _check_common(s) -> int:
-    """Checks both tables share; return the number of samples."""
-    for name in ("dt", "t_sim", "obs_factor"):
-        check_positive(name, getattr(s, name))
-    # Omega / omega_0 near resonance, the loop's purpose (measured: eta =
-    # 1e-300 makes a NaN in the oe loop)
-    check_positive("eta", s.eta, 10.0, "", 0.1)
-    if s.u_max is not None:
-        check_positive("u_max", s.u_max)
-    if s.se_max is not None:
-        check_positive("se_max", s.se_max)
-    check_positive("ripple", s.ripple, MAX_RIPPLE_DB, "dB", MIN_RIPPLE_DB)
-    for name in ("x0", "v0"):
-        v = getattr(s, name)
-        if not math.isfinite(float(v)):
-            raise ValueError(f"{name} must be finite; got {name}={v!r}")
-        # the kernels square and multiply positions, forces and parameters
-        # (energies, window powers): 1e100 keeps such products finite
-        if not abs(float(v)) <= 1e100:
-            raise ValueError(f"{name} must be in [-1e+100, 1e+100]; got {name}={v!r}")
+    """Constraints between settings both tables share; return the number of
+    samples."""
     if s.x0 == 0 and s.v0 == 0:
         raise ValueError("x0 and v0 must not both be 0 (the loop keeps the present "
                          "amplitude, so there would be nothing to track); "
                          "got x0=0, v0=0")
-    for name in s.parameters:
-        _check_step(name, getattr(s, f"{name}_step"))
-    if s.delta_obs is not None:
-        check_positive("delta_obs", s.delta_obs)
-    check_open_interval("r", s.r, 0, 1)
-    check_open_interval("cutoff", s.cutoff, 0, 1)
-    check_integer("filter_order", s.filter_order, 1, MAX_FILTER_ORDER)
-    _check_hardware(s)
-    n = check_run_length(s.t_sim, s.dt)
-    if n < s.peak_window:
-        raise ValueError(
-            f"t_sim must span at least {s.peak_window} samples of dt={s.dt!r} "
-            f"(t_sim >= {(s.peak_window - 1) * s.dt:g}); got t_sim={s.t_sim!r}")
-    check_integer("N_exc", s.N_exc, 1, n, _RUN)
-    return n
+    return _samples(s)
 
 
 #: Largest D dt / substeps of the Duffing plant's RK4 step (its real-axis
@@ -624,6 +538,7 @@ RK4_LIMIT = 2.5
 WEIGHT_DEFAULTS = {"cosine": (200, 2), "smooth": (200, 5), "hann": (250, 5)}
 
 
+@documented
 @dataclass(frozen=True, kw_only=True)
 class DuffingScenario(_Scenario, Hardware):
     """Table 2 of the paper: modified Duffing oscillator (Section 4.4).
@@ -635,93 +550,80 @@ class DuffingScenario(_Scenario, Hardware):
     t_sim = 100.5. We keep N = 2400 steps of dt = 0.042, so t_sim = 100.8
     and both steps fall on sample points (800 and 1600).
 
-    Parameters
-    ----------
-    dt, t_sim, x0, v0 : float
-        Sample time, simulation time, initial state.
-    D, eps : float
-        Damping ratio and small parameter (known to the loop).
-    a2, a3 : float
-        Initial true quadratic and cubic coefficients.
-    a2_step, a3_step : (float, float)
-        ``(fraction of t_sim, new value)``.
-    M, N_rts, r, n_w, quadrature, weights, solver
-        Modulating-function estimator: samples per window, windows used,
-        fading factor, number of weighting functions, x-integral rule,
-        weighting-function family ('cosine': Table 2's w1, w2; 'smooth':
-        Hann**4-windowed harmonics; 'hann': Hann-windowed harmonics), row
-        combination ('ls': the paper's fading-weighted least squares;
-        'gls': generalised least squares with the rows' noise covariance,
-        see `modulating_plan`). Default: 'hann' with 'gls', and M, n_w
-        None: the family's own (`WEIGHT_DEFAULTS`, resolved at
-        construction: hann M = 250, n_w = 5; cosine Table 2's M = 200,
-        n_w = 2; M at most the run's samples), chosen by measurement at 60 dB on seeds 6-25 (docs/error-bars.md, "Error bars"; ``benchmarks/bench_duffing_defaults.py``): Table 2's
-        ``weights=cosine solver=ls`` misses a3 <= 1 % (1.37 %); runs on
-        the python-control driver (the compiled one has Table 2's cosine
-        least squares only).
-    N_exc, eta : int, float
-        Excitation update interval (samples) and frequency ratio.
-    u_max : float or None
-        Largest force the controller commands; None: unbounded (the
-        multi-harmonic law of Section 4.1 as printed).
-    excitation : {'exact', 'paper'}
-        Multi-harmonic law: exact substitution of x = xhat cos(theta) into
-        (6), or the paper's printed e^{2j theta}, e^{3j theta} form.
-    delta_obs, obs_factor
-        Observer decay rate; None follows obs_factor * D * omega_0 (= 1).
-    rate_max, cond_max : float
-        Critical rate of change of the estimates (per time unit) and largest
-        accepted condition number.
-    se_max : float or None
-        Largest relative standard error of a2 and a3 of a trusted estimate;
-        None: no such test (`rtcontrol.blocks.safety.tracked_se`).
-    a_max : float or None
-        Largest accepted abs(a2), abs(a3); None: the weak-nonlinearity bound
-        eps abs(a) A**2 <= 1/2 with A the initial amplitude (50 for Table 2).
-    cutoff, ripple, filter_order
-        Chebyshev low-pass of the estimates.
-    substeps : int
-        RK4 sub-steps per sample of the sampled plant.
-    q_theta, r_floor, p0_theta : float
-        EKF baseline: relative random walk of (a2, a3) per period (scale
-        (2, 3)), measurement-noise floor relative to x0, initial relative
-        uncertainty (the EKF starts at a2 = a3 = 0, like the estimator).
     """
 
-    dt: float = 0.042
-    t_sim: float = 100.8
-    x0: float = 1.0
-    v0: float = 0.0
-    D: float = 0.1
-    eps: float = 0.01
-    a2: float = 1.0
-    a3: float = 1.5
-    a2_step: tuple = (1 / 3, 3.0)
-    a3_step: tuple = (2 / 3, 4.5)
-    M: int | None = None
-    N_rts: int = 2
-    r: float = 0.8
-    n_w: int | None = None
-    quadrature: str = "simpson"
-    weights: str = "hann"
-    solver: str = "gls"
-    N_exc: int = 100
-    eta: float = 1.0
-    u_max: float | None = None
-    excitation: str = "exact"
-    delta_obs: float | None = None
-    obs_factor: float = 10.0
-    rate_max: float = 1.0
-    cond_max: float = 1e6
-    se_max: float | None = None
-    a_max: float | None = None
-    cutoff: float = 0.075
-    ripple: float = 0.5
-    filter_order: int = 2
-    substeps: int = 20
-    q_theta: float = 0.05
-    r_floor: float = 1e-6
-    p0_theta: float = 1.0
+    dt: float = setting(0.042, "time units", Positive(),
+        "Sample time (the loop is nondimensional: omega_0 = 1).")
+    t_sim: float = setting(100.8, "time units", Positive(), "Simulation time.")
+    x0: float = setting(1.0, "", Finite(), "Initial position of the plant.")
+    v0: float = setting(0.0, "", Finite(), "Initial velocity of the plant.")
+    D: float = setting(0.1, "", Positive(), "Damping ratio (known to the loop).")
+    eps: float = setting(0.01, "", Positive(),
+        "Small parameter of the nonlinearity (known to the loop).")
+    a2: float = setting(1.0, "", Finite(), "Initial true quadratic coefficient.")
+    a3: float = setting(1.5, "", Finite(), "Initial true cubic coefficient.")
+    a2_step: tuple = setting((1 / 3, 3.0), "(1, 1)", _STEP, "``(fraction of t_sim, new value)`` of the step of a2 (a fraction of 1 or more: no step inside the run).")
+    a3_step: tuple = setting((2 / 3, 4.5), "(1, 1)", _STEP, "``(fraction of t_sim, new value)`` of the step of a3 (a fraction of 1 or more: no step inside the run).")
+    M: int | None = setting(None, "samples", Integer(4, _samples, _RUN),
+        "Samples per window of the modulating-function estimator; None: the weighting "
+        "family's own (`WEIGHT_DEFAULTS`: hann 250, cosine Table 2's 200; at most the "
+        "run's samples).")
+    N_rts: int = setting(2, "windows", _IN_RUN,
+        "Windows the modulating-function estimator combines.")
+    r: float = setting(0.8, "", Open(0, 1),
+        "Fading factor of the modulating-function estimator's windows.")
+    n_w: int | None = setting(None, "", Integer(1, MAX_N_W),
+        "Number of weighting functions; None: the family's own (hann 5, cosine Table 2's "
+        "2).")
+    quadrature: str = setting("simpson", "", Choice(QUADRATURES),
+        "Rule of the x-integrals.")
+    weights: str = setting("hann", "", Choice(tuple(WEIGHT_DEFAULTS)),
+        "Weighting-function family: 'cosine' (Table 2's w1, w2), 'smooth' "
+        "(Hann**4-windowed harmonics), 'hann' (Hann-windowed harmonics). The default "
+        "'hann' with 'gls' was chosen by measurement at 60 dB (docs/error-bars.md, "
+        "``benchmarks/bench_duffing_defaults.py``); Table 2's ``weights=cosine "
+        "solver=ls`` runs on the compiled driver too, the others on python-control.")
+    solver: str = setting("gls", "", Choice(SOLVERS),
+        "Row combination: 'ls' the paper's fading-weighted least squares, 'gls' "
+        "generalised least squares with the rows' noise covariance (`modulating_plan`).")
+    N_exc: int = setting(100, "samples", _IN_RUN, "Excitation update interval.")
+    eta: float = setting(1.0, "", Positive(10.0, 0.1), "Frequency ratio Omega / omega_0.")
+    u_max: float | None = setting(None, "", Positive(optional=True),
+        "Largest force the controller commands; None: unbounded (the multi-harmonic law "
+        "of Section 4.1 as printed).")
+    excitation: str = setting("exact", "", Choice(FORMS),
+        "Multi-harmonic law: 'exact' substitution of x = xhat cos(theta) into (6), or "
+        "'paper' the printed e^{2j theta}, e^{3j theta} form.")
+    delta_obs: float | None = setting(None, "1/time unit", Positive(optional=True),
+        "Observer decay rate; None follows obs_factor * D * omega_0 (omega_0 = 1).")
+    obs_factor: float = setting(10.0, "", Positive(),
+        "Observer decay rate as a multiple of D omega_0 when `delta_obs` is None.")
+    rate_max: float = setting(1.0, "1/time unit", Positive(),
+        "Critical rate of change of the estimates of the safety logic.")
+    cond_max: float = setting(1e6, "", Positive(),
+        "Largest accepted condition number of an estimate.")
+    se_max: float | None = setting(None, "", Positive(optional=True),
+        "Largest relative standard error of a2 and a3 of a trusted estimate; None: no "
+        "such test (`rtcontrol.blocks.safety.tracked_se`).")
+    a_max: float | None = setting(None, "", Positive(optional=True),
+        "Largest accepted abs(a2), abs(a3); None: the weak-nonlinearity bound eps abs(a) "
+        "A**2 <= 1/2 with A the initial amplitude (50 for Table 2).")
+    cutoff: float = setting(0.075, "Nyquist", Open(0, 1),
+        "Cut-off of the estimates' Chebyshev low-pass as a fraction of the Nyquist "
+        "frequency.")
+    ripple: float = setting(0.5, "dB", Positive(MAX_RIPPLE_DB, MIN_RIPPLE_DB, "dB"),
+        "Pass-band ripple of the Chebyshev type-I filter.")
+    filter_order: int = setting(2, "", Integer(1, MAX_FILTER_ORDER),
+        "Order of the Chebyshev filter.")
+    substeps: int = setting(20, "", Integer(1, MAX_SUBSTEPS),
+        "RK4 sub-steps per sample of the sampled plant.")
+    q_theta: float = setting(0.05, "", Positive(),
+        "EKF baseline: relative random walk of (a2, a3) per period (scale (2, 3)).")
+    r_floor: float = setting(1e-6, "x0", Positive(),
+        "EKF baseline: measurement-noise floor relative to x0.")
+    p0_theta: float = setting(1.0, "", Positive(),
+        "EKF baseline: initial relative uncertainty (the EKF starts at a2 = a3 = 0, like "
+        "the estimator).")
 
     kind = "duffing"  # the loop (`rtcontrol.loops.registry.LOOPS`)
     parameters = ("a2", "a3")
@@ -745,28 +647,17 @@ class DuffingScenario(_Scenario, Hardware):
     peak_window = 200  # samples per resonance-amplitude window
 
     def __post_init__(self):
-        check_choice("weights", self.weights, tuple(WEIGHT_DEFAULTS))
+        check_settings(self, ("weights", "dt", "t_sim"))
         M, n_w = WEIGHT_DEFAULTS[self.weights]
         # settings left to the family; `replace` resolves them again
         object.__setattr__(self, "_defaulted", tuple(
             name for name in ("M", "n_w") if getattr(self, name) is None))
         if self.n_w is None:  # the family's own
             object.__setattr__(self, "n_w", n_w)
-        n = _check_common(self)
         if self.M is None:  # the family's own, at most the run
-            object.__setattr__(self, "M", min(M, n))
-        for name in ("D", "eps", "rate_max", "cond_max"):
-            check_positive(name, getattr(self, name))
-        if self.a_max is not None:
-            check_positive("a_max", self.a_max)
-        for name in ("a2", "a3"):
-            if not math.isfinite(float(getattr(self, name))):
-                value = getattr(self, name)
-                raise ValueError(f"{name} must be finite; got {name}={value!r}")
-        check_integer("M", self.M, 4, n, _RUN)
-        check_integer("N_rts", self.N_rts, 1, n, _RUN)
-        check_integer("n_w", self.n_w, 1, MAX_N_W)
-        check_integer("substeps", self.substeps, 1, MAX_SUBSTEPS)
+            object.__setattr__(self, "M", min(M, check_run_length(self.t_sim, self.dt)))
+        check_settings(self)
+        n = _check_common(self)
         # the plant's RK4 step is stable on the damping pole -D (large D) only
         # while D h <= 2.78 (RK4's real stability limit), h = dt / substeps
         h = self.dt / self.substeps
@@ -777,10 +668,6 @@ class DuffingScenario(_Scenario, Hardware):
             raise ValueError(f"D * dt / substeps must be <= {RK4_LIMIT} (the plant's "
                              f"RK4 step is unstable beyond); got D={self.D!r}, "
                              f"dt={self.dt!r}, substeps={self.substeps!r}: set {fix}")
-        check_choice("quadrature", self.quadrature, QUADRATURES)
-        check_choice("solver", self.solver, SOLVERS)
-        check_choice("excitation", self.excitation, FORMS)
-        _check_ekf(self)
         self._check_memory(n)
 
     def replace(self, **settings):
@@ -846,6 +733,7 @@ class DuffingScenario(_Scenario, Hardware):
 TWOMASS_MODES = ("1", "2", "1,2")
 
 
+@documented
 @dataclass(frozen=True, kw_only=True)
 class TwoMassScenario(_Scenario):
     """The two-mass system (`rtcontrol.mimo`): plant, steps and settings.
@@ -856,97 +744,73 @@ class TwoMassScenario(_Scenario):
     (c12 -20 %) at 2 t_sim / 3; every other ``<p>_step`` is (1.0, value):
     none inside the run.
 
-    Parameters
-    ----------
-    dt, t_sim : float
-        As `LinearScenario` (Table 1's dt).
-    x0 : float
-        Set point of each tracked mode's largest physical amplitude in m.
-    m1, m2, c1, c12, c2, d1, d2 : float
-        Initial true parameters.
-    m1_step ... d2_step : (float, float)
-        ``(fraction of t_sim, new value)``.
-    modes : {'1', '2', '1,2'}
-        The mode(s) the loop tracks and excites.
-    N_exc : int
-        Excitation update interval in samples.
-    L : int
-        Output-error window in samples (`rtcontrol.estimators.mimo_oe`).
-    obs_ratio : float
-        Observer decay rate per mode as a multiple of its frequency
-        (`rtcontrol.mimo.observer_gain`; the SISO default 0.43).
-    eta, amp_gain : float
-        Frequency ratio and amplitude gain of each mode's matching law
-        (`rtcontrol.blocks.controllers.matching_excitation`; as `LinearScenario`).
-    iters : int
-        Most Levenberg-Marquardt steps per window fit
-        (`rtcontrol.estimators.mimo_oe.oe_window_update`).
-    sigma_ref : float
-        Sensor noise in m at which identifiability is judged where the
-        residual is smaller (default: 60 dB, 1e-3 x0).
-    width : float
-        Relative prior width of each window fit around the estimate at the
-        window's noise (`rtcontrol.estimators.mimo_oe.oe_window_update`).
-    w_se_max, zeta_se_max : float
-        The model takes a fit only while every tracked mode's frequency and
-        damping ratio have relative standard errors at most these
-        (`rtcontrol.blocks.modal.ModalHoldSettings`).
-
     The loop: `rtcontrol.loops.twomass` (``rtcontrol run twomass``).
     """
 
-    dt: float = 3.6e-6
-    t_sim: float = 0.018
-    x0: float = 0.02
-    m1: float = 100e-9
-    m2: float = 120e-9
-    c1: float = 30.0
-    c12: float = 4.0
-    c2: float = 30.0
-    d1: float = 3e-5
-    d2: float = 3e-5
-    m1_step: tuple = (1 / 3, 110e-9)
-    m2_step: tuple = (1.0, 120e-9)
-    c1_step: tuple = (1.0, 30.0)
-    c12_step: tuple = (2 / 3, 3.2)
-    c2_step: tuple = (1.0, 30.0)
-    d1_step: tuple = (1.0, 3e-5)
-    d2_step: tuple = (1.0, 3e-5)
-    modes: str = "1,2"
-    N_exc: int = 50
-    L: int = 300
-    obs_ratio: float = 0.43
-    eta: float = 1.0
-    amp_gain: float = 10.0
-    iters: int = 20
-    sigma_ref: float = 2e-5
-    width: float = 0.05
-    w_se_max: float = 1e-3
-    zeta_se_max: float = 0.1
+    dt: float = setting(3.6e-6, "s", Positive(), "Sample time (Table 1's).")
+    t_sim: float = setting(0.018, "s", Positive(), "Simulation time.")
+    # squares of positions and forces stay finite (as LinearScenario's 1e100)
+    x0: float = setting(0.02, "m", Positive(1e100, 1e-100, "m"),
+        "Set point of each tracked mode's largest physical amplitude.")
+    m1: float = setting(100e-9, "kg", Positive(), "Initial true mass of mass 1.")
+    m2: float = setting(120e-9, "kg", Positive(), "Initial true mass of mass 2.")
+    c1: float = setting(30.0, "N/m", Positive(), "Initial true stiffness of spring 1 (mass 1 to ground).")
+    c12: float = setting(4.0, "N/m", Positive(), "Initial true stiffness of the coupling spring.")
+    c2: float = setting(30.0, "N/m", Positive(), "Initial true stiffness of spring 2 (mass 2 to ground).")
+    d1: float = setting(3e-5, "Ns/m", Positive(), "Initial true damping of damper 1.")
+    d2: float = setting(3e-5, "Ns/m", Positive(), "Initial true damping of damper 2.")
+    m1_step: tuple = setting((1 / 3, 110e-9), "(1, kg)", _POSITIVE_STEP,
+        "``(fraction of t_sim, new value)`` of the step of m1 (a fraction of 1 or more: no step inside the run).")
+    m2_step: tuple = setting((1.0, 120e-9), "(1, kg)", _POSITIVE_STEP,
+        "``(fraction of t_sim, new value)`` of the step of m2 (a fraction of 1 or more: no step inside the run).")
+    c1_step: tuple = setting((1.0, 30.0), "(1, N/m)", _POSITIVE_STEP,
+        "``(fraction of t_sim, new value)`` of the step of c1 (a fraction of 1 or more: no step inside the run).")
+    c12_step: tuple = setting((2 / 3, 3.2), "(1, N/m)", _POSITIVE_STEP,
+        "``(fraction of t_sim, new value)`` of the step of c12 (a fraction of 1 or more: no step inside the run).")
+    c2_step: tuple = setting((1.0, 30.0), "(1, N/m)", _POSITIVE_STEP,
+        "``(fraction of t_sim, new value)`` of the step of c2 (a fraction of 1 or more: no step inside the run).")
+    d1_step: tuple = setting((1.0, 3e-5), "(1, Ns/m)", _POSITIVE_STEP,
+        "``(fraction of t_sim, new value)`` of the step of d1 (a fraction of 1 or more: no step inside the run).")
+    d2_step: tuple = setting((1.0, 3e-5), "(1, Ns/m)", _POSITIVE_STEP,
+        "``(fraction of t_sim, new value)`` of the step of d2 (a fraction of 1 or more: no step inside the run).")
+    modes: str = setting("1,2", "", Choice(TWOMASS_MODES),
+        "The mode(s) the loop tracks and excites.")
+    N_exc: int = setting(50, "samples", _IN_RUN, "Excitation update interval.")
+    L: int = setting(300, "samples", Integer(20, _samples, _RUN),
+        "Output-error window (`rtcontrol.estimators.mimo_oe`).")
+    # the observer poles exp(-obs_ratio omega dt) stay placeable (measured:
+    # 20 places, 50 does not)
+    obs_ratio: float = setting(0.43, "", Positive(10.0),
+        "Observer decay rate per mode as a multiple of its frequency "
+        "(`rtcontrol.mimo.observer_gain`; the SISO default).")
+    # Omega / omega_i near resonance, as LinearScenario
+    eta: float = setting(1.0, "", Positive(10.0, 0.1),
+        "Frequency ratio of each mode's matching law "
+        "(`rtcontrol.blocks.controllers.matching_excitation`).")
+    amp_gain: float = setting(10.0, "delta", NonNegative(),
+        "Amplitude gain of each mode's matching law (as `LinearScenario`).")
+    iters: int = setting(20, "", Integer(1, 50),
+        "Most Levenberg-Marquardt steps per window fit "
+        "(`rtcontrol.estimators.mimo_oe.oe_window_update`).")
+    sigma_ref: float = setting(2e-5, "m", Positive(),
+        "Sensor noise at which identifiability is judged where the residual is smaller "
+        "(default: 60 dB, 1e-3 x0).")
+    width: float = setting(0.05, "", Positive(),
+        "Relative prior width of each window fit around the estimate at the window's "
+        "noise.")
+    w_se_max: float = setting(1e-3, "", Positive(),
+        "The model takes a fit only while every tracked mode's frequency has a relative "
+        "standard error at most this (`rtcontrol.blocks.modal.ModalHoldSettings`).")
+    zeta_se_max: float = setting(0.1, "", Positive(),
+        "The model takes a fit only while every tracked mode's damping ratio has a "
+        "relative standard error at most this.")
 
     kind = "twomass"
     parameters = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
     channels = ("1", "2")  # x1, x2 -> y1, y2
 
     def __post_init__(self):
-        # squares of positions and forces stay finite (as LinearScenario's 1e100)
-        check_positive("x0", self.x0, 1e100, "m", 1e-100)
-        for name in ("dt", "t_sim", "sigma_ref", "width", "w_se_max",
-                     "zeta_se_max", *self.parameters):
-            check_positive(name, getattr(self, name))
-        # Omega / omega_i near resonance, as LinearScenario
-        check_positive("eta", self.eta, 10.0, "", 0.1)
-        # the observer poles exp(-obs_ratio omega dt) stay placeable (measured:
-        # 20 places, 50 does not)
-        check_positive("obs_ratio", self.obs_ratio, 10.0)
-        check_nonnegative("amp_gain", self.amp_gain)
-        check_integer("iters", self.iters, 1, 50)
-        n = check_run_length(self.t_sim, self.dt)
-        for name in self.parameters:
-            _check_step(name, getattr(self, f"{name}_step"), positive=True)
-        check_choice("modes", self.modes, TWOMASS_MODES)
-        check_integer("N_exc", self.N_exc, 1, n, _RUN)
-        check_integer("L", self.L, 20, n, _RUN)
+        check_settings(self)
         from ..mimo import check_modes, twomass_matrices
 
         sched = self.schedule
