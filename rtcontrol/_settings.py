@@ -214,17 +214,19 @@ def _first_sentence(text: str) -> str:
 def default_text(value) -> str:
     """A default as the user types it: floats to 6 significant digits."""
     if isinstance(value, float):
-        return f"{value:.6g}"
+        return repr(value) if len(repr(value)) <= 8 else f"{value:.6g}"
     if isinstance(value, tuple):
         return "(" + ", ".join(default_text(v) for v in value) + ")"
     return repr(value)
 
 
 def _fields(cls) -> list:
-    """The fields of `cls`: its own first, then those of its bases (mixins)."""
-    own = set(vars(cls).get("__annotations__", {}))
-    fields = dataclasses.fields(cls)
-    return [f for f in fields if f.name in own] + [f for f in fields if f.name not in own]
+    """The fields of `cls`: its own first, then those of its bases (mixins) in
+    method resolution order."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    names = [n for klass in cls.__mro__ for n in vars(klass).get("__annotations__", {})
+             if n in fields]
+    return [fields[n] for n in dict.fromkeys(names)]
 
 
 def documented(cls):

@@ -666,6 +666,8 @@ def _sweep(args) -> int:
                        scenario=scenario, estimator=estimator, executor=executor,
                        workers=args.workers, out=args.out,
                        progress=None if not args.quiet else False)
+    for line in result.unsettled():  # a figure the user should not trust
+        print(f"note: {line}", file=sys.stderr)
     return _finish_study(args, result, [
         result.table(), f"  wrote {args.out}" + (f", {args.plot}" if args.plot else "")])
 

@@ -530,3 +530,17 @@ def test_plot_takes_steps_and_none_as_categories(x):
     labels = [lab.get_text() for lab in fig.axes[-1].get_xticklabels()]
     assert labels == (["0.25,1.1e-07", "0.25,1.3e-07"] if x == "m_step"
                       else ["none", "12"])
+
+
+def test_sweep_names_the_points_whose_segments_are_too_short(capsys):
+    """A PLL needs segments of several ms to settle: at t_sim = 1 ms (0.25 ms
+    segments) it never does, and the sweep says so; the oe estimator
+    settles within Table 1's segments and gets no note."""
+    short = sweep("linear", {"N_exc": [50]}, scenario=rtcontrol.LinearScenario(t_sim=1e-3),
+                  estimator="pll", workers=1, progress=False)
+    notes = short.unsettled()
+    assert len(notes) == 1 and notes[0].startswith("N_exc=50, estimator=pll, noise=0")
+    assert "raise t_sim" in notes[0]
+    table1 = sweep("linear", {"N_exc": [50]}, scenario=rtcontrol.LinearScenario(),
+                   estimator="oe", workers=1, progress=False)
+    assert table1.unsettled() == []

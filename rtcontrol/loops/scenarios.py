@@ -44,7 +44,7 @@ from .._validation import (
     check_unit_interval,
 )
 
-__all__ = ["JUMP_GRID", "DuffingScenario", "Hardware", "LinearScenario", "StepSchedule",
+__all__ = ["JUMP_GRID", "DuffingScenario", "Hardware", "LinearScenario", "LowPass", "StepSchedule",
            "TWOMASS_MODES", "TwoMassScenario"]
 
 #: The jump grid around Table 1: factors per parameter of one
@@ -197,6 +197,21 @@ _IN_RUN = Integer(1, _samples, _RUN)
 
 @documented
 @dataclass(frozen=True, kw_only=True)
+class LowPass:
+    """The safety logic's Chebyshev type-I low-pass of the estimates
+    (`rtcontrol.blocks.safety`), a mixin of both SISO scenarios."""
+
+    cutoff: float = setting(0.075, "Nyquist", Open(0, 1),
+        "Cut-off of the estimates' Chebyshev low-pass as a fraction of the Nyquist "
+        "frequency.")
+    ripple: float = setting(0.5, "dB", Positive(MAX_RIPPLE_DB, MIN_RIPPLE_DB, "dB"),
+        "Pass-band ripple of the Chebyshev type-I filter.")
+    filter_order: int = setting(2, "", Integer(1, MAX_FILTER_ORDER),
+        "Order of the Chebyshev filter.")
+
+
+@documented
+@dataclass(frozen=True, kw_only=True)
 class Hardware:
     """Faults of a real sensor and actuator, and the innovation gate.
 
@@ -250,7 +265,7 @@ class Hardware:
 
 @documented
 @dataclass(frozen=True, kw_only=True)
-class LinearScenario(_Scenario, Hardware):
+class LinearScenario(_Scenario, LowPass, Hardware):
     """Table 1 of the paper: linear oscillator, model and loop settings.
 
     All quantities in SI units. Defaults reproduce Section 3.4: steps of
@@ -307,13 +322,6 @@ class LinearScenario(_Scenario, Hardware):
         "Nominal damping used until the first trusted estimate (see `m_nom`).")
     c_nom: float | None = setting(25.0, "N/m", Positive(optional=True),
         "Nominal stiffness used until the first trusted estimate (see `m_nom`).")
-    cutoff: float = setting(0.075, "Nyquist", Open(0, 1),
-        "Cut-off of the estimates' Chebyshev low-pass as a fraction of the Nyquist "
-        "frequency.")
-    ripple: float = setting(0.5, "dB", Positive(MAX_RIPPLE_DB, MIN_RIPPLE_DB, "dB"),
-        "Pass-band ripple of the Chebyshev type-I filter.")
-    filter_order: int = setting(2, "", Integer(1, MAX_FILTER_ORDER),
-        "Order of the Chebyshev filter.")
     energy_tol: float = setting(0.05, "", Positive(),
         "Largest accepted relative energy-balance residual of an estimate.")
     N_energy: int = setting(25, "samples", Integer(4, _samples, _RUN),
@@ -540,7 +548,7 @@ WEIGHT_DEFAULTS = {"cosine": (200, 2), "smooth": (200, 5), "hann": (250, 5)}
 
 @documented
 @dataclass(frozen=True, kw_only=True)
-class DuffingScenario(_Scenario, Hardware):
+class DuffingScenario(_Scenario, LowPass, Hardware):
     """Table 2 of the paper: modified Duffing oscillator (Section 4.4).
 
     Nondimensional. Defaults: a2 1.0 -> 3.0 at t_sim/3, a3 1.5 -> 4.5 at
@@ -608,13 +616,6 @@ class DuffingScenario(_Scenario, Hardware):
     a_max: float | None = setting(None, "", Positive(optional=True),
         "Largest accepted abs(a2), abs(a3); None: the weak-nonlinearity bound eps abs(a) "
         "A**2 <= 1/2 with A the initial amplitude (50 for Table 2).")
-    cutoff: float = setting(0.075, "Nyquist", Open(0, 1),
-        "Cut-off of the estimates' Chebyshev low-pass as a fraction of the Nyquist "
-        "frequency.")
-    ripple: float = setting(0.5, "dB", Positive(MAX_RIPPLE_DB, MIN_RIPPLE_DB, "dB"),
-        "Pass-band ripple of the Chebyshev type-I filter.")
-    filter_order: int = setting(2, "", Integer(1, MAX_FILTER_ORDER),
-        "Order of the Chebyshev filter.")
     substeps: int = setting(20, "", Integer(1, MAX_SUBSTEPS),
         "RK4 sub-steps per sample of the sampled plant.")
     q_theta: float = setting(0.05, "", Positive(),

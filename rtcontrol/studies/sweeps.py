@@ -529,6 +529,25 @@ class SweepResult:
             out.append(head)
         return out
 
+    def unsettled(self) -> list:
+        """One line per point, estimator and noise whose estimates never
+        settled to 1 % within a segment for some (seed, step) pair: the
+        segments are too short for it at that t_sim (or it fails there)."""
+        groups: dict = {}
+        for r in self.rows:
+            key = tuple((c, r[c]) for c in (*self.settings, "estimator", "noise"))
+            steps = [v for k, v in r.items() if k.startswith("settle1_s")]
+            groups.setdefault(key, []).extend(steps)
+        lines = []
+        for key, steps in groups.items():
+            never = float(np.mean(np.isinf(steps))) if steps else 0.0
+            if never > 0:
+                where = ", ".join(f"{c}={_format(v)}" for c, v in key)
+                lines.append(f"{where}: did not settle to 1 % within a segment in "
+                             f"{100 * never:.0f} % of the (seed, step) pairs: the "
+                             "segments may be too short for it; raise t_sim")
+        return lines
+
     def table(self, metrics=None) -> str:
         """`summary` as aligned text."""
         rows = self.summary(metrics)
