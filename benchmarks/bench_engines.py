@@ -10,7 +10,7 @@ measured in-process as the difference of a long and a short run, divided
 by the difference of their sample counts, after compilation: the start-up
 (compilation, the first re-acquisition, building the plan) cancels, and so
 do the parameter steps (they sit at fractions of t_sim: both runs have the
-same steps). Best of `--repeat` (python-control: 1 long and 1 short run).
+same steps). Best of `--repeat` (python-control: best of 3 long and 3 short runs).
 Then the cost of one `rtcontrol.Tracker.step` call (issue 15: the loop
 without its plant, for an instrument): median over a whole Table 1 / Table 2
 run fed by the package's plant, Python call included, after one warm-up run.
@@ -53,7 +53,7 @@ def compiled_step_us(scenario, estimator, factor: int, repeat: int) -> float:
     return 1e6 * (long_s - short_s) / (long.n_steps - scenario.n_steps)
 
 
-def python_control_step_us(scenario, estimator, factor: int) -> float:
+def python_control_step_us(scenario, estimator, factor: int, repeat: int = 3) -> float:
     def run(sc):
         t0 = time.perf_counter()
         rt.simulate_run(sc, estimator=estimator, engine="python-control",
@@ -61,7 +61,10 @@ def python_control_step_us(scenario, estimator, factor: int) -> float:
         return time.perf_counter() - t0
 
     long = scenario.replace(t_sim=factor * scenario.t_sim)
-    return 1e6 * (run(long) - run(scenario)) / (long.n_steps - scenario.n_steps)
+    run(scenario)  # warm-up: imports, compiled kernels inside the blocks
+    short_s = min(run(scenario) for _ in range(repeat))
+    long_s = min(run(long) for _ in range(repeat))
+    return 1e6 * (long_s - short_s) / (long.n_steps - scenario.n_steps)
 
 
 def tracker_step_us(scenario, estimator) -> tuple[float, float]:
