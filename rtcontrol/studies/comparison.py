@@ -225,7 +225,7 @@ def _label(method: str, est: str, settings: dict, scenario) -> str:
     """The row's name: ``'<estimator>+free'`` wherever the drive is
     observer-free (the method's variant, or the scenario's ``observer``)."""
     free = settings.get("observer") == "none" or getattr(scenario, "observer", None) == "none"
-    return f"{est}+free" if free and est != "pll" else method
+    return f"{est}+free" if free and est in loop_kind(scenario).free else method
 
 
 def delta_obs_study(scenario, rates, *, duration: float | None = None,
