@@ -1,19 +1,21 @@
-"""Cost per closed-loop step of each loop on both engines (issue 14).
+"""Cost per closed-loop step of each loop on both engines.
 
 Run from the repository root::
 
     python benchmarks/bench_engines.py [--repeat 5]
 
-Per loop (Table 1 with the default ``oe`` and the paper's ``arx`` estimator,
-Table 2 with ``modulating``) and engine, the cost of one closed-loop step is
-measured in-process as the difference of a long and a short run, divided
-by the difference of their sample counts, after compilation: the start-up
+Per loop (Table 1 with the default ``oe`` and the paper's ``arx``
+estimator, Table 2 with ``modulating``, and the Duffing default: Hann
+weights, GLS) and engine, the cost of one closed-loop step is measured
+in-process as the difference of a long and a short run, divided by the
+difference of their sample counts, after compilation: the start-up
 (compilation, the first re-acquisition, building the plan) cancels, and so
 do the parameter steps (they sit at fractions of t_sim: both runs have the
-same steps). Best of `--repeat` (python-control: best of 3 long and 3 short runs).
-Then the cost of one `rtcontrol.Tracker.step` call (issue 15: the loop
-without its plant, for an instrument): median over a whole Table 1 / Table 2
-run fed by the package's plant, Python call included, after one warm-up run.
+same steps). Best of `--repeat` (python-control: best of 3 long and 3
+short runs). Then the cost of one `rtcontrol.Tracker.step` call (the loop
+without its plant, for an instrument): median, 90th and 99th percentile
+over a whole run fed by the package's plant, Python call included, after
+one warm-up run.
 Also: ``rtcontrol --help`` and an argument error, wall clock in a child
 process (best of 3), and whether ``import rtcontrol`` loads
 ``matplotlib.pyplot`` or ``control``.
@@ -67,8 +69,8 @@ def python_control_step_us(scenario, estimator, factor: int, repeat: int = 3) ->
     return 1e6 * (long_s - short_s) / (long.n_steps - scenario.n_steps)
 
 
-def tracker_step_us(scenario, estimator) -> tuple[float, float]:
-    """Median and 90th percentile µs of `Tracker.step`, fed the plant."""
+def tracker_step_us(scenario, estimator) -> tuple[float, float, float]:
+    """Median, 90th and 99th percentile µs of `Tracker.step`, fed the plant."""
     from rtcontrol.plants import PlantSettings, duffing_rk4
     from rtcontrol.sampling import oscillator_zoh, zoh_step
 
@@ -89,7 +91,8 @@ def tracker_step_us(scenario, estimator) -> tuple[float, float]:
             else:
                 Phi, Gamma = oscillator_zoh(*p, scenario.dt)
                 x = zoh_step(Phi, Gamma, x, u)
-    return 1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 90))
+    return (1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 90)),
+            1e6 * float(np.percentile(times, 99)))
 
 
 def _child_s(args) -> float:
@@ -107,24 +110,29 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     print(f"Python {platform.python_version()}, control {ct.__version__}, numpy "
           f"{np.__version__}, numba {'yes' if HAVE_NUMBA else 'no (interpreted)'}")
-    rows = [("linear", "oe", rt.LinearScenario(), 5, 1.0 / 3.0),
-            ("linear", "arx", rt.LinearScenario(), 10, 1.0 / 3.0),
-            ("duffing", "modulating", rt.DuffingScenario.table_2(), 5, 0.2)]
+    # (loop, label, estimator, scenario, long/short factor, python-control share)
+    rows = [("linear", "oe", "oe", rt.LinearScenario(), 5, 1.0 / 3.0),
+            ("linear", "arx", "arx", rt.LinearScenario(), 10, 1.0 / 3.0),
+            ("duffing", "modulating", "modulating", rt.DuffingScenario.table_2(), 5, 0.2),
+            ("duffing", "default", "modulating", rt.DuffingScenario(), 3, 0.2)]
     print(f"{'loop':<9}{'estimator':<12}{'compiled µs':>12}{'/ budget':>9}"
           f"{'python-control µs':>19}{'ratio':>8}")
-    for loop, est, sc, factor, pc_share in rows:
+    for loop, label, est, sc, factor, pc_share in rows:
         fast = compiled_step_us(sc, est, factor, a.repeat)
         short = sc.replace(t_sim=pc_share * sc.t_sim)
         pc = python_control_step_us(short, est, 3)
-        print(f"{loop:<9}{est:<12}{fast:12.2f}{fast / BUDGET_US:9.2f}{pc:19.1f}"
+        print(f"{loop:<9}{label:<12}{fast:12.2f}{fast / BUDGET_US:9.2f}{pc:19.1f}"
               f"{pc / fast:8.0f}")
-    print(f"{'Tracker.step':<21}{'median µs':>10}{'p90 µs':>9}  (goal <= 25 µs compiled)")
-    for loop, est, sc in (("linear", "oe", rt.LinearScenario()),
-                          ("linear", "arx", rt.LinearScenario()),
-                          ("duffing", "modulating", rt.DuffingScenario.table_2()),
-                          ("linear", "ekf", rt.LinearScenario())):
-        med, p90 = tracker_step_us(sc, est)
-        print(f"{loop + ' ' + est:<21}{med:10.1f}{p90:9.1f}")
+    print(f"{'Tracker.step':<21}{'median µs':>10}{'p90 µs':>9}{'p99 µs':>9}"
+          "  (goal <= 25 µs compiled)")
+    for loop, label, est, sc in (("linear", "oe", "oe", rt.LinearScenario()),
+                                 ("linear", "arx", "arx", rt.LinearScenario()),
+                                 ("duffing", "modulating", "modulating",
+                                  rt.DuffingScenario.table_2()),
+                                 ("duffing", "default", "modulating", rt.DuffingScenario()),
+                                 ("linear", "ekf", "ekf", rt.LinearScenario())):
+        med, p90, p99 = tracker_step_us(sc, est)
+        print(f"{loop + ' ' + label:<21}{med:10.1f}{p90:9.1f}{p99:9.1f}")
     help_s = _child_s(["rtcontrol", "--help"])
     bad_s = _child_s(["rtcontrol", "run", "linear", "--set", "L=abc"])
     out = subprocess.run([sys.executable, "-X", "importtime", "-c", "import rtcontrol"],

@@ -71,6 +71,17 @@ def jit(fn):
     return _numba.njit(cache=True, nogil=True)(fn)
 
 
+def jit_sums(fn):
+    """`jit` with the sums of the kernel reassociated (numba's ``fastmath``
+    flags 'reassoc' and 'contract' only: NaN and inf keep their meaning), so
+    that its dot products vectorise. The result is fixed by the compiled
+    code, the same for every caller; the interpreted form sums in order (the
+    two agree to rounding)."""
+    if _numba is None:
+        return fn
+    return _numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})(fn)
+
+
 def jit_inline(fn):
     """`jit`, and inlined into compiled callers (numba's ``inline='always'``):
     for a per-sample kernel called from a loop, where the call itself (its

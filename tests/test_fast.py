@@ -238,10 +238,11 @@ def test_resolve_engine_errors():
         resolve_engine("fast", "linear", "ekf")
     with pytest.raises(ValueError, match="engine must be one of"):
         resolve_engine("numba")
-    smooth = rt.DuffingScenario(weights="smooth")
-    assert resolve_engine("auto", "duffing", "modulating", smooth) == "python-control"
-    with pytest.raises(ValueError, match="weights='smooth'"):
-        resolve_engine("fast", "duffing", "modulating", smooth)
+    # every weighting family and solver of the modulating estimator is compiled
+    for weights in ("cosine", "smooth", "hann"):
+        for solver in ("ls", "gls"):
+            sc = rt.DuffingScenario(weights=weights, solver=solver)
+            assert resolve_engine("auto", "duffing", "modulating", sc) == "fast"
 
 
 # ---------------------------------------------------------------------------
@@ -437,8 +438,11 @@ def test_drivers_agree_on_table_1(estimator, noise, seed):
 
 @pytest.mark.parametrize("noise, seed", [(0.0, None), (SNR_60, 7)],
                          ids=["noise-free", "60dB"])
-def test_drivers_agree_on_table_2(noise, seed):
-    sc = rt.DuffingScenario.table_2()
+@pytest.mark.parametrize("scenario", [rt.DuffingScenario.table_2(), rt.DuffingScenario(),
+                                      rt.DuffingScenario(weights="smooth", solver="ls", offset=1)],
+                         ids=["table-2", "default-hann-gls", "smooth-ls-offset"])
+def test_drivers_agree_on_table_2(scenario, noise, seed):
+    sc = scenario
     noise *= sc.amplitude
     a = rt.simulate_run(sc, engine="python-control", noise=noise, seed=seed,
                         progress=False)

@@ -314,3 +314,40 @@ def test_hann_weights_satisfy_8():
     exact = [scipy.integrate.quad(lambda s, c=c: hann(s) * c(s), -8.4, 0,
                                   limit=200)[0] for c in carriers]
     np.testing.assert_allclose(Wu.sum(axis=1), exact, atol=1e-12)
+
+
+@pytest.mark.parametrize("weights, solver, M, n_w", [
+    ("cosine", "ls", 200, 2), ("hann", "gls", 250, 5), ("smooth", "ls", 200, 5),
+    ("hann", "ls", 250, 5)])
+def test_compiled_window_fit_equals_its_numpy_steps(duffing_data, weights, solver, M, n_w):
+    """The window kernel (`modulating_fit`, every block and driver) against the
+    fit composed of its NumPy steps: rows, fading least squares, the rows'
+    covariance at the pilot, GLS, the covariance of the estimate. Noisy
+    window (60 dB), so the covariance is not degenerate. Tolerance: both
+    factor the same column-scaled rows (cond <= 1e5 here, printed by the
+    assert) by different code paths, so they agree to about cond * eps."""
+    from rtcontrol.estimators._sliding import noise_variance
+    from rtcontrol.estimators.modulating import gls_covariance, ls_covariance, modulating_fit
+
+    u, y = duffing_data
+    y = y + 1e-3 * np.random.default_rng(5).standard_normal(y.size)
+    plan = modulating_plan(duffing_model(0.1, 0.01), DT, M=M, N_rts=2, n_w=n_w,
+                           weights=weights, solver=solver)
+    L = plan.window
+    yw, uw = y[100:100 + L], u[100:100 + L]
+    blocks = [modulating_rows(yw[i:i + M + 1], uw[i:i + M + 1], plan) for i in range(2)]
+    A = np.vstack([a for a, _ in blocks])
+    b = np.concatenate([c for _, c in blocks])
+    theta, cond = weighted_lstsq(A, b, plan.weights)
+    C = modulating_covariance(yw, plan, theta)
+    sigma2 = noise_variance(yw)
+    if solver == "ls":
+        cov = sigma2 * ls_covariance(A, plan.weights, C)
+    else:
+        theta, cond = gls_lstsq(A, b, C)
+        cov = sigma2 * gls_covariance(A, C)
+    got_theta, got_cond, got_cov = modulating_fit(yw, uw, plan)
+    assert cond < 1e5, cond
+    np.testing.assert_allclose(got_theta, theta, rtol=1e-9)
+    np.testing.assert_allclose(got_cond, cond, rtol=1e-9)
+    np.testing.assert_allclose(got_cov, cov, rtol=1e-7, atol=1e-9 * np.abs(cov).max())

@@ -477,6 +477,9 @@ def sliding_step(x, yk, uk, p) -> None:
                 x[iR + n_prev - blk + i * (n_unk + 1) + col] = rows[i, col]
 
 
+SlidingPlan.kernel = sliding_step  # the in-place update `plan_update` runs
+
+
 @jit
 def sliding_update(x, yk, uk, p):
     """Update function of the block: `sliding_step` on a copy of the state."""

@@ -73,13 +73,13 @@ from ._fading import scaled_svd, weighted_lstsq
 from ._se import SE_UNBOUNDED, bounded_se
 from ._sliding import (
     noise_variance,
-    sliding_outputs,
     sliding_plan,
     sliding_state_size,
+    sliding_step,
     sliding_sweep,
-    sliding_update,
 )
-from ._window import sliding_estimates, window_estimator
+from ._window import sliding_estimates
+from ._window_fit import window_fit, window_fit_plan, window_fit_state_size, window_fit_step
 
 __all__ = [
     "ModulatingSettings",
@@ -239,6 +239,12 @@ class ModulatingPlan:
     def window(self) -> int:
         """Samples of y and u the estimator needs: M + N_rts."""
         return self.M + self.N_rts
+
+    @functools.cached_property
+    def kernel(self):
+        """The `WindowFitPlan` of the compiled window fit
+        (`rtcontrol.estimators._window_fit`)."""
+        return window_fit_plan(self)
 
 
 def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
@@ -442,14 +448,8 @@ def modulating_solve(y, u, plan: ModulatingPlan):
     which the row covariance (`modulating_covariance`) is evaluated, then
     `gls_lstsq` gives the estimate (one step, no iteration).
     """
-    M, n = plan.M, plan.N_rts
-    blocks = [modulating_rows(y[i:i + M + 1], u[i:i + M + 1], plan) for i in range(n)]
-    A = np.vstack([a for a, _ in blocks])
-    b = np.concatenate([b for _, b in blocks])
-    theta, cond = weighted_lstsq(A, b, plan.weights)
-    if plan.solver == "ls" or not np.all(np.isfinite(theta)):
-        return theta, cond
-    return gls_lstsq(A, b, modulating_covariance(y, plan, theta))
+    theta, cond, _ = modulating_fit(y, u, plan)
+    return theta, cond
 
 
 def _pinv(svd):
@@ -530,23 +530,14 @@ def modulating_fit(y, u, plan: ModulatingPlan):
     O(sigma**2) bias of the x**2, x**3 integrals is not a spread and is
     left out. sigma**2 is estimated from the window, `noise_variance`
     (tests/test_se_modulating.py measures its bias and spread).
+
+    The fit is the compiled kernel `rtcontrol.estimators._window_fit.window_fit`
+    (the blocks and the compiled driver run the same); `modulating_rows`,
+    `modulating_covariance`, `ls_covariance`, `gls_lstsq` and
+    `gls_covariance` are its steps in NumPy.
     """
-    M, n = plan.M, plan.N_rts
-    blocks = [modulating_rows(y[i:i + M + 1], u[i:i + M + 1], plan) for i in range(n)]
-    A = np.vstack([a for a, _ in blocks])
-    b = np.concatenate([b for _, b in blocks])
-    theta, cond = weighted_lstsq(A, b, plan.weights)
-    n_p = A.shape[1]
-    if not np.all(np.isfinite(theta)):
-        return theta, cond, np.full((n_p, n_p), np.nan)
-    sigma2 = noise_variance(np.ascontiguousarray(y, dtype=float))
-    C = modulating_covariance(y, plan, theta)
-    if plan.solver == "ls":
-        return theta, cond, sigma2 * ls_covariance(A, plan.weights, C)
-    theta, cond = gls_lstsq(A, b, C)
-    if not np.all(np.isfinite(theta)):
-        return theta, cond, np.full((n_p, n_p), np.nan)
-    return theta, cond, sigma2 * gls_covariance(A, C)
+    return window_fit(np.ascontiguousarray(y, dtype=float),
+                      np.ascontiguousarray(u, dtype=float), plan.kernel)
 
 
 def _estimate(y, u, plan):
@@ -629,28 +620,33 @@ def modulating_estimator(
                                        solver=solver))
     outputs, n_p = _output_names(model), len(model.unknowns)
     if weights != "cosine" or solver != "ls":  # the sliding sums: cosine, ls
-        est = window_estimator(dt, plan.window, lambda yw, uw: _outputs(yw, uw, plan),
-                               outputs, name=name, kwargs=kwargs)
-        # the window block's outputs read 0 before the first solve
-        return ct.nlsys(est.updfcn,
-                        lambda t, x, u, p: _guard_se(est.outfcn(t, x, u, p), n_p),
-                        inputs=est.input_labels, outputs=est.output_labels,
-                        states=est.state_labels, dt=est.dt, name=est.name,
-                        params=est.params)
-    sp = _sliding(plan, model, dt, quadrature)
-    args, n_x, n_out = sp.args(), sliding_state_size(sp), len(outputs)
+        wp = plan.kernel
+        n_x, step, labels = (window_fit_state_size(wp), window_fit_step,
+                             _window_state_labels(plan.window, outputs, n_p))
+    else:
+        wp = _sliding(plan, model, dt, quadrature)
+        n_x, step = sliding_state_size(wp), sliding_step
+        labels = _sliding_state_labels(plan.window, n_x, outputs, n_p)
+    n_out = len(outputs)
 
     def updfcn(t, x, u, params):
-        return sliding_update(np.asarray(x, float), float(u[0]), float(u[1]), *args)
+        xn = np.array(x, dtype=float)
+        step(xn, float(u[0]), float(u[1]), wp)
+        return xn
 
     def outfcn(t, x, u, params):  # a zero initial state reads SE_UNBOUNDED
         return _guard_se(x[n_x - n_out:], n_p)
 
     kwargs.setdefault("inputs", ["y", "u"])
     kwargs.setdefault("outputs", outputs)
-    return ct.nlsys(updfcn, outfcn, dt=dt, name=name,
-                    states=_sliding_state_labels(plan.window, n_x, outputs, n_p),
-                    **kwargs)
+    return ct.nlsys(updfcn, outfcn, dt=dt, name=name, states=labels, **kwargs)
+
+
+def _window_state_labels(L: int, outputs, n_p: int) -> list:
+    """The window fit's state (`window_fit_step`): windows of y and u (L
+    each, oldest first), count, cov (n_p x n_p, row major), outputs."""
+    return ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
+            + ["count"] + [f"cov[{j}]" for j in range(n_p * n_p)] + list(outputs))
 
 
 def _sliding_state_labels(L: int, n_x: int, outputs, n_p: int) -> list:
@@ -719,14 +715,26 @@ class ModulatingSettings:
 
     @functools.cached_property
     def sliding(self):
-        """The `SlidingPlan` of the compiled kernel (cosine weights only)."""
+        """The `SlidingPlan` of the sliding kernel (cosine weights, plain least
+        squares)."""
         model = self.model
         plan = _check_rows(modulating_plan(model, self.dt, **self._options()))
         return _sliding(plan, model, self.dt, self.quadrature)
 
+    @functools.cached_property
+    def window(self):
+        """The `WindowFitPlan` of the window fit (every other family and solver)."""
+        return _check_rows(modulating_plan(self.model, self.dt, **self._options())).kernel
+
+    @property
+    def plan(self):
+        """The kernel plan the block runs: `sliding`, or `window`."""
+        return self.sliding if self.sliding_kernel else self.window
+
     def args(self) -> tuple:
-        """Arguments of `sliding_update` / `sliding_step` after (x, y, u)."""
-        return self.sliding.args()
+        """Arguments of the update kernel after (x, y, u): its plan
+        (`sliding_step` or `window_fit_step`, in place)."""
+        return (self.plan,)
 
     @property
     def sliding_kernel(self) -> bool:
@@ -741,8 +749,9 @@ class ModulatingSettings:
     @property
     def n_outputs(self) -> int:
         """Outputs (theta..., cond, valid, theta_se...) of the model's
-        unknowns: the last entries of the state (`sliding_step`)."""
-        return sliding_outputs(self.sliding)
+        unknowns: the last entries of the state (`sliding_step`,
+        `window_fit_step`)."""
+        return 2 * len(self.model.unknowns) + 2
 
     def input_labels(self) -> list:
         """The sensed y and the force u."""
@@ -754,20 +763,17 @@ class ModulatingSettings:
         return _output_names(duffing_model(self.D, self.eps))
 
     def initial_state(self, scenario=None) -> np.ndarray:
-        """Zeros; for the sliding kernel the covariance's diagonal and the SEs
-        at SE_UNBOUNDED (the window block reads those from a zero state)."""
-        if not self.sliding_kernel:
-            return np.zeros(self.state_size)
-        sp = self.sliding
-        return _sliding_initial_state(sliding_state_size(sp), len(self.model.unknowns))
+        """Zeros, with the covariance's diagonal and the SEs at SE_UNBOUNDED
+        (not valid yet)."""
+        return _sliding_initial_state(self.state_size, len(self.model.unknowns))
 
     def state_labels(self) -> list:
-        """The sliding kernel's layout (`sliding_step`), or the window
-        block's: the windows of y and u, the count, the outputs."""
+        """The sliding kernel's layout (`sliding_step`), or the window fit's
+        (`window_fit_step`): the windows of y and u, the count, cov, the
+        outputs."""
+        outputs, n_p = _output_names(self.model), len(self.model.unknowns)
         if not self.sliding_kernel:
-            L = self.M + self.N_rts
-            return ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
-                    + ["count"] + self.output_labels())
+            return _window_state_labels(self.M + self.N_rts, outputs, n_p)
         sp = self.sliding
         return _sliding_state_labels(sp.M + sp.N_rts, sliding_state_size(sp),
                                      _output_names(self.model), sp.n_unk)
@@ -778,24 +784,12 @@ class ModulatingSettings:
         est = modulating_estimator(self.dt, self.model, name=name, **self._options())
         if not self.offset:
             return est
-        names = self.output_labels()
-        if (self.weights, self.solver) != ("cosine", "ls"):  # the window solve
-            plan = _check_rows(modulating_plan(self.model, self.dt, **self._options()))
-            win = window_estimator(self.dt, plan.window,
-                                   lambda yw, uw: _offset_window_outputs(
-                                       yw, uw, plan, float(self.eps)),
-                                   names, name=name, kwargs={})
-            return ct.nlsys(win.updfcn,
-                            _quiet(lambda t, x, u, p: _guard_se(win.outfcn(t, x, u, p),
-                                                                2)),
-                            inputs=win.input_labels, outputs=names,
-                            states=win.state_labels, dt=win.dt, name=name)
         out_args = self.output_args()
         return ct.nlsys(est.updfcn,
                         _quiet(lambda t, x, u, p: duffing_estimates(
                             np.asarray(x, float), *out_args)),
                         inputs=est.input_labels,
-                        outputs=names, states=est.state_labels, dt=est.dt,
+                        outputs=self.output_labels(), states=est.state_labels, dt=est.dt,
                         name=name)
 
 
@@ -835,16 +829,6 @@ def offset_outputs(theta, cond: float, valid: float, cov, eps: float):
     out[4] = bounded_se(math.sqrt(var)) if var >= 0 else SE_UNBOUNDED
     out[5] = bounded_se(math.sqrt(cov[2, 2])) if cov[2, 2] >= 0 else SE_UNBOUNDED
     return out
-
-
-def _offset_window_outputs(y, u, plan, eps):
-    """`offset_outputs` of the window solve (`modulating_fit`)."""
-    theta, cond, cov = modulating_fit(y, u, plan)
-    valid = 1.0 if np.all(np.isfinite(theta)) else 0.0
-    if not valid:
-        return offset_outputs(np.zeros(4), 0.0, 0.0, np.zeros((4, 4)), eps)
-    return offset_outputs(theta, cond if math.isfinite(cond) else 0.0, valid,
-                          np.where(np.isfinite(cov), cov, SE_UNBOUNDED), eps)
 
 
 @jit

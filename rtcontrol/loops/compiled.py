@@ -6,7 +6,7 @@ loop over the samples calls, in the order ``input_output_response``
 evaluates them (all outputs from the states, then every update), the
 *same* kernels the blocks call, with the arguments their settings objects
 give: `zoh_step` / `oscillator_zoh` or `duffing_rk4` for the plant,
-`oe_update`, `arx_update` or `sliding_step` for the estimator (or
+`oe_update`, `arx_update`, `sliding_step` or `window_fit_step` for the estimator (or
 `pll_signals` / `pll_update` for the PLL baseline in place of estimator,
 safety, observer and controller),
 `energy_hold_update` or `rate_hold_update` and `hold_output` for the safety logic, `luenberger_update` or
@@ -43,7 +43,6 @@ from .results import TrackingResult
 from .assembly import INSTRUMENT, loop_parts
 from ..blocks.controllers import controller_output, duffing_update, matching_update
 from ..errors import SimulationError, check_finite_signals
-from ..estimators._sliding import sliding_step
 from ..estimators.modulating import duffing_estimates
 from .python_control import LOOP_INPUTS, _progress
 from ..blocks.observers import high_gain_update, luenberger_update
@@ -226,7 +225,7 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, plan, out):
     xhat, vhat = xo[xv[0]], xo[xv[1]]
     y_used, ok, y_fit = _gate(y, xg, xhat, plan.gate)
     _write_signals(out, pos, u, xhat, vhat, est, filt, saturated(u, *plan.actuator), ok)
-    sliding_step(xe, y_fit, u, plan.estimator[0])  # in place: the rings are not copied
+    plan_update(xe, y_fit, u, plan.estimator[0])  # in place: the windows are not copied
     cand = _pick(est, hat)
     valid, cond = est[i_valid], est[i_cond]  # the rate rule reads cond
     xs[:] = rate_hold_update(xs, y_fit, u, cand, valid, cond,
@@ -553,8 +552,9 @@ def simulate_duffing_fast(
     record_states: bool = True,
 ) -> TrackingResult:
     """Simulate the Duffing loop (Table 2, modulating estimator) with the
-    compiled driver; see `simulate_linear_fast`. Needs ``weights='cosine'``
-    and ``solver='ls'`` (the sliding integrals); same signals as
+    compiled driver; see `simulate_linear_fast`. Every weighting family and
+    solver (Table 2's cosines with least squares by the sliding integrals,
+    the others by a window solve per sample); same signals as
     `simulate_duffing`."""
     scenario = DuffingScenario() if scenario is None else scenario
     return _simulate_fast(scenario, "modulating", noise=noise, seed=seed,

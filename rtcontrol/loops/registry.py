@@ -289,7 +289,6 @@ LOOPS = {
         reported=("a2", "a3"), peak_band=(0.8, 1.2),
         kernels={"modulating": ("loops.compiled:_duffing_run", "loops.compiled:_duffing_sample",
                                 "loops.compiled:_duffing_args")},
-        compiled_settings=(("weights", "cosine"), ("solver", "ls")),
         knobs={"*": {"M": (120, 400), "N_exc": (25, 200), "cutoff": (0.02, 0.5),
                      "filter_order": (1, 4), "rate_max": (0.05, 3.0)}},
         blocks={"modulating": _adaptive("estimators.modulating:ModulatingSettings",

@@ -590,7 +590,9 @@ class DuffingScenario(_Scenario, LowPass, Hardware):
         "(Hann**4-windowed harmonics), 'hann' (Hann-windowed harmonics). The default "
         "'hann' with 'gls' was chosen by measurement at 60 dB (docs/error-bars.md, "
         "``benchmarks/bench_duffing_defaults.py``); Table 2's ``weights=cosine "
-        "solver=ls`` runs on the compiled driver too, the others on python-control.")
+        "solver=ls`` runs by running sums (`rtcontrol.estimators._sliding`), the others "
+        "by a solve of the window per sample (`rtcontrol.estimators._window_fit`); both "
+        "engines run every family.")
     solver: str = setting("gls", "", Choice(SOLVERS),
         "Row combination: 'ls' the paper's fading-weighted least squares, 'gls' "
         "generalised least squares with the rows' noise covariance (`modulating_plan`).")
@@ -681,7 +683,7 @@ class DuffingScenario(_Scenario, LowPass, Hardware):
     @classmethod
     def table_2(cls, **changes) -> "DuffingScenario":
         """Table 2's own estimator (cosine weights w1, w2, M = 200, fading least
-        squares), which the compiled driver runs; `changes` as keywords."""
+        squares); `changes` as keywords."""
         changes.setdefault("weights", "cosine")
         changes.setdefault("solver", "ls")
         return cls(**changes)
