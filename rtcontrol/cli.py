@@ -401,6 +401,8 @@ def _run(args) -> int:
     estimator = _estimator(args.model, args.estimator, RUN_ESTIMATORS)
     cls = LOOPS[args.model].scenario_class
     scenario = cls(**parse_settings(args.settings, cls))
+    if args.se and hasattr(scenario, "online_se"):  # the estimators compute them
+        scenario = scenario.replace(se=1)
     from .loops.compiled import simulate_run
     result = simulate_run(scenario, estimator=estimator, engine=args.engine,
                           noise=args.noise, seed=args.seed,

@@ -234,12 +234,34 @@ def test_errors_are_nan_where_the_estimate_is(oe_60db):
 
 @pytest.mark.parametrize("estimator", ["oe", "arx"])
 def test_noise_free_errors_are_far_below_the_estimates(estimator):
-    sc = LinearScenario(t_sim=0.004, m_step=(2.0, M), d_step=(2.0, D), c_step=(2.0, C))
+    sc = LinearScenario(t_sim=0.004, m_step=(2.0, M), d_step=(2.0, D), c_step=(2.0, C),
+                        se=1)
     res = simulate_run(sc, estimator=estimator)
     k = res.t.size - 1
     assert res["valid"][k] == 1
     assert res["w0_se"][k] < 1e-6 * res.quantity("w0", "_hat")[k]
     assert res["d_se"][k] < 1e-4 * res["d_hat"][k]
+
+
+@pytest.mark.parametrize("scenario, estimator", [
+    (LinearScenario(t_sim=0.004), "arx"), (rt.DuffingScenario.table_2(t_sim=30.0), "modulating")],
+    ids=["arx", "sliding"])
+def test_online_errors_cost_nothing_unless_asked(scenario, estimator):
+    """The ARX fit and the sliding modulating kernel compute their standard
+    errors only where asked (``se=1``, or ``se_max`` reads them): the
+    estimates are the same, bit for bit, and the errors read inf without."""
+    plain = simulate_run(scenario, estimator=estimator, noise=1e-4 * scenario.amplitude,
+                         seed=2)
+    asked = simulate_run(scenario.replace(se=1), estimator=estimator,
+                         noise=1e-4 * scenario.amplitude, seed=2)
+    names = scenario.parameters
+    for q in names:
+        np.testing.assert_array_equal(plain[f"{q}_hat"], asked[f"{q}_hat"])
+        np.testing.assert_array_equal(plain[f"{q}_f"], asked[f"{q}_f"])
+        valid = asked["valid"] == 1
+        assert np.all(np.isinf(plain[f"{q}_se"][valid]))
+        assert np.all(np.isfinite(asked[f"{q}_se"][valid])) and valid.sum() > 50
+    assert scenario.replace(se_max=1.0).online_se and not scenario.online_se
 
 
 # -- safety logic reads the error bar --------------------------------------------

@@ -37,7 +37,7 @@ from rtcontrol.models import (
     duffing_offset_physical,
 )
 
-SCEN = rt.DuffingScenario.table_2()  # D=0.1, eps=0.01, a2=1, a3=1.5, dt=0.042, x0=1
+SCEN = rt.DuffingScenario.table_2(se=1)  # D=0.1, eps=0.01, a2=1, a3=1.5, dt=0.042, x0=1; SEs online
 DT, N, K = SCEN.dt, 600, 500  # K: the sample the Monte Carlo looks at
 T = np.arange(N) * DT
 SIGMA = 1e-3 * SCEN.x0

@@ -96,15 +96,17 @@ class SlidingPlan(NamedTuple):
     row_w: np.ndarray
     Kk: np.ndarray
     dpowers: np.ndarray
+    se: bool = True
 
     def args(self) -> tuple:
         """Arguments of `sliding_update` after (x, yk, uk): the plan itself."""
         return (self,)
 
 
-def sliding_plan(plan, dt: float, q, orders) -> SlidingPlan:
+def sliding_plan(plan, dt: float, q, orders, se: bool = True) -> SlidingPlan:
     """Build the `SlidingPlan` of a cosine-weight `ModulatingPlan` with the
-    quadrature weights `q` (M + 1) and the derivative order of each term."""
+    quadrature weights `q` (M + 1) and the derivative order of each term;
+    `se`: compute the standard errors (else they read `SE_UNBOUNDED`)."""
     q, orders = np.asarray(q, float), np.ascontiguousarray(orders, np.int64)
     M, n_w = plan.M, plan.K.shape[0]
     dt = float(dt)
@@ -129,7 +131,7 @@ def sliding_plan(plan, dt: float, q, orders) -> SlidingPlan:
         S=np.ascontiguousarray(plan.S, float),
         known=np.ascontiguousarray(plan.known, float),
         row_w=np.ascontiguousarray(plan.weights, float), Kk=Kk,
-        dpowers=np.ascontiguousarray(plan.dpowers, float))
+        dpowers=np.ascontiguousarray(plan.dpowers, float), se=bool(se))
 
 
 def sliding_state_size(sp: SlidingPlan) -> int:
@@ -454,21 +456,22 @@ def sliding_step(x, yk, uk, p) -> None:
             x[io + j] = theta[j] if valid else 0.0
         x[io + n_unk] = cond if math.isfinite(cond) else 0.0
         x[io + n_unk + 1] = 1.0 if valid else 0.0
-        yw = np.empty(L)  # the ring, oldest first: the oldest is at head
-        for j in range(L - head):  # two copies, no modulo per sample
-            yw[j] = x[head + j]
-        for j in range(head):
-            yw[L - head + j] = x[j]
-        sigma2 = noise_variance(yw)
-        x[isg] = sigma2
-        if valid:
-            Hw = _ls_gain(Rz, Aw, p.row_w)
-            cpk = _order_coefficients(theta, p.S, p.known, p.orders, p.dpowers)
-            ZZ = _se_window(yw, M, N_rts, n_w, p.Kk, cpk, Hw)
-            for u in range(n_unk):
-                for v in range(n_unk):
-                    x[ic + u * n_unk + v] = sigma2 * ZZ[u, v]
-                x[ise + u] = bounded_se(math.sqrt(sigma2 * ZZ[u, u]))
+        if p.se:  # else the estimates only: sigma2 0, cov and the SEs unbounded
+            yw = np.empty(L)  # the ring, oldest first: the oldest is at head
+            for j in range(L - head):  # two copies, no modulo per sample
+                yw[j] = x[head + j]
+            for j in range(head):
+                yw[L - head + j] = x[j]
+            sigma2 = noise_variance(yw)
+            x[isg] = sigma2
+            if valid:
+                Hw = _ls_gain(Rz, Aw, p.row_w)
+                cpk = _order_coefficients(theta, p.S, p.known, p.orders, p.dpowers)
+                ZZ = _se_window(yw, M, N_rts, n_w, p.Kk, cpk, Hw)
+                for u in range(n_unk):
+                    for v in range(n_unk):
+                        x[ic + u * n_unk + v] = sigma2 * ZZ[u, v]
+                    x[ise + u] = bounded_se(math.sqrt(sigma2 * ZZ[u, u]))
     if N_rts > 1:  # shift the rows register (left, in order), newest last
         for j in range(n_prev - blk):
             x[iR + j] = x[iR + blk + j]

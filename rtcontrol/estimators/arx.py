@@ -310,13 +310,15 @@ def _is_glitch(row, Rz) -> bool:
 
 class ArxPlan(NamedTuple):
     """What `arx_update` needs (`ArxSettings.args`): the fading factor r,
-    the sample time, Tustin (else exact ZOH) conversion, and L, the samples
-    of the paper's window (rows + 2)."""
+    the sample time, Tustin (else exact ZOH) conversion, L, the samples of
+    the paper's window (rows + 2), and whether to compute the standard
+    errors (else they read `SE_UNBOUNDED`, the estimates unchanged)."""
 
     r: float
     dt: float
     tustin: bool
     L: int
+    se: bool = True
 
 
 @jit
@@ -376,24 +378,27 @@ def arx_update(x, yk: float, uk: float, p):
         if _is_glitch(row, Rz):
             return xn  # the fit and its outputs as they were
         R2z = x[25:45].copy().reshape((4, 5))
-        # the innovation's variance relative to the equation error's:
-        # (1 + a Cov(theta) a^T / s**2) / (1 + a (r**2 R^T R)^-1 a^T) before
-        # this row (with fading, Cov is the sandwich, not (R^T R)^-1)
-        q, c_a = _sandwich(Rz[:, :4], R2z[:, :4], row[:4])
-        gain = (1.0 + c_a) / (1.0 + q / (r * r))
-        e = qr_update(Rz, row, r)
-        row[4] = 0.0
-        qr_update(R2z, row, r * r)
-        lam = 1.0 - 1.0 / (SIGMA_WINDOWS * L)
         ss, ns = x[45], x[46]
-        if count >= 7 and gain > 0 and math.isfinite(gain):
-            # (the first four rows are absorbed whole, e = 0); a parameter
-            # step makes ~L innovations of the model's mismatch, not of the
-            # noise: each counts at most OUTLIER**2 times the estimate so far
-            contrib = e * e / gain
-            if ns > 0:
-                contrib = min(contrib, OUTLIER ** 2 * ss / ns)
-            ss, ns = lam * ss + contrib, lam * ns + 1.0
+        if p.se:
+            # the innovation's variance relative to the equation error's:
+            # (1 + a Cov(theta) a^T / s**2) / (1 + a (r**2 R^T R)^-1 a^T) before
+            # this row (with fading, Cov is the sandwich, not (R^T R)^-1)
+            q, c_a = _sandwich(Rz[:, :4], R2z[:, :4], row[:4])
+            gain = (1.0 + c_a) / (1.0 + q / (r * r))
+            e = qr_update(Rz, row, r)
+            row[4] = 0.0
+            qr_update(R2z, row, r * r)
+            lam = 1.0 - 1.0 / (SIGMA_WINDOWS * L)
+            if count >= 7 and gain > 0 and math.isfinite(gain):
+                # (the first four rows are absorbed whole, e = 0); a parameter
+                # step makes ~L innovations of the model's mismatch, not of the
+                # noise: each counts at most OUTLIER**2 times the estimate so far
+                contrib = e * e / gain
+                if ns > 0:
+                    contrib = min(contrib, OUTLIER ** 2 * ss / ns)
+                ss, ns = lam * ss + contrib, lam * ns + 1.0
+        else:  # the estimates only: the second factor and s**2 stay 0
+            qr_update(Rz, row, r)
         if not (np.all(np.isfinite(Rz)) and np.all(np.isfinite(R2z))
                 and math.isfinite(ss)):
             # a sample too large for the rotations (|y| near 1e308) made the
@@ -410,7 +415,7 @@ def arx_update(x, yk: float, uk: float, p):
             theta, cond = qr_solve(Rz, L - 2)
             _outputs(theta, cond, dt, tustin, xn[_IO:_IO + 5])
             var = ss / ns if ns > 0 else math.inf
-            if xn[_IO + 4] != 0:
+            if xn[_IO + 4] != 0 and p.se:
                 _physical_se(theta, Rz[:, :4], R2z[:, :4], var, dt, tustin,
                              xn[_IO + 5:N_STATE])
             else:
@@ -452,6 +457,7 @@ class ArxSettings:
     r: float
     tau: float
     conversion: str
+    se: bool = True
 
     state_size = N_STATE
     outputs = slice(_IO, N_STATE)
@@ -462,7 +468,7 @@ class ArxSettings:
 
     @classmethod
     def from_scenario(cls, s) -> "ArxSettings":
-        return cls(s.dt, r=s.r, tau=s.tau, conversion=s.conversion)
+        return cls(s.dt, r=s.r, tau=s.tau, conversion=s.conversion, se=s.online_se)
 
     def initial_state(self, scenario=None) -> np.ndarray:
         return np.zeros(N_STATE)
@@ -480,11 +486,11 @@ class ArxSettings:
     def args(self) -> tuple:
         """Arguments of `arx_update` after (x, y, u): its `ArxPlan`."""
         return (ArxPlan(float(self.r), float(self.dt), self.conversion == "tustin",
-                        window_rows(self.r, self.tau) + 2),)
+                        window_rows(self.r, self.tau) + 2, bool(self.se)),)
 
     def block(self, name: str = "estimator"):
         return arx_estimator(self.dt, r=self.r, tau=self.tau,
-                             conversion=self.conversion, name=name)
+                             conversion=self.conversion, se=self.se, name=name)
 
 
 def arx_estimator(
@@ -493,6 +499,7 @@ def arx_estimator(
     r: float = 0.8,
     tau: float = 2e-5,
     conversion: str = "zoh",
+    se: bool = True,
     name: str = "estimator",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -509,6 +516,10 @@ def arx_estimator(
         Table 1's 50 rows n = 0 ... 49).
     conversion : {'zoh', 'tustin'}, optional
         ARX → (m, d, c) conversion, see `arx_to_physical`.
+    se : bool, optional
+        Compute the standard errors online (default); False: they read
+        `SE_UNBOUNDED` and each sample costs less (the estimates are the
+        same).
     name : str, optional
         System name, used in specs such as ``'estimator.m_hat'``.
     **kwargs
@@ -552,7 +563,7 @@ def arx_estimator(
     dt = check_positive("dt", dt)
     L = window_rows(r, tau) + 2
     check_choice("conversion", conversion, CONVERSIONS)
-    plan = ArxPlan(float(r), dt, conversion == "tustin", L)
+    plan = ArxPlan(float(r), dt, conversion == "tustin", L, bool(se))
 
     def updfcn(t, x, u, params):
         return arx_update(np.asarray(x, float), float(u[0]), float(u[1]), plan)

@@ -584,6 +584,7 @@ def modulating_estimator(
     quadrature: str = "simpson",
     weights: str = "cosine",
     solver: str = "ls",
+    se: bool = True,
     name: str = "estimator",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -598,6 +599,11 @@ def modulating_estimator(
     M, N_rts, r, n_w, quadrature, weights, solver
         See `modulating_plan` (Table 2: M = 200, N_rts = 2, r = 0.8, w1, w2,
         least squares).
+    se : bool, optional
+        Compute the standard errors online (default). False, for the sliding
+        kernel (cosine weights, least squares): they read `SE_UNBOUNDED` and
+        each sample costs less (the estimates are the same); the window fit
+        always computes them.
     name : str, optional
         System name.
     **kwargs
@@ -624,7 +630,7 @@ def modulating_estimator(
         n_x, step, labels = (window_fit_state_size(wp), window_fit_step,
                              _window_state_labels(plan.window, outputs, n_p))
     else:
-        wp = _sliding(plan, model, dt, quadrature)
+        wp = _sliding(plan, model, dt, quadrature, se)
         n_x, step = sliding_state_size(wp), sliding_step
         labels = _sliding_state_labels(plan.window, n_x, outputs, n_p)
     n_out = len(outputs)
@@ -669,10 +675,11 @@ def _sliding_initial_state(n_x: int, n_p: int) -> np.ndarray:
     return x
 
 
-def _sliding(plan, model, dt, quadrature):
-    """`SlidingPlan` of a cosine-weight plan (its quadrature and term orders)."""
+def _sliding(plan, model, dt, quadrature, se: bool = True):
+    """`SlidingPlan` of a cosine-weight plan (its quadrature and term orders;
+    `se`: with the standard errors)."""
     q = quadrature_weights(plan.M + 1, dt, quadrature)
-    return sliding_plan(plan, dt, q, [t.order for t in model.terms])
+    return sliding_plan(plan, dt, q, [t.order for t in model.terms], se)
 
 
 @dataclass(frozen=True)
@@ -692,10 +699,12 @@ class ModulatingSettings:
     weights: str
     solver: str
     offset: bool = False
+    se: bool = True
 
     @classmethod
     def from_scenario(cls, s) -> "ModulatingSettings":
-        return cls(s.dt, s.D, s.eps, **s.estimator_settings, offset=bool(s.offset))
+        return cls(s.dt, s.D, s.eps, **s.estimator_settings, offset=bool(s.offset),
+                   se=s.online_se)
 
     @property
     def model(self) -> Model:
@@ -719,7 +728,7 @@ class ModulatingSettings:
         squares)."""
         model = self.model
         plan = _check_rows(modulating_plan(model, self.dt, **self._options()))
-        return _sliding(plan, model, self.dt, self.quadrature)
+        return _sliding(plan, model, self.dt, self.quadrature, self.se)
 
     @functools.cached_property
     def window(self):
@@ -781,7 +790,8 @@ class ModulatingSettings:
     def block(self, name: str = "estimator"):
         """The python-control block; outputs a2_hat, a3_hat, cond, valid,
         a2_se, a3_se (with `offset` converted by `duffing_estimates`)."""
-        est = modulating_estimator(self.dt, self.model, name=name, **self._options())
+        est = modulating_estimator(self.dt, self.model, name=name, se=self.se,
+                                   **self._options())
         if not self.offset:
             return est
         out_args = self.output_args()

@@ -44,7 +44,8 @@ from .._validation import (
     check_unit_interval,
 )
 
-__all__ = ["JUMP_GRID", "DuffingScenario", "Hardware", "LinearScenario", "LowPass", "StepSchedule",
+__all__ = ["JUMP_GRID", "DuffingScenario", "Hardware", "LinearScenario", "LowPass", "OnlineSE",
+           "StepSchedule",
            "TWOMASS_MODES", "TwoMassScenario"]
 
 #: The jump grid around Table 1: factors per parameter of one
@@ -212,6 +213,27 @@ class LowPass:
 
 @documented
 @dataclass(frozen=True, kw_only=True)
+class OnlineSE:
+    """Whether the paper's estimators compute their standard errors online, a
+    mixin of both SISO scenarios."""
+
+    se: int = setting(0, "", Integer(0, 1, flag=True),
+        "1: the ARX fit and the sliding modulating kernel (Table 2's cosines with "
+        "least squares) compute the standard errors of their raw estimates online "
+        "(``<p>_se``, `rtcontrol.estimators._se`); 0: only where they are used (the "
+        "safety logic's `se_max`), else they read unbounded and each sample costs less, "
+        "the estimates the same. The output-error estimator, the window fit and the "
+        "EKF always compute them. ``rtcontrol run --se`` sets it.")
+
+    @property
+    def online_se(self) -> bool:
+        """Whether the ARX and sliding estimators compute standard errors: `se`
+        is 1, or the safety logic tests them (`se_max`)."""
+        return bool(self.se) or self.se_max is not None
+
+
+@documented
+@dataclass(frozen=True, kw_only=True)
 class Hardware:
     """Faults of a real sensor and actuator, and the innovation gate.
 
@@ -265,7 +287,7 @@ class Hardware:
 
 @documented
 @dataclass(frozen=True, kw_only=True)
-class LinearScenario(_Scenario, LowPass, Hardware):
+class LinearScenario(_Scenario, LowPass, OnlineSE, Hardware):
     """Table 1 of the paper: linear oscillator, model and loop settings.
 
     All quantities in SI units. Defaults reproduce Section 3.4: steps of
@@ -548,7 +570,7 @@ WEIGHT_DEFAULTS = {"cosine": (200, 2), "smooth": (200, 5), "hann": (250, 5)}
 
 @documented
 @dataclass(frozen=True, kw_only=True)
-class DuffingScenario(_Scenario, LowPass, Hardware):
+class DuffingScenario(_Scenario, LowPass, OnlineSE, Hardware):
     """Table 2 of the paper: modified Duffing oscillator (Section 4.4).
 
     Nondimensional. Defaults: a2 1.0 -> 3.0 at t_sim/3, a3 1.5 -> 4.5 at
