@@ -118,7 +118,11 @@ def main(argv=None) -> int:
     print(f"{'loop':<9}{'estimator':<12}{'compiled µs':>12}{'/ budget':>9}"
           f"{'python-control µs':>19}{'ratio':>8}")
     for loop, label, est, sc, factor, pc_share in rows:
-        fast = compiled_step_us(sc, est, factor, a.repeat)
+        try:
+            fast = compiled_step_us(sc, est, factor, a.repeat)
+        except ValueError:  # an older tree beside this one (interleave.py)
+            print(f"({loop} {label}: not compiled in this tree)")
+            continue
         short = sc.replace(t_sim=pc_share * sc.t_sim)
         pc = python_control_step_us(short, est, 3)
         print(f"{loop:<9}{label:<12}{fast:12.2f}{fast / BUDGET_US:9.2f}{pc:19.1f}"
