@@ -142,7 +142,7 @@ def test_hold_spans_cover_the_start(default_run):
 
 
 def test_the_response_holds_nan_where_there_is_no_estimate():
-    res = rt.simulate_run(rt.LinearScenario(t_sim=0.4e-3), estimator="arx")
+    res = rt.simulate_run(rt.LinearScenario(t_sim=0.4e-3, se=1), estimator="arx")
     y, labels = res.response.outputs, res.response.output_labels
     valid = res.response.outputs["valid"] != 0
     assert not valid[0] and valid[-1]  # a window first, then estimates
