@@ -125,7 +125,7 @@ ESTIMATE_MODELS = {
     "linear": (("oe", "arx", "modulating"), ("models:linear_model",), True),
     "duffing": (("modulating",), ("models:duffing_model", "D", "eps"), False),
     "vanderpol": (("modulating",), ("models:vanderpol_model",), False),
-    "twomass": (("arx",), (), False),
+    "twomass": (("oe", "arx"), (), False),
 }
 ESTIMATE_ESTIMATORS = {k: v[0] for k, v in ESTIMATE_MODELS.items()}
 
@@ -923,7 +923,7 @@ def _estimate_builtin(args) -> int:
 
     estimator = _estimator(args.model, args.estimator, ESTIMATE_ESTIMATORS)
     if not ESTIMATE_MODELS[args.model][1]:  # no single-channel model: two-mass
-        return _estimate_twomass(args)
+        return _estimate_twomass(args, estimator)
     data, est = OFFLINE_FITS[estimator](args)
     if not np.any(np.asarray(est["valid"]) == 1):
         raise UsageError(f"no window of --data={args.data!r} identifies the model "
@@ -938,20 +938,39 @@ def _estimate_builtin(args) -> int:
     return 0
 
 
-def _estimate_twomass(args) -> int:
+@dataclasses.dataclass(frozen=True)
+class TwoMassEstimateSettings:
+    """``--set`` names of ``estimate twomass``: window `L` in samples, an
+    estimate every `every` samples (default: every sample for the ARX, every
+    25 for the output error), and the output error's Gauss-Newton steps."""
+
+    L: int = 300
+    every: int | None = None
+    iters: int = 20
+
+
+def _estimate_twomass(args, estimator: str) -> int:
     """``estimate twomass``: columns t,u1,u2,y1,y2 in; t and the seven
-    parameters' estimates out (the two-mass CSV contract)."""
-    from .estimators.mimo_arx import MimoArxSettings, estimate_twomass
+    parameters' estimates out (the two-mass CSV contract). ``oe`` (default):
+    the output-error windows, started from the record's low-passed first
+    ARX window (`twomass_start`); ``arx``: the ARX windows alone."""
+    from .estimators.mimo_arx import estimate_twomass
+    from .estimators.mimo_oe import estimate_twomass_oe, twomass_start
     from .io import read_recording, write_columns
     from .mimo import TWOMASS_PARAMETERS
 
     if args.se:
-        raise UsageError("--se: the two-mass estimator gives no standard errors yet")
-    s = MimoArxSettings(**parse_settings(args.settings, MimoArxSettings))
+        raise UsageError("--se: the two-mass estimators give no standard errors yet")
+    s = TwoMassEstimateSettings(**parse_settings(args.settings, TwoMassEstimateSettings))
     data = read_recording(args.data, ("t", "u1", "u2", "y1", "y2"))
     u = np.column_stack([data["u1"], data["u2"]])
     y = np.column_stack([data["y1"], data["y2"]])
-    est = estimate_twomass(data["t"], u, y, L=s.L, every=s.every)
+    if estimator == "arx":
+        est = estimate_twomass(data["t"], u, y, L=s.L, every=s.every or 1)
+    else:
+        start = twomass_start(data["t"], u, y, L=s.L)
+        est = estimate_twomass_oe(data["t"], u, y, nominal=start, L=s.L,
+                                  every=s.every or 25, iters=s.iters)
     write_columns(args.out, {"t": est["t"],
                              **{f"{p}_hat": est[f"{p}_hat"] for p in TWOMASS_PARAMETERS}})
     return 0

@@ -407,3 +407,39 @@ def test_two_mass_scenario_refuses_bad_settings(kw, message):
 
     with pytest.raises(ValueError, match=message):
         TwoMassScenario(**kw)
+
+
+def test_estimate_twomass_defaults_to_the_output_error_within_its_bound(tmp_path):
+    """``rtcontrol estimate twomass`` on a 60 dB record (seed 1): the default
+    output error (started from the first ARX window) has d1 and d2 within 4
+    of their windows' Cramer-Rao standard deviations (4 sigma fails with
+    probability 6e-5 per parameter); ``--estimator arx`` is the ARX alone,
+    several times further off on d."""
+    from rtcontrol.cli import main
+
+    L = 300
+    t, u, y = _record(3 * L)
+    sigma = 1e-3 * np.max(np.abs(y))
+    yn = y + sigma * np.random.default_rng(1).standard_normal(y.shape)
+    data = tmp_path / "rec.csv"
+    with open(data, "w") as f:
+        f.write("t,u1,u2,y1,y2\n")
+        for k in range(t.size):
+            f.write(",".join(repr(float(v)) for v in (t[k], *u[k], *yn[k])) + "\n")
+    out = {}
+    for est in ("default", "arx"):
+        path = tmp_path / f"{est}.csv"
+        extra = [] if est == "default" else ["--estimator", "arx"]
+        assert main(["estimate", "twomass", "--data", str(data), "--out", str(path),
+                     *extra]) == 0
+        out[est] = np.genfromtxt(path, delimiter=",", names=True)
+    assert out["default"].dtype.names == ("t", *(f"{p}_hat" for p in TWOMASS_PARAMETERS))
+    for k in (2 * L - 1, 3 * L - 1):
+        bound = _crlb(y[k - L + 1:k + 1], u[k - L + 1:k + 1], sigma)
+        for i, p in enumerate(TWOMASS_PARAMETERS):
+            if p in ("d1", "d2"):
+                err = out["default"][f"{p}_hat"][k] / TRUE[p] - 1
+                assert abs(err) <= 4 * bound[i], (k, p, err / bound[i])
+    d_oe = np.max(np.abs(out["default"]["d1_hat"][2 * L:] / TRUE["d1"] - 1))
+    d_arx = np.max(np.abs(out["arx"]["d1_hat"][2 * L:] / TRUE["d1"] - 1))
+    assert d_arx > 5 * d_oe

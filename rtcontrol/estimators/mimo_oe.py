@@ -30,7 +30,7 @@ from ..initial import declare_initial_state
 from ..mimo import TWOMASS_PARAMETERS
 from ..sampling import zoh_matrices
 
-__all__ = ["MODAL", "MimoOESettings", "OE_MIMO_OUTPUTS", "estimate_twomass_oe",
+__all__ = ["MODAL", "MimoOESettings", "OE_MIMO_OUTPUTS", "estimate_twomass_oe", "twomass_start",
            "modal_quantities", "oe_window_fit", "oe_window_jacobian", "oe_window_residual",
            "oe_window_update", "standard_errors", "window_information", "fuse",
            "CHANGE_CHI2", "CONSISTENT", "RATIO"]
@@ -88,6 +88,49 @@ def oe_window_fit(lt0, y, u, dt: float, *, iters: int = 20, tol: float = 1e-12):
     without a prior); returns (ln-parameters, residual RMS)."""
     lt, rms, _, _ = oe_window_update(lt0, y, u, dt, iters=iters, tol=tol)
     return lt, rms
+
+
+def twomass_start(t, u, y, L: int = 300) -> dict:
+    """A start for `estimate_twomass_oe` from the record itself: the ARX
+    estimate (`rtcontrol.estimators.mimo_arx.estimate_twomass`) of its first
+    window after a low-pass of both u and y.
+
+    The same linear filter on input and output leaves the difference
+    equation exact, and takes the sensor noise above the modes out of the
+    ARX's regressors (at 60 dB the unfiltered first window is off by
+    factors; filtered, within a few percent on m and c, tens on d, which the
+    output error corrects): a 4th-order Butterworth at 4 times the record's
+    dominant frequency (the periodogram's peak of y), at most 0.9 Nyquist.
+
+    Returns
+    -------
+    dict
+        ``m1 ... d2``.
+
+    Raises
+    ------
+    ValueError
+        If the filtered first window gives a parameter that is not positive.
+    """
+    import scipy.signal
+
+    from .mimo_arx import check_twomass_record, estimate_twomass
+
+    t, u, y, dt = check_twomass_record(t, u, y, L)
+    spectrum = np.abs(np.fft.rfft(y - y.mean(axis=0), axis=0)).sum(axis=1)
+    omega = 2 * np.pi * np.fft.rfftfreq(y.shape[0], dt)
+    peak = omega[1 + int(np.argmax(spectrum[1:]))]
+    b, a = scipy.signal.butter(4, min(4.0 * peak * dt / np.pi, 0.9))
+    uf = scipy.signal.lfilter(b, a, u, axis=0)
+    yf = scipy.signal.lfilter(b, a, y, axis=0)
+    first = estimate_twomass(t[:L], uf[:L], yf[:L], L=L)
+    start = {p: float(first[f"{p}_hat"][-1]) for p in TWOMASS_PARAMETERS}
+    bad = [p for p, v in start.items() if not v > 0]
+    if bad:
+        raise ValueError(f"the first window (L = {L} samples) gives no start for the output "
+                         f"error: {', '.join(f'{p}={start[p]:.3g}' for p in bad)}; give a "
+                         "longer window (--set L=N) or a richer input")
+    return start
 
 
 def estimate_twomass_oe(t, u, y, *, nominal: dict, L: int = 300, every: int = 25,
