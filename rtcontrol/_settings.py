@@ -14,6 +14,7 @@ allowed values); the meaning comes from the scenario's numpydoc docstring.
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -38,18 +39,20 @@ __all__ = ["Allowed", "Choice", "Custom", "Finite", "Integer", "NonNegative", "O
 FINITE_LIMIT = 1e100
 
 
-class Allowed:
+class Allowed(abc.ABC):
     """What a setting may hold: `check` raises (ValueError or TypeError, naming
     the setting, its value and the range) unless `value` is allowed; `text`
     says what is. ``optional`` allows None too."""
 
     optional: bool = False
 
-    def check(self, name: str, value, owner) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def check(self, name: str, value, owner) -> None:
+        """Raise unless `value` is allowed for the setting `name` of `owner`."""
 
-    def text(self) -> str:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def text(self) -> str:
+        """What is allowed, as the docs and ``rtcontrol settings`` say it."""
 
     def validate(self, name: str, value, owner) -> None:
         if value is None and self.optional:

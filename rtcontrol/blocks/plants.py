@@ -294,9 +294,8 @@ class PlantSettings:
 
     @classmethod
     def from_scenario(cls, s) -> "PlantSettings":
-        if cls is PlantSettings:  # the plant of the scenario's loop
-            return {c.kind: c for c in cls.__subclasses__()}[s.kind].from_scenario(s)
-        raise NotImplementedError(cls.__name__)
+        """The plant of the scenario's loop (each subclass builds its own)."""
+        return {c.kind: c for c in PlantSettings.__subclasses__()}[s.kind].from_scenario(s)
 
     def initial_state(self, scenario) -> np.ndarray:
         return plant_initial_state(scenario)
