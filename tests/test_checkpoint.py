@@ -75,8 +75,8 @@ def test_an_edit_breaks_the_checksum(state):
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda s: s.update(version=3.5), "version must be 4"),
-    (lambda s: s.update(version=True), "version must be 4"),
+    (lambda s: s.update(version=3.5), "version must be 5"),
+    (lambda s: s.update(version=True), "version must be 5"),
     (lambda s: s.update(loop="twomass"), "loop must be one of linear, duffing"),
     (lambda s: s.update(loop=["linear"]), "loop must be one of"),
     (lambda s: s.update(estimator="modulating"), "estimator must be one the linear"),
@@ -121,6 +121,23 @@ def test_a_window_may_hold_the_lost_sample_mark(state):
     i = rt.Tracker(estimator="arx").parts.settings["safety"].state_labels().index("y_win[3]")
     ok["states"]["safety"][i] = math.nan
     assert np.isfinite(rt.Tracker.restore(_resealed(ok)).step(1e-3))
+
+
+def test_a_version_4_checkpoint_resumes_with_the_settings_added_since(state):
+    """Version 4 had no ``se`` setting: such a file resumes with its default
+    (the state layouts it holds are unchanged), sealed as it was."""
+    old = copy.deepcopy(state)
+    del old["scenario"]["se"]
+    old["version"] = 4
+    old = _resealed(old)
+    tr = rt.Tracker.restore(old)
+    assert tr.scenario.se == 0 and tr.checkpoint()["version"] == CHECKPOINT_VERSION
+    same = rt.Tracker.restore(state)
+    for y in (1e-3, -2e-3, 5e-4):
+        assert tr.step(y) == same.step(y)
+    del old["scenario"]["dt"]  # a setting version 4 had is still required
+    with pytest.raises(ValueError, match="misses dt"):
+        rt.Tracker.restore(_resealed(old))
 
 
 def test_a_version_3_checkpoint_without_checksum_is_read(state):

@@ -14,7 +14,9 @@ it runs, every scenario field (through the scenario's own checks, as
 block state present and of its exact length, and per state slot what it may
 hold: NaN only where a block's settings declare a window of the sensed
 position (``lost_slots``: NaN is the lost-sample mark there), elsewhere a
-finite number within the block's declared ``state_bounds``.
+finite number within the block's declared ``state_bounds``. Older versions
+still resume: version 4 (no ``se`` setting: its default), version 3 (no
+checksum either).
 """
 
 from __future__ import annotations
@@ -30,7 +32,11 @@ from .registry import LOOPS
 __all__ = ["CHECKPOINT_VERSION", "KEYS", "check_checkpoint", "checksum"]
 
 #: Version of the checkpoint format (4: the checksum; 3: without it, read too).
-CHECKPOINT_VERSION = 4
+CHECKPOINT_VERSION = 5
+
+#: Scenario settings each version added: an older checkpoint holds no value
+#: for them and resumes with their defaults (version 5: ``se``).
+ADDED = {5: ("se",)}
 #: The keys of a checkpoint, in the order `Tracker.checkpoint` writes them.
 KEYS = ("version", "loop", "estimator", "noise", "scenario", "k", "last", "states",
         "checksum")
@@ -79,17 +85,17 @@ def check_checkpoint(state) -> dict:
     if not isinstance(state, dict):
         raise ValueError(f"checkpoint must be a JSON object; got {type(state).__name__}")
     version = state.get("version")
-    if isinstance(version, bool) or version not in (CHECKPOINT_VERSION, 3):
+    if isinstance(version, bool) or version not in (CHECKPOINT_VERSION, 4, 3):
         raise ValueError(f"checkpoint version must be {CHECKPOINT_VERSION}; "
                          f"got version={_short(version)}")
-    keys = KEYS if version == CHECKPOINT_VERSION else KEYS[:-1]
+    keys = KEYS if version >= 4 else KEYS[:-1]  # version 3 had no checksum
     missing = [k for k in keys if k not in state]
     if missing:
         raise ValueError(f"checkpoint misses {', '.join(missing)}")
     extra = sorted(set(state) - set(keys))
     if extra:
         raise ValueError(f"checkpoint has unknown fields {', '.join(map(str, extra))}")
-    if version == CHECKPOINT_VERSION and state["checksum"] != checksum(state):
+    if version >= 4 and state["checksum"] != checksum(state):
         raise ValueError("checkpoint checksum does not match its contents (the file "
                          "was edited or cut short)")
     loop = state["loop"]
@@ -103,7 +109,7 @@ def check_checkpoint(state) -> dict:
     noise = _real("noise", state["noise"])
     if noise < 0:
         raise _fail("noise", ">= 0", noise)
-    scenario = _scenario(kind, state["scenario"])
+    scenario = _scenario(kind, state["scenario"], version)
     k = state["k"]
     if isinstance(k, bool) or not isinstance(k, Integral) or not 0 <= k <= 2 ** 53:
         raise _fail("k", "an integer in [0, 2**53] (samples taken)", k)
@@ -115,14 +121,15 @@ def _tuples(value):
     return tuple(map(_tuples, value)) if isinstance(value, list) else value
 
 
-def _scenario(kind, fields):
-    """The scenario of `fields` (every field of the loop's scenario class,
-    checked as ``--set`` checks them)."""
+def _scenario(kind, fields, version: int = CHECKPOINT_VERSION):
+    """The scenario of `fields` (every field of the loop's scenario class
+    but those added after `version`, checked as ``--set`` checks them)."""
     cls = kind.scenario_class
     if not isinstance(fields, dict):
         raise _fail("scenario", f"an object of the {cls.__name__} fields", fields)
+    later = {n for v, added in ADDED.items() if v > version for n in added}
     names = [f.name for f in dataclasses.fields(cls)]
-    missing = [n for n in names if n not in fields]
+    missing = [n for n in names if n not in fields and n not in later]
     extra = sorted(set(fields) - set(names))
     if missing or extra:
         raise ValueError(f"checkpoint scenario must hold exactly the {cls.__name__} "
