@@ -213,7 +213,11 @@ def plot_comparison(comparison):
     for ax, q in zip(axes, tracked):
         ax.plot(first.t * s, first.quantity(q, ""), **_TRUE)
         for m, res in comparison.examples.items():
-            ax.plot(res.t * s, res.quantity(q, "_f"), lw=1.0, ls="--", label=m)
+            try:  # a two-mass run tracking one mode has that mode's only
+                used = res.quantity(q, "_f")
+            except KeyError:
+                continue
+            ax.plot(res.t * s, used, lw=1.0, ls="--", label=m)
         ax.set_ylabel("omega_0" if q == "w0" else q)
         ax.grid(True, alpha=0.3)
         ax.set_xlabel(xlabel)

@@ -69,11 +69,16 @@ class LoopKind:
     peak_band : (float, float)
         Band of the peak amplitude ratio `compare` counts as at resonance.
     variants : tuple of str
-        Further methods `compare` lists by default: ``'<estimator>+free'``
-        is that estimator with the observer-free drive (``observer='none'``,
-        the paper's Section 6); `method_setup` reads any such name.
+        Further methods `compare` lists by default, ``'<estimator>+<variant>'``:
+        that estimator with the settings of `variant_settings` (``'oe+free'``:
+        the observer-free drive, ``observer='none'``, the paper's Section 6;
+        ``'oe+mode1'``: the two-mass loop tracking mode 1 only); `method_setup`
+        reads any such name.
+    variant_settings : dict
+        Per variant name, its scenario settings as ``(name, value)`` pairs.
     free : tuple of str
-        The estimators that also run with the observer-free drive.
+        The estimators that also run with the observer-free drive (the
+        variant ``'free'``; any other variant applies to every estimator).
     kernels : dict
         Per estimator the compiled driver runs: its run kernel, its
         per-sample kernel (the loop without its plant: the Tracker's) and the
@@ -121,6 +126,7 @@ class LoopKind:
     kernels: dict = field(compare=False)
     compiled_settings: tuple = ()
     variants: tuple = ()
+    variant_settings: dict = field(default_factory=dict, compare=False)
     free: tuple = ()
     commands: tuple = ("run", "compare", "analyze", "track", "sweep", "tune")
     knobs: dict = field(default_factory=dict, compare=False)
@@ -167,13 +173,19 @@ class LoopKind:
             If the loop runs no such method.
         """
         est, plus, variant = str(method).partition("+")
-        free = self.free
         if not plus and est in self.estimators:
             return est, {}
-        if plus and variant == "free" and est in free:
-            return est, {"observer": "none"}
-        names = [*self.estimators, *(f"{e}+free" for e in free)]
+        if plus and est in self._variant_estimators(variant):
+            return est, dict(self.variant_settings[variant])
+        names = [*self.estimators, *(f"{e}+{v}" for v in self.variant_settings
+                                     for e in self._variant_estimators(v))]
         raise ValueError(f"method must be one of {', '.join(names)}; got {method!r}")
+
+    def _variant_estimators(self, variant: str) -> tuple:
+        """The estimators that run with `variant` (none if there is no such)."""
+        if variant not in self.variant_settings:
+            return ()
+        return self.free if variant == "free" else self.estimators
 
     def require(self, command: str) -> "LoopKind":
         """Return self; raise ValueError unless `command` (``'compare'``,
@@ -266,7 +278,8 @@ LOOPS = {
         kernels={"oe": _LINEAR_KERNELS, "arx": _LINEAR_KERNELS,
                  "pll": ("loops.compiled:_pll_run", "loops.compiled:_pll_sample", "loops.compiled:_pll_args")},
         compiled_settings=(("aux", "none"),),
-        variants=("oe+free",), free=("oe", "arx", "ekf"),
+        variants=("oe+free",), variant_settings={"free": (("observer", "none"),)},
+        free=("oe", "arx", "ekf"),
         # Section 6's knobs around the paper's values: window, update interval,
         # low-pass cut-off and order, observer rate (obs_ratio: delta_obs =
         # obs_ratio * omega_0); the PLL's own: loop speed, lock-in cut-off, sections
@@ -297,13 +310,21 @@ LOOPS = {
                                  _DUFFING_SENSING)},
         ekf="blocks.ekf:duffing_ekf", simulate="loops.python_control:simulate_duffing",
         costs={"modulating": "studies.metrics:modulating_cost", "ekf": "studies.metrics:ekf_cost"}),
-    # python-control only (`rtcontrol.loops.twomass`); `run` only
+    # python-control only (`rtcontrol.loops.twomass`)
     "twomass": LoopKind(
         name="twomass", scenario="TwoMassScenario", estimators=("oe",),
         signals=TWOMASS_SIGNALS, parameters=("m1", "m2", "c1", "c12", "c2", "d1", "d2"),
         tracked=("w1", "w2", "zeta1", "zeta2"), reported=("w1", "w2", "zeta1", "zeta2"),
-        peak_band=(0.9, 1.1), kernels={}, commands=("run",),
+        peak_band=(0.9, 1.1), kernels={}, commands=("run", "compare", "sweep", "tune"),
+        # compare's rows per tracked mode set: both (the default), 1, 2
+        variants=("oe+mode1", "oe+mode2"),
+        variant_settings={"mode1": (("modes", "1"),), "mode2": (("modes", "2"),)},
+        time_unit=("ms", 1e3),
         simulate="loops.twomass:simulate_twomass",
+        # the update interval, the output-error window, the observer rate per
+        # mode and the fit's prior width
+        knobs={"*": {"N_exc": (10, 200), "L": (100, 600), "obs_ratio": (0.05, 2.0),
+                     "width": (0.01, 0.5)}},
         # no gate and no actuator yet: two sensed channels, forces unbounded
         blocks={"oe": (("plant", "blocks.plants:TwoMassPlantSettings"),
                        ("sensor", "blocks.sensor:SensorSettings"),

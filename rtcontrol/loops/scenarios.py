@@ -847,6 +847,13 @@ class TwoMassScenario(_Scenario):
                         f" at the excitation frequency eta omega (eta={self.eta:g}, "
                         f"the plant at t={t:g})")
 
+    #: The two-mass loop has no sensor or actuator faults: a run depends on
+    #: its seed only through the sensor noise.
+    random_faults = False
+    #: Samples per amplitude window (`TwoMassResult.peak_ratios`): about one
+    #: period of the lower mode at Table 1's dt.
+    peak_window = 100
+
     @property
     def tracked_modes(self) -> tuple:
         """Indices (0: the lower) of the modes the loop tracks."""

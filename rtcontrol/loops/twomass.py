@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .results import LoopResult
+from .results import LoopResult, peak_ratio
 from ..mimo import TWOMASS_PARAMETERS, modal_analysis, twomass_matrices
 
 __all__ = ["P_SE_MAX", "TwoMassResult", "simulate_twomass", "twomass_loop",
@@ -229,6 +229,15 @@ class TwoMassResult(LoopResult):
         change = np.flatnonzero(np.any(np.diff(true, axis=0) != 0, axis=1)) + 1
         edges = [0.0, *self.t[change], float(self.t[-1]) + self.scenario.dt]
         return list(zip(edges[:-1], edges[1:]))
+
+    def peak_ratios(self, window: int | None = None) -> np.ndarray:
+        """Per tracked mode, its largest modal amplitude per `window` samples
+        (default: the scenario's) over the set point x0, the modes one after
+        the other."""
+        s = self.scenario
+        window = s.peak_window if window is None else window
+        return np.concatenate([peak_ratio(self[f"a{i + 1}"], s.x0, window)
+                               for i in s.tracked_modes])
 
     def plot(self, **kwargs):
         """Modal frequencies (true and used), damping ratios, amplitudes and

@@ -65,6 +65,7 @@ __all__ = ["DEFAULT_KNOBS", "TuneProblem", "TuneResult", "autotune", "check_knob
 #: has its own: loop speed, lock-in cut-off and sections (`rtcontrol.blocks.pll`).
 DEFAULT_KNOBS = {"linear": LOOPS["linear"].default_knobs("oe"),
                  "duffing": LOOPS["duffing"].default_knobs(),
+                 "twomass": LOOPS["twomass"].default_knobs(),
                  "pll": LOOPS["linear"].default_knobs("pll")}
 PENALTY = 10.0
 

@@ -166,12 +166,14 @@ def compare(model: str = "linear", *, noises=(0.0,), seeds: int = 5,
     for s in noises:
         check_noise(s)
     last = float(noises[-1])
-    observer = getattr(scenario, "observer", None)  # the loops with a choice
+    # every point names the settings any method changes (the observer where
+    # the loop has a choice): the rows of the sweep share their columns
+    names = dict.fromkeys([*(["observer"] if hasattr(scenario, "observer") else []),
+                           *(k for m in methods for k in setups[m][1])])
     points = []
     for m in methods:
         est, settings = setups[m]
-        extra = {} if observer is None else {"observer": settings.get("observer",
-                                                                        observer)}
+        extra = {k: settings.get(k, getattr(scenario, k)) for k in names}
         points += [{"estimator": est, **extra, "noise": float(v)} for v in noises]
     per = {float(v): int(seeds) if v > 0 or scenario.random_faults else 1
            for v in noises}

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ..loops.results import peak_ratio, relative_error, settling_time, steady_state_error
+from ..loops.results import relative_error, settling_time, steady_state_error
 from ..loops.registry import loop_kind, resolve
 
 __all__ = ["allan_deviation", "estimator_cost", "observer_merit", "run_metrics"]
@@ -70,11 +70,11 @@ def allan_deviation(y, dt: float, taus) -> np.ndarray:
 def run_metrics(result, tracked, reported, band, steady=None) -> dict:
     """Figures of merit of one run (`rtcontrol.studies.comparison` lists them).
 
-    `steady`: the steady-state window in s (default the scenario's
-    ``steady_window``).
+    `steady`: the steady-state window in s (default the result's
+    ``steady_window`` of each segment); the resonance figure reads the
+    result's ``peak_ratios``.
     """
-    sc, t = result.scenario, result.t
-    steady = sc.steady_window if steady is None else steady
+    t = result.t
     segs = result.segments()
     errs = {q: relative_error(result.quantity(q, "_f"), result.quantity(q, ""))
             for q in set(tracked) | set(reported)}
@@ -82,9 +82,10 @@ def run_metrics(result, tracked, reported, band, steady=None) -> dict:
     out = {}
     for tol, key in ((0.01, "settle1"), (0.05, "settle5")):
         out[key] = [settling_time(t, worst, a, b, tol) for a, b in segs[1:]]
-    out["ss"] = {q: max(steady_state_error(t, errs[q], b, steady)
+    out["ss"] = {q: max(steady_state_error(t, errs[q], b, result.steady_window(a, b)
+                                           if steady is None else steady)
                         for a, b in segs) for q in reported}
-    ratios = peak_ratio(result["x"], sc.amplitude, sc.peak_window)
+    ratios = result.peak_ratios()
     out["resonance"] = bool(ratios.min() >= band[0] and ratios.max() <= band[1])
     return out
 

@@ -73,17 +73,30 @@ def sweep_metrics(result, steady: float | None = None) -> dict:
     `steady`: steady-state window in s (default: the scenario's).
     """
     kind = loop_kind(result.scenario)
-    m = run_metrics(result, kind.tracked, kind.reported, kind.peak_band, steady)
+    # the quantities this run has (a two-mass run tracking one mode has only
+    # that mode's): the others' columns read NaN
+    tracked = [q for q in kind.tracked if _has(result, q)]
+    reported = [q for q in kind.reported if _has(result, q)]
+    m = run_metrics(result, tracked, reported, kind.peak_band, steady)
     row = {}
     for key in ("settle1", "settle5"):
         for i, v in enumerate(m[key]):
             row[f"{key}_s{i + 1}"] = float(v)
         row[key] = float(max(m[key])) if m[key] else 0.0
     for q in kind.reported:
-        row[f"ss_{q}"] = float(m["ss"][q])
+        row[f"ss_{q}"] = float(m["ss"][q]) if q in reported else math.nan
     row["resonance"] = float(m["resonance"])
     row["held"] = float(np.mean(np.asarray(result["held"]) > 0.5))
     return row
+
+
+def _has(result, quantity: str) -> bool:
+    """Whether `result` has the tracked `quantity`."""
+    try:
+        result.quantity(quantity)
+    except KeyError:
+        return False
+    return True
 
 
 @dataclasses.dataclass(frozen=True)
