@@ -28,8 +28,8 @@ from ._fading import jacobi_orthogonalize
 from ._se import SE_UNBOUNDED, bounded_se
 from ._sliding import noise_variance
 
-__all__ = ["WindowFitPlan", "window_fit", "window_fit_plan", "window_fit_state_size",
-           "window_fit_step"]
+__all__ = ["WindowFitPlan", "noise_gain_numpy", "polyval_rows_numpy", "rows_numpy",
+           "window_fit", "window_fit_plan", "window_fit_state_size", "window_fit_step"]
 
 _EPS = float(np.finfo(float).eps)
 
@@ -137,13 +137,15 @@ def _lapack_svd(A):
 _thin_svd = jit(_jacobi_svd) if HAVE_NUMBA else _lapack_svd
 
 
-def _polyval_rows_numpy(coef, y):
+def polyval_rows_numpy(coef, y):
     """`_polyval_rows_loops` in NumPy."""
     return coef @ np.vander(y, coef.shape[1], increasing=True).T
 
 
-def _rows_numpy(y, u, p, G):
-    """`_rows_loops` in NumPy."""
+def rows_numpy(y, u, p, G):
+    """`_rows_loops` in NumPy: the rows (A, b) of the windows, G the terms'
+    values (`_polyval_rows`); `rtcontrol.estimators.modulating.modulating_rows`
+    is its one-window form."""
     M, n_u = p.M, p.Ku.shape[1]
     A, b = [], []
     for i in range(p.N_rts):
@@ -153,10 +155,11 @@ def _rows_numpy(y, u, p, G):
     return np.vstack(A), np.concatenate(b)
 
 
-def _noise_gain_numpy(y, p, theta):
-    """`_noise_gain_loops` in NumPy."""
+def noise_gain_numpy(y, p, theta):
+    """`_noise_gain_loops` in NumPy (`rtcontrol.estimators.modulating.row_noise_gain`
+    is its one-window form)."""
     M, n_w = p.M, p.K.shape[0]
-    H = _polyval_rows_numpy(p.dpowers, y) * (p.known + p.S @ theta)[:, None]
+    H = polyval_rows_numpy(p.dpowers, y) * (p.known + p.S @ theta)[:, None]
     G = np.zeros((p.N_rts * n_w, M + p.N_rts))
     for i in range(p.N_rts):
         G[i * n_w:(i + 1) * n_w, i:i + M + 1] = -np.einsum("ltj,tj->lj", p.K,
@@ -281,8 +284,8 @@ if HAVE_NUMBA:
     _polyval_rows, _rows = jit_sums(_polyval_rows_loops), jit_sums(_rows_loops)
     _noise_gain, _gram = jit_sums(_noise_gain_loops), jit_sums(_gram_loops)
 else:
-    _polyval_rows, _rows = _polyval_rows_numpy, _rows_numpy
-    _noise_gain, _gram = _noise_gain_numpy, _gram_numpy
+    _polyval_rows, _rows = polyval_rows_numpy, rows_numpy
+    _noise_gain, _gram = noise_gain_numpy, _gram_numpy
 
 
 @jit

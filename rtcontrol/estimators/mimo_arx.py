@@ -27,8 +27,6 @@ does not bias.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import scipy.linalg
 
@@ -37,22 +35,13 @@ from .._validation import (check_finite_array, check_integer, check_positive,
 from ..mimo import TWOMASS_PARAMETERS, twomass_parameters
 from ._fading import scaled_solve, scaled_svd
 
-__all__ = ["COND_MAX", "MimoArxSettings", "arx_to_mechanical", "arx_window",
+__all__ = ["COND_MAX", "arx_to_mechanical", "arx_window",
            "check_twomass_record", "estimate_twomass", "sliding_fits"]
 
 #: Largest condition number of a window's column-scaled regression that is
 #: trusted: exact multisine records give ~3e2, forces that do not excite the
 #: two masses independently (u1 = u2, a constant) 1e16 and more.
 COND_MAX = 1e10
-
-
-@dataclass(frozen=True)
-class MimoArxSettings:
-    """Settings of `estimate_twomass` (``rtcontrol estimate twomass --set``):
-    window `L` in samples, and an estimate every `every` samples."""
-
-    L: int = 300
-    every: int = 1
 
 
 def arx_window(y, u):

@@ -79,7 +79,15 @@ from ._sliding import (
     sliding_sweep,
 )
 from ._window import sliding_estimates
-from ._window_fit import window_fit, window_fit_plan, window_fit_state_size, window_fit_step
+from ._window_fit import (
+    noise_gain_numpy,
+    polyval_rows_numpy,
+    rows_numpy,
+    window_fit,
+    window_fit_plan,
+    window_fit_state_size,
+    window_fit_step,
+)
 
 __all__ = [
     "ModulatingSettings",
@@ -334,11 +342,10 @@ def _check_rows(plan: ModulatingPlan) -> ModulatingPlan:
 
 def modulating_rows(y, u, plan: ModulatingPlan):
     """Rows (A, b) of one window: y, u of M + 1 samples, oldest first."""
-    G = plan.powers @ np.vander(y, plan.powers.shape[1], increasing=True).T
-    I = np.einsum("ltj,tj->lt", plan.K, G)  # noqa: E741 - the paper's I
-    A = I @ plan.S
-    b = plan.Ku @ u[:plan.Ku.shape[1]] - I @ plan.known
-    return A, b
+    y = np.asarray(y, dtype=float)
+    one = plan.kernel._replace(N_rts=1)  # the kernel's rows of one window
+    return rows_numpy(y, np.asarray(u, dtype=float), one,
+                      polyval_rows_numpy(plan.powers, y))
 
 
 def row_noise_gain(y, plan: ModulatingPlan, theta) -> np.ndarray:
@@ -362,9 +369,8 @@ def row_noise_gain(y, plan: ModulatingPlan, theta) -> np.ndarray:
     -------
     G : ndarray, shape (n_w, M + 1)
     """
-    coef = plan.known + plan.S @ theta
-    dG = plan.dpowers @ np.vander(y, plan.dpowers.shape[1], increasing=True).T
-    return -np.einsum("ltj,t,tj->lj", plan.K, coef, dG)
+    return noise_gain_numpy(np.asarray(y, dtype=float), plan.kernel._replace(N_rts=1),
+                            np.asarray(theta, dtype=float))
 
 
 def modulating_covariance(y, plan: ModulatingPlan, theta) -> np.ndarray:
@@ -385,11 +391,8 @@ def modulating_covariance(y, plan: ModulatingPlan, theta) -> np.ndarray:
         window first), for white noise of unit variance on y. Overlapping
         windows share samples, so their rows are correlated.
     """
-    M, n, n_w = plan.M, plan.N_rts, plan.K.shape[0]
-    G = np.zeros((n * n_w, M + n))
-    for i in range(n):
-        G[i * n_w:(i + 1) * n_w, i:i + M + 1] = row_noise_gain(y[i:i + M + 1], plan,
-                                                                theta)
+    G = noise_gain_numpy(np.asarray(y, dtype=float), plan.kernel,
+                         np.asarray(theta, dtype=float))
     return G @ G.T
 
 
