@@ -29,7 +29,8 @@ def test_compare_twomass_has_a_row_per_tracked_mode_set(tmp_path, capsys):
     assert math.isnan(float(rows["oe+mode1"]["ss_w2"]))
     assert math.isfinite(float(rows["oe+mode1"]["ss_w1"]))
     assert math.isnan(float(rows["oe+mode2"]["ss_zeta1"]))
-    assert float(rows["oe"]["ss_w1"]) < 1e-3  # noise-free: the loop measures w1
+    # noise-free, as the two-mass loop's own criterion: steady w within 1e-6
+    assert float(rows["oe"]["ss_w1"]) < 1e-6 and float(rows["oe+mode1"]["ss_w1"]) < 1e-6
 
 
 def test_sweep_twomass_over_the_update_interval(tmp_path):
@@ -38,7 +39,7 @@ def test_sweep_twomass_over_the_update_interval(tmp_path):
                  *SHORT, "--out", str(out)]) == 0
     rows = sorted(_rows(out), key=lambda r: int(r["N_exc"]))  # in the order they finished
     assert [r["N_exc"] for r in rows] == ["25", "50"]
-    assert all(float(r["ss_w1"]) < 1e-3 and float(r["ss_w2"]) < 1e-3 for r in rows)
+    assert all(float(r["ss_w1"]) < 1e-6 and float(r["ss_w2"]) < 1e-6 for r in rows)
 
 
 def test_tune_twomass_runs_with_its_default_knobs(tmp_path):
