@@ -32,7 +32,7 @@ def test_window_response_is_the_zoh_plant_of_cont2discrete():
     Phi, Gam, *_ = scipy.signal.cont2discrete((A, B, C, np.zeros((2, 2))), DT, "zoh")
     u = np.random.default_rng(3).normal(size=(200, 2))
     _, y_ref, _ = scipy.signal.dlsim((Phi, Gam, C, np.zeros((2, 2)), DT), u)
-    y, O = mimo_oe._response(LT, u, DT)
+    y, O = mimo_oe.window_response(LT, u, DT)
     scale = np.max(np.abs(y_ref))
     # eigen-decomposition of a well-separated 4 x 4 map: rounding ~1e-13
     np.testing.assert_allclose(y, y_ref, rtol=0, atol=1e-10 * scale)
@@ -82,7 +82,7 @@ def test_standard_errors_are_the_explicit_inverse_and_inf_where_blind():
 
 def test_window_update_recovers_a_10_percent_step_on_an_exact_window():
     u = np.random.default_rng(4).normal(size=(300, 2)) * 1e-3
-    y, _ = mimo_oe._response(LT, u, DT)
+    y, _ = mimo_oe.window_response(LT, u, DT)
     start = LT + np.log([1.1, 1.0, 1.0, 0.8, 1.0, 1.0, 1.0])
     lt, rms, J, cond = mimo_oe.oe_window_update(start, y, u, DT, iters=20)
     # exact data: Levenberg-Marquardt to rounding (measured 1e-12)
@@ -100,7 +100,7 @@ def test_the_prior_width_keeps_unseen_directions_at_the_start():
     w, _, phi = modal_analysis(M, D, K)
     t = np.arange(300) * DT
     u = np.outer(np.cos(w[0] * t), M @ phi[:, 0]) * 1e-3
-    y, _ = mimo_oe._response(LT, u, DT)
+    y, _ = mimo_oe.window_response(LT, u, DT)
     sigma = 1e-3 * np.max(np.abs(y))
     y = y + np.random.default_rng(5).normal(size=y.shape) * sigma
     start = LT + np.array([0.04, -0.02, 0.03, 0.06, -0.04, 0.02, -0.03])
@@ -126,7 +126,7 @@ def test_the_estimator_block_records_fits_holds_a_misfit_and_restarts():
     u = rng.normal(size=(200, 2)) * 1e-3
     theta2 = dict(TRUE, c12=0.8 * TRUE["c12"])
     lt2 = np.log([theta2[p] for p in TWOMASS_PARAMETERS])
-    y1, _ = mimo_oe._response(LT, u[:100], DT)
+    y1, _ = mimo_oe.window_response(LT, u[:100], DT)
     # the plant changes at sample 100, from its state there (exact ZOH)
     A, B, C = mechanical_state_space(*twomass_matrices(**TRUE))
     Phi, Gam, *_ = scipy.signal.cont2discrete((A, B, C, np.zeros((2, 2))), DT, "zoh")

@@ -7,15 +7,17 @@ squares: the residual is projected off the span of the observability
 matrix) plus the forced response of the exact ZOH plant
 (`rtcontrol.sampling.zoh_matrices`) to the recorded forces; Levenberg-
 damped Gauss-Newton on the seven log-parameters, the Jacobian by central
-differences, warm-started from the previous window. Unlike the ARX
+differences, warm-started from the previous window. The math is the kernels'
+of `rtcontrol.estimators._mimo_fit` (compiled with numba); the functions here
+are their Python faces. Unlike the ARX
 (`rtcontrol.estimators.mimo_arx`), whose equation error makes sensor noise
 a regressor error (biased: d off by 900 % at 60 dB, tests/test_mimo.py),
 the output error is the maximum-likelihood fit under white sensor noise.
 
 The loop's block (`MimoOESettings`) runs `oe_window_update` every N_exc
 samples, warm-started, and fuses the fits since the last change (each
-Levenberg-Marquardt step costs 15 residuals, about 4 ms: a residual is four
-first-order recursions in the model's eigenbasis).
+Levenberg-Marquardt step costs 15 residuals: a residual is two complex
+first-order recursions in the model's eigenbasis, the modes' conjugate pairs).
 """
 
 from __future__ import annotations
@@ -23,64 +25,43 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal
 
+from .._modal import eigen_zoh
+from .._modal import modal_quantities as _modal_quantities
 from .._validation import check_integer, check_positive
 from ..initial import declare_initial_state
 from ..mimo import TWOMASS_PARAMETERS
-from ..sampling import zoh_matrices
+from ._mimo_fit import (CHANGE_CHI2, CONSISTENT, FD_STEP, RATIO, MimoOEPlan, mimo_oe_update,
+                        responses, window_jacobian, window_residual, window_update)
+from ._mimo_fit import fuse as _fuse
+from ._mimo_fit import standard_errors as _standard_errors
+from ._mimo_fit import window_information as _window_information
 
 __all__ = ["MODAL", "MimoOESettings", "OE_MIMO_OUTPUTS", "estimate_twomass_oe", "twomass_start",
            "modal_quantities", "oe_window_fit", "oe_window_jacobian", "oe_window_residual",
-           "oe_window_update", "standard_errors", "window_information", "fuse",
-           "CHANGE_CHI2", "CONSISTENT", "RATIO"]
-
-FD_STEP = 1e-6  # relative step of the central differences (ln parameters)
+           "oe_window_update", "standard_errors", "window_information", "window_response",
+           "fuse", "CHANGE_CHI2", "CONSISTENT", "RATIO"]
 
 
-def _state_space(theta):
-    """Continuous (A, B) of the two-mass system at `theta` (order
-    `TWOMASS_PARAMETERS`, unchecked): `rtcontrol.mimo.mechanical_state_space`
-    of `twomass_matrices` written out, for the fit's inner loop."""
-    m1, m2, c1, c12, c2, d1, d2 = theta
-    A = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
-                  [-(c1 + c12) / m1, c12 / m1, -d1 / m1, 0.0],
-                  [c12 / m2, -(c2 + c12) / m2, 0.0, -d2 / m2]])
-    B = np.array([[0.0, 0.0], [0.0, 0.0], [1.0 / m1, 0.0], [0.0, 1.0 / m2]])
-    return A, B
+
+def _window(lt, y, u):
+    """The kernels' arguments: contiguous float arrays."""
+    return (np.ascontiguousarray(lt, float), np.ascontiguousarray(y, float),
+            np.ascontiguousarray(u, float))
 
 
-def _response(lt, u, dt):
-    """(forced response (L, 2) from zero state, observability (2L, 4)).
-
-    In the eigenbasis of the ZOH model (Phi = V diag(lam) V^-1, four
-    distinct eigenvalues for oscillating modes) each modal state is a
-    first-order recursion, run by `scipy.signal.lfilter`; C Phi^k =
-    (C V) diag(lam^k) V^-1."""
-    A, B = _state_space(np.exp(lt))
-    Phi, Gam = zoh_matrices(A, B, dt)
-    C = np.eye(2, 4)
-    lam, V = np.linalg.eig(Phi)
-    Vi = np.linalg.inv(V)
-    W, CV = Vi @ Gam, C @ V
-    L = u.shape[0]
-    z = np.empty((L, lam.size), complex)
-    for i in range(lam.size):  # z_(k+1) = lam z_k + W u_k, z_0 = 0
-        z[:, i] = scipy.signal.lfilter([0.0, 1.0], [1.0, -lam[i]], u @ W[i])
-    y = (z @ CV.T).real
-    powers = np.exp(np.log(lam)[None, :] * np.arange(L)[:, None])  # lam**k, (L, 4)
-    T = (CV.T[:, :, None] * Vi[:, None, :]).reshape(lam.size, -1)  # C V_i x Vi_i
-    O = (powers @ T).real
-    return y, O.reshape(2 * L, 4)
+def window_response(lt, u, dt):
+    """(forced response (L, 2) from zero state, observability (2L, 4)) of
+    ln-parameters `lt` to the forces `u` (`_mimo_fit.responses`)."""
+    lt, _, u = _window(lt, np.zeros((1, 2)), u)
+    _, e, V, Vi, W = eigen_zoh(np.exp(lt), float(dt))
+    return responses(e, V, Vi, W, u)
 
 
 def oe_window_residual(lt, y, u, dt: float):
     """Residual of one window with the initial state eliminated (flattened,
     both outputs), for ln-parameters `lt` (order `TWOMASS_PARAMETERS`)."""
-    yf, O = _response(np.asarray(lt, float), u, dt)
-    r = (y - yf).ravel()
-    Q, _ = np.linalg.qr(O)
-    return r - Q @ (Q.T @ r)
+    return window_residual(*_window(lt, y, u), float(dt))
 
 
 def oe_window_fit(lt0, y, u, dt: float, *, iters: int = 20, tol: float = 1e-12):
@@ -177,36 +158,17 @@ def estimate_twomass_oe(t, u, y, *, nominal: dict, L: int = 300, every: int = 25
     return out
 
 
-def _central(f, lt) -> np.ndarray:
-    """Central differences of `FD_STEP`: column j is d f / d lt_j."""
-    lt = np.asarray(lt, float)
-    cols = []
-    for j in range(lt.size):
-        h = np.zeros(lt.size)
-        h[j] = FD_STEP
-        cols.append((f(lt + h) - f(lt - h)) / (2 * FD_STEP))
-    return np.column_stack(cols)
-
-
 def oe_window_jacobian(lt, y, u, dt: float):
     """(residual, Jacobian d residual / d ln-parameters) of one window, the
     Jacobian by central differences of `FD_STEP`."""
-    lt = np.asarray(lt, float)
-    return (oe_window_residual(lt, y, u, dt),
-            _central(lambda x: oe_window_residual(x, y, u, dt), lt))
+    return window_jacobian(*_window(lt, y, u), float(dt))
 
 
 def modal_quantities(lt) -> np.ndarray:
     """(omega_1, omega_2, zeta_1, zeta_2) of ln-parameters `lt`, lowest mode
     first (`rtcontrol.mimo.modal_analysis` without the shapes), or NaN where a
     mode does not oscillate."""
-    A, _ = _state_space(np.exp(np.asarray(lt, float)))
-    lam = np.linalg.eigvals(A)
-    lam = lam[lam.imag > 0]
-    if lam.size != 2:
-        return np.full(4, np.nan)
-    lam = lam[np.argsort(np.abs(lam))]
-    return np.concatenate([np.abs(lam), -lam.real / np.abs(lam)])
+    return _modal_quantities(np.exp(np.asarray(lt, float)))
 
 
 def standard_errors(lt, info) -> np.ndarray:
@@ -223,19 +185,8 @@ def standard_errors(lt, info) -> np.ndarray:
     eigenvalue and gives the quantities that depend on it an unbounded
     error (inf).
     """
-    lt = np.asarray(lt, float)
-    ev, V = np.linalg.eigh(np.asarray(info, float))
-    q0 = modal_quantities(lt)
-    G = _central(lambda x: np.log(modal_quantities(x)), lt).T  # (7, 4)
-    grads = np.hstack([G, np.eye(lt.size)])  # columns: the 11 quantities
-    proj = V.T @ grads  # (7, 11)
-    seen = ev > max(float(ev[-1]), 0.0) * 1e-13
-    var = np.sum(np.where(seen[:, None], proj * proj / np.where(seen, ev, 1.0)[:, None],
-                          0.0), axis=0)
-    blind = np.any((~seen[:, None]) & (np.abs(proj) > 1e-6), axis=0)
-    se = np.where(blind, np.inf, np.sqrt(var))
-    se[:4] = np.where(np.isfinite(q0), se[:4], np.inf)
-    return se
+    return _standard_errors(np.ascontiguousarray(lt, float),
+                            np.ascontiguousarray(info, float))
 
 
 def window_information(J, sigma: float, width: float, share: float = 1.0):
@@ -250,10 +201,8 @@ def window_information(J, sigma: float, width: float, share: float = 1.0):
     gain information window by window while their values never move.
     `share`: the window's weight (N_exc / L for windows that overlap).
     """
-    _, S, Vt = np.linalg.svd(J, full_matrices=False)
-    s2 = S * S
-    w = share * s2 / sigma ** 2 * s2 / (s2 + (sigma / width) ** 2)
-    return (Vt.T * w) @ Vt
+    return _window_information(np.ascontiguousarray(J, float), float(sigma), float(width),
+                               float(share))
 
 
 def oe_window_update(lt0, y, u, dt: float, *, iters: int = 20, rcond: float = 1e-5,
@@ -265,17 +214,11 @@ def oe_window_update(lt0, y, u, dt: float, *, iters: int = 20, rcond: float = 1e
 
     Minimises |r(lt)|**2 + lam |lt - lt0|**2 with lam = (noise / width)**2
     (`noise`: the sensor's standard deviation per sample; None: no prior,
-    the least-squares fit), by Levenberg-Marquardt: each step solves
-    the damped normal equations in the Jacobian's singular basis, the
-    damping mu = max((rcond s_max)**2, (rms / width)**2) around the
-    iterate (a trust region that scales with the misfit), tenfold up while
-    a step does not lower the cost; the damping leaves the minimum where it
-    is, the prior (around `lt0`, fixed) moves it. A direction one
-    window determines worse than `width` (s < noise / width) stays near
-    `lt0` instead of taking up the noise: how one excited mode leaves the
-    other's parameters alone. Noise-free windows (noise -> 0) are fitted
-    exactly. A step is scaled down to at most `max_step` in any
-    ln-parameter; the steps end after `iters`, or after one below `tol`.
+    the least-squares fit), by Levenberg-Marquardt (`_mimo_fit.window_update`).
+    A direction one window determines worse than `width` (s < noise / width)
+    stays near `lt0` instead of taking up the noise: how one excited mode
+    leaves the other's parameters alone. Noise-free windows (noise -> 0) are
+    fitted exactly.
 
     Returns
     -------
@@ -284,42 +227,10 @@ def oe_window_update(lt0, y, u, dt: float, *, iters: int = 20, rcond: float = 1e
         `lt` and the condition number of that Jacobian (its singular
         values' ratio).
     """
-    lt0 = np.array(lt0, float)
-    lt = lt0.copy()
-    r, J = oe_window_jacobian(lt, y, u, dt)
-    lam = 0.0 if noise is None else (float(noise) / width) ** 2
-
-    def total(r, lt):
-        d = lt - lt0
-        return r @ r + lam * (d @ d)
-
-    cost = total(r, lt)
-    for _ in range(iters):
-        U, S, Vt = np.linalg.svd(J, full_matrices=False)
-        # the damping: a trust region around the iterate that scales with the
-        # misfit (cautious far from the fit, Gauss-Newton near it)
-        mu = max((rcond * S[0]) ** 2, r @ r / r.size / (width * width))
-        g = Vt @ (J.T @ r + lam * (lt - lt0))  # gradient in the singular basis
-        for _ in range(12):
-            step = -Vt.T @ (g / (S * S + lam + mu))
-            big = np.max(np.abs(step))
-            if big > max_step:
-                step *= max_step / big
-            new = lt + step
-            if np.all(np.isfinite(modal_quantities(new))):
-                r_new = oe_window_residual(new, y, u, dt)
-                if total(r_new, new) < cost:
-                    break
-            mu *= 10.0
-        else:
-            break
-        lt, r, cost = new, r_new, total(r_new, new)
-        if np.max(np.abs(step)) < tol:
-            break  # converged: the Jacobian at lt is the last one's
-        J = oe_window_jacobian(lt, y, u, dt)[1]
-    S = np.linalg.svd(J, compute_uv=False)
-    cond = float(S[0] / S[-1]) if S[-1] > 0 else np.inf
-    return lt, float(np.sqrt(r @ r / r.size)), J, cond
+    lt, rms, J, cond = window_update(
+        *_window(lt0, y, u), float(dt), int(iters), float(rcond), float(width),
+        -1.0 if noise is None else float(noise), float(max_step), float(tol))
+    return lt, float(rms), J, float(cond)
 
 
 #: The estimator block's outputs: its estimate of the seven parameters
@@ -340,23 +251,6 @@ OE_MIMO_OUTPUTS = ([f"{p}_est" for p in TWOMASS_PARAMETERS]
                    + [f"{q}_se_ref" for q in (*MODAL, *TWOMASS_PARAMETERS)]
                    + ["cond", "rms", "fitted", "reset", "consistent"])
 
-#: A window fit restarts the estimate when the estimate's residual on that
-#: window exceeds the fit's by more than this many noise variances (chi-square
-#: with at most 7 degrees of freedom for a linear model and constant
-#: parameters, upper 1e-7 quantile 45.7); why this test and not a
-#: Mahalanobis one: benchmarks/README.md, "The two-mass change test".
-CHANGE_CHI2 = 50.0
-
-#: A fit is consistent while its residual RMS is at most this multiple of
-#: the noise estimate (the smallest recent RMS; the RMS of 600 residuals
-#: scatters by about 3 %, the smallest of a few dozen lies some 8 % low).
-CONSISTENT = 1.3
-
-#: A fit is plausible within this factor of the nominal parameters (as the
-#: SISO output error's ``ratio``): the scenarios' steps are 10-20 %.
-RATIO = 10.0
-
-
 def fuse(lt_est, info_est, lt_fit, info_fit):
     """Information-weighted combination of the estimate and a new window
     fit, both ln-parameters with their Fisher information: the least-squares
@@ -364,11 +258,8 @@ def fuse(lt_est, info_est, lt_fit, info_fit):
     the estimate's values (a tiny ridge toward it): else the warm-started
     fits, each free to move there by the prior's width, would walk them
     away window by window."""
-    info = info_est + info_fit
-    ridge = 1e-12 * max(float(np.trace(info)), 1e-300) * np.eye(lt_fit.size)
-    lt = np.linalg.solve(info + ridge, info_est @ lt_est + info_fit @ lt_fit
-                         + ridge @ lt_est)
-    return lt, info
+    c = np.ascontiguousarray
+    return _fuse(c(lt_est, float), c(info_est, float), c(lt_fit, float), c(info_fit, float))
 
 
 @dataclass(frozen=True)
@@ -476,76 +367,26 @@ class MimoOESettings:
         out[37] = np.inf  # cond
         return x
 
+    def args(self) -> MimoOEPlan:
+        """The settings `mimo_oe_update` reads."""
+        return MimoOEPlan(float(self.dt), np.log(np.array(self.nominal, float)), int(self.L),
+                          int(self.N_exc), int(self.iters), float(self.sigma_ref),
+                          float(self.width))
+
     def update(self, x, u1, u2, y1, y2) -> np.ndarray:
-        """One sample: record (u, y), fit the window every N_exc samples."""
+        """One sample: record (u, y), fit the window every N_exc samples
+        (`rtcontrol.estimators._mimo_fit.mimo_oe_update`)."""
         x = np.array(x, float)
-        W, L = self.n_window, self.L
-        x[:W - 4] = x[4:W]
-        x[W - 4:W] = (u1, u2, y1, y2)
-        n = int(x[W]) + 1
-        x[W] = min(n, L)
-        count = int(x[W + 1])
-        x[W + 1] = (count + 1) % self.N_exc
-        if n >= L and count == 0:
-            rec = x[:W].reshape(L, 4)
-            y, u = rec[:, 2:], rec[:, :2]
-            info = x[W + 2:W + 51].reshape(7, 7)
-            info_ref = x[W + 51:W + 100].reshape(7, 7)
-            out = x[self.n_memory:]
-            first = out[39] < 0.5  # no fit yet
-            lt_est = np.log(out[:7])
-            noise = x[self.n_memory - 1]  # the sensor noise seen so far
-            lt, rms, J, cond = oe_window_update(
-                lt_est, y, u, self.dt, iters=self.iters, width=self.width,
-                noise=noise if noise > 0 else self.sigma_ref)
-            # the fit's noise: its residual RMS, floored 120 dB below
-            # sigma_ref (far below any sensor: else the rounding differences
-            # of noise-free fits, 1e-13, would read as changes)
-            sigma = max(rms, 1e-6 * self.sigma_ref)
-            # the sensor's noise: the smallest fit RMS, let rise 5 % per fit
-            noise = sigma if not noise > 0 else min(sigma, 1.05 * noise)
-            x[self.n_memory - 1] = noise
-            # a fit outside a factor RATIO of the nominal, or without two
-            # oscillating modes, is no plant of this family: a misfit too
-            q = modal_quantities(lt)
-            plausible = (np.all(np.isfinite(q)) and np.max(q[:2]) * self.dt < np.pi
-                         and np.all(np.abs(lt - np.log(self.nominal)) <= np.log(RATIO)))
-            consistent = plausible and sigma <= CONSISTENT * noise
-            out[11:15] = q
-            out[37:42] = cond, rms, 1.0, 0.0, float(consistent)
-            if not consistent:
-                # a misfit (a window across a parameter step): nothing in it
-                # about constant parameters; the estimate stays, and the next
-                # fit starts from it, not from this window's fit
-                return x
-            r_est = oe_window_residual(lt_est, y, u, self.dt)
-            excess = (r_est @ r_est - rms * rms * r_est.size) / (sigma * sigma)
-            reset = first or not excess <= CHANGE_CHI2
-            # a window shares all but N_exc samples with the previous one. The
-            # first after a change shares nothing with the memory, but counts
-            # N_exc / L too: conservative (measured: at full weight a lone
-            # steady-state window of one mode at 60 dB passed the gate with a
-            # damping ratio 34 % off)
-            share = min(1.0, self.N_exc / L)
-            info_fit = window_information(J, sigma, self.width, share)
-            # the same directions, their information at no less than sigma_ref
-            ref_fit = info_fit * (sigma / max(rms, self.sigma_ref)) ** 2
-            if reset:
-                lt_new, info_new, ref_new = lt, info_fit, ref_fit
-            else:
-                lt_new, info_new = fuse(lt_est, info, lt, info_fit)
-                ref_new = info_ref + ref_fit
-            if not np.all(np.isfinite(modal_quantities(lt_new))):
-                out[41] = 0.0  # the fused model is no oscillator: keep the estimate
-                return x
-            x[W + 2:W + 51] = info_new.ravel()
-            x[W + 51:W + 100] = ref_new.ravel()
-            out[:7] = np.exp(lt_new)
-            out[7:11] = modal_quantities(lt_new)
-            out[15:26] = standard_errors(lt_new, info_new)
-            out[26:37] = standard_errors(lt_new, ref_new)
-            out[40] = float(reset)
+        mimo_oe_update(x, float(u1), float(u2), float(y1), float(y2), self._plan)
         return x
+
+    @property
+    def _plan(self) -> MimoOEPlan:
+        plan = self.__dict__.get("_plan_cache")
+        if plan is None:
+            plan = self.args()
+            object.__setattr__(self, "_plan_cache", plan)
+        return plan
 
     def block(self, name: str = "estimator"):
         import control as ct
