@@ -25,8 +25,15 @@ import numpy as np
 from ._jit import jit
 from .blocks.controllers import matching_excitation
 
-__all__ = ["eigen_zoh", "modal_force", "modal_quantities", "mode_shapes",
-           "place_pole_pairs", "twomass_state_space", "twomass_zoh"]
+__all__ = ["MODEL_SIZE", "eigen_zoh", "modal_force", "modal_quantities", "mode_shapes",
+           "model_refresh", "place_pole_pairs", "twomass_model", "twomass_state_space",
+           "twomass_zoh"]
+
+
+#: A root s of det(M s**2 + D s + K) is an oscillating mode where Im s >
+#: OSCILLATES |s| (damping ratio below 1 - 5e-13): a real root found in
+#: complex arithmetic keeps an imaginary part of rounding size.
+OSCILLATES = 1e-6
 
 
 @jit
@@ -88,7 +95,7 @@ def _upper_roots(theta):
             return roots, False
         s -= p / dp  # polish on the full polynomial
         roots[i] = s
-        ok = ok and s.imag > 1e-9 * abs(s) and abs(p / dp) <= 1e-12 * abs(s)
+        ok = ok and s.imag > OSCILLATES * abs(s) and abs(p / dp) <= 1e-12 * abs(s)
     if abs(roots[1]) < abs(roots[0]):
         roots[0], roots[1] = roots[1], roots[0]
     ok = ok and abs(roots[1] - roots[0]) > 1e-9 * abs(roots[1])
@@ -175,7 +182,7 @@ def modal_quantities(theta):
         lam = np.linalg.eigvals(A.astype(np.complex128))
         n = 0
         for i in range(4):
-            if lam[i].imag > 0:
+            if lam[i].imag > OSCILLATES * abs(lam[i]):
                 if n == 2:
                     return out
                 up[n] = lam[i]
@@ -204,7 +211,7 @@ def mode_shapes(theta):
     _, Q = np.linalg.eigh(Ks)  # ascending
     phi = np.empty((2, 2))
     for i in range(2):
-        j = 0 if abs(Q[0, i]) >= abs(Q[1, i]) else 1
+        j = 0 if abs(Q[0, i] * s[0]) >= abs(Q[1, i] * s[1]) else 1
         sign = 1.0 if Q[j, i] > 0 else -1.0
         phi[0, i] = sign * Q[0, i] * s[0]
         phi[1, i] = sign * Q[1, i] * s[1]
@@ -269,3 +276,39 @@ def modal_force(q, v, theta, shapes, mode: int, x_set: float, eta: float,
     f, Omega = matching_excitation(eta_q, eta_v, 1.0, d_i, c_i, eta,
                                    x_set / max(abs(p0), abs(p1)), amp_gain)
     return Mp0 * f, Mp1 * f, Omega
+
+
+#: Length of a flat model in use (`model_refresh`): theta (7), Phi (16),
+#: Gamma (8), the observer gain (8), the modal frequencies (2), the shapes (4).
+MODEL_SIZE = 45
+
+
+@jit
+def twomass_model(theta, dt: float, obs_ratio: float):
+    """(Phi, Gamma, L_obs, omega, shapes) of parameters `theta`: the ZOH
+    model, its observer gain (decay rate ``obs_ratio * omega_i`` per mode,
+    `place_pole_pairs`), the modal frequencies and the mode shapes."""
+    Phi, Gam = twomass_zoh(theta, dt)
+    omega = modal_quantities(theta)[:2].copy()
+    shapes = mode_shapes(theta)
+    return Phi, Gam, place_pole_pairs(Phi, omega, obs_ratio * omega, shapes, dt), omega, shapes
+
+
+@jit
+def model_refresh(xm, theta, dt: float, obs_ratio: float) -> None:
+    """The flat model in use `xm` (`MODEL_SIZE`) rebuilt in place where
+    `theta` differs from the one it was built for (the model changes only at
+    an accepted fit: one `twomass_model` per change)."""
+    same = True
+    for i in range(7):
+        if xm[i] != theta[i]:
+            same = False
+    if same:
+        return
+    Phi, Gam, Lo, omega, shapes = twomass_model(theta, dt, obs_ratio)
+    xm[:7] = theta
+    xm[7:23] = Phi.ravel()
+    xm[23:31] = Gam.ravel()
+    xm[31:39] = Lo.ravel()
+    xm[39:41] = omega
+    xm[41:45] = shapes.ravel()

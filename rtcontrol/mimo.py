@@ -13,11 +13,10 @@ dampers d1 (m1 - ground), d2 (m2 - ground); forces u1 on m1, u2 on m2;
 positions y1, y2 sensed. `chain_matrices` builds any chain of masses and
 springs.
 
-Modes (`modal_analysis`: frequencies, damping ratios, mass-normalised
-shapes), the observer gain of the n-DOF ZOH model (`observer_gain`, one
-pole pair per mode) and the matching excitation of one mode
-(`modal_excitation`: the SISO law of Section 3.1 in modal coordinates, the
-force shaped M phi_i) are the loop's pieces.
+Modes of any chain (`modal_analysis`: frequencies, damping ratios,
+mass-normalised shapes); the two-mass loop's own kernels (the ZOH in the
+eigenbasis, the observer gain with one pole pair per mode, the matching
+excitation of one mode) are in `rtcontrol._modal`.
 
 The loop built from these pieces: `rtcontrol.loops.twomass` (its blocks in
 `rtcontrol.blocks.modal`, its estimator `rtcontrol.estimators.mimo_oe`).
@@ -33,7 +32,7 @@ from ._validation import check_positive
 
 __all__ = ["TWOMASS_OUTPUTS", "TWOMASS_PARAMETERS", "chain_matrices", "check_modes",
            "initial_deflection", "mechanical_state_space", "modal_analysis",
-           "observer_gain", "twomass_matrices", "twomass_parameters"]
+           "twomass_matrices", "twomass_parameters"]
 
 #: The physical parameters of the two-mass system, in this order.
 TWOMASS_PARAMETERS = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
@@ -175,54 +174,3 @@ def modal_analysis(M, D, K):
         j = np.argmax(np.abs(phi[:, i]))
         phi[:, i] *= np.sign(phi[j, i]) / np.sqrt(phi[:, i] @ M @ phi[:, i])
     return np.abs(lam), -lam.real / np.abs(lam), phi
-
-
-def observer_gain(Phi, C, omega, rate, dt: float) -> np.ndarray:
-    """Gain L of the observer x_(k+1) = Phi x_k + Gamma u_k + L (y_k - C x_k).
-
-    The error e_(k+1) = (Phi - L C) e_k gets the poles exp((-rate_i +- j
-    omega_i) dt), one pair per mode (`control.place` on the dual system):
-    each mode's error decays at its own `rate_i` while keeping its
-    frequency, as the SISO observer's double pole at ``obs_ratio * omega_0``
-    does. The placement is scipy's `place_poles` (what `control.place`
-    calls): its robustness iteration does not converge for pairs this close
-    to z = 1 and warns, which `control.place` passes on; here the warning
-    is caught and the placed poles are checked instead.
-
-    Parameters
-    ----------
-    Phi, C : ndarray
-        The ZOH model (n x n) and its output matrix (p x n).
-    omega, rate : sequence of float
-        Per mode: frequency and decay rate in rad/s, 1/s (n / 2 modes).
-    dt : float
-    """
-    import warnings
-
-    import scipy.signal
-
-    omega, rate = np.atleast_1d(omega), np.atleast_1d(rate)
-    if omega.size * 2 != Phi.shape[0] or rate.size != omega.size:
-        raise ValueError(f"omega and rate need one value per mode ({Phi.shape[0] // 2}); "
-                         f"got {omega.size} and {rate.size}")
-    for name, v in (("omega", omega), ("rate", rate)):
-        if not np.all(v > 0):
-            raise ValueError(f"{name} must be > 0; got {name}={v.tolist()!r}")
-    poles = np.concatenate([np.exp((-rate + 1j * omega) * dt),
-                            np.exp((-rate - 1j * omega) * dt)])
-    Phi, C = np.asarray(Phi, float), np.asarray(C, float)
-    with warnings.catch_warnings():
-        # the pairs sit close together near z = 1: the YT method's robustness
-        # iteration (the freedom left after placing) does not converge, which
-        # it reports as a warning; the placement is checked below
-        warnings.filterwarnings("ignore", message="Convergence was not reached")
-        # maxiter 2: the robustness iteration does not converge here anyway
-        # (150 ms at the default 30, for a gain the check below accepts)
-        L = scipy.signal.place_poles(Phi.T, C.T, poles, maxiter=2).gain_matrix.T
-    got = np.sort_complex(np.linalg.eigvals(Phi - L @ C))
-    if not np.allclose(got, np.sort_complex(poles), rtol=0, atol=1e-8):
-        raise ValueError(f"the observer poles could not be placed (got {got}); "
-                         "is the model observable from C?")
-    return L
-
-

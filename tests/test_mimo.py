@@ -314,26 +314,6 @@ def test_modal_analysis_of_proportional_damping_is_the_closed_form():
     assert np.all((1 / (2 * zeta) >= 50) & (1 / (2 * zeta) <= 100))
 
 
-def test_observer_gain_places_one_pair_per_mode():
-    from rtcontrol.mimo import modal_analysis, observer_gain
-    from rtcontrol.sampling import zoh_matrices
-
-    M, D, K = twomass_matrices(**TRUE)
-    A, B, C = mechanical_state_space(M, D, K)
-    Phi, _ = zoh_matrices(A, B, DT)
-    omega, _, _ = modal_analysis(M, D, K)
-    rate = 0.43 * omega  # the SISO default's obs_ratio
-    L = observer_gain(Phi, C, omega, rate, DT)
-    want = np.concatenate([np.exp((-rate + 1j * omega) * DT),
-                           np.exp((-rate - 1j * omega) * DT)])
-    got = np.linalg.eigvals(Phi - L @ C)
-    # eigenvalues of a 4 x 4 real matrix at |z| ~ 0.98: to rounding x its
-    # condition (place's eigenvector basis), 1e-9
-    np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(want), atol=1e-9)
-    with pytest.raises(ValueError, match=r"one value per mode \(2\); got 1 and 1"):
-        observer_gain(Phi, C, omega[:1], rate[:1], DT)
-
-
 def _drive_mode(M, D, K, mode, n=5000, N_exc=50, x_set=0.02):
     """Open-loop run of the exact ZOH plant from mode `mode`'s shape at
     x_set, driven by `modal_excitation` redesigned every N_exc samples from

@@ -10,12 +10,16 @@ joins them.
   are identified (relative standard errors at most `w_se_max`,
   `zeta_se_max`) and the latest window is consistent (no misfit across a
   parameter step); otherwise it holds the last (``held`` = 1).
-- `ModalObserverSettings`: the observer of the n-DOF ZOH model rebuilt from
-  the model in use, poles placed per mode (`rtcontrol.mimo.observer_gain`).
+- `ModalObserverSettings`: the observer of the two-mass ZOH model rebuilt
+  from the model in use, one pole pair placed per mode in closed form
+  (`rtcontrol._modal.place_pole_pairs`).
 - `ModalControllerSettings`: every N_exc samples the matching excitation of
   each tracked mode (`modal_excitation`, Section 3.1 in modal
   coordinates), superposed; each force component is held with the ZOH
   midpoint correction of `rtcontrol.blocks.controllers.harmonic_value`.
+
+The kernels (``modal_*``) are what the python-control blocks and the compiled
+driver (`rtcontrol.loops.twomass_fast`) both call.
 """
 
 from __future__ import annotations
@@ -25,14 +29,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._jit import jit
+from .._modal import modal_force, twomass_model
 from .._validation import check_integer, check_nonnegative, check_positive
 from ..initial import declare_initial_state
-from .controllers import matching_excitation
-from ..mimo import (TWOMASS_PARAMETERS, initial_deflection, mechanical_state_space,
-                   modal_analysis, observer_gain, twomass_matrices)
+from .controllers import harmonic_value
+from ..mimo import TWOMASS_PARAMETERS, initial_deflection, twomass_parameters
 
 __all__ = ["ModalControllerSettings", "ModalHoldSettings", "ModalObserverSettings",
-           "model_in_use"]
+           "modal_controller_output", "modal_controller_update", "modal_design",
+           "modal_excitation", "modal_hold_update", "modal_observer_update", "model_in_use"]
 
 _F = [f"{p}_f" for p in TWOMASS_PARAMETERS]
 
@@ -48,18 +54,14 @@ def _check_tracked(tracked) -> tuple:
 
 @functools.lru_cache(maxsize=32)
 def model_in_use(theta: tuple, dt: float, obs_ratio: float):
-    """(M, D, K, Phi, Gamma, L_obs, omega, shapes) of parameters `theta`: the
-    ZOH model, its observer gain (decay rate ``obs_ratio * omega_i`` per
-    mode) and its modes; cached, since the model changes only at a fit."""
-    from ..sampling import zoh_matrices
-
-    M, D, K = twomass_matrices(*theta)
-    A, B, C = mechanical_state_space(M, D, K)
-    Phi, Gam = zoh_matrices(A, B, dt)
-    omega, _, phi = modal_analysis(M, D, K)
-    L = observer_gain(Phi, C, omega, obs_ratio * omega, dt)
-    return M, D, K, Phi, Gam, L, omega, phi
-
+    """(Phi, Gamma, L_obs, omega, shapes) of parameters `theta`
+    (`rtcontrol._modal.twomass_model`: the ZOH model, its observer gain with
+    decay rate ``obs_ratio * omega_i`` per mode, its modes); cached, since
+    the model changes only at a fit."""
+    model = twomass_model(np.array(theta, float), float(dt), float(obs_ratio))
+    for a in model:
+        a.flags.writeable = False
+    return model
 
 
 def modal_excitation(q, v, M, D, K, phi, mode: int, x_set: float, eta: float = 1.0,
@@ -71,26 +73,96 @@ def modal_excitation(q, v, M, D, K, phi, mode: int, x_set: float, eta: float = 1
     phi_i^T u; the force u = M phi_i f reaches mode i alone (phi_j^T M phi_i
     = 0), so the SISO law (`rtcontrol.blocks.controllers.matching_excitation`,
     m = 1, d = phi_i^T D phi_i, c = phi_i^T K phi_i) on the modal state
-    (phi_i^T M q, phi_i^T M v) gives f's phasor. The set point `x_set` is
-    the mode's largest physical amplitude (its modal amplitude x_set /
-    max |phi_i|).
+    (phi_i^T M q, phi_i^T M v) gives f's phasor (`rtcontrol._modal.modal_force`).
+    The set point `x_set` is the mode's largest physical amplitude (its modal
+    amplitude x_set / max |phi_i|).
 
     Returns
     -------
-    F : ndarray of complex, shape (n,)
+    F : ndarray of complex, shape (2,)
         Force phasors: u(t) = Re{F exp(j Omega (t - t_a))}.
     Omega : float
     """
-    from .._validation import check_integer
     check_integer("mode", mode, 0, np.asarray(phi).shape[1] - 1)
-    p = np.asarray(phi)[:, mode]
-    Mp = np.asarray(M) @ p
-    eta_q, eta_v = float(Mp @ np.asarray(q, float)), float(Mp @ np.asarray(v, float))
-    d_i, c_i = float(p @ np.asarray(D) @ p), float(p @ np.asarray(K) @ p)
-    f, Omega = matching_excitation(eta_q, eta_v, 1.0, d_i, c_i, eta,
-                                   x_set / np.max(np.abs(p)), amp_gain)
-    return Mp * f, Omega
+    theta = np.array([*twomass_parameters(M, D, K).values()], float)
+    F1, F2, Omega = modal_force(np.asarray(q, float), np.asarray(v, float), theta,
+                                np.ascontiguousarray(phi, float), int(mode), float(x_set),
+                                float(eta), float(amp_gain))
+    return np.array([F1, F2]), Omega
 
+
+@jit
+def modal_hold_update(x, fit, w_se, zeta_se, fitted: bool, consistent: bool, tracked,
+                      w_se_max: float, zeta_se_max: float):
+    """Update kernel of the safety block (`ModalHoldSettings`): the fit and
+    ``held`` 0 where it is fitted, consistent and every tracked mode
+    identified, else the last model and ``held`` 1."""
+    ok = fitted and consistent
+    for i in tracked:
+        ok = ok and w_se[i] <= w_se_max and zeta_se[i] <= zeta_se_max
+    out = np.empty(8)
+    for j in range(7):
+        out[j] = fit[j] if ok else x[j]
+    out[7] = 0.0 if ok else 1.0
+    return out
+
+
+@jit
+def modal_observer_update(x, y1: float, y2: float, u1: float, u2: float, Phi, Gam, Lo):
+    """Update kernel of the observer (`ModalObserverSettings`): Phi x + Gamma
+    u + L (y - C x) by explicit sums."""
+    e1, e2 = y1 - x[0], y2 - x[1]
+    xn = np.empty(4)
+    for i in range(4):
+        acc = 0.0
+        for j in range(4):
+            acc += Phi[i, j] * x[j]
+        xn[i] = acc + Gam[i, 0] * u1 + Gam[i, 1] * u2 + Lo[i, 0] * e1 + Lo[i, 1] * e2
+    return xn
+
+
+@jit
+def modal_design(q, v, theta, shapes, tracked, x_set: float, eta: float, amp_gain: float,
+                 t: float, N_exc: int):
+    """The controller's state right after an update at `t` from the state
+    (q, v): per tracked mode (F1_re, F2_re, F1_im, F2_im, Omega)
+    (`modal_force`), then t_a and the sample count."""
+    x = np.empty(5 * len(tracked) + 2)
+    for k in range(len(tracked)):
+        F1, F2, Omega = modal_force(q, v, theta, shapes, tracked[k], x_set, eta, amp_gain)
+        x[5 * k], x[5 * k + 1], x[5 * k + 2], x[5 * k + 3] = F1.real, F2.real, F1.imag, F2.imag
+        x[5 * k + 4] = Omega
+    x[-2], x[-1] = t, 1 % N_exc
+    return x
+
+
+@jit
+def modal_controller_update(x, t: float, q, v, theta, shapes, tracked, x_set: float,
+                            eta: float, amp_gain: float, N_exc: int):
+    """Update kernel of the controller (`ModalControllerSettings`): a new
+    design every N_exc samples, else the count advanced."""
+    if int(x[-1]) == 0:
+        return modal_design(q, v, theta, shapes, tracked, x_set, eta, amp_gain, t, N_exc)
+    xn = x.copy()
+    xn[-1] = (int(x[-1]) + 1) % N_exc
+    return xn
+
+
+@jit
+def modal_controller_output(x, t: float, n_tracked: int, dt: float):
+    """(u1, u2) held over [t, t + dt): each mode's phasors sampled with the
+    ZOH midpoint correction (`harmonic_value`), superposed."""
+    one = np.ones(1)
+    re, im = np.empty(1), np.empty(1)
+    tau = t - x[-2]
+    u1 = u2 = 0.0
+    for k in range(n_tracked):
+        Omega = x[5 * k + 4]
+        re[0], im[0] = x[5 * k], x[5 * k + 2]
+        u1 += harmonic_value(re, im, one, Omega, tau, dt)
+        re[0], im[0] = x[5 * k + 1], x[5 * k + 3]
+        u2 += harmonic_value(re, im, one, Omega, tau, dt)
+    return u1, u2
 
 
 def _state_block(settings, name: str, update):
@@ -149,18 +221,15 @@ class ModalHoldSettings:
     def initial_state(self, scenario=None) -> np.ndarray:
         return np.array([*self.nominal, 1.0])
 
-    def accepts(self, w_se, zeta_se, fitted, consistent=True) -> bool:
-        """Whether an estimate with these standard errors (per mode) is
-        taken: fitted, its latest window consistent, every tracked mode
-        identified."""
-        return bool(fitted) and bool(consistent) and all(
-            w_se[i] <= self.w_se_max and zeta_se[i] <= self.zeta_se_max
-            for i in self.tracked)
+    def args(self) -> tuple:
+        """`modal_hold_update`'s settings: tracked modes, w_se_max, zeta_se_max."""
+        return (np.array(self.tracked, np.int64), float(self.w_se_max),
+                float(self.zeta_se_max))
 
     def update(self, x, fit, w_se, zeta_se, fitted, consistent=True) -> np.ndarray:
-        if self.accepts(w_se, zeta_se, fitted, consistent):
-            return np.array([*fit, 0.0])
-        return np.array([*x[:7], 1.0])
+        c = np.ascontiguousarray
+        return modal_hold_update(c(x, float), c(fit, float), c(w_se, float), c(zeta_se, float),
+                                 bool(fitted), bool(consistent), *self.args())
 
     def input_labels(self) -> list:
         """The fit's parameters, its modal standard errors, fitted, consistent."""
@@ -212,10 +281,14 @@ class ModalObserverSettings:
         unknown (zero)."""
         return np.array([*initial_deflection(scenario), 0.0, 0.0])
 
+    def args(self) -> tuple:
+        """What the model in use is built with besides theta: (dt, obs_ratio)."""
+        return (float(self.dt), float(self.obs_ratio))
+
     def update(self, x, y, u, theta) -> np.ndarray:
-        *_, Phi, Gam, L, _, _ = model_in_use(tuple(theta), self.dt, self.obs_ratio)
-        x = np.asarray(x, float)
-        return Phi @ x + Gam @ u + L @ (y - x[:2])
+        Phi, Gam, L, _, _ = model_in_use(tuple(float(v) for v in theta), *self.args())
+        return modal_observer_update(np.asarray(x, float), float(y[0]), float(y[1]),
+                                     float(u[0]), float(u[1]), Phi, Gam, L)
 
     def block(self, name: str = "observer"):
         return _state_block(self, name, lambda x, u: self.update(x, u[:2], u[2:4], u[4:11]))
@@ -269,15 +342,23 @@ class ModalControllerSettings:
                for s in ("F1_re", "F2_re", "F1_im", "F2_im", "Omega")]
         return per + ["t_a", "count"]
 
+    def args(self) -> tuple:
+        """`modal_controller_update`'s settings after the shapes: tracked
+        modes, x_set, eta, amp_gain, N_exc."""
+        return (np.array(self.tracked, np.int64), float(self.x_set), float(self.eta),
+                float(self.amp_gain), int(self.N_exc))
+
+    def output_args(self) -> tuple:
+        """`modal_controller_output`'s settings: (number of tracked modes, dt)."""
+        return (len(self.tracked), float(self.dt))
+
     def design(self, q, v, theta, t: float) -> np.ndarray:
         """The state right after an update at `t` from the state (q, v)."""
-        M, D, K, *_, phi = model_in_use(tuple(theta), self.dt, self.obs_ratio)
-        x = []
-        for i in self.tracked:
-            F, Omega = modal_excitation(q, v, M, D, K, phi, i, self.x_set, self.eta,
-                                        self.amp_gain)
-            x += [F.real[0], F.real[1], F.imag[0], F.imag[1], Omega]
-        return np.array([*x, t, 1 % self.N_exc])
+        theta = tuple(float(p) for p in theta)
+        shapes = model_in_use(theta, self.dt, self.obs_ratio)[4]
+        tracked, x_set, eta, amp_gain, N_exc = self.args()
+        return modal_design(np.asarray(q, float), np.asarray(v, float), np.array(theta),
+                            shapes, tracked, x_set, eta, amp_gain, float(t), N_exc)
 
     def input_labels(self) -> list:
         return ["qhat1", "qhat2", "vhat1", "vhat2", *_F]
@@ -292,24 +373,16 @@ class ModalControllerSettings:
         return self.design(initial_deflection(scenario), np.zeros(2), theta, 0.0)
 
     def update(self, x, t: float, q, v, theta) -> np.ndarray:
-        if int(x[-1]) == 0:
-            return self.design(q, v, theta, t)
-        x = np.array(x, float)
-        x[-1] = (int(x[-1]) + 1) % self.N_exc
-        return x
+        theta = tuple(float(p) for p in theta)
+        shapes = model_in_use(theta, self.dt, self.obs_ratio)[4]
+        return modal_controller_update(np.asarray(x, float), float(t), np.asarray(q, float),
+                                       np.asarray(v, float), np.array(theta), shapes,
+                                       *self.args())
 
     def output(self, x, t: float) -> np.ndarray:
         """(u1, u2) held over [t, t + dt)."""
-        from .controllers import harmonic_value
-
-        one = np.ones(1)
-        tau = t - x[-2]
-        u = np.zeros(2)
-        for k in range(len(self.tracked)):
-            F1r, F2r, F1i, F2i, Omega = x[5 * k:5 * k + 5]
-            u[0] += harmonic_value(np.array([F1r]), np.array([F1i]), one, Omega, tau, self.dt)
-            u[1] += harmonic_value(np.array([F2r]), np.array([F2i]), one, Omega, tau, self.dt)
-        return u
+        return np.array(modal_controller_output(np.asarray(x, float), float(t),
+                                                *self.output_args()))
 
     def block(self, name: str = "controller"):
         import control as ct

@@ -807,13 +807,15 @@ class TwoMassScenario(_Scenario):
     # 20 places, 50 does not)
     obs_ratio: float = setting(0.43, "", Positive(10.0),
         "Observer decay rate per mode as a multiple of its frequency "
-        "(`rtcontrol.mimo.observer_gain`; the SISO default).")
+        "(`rtcontrol._modal.place_pole_pairs`; the SISO default).")
     # Omega / omega_i near resonance, as LinearScenario
     eta: float = setting(1.0, "", Positive(10.0, 0.1),
         "Frequency ratio of each mode's matching law "
         "(`rtcontrol.blocks.controllers.matching_excitation`).")
-    amp_gain: float = setting(10.0, "delta", NonNegative(),
-        "Amplitude gain of each mode's matching law (as `LinearScenario`).")
+    amp_gain: float = setting(15.0, "delta", NonNegative(),
+        "Amplitude gain of each mode's matching law (as `LinearScenario`; 15, not the "
+        "linear loop's 10: mode 1's amplitude after the m1 step is back within 0.9 of the "
+        "set point in 5 periods of the slower mode, docs/two-mass.md).")
     iters: int = setting(20, "", Integer(1, 50),
         "Most Levenberg-Marquardt steps per window fit "
         "(`rtcontrol.estimators.mimo_oe.oe_window_update`).")
