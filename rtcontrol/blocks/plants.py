@@ -310,14 +310,8 @@ class PlantSettings:
         return plant_outputs(self.parameters)
 
     def true_series(self, timepts) -> list:
-        """True parameters per sample interval, as the sampled plant evaluates
-        the schedule: at the interval midpoint t_k + dt/2 (same floats)."""
-        mid = np.asarray(timepts, float) + 0.5 * self.dt
-        values = {k: np.full(mid.size, float(v))
-                  for k, v in self.schedule.initial.items()}
-        for t_step, name, value in self.schedule.steps:
-            values[name][mid >= t_step] = float(value)
-        return [values[k] for k in self.parameters]
+        """True parameters per sample interval (`schedule_series`)."""
+        return schedule_series(self.schedule, self.parameters, timepts, self.dt)
 
 
 @dataclass(frozen=True)
@@ -416,6 +410,17 @@ def twomass_plant(schedule=None, *, m1: float = 100e-9, m2: float = 120e-9,
     return sys
 
 
+def schedule_series(schedule, names, timepts, dt: float) -> list:
+    """True parameters `names` per sample interval, as the sampled plant
+    evaluates the step `schedule`: at the interval midpoint t_k + dt/2 (the
+    same floats)."""
+    mid = np.asarray(timepts, float) + 0.5 * dt
+    values = {k: np.full(mid.size, float(v)) for k, v in schedule.initial.items()}
+    for t_step, name, value in schedule.steps:
+        values[name][mid >= t_step] = float(value)
+    return [values[k] for k in names]
+
+
 @dataclass(frozen=True)
 class TwoMassPlantSettings:
     """The sampled two-mass plant of a `TwoMassScenario`: its schedule and
@@ -442,6 +447,22 @@ class TwoMassPlantSettings:
 
     def initial_state(self, scenario) -> np.ndarray:
         return np.array([*initial_deflection(scenario), 0.0, 0.0])
+
+    def true_series(self, timepts) -> list:
+        """The seven true parameters per sample interval (`schedule_series`)."""
+        return schedule_series(self.schedule, TWOMASS_PARAMETERS, timepts, self.dt)
+
+    def zoh_segments(self, timepts):
+        """(index (N,), Phi (S, 4, 4), Gamma (S, 4, 2)): per sample interval the
+        segment of constant true parameters it lies in, and each segment's
+        exact ZOH, the matrices the sampled plant block uses
+        (`rtcontrol.mimo._twomass_zoh`), so both drivers step the same plant."""
+        true = np.column_stack(self.true_series(timepts))
+        rows, index = np.unique(true, axis=0, return_inverse=True)
+        Phi, Gam = zip(*(_twomass_zoh(tuple(float(v) for v in row), float(self.dt))
+                         for row in rows))
+        return (np.ascontiguousarray(index.ravel(), np.int64), np.ascontiguousarray(Phi),
+                np.ascontiguousarray(Gam))
 
     def block(self, name: str = "plant"):
         """`twomass_plant` sampled exactly (`rtcontrol.sampling.sampled_plant`)."""

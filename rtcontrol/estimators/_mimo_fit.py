@@ -6,7 +6,7 @@ the observability matrix) plus the forced response of the exact ZOH model to
 the recorded forces, both in the model's eigenbasis (`rtcontrol._modal.
 eigen_zoh`): four first-order complex recursions. The fit is Levenberg-damped
 Gauss-Newton on the seven ln-parameters with a prior around the warm start,
-the Jacobian by central differences; `fuse` and `window_information` combine
+the Jacobian by forward differences; `fuse` and `window_information` combine
 the windows since the last change, `mimo_oe_update` is the estimator block's
 update (one sample, in place).
 
@@ -33,7 +33,7 @@ __all__ = ["CHANGE_CHI2", "CONSISTENT", "FD_STEP", "MimoOEPlan", "N_OUT", "RATIO
            "mimo_oe_update", "responses", "standard_errors", "window_information",
            "window_jacobian", "window_residual", "window_update"]
 
-FD_STEP = 1e-6  # relative step of the central differences (ln parameters)
+FD_STEP = 1e-6  # step of the differences (ln parameters)
 
 #: A window fit restarts the estimate when the estimate's residual on that
 #: window exceeds the fit's by more than this many noise variances (chi-square
@@ -55,7 +55,13 @@ RATIO = 10.0
 N_OUT = 42
 
 
-def responses_numpy(e, V, Vi, W, u):
+def _pairs(e) -> bool:
+    """Whether e = (e1, e2, conj e1, conj e2), as `eigen_zoh` gives oscillating
+    modes: then the real parts of the first two, twice, are the sums."""
+    return bool(e[2] == e[0].conjugate() and e[3] == e[1].conjugate())
+
+
+def responses_numpy(e, V, Vi, W, u, basis=False):
     """`responses_loops` with `scipy.signal.lfilter` and vector operations."""
     import scipy.signal
 
@@ -65,23 +71,27 @@ def responses_numpy(e, V, Vi, W, u):
         z[:, i] = scipy.signal.lfilter([0.0, 1.0], [1.0, -e[i]], u @ W[i])
     yf = (z @ V[:2].T).real
     powers = np.exp(np.log(e)[None, :] * np.arange(L)[:, None])  # e**k, (L, 4)
+    if basis and _pairs(e):
+        free = (powers[:, None, :2] * V[None, :2, :2]).reshape(2 * L, 2)
+        return yf, np.hstack([free.real, free.imag])
     T = (V[:2].T[:, :, None] * Vi[:, None, :]).reshape(4, -1)  # C V_i x Vi_i
     return yf, (powers @ T).real.reshape(2 * L, 4)
 
 
-def responses_loops(e, V, Vi, W, u):
+def responses_loops(e, V, Vi, W, u, basis=False):
     """(forced response (L, 2) from zero state, observability (2L, 4)) of the
     eigenbasis model (e, V, Vi, W) of `eigen_zoh` to the forces `u` (L, 2).
 
     Modal state i: z_(k+1) = e_i z_k + W_i u_k; y_k = Re(C V z_k); the free
     response of x_0 is C Phi^k x_0 = Re(C V diag(e**k) V^-1) x_0 (row 2k + c
-    of the observability matrix is output c at sample k)."""
+    of the observability matrix is output c at sample k). With `basis`, for
+    conjugate pairs, another basis of its column space instead, the real and
+    imaginary parts of C V_i e_i**k of the two modes (what the residual's
+    projection needs, at a quarter of the work)."""
     L = u.shape[0]
     yf = np.zeros((L, 2))
     O = np.zeros((2 * L, 4))
-    # conjugate pairs (e = (e1, e2, conj e1, conj e2), as `eigen_zoh` gives
-    # oscillating modes): the real parts of the first two, twice
-    pairs = e[2] == e[0].conjugate() and e[3] == e[1].conjugate()
+    pairs = _pairs(e)
     modes, f = (2, 2.0) if pairs else (4, 1.0)
     for i in range(modes):
         z = 0j
@@ -92,10 +102,15 @@ def responses_loops(e, V, Vi, W, u):
             yf[k, 0] += (a0 * z).real
             yf[k, 1] += (a1 * z).real
             z = e[i] * z + w0 * u[k, 0] + w1 * u[k, 1]
-            b0, b1 = a0 * p, a1 * p
-            for j in range(4):
-                O[2 * k, j] += (b0 * Vi[i, j]).real
-                O[2 * k + 1, j] += (b1 * Vi[i, j]).real
+            if basis and pairs:
+                b0, b1 = V[0, i] * p, V[1, i] * p
+                O[2 * k, i], O[2 * k, 2 + i] = b0.real, b0.imag
+                O[2 * k + 1, i], O[2 * k + 1, 2 + i] = b1.real, b1.imag
+            else:
+                b0, b1 = a0 * p, a1 * p
+                for j in range(4):
+                    O[2 * k, j] += (b0 * Vi[i, j]).real
+                    O[2 * k + 1, j] += (b1 * Vi[i, j]).real
             p *= e[i]
     return yf, O
 
@@ -140,6 +155,7 @@ def project_off_loops(O, r):
 
 if HAVE_NUMBA:  # pragma: no cover - depends on the environment
     responses, project_off = jit(responses_loops), jit_sums(project_off_loops)
+    _pairs = jit(_pairs)
 else:
     responses, project_off = responses_numpy, project_off_numpy
 
@@ -150,22 +166,23 @@ def window_residual(lt, y, u, dt: float):
     ln-parameters `lt` (order m1, m2, c1, c12, c2, d1, d2), with the initial
     state eliminated (projected off the observability matrix's span)."""
     _, e, V, Vi, W = eigen_zoh(np.exp(lt), dt)
-    yf, O = responses(e, V, Vi, W, u)
+    yf, O = responses(e, V, Vi, W, u, True)
     return project_off(O, (y - yf).ravel())
 
 
 @jit
 def window_jacobian(lt, y, u, dt: float):
-    """(residual, its Jacobian d r / d lt by central differences of
-    `FD_STEP`) of one window."""
+    """(residual, its Jacobian d r / d lt by forward differences of
+    `FD_STEP`) of one window: seven residuals more. Their truncation error
+    (~FD_STEP / 2 relative) slows no Gauss-Newton step measurably and moves
+    no minimum (the residual itself is exact); the standard errors it gives
+    are good to the same 1e-6."""
     r = window_residual(lt, y, u, dt)
     J = np.empty((r.size, lt.size))
     for j in range(lt.size):
-        hi, lo = lt.copy(), lt.copy()
+        hi = lt.copy()
         hi[j] += FD_STEP
-        lo[j] -= FD_STEP
-        J[:, j] = (window_residual(hi, y, u, dt) - window_residual(lo, y, u, dt)) \
-            / (2.0 * FD_STEP)
+        J[:, j] = (window_residual(hi, y, u, dt) - r) / FD_STEP
     return r, J
 
 

@@ -6,7 +6,7 @@ response of an unknown initial state (4 numbers, eliminated by linear least
 squares: the residual is projected off the span of the observability
 matrix) plus the forced response of the exact ZOH plant
 (`rtcontrol.sampling.zoh_matrices`) to the recorded forces; Levenberg-
-damped Gauss-Newton on the seven log-parameters, the Jacobian by central
+damped Gauss-Newton on the seven log-parameters, the Jacobian by forward
 differences, warm-started from the previous window. The math is the kernels'
 of `rtcontrol.estimators._mimo_fit` (compiled with numba); the functions here
 are their Python faces. Unlike the ARX
@@ -160,7 +160,7 @@ def estimate_twomass_oe(t, u, y, *, nominal: dict, L: int = 300, every: int = 25
 
 def oe_window_jacobian(lt, y, u, dt: float):
     """(residual, Jacobian d residual / d ln-parameters) of one window, the
-    Jacobian by central differences of `FD_STEP`."""
+    Jacobian by forward differences of `FD_STEP`."""
     return window_jacobian(*_window(lt, y, u), float(dt))
 
 

@@ -150,10 +150,18 @@ class TwoMassResult(LoopResult):
 
     @classmethod
     def from_responses(cls, pieces, s, noise, seed) -> "TwoMassResult":
+        """The result of the python-control run's chunks (`simulate_twomass`)."""
         labels = pieces[0].output_labels
         y = np.hstack([pieces[0].outputs] + [p.outputs[:, 1:] for p in pieces[1:]])
         t = np.concatenate([pieces[0].time] + [p.time[1:] for p in pieces[1:]])
-        raw = {name: y[i] for i, name in enumerate(labels)}
+        return cls.from_signals(t, {name: y[i] for i, name in enumerate(labels)}, s, noise,
+                                seed)
+
+    @classmethod
+    def from_signals(cls, t, raw: dict, s, noise, seed) -> "TwoMassResult":
+        """The result of a run's loop signals `raw` (name -> array over `t`: the
+        blocks' outputs, as the python-control loop names them; either
+        driver)."""
         sig = {"t": t}
         for k in ("u1", "u2", "y1", "y2", "x1", "x2"):
             sig[k] = raw[k]
