@@ -146,8 +146,9 @@ def eigen_zoh(theta, dt: float):
                 Vi[col, 3] = m2 * p1 * scale
     else:
         A, _ = twomass_state_space(theta)
-        mu, V = np.linalg.eig(A.astype(np.complex128))
-        Vi = np.linalg.inv(V)
+        mu, Vf = np.linalg.eig(A.astype(np.complex128))
+        V = np.ascontiguousarray(Vf)
+        Vi = np.ascontiguousarray(np.linalg.inv(V))
     e = np.exp(mu * dt)
     W = np.empty((4, 2), np.complex128)
     for i in range(4):

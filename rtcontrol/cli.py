@@ -5,7 +5,7 @@
                   [--engine auto|python-control|fast]
     rtcontrol run twomass [--set modes=1|2|1,2] [--estimator oe] [--noise SIGMA]
                   [--seed N] [--set NAME=VALUE ...] [--out FILE.csv] [--se]
-                  [--plot FILE.png]
+                  [--plot FILE.png] [--engine auto|python-control|fast]
     rtcontrol compare linear|duffing [--noise SIGMA]... [--seeds N] [--workers N]
                   [--set NAME=VALUE ...] [--out FILE.csv] [--plot FILE.png]
     rtcontrol analyze observer linear|duffing [--set delta_obs=...] [--plot FILE.png]
@@ -209,8 +209,8 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--engine", default="auto",
                      choices=list(ENGINES),
                      help="simulator: python-control, or the compiled driver "
-                     "(linear oe, arx and pll, Duffing modulating loops; auto: fast "
-                     "where it applies; same results)")
+                     "(linear oe, arx and pll, Duffing modulating, two-mass oe loops; "
+                     "auto: fast where it applies; same results)")
 
     cmp = _command(sub, "compare", "compare every estimator in the same loop",
                    "rtcontrol compare linear --noise 0 --noise 2e-9 --plot compare.png")

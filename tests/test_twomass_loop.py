@@ -4,9 +4,9 @@ issue's criteria measured on the loop's CSV signals.
 References: the window's model response against `scipy.signal.cont2discrete`
 and `dlsim`; the fusion and the information weights against their closed
 forms for diagonal problems; the standard errors against an explicit
-inverse. The loop criteria are the issue's (steady state = median over the
-last fifth of each segment); each loop run takes about 15 s, so the runs
-are shared by the tests that read them (module fixtures).
+inverse. The loop criteria (steady state = median over the last fifth of
+each segment) on the compiled engine; the runs are shared by the tests that
+read them (module fixtures).
 """
 
 import math
@@ -204,12 +204,14 @@ def test_controller_superposes_the_modes_and_holds_with_the_zoh_correction():
 # -- the loop ---------------------------------------------------------------
 
 def _run(**kw):
-    from rtcontrol.twomass import simulate_twomass
+    """A run on the compiled engine (bit-equal to python-control's:
+    tests/test_twomass_fast.py)."""
+    from rtcontrol import simulate_run
 
     noise = kw.pop("noise", 0.0)
     seed = kw.pop("seed", None)
-    return simulate_twomass(TwoMassScenario(**kw), noise=noise, seed=seed,
-                            progress=False)
+    return simulate_run(TwoMassScenario(**kw), engine="fast", noise=noise, seed=seed,
+                        progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -324,9 +326,11 @@ def test_cli_run_twomass(tmp_path):
 
     out = tmp_path / "t.csv"
     assert main(["run", "twomass", "--set", "t_sim=0.002", "--set", "modes=2",
-                 "--quiet", "--out", str(out)]) == 0
+                 "--engine", "python-control", "--quiet", "--out", str(out)]) == 0
     header = out.read_text().splitlines()[0].split(",")
     assert "w2_f" in header and "w1" not in header
     assert main(["run", "twomass", "--set", "modes=3", "--quiet"]) == 2
-    assert main(["run", "twomass", "--engine", "fast", "--quiet",
-                 "--set", "t_sim=0.002"]) == 2
+    fast = tmp_path / "f.csv"
+    assert main(["run", "twomass", "--engine", "fast", "--quiet", "--set", "t_sim=0.002",
+                 "--set", "modes=2", "--out", str(fast)]) == 0
+    assert fast.read_text() == out.read_text()  # the engines agree to the digit

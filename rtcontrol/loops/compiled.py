@@ -567,7 +567,7 @@ def simulate_run(scenario=None, *, estimator: str | None = None,
     """One run of `scenario`'s loop on the engine `resolve_engine` picks.
 
     `scenario` is a LinearScenario (default: Table 1), a DuffingScenario or
-    a TwoMassScenario (python-control only, `rtcontrol.loops.twomass`);
+    a TwoMassScenario (`rtcontrol.loops.twomass`);
     `estimator` defaults to the loop's (`rtcontrol.loops.registry.LOOPS`);
     `kw` as in `simulate_linear` (noise, seed, progress, chunks).
     """
@@ -575,7 +575,7 @@ def simulate_run(scenario=None, *, estimator: str | None = None,
     kind = loop_kind(scenario)
     estimator = kind.default if estimator is None else estimator
     if resolve_engine(engine, kind.name, estimator, scenario) == "fast":
-        return _simulate_fast(scenario, estimator, **kw)
+        return resolve(kind.fast)(scenario, estimator, **kw)
     return resolve(kind.simulate)(scenario, estimator=estimator, **kw)
 
 
@@ -633,9 +633,16 @@ def simulate_batch(
         level = float(st.pop("noise", noise))
         sc = base.replace(**st) if st else base
         fast = resolve_engine(engine, kind.name, estimator, sc) == "fast"
-        plan = _Plan(sc, estimator) if fast else None
+        # the SISO loops' plan is built once per setting; another loop's fast
+        # run (the two-mass loop's) builds its own
+        plan = (_Plan(sc, estimator) if fast and resolve(kind.fast) is _simulate_fast
+                else None)
         for seed in seeds:
-            if plan is not None:
+            if fast and plan is None:
+                results.append(resolve(kind.fast)(sc, estimator, noise=level, seed=seed,
+                                                  progress=False,
+                                                  record_states=record_states))
+            elif plan is not None:
                 w, lost = plan.disturbance(level, seed)
                 Y, X = plan.run(w, lost, record_states=record_states, progress=False,
                                 chunks=1, stream=stream)

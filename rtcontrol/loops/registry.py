@@ -105,6 +105,9 @@ class LoopKind:
     simulate : str
         ``'module:function'``: the loop's python-control run (`scenario`,
         ``estimator=``, ``noise=``, ``seed=``, ``progress=``, ``chunks=``).
+    fast : str
+        ``'module:function'``: the loop's compiled run, the same arguments and
+        ``record_states=``.
     costs : dict
         Per estimator, ``'module:function'`` timing its samples on a run's
         signals (`rtcontrol.studies.metrics.estimator_cost`).
@@ -133,6 +136,7 @@ class LoopKind:
     blocks: dict = field(default_factory=dict, compare=False)
     ekf: str = ""
     simulate: str = ""
+    fast: str = "loops.compiled:_simulate_fast"
     costs: dict = field(default_factory=dict, compare=False)
     notes: dict = field(default_factory=dict, compare=False)
     time_unit: tuple = ("", 1.0)
@@ -310,17 +314,21 @@ LOOPS = {
                                  _DUFFING_SENSING)},
         ekf="blocks.ekf:duffing_ekf", simulate="loops.python_control:simulate_duffing",
         costs={"modulating": "studies.metrics:modulating_cost", "ekf": "studies.metrics:ekf_cost"}),
-    # python-control only (`rtcontrol.loops.twomass`)
+    # python-control (`rtcontrol.loops.twomass`) and compiled (`rtcontrol.loops.twomass_fast`)
     "twomass": LoopKind(
         name="twomass", scenario="TwoMassScenario", estimators=("oe",),
         signals=TWOMASS_SIGNALS, parameters=("m1", "m2", "c1", "c12", "c2", "d1", "d2"),
         tracked=("w1", "w2", "zeta1", "zeta2"), reported=("w1", "w2", "zeta1", "zeta2"),
-        peak_band=(0.9, 1.1), kernels={}, commands=("run", "compare", "sweep", "tune"),
+        peak_band=(0.9, 1.1),
+        kernels={"oe": ("loops.twomass_fast:_twomass_run", "loops.twomass_fast:_twomass_sample",
+                        "loops.twomass_fast:_twomass_args")},
+        commands=("run", "compare", "sweep", "tune"),
         # compare's rows per tracked mode set: both (the default), 1, 2
         variants=("oe+mode1", "oe+mode2"),
         variant_settings={"mode1": (("modes", "1"),), "mode2": (("modes", "2"),)},
         time_unit=("ms", 1e3),
         simulate="loops.twomass:simulate_twomass",
+        fast="loops.twomass_fast:simulate_twomass_fast",
         # the update interval, the output-error window, the observer rate per
         # mode and the fit's prior width
         knobs={"*": {"N_exc": (10, 200), "L": (100, 600), "obs_ratio": (0.05, 2.0),
