@@ -3,8 +3,8 @@
 The state-space model (10) of the two-mass chain (`twomass_state_space`), its
 exact ZOH in the eigenbasis (`eigen_zoh`, `twomass_zoh`), its modes
 (`modal_quantities`, `mode_shapes`), the observer gain with one pole pair per
-mode in closed form (`place_pole_pairs`) and the matching excitation of one
-mode (`modal_force`). The python-control blocks (`rtcontrol.blocks.modal`),
+mode in closed form (`place_pole_pairs`) and the model in use built from them
+(`twomass_model`, `model_refresh`). The python-control blocks (`rtcontrol.blocks.modal`),
 the offline fit (`rtcontrol.estimators.mimo_oe`) and the compiled driver
 (`rtcontrol.loops.twomass_fast`) call these, so every engine computes the same
 numbers (`rtcontrol._jit`: compiled when numba is installed).
@@ -23,9 +23,8 @@ import math
 import numpy as np
 
 from ._jit import jit
-from .blocks.controllers import matching_excitation
 
-__all__ = ["MODEL_SIZE", "eigen_zoh", "modal_force", "modal_quantities", "mode_shapes",
+__all__ = ["MODEL_SIZE", "eigen_zoh", "modal_quantities", "mode_shapes",
            "model_refresh", "place_pole_pairs", "twomass_model", "twomass_state_space",
            "twomass_zoh"]
 
@@ -252,31 +251,6 @@ def place_pole_pairs(Phi, omega, rate, shapes, dt: float):
     L[:2] = P11 - P
     L[2:] = P21 - P12i @ (A0 + R @ P)
     return L
-
-
-@jit
-def modal_force(q, v, theta, shapes, mode: int, x_set: float, eta: float,
-                amp_gain: float):
-    """The matching excitation of Section 3.1 for one mode: (F1, F2, Omega),
-    force phasors u(t) = Re{F exp(j Omega (t - t_a))} on both masses.
-
-    In mass-normalised modal coordinates mode i is eta'' + 2 zeta_i w_i
-    eta' + w_i**2 eta = phi_i^T u; the force u = M phi_i f reaches mode i
-    alone; the SISO law (`matching_excitation`, m = 1, d = phi_i^T D phi_i,
-    c = phi_i^T K phi_i) on the modal state (phi_i^T M q, phi_i^T M v) gives
-    f, the set point the mode's largest physical amplitude `x_set` (modal
-    x_set / max |phi_i|)."""
-    m1, m2, c1, c12, c2, d1, d2 = (theta[0], theta[1], theta[2], theta[3], theta[4],
-                                   theta[5], theta[6])
-    p0, p1 = shapes[0, mode], shapes[1, mode]
-    Mp0, Mp1 = m1 * p0, m2 * p1
-    eta_q = Mp0 * q[0] + Mp1 * q[1]
-    eta_v = Mp0 * v[0] + Mp1 * v[1]
-    d_i = d1 * p0 * p0 + d2 * p1 * p1
-    c_i = (c1 + c12) * p0 * p0 - 2.0 * c12 * p0 * p1 + (c2 + c12) * p1 * p1
-    f, Omega = matching_excitation(eta_q, eta_v, 1.0, d_i, c_i, eta,
-                                   x_set / max(abs(p0), abs(p1)), amp_gain)
-    return Mp0 * f, Mp1 * f, Omega
 
 
 #: Length of a flat model in use (`model_refresh`): theta (7), Phi (16),

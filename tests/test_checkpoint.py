@@ -77,7 +77,7 @@ def test_an_edit_breaks_the_checksum(state):
 @pytest.mark.parametrize("edit, message", [
     (lambda s: s.update(version=3.5), "version must be 5"),
     (lambda s: s.update(version=True), "version must be 5"),
-    (lambda s: s.update(loop="twomass"), "loop must be one of linear, duffing"),
+    (lambda s: s.update(loop="vanderpol"), "loop must be one of linear, duffing, twomass"),
     (lambda s: s.update(loop=["linear"]), "loop must be one of"),
     (lambda s: s.update(estimator="modulating"), "estimator must be one the linear"),
     (lambda s: s.update(noise=-1.0), "noise must be >= 0"),

@@ -9,7 +9,8 @@ only later). From the bottom:
    ``initial`` (the initial states blocks declare), ``reporter`` (stderr lines,
    rate-limited)
 1. models and data: ``models``, ``model_parser``, ``io``, ``sampling``,
-   ``mimo`` (several degrees of freedom, modal coordinates)
+   ``mimo`` (several degrees of freedom, modal coordinates), ``_modal`` (the
+   two-mass model's kernels)
 2. ``estimators``: the parameter estimators, each a kernel plus its block
 3. ``blocks``: plants, sensor, actuator, gate, observers, controllers,
    safety, the PLL and EKF baselines, the two-mass loop's modal blocks
@@ -19,7 +20,7 @@ only later). From the bottom:
 6. ``loops``: inside it, from the bottom: the descriptions (``registry``,
    ``scenarios``, ``assembly``), ``results`` (whose ``plot`` imports
    ``plotting``, one layer down), the engines (``python_control``,
-   ``compiled``, ``tracker``, ``twomass``)
+   ``compiled``, ``tracker``, ``twomass``, ``twomass_fast``)
 7. ``studies``: many runs (metrics, sweeps, comparison, campaign, autotune)
 8. entry points: ``cli``, ``__main__``; the catalogue ``rtcontrol`` itself
    imports its names lazily, by string.
@@ -48,7 +49,7 @@ ROOT = pathlib.Path(rtcontrol.__file__).parent
 
 LAYERS = {
     0: ("_jit", "_validation", "_settings", "_choices", "errors", "initial", "reporter"),
-    1: ("models", "model_parser", "io", "sampling", "mimo"),
+    1: ("models", "model_parser", "io", "sampling", "mimo", "_modal"),
     2: ("estimators",),
     3: ("blocks",),
     4: ("design",),
@@ -62,7 +63,7 @@ LAYERS = {
 #: (any other package's modules form one layer)
 INNER = {
     "loops": {0: ("", "registry", "scenarios", "assembly"), 1: ("results", "checkpoint"),
-              2: ("python_control", "compiled", "tracker", "twomass")},
+              2: ("python_control", "compiled", "tracker", "twomass", "twomass_fast")},
 }
 
 

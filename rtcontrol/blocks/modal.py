@@ -30,15 +30,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import jit
-from .._modal import modal_force, twomass_model
+from .._modal import twomass_model
 from .._validation import check_integer, check_nonnegative, check_positive
 from ..initial import declare_initial_state
-from .controllers import harmonic_value
+from .controllers import harmonic_value, matching_excitation
 from ..mimo import TWOMASS_PARAMETERS, initial_deflection, twomass_parameters
 
 __all__ = ["ModalControllerSettings", "ModalHoldSettings", "ModalObserverSettings",
            "modal_controller_output", "modal_controller_update", "modal_design",
-           "modal_excitation", "modal_hold_update", "modal_observer_update", "model_in_use"]
+           "modal_excitation", "modal_force", "modal_hold_update", "modal_observer_update",
+           "model_in_use"]
 
 _F = [f"{p}_f" for p in TWOMASS_PARAMETERS]
 
@@ -64,6 +65,31 @@ def model_in_use(theta: tuple, dt: float, obs_ratio: float):
     return model
 
 
+@jit
+def modal_force(q, v, theta, shapes, mode: int, x_set: float, eta: float,
+                amp_gain: float):
+    """The matching excitation of Section 3.1 for one mode: (F1, F2, Omega),
+    force phasors u(t) = Re{F exp(j Omega (t - t_a))} on both masses.
+
+    In mass-normalised modal coordinates mode i is eta'' + 2 zeta_i w_i
+    eta' + w_i**2 eta = phi_i^T u; the force u = M phi_i f reaches mode i
+    alone; the SISO law (`matching_excitation`, m = 1, d = phi_i^T D phi_i,
+    c = phi_i^T K phi_i) on the modal state (phi_i^T M q, phi_i^T M v) gives
+    f, the set point the mode's largest physical amplitude `x_set` (modal
+    x_set / max |phi_i|)."""
+    m1, m2, c1, c12, c2, d1, d2 = (theta[0], theta[1], theta[2], theta[3], theta[4],
+                                   theta[5], theta[6])
+    p0, p1 = shapes[0, mode], shapes[1, mode]
+    Mp0, Mp1 = m1 * p0, m2 * p1
+    eta_q = Mp0 * q[0] + Mp1 * q[1]
+    eta_v = Mp0 * v[0] + Mp1 * v[1]
+    d_i = d1 * p0 * p0 + d2 * p1 * p1
+    c_i = (c1 + c12) * p0 * p0 - 2.0 * c12 * p0 * p1 + (c2 + c12) * p1 * p1
+    f, Omega = matching_excitation(eta_q, eta_v, 1.0, d_i, c_i, eta,
+                                   x_set / max(abs(p0), abs(p1)), amp_gain)
+    return Mp0 * f, Mp1 * f, Omega
+
+
 def modal_excitation(q, v, M, D, K, phi, mode: int, x_set: float, eta: float = 1.0,
                      amp_gain: float = 10.0):
     """The matching excitation of Section 3.1 for one mode: (F, Omega).
@@ -73,7 +99,7 @@ def modal_excitation(q, v, M, D, K, phi, mode: int, x_set: float, eta: float = 1
     phi_i^T u; the force u = M phi_i f reaches mode i alone (phi_j^T M phi_i
     = 0), so the SISO law (`rtcontrol.blocks.controllers.matching_excitation`,
     m = 1, d = phi_i^T D phi_i, c = phi_i^T K phi_i) on the modal state
-    (phi_i^T M q, phi_i^T M v) gives f's phasor (`rtcontrol._modal.modal_force`).
+    (phi_i^T M q, phi_i^T M v) gives f's phasor (`modal_force`).
     The set point `x_set` is the mode's largest physical amplitude (its modal
     amplitude x_set / max |phi_i|).
 

@@ -12,9 +12,11 @@ raises ValueError naming the field: the version, the loop and an estimator
 it runs, every scenario field (through the scenario's own checks, as
 ``--set``), ``k`` a non-negative integer, ``last`` of the row's length, every
 block state present and of its exact length, and per state slot what it may
-hold: NaN only where a block's settings declare a window of the sensed
-position (``lost_slots``: NaN is the lost-sample mark there), elsewhere a
-finite number within the block's declared ``state_bounds``. Older versions
+hold: NaN only where a block's settings declare it (``lost_slots``: a
+window of the sensed position, where NaN is the lost-sample mark, or a
+quantity that may be undefined), inf only where they declare that
+(``inf_slots``: a standard error no data bound yet), elsewhere a finite
+number within the block's declared ``state_bounds``. Older versions
 still resume: version 4 (no ``se`` setting: its default), version 3 (no
 checksum either).
 """
@@ -161,11 +163,16 @@ def check_states(states, names, settings, sizes, scenario) -> list:
         st = settings.get(name)
         labels = st.state_labels() if st is not None else [f"x{i}" for i in range(size)]
         lost = getattr(st, "lost_slots", ())
+        unbounded = getattr(st, "inf_slots", ())
         bounds = st.state_bounds(scenario) if hasattr(st, "state_bounds") else {}
         values = []
         for i, (label, v) in enumerate(zip(labels, x)):
             prefix = label.split("[")[0]
             f = f"{field}[{i}] ({label})"
+            if prefix in unbounded and isinstance(v, Real) and not isinstance(v, bool) \
+                    and math.isinf(v):
+                values.append(float(v))  # a standard error no data bound yet
+                continue
             v = _real(f, v, nan=prefix in lost)
             lo, hi = bounds.get(prefix, (-math.inf, math.inf))
             if not (math.isnan(v) or lo <= v <= hi):
@@ -175,16 +182,16 @@ def check_states(states, names, settings, sizes, scenario) -> list:
     return out
 
 
-def check_last(last, size: int) -> list:
-    """The last row (t, y, the sample's outputs): NaN before the first sample
-    (and y where it was lost), else finite; y may be any number."""
+def check_last(last, size: int, channels: int = 1) -> list:
+    """The last row (t, y per channel, the sample's outputs): NaN before the
+    first sample (and y where it was lost), else finite; y may be any number."""
     if not isinstance(last, list) or len(last) != size:
         n = len(last) if isinstance(last, list) else None
         raise _fail("last", f"a list of {size} numbers (t, y and the loop's "
                     "sample outputs)", f"<{n} values>" if n is not None else last)
     out = []
     for i, v in enumerate(last):
-        if i == 1 and isinstance(v, Real) and not isinstance(v, bool):
+        if 1 <= i <= channels and isinstance(v, Real) and not isinstance(v, bool):
             out.append(float(v))  # y as it came: a lost one may be inf
         else:
             out.append(_real(f"last[{i}]", v, nan=True))

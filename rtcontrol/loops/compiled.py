@@ -310,6 +310,14 @@ def _sample_kernel(parts):
     return sample, tuple(b for b in parts.state_blocks() if b not in INSTRUMENT)
 
 
+def _sample_names(parts) -> list:
+    """The names of what the loop's sample kernel writes to `out`: the
+    registry's function of the description where it names one, else the
+    loop's `sample_outputs`."""
+    entry = parts.kind.kernels[parts.estimator]
+    return resolve(entry[3])(parts) if len(entry) > 3 else parts.kind.sample_outputs
+
+
 def _sample_args(parts) -> tuple:
     """Settings arguments of the loop's sample kernel after the states, before
     `out`: the blocks' `args()` of the description `parts`."""

@@ -81,9 +81,16 @@ class LoopKind:
         variant ``'free'``; any other variant applies to every estimator).
     kernels : dict
         Per estimator the compiled driver runs: its run kernel, its
-        per-sample kernel (the loop without its plant: the Tracker's) and the
-        function giving the sample kernel's settings arguments, as
-        ``'module:name'`` (`rtcontrol.loops.compiled`).
+        per-sample kernel (the loop without its plant: the Tracker's), the
+        function giving the sample kernel's settings arguments and, where
+        they are not `sample_outputs`, the function naming the sample kernel's
+        outputs (of the loop description), as ``'module:name'``
+        (`rtcontrol.loops.compiled`).
+    channels : tuple of str
+        Suffixes of the sensed positions and forces (``('',)``: y -> u;
+        ``('1', '2')``: y1, y2 -> u1, u2).
+    valid_signal : str
+        The estimator output that says its raw estimates exist (1) or not (0).
     compiled_settings : tuple of (str, object)
         Scenario settings the compiled driver needs at these values (the
         compiled kernels cover the paper's laws).
@@ -128,6 +135,8 @@ class LoopKind:
     peak_band: tuple
     kernels: dict = field(compare=False)
     compiled_settings: tuple = ()
+    channels: tuple = ("",)
+    valid_signal: str = "valid"
     variants: tuple = ()
     variant_settings: dict = field(default_factory=dict, compare=False)
     free: tuple = ()
@@ -220,10 +229,18 @@ class LoopKind:
         """The row of one tracked sample (`rtcontrol.loops.tracker.Tracker.row`,
         the columns of ``rtcontrol track``): t, u, y, the observer's xhat,
         vhat, the raw and the used estimates of the parameters, held, sat
-        and lost."""
+        and lost. Two channels: t, u1, u2, y1, y2, the observer's qhat1,
+        qhat2, vhat1, vhat2, the raw modal estimates (``w1_hat ...
+        zeta2_hat``), the seven parameters in use, held, lost1, lost2."""
         p = self.parameters
-        return (["t", "u", "y", "xhat", "vhat"] + [f"{q}_hat" for q in p]
-                + [f"{q}_f" for q in p] + ["held", "sat", "lost"])
+        if self.channels == ("",):
+            return (["t", "u", "y", "xhat", "vhat"] + [f"{q}_hat" for q in p]
+                    + [f"{q}_f" for q in p] + ["held", "sat", "lost"])
+        ch = self.channels
+        return (["t", *(f"u{c}" for c in ch), *(f"y{c}" for c in ch),
+                 *(f"qhat{c}" for c in ch), *(f"vhat{c}" for c in ch)]
+                + [f"{q}_hat" for q in self.tracked] + [f"{q}_f" for q in p]
+                + ["held", *(f"lost{c}" for c in ch)])
 
     @property
     def default(self) -> str:
@@ -321,8 +338,10 @@ LOOPS = {
         tracked=("w1", "w2", "zeta1", "zeta2"), reported=("w1", "w2", "zeta1", "zeta2"),
         peak_band=(0.9, 1.1),
         kernels={"oe": ("loops.twomass_fast:_twomass_run", "loops.twomass_fast:_twomass_sample",
-                        "loops.twomass_fast:_twomass_args")},
-        commands=("run", "compare", "sweep", "tune"),
+                        "loops.twomass_fast:_twomass_args",
+                        "loops.twomass_fast:sample_outputs")},
+        commands=("run", "compare", "track", "sweep", "tune"),
+        channels=("1", "2"), valid_signal="fitted",
         # compare's rows per tracked mode set: both (the default), 1, 2
         variants=("oe+mode1", "oe+mode2"),
         variant_settings={"mode1": (("modes", "1"),), "mode2": (("modes", "2"),)},

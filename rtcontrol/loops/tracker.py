@@ -3,16 +3,19 @@
 `Tracker` is one more driver of the loop description
 (`rtcontrol.loops.assembly.loop_parts`): per sample ``u = tr.step(y)`` takes the
 sensed position y at t_k and returns the force u to hold over
-[t_k, t_{k+1}), the row alignment of the CSV contract. The estimators with a
-compiled kernel (`oe`, `arx`, `modulating`) run the same per-sample kernel
-as the compiled simulator (`rtcontrol.loops.compiled`), so a Tracker fed a plant step
-by step reproduces the simulated loop bit for bit (and `pll`, the PLL
-baseline, likewise); the EKF runs its
-python-control block.
+[t_k, t_{k+1}), the row alignment of the CSV contract; the two-mass loop takes
+and returns pairs, ``(u1, u2) = tr.step((y1, y2))``. The estimators with a
+compiled kernel (`oe`, `arx`, `modulating`, the two-mass `oe`) run the same
+per-sample kernel as the compiled simulators (`rtcontrol.loops.compiled`,
+`rtcontrol.loops.twomass_fast`), so a Tracker fed a plant step by step
+reproduces the simulated loop bit for bit (and `pll`, the PLL baseline,
+likewise); the EKF runs its python-control block.
 
 A y that is NaN, inf or None is a lost sample: the estimator and the safety
 logic skip it, the observer predicts (no innovation; the EKF its
-prediction alone), the excitation continues; the row says ``lost``.
+prediction alone), the excitation continues; the row says ``lost``. In the
+two-mass loop a channel is lost on its own (``lost1``, ``lost2``): the observer's
+prediction stands in for it.
 `checkpoint` returns a plain,
 versioned, JSON-serialisable state and `Tracker.restore` resumes from it bit
 for bit.
@@ -56,7 +59,7 @@ class Tracker:
 
     Parameters
     ----------
-    scenario : LinearScenario or DuffingScenario, optional
+    scenario : LinearScenario, DuffingScenario or TwoMassScenario, optional
         Settings of the loop (default: Table 1); its plant, schedule and
         t_sim are not used.
     estimator : str, optional
@@ -72,7 +75,8 @@ class Tracker:
         Names of `row`: ``t, u, y, xhat, vhat``, the raw estimates, the used
         estimates, ``held``, ``sat`` (the force sits at u_max),
         ``lost`` (1: the sample was not used, lost or rejected by the
-        innovation gate, `rtcontrol.blocks.gate`).
+        innovation gate, `rtcontrol.blocks.gate`); for the two-mass loop
+        `rtcontrol.loops.registry.LoopKind.track_columns`.
 
     Examples
     --------
@@ -85,7 +89,7 @@ class Tracker:
 
     def __init__(self, scenario=None, *, estimator: str | None = None,
                  noise: float = 0.0):
-        from .compiled import _sample_args, _sample_kernel
+        from .compiled import _sample_args, _sample_kernel, _sample_names
         from .scenarios import LinearScenario
 
         scenario = LinearScenario() if scenario is None else scenario
@@ -94,6 +98,7 @@ class Tracker:
         self.parts = parts = loop_parts(scenario, estimator)
         self.estimator = parts.estimator
         self.columns = kind.track_columns
+        self.channels = kind.channels
         self.dt = float(scenario.dt)
         self.k = 0
         x = parts.initial_states()
@@ -115,40 +120,64 @@ class Tracker:
             self._args = _sample_args(parts)
         self._call = None
         # the sample kernel's outputs (u, xhat, vhat, *_hat, cond, valid, *_se,
-        # *_f, held, sat, ok)
-        self._index = {name: i for i, name in enumerate(kind.sample_outputs)}
+        # *_f, held, sat, ok; two-mass: `rtcontrol.loops.twomass_fast.sample_outputs`)
+        names = kind.sample_outputs if self._kernel is None else _sample_names(parts)
+        self._index = {name: i for i, name in enumerate(names)}
+        self._u = [self._index[f"u{c}"] for c in self.channels]
         self._out = np.full(len(self._index), np.nan)
-        self._t = self._y = math.nan
+        self._t = math.nan
+        self._y = (math.nan,) * len(self.channels)
         self._states = [np.array(x[n], float) for n in self._names]
 
     # -- one sample -----------------------------------------------------------
-    def step(self, y) -> float:
+    def step(self, y):
         """Take the sensed position at t_k; return the force over [t_k, t_{k+1}).
 
         A y that is None, NaN or inf (or not a number) is a lost sample.
         The force is always a finite number: where the loop's state gives
-        none (a diverged loop), it is 0 and the row says ``held``.
+        none (a diverged loop), it is 0 and the row says ``held``. The
+        two-mass loop takes (y1, y2), each lost on its own, and returns
+        (u1, u2).
+
+        Raises
+        ------
+        ValueError
+            If a two-channel loop gets other than two values.
         """
-        try:
-            y = float(y)
-        except (TypeError, ValueError):
-            y = math.nan
+        ys = self._read(y)
         t = self.k * self.dt
         if self._kernel is not None:
             if self._call is None:
-                self._call = _fast_call(self._kernel, (t, y, *self._states,
+                self._call = _fast_call(self._kernel, (t, *ys, *self._states,
                                                        *self._args, self._out))
-            u = self._call(t, y, *self._states, *self._args, self._out)  # in place
+            self._call(t, *ys, *self._states, *self._args, self._out)  # in place
         else:
-            u = self._python_step(t, y)
-        u = float(u)
-        if not math.isfinite(u):  # a state that gives no force: send none, hold
-            u = 0.0
-            self._out[self._index["u"]] = 0.0
+            self._python_step(t, ys[0])
+        u = [float(self._out[i]) for i in self._u]
+        if not all(math.isfinite(v) for v in u):  # a state that gives no force: hold
+            u = [0.0] * len(u)
+            self._out[self._u] = 0.0
             self._out[self._index["held"]] = 1.0
-        self._t, self._y = t, y
+        self._t, self._y = t, ys
         self.k += 1
-        return u
+        return u[0] if len(u) == 1 else tuple(u)
+
+    def _read(self, y) -> tuple:
+        """`y` as one float per channel (NaN where it is not a number)."""
+        n = len(self.channels)
+        if n > 1:
+            if isinstance(y, (str, bytes)) or not hasattr(y, "__len__") or len(y) != n:
+                raise ValueError(f"y must be {n} numbers (y1, y2) for the two-mass loop; "
+                                 f"got y={y!r}")
+        else:
+            y = (y,)
+        out = []
+        for v in y:
+            try:
+                out.append(float(v))
+            except (TypeError, ValueError):
+                out.append(math.nan)
+        return tuple(out)
 
     def _python_step(self, t, y):
         """The loop through its python-control blocks (the EKF, or settings the
@@ -176,8 +205,10 @@ class Tracker:
         the raw ``*_hat`` NaN while the estimator has no valid estimate)."""
         o, i = self._out, self._index
         # raw estimates NaN while not valid, as in `TrackingResult` and its CSV
-        valid = o[i["valid"]] != 0
-        row = {"t": self._t, "y": self._y, "lost": 1.0 - o[i["ok"]]}
+        valid = o[i[self.kind.valid_signal]] != 0
+        row = {"t": self._t, **{f"y{c}": y for c, y in zip(self.channels, self._y)}}
+        if "ok" in i:
+            row["lost"] = 1.0 - o[i["ok"]]
         for c in self.columns:
             if c not in row:
                 row[c] = o[i[c]] if valid or not c.endswith("_hat") else math.nan
@@ -195,7 +226,7 @@ class Tracker:
             "noise": self.noise,
             "scenario": _scenario_dict(self.scenario),
             "k": self.k,
-            "last": [self._t, self._y, *[float(v) for v in self._out]],
+            "last": [self._t, *self._y, *[float(v) for v in self._out]],
             "states": {n: [float(v) for v in x]
                        for n, x in zip(self._names, self._states)},
         }
@@ -223,6 +254,7 @@ class Tracker:
             ck["states"], tr._names, settings, [x.size for x in tr._states],
             tr.scenario)]
         tr.k = ck["k"]
-        last = check_last(ck["last"], 2 + tr._out.size)
-        tr._t, tr._y, tr._out[:] = last[0], last[1], last[2:]
+        n = len(tr.channels)
+        last = check_last(ck["last"], 1 + n + tr._out.size, n)
+        tr._t, tr._y, tr._out[:] = last[0], tuple(last[1:1 + n]), last[1 + n:]
         return tr

@@ -64,10 +64,13 @@ def sample_outputs(parts) -> list:
 
 
 def _twomass_args(parts) -> tuple:
-    """`_twomass_sample`'s settings: its `TwoMassPlan`."""
+    """`_twomass_sample`'s arguments after the states: the model in use (a
+    fresh one, built at the first sample: `model_refresh`) and the
+    `TwoMassPlan`."""
     st = parts.settings
-    return (TwoMassPlan(st["estimator"].args(), st["safety"].args(), st["observer"].args(),
-                        st["controller"].args(), st["controller"].output_args()),)
+    return (np.full(MODEL_SIZE, np.nan),
+            TwoMassPlan(st["estimator"].args(), st["safety"].args(), st["observer"].args(),
+                        st["controller"].args(), st["controller"].output_args()))
 
 
 @jit_inline
@@ -126,8 +129,8 @@ def _twomass_run(timepts, noise, true, segment, Phis, Gams, states, sensor_args,
     y1, y2, the plant's outputs (x1, x2, v1, v2, the true parameters `true`,
     7 x n), the sample's outputs. The states are advanced in place; returns
     the plant's state after the last sample."""
-    xp, xe, xs, xo, xc, xm = states
-    plan, = sample_args
+    xp, xe, xs, xo, xc = states
+    xm, plan = sample_args
     out = np.empty(Y.shape[0] - 13)
     u = np.empty(2)
     for k in range(timepts.shape[0]):
@@ -147,6 +150,13 @@ def _twomass_run(timepts, noise, true, segment, Phis, Gams, states, sensor_args,
         s = segment[k]
         xp = zoh_step_vector(Phis[s], Gams[s], xp, u)
     return xp
+
+
+def _state_blocks(parts) -> tuple:
+    """The blocks with state the sample advances, in loop order."""
+    from .compiled import _sample_kernel
+
+    return _sample_kernel(parts)[1]
 
 
 def _labels(parts) -> list:
@@ -178,9 +188,7 @@ def simulate_twomass_fast(s=None, estimator: str = "oe", *, noise: float = 0.0,
     parts = loop_parts(s, estimator)
     st = parts.settings
     x = parts.initial_states()
-    states = [np.array(x[b], float) for b in ("plant", "estimator", "safety", "observer",
-                                                "controller")]
-    states.append(np.full(MODEL_SIZE, np.nan))  # the model in use: built at sample 0
+    states = [np.array(x[b], float) for b in ("plant", *_state_blocks(parts))]
     T = s.timepts
     w, _ = st["sensor"].disturbance(T.size, noise, seed)
     true = np.ascontiguousarray(np.vstack(st["plant"].true_series(T)))
