@@ -12,7 +12,7 @@
     rtcontrol estimate linear|duffing|vanderpol [--estimator oe|arx|modulating]
                   --data IN.csv [--set NAME=VALUE ...] --out OUT.csv
     rtcontrol estimate twomass --data IN.csv [--set L=N] [--set every=N] --out OUT.csv
-    rtcontrol track linear|duffing [--estimator ...] [--set NAME=VALUE ...]
+    rtcontrol track linear|duffing|twomass [--estimator ...] [--set NAME=VALUE ...]
                   [--log FILE.csv] [--checkpoint FILE.json] [--resume FILE.json]
     rtcontrol sweep linear|duffing --grid "NAME=V1;V2;..." [--grid ...]
                   [--noise SIGMA[;SIGMA...]]... [--seeds N] [--estimator ...]
@@ -235,7 +235,8 @@ def _build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--plot", metavar="FILE.png")
 
     trk = _command(sub, "track", "the loop without its plant: sensed positions on "
-                   "stdin, forces on stdout, one per line",
+                   "stdin, forces on stdout, one sample per line (twomass: y1 y2 in, "
+                   "u1 u2 out)",
                    "my_daq | rtcontrol track linear --log log.csv --checkpoint ck.json")
     trk.add_argument("model", choices=_loops("track"))
     trk.add_argument("--estimator", default=None, help=_estimator_help(RUN_ESTIMATORS),
@@ -426,12 +427,33 @@ class _Stop(Exception):
     """A signal arrived while `track` waited for its next line."""
 
 
+def _read_sample(text: str, channels: int) -> tuple:
+    """The sensed positions of one input line: one number, or for two
+    channels two separated by commas or whitespace; a field that is not a
+    finite number (or is missing) is NaN, a lost sample of that channel. A
+    line with more fields than channels is lost on every channel."""
+    if channels == 1:
+        fields = [text]
+    else:
+        fields = [f.strip() for f in text.split(",")] if "," in text else text.split()
+    if len(fields) > channels:
+        return (float("nan"),) * channels
+    values = []
+    for i in range(channels):
+        try:
+            values.append(float(fields[i]))
+        except (IndexError, ValueError):
+            values.append(float("nan"))
+    return tuple(values)
+
+
 def _track(args) -> int:
-    """One sensed position per line on stdin -> one force per line on stdout.
+    """One sensed position per line on stdin -> one force per line on stdout
+    (the two-mass loop: y1 y2 in, u1 u2 out, space-separated).
 
     Flushed per sample. A line that is not a finite number is a lost sample
     (reported on stderr, rate-limited: `rtcontrol.reporter.Reporter`; the
-    force continues). End of input, or a reader that closed stdout, writes
+    force continues); with two channels each is lost on its own. End of input, or a reader that closed stdout, writes
     the log (17 significant digits) and the checkpoint and exits 0; SIGINT or
     SIGTERM finishes the sample in hand, writes them too, says so in one line
     and exits 130 or 143.
@@ -491,16 +513,15 @@ def _track(args) -> int:
                 break
             n += 1
             text = line.strip()
+            ys = _read_sample(text, len(tr.channels))
+            for c, y in zip(tr.channels, ys):
+                if not np.isfinite(y):
+                    which = f"channel {c} " if c else ""
+                    report.report("lost-sample", f"line {n}: lost sample {which}"
+                                  f"({text[:40]!r} gives no finite number there)")
+            u = tr.step(ys if len(ys) > 1 else ys[0])
             try:
-                y = float(text)
-            except ValueError:
-                y = float("nan")
-            if not np.isfinite(y):
-                report.report("lost-sample", f"line {n}: lost sample ({text[:40]!r} "
-                              "is not a finite number)")
-            u = tr.step(y)
-            try:
-                out.write(f"{u:.17g}\n")
+                out.write(" ".join(f"{v:.17g}" for v in np.atleast_1d(u)) + "\n")
                 out.flush()
             except BrokenPipeError:  # the reader is gone: end as at end of input
                 _silence_stdout()

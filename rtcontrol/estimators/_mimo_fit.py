@@ -164,10 +164,22 @@ else:
 def window_residual(lt, y, u, dt: float):
     """Residual of one window (flattened, both outputs, sample-major) for
     ln-parameters `lt` (order m1, m2, c1, c12, c2, d1, d2), with the initial
-    state eliminated (projected off the observability matrix's span)."""
+    state eliminated (projected off the observability matrix's span). A y
+    that is not finite (a lost sample of that channel) is left out: its row
+    is zero in the residual and in the projection."""
     _, e, V, Vi, W = eigen_zoh(np.exp(lt), dt)
     yf, O = responses(e, V, Vi, W, u, True)
-    return project_off(O, (y - yf).ravel())
+    r = (y - yf).ravel()
+    for i in np.nonzero(~np.isfinite(r))[0]:
+        r[i] = 0.0
+        O[i, :] = 0.0
+    return project_off(O, r)
+
+
+@jit
+def window_count(y) -> int:
+    """The residuals a window has: its finite y values."""
+    return int(np.sum(np.isfinite(y)))
 
 
 @jit
@@ -207,16 +219,18 @@ def window_update(lt0, y, u, dt: float, iters: int, rcond: float, width: float,
     or until one is below `tol`.
 
     Returns (lt, rms, J, cond): the ln-parameters, the residual RMS (data
-    only), the Jacobian at lt and its condition number.
+    only, over the finite y: `window_count`), the Jacobian at lt and its
+    condition number.
     """
     lt = lt0.copy()
     r, J = window_jacobian(lt, y, u, dt)
+    n = max(window_count(y), 1)
     lam = 0.0 if noise < 0 else (noise / width) ** 2
     d = lt - lt0
     cost = r @ r + lam * (d @ d)
     for _ in range(iters):
         _, S, Vt = np.linalg.svd(J, False)
-        mu = max((rcond * S[0]) ** 2, (r @ r) / r.size / (width * width))
+        mu = max((rcond * S[0]) ** 2, (r @ r) / n / (width * width))
         g = Vt @ (J.T @ r + lam * (lt - lt0))  # gradient in the singular basis
         accepted = False
         step = np.zeros(lt.size)
@@ -245,7 +259,7 @@ def window_update(lt0, y, u, dt: float, iters: int, rcond: float, width: float,
         J = window_jacobian(lt, y, u, dt)[1]
     S = np.linalg.svd(J, False)[1]
     cond = S[0] / S[-1] if S[-1] > 0 else np.inf
-    return lt, math.sqrt((r @ r) / r.size), J, cond
+    return lt, math.sqrt((r @ r) / n), J, cond
 
 
 @jit
@@ -377,7 +391,7 @@ def mimo_oe_update(x, u1: float, u2: float, y1: float, y2: float, plan):
         # from it, not from this window's fit
         return
     r_est = window_residual(lt_est, y, u, plan.dt)
-    excess = (r_est @ r_est - rms * rms * r_est.size) / (sigma * sigma)
+    excess = (r_est @ r_est - rms * rms * window_count(y)) / (sigma * sigma)
     reset = first or not excess <= CHANGE_CHI2
     # a window shares all but N_exc samples with the previous one. The first
     # after a change shares nothing with the memory, but counts N_exc / L

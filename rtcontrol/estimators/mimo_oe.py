@@ -337,11 +337,13 @@ class MimoOESettings:
         return cls(s.dt, tuple(float(getattr(s, p)) for p in TWOMASS_PARAMETERS),
                    s.L, s.N_exc, s.iters, s.sigma_ref, s.width)
 
-    #: State slots a checkpoint may hold as NaN (a window fit's modal
-    #: quantities or a standard error where a mode does not oscillate) and
+    #: State slots a checkpoint may hold as NaN (a lost sample in the window,
+    #: a window fit's modal quantities or a standard error where a mode does
+    #: not oscillate) and
     #: as inf (a standard error no data bound yet, the condition number
     #: before the first fit): `rtcontrol.loops.checkpoint.check_states`.
-    lost_slots = tuple(n for n in OE_MIMO_OUTPUTS if n.endswith(("_win", "_se", "_se_ref")))
+    lost_slots = ("y1", "y2") + tuple(n for n in OE_MIMO_OUTPUTS
+                                      if n.endswith(("_win", "_se", "_se_ref")))
     inf_slots = tuple(n for n in OE_MIMO_OUTPUTS if n.endswith(("_se", "_se_ref"))) + ("cond",)
 
     @property

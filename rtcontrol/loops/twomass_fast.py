@@ -13,9 +13,10 @@ controller kernels of `rtcontrol.blocks.modal`, the model in use
 give the same numbers (tests/test_twomass_fast.py). `_twomass_sample` is the
 loop without its plant: the Tracker's (`rtcontrol.loops.tracker`).
 
-A channel whose y is not finite (a lost sample, the Tracker's only) is
-replaced by the observer's prediction for estimator and observer: no
-innovation there, as the Duffing loop's gate does.
+A channel whose y is not finite (a lost sample, the Tracker's only) is left
+out of the estimator's window (a zero row, `rtcontrol.estimators._mimo_fit.
+window_residual`) and replaced by the observer's prediction in the observer:
+no innovation there.
 """
 
 from __future__ import annotations
@@ -86,8 +87,10 @@ def _twomass_sample(t, y1, y2, xe, xs, xo, xc, xm, plan, out):
     (u1, u2). `xm` is the model in use (`model_refresh`)."""
     u1, u2 = modal_controller_output(xc, t, plan.controller_out[0], plan.controller_out[1])
     lost1, lost2 = not math.isfinite(y1), not math.isfinite(y2)
-    y1u = xo[0] if lost1 else y1
+    y1u = xo[0] if lost1 else y1  # the observer's input: its prediction where lost
     y2u = xo[1] if lost2 else y2
+    y1e = math.nan if lost1 else y1  # the estimator's: NaN, left out of the window
+    y2e = math.nan if lost2 else y2
     mem = xe.shape[0] - N_OUT
     out[0], out[1] = u1, u2
     for i in range(4):
@@ -103,7 +106,7 @@ def _twomass_sample(t, y1, y2, xe, xs, xo, xc, xm, plan, out):
     fit = est[:7].copy()
     w_se, zeta_se = est[15:17].copy(), est[17:19].copy()
     fitted, consistent = est[39] > 0.5, est[41] > 0.5
-    mimo_oe_update(xe, u1, u2, y1u, y2u, plan.estimator)
+    mimo_oe_update(xe, u1, u2, y1e, y2e, plan.estimator)
     xs[:] = modal_hold_update(xs, fit, w_se, zeta_se, fitted, consistent, plan.hold[0],
                               plan.hold[1], plan.hold[2])
     model_refresh(xm, theta, plan.observer[0], plan.observer[1])
