@@ -5,8 +5,9 @@ Run from the repository root::
     python benchmarks/bench_engines.py [--repeat 5]
 
 Per loop (Table 1 with the default ``oe`` and the paper's ``arx``
-estimator, Table 2 with ``modulating``, and the Duffing default: Hann
-weights, GLS) and engine, the cost of one closed-loop step is measured
+estimator, Table 2 with ``modulating``, the Duffing default: Hann
+weights, GLS, and the two-mass loop noise-free and at 60 dB) and engine,
+the cost of one closed-loop step is measured
 in-process as the difference of a long and a short run, divided by the
 difference of their sample counts, after compilation: the start-up
 (compilation, the first re-acquisition, building the plan) cancels, and so
@@ -39,27 +40,33 @@ from rtcontrol.fast import _Plan
 BUDGET_US = 3.6  # one sample of the paper's MEMS loop
 
 
-def _compiled_run_s(scenario, estimator) -> float:
+def _compiled_run_s(scenario, estimator, noise=0.0) -> float:
+    if scenario.kind == "twomass":  # its own driver (no SISO plan)
+        t0 = time.perf_counter()
+        rt.simulate_run(scenario, estimator=estimator, engine="fast", noise=noise, seed=1,
+                        progress=False, chunks=1)
+        return time.perf_counter() - t0
     plan = _Plan(scenario, estimator)
-    w, lost = plan.disturbance(0.0, None)
+    w, lost = plan.disturbance(noise, 1 if noise else None)
     t0 = time.perf_counter()
     plan.run(w, lost, record_states=False, progress=False, chunks=1, stream=None)
     return time.perf_counter() - t0
 
 
-def compiled_step_us(scenario, estimator, factor: int, repeat: int) -> float:
+def compiled_step_us(scenario, estimator, factor: int, repeat: int, noise=0.0) -> float:
     long = scenario.replace(t_sim=factor * scenario.t_sim)
-    _compiled_run_s(scenario, estimator)  # compile (or load the cache)
-    short_s = min(_compiled_run_s(scenario, estimator) for _ in range(repeat))
-    long_s = min(_compiled_run_s(long, estimator) for _ in range(repeat))
+    _compiled_run_s(scenario, estimator, noise)  # compile (or load the cache)
+    short_s = min(_compiled_run_s(scenario, estimator, noise) for _ in range(repeat))
+    long_s = min(_compiled_run_s(long, estimator, noise) for _ in range(repeat))
     return 1e6 * (long_s - short_s) / (long.n_steps - scenario.n_steps)
 
 
-def python_control_step_us(scenario, estimator, factor: int, repeat: int = 3) -> float:
+def python_control_step_us(scenario, estimator, factor: int, repeat: int = 3,
+                           noise=0.0) -> float:
     def run(sc):
         t0 = time.perf_counter()
-        rt.simulate_run(sc, estimator=estimator, engine="python-control",
-                        progress=False, chunks=1)
+        rt.simulate_run(sc, estimator=estimator, engine="python-control", noise=noise,
+                        seed=1, progress=False, chunks=1)
         return time.perf_counter() - t0
 
     long = scenario.replace(t_sim=factor * scenario.t_sim)
@@ -69,11 +76,36 @@ def python_control_step_us(scenario, estimator, factor: int, repeat: int = 3) ->
     return 1e6 * (long_s - short_s) / (long.n_steps - scenario.n_steps)
 
 
+def _twomass_tracker_times(scenario, estimator) -> list:
+    """`Tracker.step` times of the two-mass loop fed its plant (the matrices
+    the simulation steps), the second of two runs."""
+    from rtcontrol.blocks.plants import TwoMassPlantSettings
+    from rtcontrol.sampling import zoh_step_vector
+
+    rt.Tracker(scenario, estimator=estimator)  # ValueError where there is none
+    st = TwoMassPlantSettings.from_scenario(scenario)
+    segment, Phis, Gams = st.zoh_segments(scenario.timepts)
+    for run in range(2):  # the first compiles or loads the cache
+        tr = rt.Tracker(scenario, estimator=estimator)
+        x = st.initial_state(scenario)
+        times = []
+        for k in range(scenario.timepts.size):
+            t0 = time.perf_counter()
+            u = tr.step((x[0], x[1]))
+            times.append(time.perf_counter() - t0)
+            x = zoh_step_vector(Phis[segment[k]], Gams[segment[k]], x, np.array(u))
+    return times
+
+
 def tracker_step_us(scenario, estimator) -> tuple[float, float, float]:
     """Median, 90th and 99th percentile µs of `Tracker.step`, fed the plant."""
     from rtcontrol.plants import PlantSettings, duffing_rk4
     from rtcontrol.sampling import oscillator_zoh, zoh_step
 
+    if scenario.kind == "twomass":
+        times = _twomass_tracker_times(scenario, estimator)
+        return (1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 90)),
+                1e6 * float(np.percentile(times, 99)))
     series = PlantSettings.from_scenario(scenario).true_series(scenario.timepts)
     times = []
     for run in range(2):  # the first compiles or loads the cache
@@ -110,23 +142,35 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     print(f"Python {platform.python_version()}, control {ct.__version__}, numpy "
           f"{np.__version__}, numba {'yes' if HAVE_NUMBA else 'no (interpreted)'}")
-    # (loop, label, estimator, scenario, long/short factor, python-control share)
-    rows = [("linear", "oe", "oe", rt.LinearScenario(), 5, 1.0 / 3.0),
-            ("linear", "arx", "arx", rt.LinearScenario(), 10, 1.0 / 3.0),
-            ("duffing", "modulating", "modulating", rt.DuffingScenario.table_2(), 5, 0.2),
-            ("duffing", "default", "modulating", rt.DuffingScenario(), 3, 0.2)]
+    # (loop, label, estimator, scenario, long/short factor, python-control
+    # share, sensor noise)
+    sigma = 1e-3 * rt.TwoMassScenario().x0  # 60 dB
+    rows = [("linear", "oe", "oe", rt.LinearScenario(), 5, 1.0 / 3.0, 0.0),
+            ("linear", "arx", "arx", rt.LinearScenario(), 10, 1.0 / 3.0, 0.0),
+            ("duffing", "modulating", "modulating", rt.DuffingScenario.table_2(), 5, 0.2,
+             0.0),
+            ("duffing", "default", "modulating", rt.DuffingScenario(), 3, 0.2, 0.0),
+            ("twomass", "oe", "oe", rt.TwoMassScenario(), 3, 1.0 / 3.0, 0.0),
+            ("twomass", "oe 60dB", "oe", rt.TwoMassScenario(), 3, 1.0 / 3.0, sigma)]
     print(f"{'loop':<9}{'estimator':<12}{'compiled µs':>12}{'/ budget':>9}"
           f"{'python-control µs':>19}{'ratio':>8}")
-    for loop, label, est, sc, factor, pc_share in rows:
+    pcs = []
+    for loop, label, est, sc, factor, pc_share, noise in rows:
+        short = sc.replace(t_sim=pc_share * sc.t_sim)
+        pc = python_control_step_us(short, est, 3, noise=noise)
+        pcs.append((f"{loop} {label}", pc))
         try:
-            fast = compiled_step_us(sc, est, factor, a.repeat)
+            fast = compiled_step_us(sc, est, factor, a.repeat, noise)
         except ValueError:  # an older tree beside this one (interleave.py)
             print(f"({loop} {label}: not compiled in this tree)")
             continue
-        short = sc.replace(t_sim=pc_share * sc.t_sim)
-        pc = python_control_step_us(short, est, 3)
         print(f"{loop:<9}{label:<12}{fast:12.2f}{fast / BUDGET_US:9.2f}{pc:19.1f}"
               f"{pc / fast:8.0f}")
+    # every loop on python-control again, also where this tree compiles none
+    # (interleave.py compares a tree's compiled row with an older tree's here)
+    print("python-control µs per step")
+    for name, pc in pcs:
+        print(f"{name:<21}{pc:19.1f}")
     print(f"{'Tracker.step':<21}{'median µs':>10}{'p90 µs':>9}{'p99 µs':>9}"
           "  (goal <= 25 µs compiled)")
     for loop, label, est, sc in (("linear", "oe", "oe", rt.LinearScenario()),
@@ -134,8 +178,13 @@ def main(argv=None) -> int:
                                  ("duffing", "modulating", "modulating",
                                   rt.DuffingScenario.table_2()),
                                  ("duffing", "default", "modulating", rt.DuffingScenario()),
-                                 ("linear", "ekf", "ekf", rt.LinearScenario())):
-        med, p90, p99 = tracker_step_us(sc, est)
+                                 ("linear", "ekf", "ekf", rt.LinearScenario()),
+                                 ("twomass", "oe", "oe", rt.TwoMassScenario())):
+        try:
+            med, p90, p99 = tracker_step_us(sc, est)
+        except ValueError:  # an older tree beside this one (interleave.py)
+            print(f"({loop} {label}: no Tracker in this tree)")
+            continue
         print(f"{loop + ' ' + label:<21}{med:10.1f}{p90:9.1f}{p99:9.1f}")
     help_s = _child_s(["rtcontrol", "--help"])
     bad_s = _child_s(["rtcontrol", "run", "linear", "--set", "L=abc"])

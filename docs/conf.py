@@ -27,6 +27,45 @@ for _name, _kind in LOOPS.items():
     with open(os.path.join(_GENERATED, f"settings-{_name}.inc"), "w") as _f:
         _f.write(markdown_table(_kind.scenario_class))
 
+# the two-mass loop's measured table (two-mass.md) from the CSV its benchmark
+# writes (benchmarks/bench_twomass.py)
+def _twomass_table(path) -> str:
+    import csv
+    import math
+
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    head = ("| modes | noise | mode | w_f steady | ζ_f steady | settling w_f, ζ_f (ms) | "
+            "amplitude / x0 | outside the steps | held | 7 parameters reported |")
+    lines = [head, "|" + "---|" * 10]
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["modes"], r["noise"], r["mode"]), []).append(r)
+
+    def span(rs, key, fmt):
+        v = [float(r[key]) for r in rs]
+        lo, hi = fmt.format(min(v)), fmt.format(max(v))
+        return lo if lo == hi else f"{lo}–{hi}"
+
+    for (modes, noise, mode), rs in groups.items():
+        seeds = ",".join(r["seed"] for r in rs)
+        level = "noise-free" if float(noise) == 0 else (
+            f"{-20 * math.log10(float(noise)):.0f} dB, seeds {seeds}")
+        amp = f"{span(rs, 'amp_min', '{:.3f}')} … {span(rs, 'amp_max', '{:.3f}')}"
+        out = (f"{span(rs, 'amp_min_outside', '{:.3f}')} … "
+               f"{span(rs, 'amp_max_outside', '{:.3f}')}")
+        lines.append(
+            f"| {modes} | {level} | {mode} | {span(rs, 'w_ss', '{:.2g}')} | "
+            f"{span(rs, 'zeta_ss', '{:.2g}')} | {span(rs, 'w_settle_ms', '{:.2g}')}, "
+            f"{span(rs, 'zeta_settle_ms', '{:.2g}')} | {amp} | {out} | "
+            f"{span(rs, 'held', '{:.2f}')} | {span(rs, 'physical_reported', '{:.2f}')} |")
+    return "\n".join(lines) + "\n"
+
+
+with open(os.path.join(_GENERATED, "twomass-table.inc"), "w") as _f:
+    _f.write(_twomass_table(os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                         "..", "benchmarks", "twomass.csv")))
+
 # the notebooks' kernels inherit this environment: compiled kernels (as a
 # user runs them), figures inline, the horizon chosen above
 if _JIT is None:

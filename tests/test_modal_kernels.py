@@ -57,6 +57,9 @@ def test_a_mode_that_does_not_oscillate_is_nan():
     assert np.isnan(q).all()
 
 
+# the YT method's robustness iteration does not converge for pairs this close
+# to z = 1 and says so; its placed poles are what is compared
+@pytest.mark.filterwarnings("ignore:Convergence was not reached")
 @pytest.mark.parametrize("theta", CHAINS[:5])
 @pytest.mark.parametrize("obs_ratio", [0.05, 0.43, 2.0])
 def test_pole_pairs_are_placed_as_scipy_places_them(theta, obs_ratio):

@@ -48,8 +48,3 @@ def test_tune_twomass_runs_with_its_default_knobs(tmp_path):
                  "--quiet", *SHORT, "--out", str(out)]) == 0
     rows = _rows(out)
     assert {"N_exc", "L", "obs_ratio", "width"} <= set(rows[0])
-
-
-def test_track_still_refuses_the_two_mass_loop(capsys):
-    assert main(["track", "twomass"]) == 2
-    assert "invalid choice: 'twomass'" in capsys.readouterr().err
