@@ -40,7 +40,7 @@ from ._mimo_fit import window_information as _window_information
 __all__ = ["MODAL", "MimoOESettings", "OE_MIMO_OUTPUTS", "estimate_twomass_oe", "twomass_start",
            "modal_quantities", "oe_window_fit", "oe_window_jacobian", "oe_window_residual",
            "oe_window_update", "standard_errors", "window_information", "window_response",
-           "fuse", "CHANGE_CHI2", "CONSISTENT", "RATIO"]
+           "fuse", "CHANGE_CHI2", "CONSISTENT", "FD_STEP", "RATIO"]
 
 
 
