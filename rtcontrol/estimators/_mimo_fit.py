@@ -121,6 +121,19 @@ def project_off_numpy(O, r):
     return r - Q @ (Q.T @ r)
 
 
+def _remove_loops(Q, m, v) -> None:
+    """v minus its projections on the first `m` (orthonormal) rows of Q, twice
+    (the second pass takes up what rounding left), in place."""
+    n = v.shape[0]
+    for _ in range(2):
+        for i in range(m):
+            c = 0.0
+            for k in range(n):
+                c += Q[i, k] * v[k]
+            for k in range(n):
+                v[k] -= c * Q[i, k]
+
+
 def project_off_loops(O, r):
     """r with its component in the span of the columns of O removed:
     classical Gram-Schmidt with one reorthogonalisation (as accurate as
@@ -129,13 +142,7 @@ def project_off_loops(O, r):
     Q = np.empty((p, n))
     for j in range(p):
         q = O[:, j].copy()
-        for _ in range(2):
-            for i in range(j):
-                c = 0.0
-                for k in range(n):
-                    c += Q[i, k] * q[k]
-                for k in range(n):
-                    q[k] -= c * Q[i, k]
+        _remove_loops(Q, j, q)
         norm = 0.0
         for k in range(n):
             norm += q[k] * q[k]
@@ -143,19 +150,13 @@ def project_off_loops(O, r):
         for k in range(n):
             Q[j, k] = q[k] / norm
     out = r.copy()
-    for _ in range(2):
-        for i in range(p):
-            c = 0.0
-            for k in range(n):
-                c += Q[i, k] * out[k]
-            for k in range(n):
-                out[k] -= c * Q[i, k]
+    _remove_loops(Q, p, out)
     return out
 
 
 if HAVE_NUMBA:  # pragma: no cover - depends on the environment
+    _pairs, _remove_loops = jit(_pairs), jit_sums(_remove_loops)
     responses, project_off = jit(responses_loops), jit_sums(project_off_loops)
-    _pairs = jit(_pairs)
 else:
     responses, project_off = responses_numpy, project_off_numpy
 
