@@ -86,9 +86,6 @@ class LoopKind:
         they are not `sample_outputs`, the function naming the sample kernel's
         outputs (of the loop description), as ``'module:name'``
         (`rtcontrol.loops.compiled`).
-    channels : tuple of str
-        Suffixes of the sensed positions and forces (``('',)``: y -> u;
-        ``('1', '2')``: y1, y2 -> u1, u2).
     valid_signal : str
         The estimator output that says its raw estimates exist (1) or not (0).
     compiled_settings : tuple of (str, object)
@@ -135,7 +132,6 @@ class LoopKind:
     peak_band: tuple
     kernels: dict = field(compare=False)
     compiled_settings: tuple = ()
-    channels: tuple = ("",)
     valid_signal: str = "valid"
     variants: tuple = ()
     variant_settings: dict = field(default_factory=dict, compare=False)
@@ -223,6 +219,12 @@ class LoopKind:
         own (x, v and the true parameters)."""
         plant = {"y", "x", "v", *self.parameters}
         return [s for s in self.signals if s not in plant]
+
+    @property
+    def channels(self) -> tuple:
+        """Suffixes of the sensed positions and forces, the scenario's
+        (``('',)``: y -> u; ``('1', '2')``: y1, y2 -> u1, u2)."""
+        return tuple(self.scenario_class.channels)
 
     @property
     def track_columns(self) -> list:
@@ -340,8 +342,7 @@ LOOPS = {
         kernels={"oe": ("loops.twomass_fast:_twomass_run", "loops.twomass_fast:_twomass_sample",
                         "loops.twomass_fast:_twomass_args",
                         "loops.twomass_fast:sample_outputs")},
-        commands=("run", "compare", "track", "sweep", "tune"),
-        channels=("1", "2"), valid_signal="fitted",
+        commands=("run", "compare", "track", "sweep", "tune"), valid_signal="fitted",
         # compare's rows per tracked mode set: both (the default), 1, 2
         variants=("oe+mode1", "oe+mode2"),
         variant_settings={"mode1": (("modes", "1"),), "mode2": (("modes", "2"),)},

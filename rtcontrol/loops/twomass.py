@@ -8,11 +8,9 @@ joined with `control.interconnect` by signal name and run with
 `control.input_output_response` (`simulate_twomass`). The blocks: the
 sampled `rtcontrol.blocks.plants.twomass_plant`; the windowed output-error fit of
 the seven parameters (`rtcontrol.estimators.mimo_oe.MimoOESettings`); the
-hold, observer and controller of `rtcontrol.blocks.modal`. Only the
-python-control driver runs this loop: the compiled driver's kernels are the
-SISO loops' (their fit is a 3-parameter solve), and the MIMO fit is numpy
-linear algebra that a compiled loop would not speed up (1-20
-Levenberg-Marquardt steps of about 4 ms per fit, one fit per N_exc samples).
+hold, observer and controller of `rtcontrol.blocks.modal`. The blocks call the
+kernels the compiled driver (`rtcontrol.loops.twomass_fast`) calls, so both
+engines give the same numbers.
 
 The result (`TwoMassResult`) has the CSV columns of its contract: ``t, u1, u2, y1,
 y2`` (and the true x1, x2); per tracked mode i the true, raw and used modal
@@ -105,7 +103,8 @@ def simulate_twomass(s=None, *, estimator: str = "oe", noise: float = 0.0,
     inner = edges[1:-1] - edges[1:-1] % s.N_exc + s.N_exc // 2
     edges = np.unique(np.clip(np.concatenate([[0], inner, [timepts.size - 1]]),
                               0, timepts.size - 1))
-    # a ValueError inside is a model the observer cannot be placed for
+    # a ValueError inside (numpy's LinAlgError is one) is a model whose
+    # matrices cannot be inverted: a diverged run
     pieces = run_chunks(loop, timepts, w, x, edges, progress, (*RUN_ERRORS, ValueError))
     return TwoMassResult.from_responses(pieces, s, noise, seed)
 
