@@ -45,5 +45,5 @@ def test_the_sample_writes_the_blocks_ports():
 
     names = sample_outputs(loop_parts(TwoMassScenario()))
     assert names[:6] == ["u1", "u2", "qhat1", "qhat2", "vhat1", "vhat2"]
-    assert names[-10:] == ["m1_f", "m2_f", "c1_f", "c12_f", "c2_f", "d1_f", "d2_f", "held",
-                           "lost1", "lost2"]
+    assert names[-12:] == ["m1_f", "m2_f", "c1_f", "c12_f", "c2_f", "d1_f", "d2_f", "held",
+                           "ok1", "ok2", "sat1", "sat2"]

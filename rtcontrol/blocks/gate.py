@@ -16,7 +16,9 @@ further than `GATE_SPAN` amplitudes from the prediction is never used: no
 oscillation of the loop's amplitude puts it there (y and the prediction both
 lie within about the amplitude), so it is a spike, however many in a row.
 
-State ``(s**2, rejections in a row)``; starts at ``s = 0.01`` amplitude.
+State ``(s**2, rejections in a row)``; starts at ``s = 0.01`` amplitude. A loop
+that senses several positions (the two-mass loop: y1, y2) gates each channel on
+its own, with its own state, against the observer's prediction of that position.
 """
 
 from __future__ import annotations
@@ -93,6 +95,8 @@ class GateSettings:
     floor2: float
     s0: float
     mask: bool = False
+    channels: tuple = ("",)  # the sensed positions' suffixes (the scenario's)
+    predictions: tuple = ("xhat",)  # the observer's prediction of each
 
     n_state = 2
     #: Its outputs read its inputs (y, lost and the observer's xhat).
@@ -107,7 +111,8 @@ class GateSettings:
         gate = math.inf if s.gate is None else float(s.gate)
         span = math.inf if s.gate is None else GATE_SPAN * a  # off: all of it
         return cls(float(s.dt), gate, int(s.gate_run), span,
-                   1.0 / int(s.N_gate), (GATE_FLOOR * a) ** 2, 0.01 * a, bool(mask))
+                   1.0 / int(s.N_gate), (GATE_FLOOR * a) ** 2, 0.01 * a, bool(mask),
+                   tuple(s.channels), tuple(s.predictions))
 
     @classmethod
     def masking(cls, s) -> "GateSettings":
@@ -128,37 +133,47 @@ class GateSettings:
         return (self.gate, self.run, self.span, self.alpha, self.floor2)
 
     def initial_state(self, scenario=None) -> np.ndarray:
-        return np.array([self.s0 ** 2, 0.0])
+        return np.tile([self.s0 ** 2, 0.0], len(self.channels))
 
     def state_bounds(self, scenario=None) -> dict:
         """What a restored state may hold (`rtcontrol.loops.checkpoint`): a
-        mean square and a count, neither negative."""
-        return {"s2": (0.0, math.inf), "rejected": (0.0, math.inf)}
+        mean square and a count per channel, neither negative."""
+        return {f"{k}{c}": (0.0, math.inf) for c in self.channels
+                for k in ("s2", "rejected")}
 
     def state_labels(self) -> list:
-        return ["s2", "rejected"]
+        return [f"{k}{c}" for c in self.channels for k in ("s2", "rejected")]
 
     def input_labels(self) -> list:
-        """The sensed y, the lost flag and the observer's prediction."""
-        return ["y", "lost", "xhat"]
+        """The sensed y, the lost flag and the observer's prediction (per
+        channel c: ``y<c>``, then ``lost<c>``, then the predictions)."""
+        ch = self.channels
+        return [*(f"y{c}" for c in ch), *(f"lost{c}" for c in ch), *self.predictions]
 
     def output_labels(self) -> list:
-        return ["y_used", "ok"]
+        return [f"{k}{c}" if k == "ok" else f"y{c}_used" for c in self.channels
+                for k in ("y", "ok")]
 
     def block(self, name: str = "gate"):
         """The gate as a python-control block: inputs ``['y', 'lost',
-        'xhat']``, outputs ``['y_used', 'ok']``."""
+        'xhat']``, outputs ``['y_used', 'ok']`` (per channel, `input_labels`,
+        `output_labels`)."""
         import control as ct
 
-        out_args, args = self.output_args(), self.args()
+        out_args, args, n = self.output_args(), self.args(), len(self.channels)
 
         def outfcn(t, x, u, params):
-            return np.array(gate_output(x, float(u[0]), u[1] > 0.5, float(u[2]),
-                                        *out_args))
+            out = []
+            for c in range(n):
+                out += gate_output(x[2 * c:2 * c + 2], float(u[c]), u[n + c] > 0.5,
+                                   float(u[2 * n + c]), *out_args)
+            return np.array(out)
 
         def updfcn(t, x, u, params):
             xn = np.array(x, float)
-            gate_update(xn, float(u[0]), u[1] > 0.5, float(u[2]), *args)
+            for c in range(n):
+                gate_update(xn[2 * c:2 * c + 2], float(u[c]), u[n + c] > 0.5,
+                            float(u[2 * n + c]), *args)
             return xn
 
         return declare_initial_state(
@@ -167,10 +182,11 @@ class GateSettings:
                      dt=self.dt, name=name), self.initial_state())
 
 
-def gated(block, mask: bool = True):
-    """`block` reading the gate's ``y_used`` where it read the sensor's ``y``.
+def gated(block, mask: bool = True, channels=("",)):
+    """`block` reading the gate's ``y_used`` where it read the sensor's ``y``
+    (per channel c: ``y<c>_used`` for ``y<c>``).
 
-    With `mask`, also the gate's ``ok`` (a last input): where the sample is
+    With `mask`, also the gate's ``ok`` (last inputs, ``ok<c>``): where the sample is
     not used the block gets y = NaN (the linear loop's estimators and energy
     check leave such a sample out of their windows, weight 0); without, it
     gets the prediction (the observer: no correction; the Duffing loop's
@@ -179,23 +195,28 @@ def gated(block, mask: bool = True):
     """
     import control as ct
 
-    inputs = ["y_used" if s == "y" else s for s in block.input_labels]
+    sensed = {f"y{c}": f"y{c}_used" for c in channels}
+    inputs = [sensed.get(s, s) for s in block.input_labels]
     if not mask:
         block.set_inputs(inputs)
         return block
     declared = declared_initial_state(block)
-    i_y = inputs.index("y_used")
+    read = [(inputs.index(f"y{c}_used"), len(inputs) + k) for k, c in enumerate(channels)
+            if f"y{c}_used" in inputs]
+    n_in = len(inputs)
 
     fit = interpreted(gate_fit)  # called from Python: no dispatch
 
     def signals(u):
-        v = np.array(u[:-1], float)
-        v[i_y] = fit(v[i_y], u[-1] > 0.5, True)
+        v = np.array(u[:n_in], float)
+        for i_y, i_ok in read:
+            v[i_y] = fit(v[i_y], u[i_ok] > 0.5, True)
         return v
 
     wrapped = ct.nlsys(lambda t, x, u, p: block.updfcn(t, x, signals(u), p),
                        lambda t, x, u, p: block.outfcn(t, x, signals(u), p),
-                       inputs=inputs + ["ok"], outputs=block.output_labels,
+                       inputs=inputs + [f"ok{c}" for c in channels],
+                       outputs=block.output_labels,
                        states=block.state_labels, dt=block.dt, params=block.params,
                        name=block.name)
     return wrapped if declared is None else declare_initial_state(wrapped, declared)

@@ -25,6 +25,7 @@ driver (`rtcontrol.loops.twomass_fast`) both call.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -175,9 +176,10 @@ def modal_controller_update(x, t: float, q, v, theta, shapes, tracked, x_set: fl
 
 
 @jit
-def modal_controller_output(x, t: float, n_tracked: int, dt: float):
+def modal_controller_output(x, t: float, n_tracked: int, dt: float, u_max: float):
     """(u1, u2) held over [t, t + dt): each mode's phasors sampled with the
-    ZOH midpoint correction (`harmonic_value`), superposed."""
+    ZOH midpoint correction (`harmonic_value`), superposed, each force
+    clipped to +-`u_max` (the limit the controller knows)."""
     one = np.ones(1)
     re, im = np.empty(1), np.empty(1)
     tau = t - x[-2]
@@ -188,7 +190,7 @@ def modal_controller_output(x, t: float, n_tracked: int, dt: float):
         u1 += harmonic_value(re, im, one, Omega, tau, dt)
         re[0], im[0] = x[5 * k + 1], x[5 * k + 3]
         u2 += harmonic_value(re, im, one, Omega, tau, dt)
-    return u1, u2
+    return min(max(u1, -u_max), u_max), min(max(u2, -u_max), u_max)
 
 
 def _state_block(settings, name: str, update):
@@ -336,6 +338,9 @@ class ModalControllerSettings:
         As `rtcontrol.blocks.controllers.matching_excitation`.
     obs_ratio : float
         The observer's (the model in use is shared, `model_in_use`).
+    u_max : float
+        Each force is clipped to +-u_max (the limit the controller knows;
+        inf: none).
 
     Notes
     -----
@@ -350,6 +355,7 @@ class ModalControllerSettings:
     eta: float
     amp_gain: float
     obs_ratio: float
+    u_max: float = math.inf
 
     def __post_init__(self):
         check_positive("dt", self.dt)
@@ -358,10 +364,14 @@ class ModalControllerSettings:
         check_positive("x_set", self.x_set)
         check_positive("eta", self.eta)
         check_nonnegative("amp_gain", self.amp_gain)
+        if self.u_max != math.inf:
+            check_positive("u_max", self.u_max)
 
     @classmethod
     def from_scenario(cls, s) -> "ModalControllerSettings":
-        return cls(s.dt, s.tracked_modes, s.N_exc, s.x0, s.eta, s.amp_gain, s.obs_ratio)
+        u_max = math.inf if s.u_max is None else float(s.u_max)
+        return cls(s.dt, s.tracked_modes, s.N_exc, s.x0, s.eta, s.amp_gain, s.obs_ratio,
+                   u_max)
 
     def state_labels(self) -> list:
         per = [f"mode{i + 1}_{s}" for i in self.tracked
@@ -375,8 +385,9 @@ class ModalControllerSettings:
                 float(self.amp_gain), int(self.N_exc))
 
     def output_args(self) -> tuple:
-        """`modal_controller_output`'s settings: (number of tracked modes, dt)."""
-        return (len(self.tracked), float(self.dt))
+        """`modal_controller_output`'s settings: (number of tracked modes, dt,
+        u_max)."""
+        return (len(self.tracked), float(self.dt), float(self.u_max))
 
     def design(self, q, v, theta, t: float) -> np.ndarray:
         """The state right after an update at `t` from the state (q, v)."""

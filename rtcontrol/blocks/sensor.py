@@ -100,22 +100,22 @@ class SensorSettings:
         """The additive disturbance `w` and the lost samples of `n` samples.
 
         Draws of ``numpy.random.default_rng(seed)``, in this order: the
-        Gaussian noise (N(0, noise**2)), then per sample one uniform for the
-        dropout, one for a spike, one for its sign (always drawn, so turning
-        one fault on does not move the others).
+        Gaussian noise (N(0, noise**2)), then per sample (and channel) one
+        uniform for the dropout, one for a spike, one for its sign (always
+        drawn, so turning one fault on does not move the others).
 
         Returns
         -------
         w : ndarray of float, shape (n,) (one channel) or (channels, n)
             noise + offset + drift t + spikes (SCALE x scale, random sign).
-        lost : ndarray of bool, shape (n,)
+        lost : ndarray of bool, shape (n,) or (channels, n)
         """
         check_noise(noise)
         check_seed(seed)
         rng = np.random.default_rng(seed)
         c = len(self.channels)
         w = rng.standard_normal(n if c == 1 else (c, n)) * noise
-        faults = rng.random((3, n))
+        faults = rng.random((3, n) if c == 1 else (3, c, n))
         lost = faults[0] < self.dropout
         spikes = faults[1] < self.outlier_rate
         sign = np.where(faults[2] < 0.5, -1.0, 1.0)

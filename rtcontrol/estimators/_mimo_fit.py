@@ -162,14 +162,21 @@ else:
 
 
 @jit
-def window_residual(lt, y, u, dt: float):
+def window_residual(lt, y, u, dt: float, offset: bool):
     """Residual of one window (flattened, both outputs, sample-major) for
     ln-parameters `lt` (order m1, m2, c1, c12, c2, d1, d2), with the initial
-    state eliminated (projected off the observability matrix's span). A y
-    that is not finite (a lost sample of that channel) is left out: its row
-    is zero in the residual and in the projection."""
+    state eliminated (projected off the observability matrix's span) and,
+    with `offset`, a constant sensor offset per channel too. A y that is not
+    finite (a lost sample of that channel) is left out: its row is zero in
+    the residual and in the projection."""
     _, e, V, Vi, W = eigen_zoh(np.exp(lt), dt)
     yf, O = responses(e, V, Vi, W, u, True)
+    if offset:
+        Oo = np.zeros((O.shape[0], 6))
+        Oo[:, :4] = O
+        Oo[0::2, 4] = 1.0
+        Oo[1::2, 5] = 1.0
+        O = Oo
     r = (y - yf).ravel()
     for i in np.nonzero(~np.isfinite(r))[0]:
         r[i] = 0.0
@@ -184,18 +191,18 @@ def window_count(y) -> int:
 
 
 @jit
-def window_jacobian(lt, y, u, dt: float):
+def window_jacobian(lt, y, u, dt: float, offset: bool):
     """(residual, its Jacobian d r / d lt by forward differences of
     `FD_STEP`) of one window: seven residuals more. Their truncation error
     (~FD_STEP / 2 relative) slows no Gauss-Newton step measurably and moves
     no minimum (the residual itself is exact); the standard errors it gives
     are good to the same 1e-6."""
-    r = window_residual(lt, y, u, dt)
+    r = window_residual(lt, y, u, dt, offset)
     J = np.empty((r.size, lt.size))
     for j in range(lt.size):
         hi = lt.copy()
         hi[j] += FD_STEP
-        J[:, j] = (window_residual(hi, y, u, dt) - r) / FD_STEP
+        J[:, j] = (window_residual(hi, y, u, dt, offset) - r) / FD_STEP
     return r, J
 
 
@@ -207,7 +214,7 @@ def _oscillates(lt) -> bool:
 
 @jit
 def window_update(lt0, y, u, dt: float, iters: int, rcond: float, width: float,
-                  noise: float, max_step: float, tol: float):
+                  noise: float, max_step: float, tol: float, offset: bool):
     """Fit one window from `lt0`: the maximum a posteriori estimate under a
     prior of relative width `width` around `lt0` (`noise` < 0: none, the
     least-squares fit).
@@ -217,14 +224,15 @@ def window_update(lt0, y, u, dt: float, iters: int, rcond: float, width: float,
     max((rcond s_max)**2, (rms / width)**2) (a trust region that scales with
     the misfit), tenfold up while a step does not lower the cost; a step is
     scaled to at most `max_step` in any ln-parameter; at most `iters` steps,
-    or until one is below `tol`.
+    or until one is below `tol`; `offset`: a sensor offset per channel
+    eliminated with the initial state (`window_residual`).
 
     Returns (lt, rms, J, cond): the ln-parameters, the residual RMS (data
     only, over the finite y: `window_count`), the Jacobian at lt and its
     condition number.
     """
     lt = lt0.copy()
-    r, J = window_jacobian(lt, y, u, dt)
+    r, J = window_jacobian(lt, y, u, dt, offset)
     n = max(window_count(y), 1)
     lam = 0.0 if noise < 0 else (noise / width) ** 2
     d = lt - lt0
@@ -245,7 +253,7 @@ def window_update(lt0, y, u, dt: float, iters: int, rcond: float, width: float,
                 step = step * (max_step / big)
             new = lt + step
             if _oscillates(new):
-                r_new = window_residual(new, y, u, dt)
+                r_new = window_residual(new, y, u, dt, offset)
                 d = new - lt0
                 new_cost = r_new @ r_new + lam * (d @ d)
                 if new_cost < cost:
@@ -257,7 +265,7 @@ def window_update(lt0, y, u, dt: float, iters: int, rcond: float, width: float,
         lt, r, cost = new, r_new, new_cost
         if np.max(np.abs(step)) < tol:
             break  # converged: the Jacobian at lt is the last one's
-        J = window_jacobian(lt, y, u, dt)[1]
+        J = window_jacobian(lt, y, u, dt, offset)[1]
     S = np.linalg.svd(J, False)[1]
     cond = S[0] / S[-1] if S[-1] > 0 else np.inf
     return lt, math.sqrt((r @ r) / n), J, cond
@@ -339,6 +347,7 @@ class MimoOEPlan(NamedTuple):
     iters: int
     sigma_ref: float
     width: float
+    offset: bool
 
 
 @jit
@@ -369,7 +378,8 @@ def mimo_oe_update(x, u1: float, u2: float, y1: float, y2: float, plan):
     lt_est = np.log(out[:7])
     noise = x[mem - 1]  # the sensor noise seen so far
     lt, rms, J, cond = window_update(lt_est, y, u, plan.dt, plan.iters, 1e-5, plan.width,
-                                     noise if noise > 0 else plan.sigma_ref, 0.3, 1e-9)
+                                     noise if noise > 0 else plan.sigma_ref, 0.3, 1e-9,
+                                     plan.offset)
     # the fit's noise: its residual RMS, floored 120 dB below sigma_ref (far
     # below any sensor: else the rounding differences of noise-free fits,
     # 1e-13, would read as changes)
@@ -391,7 +401,7 @@ def mimo_oe_update(x, u1: float, u2: float, y1: float, y2: float, plan):
         # constant parameters; the estimate stays, and the next fit starts
         # from it, not from this window's fit
         return
-    r_est = window_residual(lt_est, y, u, plan.dt)
+    r_est = window_residual(lt_est, y, u, plan.dt, plan.offset)
     excess = (r_est @ r_est - rms * rms * window_count(y)) / (sigma * sigma)
     reset = first or not excess <= CHANGE_CHI2
     # a window shares all but N_exc samples with the previous one. The first

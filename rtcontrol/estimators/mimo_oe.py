@@ -61,7 +61,7 @@ def window_response(lt, u, dt):
 def oe_window_residual(lt, y, u, dt: float):
     """Residual of one window with the initial state eliminated (flattened,
     both outputs), for ln-parameters `lt` (order `TWOMASS_PARAMETERS`)."""
-    return window_residual(*_window(lt, y, u), float(dt))
+    return window_residual(*_window(lt, y, u), float(dt), False)
 
 
 def oe_window_fit(lt0, y, u, dt: float, *, iters: int = 20, tol: float = 1e-12):
@@ -161,7 +161,7 @@ def estimate_twomass_oe(t, u, y, *, nominal: dict, L: int = 300, every: int = 25
 def oe_window_jacobian(lt, y, u, dt: float):
     """(residual, Jacobian d residual / d ln-parameters) of one window, the
     Jacobian by forward differences of `FD_STEP`."""
-    return window_jacobian(*_window(lt, y, u), float(dt))
+    return window_jacobian(*_window(lt, y, u), float(dt), False)
 
 
 def modal_quantities(lt) -> np.ndarray:
@@ -229,7 +229,7 @@ def oe_window_update(lt0, y, u, dt: float, *, iters: int = 20, rcond: float = 1e
     """
     lt, rms, J, cond = window_update(
         *_window(lt0, y, u), float(dt), int(iters), float(rcond), float(width),
-        -1.0 if noise is None else float(noise), float(max_step), float(tol))
+        -1.0 if noise is None else float(noise), float(max_step), float(tol), False)
     return lt, float(rms), J, float(cond)
 
 
@@ -282,6 +282,9 @@ class MimoOESettings:
     width : float
         Prior width of a window fit around the estimate, relative, at the
         window's noise (`oe_window_update`).
+    offset : int
+        1: each window fit eliminates a constant sensor offset per channel
+        with the initial state (`rtcontrol.estimators._mimo_fit.window_residual`).
 
     Notes
     -----
@@ -317,6 +320,7 @@ class MimoOESettings:
     iters: int = 20
     sigma_ref: float = 2e-5
     width: float = 0.05
+    offset: int = 0
 
     def __post_init__(self):
         check_positive("dt", self.dt)
@@ -335,7 +339,7 @@ class MimoOESettings:
     def from_scenario(cls, s) -> "MimoOESettings":
         """The settings a `TwoMassScenario` gives the estimator."""
         return cls(s.dt, tuple(float(getattr(s, p)) for p in TWOMASS_PARAMETERS),
-                   s.L, s.N_exc, s.iters, s.sigma_ref, s.width)
+                   s.L, s.N_exc, s.iters, s.sigma_ref, s.width, int(s.offset))
 
     #: State slots a checkpoint may hold as NaN (a lost sample in the window,
     #: a window fit's modal quantities or a standard error where a mode does
@@ -380,7 +384,7 @@ class MimoOESettings:
         """The settings `mimo_oe_update` reads."""
         return MimoOEPlan(float(self.dt), np.log(np.array(self.nominal, float)), int(self.L),
                           int(self.N_exc), int(self.iters), float(self.sigma_ref),
-                          float(self.width))
+                          float(self.width), bool(self.offset))
 
     def update(self, x, u1, u2, y1, y2) -> np.ndarray:
         """One sample: record (u, y), fit the window every N_exc samples

@@ -87,17 +87,21 @@ class LoopParts:
                 continue
             inputs = st[name].input_labels()
             if name == "plant" and "actuator" in st:
-                inputs = ["u_a" if s == "u" else s for s in inputs]
+                applied = {f"u{c}": f"u{c}_a" for c in st["actuator"].channels}
+                inputs = [applied.get(s, s) for s in inputs]
             elif self._gated(name, inputs):
-                inputs = ["y_used" if s == "y" else s for s in inputs]
-                inputs += ["ok"] if gate.masks(name) else []
+                sensed = {f"y{c}": f"y{c}_used" for c in gate.channels}
+                inputs = [sensed.get(s, s) for s in inputs]
+                inputs += [f"ok{c}" for c in gate.channels] if gate.masks(name) else []
             out.append((name, inputs, st[name].output_labels()))
         return out
 
     def _gated(self, name: str, inputs) -> bool:
-        """Whether block `name` reads the gate's y_used where it reads y."""
-        return ("gate" in self.settings and name not in INSTRUMENT and name != "gate"
-                and "y" in inputs)
+        """Whether block `name` reads the gate's y_used where it reads y (or
+        y<c> for each sensed channel c)."""
+        gate = self.settings.get("gate")
+        return (gate is not None and name not in INSTRUMENT and name != "gate"
+                and any(f"y{c}" in inputs for c in gate.channels))
 
     def blocks(self, noise: float = 0.0) -> list:
         """The python-control blocks of the loop (the EKF tuned for `noise`),
@@ -113,7 +117,7 @@ class LoopParts:
             if name == "plant":
                 block.set_inputs(inputs)
             elif self._gated(name, block.input_labels):
-                block = gated(block, gate.masks(name))
+                block = gated(block, gate.masks(name), gate.channels)
             if list(block.input_labels) != inputs or list(block.output_labels) != outputs:
                 raise RuntimeError(f"block {name!r} has other ports than its settings "
                                    f"declare: {block.input_labels} -> {block.output_labels}")

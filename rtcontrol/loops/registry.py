@@ -233,7 +233,8 @@ class LoopKind:
         vhat, the raw and the used estimates of the parameters, held, sat
         and lost. Two channels: t, u1, u2, y1, y2, the observer's qhat1,
         qhat2, vhat1, vhat2, the raw modal estimates (``w1_hat ...
-        zeta2_hat``), the seven parameters in use, held, lost1, lost2."""
+        zeta2_hat``), the seven parameters in use, held, sat1, sat2, lost1,
+        lost2."""
         p = self.parameters
         if self.channels == ("",):
             return (["t", "u", "y", "xhat", "vhat"] + [f"{q}_hat" for q in p]
@@ -242,7 +243,7 @@ class LoopKind:
         return (["t", *(f"u{c}" for c in ch), *(f"y{c}" for c in ch),
                  *(f"qhat{c}" for c in ch), *(f"vhat{c}" for c in ch)]
                 + [f"{q}_hat" for q in self.tracked] + [f"{q}_f" for q in p]
-                + ["held", *(f"lost{c}" for c in ch)])
+                + ["held", *(f"sat{c}" for c in ch), *(f"lost{c}" for c in ch)])
 
     @property
     def default(self) -> str:
@@ -353,13 +354,16 @@ LOOPS = {
         # mode and the fit's prior width
         knobs={"*": {"N_exc": (10, 200), "L": (100, 600), "obs_ratio": (0.05, 2.0),
                      "width": (0.01, 0.5)}},
-        # no gate and no actuator yet: two sensed channels, forces unbounded
+        # two sensed channels, each gated on its own (the estimator's window
+        # leaves an unused sample out), two forces, each bounded
         blocks={"oe": (("plant", "blocks.plants:TwoMassPlantSettings"),
                        ("sensor", "blocks.sensor:SensorSettings"),
+                       ("gate", "blocks.gate:GateSettings.masking"),
                        ("estimator", "estimators.mimo_oe:MimoOESettings"),
                        ("safety", "blocks.modal:ModalHoldSettings"),
                        ("observer", "blocks.modal:ModalObserverSettings"),
-                       ("controller", "blocks.modal:ModalControllerSettings"))}),
+                       ("controller", "blocks.modal:ModalControllerSettings"),
+                       *_ACTUATOR)}),
 }
 
 

@@ -107,6 +107,9 @@ class _Scenario:
     parameters: tuple = ()
     #: Signal suffixes of the sensed positions (`rtcontrol.blocks.sensor`): one, x -> y.
     channels = ("",)
+    #: The observer's prediction of each sensed position (what the innovation
+    #: gate compares y with, `rtcontrol.blocks.gate`).
+    predictions = ("xhat",)
 
     @property
     def n_steps(self) -> int:
@@ -760,14 +763,17 @@ TWOMASS_MODES = ("1", "2", "1,2")
 
 @documented
 @dataclass(frozen=True, kw_only=True)
-class TwoMassScenario(_Scenario):
+class TwoMassScenario(_Scenario, Hardware):
     """The two-mass system (`rtcontrol.mimo`): plant, steps and settings.
 
     Around Table 1: m1 = 100 ng, m2 = 120 ng, c1 = c2 = 30 N/m, c12 = 4 N/m,
     d1 = d2 = 3e-5 Ns/m (modes 16.3e3 and 18.9e3 rad/s, 16 % apart, Q 63 and
     65); a mass step on m1 (+10 %) at t_sim / 3 and a coupling-spring step
     (c12 -20 %) at 2 t_sim / 3; every other ``<p>_step`` is (1.0, value):
-    none inside the run.
+    none inside the run. The sensor and actuator faults and the innovation
+    gate act on both channels, each on its own (lost samples, spikes, each
+    channel's gate); ``offset=1`` eliminates a constant sensor offset per
+    channel in each window fit.
 
     The loop: `rtcontrol.loops.twomass` (``rtcontrol run twomass``).
     """
@@ -831,10 +837,14 @@ class TwoMassScenario(_Scenario):
     zeta_se_max: float = setting(0.1, "", Positive(),
         "The model takes a fit only while every tracked mode's damping ratio has a "
         "relative standard error at most this.")
+    u_max: float | None = setting(None, "N", Positive(optional=True),
+        "The largest commanded force on each mass (the limit the controller knows: each "
+        "force is clipped to +-u_max; None: none).")
 
     kind = "twomass"
     parameters = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
     channels = ("1", "2")  # x1, x2 -> y1, y2
+    predictions = ("qhat1", "qhat2")  # the modal observer's positions
 
     def __post_init__(self):
         check_settings(self)
@@ -849,9 +859,6 @@ class TwoMassScenario(_Scenario):
                         f" at the excitation frequency eta omega (eta={self.eta:g}, "
                         f"the plant at t={t:g})")
 
-    #: The two-mass loop has no sensor or actuator faults: a run depends on
-    #: its seed only through the sensor noise.
-    random_faults = False
     #: Samples per amplitude window (`TwoMassResult.peak_ratios`): about one
     #: period of the lower mode at Table 1's dt.
     peak_window = 100

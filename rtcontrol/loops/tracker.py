@@ -207,8 +207,9 @@ class Tracker:
         # raw estimates NaN while not valid, as in `TrackingResult` and its CSV
         valid = o[i[self.kind.valid_signal]] != 0
         row = {"t": self._t, **{f"y{c}": y for c, y in zip(self.channels, self._y)}}
-        if "ok" in i:
-            row["lost"] = 1.0 - o[i["ok"]]
+        for c in self.channels:
+            if f"ok{c}" in i:
+                row[f"lost{c}"] = 1.0 - o[i[f"ok{c}"]]
         for c in self.columns:
             if c not in row:
                 row[c] = o[i[c]] if valid or not c.endswith("_hat") else math.nan

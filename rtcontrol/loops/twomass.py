@@ -1,8 +1,9 @@
 """The two-mass resonance-tracking loop (paper Section 5.2.1).
 
-    plant (exact ZOH) --x1, x2--> sensor (+ noise1, noise2) --y1, y2--> estimator --> safety
-         ^                                               \\-----> observer --> controller
-         \\---------------------------- u1, u2 ---------------------------------------/
+    plant (exact ZOH) --x1, x2--> sensor (+ noise1, noise2) --y1, y2--> gate (lost1, lost2)
+         ^                                  --y1_used, y2_used, ok1, ok2--> estimator --> safety
+         |                                                      \\-----> observer --> controller
+         \\------- u1_a, u2_a --- actuator <-------------- u1, u2 -----------------------/
 
 joined with `control.interconnect` by signal name and run with
 `control.input_output_response` (`simulate_twomass`). The blocks: the
@@ -22,8 +23,9 @@ estimates ``<p>_hat``
 (NaN where the data do not identify them at the reference noise
 ``sigma_ref``: either mode's frequency or damping ratio with a relative
 standard error above `TwoMassScenario.w_se_max`, ``zeta_se_max``, the
-parameter's above `P_SE_MAX`, or before the first fit) and ``held``. The
-seven parameters need both modes excited.
+parameter's above `P_SE_MAX`, or before the first fit) and ``held``; per
+channel ``ok<c>`` (the gate used that sample) and ``sat<c>`` (the force was
+limited) among the extras. The seven parameters need both modes excited.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import numpy as np
 from .results import LoopResult, peak_ratio
 from ..mimo import TWOMASS_PARAMETERS, modal_analysis, twomass_matrices
 
-__all__ = ["P_SE_MAX", "TwoMassResult", "simulate_twomass", "twomass_loop",
+__all__ = ["P_SE_MAX", "TwoMassResult", "loop_inputs", "simulate_twomass", "twomass_loop",
            "twomass_initial_state"]
 
 #: A physical parameter's estimate is reported (``<p>_hat``) where its
@@ -42,10 +44,16 @@ __all__ = ["P_SE_MAX", "TwoMassResult", "simulate_twomass", "twomass_loop",
 P_SE_MAX = 0.05
 
 
+def loop_inputs(s) -> list:
+    """The inputs of the two-mass loop: each channel's sensor disturbance
+    ``noise<c>``, then its lost-sample flag ``lost<c>`` (the gate's)."""
+    return [*(f"noise{c}" for c in s.channels), *(f"lost{c}" for c in s.channels)]
+
+
 def twomass_loop(s):
     """The closed loop of a `TwoMassScenario` as a `control.InterconnectedSystem`
-    (inputs ``noise1, noise2``; outputs: every block's signals), built from
-    its description (`rtcontrol.loops.assembly.loop_parts`)."""
+    (inputs `loop_inputs`; outputs: every block's signals), built from its
+    description (`rtcontrol.loops.assembly.loop_parts`)."""
     import control as ct
 
     from .assembly import loop_parts
@@ -55,9 +63,9 @@ def twomass_loop(s):
     outputs = []
     for b in blocks:
         outputs += [o for o in b.output_labels if o not in outputs]
-    return ct.interconnect(blocks, inplist=["noise1", "noise2"], inputs=["noise1", "noise2"],
-                           outlist=outputs, outputs=outputs, check_unused=False,
-                           name=parts.name)
+    inputs = loop_inputs(s)
+    return ct.interconnect(blocks, inplist=inputs, inputs=inputs, outlist=outputs,
+                           outputs=outputs, check_unused=False, name=parts.name)
 
 
 def twomass_initial_state(loop, s) -> np.ndarray:
@@ -95,7 +103,8 @@ def simulate_twomass(s=None, *, estimator: str = "oe", noise: float = 0.0,
     loop = twomass_loop(s)
     x = twomass_initial_state(loop, s)
     timepts = s.timepts
-    w, _ = SensorSettings.from_scenario(s).disturbance(timepts.size, noise, seed)
+    w, lost = SensorSettings.from_scenario(s).disturbance(timepts.size, noise, seed)
+    w = np.vstack([w, lost.astype(float)])  # the loop's inputs, `loop_inputs`
     edges = np.linspace(0, timepts.size - 1, chunks + 1).astype(int)
     # input_output_response also updates the state at a chunk's last sample,
     # which the next chunk repeats: end chunks between fits (the estimator
@@ -198,6 +207,9 @@ class TwoMassResult(LoopResult):
             sig[f"{p}_hat"] = np.where(both & (se <= P_SE_MAX), raw[f"{p}_est"], np.nan)
         sig["cond"] = np.where(fitted, raw["cond"], np.nan)
         sig["held"] = raw["held"]
+        for c in s.channels:  # the gate used the sample; the force was limited
+            for k in (f"ok{c}", f"sat{c}"):
+                sig[k] = raw[k]
         return cls(sig, s, noise, seed)
 
     @property

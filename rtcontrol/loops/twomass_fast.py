@@ -6,17 +6,19 @@ samples calls, in the order ``input_output_response`` evaluates them (all
 outputs from the states, then every update), the same kernels the blocks
 call, with the arguments their settings give: the plant's exact ZOH
 (`zoh_step_vector`, the matrices of `TwoMassPlantSettings.zoh_segments`), the
-sensor per channel (`sensor_output`), the output-error fit
+sensor and the innovation gate per channel (`sensor_output`, the gate's kernels
+through `rtcontrol.loops.compiled._gate`), the output-error fit
 (`rtcontrol.estimators._mimo_fit.mimo_oe_update`), the hold, observer and
 controller kernels of `rtcontrol.blocks.modal`, the model in use
-(`rtcontrol._modal.model_refresh`: rebuilt only when it changes). Both engines
+(`rtcontrol._modal.model_refresh`: rebuilt only when it changes), the
+actuator per force (`applied_force`). Both engines
 give the same numbers (tests/test_twomass_fast.py). `_twomass_sample` is the
 loop without its plant: the Tracker's (`rtcontrol.loops.tracker`).
 
-A channel whose y is not finite (a lost sample, the Tracker's only) is left
-out of the estimator's window (a zero row, `rtcontrol.estimators._mimo_fit.
-window_residual`) and replaced by the observer's prediction in the observer:
-no innovation there.
+A channel whose y the gate does not use (lost, not finite, or rejected as a
+spike) is left out of the estimator's window (a zero row,
+`rtcontrol.estimators._mimo_fit.window_residual`) and replaced by the
+observer's prediction in the observer: no innovation there.
 """
 
 from __future__ import annotations
@@ -29,9 +31,11 @@ import numpy as np
 
 from .._jit import jit, jit_inline
 from .._modal import MODEL_SIZE, model_refresh
+from ..blocks.actuator import applied_force, saturated
 from ..blocks.modal import (modal_controller_output, modal_controller_update,
                             modal_hold_update, modal_observer_update)
 from ..blocks.sensor import sensor_output
+from .compiled import _gate
 from ..estimators._mimo_fit import N_OUT, mimo_oe_update
 from ..sampling import zoh_step_vector
 
@@ -44,9 +48,12 @@ WIRE_INF = 1e300
 
 class TwoMassPlan(NamedTuple):
     """The blocks' settings one sample reads (each block's ``args()``): the
-    estimator's, the hold's, the observer's (dt, obs_ratio), the
-    controller's update and output."""
+    gate's (its output's and update's arguments, its mask), the actuator's
+    (u_max, u_hidden_max), the estimator's, the hold's, the observer's (dt,
+    obs_ratio), the controller's update and output."""
 
+    gate: tuple
+    actuator: tuple
     estimator: NamedTuple
     hold: tuple
     observer: tuple
@@ -56,12 +63,14 @@ class TwoMassPlan(NamedTuple):
 
 def sample_outputs(parts) -> list:
     """What one sample writes, derived from the blocks' ports: the forces, the
-    observer's outputs, the estimator's, the hold's, then ``lost1, lost2``
-    (1: that channel's y was not finite)."""
+    observer's outputs, the estimator's, the hold's, the gate's ``ok<c>``
+    (1: that channel's y was used) and the actuator's ``sat<c>``."""
     st = parts.settings
+    gate, act = st["gate"].output_labels(), st["actuator"].output_labels()
     return (st["controller"].output_labels() + st["observer"].output_labels()
             + st["estimator"].output_labels() + st["safety"].output_labels()
-            + ["lost1", "lost2"])
+            + [s for s in gate if s.startswith("ok")]
+            + [s for s in act if s.startswith("sat")])
 
 
 def _twomass_args(parts) -> tuple:
@@ -69,8 +78,10 @@ def _twomass_args(parts) -> tuple:
     fresh one, built at the first sample: `model_refresh`) and the
     `TwoMassPlan`."""
     st = parts.settings
+    gate = st["gate"]
     return (np.full(MODEL_SIZE, np.nan),
-            TwoMassPlan(st["estimator"].args(), st["safety"].args(), st["observer"].args(),
+            TwoMassPlan((gate.output_args(), gate.args(), gate.mask), st["actuator"].args(),
+                        st["estimator"].args(), st["safety"].args(), st["observer"].args(),
                         st["controller"].args(), st["controller"].output_args()))
 
 
@@ -80,17 +91,18 @@ def _wire(v: float) -> float:
 
 
 @jit_inline
-def _twomass_sample(t, y1, y2, xe, xs, xo, xc, xm, plan, out):
+def _twomass_sample(t, y1, y2, xg, xe, xs, xo, xc, xm, plan, out):
     """One sample of the two-mass loop without its plant (`plan`: its
     `TwoMassPlan`): the outputs from the states into `out` (`sample_outputs`),
     then every block's update; the states are advanced in place; returns
-    (u1, u2). `xm` is the model in use (`model_refresh`)."""
-    u1, u2 = modal_controller_output(xc, t, plan.controller_out[0], plan.controller_out[1])
-    lost1, lost2 = not math.isfinite(y1), not math.isfinite(y2)
-    y1u = xo[0] if lost1 else y1  # the observer's input: its prediction where lost
-    y2u = xo[1] if lost2 else y2
-    y1e = math.nan if lost1 else y1  # the estimator's: NaN, left out of the window
-    y2e = math.nan if lost2 else y2
+    (u1, u2). `xm` is the model in use (`model_refresh`). A y that is not
+    finite is a lost sample of its channel."""
+    u1, u2 = modal_controller_output(xc, t, plan.controller_out[0], plan.controller_out[1],
+                                     plan.controller_out[2])
+    # each channel's gate: the observer reads y_used (its prediction where the
+    # sample is not used), the estimator y_fit (NaN there: left out)
+    y1u, ok1, y1e = _gate(y1, xg[0:2], xo[0], plan.gate)
+    y2u, ok2, y2e = _gate(y2, xg[2:4], xo[1], plan.gate)
     mem = xe.shape[0] - N_OUT
     out[0], out[1] = u1, u2
     for i in range(4):
@@ -99,8 +111,9 @@ def _twomass_sample(t, y1, y2, xe, xs, xo, xc, xm, plan, out):
         out[6 + i] = _wire(xe[mem + i])
     for i in range(8):
         out[6 + N_OUT + i] = xs[i]
-    out[14 + N_OUT] = 1.0 if lost1 else 0.0
-    out[15 + N_OUT] = 1.0 if lost2 else 0.0
+    out[14 + N_OUT], out[15 + N_OUT] = ok1, ok2
+    out[16 + N_OUT] = saturated(u1, plan.actuator[0], plan.actuator[1])
+    out[17 + N_OUT] = saturated(u2, plan.actuator[0], plan.actuator[1])
     theta = xs[:7].copy()  # the model in use before the updates
     est = out[6:6 + N_OUT]
     fit = est[:7].copy()
@@ -123,24 +136,26 @@ def _twomass_sample(t, y1, y2, xe, xs, xo, xc, xm, plan, out):
 
 
 @jit
-def _twomass_run(timepts, noise, true, segment, Phis, Gams, states, sensor_args,
+def _twomass_run(timepts, noise, lost, true, segment, Phis, Gams, states, sensor_args,
                  sample_args, Y, k0):
     """Advance the two-mass loop over ``timepts`` (samples k0 ...): per sample
-    the sensed positions (`sensor_output` of the disturbance `noise`, 2 x n),
-    `_twomass_sample`, the plant's ZOH step of its segment of constant true
-    parameters (``Phis[segment[k]]``). Signals to column k0 + k of `Y`:
+    the sensed positions (`sensor_output` of the disturbance `noise` and the
+    lost samples `lost`, 2 x n each), `_twomass_sample`, the plant's ZOH step
+    of its segment of constant true parameters (``Phis[segment[k]]``) with
+    the applied forces. Signals to column k0 + k of `Y`:
     y1, y2, the plant's outputs (x1, x2, v1, v2, the true parameters `true`,
     7 x n), the sample's outputs. The states are advanced in place; returns
     the plant's state after the last sample."""
-    xp, xe, xs, xo, xc = states
+    xp, xg, xe, xs, xo, xc = states
     xm, plan = sample_args
     out = np.empty(Y.shape[0] - 13)
     u = np.empty(2)
+    hidden = plan.actuator[1]
     for k in range(timepts.shape[0]):
         t = timepts[k]
-        y1 = sensor_output(xp[0], noise[0, k], False, sensor_args[0], sensor_args[1])
-        y2 = sensor_output(xp[1], noise[1, k], False, sensor_args[0], sensor_args[1])
-        u1, u2 = _twomass_sample(t, y1, y2, xe, xs, xo, xc, xm, plan, out)
+        y1 = sensor_output(xp[0], noise[0, k], lost[0, k], sensor_args[0], sensor_args[1])
+        y2 = sensor_output(xp[1], noise[1, k], lost[1, k], sensor_args[0], sensor_args[1])
+        u1, u2 = _twomass_sample(t, y1, y2, xg, xe, xs, xo, xc, xm, plan, out)
         j = k0 + k
         Y[0, j], Y[1, j] = y1, y2
         for i in range(4):
@@ -149,7 +164,7 @@ def _twomass_run(timepts, noise, true, segment, Phis, Gams, states, sensor_args,
             Y[6 + i, j] = true[i, k]
         for i in range(out.shape[0]):
             Y[13 + i, j] = out[i]
-        u[0], u[1] = u1, u2
+        u[0], u[1] = applied_force(u1, hidden), applied_force(u2, hidden)
         s = segment[k]
         xp = zoh_step_vector(Phis[s], Gams[s], xp, u)
     return xp
@@ -193,7 +208,7 @@ def simulate_twomass_fast(s=None, estimator: str = "oe", *, noise: float = 0.0,
     x = parts.initial_states()
     states = [np.array(x[b], float) for b in ("plant", *_state_blocks(parts))]
     T = s.timepts
-    w, _ = st["sensor"].disturbance(T.size, noise, seed)
+    w, lost = st["sensor"].disturbance(T.size, noise, seed)
     true = np.ascontiguousarray(np.vstack(st["plant"].true_series(T)))
     segment, Phis, Gams = st["plant"].zoh_segments(T)
     labels = _labels(parts)
@@ -209,6 +224,7 @@ def simulate_twomass_fast(s=None, estimator: str = "oe", *, noise: float = 0.0,
         try:
             with np.errstate(all="ignore"):
                 states[0] = _twomass_run(T[a:b], np.ascontiguousarray(w[:, a:b]),
+                                         np.ascontiguousarray(lost[:, a:b]),
                                          np.ascontiguousarray(true[:, a:b]), segment[a:b],
                                          Phis, Gams, tuple(states), *args, Y, a)
         except (ValueError, OverflowError, ZeroDivisionError, FloatingPointError,
