@@ -14,7 +14,9 @@ largest), the share of samples held and force-limited, and max |u| over the
 segment's resonant force d omega_0 x0. The Duffing rows: Table 2 at 60 dB
 (sigma = 1e-3) with 5 % lost samples, and noise-free with an offset of
 0.01 (offset model on), worst steady-state error of a2, a3 over segments
-and seeds (seeds 0-4 as the README's noise figure).
+and seeds (seeds 0-4 as the README's noise figure). The two-mass rows:
+`rtcontrol.campaign.twomass_fault_campaign` at 60 dB, seeds 1-3, the worst
+steady-state error of the tracked modes' frequencies and damping ratios.
 
 Prints a Markdown table (docs/faults.md, "Faults").
 """
@@ -28,7 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rtcontrol.campaign import fault_campaign  # noqa: E402
+from rtcontrol.campaign import fault_campaign, twomass_fault_campaign  # noqa: E402
 from rtcontrol.fast import simulate_run  # noqa: E402
 from rtcontrol.scenarios import DuffingScenario  # noqa: E402
 
@@ -72,6 +74,13 @@ def main(argv=None) -> int:
     print("|---|---|---|---|")
     for label, a2, a3, held in _duffing(range(args.seeds)):
         print(f"| {label} | {100 * a2:.2f} % | {100 * a3:.2f} % | {100 * held:.0f} % |")
+    print()
+    print("| two-mass fault | w | zeta | held | sat |")
+    print("|---|---|---|---|---|")
+    for r in twomass_fault_campaign(seeds=range(1, min(args.seeds, 3) + 1)):
+        print(f"| {r['fault']} | {r['w']:.1e} | {100 * r['zeta']:.2f} % | "
+              f"{100 * r['held']:.0f} % | {100 * r['sat']:.1f} %"
+              f"{'' if r['finite'] else ' (not finite)'} |")
     print(f"\n({time.perf_counter() - t0:.0f} s)")
     return 0
 

@@ -772,8 +772,8 @@ class TwoMassScenario(_Scenario, Hardware):
     (c12 -20 %) at 2 t_sim / 3; every other ``<p>_step`` is (1.0, value):
     none inside the run. The sensor and actuator faults and the innovation
     gate act on both channels, each on its own (lost samples, spikes, each
-    channel's gate); ``offset=1`` eliminates a constant sensor offset per
-    channel in each window fit.
+    channel's gate); ``offset`` (on by default) eliminates a constant sensor
+    offset per channel in each window fit.
 
     The loop: `rtcontrol.loops.twomass` (``rtcontrol run twomass``).
     """
@@ -840,6 +840,10 @@ class TwoMassScenario(_Scenario, Hardware):
     u_max: float | None = setting(None, "N", Positive(optional=True),
         "The largest commanded force on each mass (the limit the controller knows: each "
         "force is clipped to +-u_max; None: none).")
+    offset: int = setting(1, "", Integer(0, 1, flag=True),
+        "1 (the default): each window fit eliminates a constant sensor offset per channel "
+        "with the initial state (two more unknowns of 600; measured to change the "
+        "fault-free criteria by nothing, docs/two-mass.md); 0: none.")
 
     kind = "twomass"
     parameters = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")

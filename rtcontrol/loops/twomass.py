@@ -115,7 +115,10 @@ def simulate_twomass(s=None, *, estimator: str = "oe", noise: float = 0.0,
     # a ValueError inside (numpy's LinAlgError is one) is a model whose
     # matrices cannot be inverted: a diverged run
     pieces = run_chunks(loop, timepts, w, x, edges, progress, (*RUN_ERRORS, ValueError))
-    return TwoMassResult.from_responses(pieces, s, noise, seed)
+    result = TwoMassResult.from_responses(pieces, s, noise, seed)
+    for i, c in enumerate(s.channels):  # what the sensor gave: NaN where lost
+        result.signals[f"y{c}"] = np.where(lost[i], np.nan, result.signals[f"y{c}"])
+    return result
 
 
 class TwoMassResult(LoopResult):

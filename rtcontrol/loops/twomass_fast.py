@@ -230,7 +230,8 @@ def simulate_twomass_fast(s=None, estimator: str = "oe", *, noise: float = 0.0,
         except (ValueError, OverflowError, ZeroDivisionError, FloatingPointError,
                 np.linalg.LinAlgError) as exc:
             raise SimulationError(T[a], T[b - 1], exc) from exc
-        check_finite_signals(Y[:, a:b], T[a:b], labels, T[a], T[b - 1], "fast")
+        check_finite_signals(Y[:, a:b], T[a:b], labels, T[a], T[b - 1], "fast",
+                             exempt=[f"y{c}" for c in s.channels])  # NaN where lost
         if show:
             _progress((i + 1) / (len(edges) - 1), stream)
     return TwoMassResult.from_signals(T, dict(zip(labels, Y)), s, noise, seed)

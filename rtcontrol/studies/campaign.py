@@ -3,7 +3,8 @@ the paper's linear scenario at 60 dB (docs/faults.md, "Faults").
 
 `fault_campaign` runs Table 1 (``t_sim`` 36 ms: steps of m, d, c at 9, 18,
 27 ms) with each fault of `linear_faults` for every estimator and seed and
-reports, per (fault, estimator), the worst over seeds of `fault_metrics`.
+reports, per (fault, estimator), the worst over seeds of `fault_metrics`;
+`twomass_fault_campaign` runs the two-mass loop with each of `twomass_faults`.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import numpy as np
 from ..loops.results import relative_error
 
 __all__ = ["FAULT_T_SIM", "fault_campaign", "fault_metrics", "linear_faults",
-           "resonant_force"]
+           "resonant_force", "twomass_fault_campaign", "twomass_faults",
+           "twomass_steady_force"]
 
 #: Run length of the campaign (s): 10 000 samples of Table 1.
 FAULT_T_SIM = 0.036
@@ -120,4 +122,61 @@ def fault_campaign(estimators=("oe",), seeds=range(1, 6), *, noise: float = 2e-5
                 row[key] = (min(values) if key == "amp_min" else all(values)
                             if key == "finite" else max(values))
             rows.append(row)
+    return rows
+
+
+def twomass_faults(s, steady_force: float) -> dict:
+    """The two-mass loop's faults, on both channels, by name -> settings: 5 %
+    lost samples, an offset of 1 % x0 (estimated: ``offset`` is on by
+    default) and without its estimation, and a known force limit at 1.5x
+    `steady_force` (the largest force of a fault-free run in its second half,
+    `twomass_steady_force`)."""
+    return {"none": {}, "y_dropout": {"y_dropout": 0.05},
+            "y_offset": {"y_offset": 0.01 * s.x0},
+            "y_offset, offset=0": {"y_offset": 0.01 * s.x0, "offset": 0},
+            "u_max": {"u_max": 1.5 * steady_force}}
+
+
+def twomass_steady_force(result) -> float:
+    """The largest |u1|, |u2| over the second half of a two-mass run: the
+    force the loop needs at resonance once the start is over."""
+    half = result.t.size // 2
+    return float(max(np.max(np.abs(result["u1"][half:])),
+                     np.max(np.abs(result["u2"][half:]))))
+
+
+def twomass_fault_campaign(seeds=(1, 2, 3), *, noise: float = 2e-5, scenario=None,
+                           faults=None, engine: str = "auto") -> list:
+    """Each fault of `twomass_faults` alone on the two-mass loop at `noise`
+    (2e-5: 60 dB below x0), for every seed: per fault the worst over seeds
+    and tracked modes of the steady-state errors of the used modal frequency
+    and damping ratio (median over the last fifth of each segment, worst
+    segment, `TwoMassResult.steady_state_errors`), and the shares of samples
+    held and force-limited.
+
+    Returns
+    -------
+    list of dict
+        ``fault``, ``w``, ``zeta``, ``held``, ``sat``, ``finite``.
+    """
+    from ..loops.compiled import simulate_run
+    from ..loops.scenarios import TwoMassScenario
+
+    base = TwoMassScenario() if scenario is None else scenario
+    clean = simulate_run(base, engine=engine, noise=noise, seed=min(seeds), progress=False)
+    cases = twomass_faults(base, twomass_steady_force(clean))
+    rows = []
+    for name in (cases if faults is None else faults):
+        row = {"fault": name, "w": 0.0, "zeta": 0.0, "held": 0.0, "sat": 0.0, "finite": True}
+        for seed in seeds:
+            r = simulate_run(base.replace(**cases[name]), engine=engine, noise=noise,
+                             seed=seed, progress=False)
+            for err in r.steady_state_errors():
+                for i in base.tracked_modes:
+                    row["w"] = max(row["w"], err[f"w{i + 1}"])
+                    row["zeta"] = max(row["zeta"], err[f"zeta{i + 1}"])
+            row["held"] = max(row["held"], float(np.mean(r["held"] > 0.5)))
+            row["sat"] = max(row["sat"], float(np.mean((r["sat1"] > 0.5) | (r["sat2"] > 0.5))))
+            row["finite"] &= bool(np.all(np.isfinite(r["u1"])) and np.all(np.isfinite(r["u2"])))
+        rows.append(row)
     return rows
