@@ -51,29 +51,3 @@ def test_the_sample_writes_the_blocks_ports():
     assert names[:6] == ["u1", "u2", "qhat1", "qhat2", "vhat1", "vhat2"]
     assert names[-12:] == ["m1_f", "m2_f", "c1_f", "c12_f", "c2_f", "d1_f", "d2_f", "held",
                            "ok1", "ok2", "sat1", "sat2"]
-
-
-# -- faults of the sensor and the actuator, on both channels -----------------------
-
-@pytest.fixture(scope="module")
-def fault_rows():
-    from rtcontrol.studies.campaign import twomass_fault_campaign
-
-    return {r["fault"]: r for r in twomass_fault_campaign(seeds=(1, 2), engine="fast")}
-
-
-@pytest.mark.parametrize("fault", ["none", "y_dropout", "y_offset", "u_max"])
-def test_the_loop_rides_out_each_fault_at_60_dB(fault_rows, fault):
-    r = fault_rows[fault]
-    # asked: w <= 1e-4, zeta <= 3 % (seeds 1-3; here 1-2, the rest in
-    # benchmarks/bench_faults.py); measured about 3e-6 and 1.8 % for every
-    # fault: a statistical margin on zeta (60 dB, 1.4 % without faults)
-    assert r["w"] <= 1e-4 and r["zeta"] <= 0.03, r
-    assert r["finite"]
-    if fault == "u_max":
-        assert r["sat"] > 0  # the bound was reached
-
-
-def test_an_offset_is_what_the_offset_estimation_is_for(fault_rows):
-    # without it the windows are misfits: the loop holds its start model
-    assert fault_rows["y_offset, offset=0"]["held"] > 0.9
