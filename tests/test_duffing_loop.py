@@ -110,3 +110,41 @@ def test_rate_limited_filter_rejects_unknown_nominal_names():
     from rtcontrol.safety import rate_limited_filter
     with pytest.raises(ValueError, match="unknown parameter"):
         rate_limited_filter(0.042, ("a2", "a3"), nominal={"a4": 1.0})
+
+
+@pytest.mark.parametrize("noise, seed", [(0.0, None), (1e-3, 1), (1e-3, 2)])
+def test_a_step_of_one_parameter_leaves_the_other_where_it_is(noise, seed):
+    # a window across a step is a misfit (its GLS chi-square far above
+    # WINDOW_CHI2_MAX: measured 4e2-1e11 against 1-15 in steady state), held
+    # over by the safety logic: the parameter that did not step keeps its
+    # used value within 20 % of the truth at every sample (measured: 0 %
+    # noise-free, <= 4.6 % at 60 dB; the paper's Figures 8-9 show about 20 %,
+    # this loop without the test 78 % and 33 %)
+    from rtcontrol import simulate_run
+
+    sc = DuffingScenario()
+    res = simulate_run(sc, engine="fast", noise=noise, seed=seed, progress=False)
+    for c in res.cross_coupling(sc.t_sim):
+        assert c["deviation"] <= 0.2, c
+
+
+def test_the_window_chi_square_separates_a_step_from_the_noise():
+    from rtcontrol.estimators._window_fit import WINDOW_CHI2_MAX, window_fit
+    from rtcontrol.loops.assembly import loop_parts
+
+    sc = DuffingScenario()
+    p = loop_parts(sc).settings["estimator"].args()[0]
+    res = simulate_duffing(sc, noise=1e-3, seed=3)
+    y, u, t = res["y"], res["u"], res.t
+    L = p.M + p.N_rts
+
+    def chi2(t_end):
+        k = int(np.searchsorted(t, t_end))
+        return window_fit(np.ascontiguousarray(y[k - L + 1:k + 1]),
+                          np.ascontiguousarray(u[k - L + 1:k + 1]), p)[3]
+
+    t_step = sc.a2_step[0] * sc.t_sim
+    steady = [chi2(t_step - d) for d in (0.5, 3.0, 8.0)]
+    across = [chi2(t_step + d) for d in (2.0, 5.0, 8.0)]
+    # 8 degrees of freedom: the upper 1e-6 quantile is 42.7
+    assert max(steady) < WINDOW_CHI2_MAX < min(across), (steady, across)

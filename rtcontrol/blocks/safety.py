@@ -104,6 +104,24 @@ def _sos_flat(sos, z, x):
     return y, zn
 
 
+@jit
+def _sos_rest(sos, x):
+    """The flat state of `_sos_flat` at rest under the constant input `x`
+    (each section at its DC response: the next output is the DC gain times
+    x, which `chebyshev_lowpass` makes 1)."""
+    ns, nc = sos.shape[0], x.shape[0]
+    z = np.empty(2 * ns * nc)
+    for ch in range(nc):
+        xc = x[ch]
+        for s in range(ns):
+            b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+            yc = xc * (b0 + b1 + b2) / (1.0 + a1 + a2)
+            z[(2 * s) * nc + ch] = yc - b0 * xc
+            z[(2 * s + 1) * nc + ch] = b2 * xc - a2 * yc
+            xc = yc
+    return z
+
+
 def sos_step(sos, zi, x):
     """Filter one sample through second-order sections (transposed DF-II).
 
@@ -290,7 +308,9 @@ class RatePlan(NamedTuple):
     """What `rate_hold_update` needs (`rate_limited_filter`, the Duffing
     loop): nominal parameters and their scale, the low-pass sections, the
     bound on abs(p), the critical rate, the conditioning bound, the
-    standard-error bound (inf: none) and dt."""
+    standard-error bound (inf: none), dt, and the hold (in samples) after
+    which an accepted candidate restarts the low-pass at itself (inf:
+    never)."""
 
     p_nom: np.ndarray
     scale: np.ndarray
@@ -300,6 +320,7 @@ class RatePlan(NamedTuple):
     cond_max: float
     se_max: float
     dt: float
+    restart: float = math.inf
 
 
 @jit_inline
@@ -319,10 +340,13 @@ def _hold_shift(x, yk: float, uk: float, L: int):
 
 
 @jit_inline
-def _hold_filter_step(x, xn, cand, ok: bool, trusted, L: int, p_nom, scale, sos):
+def _hold_filter_step(x, xn, cand, ok: bool, trusted, L: int, p_nom, scale, sos,
+                      restart: bool):
     """The shared end: take the candidate if `ok` (else keep `trusted`),
     low-pass the trusted values (in `xn`); returns the filtered values p_f
-    (the caller checks them, `_hold_write`) and the trusted ones."""
+    (the caller checks them, `_hold_write`) and the trusted ones. With
+    `restart` an accepted candidate restarts the low-pass at rest at itself
+    (`_sos_rest`): after a long hold the filter would only delay the jump."""
     n_p, ns = cand.shape[0], sos.shape[0]
     ic = 2 * L
     iz = ic + 3
@@ -333,7 +357,8 @@ def _hold_filter_step(x, xn, cand, ok: bool, trusted, L: int, p_nom, scale, sos)
         xn[ic + 2] = 1.0
     xn[ic + 1] = since
     e_in = (trusted - p_nom) / scale
-    e_f, zn = _sos_flat(sos, x[iz:it], e_in)
+    z = _sos_rest(sos, e_in) if ok and restart else x[iz:it]
+    e_f, zn = _sos_flat(sos, z, e_in)
     xn[iz:it] = zn
     xn[it:it + n_p] = e_in
     return p_nom + scale * e_f, trusted
@@ -374,7 +399,8 @@ def energy_hold_update(x, yk: float, uk: float, cand, valid: float, se_rel: floa
             rho = energy_residual(yw, uw, cand[0], cand[1], cand[2], plan.dt)
             ok = rho <= plan.energy_tol or rho < energy_residual(
                 yw, uw, trusted[0], trusted[1], trusted[2], plan.dt)
-    p_f, trusted = _hold_filter_step(x, xn, cand, ok, trusted, L, p_nom, scale, plan.sos)
+    p_f, trusted = _hold_filter_step(x, xn, cand, ok, trusted, L, p_nom, scale, plan.sos,
+                                     False)
     _hold_write(xn, p_f, trusted, _plausible(p_f, p_nom, plan.ratio), ok, p_nom, scale)
     return xn
 
@@ -401,7 +427,7 @@ def rate_hold_update(x, yk: float, uk: float, cand, valid: float, cond: float,
         if valid != 0 and 0 < cond <= plan.cond_max and _bounded(cand, plan.limit):
             ok = first or _rate_ok(cand, trusted, plan.rate_max, plan.dt, since)
     p_f, trusted = _hold_filter_step(x, xn, cand, ok, trusted, 0, p_nom, scale,
-                                     plan.sos)
+                                     plan.sos, ok and since >= plan.restart)
     _hold_write(xn, p_f, trusted, _bounded(p_f, plan.limit), ok, p_nom, scale)
     return xn
 
@@ -427,7 +453,7 @@ def _hold_state_labels(names, L: int, ns: int) -> list:
 
 
 def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
-                 params, name, kwargs, se_names=()):
+                 params, name, kwargs, se_names=(), restart=math.inf):
     """Shared block around the rule's kernel (`energy_hold_update` or
     `rate_hold_update`): windows, trust, hold, `held` flag.
 
@@ -455,7 +481,7 @@ def _hold_filter(dt, names, p_nom, sos, window, rule, settings, *, inputs,
         if rule == ENERGY:
             plan = EnergyPlan(p_nom, scale, sos, L, *settings(params), dt)
             return energy_hold_update(x, y, uk, cand, valid, se_rel, plan)
-        plan = RatePlan(p_nom, scale, sos, *settings(params), dt)
+        plan = RatePlan(p_nom, scale, sos, *settings(params), dt, restart)
         return rate_hold_update(x, y, uk, cand, valid, float(u[i_cond]), se_rel, plan)
 
     def outfcn(t, x, u, params):
@@ -569,6 +595,7 @@ def rate_limited_filter(
     ripple: float = 0.5,
     filter_order: int = 2,
     se_max: float | None = None,
+    restart: float = math.inf,
     name: str = "safety",
     **kwargs,
 ) -> ct.NonlinearIOSystem:
@@ -602,6 +629,11 @@ def rate_limited_filter(
     se_max : float, optional
         Largest relative standard error of a trusted estimate (`tracked_se`);
         the block then also reads ``[f'{n}_se']``. None: no such test.
+    restart : float, optional
+        A candidate trusted after a hold of at least this many samples
+        restarts the low-pass at itself (inf: never): after the estimator
+        held a window across a parameter step as a misfit, the filter would
+        only delay the new value.
     name : str, optional
         System name.
     **kwargs
@@ -634,7 +666,8 @@ def rate_limited_filter(
         dt, names, p_nom, sos, 0, RATE, settings,
         inputs=rule_inputs(RATE, names),
         params={"rate_max": rate_max, "cond_max": cond_max}, name=name,
-        kwargs=kwargs, se_names=names if se_max is not None else ())
+        kwargs=kwargs, se_names=names if se_max is not None else (),
+        restart=float(restart))
 
 
 @dataclass(frozen=True)
@@ -659,6 +692,7 @@ class HoldSettings:
     cond_max: float
     limit: float
     se_max: float | None = None
+    restart: float = math.inf
 
     #: State slots that hold the sensed position's window: NaN there marks a
     #: lost sample (`rtcontrol.loops.checkpoint`), anywhere else no number is.
@@ -680,10 +714,16 @@ class HoldSettings:
         """The Duffing loop's block (conditioning, critical rate, bound)."""
         names = tuple(s.parameters)
         # no energy window; the energy rule's settings unused
+        # the GLS window fit holds a window across a step as a misfit
+        # (`rtcontrol.estimators._window_fit.WINDOW_CHI2_MAX`): the value
+        # trusted after such a hold (a window's length or more) restarts the
+        # low-pass, which would only delay it
+        restart = 0.5 * s.memory if s.solver == "gls" else math.inf
         return cls(s.dt, names, tuple(0.0 for _ in names), RATE, cutoff=s.cutoff,
                    ripple=s.ripple, filter_order=s.filter_order, energy_tol=1.0,
                    N_energy=0, trust_ratio=2.0, rate_max=s.rate_max,
-                   cond_max=s.cond_max, limit=s.limit, se_max=s.se_max)
+                   cond_max=s.cond_max, limit=s.limit, se_max=s.se_max,
+                   restart=restart)
 
     @property
     def p_nom(self) -> np.ndarray:
@@ -739,7 +779,7 @@ class HoldSettings:
                               _se_limit(self.se_max), float(self.dt))
         return RatePlan(p_nom, self.scale, self.sos, float(self.limit),
                         float(self.rate_max), float(self.cond_max),
-                        _se_limit(self.se_max), float(self.dt))
+                        _se_limit(self.se_max), float(self.dt), float(self.restart))
 
     def output_args(self) -> tuple:
         """Arguments of `hold_output` after x."""
@@ -757,4 +797,4 @@ class HoldSettings:
                                    cond_max=self.cond_max, limit=self.limit,
                                    cutoff=self.cutoff, ripple=self.ripple,
                                    filter_order=self.filter_order,
-                                   se_max=self.se_max, name=name)
+                                   se_max=self.se_max, restart=self.restart, name=name)

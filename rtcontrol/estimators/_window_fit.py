@@ -288,10 +288,21 @@ else:
     _noise_gain, _gram = noise_gain_numpy, _gram_numpy
 
 
+#: A GLS window whose whitened residual exceeds this many noise variances
+#: is a misfit (`window_fit_step`: not valid): a window across a parameter
+#: step holds two plants, which no constant parameters explain. Its
+#: chi-square has rows - unknowns degrees of freedom (8 for the Duffing
+#: default: upper 1e-6 quantile 42.7); measured in steady state 4-7
+#: noise-free and 1-15 at 60 dB, across the a2 and a3 steps 4e2-1e11
+#: (benchmarks/README.md, "The Duffing window's consistency").
+WINDOW_CHI2_MAX = 50.0
+
+
 @jit
 def window_fit(y, u, p):
-    """theta, cond and the covariance of the unknowns from one window of y
-    and u (`p.M + p.N_rts` samples each, oldest first); NaN theta (and
+    """theta, cond, the covariance of the unknowns and the chi-square of the
+    whitened residual (GLS; NaN with least squares) from one window of y and
+    u (`p.M + p.N_rts` samples each, oldest first); NaN theta (and
     covariance) where the system does not determine them."""
     n_p = p.S.shape[1]
     nan_cov = np.full((n_p, n_p), np.nan)
@@ -299,22 +310,29 @@ def window_fit(y, u, p):
     theta, cond, P = _lstsq(A, b, p.weights)
     for c in range(n_p):
         if not math.isfinite(theta[c]):
-            return theta, cond, nan_cov
+            return theta, cond, nan_cov, math.nan
     sigma2 = noise_variance(y)
     Gn = _noise_gain(y, p, theta)
     C = _gram(Gn, p.M, p.K.shape[0])
     if not p.gls:
-        return theta, cond, sigma2 * (P @ C @ np.ascontiguousarray(P.T))
+        return theta, cond, sigma2 * (P @ C @ np.ascontiguousarray(P.T)), math.nan
     L, ok = _cholesky(C)
     if not ok:
-        return np.full(n_p, np.nan), math.inf, nan_cov
+        return np.full(n_p, np.nan), math.inf, nan_cov, math.nan
     Aw = _forward(L, A)
     bw = np.ascontiguousarray(_forward(L, b.reshape((-1, 1)))[:, 0])
     theta, cond, P = _lstsq(Aw, bw, np.ones(b.shape[0]))
     for c in range(n_p):
         if not math.isfinite(theta[c]):
-            return theta, cond, nan_cov
-    return theta, cond, sigma2 * (P @ np.ascontiguousarray(P.T))
+            return theta, cond, nan_cov, math.nan
+    chi2 = 0.0
+    for i in range(bw.shape[0]):
+        e = bw[i]
+        for c in range(n_p):
+            e -= Aw[i, c] * theta[c]
+        chi2 += e * e
+    chi2 = chi2 / sigma2 if sigma2 > 0 else math.inf
+    return theta, cond, sigma2 * (P @ np.ascontiguousarray(P.T)), chi2
 
 
 @jit
@@ -324,7 +342,9 @@ def window_fit_step(x, yk: float, uk: float, p) -> None:
     the covariance and the outputs (theta, cond, valid, theta_se) of
     `window_fit`; before that and where the fit is not determined theta
     and cond 0, valid 0, the SEs and the covariance's diagonal
-    `SE_UNBOUNDED`."""
+    `SE_UNBOUNDED`; so too where a GLS window is a misfit (its chi-square
+    above `WINDOW_CHI2_MAX`: a window across a parameter step), which the
+    safety logic then holds over."""
     L = p.M + p.N_rts
     n_p = p.S.shape[1]
     for j in range(L - 1):
@@ -343,10 +363,12 @@ def window_fit_step(x, yk: float, uk: float, p) -> None:
         x[io + n_p + 2 + j] = SE_UNBOUNDED
     if count < L:
         return
-    theta, cond, cov = window_fit(x[:L], x[L:2 * L], p)
+    theta, cond, cov, chi2 = window_fit(x[:L], x[L:2 * L], p)
     for j in range(n_p):
         if not math.isfinite(theta[j]):
             return
+    if chi2 > WINDOW_CHI2_MAX:
+        return
     for a in range(n_p):
         for c in range(n_p):
             v = cov[a, c]

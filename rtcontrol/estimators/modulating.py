@@ -540,7 +540,7 @@ def modulating_fit(y, u, plan: ModulatingPlan):
     `gls_covariance` are its steps in NumPy.
     """
     return window_fit(np.ascontiguousarray(y, dtype=float),
-                      np.ascontiguousarray(u, dtype=float), plan.kernel)
+                      np.ascontiguousarray(u, dtype=float), plan.kernel)[:3]
 
 
 def _estimate(y, u, plan):
