@@ -128,6 +128,25 @@ def test_a_step_of_one_parameter_leaves_the_other_where_it_is(noise, seed):
         assert c["deviation"] <= 0.2, c
 
 
+@pytest.mark.parametrize("a2, a3", [(1.5, 4.5), (6.0, 4.5), (3.0, 2.0), (3.0, 9.0)])
+def test_other_step_sizes_leave_the_other_parameter_too(a2, a3):
+    # a grid of step sizes around the default's (a2 1 -> 3, a3 1.5 -> 4.5):
+    # noise-free the held parameter does not move at all (measured 0.0 %);
+    # at 60 dB a large step is flagged at once (measured <= 4.6 %), a small
+    # one (a2 x1.5) not always: its misfit stays near the noise and a3 moves
+    # 19-23 % (seeds 1-5, benchmarks/README.md), so seed 1 of the large
+    # steps only
+    from rtcontrol import simulate_run
+
+    sc = DuffingScenario(a2_step=(1 / 3, a2), a3_step=(2 / 3, a3))
+    runs = [simulate_run(sc, engine="fast", progress=False)]
+    if (a2, a3) != (1.5, 4.5):
+        runs.append(simulate_run(sc, engine="fast", noise=1e-3, seed=1, progress=False))
+    for res in runs:
+        for c in res.cross_coupling(sc.t_sim):
+            assert c["deviation"] <= (1e-3 if res.noise == 0 else 0.1), (res.noise, c)
+
+
 def test_the_window_chi_square_separates_a_step_from_the_noise():
     from rtcontrol.estimators._window_fit import WINDOW_CHI2_MAX, window_fit
     from rtcontrol.loops.assembly import loop_parts

@@ -334,3 +334,28 @@ def test_cli_run_twomass(tmp_path):
     assert main(["run", "twomass", "--engine", "fast", "--quiet", "--set", "t_sim=0.002",
                  "--set", "modes=2", "--out", str(fast)]) == 0
     assert fast.read_text() == out.read_text()  # the engines agree to the digit
+
+
+@pytest.mark.parametrize("basis", [False, True])
+def test_the_loop_and_numpy_forms_of_the_window_kernels_agree(basis):
+    # each kernel exists twice (`rtcontrol.estimators._mimo_fit`): the loops,
+    # which numba compiles, and the NumPy forms the interpreted path runs;
+    # this process runs one of them everywhere, so they are compared here
+    # directly (the loops interpreted). Both sum the same recursions in
+    # another order: rounding of a 300-sample complex recursion, 1e-12 of
+    # the response's scale
+    from rtcontrol._modal import eigen_zoh
+    from rtcontrol.estimators import _mimo_fit as F
+
+    u = np.random.default_rng(8).normal(size=(300, 2)) * 1e-3
+    _, e, V, Vi, W = eigen_zoh(np.exp(LT), DT)
+    y1, O1 = F.responses_loops(e, V, Vi, W, u, basis)
+    y2, O2 = F.responses_numpy(e, V, Vi, W, u, basis)
+    np.testing.assert_allclose(y1, y2, rtol=0, atol=1e-12 * np.abs(y2).max())
+    np.testing.assert_allclose(O1, O2, rtol=0, atol=1e-12 * np.abs(O2).max())
+    r = np.random.default_rng(9).normal(size=600) + O2 @ np.array([1.0, -2.0, 0.5, 3.0])
+    p1, p2 = F.project_off_loops(O1, r), F.project_off_numpy(O2, r)
+    # Gram-Schmidt twice against Householder QR: orthogonal to the columns
+    # to rounding, and the same vector
+    np.testing.assert_allclose(p1, p2, rtol=0, atol=1e-10 * np.abs(r).max())
+    assert np.abs(O2.T @ p1).max() <= 1e-9 * np.abs(O2).max() * np.abs(r).max()

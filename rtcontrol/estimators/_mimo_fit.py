@@ -29,7 +29,8 @@ import numpy as np
 from .._jit import HAVE_NUMBA, jit, jit_sums
 from .._modal import eigen_zoh, modal_quantities
 
-__all__ = ["CHANGE_CHI2", "CONSISTENT", "FD_STEP", "MimoOEPlan", "N_OUT", "RATIO", "fuse",
+__all__ = ["CHANGE_CHI2", "CONSISTENT", "FD_STEP", "MimoOEPlan", "N_OUT", "RATIO", "WIRE_INF",
+           "fuse",
            "mimo_oe_update", "responses", "standard_errors", "window_information",
            "window_jacobian", "window_residual", "window_update"]
 
@@ -53,6 +54,11 @@ RATIO = 10.0
 
 #: Outputs of the estimator block (`rtcontrol.estimators.mimo_oe.OE_MIMO_OUTPUTS`).
 N_OUT = 42
+
+#: What the estimator's outputs carry on a signal where they are not finite
+#: (an unbounded standard error, a condition number before the first fit):
+#: NaN or inf on a wire would stop python-control's ``interconnect``.
+WIRE_INF = 1e300
 
 
 def _pairs(e) -> bool:

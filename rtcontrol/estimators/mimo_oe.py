@@ -31,8 +31,9 @@ from .._modal import modal_quantities as _modal_quantities
 from .._validation import check_integer, check_positive
 from ..initial import declare_initial_state
 from ..mimo import TWOMASS_PARAMETERS
-from ._mimo_fit import (CHANGE_CHI2, CONSISTENT, FD_STEP, RATIO, MimoOEPlan, mimo_oe_update,
-                        responses, window_jacobian, window_residual, window_update)
+from ._mimo_fit import (CHANGE_CHI2, CONSISTENT, FD_STEP, RATIO, WIRE_INF, MimoOEPlan,
+                        mimo_oe_update, responses, window_jacobian, window_residual,
+                        window_update)
 from ._mimo_fit import fuse as _fuse
 from ._mimo_fit import standard_errors as _standard_errors
 from ._mimo_fit import window_information as _window_information
@@ -411,7 +412,7 @@ class MimoOESettings:
 
         def outfcn(t, x, u, params):
             out = np.asarray(x[W:], float)
-            return np.where(np.isfinite(out), out, 1e300)  # no inf on the wires
+            return np.where(np.isfinite(out), out, WIRE_INF)  # no inf on the wires
 
         block = ct.nlsys(updfcn, outfcn, inputs=self.input_labels(),
                          outputs=self.output_labels(), states=self.state_labels(),

@@ -270,7 +270,9 @@ class TwoMassResult(LoopResult):
 
 
 def _se(se, fitted):
-    se = np.where(se >= 1e299, np.inf, se)
+    from ..estimators._mimo_fit import WIRE_INF
+
+    se = np.where(se >= WIRE_INF, np.inf, se)
     return np.where(fitted, se, np.nan)
 
 

@@ -36,15 +36,10 @@ from ..blocks.modal import (modal_controller_output, modal_controller_update,
                             modal_hold_update, modal_observer_update)
 from ..blocks.sensor import sensor_output
 from .compiled import _gate
-from ..estimators._mimo_fit import N_OUT, mimo_oe_update
+from ..estimators._mimo_fit import N_OUT, WIRE_INF, mimo_oe_update
 from ..sampling import zoh_step_vector
 
 __all__ = ["TwoMassPlan", "simulate_twomass_fast"]
-
-#: What the estimator's outputs carry on a wire where they are not finite
-#: (the python-control block's: NaN or inf there would stop ``interconnect``).
-WIRE_INF = 1e300
-
 
 class TwoMassPlan(NamedTuple):
     """The blocks' settings one sample reads (each block's ``args()``): the
