@@ -75,8 +75,8 @@ def test_an_edit_breaks_the_checksum(state):
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda s: s.update(version=3.5), "version must be 5"),
-    (lambda s: s.update(version=True), "version must be 5"),
+    (lambda s: s.update(version=3.5), "version must be 6"),
+    (lambda s: s.update(version=True), "version must be 6"),
     (lambda s: s.update(loop="vanderpol"), "loop must be one of linear, duffing, twomass"),
     (lambda s: s.update(loop=["linear"]), "loop must be one of"),
     (lambda s: s.update(estimator="modulating"), "estimator must be one the linear"),
@@ -137,6 +137,34 @@ def test_a_version_4_checkpoint_resumes_with_the_settings_added_since(state):
         assert tr.step(y) == same.step(y)
     del old["scenario"]["dt"]  # a setting version 4 had is still required
     with pytest.raises(ValueError, match="misses dt"):
+        rt.Tracker.restore(_resealed(old))
+
+
+def test_a_version_5_checkpoint_of_the_output_error_estimator_resumes():
+    """Version 5 had no slow sensor offset in the output-error estimator:
+    its state (two memory slots and two outputs fewer, as is its last row)
+    resumes with the offset not known yet, and its loop (offset estimation
+    off, as the scenarios of version 5 stored it) continues bit for bit."""
+    from rtcontrol.estimators.output_error import N_MEMORY
+
+    sc = rt.LinearScenario(offset=0)
+    tr = _fed("oe", sc, 400)
+    new = tr.checkpoint()
+    est = tr.parts.settings["estimator"]
+    old = copy.deepcopy(new)
+    x = old["states"]["estimator"]
+    i = est.memory.start + N_MEMORY - 2
+    assert x[i:i + 2] == [0.0, 0.0]  # offset estimation off: never updated
+    old["states"]["estimator"] = x[:i] + x[i + 2:-2]
+    old["last"] = old["last"][:-2]
+    old["version"] = 5
+    resumed = rt.Tracker.restore(_resealed(old))
+    assert resumed.checkpoint()["states"] == new["states"]
+    same = rt.Tracker.restore(new)
+    for y in (1e-3, -2e-3, 5e-4, math.nan, 1e-4):
+        assert resumed.step(y) == same.step(y)
+    old["last"] = old["last"][:-1]  # anything else of the old layout is still refused
+    with pytest.raises(ValueError, match="last"):
         rt.Tracker.restore(_resealed(old))
 
 

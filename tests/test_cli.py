@@ -14,6 +14,8 @@ from rtcontrol.cli import main
 
 RUN_COLUMNS = ["t", "u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
                "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f", "held", "sat"]
+#: The default estimator estimates a sensor offset: its column after the contract's.
+OE_COLUMNS = RUN_COLUMNS + ["offset_hat"]
 
 
 def read_csv(path):
@@ -46,8 +48,8 @@ def test_run_writes_the_csv_contract(tmp_path, capsys):
                "--seed", "2", "--out", str(out), "--plot", str(png)])
     assert rc == 0
     header, data = read_csv(out)
-    assert header == RUN_COLUMNS
-    assert data.shape == (112, len(RUN_COLUMNS))  # round(0.4e-3 / 3.6e-6) + 1
+    assert header == OE_COLUMNS
+    assert data.shape == (112, len(OE_COLUMNS))  # round(0.4e-3 / 3.6e-6) + 1
     col = dict(zip(header, data.T))
     np.testing.assert_allclose(np.diff(col["t"]), 3.6e-6, rtol=1e-9)
     assert np.isnan(col["m_hat"][0]) and np.all(np.isfinite(col["m_f"]))

@@ -233,7 +233,7 @@ def test_cli_injects_faults_and_writes_sat(tmp_path):
                  "--set", "y_outlier=0.01,100", "--set", "u_max=8e-3",
                  "--noise", "2e-5", "--seed", "1", "--out", str(out)]) == 0
     header = out.read_text().splitlines()[0].split(",")
-    assert header[-2:] == ["held", "sat"]
+    assert header[-3:] == ["held", "sat", "offset_hat"]  # the default estimates an offset
     data = np.genfromtxt(out, delimiter=",", skip_header=1)
     assert np.isnan(data[:, header.index("y")]).any()
     assert np.all(np.isfinite(data[:, header.index("u")]))
@@ -245,19 +245,41 @@ def test_cli_injects_faults_and_writes_sat(tmp_path):
 
 @pytest.fixture(scope="module")
 def campaign():
-    faults = ["none", "y_dropout", "y_outlier", "y_offset, offset=1",
-              "y_drift, offset=1", "y_bits", "u_max"]
+    faults = ["none", "y_dropout", "y_outlier", "y_offset", "y_offset 10 %",
+              "y_drift", "y_bits", "u_max"]
     return {r["fault"]: r for r in fault_campaign(("oe",), seeds=(1, 2),
                                                   noise=SIGMA, faults=faults)}
 
 
-@pytest.mark.parametrize("fault", ["none", "y_dropout", "y_outlier",
-                                   "y_offset, offset=1", "y_drift, offset=1", "y_bits"])
+@pytest.mark.parametrize("fault", ["none", "y_dropout", "y_outlier", "y_offset",
+                                   "y_offset 10 %", "y_drift", "y_bits"])
 def test_sensor_fault_at_60_db_keeps_the_estimates_and_the_resonance(campaign, fault):
     r = campaign[fault]
     assert r["finite"] and r["force"] <= 3.0
     assert r["w0"] <= 2e-3 and r["d"] <= 2e-2
     assert 0.8 <= r["amp_min"] and r["amp_max"] <= 1.2
+
+
+@pytest.mark.parametrize("fault, w0, d", [("none", 3e-5, 5e-3), ("y_offset", 3e-5, 5e-3),
+                                          ("y_drift", 3e-5, 5e-3),
+                                          ("y_offset 10 %", 1e-4, 2e-2)])
+def test_a_sensor_offset_costs_nothing_with_the_defaults(campaign, fault, w0, d):
+    """The default output-error estimator estimates the sensor offset on its
+    own slow scale and the gate subtracts it: an offset of 1 % x0, a drift of
+    1 % x0 over the run, and an offset of 10 % x0 leave omega_0 and d at their
+    fault-free figures (measured, seeds 1-5, worst segment: omega_0 2.1e-5,
+    2.3e-5, 2.0e-5; d 0.21, 0.20, 0.22 %; 60 dB, where one window's omega_0
+    has a standard error of ~1e-5) and the amplitude at x0."""
+    r = campaign[fault]
+    assert r["w0"] <= w0 and r["d"] <= d
+    assert 0.9 <= r["amp_min"] and r["amp_max"] <= 1.1
+
+
+def test_without_the_offset_estimation_an_offset_moves_d():
+    """``offset=0`` keeps the loop as it was: a 1 % x0 offset moves d by tens
+    of percent (measured 36 % seeds 1-5; the window fit has no term for it)."""
+    r = fault_campaign(("oe",), seeds=(1,), noise=SIGMA, faults=["y_offset, offset=0"])[0]
+    assert r["d"] > 0.1
 
 
 def test_known_force_limit_keeps_omega_0_in_the_stepped_campaign(campaign):
@@ -295,7 +317,8 @@ def test_a_force_limit_leaves_d_at_the_information_limit_of_the_window():
     re-acquisition (issue 12) does not allow the default."""
     from rtcontrol.bounds import crlb
 
-    base = rt.LinearScenario(t_sim=FAULT_T_SIM)
+    # a known sensor offset (offset=0): the figures above are the bounds without one
+    base = rt.LinearScenario(t_sim=FAULT_T_SIM, offset=0)
     times = [0.0085, 0.0175, 0.0265, 0.0355]
     bounds = {}
     for name in ("none", "u_max"):

@@ -200,7 +200,9 @@ def test_oe_errors_of_omega_0_and_d_are_the_cramer_rao_bound(oe_60db, noise, see
     n = sc.oe_window
     for k in (ref.t.size - 1 - n, ref.t.size - 1):
         sl = slice(k - n + 1, k + 1)
-        bound = crlb_window(ref["x"][sl], ref["u"][sl], DT, M, D, C, noise)
+        # the window fit eliminates a sensor offset (the default `offset`)
+        bound = crlb_window(ref["x"][sl], ref["u"][sl], DT, M, D, C, noise,
+                            offset=bool(sc.offset))
         assert res["valid"][k] == 1
         assert 0.8 <= res["w0_se"][k] / (W0 * bound["w0"]) <= 1.25
         assert 0.8 <= res["d_se"][k] / (D * bound["d"]) <= 1.25
@@ -216,7 +218,9 @@ def test_oe_errors_of_m_and_c_say_they_are_not_identified(oe_60db):
     rel_w0 = res["w0_se"][tail] / res.quantity("w0", "_hat")[tail]
     weak = cond > MC_COND
     assert weak.mean() > 0.9
-    assert np.all(rel_m[weak] > 0.05)  # m and c: tens of percent
+    # m and c: percents, two orders of magnitude above omega_0's (which the
+    # window identifies): the direction is held at its last identified error
+    assert np.all(rel_m[weak] > 0.01) and np.all(rel_m[weak] > 100 * rel_w0[weak])
     assert np.all(rel_w0[weak] < 1e-4)  # omega_0: ~1.5e-5
     np.testing.assert_allclose(res["c_se"][tail] / res["c_hat"][tail], rel_m,
                                rtol=0.05)  # the same direction (m, c together)
@@ -309,9 +313,13 @@ def test_run_se_adds_the_errors_as_last_columns(tmp_path):
     args = ["run", "linear", "--quiet", "--set", "t_sim=4e-4"]
     assert main([*args, "--out", str(plain)]) == 0
     assert main([*args, "--se", "--out", str(with_se)]) == 0
-    assert _header(plain) == rt.analysis.CSV_COLUMNS  # the contract unchanged
-    assert _header(with_se) == [*rt.analysis.CSV_COLUMNS, "m_se", "d_se", "c_se",
-                                "w0_se"]
+    # the contract unchanged; the default estimates a sensor offset: its column after
+    assert _header(plain) == [*rt.analysis.CSV_COLUMNS, "offset_hat"]
+    assert _header(with_se) == [*rt.analysis.CSV_COLUMNS, "offset_hat", "m_se", "d_se",
+                                "c_se", "w0_se", "offset_se"]
+    off = tmp_path / "d.csv"
+    assert main([*args, "--se", "--set", "offset=0", "--out", str(off)]) == 0
+    assert _header(off) == [*rt.analysis.CSV_COLUMNS, "m_se", "d_se", "c_se", "w0_se"]
     duffing = tmp_path / "c.csv"
     assert main(["run", "duffing", "--quiet", "--set", "t_sim=20", "--se",
                  "--out", str(duffing)]) == 0

@@ -85,7 +85,11 @@ class GateSettings:
     """Settings of the gate of a scenario (`rtcontrol.loops.scenarios.Hardware`);
     ``gate`` and ``span`` inf when off. With ``mask`` (`masking`: the linear
     loop's windows) the blocks in `MASKED` read NaN where a sample is not
-    used (`gate_fit`), else they read the prediction."""
+    used (`gate_fit`), else they read the prediction. With ``offsets`` (the
+    names of the estimator's sensor-offset outputs, one per channel:
+    `rtcontrol.loops.assembly.loop_parts` sets them where the estimator
+    estimates one) the gate subtracts that offset from y first: every block
+    after it reads the position less the offset."""
 
     dt: float
     gate: float
@@ -97,6 +101,7 @@ class GateSettings:
     mask: bool = False
     channels: tuple = ("",)  # the sensed positions' suffixes (the scenario's)
     predictions: tuple = ("xhat",)  # the observer's prediction of each
+    offsets: tuple = ()  # the estimator's sensor offset of each (none: y as sensed)
 
     n_state = 2
     #: Its outputs read its inputs (y, lost and the observer's xhat).
@@ -145,10 +150,12 @@ class GateSettings:
         return [f"{k}{c}" for c in self.channels for k in ("s2", "rejected")]
 
     def input_labels(self) -> list:
-        """The sensed y, the lost flag and the observer's prediction (per
-        channel c: ``y<c>``, then ``lost<c>``, then the predictions)."""
+        """The sensed y, the lost flag, the observer's prediction and the
+        estimator's offset, if any (per channel c: ``y<c>``, then ``lost<c>``,
+        then the predictions, then the offsets)."""
         ch = self.channels
-        return [*(f"y{c}" for c in ch), *(f"lost{c}" for c in ch), *self.predictions]
+        return [*(f"y{c}" for c in ch), *(f"lost{c}" for c in ch), *self.predictions,
+                *self.offsets]
 
     def output_labels(self) -> list:
         return [f"{k}{c}" if k == "ok" else f"y{c}_used" for c in self.channels
@@ -161,18 +168,22 @@ class GateSettings:
         import control as ct
 
         out_args, args, n = self.output_args(), self.args(), len(self.channels)
+        shifted = bool(self.offsets)
+
+        def sensed(u, c):  # y less the estimator's offset
+            return float(u[c]) - (float(u[3 * n + c]) if shifted else 0.0)
 
         def outfcn(t, x, u, params):
             out = []
             for c in range(n):
-                out += gate_output(x[2 * c:2 * c + 2], float(u[c]), u[n + c] > 0.5,
+                out += gate_output(x[2 * c:2 * c + 2], sensed(u, c), u[n + c] > 0.5,
                                    float(u[2 * n + c]), *out_args)
             return np.array(out)
 
         def updfcn(t, x, u, params):
             xn = np.array(x, float)
             for c in range(n):
-                gate_update(xn[2 * c:2 * c + 2], float(u[c]), u[n + c] > 0.5,
+                gate_update(xn[2 * c:2 * c + 2], sensed(u, c), u[n + c] > 0.5,
                             float(u[2 * n + c]), *args)
             return xn
 

@@ -33,7 +33,7 @@ from .arx import _to_physical
 
 __all__ = ["FitStep", "FitWork", "damped_step", "fit_work", "gauss_newton", "lstsq",
            "residual", "responses", "restart", "restart_due", "window_count",
-           "window_power"]
+           "window_offset", "window_power"]
 
 _EPS = float(np.finfo(float).eps)
 
@@ -401,6 +401,34 @@ else:
     difference_column, scale_columns = difference_column_numpy, scale_columns_numpy
     responses, residual = responses_numpy, residual_numpy
     damped_step, lstsq = damped_step_numpy, lstsq_numpy
+
+
+@jit
+def window_offset(lt0, lt1, lt2, y, u, n0, n, dt, z, X):
+    """The least-squares sensor offset of the window at fixed (ln m, ln d, ln c),
+    the initial state eliminated: ``(offset, variance per unit noise
+    variance)``; (0, inf) where the window does not separate them (or no
+    sample arrived). The offset is in the units of y: the coefficient of the
+    constant column of `responses` times that column's value."""
+    responses(lt0, lt1, lt2, u, n0, n, dt, True, z, X)
+    G = np.zeros((3, 3))
+    g = np.zeros(3)
+    for j in range(n):
+        e = y[n0 + j] - z[j]
+        if math.isnan(e):  # a lost sample: weight 0
+            continue
+        for a in range(3):
+            g[a] += X[j, a] * e
+            for b in range(a + 1):
+                G[a, b] += X[j, a] * X[j, b]
+    s = _small_solve(G, g, 3)
+    e2 = np.zeros(3)
+    e2[2] = 1.0
+    col = _small_solve(G, e2, 3)  # the last column of G^-1
+    v = X[0, 2] if n > 0 else 0.0
+    if not (col[2] > 0 and v > 0):
+        return 0.0, math.inf
+    return s[2] * v, col[2] * v * v
 
 
 # -- one Gauss-Newton step and the global start point -------------------------

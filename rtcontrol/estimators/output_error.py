@@ -64,6 +64,7 @@ from ._oe_fit import (
     restart,
     restart_due,
     window_count,
+    window_offset,
     window_power,
 )
 
@@ -82,7 +83,7 @@ __all__ = [
 ]
 
 OE_OUTPUTS = ["m_hat", "d_hat", "c_hat", "cond", "valid", "m_se", "d_se", "c_se",
-              "w0_se"]
+              "w0_se", "offset_hat", "offset_se"]
 
 #: `cond` above which m and c are not separately identified, only omega_0 and
 #: d (Section 5.1): in steady resonance the scaled Jacobian's condition
@@ -111,7 +112,12 @@ RESTART_SPAN, RESTART_SPACING = 3.0, 0.05
 #: ln-parameter per Gauss-Newton step.
 FD_STEP, MAX_STEP = 1e-6, 0.2
 
-N_MEMORY = 11  # iterate (3), anchor (3), sigma2, failed, anchored, streak, n_win
+#: Samples between two updates of the slow offset estimate, per window sample
+#: of L: every L / 4 samples (its memory is one longest window, Lb samples).
+OFFSET_EVERY = 0.25
+
+N_MEMORY = 13  # iterate (3), anchor (3), sigma2, failed, anchored, streak, n_win,
+#                offset, its information
 N_OUT = len(OE_OUTPUTS)
 
 
@@ -128,6 +134,9 @@ class OEPlan(NamedTuple):
     mu: float
     tol2: float
     step: FitStep
+    known: FitStep
+    n_offset: int
+    corrected: bool
 
 
 @jit
@@ -177,14 +186,29 @@ class OESettings:
     ratio : float
         Iterates stay within a factor `ratio` (> 1) of `nominal`.
     offset : bool
-        Also eliminate a constant sensor offset in each window.
+        Also estimate a constant sensor offset (see Notes).
+    corrected : bool, optional
+        The y the block reads is already less its ``offset_hat`` (the loop's
+        gate subtracts it); otherwise the block subtracts it itself.
 
     Notes
     -----
     State of the block (`state_size` numbers): the windows of y and u
     (`window` samples each, oldest first, zeros before the first sample),
     the sample count, the tracker's memory (`N_MEMORY`: iterate, anchor,
-    noise floor, mode, flags, window length) and the outputs `OE_OUTPUTS`.
+    noise floor, mode, flags, window length, offset) and the outputs
+    `OE_OUTPUTS`.
+
+    The sensor offset (``offset``) lives on its own, slower time scale: each
+    full-window fit eliminates a constant of its own (as in Section 5.1's
+    p0), and every ``L / 4`` samples a trusted full window's offset enters a
+    fading average over one longest window, ``offset_hat``, which the loop
+    subtracts from y before gate, observer, safety logic and estimator (its
+    window is re-centred with it). The short post-jump windows of a
+    re-acquisition take ``offset_hat`` as known: a free constant there would
+    correlate with the slow part of a fraction of a period and delay the
+    re-acquisition (docs/faults.md, "Sensor offset"). ``offset_se`` is the
+    standard error of one longest window's offset.
     """
 
     dt: float
@@ -195,6 +219,7 @@ class OESettings:
     kappa: float
     ratio: float
     offset: bool
+    corrected: bool = False
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -211,6 +236,7 @@ class OESettings:
             raise ValueError(f"ratio must be > 1; got ratio={self.ratio!r}")
         set_(self, "ratio", float(self.ratio))
         set_(self, "offset", bool(self.offset))
+        set_(self, "corrected", bool(self.corrected))
 
     #: State slots that hold the sensed position's window: NaN there marks a
     #: lost sample (`rtcontrol.loops.checkpoint`), anywhere else no number is.
@@ -253,7 +279,8 @@ class OESettings:
         Lb = self.window
         return ([f"y_win[{j}]" for j in range(Lb)] + [f"u_win[{j}]" for j in range(Lb)]
                 + ["count", "ln_m", "ln_d", "ln_c", "ln_m_ok", "ln_d_ok", "ln_c_ok",
-                   "sigma2", "failed", "anchored", "streak", "n_win"]
+                   "sigma2", "failed", "anchored", "streak", "n_win", "offset",
+                   "offset_info"]
                 + [f"H[{a}][{j}]" for a in range(3) for j in range(Lb)]
                 + [f"gone[{a}][{b}]" for a in range(3) for b in range(3)]
                 + [f"cov[{a}][{b}]" for a in range(3) for b in range(3)]
@@ -279,8 +306,10 @@ class OESettings:
         w = math.log(self.ratio)
         step = FitStep(float(self.dt), self.offset, lt_nom - w, lt_nom + w, FD_STEP,
                        MAX_STEP)
+        known = step._replace(offset=False)
         return (OEPlan(int(self.L), int(self.window), int(self.n_min), lt_nom,
-                       float(self.mu), float((1 + self.kappa) ** 2), step),)
+                       float(self.mu), float((1 + self.kappa) ** 2), step, known,
+                       max(1, int(OFFSET_EVERY * self.L)), self.corrected),)
 
 
 # -- the tracker: one update per sample -----------------------------------------
@@ -581,6 +610,8 @@ def _track(mem, y, u, p, out):
     C = nxt[ih + 3 * Lb + 9:ih + 3 * Lb + 18].reshape((3, 3))  # of lt
     reacquiring = 0 < failed < L
     n = n_win if failed == 0 else L
+    # the post-jump windows take the slow offset as known once there is one
+    short = p.known if step.offset and mem[12] > 0 else step
     if reacquiring:
         if anchored:
             _, rms, cond, se, _, power, free = _fit(lt_ok, y, u, Lb - L, L, sigma2,
@@ -603,12 +634,14 @@ def _track(mem, y, u, p, out):
             _shift_sensitivity(H, gone)  # no step: the iterate's error stays
             return nxt
     n0 = Lb - n
+    fit_step = short if failed else step  # re-acquiring, or lost
     if failed and restart_due(n if failed < L else failed, n_min, L):
-        lt, _ = restart(lt, lt_ok, y, u, n0, n, step, RESTART_SPAN, RESTART_SPACING, w)
+        lt, _ = restart(lt, lt_ok, y, u, n0, n, fit_step, RESTART_SPAN, RESTART_SPACING,
+                        w)
     tracking = failed == 0
     cov = C.copy()  # of lt, the iterate this sample reports
     new, rms, cond, se, ok, power, free = _fit(lt, y, u, n0, n, sigma2, anchored, mu,
-                                               step, w, not tracking)
+                                               fit_step, w, not tracking)
     C[:, :] = advance(H, gone, w.maps, tracking)
     if not tracking:  # a start point, not the end of a run of steps
         cov = _bounded(C, free)
@@ -624,6 +657,8 @@ def _track(mem, y, u, p, out):
     if ok:
         lt_ok[:] = lt
         anchored = True
+    if step.offset and tracking and ok and int(streak) % p.n_offset == 0:
+        _offset_update(nxt, lt, y, u, n0, n, step.dt, p.n_offset / Lb, w)
     if reacquiring:
         # the post-jump window grows; at L samples tracking resumes
         failed += 1
@@ -652,6 +687,34 @@ def _track(mem, y, u, p, out):
 
 
 @jit
+def _offset_update(mem, lt, y, u, n0, n, dt, rate, w):
+    """Fold the offset of the window y (already less the slow offset) at
+    `lt` into the slow estimate ``mem[11]`` (information ``mem[12]``, fading
+    by exp(-rate) per update) and re-centre the window y on it, in place."""
+    d_o, var = window_offset(lt[0], lt[1], lt[2], y, u, n0, n, dt, w.z, w.X)
+    if not (var < math.inf and math.isfinite(d_o)):
+        return
+    info = 1.0 / var
+    mem[12] = math.exp(-rate) * mem[12] + info
+    shift = d_o * info / mem[12]
+    mem[11] += shift
+    for j in range(y.shape[0]):
+        y[j] -= shift  # a lost sample stays NaN
+
+
+@jit
+def _write_offset(out, mem, Lb: int, n_offset: int):
+    """``offset_hat``, ``offset_se`` from the memory: the slow estimate, and
+    the standard error of one longest window's offset (the fading average
+    counts windows that overlap Lb / n_offset-fold)."""
+    out[9] = mem[11]
+    if mem[12] > 0 and mem[6] > 0:
+        out[10] = bounded_se(math.sqrt(mem[6] * max(1.0, Lb / n_offset) / mem[12]))
+    else:
+        out[10] = bounded_se(math.inf)
+
+
+@jit
 def oe_update(x, yk: float, uk: float, p):
     """Update kernel of the output-error block: one sample into the fit.
 
@@ -675,7 +738,8 @@ def oe_update(x, yk: float, uk: float, p):
     ic = 2 * Lb
     xn = np.empty_like(x)
     xn[0:Lb - 1] = x[1:Lb]
-    xn[Lb - 1] = yk
+    # the window holds y less the slow offset (the loop's gate subtracted it)
+    xn[Lb - 1] = yk if p.corrected or x[ic] == 0 else yk - x[ic + 1 + 11]
     xn[Lb:ic - 1] = x[Lb + 1:ic]
     xn[ic - 1] = uk
     xn[ic] = min(x[ic] + 1.0, float(Lb))
@@ -691,6 +755,7 @@ def oe_update(x, yk: float, uk: float, p):
     if not math.isfinite(out[0] + out[1] + out[2]):
         out[:] = 0.0
         out[5:9] = bounded_se(math.inf)
+    _write_offset(out, xn[ic + 1:ic + 1 + nm], Lb, p.n_offset)
     xn[ic + 1 + nm:ic + 1 + nm + N_OUT] = out
     return xn
 
@@ -878,7 +943,8 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
     Returns
     -------
     dict of ndarray
-        ``t, m_hat, d_hat, c_hat, cond, valid, m_se, d_se, c_se, w0_se``;
+        ``t, m_hat, d_hat, c_hat, cond, valid, m_se, d_se, c_se, w0_se``
+        (with `offset` also ``offset_hat``, ``offset_se``);
         row k is the estimate tested on samples k-L+1 ... k (fewer while
         re-acquiring; NaN before the first fit, after n_min = L / 5
         samples), with the standard errors of `oe_estimator` (inf where a
@@ -894,6 +960,8 @@ def estimate_output_error(t, u, y, *, nominal, L: int = 150, mu: float = 500.0,
     out[~np.any(out[:, :3] != 0, axis=1)] = np.nan  # no estimate yet
     est = {"t": t, "m_hat": out[:, 0], "d_hat": out[:, 1], "c_hat": out[:, 2],
            "cond": out[:, 3], "valid": out[:, 4]}
-    for i, name in enumerate(OE_OUTPUTS[5:]):
+    for i, name in enumerate(OE_OUTPUTS[5:9]):
         est[name] = read_se(out[:, 5 + i])
+    if offset:  # the slow sensor offset the fits subtracted, and its error
+        est["offset_hat"], est["offset_se"] = out[:, 9], read_se(out[:, 10])
     return est

@@ -15,7 +15,7 @@ observer and controller.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 
 from .._validation import check_choice, check_state_memory
@@ -27,6 +27,9 @@ __all__ = ["BLOCKS", "INSTRUMENT", "LoopParts", "connections", "ekf_block",
 #: Blocks of a loop, in the order the drivers evaluate them (Figures 2, 5).
 BLOCKS = ("plant", "actuator", "sensor", "gate", "pll", "estimator", "safety",
           "observer", "controller")
+#: Estimator outputs a loop reports where its estimator has them (after its
+#: kind's signals): the slow sensor offset and its standard error.
+REPORTED = ("offset_hat", "offset_se")
 #: The blocks an instrument brings (the loop without them: `rtcontrol.Tracker`).
 INSTRUMENT = ("plant", "actuator", "sensor")
 
@@ -58,6 +61,24 @@ class LoopParts:
     def name(self) -> str:
         """Name of the interconnected system: ``'linear_loop'`` ..."""
         return f"{self.kind.name}_loop"
+
+    @property
+    def signals(self) -> list:
+        """The loop's outputs: its kind's `signals`, then the estimator's
+        outputs they do not name (the output-error estimator's ``offset_hat``,
+        ``offset_se``)."""
+        return self.kind.signals + self._extra()
+
+    @property
+    def sample_outputs(self) -> list:
+        """What one sample writes (`LoopKind.sample_outputs`, then the
+        estimator's further outputs, as in `signals`)."""
+        return self.kind.sample_outputs + self._extra()
+
+    def _extra(self) -> list:
+        est = self.settings.get("estimator")
+        names = est.output_labels() if est is not None else []
+        return [s for s in names if s in REPORTED and s not in self.kind.signals]
 
     def initial_states(self) -> dict:
         """Initial state per block with a state (not the EKF's), each from its
@@ -146,7 +167,9 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
 
     Each block's settings come from its class in the loop's registry entry
     (`rtcontrol.loops.registry.LoopKind.blocks`), built from the scenario in that
-    order; the actuator takes the force bound of the block before it. A
+    order; the actuator takes the force bound of the block before it; where
+    the estimator estimates a sensor offset (``offset_hat``) the gate
+    subtracts it from y (`rtcontrol.blocks.gate.GateSettings`). A
     block whose settings carry a ``memory_note`` (the PLL's sync filter
     grows as 1 / dt) bounds the memory of the loop's recorded states.
 
@@ -164,6 +187,13 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
         build = _constructor(ref)
         st[name] = build(scenario, previous.u_max) if name == "actuator" else build(scenario)
         previous = st[name]
+    est = st.get("estimator")
+    if "gate" in st and est is not None and getattr(est, "offset", False) \
+            and "offset_hat" in est.output_labels():
+        # the estimator's slow sensor offset: the gate subtracts it from y,
+        # so every block after it reads the position less the offset
+        st["gate"] = replace(st["gate"], offsets=("offset_hat",))
+        st["estimator"] = replace(est, corrected=True)
     parts = LoopParts(kind, scenario, estimator, st)
     for block in st.values():
         note = getattr(block, "memory_note", None)

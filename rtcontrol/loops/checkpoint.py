@@ -17,8 +17,9 @@ window of the sensed position, where NaN is the lost-sample mark, or a
 quantity that may be undefined), inf only where they declare that
 (``inf_slots``: a standard error no data bound yet), elsewhere a finite
 number within the block's declared ``state_bounds``. Older versions
-still resume: version 4 (no ``se`` setting: its default), version 3 (no
-checksum either).
+still resume: version 5 (the output-error estimator without its slow
+sensor offset: `upgrade` inserts it, unknown), version 4 (no ``se``
+setting: its default), version 3 (no checksum either).
 """
 
 from __future__ import annotations
@@ -31,10 +32,11 @@ from numbers import Integral, Real
 
 from .registry import LOOPS
 
-__all__ = ["CHECKPOINT_VERSION", "KEYS", "check_checkpoint", "checksum"]
+__all__ = ["CHECKPOINT_VERSION", "KEYS", "check_checkpoint", "checksum", "upgrade"]
 
-#: Version of the checkpoint format (4: the checksum; 3: without it, read too).
-CHECKPOINT_VERSION = 5
+#: Version of the checkpoint format (6: the output-error estimator's slow
+#: sensor offset; 4: the checksum; 3: without it; all read).
+CHECKPOINT_VERSION = 6
 
 #: Scenario settings each version added: an older checkpoint holds no value
 #: for them and resumes with their defaults (version 5: ``se``).
@@ -87,7 +89,7 @@ def check_checkpoint(state) -> dict:
     if not isinstance(state, dict):
         raise ValueError(f"checkpoint must be a JSON object; got {type(state).__name__}")
     version = state.get("version")
-    if isinstance(version, bool) or version not in (CHECKPOINT_VERSION, 4, 3):
+    if isinstance(version, bool) or version not in (CHECKPOINT_VERSION, 5, 4, 3):
         raise ValueError(f"checkpoint version must be {CHECKPOINT_VERSION}; "
                          f"got version={_short(version)}")
     keys = KEYS if version >= 4 else KEYS[:-1]  # version 3 had no checksum
@@ -196,3 +198,29 @@ def check_last(last, size: int, channels: int = 1) -> list:
         else:
             out.append(_real(f"last[{i}]", v, nan=True))
     return out
+
+
+def upgrade(ck: dict, parts) -> dict:
+    """`ck` (`check_checkpoint`'s) in this version's layout for the loop
+    description `parts`: a checkpoint of version 5 or older of the
+    output-error estimator gets the slow sensor offset version 6 added (two
+    memory slots after ``n_win``: offset 0, information 0, i.e. not known
+    yet; outputs ``offset_hat`` 0 and ``offset_se`` unbounded, also at the
+    end of ``last``). Anything not of the old layout is left for
+    `check_states` and `check_last` to refuse."""
+    from ..estimators._se import SE_UNBOUNDED
+    from ..estimators.output_error import N_MEMORY, OESettings
+
+    est = parts.settings.get("estimator")
+    if ck["version"] >= 6 or not isinstance(est, OESettings):
+        return ck
+    states = ck["states"]
+    x = states.get("estimator") if isinstance(states, dict) else None
+    if not (isinstance(x, list) and len(x) == est.state_size - 4):
+        return ck
+    i = est.memory.start + N_MEMORY - 2
+    states = {**states, "estimator": x[:i] + [0.0, 0.0] + x[i:] + [0.0, SE_UNBOUNDED]}
+    last = ck["last"]
+    if isinstance(last, list):
+        last = last + [0.0, SE_UNBOUNDED]
+    return {**ck, "states": states, "last": last}

@@ -163,9 +163,11 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, plan, out):
     est = xe[e0:e1]
     filt = hold_output(xs, *plan.safety_out)
     u = controller_output(xc, t, *plan.controller_out)
-    hat, i_valid, _, se, pos, par, xv = plan.route  # the energy rule reads no cond
+    hat, i_valid, _, se, pos, par, xv, i_offset = plan.route  # (no cond: energy rule)
     m_f, d_f, c_f = filt[par[0]], filt[par[1]], filt[par[2]]
     xhat, vhat = xo[xv[0]], xo[xv[1]]
+    if i_offset >= 0:  # the estimator's sensor offset, subtracted by the gate
+        y = y - est[i_offset]
     y_used, ok, y_fit = _gate(y, xg, xhat, plan.gate)
     _write_signals(out, pos, u, xhat, vhat, est, filt, saturated(u, *plan.actuator), ok)
     cand = _pick(est, hat)
@@ -220,7 +222,7 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, plan, out):
     est = duffing_estimates(xe, *plan.estimator_out)  # a2_hat, a3_hat, cond, valid, *_se
     filt = hold_output(xs, *plan.safety_out)
     u = controller_output(xc, t, *plan.controller_out)
-    hat, i_valid, i_cond, se, pos, par, xv = plan.route
+    hat, i_valid, i_cond, se, pos, par, xv, _ = plan.route
     a2_f, a3_f = filt[par[0]], filt[par[1]]
     xhat, vhat = xo[xv[0]], xo[xv[1]]
     y_used, ok, y_fit = _gate(y, xg, xhat, plan.gate)
@@ -315,7 +317,7 @@ def _sample_names(parts) -> list:
     registry's function of the description where it names one, else the
     loop's `sample_outputs`."""
     entry = parts.kind.kernels[parts.estimator]
-    return resolve(entry[3])(parts) if len(entry) > 3 else parts.kind.sample_outputs
+    return resolve(entry[3])(parts) if len(entry) > 3 else parts.sample_outputs
 
 
 def _sample_args(parts) -> tuple:
@@ -363,22 +365,23 @@ def _route(parts) -> tuple:
     se = tuple(est.index(f"{q}_se") for q in parts.kind.se_names)
     filt = st["safety"].output_labels()
     written = ["u", "xhat", "vhat", *est, *filt, "sat", "ok"]
-    pos = np.array([parts.kind.sample_outputs.index(s) for s in written], np.int64)
+    pos = np.array([parts.sample_outputs.index(s) for s in written], np.int64)
     used = [s for s in st["controller"].input_labels() if s in filt]
     if [s for s in st["observer"].input_labels() if s in filt] != used:
         raise RuntimeError("observer and controller read the used parameters in "
                            "another order")
     obs = st["observer"]
     xv = tuple(obs.state_labels().index(s) for s in obs.output_labels())
+    i_offset = est.index("offset_hat") if st["gate"].offsets else -1
     return (hat, est.index("valid"), i_cond, se, pos, tuple(filt.index(s) for s in used),
-            xv)
+            xv, i_offset)
 
 
-def _layout(kind) -> np.ndarray:
+def _layout(parts) -> np.ndarray:
     """The row of `Y` (the loop's signals) of each value `_record` writes:
     y, x, v, the true parameters, then the sample's outputs."""
-    order = ["y", "x", "v", *kind.parameters, *kind.sample_outputs]
-    return np.array([kind.signals.index(s) for s in order], np.int64)
+    order = ["y", "x", "v", *parts.kind.parameters, *parts.sample_outputs]
+    return np.array([parts.signals.index(s) for s in order], np.int64)
 
 
 def _sample_plan(parts, estimator_out: tuple) -> tuple:
@@ -427,7 +430,7 @@ class _Plan:
         self.parts = parts = loop_parts(scenario, estimator)
         self.scenario, self.estimator = scenario, parts.estimator
         self.kind = parts.kind
-        self.signals = list(parts.kind.signals)
+        self.signals = list(parts.signals)
         refusal = parts.kind.compiled_refusal(parts.estimator, scenario)
         if refusal is not None:
             resolve_engine("fast", parts.kind.name, parts.estimator, scenario)  # raises
@@ -442,7 +445,7 @@ class _Plan:
         args = _sample_args(parts)
         self.kernel = resolve(self.kind.kernels[parts.estimator][0])
         self.sensor = st["sensor"]
-        self.args = (st["plant"].args(), st["sensor"].args(), args, _layout(parts.kind))
+        self.args = (st["plant"].args(), st["sensor"].args(), args, _layout(parts))
 
     def run(self, noise_values, lost, *, record_states: bool, progress: bool,
             chunks: int, stream):

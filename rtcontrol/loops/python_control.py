@@ -114,7 +114,8 @@ def linear_loop(scenario: LinearScenario | None = None, estimator: str = "oe",
     -------
     loop : `control.InterconnectedSystem`
         Discrete-time system at ``scenario.dt``; input ``['noise']``
-        (additive sensor noise in m), outputs `LOOP_SIGNALS`. Initial state:
+        (additive sensor noise in m), outputs `LOOP_SIGNALS` (then the
+        output-error estimator's ``offset_hat``, ``offset_se``). Initial state:
         `linear_initial_state`.
 
     Examples
@@ -124,8 +125,8 @@ def linear_loop(scenario: LinearScenario | None = None, estimator: str = "oe",
     (['noise'], ['u', 'y', 'x'])
     """
     scenario = LinearScenario() if scenario is None else scenario
-    blocks = linear_blocks(scenario, estimator, noise)
-    return _connect(blocks, LOOP_SIGNALS, name)
+    parts = loop_parts(scenario, estimator)
+    return _connect(parts.blocks(noise), parts.signals, name)
 
 
 def linear_initial_state(loop: ct.InterconnectedSystem,

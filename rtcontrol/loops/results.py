@@ -241,7 +241,8 @@ class TrackingResult(LoopResult):
             if name.endswith("_se"):
                 self._unbounded[name] = y[i] >= SE_UNBOUNDED
                 y[i, self._unbounded[name]] = np.nan
-            if valid is not None and (name.endswith(("_hat", "_se")) or name == "cond"):
+            if valid is not None and name not in ("offset_hat", "offset_se") and (
+                    name.endswith(("_hat", "_se")) or name == "cond"):
                 y[i, ~valid] = np.nan
         states = np.array(r.x, float) if r.x is not None and np.size(r.x) else None
         if states is not None:  # the kernels' unbounded placeholders
@@ -309,15 +310,27 @@ class TrackingResult(LoopResult):
         return self[name + which]
 
     def columns(self, se: bool = False) -> list:
-        """CSV columns of this result (the contract of the CLI); with `se`
-        the standard errors last (``m_se, d_se, c_se, w0_se`` or ``a2_se,
-        a3_se``)."""
+        """CSV columns of this result (the contract of the CLI): after
+        ``held, sat`` the estimated sensor offset ``offset_hat`` where the
+        loop estimated one; with `se` the standard errors last (``m_se, d_se,
+        c_se, w0_se`` (and ``offset_se``) or ``a2_se, a3_se``)."""
         p = self.parameters
         cols = (["t", "u", "y", "x", "v", "xhat", "vhat"] + list(p)
                 + [f"{k}_hat" for k in p] + [f"{k}_f" for k in p] + ["held", "sat"])
+        if self.offset_estimated:
+            cols.append("offset_hat")
         if se:
-            cols += [c for c in self.response.output_labels if c.endswith("_se")]
+            cols += [c for c in self.response.output_labels if c.endswith("_se")
+                     and (c != "offset_se" or self.offset_estimated)]
         return cols
+
+    @property
+    def offset_estimated(self) -> bool:
+        """Whether the loop estimated a sensor offset (``offset_hat``, the one
+        its gate subtracted from y: never masked, also while no estimate is
+        valid)."""
+        return bool(getattr(self.scenario, "offset", 0)) and \
+            "offset_hat" in self.response.output_labels
 
     def to_csv(self, path, se: bool = False) -> None:
         """Write one row per sample with `columns` (`se`: with the standard

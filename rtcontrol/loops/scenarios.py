@@ -337,6 +337,13 @@ class LinearScenario(_Scenario, LowPass, OnlineSE, Hardware):
         "it follows omega_0 through jumps). None: the paper's ``obs_factor * delta``, whose "
         "double pole at 0.08 omega_0 amplifies the observer error after a jump about "
         "omega_0 / delta_obs-fold before it decays (docs/linear.md, \"Jumps\").")
+    offset: int = setting(1, "", Integer(0, 1, flag=True),
+        "1 (the default): the output-error estimator (`oe`) also estimates a sensor offset "
+        "(distinct from the fault `y_offset`) on its own, slow time scale: each full "
+        "window eliminates a constant, a fading average of trusted windows (`offset_hat`) "
+        "is subtracted from y before every block and taken as known in the short windows "
+        "of a re-acquisition (docs/faults.md, \"Sensor offset\"). The ARX, EKF and PLL "
+        "baselines have no offset term: the setting does not change them. 0: none.")
     m_nom: float | None = setting(80e-9, "kg", Positive(optional=True),
         "Nominal mass used until the first trusted estimate; None: the initial true value. "
         "The defaults of m_nom, d_nom, c_nom are the lower ends of Table 1's ranges, "

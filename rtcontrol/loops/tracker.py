@@ -31,7 +31,8 @@ import numpy as np
 
 from ..blocks.actuator import saturated
 from .assembly import INSTRUMENT, evaluation_order, loop_parts
-from .checkpoint import CHECKPOINT_VERSION, check_checkpoint, check_last, check_states
+from .checkpoint import (CHECKPOINT_VERSION, check_checkpoint, check_last, check_states,
+                         upgrade)
 from .checkpoint import checksum
 from .registry import loop_kind
 
@@ -121,7 +122,7 @@ class Tracker:
         self._call = None
         # the sample kernel's outputs (u, xhat, vhat, *_hat, cond, valid, *_se,
         # *_f, held, sat, ok; two-mass: `rtcontrol.loops.twomass_fast.sample_outputs`)
-        names = kind.sample_outputs if self._kernel is None else _sample_names(parts)
+        names = parts.sample_outputs if self._kernel is None else _sample_names(parts)
         self._index = {name: i for i, name in enumerate(names)}
         self._u = [self._index[f"u{c}"] for c in self.channels]
         self._out = np.full(len(self._index), np.nan)
@@ -250,6 +251,7 @@ class Tracker:
         """
         ck = check_checkpoint(state)
         tr = cls(ck["scenario"], estimator=ck["estimator"], noise=ck["noise"])
+        ck = upgrade(ck, tr.parts)
         settings = dict(tr.parts.settings)
         tr._states = [np.array(x, float) for x in check_states(
             ck["states"], tr._names, settings, [x.size for x in tr._states],

@@ -33,17 +33,19 @@ def resonant_force(s) -> float:
 
 def linear_faults(s) -> dict:
     """The faults of the campaign at their target levels, by name -> settings:
-    5 % lost samples, spikes of 100 x0 at 0.1 %, an offset of 1 % x0, a drift
-    to 1 % x0 over the run (each also with the estimator's offset fit,
-    ``offset=1``), a 10-bit ADC (+-2 x0), and a known / a hidden force limit
-    at 50 % of `resonant_force`."""
+    5 % lost samples, spikes of 100 x0 at 0.1 %, an offset of 1 % x0 (also
+    without the estimator's offset estimation, ``offset=0``) and of 10 % x0,
+    a drift to 1 % x0 over the run (also with ``offset=0``), a 10-bit ADC
+    (+-2 x0), and a known / a hidden force limit at 50 % of
+    `resonant_force`."""
     f = 0.5 * resonant_force(s)
     return {"none": {}, "y_dropout": {"y_dropout": 0.05},
             "y_outlier": {"y_outlier": (0.001, 100.0)},
             "y_offset": {"y_offset": 0.01 * s.x0},
-            "y_offset, offset=1": {"y_offset": 0.01 * s.x0, "offset": 1},
+            "y_offset, offset=0": {"y_offset": 0.01 * s.x0, "offset": 0},
+            "y_offset 10 %": {"y_offset": 0.1 * s.x0},
             "y_drift": {"y_drift": 0.01 * s.x0 / s.t_sim},
-            "y_drift, offset=1": {"y_drift": 0.01 * s.x0 / s.t_sim, "offset": 1},
+            "y_drift, offset=0": {"y_drift": 0.01 * s.x0 / s.t_sim, "offset": 0},
             "y_bits": {"y_bits": 10},
             "u_max": {"u_max": f}, "u_hidden_max": {"u_hidden_max": f}}
 
