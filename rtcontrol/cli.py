@@ -202,7 +202,8 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", metavar="FILE.csv")
     run.add_argument("--se", action="store_true",
                      help="add the standard errors of the raw estimates to the CSV "
-                          "(last columns: m_se,d_se,c_se,w0_se or a2_se,a3_se; twomass: "
+                          "(last columns: m_se,d_se,c_se,w0_se[,offset_se] or a2_se,a3_se; "
+                          "twomass: "
                           "every extra column after the contract's)")
     run.add_argument("--plot", metavar="FILE.png")
     run.add_argument("--quiet", action="store_true", help="no summary, no progress")
