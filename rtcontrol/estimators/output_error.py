@@ -208,7 +208,10 @@ class OESettings:
     re-acquisition take ``offset_hat`` as known: a free constant there would
     correlate with the slow part of a fraction of a period and delay the
     re-acquisition (docs/faults.md, "Sensor offset"). ``offset_se`` is the
-    standard error of one longest window's offset.
+    standard error of one longest window's offset. A drifting offset it
+    follows 1.5 Lb samples late (a window's constant is the offset at its
+    middle; the average remembers one window more); the full windows'
+    own constant, which the estimates use, does not lag.
     """
 
     dt: float
