@@ -140,28 +140,56 @@ def test_a_version_4_checkpoint_resumes_with_the_settings_added_since(state):
         rt.Tracker.restore(_resealed(old))
 
 
-def test_a_version_5_checkpoint_of_the_output_error_estimator_resumes():
-    """Version 5 had no slow sensor offset in the output-error estimator:
-    its state (two memory slots and two outputs fewer, as is its last row)
-    resumes with the offset not known yet, and its loop (offset estimation
-    off, as the scenarios of version 5 stored it) continues bit for bit."""
-    from rtcontrol.estimators.output_error import N_MEMORY
+def _version_5(new: dict, tracker) -> dict:
+    """`new` (a checkpoint of `tracker`) as version 5 wrote it: no health
+    block, two gate slots per channel, the output-error estimator without its
+    slow offset, no offset_hat, offset_se, fault in the last row."""
+    from rtcontrol.estimators.output_error import N_MEMORY, OESettings
 
-    sc = rt.LinearScenario(offset=0)
-    tr = _fed("oe", sc, 400)
-    new = tr.checkpoint()
-    est = tr.parts.settings["estimator"]
     old = copy.deepcopy(new)
-    x = old["states"]["estimator"]
-    i = est.memory.start + N_MEMORY - 2
-    assert x[i:i + 2] == [0.0, 0.0]  # offset estimation off: never updated
-    old["states"]["estimator"] = x[:i] + x[i + 2:-2]
-    old["last"] = old["last"][:-2]
+    st = tracker.parts.settings
+    old["states"].pop("health", None)
+    g = old["states"]["gate"]
+    old["states"]["gate"] = [v for c in range(len(st["gate"].channels))
+                             for v in g[4 * c:4 * c + 2]]
+    est = st.get("estimator")
+    if isinstance(est, OESettings):
+        x = old["states"]["estimator"]
+        i = est.memory.start + N_MEMORY - 2
+        old["states"]["estimator"] = x[:i] + x[i + 2:-2]
+    n = 1 + len(tracker.channels)
+    keep = [k for k, name in enumerate(tracker._index)
+            if name not in ("offset_hat", "offset_se", "fault")]
+    old["last"] = old["last"][:n] + [old["last"][n + k] for k in keep]
     old["version"] = 5
-    resumed = rt.Tracker.restore(_resealed(old))
-    assert resumed.checkpoint()["states"] == new["states"]
+    return _resealed(old)
+
+
+@pytest.mark.parametrize("scenario, estimator", [
+    (rt.LinearScenario(offset=0), "oe"), (rt.LinearScenario(), "arx"),
+    (rt.DuffingScenario(), "modulating"), (rt.TwoMassScenario(), "oe")],
+    ids=["linear-oe", "linear-arx", "duffing", "twomass"])
+def test_a_version_5_checkpoint_resumes(scenario, estimator):
+    """Version 5 had no stuck test in the gate, no health block and no slow
+    sensor offset: such a state resumes with them not known yet (the gate's
+    run and the offset at 0, the health block at its start), and the loop
+    (offset estimation off, as the scenarios of version 5 stored it)
+    continues with the same forces."""
+    tr = rt.Tracker(scenario, estimator=estimator)
+    a = tr.scenario.amplitude
+    ys = [(a * math.cos(0.11 * k),) * len(tr.channels) for k in range(400)]
+    for y in ys:
+        tr.step(y if len(y) > 1 else y[0])
+    new = tr.checkpoint()
+    old = _version_5(new, tr)
+    resumed = rt.Tracker.restore(old)
+    kept = [b for b in new["states"] if b not in ("gate", "health")]
+    assert {b: resumed.checkpoint()["states"][b] for b in kept} == \
+        {b: new["states"][b] for b in kept}
     same = rt.Tracker.restore(new)
-    for y in (1e-3, -2e-3, 5e-4, math.nan, 1e-4):
+    for k in range(5):
+        y = (a * math.cos(0.11 * (400 + k)),) * len(tr.channels)
+        y = y if len(y) > 1 else y[0]
         assert resumed.step(y) == same.step(y)
     old["last"] = old["last"][:-1]  # anything else of the old layout is still refused
     with pytest.raises(ValueError, match="last"):

@@ -14,8 +14,9 @@ from rtcontrol.cli import main
 
 RUN_COLUMNS = ["t", "u", "y", "x", "v", "xhat", "vhat", "m", "d", "c",
                "m_hat", "d_hat", "c_hat", "m_f", "d_f", "c_f", "held", "sat"]
-#: The default estimator estimates a sensor offset: its column after the contract's.
-OE_COLUMNS = RUN_COLUMNS + ["offset_hat"]
+#: After the contract's columns: the health flags, and the sensor offset the
+#: default estimator estimates.
+OE_COLUMNS = RUN_COLUMNS + ["fault", "offset_hat"]
 
 
 def read_csv(path):

@@ -133,7 +133,7 @@ def _assert_same_run(a, b):
     for name in ESTIMATES:
         np.testing.assert_allclose(b[name], a[name], rtol=1e-9, atol=0, err_msg=name)
     np.testing.assert_array_equal(b["held"], a["held"])
-    assert b.columns() == a.columns() == CSV_COLUMNS
+    assert b.columns() == a.columns() == CSV_COLUMNS + ["fault"]  # the health flags after
 
 
 @pytest.mark.parametrize("noise, seed", [(0.0, None), (1e-6, 3)],

@@ -109,38 +109,38 @@ def test_actuator_clips_the_hidden_limit_and_flags_both():
 
 def test_gate_uses_a_normal_sample_rejects_a_spike_and_releases():
     g = GateSettings.from_scenario(LINEAR)  # gate 8, gate_run 1, span 4 x0
-    x = np.array([1e-10, 0.0])  # tracked innovation RMS 1e-5
-    assert gate_output(x, 0.01 + 5e-5, False, 0.01, *g.output_args()) == (0.01 + 5e-5,
+    x = np.array([1e-10, 0.0, 0.0, 0.0])  # tracked innovation RMS 1e-5
+    assert gate_output(x, 0.01 + 5e-5, False, 0.01, *g.output_args(), 0.0) == (0.01 + 5e-5,
                                                                            1.0)
     # a spike: the prediction instead, the run of rejections counted
-    assert gate_output(x, 0.05, False, 0.01, *g.output_args()) == (0.01, 0.0)
-    gate_update(x, 0.05, False, 0.01, *g.args())
+    assert gate_output(x, 0.05, False, 0.01, *g.output_args(), 0.0) == (0.01, 0.0)
+    gate_update(x, 0.05, False, 0.01, *g.args(), 0.0)
     assert x[1] == 1.0 and x[0] == 1e-10
     # after gate_run rejections the gate accepts; this innovation then sits
     # at the threshold
-    assert gate_output(x, 0.05, False, 0.01, *g.output_args()) == (0.05, 1.0)
-    gate_update(x, 0.05, False, 0.01, *g.args())
+    assert gate_output(x, 0.05, False, 0.01, *g.output_args(), 0.0) == (0.05, 1.0)
+    gate_update(x, 0.05, False, 0.01, *g.args(), 0.0)
     assert x[1] == 0.0 and x[0] == pytest.approx(0.04**2 / 64)
     # a lost sample: the prediction, nothing counted
-    y_used, ok = gate_output(x, math.nan, False, 0.01, *g.output_args())
+    y_used, ok = gate_output(x, math.nan, False, 0.01, *g.output_args(), 0.0)
     assert (y_used, ok) == (0.01, 0.0)
-    assert gate_output(x, 0.02, True, 0.01, *g.output_args()) == (0.01, 0.0)
+    assert gate_output(x, 0.02, True, 0.01, *g.output_args(), 0.0) == (0.01, 0.0)
 
 
 def test_gate_never_uses_a_sample_beyond_its_span():
     g = GateSettings.from_scenario(LINEAR)
-    x = np.array([1e-10, 0.0])
+    x = np.array([1e-10, 0.0, 0.0, 0.0])
     for _ in range(5):  # spikes in a row: never released
-        assert gate_output(x, 1e300, False, 0.01, *g.output_args()) == (0.01, 0.0)
-        gate_update(x, 1e300, False, 0.01, *g.args())
+        assert gate_output(x, 1e300, False, 0.01, *g.output_args(), 0.0) == (0.01, 0.0)
+        gate_update(x, 1e300, False, 0.01, *g.args(), 0.0)
     assert x[0] == 1e-10
 
 
 def test_gate_tracks_the_innovation_power():
     g = GateSettings.from_scenario(LINEAR.replace(N_gate=10))
     x = g.initial_state()
-    for _ in range(400):
-        gate_update(x, 1e-4, False, 0.0, *g.args())  # innovation 1e-4
+    for k in range(400):  # innovation +-1e-4 (a constant y would be a frozen sensor)
+        gate_update(x, 1e-4 if k % 2 else -1e-4, False, 0.0, *g.args(), 0.0)
     assert x[0] == pytest.approx(1e-8, rel=1e-12)  # forgetting 1/10 per sample
 
 
@@ -233,7 +233,8 @@ def test_cli_injects_faults_and_writes_sat(tmp_path):
                  "--set", "y_outlier=0.01,100", "--set", "u_max=8e-3",
                  "--noise", "2e-5", "--seed", "1", "--out", str(out)]) == 0
     header = out.read_text().splitlines()[0].split(",")
-    assert header[-3:] == ["held", "sat", "offset_hat"]  # the default estimates an offset
+    # the health flags after the contract's, then the offset the default estimates
+    assert header[-4:] == ["held", "sat", "fault", "offset_hat"]
     data = np.genfromtxt(out, delimiter=",", skip_header=1)
     assert np.isnan(data[:, header.index("y")]).any()
     assert np.all(np.isfinite(data[:, header.index("u")]))

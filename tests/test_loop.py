@@ -45,7 +45,7 @@ def test_loop_connects_every_signal_without_warning(estimator):
         loop = rt.linear_loop(estimator=estimator)
     assert loop.input_labels == ["noise", "lost"]
     # the output-error estimator reports its slow sensor offset after the loop's signals
-    extra = ["offset_hat", "offset_se"] if estimator == "oe" else []
+    extra = (["offset_hat", "offset_se"] if estimator == "oe" else []) + ["fault"]
     assert loop.output_labels == LOOP_SIGNALS + extra
     assert loop.dt == pytest.approx(3.6e-6)
 

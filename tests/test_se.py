@@ -314,12 +314,13 @@ def test_run_se_adds_the_errors_as_last_columns(tmp_path):
     assert main([*args, "--out", str(plain)]) == 0
     assert main([*args, "--se", "--out", str(with_se)]) == 0
     # the contract unchanged; the default estimates a sensor offset: its column after
-    assert _header(plain) == [*rt.analysis.CSV_COLUMNS, "offset_hat"]
-    assert _header(with_se) == [*rt.analysis.CSV_COLUMNS, "offset_hat", "m_se", "d_se",
+    assert _header(plain) == [*rt.analysis.CSV_COLUMNS, "fault", "offset_hat"]
+    assert _header(with_se) == [*rt.analysis.CSV_COLUMNS, "fault", "offset_hat", "m_se", "d_se",
                                 "c_se", "w0_se", "offset_se"]
     off = tmp_path / "d.csv"
     assert main([*args, "--se", "--set", "offset=0", "--out", str(off)]) == 0
-    assert _header(off) == [*rt.analysis.CSV_COLUMNS, "m_se", "d_se", "c_se", "w0_se"]
+    assert _header(off) == [*rt.analysis.CSV_COLUMNS, "fault", "m_se", "d_se", "c_se",
+                            "w0_se"]
     duffing = tmp_path / "c.csv"
     assert main(["run", "duffing", "--quiet", "--set", "t_sim=20", "--se",
                  "--out", str(duffing)]) == 0

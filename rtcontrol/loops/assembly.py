@@ -25,11 +25,11 @@ __all__ = ["BLOCKS", "INSTRUMENT", "LoopParts", "connections", "ekf_block",
            "evaluation_order", "loop_parts"]
 
 #: Blocks of a loop, in the order the drivers evaluate them (Figures 2, 5).
-BLOCKS = ("plant", "actuator", "sensor", "gate", "pll", "estimator", "safety",
+BLOCKS = ("plant", "actuator", "sensor", "gate", "health", "pll", "estimator", "safety",
           "observer", "controller")
 #: Estimator outputs a loop reports where its estimator has them (after its
 #: kind's signals): the slow sensor offset and its standard error.
-REPORTED = ("offset_hat", "offset_se")
+REPORTED = ("offset_hat", "offset_se", "fault")
 #: The blocks an instrument brings (the loop without them: `rtcontrol.Tracker`).
 INSTRUMENT = ("plant", "actuator", "sensor")
 
@@ -76,9 +76,9 @@ class LoopParts:
         return self.kind.sample_outputs + self._extra()
 
     def _extra(self) -> list:
-        est = self.settings.get("estimator")
-        names = est.output_labels() if est is not None else []
-        return [s for s in names if s in REPORTED and s not in self.kind.signals]
+        names = [s for b in ("estimator", "health") if b in self.settings
+                 for s in self.settings[b].output_labels()]
+        return [s for s in REPORTED if s in names and s not in self.kind.signals]
 
     def initial_states(self) -> dict:
         """Initial state per block with a state (not the EKF's), each from its
@@ -97,7 +97,9 @@ class LoopParts:
         reads the actuator's applied force ``u_a`` where the loop has an
         actuator; where it has a gate, every block that reads ``y`` reads the
         gate's ``y_used`` instead and, if the gate's settings mask it
-        (`GateSettings.masks`), the gate's ``ok`` too."""
+        (`GateSettings.masks`), the gate's ``ok`` too; where the loop has a
+        health block, the safety logic reads its ``fault`` last
+        (`rtcontrol.blocks.health.held_on_fault`)."""
         st, out = self.settings, []
         gate = st.get("gate")
         for name in BLOCKS:
@@ -114,6 +116,8 @@ class LoopParts:
                 sensed = {f"y{c}": f"y{c}_used" for c in gate.channels}
                 inputs = [sensed.get(s, s) for s in inputs]
                 inputs += [f"ok{c}" for c in gate.channels] if gate.masks(name) else []
+            if name == "safety" and "health" in st:
+                inputs = inputs + ["fault"]
             out.append((name, inputs, st[name].output_labels()))
         return out
 
@@ -128,6 +132,7 @@ class LoopParts:
         """The python-control blocks of the loop (the EKF tuned for `noise`),
         wired as `ports` says (`rtcontrol.blocks.gate.gated` for the gated blocks)."""
         from ..blocks.gate import gated
+        from ..blocks.health import held_on_fault
 
         st, gate, out = self.settings, self.settings.get("gate"), []
         for name, inputs, outputs in self.ports():
@@ -139,6 +144,8 @@ class LoopParts:
                 block.set_inputs(inputs)
             elif self._gated(name, block.input_labels):
                 block = gated(block, gate.masks(name), gate.channels)
+            if name == "safety" and "health" in st:
+                block = held_on_fault(block)
             if list(block.input_labels) != inputs or list(block.output_labels) != outputs:
                 raise RuntimeError(f"block {name!r} has other ports than its settings "
                                    f"declare: {block.input_labels} -> {block.output_labels}")
@@ -194,6 +201,8 @@ def loop_parts(scenario, estimator: str | None = None) -> LoopParts:
         # so every block after it reads the position less the offset
         st["gate"] = replace(st["gate"], offsets=("offset_hat",))
         st["estimator"] = replace(est, corrected=True)
+    if "health" in st:  # the gate's stuck flag goes to the health block
+        st["gate"] = replace(st["gate"], stuck_output=True)
     parts = LoopParts(kind, scenario, estimator, st)
     for block in st.values():
         note = getattr(block, "memory_note", None)

@@ -17,8 +17,9 @@ window of the sensed position, where NaN is the lost-sample mark, or a
 quantity that may be undefined), inf only where they declare that
 (``inf_slots``: a standard error no data bound yet), elsewhere a finite
 number within the block's declared ``state_bounds``. Older versions
-still resume: version 5 (the output-error estimator without its slow
-sensor offset: `upgrade` inserts it, unknown), version 4 (no ``se``
+still resume: version 5 (without what version 6 added: the gate's run of
+equal samples, the health block, the output-error estimator's slow sensor
+offset; `upgrade` inserts them, not known yet), version 4 (no ``se``
 setting: its default), version 3 (no checksum either).
 """
 
@@ -34,8 +35,9 @@ from .registry import LOOPS
 
 __all__ = ["CHECKPOINT_VERSION", "KEYS", "check_checkpoint", "checksum", "upgrade"]
 
-#: Version of the checkpoint format (6: the output-error estimator's slow
-#: sensor offset; 4: the checksum; 3: without it; all read).
+#: Version of the checkpoint format (6: the gate's stuck test, the health
+#: block, the output-error estimator's slow sensor offset; 4: the checksum;
+#: 3: without it; all read).
 CHECKPOINT_VERSION = 6
 
 #: Scenario settings each version added: an older checkpoint holds no value
@@ -200,27 +202,40 @@ def check_last(last, size: int, channels: int = 1) -> list:
     return out
 
 
-def upgrade(ck: dict, parts) -> dict:
-    """`ck` (`check_checkpoint`'s) in this version's layout for the loop
-    description `parts`: a checkpoint of version 5 or older of the
-    output-error estimator gets the slow sensor offset version 6 added (two
-    memory slots after ``n_win``: offset 0, information 0, i.e. not known
-    yet; outputs ``offset_hat`` 0 and ``offset_se`` unbounded, also at the
-    end of ``last``). Anything not of the old layout is left for
-    `check_states` and `check_last` to refuse."""
+def upgrade(ck: dict, tracker) -> dict:
+    """`ck` (`check_checkpoint`'s) in this version's layout for `tracker`
+    (the Tracker being restored): a checkpoint of version 5 or older gets
+    what version 6 added, each not known yet: the gate's last sample and its
+    run of equal samples per channel (0, 0), the linear loop's health block
+    (its initial state), the output-error estimator's slow sensor offset
+    (two memory slots after ``n_win``: offset 0, information 0; outputs
+    ``offset_hat`` 0, ``offset_se`` unbounded) and, in ``last``, the sample
+    outputs ``offset_hat``, ``offset_se``, ``fault`` (0, unbounded, 0).
+    Anything not of the old layout is left for `check_states` and
+    `check_last` to refuse."""
     from ..estimators._se import SE_UNBOUNDED
     from ..estimators.output_error import N_MEMORY, OESettings
 
-    est = parts.settings.get("estimator")
-    if ck["version"] >= 6 or not isinstance(est, OESettings):
+    if ck["version"] >= 6 or not isinstance(ck["states"], dict):
         return ck
-    states = ck["states"]
-    x = states.get("estimator") if isinstance(states, dict) else None
-    if not (isinstance(x, list) and len(x) == est.state_size - 4):
-        return ck
-    i = est.memory.start + N_MEMORY - 2
-    states = {**states, "estimator": x[:i] + [0.0, 0.0] + x[i:] + [0.0, SE_UNBOUNDED]}
-    last = ck["last"]
-    if isinstance(last, list):
-        last = last + [0.0, SE_UNBOUNDED]
+    settings, states = tracker.parts.settings, dict(ck["states"])
+    for name in tracker._names:
+        x, st = states.get(name), settings.get(name)
+        if name == "health" and x is None:
+            states[name] = [float(v) for v in st.initial_state(tracker.scenario)]
+        elif not isinstance(x, list):
+            continue
+        elif name == "gate" and len(x) == 2 * len(st.channels):
+            states[name] = [v for c in range(len(st.channels))
+                            for v in (*x[2 * c:2 * c + 2], 0.0, 0.0)]
+        elif isinstance(st, OESettings) and len(x) == st.state_size - 4:
+            i = st.memory.start + N_MEMORY - 2
+            states[name] = x[:i] + [0.0, 0.0] + x[i:] + [0.0, SE_UNBOUNDED]
+    last, n = ck["last"], 1 + len(tracker.channels)
+    added = {"offset_hat": 0.0, "offset_se": SE_UNBOUNDED, "fault": 0.0}
+    names = list(tracker._index)
+    old = [s for s in names if s not in added]
+    if isinstance(last, list) and len(last) == n + len(old):
+        value = dict(zip(old, last[n:]))
+        last = last[:n] + [value.get(s, added.get(s)) for s in names]
     return {**ck, "states": states, "last": last}

@@ -50,7 +50,8 @@ from ..blocks.plants import duffing_rk4
 from ..blocks.pll import pll_signals, pll_update
 from .registry import ENGINES, check_scenario, loop_kind, resolve, resolve_engine
 from ..blocks.actuator import applied_force, saturated
-from ..blocks.gate import gate_fit, gate_output, gate_update
+from ..blocks.gate import gate_fit, gate_output, gate_stuck, gate_update
+from ..blocks.health import health_output, health_update
 from ..blocks.safety import energy_hold_update, hold_output, rate_hold_update, tracked_se
 from ..sampling import oscillator_zoh, zoh_step
 from .scenarios import DuffingScenario, LinearScenario
@@ -65,7 +66,8 @@ class SamplePlan(NamedTuple):
     update's arguments, its ``mask``), the actuator's, the estimator's
     update and the reading of its outputs (a state slice, or the arguments
     of `duffing_estimates`), the routing `_route`, the safety logic's update
-    and outputs, the observer's, the controller's update and outputs."""
+    and outputs, the observer's, the controller's update and outputs, the
+    health block's update (empty: the loop has none)."""
 
     gate: tuple
     actuator: tuple
@@ -77,6 +79,7 @@ class SamplePlan(NamedTuple):
     observer: tuple
     controller: tuple
     controller_out: tuple
+    health: tuple
 
 
 @jit
@@ -130,26 +133,30 @@ def _write_signals(out, pos, u, xhat, vhat, est, filt, sat, ok):
 
 
 @jit_inline
-def _gate(y, xg, xhat, gate_args):
-    """The gate of a sample (`rtcontrol.blocks.gate`): (y_used, ok, y_fit), its
-    state advanced in place; `gate_args` is (its output's arguments, its
-    update's, its ``mask``), y_fit what estimator and safety read
-    (`gate_fit`). A non-finite y is a lost sample."""
-    out_args, args, mask = gate_args
-    y_used, ok = gate_output(xg, y, False, xhat, *out_args)
-    gate_update(xg, y, False, xhat, *args)
-    return y_used, ok, gate_fit(y_used, ok, mask)
+def _gate(y, xg, xhat, o, gate_args):
+    """The gate of a sample (`rtcontrol.blocks.gate`): (y_used, ok, y_fit,
+    stuck), its state advanced in place; `gate_args` is (its output's
+    arguments, its update's, its ``mask``, its stuck test's), y_fit what
+    estimator and safety read (`gate_fit`), `o` the estimator's sensor offset
+    (0: none). A non-finite y is a lost sample."""
+    out_args, args, mask, stuck_args = gate_args
+    y_used, ok = gate_output(xg, y, False, xhat, *out_args, o)
+    stuck = gate_stuck(xg, y, False, *stuck_args)
+    gate_update(xg, y, False, xhat, *args, o)
+    return y_used, ok, gate_fit(y_used, ok, mask), stuck
 
 
 @jit_inline
-def _linear_sample(t, y, xg, xe, xs, xo, xc, plan, out):
+def _linear_sample(t, y, xg, xh, xe, xs, xo, xc, plan, out):
     """One sample of the linear loop without its plant (`plan`: its
     `SamplePlan`).
 
     Outputs from the states (as ``input_output_response``: they depend on no
     input) into `out` = (u, xhat, vhat, m_hat, d_hat, c_hat, cond, valid,
-    m_se, d_se, c_se, w0_se, m_f, d_f, c_f, held, sat, ok; the loop's
-    ``sample_outputs``), then every block's update with the
+    m_se, d_se, c_se, w0_se, m_f, d_f, c_f, held, sat, ok, then offset_hat,
+    offset_se where the estimator has them and fault; the loop's
+    ``sample_outputs``), the health block's ``fault`` (a fault: the safety
+    logic reads valid 0 and holds), then every block's update with the
     gate's ``y_used`` (`y`, or the observer's prediction where y is lost (not
     finite) or gated): the observer predicts there, while estimator and
     safety logic get NaN, which their windows leave out (weight 0). The
@@ -163,15 +170,19 @@ def _linear_sample(t, y, xg, xe, xs, xo, xc, plan, out):
     est = xe[e0:e1]
     filt = hold_output(xs, *plan.safety_out)
     u = controller_output(xc, t, *plan.controller_out)
-    hat, i_valid, _, se, pos, par, xv, i_offset = plan.route  # (no cond: energy rule)
+    hat, i_valid, _, se, pos, par, xv, i_offset, i_fault = plan.route  # (no cond)
     m_f, d_f, c_f = filt[par[0]], filt[par[1]], filt[par[2]]
     xhat, vhat = xo[xv[0]], xo[xv[1]]
-    if i_offset >= 0:  # the estimator's sensor offset, subtracted by the gate
-        y = y - est[i_offset]
-    y_used, ok, y_fit = _gate(y, xg, xhat, plan.gate)
+    o = est[i_offset] if i_offset >= 0 else 0.0  # subtracted by the gate
+    y_used, ok, y_fit, stuck = _gate(y, xg, xhat, o, plan.gate)
+    fault = health_output(xh, stuck)
     _write_signals(out, pos, u, xhat, vhat, est, filt, saturated(u, *plan.actuator), ok)
+    if i_fault >= 0:
+        out[i_fault] = fault
     cand = _pick(est, hat)
-    valid = est[i_valid]
+    health_update(xh, y_fit, u, xhat, vhat, m_f, d_f, c_f, cand[0], cand[2],
+                  est[i_valid], *plan.health)
+    valid = est[i_valid] if fault == 0 else 0.0  # a fault: the trusted values held
     se_rel = tracked_se(cand, _pick(est, se))
     xe_n = plan_update(xe, y_fit, u, plan.estimator[0])
     xs[:] = energy_hold_update(xs, y_fit, u, cand, valid, se_rel, plan.safety)
@@ -195,7 +206,7 @@ def _linear_run(timepts, noise, lost, true, states, plant_args, sensor_args,
     states to `X` if it has columns. The controller-side states are
     advanced in place; returns all states after the last update.
     """
-    xp, xg, xe, xs, xo, xc = states
+    xp, xg, xh, xe, xs, xo, xc = states
     m_true, d_true, c_true = true
     plan, = sample_args
     dt = plant_args[0]
@@ -204,14 +215,14 @@ def _linear_run(timepts, noise, lost, true, states, plant_args, sensor_args,
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
-        _record_states(X, k0 + k, (xp, xg, xe, xs, xo, xc))
-        u = _linear_sample(t, y, xg, xe, xs, xo, xc, plan, out)
+        _record_states(X, k0 + k, (xp, xg, xh, xe, xs, xo, xc))
+        u = _linear_sample(t, y, xg, xh, xe, xs, xo, xc, plan, out)
         _record(Y, k0 + k, k, y, xp, true, out, rows)
         if k > 0 and (m_true[k] != m_true[k - 1] or d_true[k] != d_true[k - 1]
                       or c_true[k] != c_true[k - 1]):  # a parameter step
             Phi, Gamma = oscillator_zoh(m_true[k], d_true[k], c_true[k], dt)
         xp = zoh_step(Phi, Gamma, xp, applied_force(u, plan.actuator[1]))
-    return xp, xg, xe, xs, xo, xc
+    return xp, xg, xh, xe, xs, xo, xc
 
 
 @jit_inline
@@ -222,10 +233,10 @@ def _duffing_sample(t, y, xg, xe, xs, xo, xc, plan, out):
     est = duffing_estimates(xe, *plan.estimator_out)  # a2_hat, a3_hat, cond, valid, *_se
     filt = hold_output(xs, *plan.safety_out)
     u = controller_output(xc, t, *plan.controller_out)
-    hat, i_valid, i_cond, se, pos, par, xv, _ = plan.route
+    hat, i_valid, i_cond, se, pos, par, xv, _, _ = plan.route
     a2_f, a3_f = filt[par[0]], filt[par[1]]
     xhat, vhat = xo[xv[0]], xo[xv[1]]
-    y_used, ok, y_fit = _gate(y, xg, xhat, plan.gate)
+    y_used, ok, y_fit, stuck = _gate(y, xg, xhat, 0.0, plan.gate)
     _write_signals(out, pos, u, xhat, vhat, est, filt, saturated(u, *plan.actuator), ok)
     plan_update(xe, y_fit, u, plan.estimator[0])  # in place: the windows are not copied
     cand = _pick(est, hat)
@@ -270,7 +281,7 @@ def _pll_sample(t, y, xg, xl, gate_args, act_args, pll_out_args, pll_args, io, o
     sat and ok among the outputs (`_pll_args`). Returns u."""
     i_u, i_xhat, i_sat, i_ok = io
     pll_signals(xl, out, *pll_out_args)
-    y_used, ok, _ = _gate(y, xg, out[i_xhat], gate_args)
+    y_used, ok, _, _ = _gate(y, xg, out[i_xhat], 0.0, gate_args)
     out[i_sat], out[i_ok] = saturated(out[i_u], *act_args), ok
     xl[:] = pll_update(xl, y_used, ok, *pll_args)
     return out[i_u]
@@ -330,7 +341,8 @@ def _hardware_args(st) -> tuple:
     """The gate's (its output's and update's arguments, its mask) and the
     actuator's."""
     gate = st["gate"]
-    return ((gate.output_args(), gate.args(), gate.mask), st["actuator"].args())
+    return ((gate.output_args(), gate.args(), gate.mask, gate.stuck_args()),
+            st["actuator"].args())
 
 
 def _pll_args(parts) -> tuple:
@@ -373,8 +385,9 @@ def _route(parts) -> tuple:
     obs = st["observer"]
     xv = tuple(obs.state_labels().index(s) for s in obs.output_labels())
     i_offset = est.index("offset_hat") if st["gate"].offsets else -1
+    i_fault = parts.sample_outputs.index("fault") if "health" in st else -1
     return (hat, est.index("valid"), i_cond, se, pos, tuple(filt.index(s) for s in used),
-            xv, i_offset)
+            xv, i_offset, i_fault)
 
 
 def _layout(parts) -> np.ndarray:
@@ -392,7 +405,8 @@ def _sample_plan(parts, estimator_out: tuple) -> tuple:
     return (SamplePlan(*_hardware_args(st), st["estimator"].args(), estimator_out,
                        _route(parts), st["safety"].args(), st["safety"].output_args(),
                        st["observer"].args(), st["controller"].args(),
-                       st["controller"].output_args()),)
+                       st["controller"].output_args(),
+                       st["health"].args() if "health" in st else ()),)
 
 
 def _duffing_args(parts) -> tuple:

@@ -277,9 +277,11 @@ _SENSING = (("plant", "blocks.plants:LinearPlantSettings"),
 _DUFFING_SENSING = (("plant", "blocks.plants:DuffingPlantSettings"), _SENSING[1],
                     ("gate", "blocks.gate:GateSettings"))
 _ACTUATOR = (("actuator", "blocks.actuator:ActuatorSettings"),)
+#: The linear loop's sensing with its health block (`rtcontrol.blocks.health`).
+_LINEAR_SENSING = (*_SENSING, ("health", "blocks.health:HealthSettings"))
 
 
-def _adaptive(estimator, safety, observer, controller, sensing=_SENSING) -> tuple:
+def _adaptive(estimator, safety, observer, controller, sensing=_LINEAR_SENSING) -> tuple:
     """The paper's loop: sensing, estimator, safety, observer, controller,
     actuator; `estimator` and `observer` None with the EKF."""
     blocks = [("estimator", estimator), ("safety", safety), ("observer", observer),

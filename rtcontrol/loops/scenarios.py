@@ -481,6 +481,12 @@ class LinearScenario(_Scenario, LowPass, OnlineSE, Hardware):
         return 2 * self.L if self.L_max is None else int(self.L_max)
 
     @property
+    def longest_window(self) -> int:
+        """The longest window of the loop's estimator (`oe_window`): the gate's
+        unit for a stuck sensor (`rtcontrol.blocks.gate`)."""
+        return self.oe_window
+
+    @property
     def amplitude(self) -> float:
         """Initial amplitude sqrt(x0**2 + v0**2 / omega_0**2), eq. (2a)."""
         return math.hypot(self.x0, self.v0 / math.sqrt(self.c / self.m))
@@ -754,6 +760,12 @@ class DuffingScenario(_Scenario, LowPass, OnlineSE, Hardware):
         """Samples the modulating estimator remembers: M + N_rts."""
         return self.M + self.N_rts
 
+    @property
+    def longest_window(self) -> int:
+        """The modulating-function window `M`: the gate's unit for a stuck
+        sensor (`rtcontrol.blocks.gate`)."""
+        return int(self.M)
+
     def window_crlb(self, x, v, u, p: dict, noise: float) -> dict:
         """Cramér–Rao bound of one window from its first true state
         (``x[0], v[0]``) and its forces `u` at parameters `p`
@@ -856,6 +868,12 @@ class TwoMassScenario(_Scenario, Hardware):
     parameters = ("m1", "m2", "c1", "c12", "c2", "d1", "d2")
     channels = ("1", "2")  # x1, x2 -> y1, y2
     predictions = ("qhat1", "qhat2")  # the modal observer's positions
+
+    @property
+    def longest_window(self) -> int:
+        """The window fit's `L`: the gate's unit for a stuck sensor
+        (`rtcontrol.blocks.gate`)."""
+        return int(self.L)
 
     def __post_init__(self):
         check_settings(self)

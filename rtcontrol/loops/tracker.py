@@ -251,7 +251,7 @@ class Tracker:
         """
         ck = check_checkpoint(state)
         tr = cls(ck["scenario"], estimator=ck["estimator"], noise=ck["noise"])
-        ck = upgrade(ck, tr.parts)
+        ck = upgrade(ck, tr)
         settings = dict(tr.parts.settings)
         tr._states = [np.array(x, float) for x in check_states(
             ck["states"], tr._names, settings, [x.size for x in tr._states],

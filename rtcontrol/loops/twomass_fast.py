@@ -35,7 +35,7 @@ from ..blocks.actuator import applied_force, saturated
 from ..blocks.modal import (modal_controller_output, modal_controller_update,
                             modal_hold_update, modal_observer_update)
 from ..blocks.sensor import sensor_output
-from .compiled import _gate
+from .compiled import _gate, _hardware_args
 from ..estimators._mimo_fit import N_OUT, WIRE_INF, mimo_oe_update
 from ..sampling import zoh_step_vector
 
@@ -73,9 +73,8 @@ def _twomass_args(parts) -> tuple:
     fresh one, built at the first sample: `model_refresh`) and the
     `TwoMassPlan`."""
     st = parts.settings
-    gate = st["gate"]
     return (np.full(MODEL_SIZE, np.nan),
-            TwoMassPlan((gate.output_args(), gate.args(), gate.mask), st["actuator"].args(),
+            TwoMassPlan(*_hardware_args(st),
                         st["estimator"].args(), st["safety"].args(), st["observer"].args(),
                         st["controller"].args(), st["controller"].output_args()))
 
@@ -96,8 +95,8 @@ def _twomass_sample(t, y1, y2, xg, xe, xs, xo, xc, xm, plan, out):
                                      plan.controller_out[2])
     # each channel's gate: the observer reads y_used (its prediction where the
     # sample is not used), the estimator y_fit (NaN there: left out)
-    y1u, ok1, y1e = _gate(y1, xg[0:2], xo[0], plan.gate)
-    y2u, ok2, y2e = _gate(y2, xg[2:4], xo[1], plan.gate)
+    y1u, ok1, y1e, _ = _gate(y1, xg[0:4], xo[0], 0.0, plan.gate)
+    y2u, ok2, y2e, _ = _gate(y2, xg[4:8], xo[1], 0.0, plan.gate)
     mem = xe.shape[0] - N_OUT
     out[0], out[1] = u1, u2
     for i in range(4):

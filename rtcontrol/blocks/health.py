@@ -1,0 +1,318 @@
+"""Sensor and actuator health of the linear loop: the ``fault`` flags.
+
+``fault`` is a sum of bits, each a fault that stands at this sample:
+
+- 1, **stuck sensor**: the gate's ``stuck`` (`rtcontrol.blocks.gate`: equal
+  samples, within the ADC's step, for two longest windows; the gate stops
+  using such samples after a tenth of a window already);
+- 2, **amplitude collapse**: the used position's amplitude (sqrt(2 <y**2>),
+  a fading mean over one longest window, `N`) below `COLLAPSE` x0 while
+  the commanded force is not at its bound (fewer than half of the window's
+  samples at ``u_max``);
+- 4, **distortion**: the third harmonic of y where a linear plant driven by
+  a sine has none (a force that clips where the controller does not know:
+  ``u_hidden_max``). A fading-memory least-squares fit of y over cos, sin
+  of the oscillation's own phase phi = atan2(-vhat / Omega, xhat) (the
+  observer's state, Omega = eta sqrt(c_f / m_f): the controller re-anchors
+  the excitation's phase, so a clock's phase would drift from it), of 3 phi
+  and a constant (memory `N3` samples; the fundamental fitted jointly, so
+  that it does not leak into the harmonic) gives the harmonic's amplitude;
+  its covariance takes the noise variance from the second differences of
+  the innovation y - xhat (6 sigma**2 for white noise; the fit's own
+  residual also holds the amplitude's wander, which the force limit makes
+  large). The flag stands once the chi-square (2 degrees of freedom) has
+  exceeded `DISTORTION_CHI2` for `PERSIST` samples in a row. The fit
+  restarts where Omega moves by more than `RESTART_SHIFT` (a jump
+  re-acquired, or a raw estimate that has moved away from it), where d_f
+  moves (the excitation's force changes) and while the
+  amplitude moves (its means over a window and over `N3` samples differ by
+  more than `SETTLED`: the excitation's updates then carry harmonics of their
+  own, measured up to a chi-square of 1e2 after a jump); it takes
+  no sample for `SETTLE` memories after a restart (the loop's transient:
+  the amplitude settles) and is tested once it has had one memory since.
+
+The safety logic holds the estimates while any bit is set
+(`held_on_fault`). Measured in docs/faults.md, "Health".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .._jit import interpreted, jit
+from ..initial import declare_initial_state, declared_initial_state
+
+__all__ = ["COLLAPSE", "DISTORTION_CHI2", "HealthPlan", "HealthSettings", "health_output",
+           "health_update", "held_on_fault"]
+
+#: Amplitude below which (in x0) an unbounded force has lost the resonance.
+COLLAPSE = 0.3
+#: Settled amplitude: its means over a window and over `N3` within this
+#: (relative; the mean squares within twice it).
+SETTLED = 0.1
+#: Floor of the noise's standard deviation, in x0 (noise-free runs).
+FLOOR = 1e-6
+#: Chi-square (2 dof) of the third harmonic above which it is a distortion:
+#: white noise exceeds it with probability exp(-25 / 2) = 4e-6 per memory.
+DISTORTION_CHI2 = 25.0
+#: Memory of the harmonic fit (samples), the memories it waits after a
+#: restart before it takes samples, the relative move of Omega that restarts
+#: it, and the samples in a row over the threshold that make a distortion.
+N3, SETTLE, RESTART_SHIFT, PERSIST = 1000, 1.0, 5e-3, 100
+
+# state layout: the fading mean square of y, the share of samples at the
+# force bound, the flags, Omega of the fit, samples since its restart, the
+# last two innovations, the fading mean of their second difference squared,
+# samples in a row over the threshold, then the fit's normal equations
+# (5 x 5 lower triangle, 15 numbers) and right-hand side (5)
+_P2, _SAT, _FLAGS, _OMEGA, _N, _E1, _E2, _D2, _OVER, _BAD, _P2S, _DREF, _G, _B = \
+    range(14)
+_B = _G + 15
+N_STATE = _B + 5
+_NB = 5  # cos, sin of the fundamental and the third harmonic, 1
+
+
+@jit
+def health_output(xh, stuck: float) -> float:
+    """The ``fault`` bits at this sample: the gate's `stuck` (1) and the
+    standing collapse (2) and distortion (4) of the state."""
+    return (1.0 if stuck > 0.5 else 0.0) + xh[_FLAGS]
+
+
+@jit
+def _basis(theta: float, out) -> None:
+    c, s = math.cos(theta), math.sin(theta)
+    out[0], out[1] = c, s
+    out[2], out[3] = c * (4.0 * c * c - 3.0), s * (3.0 - 4.0 * s * s)
+    out[4] = 1.0
+
+
+@jit
+def _third_harmonic_chi2(xh, floor2: float) -> float:
+    """Chi-square of the fit's third harmonic against its covariance (0
+    where the normal equations are not positive definite); the noise
+    variance at least `floor2` (noise-free runs)."""
+    G = np.zeros((_NB, _NB))
+    k = _G
+    for i in range(_NB):
+        for j in range(i + 1):
+            G[i, j] = G[j, i] = xh[k]
+            k += 1
+    b = xh[_B:_B + _NB]
+    L = np.zeros((_NB, _NB))
+    for i in range(_NB):  # Cholesky
+        for j in range(i + 1):
+            acc = G[i, j]
+            for m in range(j):
+                acc -= L[i, m] * L[j, m]
+            if i == j:
+                if not acc > 1e-12 * G[i, i]:
+                    return 0.0
+                L[i, i] = math.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    # solve G theta = b and the inverse's 2 x 2 block of the third harmonic
+    Ginv = np.zeros((_NB, _NB))
+    for col in range(_NB):
+        z = np.zeros(_NB)
+        for i in range(_NB):
+            acc = 1.0 if i == col else 0.0
+            for m in range(i):
+                acc -= L[i, m] * z[m]
+            z[i] = acc / L[i, i]
+        for i in range(_NB - 1, -1, -1):
+            acc = z[i]
+            for m in range(i + 1, _NB):
+                acc -= L[m, i] * Ginv[m, col]
+            Ginv[i, col] = acc / L[i, i]
+    coef = Ginv @ b
+    n_eff = G[4, 4]  # the sum of the weights
+    sigma2 = max(xh[_D2] / 6.0, floor2)  # white: E (second difference)**2 = 6 sigma**2
+    if not (n_eff > _NB and sigma2 > 0):
+        return 0.0
+    # exponential weights: cov = sigma2 G^-1 (sum w**2 x x^T) G^-1 ~ sigma2 G^-1 / (2 - a)
+    a = 1.0 / N3
+    V00, V01, V11 = Ginv[2, 2], Ginv[2, 3], Ginv[3, 3]
+    det = V00 * V11 - V01 * V01
+    if not det > 0:
+        return 0.0
+    a3, b3 = coef[2], coef[3]
+    q = (V11 * a3 * a3 - 2.0 * V01 * a3 * b3 + V00 * b3 * b3) / det
+    return q * (2.0 - a) / sigma2
+
+
+class HealthPlan(NamedTuple):
+    """What `health_update` needs (`HealthSettings.args`): eta, the
+    amplitude set point x0, the force bound u_max and the collapse's memory
+    n (a longest window)."""
+
+    eta: float
+    x0: float
+    u_max: float
+    n: int
+
+
+@jit
+def health_update(xh, y: float, u: float, xhat: float, vhat: float, m_f: float,
+                  d_f: float, c_f: float, m_hat: float, c_hat: float, valid: float,
+                  p) -> None:
+    """Advance the health state by one sample in place: `y` the used
+    position (NaN where the gate used none: no update of the fits), `u` the
+    commanded force, (`xhat`, `vhat`) the observer's state, (m_f, d_f, c_f)
+    the parameters in use, (m_hat, c_hat, valid) the estimator's raw ones, `p`
+    its `HealthPlan`. The harmonic fit restarts
+    where Omega or d_f moves (the excitation changes: a transient), or where a valid raw estimate puts omega_0 more than
+    `RESTART_SHIFT` from it (the plant changed, the loop has not followed
+    yet: the observer's phase is then not the oscillation's); while the raw
+    estimate has not been valid for less than 2 `n` samples (a jump being
+    re-acquired) its test waits and the distortion flag stays as it was."""
+    eta, x0, u_max, n = p.eta, p.x0, p.u_max, p.n
+    alpha = 1.0 / n
+    at_bound = 1.0 if abs(u) >= u_max * (1.0 - 1e-12) else 0.0
+    xh[_SAT] += alpha * (at_bound - xh[_SAT])
+    omega = eta * math.sqrt(c_f / m_f) if m_f > 0 and c_f > 0 else 0.0
+    trusted = valid > 0.5 and m_hat > 0 and c_hat > 0 and omega > 0
+    moved = trusted and abs(eta * math.sqrt(c_hat / m_hat) - omega) > RESTART_SHIFT * omega
+    # the amplitude still moving (its means over a window and over the fit's
+    # memory differ): the excitation's updates then carry harmonics of their own
+    moved = moved or abs(xh[_P2] - xh[_P2S]) > 2.0 * SETTLED * xh[_P2S]
+    moved = moved or abs(d_f - xh[_DREF]) > RESTART_SHIFT * xh[_DREF]
+    if moved or xh[_OMEGA] <= 0 or \
+            abs(omega - xh[_OMEGA]) > RESTART_SHIFT * xh[_OMEGA]:
+        xh[_OMEGA], xh[_DREF] = omega, d_f  # a new excitation: the fit restarts
+        xh[_N] = xh[_OVER] = 0.0
+        xh[_G:_B + _NB] = 0.0
+    if math.isfinite(y) and omega > 0:
+        xh[_P2] += alpha * (y * y - xh[_P2])
+        lam = 1.0 - 1.0 / N3
+        xh[_P2S] = lam * xh[_P2S] + (1.0 - lam) * y * y
+        e = y - xhat
+        if xh[_N] >= 2:
+            d2 = e - 2.0 * xh[_E1] + xh[_E2]
+            xh[_D2] = lam * xh[_D2] + (1.0 - lam) * d2 * d2
+        xh[_E2], xh[_E1] = xh[_E1], e
+        if xh[_N] >= SETTLE * N3:  # the transient of a restart has passed
+            phi = np.empty(_NB)
+            _basis(math.atan2(-vhat / omega, xhat), phi)
+            k = _G
+            for i in range(_NB):
+                for j in range(i + 1):
+                    xh[k] = lam * xh[k] + phi[i] * phi[j]
+                    k += 1
+                xh[_B + i] = lam * xh[_B + i] + phi[i] * y
+        xh[_N] += 1.0
+    flags = 0.0
+    if math.sqrt(2.0 * max(xh[_P2], 0.0)) < COLLAPSE * x0 and xh[_SAT] < 0.5:
+        flags += 2.0
+    xh[_BAD] = 0.0 if trusted else xh[_BAD] + 1.0
+    if 0 < xh[_BAD] < 2 * n:  # no raw estimate explains the window (a jump?): wait
+        flags += 4.0 if xh[_FLAGS] >= 4.0 else 0.0
+    else:
+        if xh[_N] >= (SETTLE + 1.0) * N3 and _third_harmonic_chi2(xh, (FLOOR * x0) ** 2) > \
+                DISTORTION_CHI2:
+            xh[_OVER] += 1.0
+        else:
+            xh[_OVER] = 0.0
+        if xh[_OVER] >= PERSIST:
+            flags += 4.0
+    xh[_FLAGS] = flags
+
+
+@dataclass(frozen=True)
+class HealthSettings:
+    """Settings of the linear loop's health block (see the module)."""
+
+    dt: float
+    eta: float
+    x0: float
+    u_max: float
+    n: int  # the collapse's memory: a longest window
+
+    #: Its output reads the gate's ``stuck`` of this sample.
+    feedthrough = True
+
+    @classmethod
+    def from_scenario(cls, s) -> "HealthSettings":
+        from .controllers import force_bound
+
+        return cls(float(s.dt), float(s.eta), float(s.amplitude), force_bound(s),
+                   int(s.longest_window))
+
+    def state_labels(self) -> list:
+        g = [f"G[{i}][{j}]" for i in range(_NB) for j in range(i + 1)]
+        return (["y2_mean", "at_bound", "flags", "Omega", "n_fit", "e[1]", "e[2]",
+                 "d2_mean", "over", "untrusted", "y2_slow", "d_fit"] + g
+                + [f"b[{i}]" for i in range(_NB)])
+
+    def initial_state(self, scenario=None) -> np.ndarray:
+        x = np.zeros(N_STATE)
+        x[_P2] = x[_P2S] = 0.5 * self.x0 ** 2  # started at the amplitude
+        return x
+
+    def state_bounds(self, scenario=None) -> dict:
+        return {"y2_mean": (0.0, math.inf), "at_bound": (0.0, 1.0), "flags": (0.0, 6.0),
+                "n_fit": (0.0, math.inf), "Omega": (0.0, math.inf),
+                "d2_mean": (0.0, math.inf), "over": (0.0, math.inf),
+                "untrusted": (0.0, math.inf), "y2_slow": (0.0, math.inf),
+                "d_fit": (0.0, math.inf)}
+
+    def input_labels(self) -> list:
+        """The used position, the commanded force, the observer's state, the
+        parameters in use, the estimator's raw ones and the gate's stuck
+        flag."""
+        return ["y", "u", "xhat", "vhat", "m_f", "d_f", "c_f", "m_hat", "c_hat", "valid",
+                "stuck"]
+
+    def output_labels(self) -> list:
+        return ["fault"]
+
+    def args(self) -> tuple:
+        """Arguments of `health_update` after (x, y, u, xhat, vhat, m_f, d_f,
+        c_f, m_hat, c_hat, valid): its `HealthPlan`."""
+        return (HealthPlan(self.eta, self.x0, self.u_max, self.n),)
+
+    def block(self, name: str = "health"):
+        """The block on python-control: inputs `input_labels`, output ``fault``."""
+        import control as ct
+
+        args = self.args()
+        out, upd = interpreted(health_output), interpreted(health_update)
+
+        def updfcn(t, x, u, params):
+            xn = np.array(x, float)
+            upd(xn, *(float(v) for v in u[:10]), *args)
+            return xn
+
+        return declare_initial_state(
+            ct.nlsys(updfcn, lambda t, x, u, p: np.array([out(x, float(u[10]))]),
+                     inputs=self.input_labels(), outputs=self.output_labels(),
+                     states=self.state_labels(), dt=self.dt, name=name),
+            self.initial_state())
+
+
+def held_on_fault(block):
+    """`block` (the safety logic) reading the loop's ``fault`` too (its last
+    input): where a fault stands, its ``valid`` input reads 0, so it holds
+    the values it trusts."""
+    import control as ct
+
+    declared = declared_initial_state(block)
+    inputs = list(block.input_labels)
+    i_valid, n_in = inputs.index("valid"), len(inputs)
+
+    def signals(u):
+        v = np.array(u[:n_in], float)
+        if u[n_in] != 0:
+            v[i_valid] = 0.0
+        return v
+
+    wrapped = ct.nlsys(lambda t, x, u, p: block.updfcn(t, x, signals(u), p),
+                       lambda t, x, u, p: block.outfcn(t, x, signals(u), p),
+                       inputs=inputs + ["fault"], outputs=block.output_labels,
+                       states=block.state_labels, dt=block.dt, params=block.params,
+                       name=block.name)
+    return wrapped if declared is None else declare_initial_state(wrapped, declared)
