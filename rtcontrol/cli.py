@@ -454,7 +454,10 @@ def _track(args) -> int:
 
     Flushed per sample. A line that is not a finite number is a lost sample
     (reported on stderr, rate-limited: `rtcontrol.reporter.Reporter`; the
-    force continues); with two channels each is lost on its own. End of input, or a reader that closed stdout, writes
+    force continues); with two channels each is lost on its own. A fault the
+    loop's health block raises (a stuck sensor, an amplitude collapse, a
+    distortion: `rtcontrol.blocks.health`) is reported the same way where it
+    starts or changes. End of input, or a reader that closed stdout, writes
     the log (17 significant digits) and the checkpoint and exits 0; SIGINT or
     SIGTERM finishes the sample in hand, writes them too, says so in one line
     and exits 130 or 143.
@@ -463,6 +466,7 @@ def _track(args) -> int:
     import signal
 
     from .loops.tracker import Tracker
+    from .blocks.health import fault_text
     from .reporter import Reporter
 
     if args.checkpoint:
@@ -500,7 +504,7 @@ def _track(args) -> int:
 
     handlers = {sig: signal.signal(sig, on_signal)
                 for sig in (signal.SIGINT, signal.SIGTERM)}
-    n = 0
+    n, previous_fault = 0, 0
     try:
         while stop["signal"] is None:
             stop["reading"] = True
@@ -521,6 +525,11 @@ def _track(args) -> int:
                     report.report("lost-sample", f"line {n}: lost sample {which}"
                                   f"({text[:40]!r} gives no finite number there)")
             u = tr.step(ys if len(ys) > 1 else ys[0])
+            fault = int(tr.fault)
+            if fault != previous_fault:
+                if fault:
+                    report.report("fault", f"line {n}: fault {fault} ({fault_text(fault)})")
+                previous_fault = fault
             try:
                 out.write(" ".join(f"{v:.17g}" for v in np.atleast_1d(u)) + "\n")
                 out.flush()
@@ -888,6 +897,7 @@ def _informative(data: dict, path: str) -> dict:
 def _offline_arx(args) -> tuple:
     """(record, estimates) of ``estimate --estimator arx`` (eqs. (4)-(5))."""
     from .estimators.arx import estimate_linear
+    from .estimators._fading import window_rows
     from .io import read_recording
     from .loops.scenarios import LinearScenario
 
@@ -897,7 +907,8 @@ def _offline_arx(args) -> tuple:
     kw = {k: settings.get(k, getattr(defaults, k)) for k in names}
     data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
     with np.errstate(over="ignore"):  # a huge sample: rows read NaN, valid 0
-        return data, estimate_linear(data["t"], data["u"], data["y"], **kw)
+        est = estimate_linear(data["t"], data["u"], data["y"], **kw)
+    return data, est, window_rows(kw["r"], kw["tau"]) + 2
 
 
 def _offline_oe(args) -> tuple:
@@ -913,7 +924,7 @@ def _offline_oe(args) -> tuple:
     return data, estimate_output_error(data["t"], data["u"], data["y"],
                                        nominal=(nom["m"], nom["d"], nom["c"]), L=sc.L,
                                        L_max=sc.L_max, mu=sc.mu, kappa=sc.kappa,
-                                       ratio=sc.trust_ratio)
+                                       ratio=sc.trust_ratio), sc.oe_window
 
 
 def _offline_modulating(args) -> tuple:
@@ -933,20 +944,25 @@ def _offline_modulating(args) -> tuple:
     data = _informative(read_recording(args.data, ("t", "u", "y")), args.data)
     return data, estimate_modulating(model, data["t"], data["u"], data["y"], M=s.M,
                                      N_rts=s.N_rts, r=s.r, n_w=s.n_w,
-                                     quadrature=s.quadrature)
+                                     quadrature=s.quadrature), s.M * s.N_rts
 
 
-#: The offline fit of each estimator of ``estimate`` (single-channel models).
+#: The offline fit of each estimator of ``estimate`` (single-channel models):
+#: (record, estimates, the samples one row's estimate reads).
 OFFLINE_FITS = {"arx": _offline_arx, "oe": _offline_oe, "modulating": _offline_modulating}
 
 
 def _estimate_builtin(args) -> int:
+    from .blocks.gate import frozen_windows
     from .io import write_columns
 
     estimator = _estimator(args.model, args.estimator, ESTIMATE_ESTIMATORS)
     if not ESTIMATE_MODELS[args.model][1]:  # no single-channel model: two-mass
         return _estimate_twomass(args, estimator)
-    data, est = OFFLINE_FITS[estimator](args)
+    data, est, window = OFFLINE_FITS[estimator](args)
+    # a frozen sensor (the loop's gate's test): a window holding a run of equal
+    # samples is not valid
+    est["valid"] = np.where(frozen_windows(data["y"], window), 0.0, est["valid"])
     if not np.any(np.asarray(est["valid"]) == 1):
         raise UsageError(f"no window of --data={args.data!r} identifies the model "
                          "(valid is 0 on every row): record more samples, or a "

@@ -15,7 +15,9 @@ measured 5e-10 (oe) and 1.3e-8 (arx) of the force amplitude noise-free
 
 import json
 import math
+import os
 import subprocess
+import tempfile
 import sys
 import textwrap
 
@@ -254,14 +256,35 @@ def test_track_pipe_handles_garbage_nan_and_an_early_end(tmp_path):
     assert len(forces) == 7 and all(math.isfinite(f) for f in forces)
     assert [f"line {n}" in out.stderr for n in (2, 3, 4, 6)] == [True] * 4
     assert "line 1" not in out.stderr and "line 5" not in out.stderr
-    rows = log.read_text().splitlines()[1:]
-    assert [r.split(",")[-1] for r in rows] == ["0", "1", "1", "1", "0", "1", "0"]
+    header, *rows = log.read_text().splitlines()
+    i = header.split(",").index("lost")
+    assert header.split(",")[-1] == "fault"  # the linear loop's health flags, last
+    assert [r.split(",")[i] for r in rows] == ["0", "1", "1", "1", "0", "1", "0"]
     # an empty input is no sample: an empty log, exit 0
     empty = subprocess.run(_track_cmd("duffing", "--log", str(log)), input="",
                            capture_output=True, text=True, timeout=300)
     assert empty.returncode == 0 and empty.stdout == ""
     assert log.read_text().splitlines() == [
         "t,u,y,xhat,vhat,a2_hat,a3_hat,a2_f,a3_f,held,sat,lost"]
+
+
+def test_track_reports_a_stuck_sensor_and_logs_its_fault():
+    """A sensor that freezes: ``track`` says so on stderr once, where the
+    fault starts, and the log's ``fault`` column holds it (bit 1)."""
+    sc = rt.LinearScenario()
+    n_stuck = 2 * sc.oe_window
+    live = [sc.amplitude * math.cos(2 * math.pi * k / 100) for k in range(200)]
+    text = "\n".join(f"{y:.17g}" for y in live + [live[-1]] * (n_stuck + 50)) + "\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        log = os.path.join(tmp, "log.csv")
+        out = subprocess.run(_track_cmd("linear", "--log", log), input=text,
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        assert out.stderr.count("stuck sensor") == 1
+        header, *rows = open(log).read().splitlines()
+    fault = [int(float(r.split(",")[-1])) for r in rows]
+    assert header.split(",")[-1] == "fault"
+    assert fault[-1] & 1 and not any(f & 1 for f in fault[:200 + n_stuck - 2])
 
 
 def test_track_bad_input_exits_2():

@@ -38,7 +38,8 @@ import numpy as np
 from .._jit import interpreted, jit
 from ..initial import declare_initial_state, declared_initial_state
 
-__all__ = ["GATE_FLOOR", "GateSettings", "gate_fit", "gate_output", "gate_stuck",
+__all__ = ["GATE_FLOOR", "GateSettings", "frozen_windows", "gate_fit", "gate_output",
+           "gate_stuck",
            "gate_update", "gated", "stuck_run"]
 
 #: Floor of the tracked innovation RMS, relative to the amplitude.
@@ -111,6 +112,23 @@ def gate_stuck(xg, y: float, lost: bool, q: float, n_stuck: int) -> float:
     """1.0 if the sensor has given `n_stuck` or more equal samples up to this
     one (a stuck sensor, `stuck_run`), else 0.0."""
     return 1.0 if not lost and stuck_run(xg, y, q) >= n_stuck else 0.0
+
+
+def frozen_windows(y, window: int, q: float = 0.0) -> np.ndarray:
+    """Offline, the gate's stuck test on a record: True for each row whose
+    window (its last `window` samples) holds a sample the gate would not use
+    (in a run of `SUSPECT_MIN` or ``window // SUSPECT_DIVISOR`` equal samples,
+    within `q`)."""
+    y = np.asarray(y, float)
+    n_suspect = max(SUSPECT_MIN, int(window) // SUSPECT_DIVISOR)
+    equal = np.zeros(y.size, bool)
+    equal[1:] = np.abs(np.diff(y)) <= q
+    run = np.zeros(y.size, int)
+    for k in range(1, y.size):
+        run[k] = run[k - 1] + 1 if equal[k] else 0
+    frozen = run + 1 >= n_suspect
+    reach = np.convolve(frozen.astype(float), np.ones(int(window)))[:y.size]
+    return reach > 0
 
 
 @jit

@@ -46,8 +46,19 @@ import numpy as np
 from .._jit import interpreted, jit
 from ..initial import declare_initial_state, declared_initial_state
 
-__all__ = ["COLLAPSE", "DISTORTION_CHI2", "HealthPlan", "HealthSettings", "health_output",
+__all__ = ["COLLAPSE", "DISTORTION_CHI2", "FAULTS", "HealthPlan", "HealthSettings",
+           "fault_text", "health_output",
            "health_update", "held_on_fault"]
+
+#: The ``fault`` bits, by value.
+FAULTS = {1: "stuck sensor", 2: "amplitude collapse", 4: "distortion: a hidden force limit?"}
+
+
+def fault_text(fault: int) -> str:
+    """The faults of the bits `fault`, in words (``'stuck sensor,
+    amplitude collapse'``)."""
+    return ", ".join(text for bit, text in FAULTS.items() if int(fault) & bit)
+
 
 #: Amplitude below which (in x0) an unbounded force has lost the resonance.
 COLLAPSE = 0.3

@@ -124,6 +124,8 @@ class Tracker:
         # *_f, held, sat, ok; two-mass: `rtcontrol.loops.twomass_fast.sample_outputs`)
         names = parts.sample_outputs if self._kernel is None else _sample_names(parts)
         self._index = {name: i for i, name in enumerate(names)}
+        if "fault" in self._index:  # the health block's flags: the row's last column
+            self.columns = self.columns + ["fault"]
         self._u = [self._index[f"u{c}"] for c in self.channels]
         self._out = np.full(len(self._index), np.nan)
         self._t = math.nan
@@ -215,6 +217,15 @@ class Tracker:
             if c not in row:
                 row[c] = o[i[c]] if valid or not c.endswith("_hat") else math.nan
         return {c: float(row[c]) for c in self.columns}
+
+    @property
+    def fault(self) -> float:
+        """The last sample's ``fault`` bits (`rtcontrol.blocks.health`: 1
+        stuck sensor, 2 amplitude collapse, 4 distortion); 0 where the loop
+        has no health block."""
+        i = self._index.get("fault")
+        v = self._out[i] if i is not None else 0.0
+        return float(v) if math.isfinite(v) else 0.0
 
     # -- checkpoints ------------------------------------------------------------
     def checkpoint(self) -> dict:

@@ -1,0 +1,176 @@
+"""Sensor and actuator health of the linear loop (`rtcontrol.blocks.health`):
+a stuck sensor, an amplitude collapse and a hidden force limit are flagged
+(``fault`` bits 1, 2, 4), the estimates held while a fault stands, and a
+healthy loop is not flagged."""
+
+import math
+
+import numpy as np
+import pytest
+
+import rtcontrol as rt
+from rtcontrol.blocks.gate import GateSettings
+from rtcontrol.blocks.health import COLLAPSE, HealthSettings, health_output, health_update
+from rtcontrol.blocks.plants import PlantSettings
+from rtcontrol.fast import simulate_run
+from rtcontrol.sampling import oscillator_zoh, zoh_step
+
+SIGMA = 2e-5  # 60 dB below x0
+T1 = rt.LinearScenario(t_sim=0.036)
+
+
+def _outside_steps(r, n=1000):
+    """Samples not within `n` after a parameter step."""
+    keep = np.ones(r.t.size, bool)
+    for a, _ in r.segments()[1:]:
+        k = int(np.searchsorted(r.t, a - 1e-12))
+        keep[k:k + n] = False
+    return keep
+
+
+def _drive(tracker, sc, freeze_at=None, n=None, seed=1):
+    """Feed `tracker` the scenario's plant at 60 dB; from sample `freeze_at`
+    on the sensor repeats its last value. Returns (u, rows, x)."""
+    T = sc.timepts if n is None else sc.timepts[:n]
+    w = np.random.default_rng(seed).standard_normal(T.size) * SIGMA
+    series = PlantSettings.from_scenario(sc).true_series(T)
+    x, us, rows, xs, y = np.array([sc.x0, sc.v0]), [], [], [], 0.0
+    for k in range(T.size):
+        if freeze_at is None or k < freeze_at:
+            y = x[0] + w[k]
+        us.append(tracker.step(y))
+        rows.append(tracker.row)
+        xs.append(x[0])
+        Phi, Gamma = oscillator_zoh(*(v[k] for v in series), sc.dt)
+        x = zoh_step(Phi, Gamma, x, us[-1])
+    return np.array(us), rows, np.array(xs)
+
+
+@pytest.mark.parametrize("freeze_at", [1200, 3700])  # mid-segment: before / after a step
+def test_a_frozen_sensor_is_flagged_within_two_windows_and_the_estimates_held(freeze_at):
+    """y frozen at its last value: the gate stops using it after a tenth of a
+    window (the run of equal samples a live sensor never gives at this
+    amplitude), flags it stuck at two longest windows (2 L_max samples); the
+    used parameters stay where they were (within 1e-3: nothing enters the
+    fits), the force stays below its pre-fault peak (the observer predicts
+    the plant it knows)."""
+    sc = rt.LinearScenario(t_sim=0.018)
+    tr = rt.Tracker(sc)
+    u, rows, _ = _drive(tr, sc, freeze_at=freeze_at, n=freeze_at + 1500)
+    fault = np.array([r["fault"] for r in rows]).astype(int)
+    flagged = np.flatnonzero(fault & 1)
+    two_windows = 2 * sc.oe_window
+    assert flagged.size and flagged[0] - freeze_at < two_windows
+    assert np.all(fault[flagged[0]:] & 1)  # it stands while y stays frozen
+    assert not np.any(fault[:freeze_at] & 1)
+    before = rows[freeze_at - 1]
+    for q in ("m_f", "d_f", "c_f"):
+        held = np.array([r[q] for r in rows[freeze_at:]])
+        np.testing.assert_allclose(held, before[q], rtol=1e-3, err_msg=q)
+    assert np.max(np.abs(u[freeze_at:])) <= 1.05 * np.max(np.abs(u[:freeze_at]))
+
+
+def test_the_stuck_test_counts_equal_samples_within_the_adc_step():
+    """With an ADC, equal codes are equal samples; without, equality is exact."""
+    g = GateSettings.from_scenario(rt.LinearScenario(y_bits=10))
+    assert g.q == 2 * 2 * rt.LinearScenario().amplitude / 2 ** 10
+    assert GateSettings.from_scenario(rt.LinearScenario()).q == 0.0
+    assert g.n_suspect == max(10, rt.LinearScenario().oe_window // 10)  # a tenth
+    assert g.n_stuck == 2 * rt.LinearScenario().oe_window
+
+
+def test_an_amplitude_collapse_with_the_force_free_is_flagged():
+    """The used position's amplitude below 0.3 x0 for a window, the force not
+    at its bound: bit 2; at its bound the small amplitude is what the force
+    allows: no flag."""
+    sc = rt.LinearScenario()
+    hs = HealthSettings.from_scenario(sc)
+    x = hs.initial_state()
+    a, w = 0.2 * sc.x0, math.sqrt(sc.c / sc.m)
+    for k in range(3 * hs.n):
+        y = a * math.cos(w * sc.dt * k)
+        health_update(x, y, 0.0, y, -a * w * math.sin(w * sc.dt * k), sc.m, sc.d, sc.c,
+                      sc.m, sc.c, 1.0, *hs.args())
+    assert health_output(x, 0.0) == 2.0 and 0.2 < COLLAPSE
+    x = hs.initial_state()
+    for k in range(3 * hs.n):
+        y = a * math.cos(w * sc.dt * k)
+        health_update(x, y, hs.u_max, y, -a * w * math.sin(w * sc.dt * k), sc.m, sc.d,
+                      sc.c, sc.m, sc.c, 1.0, *hs.args())
+    assert health_output(x, 0.0) == 0.0
+
+
+def _settled(r, band=0.05, window=100) -> int:
+    """The sample from which the peak |x| per `window` samples stays within
+    `band` of its value at the end of the run."""
+    n = r.t.size // window * window
+    peaks = np.abs(r["x"][:n]).reshape(-1, window).max(axis=1)
+    off = np.flatnonzero(np.abs(peaks / np.median(peaks[-10:]) - 1) > band)
+    return (off[-1] + 1) * window if off.size else 0
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_hidden_force_limit_is_flagged_and_held(seed):
+    """The force clipped at half the resonant force where the controller does
+    not know it (``u_hidden_max=5.2e-3``, a constant plant): the third
+    harmonic of y, fitted with the fundamental over 1000 samples once the
+    loop's excitation has stood for as long, is flagged (bit 4) within 2000
+    samples after the amplitude has settled (to 5 % of its end value;
+    measured seeds 1-5: at most 48 samples after, most before), and the
+    estimates are held while it stands."""
+    base = T1.replace(u_hidden_max=5.2e-3)
+    sc = base.replace(m_step=(1.0, base.m), d_step=(1.0, base.d), c_step=(1.0, base.c))
+    r = simulate_run(sc, noise=SIGMA, seed=seed, progress=False)
+    flagged = np.flatnonzero(r["fault"].astype(int) & 4)
+    assert flagged.size and flagged[0] <= _settled(r) + 2000
+    # held from the sample after the flag on (the safety's output is its state)
+    assert np.all(r["held"][flagged[1:]] == 1)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_healthy_loop_is_not_flagged(seed):
+    """Table 1 at 60 dB: no sample flagged outside the 1000 samples after each
+    step (the issue allows 1 %)."""
+    r = simulate_run(T1, noise=SIGMA, seed=seed, progress=False)
+    assert np.mean(r["fault"][_outside_steps(r)] > 0) <= 0.01
+
+
+@pytest.mark.parametrize("jump", ["m+150%", "c+150%", "d+150%", "m-50%,c+150%",
+                                  "m+150%,c-50%"])
+def test_the_jump_grid_at_60_db_is_not_flagged(jump):
+    """Jumps of the grid at 60 dB (seed 1; the whole grid over seeds 1-5 in
+    benchmarks/bench_faults.py): at most 1 % of the samples outside the 1000
+    after the jump flagged."""
+    sc = T1.with_jump(rt.JUMP_GRID[jump], 0.5)
+    r = simulate_run(sc, noise=SIGMA, seed=1, progress=False)
+    assert np.mean(r["fault"][_outside_steps(r)] > 0) <= 0.01
+
+
+def test_the_noise_free_jump_grid_is_not_flagged():
+    for factors in rt.JUMP_GRID.values():
+        r = simulate_run(rt.LinearScenario(t_sim=0.0072).with_jump(factors, 0.5),
+                         progress=False)
+        assert not np.any(r["fault"][_outside_steps(r)] > 0)
+
+
+def test_estimate_marks_the_windows_of_a_frozen_sensor_not_valid(tmp_path):
+    """``estimate``: a record whose y freezes for a while gives valid 0 on
+    every row whose window holds the frozen samples, and valid estimates
+    again a window after."""
+    from rtcontrol.cli import main
+    from rtcontrol.io import write_columns
+
+    sc = rt.LinearScenario(t_sim=0.0072)
+    r = simulate_run(sc, noise=SIGMA, seed=1, progress=False)
+    y = np.array(r["y"])
+    a, b = 800, 1000
+    y[a:b] = y[a - 1]
+    data, out = tmp_path / "rec.csv", tmp_path / "est.csv"
+    write_columns(data, {"t": r.t, "u": r["u"], "y": y})
+    assert main(["estimate", "linear", "--data", str(data), "--out", str(out)]) == 0
+    est = np.genfromtxt(out, delimiter=",", names=True)
+    W = sc.oe_window
+    n_suspect = max(10, W // 10)
+    first = a + n_suspect - 2  # the sample that makes the run n_suspect long
+    assert np.all(est["valid"][first:b + W - 1] == 0)
+    assert np.any(est["valid"][b + W:] == 1) and np.any(est["valid"][W:a] == 1)
