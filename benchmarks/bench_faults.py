@@ -17,6 +17,8 @@ segment's resonant force d omega_0 x0. The Duffing rows: Table 2 at 60 dB
 and seeds (seeds 0-4 as the README's noise figure). The two-mass rows:
 `rtcontrol.campaign.twomass_fault_campaign` at 60 dB, seeds 1-3, the worst
 steady-state error of the tracked modes' frequencies and damping ratios.
+The health rows: `rtcontrol.campaign.health_campaign` (a frozen sensor, a
+hidden force limit, false flags over Table 1 and the jump grid).
 
 Prints a Markdown table (docs/faults.md, "Faults").
 """
@@ -30,7 +32,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rtcontrol.campaign import fault_campaign, twomass_fault_campaign  # noqa: E402
+from rtcontrol.campaign import (  # noqa: E402
+    fault_campaign,
+    health_campaign,
+    twomass_fault_campaign,
+)
 from rtcontrol.fast import simulate_run  # noqa: E402
 from rtcontrol.scenarios import DuffingScenario  # noqa: E402
 
@@ -81,6 +87,18 @@ def main(argv=None) -> int:
         print(f"| {r['fault']} | {r['w']:.1e} | {100 * r['zeta']:.2f} % | "
               f"{100 * r['held']:.0f} % | {100 * r['sat']:.1f} %"
               f"{'' if r['finite'] else ' (not finite)'} |")
+    h = health_campaign(seeds=range(1, args.seeds + 1))
+    st = h["stuck"]
+    print()
+    print("| health | asked | measured |")
+    print("|---|---|---|")
+    print(f"| frozen sensor: samples to the flag | <= 2 L_max = 600 | {st['delay']} |")
+    print(f"| frozen sensor: force after / before | bounded | {st['force']:.2f} |")
+    print(f"| frozen sensor: largest move of m_f, d_f, c_f | held | {st['moved']:.1e} |")
+    print(f"| hidden force limit: first flag after the amplitude settled | <= 2000 | "
+          f"{h['hidden']:.0f} |")
+    print(f"| false flags outside 1000 samples after a step | <= 1 % | "
+          f"{100 * h['false']:.2f} % |")
     print(f"\n({time.perf_counter() - t0:.0f} s)")
     return 0
 

@@ -187,7 +187,7 @@ def test_tracker_fed_a_faulty_sensor_equals_the_compiled_run():
     tr = rt.Tracker(s, estimator="oe")
     us = [tr.step(y) for y in ref["y"]]  # the recorded faulty y, NaN included
     np.testing.assert_array_equal(us, ref["u"])
-    assert tr.columns[-3:] == ["held", "sat", "lost"]
+    assert tr.columns[-4:] == ["held", "sat", "lost", "fault"]
 
 
 def test_offset_model_recovers_a2_a3_and_the_offset():

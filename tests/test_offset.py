@@ -41,8 +41,8 @@ def test_the_offset_estimate_is_within_its_standard_error(seed, y_offset, y_drif
     such window is no better). A drift it follows with a lag: a window's
     constant is the offset at its middle (Lb / 2 samples ago) and the
     average remembers one window more (Lb), so 1.5 Lb samples of drift (1 %
-    x0 over the run: 9e-6 m, below the full windows' own constant, which the
-    estimates use)."""
+    x0 over the run: 9e-6 m, half the noise's standard deviation: d 0.28 %
+    against 0.21 % without the drift, benchmarks/README.md)."""
     sc = rt.LinearScenario(t_sim=0.036, y_offset=y_offset, y_drift=y_drift)
     r = simulate_run(sc, noise=2e-5, seed=seed, progress=False)
     true = y_offset + y_drift * r.t

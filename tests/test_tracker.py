@@ -87,7 +87,7 @@ def test_tracker_fed_the_plant_reproduces_the_simulated_loop(loop, estimator, sn
     u, y, rows = _drive(tr, sc, noise, 7)
     np.testing.assert_array_equal(u, ref["u"])
     np.testing.assert_array_equal(y, ref["y"])
-    for name in tr.columns[3:-1]:  # xhat ... held
+    for name in (c for c in tr.columns[3:] if c != "lost"):  # xhat ... sat (, fault)
         np.testing.assert_array_equal([r[name] for r in rows], ref[name], err_msg=name)
     assert [r["t"] for r in rows] == list(sc.timepts)
 
@@ -235,7 +235,7 @@ def test_track_pipe_keeps_the_plant_at_resonance_and_answers_the_simulation(
     header, *lines = log.read_text().splitlines()
     assert header.split(",") == ["t", "u", "y", "xhat", "vhat", "m_hat", "d_hat",
                                  "c_hat", "m_f", "d_f", "c_f", "held", "sat",
-                                 "lost"]
+                                 "lost", "fault"]
     table = np.array([[float(v) for v in line.split(",")] for line in lines])
     np.testing.assert_array_equal(table[:, 1], us)  # 17 digits: exact
     if plant == "package":  # the simulation's own plant: the same numbers

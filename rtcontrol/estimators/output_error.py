@@ -112,6 +112,9 @@ RESTART_SPAN, RESTART_SPACING = 3.0, 0.05
 #: ln-parameter per Gauss-Newton step.
 FD_STEP, MAX_STEP = 1e-6, 0.2
 
+#: A noise floor below this share of the window's power is noise-free data.
+NOISE_FREE = 1e-12
+
 #: Samples between two updates of the slow offset estimate, per window sample
 #: of L: every L / 4 samples (its memory is one longest window, Lb samples).
 OFFSET_EVERY = 0.25
@@ -199,19 +202,22 @@ class OESettings:
     noise floor, mode, flags, window length, offset) and the outputs
     `OE_OUTPUTS`.
 
-    The sensor offset (``offset``) lives on its own, slower time scale: each
-    full-window fit eliminates a constant of its own (as in Section 5.1's
-    p0), and every ``L / 4`` samples a trusted full window's offset enters a
+    The sensor offset (``offset``) lives on its own, slower time scale: every
+    ``L / 4`` samples the least-squares constant of a trusted full window
+    (at its fitted parameters, `window_offset`; Section 5.1's p0) enters a
     fading average over one longest window, ``offset_hat``, which the loop
     subtracts from y before gate, observer, safety logic and estimator (its
-    window is re-centred with it). The short post-jump windows of a
-    re-acquisition take ``offset_hat`` as known: a free constant there would
-    correlate with the slow part of a fraction of a period and delay the
-    re-acquisition (docs/faults.md, "Sensor offset"). ``offset_se`` is the
-    standard error of one longest window's offset. A drifting offset it
-    follows 1.5 Lb samples late (a window's constant is the offset at its
-    middle; the average remembers one window more); the full windows'
-    own constant, which the estimates use, does not lag.
+    window is re-centred with it), and every fit takes it as known. Until
+    the first offset is known each window eliminates a constant of its own;
+    at the first a global start on the window follows (with noise, a free
+    constant over the start's short windows also takes some of the force's
+    shape: under a force limit d landed 150 % off), and a free constant in
+    the short windows after a jump would correlate with the slow part of a
+    fraction of a period and delay the re-acquisition several-fold
+    (docs/faults.md, "Faults"). ``offset_se`` is the standard error of one
+    longest window's offset. A drifting offset it follows 1.5 Lb samples
+    late (a window's constant is the offset at its middle; the average
+    remembers one window more).
     """
 
     dt: float
@@ -613,12 +619,13 @@ def _track(mem, y, u, p, out):
     C = nxt[ih + 3 * Lb + 9:ih + 3 * Lb + 18].reshape((3, 3))  # of lt
     reacquiring = 0 < failed < L
     n = n_win if failed == 0 else L
-    # the post-jump windows take the slow offset as known once there is one
+    # every fit takes the slow offset as known once there is one; before, each
+    # window eliminates a constant of its own
     short = p.known if step.offset and mem[12] > 0 else step
     if reacquiring:
         if anchored:
             _, rms, cond, se, _, power, free = _fit(lt_ok, y, u, Lb - L, L, sigma2,
-                                                    True, mu, step, w, True)
+                                                    True, mu, short, w, True)
             if _fits(rms, sigma2, power, tol2):
                 nxt[0:3], nxt[3:6] = lt_ok, lt_ok
                 nxt[6], nxt[7], nxt[8], nxt[9], nxt[10] = sigma2, 0, 1, streak + 1, L
@@ -637,7 +644,7 @@ def _track(mem, y, u, p, out):
             _shift_sensitivity(H, gone)  # no step: the iterate's error stays
             return nxt
     n0 = Lb - n
-    fit_step = short if failed else step  # re-acquiring, or lost
+    fit_step = short
     if failed and restart_due(n if failed < L else failed, n_min, L):
         lt, _ = restart(lt, lt_ok, y, u, n0, n, fit_step, RESTART_SPAN, RESTART_SPACING,
                         w)
@@ -660,8 +667,12 @@ def _track(mem, y, u, p, out):
     if ok:
         lt_ok[:] = lt
         anchored = True
+    first_offset = False
     if step.offset and tracking and ok and int(streak) % p.n_offset == 0:
+        first_offset = nxt[12] == 0
         _offset_update(nxt, lt, y, u, n0, n, step.dt, p.n_offset / Lb, w)
+        # (noise-free the window's fit was exact with its constant: no second start)
+        first_offset = first_offset and nxt[12] > 0 and sigma2 > NOISE_FREE * power
     if reacquiring:
         # the post-jump window grows; at L samples tracking resumes
         failed += 1
@@ -680,6 +691,14 @@ def _track(mem, y, u, p, out):
         failed, n_win = 1, L
     elif streak0 < L // 2:
         failed, n_win = L, L
+    if first_offset:
+        # the first offset is known: fit again from a global start without the
+        # window's own constant (which, over the start's short windows, also
+        # took some of the force's shape: d landed 150 % off under a force limit):
+        # the last short window of a re-acquisition, a global start on L - 1
+        # samples (`restart_due`)
+        failed, n_win = L - 1, L
+        new, lt_ok, anchored, streak = p.lt_nom.copy(), p.lt_nom.copy(), False, 0.0
     if not math.isfinite(new[0] + new[1] + new[2]):
         new = lt_ok.copy()
     nxt[0:3], nxt[3:6] = new, lt_ok

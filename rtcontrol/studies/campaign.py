@@ -4,7 +4,8 @@ the paper's linear scenario at 60 dB (docs/faults.md, "Faults").
 `fault_campaign` runs Table 1 (``t_sim`` 36 ms: steps of m, d, c at 9, 18,
 27 ms) with each fault of `linear_faults` for every estimator and seed and
 reports, per (fault, estimator), the worst over seeds of `fault_metrics`;
-`twomass_fault_campaign` runs the two-mass loop with each of `twomass_faults`.
+`twomass_fault_campaign` runs the two-mass loop with each of `twomass_faults`;
+`health_campaign` measures the health block's flags.
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ import numpy as np
 
 from ..loops.results import relative_error
 
-__all__ = ["FAULT_T_SIM", "fault_campaign", "fault_metrics", "linear_faults",
-           "resonant_force", "twomass_fault_campaign", "twomass_faults",
+__all__ = ["AFTER_STEP", "FAULT_T_SIM", "amplitude_settled", "fault_campaign",
+           "fault_metrics", "frozen_sensor_run", "health_campaign", "linear_faults",
+           "outside_steps", "resonant_force", "twomass_fault_campaign", "twomass_faults",
            "twomass_steady_force"]
 
 #: Run length of the campaign (s): 10 000 samples of Table 1.
@@ -182,3 +184,102 @@ def twomass_fault_campaign(seeds=(1, 2, 3), *, noise: float = 2e-5, scenario=Non
             row["finite"] &= bool(np.all(np.isfinite(r["u1"])) and np.all(np.isfinite(r["u2"])))
         rows.append(row)
     return rows
+
+
+# -- health: a stuck sensor, a hidden force limit, false flags -------------------
+
+#: Samples after a parameter step not counted as false flags (the transient).
+AFTER_STEP = 1000
+
+
+def outside_steps(result, n: int = AFTER_STEP) -> np.ndarray:
+    """True for the samples of a linear run not within `n` after a step."""
+    keep = np.ones(result.t.size, bool)
+    for a, _ in result.segments()[1:]:
+        k = int(np.searchsorted(result.t, a - 1e-12))
+        keep[k:k + n] = False
+    return keep
+
+
+def frozen_sensor_run(scenario, freeze_at: int, n: int, *, noise: float = 2e-5,
+                      seed: int = 1) -> dict:
+    """A `rtcontrol.Tracker` fed the scenario's plant (its own kernels) at
+    `noise`, the sensor repeating its last value from sample `freeze_at` on,
+    for `n` samples. Returns ``delay`` (samples from the freeze to the stuck
+    flag; None if never), ``force`` (max |u| after over before the freeze)
+    and ``moved`` (largest relative change of a used parameter after)."""
+    from ..blocks.plants import PlantSettings
+    from ..loops.tracker import Tracker
+    from ..sampling import oscillator_zoh, zoh_step
+
+    tr = Tracker(scenario)
+    T = scenario.timepts[:n]
+    w = np.random.default_rng(seed).standard_normal(T.size) * noise
+    series = PlantSettings.from_scenario(scenario).true_series(T)
+    x, y = np.array([scenario.x0, scenario.v0]), 0.0
+    u, fault, used = np.empty(T.size), np.empty(T.size), np.empty((T.size, 3))
+    for k in range(T.size):
+        if k < freeze_at:
+            y = x[0] + w[k]
+        u[k] = tr.step(y)
+        row = tr.row
+        fault[k], used[k] = tr.fault, (row["m_f"], row["d_f"], row["c_f"])
+        Phi, Gamma = oscillator_zoh(*(v[k] for v in series), scenario.dt)
+        x = zoh_step(Phi, Gamma, x, u[k])
+    flagged = np.flatnonzero(fault.astype(int) & 1)
+    return {"delay": int(flagged[0] - freeze_at) if flagged.size else None,
+            "force": float(np.max(np.abs(u[freeze_at:])) / np.max(np.abs(u[:freeze_at]))),
+            "moved": float(np.max(np.abs(used[freeze_at:] / used[freeze_at - 1] - 1)))}
+
+
+def amplitude_settled(result, band: float = 0.05, window: int = 100) -> int:
+    """The sample from which the peak |x| per `window` samples stays within
+    `band` of its value at the end of the run."""
+    n = result.t.size // window * window
+    peaks = np.abs(result["x"][:n]).reshape(-1, window).max(axis=1)
+    off = np.flatnonzero(np.abs(peaks / np.median(peaks[-10:]) - 1) > band)
+    return int((off[-1] + 1) * window) if off.size else 0
+
+
+def health_campaign(seeds=range(1, 6), *, noise: float = 2e-5) -> dict:
+    """The health block's figures (`rtcontrol.blocks.health`) on Table 1
+    (``t_sim`` 36 ms) at `noise`, worst over `seeds`:
+
+    - ``stuck``: a sensor frozen 50 samples before the m step (1200) and
+      mid-segment (6000) of `frozen_sensor_run`: the largest delay to the
+      flag, force ratio and move of a used parameter;
+    - ``hidden``: a hidden force limit of 5.2e-3 N on the constant plant:
+      the latest first flag after the amplitude settled (`amplitude_settled`);
+    - ``false``: the largest share of flagged samples outside `AFTER_STEP`
+      after each step, over Table 1, the jump grid at `noise` (at mid-run of
+      the 36 ms run) and noise-free (at 0.5 and 0.25 of a 7.2 ms / 3.6 ms run).
+    """
+    from ..loops.compiled import simulate_run
+    from ..loops.scenarios import JUMP_GRID, LinearScenario
+
+    base = LinearScenario(t_sim=FAULT_T_SIM)
+    stuck = {"delay": 0, "force": 0.0, "moved": 0.0}
+    for seed in seeds:
+        for at in (1200, 6000):
+            r = frozen_sensor_run(base, at, at + 1500, noise=noise, seed=seed)
+            stuck["delay"] = max(stuck["delay"], r["delay"] if r["delay"] is not None
+                                 else math.inf)
+            stuck["force"] = max(stuck["force"], r["force"])
+            stuck["moved"] = max(stuck["moved"], r["moved"])
+    hidden = base.replace(u_hidden_max=5.2e-3, m_step=(1.0, base.m), d_step=(1.0, base.d),
+                          c_step=(1.0, base.c))
+    late = -math.inf
+    for seed in seeds:
+        r = simulate_run(hidden, noise=noise, seed=seed, progress=False)
+        flagged = np.flatnonzero(r["fault"].astype(int) & 4)
+        late = max(late, (flagged[0] if flagged.size else math.inf) - amplitude_settled(r))
+    runs = [(base, noise, seed) for seed in seeds]
+    runs += [(base.with_jump(f, 0.5), noise, seed) for f in JUMP_GRID.values()
+             for seed in seeds]
+    runs += [(LinearScenario(t_sim=t).with_jump(f, at), 0.0, None)
+             for f in JUMP_GRID.values() for at, t in ((0.5, 0.0072), (0.25, 0.0036))]
+    false = 0.0
+    for sc, w, seed in runs:
+        r = simulate_run(sc, noise=w, seed=seed, progress=False)
+        false = max(false, float(np.mean(r["fault"][outside_steps(r)] > 0)))
+    return {"stuck": stuck, "hidden": late, "false": false}
