@@ -21,7 +21,8 @@
   the innovation y - xhat (6 sigma**2 for white noise; the fit's own
   residual also holds the amplitude's wander, which the force limit makes
   large). The flag stands once the chi-square (2 degrees of freedom) has
-  exceeded `DISTORTION_CHI2` for `PERSIST` samples in a row. The fit
+  exceeded `DISTORTION_CHI2` for `PERSIST` samples in a row (tested every
+  `CHECK` samples). The fit
   restarts where Omega moves by more than `RESTART_SHIFT` (a jump
   re-acquired, or a raw estimate that has moved away from it), where d_f
   moves (the excitation's force changes) and while the
@@ -74,6 +75,8 @@ DISTORTION_CHI2 = 25.0
 #: restart before it takes samples, the relative move of Omega that restarts
 #: it, and the samples in a row over the threshold that make a distortion.
 N3, SETTLE, RESTART_SHIFT, PERSIST = 1000, 1.0, 5e-3, 100
+#: Samples between two tests of the harmonic (each solves the 5 x 5 fit).
+CHECK = 25
 
 # state layout: the fading mean square of y, the share of samples at the
 # force bound, the flags, Omega of the fit, samples since its restart, the
@@ -92,14 +95,6 @@ def health_output(xh, stuck: float) -> float:
     """The ``fault`` bits at this sample: the gate's `stuck` (1) and the
     standing collapse (2) and distortion (4) of the state."""
     return (1.0 if stuck > 0.5 else 0.0) + xh[_FLAGS]
-
-
-@jit
-def _basis(theta: float, out) -> None:
-    c, s = math.cos(theta), math.sin(theta)
-    out[0], out[1] = c, s
-    out[2], out[3] = c * (4.0 * c * c - 3.0), s * (3.0 - 4.0 * s * s)
-    out[4] = 1.0
 
 
 @jit
@@ -207,14 +202,17 @@ def health_update(xh, y: float, u: float, xhat: float, vhat: float, m_f: float,
             xh[_D2] = lam * xh[_D2] + (1.0 - lam) * d2 * d2
         xh[_E2], xh[_E1] = xh[_E1], e
         if xh[_N] >= SETTLE * N3:  # the transient of a restart has passed
-            phi = np.empty(_NB)
-            _basis(math.atan2(-vhat / omega, xhat), phi)
-            k = _G
-            for i in range(_NB):
-                for j in range(i + 1):
-                    xh[k] = lam * xh[k] + phi[i] * phi[j]
-                    k += 1
-                xh[_B + i] = lam * xh[_B + i] + phi[i] * y
+            q = -vhat / omega
+            r = math.sqrt(xhat * xhat + q * q)
+            if r > 0:  # cos, sin of the phase atan2(q, xhat), and of three times it
+                c, sn = xhat / r, q / r
+                phi = (c, sn, c * (4.0 * c * c - 3.0), sn * (3.0 - 4.0 * sn * sn), 1.0)
+                k = _G
+                for i in range(_NB):
+                    for j in range(i + 1):
+                        xh[k] = lam * xh[k] + phi[i] * phi[j]
+                        k += 1
+                    xh[_B + i] = lam * xh[_B + i] + phi[i] * y
         xh[_N] += 1.0
     flags = 0.0
     if math.sqrt(2.0 * max(xh[_P2], 0.0)) < COLLAPSE * x0 and xh[_SAT] < 0.5:
@@ -223,11 +221,13 @@ def health_update(xh, y: float, u: float, xhat: float, vhat: float, m_f: float,
     if 0 < xh[_BAD] < 2 * n:  # no raw estimate explains the window (a jump?): wait
         flags += 4.0 if xh[_FLAGS] >= 4.0 else 0.0
     else:
-        if xh[_N] >= (SETTLE + 1.0) * N3 and _third_harmonic_chi2(xh, (FLOOR * x0) ** 2) > \
-                DISTORTION_CHI2:
-            xh[_OVER] += 1.0
-        else:
+        if xh[_N] < (SETTLE + 1.0) * N3:
             xh[_OVER] = 0.0
+        elif int(xh[_N]) % CHECK == 0:  # the test every CHECK samples
+            if _third_harmonic_chi2(xh, (FLOOR * x0) ** 2) > DISTORTION_CHI2:
+                xh[_OVER] += CHECK
+            else:
+                xh[_OVER] = 0.0
         if xh[_OVER] >= PERSIST:
             flags += 4.0
     xh[_FLAGS] = flags
