@@ -39,6 +39,8 @@ Public names, by module:
 - campaign: `fault_campaign` (each sensor and actuator fault alone)
 - bounds: `crlb`, `crlb_window` (Cramér–Rao bounds of omega_0 and d)
 - gate: `gated` (a block reading the innovation gate's ``y_used``, ``ok``)
+- health: `held_on_fault` (the safety logic holding while the health block's
+  ``fault`` stands)
 - tuning: `observer_error_system`, `observer_filter`, `mismatch_system`,
   `observer_poles`, `pole_sweep`, `velocity_noise_gain`
 - analysis: `TrackingResult` and the metrics
@@ -61,6 +63,7 @@ _EXPORTS = {
     "ekf_estimator": "blocks.ekf",
     "compare": "studies.comparison", "sweep": "studies.sweeps", "random_points": "studies.sweeps",
     "autotune": "studies.autotune", "fault_campaign": "studies.campaign", "gated": "blocks.gate",
+    "held_on_fault": "blocks.health",
     "crlb": "design.bounds", "crlb_window": "design.bounds",
     "controller": "blocks.controllers", "duffing_controller": "blocks.controllers",
     "duffing_excitation": "blocks.controllers", "matching_excitation": "blocks.controllers",
@@ -115,7 +118,7 @@ __all__ = [
     "duffing_controller", "duffing_excitation", "duffing_initial_state",
     "crlb", "crlb_window", "declare_initial_state", "duffing_loop", "duffing_model", "duffing_offset_model",
     "ekf_estimator",
-    "energy_residual", "fault_campaign", "gated",
+    "energy_residual", "fault_campaign", "gated", "held_on_fault",
     "estimate_linear", "estimate_modulating", "estimate_output_error",
     "high_gain_observer", "initial_state",
     "linear_initial_state", "linear_loop", "linear_model", "loop_parts", "luenberger_gain",

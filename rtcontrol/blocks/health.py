@@ -291,7 +291,9 @@ class HealthSettings:
         import control as ct
 
         args = self.args()
-        out, upd = interpreted(health_output), interpreted(health_update)
+        # the update compiled where numba is (its loops cost ~30 us per sample
+        # interpreted, a call ~1 us); the output is one addition
+        out, upd = interpreted(health_output), health_update
 
         def updfcn(t, x, u, params):
             xn = np.array(x, float)
