@@ -157,3 +157,39 @@ def test_estimate_marks_the_windows_of_a_frozen_sensor_not_valid(tmp_path):
     first = a + n_suspect - 2  # the sample that makes the run n_suspect long
     assert np.all(est["valid"][first:b + W - 1] == 0)
     assert np.any(est["valid"][b + W:] == 1) and np.any(est["valid"][W:a] == 1)
+
+
+def test_the_harmonic_test_equals_a_weighted_least_squares_fit():
+    """The distortion's chi-square from the state's Cholesky form against
+    numpy's weighted least squares over the same samples (the fit's
+    exponential weights, the harmonic's covariance block inverted): equal to
+    rounding (1e-9 relative: normal equations of ~1e3 weighted samples)."""
+    from rtcontrol.blocks.health import _D2, N3, SETTLE, _third_harmonic_chi2
+
+    sc = rt.LinearScenario()
+    hs = HealthSettings.from_scenario(sc)
+    x = hs.initial_state()
+    w, dt, a = math.sqrt(sc.c / sc.m), sc.dt, sc.x0
+    rng = np.random.default_rng(3)
+    n = int((SETTLE + 1.5) * N3)
+    k = np.arange(n)
+    th = w * dt * k
+    y = a * np.cos(th) + 6e-6 * np.cos(3 * th + 0.4) + SIGMA * rng.standard_normal(n)
+    for j in range(n):
+        health_update(x, y[j], 0.0, a * math.cos(th[j]), -a * w * math.sin(th[j]), sc.m,
+                      sc.d, sc.c, sc.m, sc.c, 1.0, *hs.args())
+    start = int(SETTLE * N3)  # the fit takes samples from here on
+    lam = 1.0 - 1.0 / N3
+    wts = lam ** (n - 1 - k[start:])
+    ph = th[start:]
+    A = np.column_stack([np.cos(ph), np.sin(ph), np.ones(ph.size), np.cos(3 * ph),
+                         np.sin(3 * ph)])
+    G = A.T @ (A * wts[:, None])
+    coef = np.linalg.solve(G, A.T @ (wts * y[start:]))
+    V = np.linalg.inv(G)[3:, 3:]
+    sigma2 = x[_D2] / 6.0  # the state's noise variance (its second differences)
+    ref = coef[3:] @ np.linalg.solve(V, coef[3:]) * (2.0 - 1.0 / N3) / sigma2
+    got = _third_harmonic_chi2(x, 0.0)
+    np.testing.assert_allclose(got, ref, rtol=1e-9)
+    assert got > 25  # 6e-6 against 2e-5 noise over ~1e3 weighted samples: ~50
+    assert sigma2 == pytest.approx(SIGMA ** 2, rel=0.1)  # 6 sigma**2 in expectation

@@ -45,6 +45,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import interpreted, jit
+from ..estimators._window_fit import _cholesky, _forward
 from ..initial import declare_initial_state, declared_initial_state
 
 __all__ = ["COLLAPSE", "DISTORTION_CHI2", "FAULTS", "HealthPlan", "HealthSettings",
@@ -87,7 +88,7 @@ _P2, _SAT, _FLAGS, _OMEGA, _N, _E1, _E2, _D2, _OVER, _BAD, _P2S, _DREF, _G, _B =
     range(14)
 _B = _G + 15
 N_STATE = _B + 5
-_NB = 5  # cos, sin of the fundamental and the third harmonic, 1
+_NB = 5  # cos, sin of the fundamental, 1, cos, sin of the third harmonic
 
 
 @jit
@@ -101,54 +102,28 @@ def health_output(xh, stuck: float) -> float:
 def _third_harmonic_chi2(xh, floor2: float) -> float:
     """Chi-square of the fit's third harmonic against its covariance (0
     where the normal equations are not positive definite); the noise
-    variance at least `floor2` (noise-free runs)."""
+    variance at least `floor2` (noise-free runs).
+
+    With the harmonic's columns last, the Cholesky factor L of the normal
+    equations G gives it at once: the fit's explained sum of squares is
+    |L^-1 b|**2 and the fit without the harmonic explains the leading
+    entries' part, so the harmonic's chi-square (its coefficients against
+    their covariance block) is the last two entries' squares over the noise.
+    """
     G = np.zeros((_NB, _NB))
     k = _G
     for i in range(_NB):
         for j in range(i + 1):
             G[i, j] = G[j, i] = xh[k]
             k += 1
-    b = xh[_B:_B + _NB]
-    L = np.zeros((_NB, _NB))
-    for i in range(_NB):  # Cholesky
-        for j in range(i + 1):
-            acc = G[i, j]
-            for m in range(j):
-                acc -= L[i, m] * L[j, m]
-            if i == j:
-                if not acc > 1e-12 * G[i, i]:
-                    return 0.0
-                L[i, i] = math.sqrt(acc)
-            else:
-                L[i, j] = acc / L[j, j]
-    # solve G theta = b and the inverse's 2 x 2 block of the third harmonic
-    Ginv = np.zeros((_NB, _NB))
-    for col in range(_NB):
-        z = np.zeros(_NB)
-        for i in range(_NB):
-            acc = 1.0 if i == col else 0.0
-            for m in range(i):
-                acc -= L[i, m] * z[m]
-            z[i] = acc / L[i, i]
-        for i in range(_NB - 1, -1, -1):
-            acc = z[i]
-            for m in range(i + 1, _NB):
-                acc -= L[m, i] * Ginv[m, col]
-            Ginv[i, col] = acc / L[i, i]
-    coef = Ginv @ b
-    n_eff = G[4, 4]  # the sum of the weights
+    n_eff = G[2, 2]  # the sum of the weights (the constant's column)
     sigma2 = max(xh[_D2] / 6.0, floor2)  # white: E (second difference)**2 = 6 sigma**2
-    if not (n_eff > _NB and sigma2 > 0):
+    L, ok = _cholesky(G)
+    if not (ok and n_eff > _NB):
         return 0.0
+    z = _forward(L, xh[_B:_B + _NB].reshape((_NB, 1)))
     # exponential weights: cov = sigma2 G^-1 (sum w**2 x x^T) G^-1 ~ sigma2 G^-1 / (2 - a)
-    a = 1.0 / N3
-    V00, V01, V11 = Ginv[2, 2], Ginv[2, 3], Ginv[3, 3]
-    det = V00 * V11 - V01 * V01
-    if not det > 0:
-        return 0.0
-    a3, b3 = coef[2], coef[3]
-    q = (V11 * a3 * a3 - 2.0 * V01 * a3 * b3 + V00 * b3 * b3) / det
-    return q * (2.0 - a) / sigma2
+    return (z[3, 0] ** 2 + z[4, 0] ** 2) * (2.0 - 1.0 / N3) / sigma2
 
 
 class HealthPlan(NamedTuple):
@@ -206,7 +181,7 @@ def health_update(xh, y: float, u: float, xhat: float, vhat: float, m_f: float,
             r = math.sqrt(xhat * xhat + q * q)
             if r > 0:  # cos, sin of the phase atan2(q, xhat), and of three times it
                 c, sn = xhat / r, q / r
-                phi = (c, sn, c * (4.0 * c * c - 3.0), sn * (3.0 - 4.0 * sn * sn), 1.0)
+                phi = (c, sn, 1.0, c * (4.0 * c * c - 3.0), sn * (3.0 - 4.0 * sn * sn))
                 k = _G
                 for i in range(_NB):
                     for j in range(i + 1):
