@@ -39,8 +39,7 @@ from .._jit import interpreted, jit
 from ..initial import declare_initial_state, declared_initial_state
 
 __all__ = ["GATE_FLOOR", "GateSettings", "frozen_windows", "gate_fit", "gate_output",
-           "gate_stuck",
-           "gate_update", "gated", "stuck_run"]
+           "gate_stuck", "gate_update", "gated", "stuck_run", "suspect_run"]
 
 #: Floor of the tracked innovation RMS, relative to the amplitude.
 GATE_FLOOR = 1e-6
@@ -50,6 +49,12 @@ GATE_FLOOR = 1e-6
 #: for that long only below ~2 steps of amplitude); one of `STUCK_WINDOWS`
 #: windows is a stuck sensor (``stuck``: the loop's fault bit 1).
 SUSPECT_MIN, SUSPECT_DIVISOR, STUCK_WINDOWS = 10, 10, 2
+
+
+def suspect_run(window: int) -> int:
+    """The run of equal samples the gate stops using, for a loop whose
+    longest window is `window` samples."""
+    return max(SUSPECT_MIN, int(window) // SUSPECT_DIVISOR)
 #: Largest innovation ever used, in amplitudes (a jump that lowers omega_0
 #: raises the amplitude to at most ~1.4 x0, docs/linear.md, "Jumps").
 GATE_SPAN = 4.0
@@ -117,18 +122,16 @@ def gate_stuck(xg, y: float, lost: bool, q: float, n_stuck: int) -> float:
 def frozen_windows(y, window: int, q: float = 0.0) -> np.ndarray:
     """Offline, the gate's stuck test on a record: True for each row whose
     window (its last `window` samples) holds a sample the gate would not use
-    (in a run of `SUSPECT_MIN` or ``window // SUSPECT_DIVISOR`` equal samples,
-    within `q`)."""
+    (in a run of `suspect_run` equal samples, within `q`: `stuck_run`)."""
     y = np.asarray(y, float)
-    n_suspect = max(SUSPECT_MIN, int(window) // SUSPECT_DIVISOR)
-    equal = np.zeros(y.size, bool)
-    equal[1:] = np.abs(np.diff(y)) <= q
-    run = np.zeros(y.size, int)
-    for k in range(1, y.size):
-        run[k] = run[k - 1] + 1 if equal[k] else 0
-    frozen = run + 1 >= n_suspect
-    reach = np.convolve(frozen.astype(float), np.ones(int(window)))[:y.size]
-    return reach > 0
+    n_suspect, run = suspect_run(window), interpreted(stuck_run)
+    xg, frozen = np.zeros(4), np.zeros(y.size)
+    for k in range(y.size):  # the gate's own count, sample by sample
+        n = run(xg, y[k], q)
+        frozen[k] = n >= n_suspect
+        if math.isfinite(y[k]):
+            xg[2], xg[3] = y[k], n
+    return np.convolve(frozen, np.ones(int(window)))[:y.size] > 0
 
 
 @jit
@@ -184,7 +187,7 @@ class GateSettings:
                    1.0 / int(s.N_gate), (GATE_FLOOR * a) ** 2, 0.01 * a, bool(mask),
                    tuple(s.channels), tuple(s.predictions), (),
                    float(SensorSettings.from_scenario(s).step),
-                   max(SUSPECT_MIN, window // SUSPECT_DIVISOR), STUCK_WINDOWS * window)
+                   suspect_run(window), STUCK_WINDOWS * window)
 
     @classmethod
     def masking(cls, s) -> "GateSettings":
