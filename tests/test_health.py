@@ -11,55 +11,29 @@ import pytest
 import rtcontrol as rt
 from rtcontrol.blocks.gate import GateSettings
 from rtcontrol.blocks.health import COLLAPSE, HealthSettings, health_output, health_update
-from rtcontrol.blocks.plants import PlantSettings
-from rtcontrol.campaign import amplitude_settled, outside_steps
+from rtcontrol.campaign import amplitude_settled, frozen_sensor_run, outside_steps
 from rtcontrol.fast import simulate_run
-from rtcontrol.sampling import oscillator_zoh, zoh_step
 
 SIGMA = 2e-5  # 60 dB below x0
 T1 = rt.LinearScenario(t_sim=0.036)
 
 
-def _drive(tracker, sc, freeze_at=None, n=None, seed=1):
-    """Feed `tracker` the scenario's plant at 60 dB; from sample `freeze_at`
-    on the sensor repeats its last value. Returns (u, rows)."""
-    T = sc.timepts if n is None else sc.timepts[:n]
-    w = np.random.default_rng(seed).standard_normal(T.size) * SIGMA
-    series = PlantSettings.from_scenario(sc).true_series(T)
-    x, us, rows, y = np.array([sc.x0, sc.v0]), [], [], 0.0
-    for k in range(T.size):
-        if freeze_at is None or k < freeze_at:
-            y = x[0] + w[k]
-        us.append(tracker.step(y))
-        rows.append(tracker.row)
-        Phi, Gamma = oscillator_zoh(*(v[k] for v in series), sc.dt)
-        x = zoh_step(Phi, Gamma, x, us[-1])
-    return np.array(us), rows
-
-
 @pytest.mark.parametrize("freeze_at", [1200, 3700])  # 50 samples before a step of m / c
 def test_a_frozen_sensor_is_flagged_within_two_windows_and_the_estimates_held(freeze_at):
-    """y frozen at its last value: the gate stops using it after a tenth of a
-    window (the run of equal samples a live sensor never gives at this
-    amplitude), flags it stuck at two longest windows (2 L_max samples); the
-    used parameters stay where they were (within 1e-3: nothing enters the
-    fits), the force stays within 1.5x its pre-fault peak (the observer
-    predicts the plant it knows; the plant steps while the sensor is frozen:
-    measured 1.00x and 1.07x)."""
+    """y frozen at its last value (a Tracker fed the plant, `frozen_sensor_run`):
+    the gate stops using it after a tenth of a window (the run of equal
+    samples a live sensor never gives at this amplitude), flags it stuck at
+    two longest windows (2 L_max samples) and the flag stands; the used
+    parameters stay where they were (within 1e-3: nothing enters the fits;
+    the low-pass settles what it had), the force within 1.5x its pre-fault
+    peak (the observer predicts the plant it knows; the plant steps while
+    the sensor is frozen: measured 1.00x and 1.07x)."""
     sc = rt.LinearScenario(t_sim=0.018)
-    tr = rt.Tracker(sc)
-    u, rows = _drive(tr, sc, freeze_at=freeze_at, n=freeze_at + 1500)
-    fault = np.array([r["fault"] for r in rows]).astype(int)
-    flagged = np.flatnonzero(fault & 1)
-    two_windows = 2 * sc.oe_window
-    assert flagged.size and flagged[0] - freeze_at < two_windows
-    assert np.all(fault[flagged[0]:] & 1)  # it stands while y stays frozen
-    assert not np.any(fault[:freeze_at] & 1)
-    before = rows[freeze_at - 1]
-    for q in ("m_f", "d_f", "c_f"):
-        held = np.array([r[q] for r in rows[freeze_at:]])
-        np.testing.assert_allclose(held, before[q], rtol=1e-3, err_msg=q)
-    assert np.max(np.abs(u[freeze_at:])) <= 1.5 * np.max(np.abs(u[:freeze_at]))
+    r = frozen_sensor_run(sc, freeze_at, freeze_at + 1500, noise=SIGMA, seed=1)
+    assert r["delay"] is not None and r["delay"] < 2 * sc.oe_window
+    assert r["standing"] and not r["early"]
+    assert r["moved"] <= 1e-3
+    assert r["force"] <= 1.5
 
 
 def test_the_stuck_test_counts_equal_samples_within_the_adc_step():

@@ -206,8 +206,10 @@ def frozen_sensor_run(scenario, freeze_at: int, n: int, *, noise: float = 2e-5,
     """A `rtcontrol.Tracker` fed the scenario's plant (its own kernels) at
     `noise`, the sensor repeating its last value from sample `freeze_at` on,
     for `n` samples. Returns ``delay`` (samples from the freeze to the stuck
-    flag; None if never), ``force`` (max |u| after over before the freeze)
-    and ``moved`` (largest relative change of a used parameter after)."""
+    flag; None if never), ``standing`` (the flag holds from there to the
+    end), ``early`` (a stuck flag before the freeze), ``force`` (max |u|
+    after over before the freeze) and ``moved`` (largest relative change of
+    a used parameter after)."""
     from ..blocks.plants import PlantSettings
     from ..loops.tracker import Tracker
     from ..sampling import oscillator_zoh, zoh_step
@@ -228,6 +230,8 @@ def frozen_sensor_run(scenario, freeze_at: int, n: int, *, noise: float = 2e-5,
         x = zoh_step(Phi, Gamma, x, u[k])
     flagged = np.flatnonzero(fault.astype(int) & 1)
     return {"delay": int(flagged[0] - freeze_at) if flagged.size else None,
+            "standing": bool(flagged.size and flagged.size == T.size - flagged[0]),
+            "early": bool(flagged.size and flagged[0] < freeze_at),
             "force": float(np.max(np.abs(u[freeze_at:])) / np.max(np.abs(u[:freeze_at]))),
             "moved": float(np.max(np.abs(used[freeze_at:] / used[freeze_at - 1] - 1)))}
 
