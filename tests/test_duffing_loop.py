@@ -40,7 +40,9 @@ def test_loop_wiring():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         loop = duffing_loop()
-    assert loop.output_labels == DUFFING_SIGNALS and loop.dt == 0.042
+    # the estimator's slow sensor offset after the loop's signals (offset=1)
+    assert loop.output_labels == DUFFING_SIGNALS + ["offset_hat", "offset_se"]
+    assert loop.dt == 0.042
 
 
 def test_table_2_timing():
@@ -152,9 +154,9 @@ def test_the_window_chi_square_separates_a_step_from_the_noise():
     from rtcontrol.loops.assembly import loop_parts
 
     sc = DuffingScenario()
-    p = loop_parts(sc).settings["estimator"].args()[0]
+    p = loop_parts(sc).settings["estimator"].args()[0].known  # eq. (6), offset known
     res = simulate_duffing(sc, noise=1e-3, seed=3)
-    y, u, t = res["y"], res["u"], res.t
+    y, u, t = res["y"] - res["offset_hat"], res["u"], res.t  # as the estimator read it
     L = p.M + p.N_rts
 
     def chi2(t_end):

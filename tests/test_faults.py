@@ -199,13 +199,14 @@ def test_offset_model_recovers_a2_a3_and_the_offset():
                                rtol=1e-13)
 
 
-def test_duffing_offset_noise_free_meets_the_issue():
-    """y_offset = 0.01 noise-free with offset=1: a2 within 2 %, a3 within 1 %
-    in steady state (measured 3e-5 and 0.42 %; without the offset model a2 is
-    201 % off)."""
-    r = rt.simulate_run(rt.DuffingScenario(y_offset=0.01, offset=1))
+def test_duffing_offset_noise_free_costs_nothing():
+    """y_offset = 0.01 noise-free with the defaults (the slow offset): steady
+    a2, a3 within 1e-4 (the offset-free loop's criterion; measured 1e-6 and
+    8e-7); with offset=0 no estimate is ever trusted."""
+    r = rt.simulate_run(rt.DuffingScenario(y_offset=0.01))
     for err in r.steady_state_errors(r.scenario.steady_window, "_f"):
-        assert err["a2"] <= 0.02 and err["a3"] <= 0.01
+        assert err["a2"] <= 1e-4 and err["a3"] <= 1e-4
+    assert abs(r["offset_hat"][-1] - 0.01) <= 1e-6
 
 
 @pytest.mark.parametrize("value, message", [

@@ -29,13 +29,8 @@ from rtcontrol.estimators.modulating import (
     modulating_fit,
     modulating_plan,
     noise_variance,
-    offset_a2_gradient,
 )
-from rtcontrol.models import (
-    duffing_model,
-    duffing_offset_model,
-    duffing_offset_physical,
-)
+from rtcontrol.models import duffing_model, duffing_offset_model
 
 SCEN = rt.DuffingScenario.table_2(se=1)  # D=0.1, eps=0.01, a2=1, a3=1.5, dt=0.042, x0=1; SEs online
 DT, N, K = SCEN.dt, 600, 500  # K: the sample the Monte Carlo looks at
@@ -93,41 +88,6 @@ def test_reported_se_matches_the_monte_carlo_spread(trajectory, options):
                                atol=5 * est.std(axis=0).max() / np.sqrt(N_SEEDS))
 
 
-def _offset_tail(theta, cond, cov):
-    """State tail of the offset estimator (`sliding_step` layout) from a
-    batch fit: sigma2, cov, (k1, b2, a3, p0, cond, valid, 4 x se)."""
-    return np.concatenate([[0.0], cov.ravel(), theta, [cond, 1.0],
-                           np.sqrt(np.diag(cov))])
-
-
-def test_offset_se_by_the_delta_method_matches_monte_carlo(trajectory):
-    # sensor offset o: y = x + o; duffing_offset_model's (k1, b2, a3, p0) are
-    # converted to (a2, a3) by duffing_estimates, a2_se by the delta method.
-    # n_w = 4: with Table 2's two weighting functions the four unknowns are
-    # nearly collinear on a one-tone trajectory (cond 1.3e5, MC spread of a3
-    # ~80x the value: no first-order statement holds there); with four,
-    # cond 18. Measured ratios 1.07 (a2), 1.05 (a3): the same band.
-    u, y = trajectory
-    plan = modulating_plan(duffing_offset_model(SCEN.D, SCEN.eps), DT, n_w=4)
-    est, se = _monte_carlo(plan, y + 0.05, u, lambda th, c, cov: duffing_estimates(
-        _offset_tail(th, c, cov), True, SCEN.eps))
-    ratio = se.mean(axis=0) / est.std(axis=0, ddof=1)
-    assert np.all((ratio > BAND[0]) & (ratio < BAND[1])), ratio
-
-
-def test_offset_gradient_is_the_derivative_of_the_conversion():
-    b2, a3, p0, eps = 0.85, 1.5, -0.05, 0.01
-    a2, _, o = duffing_offset_physical(b2, a3, p0, eps)
-    g = offset_a2_gradient(b2, a3, o, eps)
-    h = 1e-6  # central differences of a smooth map: error ~ h**2, rounding 1e-10
-    fd = []
-    for dz in np.eye(3) * h:
-        hi = duffing_offset_physical(b2 + dz[0], a3 + dz[1], p0 + dz[2], eps)[0]
-        lo = duffing_offset_physical(b2 - dz[0], a3 - dz[1], p0 - dz[2], eps)[0]
-        fd.append((hi - lo) / (2 * h))
-    np.testing.assert_allclose(g, fd, rtol=1e-7, atol=1e-9)
-
-
 @pytest.mark.parametrize("offset, n_w", [(False, 2), (True, 4)],
                          ids=["duffing", "offset"])
 def test_sliding_se_equals_the_batch_se(trajectory, offset, n_w):
@@ -153,34 +113,27 @@ def test_sliding_se_equals_the_batch_se(trajectory, offset, n_w):
 
 
 def test_duffing_estimates_reads_the_sliding_state(trajectory):
-    # the fast engine's conversion of the kernel state: equals the batch fit
-    # plus the same conversion (rtol as in test_sliding_se_equals_the_batch_se)
+    # the fast engine's reading of the kernel state: the last six entries, as
+    # the batch fit gives them (rtol as in test_sliding_se_equals_the_batch_se)
     u, y = trajectory
-    yn = y + 0.05 + SIGMA * np.random.default_rng(6).standard_normal(N)
-    s = dataclasses.replace(ModulatingSettings.from_scenario(SCEN), offset=True,
-                            n_w=4)
-    x = s.initial_state()
-    np.testing.assert_array_equal(duffing_estimates(x, True, s.eps)[4:], SE_UNBOUNDED)
-    for k in range(K + 1):
-        x = rt.estimators._sliding.sliding_update(x, yn[k], u[k], *s.args())
-    out = duffing_estimates(x, *s.output_args())
-    assert out.shape == (6,) and out[3] == 1.0
-    plan = modulating_plan(s.model, DT, n_w=4)
-    L = plan.window
-    theta, cond, cov = modulating_fit(yn[K - L + 1:K + 1], u[K - L + 1:K + 1], plan)
-    ref = duffing_estimates(_offset_tail(theta, cond, cov), True, s.eps)
-    np.testing.assert_allclose(out[[0, 1, 4, 5]], ref[[0, 1, 4, 5]], rtol=1e-7)
-    # without offset: the last six entries of the state, as they are
+    yn = y + SIGMA * np.random.default_rng(6).standard_normal(N)
     s2 = ModulatingSettings.from_scenario(SCEN)
     x2 = s2.initial_state()
+    np.testing.assert_array_equal(duffing_estimates(x2, False)[4:], SE_UNBOUNDED)
     for k in range(K + 1):
         x2 = rt.estimators._sliding.sliding_update(x2, yn[k], u[k], *s2.args())
-    out2 = duffing_estimates(x2, False, s2.eps)
+    out2 = duffing_estimates(x2, *s2.output_args())
+    assert out2.shape == (6,) and out2[3] == 1.0
     plan2 = modulating_plan(s2.model, DT)
     L2 = plan2.window
     theta2, _, cov2 = modulating_fit(yn[K - L2 + 1:K + 1], u[K - L2 + 1:K + 1], plan2)
     np.testing.assert_allclose(out2[:2], theta2, rtol=1e-7)
     np.testing.assert_allclose(out2[4:], np.sqrt(np.diag(cov2)), rtol=1e-7)
+    # with the slow offset: its eight outputs, the last entries of its state
+    s = dataclasses.replace(s2, offset=True)
+    x = s.initial_state()
+    x[-8:] = np.arange(8.0)
+    np.testing.assert_array_equal(duffing_estimates(x, *s.output_args()), np.arange(8.0))
 
 
 def test_noise_free_data_give_a_small_se(trajectory):
@@ -237,9 +190,8 @@ def test_compiled_and_numpy_se_sums_agree():
                                rtol=1e-12)
 
 
-@pytest.mark.parametrize("offset", [False, True], ids=["duffing", "offset"])
-def test_output_layout(offset):
-    s = dataclasses.replace(ModulatingSettings.from_scenario(SCEN), offset=offset)
+def test_output_layout():
+    s = ModulatingSettings.from_scenario(SCEN)
     names = ["a2_hat", "a3_hat", "cond", "valid", "a2_se", "a3_se"]
     assert s.block().output_labels == names
     n_p = len(s.model.unknowns)
@@ -252,5 +204,10 @@ def test_output_layout(offset):
                                      + [f"{p}_se" for p in s.model.unknowns])
     x0 = s.initial_state()
     np.testing.assert_array_equal(x0[-n_p:], SE_UNBOUNDED)
+    # with the slow offset: the same six, then offset_hat, offset_se
+    so = dataclasses.replace(s, offset=True)
+    assert so.block().output_labels == [*names, "offset_hat", "offset_se"]
+    assert so.state_labels()[-8:] == so.output_labels() == so.block().output_labels
+    assert len(so.state_labels()) == so.state_size == so.initial_state().size
     est = modulating_estimator(DT, duffing_model(), weights="smooth", n_w=5)
     assert est.output_labels == names

@@ -68,8 +68,18 @@ from .._validation import (
     check_record,
     check_samples,
 )
-from ..models import Model, duffing_model, duffing_offset_model, duffing_offset_physical
+from ..models import Model, duffing_model
 from ._fading import scaled_svd, weighted_lstsq
+from . import _offset_fit
+from ._offset_fit import (
+    OFFSET_EVERY,
+    OFFSET_OUTPUTS,
+    OffsetFitPlan,
+    offset_fit_initial_state,
+    offset_fit_state_labels,
+    offset_fit_step,
+    with_ramp,
+)
 from ._se import SE_UNBOUNDED, bounded_se
 from ._sliding import (
     noise_variance,
@@ -689,7 +699,9 @@ def _sliding(plan, model, dt, quadrature, se: bool = True):
 class ModulatingSettings:
     """Settings of `modulating_estimator` (Section 4.2) for the Duffing model
     with known D, eps; the sliding kernel (`args`) needs cosine weights and
-    plain least squares."""
+    plain least squares; with `offset` the window fit with a slow sensor
+    offset (`rtcontrol.estimators._offset_fit`) runs instead, for every
+    family."""
 
     dt: float
     D: float
@@ -703,6 +715,7 @@ class ModulatingSettings:
     solver: str
     offset: bool = False
     se: bool = True
+    corrected: bool = False
 
     @classmethod
     def from_scenario(cls, s) -> "ModulatingSettings":
@@ -711,14 +724,12 @@ class ModulatingSettings:
 
     @property
     def model(self) -> Model:
-        """Eq. (6), or with `offset` its offset-aware form."""
-        if self.offset:
-            return duffing_offset_model(self.D, self.eps)
+        """Eq. (6), the model whose a2, a3 the block reports."""
         return duffing_model(self.D, self.eps)
 
     def output_args(self) -> tuple:
         """Arguments of `duffing_estimates` after the state."""
-        return (bool(self.offset), float(self.eps))
+        return (bool(self.offset),)
 
     def _options(self) -> dict:
         return {"M": self.M, "N_rts": self.N_rts, "r": self.r, "n_w": self.n_w,
@@ -738,21 +749,34 @@ class ModulatingSettings:
         """The `WindowFitPlan` of the window fit (every other family and solver)."""
         return _check_rows(modulating_plan(self.model, self.dt, **self._options())).kernel
 
+    @functools.cached_property
+    def offset_plan(self) -> OffsetFitPlan:
+        """The `OffsetFitPlan` of the window fit with a slow sensor offset: eq.
+        (6) with the offset known, and with a constant of each window's own."""
+        free = _check_rows(modulating_plan(duffing_model(self.D, self.eps, offset=True),
+                                           self.dt, **self._options())).kernel
+        every = max(1, int(OFFSET_EVERY * self.M))
+        rate = every / (_offset_fit.OFFSET_MEMORY * (self.M + self.N_rts))
+        return OffsetFitPlan(self.window, with_ramp(free, self.dt), every, rate,
+                             rate / _offset_fit.DRIFT_MEMORY, float(self.dt), bool(self.corrected))
+
     @property
     def plan(self):
-        """The kernel plan the block runs: `sliding`, or `window`."""
+        """The kernel plan the block runs: `offset_plan`, `sliding`, or `window`."""
+        if self.offset:
+            return self.offset_plan
         return self.sliding if self.sliding_kernel else self.window
 
     def args(self) -> tuple:
         """Arguments of the update kernel after (x, y, u): its plan
-        (`sliding_step` or `window_fit_step`, in place)."""
+        (`offset_fit_step`, `sliding_step` or `window_fit_step`, in place)."""
         return (self.plan,)
 
     @property
     def sliding_kernel(self) -> bool:
         """Whether the block runs the sliding kernel (cosine weights, plain
-        least squares), else a solve of the window per sample."""
-        return (self.weights, self.solver) == ("cosine", "ls")
+        least squares, no offset), else a solve of the window per sample."""
+        return (self.weights, self.solver) == ("cosine", "ls") and not self.offset
 
     @property
     def state_size(self) -> int:
@@ -761,28 +785,34 @@ class ModulatingSettings:
     @property
     def n_outputs(self) -> int:
         """Outputs (theta..., cond, valid, theta_se...) of the model's
-        unknowns: the last entries of the state (`sliding_step`,
-        `window_fit_step`)."""
-        return 2 * len(self.model.unknowns) + 2
+        unknowns, with `offset` also offset_hat, offset_se: the last entries
+        of the state (`sliding_step`, `window_fit_step`, `offset_fit_step`)."""
+        return len(self.output_labels())
 
     def input_labels(self) -> list:
         """The sensed y and the force u."""
         return ["y", "u"]
 
     def output_labels(self) -> list:
-        """a2_hat, a3_hat, cond, valid, a2_se, a3_se (with `offset` too: the
-        block converts its coefficients, `duffing_estimates`)."""
-        return _output_names(duffing_model(self.D, self.eps))
+        """a2_hat, a3_hat, cond, valid, a2_se, a3_se (with `offset` also
+        offset_hat, offset_se)."""
+        if self.offset:
+            return list(OFFSET_OUTPUTS)
+        return _output_names(self.model)
 
     def initial_state(self, scenario=None) -> np.ndarray:
         """Zeros, with the covariance's diagonal and the SEs at SE_UNBOUNDED
         (not valid yet)."""
+        if self.offset:
+            return offset_fit_initial_state(self.offset_plan)
         return _sliding_initial_state(self.state_size, len(self.model.unknowns))
 
     def state_labels(self) -> list:
-        """The sliding kernel's layout (`sliding_step`), or the window fit's
-        (`window_fit_step`): the windows of y and u, the count, cov, the
-        outputs."""
+        """The sliding kernel's layout (`sliding_step`), the window fit's
+        (`window_fit_step`: the windows of y and u, the count, cov, the
+        outputs) or the offset fit's (`offset_fit_step`)."""
+        if self.offset:
+            return offset_fit_state_labels(self.offset_plan)
         outputs, n_p = _output_names(self.model), len(self.model.unknowns)
         if not self.sliding_kernel:
             return _window_state_labels(self.M + self.N_rts, outputs, n_p)
@@ -791,100 +821,39 @@ class ModulatingSettings:
                                      _output_names(self.model), sp.n_unk)
 
     def block(self, name: str = "estimator"):
-        """The python-control block; outputs a2_hat, a3_hat, cond, valid,
-        a2_se, a3_se (with `offset` converted by `duffing_estimates`)."""
-        est = modulating_estimator(self.dt, self.model, name=name, se=self.se,
-                                   **self._options())
+        """The python-control block; outputs `output_labels`."""
         if not self.offset:
-            return est
-        out_args = self.output_args()
-        return ct.nlsys(est.updfcn,
-                        _quiet(lambda t, x, u, p: duffing_estimates(
-                            np.asarray(x, float), *out_args)),
-                        inputs=est.input_labels,
-                        outputs=self.output_labels(), states=est.state_labels, dt=est.dt,
-                        name=name)
+            return modulating_estimator(self.dt, self.model, name=name, se=self.se,
+                                        **self._options())
+        plan, n_out = self.offset_plan, len(OFFSET_OUTPUTS)
 
+        def updfcn(t, x, u, params):
+            xn = np.array(x, dtype=float)
+            offset_fit_step(xn, float(u[0]), float(u[1]), plan)
+            return xn
 
-def _quiet(outfcn):
-    """`outfcn` without floating-point warnings: a diverging offset fixed point
-    (`duffing_offset_physical`) reads not converged, as in the compiled
-    driver, which runs under ``np.errstate(all='ignore')``."""
-    def quiet(t, x, u, params):
-        with np.errstate(all="ignore"):
-            return outfcn(t, x, u, params)
-    return quiet
+        return ct.nlsys(updfcn, lambda t, x, u, p: np.asarray(x[-n_out:], float),
+                        inputs=self.input_labels(), outputs=self.output_labels(),
+                        states=self.state_labels(), dt=self.dt, name=name)
 
 
 @jit
-def offset_outputs(theta, cond: float, valid: float, cov, eps: float):
-    """(a2_hat, a3_hat, cond, valid, a2_se, a3_se) of the offset-aware fit
-    theta = (k1, b2, a3, p0) with covariance `cov` (4 x 4): a2, a3 by
-    `duffing_offset_physical`; a3_se a3's own, a2_se by the delta method,
-    sqrt(g^T Cov g) with g the gradient of a2 by (k1, b2, a3, p0)
-    (`offset_a2_gradient`; a2 does not depend on k1). Zeros and
-    `SE_UNBOUNDED` while not valid or where the conversion diverges."""
-    out = np.zeros(6)
-    out[4], out[5] = SE_UNBOUNDED, SE_UNBOUNDED
-    if valid == 0:
-        return out
-    b2, a3, p0 = theta[1], theta[2], theta[3]
-    a2, a3_, o = duffing_offset_physical(b2, a3, p0, eps)
-    if not (math.isfinite(a2) and math.isfinite(a3_)):  # not valid
-        return out
-    out[0], out[1], out[2], out[3] = a2, a3_, cond, valid
-    g1, g2, g3 = offset_a2_gradient(b2, a3, o, eps)
-    g = np.array([0.0, g1, g2, g3])
-    var = 0.0
-    for i in range(4):
-        for j in range(4):
-            var += g[i] * cov[i, j] * g[j]
-    out[4] = bounded_se(math.sqrt(var)) if var >= 0 else SE_UNBOUNDED
-    out[5] = bounded_se(math.sqrt(cov[2, 2])) if cov[2, 2] >= 0 else SE_UNBOUNDED
-    return out
-
-
-@jit
-def offset_a2_gradient(b2: float, a3: float, o: float, eps: float):
-    """Gradient of a2 (`duffing_offset_physical`) by (b2, a3, p0) at o.
-
-    o solves F(o) = -o + eps (b2 o**2 + 2 a3 o**3) - p0 = 0 (a2 = b2 + 3 a3 o
-    substituted), so by implicit differentiation do/dz = -F_z / F_o with
-    F_o = -1 + eps (2 b2 o + 6 a3 o**2), F_b2 = eps o**2, F_a3 = 2 eps o**3,
-    F_p0 = -1; and da2 = db2 + 3 o da3 + 3 a3 do.
-    """
-    Fo = -1.0 + eps * (2.0 * b2 * o + 6.0 * a3 * o * o)
-    do_b2, do_a3, do_p0 = -eps * o * o / Fo, -2.0 * eps * o * o * o / Fo, 1.0 / Fo
-    return 1.0 + 3.0 * a3 * do_b2, 3.0 * o + 3.0 * a3 * do_a3, 3.0 * a3 * do_p0
-
-
-@jit
-def duffing_estimates(x, offset: bool, eps: float):
-    """(a2_hat, a3_hat, cond, valid, a2_se, a3_se) from the Duffing state.
-
-    The last entries of the state (`sliding_step`) are cov (n x n, row
-    major), then theta, cond, valid, theta_se (n unknowns). Without
-    `offset` they are read as they are. With `offset`, theta = (k1, b2, a3,
-    p0) is converted by `duffing_offset_physical`; a3_se is a3's own, a2_se
-    by the delta method, sqrt(g^T Cov g) with g the gradient of a2 by
-    (k1, b2, a3, p0) (`offset_a2_gradient`; a2 does not depend on k1) and
-    the full covariance of the unknowns. Zeros and SE_UNBOUNDED while not
-    valid or where the conversion diverges.
-    """
+def duffing_estimates(x, offset: bool):
+    """(a2_hat, a3_hat, cond, valid, a2_se, a3_se), with `offset` also
+    (offset_hat, offset_se), from the Duffing estimator's state: its last
+    entries (`sliding_step`, `window_fit_step`: theta, cond, valid,
+    theta_se; `offset_fit_step`: its eight outputs). The SEs read
+    SE_UNBOUNDED while not valid (a zero state)."""
     n = x.shape[0]
+    if offset:
+        return x[n - 8:].copy()
     out = np.zeros(6)
     out[4], out[5] = SE_UNBOUNDED, SE_UNBOUNDED
-    if offset:
-        io = n - 10  # k1, b2, a3, p0, cond, valid, 4 x se
-        ic = io - 16
-        return offset_outputs(x[io:io + 4], x[io + 4], x[io + 5],
-                              x[ic:ic + 16].copy().reshape((4, 4)), eps)
-    else:
-        io = n - 6
-        for i in range(4):
-            out[i] = x[io + i]
-        if out[3] != 0:  # the zero initial state has no SE yet
-            out[4], out[5] = x[io + 4], x[io + 5]
+    io = n - 6
+    for i in range(4):
+        out[i] = x[io + i]
+    if out[3] != 0:  # the zero initial state has no SE yet
+        out[4], out[5] = x[io + 4], x[io + 5]
     return out
 
 

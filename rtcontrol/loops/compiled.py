@@ -229,14 +229,16 @@ def _linear_run(timepts, noise, lost, true, states, plant_args, sensor_args,
 def _duffing_sample(t, y, xg, xe, xs, xo, xc, plan, out):
     """One sample of the Duffing loop (Section 4) without its plant; see
     `_linear_sample`. `out` = (u, xhat, vhat, a2_hat, a3_hat, cond, valid,
-    a2_se, a3_se, a2_f, a3_f, held, sat, ok). The states are advanced in place; returns u."""
-    est = duffing_estimates(xe, *plan.estimator_out)  # a2_hat, a3_hat, cond, valid, *_se
+    a2_se, a3_se, a2_f, a3_f, held, sat, ok, then offset_hat, offset_se
+    where the estimator has them: the gate subtracts offset_hat). The states are advanced in place; returns u."""
+    est = duffing_estimates(xe, *plan.estimator_out)  # a2_hat, ..., *_se[, offset]
     filt = hold_output(xs, *plan.safety_out)
     u = controller_output(xc, t, *plan.controller_out)
-    hat, i_valid, i_cond, se, pos, par, xv, _, _ = plan.route
+    hat, i_valid, i_cond, se, pos, par, xv, i_offset, _ = plan.route
     a2_f, a3_f = filt[par[0]], filt[par[1]]
     xhat, vhat = xo[xv[0]], xo[xv[1]]
-    y_used, ok, y_fit, stuck = _gate(y, xg, xhat, 0.0, plan.gate)
+    o = est[i_offset] if i_offset >= 0 else 0.0  # subtracted by the gate
+    y_used, ok, y_fit, stuck = _gate(y, xg, xhat, o, plan.gate)
     _write_signals(out, pos, u, xhat, vhat, est, filt, saturated(u, *plan.actuator), ok)
     plan_update(xe, y_fit, u, plan.estimator[0])  # in place: the windows are not copied
     cand = _pick(est, hat)

@@ -319,11 +319,13 @@ def duffing_loop(scenario: DuffingScenario | None = None,
     -------
     loop : `control.InterconnectedSystem`
         Discrete-time at ``scenario.dt``; input ``['noise']``, outputs
-        `DUFFING_SIGNALS`. Initial state: `duffing_initial_state`.
+        `DUFFING_SIGNALS` (then the estimator's ``offset_hat``, ``offset_se``
+        where it estimates the sensor offset, ``offset=1``). Initial state:
+        `duffing_initial_state`.
     """
     scenario = DuffingScenario() if scenario is None else scenario
-    blocks = duffing_blocks(scenario, estimator, noise)
-    return _connect(blocks, DUFFING_SIGNALS, name)
+    parts = loop_parts(scenario, estimator)
+    return _connect(parts.blocks(noise), parts.signals, name)
 
 
 def duffing_initial_state(loop, scenario: DuffingScenario,

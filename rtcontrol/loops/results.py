@@ -313,8 +313,9 @@ class TrackingResult(LoopResult):
         """CSV columns of this result (the contract of the CLI): after
         ``held, sat`` the health flags ``fault`` where the loop has a health
         block (`rtcontrol.blocks.health`), then the estimated sensor offset
-        ``offset_hat`` where the loop estimated one; with `se` the standard errors last (``m_se, d_se,
-        c_se, w0_se`` (and ``offset_se``) or ``a2_se, a3_se``)."""
+        ``offset_hat`` where the loop estimated one; with `se` the standard
+        errors last (``m_se, d_se, c_se, w0_se`` or ``a2_se, a3_se``, then
+        ``offset_se`` where the loop estimated the offset)."""
         p = self.parameters
         cols = (["t", "u", "y", "x", "v", "xhat", "vhat"] + list(p)
                 + [f"{k}_hat" for k in p] + [f"{k}_f" for k in p] + ["held", "sat"])

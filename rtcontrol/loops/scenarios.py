@@ -665,6 +665,14 @@ class DuffingScenario(_Scenario, LowPass, OnlineSE, Hardware):
     p0_theta: float = setting(1.0, "", Positive(),
         "EKF baseline: initial relative uncertainty (the EKF starts at a2 = a3 = 0, like "
         "the estimator).")
+    offset: int = setting(1, "", Integer(0, 1, flag=True),
+        "1 (the default): the modulating-function estimator also estimates a sensor offset "
+        "(distinct from the fault `y_offset`) on its own, slow time scale: every M / 4 "
+        "samples a trusted window eliminates a constant, a fading average over one window "
+        "(`offset_hat`) is subtracted from y before every block and the windows are fitted "
+        "with it known (`rtcontrol.estimators._offset_fit`; docs/faults.md, \"Sensor "
+        "offset\"). It runs the window fit for every weighting family (Table 2's sliding "
+        "sums only with 0). The EKF baseline has no offset term. 0: none.")
 
     kind = "duffing"  # the loop (`rtcontrol.loops.registry.LOOPS`)
     parameters = ("a2", "a3")
@@ -721,9 +729,10 @@ class DuffingScenario(_Scenario, LowPass, OnlineSE, Hardware):
     @classmethod
     def table_2(cls, **changes) -> "DuffingScenario":
         """Table 2's own estimator (cosine weights w1, w2, M = 200, fading least
-        squares); `changes` as keywords."""
+        squares, no offset estimation: the sliding sums); `changes` as keywords."""
         changes.setdefault("weights", "cosine")
         changes.setdefault("solver", "ls")
+        changes.setdefault("offset", 0)  # the paper's estimator has no offset term
         return cls(**changes)
 
     @property
