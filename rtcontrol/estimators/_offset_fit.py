@@ -222,6 +222,8 @@ def _fit_window(x, ic: int, io: int, L: int, p) -> None:
     if x[ic + 1] >= p.n_offset:  # (also where the known fit is not trusted: an
         x[ic + 1] = 0.0          # offset still off makes it a misfit)
         th, _, cv, c2 = window_fit(y, u, p.free) if have else fit
+        # (noise-free, the first-order model of a large offset or a drift is
+        # itself a misfit against the window's tiny noise: not trusted)
         if _trusted(th, c2):
             _fold(x, y, th, cv, ic, io, p)
     if not trusted:
