@@ -282,7 +282,9 @@ def test_a_diverging_run_fails_with_context_not_a_traceback(capsys):
     # windows of 10 samples cannot identify the Duffing terms: the loop
     # diverges; the CLI reports when, with exit 1 (not bad input)
     rc = main(["run", "duffing", "--quiet", "--set", "M=10", "--set", "t_sim=30",
-               "--set", "weights=cosine", "--set", "solver=ls"])  # Table 2's
+               "--set", "weights=cosine", "--set", "solver=ls",
+               "--set", "offset=0"])  # Table 2's (with the slow offset every
+    # such window is a misfit: the loop holds, measured max |u| 0.20)
     err = capsys.readouterr().err
     assert rc == 1 and err.startswith("error: simulation failed between t=")
     assert err.count("\n") == 1

@@ -324,7 +324,7 @@ def test_run_se_adds_the_errors_as_last_columns(tmp_path):
     duffing = tmp_path / "c.csv"
     assert main(["run", "duffing", "--quiet", "--set", "t_sim=20", "--se",
                  "--out", str(duffing)]) == 0
-    assert _header(duffing)[-2:] == ["a2_se", "a3_se"]
+    assert _header(duffing)[-3:] == ["a2_se", "a3_se", "offset_se"]
 
 
 @pytest.mark.parametrize("estimator", ["oe", "arx"])
