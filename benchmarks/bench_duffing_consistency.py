@@ -32,12 +32,14 @@ ENDS = (20, 30, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 50, 60, 66, 
 
 def chi2_table(s, noise, seed) -> list:
     p = loop_parts(s).settings["estimator"].args()[0]
+    p = getattr(p, "known", p)  # with the slow offset: eq. (6), the offset known
     r = rt.simulate_run(s, noise=noise, seed=seed, progress=False)
+    y = r["y"] - r["offset_hat"] if r.offset_estimated else r["y"]  # as the fit read it
     L = p.M + p.N_rts
     out = []
     for t_end in ENDS:
         k = int(np.searchsorted(r.t, t_end))
-        out.append(window_fit(np.ascontiguousarray(r["y"][k - L + 1:k + 1]),
+        out.append(window_fit(np.ascontiguousarray(y[k - L + 1:k + 1]),
                               np.ascontiguousarray(r["u"][k - L + 1:k + 1]), p)[3])
     return out
 
