@@ -11,10 +11,11 @@ each fault of `linear_faults` alone, per estimator; per row the worst over
 seeds of: the steady-state errors of omega_0 and d (median over the last
 2 ms of each segment, worst segment), the peak |x| / x0 there (smallest and
 largest), the share of samples held and force-limited, and max |u| over the
-segment's resonant force d omega_0 x0. The Duffing rows: Table 2 at 60 dB
-(sigma = 1e-3) with 5 % lost samples, and noise-free with an offset of
-0.01 (offset model on), worst steady-state error of a2, a3 over segments
-and seeds (seeds 0-4 as the README's noise figure). The two-mass rows:
+segment's resonant force d omega_0 x0. The Duffing rows: `DuffingScenario()` (the defaults, offset
+estimation on) at 60 dB (sigma = 1e-3) without and with 5 % lost samples,
+with an offset of 0.01 noise-free (also ``offset=0``) and at 80 dB, and a
+drift of 1e-4 per time unit at 80 dB; worst steady-state error of a2, a3
+over segments and seeds 1-5. The two-mass rows:
 `rtcontrol.campaign.twomass_fault_campaign` at 60 dB, seeds 1-3, the worst
 steady-state error of the tracked modes' frequencies and damping ratios.
 The health rows: `rtcontrol.campaign.health_campaign` (a frozen sensor, a
@@ -47,12 +48,14 @@ def _duffing(seeds):
             ("none, 60 dB", {}, 1e-3, seeds),
             ("y_dropout=0.05, 60 dB", {"y_dropout": 0.05}, 1e-3, seeds),
             ("y_offset=0.01, noise-free", {"y_offset": 0.01}, 0.0, [None]),
-            ("y_offset=0.01, offset=1, noise-free", {"y_offset": 0.01, "offset": 1},
-             0.0, [None])):
+            ("y_offset=0.01, offset=0, noise-free", {"y_offset": 0.01, "offset": 0},
+             0.0, [None]),
+            ("y_offset=0.01, 80 dB", {"y_offset": 0.01}, 1e-4, seeds),
+            ("y_drift=1e-4, 80 dB", {"y_drift": 1e-4}, 1e-4, seeds)):
         worst = {"a2": 0.0, "a3": 0.0}
         held = 0.0
         for seed in run_seeds:
-            r = simulate_run(DuffingScenario.table_2(**kw), noise=noise, seed=seed)
+            r = simulate_run(DuffingScenario(**kw), noise=noise, seed=seed)
             for err in r.steady_state_errors(r.scenario.steady_window, "_f"):
                 for q in worst:
                     worst[q] = max(worst[q], err[q])
@@ -78,7 +81,7 @@ def main(argv=None) -> int:
     print()
     print("| Duffing | a2 | a3 | held |")
     print("|---|---|---|---|")
-    for label, a2, a3, held in _duffing(range(args.seeds)):
+    for label, a2, a3, held in _duffing(range(1, args.seeds + 1)):
         print(f"| {label} | {100 * a2:.2f} % | {100 * a3:.2f} % | {100 * held:.0f} % |")
     print()
     print("| two-mass fault | w | zeta | held | sat |")

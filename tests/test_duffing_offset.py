@@ -142,3 +142,15 @@ def test_table_2_keeps_the_papers_estimator():
     assert s.offset == 0
     est = dataclasses.replace(ModulatingSettings.from_scenario(s))
     assert est.sliding_kernel
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_lost_samples_do_not_walk_the_offset(seed):
+    # 5 % lost samples at 60 dB (the observer's predictions fill them): the
+    # worst-segment error within 1.5x the fault-free run's (docs/faults.md),
+    # and no offset applied where there is none (an insignificant drift is
+    # not extrapolated: seed 2 once walked the offset to -1.2e-3, a2 6.5 %)
+    clean = max(_worst(rt.simulate_run(SCEN, noise=1e-3, seed=seed)))
+    r = rt.simulate_run(SCEN.replace(y_dropout=0.05), noise=1e-3, seed=seed)
+    assert max(_worst(r)) <= 1.5 * clean
+    assert np.max(np.abs(r["offset_hat"])) < 5e-4

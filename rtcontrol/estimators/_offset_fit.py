@@ -205,8 +205,10 @@ def offset_fit_step(x, yk: float, uk: float, p) -> None:
     x[io + 4], x[io + 5] = SE_UNBOUNDED, SE_UNBOUNDED
     if count == L:
         _fit_window(x, ic, io, L, p)
-    x[io + 6] += x[ic + 6] * p.dt  # the next sample's offsets: applied, slow
-    x[ic + 5] += x[ic + 3] * p.dt
+    # the next sample's offsets, the applied and the slow one, both by the
+    # applied drift (an insignificant drift is no more extrapolated than applied)
+    x[io + 6] += x[ic + 6] * p.dt
+    x[ic + 5] += x[ic + 6] * p.dt
 
 
 @jit
