@@ -130,6 +130,16 @@ def test_a_step_of_one_parameter_leaves_the_other_where_it_is(noise, seed):
         assert c["deviation"] <= 0.2, c
 
 
+def test_a_step_settles_no_later_than_without_the_misfit_test(run):
+    # the misfit test holds every window across a step; from 0.75 M samples
+    # after the misfit began, the short window (only samples after the step)
+    # gives the estimate: noise-free each step settles to 1 % within 10.0
+    # time units, the loop's before the misfit test (9.62, 9.58) + 5 %
+    # (measured 8.06, 8.19; a full window alone: 10.58, 10.50)
+    settle = run.settling_times(0.01, "_f", ["a2", "a3"])
+    assert len(settle) == 2 and max(settle) <= 10.0, settle
+
+
 @pytest.mark.parametrize("a2, a3", [(1.5, 4.5), (6.0, 4.5), (3.0, 2.0), (3.0, 9.0)])
 def test_other_step_sizes_leave_the_other_parameter_too(a2, a3):
     # a grid of step sizes around the default's (a2 1 -> 3, a3 1.5 -> 4.5):

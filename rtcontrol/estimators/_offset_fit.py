@@ -71,12 +71,15 @@ class OffsetFitPlan(NamedTuple):
     """What `offset_fit_step` needs: the window fits of eq. (6) with the
     offset known (`known`: a2, a3) and with an offset of the window's own
     (`free`: a2, a3, p0, p1; the same weights and solver, `with_ramp`), the
-    samples between offset updates, the fading rates per update of the
+    fit of the short window after a step (`short`, eq. (6) over the newest
+    `n_short` samples; 0: none), the samples between offset updates, the fading rates per update of the
     offset and of its drift, the sample time, and whether the y it reads is
     already less the slow offset (the loop's gate subtracts it)."""
 
     known: WindowFitPlan
     free: WindowFitPlan
+    short: WindowFitPlan
+    n_short: int
     n_offset: int
     rate: float
     rate_drift: float
@@ -96,8 +99,12 @@ DRIFT_MEMORY = 4.0
 #: Standard errors by which the applied offset is shrunk (`shrunk`).
 SHRINK = 2.0
 
-N_SLOW = 7  # count, since the last update, offset information, drift, its
-#             information, the slow offset, the applied drift
+#: The short window after a step, as a share of M: longer than one period
+#: of the resonance (M dt = 10.5 time units in Table 2's timing: 7.9 here).
+SHORT = 0.75
+
+N_SLOW = 8  # count, since the last update, offset information, drift, its
+#             information, the slow offset, the applied drift, the misfit run
 
 
 def with_ramp(p: WindowFitPlan, dt: float) -> WindowFitPlan:
@@ -117,7 +124,7 @@ def with_ramp(p: WindowFitPlan, dt: float) -> WindowFitPlan:
 
 
 def offset_fit_state_size(p: OffsetFitPlan) -> int:
-    """Length of the block's state: 2 (M + N_rts) + 7 + 8."""
+    """Length of the block's state: 2 (M + N_rts) + 8 + 8."""
     return 2 * (p.known.M + p.known.N_rts) + N_SLOW + len(OFFSET_OUTPUTS)
 
 
@@ -214,7 +221,9 @@ def offset_fit_step(x, yk: float, uk: float, p) -> None:
 @jit
 def _fit_window(x, ic: int, io: int, L: int, p) -> None:
     """The full window's fit, the offset update, the outputs (see
-    `offset_fit_step`)."""
+    `offset_fit_step`); while the full window is a misfit (a step inside
+    it), from `n_short` samples after the misfit began the short window's
+    fit, which holds only samples after the step."""
     x[ic + 1] += 1.0
     y, u = x[:L], x[L:2 * L]
     have = x[ic + 2] > 0
@@ -228,6 +237,14 @@ def _fit_window(x, ic: int, io: int, L: int, p) -> None:
         # itself a misfit against the window's tiny noise: not trusted)
         if _trusted(th, c2):
             _fold(x, y, th, cv, ic, io, p)
+    if trusted:
+        x[ic + 7] = 0.0
+    else:  # a misfit: a step entered the window (or the offset is off)
+        x[ic + 7] += 1.0
+        Ls = p.n_short
+        if have and Ls > 0 and x[ic + 7] >= Ls:  # the short window is past it
+            theta, cond, cov, chi2 = window_fit(y[L - Ls:], u[L - Ls:], p.short)
+            trusted = _trusted(theta, chi2)
     if not trusted:
         return
     x[io], x[io + 1] = theta[0], theta[1]
@@ -246,7 +263,7 @@ def offset_fit_state_labels(p: OffsetFitPlan) -> list:
     L = p.known.M + p.known.N_rts
     return ([f"y_win[{j}]" for j in range(L)] + [f"u_win[{j}]" for j in range(L)]
             + ["count", "since_offset", "offset_info", "drift", "drift_info", "offset_slow",
-               "drift_applied"]
+               "drift_applied", "misfit_run"]
             + list(OFFSET_OUTPUTS))
 
 

@@ -757,8 +757,17 @@ class ModulatingSettings:
                                            self.dt, **self._options())).kernel
         every = max(1, int(OFFSET_EVERY * self.M))
         rate = every / (_offset_fit.OFFSET_MEMORY * (self.M + self.N_rts))
-        return OffsetFitPlan(self.window, with_ramp(free, self.dt), every, rate,
-                             rate / _offset_fit.DRIFT_MEMORY, float(self.dt), bool(self.corrected))
+        short, n_short = self.window, 0  # no short window where M is too small
+        M_short = int(_offset_fit.SHORT * self.M)
+        try:
+            short = _check_rows(modulating_plan(self.model, self.dt, **{
+                **self._options(), "M": M_short})).kernel
+            n_short = M_short + self.N_rts
+        except ValueError:
+            pass
+        return OffsetFitPlan(self.window, with_ramp(free, self.dt), short, n_short, every,
+                             rate, rate / _offset_fit.DRIFT_MEMORY, float(self.dt),
+                             bool(self.corrected))
 
     @property
     def plan(self):
