@@ -75,8 +75,8 @@ def test_an_edit_breaks_the_checksum(state):
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda s: s.update(version=3.5), "version must be 6"),
-    (lambda s: s.update(version=True), "version must be 6"),
+    (lambda s: s.update(version=3.5), "version must be 7"),
+    (lambda s: s.update(version=True), "version must be 7"),
     (lambda s: s.update(loop="vanderpol"), "loop must be one of linear, duffing, twomass"),
     (lambda s: s.update(loop=["linear"]), "loop must be one of"),
     (lambda s: s.update(estimator="modulating"), "estimator must be one the linear"),
@@ -194,6 +194,28 @@ def test_a_version_5_checkpoint_resumes(scenario, estimator):
     old["last"] = old["last"][:-1]  # anything else of the old layout is still refused
     with pytest.raises(ValueError, match="last"):
         rt.Tracker.restore(_resealed(old))
+
+
+def test_a_version_6_duffing_checkpoint_resumes_with_its_health_block():
+    """Version 6 had no health block in the Duffing loop (and stored
+    offset=0, the Duffing default then): it resumes with the block at its
+    start and ``fault`` 0, and continues with the same forces."""
+    tr = rt.Tracker(rt.DuffingScenario(offset=0))
+    for k in range(400):
+        tr.step(math.cos(0.11 * k))
+    new = tr.checkpoint()
+    old = copy.deepcopy(new)
+    old["states"].pop("health")
+    i = 1 + len(tr.channels) + list(tr._index).index("fault")
+    old["last"] = old["last"][:i] + old["last"][i + 1:]
+    old["version"] = 6
+    resumed, same = rt.Tracker.restore(_resealed(old)), rt.Tracker.restore(new)
+    states = resumed.checkpoint()["states"]
+    assert states["health"] == [0.5, 0.0, 0.0]  # at its start: x0**2 / 2, no flags
+    assert {b: x for b, x in states.items() if b != "health"} == \
+        {b: x for b, x in new["states"].items() if b != "health"}
+    for k in range(400, 405):
+        assert resumed.step(math.cos(0.11 * k)) == same.step(math.cos(0.11 * k))
 
 
 def test_a_version_3_checkpoint_without_checksum_is_read(state):

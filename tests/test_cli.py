@@ -199,14 +199,14 @@ def test_run_duffing_writes_its_csv_contract(tmp_path):
     assert main(["run", "duffing", "--quiet", "--set", "t_sim=12.6",
                  "--out", str(out)]) == 0
     header, data = read_csv(out)
-    # the estimated sensor offset last (offset estimation on by default)
-    assert header == DUFFING_COLUMNS + ["offset_hat"]
+    # the health flags, then the estimated sensor offset (on by default)
+    assert header == DUFFING_COLUMNS + ["fault", "offset_hat"]
     assert data.shape[0] == 301
     col = dict(zip(header, data.T))
     assert np.isnan(col["a2_hat"][0]) and col["a2_f"][0] == 0.0
     assert main(["run", "duffing", "--quiet", "--set", "t_sim=12.6", "--set", "offset=0",
                  "--out", str(out)]) == 0
-    assert read_csv(out)[0] == DUFFING_COLUMNS  # offset=0: the columns as before
+    assert read_csv(out)[0] == DUFFING_COLUMNS + ["fault"]  # offset=0: no offset
 
 
 @pytest.mark.parametrize(

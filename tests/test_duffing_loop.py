@@ -40,8 +40,9 @@ def test_loop_wiring():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         loop = duffing_loop()
-    # the estimator's slow sensor offset after the loop's signals (offset=1)
-    assert loop.output_labels == DUFFING_SIGNALS + ["offset_hat", "offset_se"]
+    # the estimator's slow sensor offset after the loop's signals (offset=1),
+    # then the health block's flags
+    assert loop.output_labels == DUFFING_SIGNALS + ["offset_hat", "offset_se", "fault"]
     assert loop.dt == 0.042
 
 

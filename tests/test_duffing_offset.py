@@ -132,7 +132,8 @@ def test_offset_estimation_is_in_the_result_and_its_csv(tmp_path):
     r = rt.simulate_run(SCEN.replace(t_sim=33.6, y_offset=0.01), noise=1e-4, seed=1)
     assert r.offset_estimated
     cols = r.columns(se=True)
-    assert cols[cols.index("sat") + 1] == "offset_hat" and cols[-1] == "offset_se"
+    assert cols[cols.index("sat") + 1:][:2] == ["fault", "offset_hat"]
+    assert cols[-1] == "offset_se"
     assert "offset_hat" not in rt.simulate_run(SCEN.replace(t_sim=33.6, offset=0)).columns()
     np.testing.assert_allclose(r["offset_hat"][-100:], 0.01, atol=1e-4)
 

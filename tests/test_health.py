@@ -10,7 +10,14 @@ import pytest
 
 import rtcontrol as rt
 from rtcontrol.blocks.gate import GateSettings
-from rtcontrol.blocks.health import COLLAPSE, HealthSettings, health_output, health_update
+from rtcontrol.blocks.health import (
+    COLLAPSE,
+    HealthSettings,
+    SensorHealthSettings,
+    health_output,
+    health_update,
+    sensor_health_update,
+)
 from rtcontrol.campaign import amplitude_settled, frozen_sensor_run, outside_steps
 from rtcontrol.fast import simulate_run
 
@@ -167,3 +174,35 @@ def test_the_harmonic_test_equals_a_weighted_least_squares_fit():
     np.testing.assert_allclose(got, ref, rtol=1e-9)
     assert got > 25  # 6e-6 against 2e-5 noise over ~1e3 weighted samples: ~50
     assert sigma2 == pytest.approx(SIGMA ** 2, rel=0.1)  # 6 sigma**2 in expectation
+
+
+# -- the Duffing loop: the stuck sensor and the collapse (no distortion monitor:
+#    its plant's third harmonic is the model's, eq. (6))
+
+DUFFING = rt.DuffingScenario(a2_step=(1.0, 3.0), a3_step=(1.0, 4.5))  # no step
+
+
+@pytest.mark.parametrize("noise, seed", [(1e-3, 1), (0.0, None)])
+def test_a_frozen_duffing_sensor_is_flagged_within_two_windows(noise, seed):
+    """The gate flags it stuck at two windows (2 M samples; measured 498) and
+    the flag stands; the force within 1.5x its pre-fault peak (measured
+    1.08-1.09x). Not asserted: the used parameters before the flag (the
+    Duffing windows take the observer's predictions for the unused samples,
+    and those fits move a2_f, a3_f: measured up to 0.96 relative)."""
+    r = frozen_sensor_run(DUFFING, 1200, 2000, noise=noise, seed=1 if seed is None else seed)
+    assert r["delay"] is not None and r["delay"] <= 2 * DUFFING.M
+    assert r["standing"] and not r["early"]
+    assert r["force"] <= 1.5
+
+
+def test_a_duffing_amplitude_collapse_is_flagged_and_a_healthy_run_is_not():
+    hs = SensorHealthSettings.from_scenario(DUFFING)
+    assert hs.state_labels() == HealthSettings.from_scenario(T1).state_labels()[:3]
+    x = hs.initial_state()
+    for k in range(3 * hs.n):
+        sensor_health_update(x, 0.2 * math.cos(DUFFING.dt * k), 0.0, *hs.args())
+    assert health_output(x, 0.0) == 2.0
+    assert health_output(x, 1.0) == 3.0  # with the gate's stuck flag
+    for seed in (1, 2):
+        r = simulate_run(rt.DuffingScenario(), noise=1e-3, seed=seed, progress=False)
+        assert np.all(r["fault"] == 0)

@@ -265,7 +265,7 @@ def test_track_pipe_handles_garbage_nan_and_an_early_end(tmp_path):
                            capture_output=True, text=True, timeout=300)
     assert empty.returncode == 0 and empty.stdout == ""
     assert log.read_text().splitlines() == [
-        "t,u,y,xhat,vhat,a2_hat,a3_hat,a2_f,a3_f,held,sat,lost"]
+        "t,u,y,xhat,vhat,a2_hat,a3_hat,a2_f,a3_f,held,sat,lost,fault"]
 
 
 def test_track_reports_a_stuck_sensor_and_logs_its_fault():

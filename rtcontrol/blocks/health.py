@@ -1,4 +1,4 @@
-"""Sensor and actuator health of the linear loop: the ``fault`` flags.
+"""Sensor and actuator health: the ``fault`` flags.
 
 ``fault`` is a sum of bits, each a fault that stands at this sample:
 
@@ -32,7 +32,9 @@
   no sample for `SETTLE` memories after a restart (the loop's transient:
   the amplitude settles) and is tested once it has had one memory since.
 
-The safety logic holds the estimates while any bit is set
+The linear loop has all three (`HealthSettings`); the Duffing loop the
+first two (`SensorHealthSettings`: its plant's own harmonics are the model's,
+eq. (6)). The safety logic holds the estimates while any bit is set
 (`held_on_fault`). Measured in docs/faults.md, "Health".
 """
 
@@ -49,8 +51,8 @@ from ..estimators._window_fit import _cholesky, _forward
 from ..initial import declare_initial_state, declared_initial_state
 
 __all__ = ["COLLAPSE", "DISTORTION_CHI2", "FAULTS", "HealthPlan", "HealthSettings",
-           "fault_text", "health_output",
-           "health_update", "held_on_fault"]
+           "SensorHealthSettings", "fault_text", "health_output", "health_update",
+           "held_on_fault", "sensor_health_update"]
 
 #: The ``fault`` bits, by value.
 FAULTS = {1: "stuck sensor", 2: "amplitude collapse", 4: "distortion: a hidden force limit?"}
@@ -138,6 +140,23 @@ class HealthPlan(NamedTuple):
 
 
 @jit
+def _force_at_bound(xh, u: float, u_max: float, alpha: float) -> None:
+    """The share of samples with the commanded force at its bound (fading
+    mean, weight `alpha`), in place."""
+    at_bound = 1.0 if abs(u) >= u_max * (1.0 - 1e-12) else 0.0
+    xh[_SAT] += alpha * (at_bound - xh[_SAT])
+
+
+@jit
+def _collapse_flag(xh, x0: float) -> float:
+    """2.0 where the amplitude sqrt(2 <y**2>) is below `COLLAPSE` x0 while
+    the force is not at its bound (fewer than half the samples), else 0."""
+    if math.sqrt(2.0 * max(xh[_P2], 0.0)) < COLLAPSE * x0 and xh[_SAT] < 0.5:
+        return 2.0
+    return 0.0
+
+
+@jit
 def health_update(xh, y: float, u: float, xhat: float, vhat: float, m_f: float,
                   d_f: float, c_f: float, m_hat: float, c_hat: float, valid: float,
                   p) -> None:
@@ -153,8 +172,7 @@ def health_update(xh, y: float, u: float, xhat: float, vhat: float, m_f: float,
     re-acquired) its test waits and the distortion flag stays as it was."""
     eta, x0, u_max, n = p.eta, p.x0, p.u_max, p.n
     alpha = 1.0 / n
-    at_bound = 1.0 if abs(u) >= u_max * (1.0 - 1e-12) else 0.0
-    xh[_SAT] += alpha * (at_bound - xh[_SAT])
+    _force_at_bound(xh, u, u_max, alpha)
     omega = eta * math.sqrt(c_f / m_f) if m_f > 0 and c_f > 0 else 0.0
     trusted = valid > 0.5 and m_hat > 0 and c_hat > 0 and omega > 0
     moved = trusted and abs(eta * math.sqrt(c_hat / m_hat) - omega) > RESTART_SHIFT * omega
@@ -189,9 +207,7 @@ def health_update(xh, y: float, u: float, xhat: float, vhat: float, m_f: float,
                         k += 1
                     xh[_B + i] = lam * xh[_B + i] + phi[i] * y
         xh[_N] += 1.0
-    flags = 0.0
-    if math.sqrt(2.0 * max(xh[_P2], 0.0)) < COLLAPSE * x0 and xh[_SAT] < 0.5:
-        flags += 2.0
+    flags = _collapse_flag(xh, x0)
     xh[_BAD] = 0.0 if trusted else xh[_BAD] + 1.0
     if 0 < xh[_BAD] < 2 * n:  # no raw estimate explains the window (a jump?): wait
         flags += 4.0 if xh[_FLAGS] >= 4.0 else 0.0
@@ -277,6 +293,77 @@ class HealthSettings:
 
         return declare_initial_state(
             ct.nlsys(updfcn, lambda t, x, u, p: np.array([out(x, float(u[10]))]),
+                     inputs=self.input_labels(), outputs=self.output_labels(),
+                     states=self.state_labels(), dt=self.dt, name=name),
+            self.initial_state())
+
+
+@jit
+def sensor_health_update(xh, y: float, u: float, p) -> None:
+    """Advance the state of a loop without the distortion monitor (its
+    model's own harmonics are not a fault: the Duffing loop) by one sample,
+    in place: the collapse's means (`y` the used position; NaN: none), the
+    standing flags. `p`: its `HealthPlan` (eta unused)."""
+    alpha = 1.0 / p.n
+    _force_at_bound(xh, u, p.u_max, alpha)
+    if math.isfinite(y):
+        xh[_P2] += alpha * (y * y - xh[_P2])
+    xh[_FLAGS] = _collapse_flag(xh, p.x0)
+
+
+@dataclass(frozen=True)
+class SensorHealthSettings:
+    """Settings of the health block of a loop whose plant makes harmonics of
+    its own (the Duffing loop, eq. (6)): ``fault`` with the stuck sensor (1)
+    and the amplitude collapse (2) of `HealthSettings`, no distortion
+    monitor (a third harmonic of y is the model's there, not a clipped
+    force's). The same state's first three entries."""
+
+    dt: float
+    x0: float
+    u_max: float
+    n: int  # the collapse's memory: a longest window
+
+    feedthrough = True
+
+    @classmethod
+    def from_scenario(cls, s) -> "SensorHealthSettings":
+        u_max = math.inf if s.u_max is None else float(s.u_max)
+        return cls(float(s.dt), float(s.amplitude), u_max, int(s.longest_window))
+
+    def state_labels(self) -> list:
+        return ["y2_mean", "at_bound", "flags"]
+
+    def initial_state(self, scenario=None) -> np.ndarray:
+        return np.array([0.5 * self.x0 ** 2, 0.0, 0.0])  # started at the amplitude
+
+    def state_bounds(self, scenario=None) -> dict:
+        return {"y2_mean": (0.0, math.inf), "at_bound": (0.0, 1.0), "flags": (0.0, 2.0)}
+
+    def input_labels(self) -> list:
+        """The used position, the commanded force and the gate's stuck flag."""
+        return ["y", "u", "stuck"]
+
+    def output_labels(self) -> list:
+        return ["fault"]
+
+    def args(self) -> tuple:
+        """Arguments of `sensor_health_update` after (x, y, u): its `HealthPlan`."""
+        return (HealthPlan(0.0, self.x0, self.u_max, self.n),)
+
+    def block(self, name: str = "health"):
+        """The block on python-control: inputs `input_labels`, output ``fault``."""
+        import control as ct
+
+        args, out = self.args(), interpreted(health_output)
+
+        def updfcn(t, x, u, params):
+            xn = np.array(x, float)
+            sensor_health_update(xn, float(u[0]), float(u[1]), *args)
+            return xn
+
+        return declare_initial_state(
+            ct.nlsys(updfcn, lambda t, x, u, p: np.array([out(x, float(u[2]))]),
                      inputs=self.input_labels(), outputs=self.output_labels(),
                      states=self.state_labels(), dt=self.dt, name=name),
             self.initial_state())

@@ -17,10 +17,11 @@ window of the sensed position, where NaN is the lost-sample mark, or a
 quantity that may be undefined), inf only where they declare that
 (``inf_slots``: a standard error no data bound yet), elsewhere a finite
 number within the block's declared ``state_bounds``. Older versions
-still resume: version 5 (without what version 6 added: the gate's run of
-equal samples, the health block, the output-error estimator's slow sensor
-offset; `upgrade` inserts them, not known yet), version 4 (no ``se``
-setting: its default), version 3 (no checksum either).
+still resume: version 6 (without the Duffing loop's health block, which
+version 7 added; `upgrade` inserts it), version 5 (without what version 6
+added: the gate's run of equal samples, the health block, the output-error
+estimator's slow sensor offset; `upgrade` inserts them, not known yet),
+version 4 (no ``se`` setting: its default), version 3 (no checksum either).
 """
 
 from __future__ import annotations
@@ -35,10 +36,10 @@ from .registry import LOOPS
 
 __all__ = ["CHECKPOINT_VERSION", "KEYS", "check_checkpoint", "checksum", "upgrade"]
 
-#: Version of the checkpoint format (6: the gate's stuck test, the health
-#: block, the output-error estimator's slow sensor offset; 4: the checksum;
-#: 3: without it; all read).
-CHECKPOINT_VERSION = 6
+#: Version of the checkpoint format (7: the Duffing loop's health block; 6:
+#: the gate's stuck test, the health block, the output-error estimator's slow
+#: sensor offset; 4: the checksum; 3: without it; all read).
+CHECKPOINT_VERSION = 7
 
 #: Scenario settings each version added: an older checkpoint holds no value
 #: for them and resumes with their defaults (version 5: ``se``).
@@ -91,7 +92,7 @@ def check_checkpoint(state) -> dict:
     if not isinstance(state, dict):
         raise ValueError(f"checkpoint must be a JSON object; got {type(state).__name__}")
     version = state.get("version")
-    if isinstance(version, bool) or version not in (CHECKPOINT_VERSION, 5, 4, 3):
+    if isinstance(version, bool) or version not in (CHECKPOINT_VERSION, 6, 5, 4, 3):
         raise ValueError(f"checkpoint version must be {CHECKPOINT_VERSION}; "
                          f"got version={_short(version)}")
     keys = KEYS if version >= 4 else KEYS[:-1]  # version 3 had no checksum
@@ -204,7 +205,9 @@ def check_last(last, size: int, channels: int = 1) -> list:
 
 def upgrade(ck: dict, tracker) -> dict:
     """`ck` (`check_checkpoint`'s) in this version's layout for `tracker`
-    (the Tracker being restored): a checkpoint of version 5 or older gets
+    (the Tracker being restored): a checkpoint of version 6 gets the health
+    block where the loop has one and the checkpoint not (the Duffing loop's:
+    its initial state; ``fault`` 0 in ``last``); one of version 5 or older gets
     what version 6 added, each not known yet: the gate's last sample and its
     run of equal samples per channel (0, 0), the linear loop's health block
     (its initial state), the output-error estimator's slow sensor offset
@@ -216,7 +219,7 @@ def upgrade(ck: dict, tracker) -> dict:
     from ..estimators._se import SE_UNBOUNDED
     from ..estimators.output_error import N_MEMORY, OESettings
 
-    if ck["version"] >= 6 or not isinstance(ck["states"], dict):
+    if ck["version"] >= CHECKPOINT_VERSION or not isinstance(ck["states"], dict):
         return ck
     settings, states = tracker.parts.settings, dict(ck["states"])
     for name in tracker._names:

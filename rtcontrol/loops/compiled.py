@@ -51,7 +51,7 @@ from ..blocks.pll import pll_signals, pll_update
 from .registry import ENGINES, check_scenario, loop_kind, resolve, resolve_engine
 from ..blocks.actuator import applied_force, saturated
 from ..blocks.gate import gate_fit, gate_output, gate_stuck, gate_update
-from ..blocks.health import health_output, health_update
+from ..blocks.health import health_output, health_update, sensor_health_update
 from ..blocks.safety import energy_hold_update, hold_output, rate_hold_update, tracked_se
 from ..sampling import oscillator_zoh, zoh_step
 from .scenarios import DuffingScenario, LinearScenario
@@ -226,23 +226,31 @@ def _linear_run(timepts, noise, lost, true, states, plant_args, sensor_args,
 
 
 @jit_inline
-def _duffing_sample(t, y, xg, xe, xs, xo, xc, plan, out):
+def _duffing_sample(t, y, xg, xh, xe, xs, xo, xc, plan, out):
     """One sample of the Duffing loop (Section 4) without its plant; see
     `_linear_sample`. `out` = (u, xhat, vhat, a2_hat, a3_hat, cond, valid,
     a2_se, a3_se, a2_f, a3_f, held, sat, ok, then offset_hat, offset_se
-    where the estimator has them: the gate subtracts offset_hat). The states are advanced in place; returns u."""
+    where the estimator has them (the gate subtracts offset_hat), and fault:
+    the health block's stuck sensor and collapse (`sensor_health_update`; a
+    fault: the safety logic reads valid 0 and holds). The states are
+    advanced in place; returns u."""
     est = duffing_estimates(xe, *plan.estimator_out)  # a2_hat, ..., *_se[, offset]
     filt = hold_output(xs, *plan.safety_out)
     u = controller_output(xc, t, *plan.controller_out)
-    hat, i_valid, i_cond, se, pos, par, xv, i_offset, _ = plan.route
+    hat, i_valid, i_cond, se, pos, par, xv, i_offset, i_fault = plan.route
     a2_f, a3_f = filt[par[0]], filt[par[1]]
     xhat, vhat = xo[xv[0]], xo[xv[1]]
     o = est[i_offset] if i_offset >= 0 else 0.0  # subtracted by the gate
     y_used, ok, y_fit, stuck = _gate(y, xg, xhat, o, plan.gate)
+    fault = health_output(xh, stuck)
     _write_signals(out, pos, u, xhat, vhat, est, filt, saturated(u, *plan.actuator), ok)
+    if i_fault >= 0:
+        out[i_fault] = fault
+    sensor_health_update(xh, y_fit, u, *plan.health)
     plan_update(xe, y_fit, u, plan.estimator[0])  # in place: the windows are not copied
     cand = _pick(est, hat)
     valid, cond = est[i_valid], est[i_cond]  # the rate rule reads cond
+    valid = valid if fault == 0 else 0.0  # a fault: the trusted values held
     xs[:] = rate_hold_update(xs, y_fit, u, cand, valid, cond,
                              tracked_se(cand, _pick(est, se)), plan.safety)
     xo_n = high_gain_update(xo, y_used, u, a2_f, a3_f, *plan.observer)
@@ -257,7 +265,7 @@ def _duffing_run(timepts, noise, lost, true, states, plant_args, sensor_args,
     """Advance the Duffing loop over ``timepts``; see `_linear_run` (`true`:
     the series of a2, a3). The states are advanced in place: the caller's
     arrays are modified."""
-    xp, xg, xe, xs, xo, xc = states
+    xp, xg, xh, xe, xs, xo, xc = states
     a2_true, a3_true = true
     plan, = sample_args
     D, eps, dt, substeps = plant_args
@@ -265,12 +273,12 @@ def _duffing_run(timepts, noise, lost, true, states, plant_args, sensor_args,
     for k in range(timepts.shape[0]):
         t = timepts[k]
         y = sensor_output(xp[0], noise[k], lost[k], *sensor_args)
-        _record_states(X, k0 + k, (xp, xg, xe, xs, xo, xc))
-        u = _duffing_sample(t, y, xg, xe, xs, xo, xc, plan, out)
+        _record_states(X, k0 + k, (xp, xg, xh, xe, xs, xo, xc))
+        u = _duffing_sample(t, y, xg, xh, xe, xs, xo, xc, plan, out)
         _record(Y, k0 + k, k, y, xp, true, out, rows)
         xp = duffing_rk4(xp, applied_force(u, plan.actuator[1]), D, eps, a2_true[k],
                          a3_true[k], dt, substeps)
-    return xp, xg, xe, xs, xo, xc
+    return xp, xg, xh, xe, xs, xo, xc
 
 
 @jit_inline

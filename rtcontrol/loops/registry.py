@@ -275,7 +275,8 @@ class LoopKind:
 _SENSING = (("plant", "blocks.plants:LinearPlantSettings"),
             ("sensor", "blocks.sensor:SensorSettings"), ("gate", "blocks.gate:GateSettings.masking"))
 _DUFFING_SENSING = (("plant", "blocks.plants:DuffingPlantSettings"), _SENSING[1],
-                    ("gate", "blocks.gate:GateSettings"))
+                    ("gate", "blocks.gate:GateSettings"),
+                    ("health", "blocks.health:SensorHealthSettings"))
 _ACTUATOR = (("actuator", "blocks.actuator:ActuatorSettings"),)
 #: The linear loop's sensing with its health block (`rtcontrol.blocks.health`).
 _LINEAR_SENSING = (*_SENSING, ("health", "blocks.health:HealthSettings"))

@@ -201,33 +201,53 @@ def outside_steps(result, n: int = AFTER_STEP) -> np.ndarray:
     return keep
 
 
+def _plant_step(plant, timepts, dt: float):
+    """The sampled plant of `plant` (its settings; its own kernels) as a
+    step x, u, k -> the state at sample k + 1: the linear oscillator's ZOH,
+    the Duffing oscillator's RK4 (`rtcontrol.blocks.plants.duffing_rk4`)."""
+    from ..blocks.plants import duffing_rk4
+    from ..sampling import oscillator_zoh, zoh_step
+
+    series = plant.true_series(timepts)
+    if plant.kind == "duffing":
+        args = plant.args()
+
+        def rk4(x, u, k):
+            return duffing_rk4(x, u, *args[:2], series[0][k], series[1][k], *args[2:])
+        return rk4
+
+    def step(x, u, k):
+        Phi, Gamma = oscillator_zoh(*(v[k] for v in series), dt)
+        return zoh_step(Phi, Gamma, x, u)
+    return step
+
+
 def frozen_sensor_run(scenario, freeze_at: int, n: int, *, noise: float = 2e-5,
                       seed: int = 1) -> dict:
-    """A `rtcontrol.Tracker` fed the scenario's plant (its own kernels) at
-    `noise`, the sensor repeating its last value from sample `freeze_at` on,
-    for `n` samples. Returns ``delay`` (samples from the freeze to the stuck
-    flag; None if never), ``standing`` (the flag holds from there to the
-    end), ``early`` (a stuck flag before the freeze), ``force`` (max |u|
-    after over before the freeze) and ``moved`` (largest relative change of
-    a used parameter after)."""
+    """A `rtcontrol.Tracker` fed the scenario's plant (its own kernels; the
+    linear or the Duffing loop) at `noise`, the sensor repeating its last
+    value from sample `freeze_at` on, for `n` samples. Returns ``delay``
+    (samples from the freeze to the stuck flag; None if never), ``standing``
+    (the flag holds from there to the end), ``early`` (a stuck flag before
+    the freeze), ``force`` (max |u| after over before the freeze) and
+    ``moved`` (largest relative change of a used parameter after)."""
     from ..blocks.plants import PlantSettings
     from ..loops.tracker import Tracker
-    from ..sampling import oscillator_zoh, zoh_step
 
     tr = Tracker(scenario)
     T = scenario.timepts[:n]
     w = np.random.default_rng(seed).standard_normal(T.size) * noise
-    series = PlantSettings.from_scenario(scenario).true_series(T)
-    x, y = np.array([scenario.x0, scenario.v0]), 0.0
-    u, fault, used = np.empty(T.size), np.empty(T.size), np.empty((T.size, 3))
+    step = _plant_step(PlantSettings.from_scenario(scenario), T, scenario.dt)
+    names = [f"{q}_f" for q in scenario.parameters]
+    x, y = np.array([scenario.x0, scenario.v0], float), 0.0
+    u, fault, used = np.empty(T.size), np.empty(T.size), np.empty((T.size, len(names)))
     for k in range(T.size):
         if k < freeze_at:
             y = x[0] + w[k]
         u[k] = tr.step(y)
         row = tr.row
-        fault[k], used[k] = tr.fault, (row["m_f"], row["d_f"], row["c_f"])
-        Phi, Gamma = oscillator_zoh(*(v[k] for v in series), scenario.dt)
-        x = zoh_step(Phi, Gamma, x, u[k])
+        fault[k], used[k] = tr.fault, [row[q] for q in names]
+        x = step(x, u[k], k)
     flagged = np.flatnonzero(fault.astype(int) & 1)
     return {"delay": int(flagged[0] - freeze_at) if flagged.size else None,
             "standing": bool(flagged.size and flagged.size == T.size - flagged[0]),
