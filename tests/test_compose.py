@@ -174,11 +174,11 @@ def test_both_results_share_their_methods():
 
 def test_the_trackers_python_path_evaluates_in_the_derived_order():
     """The gate reads the observer's xhat (or the EKF's): it comes after every
-    block whose outputs come from its state; the linear loop's health block
-    reads the gate's stuck flag: it comes after the gate; the instrument's
+    block whose outputs come from its state; the health block reads the
+    gate's stuck flag: it comes after the gate; the instrument's
     blocks (plant, actuator, sensor) are not the Tracker's."""
     for s, last in ((rt.LinearScenario(), ["gate", "health"]),
-                    (rt.DuffingScenario(), ["gate"])):
+                    (rt.DuffingScenario(), ["gate", "health"])):
         tr = rt.Tracker(s, estimator="ekf")
         assert tr._names[-len(last):] == last
         assert not set(tr._names) & set(rt.assembly.INSTRUMENT)
