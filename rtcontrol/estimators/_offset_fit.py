@@ -18,11 +18,11 @@ offset changes slowly, so here it has its own time scale:
   drift of its own (`OffsetFitPlan.free`: a2, a3, p0 and p1
   of a ramp, with the linear coefficient 1, `with_ramp`); where that fit
   is trusted (determined, and for GLS with a chi-square below
-  `WINDOW_CHI2_MAX`: not across a step), -p0 (at the
-  window's newest sample) and -p1 are the residual offset and drift to
-  first order (p0 = -o + eps (a2 o**2 - a3 o**3), and the linear
-  coefficient's change eps (3 a3 o**2 - 2 a2 o) left out: both vanish with
-  the residual, so the fixed point is exact); they enter fading averages
+  `WINDOW_CHI2_MAX`: not across a step), -p0 (at the window's newest
+  sample) and -p1 are the residual offset and drift to first order
+  (p0 = -o - 2 D o' + eps (a2 o**2 - a3 o**3), and the linear coefficient's
+  change eps (3 a3 o**2 - 2 a2 o) left out: all vanish with the residual,
+  so the fixed point is exact); they enter fading averages
   weighted by their information (memory `OFFSET_MEMORY` windows, the
   drift's `DRIFT_MEMORY` times longer);
 - the loop applies each slow estimate shrunk by its standard error
@@ -72,9 +72,10 @@ class OffsetFitPlan(NamedTuple):
     offset known (`known`: a2, a3) and with an offset of the window's own
     (`free`: a2, a3, p0, p1; the same weights and solver, `with_ramp`), the
     fit of the short window after a step (`short`, eq. (6) over the newest
-    `n_short` samples; 0: none), the samples between offset updates, the fading rates per update of the
-    offset and of its drift, the sample time, and whether the y it reads is
-    already less the slow offset (the loop's gate subtracts it)."""
+    `n_short` samples; 0: none), the samples between offset updates, the
+    fading rates per update of the offset and of its drift, the sample time,
+    and whether the y it reads is already less the slow offset (the loop's
+    gate subtracts it)."""
 
     known: WindowFitPlan
     free: WindowFitPlan
@@ -110,8 +111,10 @@ N_SLOW = 8  # count, since the last update, offset information, drift, its
 def with_ramp(p: WindowFitPlan, dt: float) -> WindowFitPlan:
     """`p` (eq. (6) with a constant p0, its last term) with one more unknown,
     p1 of a ramp p1 tau, tau the time from each window's end: a drifting
-    offset o + o' tau (x = y - o - o' tau) adds -o' tau, and 2 D o' to the
-    constant, so p0 is -o at the window's end and p1 -o' (first order)."""
+    offset o + o' tau (x = y - o - o' tau) adds -o' tau, and -2 D o' to the
+    constant, so p1 is -o' and p0 -(o + 2 D o') with o at the window's end
+    (first order); with the drift applied the residual o' vanishes, and with
+    it the difference."""
     tau = (np.arange(p.M + 1) - p.M) * dt
     K = np.concatenate([p.K, p.K[:, -1:, :] * tau], axis=1)
     S = np.zeros((p.S.shape[0] + 1, p.S.shape[1] + 1))
