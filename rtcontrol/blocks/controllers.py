@@ -48,6 +48,7 @@ __all__ = [
     "controller",
     "controller_output",
     "controller_state",
+    "duffing_force_bound",
     "force_bound",
     "duffing_controller",
     "duffing_controller_state",
@@ -581,6 +582,12 @@ def duffing_controller(
         start=lambda s: duffing_start(s, D=D, eps=eps, eta=eta, form=form, N_exc=N_exc))
 
 
+def duffing_force_bound(s) -> float:
+    """The Duffing loop's force bound: the scenario's `u_max`, unbounded
+    (inf) by default (the multi-harmonic law of Section 4.1 as printed)."""
+    return math.inf if s.u_max is None else float(s.u_max)
+
+
 def force_bound(s) -> float:
     """The linear loop's force bound: the scenario's `u_max`, by default 10 x
     the nominal resonant force d_nom omega_0 x0 (covers the jump grid)."""
@@ -689,8 +696,7 @@ class DuffingControllerSettings(_ControllerState):
     @classmethod
     def from_scenario(cls, s) -> "DuffingControllerSettings":
         return cls(s.dt, D=s.D, eps=s.eps, N_exc=s.N_exc, eta=s.eta,
-                   form=s.excitation,
-                   u_max=math.inf if s.u_max is None else float(s.u_max))
+                   form=s.excitation, u_max=duffing_force_bound(s))
 
     def output_args(self) -> tuple:
         """Arguments of `controller_output` after (x, t)."""

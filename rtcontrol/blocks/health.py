@@ -148,6 +148,12 @@ def _force_at_bound(xh, u: float, u_max: float, alpha: float) -> None:
 
 
 @jit
+def _power_update(xh, y: float, alpha: float) -> None:
+    """The fading mean <y**2> (weight `alpha`) of the collapse, in place."""
+    xh[_P2] += alpha * (y * y - xh[_P2])
+
+
+@jit
 def _collapse_flag(xh, x0: float) -> float:
     """2.0 where the amplitude sqrt(2 <y**2>) is below `COLLAPSE` x0 while
     the force is not at its bound (fewer than half the samples), else 0."""
@@ -186,7 +192,7 @@ def health_update(xh, y: float, u: float, xhat: float, vhat: float, m_f: float,
         xh[_N] = xh[_OVER] = 0.0
         xh[_G:_B + _NB] = 0.0
     if math.isfinite(y) and omega > 0:
-        xh[_P2] += alpha * (y * y - xh[_P2])
+        _power_update(xh, y, alpha)
         lam = 1.0 - 1.0 / N3
         xh[_P2S] = lam * xh[_P2S] + (1.0 - lam) * y * y
         e = y - xhat
@@ -279,23 +285,29 @@ class HealthSettings:
 
     def block(self, name: str = "health"):
         """The block on python-control: inputs `input_labels`, output ``fault``."""
-        import control as ct
+        return _health_block(self, health_update, name)
 
-        args = self.args()
-        # the update compiled where numba is (its loops cost ~30 us per sample
-        # interpreted, a call ~1 us); the output is one addition
-        out, upd = interpreted(health_output), health_update
 
-        def updfcn(t, x, u, params):
-            xn = np.array(x, float)
-            upd(xn, *(float(v) for v in u[:10]), *args)
-            return xn
+def _health_block(settings, update, name: str):
+    """The python-control face of a health block's `settings`: `update`
+    (compiled where numba is: its loops cost ~30 us per sample interpreted, a
+    call ~1 us) reads every input but the last, the gate's ``stuck``, which
+    the output (one addition) reads."""
+    import control as ct
 
-        return declare_initial_state(
-            ct.nlsys(updfcn, lambda t, x, u, p: np.array([out(x, float(u[10]))]),
-                     inputs=self.input_labels(), outputs=self.output_labels(),
-                     states=self.state_labels(), dt=self.dt, name=name),
-            self.initial_state())
+    args, out = settings.args(), interpreted(health_output)
+    n = len(settings.input_labels()) - 1
+
+    def updfcn(t, x, u, params):
+        xn = np.array(x, float)
+        update(xn, *(float(v) for v in u[:n]), *args)
+        return xn
+
+    return declare_initial_state(
+        ct.nlsys(updfcn, lambda t, x, u, p: np.array([out(x, float(u[n]))]),
+                 inputs=settings.input_labels(), outputs=settings.output_labels(),
+                 states=settings.state_labels(), dt=settings.dt, name=name),
+        settings.initial_state())
 
 
 @jit
@@ -307,7 +319,7 @@ def sensor_health_update(xh, y: float, u: float, p) -> None:
     alpha = 1.0 / p.n
     _force_at_bound(xh, u, p.u_max, alpha)
     if math.isfinite(y):
-        xh[_P2] += alpha * (y * y - xh[_P2])
+        _power_update(xh, y, alpha)
     xh[_FLAGS] = _collapse_flag(xh, p.x0)
 
 
@@ -328,8 +340,10 @@ class SensorHealthSettings:
 
     @classmethod
     def from_scenario(cls, s) -> "SensorHealthSettings":
-        u_max = math.inf if s.u_max is None else float(s.u_max)
-        return cls(float(s.dt), float(s.amplitude), u_max, int(s.longest_window))
+        from .controllers import duffing_force_bound
+
+        return cls(float(s.dt), float(s.amplitude), duffing_force_bound(s),
+                   int(s.longest_window))
 
     def state_labels(self) -> list:
         return ["y2_mean", "at_bound", "flags"]
@@ -353,20 +367,7 @@ class SensorHealthSettings:
 
     def block(self, name: str = "health"):
         """The block on python-control: inputs `input_labels`, output ``fault``."""
-        import control as ct
-
-        args, out = self.args(), interpreted(health_output)
-
-        def updfcn(t, x, u, params):
-            xn = np.array(x, float)
-            sensor_health_update(xn, float(u[0]), float(u[1]), *args)
-            return xn
-
-        return declare_initial_state(
-            ct.nlsys(updfcn, lambda t, x, u, p: np.array([out(x, float(u[2]))]),
-                     inputs=self.input_labels(), outputs=self.output_labels(),
-                     states=self.state_labels(), dt=self.dt, name=name),
-            self.initial_state())
+        return _health_block(self, sensor_health_update, name)
 
 
 def held_on_fault(block):

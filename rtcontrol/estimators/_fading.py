@@ -31,10 +31,24 @@ from scipy.linalg.lapack import dgesdd as _dgesdd
 from .._jit import HAVE_NUMBA, jit
 from .._validation import check_open_interval
 
-__all__ = ["fading_weights", "qr_solve", "qr_update", "scaled_solve", "scaled_svd",
-           "weighted_lstsq", "window_rows"]
+__all__ = ["fading_mean_update", "fading_weights", "qr_solve", "qr_update",
+           "scaled_solve", "scaled_svd", "weighted_lstsq", "window_rows"]
 
 _EPS = float(np.finfo(float).eps)
+
+
+@jit
+def fading_mean_update(x, i_value: int, i_info: int, d: float, var: float,
+                       rate: float) -> float:
+    """Fold a measurement ``x[i_value] + d`` of variance `var` into the
+    fading mean ``x[i_value]`` weighted by information (``x[i_info]``, the
+    older information fading by exp(-rate) per update), in place; returns
+    the mean's change. The slow sensor offsets of both loops' estimators."""
+    info = 1.0 / var
+    x[i_info] = math.exp(-rate) * x[i_info] + info
+    shift = d * info / x[i_info]
+    x[i_value] += shift
+    return shift
 
 
 def window_rows(r: float, tau: float) -> int:

@@ -47,6 +47,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import jit
+from ._fading import fading_mean_update
 from ._se import SE_UNBOUNDED, bounded_se
 from ._window_fit import WINDOW_CHI2_MAX, WindowFitPlan, window_fit
 
@@ -154,18 +155,6 @@ def shrunk(o: float, se: float) -> float:
 
 
 @jit
-def _fading(x, i_value: int, i_info: int, z: float, var: float, rate: float,
-            floor: float) -> float:
-    """Fold the measurement `z` (variance `var`) into the fading average
-    ``x[i_value]`` (information ``x[i_info]``, fading by exp(-rate) per
-    update), in place; returns the information."""
-    info = 1.0 / max(var, floor)
-    x[i_info] = math.exp(-rate) * x[i_info] + info
-    x[i_value] += (z - x[i_value]) * info / x[i_info]
-    return x[i_info]
-
-
-@jit
 def _fold(x, y, th, cv, ic: int, io: int, p) -> None:
     """Fold a window's own offset -p0 (at its newest sample) and drift -p1
     (the window holds y less the applied offset and drift) into the slow
@@ -179,12 +168,14 @@ def _fold(x, y, th, cv, ic: int, io: int, p) -> None:
         peak = max(peak, abs(y[j]))
     floor = VAR_FLOOR * max(1.0, peak * peak)
     overlap = max(1.0, L / p.n_offset)  # windows an update's window overlaps
-    info = _fading(x, ic + 5, ic + 2, x[io + 6] - th[2], cv[2, 2], p.rate, floor)
-    info_d = _fading(x, ic + 3, ic + 4, x[ic + 6] - th[3], cv[3, 3], p.rate_drift,
-                     floor / (L * p.dt) ** 2)
-    se = bounded_se(math.sqrt(overlap / info))
+    # this window's offset and drift: the applied ones less its own p0, p1
+    fading_mean_update(x, ic + 5, ic + 2, x[io + 6] - th[2] - x[ic + 5],
+                       max(cv[2, 2], floor), p.rate)
+    fading_mean_update(x, ic + 3, ic + 4, x[ic + 6] - th[3] - x[ic + 3],
+                       max(cv[3, 3], floor / (L * p.dt) ** 2), p.rate_drift)
+    se = bounded_se(math.sqrt(overlap / x[ic + 2]))
     applied = shrunk(x[ic + 5], se)
-    drift = shrunk(x[ic + 3], math.sqrt(overlap / info_d))
+    drift = shrunk(x[ic + 3], math.sqrt(overlap / x[ic + 4]))
     shift, shift_d = applied - x[io + 6], drift - x[ic + 6]
     x[io + 6], x[io + 7], x[ic + 6] = applied, se, drift
     for j in range(L):

@@ -55,6 +55,7 @@ import numpy as np
 
 from .._jit import HAVE_NUMBA, jit, jit_inline
 from .._validation import check_integer, check_positive, check_record, check_sequence
+from ._fading import fading_mean_update
 from ._se import bounded_se, read_se
 from ._oe_fit import (
     FitStep,
@@ -716,10 +717,7 @@ def _offset_update(mem, lt, y, u, n0, n, dt, rate, w):
     d_o, var = window_offset(lt[0], lt[1], lt[2], y, u, n0, n, dt, w.z, w.X)
     if not (var < math.inf and math.isfinite(d_o)):
         return
-    info = 1.0 / var
-    mem[12] = math.exp(-rate) * mem[12] + info
-    shift = d_o * info / mem[12]
-    mem[11] += shift
+    shift = fading_mean_update(mem, 11, 12, d_o, var, rate)
     for j in range(y.shape[0]):
         y[j] -= shift  # a lost sample stays NaN
 
