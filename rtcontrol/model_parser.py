@@ -11,7 +11,8 @@ Grammar (whitespace between tokens is ignored)::
     term     := factor ('*' factor)*
     factor   := NUMBER | NAME | basis
     basis    := 'x' ['^' INT] | 'dx' ['^' INT] | 'ddx' ['^' INT]
-    rhs      := [sign] 'u' | [sign] NUMBER ('*' NUMBER)* '*' 'u'   (any order)
+    rhs      := [sign] factor ('*' factor)*   with u once, numbers, at most
+                                              one unknown name, no basis
 
 NUMBER is an unsigned decimal, ``2``, ``0.5``, ``.5``, ``1e-3``, ``2.5E+2``;
 INT is an unsigned integer >= 1; NAME is ``[A-Za-z_][A-Za-z0-9_]*`` other
@@ -40,8 +41,11 @@ which is left out when it is 1 and the term has a name (``-2*D*dx`` gives
 ``ddx`` gives ``Term((1.0,), 2, ...)``). Names are unknowns unless given in
 `known`; a term may hold at most one unknown, once. A right-hand side
 ``k*u`` with a number k divides every coefficient by k, so u's coefficient is
-1; an unknown gain such as ``b*u`` is refused because the equation must fix
-the scale of the unknowns.
+1. An unknown input gain, ``b*u`` (or ``k*b*u``), is an unknown of the model
+(`Model.gain`) when a term of the left-hand side has a numeric or known
+coefficient, which fixes the scale (``2e-3*ddx + d*dx + k*x = b*u``); with
+every coefficient unknown (``m*ddx + d*dx + k*x = b*u``) any multiple of the
+unknowns describes the same motion, and the model is refused.
 
 Every refusal raises `ModelSyntaxError`, a `ValueError`, with a one-line
 message that quotes the offending text and, for syntax errors, the column
@@ -320,8 +324,8 @@ class _Parser:
         factor.power = int(digits)
         factor.end = tok.end
 
-    def rhs(self, eq: _Token) -> float:
-        """Parse the right-hand side after `eq`; return u's coefficient."""
+    def rhs(self, eq: _Token):
+        """Parse the right-hand side after `eq`: (u's number, its names)."""
         tok = self.peek()
         if tok is None:
             self.fail(f"right-hand side is missing after '=' at column "
@@ -334,24 +338,18 @@ class _Parser:
         factors = self.product(op, "u or NUMBER*u")
         written = self.text[eq.end:].strip()
         if self.peek() is not None:
-            self.fail(f"right-hand side must be a single term 'u' or 'NUMBER*u'; "
-                      f"got {written!r} in {self.text!r}", eq.end + 1)
+            self.fail(f"right-hand side must be a single term 'u', 'NUMBER*u' or "
+                      f"'b*u'; got {written!r} in {self.text!r}", eq.end + 1)
         kinds = [f.kind for f in factors]
-        n_u = kinds.count("u")
-        has_name = "param" in kinds
         has_basis = any(k in ("x", "dx", "ddx", "high") for k in kinds)
-        if n_u == 1 and has_name and not has_basis:
-            self.fail("the model must fix the scale: u's coefficient must be a "
-                      f"number (e.g. '... = u'); got {written!r}")
-        if n_u != 1 or has_name or has_basis:
-            self.fail(f"right-hand side must be 'u' or 'NUMBER*u'; got {written!r} "
-                      f"in {self.text!r}")
+        if kinds.count("u") != 1 or has_basis:
+            self.fail(f"right-hand side must be 'u', 'NUMBER*u' or 'b*u'; got "
+                      f"{written!r} in {self.text!r}")
         gain = sign * math.prod(f.value for f in factors if f.kind == "num")
         if gain == 0 or not math.isfinite(gain):
-            self.fail(f"u's coefficient must be a nonzero finite number; got "
-                      f"{written!r}")
-        return gain
-
+            self.fail(f"u's coefficient must be nonzero and finite; got {written!r}")
+        names = tuple(f.token.text for f in factors if f.kind == "param")
+        return gain, names, written
 
 def _classify(parser: _Parser, factors: list):
     """(order, g) of a term's bases; refuse what cannot be integrated by parts."""
@@ -439,7 +437,8 @@ def parse_model(text: str, *, known: Mapping | None = None,
     ModelSyntaxError
         (a ValueError) if the text does not follow the grammar, uses a product
         that cannot be integrated by parts into functions of x, is nonlinear
-        in its unknowns, does not fix the scale (``b*u``), or has no unknown.
+        in its unknowns, does not fix the scale (``b*u`` with every
+        coefficient unknown), or has no unknown.
     TypeError
         If `text` or `name` is not a string, or a `known` value not a number.
     """
@@ -469,7 +468,11 @@ def parse_model(text: str, *, known: Mapping | None = None,
     lhs = parser.side()
     eq = parser.peek()
     parser.i += 1
-    gain = parser.rhs(eq)
+    gain, gain_names, written = parser.rhs(eq)
+    gain *= math.prod(float(known[n]) for n in gain_names if n in known)
+    if gain == 0 or not math.isfinite(gain):
+        parser.fail(f"u's coefficient must be nonzero and finite; got {written!r} "
+                    "with the known values")
 
     raw, unknowns = [], []
     for sign, factors in lhs:
@@ -496,6 +499,16 @@ def parse_model(text: str, *, known: Mapping | None = None,
         coef = tuple(names) if number == 1.0 and names else (number, *names)
         raw.append(Term(coef, order, g))
         unknowns.extend(distinct)
+    free = [n for n in gain_names if n not in known]
+    if len(free) > 1 or len(set(free)) < len(free):
+        parser.fail(f"u's coefficient {written!r} has more than one unknown factor; "
+                    f"{_LINEAR}")
+    if free and all(any(n not in known for n in term.names()) for term in raw):
+        parser.fail(f"the model must fix the scale: with the unknown input gain "
+                    f"{free[0]}, a term of the left-hand side needs a numeric (or "
+                    f"known) coefficient, e.g. '2e-3*ddx + d*dx + k*x = {free[0]}*u'; "
+                    f"got {text!r}")
+    unknowns.extend(free)
     if not unknowns:
         parser.fail(f"model has no unknown parameter; got {text!r}")
-    return Model(tuple(raw), known, name)
+    return Model(tuple(raw), known, name, tuple(free))

@@ -2,13 +2,17 @@
 
 A `Model` is a sum of `Term` s equal to the input u::
 
-    sum_t  coef_t * d^k_t/dt^k_t g_t(x)  =  u
+    sum_t  coef_t * d^k_t/dt^k_t g_t(x)  =  gain * u
 
 where each g_t is a polynomial in the sensed position x and k_t <= 2. A
 term's coefficient is a product of numbers and parameter names; names with a
 known value (``Model.known``) are constants, the others are the unknowns the
 estimator solves for. At most one unknown may appear in a term (the model is
-linear in its unknowns). Built-in models:
+linear in its unknowns). The input gain is 1 unless ``Model.gain`` names
+factors of it; an unknown gain b (the equation ``... = b*u``) is allowed when
+a term with a known coefficient fixes the scale of the equation (with every
+term's coefficient unknown, multiplying all unknowns by any number would give
+the same motion). Built-in models:
 
 - `duffing_model`: eq. (6), x'' + 2D x' + x + eps (a2 x**2 + a3 x**3) = u,
   unknown a2, a3; known D, eps;
@@ -73,7 +77,7 @@ class Term:
 
 @dataclass(frozen=True)
 class Model:
-    """Sum of terms equal to u; see the module docstring.
+    """Sum of terms equal to gain * u; see the module docstring.
 
     Attributes
     ----------
@@ -81,11 +85,15 @@ class Model:
     known : dict
         Values of the parameter names that are known constants.
     name : str
+    gain : tuple of (str or float)
+        Factors of u's coefficient (numbers and parameter names, as a
+        term's `coef`); empty for 1.
     """
 
     terms: tuple
     known: dict = field(default_factory=dict)
     name: str = "model"
+    gain: tuple = ()
 
     def __post_init__(self):
         for t in self.terms:
@@ -94,6 +102,21 @@ class Model:
                 raise ValueError(
                     f"term {t} has more than one unknown ({', '.join(unknown)}); "
                     "the model must be linear in its unknowns")
+        unknown = [f for f in self.gain if isinstance(f, str) and f not in self.known]
+        if len(unknown) > 1:
+            raise ValueError(f"the input gain has more than one unknown "
+                             f"({', '.join(unknown)}); the model must be linear in "
+                             "its unknowns")
+        if unknown and all(any(n not in self.known for n in t.names())
+                           for t in self.terms):
+            raise ValueError(
+                f"the model must fix the scale: with the unknown input gain "
+                f"{unknown[0]}, a term of the left-hand side must have a known "
+                "coefficient (e.g. '2e-3*ddx + d*dx + k*x = b*u')")
+        if not all(isinstance(f, str) or math.isfinite(float(f)) and float(f) != 0
+                   for f in self.gain):
+            raise ValueError(f"the input gain's factors must be names or nonzero "
+                             f"finite numbers; got gain={self.gain!r}")
         if not self.unknowns:
             raise ValueError("model has no unknown parameter")
         n = len(self.unknowns)
@@ -106,27 +129,31 @@ class Model:
     def unknowns(self) -> tuple:
         """Unknown parameter names, in order of first appearance."""
         seen = []
-        for t in self.terms:
-            for n in t.names():
-                if n not in self.known and n not in seen:
-                    seen.append(n)
+        names = [n for t in self.terms for n in t.names()]
+        for n in names + [f for f in self.gain if isinstance(f, str)]:
+            if n not in self.known and n not in seen:
+                seen.append(n)
         return tuple(seen)
+
+    def _split(self, coef):
+        factor, index = 1.0, -1
+        for f in coef:
+            if isinstance(f, str):
+                if f in self.known:
+                    factor *= float(self.known[f])
+                else:
+                    index = self.unknowns.index(f)
+            else:
+                factor *= float(f)
+        return index, factor
 
     def split(self):
         """Return (unknown index or -1, known factor) for every term."""
-        out = []
-        for t in self.terms:
-            factor, index = 1.0, -1
-            for f in t.coef:
-                if isinstance(f, str):
-                    if f in self.known:
-                        factor *= float(self.known[f])
-                    else:
-                        index = self.unknowns.index(f)
-                else:
-                    factor *= float(f)
-            out.append((index, factor))
-        return out
+        return [self._split(t.coef) for t in self.terms]
+
+    def gain_split(self):
+        """(unknown index or -1, known factor) of the input gain."""
+        return self._split(self.gain)
 
     def residual_terms(self, x, dx, ddx, theta):
         """Evaluate sum_t coef_t d^k/dt^k g_t(x) for states and derivatives.
@@ -141,7 +168,7 @@ class Model:
         Returns
         -------
         ndarray
-            Left-hand side of the model (equals u on a solution).
+            Left-hand side of the model (equals gain * u on a solution).
         """
         x, dx, ddx = (np.asarray(a, float) for a in (x, dx, ddx))
         total = np.zeros(np.broadcast(x, dx, ddx).shape)

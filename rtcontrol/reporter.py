@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 import time
 
-__all__ = ["Reporter", "show_progress"]
+__all__ = ["Reporter", "progress_bar", "show_progress"]
 
 
 class Reporter:
@@ -78,3 +78,13 @@ def show_progress(progress, stream) -> bool:
         return bool(progress)
     isatty = getattr(stream, "isatty", None)
     return bool(isatty and isatty()) or "ipykernel" in sys.modules
+
+
+def progress_bar(fraction: float, stream, label: str = "simulating") -> None:
+    """Draw ``label [####    ]  40.0 %`` over the previous bar (``\\r``); a
+    newline once `fraction` reaches 1."""
+    bar = "#" * int(round(30 * min(max(fraction, 0.0), 1.0)))
+    stream.write(f"\r{label} [{bar:<30}] {100 * fraction:5.1f} %")
+    if fraction >= 1:
+        stream.write("\n")
+    stream.flush()

@@ -118,6 +118,22 @@ def test_known_names_are_constants():
     assert model.terms == duffing_model(0.1, 0.01).terms
 
 
+def test_an_unknown_input_gain_when_a_number_fixes_the_scale():
+    model = parse_model("2e-3*ddx + d*dx + k1*x + k3*x^3 + p0 = b*u")
+    assert model.unknowns == ("d", "k1", "k3", "p0", "b")
+    assert model.gain == ("b",)
+    assert model.gain_split() == (4, 1.0)
+    assert model.terms[0] == Term((2e-3,), 2, (0.0, 1.0))
+    # a number beside the gain divides the left-hand side, as for NUMBER*u
+    halved = parse_model("2e-3*ddx + d*dx + k1*x = 2*b*u")
+    assert halved.terms[0].coef == (1e-3,) and halved.gain == ("b",)
+    # a known gain is a number: u's coefficient is folded into the terms
+    known = parse_model("m*ddx + c*x = b*u", known={"b": 4.0})
+    assert known.gain == () and known.terms[0].coef == (0.25, "m")
+    # a known coefficient fixes the scale as a number does
+    assert parse_model("m*ddx + c*x = b*u", known={"m": 2.0}).unknowns == ("c", "b")
+
+
 # -- equivalence with the built-in models -------------------------------------------
 
 def _assert_same_residual(parsed, reference, n_theta=5, seed=0):
@@ -190,9 +206,12 @@ REFUSED = [
      "three-unknowns"),
     ("a*a*x = u", "term 'a*a*x' has the unknown a more than once", "duplicate"),
     ("k^2*x = u", "'^' may only follow x, dx or ddx; got 'k^2'", "power-of-name"),
-    ("m*ddx + k*x = b*u", "the model must fix the scale: u's coefficient must be "
-     "a number (e.g. '... = u'); got 'b*u'", "unknown-gain"),
-    ("m*ddx = 0*u", "u's coefficient must be a nonzero finite number; got '0*u'",
+    ("m*ddx + k*x = b*u", "the model must fix the scale: with the unknown input "
+     "gain b, a term of the left-hand side needs a numeric (or known) coefficient",
+     "unknown-gain"),
+    ("2*ddx + k*x = a*b*u", "u's coefficient 'a*b*u' has more than one unknown "
+     "factor", "two-unknown-gains"),
+    ("m*ddx = 0*u", "u's coefficient must be nonzero and finite; got '0*u'",
      "zero-gain"),
     ("ddx + 0.2*dx + x = u", "model has no unknown parameter", "no-unknown"),
     ("0*k*x + c*x = u", "term '0*k*x' has a zero coefficient", "zero-term"),
@@ -214,11 +233,12 @@ REFUSED = [
      "double-sign"),
     ("* k*x = u", "expected a term; got '*' at column 1", "leading-star"),
     ("k*x = u +", "right-hand side must be a single term", "dangling-rhs"),
-    ("k*x = u + x", "right-hand side must be a single term 'u' or 'NUMBER*u'; "
-     "got 'u + x'", "rhs-two-terms"),
-    ("k*x = x*u", "right-hand side must be 'u' or 'NUMBER*u'; got 'x*u'",
+    ("k*x = u + x", "right-hand side must be a single term 'u', 'NUMBER*u' or "
+     "'b*u'; got 'u + x'", "rhs-two-terms"),
+    ("k*x = x*u", "right-hand side must be 'u', 'NUMBER*u' or 'b*u'; got 'x*u'",
      "rhs-basis"),
-    ("k*x = 0", "right-hand side must be 'u' or 'NUMBER*u'; got '0'", "rhs-no-u"),
+    ("k*x = 0", "right-hand side must be 'u', 'NUMBER*u' or 'b*u'; got '0'",
+     "rhs-no-u"),
     ("k*x + u = u", "term 'u' contains u, which may appear only on the "
      "right-hand side", "u-on-lhs"),
     ("k*x = u^2", "'^' may only follow x, dx or ddx; got 'u^2'", "u-power"),

@@ -10,7 +10,9 @@ Treating the rows of overlapping windows as independent would make the
 standard errors too small by about the square root of the window length.
 
 `simulate_model` integrates the identified model with the recorded input to
-check that it reproduces the data (`validate`). For measured data the input
+check that it reproduces the data (`validate`; the compiled kernel of
+`rtcontrol.design._simulation`, which `refine` also runs with the
+sensitivities). For measured data the input
 is interpolated band-limited (polyphase FIR resampling, `resample_poly`):
 holding it (ZOH) or joining samples linearly both add an error of the order
 of the sample time that is not the model's.
@@ -19,13 +21,12 @@ of the sample time that is not the model's.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.optimize
 import scipy.signal
 
-from .._jit import interpreted
 from .._validation import (
     check_choice,
     check_integer,
@@ -34,10 +35,10 @@ from .._validation import (
 from ..estimators._fading import scaled_solve, scaled_svd
 from ..estimators.modulating import INPUTS, modulating_plan, modulating_rows
 from ..models import Model
-from ..sampling import rk4_pair
+from ._simulation import model_arrays, model_coefficients, simulate_kernel
 
 __all__ = ["BatchEstimate", "auto_window", "band_limited", "batch_estimate",
-           "simulate_model", "validate"]
+           "input_grid", "recordings", "simulate_model", "validate"]
 
 
 def auto_window(t, y, periods: float = 2.0) -> int:
@@ -57,7 +58,7 @@ def auto_window(t, y, periods: float = 2.0) -> int:
 
 @dataclass
 class BatchEstimate:
-    """Result of `batch_estimate` (learned values end in ``_``).
+    """Result of `batch_estimate` and `refine` (learned values end in ``_``).
 
     Attributes
     ----------
@@ -70,11 +71,25 @@ class BatchEstimate:
     cov_ : ndarray
         Their covariance matrix.
     cond_ : float
-        Condition number of the column-scaled stacked system.
+        Condition number of the column-scaled stacked system (of the
+        profiled Jacobian for `refine`).
     n_windows_ : int
-        Number of (non-overlapping) windows used.
+        Number of clusters: windows (`batch_estimate`) or segments (`refine`).
     M_ : int
-        Window length in sample intervals.
+        Their length in sample intervals (windows) or samples (segments).
+    method : str
+        'modulating' (the equation-error fit) or 'refine' (simulation error).
+    rms_ : float
+        RMS of the simulation error over the segments (`refine`; NaN for
+        the modulating fit, which does not simulate).
+    start_ : dict or None
+        The estimate `refine` started from.
+    n_iter_ : int
+        Levenberg-Marquardt iterations (`refine`).
+    converged_ : bool
+        Whether `refine` stopped at a minimum before its iteration limit.
+    initial_ : list of (x0, v0)
+        The initial state of every segment (`refine`).
     """
 
     names: tuple
@@ -84,15 +99,61 @@ class BatchEstimate:
     cond_: float
     n_windows_: int
     M_: int
+    method: str = "modulating"
+    rms_: float = math.nan
+    start_: dict | None = None
+    n_iter_: int = 0
+    converged_: bool = True
+    initial_: list = field(default_factory=list)
+
+    def near_zero(self) -> tuple:
+        """Names whose estimate lies within two standard errors of zero:
+        the data do not show that the term is needed."""
+        return tuple(n for n in self.names
+                     if abs(self.params_[n]) <= 2 * self.stderr_[n])
 
     def table(self) -> str:
-        """``name value stderr`` lines."""
+        """``name value stderr`` lines, a flag on the unknowns within two
+        standard errors of zero, and how the estimate was made."""
         lines = [f"{'name':>10s} {'value':>14s} {'stderr':>12s}"]
+        flagged = self.near_zero()
         for n in self.names:
-            lines.append(f"{n:>10s} {self.params_[n]:14.6g} {self.stderr_[n]:12.3g}")
-        lines.append(f"(cond {self.cond_:.3g}, {self.n_windows_} windows of "
-                     f"M = {self.M_} samples)")
+            flag = "  within 2 stderr of 0" if n in flagged else ""
+            lines.append(f"{n:>10s} {self.params_[n]:14.6g} "
+                         f"{self.stderr_[n]:12.3g}{flag}")
+        if self.method == "refine":
+            state = "" if self.converged_ else ", not converged"
+            lines.append(f"(simulation-error fit: cond {self.cond_:.3g}, "
+                         f"{self.n_windows_} segments of {self.M_} samples, "
+                         f"{self.n_iter_} iterations{state}; simulation RMS "
+                         f"{self.rms_:.4g})")
+        else:
+            lines.append(f"(cond {self.cond_:.3g}, {self.n_windows_} windows of "
+                         f"M = {self.M_} samples)")
         return "\n".join(lines)
+
+
+def recordings(t, u, y) -> list:
+    """[(t, u, y, dt)] of one recording (arrays) or several (sequences of
+    arrays, one per recording), each checked by `check_record`."""
+    several = isinstance(t, (list, tuple)) and len(t) > 0 and np.ndim(t[0]) > 0
+    if not several:
+        return [check_record(t, u, y)]
+    if not (isinstance(u, (list, tuple)) and isinstance(y, (list, tuple))
+            and len(u) == len(t) == len(y)):
+        raise ValueError(f"t, u and y must hold the same number of recordings; got "
+                         f"{len(t)} t, {_count(u)} u, {_count(y)} y")
+    out = []
+    for i, rec in enumerate(zip(t, u, y)):
+        try:
+            out.append(check_record(*rec))
+        except ValueError as e:
+            raise ValueError(f"recording {i + 1}: {e}") from None
+    return out
+
+
+def _count(a) -> str:
+    return str(len(a)) if isinstance(a, (list, tuple)) else "one array of"
 
 
 def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
@@ -104,11 +165,12 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
     ----------
     model : Model
         Equation of motion linear in its unknowns.
-    t, u, y : array_like
-        Uniform time grid, input, sensed position.
+    t, u, y : array_like, or sequences of them
+        Uniform time grid, input, sensed position; or several recordings
+        (lists of arrays, one per recording), whose windows are stacked.
     M : int, optional
         Window length in sample intervals (default: `auto_window`, two
-        periods of y's dominant frequency).
+        periods of y's dominant frequency in the first recording).
     n_w : int, optional
         Weighting functions per window (rows per window).
     weights, quadrature : str, optional
@@ -134,19 +196,22 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
         On bad data (lengths, NaN, grid), settings, or fewer windows than
         needed for standard errors (at least unknowns + 2).
     """
-    t, u, y, dt = check_record(t, u, y)
+    recs = recordings(t, u, y)
     check_choice("input", input, INPUTS)
-    M = auto_window(t, y) if M is None else check_integer("M", M, 4)
+    M = auto_window(recs[0][0], recs[0][2]) if M is None else check_integer("M", M, 4)
     p = len(model.unknowns)
-    starts = range(0, t.size - M, M + 1)
-    G = len(starts)
+    starts = [range(0, r[0].size - M, M + 1) for r in recs]
+    G = sum(len(s) for s in starts)
     if G < p + 2:  # before the plan's tables (M + 1 per weight) are allocated
+        n = sum(r[0].size for r in recs)
         raise ValueError(
             f"data must hold at least {p + 2} windows of M + 1 = {M + 1} samples "
-            f"for {p} unknowns; got {t.size} samples ({G} windows)")
-    plan = modulating_plan(model, dt, M=M, N_rts=1, n_w=n_w, quadrature=quadrature,
-                           input=input, weights=weights)
-    rows = [modulating_rows(y[j:j + M + 1], u[j:j + M + 1], plan) for j in starts]
+            f"for {p} unknowns; got {n} samples ({G} windows)")
+    rows = []
+    for (t_, u_, y_, dt), js in zip(recs, starts):
+        plan = modulating_plan(model, dt, M=M, N_rts=1, n_w=n_w, quadrature=quadrature,
+                               input=input, weights=weights)
+        rows += [modulating_rows(y_[j:j + M + 1], u_[j:j + M + 1], plan) for j in js]
     A = np.vstack([a for a, _ in rows])
     b = np.concatenate([r for _, r in rows])
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
@@ -188,67 +253,6 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
                          dict(zip(names, se.tolist())), cov, cond, G, M)
 
 
-def _model_polynomials(model: Model, theta):
-    """(c2, P0, P1): the model as c2 x'' + P0(x) + P1(x) x' = u.
-
-    P0, P1 are polynomial coefficient lists (ascending) of the order-0 terms
-    and of the derivatives g' of the order-1 terms.
-    """
-    deg = max(len(t.g) for t in model.terms)
-    P0, P1, c2 = np.zeros(deg), np.zeros(deg), 0.0
-    for term, (i, factor) in zip(model.terms, model.split()):
-        coef = factor * (theta[i] if i >= 0 else 1.0)
-        g = np.zeros(deg)
-        g[:len(term.g)] = term.g
-        if term.order == 2:
-            if tuple(term.g) != (0.0, 1.0):
-                raise ValueError(f"term {term} of order 2 must be ddx to simulate")
-            c2 += coef
-        elif term.order == 1:
-            P1[:deg - 1] += coef * np.polynomial.polynomial.polyder(g)
-        else:
-            P0 += coef * g
-    if c2 == 0:
-        raise ValueError("the model has no ddx term (or its coefficient is 0): "
-                         "it cannot be simulated as an oscillator")
-    return c2, P0.tolist(), P1.tolist()
-
-
-def _horner(c, x):
-    r = 0.0
-    for a in reversed(c):
-        r = r * x + a
-    return r
-
-
-def _model_pair(x, v, u, p):
-    """(x', v') of c2 x'' + P0(x) + P1(x) x' = u, p = (c2, P0, P1)."""
-    c2, P0, P1 = p
-    return v, (u - _horner(P0, x) - _horner(P1, x) * v) / c2
-
-
-def _simulate_rk4(x, xs, vs, uf, h, K, held, bound, p):
-    """Fill x[1:] by `rk4_pair`, K sub-steps per sample; stop at `bound`.
-
-    Interpreted, on Python floats in lists (several times faster than numpy
-    scalars): numba 0.68 compiles `rk4_pair` with this right-hand side (its
-    polynomials in `p`) but refuses to cache it ("dynamic globals"), so a
-    compiled kernel would be recompiled in every process.
-    """
-    rk4 = interpreted(rk4_pair)
-    for k in range(x.shape[0] - 1):
-        for s_ in range(K):
-            if held:  # the value of the whole interval, its end included
-                u0 = um = u1 = uf[k]
-            else:  # stage times t_k + s h, + h/2, + h on the 2K-times grid
-                i = 2 * (k * K + s_)
-                u0, um, u1 = uf[i], uf[i + 1], uf[i + 2]
-            xs, vs = rk4(_model_pair, xs, vs, u0, um, u1, h, p)
-        if not (abs(xs) <= bound and math.isfinite(vs)):
-            break
-        x[k + 1] = xs
-
-
 def band_limited(t, u, factor: int):
     """u resampled `factor` times finer by polyphase FIR (band-limited).
 
@@ -281,19 +285,24 @@ def simulate_model(model: Model, theta, t, u, x0: float, v0: float, *,
     """
     check_choice("input", input, INPUTS)
     t, u = np.asarray(t, float), np.asarray(u, float)
-    c2, P0, P1 = _model_polynomials(model, np.asarray(theta, float))
+    coefficients = model_coefficients(model_arrays(model), theta)
     dt = (t[-1] - t[0]) / (t.size - 1)
     K = check_integer("oversample", oversample, 1)
-    held = input == "zoh"
-    uf = u if held else band_limited(t, u, 2 * K)[1]
-    uf = np.append(uf, uf[-1])
+    uf = input_grid(t, u, input, K)
     if bound is None:
         bound = 1e6 * max(abs(x0), float(np.abs(u).max()), 1e-300)
     x = np.full(t.size, np.nan)
-    x[0] = x0
-    _simulate_rk4(x, float(x0), float(v0), uf.tolist(), dt / K, K, held,
-                  float(bound), (float(c2), P0, P1))
+    simulate_kernel(x, np.zeros((t.size, 0)), np.array([x0, v0], float), uf, dt / K, K,
+                    input == "zoh", float(bound), coefficients)
     return x
+
+
+def input_grid(t, u, input: str, K: int) -> np.ndarray:
+    """u as `simulate_kernel` reads it: held per sample ('zoh') or
+    band-limited on the grid 2 K times finer ('interpolate'), one value
+    appended."""
+    uf = u if input == "zoh" else band_limited(t, u, 2 * K)[1]
+    return np.ascontiguousarray(np.append(uf, uf[-1]), dtype=float)
 
 
 def _initial_state(t, y, n: int = 9):

@@ -318,6 +318,9 @@ def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
     q = quadrature_weights(M + 1, dt, quadrature)
     if input == "interpolate":
         Wu = W[:, 0, :] * q  # applied to all M + 1 samples of u
+    g_index, g_factor = model.gain_split()
+    if g_index < 0:  # a known input gain scales int w u; an unknown one is a column
+        Wu = Wu * g_factor
     split = model.split()
     orders = np.array([t.order for t in model.terms])
     K = (W[:, orders, :] * q) * ((-1.0) ** orders)[None, :, None]
@@ -340,8 +343,16 @@ def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
 
 
 def _check_rows(plan: ModulatingPlan) -> ModulatingPlan:
-    """A sliding estimate needs at least as many rows as unknowns."""
+    """A sliding estimate needs at least as many rows as unknowns, and u's
+    coefficient known (the compiled window kernels put int w u on the
+    right-hand side)."""
     n_rows, names = plan.weights.size, plan.model.unknowns
+    g_index, _ = plan.model.gain_split()
+    if g_index >= 0:
+        raise ValueError(
+            f"the sliding estimator needs u's coefficient known; the unknown input "
+            f"gain {names[g_index]} is estimated from a whole recording "
+            "(batch_estimate, refine; estimate --batch)")
     if n_rows < len(names):
         n_w = plan.K.shape[0]
         raise ValueError(
@@ -351,11 +362,21 @@ def _check_rows(plan: ModulatingPlan) -> ModulatingPlan:
 
 
 def modulating_rows(y, u, plan: ModulatingPlan):
-    """Rows (A, b) of one window: y, u of M + 1 samples, oldest first."""
-    y = np.asarray(y, dtype=float)
+    """Rows (A, b) of one window: y, u of M + 1 samples, oldest first.
+
+    With an unknown input gain b (`Model.gain`), int w u is b's column,
+    -f int w u (f the gain's known factor), and the right-hand side holds
+    the known terms only.
+    """
+    y, u = np.asarray(y, dtype=float), np.asarray(u, dtype=float)
     one = plan.kernel._replace(N_rts=1)  # the kernel's rows of one window
-    return rows_numpy(y, np.asarray(u, dtype=float), one,
-                      polyval_rows_numpy(plan.powers, y))
+    A, b = rows_numpy(y, u, one, polyval_rows_numpy(plan.powers, y))
+    g_index, g_factor = plan.model.gain_split()
+    if g_index >= 0:
+        bu = plan.Ku @ u[:plan.Ku.shape[1]]
+        A[:, g_index] = -g_factor * bu
+        b = b - bu
+    return A, b
 
 
 def row_noise_gain(y, plan: ModulatingPlan, theta) -> np.ndarray:

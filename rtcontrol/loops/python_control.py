@@ -32,7 +32,7 @@ import sys as _sys
 import control as ct
 import numpy as np
 
-from ..reporter import show_progress
+from ..reporter import progress_bar, show_progress
 from .._validation import check_integer
 from .results import TrackingResult
 from .assembly import loop_parts
@@ -144,11 +144,7 @@ def linear_initial_state(loop: ct.InterconnectedSystem,
 
 
 def _progress(fraction: float, stream) -> None:
-    bar = "#" * int(round(30 * fraction))
-    stream.write(f"\rsimulating [{bar:<30}] {100 * fraction:5.1f} %")
-    if fraction >= 1:
-        stream.write("\n")
-    stream.flush()
+    progress_bar(fraction, stream)
 
 
 #: What a failing run raises inside `control.input_output_response` (a NaN

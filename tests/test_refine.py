@@ -1,0 +1,214 @@
+"""The simulation-error refinement of a user's model (`rtcontrol.refine`).
+
+The recordings are `tests/test_identification.py`'s (solve_ivp of a cubic
+stiffening oscillator with a constant force, a smooth multisine, 10 samples
+per period, 60 periods), independent of rtcontrol; the second recording
+(validation) has another multisine. Noise at 20 dB: sigma = 10 % of the
+position's RMS, white or low-pass filtered. The coverage criteria count,
+over seeds 1-20 and the 5 unknowns, the cases where the truth lies within
+two reported standard errors (95 % for a Gaussian estimate with exact
+standard errors; the criteria ask 85 % and 80 %).
+"""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.signal
+
+import rtcontrol as rt
+from rtcontrol.identification import validate
+from rtcontrol.model_parser import ModelSyntaxError, parse_model
+
+from test_identification import MODEL, OTHER, TRUTH, recording
+
+NAMES = MODEL.unknowns
+SEEDS = range(1, 21)
+
+
+@pytest.fixture(scope="module")
+def clean():
+    t, u, x, _ = recording(10)
+    t2, u2, x2, _ = recording(10, OTHER)
+    return (t, u, x), (t2, u2, x2), 0.1 * math.sqrt(np.mean(x**2))
+
+
+def _coverage(est) -> int:
+    return sum(abs(est.params_[n] - TRUTH[n]) <= 2 * est.stderr_[n] for n in NAMES)
+
+
+def _white(seed, n):
+    return np.random.default_rng(seed).standard_normal(n)
+
+
+def _lowpass(seed, n):
+    """Gaussian noise through a 2nd-order Butterworth low-pass cut off at the
+    resonance (a tenth of the sample rate), unit variance."""
+    b, a = scipy.signal.butter(2, 0.2)
+    w = scipy.signal.lfilter(b, a, _white(seed, n + 200))[200:]
+    return w / w.std()
+
+
+def test_refined_estimates_cover_the_truth_at_20_db(clean):
+    (t, u, x), (t2, u2, x2), sigma = clean
+    hits = {"modulating": 0, "refine": 0}
+    worst = {"modulating": 0.0, "refine": 0.0}
+    for seed in SEEDS:
+        y = x + sigma * _white(seed, x.size)
+        y2 = x2 + sigma * _white(1000 + seed, x2.size)
+        start = rt.batch_estimate(MODEL, t, u, y)
+        est = rt.refine(MODEL, t, u, y, start=start)
+        assert est.method == "refine" and est.converged_
+        for label, e in (("modulating", start), ("refine", est)):
+            hits[label] += _coverage(e)
+            val = validate(MODEL, [e.params_[n] for n in NAMES], t2, u2, y2)
+            worst[label] = max(worst[label], val["rms"] / sigma)
+    # measured: refine 96 %, worst validation 1.07 x the noise; the
+    # modulating fit 76 % and 3.4 x
+    msg = f"coverage within 2 SE {hits}, worst validation RMS / noise {worst}"
+    assert hits["refine"] >= 85, msg
+    assert worst["refine"] <= 1.1, msg
+    assert worst["modulating"] > 1.1  # the reason for the refinement
+
+
+def test_clustered_errors_cover_the_truth_in_coloured_noise(clean):
+    (t, u, x), _, sigma = clean
+    hits = {"modulating": 0, "refine": 0}
+    for seed in SEEDS:
+        y = x + sigma * _lowpass(seed, x.size)
+        start = rt.batch_estimate(MODEL, t, u, y)
+        hits["modulating"] += _coverage(start)
+        hits["refine"] += _coverage(rt.refine(MODEL, t, u, y, start=start))
+    # measured: refine 97 %, the modulating fit 68 %
+    assert hits["refine"] >= 80, hits
+
+
+def test_the_spread_over_seeds_matches_the_standard_errors(clean):
+    # the errors are not simply inflated: mean reported / observed spread
+    # (a 20-sample spread is itself uncertain by ~16 %; measured 0.9-1.4)
+    (t, u, x), _, sigma = clean
+    values, errors = [], []
+    for seed in SEEDS:
+        est = rt.refine(MODEL, t, u, x + sigma * _white(seed, x.size))
+        values.append([est.params_[n] for n in NAMES])
+        errors.append([est.stderr_[n] for n in NAMES])
+    ratio = np.mean(errors, axis=0) / np.std(values, axis=0, ddof=1)
+    assert np.all((ratio > 0.6) & (ratio < 1.8)), dict(zip(NAMES, ratio))
+
+
+def test_noise_free_refinement_is_exact_to_1e_4(clean):
+    (t, u, x), _, _ = clean
+    start = rt.batch_estimate(MODEL, t, u, x)
+    est = rt.refine(MODEL, t, u, x, start=start)
+    rel = {n: est.params_[n] / TRUTH[n] - 1 for n in NAMES}
+    first = {n: start.params_[n] / TRUTH[n] - 1 for n in NAMES}
+    # measured: refine <= 1.5e-5 (RK4 with 8 sub-steps, the band-limited
+    # input); the modulating fit ~1e-3
+    assert max(map(abs, rel.values())) <= 1e-4, (rel, first)
+    assert max(map(abs, first.values())) > 5e-4
+
+
+def test_two_recordings_halve_the_variance(clean):
+    # the same input recorded twice with independent noise: the information
+    # doubles, so the standard errors shrink by 1/sqrt(2) (a cluster-robust
+    # standard error is itself noisy: compared on the mean over 5 seeds)
+    (t, u, x), _, sigma = clean
+    one, two = [], []
+    for seed in range(1, 6):
+        ya = x + sigma * _white(seed, x.size)
+        yb = x + sigma * _white(100 + seed, x.size)
+        one.append([rt.refine(MODEL, t, u, ya).stderr_[n] for n in NAMES])
+        both = rt.refine(MODEL, [t, t], [u, u], [ya, yb])
+        two.append([both.stderr_[n] for n in NAMES])
+    ratio = np.mean(two, axis=0) / np.mean(one, axis=0)
+    assert np.all(ratio <= 1.1 / math.sqrt(2)), dict(zip(NAMES, ratio))
+
+
+def test_an_input_gain_is_estimated_when_a_number_fixes_the_scale(clean):
+    # 2e-3 x'' + d x' + k1 x + k3 x^3 + p0 = b u is the recording's model
+    # times 2e-3 driven by u / 2: b = 4e-3
+    (t, u, x), _, _ = clean
+    gained = parse_model("2e-3*ddx + d*dx + k1*x + k3*x^3 + p0 = b*u")
+    truth = {"d": 1e-4, "k1": 2e-3, "k3": 1e-3, "p0": 2e-4, "b": 4e-3}
+    sigma = 0.01 * math.sqrt(np.mean(x**2))  # 40 dB
+    hits = {"modulating": 0, "refine": 0}
+    for seed in range(1, 11):
+        y = x + sigma * _white(seed, x.size)
+        start = rt.batch_estimate(gained, t, u / 2, y)
+        est = rt.refine(gained, t, u / 2, y, start=start)
+        for label, e in (("modulating", start), ("refine", est)):
+            hits[label] += abs(e.params_["b"] - truth["b"]) <= 2 * e.stderr_["b"]
+        # the same motion as the normalised model: the refinements agree
+        ref = rt.refine(MODEL, t, u, y)
+        m = 2e-3 / est.params_["b"] * 2  # the scale of the normalised model
+        np.testing.assert_allclose(ref.params_["m"], m, rtol=1e-6)
+        np.testing.assert_allclose(ref.params_["d"], est.params_["d"] / est.params_["b"] * 2,
+                                   rtol=1e-6)
+    assert hits["refine"] >= 9 and hits["modulating"] >= 9, hits
+
+
+def test_an_input_gain_is_refused_when_nothing_fixes_the_scale():
+    with pytest.raises(ModelSyntaxError, match="the model must fix the scale"):
+        parse_model("m*ddx + d*dx + k1*x + k3*x^3 + p0 = b*u")
+
+
+def test_the_sliding_estimator_refuses_an_unknown_gain(clean):
+    (t, u, x), _, _ = clean
+    gained = parse_model("2e-3*ddx + d*dx + k1*x = b*u")
+    with pytest.raises(ValueError, match="needs u's coefficient known; the unknown "
+                                         "input gain b"):
+        rt.estimate_modulating(gained, t, u, x, M=40, weights="smooth", n_w=5,
+                               quadrature="trapezoid", input="interpolate")
+
+
+def test_the_summary_flags_what_the_data_do_not_support(clean):
+    # a term that is not in the recording's motion: x^2's coefficient
+    (t, u, x), _, sigma = clean
+    extra = parse_model("m*ddx + d*dx + k1*x + k2*x^2 + k3*x^3 + p0 = u")
+    y = x + sigma * _white(3, x.size)
+    est = rt.refine(extra, t, u, y)
+    assert "k2" in est.near_zero() and "k1" not in est.near_zero()
+    line = next(s for s in est.table().splitlines() if s.split()[0] == "k2")
+    assert line.endswith("within 2 stderr of 0")
+    assert "simulation-error fit" in est.table()
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"segment": 8}, "segment must be an integer >= 16; got segment=8"),
+    ({"segment": 200}, "data must hold at least 7 segments of 200 samples"),
+    ({"oversample": 0}, "oversample must be an integer >= 1"),
+    ({"start": {"m": 1.0}}, "start must give every unknown"),
+    ({"start": [1.0, 2.0]}, "start must hold 5 values"),
+    ({"start": [1.0, 0.05, 1.0, 0.5, math.nan]}, "start must be finite"),
+    ({"input": "linear"}, "input must be one of"),
+])
+def test_bad_settings_are_refused(clean, kwargs, message):
+    (t, u, x), _, _ = clean
+    with pytest.raises(ValueError, match=message):
+        rt.refine(MODEL, t, u, x, **kwargs)
+
+
+def test_bad_recordings_are_refused(clean):
+    (t, u, x), _, _ = clean
+    with pytest.raises(ValueError, match="the same number of recordings"):
+        rt.refine(MODEL, [t, t], [u], [x, x])
+    y = x.copy()
+    y[7] = np.inf
+    with pytest.raises(ValueError, match=r"recording 2: y must be finite; got y\[7\]"):
+        rt.batch_estimate(MODEL, [t, t], [u, u], [x, y])
+    no_ddx = parse_model("d*dx + k1*x = u")
+    with pytest.raises(ValueError, match="no ddx term"):
+        rt.refine(no_ddx, t, u, x, start=[0.05, 1.0])
+
+
+def test_a_start_that_diverges_is_refused(clean):
+    (t, u, x), _, _ = clean
+    with pytest.raises(ValueError, match="diverges when simulated at the start"):
+        rt.refine(MODEL, t, u, x, start=[1.0, -5.0, 1.0, 0.5, 0.1])
+
+
+def test_progress_bar_on_request(clean, capsys):
+    (t, u, x), _, _ = clean
+    rt.refine(MODEL, t, u, x, progress=True)
+    err = capsys.readouterr().err
+    assert "refining" in err and err.rstrip().endswith("100.0 %")
