@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import sys
 import types
@@ -296,11 +297,16 @@ def _build_parser() -> argparse.ArgumentParser:
                      help=_estimator_help(ESTIMATE_ESTIMATORS),
                      choices=sorted({e for v in ESTIMATE_ESTIMATORS.values()
                                      for e in v}))
-    est.add_argument("--data", required=True, metavar="FILE")
+    est.add_argument("--data", required=True, action="append", metavar="FILE",
+                     help="the recording (with --model, several: one fit)")
     est.add_argument("--columns", metavar="T,U,Y", help="columns / .mat variables")
     est.add_argument("--fs", type=float, metavar="HZ", help="sample rate (no t column)")
     est.add_argument("--batch", action="store_true", help="one estimate from all data")
-    est.add_argument("--validate", metavar="FILE2", help="validate on a 2nd recording")
+    est.add_argument("--refine", action="store_true",
+                     help="refine the batch estimate by its simulation error "
+                          "(output error; implies --batch)")
+    est.add_argument("--validate", metavar="FILE2", action="append",
+                     help="validate on another recording (may be repeated)")
     est.add_argument("--input", choices=["interpolate", "zoh"], default=None)
     est.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      dest="settings")
@@ -338,6 +344,7 @@ class RecordingSettings:
     quadrature: str = "trapezoid"
     N_rts: int = 1
     r: float = 0.8
+    segment: int | None = None
 
 
 def _check_writable(flag: str, path: str) -> None:
@@ -765,16 +772,17 @@ def _analyze(args) -> int:
 
 
 def _estimate_model(args) -> int:
-    from .estimators.modulating import estimate_modulating
     from .design.identification import auto_window, batch_estimate, validate
-    from .io import load_recording, write_columns
+    from .design.refine import refine
+    from .io import load_recording
     from .model_parser import parse_model
 
     names = [f.name for f in dataclasses.fields(RecordingSettings)]
     if args.estimator is not None:
         raise UsageError("--estimator goes with the built-in models; --model always "
                          "uses the modulating-function estimator")
-    if args.plot and not (args.batch or args.validate):
+    batch = args.batch or args.refine or args.validate is not None
+    if args.plot and not batch:
         raise UsageError("--plot shows the validation of a batch estimate: add --batch")
     mine = [i for i in args.settings if i.partition("=")[0].strip() in names]
     known = {}
@@ -793,63 +801,110 @@ def _estimate_model(args) -> int:
     if clash:
         raise UsageError(f"{clash[0]!r} is both a setting of estimate --model and a "
                          "coefficient name in the model; rename the coefficient")
-    batch = args.batch or args.validate is not None
-    if batch and any(i.partition("=")[0].strip() in ("N_rts", "r") for i in mine):
+    given = {i.partition("=")[0].strip() for i in mine}
+    if batch and given & {"N_rts", "r"}:
         raise UsageError("N_rts and r set the sliding estimate; --batch uses every "
                          "window once")
-    unused = sorted(set(known) - {n for t in model.terms for n in t.names()})
+    if "segment" in given and not args.refine:
+        raise UsageError("segment sets the refinement's segments: add --refine")
+    if s.segment is not None:
+        from ._validation import check_integer
+        check_integer("segment", s.segment, 16)
+    if len(args.data) > 1 and not batch:
+        raise UsageError(f"{len(args.data)} --data recordings are fitted together by "
+                         "one batch estimate: add --batch")
+    unused = sorted(set(known) - {n for t in model.terms for n in t.names()}
+                    - {n for n in model.gain if isinstance(n, str)})
     if unused:
         raise UsageError(f"unknown setting {unused[0]!r}: neither a setting "
                          f"({', '.join(names)}) nor a name in the model")
     simulated = any(term.order == 2 for term in model.terms)
-    if batch and not simulated and (args.validate or args.plot):
-        raise UsageError("--validate and --plot need a model with a ddx term")
+    if batch and not simulated and (args.validate or args.plot or args.refine):
+        raise UsageError("--refine, --validate and --plot need a model with a ddx term")
     input_mode = args.input or "interpolate"
-    data = _informative(load_recording(args.data, columns=args.columns, fs=args.fs),
-                        args.data)
-    other = (load_recording(args.validate, columns=args.columns, fs=args.fs)
-             if args.validate else None)  # fail early on a bad second file
+    recs = [_informative(load_recording(f, columns=args.columns, fs=args.fs), f)
+            for f in args.data]
+    others = [(f, load_recording(f, columns=args.columns, fs=args.fs))
+              for f in args.validate or []]  # fail early on a bad file
+    if not batch:
+        return _estimate_sliding(args, model, recs[0], s, input_mode)
+    t, u, y = ([r[k] for r in recs] for k in ("t", "u", "y"))
+    M = s.M if s.M is not None else auto_window(t[0], y[0])
+    est = batch_estimate(model, t, u, y, M=M, n_w=s.n_w, weights=s.weights,
+                         quadrature=s.quadrature, input=input_mode)
+    fits = [("equation-error fit (modulating functions)", est)]
+    if args.refine:
+        fits.append(("refined by simulation error", refine(
+            model, t, u, y, start=est, segment=s.segment, input=input_mode)))
+    for label, e in fits:
+        if args.refine:
+            print(label + ":")
+        print(e.table())
+    final = fits[-1][1]
+    if args.out:
+        import csv
+        with _atomic(args.out, newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["name", "value", "stderr"])
+            for n in model.unknowns:
+                w.writerow([n, repr(final.params_[n]), repr(final.stderr_[n])])
+    if not simulated:
+        print("no ddx term: the model is not simulated (no validation)")
+        return 0
+    checks = [(f"data recording {f!r}" if len(recs) > 1 else "data recording", r)
+              for f, r in zip(args.data, recs)]
+    checks += [(f"validation recording {f!r}" if len(others) > 1
+                else "validation recording", r) for f, r in others]
+    shown = []  # (recording, simulation of the final fit) per recording
+    for label, rec in checks:
+        vals = []
+        for _, e in fits:
+            theta = [e.params_[n] for n in model.unknowns]
+            with np.errstate(all="ignore"):
+                vals.append(validate(model, theta, rec["t"], rec["u"], rec["y"],
+                                     input=input_mode))
+        shown.append((rec, vals[-1]))
+        print(f"simulated on the {label}: "
+              + _rms_text(vals, rec["t"], bool(args.refine)))
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        from .plotting import plot_validation
+        rec, val = shown[len(recs)] if others else shown[0]
+        what = "validation" if others else "data"
+        _save_figure(plot_validation(rec["t"], rec["y"], val["x_sim"],
+                                     title=f"{args.model_text} ({what} recording)"),
+                     args.plot)
+    return 0
+
+
+def _rms_text(vals, t, refined: bool) -> str:
+    """The simulation RMS of each fit on one recording, and the refinement's
+    gain (the equation-error fit's RMS over the refined one's)."""
+    out = []
+    for val in vals:
+        if not np.all(np.isfinite(val["x_sim"])):
+            first = int(np.flatnonzero(~np.isfinite(val["x_sim"]))[0])
+            out.append(f"diverges at t={t[first]:.6g}")
+        else:
+            out.append(f"RMS error {val['rms']:.4g} = {100 * val['rel_rms']:.3g} % of "
+                       "RMS(y)")
+    if not refined:
+        return out[0]
+    text = f"equation-error fit {out[0]}; refined {out[1]}"
+    if all(math.isfinite(v["rms"]) for v in vals) and vals[1]["rms"] > 0:
+        text += f" (the refinement's gain: {vals[0]['rms'] / vals[1]['rms']:.3g}x)"
+    return text
+
+
+def _estimate_sliding(args, model, data, s, input_mode) -> int:
+    """``estimate --model`` without --batch: the sliding estimate's columns."""
+    from .estimators.modulating import estimate_modulating
+    from .design.identification import auto_window
+    from .io import write_columns
+
     t, u, y = data["t"], data["u"], data["y"]
     M = s.M if s.M is not None else auto_window(t, y)
-    if batch:
-        est = batch_estimate(model, t, u, y, M=M, n_w=s.n_w, weights=s.weights,
-                             quadrature=s.quadrature, input=input_mode)
-        print(est.table())
-        theta = [est.params_[n] for n in model.unknowns]
-        if args.out:
-            import csv
-            with _atomic(args.out, newline="") as f:
-                w = csv.writer(f)
-                w.writerow(["name", "value", "stderr"])
-                for n in model.unknowns:
-                    w.writerow([n, repr(est.params_[n]), repr(est.stderr_[n])])
-        if not simulated:
-            print("no ddx term: the model is not simulated (no validation)")
-            return 0
-        checks = [("data", t, u, y)]
-        if other is not None:
-            checks.append(("validation", other["t"], other["u"], other["y"]))
-        results = {}
-        for label, tt, uu, yy in checks:
-            with np.errstate(all="ignore"):
-                val = validate(model, theta, tt, uu, yy, input=input_mode)
-            results[label] = (tt, yy, val)
-            if not np.all(np.isfinite(val["x_sim"])):
-                first = int(np.flatnonzero(~np.isfinite(val["x_sim"]))[0])
-                print(f"simulated on the {label} recording: the identified model "
-                      f"diverges at t={tt[first]:.6g}")
-                continue
-            print(f"simulated on the {label} recording: RMS error "
-                  f"{val['rms']:.4g} = {100 * val['rel_rms']:.3g} % of RMS(y)")
-        if args.plot:
-            import matplotlib
-            matplotlib.use("Agg")
-            from .plotting import plot_validation
-            label = "validation" if args.validate else "data"
-            tt, yy, val = results[label]
-            _save_figure(plot_validation(tt, yy, val["x_sim"], title=f"{args.model_text} "
-                                         f"({label} recording)"), args.plot)
-        return 0
     est = estimate_modulating(model, t, u, y, M=M, N_rts=s.N_rts, r=s.r,
                               n_w=s.n_w, quadrature=s.quadrature, input=input_mode,
                               weights=s.weights)
@@ -872,10 +927,15 @@ def _estimate(args) -> int:
     if args.model is None:
         raise UsageError("estimate needs a model: linear, duffing, vanderpol, "
                          'or --model "EQUATION"')
-    for flag in ("batch", "validate", "columns", "fs", "plot", "input"):
+    for flag in ("batch", "refine", "validate", "columns", "fs", "plot", "input"):
         if getattr(args, flag) not in (None, False):
             raise UsageError(f"--{flag} goes with --model; the built-in models read "
                              "t,u,y with the input held over each sample")
+    if len(args.data) > 1:
+        raise UsageError(f"--data is one recording for a built-in model; got "
+                         f"{len(args.data)} (several are fitted together with "
+                         "--model ... --batch)")
+    args.data = args.data[0]
     if args.out is None:
         raise UsageError("estimate with a built-in model needs --out OUT.csv")
     return _estimate_builtin(args)

@@ -330,6 +330,35 @@ def test_estimate_user_model_batch_with_validation(recordings, tmp_path, capsys)
     assert png.stat().st_size > 10_000
 
 
+def test_estimate_user_model_refined_on_two_recordings(recordings, tmp_path, capsys):
+    out = tmp_path / "r.csv"
+    rc = main(["estimate", "--model", "m*ddx + d*dx + k1*x + k3*x^3 + p0 = u",
+               "--data", str(recordings[0]), "--data", str(recordings[1]),
+               "--columns", "time,force,pos", "--refine", "--validate",
+               str(recordings[1]), "--validate", str(recordings[0]), "--out", str(out)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "equation-error fit (modulating functions):" in text
+    assert "refined by simulation error:" in text and "segments of" in text
+    for f in recordings:  # each recording, with both fits' RMS and the gain
+        line = next(s for s in text.splitlines()
+                    if s.startswith(f"simulated on the validation recording '{f}'"))
+        assert "equation-error fit RMS error" in line and "refinement's gain" in line
+    with open(out) as f:
+        rows = {r["name"]: r for r in csv.DictReader(f)}
+    assert list(rows) == ["m", "d", "k1", "k3", "p0"]
+    # 40 dB on two recordings: the refined k3 within 0.2 %
+    np.testing.assert_allclose(float(rows["k3"]["value"]), 0.5, rtol=2e-3)
+
+
+def test_estimate_user_model_with_an_input_gain(recordings, capsys):
+    rc = main(["estimate", "--model", "2e-3*ddx + d*dx + k1*x + k3*x^3 + p0 = b*u",
+               "--data", str(recordings[0]), "--columns", "time,force,pos", "--batch"])
+    assert rc == 0
+    line = next(s for s in capsys.readouterr().out.splitlines() if s.split()[0] == "b")
+    np.testing.assert_allclose(float(line.split()[1]), 2e-3, rtol=5e-3)
+
+
 def test_estimate_user_model_known_coefficients_and_sliding(recordings, tmp_path):
     out = tmp_path / "s.csv"
     rc = main(["estimate", "--model", "m*ddx + D2*dx + k1*x + k3*x^3 + p0 = u",
@@ -359,9 +388,27 @@ def test_estimate_user_model_known_coefficients_and_sliding(recordings, tmp_path
          r"N_rts and r set the sliding"),
         (["--model", "d*dx + c*x = u", "--batch", "--plot", "p.png", "--columns",
           "time,force,pos"], r"need a model with a ddx term"),
+        (["--model", "d*dx + c*x = u", "--refine", "--columns", "time,force,pos"],
+         r"--refine, --validate and --plot need a model with a ddx term"),
+        (["--model", "m*ddx + d*dx + c*x = b*u"], r"the model must fix the scale: "
+         r"with the unknown input gain b"),
+        (["--model", "2e-3*ddx + d*dx + c*x = b*u", "--columns", "time,force,pos"],
+         r"the sliding estimator needs u's coefficient known"),
+        (["--model", "m*ddx + c*x = u", "--batch", "--set", "segment=50"],
+         r"segment sets the refinement's segments: add --refine"),
+        (["--model", "m*ddx + c*x = u", "--refine", "--set", "segment=8"],
+         r"segment must be an integer >= 16; got segment=8"),
+        (["--model", "m*ddx + d*dx + c*x = u", "--refine", "--set", "segment=400",
+          "--columns", "time,force,pos"], r"at least 5 segments of 400 samples"),
+        (["linear", "--data", "other.csv", "--out", "o.csv"],
+         r"--data is one recording for a built-in model; got 2"),
+        (["--model", "m*ddx + c*x = u", "--data", "other.csv"],
+         r"2 --data recordings are fitted together by one batch estimate"),
     ],
     ids=["dx2", "malformed", "unknown-set", "both", "no-model", "builtin-batch",
-         "estimator", "plot-needs-batch", "name-clash", "nrts-batch", "first-order"],
+         "estimator", "plot-needs-batch", "name-clash", "nrts-batch", "first-order",
+         "refine-first-order", "gain-no-scale", "gain-sliding", "segment-no-refine",
+         "segment-short", "segment-long", "builtin-two-data", "two-data-sliding"],
 )
 def test_estimate_user_model_errors(recordings, args, message, capsys):
     rc = main(["estimate", *args, "--data", str(recordings[0])])

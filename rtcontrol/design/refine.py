@@ -42,7 +42,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from .._choices import INPUTS
-from .._validation import check_choice, check_integer, check_record
+from .._validation import check_choice, check_integer
 from ..models import Model
 from ..reporter import progress_bar, show_progress
 from ._simulation import model_arrays, model_coefficients, simulate_kernel
