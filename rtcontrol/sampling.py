@@ -171,8 +171,9 @@ def zoh_matrices(A, B, dt: float):
 def rk4_pair(f, x, v, a0, am, a1, h: float, p):
     """Advance the state (x, v) by one classical RK4 step of size `h`.
 
-    The one RK4 of the package: the sampled plants, the simulated models of
-    `rtcontrol.design.identification` and `rk4_step` call it.
+    The one RK4 of the package: the sampled plants, the simulated user
+    models and their sensitivities (`rtcontrol.design._simulation`) and
+    `rk4_step` call it.
 
     Parameters
     ----------
@@ -200,7 +201,9 @@ def rk4_pair(f, x, v, a0, am, a1, h: float, p):
     -----
     One step, no loop: numba caches a kernel that passes `f` on to a
     function calling it in a loop only as "dynamic globals" (not at all), so
-    the callers loop over the sub-steps.
+    the callers loop over the sub-steps. With an array state numba does not
+    cache the caller either, unless this function is inlined into it
+    (`rtcontrol._jit.jit_inline` of its `interpreted` form).
     """
     k1x, k1v = f(x, v, a0, p)
     k2x, k2v = f(x + 0.5 * h * k1x, v + 0.5 * h * k1v, am, p)

@@ -147,6 +147,24 @@ def test_an_input_gain_is_estimated_when_a_number_fixes_the_scale(clean):
     assert hits["refine"] >= 9 and hits["modulating"] >= 9, hits
 
 
+def test_a_held_input_recording_is_refined_exactly():
+    # the exact zero-order-hold map (scipy.signal.cont2discrete) as the
+    # recording of m x'' + d x' + c x = u with a staircase input; from a start
+    # 5 % off, refine with input='zoh' recovers m, d, c to the integrator's
+    # error (RK4 with 8 sub-steps: ~1e-11 in x)
+    m, d, c, dt = 1.0, 0.1, 2.0, 0.05
+    t = np.arange(3000) * dt
+    u = np.sign(np.sin(0.7 * t)) + 0.5 * np.sign(np.sin(2.3 * t))
+    A, B = np.array([[0, 1], [-c / m, -d / m]]), np.array([[0], [1 / m]])
+    sysd = scipy.signal.cont2discrete((A, B, np.array([[1.0, 0]]), np.zeros((1, 1))),
+                                      dt, "zoh")
+    _, y, _ = scipy.signal.dlsim(sysd[:4] + (dt,), u, x0=[0.3, 0.0])
+    linear = parse_model("m*ddx + d*dx + c*x = u")
+    est = rt.refine(linear, t, u, y[:, 0], start=[1.05, 0.095, 1.9], input="zoh")
+    np.testing.assert_allclose([est.params_[n] for n in "mdc"], [m, d, c], rtol=1e-7)
+    np.testing.assert_allclose(est.initial_[0], [0.3, 0.0], atol=1e-8)
+
+
 def test_an_input_gain_is_refused_when_nothing_fixes_the_scale():
     with pytest.raises(ModelSyntaxError, match="the model must fix the scale"):
         parse_model("m*ddx + d*dx + k1*x + k3*x^3 + p0 = b*u")
@@ -211,4 +229,5 @@ def test_progress_bar_on_request(clean, capsys):
     (t, u, x), _, _ = clean
     rt.refine(MODEL, t, u, x, progress=True)
     err = capsys.readouterr().err
-    assert "refining" in err and err.rstrip().endswith("100.0 %")
+    assert "refining: iteration 1 of at most 50" in err
+    assert err.rstrip().endswith("100.0 %") and "refined in" in err

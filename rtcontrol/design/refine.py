@@ -326,13 +326,15 @@ def refine(model: Model, t, u, y, start=None, *, segment: int | None = None,
         lam = max(lam / 3.0, 1e-9)
         if show:
             progress_bar(n_iter / max_iter, sys.stderr,
-                         f"refining, RMS {math.sqrt(cost / n_y):.4g}")
+                         f"refining: iteration {n_iter} of at most {max_iter}, "
+                         f"RMS {math.sqrt(cost / n_y):.4e}".ljust(50))
         small = np.all(np.abs(d_theta) <= 1e-9 * (np.abs(theta) + 1e-300))
         if gain < 1e-12 or small:
             converged = True
             break
     if show:
-        progress_bar(1.0, sys.stderr, f"refined, RMS {math.sqrt(cost / n_y):.4g}")
+        progress_bar(1.0, sys.stderr, f"refined in {n_iter} iterations, "
+                     f"RMS {math.sqrt(cost / n_y):.4e}".ljust(50))
     parts = _normal(sim, p)
     cov, cond, Sch = _covariance(sim, parts, p)
     if not math.isfinite(cond) or cond > 1e8:
