@@ -775,7 +775,7 @@ def _estimate_model(args) -> int:
     from .design.identification import auto_window, batch_estimate, validate
     from .design.refine import refine
     from .io import load_recording
-    from .model_parser import parse_model
+    from .model_parser import names_in, parse_model
 
     names = [f.name for f in dataclasses.fields(RecordingSettings)]
     if args.estimator is not None:
@@ -797,7 +797,8 @@ def _estimate_model(args) -> int:
                              f"coefficient); got {item!r}") from None
     s = RecordingSettings(**parse_settings(mine, RecordingSettings))
     model = parse_model(args.model_text, known=known or None)
-    clash = sorted({n for t in model.terms for n in t.names()} & set(names))
+    written = set(names_in(args.model_text))
+    clash = sorted(written & set(names))
     if clash:
         raise UsageError(f"{clash[0]!r} is both a setting of estimate --model and a "
                          "coefficient name in the model; rename the coefficient")
@@ -813,8 +814,7 @@ def _estimate_model(args) -> int:
     if len(args.data) > 1 and not batch:
         raise UsageError(f"{len(args.data)} --data recordings are fitted together by "
                          "one batch estimate: add --batch")
-    unused = sorted(set(known) - {n for t in model.terms for n in t.names()}
-                    - {n for n in model.gain if isinstance(n, str)})
+    unused = sorted(set(known) - written)
     if unused:
         raise UsageError(f"unknown setting {unused[0]!r}: neither a setting "
                          f"({', '.join(names)}) nor a name in the model")

@@ -63,7 +63,7 @@ from numbers import Real
 from ._validation import _show
 from .models import Model, Term
 
-__all__ = ["MAX_POWER", "MAX_TEXT", "ModelSyntaxError", "parse_model"]
+__all__ = ["MAX_POWER", "MAX_TEXT", "ModelSyntaxError", "names_in", "parse_model"]
 
 #: Largest total power of x in one term (x^n, or x^n*dx with g of degree n+1).
 MAX_POWER = 32
@@ -512,3 +512,14 @@ def parse_model(text: str, *, known: Mapping | None = None,
     if not unknowns:
         parser.fail(f"model has no unknown parameter; got {text!r}")
     return Model(tuple(raw), known, name, tuple(free))
+
+
+def names_in(text: str) -> tuple:
+    """The parameter names a model text uses, both sides, in order of
+    appearance (known or not; x, dx, ddx and u are not names)."""
+    names = []
+    for tok in _tokenize(text):
+        if (tok.kind == "name" and tok.text not in RESERVED
+                and not _high_derivative_order(tok.text) and tok.text not in names):
+            names.append(tok.text)
+    return tuple(names)

@@ -87,7 +87,10 @@ class Model:
     name : str
     gain : tuple of (str or float)
         Factors of u's coefficient (numbers and parameter names, as a
-        term's `coef`); empty for 1.
+        term's `coef`); empty for 1. `parse_model` divides the terms by the
+        numbers and known values of the right-hand side, so its models hold
+        the unknown gain's name only; the sliding estimators need a gain of
+        1 (`batch_estimate` and `refine` take any).
     """
 
     terms: tuple

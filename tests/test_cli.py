@@ -359,6 +359,16 @@ def test_estimate_user_model_with_an_input_gain(recordings, capsys):
     np.testing.assert_allclose(float(line.split()[1]), 2e-3, rtol=5e-3)
 
 
+def test_estimate_user_model_with_a_known_gain_name(recordings, capsys):
+    # u's coefficient c known: the terms are divided by it
+    rc = main(["estimate", "--model", "m*ddx + d*dx + k1*x + k3*x^3 + p0 = c*u",
+               "--set", "c=2", "--data", str(recordings[0]), "--columns",
+               "time,force,pos", "--batch"])
+    assert rc == 0
+    line = next(s for s in capsys.readouterr().out.splitlines() if s.split()[0] == "m")
+    np.testing.assert_allclose(float(line.split()[1]), 2.0, rtol=5e-3)
+
+
 def test_estimate_user_model_known_coefficients_and_sliding(recordings, tmp_path):
     out = tmp_path / "s.csv"
     rc = main(["estimate", "--model", "m*ddx + D2*dx + k1*x + k3*x^3 + p0 = u",
@@ -400,6 +410,7 @@ def test_estimate_user_model_known_coefficients_and_sliding(recordings, tmp_path
          r"segment must be an integer >= 16; got segment=8"),
         (["--model", "m*ddx + d*dx + c*x = u", "--refine", "--set", "segment=400",
           "--columns", "time,force,pos"], r"at least 5 segments of 400 samples"),
+        (["--model", "2*ddx + c*x = M*u", "--set", "M=2"], r"'M' is both a setting"),
         (["linear", "--data", "other.csv", "--out", "o.csv"],
          r"--data is one recording for a built-in model; got 2"),
         (["--model", "m*ddx + c*x = u", "--data", "other.csv"],
@@ -408,7 +419,8 @@ def test_estimate_user_model_known_coefficients_and_sliding(recordings, tmp_path
     ids=["dx2", "malformed", "unknown-set", "both", "no-model", "builtin-batch",
          "estimator", "plot-needs-batch", "name-clash", "nrts-batch", "first-order",
          "refine-first-order", "gain-no-scale", "gain-sliding", "segment-no-refine",
-         "segment-short", "segment-long", "builtin-two-data", "two-data-sliding"],
+         "segment-short", "segment-long", "gain-name-clash", "builtin-two-data",
+         "two-data-sliding"],
 )
 def test_estimate_user_model_errors(recordings, args, message, capsys):
     rc = main(["estimate", *args, "--data", str(recordings[0])])

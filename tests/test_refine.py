@@ -165,6 +165,55 @@ def test_a_held_input_recording_is_refined_exactly():
     np.testing.assert_allclose(est.initial_[0], [0.3, 0.0], atol=1e-8)
 
 
+@pytest.mark.parametrize("input", ["interpolate", "zoh"])
+def test_the_sensitivities_are_the_derivatives_of_the_simulation(input):
+    # central differences of whole simulations (step 1e-6 relative: truncation
+    # ~1e-12, rounding ~1e-10 against sensitivities of order 1) as the
+    # reference, for unknowns in every place: the ddx coefficient m, a
+    # first-order term, the polynomial terms, a constant and the input gain b
+    from rtcontrol.design._simulation import (model_arrays, model_coefficients,
+                                              simulate_kernel)
+    from rtcontrol.identification import input_grid
+
+    model = parse_model("m*ddx + d*dx + a*x^2*dx + k1*x + k3*x^3 + p0 + 0.5*x = b*u")
+    theta = np.array([1.2, 0.05, 0.02, 1.0, 0.5, 0.1, 0.8])
+    z = np.array([0.4, -0.3])
+    t = np.arange(400) * 0.3
+    u = np.sin(0.9 * t) + 0.4 * np.sin(1.7 * t + 1.0)
+    K, arrays = 8, model_arrays(model)
+    uf = input_grid(t, u, input, K)
+
+    def run(th, z0, n_s):
+        X, S = np.empty(t.size), np.empty((t.size, n_s))
+        init = np.zeros(2 + 2 * n_s)
+        init[:2] = z0
+        if n_s:
+            init[2 + 2 * (n_s - 2)] = init[3 + 2 * (n_s - 1)] = 1.0
+        simulate_kernel(X, S, init, uf, 0.3 / K, K, input == "zoh", 1e6,
+                        model_coefficients(arrays, th))
+        return X, S
+
+    _, S = run(theta, z, theta.size + 2)
+    for j in range(theta.size + 2):
+        h = 1e-6 * max(1.0, abs(np.append(theta, z)[j]))
+        e = np.zeros(theta.size + 2)
+        e[j] = h
+        up, _ = run(theta + e[:theta.size], z + e[theta.size:], 0)
+        down, _ = run(theta - e[:theta.size], z - e[theta.size:], 0)
+        np.testing.assert_allclose(S[:, j], (up - down) / (2 * h), rtol=0, atol=1e-7)
+
+
+def test_a_gain_that_is_also_a_term_coefficient(clean):
+    # b*ddx + ... = b*u: b is the ddx coefficient and the input gain at once
+    # (the recording's model with b = m = 1, the damping known)
+    (t, u, x), _, _ = clean
+    model = parse_model("b*ddx + 0.05*dx + k1*x + k3*x^3 + p0 = b*u")
+    for fit in (rt.batch_estimate, rt.refine):
+        est = fit(model, t, u, x)
+        np.testing.assert_allclose([est.params_[n] for n in ("b", "k1", "k3", "p0")],
+                                   [1.0, 1.0, 0.5, 0.1], rtol=2e-3)
+
+
 def test_an_input_gain_is_refused_when_nothing_fixes_the_scale():
     with pytest.raises(ModelSyntaxError, match="the model must fix the scale"):
         parse_model("m*ddx + d*dx + k1*x + k3*x^3 + p0 = b*u")
@@ -199,10 +248,12 @@ def test_the_summary_flags_what_the_data_do_not_support(clean):
     ({"start": [1.0, 2.0]}, "start must hold 5 values"),
     ({"start": [1.0, 0.05, 1.0, 0.5, math.nan]}, "start must be finite"),
     ({"input": "linear"}, "input must be one of"),
+    ({"start": "1, 2"}, "start must be a BatchEstimate"),
+    ({"start": ["a"] * 5}, "start must hold numbers"),
 ])
 def test_bad_settings_are_refused(clean, kwargs, message):
     (t, u, x), _, _ = clean
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises((ValueError, TypeError), match=message):
         rt.refine(MODEL, t, u, x, **kwargs)
 
 
@@ -214,9 +265,21 @@ def test_bad_recordings_are_refused(clean):
     y[7] = np.inf
     with pytest.raises(ValueError, match=r"recording 2: y must be finite; got y\[7\]"):
         rt.batch_estimate(MODEL, [t, t], [u, u], [x, y])
+    with pytest.raises(ValueError, match="recording 2 has 10 samples, at most half a "
+                                         "segment"):
+        rt.refine(MODEL, [t, t[:10]], [u, u[:10]], [x, x[:10]], segment=40,
+                  start=TRUTH)
     no_ddx = parse_model("d*dx + k1*x = u")
     with pytest.raises(ValueError, match="no ddx term"):
         rt.refine(no_ddx, t, u, x, start=[0.05, 1.0])
+
+
+def test_a_start_of_another_model_is_refused(clean):
+    (t, u, x), _, _ = clean
+    other = rt.batch_estimate(parse_model("m*ddx + d*dx + k1*x + p0 = u"), t, u, x)
+    with pytest.raises(ValueError, match="start must be an estimate of this model's "
+                                         "unknowns"):
+        rt.refine(MODEL, t, u, x, start=other)
 
 
 def test_a_start_that_diverges_is_refused(clean):

@@ -150,7 +150,8 @@ def simulate_kernel(X, S, z0, uf, h, K, held, bound, p):
         Samples filled: n, or fewer where the trajectory left the bound
         or stopped being finite.
     z : ndarray
-        The state (with the sensitivities) at the last sample filled.
+        The state (with the sensitivities) at the last sample, or where the
+        trajectory left the bound.
     """
     n, n_s = X.shape[0], S.shape[1]
     z = z0.copy()

@@ -87,7 +87,8 @@ class BatchEstimate:
     n_iter_ : int
         Levenberg-Marquardt iterations (`refine`).
     converged_ : bool
-        Whether `refine` stopped at a minimum before its iteration limit.
+        Whether `refine` stopped before its iteration limit: the cost no
+        longer fell, or no step lowered it.
     initial_ : list of (x0, v0)
         The initial state of every segment (`refine`).
     """

@@ -68,7 +68,14 @@ def _start(model: Model, start, recs, input: str) -> tuple:
         start = batch_estimate(model, [r[0] for r in recs], [r[1] for r in recs],
                                [r[2] for r in recs], input=input)
     if isinstance(start, BatchEstimate):
+        if tuple(start.names) != tuple(names):
+            raise ValueError(f"start must be an estimate of this model's unknowns "
+                             f"({', '.join(names)}); got one of "
+                             f"{', '.join(start.names)}")
         start = start.params_
+    if isinstance(start, (str, bytes)):
+        raise TypeError(f"start must be a BatchEstimate, a mapping of names to values "
+                        f"or a sequence of numbers; got the string {start!r}")
     if isinstance(start, Mapping):
         missing = [n for n in names if n not in start]
         if missing:
@@ -83,18 +90,19 @@ def _start(model: Model, start, recs, input: str) -> tuple:
     else:
         raise TypeError("start must be a BatchEstimate, a mapping of names to "
                         f"values or a sequence; got {type(start).__name__}")
-    theta = np.asarray(theta, float)
+    try:
+        theta = np.asarray(theta, float)
+    except (TypeError, ValueError):
+        raise ValueError(f"start must hold numbers; got {theta!r}") from None
     if not np.all(np.isfinite(theta)):
         raise ValueError(f"start must be finite; got {dict(zip(names, theta.tolist()))}")
     return theta, dict(zip(names, theta.tolist()))
 
 
 def _segments(n: int, L: int) -> list:
-    """[(a, b)] cutting n samples into pieces of L (the last one longer
-    by less than L / 2, or a piece of its own)."""
+    """[(a, b)] cutting n samples into pieces of L, the last one up to
+    L / 2 longer (n > L / 2)."""
     edges = list(range(0, n - L // 2, L)) + [n]
-    if len(edges) > 2 and edges[-1] - edges[-2] < L // 2:
-        edges.pop(-2)
     return list(zip(edges[:-1], edges[1:]))
 
 
@@ -107,7 +115,10 @@ class _Problem:
         self.K, self.held = K, input == "zoh"
         self.step = 1 if self.held else 2 * K  # entries of the input grid per sample
         self.segs = []  # (t, y, input grid from the segment's start, h, bound, first)
-        for t, u, y, dt in recs:
+        for i, (t, u, y, dt) in enumerate(recs):
+            if t.size <= L // 2:
+                raise ValueError(f"recording {i + 1} has {t.size} samples, at most half "
+                                 f"a segment (segment={L}); set a shorter segment")
             uf = input_grid(t, u, input, K)
             bound = 1e6 * max(float(np.abs(y).max()), float(np.abs(u).max()), 1e-300)
             for j, (a, b) in enumerate(_segments(t.size, L)):
@@ -174,8 +185,12 @@ class _Problem:
         return Z
 
     def simulate(self, theta, Z, sens=True):
-        """[(residual, J)] per segment, or None if a simulation diverges."""
-        coef = model_coefficients(self.arrays, theta)
+        """[(residual, J)] per segment, or None if a simulation diverges or
+        the ddx coefficient is 0 at `theta`."""
+        try:
+            coef = model_coefficients(self.arrays, theta)
+        except ValueError:
+            return None
         out = []
         for i, z in enumerate(Z):
             seg = self.segment(i, coef, z, sens)
@@ -254,9 +269,10 @@ def refine(model: Model, t, u, y, start=None, *, segment: int | None = None,
         The estimate to start from (default: `batch_estimate` of the same
         recordings, the modulating-function fit).
     segment : int, optional
-        Samples per segment (default: `SEGMENT_PERIODS` periods of y's
-        dominant frequency, shortened to give 3 segments per unknown on
-        short recordings, at least 32 samples). Each segment needs its own
+        Samples per segment, the same for every recording (default:
+        `SEGMENT_PERIODS` periods of the first recording's dominant
+        frequency, shortened to give 3 segments per unknown on short
+        recordings, at least 32 samples). Each segment needs its own
         initial state: shorter segments converge from a worse start and
         cost information, longer ones need a better start.
     input : {'interpolate', 'zoh'}
@@ -289,8 +305,13 @@ def refine(model: Model, t, u, y, start=None, *, segment: int | None = None,
     p = len(model.unknowns)
     if segment is None:  # SEGMENT_PERIODS periods, or 3 p segments in all
         n = sum(r[0].size for r in recs)
-        segment = max(32, min(SEGMENT_PERIODS * auto_window(recs[0][0], recs[0][2]) // 2,
-                              n // (3 * p)))
+        try:
+            M = auto_window(recs[0][0], recs[0][2])
+        except ValueError:
+            raise ValueError("cannot find a dominant frequency in y to size the "
+                             "segments; set the segment length (segment=N samples)") \
+                from None
+        segment = max(32, min(SEGMENT_PERIODS * M // 2, n // (3 * p)))
     L = check_integer("segment", segment, 16)
     prob = _Problem(model, recs, L, input, K)
     G = len(prob.segs)
@@ -302,7 +323,8 @@ def refine(model: Model, t, u, y, start=None, *, segment: int | None = None,
     sim = prob.simulate(theta, Z)
     if sim is None:
         raise ValueError(f"the model diverges when simulated at the start "
-                         f"{start_}; give a start closer to the data")
+                         f"{start_}; give a start closer to the data or set a shorter "
+                         "segment")
     show = show_progress(progress, sys.stderr)
     cost, lam, n_iter, converged = _cost(sim), 1e-3, 0, False
     n_y = sum(r.size for r, *_ in sim)
@@ -310,8 +332,11 @@ def refine(model: Model, t, u, y, start=None, *, segment: int | None = None,
         n_iter = it + 1
         parts = _normal(sim, p)
         while True:
-            d_theta, d_Z = _step(parts, p, lam)
-            trial = prob.simulate(theta + d_theta, Z + d_Z)
+            try:
+                d_theta, d_Z = _step(parts, p, lam)
+                trial = prob.simulate(theta + d_theta, Z + d_Z)
+            except np.linalg.LinAlgError:  # a singular damped system: damp more
+                trial = None
             new = _cost(trial)
             if new <= cost:
                 break
@@ -336,7 +361,10 @@ def refine(model: Model, t, u, y, start=None, *, segment: int | None = None,
         progress_bar(1.0, sys.stderr, f"refined in {n_iter} iterations, "
                      f"RMS {math.sqrt(cost / n_y):.4e}".ljust(50))
     parts = _normal(sim, p)
-    cov, cond, Sch = _covariance(sim, parts, p)
+    try:
+        cov, cond, Sch = _covariance(sim, parts, p)
+    except np.linalg.LinAlgError:
+        cov, cond, Sch = None, math.inf, sum(a for a, *_ in parts)
     if not math.isfinite(cond) or cond > 1e8:
         w, V = np.linalg.eigh(Sch / np.outer(np.sqrt(np.diag(Sch)),
                                                np.sqrt(np.diag(Sch))))

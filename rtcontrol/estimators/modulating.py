@@ -344,15 +344,18 @@ def modulating_plan(model: Model, dt: float, *, M: int = 200, N_rts: int = 2,
 
 def _check_rows(plan: ModulatingPlan) -> ModulatingPlan:
     """A sliding estimate needs at least as many rows as unknowns, and u's
-    coefficient known (the compiled window kernels put int w u on the
+    coefficient 1 (the compiled window kernels put int w u on the
     right-hand side)."""
     n_rows, names = plan.weights.size, plan.model.unknowns
-    g_index, _ = plan.model.gain_split()
+    g_index, g_factor = plan.model.gain_split()
     if g_index >= 0:
         raise ValueError(
             f"the sliding estimator needs u's coefficient known; the unknown input "
             f"gain {names[g_index]} is estimated from a whole recording "
             "(batch_estimate, refine; estimate --batch)")
+    if g_factor != 1.0:  # the sliding kernel integrates u itself, with gain 1
+        raise ValueError(f"the sliding estimator needs u's coefficient 1; got "
+                         f"{g_factor:g}: divide the terms' coefficients by it")
     if n_rows < len(names):
         n_w = plan.K.shape[0]
         raise ValueError(
@@ -374,7 +377,7 @@ def modulating_rows(y, u, plan: ModulatingPlan):
     g_index, g_factor = plan.model.gain_split()
     if g_index >= 0:
         bu = plan.Ku @ u[:plan.Ku.shape[1]]
-        A[:, g_index] = -g_factor * bu
+        A[:, g_index] -= g_factor * bu  # b may also be a term's coefficient
         b = b - bu
     return A, b
 
