@@ -5,7 +5,9 @@ intersphinx fetch, MathJax not needed (no math markup in the pages).
 The notebooks (``docs/notebooks`` links to ``notebooks/``) are executed at
 build time by myst-nb, on short horizons (``RTCONTROL_FAST=1``, as in the
 tests); ``RTCONTROL_FAST=0 sphinx-build ...`` builds them at full length.
-Executed notebooks are cached per horizon under ``docs/_build``.
+Executed notebooks are cached per horizon under ``docs/_build``; on the short
+horizon, the executions the tests kept are used where the notebook and the
+package have not changed since (``_executed.py``).
 """
 
 import os
@@ -83,6 +85,13 @@ source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-n
 nb_execution_mode = "cache"
 nb_execution_cache_path = os.path.join(os.path.dirname(__file__), "_build",
                                        f".jupyter_cache_{'short' if _FAST != '0' else 'full'}")
+if _FAST != "0":  # the tests' executions on this horizon, where still current
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from pathlib import Path as _Path
+
+    from _executed import reuse as _reuse  # noqa: E402
+
+    _reuse(nb_execution_cache_path, _Path(__file__).resolve().parents[1] / "notebooks")
 nb_execution_timeout = 900  # s per cell (the full-length sweeps of notebook 04)
 nb_execution_raise_on_error = True  # a failing cell fails the build
 nb_execution_in_temp = True  # files the notebooks write go to a temporary folder

@@ -1,8 +1,11 @@
 """Execute every notebook under notebooks/ top to bottom (STYLE.md, section 8).
 
 Each notebook runs in a fresh kernel with ``RTCONTROL_FAST=1`` (its first
-cell shortens ``t_sim``) and ``MPLBACKEND=Agg``, in a temporary working
-directory; a cell that raises fails the test with the cell's traceback.
+cell shortens ``t_sim``) and figures inline, as the docs build runs it, in a
+temporary working directory; a cell that raises fails the test with the
+cell's traceback. The executed copy is kept in pytest's cache, where the docs
+build takes its outputs instead of executing the notebook again
+(``docs/_executed.py``).
 
 The kernel is the ``python3`` kernel of *this* interpreter: ipykernel's
 built-in kernelspec (``ipykernel.kernelspec.RESOURCES``, argv from
@@ -51,10 +54,10 @@ def test_kernel_is_this_interpreter():
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_runs(path, tmp_path, monkeypatch):
-    # the kernel inherits the environment of this process
+def test_notebook_runs(path, tmp_path, monkeypatch, request):
+    # the kernel inherits the environment of this process (the docs build's)
     monkeypatch.setenv("RTCONTROL_FAST", "1")
-    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(
         nb,
@@ -71,6 +74,11 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
         failure = None
     if failure is not None:  # outside the except: no chained traceback
         pytest.fail(f"{path.name} failed:\n{failure}", pytrace=False)
+    if request.config.cache is not None:
+        sys.path.insert(0, str(NOTEBOOK_DIR.parent / "docs"))
+        from _executed import keep
+
+        keep(nb, path, request.config.cache.mkdir("executed-notebooks"))
 
 
 def test_every_notebook_cell_has_an_id():
