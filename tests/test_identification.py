@@ -93,8 +93,8 @@ def test_validation_on_a_second_recording(data):
 def test_simulation_reproduces_the_true_model():
     t, u, x, _ = recording(100, periods=10)
     xs = simulate_model(MODEL, list(TRUTH.values()), t, u, 0.5, 0.0)
-    # band-limited input (edge error ~1e-4 of u at the first samples) + RK4:
-    # measured 3.9e-6 against an amplitude of ~0.6
+    # band-limited input (its ends continued by linear prediction) + RK4:
+    # measured 7.5e-7 against an amplitude of ~0.6
     np.testing.assert_allclose(xs, x, atol=2e-5)
 
 
@@ -126,6 +126,32 @@ def test_band_limited_keeps_the_samples_in_place():
         mid = np.sin(0.9 * tf) + 0.3 * np.cos(2.1 * tf)
         np.testing.assert_allclose(uf[20 * factor:-20 * factor],
                                    mid[20 * factor:-20 * factor], atol=1e-5)
+
+
+def test_band_limited_continues_a_multisine_at_the_ends():
+    # linear prediction continues a sum of tones exactly, so the first and
+    # last intervals are interpolated as well as the interior (odd reflection
+    # left ~1e-2 of u there at 10 samples per period)
+    from rtcontrol.identification import band_limited
+
+    t = np.arange(600) * 2 * np.pi / 10
+
+    def u_of(tt):
+        return sum(a * np.sin(w * tt + p) for a, w, p in PARTS)
+
+    tf, uf = band_limited(t, u_of(t), 16)
+    np.testing.assert_allclose(uf, u_of(tf), atol=1e-5)
+
+
+def test_band_limited_falls_back_where_prediction_runs_away():
+    # a step is no sum of tones: the ends are reflected, the samples kept
+    from rtcontrol.identification import band_limited
+
+    t = np.arange(400) * 0.1
+    u = np.where(t < 20, 0.0, 1.0) + 1e-3 * np.random.default_rng(3).standard_normal(400)
+    tf, uf = band_limited(t, u, 8)
+    np.testing.assert_allclose(uf[::8], u, atol=0.2)  # Gibbs ringing at the step
+    assert np.abs(uf).max() < 1.3
 
 
 def test_held_input_simulation_matches_the_exact_zoh_map():

@@ -102,10 +102,46 @@ def test_noise_free_refinement_is_exact_to_1e_4(clean):
     est = rt.refine(MODEL, t, u, x, start=start)
     rel = {n: est.params_[n] / TRUTH[n] - 1 for n in NAMES}
     first = {n: start.params_[n] / TRUTH[n] - 1 for n in NAMES}
-    # measured: refine <= 1.5e-5 (RK4 with 8 sub-steps, the band-limited
+    # measured: refine <= 8e-6 (RK4 with 8 sub-steps, the band-limited
     # input); the modulating fit ~1e-3
     assert max(map(abs, rel.values())) <= 1e-4, (rel, first)
     assert max(map(abs, first.values())) > 5e-4
+
+
+@pytest.mark.parametrize("segment", [16, 60, 85])
+def test_any_segment_length_refines_a_clean_recording(clean, segment):
+    # from the shortest segment allowed (1.6 periods) to the longest that
+    # leaves p + 2 = 7 segments; noise-free: the integrator's and the
+    # interpolation's error (measured <= 8e-6; the first initial state within
+    # 1.3e-6 of the recording's (0.5, 0))
+    (t, u, x), _, _ = clean
+    est = rt.refine(MODEL, t, u, x, segment=segment)
+    rel = {n: est.params_[n] / TRUTH[n] - 1 for n in NAMES}
+    assert max(map(abs, rel.values())) <= 1e-4, rel
+    np.testing.assert_allclose(est.initial_[0], [0.5, 0.0], atol=1e-5)
+
+
+def test_a_recording_with_a_gap_is_fitted_as_two(clean):
+    # samples lost in the middle: the pieces on either side are two recordings
+    # of the same device (each its own initial state), the estimate unchanged
+    (t, u, x), _, sigma = clean
+    y = x + sigma * _white(4, x.size)
+    keep = np.r_[0:280, 330:x.size]
+    pieces = [np.r_[0:280], np.r_[330:x.size]]
+    est = rt.refine(MODEL, [t[i] for i in pieces], [u[i] for i in pieces],
+                    [y[i] for i in pieces])
+    whole = rt.refine(MODEL, t, u, y)
+    for n in NAMES:  # within a standard error of the full recording's estimate
+        assert abs(est.params_[n] - whole.params_[n]) <= whole.stderr_[n], n
+        assert abs(est.params_[n] - TRUTH[n]) <= 2.5 * est.stderr_[n], n
+    assert keep.size == sum(i.size for i in pieces)
+
+
+def test_unknowns_the_simulation_cannot_separate_are_named(clean):
+    (t, u, x), _, _ = clean
+    twice = parse_model("m*ddx + d*dx + c*x + c2*x + k3*x^3 + p0 = u")
+    with pytest.raises(ValueError, match="c, c2 are not separately identifiable"):
+        rt.refine(twice, t, u, x, start=[1.0, 0.05, 0.5, 0.5, 0.5, 0.1])
 
 
 def test_two_recordings_halve_the_variance(clean):

@@ -254,17 +254,47 @@ def batch_estimate(model: Model, t, u, y, *, M: int | None = None, n_w: int = 5,
                          dict(zip(names, se.tolist())), cov, cond, G, M)
 
 
+def _predicted(seg, n: int, order: int = 16):
+    """n samples after `seg` by least-squares linear prediction of `order`
+    (exact for a sum of up to order / 2 sinusoids), or None where the
+    prediction leaves twice the range of `seg` (a record that is not a sum
+    of a few tones: a step, noise)."""
+    if seg.size < 4 * order:
+        return None
+    rows = np.lib.stride_tricks.sliding_window_view(seg, order + 1)
+    a = np.linalg.lstsq(rows[:, :-1], rows[:, -1], rcond=None)[0]
+    out = np.empty(order + n)
+    out[:order] = seg[-order:]
+    for k in range(n):
+        out[order + k] = out[k:order + k] @ a
+    mid, half = 0.5 * (seg.max() + seg.min()), 0.5 * (seg.max() - seg.min())
+    pred = out[order:]
+    if not (np.all(np.isfinite(pred)) and np.abs(pred - mid).max() <= 2 * half + 1e-300):
+        return None
+    return pred
+
+
 def band_limited(t, u, factor: int):
     """u resampled `factor` times finer by polyphase FIR (band-limited).
 
-    The record is extended by odd reflection first (continuous value and
-    slope at the ends), so the filter's start-up does not distort the first
-    and last samples much; a Kaiser window with beta 12 keeps the pass band
-    flat to ~1e-6 (scipy's default beta 5 leaves ~5e-4). Returns (tf, uf)
-    with uf[factor * k] at t[k].
+    The record is extended at both ends before filtering, so the filter's
+    start-up does not distort the first and last samples: by linear
+    prediction from the nearest 256 samples (`_predicted`; a multisine is
+    continued exactly), or, where that prediction runs away, by odd
+    reflection (continuous value and slope; at 10 samples per period it
+    leaves errors of about 1 % of u in the first interval). A Kaiser window
+    with beta 12 keeps the pass band flat to ~1e-6 (scipy's default beta 5
+    leaves ~5e-4). Returns (tf, uf) with uf[factor * k] at t[k].
     """
     pad = 64
-    ext = np.pad(np.asarray(u, float), pad, mode="reflect", reflect_type="odd")
+    u = np.asarray(u, float)
+    ext = np.pad(u, pad, mode="reflect", reflect_type="odd")
+    head = _predicted(u[:256][::-1], pad)
+    tail = _predicted(u[-256:], pad)
+    if head is not None:
+        ext[:pad] = head[::-1]
+    if tail is not None:
+        ext[-pad:] = tail
     uf = scipy.signal.resample_poly(ext, factor, 1, window=("kaiser", 12.0))
     uf = uf[pad * factor:-pad * factor]
     dt = (t[-1] - t[0]) / (len(t) - 1)
