@@ -281,8 +281,9 @@ def band_limited(t, u, factor: int):
     start-up does not distort the first and last samples: by linear
     prediction from the nearest 256 samples (`_predicted`; a multisine is
     continued exactly), or, where that prediction runs away, by odd
-    reflection (continuous value and slope; at 10 samples per period it
-    leaves errors of about 1 % of u in the first interval). A Kaiser window
+    reflection (continuous value and slope, but the curvature flips: at few
+    samples per period the first and last intervals then err by a fraction
+    of u's curvature). A Kaiser window
     with beta 12 keeps the pass band flat to ~1e-6 (scipy's default beta 5
     leaves ~5e-4). Returns (tf, uf) with uf[factor * k] at t[k].
     """
