@@ -108,6 +108,17 @@ def test_noise_free_refinement_is_exact_to_1e_4(clean):
     assert max(map(abs, first.values())) > 5e-4
 
 
+@pytest.mark.parametrize("spp, periods, tol", [(5, 120, 5e-4), (100, 30, 1e-5)])
+def test_noise_free_refinement_at_other_sample_rates(spp, periods, tol):
+    # RK4's error goes as (omega h)**4: at 5 samples per period 16 times the
+    # 10-sample one (measured 1.8e-4 against 7.8e-6), at 100 samples 1e4 times
+    # smaller (measured 2e-7, the interpolation's)
+    t, u, x, _ = recording(spp, periods=periods)
+    est = rt.refine(MODEL, t, u, x)
+    rel = {n: est.params_[n] / TRUTH[n] - 1 for n in NAMES}
+    assert max(map(abs, rel.values())) <= tol, rel
+
+
 @pytest.mark.parametrize("segment", [16, 60, 85])
 def test_any_segment_length_refines_a_clean_recording(clean, segment):
     # from the shortest segment allowed (1.6 periods) to the longest that

@@ -37,7 +37,8 @@ from ..sampling import rk4_pair
 # globals"); inlined, the same code caches.
 _rk4 = jit_inline(interpreted(rk4_pair))
 
-__all__ = ["model_arrays", "model_coefficients", "simulate_kernel"]
+__all__ = ["fit_state", "model_arrays", "model_coefficients", "simulate_from",
+           "simulate_kernel"]
 
 
 def model_arrays(model):
@@ -172,3 +173,43 @@ def simulate_kernel(X, S, z0, uf, h, K, held, bound, p):
         for j in range(n_s):
             S[k + 1, j] = z[2 + 2 * j]
     return n, z
+
+
+def simulate_from(z, n: int, uf, h: float, K: int, held: bool, bound: float, coef,
+                  sens: bool = True):
+    """(X, S, final state) of `n` samples from the state `z` = (x0, v0), the
+    sensitivities S to the unknowns, x0 and v0 (none without `sens`); None
+    if the trajectory diverges (see `simulate_kernel`)."""
+    n_s = coef[8].shape[0] + 1 if sens else 0  # unknowns (rows of Q2 less 1) + 2
+    X, S = np.empty(n), np.empty((n, n_s))
+    z0 = np.zeros(2 + 2 * n_s)
+    z0[:2] = z
+    if sens:
+        z0[2 + 2 * (n_s - 2)] = 1.0  # d x / d x0
+        z0[3 + 2 * (n_s - 1)] = 1.0  # d x' / d v0
+    filled, zf = simulate_kernel(X, S, z0, uf, h, K, held, bound, coef)
+    return None if filled < n else (X, S, zf[:2])
+
+
+def fit_state(y, z, uf, h: float, K: int, held: bool, bound: float, coef,
+              iterations: int = 20) -> np.ndarray:
+    """The initial state (x0, v0) whose simulation fits `y` in least squares,
+    from `z` (Levenberg-Marquardt with the exact sensitivities); `z` itself
+    if its simulation diverges."""
+    from ._lm import levenberg_marquardt
+
+    def evaluate(z_):
+        sim = simulate_from(z_, y.size, uf, h, K, held, bound, coef)
+        if sim is None:
+            return math.inf, None
+        r, Jz = y - sim[0], sim[1][:, -2:]
+        return float(r @ r), (Jz.T @ Jz, Jz.T @ r)
+
+    def step(parts, lam):
+        C, g = parts
+        return np.linalg.solve(C + lam * np.diag(np.diag(C)) + 1e-300 * np.eye(2), g)
+
+    z = np.asarray(z, float)
+    if not math.isfinite(evaluate(z)[0]):
+        return z
+    return levenberg_marquardt(z, evaluate, step, max_iter=iterations)[0]

@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.optimize
 import scipy.signal
 
 from .._validation import (
@@ -35,7 +34,7 @@ from .._validation import (
 from ..estimators._fading import scaled_solve, scaled_svd
 from ..estimators.modulating import INPUTS, modulating_plan, modulating_rows
 from ..models import Model
-from ._simulation import model_arrays, model_coefficients, simulate_kernel
+from ._simulation import fit_state, model_arrays, model_coefficients, simulate_kernel
 
 __all__ = ["BatchEstimate", "auto_window", "band_limited", "batch_estimate",
            "input_grid", "recordings", "simulate_model", "validate"]
@@ -348,10 +347,10 @@ def validate(model: Model, theta, t, u, y, *, input: str = "interpolate",
     """Simulate the identified model on a recording; RMS error vs y.
 
     The initial state (x0, v0) starts from a cubic fit to the first samples
-    and, with `fit_initial`, is then refined by least squares on the whole
-    record (two unknowns; a lightly damped oscillator remembers a wrong
-    initial velocity for many periods, and at 10 samples per period the
-    cubic fit is rough). The first `warmup` samples are left out of the RMS.
+    and, with `fit_initial`, is then refined by least squares on the first
+    1500 samples (`fit_state`, with the simulation's exact sensitivities;
+    a lightly damped oscillator remembers a wrong initial velocity for many
+    periods, and at 10 samples per period the cubic fit is rough). The first `warmup` samples are left out of the RMS.
 
     Returns
     -------
@@ -370,19 +369,13 @@ def validate(model: Model, theta, t, u, y, *, input: str = "interpolate",
     if not np.any(y):
         raise ValueError("y is zero everywhere: nothing to validate against")
     x0, v0 = _initial_state(t, y)
-    if fit_initial:
-        n_fit = min(t.size, 1500)  # the start holds the information on (x0, v0)
-
-        def res(z):
-            xs = simulate_model(model, theta, t[:n_fit], u[:n_fit], z[0], z[1],
-                                input=input, oversample=4)
-            return np.nan_to_num(xs - y[:n_fit], nan=1e6 * (np.abs(y).max() + 1.0))
-
-        scale = np.array([np.abs(y).max() + 1e-300,
-                          abs(v0) + np.abs(np.diff(y)).max() / (t[1] - t[0])])
-        with np.errstate(all="ignore"):
-            x0, v0 = scipy.optimize.least_squares(res, [x0, v0], x_scale=scale,
-                                                  max_nfev=30).x
+    if fit_initial:  # the start holds the information on (x0, v0)
+        n_fit, K = min(t.size, 1500), 8
+        coef = model_coefficients(model_arrays(model), theta)
+        bound = 1e6 * max(float(np.abs(y).max()), float(np.abs(u).max()))
+        dt = (t[-1] - t[0]) / (t.size - 1)
+        x0, v0 = fit_state(y[:n_fit], (x0, v0), input_grid(t, u, input, K), dt / K, K,
+                           input == "zoh", bound, coef)
     x_sim = simulate_model(model, theta, t, u, x0, v0, input=input)
     sel = slice(warmup, None)
     rms = float(np.sqrt(np.mean((y[sel] - x_sim[sel]) ** 2)))

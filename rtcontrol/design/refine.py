@@ -45,7 +45,8 @@ from .._choices import INPUTS
 from .._validation import check_choice, check_integer
 from ..models import Model
 from ..reporter import progress_bar, show_progress
-from ._simulation import model_arrays, model_coefficients, simulate_kernel
+from ._lm import levenberg_marquardt
+from ._simulation import fit_state, model_arrays, model_coefficients, simulate_from
 from .identification import (
     BatchEstimate,
     _initial_state,
@@ -130,70 +131,41 @@ class _Problem:
         over its samples (or `n` of them, which may reach one sample into
         the next segment), or None if its simulation diverges."""
         t, y, uf, h, bound, _ = self.segs[i]
-        p = self.p
-        n_s = p + 2 if sens else 0
-        n = y.size if n is None else n
-        X = np.empty(n)
-        S = np.empty((n, n_s))
-        z0 = np.zeros(2 + 2 * n_s)
-        z0[:2] = z
-        if sens:
-            z0[2 + 2 * p] = 1.0  # d x / d x0
-            z0[3 + 2 * (p + 1)] = 1.0  # d x' / d v0
-        filled, zf = simulate_kernel(X, S, z0, uf, h, self.K, self.held, bound, coef)
-        if filled < n:
+        sim = simulate_from(z, y.size if n is None else n, uf, h, self.K, self.held,
+                            bound, coef, sens)
+        if sim is None:
             return None
-        return y - X[:y.size], S[:y.size], zf[:2]
+        X, S, zf = sim
+        return y - X[:y.size], S[:y.size], zf
 
-    def fit_initial(self, theta, iterations: int = 20) -> np.ndarray:
+    def fit_initial(self, theta) -> np.ndarray:
         """The initial state of every segment fitted alone at `theta`
-        (Levenberg-Marquardt in two unknowns), each segment's start the
-        simulated end of the one before it: a start from a segment's first
-        samples is poor at few samples per period, and the joint fit from
-        poor initial states can end in a local minimum."""
+        (`fit_state`), each segment's start the simulated end of the one
+        before it: a start from a segment's first samples is poor at few
+        samples per period, and the joint fit from poor initial states can
+        end in a local minimum."""
         coef = model_coefficients(self.arrays, theta)
         Z = np.zeros((len(self.segs), 2))
-        p, z = self.p, None
-        for i, (t, y, *_, first) in enumerate(self.segs):
+        z = None
+        for i, (t, y, uf, h, bound, first) in enumerate(self.segs):
             if first or z is None:
                 z = np.array(_initial_state(t, y))
-            cur = self.segment(i, coef, z)
-            if cur is not None:
-                cost, lam = float(cur[0] @ cur[0]), 1e-3
-                for _ in range(iterations):
-                    r, J, _ = cur
-                    Jz = J[:, p:]
-                    C, g = Jz.T @ Jz, Jz.T @ r
-                    while lam < 1e12:
-                        dz = np.linalg.solve(C + lam * np.diag(np.diag(C))
-                                             + 1e-300 * np.eye(2), g)
-                        trial = self.segment(i, coef, z + dz)
-                        new = math.inf if trial is None else float(trial[0] @ trial[0])
-                        if new <= cost:
-                            break
-                        lam *= 4.0
-                    if new > cost:
-                        break
-                    done = cost - new <= 1e-12 * cost
-                    z, cur, cost, lam = z + dz, trial, new, max(lam / 3.0, 1e-9)
-                    if done:
-                        break
-            Z[i] = z
+            z = Z[i] = fit_state(y, z, uf, h, self.K, self.held, bound, coef)
             last = i + 1 == len(self.segs) or self.segs[i + 1][-1]
             end = None if last else self.segment(i, coef, z, False, y.size + 1)
             z = None if end is None else end[2]  # the state at the next segment's start
         return Z
 
-    def simulate(self, theta, Z, sens=True):
-        """[(residual, J)] per segment, or None if a simulation diverges or
-        the ddx coefficient is 0 at `theta`."""
+    def simulate(self, theta, Z):
+        """[(residual, J, final state)] per segment, or None if a simulation
+        diverges or the ddx coefficient is 0 at `theta`."""
         try:
             coef = model_coefficients(self.arrays, theta)
         except ValueError:
             return None
         out = []
         for i, z in enumerate(Z):
-            seg = self.segment(i, coef, z, sens)
+            seg = self.segment(i, coef, z)
             if seg is None:
                 return None
             out.append(seg)
@@ -234,7 +206,7 @@ def _step(parts, p, lam):
     return d_theta, d_Z
 
 
-def _covariance(sim, parts, p):
+def _covariance(parts, p):
     """Cluster-robust covariance of theta (clusters: segments) and the
     condition number of the column-scaled profiled Jacobian."""
     Sch = sum(a for a, *_ in parts).copy()
@@ -248,7 +220,7 @@ def _covariance(sim, parts, p):
     cond = math.sqrt(ev[-1] / ev[0]) if ev[0] > 0 else math.inf
     bread = np.linalg.pinv(Sch)
     meat = sum(np.outer(s, s) for s in scores)
-    G = len(sim)
+    G = len(parts)
     return bread @ meat @ bread * G / (G - p), cond, Sch
 
 
@@ -320,55 +292,43 @@ def refine(model: Model, t, u, y, start=None, *, segment: int | None = None,
                          f"for {p} unknowns; got {G} (set a shorter segment)")
     theta, start_ = _start(model, start, recs, input)
     Z = prob.fit_initial(theta)
-    sim = prob.simulate(theta, Z)
-    if sim is None:
-        raise ValueError(f"the model diverges when simulated at the start "
-                         f"{start_}; give a start closer to the data or set a shorter "
-                         "segment")
+    n_y = sum(seg[1].size for seg in prob.segs)
+
+    def evaluate(x):  # x = (theta, the initial states row by row)
+        sim = prob.simulate(x[:p], x[p:].reshape(-1, 2))
+        return (math.inf, None) if sim is None else (_cost(sim), _normal(sim, p))
+
+    def step(parts, lam):
+        d_theta, d_Z = _step(parts, p, lam)
+        return np.concatenate([d_theta, d_Z.ravel()])
+
     show = show_progress(progress, sys.stderr)
-    cost, lam, n_iter, converged = _cost(sim), 1e-3, 0, False
-    n_y = sum(r.size for r, *_ in sim)
-    for it in range(max_iter):
-        n_iter = it + 1
-        parts = _normal(sim, p)
-        while True:
-            try:
-                d_theta, d_Z = _step(parts, p, lam)
-                trial = prob.simulate(theta + d_theta, Z + d_Z)
-            except np.linalg.LinAlgError:  # a singular damped system: damp more
-                trial = None
-            new = _cost(trial)
-            if new <= cost:
-                break
-            lam *= 4.0
-            if lam > 1e12:
-                break
-        if new > cost:  # no step lowers the cost: at the minimum
-            converged = True
-            break
-        gain = (cost - new) / max(cost, 1e-300)
-        theta, Z, sim, cost = theta + d_theta, Z + d_Z, trial, new
-        lam = max(lam / 3.0, 1e-9)
+
+    def report(n_iter, cost):
         if show:
             progress_bar(n_iter / max_iter, sys.stderr,
                          f"refining: iteration {n_iter} of at most {max_iter}, "
                          f"RMS {math.sqrt(cost / n_y):.4e}".ljust(50))
-        small = np.all(np.abs(d_theta) <= 1e-9 * (np.abs(theta) + 1e-300))
-        if gain < 1e-12 or small:
-            converged = True
-            break
+
+    try:
+        x, cost, parts, n_iter, converged = levenberg_marquardt(
+            np.concatenate([theta, Z.ravel()]), evaluate, step, max_iter=max_iter,
+            report=report)
+    except ValueError:
+        raise ValueError(f"the model diverges when simulated at the start "
+                         f"{start_}; give a start closer to the data or set a shorter "
+                         "segment") from None
     if show:
         progress_bar(1.0, sys.stderr, f"refined in {n_iter} iterations, "
                      f"RMS {math.sqrt(cost / n_y):.4e}".ljust(50))
-    parts = _normal(sim, p)
+    theta, Z = x[:p], x[p:].reshape(-1, 2)
     try:
-        cov, cond, Sch = _covariance(sim, parts, p)
+        cov, cond, Sch = _covariance(parts, p)
     except np.linalg.LinAlgError:
         cov, cond, Sch = None, math.inf, sum(a for a, *_ in parts)
     if not math.isfinite(cond) or cond > 1e8:
-        w, V = np.linalg.eigh(Sch / np.outer(np.sqrt(np.diag(Sch)),
-                                               np.sqrt(np.diag(Sch))))
-        v = np.abs(V[:, 0])
+        D = np.sqrt(np.diag(Sch))
+        v = np.abs(np.linalg.eigh(Sch / np.outer(D, D))[1][:, 0])
         names = [model.unknowns[i] for i in np.flatnonzero(v > 0.1 * v.max())]
         raise ValueError(f"the unknowns {', '.join(names)} are not separately "
                          f"identifiable from these data (cond {cond:.2g}); "
